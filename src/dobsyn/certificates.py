@@ -1,0 +1,209 @@
+"""Certificates of a DOB design, computed on the exact-delay loop (method.md section 5).
+
+Each number is a computation:
+
+* stability/properness of ``Q`` and ``Q Pn^{-1}``: roots of the assembled
+  denominators (the polynomials that get implemented), degrees;
+* ``robust_stability_margin = ||W_T Q||_inf`` (rational, so exact: SLICOT AB13DD
+  through ``control.linfnorm``), method.md R3;
+* ``family_worst_rs = max_p max_w |Delta_p Q'|`` on a dense grid with local refinement;
+* exact-delay Nyquist: the winding number of ``M(jw) = 1 + Q' Delta_p`` around 0 for
+  every member, on a grid refined until consecutive phase steps are below pi/4;
+* ``noise_gain = ||Q Pn^{-1}||_inf`` (AB13DD), method.md R4;
+* ``disturbance_bandwidth``: first w where ``|1 - Q'(jw)| = 1/sqrt 2``;
+* ``recovery_bandwidth``: first w where ``max_p |Delta_p (1 - Q')/M| = 0.1``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import control
+import numpy as np
+from scipy.optimize import brentq, minimize_scalar
+
+from .family import PlantFamily
+from .loop import QFilter, loop_m, recovery_error, sensitivity
+from .plant import DelayPlant
+from .weights import tf_freqresp
+
+__all__ = ["Certificates", "certify", "frequency_grid", "characteristic_band", "hinf_norm"]
+
+RECOVERY_TOL = 0.1
+DC_TOL = 1e-6
+
+
+def characteristic_band(plant: DelayPlant, qf: QFilter | None = None) -> tuple[float, float]:
+    """Frequencies (rad/s) spanning every pole, zero and delay corner, widened 100x."""
+    roots = [plant.poles, plant.zeros]
+    if qf is not None:
+        for f in qf.q_factors + qf.q_over_pn_factors:
+            roots += [f.poles(), f.zeros()]
+    mags = np.abs(np.concatenate([np.atleast_1d(r) for r in roots]))
+    mags = list(mags[mags > 0])
+    if plant.delay > 0:
+        mags.append(1.0 / plant.delay)
+    if not mags:
+        mags = [1.0]
+    return min(mags) / 100.0, max(mags) * 100.0
+
+
+def frequency_grid(band: tuple[float, float], points: int = 2000) -> np.ndarray:
+    return np.logspace(np.log10(band[0]), np.log10(band[1]), points)
+
+
+def hinf_norm(factors) -> float:
+    """``||prod factors||_inf`` of stable rational factors, by AB13DD on their series connection."""
+    sys = control.ss(factors[0])
+    for f in factors[1:]:
+        sys = sys * control.ss(f)
+    return float(control.linfnorm(sys, tol=1e-8)[0])
+
+
+def _refined_max(f, w: np.ndarray) -> tuple[float, float]:
+    """max of a scalar function of w over a grid, refined by a bounded search near the top point."""
+    v = f(w)
+    k = int(np.argmax(v))
+    lo, hi = np.log(w[max(k - 1, 0)]), np.log(w[min(k + 1, w.size - 1)])
+    if hi > lo:
+        r = minimize_scalar(lambda lw: -f(np.array([np.exp(lw)]))[0], bounds=(lo, hi),
+                            method="bounded", options={"xatol": 1e-10})
+        if -r.fun > v[k]:
+            return float(-r.fun), float(np.exp(r.x))
+    return float(v[k]), float(w[k])
+
+
+def _first_crossing(f, level: float, w: np.ndarray) -> float | None:
+    """Smallest w where a function starting below ``level`` reaches it (brentq on the bracket)."""
+    v = f(w) - level
+    above = np.flatnonzero(v >= 0)
+    if above.size == 0:
+        return None
+    k = int(above[0])
+    if k == 0:
+        return float(w[0])
+    return float(brentq(lambda x: f(np.array([x]))[0] - level, w[k - 1], w[k], xtol=1e-12))
+
+
+def winding_number(m_of_w, band: tuple[float, float], points: int = 4000,
+                   max_refine: int = 25) -> tuple[int, float]:
+    """Encirclements of 0 by ``M(jw)`` for w in (-inf, inf) and ``min |M|``.
+
+    M is real at w = 0 and tends to 1; by conjugate symmetry the winding over the whole
+    axis is twice the unwrapped phase change over [0, w_max] divided by 2 pi.  The grid
+    is refined wherever consecutive phase steps exceed pi/4.  ``band[1]`` must lie where
+    ``|M - 1| < 1`` from there on (Q strictly proper: :func:`characteristic_band` ensures it).
+    """
+    w = np.concatenate([[0.0], frequency_grid(band, points)])
+    m = m_of_w(w)
+    for _ in range(max_refine):
+        steps = np.abs(np.angle(m[1:] / m[:-1]))
+        bad = np.flatnonzero(steps > np.pi / 4)
+        if bad.size == 0:
+            break
+        mid = 0.5 * (w[bad] + w[bad + 1])
+        w = np.sort(np.concatenate([w, mid]))
+        m = m_of_w(w)
+    phase = np.sum(np.angle(m[1:] / m[:-1]))
+    return int(round(phase / np.pi)), float(np.min(np.abs(m)))
+
+
+@dataclass(frozen=True)
+class Certificates:
+    """Results of :func:`certify`; ``failures`` lists what does not hold."""
+
+    q_stable: bool
+    q_proper: bool
+    q_over_pn_stable: bool
+    q_over_pn_proper: bool
+    dc_gain: float
+    robust_stability_margin: float | None
+    family_worst_rs: float
+    family_members_checked: int
+    family_all_stable: bool
+    family_unstable_members: tuple[int, ...]
+    family_min_abs_m: float
+    noise_gain: float
+    sensitivity_peak: float
+    disturbance_bandwidth: float | None
+    recovery_bandwidth: float | None
+    gamma: float | None = None
+    pade_order: int | None = None
+    pade_error: float | None = None
+    extra: dict = field(default_factory=dict)
+
+    def failures(self, rs_target: float = 1.0, noise_gain: float = np.inf) -> list[str]:
+        out = []
+        if not self.q_stable:
+            out.append("Q is unstable")
+        if not self.q_over_pn_stable:
+            out.append("Q Pn^-1 is unstable (internal stability R1 fails: Q does not vanish "
+                       "at the RHP zeros, or Pn^-1 is used directly)")
+        if not (self.q_proper and self.q_over_pn_proper):
+            out.append("Q Pn^-1 is improper (relative degree R2 fails)")
+        if abs(self.dc_gain - 1.0) > DC_TOL:
+            out.append(f"Q(0) = {self.dc_gain:.6g} != 1")
+        if not self.family_all_stable:
+            out.append(f"exact-delay Nyquist fails for members {list(self.family_unstable_members)}")
+        if self.robust_stability_margin is not None and self.robust_stability_margin > rs_target:
+            out.append(f"RS margin ||W_T Q||_inf = {self.robust_stability_margin:.4g} > {rs_target:.4g}")
+        if self.noise_gain > noise_gain * (1 + 1e-6):
+            out.append(f"noise gain {self.noise_gain:.4g} > {noise_gain:.4g}")
+        return out
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["family_unstable_members"] = list(self.family_unstable_members)
+        return d
+
+
+def certify(qf: QFilter, family: PlantFamily, w_t: control.TransferFunction | None = None,
+            members: list[DelayPlant] | None = None, points: int = 3000, **extra) -> Certificates:
+    """Every check of method.md section 5 on the exact-delay loop; see the module docstring."""
+    plant = family.nominal
+    members = family.members() if members is None else members
+    band = characteristic_band(plant, qf)
+    w = frequency_grid(band, points)
+
+    q_poles = np.roots(qf.q.den[0][0])
+    qp_poles = np.roots(qf.q_over_pn.den[0][0])
+    q_stable = bool(np.all(q_poles.real < 0))
+    qp_stable = bool(np.all(qp_poles.real < 0))
+    q_proper = qf.q.num[0][0].size <= qf.q.den[0][0].size
+    qp_proper = qf.q_over_pn.num[0][0].size <= qf.q_over_pn.den[0][0].size
+    dc = float(np.real(qf.q_resp(np.array([0.0]))[0]))
+
+    rs = None
+    if w_t is not None and q_stable:
+        rs = hinf_norm((w_t,) + tuple(qf.q_factors))
+    noise = hinf_norm(qf.q_over_pn_factors) if (qp_stable and qp_proper) else float("inf")
+
+    deltas_of = [lambda x, m=m: m.freqresp(x) / plant.freqresp(x) - 1.0 for m in members]
+    worst = 0.0
+    for d in deltas_of:
+        worst = max(worst, _refined_max(lambda x, d=d: np.abs(qf.q_prime(x) * d(x)), w)[0])
+
+    unstable, min_m = [], np.inf
+    if q_stable and qp_stable and qp_proper:
+        for i, d in enumerate(deltas_of):
+            n_wind, mm = winding_number(lambda x, d=d: loop_m(qf, d(x), x)[0], band)
+            min_m = min(min_m, mm)
+            if n_wind != 0 or mm <= 1e-9:
+                unstable.append(i)
+    else:
+        unstable = list(range(len(members)))
+
+    s_abs = lambda x: np.abs(sensitivity(qf, x))
+    s_peak = _refined_max(s_abs, w)[0]
+    bw = _first_crossing(s_abs, 1 / np.sqrt(2), w)
+    rec = None
+    if len(members) > 1:
+        d_all = lambda x: np.max(recovery_error(qf, np.array([d(x) for d in deltas_of]), x), axis=0)
+        rec = _first_crossing(d_all, RECOVERY_TOL, w)
+    return Certificates(
+        q_stable=q_stable, q_proper=q_proper, q_over_pn_stable=qp_stable,
+        q_over_pn_proper=qp_proper, dc_gain=dc, robust_stability_margin=rs,
+        family_worst_rs=float(worst), family_members_checked=len(members),
+        family_all_stable=not unstable, family_unstable_members=tuple(unstable),
+        family_min_abs_m=float(min_m), noise_gain=noise, sensitivity_peak=s_peak,
+        disturbance_bandwidth=bw, recovery_bandwidth=rec, **extra)

@@ -1,0 +1,233 @@
+"""Restricted expression language for plant models.
+
+User text is *parsed* (Python's ``ast`` in ``eval`` mode, used only as a parser)
+and the syntax tree is walked by a whitelist: numbers, parameter names, ``s``,
+``pi``, ``+ - * / **`` and parentheses.  Nothing is ever passed to ``eval``.
+An expression evaluates to a :class:`Rational`, a ratio of polynomials in ``s``.
+
+Removable common factors (a plant written as an inner loop closed around
+integrators, say) are cancelled by :func:`cancel_common`, which reports how many
+pole/zero pairs it removed.
+"""
+
+from __future__ import annotations
+
+import ast
+import math
+from dataclasses import dataclass
+from typing import Mapping
+
+import numpy as np
+
+from .errors import InputError
+
+__all__ = ["Rational", "parse_rational", "parse_scalar", "cancel_common", "names_in"]
+
+#: Relative tolerance for treating two polynomials, or a pole and a zero, as equal.
+CANCEL_TOL = 1e-7
+
+
+def _trim(p: np.ndarray) -> np.ndarray:
+    p = np.atleast_1d(np.asarray(p, dtype=float))
+    nz = np.flatnonzero(np.abs(p) > 0)
+    return p[nz[0]:] if nz.size else np.zeros(1)
+
+
+def _same_up_to_scale(a: np.ndarray, b: np.ndarray) -> float | None:
+    """Return c with a == c*b (relative tolerance), or None."""
+    if a.size != b.size or not np.any(b):
+        return None
+    k = int(np.argmax(np.abs(b)))
+    c = a[k] / b[k]
+    if np.allclose(a, c * b, rtol=0, atol=CANCEL_TOL * np.max(np.abs(a))):
+        return float(c)
+    return None
+
+
+@dataclass(frozen=True)
+class Rational:
+    """num(s)/den(s), coefficients in descending powers of s."""
+
+    num: np.ndarray
+    den: np.ndarray
+
+    @staticmethod
+    def const(c: float) -> "Rational":
+        return Rational(np.array([float(c)]), np.array([1.0]))
+
+    @property
+    def is_constant(self) -> bool:
+        return self.num.size == 1 and self.den.size == 1
+
+    def value(self) -> float:
+        return float(self.num[0] / self.den[0])
+
+    def __add__(self, o: "Rational") -> "Rational":
+        c = _same_up_to_scale(self.den, o.den)
+        if c is not None:  # common denominator: keep it, do not square it
+            return _norm(np.polyadd(self.num, o.num * c), self.den)
+        return _norm(np.polyadd(np.polymul(self.num, o.den), np.polymul(o.num, self.den)),
+                     np.polymul(self.den, o.den))
+
+    def __neg__(self) -> "Rational":
+        return Rational(-self.num, self.den)
+
+    def __sub__(self, o: "Rational") -> "Rational":
+        return self + (-o)
+
+    def __mul__(self, o: "Rational") -> "Rational":
+        # Cancel identical factors before multiplying so that closed-loop
+        # expressions such as G/(1 + K G) do not carry the open-loop poles twice.
+        a, d = _cancel_pair(self.num, o.den)
+        c, b = _cancel_pair(o.num, self.den)
+        return _norm(np.polymul(a, c), np.polymul(b, d))
+
+    def inv(self) -> "Rational":
+        if not np.any(self.num):
+            raise ZeroDivisionError("division by zero")
+        return Rational(self.den, self.num)
+
+    def __truediv__(self, o: "Rational") -> "Rational":
+        return self * o.inv()
+
+    def __pow__(self, k: int) -> "Rational":
+        if k < 0:
+            return self.inv() ** (-k)
+        out = Rational.const(1.0)
+        for _ in range(k):
+            out = out * self
+        return out
+
+
+def _cancel_pair(num: np.ndarray, den: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    c = _same_up_to_scale(num, den)
+    if c is not None and num.size > 1:
+        return np.array([c]), np.array([1.0])
+    return num, den
+
+
+def _norm(num: np.ndarray, den: np.ndarray) -> Rational:
+    num, den = _trim(num), _trim(den)
+    if not np.any(den):
+        raise ZeroDivisionError("division by zero")
+    lead = den[0]
+    return Rational(num / lead, den / lead)
+
+
+_BINOPS = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Pow: "**"}
+
+
+def _walk(node: ast.AST, params: Mapping[str, float], field: str) -> Rational:
+    if isinstance(node, ast.Constant) and type(node.value) in (int, float):
+        return Rational.const(float(node.value))
+    if isinstance(node, ast.Name):
+        if node.id == "s":
+            return Rational(np.array([1.0, 0.0]), np.array([1.0]))
+        if node.id == "pi":
+            return Rational.const(math.pi)
+        if node.id in params:
+            return Rational.const(float(params[node.id]))
+        raise InputError(field, f"unknown parameter '{node.id}'")
+    if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.UAdd, ast.USub)):
+        v = _walk(node.operand, params, field)
+        return -v if isinstance(node.op, ast.USub) else v
+    if isinstance(node, ast.BinOp) and type(node.op) in _BINOPS:
+        a = _walk(node.left, params, field)
+        b = _walk(node.right, params, field)
+        op = _BINOPS[type(node.op)]
+        if op == "+":
+            return a + b
+        if op == "-":
+            return a - b
+        if op == "*":
+            return a * b
+        if op == "/":
+            try:
+                return a / b
+            except ZeroDivisionError:
+                raise InputError(field, "division by zero") from None
+        if not b.is_constant or b.value() != round(b.value()) or abs(b.value()) > 64:
+            raise InputError(field, "exponent must be an integer constant with |k| <= 64")
+        try:
+            return a ** int(round(b.value()))
+        except ZeroDivisionError:
+            raise InputError(field, "division by zero") from None
+    raise InputError(field, f"'{ast.unparse(node) if hasattr(ast, 'unparse') else node}' "
+                     "is outside the grammar (numbers, parameters, s, pi, + - * / **, parentheses)")
+
+
+def _parse(text: str, field: str) -> ast.AST:
+    if not isinstance(text, str):
+        raise InputError(field, "must be a string expression")
+    if len(text) > 10_000:
+        raise InputError(field, "expression longer than 10000 characters")
+    try:
+        return ast.parse(text.replace("^", "**"), mode="eval").body
+    except (SyntaxError, ValueError, RecursionError, MemoryError):
+        raise InputError(field, f"cannot parse expression '{text}'") from None
+
+
+def names_in(text: str, field: str) -> set[str]:
+    """Parameter names an expression uses (excluding ``s`` and ``pi``)."""
+    tree = _parse(text, field)
+    return {n.id for n in ast.walk(tree) if isinstance(n, ast.Name)} - {"s", "pi"}
+
+
+def parse_rational(text: str, params: Mapping[str, float], field: str = "plant.model") -> Rational:
+    """Evaluate a model expression to num(s)/den(s) with ``params`` substituted."""
+    try:
+        r = _walk(_parse(text, field), params, field)
+    except RecursionError:
+        raise InputError(field, "expression nested too deeply") from None
+    if not (np.all(np.isfinite(r.num)) and np.all(np.isfinite(r.den))):
+        raise InputError(field, "expression evaluates to non-finite coefficients")
+    if not np.any(r.num):
+        raise InputError(field, "expression is identically zero")
+    return r
+
+
+def parse_scalar(text: str | float, params: Mapping[str, float], field: str) -> float:
+    """Evaluate a number or an s-free expression of parameters (e.g. a delay)."""
+    if isinstance(text, bool):
+        raise InputError(field, "must be a number or an expression")
+    if isinstance(text, (int, float)):
+        v = float(text)
+    else:
+        r = _walk(_parse(text, field), params, field)
+        if not r.is_constant:
+            raise InputError(field, "must not depend on s")
+        v = r.value()
+    if not math.isfinite(v):
+        raise InputError(field, "is not finite")
+    return v
+
+
+def cancel_common(num: np.ndarray, den: np.ndarray, tol: float = 1e-6
+                  ) -> tuple[np.ndarray, np.ndarray, int]:
+    """Cancel numerator/denominator roots that coincide to relative ``tol``.
+
+    ``tol`` is looser than :data:`CANCEL_TOL` because computed roots of
+    repeated factors are only accurate to about sqrt(machine epsilon).
+
+    Returns ``(num, den, removed)``.  Roots are matched one to one, nearest
+    first; the gain is preserved by re-expanding the survivors and matching the
+    leading coefficients.
+    """
+    num, den = _trim(num), _trim(den)
+    zn, pn = list(np.roots(num)), list(np.roots(den))
+    removed = 0
+    keep_z = []
+    for z in zn:
+        if pn:
+            d = np.abs(np.asarray(pn) - z)
+            k = int(np.argmin(d))
+            if d[k] <= tol * (1.0 + abs(z)):
+                pn.pop(k)
+                removed += 1
+                continue
+        keep_z.append(z)
+    if removed == 0:
+        return num, den, 0
+    new_num = num[0] * np.real_if_close(np.poly(keep_z)) if keep_z else num[:1]
+    new_den = den[0] * np.real_if_close(np.poly(pn)) if pn else den[:1]
+    return (_trim(np.real(new_num)) / den[0], _trim(np.real(new_den)) / den[0], removed)

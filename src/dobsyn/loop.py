@@ -1,0 +1,108 @@
+"""The DOB loop of method.md Fig. 1, evaluated in frequency with exact delays.
+
+::
+
+                 d                                   n
+                 |                                   |
+    r -> [F] -u_r->(+)- u ->(+)-> [P e^{-tau s}] --y-->(+)-- y_m
+                    ^ -                                      |
+                    |            +--[Q e^{-taun s}]<-- u     |
+                    +-- dhat <--(-)                          |
+                                 +--[Q Pn^{-1}] <------------+
+
+With ``Q' = Q e^{-taun s}`` and ``P e^{-tau s} = Pn e^{-taun s}(1 + Delta)``:
+
+    M    = 1 - Q' + Pn^{-1} P Q e^{-tau s} = 1 + Q' Delta         (method.md Eq. 5)
+    y/d  = P e^{-tau s} (1 - Q') / M                                 (Eq. 5)
+    Pc   = P e^{-tau s} / M,   Pc/(Pn e^{-taun s}) - 1 = Delta (1 - Q') / M   (section 5)
+
+Every function here multiplies factor responses; no Padé, no polynomial
+cancellation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import control
+import numpy as np
+
+from .plant import DelayPlant
+from .weights import tf_freqresp
+
+__all__ = ["QFilter", "sensitivity", "loop_m", "recovery_error"]
+
+
+def _product(factors) -> control.TransferFunction:
+    num, den = np.array([1.0]), np.array([1.0])
+    for f in factors:
+        num = np.polymul(num, f.num[0][0])
+        den = np.polymul(den, f.den[0][0])
+    return control.tf(num, den)
+
+
+@dataclass(frozen=True, eq=False)
+class QFilter:
+    """Q and Q Pn^{-1}, each kept as a product of factors.
+
+    ``q`` is delay-free; the loop uses ``Q e^{-delay s}`` with ``delay = taun``.
+    """
+
+    q_factors: tuple
+    q_over_pn_factors: tuple
+    delay: float
+
+    @classmethod
+    def from_structure(cls, plant: DelayPlant, rolloff: control.TransferFunction,
+                       r: control.TransferFunction) -> "QFilter":
+        """``Q = A Gr R``, ``Q Pn^{-1} = Gr R D / (N prod(s + conj xi))`` (method.md section 3)."""
+        # Gr/PM as one biproper factor: every factor then has a state-space realisation
+        gr_over_pm = control.tf(np.polymul(rolloff.num[0][0], plant.den),
+                                np.polymul(rolloff.den[0][0],
+                                           np.polymul(plant.stable_num, plant.allpass_den)))
+        return cls((plant.allpass, rolloff, r), (gr_over_pm, r), plant.delay)
+
+    @classmethod
+    def from_q(cls, plant: DelayPlant, q: control.TransferFunction) -> "QFilter":
+        """Any Q with the plain inverse ``Q Pn^{-1} = Q D / num`` (e.g. a conventional DOB)."""
+        return cls((q,), (q, control.tf(plant.den, plant.num)), plant.delay)
+
+    @cached_property
+    def q(self) -> control.TransferFunction:
+        return _product(self.q_factors)
+
+    @cached_property
+    def q_over_pn(self) -> control.TransferFunction:
+        return _product(self.q_over_pn_factors)
+
+    def q_resp(self, w: np.ndarray) -> np.ndarray:
+        return np.prod([tf_freqresp(f, w) for f in self.q_factors], axis=0)
+
+    def q_over_pn_resp(self, w: np.ndarray) -> np.ndarray:
+        return np.prod([tf_freqresp(f, w) for f in self.q_over_pn_factors], axis=0)
+
+    def q_prime(self, w: np.ndarray) -> np.ndarray:
+        """``Q'(jw) = Q(jw) e^{-jw taun}``, exact."""
+        w = np.asarray(w, dtype=float)
+        return self.q_resp(w) * np.exp(-1j * w * self.delay)
+
+    @property
+    def order(self) -> int:
+        return self.q.den[0][0].size - 1
+
+
+def sensitivity(qf: QFilter, w: np.ndarray) -> np.ndarray:
+    """``1 - Q'(jw)``: the nominal disturbance-to-output shape of Eq. (6)."""
+    return 1.0 - qf.q_prime(w)
+
+
+def loop_m(qf: QFilter, deltas: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """``M = 1 + Q' Delta_p`` for each row of ``deltas`` (Eq. 5)."""
+    return 1.0 + qf.q_prime(w)[None, :] * np.atleast_2d(deltas)
+
+
+def recovery_error(qf: QFilter, deltas: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """``|Pc / (Pn e^{-taun s}) - 1| = |Delta (1 - Q')/M|`` per member (method.md section 5)."""
+    deltas = np.atleast_2d(deltas)
+    return np.abs(deltas * sensitivity(qf, w)[None, :] / loop_m(qf, deltas, w))

@@ -1,0 +1,170 @@
+"""Stable rational plant with an exact dead time, and its factorisation.
+
+method.md section 1:  ``Pn(s) = N(s)/D(s) * prod_i (-s + xi_i)``, ``Re xi_i > 0``,
+the delay ``e^{-tau s}`` carried separately and exactly.
+
+method.md section 2 (R1): the allpass that holds every RHP zero,
+``A(s) = prod_i (-s + xi_i)/(s + conj(xi_i))``, ``A(0) = 1``, and the
+minimum-phase rest ``PM = Pn / A = N prod_i (s + conj xi_i) / D``, built from
+factors (never by polynomial division).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import control
+import numpy as np
+
+from .errors import InputError
+
+__all__ = ["DelayPlant", "allpass", "poly_from_roots"]
+
+#: Roots with |Re| below this (relative to 1 + |root|) count as on the imaginary axis.
+AXIS_TOL = 1e-9
+
+
+def poly_from_roots(roots: np.ndarray) -> np.ndarray:
+    """Real monic polynomial with the given (conjugate-closed) roots."""
+    if len(roots) == 0:
+        return np.array([1.0])
+    return np.real(np.poly(roots))
+
+
+def _conjugate_closed(r: np.ndarray) -> np.ndarray:
+    """Snap near-real roots to the real axis and make complex pairs exact conjugates."""
+    out = []
+    for z in r:
+        if abs(z.imag) <= 1e-10 * (1 + abs(z)):
+            out.append(complex(z.real, 0.0))
+        elif z.imag > 0:
+            out.extend([z, np.conj(z)])
+    return np.array(out, dtype=complex)
+
+
+def allpass(xi: np.ndarray) -> control.TransferFunction:
+    """``A(s) = prod (-s + xi)/(s + conj xi)`` (method.md R1), ``A(0) = 1``."""
+    num = poly_from_roots(xi) * (-1.0) ** len(xi)
+    den = poly_from_roots(-np.conj(xi))
+    return control.tf(num, den)
+
+
+@dataclass(frozen=True, eq=False)
+class DelayPlant:
+    """``P(s) e^{-delay s}`` with ``P = num/den`` rational (descending powers of s).
+
+    Construct through :meth:`from_coefficients`, which validates: proper,
+    stable, no zero on the imaginary axis, non-negative finite delay.
+    """
+
+    num: np.ndarray
+    den: np.ndarray
+    delay: float
+    cancelled: int = 0  #: pole/zero pairs removed from the written model
+    field: str = field(default="plant", repr=False)
+
+    @classmethod
+    def from_coefficients(cls, num, den, delay: float, cancelled: int = 0,
+                          field: str = "plant", require_stable: bool = True) -> "DelayPlant":
+        num = np.atleast_1d(np.asarray(num, dtype=float))
+        den = np.atleast_1d(np.asarray(den, dtype=float))
+        for name, p in (("num", num), ("den", den)):
+            if p.ndim != 1 or p.size == 0 or not np.all(np.isfinite(p)):
+                raise InputError(f"{field}.{name}", "must be a non-empty list of finite numbers")
+        num, den = np.trim_zeros(num, "f"), np.trim_zeros(den, "f")
+        if num.size == 0:
+            raise InputError(f"{field}.num", "numerator is zero")
+        if den.size == 0:
+            raise InputError(f"{field}.den", "denominator is zero")
+        if not np.isfinite(delay) or delay < 0:
+            raise InputError(f"{field}.delay", f"must be a finite number >= 0, got {delay}")
+        if num.size > den.size:
+            raise InputError(field, f"improper plant: numerator degree {num.size - 1} "
+                             f"> denominator degree {den.size - 1}")
+        lead = den[0]
+        plant = cls(num / lead, den / lead, float(delay), cancelled, field)
+        poles = plant.poles
+        if require_stable and np.any(poles.real >= -AXIS_TOL * (1 + np.abs(poles))):
+            bad = poles[poles.real >= -AXIS_TOL * (1 + np.abs(poles))][0]
+            raise InputError(field, f"unstable plant: pole at {bad:.6g} (the method needs a "
+                             "stable plant; close an inner stabilising loop first)")
+        z = plant.zeros
+        on_axis = np.abs(z.real) <= AXIS_TOL * (1 + np.abs(z))
+        if np.any(on_axis):
+            raise InputError(field, f"zero on the imaginary axis at {z[on_axis][0]:.6g} "
+                             "(Q cannot cancel it and Pn^{-1} is not proper-stable)")
+        return plant
+
+    # ------------------------------------------------------------------ roots
+    @cached_property
+    def poles(self) -> np.ndarray:
+        return np.roots(self.den)
+
+    @cached_property
+    def zeros(self) -> np.ndarray:
+        return np.roots(self.num) if self.num.size > 1 else np.zeros(0, dtype=complex)
+
+    @cached_property
+    def rhp_zeros(self) -> np.ndarray:
+        """The xi_i of method.md section 1, conjugate-closed, with multiplicity."""
+        z = self.zeros
+        return _conjugate_closed(z[z.real > 0])
+
+    @property
+    def order(self) -> int:
+        return self.den.size - 1
+
+    @property
+    def relative_degree(self) -> int:
+        return self.den.size - self.num.size
+
+    @property
+    def dc_gain(self) -> float:
+        return float(self.num[-1] / self.den[-1])
+
+    # ---------------------------------------------------------- factorisation
+    @cached_property
+    def stable_num(self) -> np.ndarray:
+        """``N(s)`` of method.md section 1: ``num = N * prod(-s + xi)``."""
+        z = self.zeros
+        lhp = _conjugate_closed(z[z.real < 0])
+        m = len(self.rhp_zeros)
+        return self.num[0] * (-1.0) ** m * poly_from_roots(lhp)
+
+    @cached_property
+    def allpass(self) -> control.TransferFunction:
+        """``A(s)``, method.md R1."""
+        return allpass(self.rhp_zeros)
+
+    @cached_property
+    def allpass_den(self) -> np.ndarray:
+        """``prod_i (s + conj xi_i)``."""
+        return poly_from_roots(-np.conj(self.rhp_zeros))
+
+    @cached_property
+    def minimum_phase(self) -> control.TransferFunction:
+        """``PM = Pn/A = N prod(s + conj xi)/D`` from factors (method.md section 4)."""
+        return control.tf(np.polymul(self.stable_num, self.allpass_den), self.den)
+
+    @cached_property
+    def tf(self) -> control.TransferFunction:
+        """Delay-free rational part as a python-control ``TransferFunction``."""
+        return control.tf(self.num, self.den)
+
+    # -------------------------------------------------------------- response
+    def freqresp(self, w: np.ndarray) -> np.ndarray:
+        """``P(jw) e^{-j w tau}``, the delay evaluated exactly."""
+        s = 1j * np.asarray(w, dtype=float)
+        return np.polyval(self.num, s) / np.polyval(self.den, s) * np.exp(-s * self.delay)
+
+    def rational_freqresp(self, w: np.ndarray) -> np.ndarray:
+        s = 1j * np.asarray(w, dtype=float)
+        return np.polyval(self.num, s) / np.polyval(self.den, s)
+
+    def summary(self) -> str:
+        z = ", ".join(f"{x.real:.4g}" + (f"{x.imag:+.4g}j" if x.imag else "")
+                      for x in self.rhp_zeros) or "none"
+        return (f"order {self.order} (relative degree {self.relative_degree}"
+                + (f", {self.cancelled} common factors cancelled" if self.cancelled else "")
+                + f"), DC gain {self.dc_gain:.4g}, delay {self.delay:.4g} s, RHP zeros: {z}")

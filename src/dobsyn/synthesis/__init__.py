@@ -1,0 +1,1 @@
+"""Q-filter synthesis engines."""

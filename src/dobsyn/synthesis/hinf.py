@@ -1,0 +1,315 @@
+"""H-infinity synthesis of the Q filter through the allpass virtual plant (method.md section 3).
+
+Virtual plant and mixed-sensitivity problem::
+
+    Gv = A * Pade_k(taun) * Gr,      Gr = 1/(eps s + 1)^rho
+
+             +------------------------------- W_S ---> z1   (W_S Sv)
+             |                  +------------ W_2 ---> z2   (W_2 K Sv = Q Pn^-1 / noise_gain)
+             |                  |      +----- W_T/rs_target ---> z3  (W_T Tv)
+    w --->(+)--e-->[ K ]---u----+->[ Gv ]--+
+            ^ -                            |
+            +------------------------------+
+
+    minimise || [W_S Sv; W_2 K Sv; W_T Tv / rs_target] ||_inf       (augw + hinfsyn, SLICOT SB10AD)
+
+Then ``R = K Sv`` and ``Q = A Gr R``, ``Q Pn^{-1} = Gr R / PM`` from factors.
+``R`` alone is reduced (balanced residualisation keeps R(0)); ``A`` and ``Gr`` stay
+exact (method.md section 6, pitfall 2).  The Padé order is raised until the exact
+loop matches the designed one: ``max_w |W_S Q| |e^{-jw taun} - Pade_k| <= pade_tol * gamma``.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import control
+import numpy as np
+
+from ..certificates import characteristic_band, frequency_grid, hinf_norm
+from ..errors import InfeasibleError
+from ..loop import QFilter
+from ..plant import DelayPlant
+from ..weights import performance_weight, tf_freqresp
+
+__all__ = ["HinfOptions", "HinfResult", "virtual_plant", "rolloff_filter", "synthesize_r", "hinfsyn_suboptimal",
+           "hinf_dob", "bandwidth_limit"]
+
+
+@dataclass(frozen=True)
+class HinfOptions:
+    """Tuning of the H-infinity engine (every field has a usable default)."""
+
+    rs_target: float = 0.8
+    noise_gain: float = 20.0
+    bandwidth: float | None = None      #: fixed W_S bandwidth wb (rad/s); None = maximise
+    max_order: int = 8                  #: order limit of the reduced Q (A, Gr and R together)
+    disturbance_frequencies: tuple[float, ...] = ()
+    peak: float = 20.0                  #: W_S gain at each disturbance frequency
+    ms: float = 2.0                     #: high-frequency bound on |1 - Q'|
+    es: float = 1e-4                    #: low-frequency bound on |1 - Q'|
+    rolloff_frequency: float | None = None  #: 1/eps of Gr; None = 10 x bandwidth_limit
+    pade_tol: float = 0.05              #: bound on the exact/Padé weighted-sensitivity gap / gamma
+    pade_max: int = 12
+    reduction_tol: float = 0.02         #: max_w |Q_red - Q_full| accepted
+
+
+@dataclass(frozen=True)
+class HinfResult:
+    qfilter: QFilter
+    r_full: control.StateSpace
+    rolloff: control.TransferFunction
+    wb: float
+    gamma: float
+    pade_order: int
+    pade_error: float
+    full_order: int
+    rs_margin: float
+    noise_gain: float
+
+
+def bandwidth_limit(plant: DelayPlant, w_t: control.TransferFunction, rs_target: float) -> float:
+    """Scale of achievable bandwidth: min(smallest |xi|, 1/taun, where |W_T| reaches rs_target)."""
+    lims = [abs(z) for z in plant.rhp_zeros]
+    if plant.delay > 0:
+        lims.append(1.0 / plant.delay)
+    w = np.logspace(-6, 8, 1401)
+    over = np.flatnonzero(np.abs(tf_freqresp(w_t, w)) >= rs_target)
+    if over.size:
+        lims.append(w[over[0]])
+    return float(min(lims)) if lims else float(10 * max(abs(p) for p in plant.poles))
+
+
+def rolloff_filter(eps: float, rho: int) -> control.TransferFunction:
+    """``Gr = 1/(eps s + 1)^rho`` (method.md section 3)."""
+    den = np.array([1.0])
+    for _ in range(rho):
+        den = np.polymul(den, [eps, 1.0])
+    return control.tf([1.0], den)
+
+
+def virtual_plant(plant: DelayPlant, rolloff: control.TransferFunction, pade_order: int
+                  ) -> control.TransferFunction:
+    """``Gv = A * Pade_k(taun) * Gr`` (method.md section 3)."""
+    gv = plant.allpass * rolloff
+    if plant.delay > 0 and pade_order > 0:
+        gv = gv * control.tf(*control.pade(plant.delay, pade_order))
+    return gv
+
+
+def hinfsyn_suboptimal(p: control.StateSpace, gamma_factor: float = 1.05
+                       ) -> tuple[control.StateSpace, float]:
+    """SLICOT SB10AD: bisect for the optimal gamma, then the central controller at
+    ``gamma_factor * gamma_opt``.
+
+    The controller at the optimum itself is ill-conditioned (poles near -1e7 rad/s,
+    method.md section 6 pitfall 3); a few percent above it it is not.
+    Returns ``(K, gamma_opt)``.
+    """
+    from slycot import sb10ad
+    n, m, np_ = p.A.shape[0], p.B.shape[1], p.C.shape[0]
+    args = (p.A, p.B, p.C, p.D)
+    gam = sb10ad(n, m, np_, 1, 1, 1e6, *args, job=1, gtol=1e-4)[0]
+    out = sb10ad(n, m, np_, 1, 1, gamma_factor * gam, *args, job=4)
+    return control.ss(out[1], out[2], out[3], out[4]), float(gam)
+
+
+def synthesize_r(gv, ws, w2, wt) -> tuple[control.StateSpace, float]:
+    """Mixed-sensitivity synthesis for Gv and ``R = K/(1 + Gv K)``, minimal (TB01PD)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        p = control.augw(control.ss(gv), control.ss(ws), control.ss(w2), control.ss(wt))
+        k, gam = hinfsyn_suboptimal(p)
+        r = control.minreal(control.feedback(k, control.ss(gv)), tol=1e-9, verbose=False)
+    return r, gam
+
+
+def _r_tf(r: control.StateSpace) -> control.TransferFunction:
+    return control.ss2tf(r)
+
+
+def _normalise_dc(r: control.StateSpace) -> control.StateSpace:
+    """Scale R so that Q(0) = A(0) Gr(0) R(0) = R(0) = 1 (an ``es``-sized change)."""
+    return r * (1.0 / float(np.real(control.dcgain(r))))
+
+
+class _Engine:
+    """Holds the fixed parts of one problem while the bandwidth is searched."""
+
+    def __init__(self, plant: DelayPlant, w_t, opts: HinfOptions):
+        self.plant, self.w_t, self.opts = plant, w_t, opts
+        self.rho = max(plant.relative_degree, 1)  # Q strictly proper: no neutral delay loop
+        self.w_lim = bandwidth_limit(plant, w_t, opts.rs_target)
+        w_roll = opts.rolloff_frequency or 10.0 * self.w_lim
+        self.rolloff = rolloff_filter(1.0 / w_roll, self.rho)
+        # W_2 = Gr (eps s + 1)^(rho_q - rho) / (PM noise_gain): biproper even when rho = 0
+        gr_p = rolloff_filter(1.0 / w_roll, plant.relative_degree)
+        pm = plant.minimum_phase
+        self.w2 = control.tf(np.polymul(gr_p.num[0][0], pm.den[0][0]),
+                             np.polymul(gr_p.den[0][0], pm.num[0][0]) * opts.noise_gain)
+        self.wt_scaled = w_t * (1.0 / opts.rs_target)
+        self.pade_order = 0 if plant.delay == 0 else 2
+        self.band = characteristic_band(plant)
+        self.w = frequency_grid((self.band[0], max(self.band[1], 100 * w_roll)), 1500)
+
+    def qfilter(self, r: control.StateSpace) -> QFilter:
+        return QFilter.from_structure(self.plant, self.rolloff, _r_tf(r))
+
+    def pade_error(self, qf: QFilter, ws, k: int, gamma: float) -> float:
+        """``max_w |W_S Q| |e^{-jw taun} - Pade_k(jw)| / gamma``.
+
+        By the triangle inequality this bounds, relative to the designed gamma, how far
+        the exact-delay weighted sensitivity ``|W_S (1 - Q e^{-jw taun})|`` can be from
+        the designed ``|W_S (1 - Q Pade_k)|``.  RS margin and noise gain do not depend
+        on the delay's phase; the sensitivity does, so the Padé order governs this check.
+        """
+        if self.plant.delay == 0:
+            return 0.0
+        s = self.w
+        pade = tf_freqresp(control.tf(*control.pade(self.plant.delay, k)), s)
+        err = (np.abs(tf_freqresp(ws, s) * qf.q_resp(s))
+               * np.abs(np.exp(-1j * s * self.plant.delay) - pade))
+        return float(np.max(err) / gamma)
+
+    def solve(self, wb: float) -> HinfResult | None:
+        """Design at W_S bandwidth ``wb``; raise the Padé order until the exact loop matches."""
+        o = self.opts
+        ws = self.ws(wb)
+        while True:
+            try:
+                r, gam = synthesize_r(virtual_plant(self.plant, self.rolloff, self.pade_order),
+                                      ws, self.w2, self.wt_scaled)
+                r = _normalise_dc(r)
+            except Exception:  # SLICOT reports failure by raising; the wb is then infeasible
+                return None
+            if not np.all(np.linalg.eigvals(r.A).real < 0):
+                return None
+            qf = self.qfilter(r)
+            err = self.pade_error(qf, ws, self.pade_order, gam)
+            if err <= o.pade_tol or self.pade_order >= o.pade_max or self.plant.delay == 0:
+                break
+            self.pade_order += 1
+        rs = hinf_norm((self.w_t,) + qf.q_factors)
+        ng = hinf_norm(qf.q_over_pn_factors)
+        return HinfResult(qf, r, self.rolloff, wb, gam, self.pade_order, err, r.nstates, rs, ng)
+
+    def ws(self, wb: float):
+        o = self.opts
+        return performance_weight(wb, o.ms, o.es, o.disturbance_frequencies, o.peak)
+
+    def acceptable(self, res: HinfResult | None) -> bool:
+        o = self.opts
+        return (res is not None and res.rs_margin <= o.rs_target
+                and res.noise_gain <= o.noise_gain * (1 + 1e-6) and res.pade_error <= o.pade_tol)
+
+    def reduce(self, res: HinfResult) -> HinfResult | None:
+        """Smallest R order whose Q stays within ``reduction_tol`` of the full one and meets the spec."""
+        o = self.opts
+        fixed = self.plant.allpass.den[0][0].size - 1 + self.rho
+        allowed = o.max_order - fixed
+        q_full = res.qfilter.q_resp(self.w)
+        for n in range(1, min(allowed, res.full_order) + 1):
+            if n == res.full_order:
+                r = res.r_full
+            else:
+                try:
+                    with warnings.catch_warnings():
+                        warnings.simplefilter("ignore")
+                        r = _normalise_dc(control.balred(res.r_full, n, method="matchdc"))
+                except Exception:
+                    continue
+            if not np.all(np.linalg.eigvals(r.A).real < 0):
+                continue
+            qf = self.qfilter(r)
+            if np.max(np.abs(qf.q_resp(self.w) - q_full)) > o.reduction_tol:
+                continue
+            red = HinfResult(qf, res.r_full, self.rolloff, res.wb, res.gamma, res.pade_order,
+                             self.pade_error(qf, self.ws(res.wb), res.pade_order, res.gamma),
+                             res.full_order,
+                             hinf_norm((self.w_t,) + qf.q_factors),
+                             hinf_norm(qf.q_over_pn_factors))
+            if o.bandwidth is not None or self.acceptable(red):
+                return red
+        return None
+
+
+def hinf_dob(plant: DelayPlant, w_t: control.TransferFunction, opts: HinfOptions = HinfOptions()
+             ) -> HinfResult:
+    """H-infinity DOB design, bandwidth maximised under the RS target (method.md section 3).
+
+    The search scans ``wb`` geometrically over ``[1e-3, 10] x bandwidth_limit`` and bisects
+    (in log wb) between the largest accepted and the next rejected value; a design is
+    accepted when, exactly, ``||W_T Q||_inf <= rs_target``, ``||Q Pn^-1||_inf <= noise_gain``
+    and the Padé check holds.  Raises :class:`InfeasibleError` with what limits the design.
+    """
+    _precheck(plant, w_t, opts)
+    eng = _Engine(plant, w_t, opts)
+    if opts.bandwidth is not None:
+        res = eng.solve(float(opts.bandwidth))
+        if res is None:
+            raise InfeasibleError(f"H-infinity synthesis failed at bandwidth {opts.bandwidth} rad/s")
+        red = eng.reduce(res)
+        return red if red is not None else res
+
+    grid = eng.w_lim * np.logspace(-3, 1, 17)
+    results = [eng.solve(wb) for wb in grid]
+    ok = [i for i, r in enumerate(results) if eng.acceptable(r)]
+    if not ok:
+        best = min((r.rs_margin for r in results if r is not None), default=float("nan"))
+        raise InfeasibleError(_limit_message(plant, w_t, opts, best))
+    i = ok[-1]
+    lo, best = grid[i], results[i]
+    if i + 1 < grid.size:
+        hi = grid[i + 1]
+        for _ in range(7):
+            mid = np.sqrt(lo * hi)
+            r = eng.solve(mid)
+            if eng.acceptable(r):
+                lo, best = mid, r
+            else:
+                hi = mid
+    # reduction may cost a little margin: back off the bandwidth until a reduced R passes
+    for _ in range(12):
+        red = eng.reduce(best)
+        if red is not None:
+            return red
+        lo *= 0.9
+        r = eng.solve(lo)
+        if eng.acceptable(r):
+            best = r
+    raise InfeasibleError(f"no Q of order <= {opts.max_order} meets the specification; "
+                          "raise design.max_order")
+
+
+def _precheck(plant: DelayPlant, w_t, opts: HinfOptions) -> None:
+    wt0 = abs(tf_freqresp(w_t, np.array([0.0]))[0])
+    if wt0 >= opts.rs_target:
+        raise InfeasibleError(
+            f"uncertainty size: |W_T(0)| = {wt0:.3g} >= rs_target {opts.rs_target:.3g}, so no Q "
+            "with Q(0) = 1 is robustly stable (reduce the gain uncertainty or raise rs_target)")
+    floor = 1.0 / abs(plant.dc_gain)
+    if floor > opts.noise_gain:
+        raise InfeasibleError(
+            f"noise gain bound {opts.noise_gain:.3g} < 1/|Pn(0)| = {floor:.3g}, the least "
+            "|Q Pn^-1| at w = 0 with Q(0) = 1 (raise design.noise_gain)")
+    fixed = plant.allpass.den[0][0].size - 1 + max(plant.relative_degree, 1)
+    if opts.max_order <= fixed:
+        raise InfeasibleError(
+            f"design.max_order = {opts.max_order} leaves no room for R: A and Gr alone have "
+            f"order {fixed}")
+
+
+def _limit_message(plant: DelayPlant, w_t, opts: HinfOptions, best: float) -> str:
+    parts = []
+    if len(plant.rhp_zeros):
+        parts.append(f"RHP zero at {min(abs(z) for z in plant.rhp_zeros):.3g} rad/s")
+    if plant.delay > 0:
+        parts.append(f"delay {plant.delay:.3g} s")
+    w = np.logspace(-4, 6, 1001)
+    over = np.flatnonzero(np.abs(tf_freqresp(w_t, w)) >= opts.rs_target)
+    if over.size:
+        parts.append(f"uncertainty |W_T| reaches {opts.rs_target:.3g} at {w[over[0]]:.3g} rad/s")
+    return (f"robust stability not met: best ||W_T Q||_inf = {best:.4g} > rs_target "
+            f"{opts.rs_target:.3g} within noise gain {opts.noise_gain:.3g}; limited by "
+            + ", ".join(parts or ["the uncertainty weight"]))

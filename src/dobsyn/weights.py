@@ -1,0 +1,157 @@
+"""Weights of the mixed-sensitivity problem, as small first-class helpers.
+
+* :func:`makeweight`            first-order weight through (0, dc), (wc, 1), (inf, hf)
+                                (MATLAB ``makeweight``; Skogestad & Postlethwaite 2005, Eq. 2.105).
+* :func:`performance_weight`    ``W_S = (s/Ms + wb)/(s + wb es)`` (method.md section 3,
+                                S&P Eq. 2.105) times a lightly damped peak at each
+                                known disturbance frequency (beyond the paper).
+* :func:`actuator_weight`       ``W_2 = Gr / (PM * noise_gain)`` so that
+                                ``W_2 R = Q Pn^{-1} / noise_gain`` (method.md R4, section 3).
+* :func:`uncertainty_envelope`  ``max_p |Delta_p(jw)|`` (method.md section 3).
+* :func:`fit_uncertainty_weight` stable minimum-phase ``W_T`` with ``|W_T| >= envelope``,
+                                the role of MATLAB's ``ucover``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import control
+import numpy as np
+from scipy.optimize import minimize
+
+__all__ = ["makeweight", "performance_weight", "resonant_peak", "actuator_weight",
+           "uncertainty_envelope", "fit_uncertainty_weight", "WeightFit", "tf_freqresp"]
+
+
+def tf_freqresp(sys: control.TransferFunction, w: np.ndarray) -> np.ndarray:
+    """Complex ``sys(jw)`` of a SISO transfer function, by polynomial evaluation."""
+    s = 1j * np.asarray(w, dtype=float)
+    return np.polyval(sys.num[0][0], s) / np.polyval(sys.den[0][0], s)
+
+
+def makeweight(dc: float, wc: float, hf: float) -> control.TransferFunction:
+    """First-order weight with ``|W(0)| = dc``, ``|W(j wc)| = 1``, ``|W(inf)| = hf``.
+
+    ``W(s) = (hf s + dc a)/(s + a)``, ``a = wc sqrt((1 - hf^2)/(dc^2 - 1))``; needs
+    ``dc < 1 < hf`` or ``dc > 1 > hf``.
+    """
+    if not ((dc < 1 < hf) or (dc > 1 > hf)) or dc <= 0 or hf <= 0 or wc <= 0:
+        raise ValueError("makeweight needs 0 < dc < 1 < hf or dc > 1 > hf > 0, and wc > 0")
+    a = wc * np.sqrt((1 - hf ** 2) / (dc ** 2 - 1))
+    return control.tf([hf, dc * a], [1.0, a])
+
+
+def resonant_peak(w0: float, peak: float, zeta: float = 0.5) -> control.TransferFunction:
+    """``(s^2 + 2 zeta w0 s + w0^2)/(s^2 + 2 (zeta/peak) w0 s + w0^2)``: gain ``peak`` at w0, ~1 elsewhere."""
+    return control.tf([1.0, 2 * zeta * w0, w0 ** 2], [1.0, 2 * zeta / peak * w0, w0 ** 2])
+
+
+def performance_weight(wb: float, ms: float = 2.0, es: float = 1e-4,
+                       disturbance_frequencies=(), peak: float = 20.0) -> control.TransferFunction:
+    """``W_S = (s/Ms + wb)/(s + wb es) * prod_k resonant_peak(w_k, peak)``.
+
+    ``1/|W_S|`` bounds ``|1 - Q'|``: ``es`` at low frequency (step rejection),
+    crossing 1 near ``wb``, ``Ms`` at high frequency, ``~Ms/peak`` at each ``w_k``.
+    """
+    ws = control.tf([1.0 / ms, wb], [1.0, wb * es])
+    for wk in disturbance_frequencies:
+        ws = ws * resonant_peak(float(wk), peak)
+    return ws
+
+
+def actuator_weight(pm: control.TransferFunction, gr: control.TransferFunction,
+                    noise_gain: float) -> control.TransferFunction:
+    """``W_2 = Gr / (PM noise_gain)``: biproper, stable, minimum phase.
+
+    With ``R = K Sv`` the synthesis bounds ``|W_2 R| = |Q Pn^{-1}| / noise_gain``
+    (method.md section 3) because ``Q Pn^{-1} = Gr R / PM``.
+    """
+    return control.tf(np.polymul(gr.num[0][0], pm.den[0][0]),
+                      np.polymul(gr.den[0][0], pm.num[0][0]) * noise_gain)
+
+
+def uncertainty_envelope(deltas: np.ndarray) -> np.ndarray:
+    """``max_p |Delta_p(jw)|`` over the member axis of a (members, freqs) array."""
+    return np.max(np.abs(deltas), axis=0)
+
+
+@dataclass(frozen=True)
+class WeightFit:
+    """A fitted ``W_T`` and how it was checked."""
+
+    weight: control.TransferFunction
+    order: int
+    mean_excess_db: float   #: mean of 20 log10(|W_T| / envelope) on the fit grid
+    min_ratio_dense: float  #: min |W_T| / envelope on the dense check grid (>= 1)
+
+
+_FLOOR = 1e-4  # envelope floor: a member set with no gain uncertainty has Delta(0) = 0
+
+
+def _log_mag(theta: np.ndarray, w: np.ndarray) -> np.ndarray:
+    n = (theta.size - 1) // 2
+    logk, lz, lp = theta[0], theta[1:1 + n], theta[1 + n:]
+    lw = np.log(w)[:, None]
+    return (logk + 0.5 * np.sum(np.log1p(np.exp(2 * (lw - lz))), axis=1)
+            - 0.5 * np.sum(np.log1p(np.exp(2 * (lw - lp))), axis=1))
+
+
+def _theta_to_tf(theta: np.ndarray) -> control.TransferFunction:
+    n = (theta.size - 1) // 2
+    z, p = np.exp(theta[1:1 + n]), np.exp(theta[1 + n:])
+    k = np.exp(theta[0])
+    num, den = np.array([k]), np.array([1.0])
+    for zi, pi in zip(z, p):
+        num = np.polymul(num, [1.0 / zi, 1.0])
+        den = np.polymul(den, [1.0 / pi, 1.0])
+    return control.tf(num / den[0], den / den[0])
+
+
+def _fit_order(w: np.ndarray, le: np.ndarray, n: int) -> np.ndarray | None:
+    lw = np.log(w)
+    best = None
+    lo, hi = lw[0], lw[-1]
+    rise = max(le.max() - le[0], 0.0)
+    for start in range(3):
+        centres = lo + (hi - lo) * (np.arange(n) + 0.5 + 0.25 * (start - 1)) / n
+        lz = centres
+        lp = centres + max(rise, 0.5) / n
+        theta0 = np.concatenate([[le[0] + 0.1], lz, lp])
+        # start feasible: lift the gain until the constraint holds
+        theta0[0] += max(0.0, np.max(le - _log_mag(theta0, w))) + 1e-3
+        res = minimize(lambda t: np.mean(_log_mag(t, w) - le), theta0, method="SLSQP",
+                       constraints=[{"type": "ineq", "fun": lambda t: _log_mag(t, w) - le}],
+                       bounds=[(None, None)] + [(lo - 3, hi + 3)] * (2 * n),
+                       options={"maxiter": 300, "ftol": 1e-9})
+        t = res.x
+        t[0] += max(0.0, np.max(le - _log_mag(t, w)))  # restore feasibility exactly
+        cost = np.mean(_log_mag(t, w) - le)
+        if best is None or cost < best[0]:
+            best = (cost, t)
+    return best[1]
+
+
+def fit_uncertainty_weight(w: np.ndarray, envelope: np.ndarray, w_dense: np.ndarray,
+                           envelope_dense: np.ndarray, max_order: int = 4,
+                           tolerance_db: float = 1.0) -> WeightFit:
+    """Fit ``W_T = k prod_i (s/z_i + 1)/(s/p_i + 1)``, ``z_i, p_i > 0``, over an envelope.
+
+    Minimises the mean log excess ``mean(log|W_T| - log env)`` subject to
+    ``log|W_T| >= log env`` on the fit grid (SLSQP, a few starts), for orders
+    1..max_order; keeps the lowest order within ``tolerance_db`` of the best.
+    The gain is then raised until ``|W_T| >= envelope`` on the dense grid too.
+    """
+    le = np.log(np.maximum(envelope, _FLOOR))
+    fits = []
+    for n in range(1, max_order + 1):
+        t = _fit_order(w, le, n)
+        fits.append((20 / np.log(10) * np.mean(_log_mag(t, w) - le), n, t))
+    best = min(f[0] for f in fits)
+    excess, n, theta = next(f for f in fits if f[0] <= best + tolerance_db)
+    led = np.log(np.maximum(envelope_dense, _FLOOR))
+    lift = max(0.0, np.max(led - _log_mag(theta, w_dense)))
+    theta = theta.copy()
+    theta[0] += lift * 1.0 + 1e-6
+    ratio = float(np.min(np.exp(_log_mag(theta, w_dense) - led)))
+    return WeightFit(_theta_to_tf(theta), n, float(excess), ratio)
