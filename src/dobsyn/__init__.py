@@ -1,2 +1,29 @@
-"""dobsyn."""
+"""dobsyn: H-infinity optimal disturbance observers for stable NMP plants with dead time.
+
+Public API (method.md is the design reference)::
+
+    import dobsyn
+    spec = dobsyn.load_config("process.toml")
+    d = dobsyn.design(spec)            # synthesis + exact-delay certificates
+    d.q, d.q_over_pn                   # python-control TransferFunctions
+"""
+
 __version__ = "0.1.0"
+
+from .certificates import Certificates, certify  # noqa: E402
+from .config import DesignSpec, Spec, load_config, parse_config  # noqa: E402
+from .design import Design, design, uncertainty_weight  # noqa: E402
+from .errors import DobsynError, InfeasibleError, InputError  # noqa: E402
+from .family import PlantFamily, PlantModel  # noqa: E402
+from .loop import QFilter  # noqa: E402
+from .plant import DelayPlant, allpass  # noqa: E402
+from .prefilter import Prefilter, imc_prefilter  # noqa: E402
+from .synthesis.hinf import HinfOptions, hinf_dob  # noqa: E402
+from .weights import (actuator_weight, fit_uncertainty_weight, makeweight,  # noqa: E402
+                      performance_weight)
+
+__all__ = ["__version__", "Certificates", "certify", "DesignSpec", "Spec", "load_config",
+           "parse_config", "Design", "design", "uncertainty_weight", "DobsynError",
+           "InfeasibleError", "InputError", "PlantFamily", "PlantModel", "QFilter",
+           "DelayPlant", "allpass", "Prefilter", "imc_prefilter", "HinfOptions", "hinf_dob",
+           "actuator_weight", "fit_uncertainty_weight", "makeweight", "performance_weight"]

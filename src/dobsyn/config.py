@@ -1,0 +1,258 @@
+"""TOML configuration -> frozen specification objects, every field validated here.
+
+Errors are :class:`~dobsyn.errors.InputError` naming the field (``plant.uncertain.K``,
+``design.rs_target``, ...) and the problem; the CLI prints that one line and exits 2.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+import control
+import numpy as np
+
+from .errors import InputError
+from .family import PlantFamily, PlantModel
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+__all__ = ["Spec", "DesignSpec", "load_config", "parse_config"]
+
+_SECTIONS = {"plant", "uncertainty", "design", "prefilter", "simulation"}
+
+
+@dataclass(frozen=True)
+class DesignSpec:
+    """``[design]``: what the synthesis aims at (method.md sections 2-3)."""
+
+    bandwidth: float | None = None   #: None = "max": maximise under the RS target
+    rs_target: float = 0.8
+    noise_gain: float = 20.0
+    max_order: int = 8
+    disturbance_frequencies: tuple[float, ...] = ()
+    peak: float = 20.0
+    ms: float = 2.0
+    es: float = 1e-4
+    rolloff_frequency: float | None = None
+
+
+@dataclass(frozen=True)
+class Spec:
+    """A whole problem: the plant family, the uncertainty weight, the design targets."""
+
+    model: PlantModel
+    nominal: Mapping[str, float]
+    uncertain: Mapping[str, tuple[float, float]] = field(default_factory=dict)
+    weight: control.TransferFunction | None = None   #: user W_T; None = fit to the family
+    samples: int = 32                                 #: seeded family draws for fit and checks
+    seed: int = 0
+    weight_order: int = 4                             #: max order of the fitted W_T
+    design: DesignSpec = DesignSpec()
+    prefilter_lambda: float | None = None
+    simulation: Mapping[str, Any] = field(default_factory=dict)  #: raw [simulation] table
+
+    def family(self) -> PlantFamily:
+        return PlantFamily(self.model, dict(self.nominal), dict(self.uncertain),
+                           self.samples, self.seed)
+
+
+# ---------------------------------------------------------------- primitives
+def _number(v: Any, fld: str, *, positive: bool = False, lo: float | None = None,
+            hi: float | None = None) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise InputError(fld, f"must be a number, got {v!r}")
+    v = float(v)
+    if not math.isfinite(v):
+        raise InputError(fld, f"must be finite, got {v}")
+    if positive and v <= 0:
+        raise InputError(fld, f"must be > 0, got {v:g}")
+    if lo is not None and v < lo:
+        raise InputError(fld, f"must be >= {lo:g}, got {v:g}")
+    if hi is not None and v > hi:
+        raise InputError(fld, f"must be <= {hi:g}, got {v:g}")
+    return v
+
+
+def _integer(v: Any, fld: str, lo: int, hi: int) -> int:
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise InputError(fld, f"must be an integer, got {v!r}")
+    if not lo <= v <= hi:
+        raise InputError(fld, f"must be in [{lo}, {hi}], got {v}")
+    return v
+
+
+def _table(v: Any, fld: str) -> Mapping[str, Any]:
+    if not isinstance(v, Mapping):
+        raise InputError(fld, "must be a table")
+    return v
+
+
+def _keys(t: Mapping[str, Any], fld: str, allowed: set[str]) -> None:
+    extra = sorted(set(t) - allowed)
+    if extra:
+        raise InputError(f"{fld}.{extra[0]}" if fld else extra[0],
+                         f"unknown key (allowed: {', '.join(sorted(allowed))})")
+
+
+def _coeffs(v: Any, fld: str) -> tuple:
+    if not isinstance(v, list) or not v:
+        raise InputError(fld, "must be a non-empty list of numbers or expressions")
+    out = []
+    for i, c in enumerate(v):
+        if isinstance(c, str):
+            out.append(c)
+        else:
+            out.append(_number(c, f"{fld}[{i}]"))
+    return tuple(out)
+
+
+def _tf(v: Any, fld: str) -> control.TransferFunction:
+    t = _table(v, fld)
+    _keys(t, fld, {"num", "den"})
+    if "num" not in t or "den" not in t:
+        raise InputError(fld, "needs both num and den")
+    num = np.array([_number(c, f"{fld}.num[{i}]") for i, c in enumerate(_list(t["num"], f"{fld}.num"))])
+    den = np.array([_number(c, f"{fld}.den[{i}]") for i, c in enumerate(_list(t["den"], f"{fld}.den"))])
+    num, den = np.trim_zeros(num, "f"), np.trim_zeros(den, "f")
+    if den.size == 0 or num.size == 0:
+        raise InputError(fld, "numerator and denominator must not be zero")
+    if num.size > den.size:
+        raise InputError(fld, "improper weight")
+    if np.any(np.roots(den).real >= 0):
+        raise InputError(fld, "weight must be stable")
+    return control.tf(num, den)
+
+
+def _list(v: Any, fld: str) -> list:
+    if not isinstance(v, list) or not v:
+        raise InputError(fld, "must be a non-empty list")
+    return v
+
+
+# ---------------------------------------------------------------- sections
+def _plant(t: Mapping[str, Any]) -> tuple[PlantModel, dict, dict]:
+    _keys(t, "plant", {"model", "num", "den", "delay", "nominal", "uncertain"})
+    if "model" in t and ("num" in t or "den" in t):
+        raise InputError("plant", "give either model or num/den, not both")
+    if "model" in t:
+        if not isinstance(t["model"], str):
+            raise InputError("plant.model", "must be a string expression")
+        model = PlantModel(model=t["model"], delay=_delay(t))
+    elif "num" in t and "den" in t:
+        model = PlantModel(num=_coeffs(t["num"], "plant.num"), den=_coeffs(t["den"], "plant.den"),
+                           delay=_delay(t))
+    else:
+        raise InputError("plant", "needs model = \"...\" or num = [...] and den = [...]")
+
+    nominal = {k: _number(v, f"plant.nominal.{k}")
+               for k, v in _table(t.get("nominal", {}), "plant.nominal").items()}
+    uncertain: dict[str, tuple[float, float]] = {}
+    for k, v in _table(t.get("uncertain", {}), "plant.uncertain").items():
+        fld = f"plant.uncertain.{k}"
+        if not isinstance(v, list) or len(v) != 2:
+            raise InputError(fld, "must be an interval [low, high]")
+        lo, hi = _number(v[0], fld + "[0]"), _number(v[1], fld + "[1]")
+        if lo > hi:
+            raise InputError(fld, f"interval low {lo:g} > high {hi:g}")
+        if k not in nominal:
+            raise InputError(fld, f"missing nominal value: add {k} to [plant.nominal]")
+        if not lo <= nominal[k] <= hi:
+            raise InputError(fld, f"interval [{lo:g}, {hi:g}] does not contain the nominal "
+                             f"value {nominal[k]:g}")
+        uncertain[k] = (lo, hi)
+
+    used = model.parameter_names()
+    missing, unused = sorted(used - set(nominal)), sorted(set(nominal) - used)
+    if missing:
+        raise InputError("plant.nominal", f"missing nominal value for parameter '{missing[0]}'")
+    if unused:
+        raise InputError(f"plant.nominal.{unused[0]}", "unknown parameter: the model does not use it")
+    return model, nominal, uncertain
+
+
+def _delay(t: Mapping[str, Any]) -> str | float:
+    d = t.get("delay", 0.0)
+    if isinstance(d, str):
+        return d
+    return _number(d, "plant.delay", lo=0.0)
+
+
+def _design(t: Mapping[str, Any]) -> DesignSpec:
+    _keys(t, "design", {"bandwidth", "rs_target", "noise_gain", "max_order",
+                        "disturbance_frequencies", "peak", "ms", "es", "rolloff_frequency"})
+    d = DesignSpec()
+    bw = t.get("bandwidth", "max")
+    if bw == "max":
+        bw = None
+    elif isinstance(bw, str):
+        raise InputError("design.bandwidth", f"must be \"max\" or a number in rad/s, got {bw!r}")
+    else:
+        bw = _number(bw, "design.bandwidth", positive=True)
+    freqs = t.get("disturbance_frequencies", [])
+    if not isinstance(freqs, list):
+        raise InputError("design.disturbance_frequencies", "must be a list of numbers (rad/s)")
+    fr = tuple(_number(f, f"design.disturbance_frequencies[{i}]", positive=True)
+               for i, f in enumerate(freqs))
+    rs = _number(t.get("rs_target", d.rs_target), "design.rs_target", positive=True)
+    if rs >= 1:
+        raise InputError("design.rs_target", f"must be < 1 (robust stability needs it), got {rs:g}")
+    roll = t.get("rolloff_frequency")
+    return DesignSpec(
+        bandwidth=bw, rs_target=rs,
+        noise_gain=_number(t.get("noise_gain", d.noise_gain), "design.noise_gain", positive=True),
+        max_order=_integer(t.get("max_order", d.max_order), "design.max_order", 2, 60),
+        disturbance_frequencies=fr,
+        peak=_number(t.get("peak", d.peak), "design.peak", lo=1.0),
+        ms=_number(t.get("ms", d.ms), "design.ms", lo=1.0),
+        es=_number(t.get("es", d.es), "design.es", positive=True, hi=0.5),
+        rolloff_frequency=None if roll is None else _number(roll, "design.rolloff_frequency",
+                                                            positive=True))
+
+
+def parse_config(doc: Mapping[str, Any]) -> Spec:
+    """Validate a parsed TOML document into a :class:`Spec` (builds the nominal plant)."""
+    _keys(doc, "", _SECTIONS)
+    if "plant" not in doc:
+        raise InputError("plant", "missing [plant] section")
+    model, nominal, uncertain = _plant(_table(doc["plant"], "plant"))
+    unc = _table(doc.get("uncertainty", {}), "uncertainty")
+    _keys(unc, "uncertainty", {"weight", "samples", "seed", "order"})
+    weight = _tf(unc["weight"], "uncertainty.weight") if "weight" in unc else None
+    pre = _table(doc.get("prefilter", {}), "prefilter")
+    _keys(pre, "prefilter", {"lambda"})
+    spec = Spec(
+        model=model, nominal=nominal, uncertain=uncertain, weight=weight,
+        samples=_integer(unc.get("samples", 32), "uncertainty.samples", 0, 100_000),
+        seed=_integer(unc.get("seed", 0), "uncertainty.seed", 0, 2 ** 63 - 1),
+        weight_order=_integer(unc.get("order", 4), "uncertainty.order", 1, 8),
+        design=_design(_table(doc.get("design", {}), "design")),
+        prefilter_lambda=(None if "lambda" not in pre
+                          else _number(pre["lambda"], "prefilter.lambda", positive=True)),
+        simulation=_table(doc.get("simulation", {}), "simulation"))
+    if weight is None and not uncertain:
+        raise InputError("plant.uncertain", "no uncertain parameters and no [uncertainty] weight: "
+                         "give one of them so robust stability can be designed for")
+    fam = spec.family()  # validates the nominal plant (stable, proper, ...)
+    fam.members(fam.corner_params())  # and every corner of the family
+    return spec
+
+
+def load_config(path: str | Path) -> Spec:
+    """Read and validate a TOML file."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as e:
+        raise InputError("config", f"cannot read {p}: {getattr(e, 'strerror', None) or e}") from None
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise InputError("config", f"invalid TOML in {p}: {e}") from None
+    return parse_config(doc)

@@ -1,0 +1,187 @@
+"""The design pipeline and its result.
+
+    Spec -> PlantFamily -> W_T (given, or fitted to the exact-delay envelope)
+         -> H-infinity Q (synthesis/hinf.py) -> IMC prefilter -> certificates
+
+``design(spec)`` returns a frozen :class:`Design`; ``Design.to_dict()`` is the
+``design.json`` schema of issue 2 (coefficients in descending powers of s).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from dataclasses import dataclass
+
+import control
+import numpy as np
+
+from . import __version__
+from .certificates import Certificates, certify, characteristic_band, frequency_grid
+from .config import Spec
+from .family import PlantFamily
+from .loop import QFilter
+from .plant import DelayPlant
+from .prefilter import Prefilter, imc_prefilter
+from .synthesis.hinf import HinfOptions, HinfResult, hinf_dob
+from .weights import WeightFit, fit_uncertainty_weight, performance_weight, uncertainty_envelope
+
+__all__ = ["Design", "design", "uncertainty_weight", "spec_fingerprint"]
+
+FIT_POINTS, CHECK_POINTS = 300, 3000
+
+
+def uncertainty_weight(family: PlantFamily, max_order: int = 4) -> WeightFit:
+    """Fit ``W_T`` over ``max_p |Delta_p(jw)|`` (exact delays) of every family member.
+
+    Fitted on a 300-point grid, checked (and the gain raised if needed) on a
+    3000-point grid over the same band (method.md section 3).
+    """
+    members = family.members()
+    band = characteristic_band(family.nominal)
+    w, wd = frequency_grid(band, FIT_POINTS), frequency_grid(band, CHECK_POINTS)
+    return fit_uncertainty_weight(w, uncertainty_envelope(family.deltas(w, members)), wd,
+                                  uncertainty_envelope(family.deltas(wd, members)), max_order)
+
+
+def spec_fingerprint(spec: Spec) -> str:
+    """A hash of what determines the plant family, so a design.json can be matched to its config."""
+    m = spec.model
+    key = json.dumps({"model": m.model, "num": list(m.num), "den": list(m.den),
+                      "delay": m.delay, "nominal": dict(spec.nominal),
+                      "uncertain": {k: list(v) for k, v in spec.uncertain.items()}},
+                     sort_keys=True, default=str)
+    return hashlib.sha256(key.encode()).hexdigest()[:16]
+
+
+@dataclass(frozen=True)
+class Design:
+    """A certified H-infinity DOB design (see :func:`design`)."""
+
+    spec: Spec
+    plant: DelayPlant
+    qfilter: QFilter
+    uncertainty_weight: control.TransferFunction
+    weight_fit: WeightFit | None
+    performance_weight: control.TransferFunction
+    prefilter: Prefilter
+    certificates: Certificates
+    synthesis: HinfResult
+    elapsed: float
+
+    @property
+    def q(self) -> control.TransferFunction:
+        """Delay-free Q; the loop uses ``Q e^{-taun s}``."""
+        return self.qfilter.q
+
+    @property
+    def q_over_pn(self) -> control.TransferFunction:
+        return self.qfilter.q_over_pn
+
+    def failures(self) -> list[str]:
+        d = self.spec.design
+        rs = d.rs_target if d.bandwidth is None else 1.0
+        return self.certificates.failures(rs_target=rs, noise_gain=d.noise_gain)
+
+    @property
+    def passed(self) -> bool:
+        return not self.failures()
+
+    def to_dict(self) -> dict:
+        c = self.certificates
+        p = self.plant
+        return {
+            "dobsyn_version": __version__,
+            "spec_fingerprint": spec_fingerprint(self.spec),
+            "plant": {"num": _coef(p.num), "den": _coef(p.den), "delay": p.delay,
+                      "rhp_zeros": [[float(z.real), float(z.imag)] for z in p.rhp_zeros],
+                      "relative_degree": p.relative_degree, "order": p.order,
+                      "cancelled_factors": p.cancelled, "dc_gain": p.dc_gain,
+                      "nominal_parameters": dict(self.spec.nominal),
+                      "uncertain_parameters": {k: list(v) for k, v in self.spec.uncertain.items()}},
+            "q": _tfd(self.q),
+            "q_over_pn": _tfd(self.q_over_pn),
+            "q_factors": {"allpass": _tfd(p.allpass), "rolloff": _tfd(self.synthesis.rolloff),
+                          "r": _tfd(self.qfilter.q_factors[2])},
+            "prefilter": {**_tfd(self.prefilter.f), "lambda": self.prefilter.lam},
+            "controller": _tfd(self.prefilter.controller),
+            "uncertainty_weight": {**_tfd(self.uncertainty_weight),
+                                   "fitted": self.weight_fit is not None,
+                                   "fit_order": None if self.weight_fit is None else self.weight_fit.order},
+            "performance_weight": {**_tfd(self.performance_weight), "wb": self.synthesis.wb},
+            "certificates": {**c.to_dict(), "passed": self.passed, "failures": self.failures()},
+            "performance": {"disturbance_bandwidth": c.disturbance_bandwidth,
+                            "noise_gain": c.noise_gain, "sensitivity_peak": c.sensitivity_peak,
+                            "recovery_bandwidth": c.recovery_bandwidth},
+            "synthesis": {"engine": "hinf", "gamma": self.synthesis.gamma,
+                          "pade_order": self.synthesis.pade_order,
+                          "pade_error": self.synthesis.pade_error,
+                          "r_full_order": self.synthesis.full_order,
+                          "q_order": self.qfilter.order, "rs_target": self.spec.design.rs_target,
+                          "noise_gain_bound": self.spec.design.noise_gain},
+            "elapsed_s": self.elapsed,
+        }
+
+    def summary(self) -> str:
+        c = self.certificates
+        lines = [
+            f"plant      {self.plant.summary()}",
+            f"Q          order {self.qfilter.order} (R {self.qfilter.q_factors[2].den[0][0].size - 1} "
+            f"of {self.synthesis.full_order}), Pade order {self.synthesis.pade_order}, "
+            f"gamma {self.synthesis.gamma:.3g}",
+            f"bandwidth  {_fmt(c.disturbance_bandwidth)} rad/s (|1 - Q'| = 1/sqrt 2); "
+            f"nominal recovered up to {_fmt(c.recovery_bandwidth)} rad/s",
+            f"robust     ||W_T Q|| = {_fmt(c.robust_stability_margin)} (target "
+            f"{self.spec.design.rs_target:g}); family worst |Delta Q'| = {c.family_worst_rs:.3g} "
+            f"over {c.family_members_checked} members, Nyquist "
+            + ("all stable" if c.family_all_stable else f"FAILS for {list(c.family_unstable_members)}"),
+            f"noise      ||Q Pn^-1|| = {c.noise_gain:.4g} (bound {self.spec.design.noise_gain:g}); "
+            f"peak |1 - Q'| = {c.sensitivity_peak:.3g}",
+            f"time       {self.elapsed:.2f} s",
+        ]
+        return "\n".join(lines)
+
+
+def _coef(p) -> list[float]:
+    return [float(x) for x in np.atleast_1d(p)]
+
+
+def _tfd(sys) -> dict:
+    sys = control.ss2tf(sys) if isinstance(sys, control.StateSpace) else sys
+    return {"num": _coef(sys.num[0][0]), "den": _coef(sys.den[0][0])}
+
+
+def _fmt(x) -> str:
+    return "n/a" if x is None else f"{x:.4g}"
+
+
+def design(spec: Spec) -> Design:
+    """Run the whole pipeline of this module's docstring; certificates included.
+
+    Raises :class:`~dobsyn.errors.InfeasibleError` when the automatic bandwidth
+    search finds no robustly stable Q.  A fixed ``design.bandwidth`` is designed
+    as asked and its certificates say whether it holds (``Design.failures()``).
+    """
+    t0 = time.perf_counter()
+    family = spec.family()
+    plant = family.nominal
+    fit = None
+    if spec.weight is None:
+        fit = uncertainty_weight(family, spec.weight_order)
+        w_t = fit.weight
+    else:
+        w_t = spec.weight
+    d = spec.design
+    opts = HinfOptions(rs_target=d.rs_target, noise_gain=d.noise_gain, bandwidth=d.bandwidth,
+                       max_order=d.max_order, disturbance_frequencies=d.disturbance_frequencies,
+                       peak=d.peak, ms=d.ms, es=d.es, rolloff_frequency=d.rolloff_frequency)
+    res = hinf_dob(plant, w_t, opts)
+    pre = imc_prefilter(plant, spec.prefilter_lambda)
+    # verify on the fit members plus as many fresh draws (another seed): out of sample
+    members = family.members() + family.members(family.sample_params(seed=spec.seed + 1))
+    cert = certify(res.qfilter, family, w_t, members, gamma=res.gamma,
+                   pade_order=res.pade_order, pade_error=res.pade_error)
+    ws = performance_weight(res.wb, d.ms, d.es, d.disturbance_frequencies, d.peak)
+    return Design(spec, plant, res.qfilter, w_t, fit, ws, pre, cert, res,
+                  time.perf_counter() - t0)

@@ -1,0 +1,60 @@
+"""H2 / IMC prefilter (method.md section 4).
+
+For step references the ISE-optimal IMC controller of ``Pn = A PM`` is ``PM^{-1}``
+(Morari & Zafiriou 1989, Sec. 4.3); detuned by ``f = 1/(lam s + 1)^rho``:
+
+    F = PM^{-1} f,        nominal  y/r = A f e^{-taun s}
+
+and the equivalent one-degree-of-freedom controller on the delay-free plant
+
+    C = F/(1 - F Pn) = D num_f / (N (den_A den_f - num_A num_f))
+
+where ``den_A = prod(s + conj xi)`` cancels exactly between ``PM^{-1}`` and
+``1 - A f`` (written out from factors, so no numerical cancellation).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import control
+import numpy as np
+
+from .plant import DelayPlant
+from .synthesis.hinf import rolloff_filter
+
+__all__ = ["Prefilter", "imc_prefilter", "default_lambda"]
+
+
+@dataclass(frozen=True)
+class Prefilter:
+    f: control.TransferFunction           #: F = PM^{-1} f
+    controller: control.TransferFunction  #: C = F/(1 - F Pn)
+    lam: float
+    reference_response: control.TransferFunction  #: A f (times e^{-taun s} in the loop)
+
+
+def default_lambda(plant: DelayPlant) -> float:
+    """``lam = max(taun, 1/min|xi|)``, the speed the RHP zero and delay allow anyway
+    (fastest pole's time constant for a plant with neither)."""
+    cands = [plant.delay] + [1.0 / abs(z) for z in plant.rhp_zeros]
+    lam = max(cands)
+    return lam if lam > 0 else 1.0 / max(abs(p) for p in plant.poles)
+
+
+def imc_prefilter(plant: DelayPlant, lam: float | None = None) -> Prefilter:
+    """``F = PM^{-1}/(lam s + 1)^rho`` and ``C = F/(1 - F Pn)`` (method.md section 4)."""
+    lam = default_lambda(plant) if lam is None else float(lam)
+    if not (np.isfinite(lam) and lam > 0):
+        raise ValueError("prefilter lambda must be a positive number")
+    rho = plant.relative_degree
+    f = rolloff_filter(lam, rho)
+    nf, df = f.num[0][0], f.den[0][0]
+    pm_num = np.polymul(plant.stable_num, plant.allpass_den)
+    big_f = control.tf(np.polymul(plant.den, nf), np.polymul(pm_num, df))
+    a_num, a_den = plant.allpass.num[0][0], plant.allpass_den
+    one_minus_af = np.polysub(np.polymul(a_den, df), np.polymul(a_num, nf))
+    one_minus_af[-1] = 0.0  # A(0) f(0) = 1 exactly: C has an exact integrator
+    c_den = np.polymul(plant.stable_num, one_minus_af)
+    c = control.tf(np.polymul(plant.den, nf), np.trim_zeros(c_den, "f"))
+    return Prefilter(big_f, c, lam, plant.allpass * f)
