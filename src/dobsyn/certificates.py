@@ -16,7 +16,7 @@ Each number is a computation:
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 
 import control
 import numpy as np
@@ -130,7 +130,6 @@ class Certificates:
     gamma: float | None = None
     pade_order: int | None = None
     pade_error: float | None = None
-    extra: dict = field(default_factory=dict)
 
     def failures(self, rs_target: float = 1.0, noise_gain: float = np.inf) -> list[str]:
         out = []
@@ -158,8 +157,13 @@ class Certificates:
 
 
 def certify(qf: QFilter, family: PlantFamily, w_t: control.TransferFunction | None = None,
-            members: list[DelayPlant] | None = None, points: int = 3000, **extra) -> Certificates:
-    """Every check of method.md section 5 on the exact-delay loop; see the module docstring."""
+            members: list[DelayPlant] | None = None, points: int = 3000,
+            **synthesis_info) -> Certificates:
+    """Every check of method.md section 5 on the exact-delay loop; see the module docstring.
+
+    ``members`` defaults to the family's nominal, corners and samples;
+    ``synthesis_info`` (gamma, pade_order, pade_error) is recorded as given.
+    """
     plant = family.nominal
     members = family.members() if members is None else members
     band = characteristic_band(plant, qf)
@@ -206,4 +210,4 @@ def certify(qf: QFilter, family: PlantFamily, w_t: control.TransferFunction | No
         family_worst_rs=float(worst), family_members_checked=len(members),
         family_all_stable=not unstable, family_unstable_members=tuple(unstable),
         family_min_abs_m=float(min_m), noise_gain=noise, sensitivity_peak=s_peak,
-        disturbance_bandwidth=bw, recovery_bandwidth=rec, **extra)
+        disturbance_bandwidth=bw, recovery_bandwidth=rec, **synthesis_info)

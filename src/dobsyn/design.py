@@ -149,7 +149,8 @@ def _coef(p) -> list[float]:
 
 def _tfd(sys) -> dict:
     sys = control.ss2tf(sys) if isinstance(sys, control.StateSpace) else sys
-    return {"num": _coef(sys.num[0][0]), "den": _coef(sys.den[0][0])}
+    lead = sys.den[0][0][0]  # monic denominator
+    return {"num": _coef(sys.num[0][0] / lead), "den": _coef(sys.den[0][0] / lead)}
 
 
 def _fmt(x) -> str:

@@ -50,6 +50,7 @@ class Rational:
 
     num: np.ndarray
     den: np.ndarray
+    cancelled: int = 0  #: pole/zero pairs cancelled while building it
 
     @staticmethod
     def const(c: float) -> "Rational":
@@ -63,14 +64,15 @@ class Rational:
         return float(self.num[0] / self.den[0])
 
     def __add__(self, o: "Rational") -> "Rational":
+        k = self.cancelled + o.cancelled
         c = _same_up_to_scale(self.den, o.den)
         if c is not None:  # common denominator: keep it, do not square it
-            return _norm(np.polyadd(self.num, o.num * c), self.den)
+            return _norm(np.polyadd(self.num, o.num * c), self.den, k)
         return _norm(np.polyadd(np.polymul(self.num, o.den), np.polymul(o.num, self.den)),
-                     np.polymul(self.den, o.den))
+                     np.polymul(self.den, o.den), k)
 
     def __neg__(self) -> "Rational":
-        return Rational(-self.num, self.den)
+        return Rational(-self.num, self.den, self.cancelled)
 
     def __sub__(self, o: "Rational") -> "Rational":
         return self + (-o)
@@ -78,14 +80,14 @@ class Rational:
     def __mul__(self, o: "Rational") -> "Rational":
         # Cancel identical factors before multiplying so that closed-loop
         # expressions such as G/(1 + K G) do not carry the open-loop poles twice.
-        a, d = _cancel_pair(self.num, o.den)
-        c, b = _cancel_pair(o.num, self.den)
-        return _norm(np.polymul(a, c), np.polymul(b, d))
+        a, d, k1 = _cancel_pair(self.num, o.den)
+        c, b, k2 = _cancel_pair(o.num, self.den)
+        return _norm(np.polymul(a, c), np.polymul(b, d), self.cancelled + o.cancelled + k1 + k2)
 
     def inv(self) -> "Rational":
         if not np.any(self.num):
             raise ZeroDivisionError("division by zero")
-        return Rational(self.den, self.num)
+        return Rational(self.den, self.num, self.cancelled)
 
     def __truediv__(self, o: "Rational") -> "Rational":
         return self * o.inv()
@@ -99,19 +101,20 @@ class Rational:
         return out
 
 
-def _cancel_pair(num: np.ndarray, den: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _cancel_pair(num: np.ndarray, den: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    """Cancel a numerator equal (up to scale) to a denominator; returns the degree removed."""
     c = _same_up_to_scale(num, den)
     if c is not None and num.size > 1:
-        return np.array([c]), np.array([1.0])
-    return num, den
+        return np.array([c]), np.array([1.0]), num.size - 1
+    return num, den, 0
 
 
-def _norm(num: np.ndarray, den: np.ndarray) -> Rational:
+def _norm(num: np.ndarray, den: np.ndarray, cancelled: int = 0) -> Rational:
     num, den = _trim(num), _trim(den)
     if not np.any(den):
         raise ZeroDivisionError("division by zero")
     lead = den[0]
-    return Rational(num / lead, den / lead)
+    return Rational(num / lead, den / lead, cancelled)
 
 
 _BINOPS = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Pow: "**"}
@@ -161,10 +164,12 @@ def _parse(text: str, field: str) -> ast.AST:
         raise InputError(field, "must be a string expression")
     if len(text) > 10_000:
         raise InputError(field, "expression longer than 10000 characters")
+    flat = " ".join(text.split())  # TOML multi-line strings are one expression
     try:
-        return ast.parse(text.replace("^", "**"), mode="eval").body
+        return ast.parse(flat.replace("^", "**"), mode="eval").body
     except (SyntaxError, ValueError, RecursionError, MemoryError):
-        raise InputError(field, f"cannot parse expression '{text}'") from None
+        shown = flat if len(flat) <= 80 else flat[:77] + "..."
+        raise InputError(field, f"cannot parse expression '{shown}'") from None
 
 
 def names_in(text: str, field: str) -> set[str]:

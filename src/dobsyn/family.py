@@ -58,14 +58,15 @@ class PlantModel:
         delay = parse_scalar(self.delay, params, "plant.delay")
         if self.model is not None:
             r = parse_rational(self.model, params, "plant.model")
-            num, den = r.num, r.den
+            num, den, pre = r.num, r.den, r.cancelled
         else:
+            pre = 0
             num = np.array([parse_scalar(c, params, f"plant.num[{i}]")
                             for i, c in enumerate(self.num)])
             den = np.array([parse_scalar(c, params, f"plant.den[{i}]")
                             for i, c in enumerate(self.den)])
         num, den, removed = cancel_common(num, den)
-        return DelayPlant.from_coefficients(num, den, delay, cancelled=removed, field=field)
+        return DelayPlant.from_coefficients(num, den, delay, cancelled=pre + removed, field=field)
 
 
 @dataclass(frozen=True)
