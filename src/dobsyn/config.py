@@ -236,11 +236,11 @@ def parse_config(doc: Mapping[str, Any]) -> Spec:
         prefilter_lambda=(None if "lambda" not in pre
                           else _number(pre["lambda"], "prefilter.lambda", positive=True)),
         simulation=_table(doc.get("simulation", {}), "simulation"))
+    fam = spec.family()  # validates the nominal plant (stable, proper, ...)
+    fam.members(fam.corner_params())  # and every corner of the family
     if weight is None and not uncertain:
         raise InputError("plant.uncertain", "no uncertain parameters and no [uncertainty] weight: "
                          "give one of them so robust stability can be designed for")
-    fam = spec.family()  # validates the nominal plant (stable, proper, ...)
-    fam.members(fam.corner_params())  # and every corner of the family
     return spec
 
 

@@ -155,8 +155,29 @@ def _walk(node: ast.AST, params: Mapping[str, float], field: str) -> Rational:
             return a ** int(round(b.value()))
         except ZeroDivisionError:
             raise InputError(field, "division by zero") from None
-    raise InputError(field, f"'{ast.unparse(node) if hasattr(ast, 'unparse') else node}' "
-                     "is outside the grammar (numbers, parameters, s, pi, + - * / **, parentheses)")
+    raise _outside(node, field)
+
+
+def _outside(node: ast.AST, field: str) -> InputError:
+    text = ast.unparse(node)
+    text = text if len(text) <= 40 else text[:37] + "..."
+    return InputError(field, f"'{text}' is outside the grammar (numbers, parameters, s, pi, "
+                      "+ - * / **, parentheses)")
+
+
+_ALLOWED = (ast.BinOp, ast.UnaryOp, ast.Name, ast.Load, ast.UAdd, ast.USub) + tuple(_BINOPS)
+
+
+def _check_grammar(tree: ast.AST, field: str) -> None:
+    """Reject any node outside the grammar before anything is evaluated."""
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Constant):
+            if type(node.value) not in (int, float):
+                raise _outside(node, field)
+        elif isinstance(node, ast.BinOp) and type(node.op) not in _BINOPS:
+            raise _outside(node, field)
+        elif not isinstance(node, _ALLOWED):
+            raise _outside(node, field)
 
 
 def _parse(text: str, field: str) -> ast.AST:
@@ -166,10 +187,12 @@ def _parse(text: str, field: str) -> ast.AST:
         raise InputError(field, "expression longer than 10000 characters")
     flat = " ".join(text.split())  # TOML multi-line strings are one expression
     try:
-        return ast.parse(flat.replace("^", "**"), mode="eval").body
+        tree = ast.parse(flat.replace("^", "**"), mode="eval").body
+        _check_grammar(tree, field)
     except (SyntaxError, ValueError, RecursionError, MemoryError):
         shown = flat if len(flat) <= 80 else flat[:77] + "..."
         raise InputError(field, f"cannot parse expression '{shown}'") from None
+    return tree
 
 
 def names_in(text: str, field: str) -> set[str]:

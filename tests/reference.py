@@ -1,0 +1,101 @@
+"""Independent verification of a design, written for the tests.
+
+Imports nothing from dobsyn: it reads the coefficient lists of design.json and plant
+members given as (num, den, delay) and recomputes every claim with numpy alone, by
+methods other than the code under test (uniform fine grids, np.unwrap Nyquist,
+direct polynomial roots).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def tf_eval(num, den, s):
+    return np.polyval(num, s) / np.polyval(den, s)
+
+
+def hurwitz(den) -> bool:
+    den = np.trim_zeros(np.asarray(den, float), "f")
+    return den.size == 1 or bool(np.all(np.roots(den).real < 0))
+
+
+def _grid(w_lo, w_hi, n):
+    return np.unique(np.concatenate([np.linspace(0.0, w_hi, n), np.geomspace(w_lo, w_hi, n)]))
+
+
+def nyquist_encirclements(m_values: np.ndarray) -> int:
+    """Encirclements of 0 by M over [0, W] (doubled by symmetry), by np.unwrap of the phase."""
+    ph = np.unwrap(np.angle(m_values))
+    return int(round(2 * (ph[-1] - ph[0]) / (2 * np.pi)))
+
+
+def verify(design: dict, members: list[tuple], rs_target: float = 1.0,
+           noise_bound: float = np.inf, n: int = 200_000) -> dict:
+    """Check design.json against its plant and the given family members.
+
+    members: list of (num, den, delay) for real plants; the nominal is design['plant'].
+    Returns the recomputed figures; raises AssertionError on any failed claim.
+    """
+    p = design["plant"]
+    q, qp = design["q"], design["q_over_pn"]
+    taun = p["delay"]
+    out = {}
+    # R1: stability of Q and Q Pn^-1, Q vanishing at each RHP zero
+    assert hurwitz(q["den"]), "Q unstable"
+    assert hurwitz(qp["den"]), "Q Pn^-1 unstable"
+    assert len(qp["num"]) <= len(qp["den"]), "Q Pn^-1 improper"
+    assert len(q["num"]) < len(q["den"]), "Q not strictly proper"
+    scale = np.max(np.abs(q["num"]))
+    for re, im in p["rhp_zeros"]:
+        xi = complex(re, im)
+        assert abs(np.polyval(q["num"], xi)) <= 1e-6 * scale * max(1, abs(xi)) ** len(q["num"]), \
+            f"Q does not vanish at RHP zero {xi}"
+    # Q(0) = 1
+    out["dc_gain"] = float(np.real(tf_eval(q["num"], q["den"], 0.0)))
+    assert abs(out["dc_gain"] - 1) < 1e-6, f"Q(0) = {out['dc_gain']}"
+
+    # frequency band: from all roots involved, wide
+    roots = np.concatenate([np.roots(q["den"]), np.roots(qp["den"]), np.roots(p["den"])])
+    mags = np.abs(roots[np.abs(roots) > 0])
+    delays = [taun] + [m[2] for m in members]
+    w_hi = 1e3 * max(mags.max(), 1 / max(min(d for d in delays if d > 0), 1e-3)
+                     if any(d > 0 for d in delays) else mags.max())
+    w_lo = 1e-3 * mags.min()
+    w = _grid(w_lo, w_hi, n)
+    s = 1j * w
+    Q = tf_eval(q["num"], q["den"], s)
+    QP = tf_eval(qp["num"], qp["den"], s)
+    Pn = tf_eval(p["num"], p["den"], s)
+    # Q Pn^-1 really is Q divided by Pn (built from factors, must agree)
+    rel = np.abs(QP * Pn - Q) / np.maximum(np.abs(Q), 1e-12)
+    assert np.max(rel[np.abs(Q) > 1e-8]) < 1e-6, "Q Pn^-1 * Pn != Q"
+    out["noise_gain"] = float(np.max(np.abs(QP)))
+    assert out["noise_gain"] <= noise_bound * (1 + 1e-3), f"noise gain {out['noise_gain']}"
+    Qd = Q * np.exp(-s * taun)
+    S = 1 - Qd
+    above = np.flatnonzero(np.abs(S) >= 1 / np.sqrt(2))
+    out["bandwidth"] = float(w[above[0]]) if above.size else None
+    if "uncertainty_weight" in design:
+        wt = design["uncertainty_weight"]
+        out["rs_margin"] = float(np.max(np.abs(tf_eval(wt["num"], wt["den"], s) * Q)))
+    worst, unstable = 0.0, []
+    for i, (num, den, tau) in enumerate(members):
+        delta = tf_eval(num, den, s) * np.exp(-s * tau) / (Pn * np.exp(-s * taun)) - 1
+        L = Qd * delta
+        worst = max(worst, float(np.max(np.abs(L))))
+        M = 1 + L
+        if nyquist_encirclements(M) != 0 or np.min(np.abs(M)) < 1e-9:
+            unstable.append(i)
+    out["family_worst_rs"] = worst
+    out["unstable_members"] = unstable
+    assert not unstable, f"exact-delay Nyquist fails for members {unstable}"
+    assert worst < 1 or not unstable
+    if "rs_margin" in out:
+        assert out["rs_margin"] <= rs_target * (1 + 1e-3), f"RS margin {out['rs_margin']}"
+    return out
+
+
+def process_plant(K, Tz, T1, T2, tau):
+    """method.md section 7 process plant, written out by hand."""
+    return ([-K * Tz, K], np.polymul([T1, 1.0], [T2, 1.0]), tau)

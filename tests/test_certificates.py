@@ -1,0 +1,112 @@
+"""Each certificate against an independent computation, including designs made bad on purpose."""
+
+import control
+import numpy as np
+import pytest
+
+from dobsyn import QFilter, certify
+from dobsyn.synthesis.hinf import rolloff_filter
+
+from conftest import PROCESS_NOMINAL, process_members
+from reference import nyquist_encirclements, process_plant, tf_eval, verify
+
+
+def allpass_q(plant, lam, gain=1.0):
+    """Q = gain * A(s)/(lam s + 1)^rho: the fixed-form NMP DOB of earlier work."""
+    return QFilter.from_structure(plant, rolloff_filter(lam, plant.relative_degree),
+                                  control.tf([gain], [1.0]))
+
+
+def as_json(qf, plant, w_t=None):
+    d = {"plant": {"num": list(plant.num), "den": list(plant.den), "delay": plant.delay,
+                   "rhp_zeros": [[z.real, z.imag] for z in plant.rhp_zeros]},
+         "q": {"num": list(qf.q.num[0][0]), "den": list(qf.q.den[0][0])},
+         "q_over_pn": {"num": list(qf.q_over_pn.num[0][0]), "den": list(qf.q_over_pn.den[0][0])}}
+    if w_t is not None:
+        d["uncertainty_weight"] = {"num": list(w_t.num[0][0]), "den": list(w_t.den[0][0])}
+    return d
+
+
+@pytest.fixture(scope="module")
+def fam(process_spec):
+    return process_spec.family()
+
+
+def members_of(fam):
+    return [process_plant(**p) for p in fam.member_params()]
+
+
+def test_robust_fixed_form_certificates_match_reference(fam):
+    plant = fam.nominal
+    qf = allpass_q(plant, 1.5)
+    w_t = control.tf([0.5, 0.2], [0.25, 1.0])
+    c = certify(qf, fam, w_t)
+    ref = verify(as_json(qf, plant, w_t), members_of(fam))
+    assert c.q_stable and c.q_over_pn_stable and c.q_over_pn_proper
+    assert c.dc_gain == pytest.approx(1.0, abs=1e-12)
+    assert c.family_all_stable
+    assert c.family_worst_rs == pytest.approx(ref["family_worst_rs"], rel=1e-3)
+    assert c.robust_stability_margin == pytest.approx(ref["rs_margin"], rel=1e-4)
+    assert c.noise_gain == pytest.approx(ref["noise_gain"], rel=1e-4)
+    assert c.disturbance_bandwidth == pytest.approx(ref["bandwidth"], rel=1e-3)
+    assert c.failures() == []
+
+
+def test_aggressive_q_is_flagged_non_robust(fam):
+    """A fast allpass Q destabilises part of the family: the exact Nyquist must say which."""
+    plant = fam.nominal
+    qf = allpass_q(plant, 0.02)
+    c = certify(qf, fam)
+    members = members_of(fam)
+    s = 1j * np.concatenate([np.linspace(0, 2e4, 400_000), np.geomspace(1e-4, 2e4, 20_000)])
+    s.sort()
+    q = tf_eval(qf.q.num[0][0], qf.q.den[0][0], s) * np.exp(-s * plant.delay)
+    pn = tf_eval(plant.num, plant.den, s) * np.exp(-s * plant.delay)
+    ref_unstable = [i for i, (a, b, t) in enumerate(members)
+                    if nyquist_encirclements(1 + q * (tf_eval(a, b, s) * np.exp(-s * t) / pn - 1))]
+    assert ref_unstable, "test premise: some member must be unstable"
+    assert not c.family_all_stable
+    assert list(c.family_unstable_members) == ref_unstable
+    assert c.family_worst_rs > 1
+    assert any("Nyquist" in f for f in c.failures())
+
+
+def test_conventional_dob_is_internally_unstable(fam):
+    """Plain Pn^{-1} on an NMP plant: Q Pn^{-1} has the RHP zero as a pole."""
+    plant = fam.nominal
+    qf = QFilter.from_q(plant, control.tf([1.0], [0.5, 1.0]))
+    c = certify(qf, fam)
+    assert not c.q_over_pn_stable
+    poles = np.roots(qf.q_over_pn.den[0][0])
+    assert np.any(np.isclose(poles, 2.0))
+    assert any("internal stability" in f for f in c.failures())
+
+
+def test_dc_gain_not_one_is_flagged(fam):
+    c = certify(allpass_q(fam.nominal, 1.5, gain=0.9), fam)
+    assert c.dc_gain == pytest.approx(0.9)
+    assert any("Q(0)" in f for f in c.failures())
+
+
+def test_rs_target_and_noise_bound_are_enforced_in_failures(fam):
+    qf = allpass_q(fam.nominal, 1.5)
+    c = certify(qf, fam, control.tf([0.5, 0.2], [0.25, 1.0]))
+    assert any("RS margin" in f for f in c.failures(rs_target=0.5 * c.robust_stability_margin))
+    assert any("noise gain" in f for f in c.failures(noise_gain=0.5 * c.noise_gain))
+
+
+def test_recovery_bandwidth_matches_definition(fam):
+    """|Delta (1 - Q')/M| first reaches 0.1 at the reported frequency, for the worst member."""
+    plant = fam.nominal
+    qf = allpass_q(plant, 1.5)
+    c = certify(qf, fam)
+    w = np.geomspace(1e-4, c.recovery_bandwidth * 1.5, 20_000)
+    s = 1j * w
+    q = tf_eval(qf.q.num[0][0], qf.q.den[0][0], s) * np.exp(-s * plant.delay)
+    pn = tf_eval(plant.num, plant.den, s) * np.exp(-s * plant.delay)
+    err = np.zeros_like(w)
+    for a, b, t in members_of(fam):
+        pc = tf_eval(a, b, s) * np.exp(-s * t) / (1 + q * (tf_eval(a, b, s) * np.exp(-s * t) / pn - 1))
+        err = np.maximum(err, np.abs(pc / pn - 1))
+    first = w[np.flatnonzero(err >= 0.1)[0]]
+    assert c.recovery_bandwidth == pytest.approx(first, rel=2e-3)

@@ -1,0 +1,76 @@
+import numpy as np
+import pytest
+
+from dobsyn.errors import InputError
+from dobsyn.plant import DelayPlant
+
+W = np.logspace(-3, 3, 400)
+
+
+def ev(num, den, w):
+    s = 1j * w
+    return np.polyval(num, s) / np.polyval(den, s)
+
+
+def check_factorisation(p: DelayPlant, expected_rhp):
+    got = np.sort_complex(p.rhp_zeros)
+    np.testing.assert_allclose(got, np.sort_complex(np.asarray(expected_rhp, complex)), atol=1e-6)
+    a = p.allpass
+    A = ev(a.num[0][0], a.den[0][0], W)
+    np.testing.assert_allclose(np.abs(A), 1.0, rtol=1e-9)              # allpass
+    assert ev(a.num[0][0], a.den[0][0], np.array([0.0]))[0] == pytest.approx(1.0)  # A(0) = 1
+    pm = p.minimum_phase
+    assert np.all(np.roots(pm.num[0][0]).real < 0)                    # PM minimum phase
+    np.testing.assert_allclose(A * ev(pm.num[0][0], pm.den[0][0], W), ev(p.num, p.den, W),
+                               rtol=1e-8)                              # Pn = A PM
+
+
+def test_real_rhp_zero():
+    p = DelayPlant.from_coefficients([-0.5, 1.0], np.polymul([1, 1], [2, 1]), 0.3)
+    check_factorisation(p, [2.0])
+    assert p.relative_degree == 1 and p.dc_gain == pytest.approx(1.0)
+
+
+def test_complex_rhp_pair():
+    # zeros 1 +- 2j and a stable zero at -3
+    num = np.real(np.poly([1 + 2j, 1 - 2j, -3]))
+    den = np.real(np.poly([-1, -2, -4, -5]))
+    p = DelayPlant.from_coefficients(num, den, 0.1)
+    check_factorisation(p, [1 + 2j, 1 - 2j])
+    assert p.relative_degree == 1
+    assert p.dc_gain == pytest.approx(num[-1] / den[-1])
+
+
+def test_repeated_rhp_zero():
+    num = np.polymul([-1, 3], [-1, 3])           # (3 - s)^2
+    den = np.real(np.poly([-1, -2, -6]))
+    p = DelayPlant.from_coefficients(num, den, 0.0)
+    check_factorisation(p, [3, 3])
+    assert len(p.rhp_zeros) == 2
+
+
+def test_minimum_phase_plant_has_unit_allpass():
+    p = DelayPlant.from_coefficients([1.0], [1.0, 1.0], 0.5)
+    assert p.rhp_zeros.size == 0
+    assert np.allclose(p.allpass.num[0][0], p.allpass.den[0][0])
+
+
+def test_frequency_response_carries_exact_delay():
+    p = DelayPlant.from_coefficients([1.0], [1.0, 1.0], 0.7)
+    w = np.array([0.0, 1.0, 10.0, 1000.0])
+    np.testing.assert_allclose(p.freqresp(w), np.exp(-0.7j * w) / (1j * w + 1), rtol=1e-14)
+
+
+@pytest.mark.parametrize("num,den,delay,msg", [
+    ([1, 0, 0], [1, 1], 0.0, "improper plant"),
+    ([1], [1, -1], 0.0, "unstable plant"),
+    ([1], [1, 0], 0.0, "unstable plant"),
+    ([1, 0, 4], [1, 2, 3, 1], 0.0, "zero on the imaginary axis"),
+    ([1], [1, 1], -0.1, "must be a finite number >= 0"),
+    ([1], [1, 1], float("nan"), "must be a finite number >= 0"),
+    ([float("inf")], [1, 1], 0.0, "finite numbers"),
+    ([0.0], [1, 1], 0.0, "numerator is zero"),
+])
+def test_invalid_plants(num, den, delay, msg):
+    with pytest.raises(InputError, match=msg):
+        DelayPlant.from_coefficients(num, den, delay)

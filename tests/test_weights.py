@@ -1,0 +1,63 @@
+import numpy as np
+import pytest
+
+import dobsyn
+from dobsyn.weights import makeweight, performance_weight, resonant_peak
+
+from conftest import PROCESS_NOMINAL, process_members
+from reference import process_plant, tf_eval
+
+
+def test_makeweight_passes_through_its_three_points():
+    w = makeweight(0.1, 2.0, 5.0)
+    n, d = w.num[0][0], w.den[0][0]
+    assert abs(tf_eval(n, d, 0.0)) == pytest.approx(0.1)
+    assert abs(tf_eval(n, d, 2j)) == pytest.approx(1.0)
+    assert abs(tf_eval(n, d, 1e9j)) == pytest.approx(5.0, rel=1e-6)
+    with pytest.raises(ValueError):
+        makeweight(0.5, 1.0, 0.9)
+
+
+def test_performance_weight_shape_and_peaks():
+    ws = performance_weight(0.5, ms=2.0, es=1e-4, disturbance_frequencies=[1.5], peak=20.0)
+    n, d = ws.num[0][0], ws.den[0][0]
+    assert abs(tf_eval(n, d, 0.0)) == pytest.approx(1e4)
+    assert abs(tf_eval(n, d, 1e8j)) == pytest.approx(0.5, rel=1e-4)
+    base = performance_weight(0.5, ms=2.0, es=1e-4)
+    ratio = abs(tf_eval(n, d, 1.5j)) / abs(tf_eval(base.num[0][0], base.den[0][0], 1.5j))
+    assert ratio == pytest.approx(20.0, rel=1e-9)
+    r = resonant_peak(3.0, 10.0)
+    assert abs(tf_eval(r.num[0][0], r.den[0][0], 300j)) == pytest.approx(1.0, rel=1e-3)
+
+
+def test_fitted_weight_overbounds_independent_envelope(process_spec):
+    fit = dobsyn.uncertainty_weight(process_spec.family(), process_spec.weight_order)
+    n, d = fit.weight.num[0][0], fit.weight.den[0][0]
+    assert np.all(np.roots(d).real < 0), "W_T unstable"
+    assert np.all(np.roots(n).real < 0), "W_T not minimum phase"
+    # the test's own envelope over the family's corners, on a grid the fit never saw
+    fam = process_spec.family()
+    corners = [process_plant(**p) for p in fam.corner_params()]
+    w = np.geomspace(5e-3, 3e2, 7919)
+    s = 1j * w
+    pn_num, pn_den, taun = process_plant(**PROCESS_NOMINAL)
+    pn = tf_eval(pn_num, pn_den, s) * np.exp(-s * taun)
+    env = np.max([np.abs(tf_eval(a, b, s) * np.exp(-s * t) / pn - 1) for a, b, t in corners], axis=0)
+    wt = np.abs(tf_eval(n, d, s))
+    assert np.all(wt >= env * (1 - 1e-6))
+    # and it is not absurdly loose: within 6 dB of the envelope on average
+    assert np.mean(20 * np.log10(wt / np.maximum(env, 1e-4))) < 6.0
+    assert fit.min_ratio_dense >= 1.0
+
+
+def test_fit_on_random_draws_covers_random_draws_mostly(process_spec):
+    """Out-of-sample draws may exceed a fit to samples; the design certificate then checks them."""
+    fit = dobsyn.uncertainty_weight(process_spec.family(), 4)
+    w = np.geomspace(5e-3, 3e2, 2000)
+    s = 1j * w
+    pn_num, pn_den, taun = process_plant(**PROCESS_NOMINAL)
+    pn = tf_eval(pn_num, pn_den, s) * np.exp(-s * taun)
+    wt = np.abs(tf_eval(fit.weight.num[0][0], fit.weight.den[0][0], s))
+    for a, b, t in process_members(60, seed=7):
+        env = np.abs(tf_eval(a, b, s) * np.exp(-s * t) / pn - 1)
+        assert np.max(env / wt) < 1.05
