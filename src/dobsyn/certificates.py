@@ -34,17 +34,17 @@ DC_TOL = 1e-6
 
 
 def characteristic_band(plant: DelayPlant, qf: QFilter | None = None) -> tuple[float, float]:
-    """Frequencies (rad/s) spanning every pole, zero and delay corner, widened 100x."""
+    """Frequencies (rad/s) spanning every pole, zero and the delay corner 1/taun (capped at
+    1000x the fastest root), widened 100x."""
     roots = [plant.poles, plant.zeros]
     if qf is not None:
         for f in qf.q_factors + qf.q_over_pn_factors:
             roots += [f.poles(), f.zeros()]
     mags = np.abs(np.concatenate([np.atleast_1d(r) for r in roots]))
-    mags = list(mags[mags > 0])
+    mags = list(mags[mags > 0]) or [1.0]
     if plant.delay > 0:
-        mags.append(1.0 / plant.delay)
-    if not mags:
-        mags = [1.0]
+        # a delay corner far above every pole and zero adds nothing but dynamic range
+        mags.append(min(1.0 / plant.delay, 1e3 * max(mags)))
     return min(mags) / 100.0, max(mags) * 100.0
 
 

@@ -72,7 +72,7 @@ class HinfResult:
 def bandwidth_limit(plant: DelayPlant, w_t: control.TransferFunction, rs_target: float) -> float:
     """Scale of achievable bandwidth: min(smallest |xi|, 1/taun, where |W_T| reaches rs_target)."""
     lims = [abs(z) for z in plant.rhp_zeros]
-    if plant.delay > 0:
+    if plant.delay > 0 and np.isfinite(1.0 / plant.delay):
         lims.append(1.0 / plant.delay)
     w = np.logspace(-6, 8, 1401)
     over = np.flatnonzero(np.abs(tf_freqresp(w_t, w)) >= rs_target)
@@ -93,9 +93,12 @@ def virtual_plant(plant: DelayPlant, rolloff: control.TransferFunction, pade_ord
                   ) -> control.TransferFunction:
     """``Gv = A * Pade_k(taun) * Gr`` (method.md section 3)."""
     gv = plant.allpass * rolloff
-    if plant.delay > 0 and pade_order > 0:
-        gv = gv * control.tf(*control.pade(plant.delay, pade_order))
-    return gv
+    return gv * _pade(plant.delay, pade_order) if pade_order > 0 else gv
+
+
+def _pade(delay: float, order: int) -> control.TransferFunction:
+    """``Pade_k(delay)``; order 0 is 1 (no approximant)."""
+    return control.tf(*control.pade(delay, order)) if order > 0 else control.tf([1.0], [1.0])
 
 
 def hinfsyn_suboptimal(p: control.StateSpace, gamma_factor: float = 1.05
@@ -149,8 +152,10 @@ class _Engine:
         self.w2 = control.tf(np.polymul(gr_p.num[0][0], pm.den[0][0]),
                              np.polymul(gr_p.den[0][0], pm.num[0][0]) * opts.noise_gain)
         self.wt_scaled = w_t * (1.0 / opts.rs_target)
-        self.pade_order = 0 if plant.delay == 0 else 2
+        # order 0 = no approximant (a delay negligible at the roll-off frequency)
+        self.pade_order = 0 if plant.delay * w_roll < 0.05 else 2
         self.band = characteristic_band(plant)
+        self.last_error = ""
         self.w = frequency_grid((self.band[0], max(self.band[1], 100 * w_roll)), 1500)
 
     def qfilter(self, r: control.StateSpace) -> QFilter:
@@ -167,7 +172,7 @@ class _Engine:
         if self.plant.delay == 0:
             return 0.0
         s = self.w
-        pade = tf_freqresp(control.tf(*control.pade(self.plant.delay, k)), s)
+        pade = tf_freqresp(_pade(self.plant.delay, k), s)
         err = (np.abs(tf_freqresp(ws, s) * qf.q_resp(s))
                * np.abs(np.exp(-1j * s * self.plant.delay) - pade))
         return float(np.max(err) / gamma)
@@ -181,7 +186,8 @@ class _Engine:
                 r, gam = synthesize_r(virtual_plant(self.plant, self.rolloff, self.pade_order),
                                       ws, self.w2, self.wt_scaled)
                 r = _normalise_dc(r)
-            except Exception:  # SLICOT reports failure by raising; the wb is then infeasible
+            except Exception as e:  # SLICOT reports failure by raising; this wb is infeasible
+                self.last_error = " ".join(str(e).split())[:160]
                 return None
             if not np.all(np.linalg.eigvals(r.A).real < 0):
                 return None
@@ -256,7 +262,10 @@ def hinf_dob(plant: DelayPlant, w_t: control.TransferFunction, opts: HinfOptions
     results = [eng.solve(wb) for wb in grid]
     ok = [i for i, r in enumerate(results) if eng.acceptable(r)]
     if not ok:
-        best = min((r.rs_margin for r in results if r is not None), default=float("nan"))
+        if all(r is None for r in results):
+            raise InfeasibleError(f"H-infinity synthesis failed at every bandwidth tried "
+                                  f"({eng.last_error})")
+        best = min(r.rs_margin for r in results if r is not None)
         raise InfeasibleError(_limit_message(plant, w_t, opts, best))
     i = ok[-1]
     lo, best = grid[i], results[i]
