@@ -178,3 +178,22 @@ def test_console_script_runs_without_traceback(tmp_path):
     r = subprocess.run([sys.executable, "-m", "dobsyn.cli", "design", str(cfg)],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "Traceback" not in r.stderr and "unstable plant" in r.stderr
+
+
+def test_user_weights_override(tmp_path):
+    """A user W_S replaces the bandwidth search; a user W_T replaces the fit."""
+    cfg = tmp_path / "w.toml"
+    cfg.write_text(PROCESS + "[uncertainty]\nweight = { num = [0.5, 0.2], den = [0.25, 1.0] }\n"
+                   "[design]\nperformance_weight = { num = [0.5, 0.2], den = [1.0, 0.0002] }\n")
+    d = dobsyn.design(dobsyn.load_config(cfg))
+    np.testing.assert_allclose(d.performance_weight.den[0][0], [1.0, 0.0002])
+    np.testing.assert_allclose(d.uncertainty_weight.num[0][0], [0.5, 0.2])
+    assert d.weight_fit is None
+    assert d.passed, d.failures()
+
+
+def test_plant_from_python_control_objects():
+    import control
+    p = dobsyn.DelayPlant.from_tf(control.ss(control.tf([-1.0, 2.0], [1.0, 3.0, 2.0])), 0.2)
+    np.testing.assert_allclose(np.real(p.rhp_zeros), [2.0])
+    assert p.delay == 0.2 and p.relative_degree == 1

@@ -41,6 +41,12 @@ class DesignSpec:
     ms: float = 2.0
     es: float = 1e-4
     rolloff_frequency: float | None = None
+    performance_weight: control.TransferFunction | None = None  #: user W_S: bandwidth fixed
+
+    @property
+    def fixed(self) -> bool:
+        """True when the bandwidth is not searched (fixed wb or a user W_S)."""
+        return self.bandwidth is not None or self.performance_weight is not None
 
 
 @dataclass(frozen=True)
@@ -186,7 +192,8 @@ def _delay(t: Mapping[str, Any]) -> str | float:
 
 def _design(t: Mapping[str, Any]) -> DesignSpec:
     _keys(t, "design", {"bandwidth", "rs_target", "noise_gain", "max_order",
-                        "disturbance_frequencies", "peak", "ms", "es", "rolloff_frequency"})
+                        "disturbance_frequencies", "peak", "ms", "es", "rolloff_frequency",
+                        "performance_weight"})
     d = DesignSpec()
     bw = t.get("bandwidth", "max")
     if bw == "max":
@@ -213,7 +220,9 @@ def _design(t: Mapping[str, Any]) -> DesignSpec:
         ms=_number(t.get("ms", d.ms), "design.ms", lo=1.0),
         es=_number(t.get("es", d.es), "design.es", positive=True, hi=0.5),
         rolloff_frequency=None if roll is None else _number(roll, "design.rolloff_frequency",
-                                                            positive=True))
+                                                            positive=True),
+        performance_weight=(_tf(t["performance_weight"], "design.performance_weight")
+                            if "performance_weight" in t else None))
 
 
 def parse_config(doc: Mapping[str, Any]) -> Spec:

@@ -81,7 +81,7 @@ class Design:
 
     def failures(self) -> list[str]:
         d = self.spec.design
-        rs = d.rs_target if d.bandwidth is None else 1.0
+        rs = 1.0 if d.fixed else d.rs_target
         return self.certificates.failures(rs_target=rs, noise_gain=d.noise_gain)
 
     @property
@@ -176,13 +176,15 @@ def design(spec: Spec) -> Design:
     d = spec.design
     opts = HinfOptions(rs_target=d.rs_target, noise_gain=d.noise_gain, bandwidth=d.bandwidth,
                        max_order=d.max_order, disturbance_frequencies=d.disturbance_frequencies,
-                       peak=d.peak, ms=d.ms, es=d.es, rolloff_frequency=d.rolloff_frequency)
+                       peak=d.peak, ms=d.ms, es=d.es, rolloff_frequency=d.rolloff_frequency,
+                       performance_weight=d.performance_weight)
     res = hinf_dob(plant, w_t, opts)
     pre = imc_prefilter(plant, spec.prefilter_lambda)
     # verify on the fit members plus as many fresh draws (another seed): out of sample
     members = family.members() + family.members(family.sample_params(seed=spec.seed + 1))
     cert = certify(res.qfilter, family, w_t, members, gamma=res.gamma,
                    pade_order=res.pade_order, pade_error=res.pade_error)
-    ws = performance_weight(res.wb, d.ms, d.es, d.disturbance_frequencies, d.peak)
+    ws = (d.performance_weight if d.performance_weight is not None else
+          performance_weight(res.wb, d.ms, d.es, d.disturbance_frequencies, d.peak))
     return Design(spec, plant, res.qfilter, w_t, fit, ws, pre, cert, res,
                   time.perf_counter() - t0)

@@ -96,6 +96,14 @@ class DelayPlant:
                              "(Q cannot cancel it and Pn^{-1} is not proper-stable)")
         return plant
 
+    @classmethod
+    def from_tf(cls, sys, delay: float = 0.0) -> "DelayPlant":
+        """From a SISO python-control ``TransferFunction`` or ``StateSpace`` and a delay."""
+        tf = control.ss2tf(sys) if isinstance(sys, control.StateSpace) else control.tf(sys)
+        if tf.ninputs != 1 or tf.noutputs != 1:
+            raise InputError("plant", "only SISO plants are supported")
+        return cls.from_coefficients(tf.num[0][0], tf.den[0][0], delay)
+
     # ------------------------------------------------------------------ roots
     @cached_property
     def poles(self) -> np.ndarray:

@@ -53,6 +53,7 @@ class HinfOptions:
     pade_tol: float = 0.05              #: bound on the exact/Padé weighted-sensitivity gap / gamma
     pade_max: int = 12
     reduction_tol: float = 0.02         #: max_w |Q_red - Q_full| accepted
+    performance_weight: control.TransferFunction | None = None  #: user W_S (bandwidth fixed)
 
 
 @dataclass(frozen=True)
@@ -202,6 +203,8 @@ class _Engine:
 
     def ws(self, wb: float):
         o = self.opts
+        if o.performance_weight is not None:
+            return o.performance_weight
         return performance_weight(wb, o.ms, o.es, o.disturbance_frequencies, o.peak)
 
     def acceptable(self, res: HinfResult | None) -> bool:
@@ -235,7 +238,7 @@ class _Engine:
                              res.full_order,
                              hinf_norm((self.w_t,) + qf.q_factors),
                              hinf_norm(qf.q_over_pn_factors))
-            if o.bandwidth is not None or self.acceptable(red):
+            if o.bandwidth is not None or o.performance_weight is not None or self.acceptable(red):
                 return red
         return None
 
@@ -251,8 +254,8 @@ def hinf_dob(plant: DelayPlant, w_t: control.TransferFunction, opts: HinfOptions
     """
     _precheck(plant, w_t, opts)
     eng = _Engine(plant, w_t, opts)
-    if opts.bandwidth is not None:
-        res = eng.solve(float(opts.bandwidth))
+    if opts.bandwidth is not None or opts.performance_weight is not None:
+        res = eng.solve(float(opts.bandwidth or 0.0))
         if res is None:
             raise InfeasibleError(f"H-infinity synthesis failed at bandwidth {opts.bandwidth} rad/s")
         red = eng.reduce(res)
