@@ -13,6 +13,7 @@ pole/zero pairs it removed.
 from __future__ import annotations
 
 import ast
+import functools
 import math
 from dataclasses import dataclass
 from typing import Mapping
@@ -29,17 +30,28 @@ CANCEL_TOL = 1e-7
 
 def _trim(p: np.ndarray) -> np.ndarray:
     p = np.atleast_1d(np.asarray(p, dtype=float))
-    nz = np.flatnonzero(np.abs(p) > 0)
+    nz = np.flatnonzero(p)
     return p[nz[0]:] if nz.size else np.zeros(1)
+
+
+def _polyadd(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    # np.polyadd builds poly1d objects: this is the hot path of family sampling
+    if a.size < b.size:
+        a, b = b, a
+    out = a.copy()
+    out[a.size - b.size:] += b
+    return out
 
 
 def _same_up_to_scale(a: np.ndarray, b: np.ndarray) -> float | None:
     """Return c with a == c*b (relative tolerance), or None."""
-    if a.size != b.size or not np.any(b):
+    if a.size != b.size:
         return None
     k = int(np.argmax(np.abs(b)))
+    if b[k] == 0:
+        return None
     c = a[k] / b[k]
-    if np.allclose(a, c * b, rtol=0, atol=CANCEL_TOL * np.max(np.abs(a))):
+    if np.max(np.abs(a - c * b)) <= CANCEL_TOL * np.max(np.abs(a)):
         return float(c)
     return None
 
@@ -67,9 +79,9 @@ class Rational:
         k = self.cancelled + o.cancelled
         c = _same_up_to_scale(self.den, o.den)
         if c is not None:  # common denominator: keep it, do not square it
-            return _norm(np.polyadd(self.num, o.num * c), self.den, k)
-        return _norm(np.polyadd(np.polymul(self.num, o.den), np.polymul(o.num, self.den)),
-                     np.polymul(self.den, o.den), k)
+            return _norm(_polyadd(self.num, o.num * c), self.den, k)
+        return _norm(_polyadd(np.convolve(self.num, o.den), np.convolve(o.num, self.den)),
+                     np.convolve(self.den, o.den), k)
 
     def __neg__(self) -> "Rational":
         return Rational(-self.num, self.den, self.cancelled)
@@ -82,7 +94,7 @@ class Rational:
         # expressions such as G/(1 + K G) do not carry the open-loop poles twice.
         a, d, k1 = _cancel_pair(self.num, o.den)
         c, b, k2 = _cancel_pair(o.num, self.den)
-        return _norm(np.polymul(a, c), np.polymul(b, d), self.cancelled + o.cancelled + k1 + k2)
+        return _norm(np.convolve(a, c), np.convolve(b, d), self.cancelled + o.cancelled + k1 + k2)
 
     def inv(self) -> "Rational":
         if not np.any(self.num):
@@ -180,9 +192,18 @@ def _check_grammar(tree: ast.AST, field: str) -> None:
             raise _outside(node, field)
 
 
+@functools.lru_cache(maxsize=256)
+def _parse_cached(text: str, field: str) -> ast.AST:
+    return _parse_uncached(text, field)
+
+
 def _parse(text: str, field: str) -> ast.AST:
     if not isinstance(text, str):
         raise InputError(field, "must be a string expression")
+    return _parse_cached(text, field)  # families rebuild the same model many times
+
+
+def _parse_uncached(text: str, field: str) -> ast.AST:
     if len(text) > 10_000:
         raise InputError(field, "expression longer than 10000 characters")
     flat = " ".join(text.split())  # TOML multi-line strings are one expression

@@ -1,0 +1,600 @@
+"""Exact-delay time simulation of the DOB loop over a plant family (method.md Fig. 1).
+
+::
+
+    r -> [F] -u_r->(+)- u -[sat]- ua ->(+ d)-> [e^{-tau s}] -> [P] --y-->(+ n)-- y_m
+                    ^ -                                                      |
+                    |            +--[Q e^{-taun s}]<-- ua                    |
+                    +-- dhat <--(-)                                          |
+                                 +--[Q Pn^{-1}] <----------------------------+
+
+Delays are buffers of the sampled history, read at ``t - tau`` with the fractional part
+handled exactly for the hold in use; no Padé anywhere.  Rational blocks are advanced by
+their exact discretisations:
+
+* continuous DOB (default): every block's input is taken piecewise linear between the
+  samples (first-order hold, exact for piecewise-linear inputs, error O(dt^2) otherwise);
+* digital DOB (``sample_time`` Ts, a multiple of dt): Q e^{-taun s} and Q Pn^{-1} are a
+  discrete controller at Ts (Q e^{-taun s} step-invariant with the fractional delay exact,
+  Q Pn^{-1} by Tustin); the plant sees the held command (zero-order hold split exactly at
+  the fractional delay) plus the disturbance (first-order hold).
+
+Every delay in the loop must be at least dt (then no algebraic loop exists); shorter ones
+are rejected.  All members advance together in arrays of shape (members, states).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from concurrent.futures import Executor
+from dataclasses import dataclass, field
+from typing import Mapping, Sequence
+
+import control
+import numba
+import numpy as np
+import scipy.linalg
+import scipy.signal
+
+from .errors import InputError
+from .plant import DelayPlant
+
+__all__ = ["Signal", "Scenario", "LoopFilters", "SimulationResult", "simulate_batch",
+           "run_metrics", "discretize_foh", "discretize_zoh_split"]
+
+
+# ------------------------------------------------------------------------ signals
+@dataclass(frozen=True)
+class Signal:
+    """One exogenous signal: ``step``, ``ramp``, ``sine`` or ``array`` (summed in lists)."""
+
+    type: str
+    time: float = 0.0
+    value: float = 0.0       #: step height
+    slope: float = 0.0       #: ramp slope per second
+    amplitude: float = 0.0   #: sine amplitude
+    frequency: float = 0.0   #: sine frequency, rad/s
+    phase: float = 0.0       #: sine phase, rad
+    t: tuple = ()            #: array sample times (increasing)
+    values: tuple = ()       #: array values, linearly interpolated, held after the end
+
+    def __call__(self, t: np.ndarray) -> np.ndarray:
+        on = t >= self.time
+        if self.type == "step":
+            return np.where(on, self.value, 0.0)
+        if self.type == "ramp":
+            return np.where(on, self.slope * (t - self.time), 0.0)
+        if self.type == "sine":
+            return np.where(on, self.amplitude * np.sin(self.frequency * (t - self.time)
+                                                         + self.phase), 0.0)
+        return np.interp(t, np.asarray(self.t), np.asarray(self.values), left=0.0)
+
+
+def evaluate(signals: Sequence[Signal], t: np.ndarray) -> np.ndarray:
+    out = np.zeros_like(t)
+    for s in signals:
+        out = out + s(t)
+    return out
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """``[simulation]``: horizon, step, signals, noise, optional digital DOB and saturation."""
+
+    t_final: float = 30.0
+    dt: float = 0.001
+    sample_time: float | None = None
+    reference: tuple[Signal, ...] = ()
+    disturbance: tuple[Signal, ...] = (Signal("step", time=1.0, value=1.0),)
+    noise_std: float = 0.0
+    noise_seed: int = 0
+    u_min: float = -math.inf
+    u_max: float = math.inf
+    samples: int = 200
+    seed: int = 0
+
+    @property
+    def steps(self) -> int:
+        return int(round(self.t_final / self.dt))
+
+    def time(self) -> np.ndarray:
+        return np.arange(self.steps + 1) * self.dt
+
+    @property
+    def disturbance_start(self) -> float:
+        return min((s.time for s in self.disturbance), default=0.0)
+
+
+# --------------------------------------------------------------- discretisations
+def _expm_blocks(a: np.ndarray, b: np.ndarray, h: float) -> tuple[np.ndarray, ...]:
+    """``Phi = e^{Ah}``, ``Gam = int_0^h e^{As} ds B``, ``Lam = int_0^h e^{As}(h - s)/h ds B``
+    from one exponential of ``[[A, B, 0], [0, 0, I/h], [0, 0, 0]] h`` (Van Loan 1978)."""
+    n, m = a.shape[0], b.shape[1]
+    big = np.zeros((n + 2 * m, n + 2 * m))
+    big[:n, :n], big[:n, n:n + m] = a * h, b * h
+    big[n:n + m, n + m:] = np.eye(m)
+    e = scipy.linalg.expm(big)
+    return e[:n, :n], e[:n, n:n + m], e[:n, n + m:]
+
+
+def discretize_foh(a, b, h):
+    """Triangle-hold (FOH) step: ``x+ = Phi x + G0 v_k + G1 v_{k+1}`` for v linear on the step."""
+    phi, gam, lam = _expm_blocks(np.atleast_2d(a), np.atleast_2d(b), h)
+    return phi, gam - lam, lam
+
+
+def discretize_zoh_split(a, b, h, alpha):
+    """ZOH step with the input switching at ``alpha h``: ``x+ = Phi x + Ga v_old + Gb v_new``."""
+    a, b = np.atleast_2d(a), np.atleast_2d(b)
+    phi1, gam1, _ = _expm_blocks(a, b, alpha * h)
+    phi2, gam2, _ = _expm_blocks(a, b, (1 - alpha) * h)
+    return phi2 @ phi1, phi2 @ gam1, gam2
+
+
+def _ss(sys) -> tuple[np.ndarray, ...]:
+    """Balanced-scaling realisation of a SISO transfer function.
+
+    scipy's controllable canonical form, then a diagonal similarity (LAPACK gebal through
+    ``matrix_balance``) so that rows and columns of A have comparable norms.
+    """
+    a, b, c, d = scipy.signal.tf2ss(sys.num[0][0], sys.den[0][0])
+    a, b, c, d = (np.atleast_2d(np.asarray(x, float)) for x in (a, b, c, d))
+    if a.size == 0:
+        return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), d
+    _, (scale, _) = scipy.linalg.matrix_balance(a, permute=False, separate=True)
+    return a * (1 / scale)[:, None] * scale[None, :], b / scale[:, None], c * scale[None, :], d
+
+
+def _series(factors) -> tuple[np.ndarray, ...]:
+    """Realisation of ``prod factors`` as a cascade of each factor's realisation.
+
+    Building Q from its factors keeps every block small and well scaled; one companion
+    form of the product would have coefficients spanning many decades.
+    """
+    a, b, c, d = _ss(factors[0])
+    for f in factors[1:]:
+        a2, b2, c2, d2 = _ss(f)  # x2' = a2 x2 + b2 (c x + d v)
+        n1, n2 = a.shape[0], a2.shape[0]
+        big = np.zeros((n1 + n2, n1 + n2))
+        big[:n1, :n1], big[n1:, n1:], big[n1:, :n1] = a, a2, b2 @ c
+        b = np.vstack([b, b2 @ d])
+        c = np.hstack([d2 @ c, c2])
+        a, d = big, d2 @ d
+    return a, b, c, d
+
+
+# ---------------------------------------------------------------- loop filters
+@dataclass(frozen=True)
+class LoopFilters:
+    """What the simulator needs of a design: Q and Q Pn^{-1} as factors, F, and taun."""
+
+    q_factors: tuple
+    q_over_pn_factors: tuple
+    prefilter: control.TransferFunction
+    delay: float
+
+    @classmethod
+    def from_design(cls, design) -> "LoopFilters":
+        qf = design.qfilter
+        return cls(tuple(qf.q_factors), tuple(qf.q_over_pn_factors), design.prefilter.f,
+                   qf.delay)
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    t: np.ndarray
+    y: np.ndarray              #: (S, N) plant output
+    u: np.ndarray              #: (S, N) applied command
+    y_target: np.ndarray       #: (N,) nominal reference response A f e^{-taun s} r
+    params: list[dict]
+    metrics: list[dict]
+
+    def summary(self) -> dict:
+        iae = np.array([m["iae"] for m in self.metrics])
+        stable = np.array([m["stable"] for m in self.metrics])
+        ok = iae[stable]
+        return {"samples": len(self.metrics), "fraction_stable": float(np.mean(stable)),
+                "worst_iae": float(ok.max()) if ok.size else None,
+                "mean_iae": float(ok.mean()) if ok.size else None,
+                "nominal_iae": float(iae[0]),
+                "worst_peak": float(max(m["peak"] for m, s in zip(self.metrics, stable) if s))
+                if ok.size else None}
+
+
+# ---------------------------------------------------------------------- engine
+def _split_delay(delay: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """``delay = (m + f) h`` with integer m and f in [0, 1) (rounding noise snapped)."""
+    ratio = np.asarray(delay, float) / h
+    m = np.floor(ratio + 1e-9).astype(int)
+    f = ratio - m
+    f[np.abs(f) < 1e-9] = 0.0
+    return m, np.clip(f, 0.0, 1.0)
+
+
+def _require(ok: bool, what: str, delay: float, h: float) -> None:
+    if not ok:
+        raise InputError("simulation.dt", f"{what} {delay:g} s is shorter than dt = {h:g} s "
+                         "(the loop would be algebraic); reduce dt")
+
+
+@dataclass
+class _PlantBank:
+    """Discretised members padded to a common order: x+ = Phi x + sum_i G[:, i] v_i."""
+
+    phi: np.ndarray   # (S, n, n)
+    g: np.ndarray     # (S, 4, n): FOH (G0, G1) then ZOH split (Ga, Gb)
+    c: np.ndarray     # (S, n)
+    d: np.ndarray     # (S,)
+
+    @classmethod
+    def build(cls, plants: Sequence[DelayPlant], dt: float, frac: np.ndarray) -> "_PlantBank":
+        S, n = len(plants), max(1, max(p.order for p in plants))
+        bank = cls(np.zeros((S, n, n)), np.zeros((S, 4, n)), np.zeros((S, n)), np.zeros(S))
+        for i, p in enumerate(plants):
+            a, b, c, d = _ss(p.tf)
+            bank.d[i] = d[0, 0]
+            k = a.shape[0]
+            if k == 0:
+                continue
+            phi, g0, g1 = discretize_foh(a, b, dt)
+            _, ga, gb = discretize_zoh_split(a, b, dt, frac[i])
+            bank.phi[i, :k, :k] = phi
+            bank.g[i, :, :k] = np.stack([g0[:, 0], g1[:, 0], ga[:, 0], gb[:, 0]])
+            bank.c[i, :k] = c[0]
+        return bank
+
+
+@dataclass(frozen=True)
+class _Exogenous:
+    """Exogenous inputs split into a staircase (steps: exact by a split ZOH) and a smooth
+    part (FOH), sampled on the grid; ``*_stair[k]`` is the value on [t_k, t_{k+1})."""
+
+    d_stair: np.ndarray
+    d_smooth: np.ndarray
+    ur_stair: np.ndarray    # D_F * (steps of r)
+    ur_smooth: np.ndarray   # the rest of F r
+
+    @classmethod
+    def build(cls, filters: LoopFilters, sc: Scenario) -> "_Exogenous":
+        t = sc.time()
+        steps = lambda sigs: evaluate([s for s in sigs if s.type == "step"], t)
+        rest = lambda sigs: evaluate([s for s in sigs if s.type != "step"], t)
+        a, b, c, d = _ss(filters.prefilter)
+        r_stair = steps(sc.reference)
+        dF = float(d[0, 0])
+        # strictly proper part of F driven by the steps: exact ZOH; the rest of r: FOH
+        sp = _zoh_filter((a, b, c, np.zeros_like(d)), r_stair, sc.dt)
+        ur_smooth = sp + _foh_filter(filters.prefilter, rest(sc.reference), sc.dt)
+        return cls(steps(sc.disturbance), rest(sc.disturbance), dF * r_stair, ur_smooth)
+
+
+@numba.njit(cache=True, parallel=True, fastmath={"reassoc", "contract", "arcp"})
+def _kernel(phi, g, c, dp, m_p, f_p,                     # plant bank (S, ...)
+            q_phi, q_g0, q_g1, q_ga, q_gb, qc, mq, fq,     # Q e^{-taun s} at dt (FOH + split)
+            p_phi, p_g0, p_g1, c2, d2,                     # Q Pn^-1 at dt (FOH)
+            qd_phi, qd_ga, qd_gb, mq_ts,                   # digital: Q e^{-taun s} at Ts
+            a2d, b2d, c2d, d2d, r_every,                   # digital: Q Pn^-1, Tustin at Ts
+            w_stair, w_smooth, q_stair, ur_stair, ur_smooth, noise,
+            u_min, u_max, saturating, digital):
+    """Per member, per step: the loop of the module docstring (members in parallel)."""
+    S, N1 = noise.shape
+    N = N1 - 1
+    n, n1, n2 = phi.shape[1], q_phi.shape[0], p_phi.shape[0]
+    y_out = np.zeros((S, N1))
+    u_out = np.zeros((S, N1))
+    for i in numba.prange(S):
+        m, f = m_p[i], f_p[i]
+        xp, xn = np.zeros(n), np.zeros(n)
+        x1, x1n = np.zeros(n1), np.zeros(n1)
+        x2, x2n = np.zeros(n2), np.zeros(n2)
+        U = np.zeros(N1 + 1)                  # u_cont (continuous) or held command (digital)
+        uc = np.zeros(N // max(r_every, 1) + 2)
+        ym_prev = noise[i, 0]
+        if digital:
+            q2 = d2d * ym_prev
+            U[0] = min(max(ur_stair[0] + ur_smooth[0] - q2, u_min), u_max)
+            uc[0] = U[0]
+            for a in range(n1):
+                x1n[a] = qd_gb[a] * (uc[0] if mq_ts == 0 else 0.0)
+            for a in range(n2):
+                s_ = b2d[a] * ym_prev
+                for b_ in range(n2):
+                    s_ += a2d[a, b_] * x2[b_]
+                x2n[a] = s_
+            x1[:], x2[:] = x1n, x2n
+        else:
+            v = ur_smooth[0] - d2 * ym_prev
+            if saturating:
+                v = min(max(v + ur_stair[0], u_min), u_max)
+            U[0] = v
+        for k in range(N):
+            ks = k - m
+            so = w_stair[ks - 1] if ks >= 1 else 0.0
+            sn = w_stair[ks] if ks >= 0 else 0.0
+            s0 = (1 - f) * (w_smooth[ks] if ks >= 0 else 0.0) + f * (w_smooth[ks - 1] if ks >= 1 else 0.0)
+            s1 = (1 - f) * (w_smooth[ks + 1] if ks >= -1 else 0.0) + f * (w_smooth[ks] if ks >= 0 else 0.0)
+            if digital:
+                uo = U[ks - 1] if ks >= 1 else 0.0
+                un = U[ks] if ks >= 0 else 0.0
+                ea, eb, e0, e1 = so + uo, sn + un, s0, s1
+                v1 = (un if f > 0 else (U[ks + 1] if ks >= -1 else 0.0))
+            else:
+                a0 = (1 - f) * (U[ks] if ks >= 0 else 0.0) + f * (U[ks - 1] if ks >= 1 else 0.0)
+                a1 = (1 - f) * (U[ks + 1] if ks >= -1 else 0.0) + f * (U[ks] if ks >= 0 else 0.0)
+                ea, eb, e0, e1 = so, sn, s0 + a0, s1 + a1
+                v1 = a1
+            v1 += (sn if f > 0 else (w_stair[ks + 1] if ks >= -1 else 0.0)) + s1
+            yk = dp[i] * v1
+            for a in range(n):
+                s_ = g[i, 0, a] * e0 + g[i, 1, a] * e1 + g[i, 2, a] * ea + g[i, 3, a] * eb
+                for b_ in range(n):
+                    s_ += phi[i, a, b_] * xp[b_]
+                xn[a] = s_
+                yk += c[i, a] * s_
+            xp[:] = xn
+            y_out[i, k + 1] = yk
+            ym = yk + noise[i, k + 1]
+            if digital:
+                if (k + 1) % r_every == 0:
+                    j = (k + 1) // r_every
+                    q1 = 0.0
+                    for a in range(n1):
+                        q1 += qc[a] * x1[a]
+                    q2 = d2d * ym
+                    for a in range(n2):
+                        q2 += c2d[a] * x2[a]
+                    uj = min(max(ur_stair[k + 1] + ur_smooth[k + 1] - (q2 - q1), u_min), u_max)
+                    uc[j] = uj
+                    jj = j - mq_ts
+                    uo_c = uc[jj - 1] if jj >= 1 else 0.0
+                    un_c = uc[jj] if jj >= 0 else 0.0
+                    for a in range(n1):
+                        s_ = qd_ga[a] * uo_c + qd_gb[a] * un_c
+                        for b_ in range(n1):
+                            s_ += qd_phi[a, b_] * x1[b_]
+                        x1n[a] = s_
+                    for a in range(n2):
+                        s_ = b2d[a] * ym
+                        for b_ in range(n2):
+                            s_ += a2d[a, b_] * x2[b_]
+                        x2n[a] = s_
+                    x1[:], x2[:] = x1n, x2n
+                    U[k + 1] = uj
+                else:
+                    U[k + 1] = U[k]
+            else:
+                kq = k - mq
+                uq0 = (1 - fq) * (U[kq] if kq >= 0 else 0.0) + fq * (U[kq - 1] if kq >= 1 else 0.0)
+                uq1 = (1 - fq) * (U[kq + 1] if kq >= -1 else 0.0) + fq * (U[kq] if kq >= 0 else 0.0)
+                qo = q_stair[kq - 1] if kq >= 1 else 0.0
+                qn = q_stair[kq] if kq >= 0 else 0.0
+                q1 = 0.0
+                for a in range(n1):
+                    s_ = q_g0[a] * uq0 + q_g1[a] * uq1 + q_ga[a] * qo + q_gb[a] * qn
+                    for b_ in range(n1):
+                        s_ += q_phi[a, b_] * x1[b_]
+                    x1n[a] = s_
+                    q1 += qc[a] * s_
+                q2 = d2 * ym
+                for a in range(n2):
+                    s_ = p_g0[a] * ym_prev + p_g1[a] * ym
+                    for b_ in range(n2):
+                        s_ += p_phi[a, b_] * x2[b_]
+                    x2n[a] = s_
+                    q2 += c2[a] * s_
+                x1[:], x2[:] = x1n, x2n
+                v = ur_smooth[k + 1] - (q2 - q1)
+                if saturating:
+                    v = min(max(v + ur_stair[k + 1], u_min), u_max)
+                U[k + 1] = v
+            ym_prev = ym
+        for k in range(N1):
+            u_out[i, k] = U[k] + (0.0 if (digital or saturating) else ur_stair[k])
+    return y_out, u_out
+
+
+def member_noise(sc: Scenario, first: int, count: int) -> np.ndarray:
+    """Measurement noise of members first..first+count-1: one seeded stream per member."""
+    out = np.zeros((count, sc.steps + 1))
+    if sc.noise_std > 0:
+        for j in range(count):
+            rng = np.random.default_rng(np.random.SeedSequence([sc.noise_seed, first + j]))
+            out[j] = sc.noise_std * rng.standard_normal(sc.steps + 1)
+    return out
+
+
+def _simulate_chunk(plants: Sequence[DelayPlant], filters: LoopFilters, sc: Scenario,
+                    first: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Discretise every block and run the compiled loop; returns y, u (S, N + 1).
+
+    The command is ``u = u_stair + u_cont``: ``u_stair`` (the prefilter's jump at reference
+    steps) is exogenous and enters each block by the split ZOH, exactly; ``u_cont`` is
+    continuous and enters by FOH.  With saturation the split is not linear, so the
+    clipped command enters by FOH whole (O(dt) at its jumps).
+    """
+    dt, N = sc.dt, sc.steps
+    digital = sc.sample_time is not None
+    saturating = math.isfinite(sc.u_min) or math.isfinite(sc.u_max)
+    noise = member_noise(sc, first, len(plants))
+    ex = _Exogenous.build(filters, sc)
+    m_p, f_p = _split_delay(np.array([p.delay for p in plants]), dt)
+    mq, fq = (v[0] for v in _split_delay(np.array([filters.delay]), dt))
+    bank = _PlantBank.build(plants, dt, f_p)
+    if digital:
+        _require(bool(np.all((m_p >= 1) | (bank.d == 0))), "the delay of a biproper plant",
+                 min(p.delay for p in plants), dt)
+        r_every = int(round(sc.sample_time / dt))
+        ts = r_every * dt
+        mq_ts, fq_ts = (v[0] for v in _split_delay(np.array([filters.delay]), ts))
+    else:
+        _require(bool(np.all(m_p >= 1)), "a plant delay", min(p.delay for p in plants), dt)
+        _require(mq >= 1, "the nominal delay", filters.delay, dt)
+        r_every, ts, mq_ts, fq_ts = 1, dt, 0, 0.0
+    qa, qb, qc, _ = _series(filters.q_factors)
+    q_phi, q_g0, q_g1 = discretize_foh(qa, qb, dt)
+    _, q_ga, q_gb = discretize_zoh_split(qa, qb, dt, fq)
+    qd_phi, qd_ga, qd_gb = discretize_zoh_split(qa, qb, ts, fq_ts)
+    a2, b2, c2, d2 = _series(filters.q_over_pn_factors)
+    p_phi, p_g0, p_g1 = discretize_foh(a2, b2, dt)
+    a2d, b2d, c2d, d2d, _ = scipy.signal.cont2discrete((a2, b2, c2, d2), ts, method="bilinear")
+    stair_u = np.zeros(N + 1) if saturating else ex.ur_stair
+    col = lambda v: np.ascontiguousarray(v[:, 0])
+    return _kernel(bank.phi, bank.g, bank.c, bank.d, m_p.astype(np.int64), f_p,
+                   q_phi, col(q_g0), col(q_g1), col(q_ga), col(q_gb), qc[0].copy(),
+                   int(mq), float(fq), p_phi, col(p_g0), col(p_g1), c2[0].copy(), float(d2[0, 0]),
+                   qd_phi, col(qd_ga), col(qd_gb), int(mq_ts),
+                   np.ascontiguousarray(a2d), col(b2d), c2d[0].copy(), float(d2d[0, 0]),
+                   int(r_every),
+                   ex.d_stair + (0.0 if (saturating or digital) else ex.ur_stair), ex.d_smooth,
+                   stair_u, ex.ur_stair, ex.ur_smooth, noise,
+                   float(sc.u_min), float(sc.u_max), saturating, digital)
+
+
+@numba.njit(cache=True)
+def _run_lti(phi, g0, g1, c, d, x):
+    """x+ = phi x + g0 v_k + g1 v_{k+1},  y_k = c x_k + d v_k  for one input sequence."""
+    n = phi.shape[0]
+    st, nxt = np.zeros(n), np.zeros(n)
+    out = np.empty_like(x)
+    out[0] = d * x[0]
+    for k in range(x.size - 1):
+        acc = d * x[k + 1]
+        for a in range(n):
+            s_ = g0[a] * x[k] + g1[a] * x[k + 1]
+            for b in range(n):
+                s_ += phi[a, b] * st[b]
+            nxt[a] = s_
+            acc += c[a] * s_
+        st[:] = nxt
+        out[k + 1] = acc
+    return out
+
+
+def _zoh_filter(abcd, x: np.ndarray, dt: float) -> np.ndarray:
+    """Response of a continuous block to x held constant on each step (exact for steps)."""
+    a, b, c, d = abcd
+    if a.shape[0] == 0:
+        return d[0, 0] * x
+    phi, gam, _ = _expm_blocks(a, b, dt)
+    return _run_lti(phi, gam[:, 0].copy(), np.zeros(a.shape[0]), c[0].copy(), float(d[0, 0]), x)
+
+
+def _foh_filter(sys, x: np.ndarray, dt: float) -> np.ndarray:
+    """Response of a continuous block to samples x taken piecewise linear (FOH)."""
+    a, b, c, d = _ss(sys)
+    if a.shape[0] == 0:
+        return d[0, 0] * x
+    phi, g0, g1 = discretize_foh(a, b, dt)
+    return _run_lti(phi, g0[:, 0].copy(), g1[:, 0].copy(), c[0].copy(), float(d[0, 0]), x)
+
+
+# --------------------------------------------------------------------- metrics
+@numba.njit(cache=True, parallel=True)
+def _metrics_kernel(t, y, target, u, t_dist, band):
+    """One pass per run over e = y - target and u; columns as in :func:`run_metrics`."""
+    S, N1 = y.shape
+    out = np.zeros((S, 8))   # iae, ise, peak, settle, u_rms, u_peak, stable, finite
+    n5 = max(N1 // 5, 1)
+    for i in numba.prange(S):
+        iae = ise = peak = usq = upk = emax = last = before = 0.0
+        finite = True
+        prev = 0.0
+        for k in range(N1):
+            e = abs(y[i, k] - target[k])
+            uk = abs(u[i, k])
+            if not (np.isfinite(e) and np.isfinite(uk)):
+                finite = False
+                break
+            if k > 0:
+                h = t[k] - t[k - 1]
+                iae += 0.5 * h * (e + prev)
+                ise += 0.5 * h * (e * e + prev * prev)
+            prev = e
+            usq += uk * uk
+            upk = max(upk, uk)
+            emax = max(emax, e)
+            if t[k] >= t_dist:
+                peak = max(peak, e)
+            if k >= N1 - n5:
+                last = max(last, e)
+            elif k >= N1 - 2 * n5:
+                before = max(before, e)
+        settle = -1.0    # -1: did not settle by the end
+        if finite:
+            settle = 0.0
+            for k in range(N1 - 1, -1, -1):
+                if t[k] < t_dist:
+                    break
+                if abs(y[i, k] - target[k]) > band * peak:
+                    settle = t[k + 1] - t_dist if k < N1 - 1 else -1.0
+                    break
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = iae, ise, peak, settle
+        out[i, 4], out[i, 5] = np.sqrt(usq / N1), upk
+        out[i, 6] = 1.0 if (finite and emax < 1e6 and last <= 2 * before + 1e-9) else 0.0
+        out[i, 7] = 1.0 if finite else 0.0
+    return out
+
+
+def run_metrics(t: np.ndarray, y: np.ndarray, target: np.ndarray, u: np.ndarray,
+                t_dist: float, settle_band: float = 0.05) -> list[dict]:
+    """Metrics per run from ``e = y - target`` and the applied command ``u`` (rows = runs).
+
+    * ``iae = int |e| dt``, ``ise = int e^2 dt`` (trapezoid) over the whole run;
+    * ``peak = max |e|`` for t >= t_dist (first disturbance onset);
+    * ``settling_time``: from t_dist until |e| last leaves ``settle_band * peak``
+      (None if it is still outside at the end);
+    * ``u_rms``, ``u_peak`` of the applied command;
+    * ``stable``: finite, |e| < 1e6, and the last fifth of the run no larger than twice
+      the fifth before it (bounded and not growing).
+    """
+    m = _metrics_kernel(np.asarray(t, float), np.atleast_2d(y), np.asarray(target, float),
+                        np.atleast_2d(u), float(t_dist), float(settle_band))
+    inf = float("inf")
+    return [{"iae": r[0] if r[7] else inf, "ise": r[1] if r[7] else inf,
+             "peak": r[2] if r[7] else inf, "settling_time": None if r[3] < 0 else float(r[3]),
+             "u_rms": r[4] if r[7] else inf, "u_peak": r[5] if r[7] else inf,
+             "stable": bool(r[6])} for r in m.tolist()]
+
+
+# ------------------------------------------------------------------------ batch
+def target_response(filters: LoopFilters, nominal: DelayPlant, sc: Scenario) -> np.ndarray:
+    """Nominal reference response ``Pn e^{-taun s} F r`` (= A f e^{-taun s} r), FOH, exact delay."""
+    t = sc.time()
+    ur = _foh_filter(filters.prefilter, evaluate(sc.reference, t), sc.dt)
+    y = _foh_filter(nominal.tf, ur, sc.dt)
+    return np.interp(t - nominal.delay, t, y, left=0.0)
+
+
+def simulate_batch(filters: LoopFilters, nominal: DelayPlant, plants: Sequence[DelayPlant],
+                   scenario: Scenario, params: Sequence[Mapping[str, float]] | None = None,
+                   executor: Executor | None = None, chunk: int = 250,
+                   progress: bool = False) -> SimulationResult:
+    """Simulate every plant in the DOB loop; metrics on ``e = y - y_target``.
+
+    ``y_target`` is the nominal reference response, so ``e`` holds the disturbance
+    response plus the model-mismatch error.  Member i's noise comes from the stream
+    ``SeedSequence([noise_seed, i])``, so it is the same whatever the chunking or the
+    executor.  ``executor`` (any ``concurrent.futures.Executor``) receives chunks of
+    ``chunk`` members.
+    """
+    sc = scenario
+    S = len(plants)
+    slices = [slice(i, min(i + chunk, S)) for i in range(0, S, chunk)]
+    if executor is None:
+        parts = []
+        for n_done, s in enumerate(slices, 1):
+            parts.append(_simulate_chunk(plants[s], filters, sc, s.start))
+            if progress:
+                print(f"\r  simulated {s.stop}/{S} plants", end="" if n_done < len(slices)
+                      else "\n", file=sys.stderr, flush=True)
+    else:
+        futs = [executor.submit(_simulate_chunk, list(plants[s]), filters, sc, s.start)
+                for s in slices]
+        parts = [f.result() for f in futs]
+    y = parts[0][0] if len(parts) == 1 else np.concatenate([p[0] for p in parts])
+    u = parts[0][1] if len(parts) == 1 else np.concatenate([p[1] for p in parts])
+    t = sc.time()
+    target = target_response(filters, nominal, sc)
+    metrics = run_metrics(t, y, target, u, sc.disturbance_start)
+    return SimulationResult(t, y, u, target, list(params or [{}] * S), metrics)
