@@ -8,15 +8,23 @@ Nothing is written unless the command succeeds.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 from pathlib import Path
 
+import json
+import time
+
+import numpy as np
+
+from . import __version__
 from .config import load_config
-from .design import design
+from .design import design, spec_fingerprint
 from .errors import DobsynError, InfeasibleError, InputError
 from .examples import example_names, example_path
-from .files import write_json_atomic
+from .files import write_json_atomic, write_npz_atomic
+from .simulate import LoopFilters, run_simulation
 
 __all__ = ["main"]
 
@@ -33,16 +41,91 @@ def _config_path(args) -> Path:
     return Path(args.config)
 
 
-def _cmd_design(args) -> int:
-    spec = load_config(_config_path(args))
+def _certified_design(spec):
     d = design(spec)
     print(d.summary())
     failures = d.failures()
     if failures:
         raise InfeasibleError("design does not pass its certificates: " + "; ".join(failures))
+    return d
+
+
+def _cmd_design(args) -> int:
+    d = _certified_design(load_config(_config_path(args)))
     out = write_json_atomic(Path(args.out) / "design.json", d.to_dict())
     print(f"wrote {out}")
     return 0
+
+
+def _load_design_json(path: Path, spec) -> dict:
+    """design.json of this configuration, or InputError naming what does not match."""
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise InputError("design.json", f"cannot read {path}: {e}") from None
+    if not isinstance(doc, dict):
+        raise InputError("design.json", "is not a JSON object")
+    if doc.get("dobsyn_version", "").split(".")[:2] != __version__.split(".")[:2]:
+        raise InputError("design.json", f"was written by dobsyn {doc.get('dobsyn_version')!r}, "
+                         f"this is {__version__}; design again")
+    if doc.get("spec_fingerprint") != spec_fingerprint(spec):
+        raise InputError("design.json", f"{path} was designed for another plant family than "
+                         "this configuration; run 'dobsyn design' again or use another --out")
+    return doc
+
+
+def _jsonable(x):
+    """inf/nan -> None so that the JSON is strict."""
+    if isinstance(x, float) and not np.isfinite(x):
+        return None
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    return x
+
+
+def _cmd_simulate(args) -> int:
+    spec = load_config(_config_path(args))
+    if args.samples is not None and args.samples < 1:
+        raise InputError("--samples", f"must be >= 1, got {args.samples}")
+    out = Path(args.out)
+    design_file = out / "design.json"
+    new_design = None
+    if design_file.exists():
+        filters = LoopFilters.from_json(_load_design_json(design_file, spec))
+        print(f"design     read from {design_file}")
+    else:
+        new_design = _certified_design(spec)
+        filters = LoopFilters.from_design(new_design)
+    t0 = time.perf_counter()
+    res = run_simulation(filters, spec, args.samples, args.seed, progress=True)
+    elapsed = time.perf_counter() - t0
+    names = list(spec.uncertain)
+    summary = res.summary()
+    doc = {"dobsyn_version": __version__, "spec_fingerprint": spec_fingerprint(spec),
+           "scenario": _jsonable(dataclasses.asdict(spec.simulation)),
+           "param_names": names, "summary": summary,
+           "samples": [{"params": p, "metrics": m} for p, m in zip(res.params, res.metrics)],
+           "elapsed_s": elapsed}
+    if new_design is not None:
+        write_json_atomic(design_file, new_design.to_dict())
+    write_json_atomic(out / "simulation.json", _jsonable(doc))
+    if args.save_trajectories:
+        write_npz_atomic(out / "trajectories.npz", t=res.t, y=res.y, u=res.u,
+                         params=np.array([[p[k] for k in names] for p in res.params]).reshape(
+                             len(res.params), len(names)),
+                         param_names=np.array(names, dtype=str))
+    print(f"simulated  {summary['samples']} plants in {elapsed:.2f} s: "
+          f"{100 * summary['fraction_stable']:.1f} % stable, worst IAE "
+          f"{_fmt(summary['worst_iae'])}, mean IAE {_fmt(summary['mean_iae'])}, "
+          f"nominal IAE {_fmt(summary['nominal_iae'])}")
+    print(f"wrote {out / 'simulation.json'}")
+    return 0
+
+
+def _fmt(x) -> str:
+    return "n/a" if x is None else f"{x:.4g}"
 
 
 def _cmd_examples(args) -> int:
@@ -60,6 +143,17 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--example", help="use a shipped example instead (see 'dobsyn examples')")
     d.add_argument("--out", default="out", help="output folder (default: out)")
     d.set_defaults(func=_cmd_design)
+    s = sub.add_parser("simulate", help="simulate the family with exact delays; writes "
+                       "DIR/simulation.json (designs first unless DIR/design.json exists)")
+    s.add_argument("config", nargs="?", help="TOML configuration file")
+    s.add_argument("--example", help="use a shipped example instead")
+    s.add_argument("--out", default="out", help="output folder (default: out)")
+    s.add_argument("--samples", type=int, help="random family members besides nominal and "
+                   "corners (default: [simulation] samples)")
+    s.add_argument("--seed", type=int, help="seed of the family draws")
+    s.add_argument("--save-trajectories", action="store_true",
+                   help="also write DIR/trajectories.npz (t, y, u, params, param_names)")
+    s.set_defaults(func=_cmd_simulate)
     e = sub.add_parser("examples", help="list the shipped example configurations")
     e.set_defaults(func=_cmd_examples)
     return p

@@ -17,6 +17,7 @@ import numpy as np
 
 from .errors import InputError
 from .family import PlantFamily, PlantModel
+from .simulate import Scenario, Signal
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -62,7 +63,7 @@ class Spec:
     weight_order: int = 4                             #: max order of the fitted W_T
     design: DesignSpec = DesignSpec()
     prefilter_lambda: float | None = None
-    simulation: Mapping[str, Any] = field(default_factory=dict)  #: raw [simulation] table
+    simulation: Scenario = Scenario()
 
     def family(self) -> PlantFamily:
         return PlantFamily(self.model, dict(self.nominal), dict(self.uncertain),
@@ -225,6 +226,77 @@ def _design(t: Mapping[str, Any]) -> DesignSpec:
                             if "performance_weight" in t else None))
 
 
+_SIGNAL_KEYS = {"step": {"time", "value"}, "ramp": {"time", "slope"},
+                "sine": {"time", "amplitude", "frequency", "phase"}, "array": {"t", "values"}}
+
+
+def _signal(v: Any, fld: str) -> Signal:
+    t = _table(v, fld)
+    kind = t.get("type")
+    if kind not in _SIGNAL_KEYS:
+        raise InputError(f"{fld}.type", f"unknown signal type {kind!r} (allowed: "
+                         f"{', '.join(_SIGNAL_KEYS)})")
+    _keys(t, fld, _SIGNAL_KEYS[kind] | {"type"})
+    if kind == "array":
+        ts = [_number(x, f"{fld}.t[{i}]") for i, x in enumerate(_list(t.get("t"), f"{fld}.t"))]
+        vs = [_number(x, f"{fld}.values[{i}]")
+              for i, x in enumerate(_list(t.get("values"), f"{fld}.values"))]
+        if len(ts) != len(vs):
+            raise InputError(fld, "t and values must have the same length")
+        if any(b <= a for a, b in zip(ts, ts[1:])):
+            raise InputError(f"{fld}.t", "must be strictly increasing")
+        return Signal("array", t=tuple(ts), values=tuple(vs))
+    nums = {k: _number(t[k], f"{fld}.{k}") for k in _SIGNAL_KEYS[kind] if k in t}
+    if nums.get("time", 0.0) < 0:
+        raise InputError(f"{fld}.time", "must be >= 0")
+    if kind == "sine" and nums.get("frequency", 0.0) <= 0:
+        raise InputError(f"{fld}.frequency", "must be > 0 (rad/s)")
+    return Signal(kind, **nums)
+
+
+def _signals(v: Any, fld: str) -> tuple[Signal, ...]:
+    if isinstance(v, list):
+        return tuple(_signal(x, f"{fld}[{i}]") for i, x in enumerate(v))
+    return (_signal(v, fld),)
+
+
+def parse_simulation(t: Mapping[str, Any]) -> Scenario:
+    """``[simulation]``; every key optional (defaults of :class:`~dobsyn.simulate.Scenario`)."""
+    _keys(t, "simulation", {"t_final", "dt", "sample_time", "reference", "disturbance",
+                            "noise", "samples", "seed", "saturation"})
+    d = Scenario()
+    dt = _number(t.get("dt", d.dt), "simulation.dt", positive=True)
+    t_final = _number(t.get("t_final", d.t_final), "simulation.t_final", positive=True)
+    if t_final < dt:
+        raise InputError("simulation.t_final", f"{t_final:g} is shorter than dt = {dt:g}")
+    if t_final / dt > 5e7:
+        raise InputError("simulation.dt", "more than 5e7 steps: raise dt or shorten t_final")
+    ts = t.get("sample_time")
+    if ts is not None:
+        ts = _number(ts, "simulation.sample_time", positive=True)
+        r = ts / dt
+        if r < 1 - 1e-9 or abs(r - round(r)) > 1e-6:
+            raise InputError("simulation.sample_time", f"must be a whole multiple of dt = {dt:g}")
+    noise = _table(t.get("noise", {}), "simulation.noise")
+    _keys(noise, "simulation.noise", {"std", "seed"})
+    sat = _table(t.get("saturation", {}), "simulation.saturation")
+    _keys(sat, "simulation.saturation", {"min", "max"})
+    u_min = _number(sat.get("min", -1e300), "simulation.saturation.min")
+    u_max = _number(sat.get("max", 1e300), "simulation.saturation.max")
+    if u_min >= u_max:
+        raise InputError("simulation.saturation", "min must be below max")
+    return Scenario(
+        t_final=t_final, dt=dt, sample_time=ts,
+        reference=_signals(t["reference"], "simulation.reference") if "reference" in t else (),
+        disturbance=(_signals(t["disturbance"], "simulation.disturbance")
+                     if "disturbance" in t else d.disturbance),
+        noise_std=_number(noise.get("std", 0.0), "simulation.noise.std", lo=0.0),
+        noise_seed=_integer(noise.get("seed", 0), "simulation.noise.seed", 0, 2 ** 63 - 1),
+        u_min=u_min if "min" in sat else -math.inf, u_max=u_max if "max" in sat else math.inf,
+        samples=_integer(t.get("samples", d.samples), "simulation.samples", 1, 1_000_000),
+        seed=_integer(t.get("seed", d.seed), "simulation.seed", 0, 2 ** 63 - 1))
+
+
 def parse_config(doc: Mapping[str, Any]) -> Spec:
     """Validate a parsed TOML document into a :class:`Spec` (builds the nominal plant)."""
     _keys(doc, "", _SECTIONS)
@@ -244,7 +316,7 @@ def parse_config(doc: Mapping[str, Any]) -> Spec:
         design=_design(_table(doc.get("design", {}), "design")),
         prefilter_lambda=(None if "lambda" not in pre
                           else _number(pre["lambda"], "prefilter.lambda", positive=True)),
-        simulation=_table(doc.get("simulation", {}), "simulation"))
+        simulation=parse_simulation(_table(doc.get("simulation", {}), "simulation")))
     fam = spec.family()  # validates the nominal plant (stable, proper, ...)
     fam.members(fam.corner_params())  # and every corner of the family
     if weight is None and not uncertain:

@@ -41,7 +41,8 @@ from .errors import InputError
 from .plant import DelayPlant
 
 __all__ = ["Signal", "Scenario", "LoopFilters", "SimulationResult", "simulate_batch",
-           "run_metrics", "discretize_foh", "discretize_zoh_split"]
+           "simulate", "run_simulation", "family_run_params", "run_metrics", "member_noise",
+           "discretize_foh", "discretize_zoh_split"]
 
 
 # ------------------------------------------------------------------------ signals
@@ -179,6 +180,21 @@ class LoopFilters:
         qf = design.qfilter
         return cls(tuple(qf.q_factors), tuple(qf.q_over_pn_factors), design.prefilter.f,
                    qf.delay)
+
+    @classmethod
+    def from_json(cls, d: Mapping) -> "LoopFilters":
+        """From a design.json document: Q rebuilt from its stored factors (A, Gr, R)."""
+        from .loop import QFilter
+        try:
+            p = d["plant"]
+            plant = DelayPlant.from_coefficients(p["num"], p["den"], p["delay"])
+            tf = lambda k: control.tf(k["num"], k["den"])
+            fac = d["q_factors"]
+            qf = QFilter.from_structure(plant, tf(fac["rolloff"]), tf(fac["r"]))
+            return cls(tuple(qf.q_factors), tuple(qf.q_over_pn_factors), tf(d["prefilter"]),
+                       plant.delay)
+        except (KeyError, TypeError, ValueError) as e:
+            raise InputError("design.json", f"missing or malformed entry ({e})") from None
 
 
 @dataclass(frozen=True)
@@ -598,3 +614,32 @@ def simulate_batch(filters: LoopFilters, nominal: DelayPlant, plants: Sequence[D
     target = target_response(filters, nominal, sc)
     metrics = run_metrics(t, y, target, u, sc.disturbance_start)
     return SimulationResult(t, y, u, target, list(params or [{}] * S), metrics)
+
+
+def family_run_params(spec, samples: int | None = None, seed: int | None = None) -> list[dict]:
+    """Nominal first, then the interval corners, then ``samples`` seeded uniform draws."""
+    fam = spec.family()
+    sc = spec.simulation
+    n = sc.samples if samples is None else samples
+    return ([dict(spec.nominal)] + fam.corner_params()
+            + fam.sample_params(n, seed=sc.seed if seed is None else seed))
+
+
+def run_simulation(filters: LoopFilters, spec, samples: int | None = None,
+                   seed: int | None = None, executor: Executor | None = None,
+                   progress: bool = False) -> SimulationResult:
+    """Simulate ``spec.simulation`` over the family of ``spec`` (see :func:`family_run_params`)."""
+    if samples is not None and samples < 1:
+        raise InputError("--samples", f"must be >= 1, got {samples}")
+    fam = spec.family()
+    params = family_run_params(spec, samples, seed)
+    plants = fam.members(params)
+    return simulate_batch(filters, fam.nominal, plants, spec.simulation, params,
+                          executor=executor, progress=progress)
+
+
+def simulate(design, samples: int | None = None, seed: int | None = None,
+             executor: Executor | None = None, progress: bool = False) -> SimulationResult:
+    """Simulate a :class:`~dobsyn.design.Design` over its family and scenario."""
+    return run_simulation(LoopFilters.from_design(design), design.spec, samples, seed,
+                          executor, progress)
