@@ -99,3 +99,82 @@ def verify(design: dict, members: list[tuple], rs_target: float = 1.0,
 def process_plant(K, Tz, T1, T2, tau):
     """method.md section 7 process plant, written out by hand."""
     return ([-K * Tz, K], np.polymul([T1, 1.0], [T2, 1.0]), tau)
+
+
+def _canon(num, den):
+    """Controllable canonical realisation (written here, not taken from dobsyn)."""
+    den = np.asarray(den, float)
+    num = np.concatenate([np.zeros(len(den) - len(num)), np.asarray(num, float)]) / den[0]
+    den = den / den[0]
+    n = len(den) - 1
+    d = num[0]
+    a = np.zeros((n, n))
+    if n:
+        a[0, :] = -den[1:]
+        a[1:, :-1] = np.eye(n - 1)
+    b = np.zeros(n)
+    if n:
+        b[0] = 1.0
+    c = num[1:] - d * den[1:]
+    return a, b, c, d
+
+
+def rk4_dob(plant, q, qpn, d_of_t, ur_of_t, t_final, h):
+    """Fixed-step RK4 of the DOB loop with the delay history linearly interpolated.
+
+    plant = (num, den, tau); q = (num, den) of the delay-free Q with nominal delay taun;
+    qpn = (num, den) of Q Pn^-1, given as ((num, den), taun) for q.  d_of_t and ur_of_t are
+    the input disturbance and the prefilter output as functions of time.  Events (steps,
+    delays) must lie on the h grid.  Returns t, y, u on that grid.
+    """
+    (pnum, pden, tau), ((qnum, qden), taun), (rnum, rden) = plant, q, qpn
+    Ap, Bp, Cp, Dp = _canon(pnum, pden)
+    Aq, Bq, Cq, Dq = _canon(qnum, qden)
+    Ar, Br, Cr, Dr = _canon(rnum, rden)
+    assert Dp == 0 and Dq == 0
+    n = int(round(t_final / h))
+    t = np.arange(n + 1) * h
+    u_hist = np.zeros(n + 1)
+    np_, nq = len(Bp), len(Bq)
+
+    def u_at(time, k_known):
+        """u at an earlier time from the stored grid values (0 before t = 0)."""
+        if time < 0:
+            return 0.0
+        x = time / h
+        i = int(np.floor(x + 1e-9))
+        f = x - i
+        if f < 1e-9:
+            return u_hist[i]
+        return (1 - f) * u_hist[i] + f * u_hist[i + 1]
+
+    def split(x):
+        return x[:np_], x[np_:np_ + nq], x[np_ + nq:]
+
+    def u_of_state(x, time):
+        xp, xq, xr = split(x)
+        y = Cp @ xp
+        dhat = (Cr @ xr + Dr * y) - Cq @ xq
+        return ur_of_t(time) - dhat
+
+    def deriv(x, time, k, side=0.0):
+        """side = +1 / -1: exogenous inputs just after / before ``time`` (steps on the grid)."""
+        xp, xq, xr = split(x)
+        y = Cp @ xp
+        vp = u_at(time - tau, k) + d_of_t(time - tau + side * 1e-9 * h)
+        vq = u_at(time - taun, k)
+        return np.concatenate([Ap @ xp + Bp * vp, Aq @ xq + Bq * vq, Ar @ xr + Br * y])
+
+    x = np.zeros(np_ + nq + len(Br))
+    y = np.zeros(n + 1)
+    u_hist[0] = u_of_state(x, 0.0)
+    for k in range(n):
+        tk = t[k]
+        k1 = deriv(x, tk, k, +1.0)
+        k2 = deriv(x + 0.5 * h * k1, tk + 0.5 * h, k)
+        k3 = deriv(x + 0.5 * h * k2, tk + 0.5 * h, k)
+        k4 = deriv(x + h * k3, tk + h, k, -1.0)
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        y[k + 1] = Cp @ x[:np_]
+        u_hist[k + 1] = u_of_state(x, t[k + 1])
+    return t, y, u_hist

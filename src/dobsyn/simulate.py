@@ -26,6 +26,7 @@ are rejected.  All members advance together in arrays of shape (members, states)
 from __future__ import annotations
 
 import math
+import os
 import sys
 from concurrent.futures import Executor
 from dataclasses import dataclass, field
@@ -34,6 +35,10 @@ from typing import Mapping, Sequence
 import control
 import numba
 import numpy as np
+
+if "NUMBA_THREADING_LAYER" not in os.environ:
+    # GNU OpenMP aborts any process forked after it ran (ProcessPoolExecutor on Linux)
+    numba.config.THREADING_LAYER = "forksafe"
 import scipy.linalg
 import scipy.signal
 
@@ -285,129 +290,138 @@ class _Exogenous:
         return cls(steps(sc.disturbance), rest(sc.disturbance), dF * r_stair, ur_smooth)
 
 
-@numba.njit(cache=True, parallel=True, fastmath={"reassoc", "contract", "arcp"})
-def _kernel(phi, g, c, dp, m_p, f_p,                     # plant bank (S, ...)
-            q_phi, q_g0, q_g1, q_ga, q_gb, qc, mq, fq,     # Q e^{-taun s} at dt (FOH + split)
-            p_phi, p_g0, p_g1, c2, d2,                     # Q Pn^-1 at dt (FOH)
-            qd_phi, qd_ga, qd_gb, mq_ts,                   # digital: Q e^{-taun s} at Ts
-            a2d, b2d, c2d, d2d, r_every,                   # digital: Q Pn^-1, Tustin at Ts
-            w_stair, w_smooth, q_stair, ur_stair, ur_smooth, noise,
-            u_min, u_max, saturating, digital):
-    """Per member, per step: the loop of the module docstring (members in parallel)."""
+@numba.njit(cache=True, fastmath={"reassoc", "contract", "arcp"})
+def _member_loop(i, y_out, u_out,
+                 phi, g, c, dp, m_p, f_p,                  # plant bank (S, ...)
+                 q_phi, q_g0, q_g1, q_ga, q_gb, qc, mq, fq,  # Q e^{-taun s} at dt (FOH + split)
+                 p_phi, p_g0, p_g1, c2, d2,                # Q Pn^-1 at dt (FOH)
+                 qd_phi, qd_ga, qd_gb, mq_ts,              # digital: Q e^{-taun s} at Ts
+                 a2d, b2d, c2d, d2d, r_every,              # digital: Q Pn^-1, Tustin at Ts
+                 w_stair, w_smooth, q_stair, ur_stair, ur_smooth, noise,
+                 u_min, u_max, saturating, digital):
+    """Member i, step by step: the loop of the module docstring; writes row i of y_out, u_out."""
     S, N1 = noise.shape
     N = N1 - 1
     n, n1, n2 = phi.shape[1], q_phi.shape[0], p_phi.shape[0]
-    y_out = np.zeros((S, N1))
-    u_out = np.zeros((S, N1))
-    for i in numba.prange(S):
-        m, f = m_p[i], f_p[i]
-        xp, xn = np.zeros(n), np.zeros(n)
-        x1, x1n = np.zeros(n1), np.zeros(n1)
-        x2, x2n = np.zeros(n2), np.zeros(n2)
-        U = np.zeros(N1 + 1)                  # u_cont (continuous) or held command (digital)
-        uc = np.zeros(N // max(r_every, 1) + 2)
-        ym_prev = noise[i, 0]
+    m, f = m_p[i], f_p[i]
+    xp, xn = np.zeros(n), np.zeros(n)
+    x1, x1n = np.zeros(n1), np.zeros(n1)
+    x2, x2n = np.zeros(n2), np.zeros(n2)
+    U = np.zeros(N1 + 1)                  # u_cont (continuous) or held command (digital)
+    uc = np.zeros(N // max(r_every, 1) + 2)
+    ym_prev = noise[i, 0]
+    if digital:
+        q2 = d2d * ym_prev
+        U[0] = min(max(ur_stair[0] + ur_smooth[0] - q2, u_min), u_max)
+        uc[0] = U[0]
+        for a in range(n1):
+            x1n[a] = qd_gb[a] * (uc[0] if mq_ts == 0 else 0.0)
+        for a in range(n2):
+            s_ = b2d[a] * ym_prev
+            for b_ in range(n2):
+                s_ += a2d[a, b_] * x2[b_]
+            x2n[a] = s_
+        x1[:], x2[:] = x1n, x2n
+    else:
+        v = ur_smooth[0] - d2 * ym_prev
+        if saturating:
+            v = min(max(v + ur_stair[0], u_min), u_max)
+        U[0] = v
+    for k in range(N):
+        ks = k - m
+        so = w_stair[ks - 1] if ks >= 1 else 0.0
+        sn = w_stair[ks] if ks >= 0 else 0.0
+        s0 = (1 - f) * (w_smooth[ks] if ks >= 0 else 0.0) + f * (w_smooth[ks - 1] if ks >= 1 else 0.0)
+        s1 = (1 - f) * (w_smooth[ks + 1] if ks >= -1 else 0.0) + f * (w_smooth[ks] if ks >= 0 else 0.0)
         if digital:
-            q2 = d2d * ym_prev
-            U[0] = min(max(ur_stair[0] + ur_smooth[0] - q2, u_min), u_max)
-            uc[0] = U[0]
-            for a in range(n1):
-                x1n[a] = qd_gb[a] * (uc[0] if mq_ts == 0 else 0.0)
-            for a in range(n2):
-                s_ = b2d[a] * ym_prev
-                for b_ in range(n2):
-                    s_ += a2d[a, b_] * x2[b_]
-                x2n[a] = s_
-            x1[:], x2[:] = x1n, x2n
+            uo = U[ks - 1] if ks >= 1 else 0.0
+            un = U[ks] if ks >= 0 else 0.0
+            ea, eb, e0, e1 = so + uo, sn + un, s0, s1
+            v1 = (un if f > 0 else (U[ks + 1] if ks >= -1 else 0.0))
         else:
-            v = ur_smooth[0] - d2 * ym_prev
-            if saturating:
-                v = min(max(v + ur_stair[0], u_min), u_max)
-            U[0] = v
-        for k in range(N):
-            ks = k - m
-            so = w_stair[ks - 1] if ks >= 1 else 0.0
-            sn = w_stair[ks] if ks >= 0 else 0.0
-            s0 = (1 - f) * (w_smooth[ks] if ks >= 0 else 0.0) + f * (w_smooth[ks - 1] if ks >= 1 else 0.0)
-            s1 = (1 - f) * (w_smooth[ks + 1] if ks >= -1 else 0.0) + f * (w_smooth[ks] if ks >= 0 else 0.0)
-            if digital:
-                uo = U[ks - 1] if ks >= 1 else 0.0
-                un = U[ks] if ks >= 0 else 0.0
-                ea, eb, e0, e1 = so + uo, sn + un, s0, s1
-                v1 = (un if f > 0 else (U[ks + 1] if ks >= -1 else 0.0))
-            else:
-                a0 = (1 - f) * (U[ks] if ks >= 0 else 0.0) + f * (U[ks - 1] if ks >= 1 else 0.0)
-                a1 = (1 - f) * (U[ks + 1] if ks >= -1 else 0.0) + f * (U[ks] if ks >= 0 else 0.0)
-                ea, eb, e0, e1 = so, sn, s0 + a0, s1 + a1
-                v1 = a1
-            v1 += (sn if f > 0 else (w_stair[ks + 1] if ks >= -1 else 0.0)) + s1
-            yk = dp[i] * v1
-            for a in range(n):
-                s_ = g[i, 0, a] * e0 + g[i, 1, a] * e1 + g[i, 2, a] * ea + g[i, 3, a] * eb
-                for b_ in range(n):
-                    s_ += phi[i, a, b_] * xp[b_]
-                xn[a] = s_
-                yk += c[i, a] * s_
-            xp[:] = xn
-            y_out[i, k + 1] = yk
-            ym = yk + noise[i, k + 1]
-            if digital:
-                if (k + 1) % r_every == 0:
-                    j = (k + 1) // r_every
-                    q1 = 0.0
-                    for a in range(n1):
-                        q1 += qc[a] * x1[a]
-                    q2 = d2d * ym
-                    for a in range(n2):
-                        q2 += c2d[a] * x2[a]
-                    uj = min(max(ur_stair[k + 1] + ur_smooth[k + 1] - (q2 - q1), u_min), u_max)
-                    uc[j] = uj
-                    jj = j - mq_ts
-                    uo_c = uc[jj - 1] if jj >= 1 else 0.0
-                    un_c = uc[jj] if jj >= 0 else 0.0
-                    for a in range(n1):
-                        s_ = qd_ga[a] * uo_c + qd_gb[a] * un_c
-                        for b_ in range(n1):
-                            s_ += qd_phi[a, b_] * x1[b_]
-                        x1n[a] = s_
-                    for a in range(n2):
-                        s_ = b2d[a] * ym
-                        for b_ in range(n2):
-                            s_ += a2d[a, b_] * x2[b_]
-                        x2n[a] = s_
-                    x1[:], x2[:] = x1n, x2n
-                    U[k + 1] = uj
-                else:
-                    U[k + 1] = U[k]
-            else:
-                kq = k - mq
-                uq0 = (1 - fq) * (U[kq] if kq >= 0 else 0.0) + fq * (U[kq - 1] if kq >= 1 else 0.0)
-                uq1 = (1 - fq) * (U[kq + 1] if kq >= -1 else 0.0) + fq * (U[kq] if kq >= 0 else 0.0)
-                qo = q_stair[kq - 1] if kq >= 1 else 0.0
-                qn = q_stair[kq] if kq >= 0 else 0.0
+            a0 = (1 - f) * (U[ks] if ks >= 0 else 0.0) + f * (U[ks - 1] if ks >= 1 else 0.0)
+            a1 = (1 - f) * (U[ks + 1] if ks >= -1 else 0.0) + f * (U[ks] if ks >= 0 else 0.0)
+            ea, eb, e0, e1 = so, sn, s0 + a0, s1 + a1
+            v1 = a1
+        v1 += (sn if f > 0 else (w_stair[ks + 1] if ks >= -1 else 0.0)) + s1
+        yk = dp[i] * v1
+        for a in range(n):
+            s_ = g[i, 0, a] * e0 + g[i, 1, a] * e1 + g[i, 2, a] * ea + g[i, 3, a] * eb
+            for b_ in range(n):
+                s_ += phi[i, a, b_] * xp[b_]
+            xn[a] = s_
+            yk += c[i, a] * s_
+        xp[:] = xn
+        y_out[i, k + 1] = yk
+        ym = yk + noise[i, k + 1]
+        if digital:
+            if (k + 1) % r_every == 0:
+                j = (k + 1) // r_every
                 q1 = 0.0
                 for a in range(n1):
-                    s_ = q_g0[a] * uq0 + q_g1[a] * uq1 + q_ga[a] * qo + q_gb[a] * qn
-                    for b_ in range(n1):
-                        s_ += q_phi[a, b_] * x1[b_]
-                    x1n[a] = s_
-                    q1 += qc[a] * s_
-                q2 = d2 * ym
+                    q1 += qc[a] * x1[a]
+                q2 = d2d * ym
                 for a in range(n2):
-                    s_ = p_g0[a] * ym_prev + p_g1[a] * ym
+                    q2 += c2d[a] * x2[a]
+                uj = min(max(ur_stair[k + 1] + ur_smooth[k + 1] - (q2 - q1), u_min), u_max)
+                uc[j] = uj
+                jj = j - mq_ts
+                uo_c = uc[jj - 1] if jj >= 1 else 0.0
+                un_c = uc[jj] if jj >= 0 else 0.0
+                for a in range(n1):
+                    s_ = qd_ga[a] * uo_c + qd_gb[a] * un_c
+                    for b_ in range(n1):
+                        s_ += qd_phi[a, b_] * x1[b_]
+                    x1n[a] = s_
+                for a in range(n2):
+                    s_ = b2d[a] * ym
                     for b_ in range(n2):
-                        s_ += p_phi[a, b_] * x2[b_]
+                        s_ += a2d[a, b_] * x2[b_]
                     x2n[a] = s_
-                    q2 += c2[a] * s_
                 x1[:], x2[:] = x1n, x2n
-                v = ur_smooth[k + 1] - (q2 - q1)
-                if saturating:
-                    v = min(max(v + ur_stair[k + 1], u_min), u_max)
-                U[k + 1] = v
-            ym_prev = ym
-        for k in range(N1):
-            u_out[i, k] = U[k] + (0.0 if (digital or saturating) else ur_stair[k])
-    return y_out, u_out
+                U[k + 1] = uj
+            else:
+                U[k + 1] = U[k]
+        else:
+            kq = k - mq
+            uq0 = (1 - fq) * (U[kq] if kq >= 0 else 0.0) + fq * (U[kq - 1] if kq >= 1 else 0.0)
+            uq1 = (1 - fq) * (U[kq + 1] if kq >= -1 else 0.0) + fq * (U[kq] if kq >= 0 else 0.0)
+            qo = q_stair[kq - 1] if kq >= 1 else 0.0
+            qn = q_stair[kq] if kq >= 0 else 0.0
+            q1 = 0.0
+            for a in range(n1):
+                s_ = q_g0[a] * uq0 + q_g1[a] * uq1 + q_ga[a] * qo + q_gb[a] * qn
+                for b_ in range(n1):
+                    s_ += q_phi[a, b_] * x1[b_]
+                x1n[a] = s_
+                q1 += qc[a] * s_
+            q2 = d2 * ym
+            for a in range(n2):
+                s_ = p_g0[a] * ym_prev + p_g1[a] * ym
+                for b_ in range(n2):
+                    s_ += p_phi[a, b_] * x2[b_]
+                x2n[a] = s_
+                q2 += c2[a] * s_
+            x1[:], x2[:] = x1n, x2n
+            v = ur_smooth[k + 1] - (q2 - q1)
+            if saturating:
+                v = min(max(v + ur_stair[k + 1], u_min), u_max)
+            U[k + 1] = v
+        ym_prev = ym
+    for k in range(N1):
+        u_out[i, k] = U[k] + (0.0 if (digital or saturating) else ur_stair[k])
+
+
+@numba.njit(cache=True, parallel=True)
+def _run_parallel(y, u, *args):
+    for i in numba.prange(y.shape[0]):
+        _member_loop(i, y, u, *args)
+
+
+@numba.njit(cache=True)
+def _run_serial(y, u, *args):
+    for i in range(y.shape[0]):
+        _member_loop(i, y, u, *args)
 
 
 def member_noise(sc: Scenario, first: int, count: int) -> np.ndarray:
@@ -421,7 +435,7 @@ def member_noise(sc: Scenario, first: int, count: int) -> np.ndarray:
 
 
 def _simulate_chunk(plants: Sequence[DelayPlant], filters: LoopFilters, sc: Scenario,
-                    first: int = 0) -> tuple[np.ndarray, np.ndarray]:
+                    first: int = 0, parallel: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Discretise every block and run the compiled loop; returns y, u (S, N + 1).
 
     The command is ``u = u_stair + u_cont``: ``u_stair`` (the prefilter's jump at reference
@@ -456,7 +470,8 @@ def _simulate_chunk(plants: Sequence[DelayPlant], filters: LoopFilters, sc: Scen
     a2d, b2d, c2d, d2d, _ = scipy.signal.cont2discrete((a2, b2, c2, d2), ts, method="bilinear")
     stair_u = np.zeros(N + 1) if saturating else ex.ur_stair
     col = lambda v: np.ascontiguousarray(v[:, 0])
-    return _kernel(bank.phi, bank.g, bank.c, bank.d, m_p.astype(np.int64), f_p,
+    y, u = np.zeros((len(plants), N + 1)), np.zeros((len(plants), N + 1))
+    (_run_parallel if parallel else _run_serial)(y, u, bank.phi, bank.g, bank.c, bank.d, m_p.astype(np.int64), f_p,
                    q_phi, col(q_g0), col(q_g1), col(q_ga), col(q_gb), qc[0].copy(),
                    int(mq), float(fq), p_phi, col(p_g0), col(p_g1), c2[0].copy(), float(d2[0, 0]),
                    qd_phi, col(qd_ga), col(qd_gb), int(mq_ts),
@@ -465,6 +480,7 @@ def _simulate_chunk(plants: Sequence[DelayPlant], filters: LoopFilters, sc: Scen
                    ex.d_stair + (0.0 if (saturating or digital) else ex.ur_stair), ex.d_smooth,
                    stair_u, ex.ur_stair, ex.ur_smooth, noise,
                    float(sc.u_min), float(sc.u_max), saturating, digital)
+    return y, u
 
 
 @numba.njit(cache=True)
@@ -575,16 +591,21 @@ def run_metrics(t: np.ndarray, y: np.ndarray, target: np.ndarray, u: np.ndarray,
 
 # ------------------------------------------------------------------------ batch
 def target_response(filters: LoopFilters, nominal: DelayPlant, sc: Scenario) -> np.ndarray:
-    """Nominal reference response ``Pn e^{-taun s} F r`` (= A f e^{-taun s} r), FOH, exact delay."""
+    """Nominal reference response ``Pn e^{-taun s} F r`` (= A f e^{-taun s} r).
+
+    The prefilter's jump at reference steps drives Pn through an exact ZOH, the rest by
+    FOH; the delay is applied by interpolating the (continuous) result.
+    """
     t = sc.time()
-    ur = _foh_filter(filters.prefilter, evaluate(sc.reference, t), sc.dt)
-    y = _foh_filter(nominal.tf, ur, sc.dt)
+    ex = _Exogenous.build(filters, sc)
+    y = _zoh_filter(_ss(nominal.tf), ex.ur_stair, sc.dt) + _foh_filter(nominal.tf, ex.ur_smooth,
+                                                                        sc.dt)
     return np.interp(t - nominal.delay, t, y, left=0.0)
 
 
 def simulate_batch(filters: LoopFilters, nominal: DelayPlant, plants: Sequence[DelayPlant],
                    scenario: Scenario, params: Sequence[Mapping[str, float]] | None = None,
-                   executor: Executor | None = None, chunk: int = 250,
+                   executor: Executor | None = None, chunk: int = 1000,
                    progress: bool = False) -> SimulationResult:
     """Simulate every plant in the DOB loop; metrics on ``e = y - y_target``.
 
@@ -592,7 +613,8 @@ def simulate_batch(filters: LoopFilters, nominal: DelayPlant, plants: Sequence[D
     response plus the model-mismatch error.  Member i's noise comes from the stream
     ``SeedSequence([noise_seed, i])``, so it is the same whatever the chunking or the
     executor.  ``executor`` (any ``concurrent.futures.Executor``) receives chunks of
-    ``chunk`` members.
+    ``chunk`` members, each run single-threaded there (the executor is the parallelism);
+    in-process, members run on all cores.
     """
     sc = scenario
     S = len(plants)
@@ -600,7 +622,7 @@ def simulate_batch(filters: LoopFilters, nominal: DelayPlant, plants: Sequence[D
     if executor is None:
         parts = []
         for n_done, s in enumerate(slices, 1):
-            parts.append(_simulate_chunk(plants[s], filters, sc, s.start))
+            parts.append(_simulate_chunk(plants[s], filters, sc, s.start, parallel=True))
             if progress:
                 print(f"\r  simulated {s.stop}/{S} plants", end="" if n_done < len(slices)
                       else "\n", file=sys.stderr, flush=True)

@@ -1,0 +1,238 @@
+"""Exact-delay simulation: accuracy against independent references, metrics, seeds, executors."""
+
+import json
+import subprocess
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import control
+import numpy as np
+import pytest
+
+import dobsyn
+from dobsyn.cli import main
+from dobsyn.simulate import LoopFilters, Scenario, Signal, run_metrics, simulate_batch
+
+from reference import process_plant, rk4_dob
+
+STEP_D = (Signal("step", time=1.0, value=1.0),)
+
+
+@pytest.fixture(scope="module")
+def filters(process_design):
+    return LoopFilters.from_design(process_design)
+
+
+def plant_of(member):
+    num, den, tau = member
+    return dobsyn.DelayPlant.from_coefficients(num, den, tau)
+
+
+def shifted_step(sys, t, delay):
+    _, y = control.step_response(sys, t)
+    return np.interp(t - delay, t, y, left=0.0)
+
+
+def test_nominal_identity_eq6(process_design, filters):
+    """Nominal loop: y = Pn e^{-taun s}(1 - Q e^{-taun s}) d, built here from shifted responses."""
+    d = process_design
+    sc = Scenario(t_final=30.0, dt=1e-3, disturbance=STEP_D)
+    r = simulate_batch(filters, d.plant, [d.plant], sc)
+    t = r.t
+    tau = d.plant.delay
+    y_ref = shifted_step(d.plant.tf, t, tau + 1.0) - shifted_step(d.plant.tf * d.q, t, 2 * tau + 1.0)
+    assert np.max(np.abs(r.y[0] - y_ref)) <= 1e-6 * np.max(np.abs(y_ref))
+
+
+@pytest.mark.parametrize("member", [
+    dict(K=1.2, Tz=0.6, T1=0.8, T2=2.0, tau=0.4),       # perturbed corner
+    dict(K=0.9, Tz=0.45, T1=1.1, T2=2.0, tau=0.3004),   # fractional delay: 300.4 steps of dt
+])
+def test_perturbed_matches_rk4_reference(process_design, filters, member):
+    d = process_design
+    pl = process_plant(**member)
+    q = ((d.q.num[0][0], d.q.den[0][0]), d.plant.delay)
+    qp = (d.q_over_pn.num[0][0], d.q_over_pn.den[0][0])
+    tr, yr, _ = rk4_dob(pl, q, qp, lambda t: 1.0 if t >= 1.0 else 0.0, lambda t: 0.0, 6.0, 2e-4)
+    sc = Scenario(t_final=6.0, dt=1e-3, disturbance=STEP_D)
+    r = simulate_batch(filters, d.plant, [plant_of(pl)], sc)
+    assert np.max(np.abs(r.y[0] - np.interp(r.t, tr, yr))) <= 1e-6 * np.max(np.abs(yr))
+
+
+def test_reference_step_nominal_follows_target(process_design, filters):
+    """Nominally M = 1, so y = Pn e^{-taun s} F r = A f e^{-taun s} r exactly (prefilter jump included)."""
+    d = process_design
+    sc = Scenario(t_final=15.0, dt=1e-3, reference=(Signal("step", time=0.5, value=1.0),),
+                  disturbance=())
+    r = simulate_batch(filters, d.plant, [d.plant], sc)
+    y_ref = shifted_step(d.plant.allpass * dobsyn.synthesis.hinf.rolloff_filter(
+        d.prefilter.lam, d.plant.relative_degree), r.t, 0.5 + d.plant.delay)
+    assert np.max(np.abs(r.y[0] - y_ref)) <= 1e-6 * np.max(np.abs(y_ref))
+    assert r.metrics[0]["iae"] < 1e-6
+
+
+def test_digital_controller_matches_sampled_data_reference(process_design, filters):
+    """DOB at Ts = 10 ms: the test's own sampled-data loop (plant exact ZOH at dt, controller
+    from scipy: Q step-invariant with a 30-sample delay, Q Pn^-1 by Tustin)."""
+    import scipy.signal as sig
+    d = process_design
+    ts, dt, T = 0.01, 1e-3, 6.0
+    member = process_plant(K=1.1, Tz=0.55, T1=0.9, T2=2.0, tau=0.35)
+    sc = Scenario(t_final=T, dt=dt, sample_time=ts, disturbance=STEP_D)
+    r = simulate_batch(filters, d.plant, [plant_of(member)], sc)
+    # reference
+    P = sig.cont2discrete(sig.tf2ss(member[0], member[1]), dt, method="zoh")
+    Qd = sig.cont2discrete(sig.tf2ss(d.q.num[0][0], d.q.den[0][0]), ts, method="zoh")
+    Rd = sig.cont2discrete(sig.tf2ss(d.q_over_pn.num[0][0], d.q_over_pn.den[0][0]), ts,
+                           method="bilinear")
+    n, r_every = int(round(T / dt)), int(round(ts / dt))
+    m_p, m_q = int(round(member[2] / dt)), int(round(d.plant.delay / ts))
+    xp = np.zeros(P[0].shape[0]); xq = np.zeros(Qd[0].shape[0]); xr = np.zeros(Rd[0].shape[0])
+    u = np.zeros(n + 1); uc = np.zeros(n // r_every + 1); y = np.zeros(n + 1)
+    dist = lambda k: 1.0 if k * dt >= 1.0 - 1e-12 else 0.0
+    for k in range(n + 1):
+        y[k] = (P[2] @ xp)[0]
+        if k % r_every == 0:
+            j = k // r_every
+            dhat = (Rd[2] @ xr + Rd[3][:, 0] * y[k])[0] - (Qd[2] @ xq)[0]
+            uc[j] = -dhat
+            xr = Rd[0] @ xr + Rd[1][:, 0] * y[k]
+            xq = Qd[0] @ xq + Qd[1][:, 0] * (uc[j - m_q] if j >= m_q else 0.0)
+        u[k] = uc[k // r_every]
+        v = (u[k - m_p] if k >= m_p else 0.0) + (dist(k - m_p) if k >= m_p else 0.0)
+        xp = P[0] @ xp + P[1][:, 0] * v
+    assert np.max(np.abs(r.y[0] - y)) <= 1e-9 * np.max(np.abs(y))
+    np.testing.assert_allclose(r.u[0], u, atol=1e-9 * np.max(np.abs(u)))
+
+
+def test_metrics_hand_checkable_signals():
+    t = np.linspace(0, 20, 20001)
+    e = np.exp(-t)
+    m = run_metrics(t, np.vstack([e, np.where((t >= 1) & (t < 3), 2.0, 0.0)]), np.zeros_like(t),
+                    np.vstack([np.full_like(t, 0.5), -np.ones_like(t)]), t_dist=0.0)
+    assert m[0]["iae"] == pytest.approx(1 - np.exp(-20), rel=1e-6)
+    assert m[0]["ise"] == pytest.approx(0.5 * (1 - np.exp(-40)), rel=1e-6)
+    assert m[0]["peak"] == pytest.approx(1.0)
+    assert m[0]["settling_time"] == pytest.approx(np.log(20), abs=2e-3)
+    assert m[0]["u_rms"] == pytest.approx(0.5) and m[0]["u_peak"] == pytest.approx(0.5)
+    assert m[0]["stable"]
+    assert m[1]["iae"] == pytest.approx(4.0, abs=5e-3) and m[1]["peak"] == 2.0
+    grow = run_metrics(t, np.exp(0.3 * t)[None, :], np.zeros_like(t), np.zeros((1, t.size)), 0.0)
+    assert not grow[0]["stable"]
+    blow = run_metrics(t, np.full((1, t.size), np.inf), np.zeros_like(t), np.zeros((1, t.size)), 0.0)
+    assert not blow[0]["stable"] and blow[0]["iae"] == float("inf")
+
+
+def hand_loop(plant, lam):
+    """Q = 1/(lam s + 1), Q Pn^-1 = Q D/N for a minimum-phase plant (no RHP zero)."""
+    q = control.tf([1.0], [lam, 1.0])
+    q_over_pn = control.tf(plant.den, np.polymul([lam, 1.0], plant.num))
+    return LoopFilters((q,), (q_over_pn,), control.tf([1.0], [1.0]), plant.delay)
+
+
+@pytest.mark.parametrize("num,den", [([1.0], [1.0]), ([1.0], [2.0, 1.0])])
+def test_iae_pure_delay_and_first_order(num, den):
+    """y = P e^{-tau s}(1 - Q e^{-tau s}) d >= 0 has area d (tau + lam) for any stable P with P(0)=1."""
+    tau, lam, dv = 0.25, 0.5, 0.7
+    plant = dobsyn.DelayPlant.from_coefficients(num, den, tau)
+    sc = Scenario(t_final=40.0, dt=1e-3, disturbance=(Signal("step", time=1.0, value=dv),))
+    r = simulate_batch(hand_loop(plant, lam), plant, [plant], sc)
+    assert r.metrics[0]["iae"] == pytest.approx(dv * (tau + lam), rel=1e-5)
+    assert np.min(r.y[0]) >= -1e-12                     # y >= 0, so IAE is its area
+    if den == [1.0]:                                    # pure delay: y = d on [t0 + tau, t0 + 2 tau)
+        assert r.metrics[0]["peak"] == pytest.approx(dv, rel=1e-9)
+    assert r.metrics[0]["stable"]
+
+
+def test_noise_reproducible_and_chunking_invariant(process_design, filters):
+    d = process_design
+    fam = d.spec.family()
+    plants = fam.members(fam.sample_params(5, seed=4))
+    sc = Scenario(t_final=4.0, dt=1e-3, disturbance=STEP_D, noise_std=0.01, noise_seed=3)
+    a = simulate_batch(filters, d.plant, plants, sc)
+    b = simulate_batch(filters, d.plant, plants, sc, chunk=2)
+    np.testing.assert_array_equal(a.y, b.y)
+    c = simulate_batch(filters, d.plant, plants, Scenario(**{**sc.__dict__, "noise_seed": 4}))
+    assert np.max(np.abs(c.y - a.y)) > 1e-4
+
+
+def test_process_pool_executor_gives_the_same_result(process_design, filters):
+    d = process_design
+    fam = d.spec.family()
+    plants = fam.members(fam.sample_params(6, seed=5))
+    sc = Scenario(t_final=3.0, dt=1e-3, disturbance=STEP_D, noise_std=0.005)
+    local = simulate_batch(filters, d.plant, plants, sc)
+    with ProcessPoolExecutor(max_workers=2) as ex:
+        remote = simulate_batch(filters, d.plant, plants, sc, executor=ex, chunk=3)
+    np.testing.assert_array_equal(local.y, remote.y)
+    assert local.metrics == remote.metrics
+
+
+def test_diverging_member_reported_not_raised(process_design, filters):
+    d = process_design
+    far = plant_of(process_plant(K=3.0, Tz=1.5, T1=0.3, T2=2.0, tau=1.2))
+    sc = Scenario(t_final=40.0, dt=1e-3, disturbance=STEP_D)
+    r = simulate_batch(filters, d.plant, [d.plant, far], sc)
+    assert r.metrics[0]["stable"] and not r.metrics[1]["stable"]
+    assert r.summary()["fraction_stable"] == 0.5
+
+
+PROC = Path(dobsyn.__file__).parent / "examples" / "process.toml"
+
+
+def test_cli_simulate_writes_results_and_trajectories(tmp_path, capsys):
+    cfg = tmp_path / "p.toml"
+    cfg.write_text(PROC.read_text().replace("t_final = 30.0", "t_final = 5.0"))
+    out = tmp_path / "o"
+    assert main(["simulate", str(cfg), "--out", str(out), "--samples", "3", "--seed", "1",
+                 "--save-trajectories"]) == 0
+    doc = json.loads((out / "simulation.json").read_text())
+    assert (out / "design.json").exists()
+    n = 1 + 16 + 3
+    assert doc["summary"]["samples"] == n and len(doc["samples"]) == n
+    assert doc["samples"][0]["params"]["K"] == 1.0   # sample 0 is nominal
+    z = np.load(out / "trajectories.npz")
+    assert z["y"].shape == (n, 5001) and z["u"].shape == (n, 5001) and z["t"].shape == (5001,)
+    assert list(z["param_names"]) == ["K", "Tz", "T1", "tau"] and z["params"].shape == (n, 4)
+    # the same run again reads design.json and reproduces the metrics
+    assert main(["simulate", str(cfg), "--out", str(out), "--samples", "3", "--seed", "1"]) == 0
+    again = json.loads((out / "simulation.json").read_text())
+    assert again["samples"] == doc["samples"]
+
+
+@pytest.mark.parametrize("edit,msg", [
+    (("dt = 0.001", "dt = 0.0"), "simulation.dt: must be > 0"),
+    (("t_final = 30.0", "t_final = 0.0001"), "simulation.t_final"),
+    (("dt = 0.001", "dt = 0.5"), "shorter than dt"),
+    (('type = "step", time = 10.0', 'type = "pulse", time = 10.0'), "unknown signal type 'pulse'"),
+    (("dt = 0.001", "dt = 0.001\nsamples = 0"), "simulation.samples"),
+    (("dt = 0.001", "dt = 0.001\nsample_time = 0.0015"), "simulation.sample_time"),
+])
+def test_cli_simulate_bad_input(tmp_path, capsys, edit, msg):
+    cfg = tmp_path / "p.toml"
+    cfg.write_text(PROC.read_text().replace(*edit))
+    out = tmp_path / "o"
+    assert main(["simulate", str(cfg), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert msg in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+def test_cli_simulate_rejects_foreign_design_json(tmp_path, capsys):
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "design.json").write_text(json.dumps({"dobsyn_version": dobsyn.__version__,
+                                                 "spec_fingerprint": "0000"}))
+    assert main(["simulate", str(PROC), "--out", str(out)]) == 2
+    assert "designed for another plant family" in capsys.readouterr().err
+    assert sorted(p.name for p in out.iterdir()) == ["design.json"]
+    assert main(["simulate", str(PROC), "--out", str(out), "--samples", "0"]) == 2
+
+
+def test_benchmark_runs_and_prints_its_ratio():
+    bench = Path(__file__).parent.parent / "benchmarks" / "bench_simulate.py"
+    r = subprocess.run([sys.executable, str(bench), "--members", "8", "--baseline-members", "1",
+                        "--t-final", "1.0"], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    assert "ratio" in r.stdout and "python-control" in r.stdout
