@@ -291,137 +291,174 @@ class _Exogenous:
 
 
 @numba.njit(cache=True, fastmath={"reassoc", "contract", "arcp"})
-def _member_loop(i, y_out, u_out,
-                 phi, g, c, dp, m_p, f_p,                  # plant bank (S, ...)
-                 q_phi, q_g0, q_g1, q_ga, q_gb, qc, mq, fq,  # Q e^{-taun s} at dt (FOH + split)
-                 p_phi, p_g0, p_g1, c2, d2,                # Q Pn^-1 at dt (FOH)
-                 qd_phi, qd_ga, qd_gb, mq_ts,              # digital: Q e^{-taun s} at Ts
-                 a2d, b2d, c2d, d2d, r_every,              # digital: Q Pn^-1, Tustin at Ts
-                 w_stair, w_smooth, q_stair, ur_stair, ur_smooth, noise,
-                 u_min, u_max, saturating, digital):
-    """Member i, step by step: the loop of the module docstring; writes row i of y_out, u_out."""
-    S, N1 = noise.shape
+def _block_loop(i0, i1, y_out, u_out,
+                phiT, gT, cT, dp, m_p, f_p,               # plant bank, member axis last
+                q_phi, q_g0, q_g1, q_ga, q_gb, qc, mq, fq,  # Q e^{-taun s} at dt (FOH + split)
+                p_phi, p_g0, p_g1, c2, d2,                # Q Pn^-1 at dt (FOH)
+                qd_phi, qd_ga, qd_gb, mq_ts,              # digital: Q e^{-taun s} at Ts
+                a2d, b2d, c2d, d2d, r_every,              # digital: Q Pn^-1, Tustin at Ts
+                w_stair, w_smooth, q_stair, ur_stair, ur_smooth, noise,
+                u_min, u_max, saturating, digital):
+    """Members i0..i1-1 step by step (the loop of the module docstring), the member axis
+    innermost so that every state update is a vector operation over the block."""
+    N1 = noise.shape[1]
     N = N1 - 1
-    n, n1, n2 = phi.shape[1], q_phi.shape[0], p_phi.shape[0]
-    m, f = m_p[i], f_p[i]
-    xp, xn = np.zeros(n), np.zeros(n)
-    x1, x1n = np.zeros(n1), np.zeros(n1)
-    x2, x2n = np.zeros(n2), np.zeros(n2)
-    U = np.zeros(N1 + 1)                  # u_cont (continuous) or held command (digital)
-    uc = np.zeros(N // max(r_every, 1) + 2)
-    ym_prev = noise[i, 0]
+    B = i1 - i0
+    n, n1, n2 = phiT.shape[0], q_phi.shape[0], p_phi.shape[0]
+    xp, xn = np.zeros((n, B)), np.zeros((n, B))
+    x1, x1n = np.zeros((n1, B)), np.zeros((n1, B))
+    x2, x2n = np.zeros((n2, B)), np.zeros((n2, B))
+    U = np.zeros((N1 + 1, B))        # u_cont (continuous) or held command (digital)
+    Y = np.zeros((N1, B))            # block-local output, copied out row-wise at the end
+    uc = np.zeros((N // max(r_every, 1) + 2, B))
+    e0, e1, ea, eb, v1 = np.zeros(B), np.zeros(B), np.zeros(B), np.zeros(B), np.zeros(B)
+    ym, ym_prev, q1, q2 = np.zeros(B), np.zeros(B), np.zeros(B), np.zeros(B)
+    for j in range(B):
+        ym_prev[j] = noise[i0 + j, 0]
     if digital:
-        q2 = d2d * ym_prev
-        U[0] = min(max(ur_stair[0] + ur_smooth[0] - q2, u_min), u_max)
-        uc[0] = U[0]
+        for j in range(B):
+            U[0, j] = min(max(ur_stair[0] + ur_smooth[0] - d2d * ym_prev[j], u_min), u_max)
+            uc[0, j] = U[0, j]
         for a in range(n1):
-            x1n[a] = qd_gb[a] * (uc[0] if mq_ts == 0 else 0.0)
+            for j in range(B):
+                x1[a, j] = qd_gb[a] * (uc[0, j] if mq_ts == 0 else 0.0)
         for a in range(n2):
-            s_ = b2d[a] * ym_prev
-            for b_ in range(n2):
-                s_ += a2d[a, b_] * x2[b_]
-            x2n[a] = s_
-        x1[:], x2[:] = x1n, x2n
+            for j in range(B):
+                x2[a, j] = b2d[a] * ym_prev[j]
     else:
-        v = ur_smooth[0] - d2 * ym_prev
-        if saturating:
-            v = min(max(v + ur_stair[0], u_min), u_max)
-        U[0] = v
+        for j in range(B):
+            v = ur_smooth[0] - d2 * ym_prev[j]
+            U[0, j] = min(max(v + ur_stair[0], u_min), u_max) if saturating else v
     for k in range(N):
-        ks = k - m
-        so = w_stair[ks - 1] if ks >= 1 else 0.0
-        sn = w_stair[ks] if ks >= 0 else 0.0
-        s0 = (1 - f) * (w_smooth[ks] if ks >= 0 else 0.0) + f * (w_smooth[ks - 1] if ks >= 1 else 0.0)
-        s1 = (1 - f) * (w_smooth[ks + 1] if ks >= -1 else 0.0) + f * (w_smooth[ks] if ks >= 0 else 0.0)
-        if digital:
-            uo = U[ks - 1] if ks >= 1 else 0.0
-            un = U[ks] if ks >= 0 else 0.0
-            ea, eb, e0, e1 = so + uo, sn + un, s0, s1
-            v1 = (un if f > 0 else (U[ks + 1] if ks >= -1 else 0.0))
-        else:
-            a0 = (1 - f) * (U[ks] if ks >= 0 else 0.0) + f * (U[ks - 1] if ks >= 1 else 0.0)
-            a1 = (1 - f) * (U[ks + 1] if ks >= -1 else 0.0) + f * (U[ks] if ks >= 0 else 0.0)
-            ea, eb, e0, e1 = so, sn, s0 + a0, s1 + a1
-            v1 = a1
-        v1 += (sn if f > 0 else (w_stair[ks + 1] if ks >= -1 else 0.0)) + s1
-        yk = dp[i] * v1
+        # plant inputs at the delayed times, per member (delays differ)
+        for j in range(B):
+            m, f = m_p[i0 + j], f_p[i0 + j]
+            ks = k - m
+            so = w_stair[ks - 1] if ks >= 1 else 0.0
+            sn = w_stair[ks] if ks >= 0 else 0.0
+            s0 = (1 - f) * (w_smooth[ks] if ks >= 0 else 0.0) + f * (w_smooth[ks - 1] if ks >= 1 else 0.0)
+            s1 = (1 - f) * (w_smooth[ks + 1] if ks >= -1 else 0.0) + f * (w_smooth[ks] if ks >= 0 else 0.0)
+            if digital:
+                uo = U[ks - 1, j] if ks >= 1 else 0.0
+                un = U[ks, j] if ks >= 0 else 0.0
+                ea[j], eb[j], e0[j], e1[j] = so + uo, sn + un, s0, s1
+                vv = un if f > 0 else (U[ks + 1, j] if ks >= -1 else 0.0)
+            else:
+                a0 = (1 - f) * (U[ks, j] if ks >= 0 else 0.0) + f * (U[ks - 1, j] if ks >= 1 else 0.0)
+                a1 = (1 - f) * (U[ks + 1, j] if ks >= -1 else 0.0) + f * (U[ks, j] if ks >= 0 else 0.0)
+                ea[j], eb[j], e0[j], e1[j] = so, sn, s0 + a0, s1 + a1
+                vv = a1
+            v1[j] = vv + (sn if f > 0 else (w_stair[ks + 1] if ks >= -1 else 0.0)) + s1
         for a in range(n):
-            s_ = g[i, 0, a] * e0 + g[i, 1, a] * e1 + g[i, 2, a] * ea + g[i, 3, a] * eb
+            xa, h0, h1, ha, hb = xn[a], gT[0, a, i0:i1], gT[1, a, i0:i1], gT[2, a, i0:i1], gT[3, a, i0:i1]
+            for j in range(B):
+                xa[j] = h0[j] * e0[j] + h1[j] * e1[j] + ha[j] * ea[j] + hb[j] * eb[j]
             for b_ in range(n):
-                s_ += phi[i, a, b_] * xp[b_]
-            xn[a] = s_
-            yk += c[i, a] * s_
-        xp[:] = xn
-        y_out[i, k + 1] = yk
-        ym = yk + noise[i, k + 1]
+                pa, xb = phiT[a, b_, i0:i1], xp[b_]
+                for j in range(B):
+                    xa[j] += pa[j] * xb[j]
+        xp, xn = xn, xp
+        for j in range(B):
+            yk = dp[i0 + j] * v1[j]
+            for a in range(n):
+                yk += cT[a, i0 + j] * xp[a, j]
+            Y[k + 1, j] = yk
+            ym[j] = yk + noise[i0 + j, k + 1]
         if digital:
             if (k + 1) % r_every == 0:
-                j = (k + 1) // r_every
-                q1 = 0.0
+                jc = (k + 1) // r_every
+                jj = jc - mq_ts
+                for j in range(B):
+                    q1[j] = 0.0
+                    q2[j] = d2d * ym[j]
                 for a in range(n1):
-                    q1 += qc[a] * x1[a]
-                q2 = d2d * ym
+                    for j in range(B):
+                        q1[j] += qc[a] * x1[a, j]
                 for a in range(n2):
-                    q2 += c2d[a] * x2[a]
-                uj = min(max(ur_stair[k + 1] + ur_smooth[k + 1] - (q2 - q1), u_min), u_max)
-                uc[j] = uj
-                jj = j - mq_ts
-                uo_c = uc[jj - 1] if jj >= 1 else 0.0
-                un_c = uc[jj] if jj >= 0 else 0.0
+                    for j in range(B):
+                        q2[j] += c2d[a] * x2[a, j]
+                for j in range(B):
+                    uj = min(max(ur_stair[k + 1] + ur_smooth[k + 1] - (q2[j] - q1[j]), u_min), u_max)
+                    uc[jc, j] = uj
+                    U[k + 1, j] = uj
                 for a in range(n1):
-                    s_ = qd_ga[a] * uo_c + qd_gb[a] * un_c
+                    for j in range(B):
+                        x1n[a, j] = (qd_ga[a] * (uc[jj - 1, j] if jj >= 1 else 0.0)
+                                     + qd_gb[a] * (uc[jj, j] if jj >= 0 else 0.0))
                     for b_ in range(n1):
-                        s_ += qd_phi[a, b_] * x1[b_]
-                    x1n[a] = s_
+                        for j in range(B):
+                            x1n[a, j] += qd_phi[a, b_] * x1[b_, j]
                 for a in range(n2):
-                    s_ = b2d[a] * ym
+                    for j in range(B):
+                        x2n[a, j] = b2d[a] * ym[j]
                     for b_ in range(n2):
-                        s_ += a2d[a, b_] * x2[b_]
-                    x2n[a] = s_
-                x1[:], x2[:] = x1n, x2n
-                U[k + 1] = uj
+                        for j in range(B):
+                            x2n[a, j] += a2d[a, b_] * x2[b_, j]
+                x1, x1n = x1n, x1
+                x2, x2n = x2n, x2
             else:
-                U[k + 1] = U[k]
+                for j in range(B):
+                    U[k + 1, j] = U[k, j]
         else:
             kq = k - mq
-            uq0 = (1 - fq) * (U[kq] if kq >= 0 else 0.0) + fq * (U[kq - 1] if kq >= 1 else 0.0)
-            uq1 = (1 - fq) * (U[kq + 1] if kq >= -1 else 0.0) + fq * (U[kq] if kq >= 0 else 0.0)
             qo = q_stair[kq - 1] if kq >= 1 else 0.0
             qn = q_stair[kq] if kq >= 0 else 0.0
-            q1 = 0.0
             for a in range(n1):
-                s_ = q_g0[a] * uq0 + q_g1[a] * uq1 + q_ga[a] * qo + q_gb[a] * qn
+                base = q_ga[a] * qo + q_gb[a] * qn
+                for j in range(B):
+                    uq0 = (1 - fq) * (U[kq, j] if kq >= 0 else 0.0) + fq * (U[kq - 1, j] if kq >= 1 else 0.0)
+                    uq1 = (1 - fq) * (U[kq + 1, j] if kq >= -1 else 0.0) + fq * (U[kq, j] if kq >= 0 else 0.0)
+                    x1n[a, j] = base + q_g0[a] * uq0 + q_g1[a] * uq1
+                xa = x1n[a]
                 for b_ in range(n1):
-                    s_ += q_phi[a, b_] * x1[b_]
-                x1n[a] = s_
-                q1 += qc[a] * s_
-            q2 = d2 * ym
+                    w_, xb = q_phi[a, b_], x1[b_]
+                    for j in range(B):
+                        xa[j] += w_ * xb[j]
             for a in range(n2):
-                s_ = p_g0[a] * ym_prev + p_g1[a] * ym
+                for j in range(B):
+                    x2n[a, j] = p_g0[a] * ym_prev[j] + p_g1[a] * ym[j]
+                xa = x2n[a]
                 for b_ in range(n2):
-                    s_ += p_phi[a, b_] * x2[b_]
-                x2n[a] = s_
-                q2 += c2[a] * s_
-            x1[:], x2[:] = x1n, x2n
-            v = ur_smooth[k + 1] - (q2 - q1)
-            if saturating:
-                v = min(max(v + ur_stair[k + 1], u_min), u_max)
-            U[k + 1] = v
-        ym_prev = ym
-    for k in range(N1):
-        u_out[i, k] = U[k] + (0.0 if (digital or saturating) else ur_stair[k])
+                    w_, xb = p_phi[a, b_], x2[b_]
+                    for j in range(B):
+                        xa[j] += w_ * xb[j]
+            x1, x1n = x1n, x1
+            x2, x2n = x2n, x2
+            for j in range(B):
+                q1[j] = 0.0
+                q2[j] = d2 * ym[j]
+            for a in range(n1):
+                for j in range(B):
+                    q1[j] += qc[a] * x1[a, j]
+            for a in range(n2):
+                for j in range(B):
+                    q2[j] += c2[a] * x2[a, j]
+            for j in range(B):
+                v = ur_smooth[k + 1] - (q2[j] - q1[j])
+                U[k + 1, j] = min(max(v + ur_stair[k + 1], u_min), u_max) if saturating else v
+        ym_prev, ym = ym, ym_prev
+    for j in range(B):
+        for k in range(N1):
+            y_out[i0 + j, k] = Y[k, j]
+            u_out[i0 + j, k] = U[k, j] + (0.0 if (digital or saturating) else ur_stair[k])
+
+
+_BLOCK = 32  # members advanced together (vector width x a few)
 
 
 @numba.njit(cache=True, parallel=True)
 def _run_parallel(y, u, *args):
-    for i in numba.prange(y.shape[0]):
-        _member_loop(i, y, u, *args)
+    S = y.shape[0]
+    nb = (S + _BLOCK - 1) // _BLOCK
+    for blk in numba.prange(nb):
+        _block_loop(blk * _BLOCK, min(S, (blk + 1) * _BLOCK), y, u, *args)
 
 
 @numba.njit(cache=True)
 def _run_serial(y, u, *args):
-    for i in range(y.shape[0]):
-        _member_loop(i, y, u, *args)
+    S = y.shape[0]
+    for i0 in range(0, S, _BLOCK):
+        _block_loop(i0, min(S, i0 + _BLOCK), y, u, *args)
 
 
 def member_noise(sc: Scenario, first: int, count: int) -> np.ndarray:
@@ -471,7 +508,10 @@ def _simulate_chunk(plants: Sequence[DelayPlant], filters: LoopFilters, sc: Scen
     stair_u = np.zeros(N + 1) if saturating else ex.ur_stair
     col = lambda v: np.ascontiguousarray(v[:, 0])
     y, u = np.zeros((len(plants), N + 1)), np.zeros((len(plants), N + 1))
-    (_run_parallel if parallel else _run_serial)(y, u, bank.phi, bank.g, bank.c, bank.d, m_p.astype(np.int64), f_p,
+    (_run_parallel if parallel else _run_serial)(
+                   y, u, np.ascontiguousarray(bank.phi.transpose(1, 2, 0)),
+                   np.ascontiguousarray(bank.g.transpose(1, 2, 0)),
+                   np.ascontiguousarray(bank.c.T), bank.d, m_p.astype(np.int64), f_p,
                    q_phi, col(q_g0), col(q_g1), col(q_ga), col(q_gb), qc[0].copy(),
                    int(mq), float(fq), p_phi, col(p_g0), col(p_g1), c2[0].copy(), float(d2[0, 0]),
                    qd_phi, col(qd_ga), col(qd_gb), int(mq_ts),
