@@ -7,8 +7,7 @@ from dobsyn.family import PlantModel
 
 
 def coeffs(text, **params):
-    r = parse_rational(text, params)
-    return r.num, r.den
+    return parse_rational(text, params).row(0)
 
 
 def test_arithmetic_and_parameters():
@@ -53,6 +52,18 @@ def test_cancel_common_keeps_gain():
     num, den, k = cancel_common(np.array([2.0, 2.0]), np.array([1.0, 3.0, 2.0]))
     assert k == 1
     np.testing.assert_allclose(num, [2.0]) and np.testing.assert_allclose(den, [1.0, 2.0])
+
+
+def test_batch_evaluation_equals_one_by_one():
+    """Arrays of parameter values evaluate every member in one walk."""
+    text = "K*(1 + (a + s)/(s + 2))/(s**2 + b*s + 1)"
+    ks, a, b = np.array([1.0, 2.0, 0.5]), np.array([0.1, 0.2, 0.3]), np.array([1.0, 1.5, 2.5])
+    batch = parse_rational(text, {"K": ks, "a": a, "b": b})
+    for i in range(3):
+        num, den = parse_rational(text, {"K": ks[i], "a": a[i], "b": b[i]}).row(0)
+        bn, bd = batch.row(i)
+        np.testing.assert_allclose(bn, num, rtol=1e-14)
+        np.testing.assert_allclose(bd, den, rtol=1e-14)
 
 
 def test_names():

@@ -29,59 +29,77 @@ CANCEL_TOL = 1e-7
 
 
 def _trim(p: np.ndarray) -> np.ndarray:
+    """Drop leading zero coefficients of a 1-D polynomial."""
     p = np.atleast_1d(np.asarray(p, dtype=float))
     nz = np.flatnonzero(p)
     return p[nz[0]:] if nz.size else np.zeros(1)
 
 
-def _polyadd(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    # np.polyadd builds poly1d objects: this is the hot path of family sampling
-    if a.size < b.size:
-        a, b = b, a
-    out = a.copy()
-    out[a.size - b.size:] += b
+# Polynomials here are 2-D: one row per family member, descending powers of s along the
+# columns, so that a whole family is evaluated in one walk of the expression.
+
+def _conv(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    out = np.zeros((max(a.shape[0], b.shape[0]), a.shape[1] + b.shape[1] - 1))
+    for i in range(a.shape[1]):
+        out[:, i:i + b.shape[1]] += a[:, i:i + 1] * b
     return out
 
 
-def _same_up_to_scale(a: np.ndarray, b: np.ndarray) -> float | None:
-    """Return c with a == c*b (relative tolerance), or None."""
-    if a.size != b.size:
+def _polyadd(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    n = max(a.shape[1], b.shape[1])
+    out = np.zeros((max(a.shape[0], b.shape[0]), n))
+    out[:, n - a.shape[1]:] += a
+    out[:, n - b.shape[1]:] += b
+    return out
+
+
+def _same_up_to_scale(a: np.ndarray, b: np.ndarray) -> np.ndarray | None:
+    """Per-row c with a == c*b (relative tolerance) when every row qualifies, else None."""
+    if a.shape[1] != b.shape[1]:
         return None
-    k = int(np.argmax(np.abs(b)))
-    if b[k] == 0:
+    rows = np.arange(max(a.shape[0], b.shape[0]))
+    a, b = np.broadcast_to(a, (rows.size, a.shape[1])), np.broadcast_to(b, (rows.size, b.shape[1]))
+    k = np.argmax(np.abs(b), axis=1)
+    bk = b[rows, k]
+    if np.any(bk == 0):
         return None
-    c = a[k] / b[k]
-    if np.max(np.abs(a - c * b)) <= CANCEL_TOL * np.max(np.abs(a)):
-        return float(c)
+    c = (a[rows, k] / bk)[:, None]
+    if np.all(np.max(np.abs(a - c * b), axis=1) <= CANCEL_TOL * np.max(np.abs(a), axis=1)):
+        return c
     return None
 
 
 @dataclass(frozen=True)
 class Rational:
-    """num(s)/den(s), coefficients in descending powers of s."""
+    """num(s)/den(s); arrays of shape (members, coefficients), descending powers of s."""
 
     num: np.ndarray
     den: np.ndarray
     cancelled: int = 0  #: pole/zero pairs cancelled while building it
 
     @staticmethod
-    def const(c: float) -> "Rational":
-        return Rational(np.array([float(c)]), np.array([1.0]))
+    def const(c) -> "Rational":
+        c = np.asarray(c, dtype=float).reshape(-1, 1)
+        return Rational(c, np.ones_like(c))
 
     @property
     def is_constant(self) -> bool:
-        return self.num.size == 1 and self.den.size == 1
+        return self.num.shape[1] == 1 and self.den.shape[1] == 1
 
-    def value(self) -> float:
-        return float(self.num[0] / self.den[0])
+    def value(self) -> np.ndarray:
+        return self.num[:, 0] / self.den[:, 0]
+
+    def row(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """Member i as 1-D (num, den), leading zeros trimmed."""
+        return _trim(self.num[min(i, self.num.shape[0] - 1)]), _trim(self.den[min(i, self.den.shape[0] - 1)])
 
     def __add__(self, o: "Rational") -> "Rational":
         k = self.cancelled + o.cancelled
         c = _same_up_to_scale(self.den, o.den)
         if c is not None:  # common denominator: keep it, do not square it
             return _norm(_polyadd(self.num, o.num * c), self.den, k)
-        return _norm(_polyadd(np.convolve(self.num, o.den), np.convolve(o.num, self.den)),
-                     np.convolve(self.den, o.den), k)
+        return _norm(_polyadd(_conv(self.num, o.den), _conv(o.num, self.den)),
+                     _conv(self.den, o.den), k)
 
     def __neg__(self) -> "Rational":
         return Rational(-self.num, self.den, self.cancelled)
@@ -94,10 +112,10 @@ class Rational:
         # expressions such as G/(1 + K G) do not carry the open-loop poles twice.
         a, d, k1 = _cancel_pair(self.num, o.den)
         c, b, k2 = _cancel_pair(o.num, self.den)
-        return _norm(np.convolve(a, c), np.convolve(b, d), self.cancelled + o.cancelled + k1 + k2)
+        return _norm(_conv(a, c), _conv(b, d), self.cancelled + o.cancelled + k1 + k2)
 
     def inv(self) -> "Rational":
-        if not np.any(self.num):
+        if np.any(np.all(self.num == 0, axis=1)):
             raise ZeroDivisionError("division by zero")
         return Rational(self.den, self.num, self.cancelled)
 
@@ -116,17 +134,23 @@ class Rational:
 def _cancel_pair(num: np.ndarray, den: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
     """Cancel a numerator equal (up to scale) to a denominator; returns the degree removed."""
     c = _same_up_to_scale(num, den)
-    if c is not None and num.size > 1:
-        return np.array([c]), np.array([1.0]), num.size - 1
+    if c is not None and num.shape[1] > 1:
+        return c, np.ones_like(c), num.shape[1] - 1
     return num, den, 0
 
 
 def _norm(num: np.ndarray, den: np.ndarray, cancelled: int = 0) -> Rational:
-    num, den = _trim(num), _trim(den)
-    if not np.any(den):
+    """Drop columns that lead with zeros in every row; scale each row to a unit denominator."""
+    if np.any(np.all(den == 0, axis=1)):
         raise ZeroDivisionError("division by zero")
-    lead = den[0]
-    return Rational(num / lead, den / lead, cancelled)
+    for p in ("num", "den"):
+        arr = num if p == "num" else den
+        lead = np.flatnonzero(np.any(arr != 0, axis=0))
+        arr = arr[:, lead[0]:] if lead.size else arr[:, -1:]
+        num, den = (arr, den) if p == "num" else (num, arr)
+    rows = np.arange(den.shape[0])
+    first = den[rows, np.argmax(den != 0, axis=1)][:, None]
+    return Rational(num / first, den / first, cancelled)
 
 
 _BINOPS = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Pow: "**"}
@@ -137,11 +161,11 @@ def _walk(node: ast.AST, params: Mapping[str, float], field: str) -> Rational:
         return Rational.const(float(node.value))
     if isinstance(node, ast.Name):
         if node.id == "s":
-            return Rational(np.array([1.0, 0.0]), np.array([1.0]))
+            return Rational(np.array([[1.0, 0.0]]), np.array([[1.0]]))
         if node.id == "pi":
             return Rational.const(math.pi)
         if node.id in params:
-            return Rational.const(float(params[node.id]))
+            return Rational.const(params[node.id])
         raise InputError(field, f"unknown parameter '{node.id}'")
     if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.UAdd, ast.USub)):
         v = _walk(node.operand, params, field)
@@ -161,10 +185,11 @@ def _walk(node: ast.AST, params: Mapping[str, float], field: str) -> Rational:
                 return a / b
             except ZeroDivisionError:
                 raise InputError(field, "division by zero") from None
-        if not b.is_constant or b.value() != round(b.value()) or abs(b.value()) > 64:
+        k = b.value() if b.is_constant else np.array([np.nan])
+        if not (np.all(k == k[0]) and k[0] == round(k[0]) and abs(k[0]) <= 64):
             raise InputError(field, "exponent must be an integer constant with |k| <= 64")
         try:
-            return a ** int(round(b.value()))
+            return a ** int(round(k[0]))
         except ZeroDivisionError:
             raise InputError(field, "division by zero") from None
     raise _outside(node, field)
@@ -223,32 +248,39 @@ def names_in(text: str, field: str) -> set[str]:
 
 
 def parse_rational(text: str, params: Mapping[str, float], field: str = "plant.model") -> Rational:
-    """Evaluate a model expression to num(s)/den(s) with ``params`` substituted."""
+    """Evaluate a model expression to num(s)/den(s) with ``params`` substituted.
+
+    Parameter values may be arrays (one entry per family member): the result then has
+    one row per member.
+    """
     try:
         r = _walk(_parse(text, field), params, field)
     except RecursionError:
         raise InputError(field, "expression nested too deeply") from None
     if not (np.all(np.isfinite(r.num)) and np.all(np.isfinite(r.den))):
         raise InputError(field, "expression evaluates to non-finite coefficients")
-    if not np.any(r.num):
+    if np.any(np.all(r.num == 0, axis=1)):
         raise InputError(field, "expression is identically zero")
     return r
 
 
-def parse_scalar(text: str | float, params: Mapping[str, float], field: str) -> float:
-    """Evaluate a number or an s-free expression of parameters (e.g. a delay)."""
+def parse_scalar(text: str | float, params: Mapping[str, float], field: str):
+    """Evaluate a number or an s-free expression of parameters (e.g. a delay).
+
+    A float for scalar parameters; an array when parameter values are arrays.
+    """
     if isinstance(text, bool):
         raise InputError(field, "must be a number or an expression")
     if isinstance(text, (int, float)):
-        v = float(text)
+        v = np.array([float(text)])
     else:
         r = _walk(_parse(text, field), params, field)
         if not r.is_constant:
             raise InputError(field, "must not depend on s")
         v = r.value()
-    if not math.isfinite(v):
+    if not np.all(np.isfinite(v)):
         raise InputError(field, "is not finite")
-    return v
+    return float(v[0]) if v.size == 1 else v
 
 
 def cancel_common(num: np.ndarray, den: np.ndarray, tol: float = 1e-6

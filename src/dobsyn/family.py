@@ -53,20 +53,33 @@ class PlantModel:
         return names
 
     def build(self, params: Mapping[str, float], field: str = "plant") -> DelayPlant:
+        return self.build_many([params], field)[0]
+
+    def build_many(self, params: Sequence[Mapping[str, float]], field: str = "plant"
+                   ) -> list[DelayPlant]:
+        """Every member in one walk of the expression (parameters as arrays), then each
+        member's common factors cancelled and its plant validated."""
         if self.builder is not None:
-            return self.builder(params)
-        delay = parse_scalar(self.delay, params, "plant.delay")
+            return [self.builder(p) for p in params]
+        if not params:
+            return []
+        S = len(params)
+        cols = {k: np.array([p[k] for p in params], dtype=float) for k in params[0]}
+        delay = np.broadcast_to(parse_scalar(self.delay, cols, "plant.delay"), (S,))
         if self.model is not None:
-            r = parse_rational(self.model, params, "plant.model")
-            num, den, pre = r.num, r.den, r.cancelled
+            r = parse_rational(self.model, cols, "plant.model")
+            rows, pre = [r.row(i) for i in range(S)], r.cancelled
         else:
-            pre = 0
-            num = np.array([parse_scalar(c, params, f"plant.num[{i}]")
-                            for i, c in enumerate(self.num)])
-            den = np.array([parse_scalar(c, params, f"plant.den[{i}]")
-                            for i, c in enumerate(self.den)])
-        num, den, removed = cancel_common(num, den)
-        return DelayPlant.from_coefficients(num, den, delay, cancelled=pre + removed, field=field)
+            coef = lambda cs, key: np.column_stack([np.broadcast_to(
+                parse_scalar(c, cols, f"plant.{key}[{i}]"), (S,)) for i, c in enumerate(cs)])
+            num, den = coef(self.num, "num"), coef(self.den, "den")
+            rows, pre = [(num[i], den[i]) for i in range(S)], 0
+        out = []
+        for (n, d), tau in zip(rows, delay):
+            n, d, removed = cancel_common(n, d)
+            out.append(DelayPlant.from_coefficients(n, d, float(tau), cancelled=pre + removed,
+                                                    field=field))
+        return out
 
 
 @dataclass(frozen=True)
@@ -120,14 +133,18 @@ class PlantFamily:
         return [dict(self.nominal_params)] + self.corner_params() + self.sample_params()
 
     def members(self, params: Sequence[Mapping[str, float]] | None = None) -> list[DelayPlant]:
-        out = []
-        for i, p in enumerate(self.member_params() if params is None else params):
+        params = self.member_params() if params is None else list(params)
+        try:
+            return self.model.build_many(params, field="plant")
+        except InputError:
+            pass
+        for p in params:  # name the first invalid member
             try:
-                out.append(self.model.build(p, field="plant"))
+                self.model.build(p, field="plant")
             except InputError as e:
                 raise InputError("plant.uncertain", f"family member {dict(p)} is invalid: "
                                  f"{e.problem}") from None
-        return out
+        raise AssertionError("unreachable: the batch failed but every member builds")
 
     def deltas(self, w: np.ndarray, members: Sequence[DelayPlant] | None = None) -> np.ndarray:
         """``Delta_p(jw)`` for every member, shape (members, len(w)), exact delays."""
