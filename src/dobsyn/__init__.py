@@ -6,6 +6,7 @@ Public API (method.md is the design reference)::
     spec = dobsyn.load_config("process.toml")
     d = dobsyn.design(spec)            # synthesis + exact-delay certificates
     d.q, d.q_over_pn                   # python-control TransferFunctions
+    r = dobsyn.simulate(d, samples=200)   # exact-delay Monte Carlo over the family
 """
 
 __version__ = "0.1.0"
@@ -18,6 +19,8 @@ from .family import PlantFamily, PlantModel  # noqa: E402
 from .loop import QFilter  # noqa: E402
 from .plant import DelayPlant, allpass  # noqa: E402
 from .prefilter import Prefilter, imc_prefilter  # noqa: E402
+from .simulate import (LoopFilters, Scenario, Signal, SimulationResult,  # noqa: E402
+                       run_simulation, simulate, simulate_batch)
 from .synthesis.hinf import HinfOptions, hinf_dob  # noqa: E402
 from .weights import (actuator_weight, fit_uncertainty_weight, makeweight,  # noqa: E402
                       performance_weight)
@@ -26,4 +29,6 @@ __all__ = ["__version__", "Certificates", "certify", "DesignSpec", "Spec", "load
            "parse_config", "Design", "design", "uncertainty_weight", "DobsynError",
            "InfeasibleError", "InputError", "PlantFamily", "PlantModel", "QFilter",
            "DelayPlant", "allpass", "Prefilter", "imc_prefilter", "HinfOptions", "hinf_dob",
-           "actuator_weight", "fit_uncertainty_weight", "makeweight", "performance_weight"]
+           "actuator_weight", "fit_uncertainty_weight", "makeweight", "performance_weight",
+           "LoopFilters", "Scenario", "Signal", "SimulationResult", "run_simulation",
+           "simulate", "simulate_batch"]

@@ -696,8 +696,9 @@ def run_simulation(filters: LoopFilters, spec, samples: int | None = None,
     fam = spec.family()
     params = family_run_params(spec, samples, seed)
     plants = fam.members(params)
+    chunk = max(64, -(-len(plants) // 10)) if progress else 1000  # ~10 progress updates
     return simulate_batch(filters, fam.nominal, plants, spec.simulation, params,
-                          executor=executor, progress=progress)
+                          executor=executor, chunk=chunk, progress=progress)
 
 
 def simulate(design, samples: int | None = None, seed: int | None = None,
