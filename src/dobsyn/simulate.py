@@ -290,6 +290,31 @@ class _Exogenous:
         return cls(steps(sc.disturbance), rest(sc.disturbance), dF * r_stair, ur_smooth)
 
 
+@numba.njit(inline="always")
+def _acc_matvec(out, mat, x):
+    """out[a, :] += sum_b mat[a, b] x[b, :] (one shared matrix, a block of members)."""
+    for a in range(mat.shape[0]):
+        oa = out[a]
+        for b in range(mat.shape[1]):
+            w, xb = mat[a, b], x[b]
+            for j in range(x.shape[1]):
+                oa[j] += w * xb[j]
+
+
+@numba.njit(inline="always")
+def _estimate(q1, q2, c1, x1, c2, x2, d2, ym):
+    """q1 = c1 x1 (Q e^{-taun s} u) and q2 = c2 x2 + d2 ym (Q Pn^-1 y_m), per member."""
+    for j in range(ym.size):
+        q1[j] = 0.0
+        q2[j] = d2 * ym[j]
+    for a in range(c1.size):
+        for j in range(ym.size):
+            q1[j] += c1[a] * x1[a, j]
+    for a in range(c2.size):
+        for j in range(ym.size):
+            q2[j] += c2[a] * x2[a, j]
+
+
 @numba.njit(cache=True, fastmath={"reassoc", "contract", "arcp"})
 def _block_loop(i0, i1, y_out, u_out,
                 phiT, gT, cT, dp, m_p, f_p,               # plant bank, member axis last
@@ -356,7 +381,7 @@ def _block_loop(i0, i1, y_out, u_out,
             for b_ in range(n):
                 pa, xb = phiT[a, b_, i0:i1], xp[b_]
                 for j in range(B):
-                    xa[j] += pa[j] * xb[j]
+                    xa[j] += pa[j] * xb[j]   # per-member matrices: not _acc_matvec
         xp, xn = xn, xp
         for j in range(B):
             yk = dp[i0 + j] * v1[j]
@@ -368,15 +393,7 @@ def _block_loop(i0, i1, y_out, u_out,
             if (k + 1) % r_every == 0:
                 jc = (k + 1) // r_every
                 jj = jc - mq_ts
-                for j in range(B):
-                    q1[j] = 0.0
-                    q2[j] = d2d * ym[j]
-                for a in range(n1):
-                    for j in range(B):
-                        q1[j] += qc[a] * x1[a, j]
-                for a in range(n2):
-                    for j in range(B):
-                        q2[j] += c2d[a] * x2[a, j]
+                _estimate(q1, q2, qc, x1, c2d, x2, d2d, ym)
                 for j in range(B):
                     uj = min(max(ur_stair[k + 1] + ur_smooth[k + 1] - (q2[j] - q1[j]), u_min), u_max)
                     uc[jc, j] = uj
@@ -385,15 +402,11 @@ def _block_loop(i0, i1, y_out, u_out,
                     for j in range(B):
                         x1n[a, j] = (qd_ga[a] * (uc[jj - 1, j] if jj >= 1 else 0.0)
                                      + qd_gb[a] * (uc[jj, j] if jj >= 0 else 0.0))
-                    for b_ in range(n1):
-                        for j in range(B):
-                            x1n[a, j] += qd_phi[a, b_] * x1[b_, j]
                 for a in range(n2):
                     for j in range(B):
                         x2n[a, j] = b2d[a] * ym[j]
-                    for b_ in range(n2):
-                        for j in range(B):
-                            x2n[a, j] += a2d[a, b_] * x2[b_, j]
+                _acc_matvec(x1n, qd_phi, x1)
+                _acc_matvec(x2n, a2d, x2)
                 x1, x1n = x1n, x1
                 x2, x2n = x2n, x2
             else:
@@ -409,30 +422,14 @@ def _block_loop(i0, i1, y_out, u_out,
                     uq0 = (1 - fq) * (U[kq, j] if kq >= 0 else 0.0) + fq * (U[kq - 1, j] if kq >= 1 else 0.0)
                     uq1 = (1 - fq) * (U[kq + 1, j] if kq >= -1 else 0.0) + fq * (U[kq, j] if kq >= 0 else 0.0)
                     x1n[a, j] = base + q_g0[a] * uq0 + q_g1[a] * uq1
-                xa = x1n[a]
-                for b_ in range(n1):
-                    w_, xb = q_phi[a, b_], x1[b_]
-                    for j in range(B):
-                        xa[j] += w_ * xb[j]
             for a in range(n2):
                 for j in range(B):
                     x2n[a, j] = p_g0[a] * ym_prev[j] + p_g1[a] * ym[j]
-                xa = x2n[a]
-                for b_ in range(n2):
-                    w_, xb = p_phi[a, b_], x2[b_]
-                    for j in range(B):
-                        xa[j] += w_ * xb[j]
+            _acc_matvec(x1n, q_phi, x1)
+            _acc_matvec(x2n, p_phi, x2)
             x1, x1n = x1n, x1
             x2, x2n = x2n, x2
-            for j in range(B):
-                q1[j] = 0.0
-                q2[j] = d2 * ym[j]
-            for a in range(n1):
-                for j in range(B):
-                    q1[j] += qc[a] * x1[a, j]
-            for a in range(n2):
-                for j in range(B):
-                    q2[j] += c2[a] * x2[a, j]
+            _estimate(q1, q2, qc, x1, c2, x2, d2, ym)
             for j in range(B):
                 v = ur_smooth[k + 1] - (q2[j] - q1[j])
                 U[k + 1, j] = min(max(v + ur_stair[k + 1], u_min), u_max) if saturating else v
