@@ -236,3 +236,25 @@ def test_benchmark_runs_and_prints_its_ratio():
                         "--t-final", "1.0"], capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
     assert "ratio" in r.stdout and "python-control" in r.stdout
+
+
+def test_signals_evaluate_as_documented():
+    t = np.array([0.0, 1.0, 2.0, 3.0])
+    assert list(Signal("step", time=1.0, value=2.0)(t)) == [0, 2, 2, 2]
+    assert list(Signal("ramp", time=1.0, slope=0.5)(t)) == [0, 0, 0.5, 1.0]
+    np.testing.assert_allclose(Signal("sine", time=1.0, amplitude=2.0, frequency=np.pi / 2)(t),
+                               [0, 0, 2, 0], atol=1e-12)
+    np.testing.assert_allclose(Signal("array", t=(0.5, 2.5), values=(1.0, 3.0))(t), [0, 1.5, 2.5, 3.0])
+
+
+def test_saturation_limits_the_applied_command_and_recovers(process_design, filters):
+    """The command's positive excursion (0.34) is clipped at 0.2; the loop still rejects d."""
+    d = process_design
+    free_sc = Scenario(t_final=40.0, dt=1e-3, disturbance=(Signal("step", time=1.0, value=1.0),))
+    sc = Scenario(**{**free_sc.__dict__, "u_min": -1.5, "u_max": 0.2})
+    free = simulate_batch(filters, d.plant, [d.plant], free_sc)
+    sat = simulate_batch(filters, d.plant, [d.plant], sc)
+    assert np.max(free.u[0]) > 0.3
+    assert np.max(sat.u[0]) <= 0.2 + 1e-12
+    assert sat.metrics[0]["stable"] and abs(sat.y[0, -1]) < 1e-3
+    assert sat.metrics[0]["iae"] != pytest.approx(free.metrics[0]["iae"], rel=1e-3)
