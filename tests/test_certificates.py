@@ -7,7 +7,6 @@ import pytest
 from dobsyn import QFilter, certify
 from dobsyn.synthesis.hinf import rolloff_filter
 
-from conftest import PROCESS_NOMINAL, process_members
 from reference import nyquist_encirclements, process_plant, tf_eval, verify
 
 

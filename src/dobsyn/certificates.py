@@ -25,7 +25,6 @@ from scipy.optimize import brentq, minimize_scalar
 from .family import PlantFamily
 from .loop import QFilter, loop_m, recovery_error, sensitivity
 from .plant import DelayPlant
-from .weights import tf_freqresp
 
 __all__ = ["Certificates", "certify", "frequency_grid", "characteristic_band", "hinf_norm"]
 

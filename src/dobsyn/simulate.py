@@ -29,7 +29,7 @@ import math
 import os
 import sys
 from concurrent.futures import Executor
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Mapping, Sequence
 
 import control
@@ -43,6 +43,7 @@ import scipy.linalg
 import scipy.signal
 
 from .errors import InputError
+from .loop import QFilter
 from .plant import DelayPlant
 
 __all__ = ["Signal", "Scenario", "LoopFilters", "SimulationResult", "simulate_batch",
@@ -189,7 +190,6 @@ class LoopFilters:
     @classmethod
     def from_json(cls, d: Mapping) -> "LoopFilters":
         """From a design.json document: Q rebuilt from its stored factors (A, Gr, R)."""
-        from .loop import QFilter
         try:
             p = d["plant"]
             plant = DelayPlant.from_coefficients(p["num"], p["den"], p["delay"])
