@@ -124,6 +124,31 @@ def _cmd_simulate(args) -> int:
     return 0
 
 
+def _cmd_compare(args) -> int:
+    from .compare import compare, markdown_table
+    from .report import envelope_figure, tradeoff_figure
+    from .files import write_figure_atomic, write_text_atomic
+
+    spec = load_config(_config_path(args))
+    if args.samples is not None and args.samples < 1:
+        raise InputError("--samples", f"must be >= 1, got {args.samples}")
+    d = _certified_design(spec)
+    c = compare(d, args.samples, args.seed, tradeoff=not args.no_tradeoff, progress=True)
+    out = Path(args.out)
+    table = markdown_table(c)
+    figs = {"tradeoff": tradeoff_figure(c), "envelope": envelope_figure(c)}
+    write_json_atomic(out / "design.json", d.to_dict())
+    for name, fig in figs.items():
+        write_figure_atomic(fig, out / "figures" / f"{name}.png")
+    write_text_atomic(out / "comparison.md", "# Comparison\n\n" + table
+                      + "\n![trade-off](figures/tradeoff.png)\n\n![responses](figures/envelope.png)\n")
+    write_json_atomic(out / "comparison.json", _jsonable({**c.to_dict(),
+                                                          "dobsyn_version": __version__}))
+    print(table)
+    print(f"wrote {out / 'comparison.json'}")
+    return 0
+
+
 def _fmt(x) -> str:
     return "n/a" if x is None else f"{x:.4g}"
 
@@ -154,6 +179,15 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--save-trajectories", action="store_true",
                    help="also write DIR/trajectories.npz (t, y, u, params, param_names)")
     s.set_defaults(func=_cmd_simulate)
+    c = sub.add_parser("compare", help="the H-infinity DOB against conventional, allpass, "
+                       "no-DOB and PID baselines on the same family; writes DIR/comparison.json")
+    c.add_argument("config", nargs="?", help="TOML configuration file")
+    c.add_argument("--example", help="use a shipped example instead")
+    c.add_argument("--out", default="out", help="output folder (default: out)")
+    c.add_argument("--samples", type=int, help="random family members besides nominal and corners")
+    c.add_argument("--seed", type=int, help="seed of the family draws")
+    c.add_argument("--no-tradeoff", action="store_true", help="skip the trade-off curves")
+    c.set_defaults(func=_cmd_compare)
     e = sub.add_parser("examples", help="list the shipped example configurations")
     e.set_defaults(func=_cmd_examples)
     return p

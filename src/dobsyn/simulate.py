@@ -25,6 +25,7 @@ are rejected.  All members advance together in arrays of shape (members, states)
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import sys
@@ -145,6 +146,8 @@ def _ss(sys) -> tuple[np.ndarray, ...]:
     scipy's controllable canonical form, then a diagonal similarity (LAPACK gebal through
     ``matrix_balance``) so that rows and columns of A have comparable norms.
     """
+    if not np.any(sys.num[0][0]):  # Q = 0 of a feedback controller or of no DOB at all
+        return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.zeros((1, 1))
     a, b, c, d = scipy.signal.tf2ss(sys.num[0][0], sys.den[0][0])
     a, b, c, d = (np.atleast_2d(np.asarray(x, float)) for x in (a, b, c, d))
     if a.size == 0:
@@ -207,7 +210,7 @@ class SimulationResult:
     t: np.ndarray
     y: np.ndarray              #: (S, N) plant output
     u: np.ndarray              #: (S, N) applied command
-    y_target: np.ndarray       #: (N,) nominal reference response A f e^{-taun s} r
+    y_target: np.ndarray       #: (N,) nominal loop's reference response (A f e^{-taun s} r)
     params: list[dict]
     metrics: list[dict]
 
@@ -628,16 +631,13 @@ def run_metrics(t: np.ndarray, y: np.ndarray, target: np.ndarray, u: np.ndarray,
 
 # ------------------------------------------------------------------------ batch
 def target_response(filters: LoopFilters, nominal: DelayPlant, sc: Scenario) -> np.ndarray:
-    """Nominal reference response ``Pn e^{-taun s} F r`` (= A f e^{-taun s} r).
+    """The nominal loop's response to the reference alone (no disturbance, no noise).
 
-    The prefilter's jump at reference steps drives Pn through an exact ZOH, the rest by
-    FOH; the delay is applied by interpolating the (continuous) result.
+    For a DOB nominally ``M = 1`` and this is ``Pn e^{-taun s} F r = A f e^{-taun s} r``;
+    for a feedback controller it is ``T r``.  Simulated by the same engine.
     """
-    t = sc.time()
-    ex = _Exogenous.build(filters, sc)
-    y = _zoh_filter(_ss(nominal.tf), ex.ur_stair, sc.dt) + _foh_filter(nominal.tf, ex.ur_smooth,
-                                                                        sc.dt)
-    return np.interp(t - nominal.delay, t, y, left=0.0)
+    quiet = dataclasses.replace(sc, disturbance=(), noise_std=0.0)
+    return _simulate_chunk([nominal], filters, quiet)[0][0]
 
 
 def simulate_batch(filters: LoopFilters, nominal: DelayPlant, plants: Sequence[DelayPlant],
@@ -646,8 +646,8 @@ def simulate_batch(filters: LoopFilters, nominal: DelayPlant, plants: Sequence[D
                    progress: bool = False) -> SimulationResult:
     """Simulate every plant in the DOB loop; metrics on ``e = y - y_target``.
 
-    ``y_target`` is the nominal reference response, so ``e`` holds the disturbance
-    response plus the model-mismatch error.  Member i's noise comes from the stream
+    ``y_target`` is the nominal loop's response to the reference alone, so ``e`` holds the
+    disturbance response plus the model-mismatch error.  Member i's noise comes from the stream
     ``SeedSequence([noise_seed, i])``, so it is the same whatever the chunking or the
     executor.  ``executor`` (any ``concurrent.futures.Executor``) receives chunks of
     ``chunk`` members, each run single-threaded there (the executor is the parallelism);

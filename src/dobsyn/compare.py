@@ -1,0 +1,150 @@
+"""Side-by-side comparison of the H-infinity DOB with the baselines on the same family.
+
+Every method is simulated on the same members (nominal, corners, seeded draws) and the same
+``[simulation]`` scenario; the fixed-form methods are tuned (baselines.tune) to the RS margin
+the H-infinity design reached and to its noise-gain bound.  Trade-off curves sweep each
+method's knob under that RS margin: the H-infinity noise-gain bound, the allpass lam, the PID
+tau_c, each point giving (noise gain, worst-case IAE).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import baselines as bl
+from .errors import InfeasibleError
+from .simulate import SimulationResult, family_run_params, simulate_batch
+
+__all__ = ["Comparison", "compare", "markdown_table"]
+
+
+@dataclass(frozen=True)
+class Comparison:
+    methods: list[dict]                    #: one entry per method (comparison.json schema)
+    tradeoff: dict[str, list[dict]]        #: name -> [{knob, noise_gain, worst_iae}]
+    results: dict[str, SimulationResult]   #: name -> simulation (not serialised)
+    rs_margin: float
+    noise_limit: float
+
+    def to_dict(self) -> dict:
+        return {"rs_margin": self.rs_margin, "noise_limit": self.noise_limit,
+                "methods": self.methods, "tradeoff": self.tradeoff}
+
+
+def _metrics(m: bl.Method, res: SimulationResult | None) -> dict:
+    out = m.to_dict()
+    if res is None:
+        out.update(worst_iae=None, mean_iae=None, worst_peak=None, control_rms=None,
+                   fraction_stable=None)
+        return out
+    s = res.summary()
+    out.update(worst_iae=s["worst_iae"], mean_iae=s["mean_iae"], worst_peak=s["worst_peak"],
+               control_rms=float(np.mean([x["u_rms"] for x in res.metrics])),
+               fraction_stable=s["fraction_stable"])
+    return out
+
+
+def _methods(design, members, noise_limit, rs):
+    plant, w_t, f = design.plant, design.uncertainty_weight, design.prefilter.f
+    scale = max([abs(z) for z in plant.rhp_zeros] + [1.0 / plant.delay if plant.delay else 0.0]
+                + [abs(p) for p in plant.poles])
+    lam_lo, lam_hi = 1e-3 / scale, 1e4 / scale
+    out = [bl.hinf_method(design)]
+    for make, name in ((lambda lam: bl.conventional_dob(plant, lam, w_t, f), "conventional_dob"),
+                       (lambda lam: bl.allpass_dob(plant, lam, w_t, f), "allpass_dob")):
+        m, ok = bl.tune(make, lam_lo, lam_hi, rs, noise_limit)
+        if not ok:
+            why = m.note or (f"cannot meet RS margin {rs:.3g} with noise gain <= {noise_limit:g}")
+            m = dataclasses.replace(m, note=why)
+        out.append(m)
+    out.append(bl.no_dob(plant, f))
+    theta = bl.simc_rules(plant)["theta"]
+    pid, ok = bl.tune(lambda tc: bl.simc_pid(plant, tc, w_t, members), 1e-3 * theta,
+                      1e3 * theta, rs, noise_limit)
+    if not ok:
+        pid = dataclasses.replace(pid, note=pid.note or f"cannot meet RS margin {rs:.3g}")
+    out.append(pid)
+    return out
+
+
+def compare(design, samples: int | None = None, seed: int | None = None,
+            tradeoff: bool = True, progress: bool = False) -> Comparison:
+    """Run every method of :data:`dobsyn.baselines.METHOD_NAMES` on the design's family."""
+    from .design import design as redesign  # the trade-off curve re-runs the synthesis
+
+    spec = design.spec
+    fam = spec.family()
+    params = family_run_params(spec, samples, seed)
+    members = fam.members(params)
+    sc = spec.simulation
+    rs = float(design.certificates.robust_stability_margin)
+    noise_limit = spec.design.noise_gain
+    methods = _methods(design, members, noise_limit, rs)
+    sim = lambda m: simulate_batch(m.filters, fam.nominal, members, sc, params)
+    results, rows = {}, []
+    for m in methods:
+        res = sim(m) if m.internally_stable else None
+        if progress:
+            print(f"  compared {m.name}", flush=True)
+        if res is not None:
+            results[m.name] = res
+        rows.append(_metrics(m, res))
+
+    curves: dict[str, list[dict]] = {}
+    if tradeoff:
+        worst = lambda m: sim(m).summary()["worst_iae"]
+        pts = []
+        for k in (0.25, 0.5, 2.0):
+            sp = dataclasses.replace(spec, design=dataclasses.replace(
+                spec.design, noise_gain=noise_limit * k))
+            try:
+                d2 = redesign(sp)
+            except InfeasibleError:
+                continue
+            pts.append({"knob": noise_limit * k, "noise_gain": d2.certificates.noise_gain,
+                        "worst_iae": worst(bl.hinf_method(d2))})
+        hm = methods[0]
+        pts.append({"knob": noise_limit, "noise_gain": hm.noise_gain,
+                    "worst_iae": rows[0]["worst_iae"]})
+        curves["hinf_dob"] = sorted(pts, key=lambda p: p["noise_gain"])
+        for m in methods:
+            if m.name not in ("allpass_dob", "pid") or not m.internally_stable:
+                continue
+            key = "lam" if m.name == "allpass_dob" else "tau_c"
+            base = m.tuning[key]
+            pts = []
+            for k in (1.0, 1.5, 2.5, 4.0):
+                mk = (bl.allpass_dob(design.plant, base * k, design.uncertainty_weight,
+                                     design.prefilter.f) if key == "lam" else
+                      bl.simc_pid(design.plant, base * k, design.uncertainty_weight, members))
+                pts.append({"knob": base * k, "noise_gain": mk.noise_gain,
+                            "worst_iae": worst(mk) if mk.internally_stable else None})
+            curves[m.name] = sorted(pts, key=lambda p: p["noise_gain"])
+    return Comparison(rows, curves, results, rs, noise_limit)
+
+
+def _fmt(x, spec=".4g") -> str:
+    if x is None:
+        return "-"
+    if isinstance(x, bool):
+        return "yes" if x else "no"
+    return format(x, spec) if np.isfinite(x) else "inf"
+
+
+def markdown_table(c: Comparison) -> str:
+    """The comparison as a Markdown table, best worst-case IAE first among simulated methods."""
+    head = ("| method | internally stable | RS margin | noise gain | worst IAE | mean IAE | "
+            "worst peak | control RMS | tuning | note |\n|---|---|---|---|---|---|---|---|---|---|")
+    order = sorted(c.methods, key=lambda m: (m["worst_iae"] is None, m["worst_iae"] or 0.0))
+    lines = [head]
+    for m in order:
+        tuning = ", ".join(f"{k}={_fmt(v, '.3g') if isinstance(v, float) else v}"
+                           for k, v in m["tuning"].items())
+        lines.append(f"| {m['name']} | {_fmt(m['internally_stable'])} | "
+                     f"{_fmt(m['robust_stability_margin'], '.3f')} | {_fmt(m['noise_gain'], '.3g')} | "
+                     f"{_fmt(m['worst_iae'])} | {_fmt(m['mean_iae'])} | {_fmt(m['worst_peak'])} | "
+                     f"{_fmt(m['control_rms'])} | {tuning} | {m['note']} |")
+    return "\n".join(lines) + "\n"

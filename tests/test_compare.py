@@ -1,0 +1,119 @@
+"""Baselines' defining properties and the comparison against a direct simulation."""
+
+import json
+
+import control
+import numpy as np
+import pytest
+
+import dobsyn
+from dobsyn import baselines as bl
+from dobsyn.cli import main
+from dobsyn.compare import compare, markdown_table
+from dobsyn.simulate import family_run_params, simulate_batch
+
+from reference import tf_eval
+
+
+def test_binomial_q_dc_gain_and_order():
+    q = bl.binomial_q(0.5, 3)
+    assert tf_eval(q.num[0][0], q.den[0][0], 0.0) == pytest.approx(1.0)
+    assert len(q.den[0][0]) - 1 == 3 and len(q.num[0][0]) == 1
+    np.testing.assert_allclose(np.roots(q.den[0][0]), [-2, -2, -2], atol=1e-4)
+
+
+def test_allpass_q_vanishes_at_rhp_zeros_and_is_stable(process_design):
+    plant = process_design.plant
+    m = bl.allpass_dob(plant, 0.4, process_design.uncertainty_weight, process_design.prefilter.f)
+    q = m.qfilter.q
+    assert abs(tf_eval(q.num[0][0], q.den[0][0], 2.0)) < 1e-12      # RHP zero at 2
+    assert tf_eval(q.num[0][0], q.den[0][0], 0.0) == pytest.approx(1.0)
+    assert m.internally_stable and np.all(np.roots(m.qfilter.q_over_pn.den[0][0]).real < 0)
+
+
+def test_simc_textbook_values():
+    """Skogestad (2003): FOPTD k=1, tau1=10, theta=1, tau_c=theta: Kc = 5, tau_I = 8."""
+    p = dobsyn.DelayPlant.from_coefficients([1.0], [10.0, 1.0], 1.0)
+    r = bl.simc_rules(p)
+    assert r["Kc"] == pytest.approx(5.0) and r["tau_I"] == pytest.approx(8.0)
+    # half rule with an inverse-response zero: theta = delay + Tz, tau2 = T1
+    proc = dobsyn.DelayPlant.from_coefficients([-0.5, 1.0], np.polymul([1, 1], [2, 1]), 0.3)
+    r = bl.simc_rules(proc, tau_c=0.8)
+    assert r["theta"] == pytest.approx(0.8) and r["tau1"] == pytest.approx(2.0)
+    assert r["tau_D"] == pytest.approx(1.0) and r["Kc"] == pytest.approx(2.0 / 1.6)
+
+
+def test_conventional_dob_flagged_internally_unstable(process_design):
+    m = bl.conventional_dob(process_design.plant, 0.5, process_design.uncertainty_weight,
+                            process_design.prefilter.f)
+    assert not m.internally_stable
+    assert "[2.0]" in m.note and m.noise_gain == float("inf")
+    # the independent check: the implemented Q Pn^-1 denominator has the RHP root 2
+    assert np.any(np.isclose(np.roots(m.qfilter.q_over_pn.den[0][0]), 2.0))
+
+
+def test_pid_unstable_member_detected(process_design):
+    """An aggressive PID destabilises slow-delay members; the exact Nyquist says which."""
+    d = process_design
+    fam = d.spec.family()
+    members = fam.members(fam.corner_params())
+    m = bl.simc_pid(d.plant, 0.02, d.uncertainty_weight, members)
+    assert not m.internally_stable
+    sc = dobsyn.Scenario(t_final=60.0, dt=1e-3)
+    r = simulate_batch(m.filters, d.plant, members, sc)
+    flagged = [int(i) for i in m.note.split("[")[1].rstrip("]").split(",")]
+    assert [i for i, x in enumerate(r.metrics) if not x["stable"]] == flagged
+
+
+@pytest.fixture(scope="module")
+def comparison(process_design):
+    return compare(process_design, samples=4, seed=3, tradeoff=False)
+
+
+def test_comparison_lists_every_method_with_the_schema(comparison):
+    names = [m["name"] for m in comparison.methods]
+    assert names == list(bl.METHOD_NAMES)
+    for m in comparison.methods:
+        for k in ["internally_stable", "robust_stability_margin", "noise_gain", "worst_iae",
+                  "mean_iae", "worst_peak", "control_rms", "tuning"]:
+            assert k in m
+    conv = next(m for m in comparison.methods if m["name"] == "conventional_dob")
+    assert conv["internally_stable"] is False and conv["worst_iae"] is None and conv["note"]
+    ap = next(m for m in comparison.methods if m["name"] == "allpass_dob")
+    assert ap["robust_stability_margin"] <= comparison.rs_margin + 1e-12
+    assert ap["noise_gain"] <= comparison.noise_limit
+    assert "| hinf_dob |" in markdown_table(comparison)
+
+
+def test_comparison_numbers_equal_a_direct_simulation(process_design, comparison):
+    """allpass_dob's row: rebuild Q = A/(lam s + 1) by hand and simulate it directly."""
+    d = process_design
+    ap = next(m for m in comparison.methods if m["name"] == "allpass_dob")
+    lam = ap["tuning"]["lam"]
+    plant = d.plant
+    a = plant.allpass
+    q = control.tf(a.num[0][0], np.polymul(a.den[0][0], [lam, 1.0]))
+    q_over_pn = control.tf(plant.den, np.polymul([lam, 1.0], np.polymul(plant.stable_num,
+                                                                          plant.allpass_den)))
+    filters = dobsyn.LoopFilters((q,), (q_over_pn,), d.prefilter.f, plant.delay)
+    spec = d.spec
+    params = family_run_params(spec, 4, 3)
+    r = simulate_batch(filters, plant, spec.family().members(params), spec.simulation)
+    s = r.summary()
+    assert ap["worst_iae"] == pytest.approx(s["worst_iae"], rel=1e-9)
+    assert ap["mean_iae"] == pytest.approx(s["mean_iae"], rel=1e-9)
+
+
+def test_cli_compare_writes_json_table_and_figures(tmp_path):
+    cfg = tmp_path / "p.toml"
+    src = (dobsyn.examples.example_path("process")).read_text()
+    cfg.write_text(src.replace("t_final = 30.0", "t_final = 20.0"))
+    out = tmp_path / "o"
+    assert main(["compare", str(cfg), "--out", str(out), "--samples", "2"]) == 0
+    doc = json.loads((out / "comparison.json").read_text())
+    assert [m["name"] for m in doc["methods"]] == list(bl.METHOD_NAMES)
+    assert "hinf_dob" in doc["tradeoff"] and "allpass_dob" in doc["tradeoff"]
+    for f in ["tradeoff.png", "envelope.png"]:
+        data = (out / "figures" / f).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
+    assert "| method |" in (out / "comparison.md").read_text()
