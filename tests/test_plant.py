@@ -74,3 +74,15 @@ def test_frequency_response_carries_exact_delay():
 def test_invalid_plants(num, den, delay, msg):
     with pytest.raises(InputError, match=msg):
         DelayPlant.from_coefficients(num, den, delay)
+
+
+def test_rotary_model_function_matches_the_shipped_example():
+    import dobsyn
+    from dobsyn.examples import example_path
+    from dobsyn.models import rotary_arm_plant
+    p = rotary_arm_plant()
+    q = dobsyn.load_config(example_path("rotary")).family().nominal
+    w = np.logspace(-1, 3, 300)
+    np.testing.assert_allclose(p.freqresp(w), q.freqresp(w), rtol=1e-9)
+    np.testing.assert_allclose(np.sort(np.real(p.rhp_zeros)), [31.6866, 147.9101], atol=1e-3)
+    assert p.dc_gain == pytest.approx(1.0) and p.relative_degree == 2

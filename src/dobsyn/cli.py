@@ -54,6 +54,8 @@ def _cmd_design(args) -> int:
     d = _certified_design(load_config(_config_path(args)))
     out = write_json_atomic(Path(args.out) / "design.json", d.to_dict())
     print(f"wrote {out}")
+    if args.report:
+        _report(Path(args.out), d, None, None)
     return 0
 
 
@@ -121,13 +123,28 @@ def _cmd_simulate(args) -> int:
           f"{_fmt(summary['worst_iae'])}, mean IAE {_fmt(summary['mean_iae'])}, "
           f"nominal IAE {_fmt(summary['nominal_iae'])}")
     print(f"wrote {out / 'simulation.json'}")
+    if args.report:
+        _report(out, new_design or design(spec), res, None)
     return 0
+
+
+def _write_comparison(out: Path, c) -> dict:
+    from .compare import markdown_table
+    from .files import write_figure_atomic, write_text_atomic
+    from .report import envelope_figure, tradeoff_figure
+
+    doc = _jsonable({**c.to_dict(), "dobsyn_version": __version__})
+    for name, fig in (("tradeoff", tradeoff_figure(c.tradeoff, c.rs_margin)),
+                      ("envelope", envelope_figure(c))):
+        write_figure_atomic(fig, out / "figures" / f"{name}.png")
+    write_text_atomic(out / "comparison.md", "# Comparison\n\n" + markdown_table(c)
+                      + "\n![trade-off](figures/tradeoff.png)\n\n![responses](figures/envelope.png)\n")
+    write_json_atomic(out / "comparison.json", doc)
+    return doc
 
 
 def _cmd_compare(args) -> int:
     from .compare import compare, markdown_table
-    from .report import envelope_figure, tradeoff_figure
-    from .files import write_figure_atomic, write_text_atomic
 
     spec = load_config(_config_path(args))
     if args.samples is not None and args.samples < 1:
@@ -135,17 +152,74 @@ def _cmd_compare(args) -> int:
     d = _certified_design(spec)
     c = compare(d, args.samples, args.seed, tradeoff=not args.no_tradeoff, progress=True)
     out = Path(args.out)
-    table = markdown_table(c)
-    figs = {"tradeoff": tradeoff_figure(c), "envelope": envelope_figure(c)}
     write_json_atomic(out / "design.json", d.to_dict())
-    for name, fig in figs.items():
-        write_figure_atomic(fig, out / "figures" / f"{name}.png")
-    write_text_atomic(out / "comparison.md", "# Comparison\n\n" + table
-                      + "\n![trade-off](figures/tradeoff.png)\n\n![responses](figures/envelope.png)\n")
-    write_json_atomic(out / "comparison.json", _jsonable({**c.to_dict(),
-                                                          "dobsyn_version": __version__}))
-    print(table)
+    doc = _write_comparison(out, c)
+    print(markdown_table(c))
+    if args.report:
+        _report(out, d, None, doc, c)
     print(f"wrote {out / 'comparison.json'}")
+    return 0
+
+
+def _report(out: Path, d, sim, comparison_doc, comparison=None) -> Path:
+    from .report import write_report
+    path = write_report(out, d, sim, comparison_doc, comparison)
+    print(f"report     {path}")
+    return path
+
+
+def _cmd_report(args) -> int:
+    """Rebuild the report of DIR from its design.json (config kept inside) and what else is there."""
+    from .config import loads_config
+
+    out = Path(args.dir)
+    design_file = out / "design.json"
+    if not design_file.exists():
+        raise InputError("DIR", f"{design_file} not found: run 'dobsyn design ... --out {out}'")
+    try:
+        stored = json.loads(design_file.read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError) as e:
+        raise InputError("design.json", f"cannot read {design_file}: {e}") from None
+    if not isinstance(stored, dict) or not stored.get("config_toml"):
+        raise InputError("design.json", "has no config_toml (written by an older dobsyn or "
+                         "from the Python API); design again with the CLI")
+    spec = loads_config(stored["config_toml"])
+    _load_design_json(design_file, spec)  # version and fingerprint
+    d = design(spec)
+    sim = run_simulation(LoopFilters.from_design(d), spec, samples=args.samples)
+    comp = None
+    if (out / "comparison.json").exists():
+        comp = json.loads((out / "comparison.json").read_text(encoding="utf-8"))
+    _report(out, d, sim, comp)
+    return 0
+
+
+def _cmd_demo(args) -> int:
+    """Design + simulate + compare + report for the rotary flexible arm."""
+    from .compare import compare
+
+    t0 = time.perf_counter()
+    spec = load_config(example_path("rotary"))
+    out = Path(args.out)
+    print("[1/4] design (H-infinity DOB for the rotary arm with camera delay)")
+    d = _certified_design(spec)
+    print("[2/4] simulate the family with exact delays")
+    sim = run_simulation(LoopFilters.from_design(d), spec, samples=args.samples, progress=True)
+    print("[3/4] compare with the conventional, allpass, no-DOB and PID baselines")
+    c = compare(d, samples=max(4, args.samples // 4), progress=True)
+    write_json_atomic(out / "design.json", d.to_dict())
+    doc = _write_comparison(out, c)
+    print("[4/4] report")
+    path = _report(out, d, sim, doc, c)
+    rows = {m["name"]: m for m in c.methods}
+    best = min((m for m in c.methods if m["name"] != "hinf_dob" and m["worst_iae"] is not None),
+               key=lambda m: m["worst_iae"])
+    cert = d.certificates
+    print(f"bandwidth {cert.disturbance_bandwidth:.3g} rad/s, RS margin "
+          f"{cert.robust_stability_margin:.3f}, worst-case IAE {rows['hinf_dob']['worst_iae']:.4g} "
+          f"against {best['worst_iae']:.4g} for the best baseline ({best['name']}); "
+          f"{time.perf_counter() - t0:.0f} s")
+    print(f"open {path}")
     return 0
 
 
@@ -167,6 +241,7 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("config", nargs="?", help="TOML configuration file")
     d.add_argument("--example", help="use a shipped example instead (see 'dobsyn examples')")
     d.add_argument("--out", default="out", help="output folder (default: out)")
+    d.add_argument("--report", action="store_true", help="also write DIR/report.html and .md")
     d.set_defaults(func=_cmd_design)
     s = sub.add_parser("simulate", help="simulate the family with exact delays; writes "
                        "DIR/simulation.json (designs first unless DIR/design.json exists)")
@@ -178,6 +253,7 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, help="seed of the family draws")
     s.add_argument("--save-trajectories", action="store_true",
                    help="also write DIR/trajectories.npz (t, y, u, params, param_names)")
+    s.add_argument("--report", action="store_true", help="also write DIR/report.html and .md")
     s.set_defaults(func=_cmd_simulate)
     c = sub.add_parser("compare", help="the H-infinity DOB against conventional, allpass, "
                        "no-DOB and PID baselines on the same family; writes DIR/comparison.json")
@@ -187,7 +263,16 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--samples", type=int, help="random family members besides nominal and corners")
     c.add_argument("--seed", type=int, help="seed of the family draws")
     c.add_argument("--no-tradeoff", action="store_true", help="skip the trade-off curves")
+    c.add_argument("--report", action="store_true", help="also write DIR/report.html and .md")
     c.set_defaults(func=_cmd_compare)
+    r = sub.add_parser("report", help="write DIR/report.html and DIR/report.md from DIR/design.json")
+    r.add_argument("dir", help="folder holding design.json (and comparison.json if any)")
+    r.add_argument("--samples", type=int, default=20, help="random members in the time responses")
+    r.set_defaults(func=_cmd_report)
+    m = sub.add_parser("demo", help="design, simulate, compare and report the rotary flexible arm")
+    m.add_argument("--out", default="dobsyn-demo", help="output folder (default: dobsyn-demo)")
+    m.add_argument("--samples", type=int, default=40, help="random family members simulated")
+    m.set_defaults(func=_cmd_demo)
     e = sub.add_parser("examples", help="list the shipped example configurations")
     e.set_defaults(func=_cmd_examples)
     return p

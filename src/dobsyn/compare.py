@@ -18,7 +18,7 @@ from . import baselines as bl
 from .errors import InfeasibleError
 from .simulate import SimulationResult, family_run_params, simulate_batch
 
-__all__ = ["Comparison", "compare", "markdown_table"]
+__all__ = ["Comparison", "compare", "markdown_table", "markdown_rows"]
 
 
 @dataclass(frozen=True)
@@ -134,12 +134,12 @@ def _fmt(x, spec=".4g") -> str:
     return format(x, spec) if np.isfinite(x) else "inf"
 
 
-def markdown_table(c: Comparison) -> str:
-    """The comparison as a Markdown table, best worst-case IAE first among simulated methods."""
-    head = ("| method | internally stable | RS margin | noise gain | worst IAE | mean IAE | "
-            "worst peak | control RMS | tuning | note |\n|---|---|---|---|---|---|---|---|---|---|")
-    order = sorted(c.methods, key=lambda m: (m["worst_iae"] is None, m["worst_iae"] or 0.0))
-    lines = [head]
+def markdown_rows(methods: list[dict]) -> list[str]:
+    """Table lines for comparison.json method entries, best worst-case IAE first."""
+    head = ["| method | internally stable | RS margin | noise gain | worst IAE | mean IAE | "
+            "worst peak | control RMS | tuning | note |", "|---|---|---|---|---|---|---|---|---|---|"]
+    order = sorted(methods, key=lambda m: (m["worst_iae"] is None, m["worst_iae"] or 0.0))
+    lines = list(head)
     for m in order:
         tuning = ", ".join(f"{k}={_fmt(v, '.3g') if isinstance(v, float) else v}"
                            for k, v in m["tuning"].items())
@@ -147,4 +147,9 @@ def markdown_table(c: Comparison) -> str:
                      f"{_fmt(m['robust_stability_margin'], '.3f')} | {_fmt(m['noise_gain'], '.3g')} | "
                      f"{_fmt(m['worst_iae'])} | {_fmt(m['mean_iae'])} | {_fmt(m['worst_peak'])} | "
                      f"{_fmt(m['control_rms'])} | {tuning} | {m['note']} |")
-    return "\n".join(lines) + "\n"
+    return lines
+
+
+def markdown_table(c: Comparison) -> str:
+    """The comparison as a Markdown table, best worst-case IAE first among simulated methods."""
+    return "\n".join(markdown_rows(c.methods)) + "\n"

@@ -6,6 +6,7 @@ Errors are :class:`~dobsyn.errors.InputError` naming the field (``plant.uncertai
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 from dataclasses import dataclass, field
@@ -24,7 +25,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["Spec", "DesignSpec", "load_config", "parse_config"]
+__all__ = ["Spec", "DesignSpec", "load_config", "loads_config", "parse_config"]
 
 _SECTIONS = {"plant", "uncertainty", "design", "prefilter", "simulation"}
 
@@ -64,6 +65,7 @@ class Spec:
     design: DesignSpec = DesignSpec()
     prefilter_lambda: float | None = None
     simulation: Scenario = Scenario()
+    source: str | None = None   #: the TOML text it was read from (kept in design.json)
 
     def family(self) -> PlantFamily:
         return PlantFamily(self.model, dict(self.nominal), dict(self.uncertain),
@@ -336,4 +338,13 @@ def load_config(path: str | Path) -> Spec:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise InputError("config", f"invalid TOML in {p}: {e}") from None
-    return parse_config(doc)
+    return dataclasses.replace(parse_config(doc), source=text)
+
+
+def loads_config(text: str) -> Spec:
+    """Validate TOML text (for example the copy kept in a design.json)."""
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise InputError("config", f"invalid TOML: {e}") from None
+    return dataclasses.replace(parse_config(doc), source=text)

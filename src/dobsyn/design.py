@@ -121,6 +121,7 @@ class Design:
                           "q_order": self.qfilter.order, "rs_target": self.spec.design.rs_target,
                           "noise_gain_bound": self.spec.design.noise_gain},
             "elapsed_s": self.elapsed,
+            "config_toml": self.spec.source,
         }
 
     def summary(self) -> str:

@@ -1,6 +1,7 @@
-"""Figures of a comparison (the design report of issue 5 builds on these).
+"""The design report: figures with one-line captions, as Markdown and one self-contained HTML.
 
-Every figure states its axes and units; frequencies are not plotted here, times in s.
+Frequencies in rad/s on log axes, magnitudes absolute on log axes unless stated, phases in
+degrees, times in s.  Every figure is computed with exact delays.
 """
 
 from __future__ import annotations
@@ -11,16 +12,18 @@ matplotlib.use("Agg")  # files only, no display needed
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ["tradeoff_figure", "envelope_figure"]
+__all__ = ["tradeoff_figure", "envelope_figure", "frequency_figure", "uncertainty_figure",
+           "robustness_figure", "pole_zero_figure", "recovery_figure", "time_figure",
+           "write_report", "CAPTIONS"]
 
 _COLORS = {"hinf_dob": "C0", "allpass_dob": "C1", "pid": "C2", "no_dob": "C7",
            "conventional_dob": "C3"}
 
 
-def tradeoff_figure(comparison):
+def tradeoff_figure(tradeoff: dict, rs_margin: float):
     """Worst-case IAE against noise gain for the methods with a tuning knob."""
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
-    for name, pts in comparison.tradeoff.items():
+    for name, pts in tradeoff.items():
         pts = [p for p in pts if p["worst_iae"] is not None]
         if pts:
             ax.plot([p["noise_gain"] for p in pts], [p["worst_iae"] for p in pts], "o-",
@@ -28,7 +31,7 @@ def tradeoff_figure(comparison):
     ax.set_xscale("log")
     ax.set_xlabel("noise gain max |u/n| (absolute)")
     ax.set_ylabel("worst-case IAE over the family")
-    ax.set_title(f"Trade-off at RS margin <= {comparison.rs_margin:.3f}")
+    ax.set_title(f"Trade-off at RS margin <= {rs_margin:.3f}")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
     fig.tight_layout()
@@ -56,3 +59,232 @@ def envelope_figure(comparison):
     axes[-1, 0].set_xlabel("time (s)")
     fig.tight_layout()
     return fig
+
+
+CAPTIONS = {
+    "frequency": "Q filter against its weights: |1 - Q'| should lie under gamma/|W_S| (small at low "
+                 "frequency and at each disturbance frequency), |Q'| under rs_target/|W_T| where "
+                 "the uncertainty is large, |Q Pn^-1| under the noise-gain limit.",
+    "uncertainty": "Multiplicative uncertainty of every checked member (grey) and their envelope: "
+                   "the fitted |W_T| must lie on or above the envelope everywhere.",
+    "robustness": "Small-gain robust-stability test on the exact-delay loop: every |Delta_p Q'| "
+                  "must stay below 1; the dashed line is the design's RS target.",
+    "polezero": "Poles (x) and zeros (o) of Pn and of Q: every RHP zero of Pn is also a zero of "
+                "Q, so Q Pn^-1 stays stable; Q's poles are all in the left half plane.",
+    "recovery": "Compensated plants Pc = P e^{-tau s}/M of the family (thin) and the nominal Pn "
+                "e^{-taun s} (bold): they collapse onto the nominal below the DOB bandwidth "
+                "(dotted), which is why the prefilter can be designed on the nominal model.",
+    "time": "Closed-loop responses with exact delays: reference step, then the input "
+            "disturbances; nominal plant bold, the family as a shaded envelope; bottom: control "
+            "effort u.",
+    "tradeoff": "Worst-case IAE against noise gain, every point at or under the same RS margin: "
+                "lower and further left is better.",
+    "envelope": "Output deviation from the nominal reference response per method, nominal bold "
+                "and the family envelope shaded.",
+}
+
+
+def _w(design, n=1500):
+    from .certificates import characteristic_band, frequency_grid
+    return frequency_grid(characteristic_band(design.plant, design.qfilter), n)
+
+
+def _members(design):
+    fam = design.spec.family()
+    return fam.members()
+
+
+def frequency_figure(design):
+    from .weights import tf_freqresp
+    w = _w(design)
+    qf = design.qfilter
+    qd = qf.q_prime(w)
+    fig, axes = plt.subplots(3, 1, figsize=(7.0, 7.5), sharex=True)
+    axes[0].loglog(w, np.abs(1 - qd), "C0", label="|1 - Q'|")
+    axes[0].loglog(w, design.synthesis.gamma / np.abs(tf_freqresp(design.performance_weight, w)),
+                   "k--", label="gamma/|W_S| (the bound the synthesis met)")
+    axes[1].loglog(w, np.abs(qd), "C1", label="|Q'|")
+    axes[1].loglog(w, design.spec.design.rs_target / np.abs(tf_freqresp(design.uncertainty_weight, w)),
+                   "k--", label="rs_target/|W_T|")
+    axes[2].loglog(w, np.abs(qf.q_over_pn_resp(w)), "C2", label="|Q Pn^-1|")
+    axes[2].axhline(design.spec.design.noise_gain, color="k", ls="--", label="noise-gain limit")
+    for ax, lab in zip(axes, ["sensitivity", "complementary", "noise to u"]):
+        ax.set_ylabel(f"{lab} (abs)")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+    axes[-1].set_xlabel("frequency (rad/s)")
+    fig.tight_layout()
+    return fig
+
+
+def uncertainty_figure(design):
+    from .weights import tf_freqresp
+    w = _w(design)
+    fam = design.spec.family()
+    deltas = np.abs(fam.deltas(w, _members(design)))
+    fig, ax = plt.subplots(figsize=(7.0, 4.2))
+    ax.loglog(w, deltas.T, color="0.7", lw=0.6)
+    ax.loglog(w, deltas.max(axis=0), "k", lw=1.5, label="envelope max_p |Delta_p|")
+    ax.loglog(w, np.abs(tf_freqresp(design.uncertainty_weight, w)), "C3", lw=2, label="|W_T|")
+    ax.set_xlabel("frequency (rad/s)")
+    ax.set_ylabel("|Delta_p(jw)| (abs)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    return fig
+
+
+def robustness_figure(design):
+    w = _w(design)
+    fam = design.spec.family()
+    lq = np.abs(fam.deltas(w, _members(design)) * design.qfilter.q_prime(w)[None, :])
+    fig, ax = plt.subplots(figsize=(7.0, 4.2))
+    ax.loglog(w, lq.T, color="C0", lw=0.6, alpha=0.6)
+    ax.axhline(1.0, color="k", label="1 (stability limit)")
+    ax.axhline(design.spec.design.rs_target, color="k", ls="--", label="rs_target")
+    ax.set_xlabel("frequency (rad/s)")
+    ax.set_ylabel("|Delta_p Q'| (abs)")
+    ax.set_title(f"worst member {design.certificates.family_worst_rs:.3f}", fontsize=9)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def pole_zero_figure(design):
+    p = design.plant
+    q = design.q
+    fig, ax = plt.subplots(figsize=(6.4, 4.8))
+    ax.plot(p.poles.real, p.poles.imag, "kx", ms=9, label="Pn poles")
+    ax.plot(p.zeros.real, p.zeros.imag, "ko", mfc="none", ms=9, label="Pn zeros")
+    qp, qz = np.roots(q.den[0][0]), np.roots(q.num[0][0])
+    ax.plot(qp.real, qp.imag, "C0x", label="Q poles")
+    ax.plot(qz.real, qz.imag, "C0o", mfc="none", ms=5, label="Q zeros")
+    ax.axvline(0, color="0.5", lw=0.8)
+    ax.set_xscale("symlog", linthresh=1.0)
+    ax.set_xlabel("real part (rad/s, symlog)")
+    ax.set_ylabel("imaginary part (rad/s)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def recovery_figure(design):
+    from .loop import loop_m
+    w = _w(design)
+    plant = design.plant
+    fam = design.spec.family()
+    members = _members(design)
+    deltas = fam.deltas(w, members)
+    pc = np.array([m.freqresp(w) for m in members]) / loop_m(design.qfilter, deltas, w)
+    pn = plant.freqresp(w)
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7.0, 6.0), sharex=True)
+    a1.loglog(w, np.abs(pc).T, color="C0", lw=0.6, alpha=0.6)
+    a1.loglog(w, np.abs(pn), "k", lw=2, label="nominal Pn e^{-taun s}")
+    a2.semilogx(w, np.degrees(np.unwrap(np.angle(pc), axis=1)).T, color="C0", lw=0.6, alpha=0.6)
+    a2.semilogx(w, np.degrees(np.unwrap(np.angle(pn))), "k", lw=2)
+    bw = design.certificates.disturbance_bandwidth
+    for ax in (a1, a2):
+        if bw:
+            ax.axvline(bw, color="k", ls=":", label="disturbance bandwidth")
+        ax.grid(True, which="both", alpha=0.3)
+    a1.set_ylabel("|Pc| (abs)")
+    a2.set_ylabel("phase (deg)")
+    a2.set_xlabel("frequency (rad/s)")
+    a2.set_ylim(-1080, 180)
+    a1.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def time_figure(sim):
+    ok = np.array([m["stable"] for m in sim.metrics])
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7.0, 5.6), sharex=True)
+    for ax, x in ((a1, sim.y), (a2, sim.u)):
+        if ok.any():
+            ax.fill_between(sim.t, x[ok].min(axis=0), x[ok].max(axis=0), color="C0", alpha=0.3,
+                            label="family envelope")
+        ax.plot(sim.t, x[0], "C0", lw=2, label="nominal")
+        ax.grid(True, alpha=0.3)
+    a1.plot(sim.t, sim.y_target, "k--", lw=1, label="nominal reference response")
+    a1.set_ylabel("plant output y")
+    a2.set_ylabel("applied command u")
+    a2.set_xlabel("time (s)")
+    a1.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def _headline(design) -> list[tuple[str, str]]:
+    d = design.to_dict()
+    c, p = d["certificates"], d["plant"]
+    z = ", ".join(f"{re:.4g}" + (f"{im:+.4g}j" if im else "") for re, im in p["rhp_zeros"])
+    return [("RHP zeros (rad/s)", z or "none"), ("delay (s)", f"{p['delay']:.4g}"),
+            ("disturbance bandwidth (rad/s)", f"{d['performance']['disturbance_bandwidth']:.4g}"),
+            ("RS margin ||W_T Q||", f"{c['robust_stability_margin']:.4g}"),
+            ("family worst |Delta Q'|", f"{c['family_worst_rs']:.4g}"),
+            ("family members checked", str(c["family_members_checked"])),
+            ("exact-delay Nyquist", "all stable" if c["family_all_stable"] else "FAILS"),
+            ("noise gain ||Q Pn^-1||", f"{c['noise_gain']:.4g}"),
+            ("nominal recovered up to (rad/s)", f"{d['performance']['recovery_bandwidth']:.4g}"
+             if d["performance"]["recovery_bandwidth"] else "n/a"),
+            ("Q order", str(d["synthesis"]["q_order"]))]
+
+
+def write_report(out, design, sim=None, comparison: dict | None = None,
+                 envelope_results=None) -> "Path":
+    """Write ``out/report.md``, ``out/report.html`` (figures embedded) and ``out/figures``.
+
+    ``comparison`` is a comparison.json document; ``envelope_results`` the in-process
+    comparison (for the per-method envelope figure).
+    """
+    import base64
+    import html
+    from pathlib import Path
+
+    from .compare import markdown_rows
+    from .files import write_figure_atomic, write_text_atomic
+
+    out = Path(out)
+    figs = {"frequency": frequency_figure(design), "uncertainty": uncertainty_figure(design),
+            "robustness": robustness_figure(design), "polezero": pole_zero_figure(design),
+            "recovery": recovery_figure(design)}
+    if sim is not None:
+        figs["time"] = time_figure(sim)
+    if comparison is not None:
+        figs["tradeoff"] = tradeoff_figure(comparison["tradeoff"], comparison["rs_margin"])
+    if envelope_results is not None:
+        figs["envelope"] = envelope_figure(envelope_results)
+    paths = {}
+    for name, fig in figs.items():
+        paths[name] = write_figure_atomic(fig, out / "figures" / f"{name}.png")
+        plt.close(fig)
+    head = _headline(design)
+    md = ["# dobsyn design report", "", f"Plant: {design.plant.summary()}", "",
+          "| quantity | value |", "|---|---|"] + [f"| {k} | {v} |" for k, v in head] + [""]
+    if comparison is not None:
+        md += ["## Comparison", ""] + markdown_rows(comparison["methods"]) + [""]
+    for name in figs:
+        md += [f"![{name}](figures/{name}.png)", "", f"*{CAPTIONS[name]}*", ""]
+    write_text_atomic(out / "report.md", "\n".join(md))
+    body = [f"<h1>dobsyn design report</h1><p>Plant: {html.escape(design.plant.summary())}</p>",
+            "<table><tr><th>quantity</th><th>value</th></tr>"]
+    body += [f"<tr><td>{html.escape(k)}</td><td>{html.escape(v)}</td></tr>" for k, v in head]
+    body.append("</table>")
+    if comparison is not None:
+        rows = markdown_rows(comparison["methods"])
+        cells = [[c.strip() for c in r.strip("|").split("|")] for r in rows if not r.startswith("|---")]
+        body.append("<h2>Comparison</h2><table>" + "".join(
+            "<tr>" + "".join(f"<{'th' if i == 0 else 'td'}>{html.escape(c)}</{'th' if i == 0 else 'td'}>"
+                             for c in row) + "</tr>" for i, row in enumerate(cells)) + "</table>")
+    for name, path in paths.items():
+        b64 = base64.b64encode(path.read_bytes()).decode()
+        body.append(f'<figure><img alt="{name}" src="data:image/png;base64,{b64}">'
+                    f"<figcaption>{html.escape(CAPTIONS[name])}</figcaption></figure>")
+    page = ("<!DOCTYPE html><html><head><meta charset='utf-8'><title>dobsyn report</title>"
+            "<style>body{font-family:sans-serif;max-width:60em;margin:auto}"
+            "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:2px 6px}"
+            "img{max-width:100%}figcaption{font-style:italic;margin-bottom:2em}</style></head>"
+            "<body>" + "".join(body) + "</body></html>")
+    return write_text_atomic(out / "report.html", page)
