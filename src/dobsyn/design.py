@@ -180,11 +180,11 @@ def design(spec: Spec) -> Design:
                        peak=d.peak, ms=d.ms, es=d.es, rolloff_frequency=d.rolloff_frequency,
                        performance_weight=d.performance_weight)
     res = hinf_dob(plant, w_t, opts)
-    pre = imc_prefilter(plant, spec.prefilter_lambda)
     # verify on the fit members plus as many fresh draws (another seed): out of sample
     members = family.members() + family.members(family.sample_params(seed=spec.seed + 1))
     cert = certify(res.qfilter, family, w_t, members, gamma=res.gamma,
                    pade_order=res.pade_order, pade_error=res.pade_error)
+    pre = imc_prefilter(plant, spec.prefilter_lambda, cert.disturbance_bandwidth)
     ws = (d.performance_weight if d.performance_weight is not None else
           performance_weight(res.wb, d.ms, d.es, d.disturbance_frequencies, d.peak))
     return Design(spec, plant, res.qfilter, w_t, fit, ws, pre, cert, res,

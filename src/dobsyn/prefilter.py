@@ -34,17 +34,23 @@ class Prefilter:
     reference_response: control.TransferFunction  #: A f (times e^{-taun s} in the loop)
 
 
-def default_lambda(plant: DelayPlant) -> float:
-    """``lam = max(taun, 1/min|xi|)``, the speed the RHP zero and delay allow anyway
-    (fastest pole's time constant for a plant with neither)."""
+def default_lambda(plant: DelayPlant, bandwidth: float | None = None) -> float:
+    """``lam = max(taun, 1/min|xi|, 1/bandwidth)``: no faster than the RHP zero and the delay
+    allow, nor than the DOB rejects disturbances (so that the reference step does not ask
+    for a larger command than the disturbance does); the fastest pole's time constant for a
+    plant with none of these."""
     cands = [plant.delay] + [1.0 / abs(z) for z in plant.rhp_zeros]
+    if bandwidth:
+        cands.append(1.0 / bandwidth)
     lam = max(cands)
     return lam if lam > 0 else 1.0 / max(abs(p) for p in plant.poles)
 
 
-def imc_prefilter(plant: DelayPlant, lam: float | None = None) -> Prefilter:
-    """``F = PM^{-1}/(lam s + 1)^rho`` and ``C = F/(1 - F Pn)`` (method.md section 4)."""
-    lam = default_lambda(plant) if lam is None else float(lam)
+def imc_prefilter(plant: DelayPlant, lam: float | None = None,
+                  bandwidth: float | None = None) -> Prefilter:
+    """``F = PM^{-1}/(lam s + 1)^rho`` and ``C = F/(1 - F Pn)`` (method.md section 4);
+    ``lam`` defaults to :func:`default_lambda` of the plant and the DOB ``bandwidth``."""
+    lam = default_lambda(plant, bandwidth) if lam is None else float(lam)
     if not (np.isfinite(lam) and lam > 0):
         raise ValueError("prefilter lambda must be a positive number")
     rho = plant.relative_degree
