@@ -233,37 +233,36 @@ def _cmd_examples(args) -> int:
     return 0
 
 
+def _inputs(p: argparse.ArgumentParser, samples: bool = True, report: bool = True) -> None:
+    """The arguments every family command shares."""
+    p.add_argument("config", nargs="?", help="TOML configuration file")
+    p.add_argument("--example", help="use a shipped example instead (see 'dobsyn examples')")
+    p.add_argument("--out", default="out", help="output folder (default: out)")
+    if samples:
+        p.add_argument("--samples", type=int, help="random family members besides nominal and "
+                       "corners (default: [simulation] samples)")
+        p.add_argument("--seed", type=int, help="seed of the family draws")
+    if report:
+        p.add_argument("--report", action="store_true", help="also write DIR/report.html and .md")
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="dobsyn", description=(
         "H-infinity optimal disturbance observers for stable plants with RHP zeros and dead time."))
     sub = p.add_subparsers(dest="command", required=True)
     d = sub.add_parser("design", help="design and certify a Q filter; writes DIR/design.json")
-    d.add_argument("config", nargs="?", help="TOML configuration file")
-    d.add_argument("--example", help="use a shipped example instead (see 'dobsyn examples')")
-    d.add_argument("--out", default="out", help="output folder (default: out)")
-    d.add_argument("--report", action="store_true", help="also write DIR/report.html and .md")
+    _inputs(d, samples=False)
     d.set_defaults(func=_cmd_design)
     s = sub.add_parser("simulate", help="simulate the family with exact delays; writes "
                        "DIR/simulation.json (designs first unless DIR/design.json exists)")
-    s.add_argument("config", nargs="?", help="TOML configuration file")
-    s.add_argument("--example", help="use a shipped example instead")
-    s.add_argument("--out", default="out", help="output folder (default: out)")
-    s.add_argument("--samples", type=int, help="random family members besides nominal and "
-                   "corners (default: [simulation] samples)")
-    s.add_argument("--seed", type=int, help="seed of the family draws")
+    _inputs(s)
     s.add_argument("--save-trajectories", action="store_true",
                    help="also write DIR/trajectories.npz (t, y, u, params, param_names)")
-    s.add_argument("--report", action="store_true", help="also write DIR/report.html and .md")
     s.set_defaults(func=_cmd_simulate)
     c = sub.add_parser("compare", help="the H-infinity DOB against conventional, allpass, "
                        "no-DOB and PID baselines on the same family; writes DIR/comparison.json")
-    c.add_argument("config", nargs="?", help="TOML configuration file")
-    c.add_argument("--example", help="use a shipped example instead")
-    c.add_argument("--out", default="out", help="output folder (default: out)")
-    c.add_argument("--samples", type=int, help="random family members besides nominal and corners")
-    c.add_argument("--seed", type=int, help="seed of the family draws")
+    _inputs(c)
     c.add_argument("--no-tradeoff", action="store_true", help="skip the trade-off curves")
-    c.add_argument("--report", action="store_true", help="also write DIR/report.html and .md")
     c.set_defaults(func=_cmd_compare)
     r = sub.add_parser("report", help="write DIR/report.html and DIR/report.md from DIR/design.json")
     r.add_argument("dir", help="folder holding design.json (and comparison.json if any)")

@@ -152,6 +152,6 @@ def fit_uncertainty_weight(w: np.ndarray, envelope: np.ndarray, w_dense: np.ndar
     led = np.log(np.maximum(envelope_dense, _FLOOR))
     lift = max(0.0, np.max(led - _log_mag(theta, w_dense)))
     theta = theta.copy()
-    theta[0] += lift * 1.0 + 1e-6
+    theta[0] += lift + 1e-6  # a hair above, so the dense check holds after rounding
     ratio = float(np.min(np.exp(_log_mag(theta, w_dense) - led)))
     return WeightFit(_theta_to_tf(theta), n, float(excess), ratio)
