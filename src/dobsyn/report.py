@@ -94,6 +94,11 @@ def _members(design):
     return fam.members()
 
 
+def _perturbed(rows: np.ndarray) -> np.ndarray:
+    """Drop members with Delta = 0 (the nominal itself): nothing to plot on a log axis."""
+    return rows[rows.max(axis=1) > 1e-9]
+
+
 def frequency_figure(design):
     from .weights import tf_freqresp
     w = _w(design)
@@ -121,8 +126,7 @@ def uncertainty_figure(design):
     from .weights import tf_freqresp
     w = _w(design)
     fam = design.spec.family()
-    deltas = np.abs(fam.deltas(w, _members(design)))
-    deltas = deltas[deltas.max(axis=1) > 1e-9]          # the nominal itself has Delta = 0
+    deltas = _perturbed(np.abs(fam.deltas(w, _members(design))))
     env = deltas.max(axis=0)
     fig, ax = plt.subplots(figsize=(7.0, 4.2))
     ax.loglog(w, deltas.T, color="0.7", lw=0.6)
@@ -140,9 +144,10 @@ def uncertainty_figure(design):
 def robustness_figure(design):
     w = _w(design)
     fam = design.spec.family()
-    lq = np.abs(fam.deltas(w, _members(design)) * design.qfilter.q_prime(w)[None, :])
+    lq = _perturbed(np.abs(fam.deltas(w, _members(design)) * design.qfilter.q_prime(w)[None, :]))
     fig, ax = plt.subplots(figsize=(7.0, 4.2))
     ax.loglog(w, lq.T, color="C0", lw=0.6, alpha=0.6)
+    ax.set_ylim(1e-4, 2.0)
     ax.axhline(1.0, color="k", label="1 (stability limit)")
     ax.axhline(design.spec.design.rs_target, color="k", ls="--", label="rs_target")
     ax.set_xlabel("frequency (rad/s)")
