@@ -63,3 +63,15 @@ def test_report_command_rebuilds_from_design_json(tmp_path, capsys):
     assert (out / "report.html").exists() and (out / "figures" / "time.png").exists()
     assert main(["report", str(tmp_path / "missing")]) == 2
     assert "design.json not found" in capsys.readouterr().err
+
+
+def test_report_flag_on_design_and_simulate(tmp_path):
+    from dobsyn.examples import example_path
+    cfg = tmp_path / "p.toml"
+    cfg.write_text(example_path("process").read_text().replace("t_final = 30.0", "t_final = 12.0"))
+    out = tmp_path / "o"
+    assert main(["design", str(cfg), "--out", str(out), "--report"]) == 0
+    assert (out / "report.html").exists() and not (out / "figures" / "time.png").exists()
+    assert main(["simulate", str(cfg), "--out", str(out), "--samples", "2", "--report"]) == 0
+    w, h = png_size((out / "figures" / "time.png").read_bytes())
+    assert w > 400 and h > 300
