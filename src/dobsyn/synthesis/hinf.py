@@ -31,7 +31,7 @@ from ..certificates import characteristic_band, frequency_grid, hinf_norm
 from ..errors import InfeasibleError
 from ..loop import QFilter
 from ..plant import DelayPlant
-from ..weights import performance_weight, tf_freqresp
+from ..weights import actuator_weight, performance_weight, tf_freqresp
 
 __all__ = ["HinfOptions", "HinfResult", "virtual_plant", "rolloff_filter", "synthesize_r", "hinfsyn_suboptimal",
            "hinf_dob", "bandwidth_limit"]
@@ -148,10 +148,9 @@ class _Engine:
         w_roll = opts.rolloff_frequency or 10.0 * self.w_lim
         self.rolloff = rolloff_filter(1.0 / w_roll, self.rho)
         # W_2 = Gr (eps s + 1)^(rho_q - rho) / (PM noise_gain): biproper even when rho = 0
-        gr_p = rolloff_filter(1.0 / w_roll, plant.relative_degree)
-        pm = plant.minimum_phase
-        self.w2 = control.tf(np.polymul(gr_p.num[0][0], pm.den[0][0]),
-                             np.polymul(gr_p.den[0][0], pm.num[0][0]) * opts.noise_gain)
+        self.w2 = actuator_weight(plant.minimum_phase,
+                                  rolloff_filter(1.0 / w_roll, plant.relative_degree),
+                                  opts.noise_gain)
         self.wt_scaled = w_t * (1.0 / opts.rs_target)
         # order 0 = no approximant (a delay negligible at the roll-off frequency)
         self.pade_order = 0 if plant.delay * w_roll < 0.05 else 2
