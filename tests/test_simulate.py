@@ -69,7 +69,7 @@ def test_reference_step_nominal_follows_target(process_design, filters):
     y_ref = shifted_step(d.plant.allpass * dobsyn.synthesis.hinf.rolloff_filter(
         d.prefilter.lam, d.plant.relative_degree), r.t, 0.5 + d.plant.delay)
     assert np.max(np.abs(r.y[0] - y_ref)) <= 1e-6 * np.max(np.abs(y_ref))
-    assert r.metrics[0]["iae"] < 1e-6
+    assert np.max(np.abs(r.y_target - y_ref)) <= 1e-6 * np.max(np.abs(y_ref))
 
 
 def test_digital_controller_matches_sampled_data_reference(process_design, filters):

@@ -32,13 +32,15 @@ __all__ = ["Design", "design", "uncertainty_weight", "spec_fingerprint"]
 FIT_POINTS, CHECK_POINTS = 300, 3000
 
 
-def uncertainty_weight(family: PlantFamily, max_order: int = 4) -> WeightFit:
+def uncertainty_weight(family: PlantFamily, max_order: int = 4,
+                       members: list[DelayPlant] | None = None) -> WeightFit:
     """Fit ``W_T`` over ``max_p |Delta_p(jw)|`` (exact delays) of every family member.
 
     Fitted on a 300-point grid, checked (and the gain raised if needed) on a
-    3000-point grid over the same band (method.md section 3).
+    3000-point grid over the same band (method.md section 3).  ``members`` defaults to
+    the family's nominal, corners and samples.
     """
-    members = family.members()
+    members = family.members() if members is None else members
     band = characteristic_band(family.nominal)
     w, wd = frequency_grid(band, FIT_POINTS), frequency_grid(band, CHECK_POINTS)
     return fit_uncertainty_weight(w, uncertainty_envelope(family.deltas(w, members)), wd,
@@ -168,9 +170,10 @@ def design(spec: Spec) -> Design:
     t0 = time.perf_counter()
     family = spec.family()
     plant = family.nominal
+    fitted_on = family.members()
     fit = None
     if spec.weight is None:
-        fit = uncertainty_weight(family, spec.weight_order)
+        fit = uncertainty_weight(family, spec.weight_order, fitted_on)
         w_t = fit.weight
     else:
         w_t = spec.weight
@@ -181,7 +184,7 @@ def design(spec: Spec) -> Design:
                        performance_weight=d.performance_weight)
     res = hinf_dob(plant, w_t, opts)
     # verify on the fit members plus as many fresh draws (another seed): out of sample
-    members = family.members() + family.members(family.sample_params(seed=spec.seed + 1))
+    members = fitted_on + family.members(family.sample_params(seed=spec.seed + 1))
     cert = certify(res.qfilter, family, w_t, members, gamma=res.gamma,
                    pade_order=res.pade_order, pade_error=res.pade_error)
     pre = imc_prefilter(plant, spec.prefilter_lambda, cert.disturbance_bandwidth)

@@ -166,10 +166,6 @@ class DelayPlant:
         s = 1j * np.asarray(w, dtype=float)
         return np.polyval(self.num, s) / np.polyval(self.den, s) * np.exp(-s * self.delay)
 
-    def rational_freqresp(self, w: np.ndarray) -> np.ndarray:
-        s = 1j * np.asarray(w, dtype=float)
-        return np.polyval(self.num, s) / np.polyval(self.den, s)
-
     def summary(self) -> str:
         z = ", ".join(f"{x.real:.4g}" + (f"{x.imag:+.4g}j" if x.imag else "")
                       for x in self.rhp_zeros) or "none"
