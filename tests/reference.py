@@ -178,3 +178,79 @@ def rk4_dob(plant, q, qpn, d_of_t, ur_of_t, t_final, h):
         y[k + 1] = Cp @ x[:np_]
         u_hist[k + 1] = u_of_state(x, t[k + 1])
     return t, y, u_hist
+
+
+# ------------------------------------------------------------ sampled loops
+def zoh_delay_plant(plant, ts):
+    """ZOH sampling of (num, den, tau), tau = (m + f) ts: x+ = F x + Ga u[k-m-1] + Gb u[k-m],
+    y = c x (strictly proper plant).  Integrals by one block exponential each (numpy/scipy)."""
+    from scipy.linalg import expm
+    num, den, tau = plant
+    a, b, c, d = _canon(num, den)
+    assert d == 0, "the sampled-loop reference takes strictly proper plants"
+    n = a.shape[0]
+    m = int(np.floor(tau / ts + 1e-9))
+    f = tau / ts - m
+    f = 0.0 if f < 1e-9 else f
+
+    def integral(h):  # (e^{ah}, int_0^h e^{a s} ds b)
+        big = np.zeros((n + 1, n + 1))
+        big[:n, :n], big[:n, n] = a * h, b * h
+        e = expm(big)
+        return e[:n, :n], e[:n, n]
+
+    e_late, g_late = integral((1 - f) * ts)   # the new input acts for (1 - f) ts at the end
+    e_early, g_early = integral(f * ts)       # the old input for f ts at the start
+    return e_late @ e_early, e_late @ g_early, g_late, c, m
+
+
+def sos_ss(sos):
+    """State space (A, B, C, D) of a cascade of DF-II-transposed sections (written here)."""
+    blocks = []
+    for b0, b1, b2, _, a1, a2 in np.asarray(sos, float):
+        # z1+ = b1 x - a1 y + z2, z2+ = b2 x - a2 y, y = b0 x + z1
+        A = np.array([[-a1, 1.0], [-a2, 0.0]])
+        B = np.array([b1 - a1 * b0, b2 - a2 * b0])
+        C = np.array([1.0, 0.0])
+        blocks.append((A, B, C, b0))
+    A, B, C, D = blocks[0]
+    for A2, B2, C2, D2 in blocks[1:]:
+        n1, n2 = A.shape[0], A2.shape[0]
+        big = np.zeros((n1 + n2, n1 + n2))
+        big[:n1, :n1], big[n1:, n1:], big[n1:, :n1] = A, A2, np.outer(B2, C)
+        B, C, D, A = np.concatenate([B, B2 * D]), np.concatenate([D2 * C, C2]), D2 * D, big
+    return A, B, C, D
+
+
+def sampled_loop_poles(q_sos, q_delay, qp_sos, plant, ts):
+    """Eigenvalues of the whole sampled DOB loop (no saturation, u_r = 0), state
+    [plant x, u delay line (m + 1), Q sections, ua delay line (L), Q Pn^-1 sections]."""
+    F, Ga, Gb, cp, m = zoh_delay_plant(plant, ts)
+    Aq, Bq, Cq, Dq = sos_ss(q_sos)
+    Ar, Br, Cr, Dr = sos_ss(qp_sos)
+    L = q_delay
+    n_p, n_q, n_r, n_u = F.shape[0], Aq.shape[0], Ar.shape[0], m + 1
+    o_u, o_q = n_p, n_p + n_u
+    o_l, o_r = o_q + n_q, o_q + n_q + L
+    N = o_r + n_r
+    K = np.zeros(N)                     # u[k] = K X[k]
+    K[o_q:o_l] += Cq
+    K[o_l + L - 1] += Dq                # ua[k - L]
+    K[o_r:] -= Cr
+    K[:n_p] -= Dr * cp                  # y[k] = cp x_p[k]
+    A = np.zeros((N, N))
+    # u line: slot i holds u[k-1-i]; u[k-m] is slot m-1 (or u[k] itself when m = 0)
+    u_at = lambda j: K if j == 0 else np.eye(N)[o_u + j - 1]
+    A[:n_p, :n_p] = F
+    A[:n_p] += np.outer(Ga, u_at(m + 1)) + np.outer(Gb, u_at(m))
+    A[o_u] = K
+    for i in range(1, n_u):
+        A[o_u + i, o_u + i - 1] = 1.0
+    A[o_q:o_l, o_q:o_l] = Aq
+    A[o_q:o_l, o_l + L - 1] += Bq
+    A[o_l] = K
+    for i in range(1, L):
+        A[o_l + i, o_l + i - 1] = 1.0
+    A[o_r:, o_r:] = Ar
+    A[o_r:, :n_p] += np.outer(Br, cp)
+    return np.linalg.eigvals(A)

@@ -73,19 +73,30 @@ def test_reference_step_nominal_follows_target(process_design, filters):
 
 
 def test_digital_controller_matches_sampled_data_reference(process_design, filters):
-    """DOB at Ts = 10 ms: the test's own sampled-data loop (plant exact ZOH at dt, controller
-    from scipy: Q step-invariant with a 30-sample delay, Q Pn^-1 by Tustin)."""
+    """DOB at Ts = 10 ms: the test's own sampled-data loop (plant exact ZOH at dt; controller
+    from scipy as the digital DOB is stated: R's zero beyond the Nyquist frequency (pi/Ts =
+    314 rad/s) residualised, Q step-invariant with a 30-sample delay, Q Pn^-1 by Tustin
+    prewarped at the design bandwidth)."""
     import scipy.signal as sig
     d = process_design
     ts, dt, T = 0.01, 1e-3, 6.0
     member = process_plant(K=1.1, Tz=0.55, T1=0.9, T2=2.0, tau=0.35)
     sc = Scenario(t_final=T, dt=dt, sample_time=ts, disturbance=STEP_D)
     r = simulate_batch(filters, d.plant, [plant_of(member)], sc)
-    # reference
+    # reference: (s - z) -> (-z) for the zero of R faster than pi/Ts
+    a_, gr, rr = d.qfilter.q_factors
+    fast = [z for z in np.roots(rr.num[0][0]) if abs(z) > np.pi / ts and z.real < 0]
+    assert len(fast) == 1
+    r_num = np.real(np.polydiv(rr.num[0][0], np.poly(fast))[0]) * (-fast[0].real)
+    gr_pm = d.qfilter.q_over_pn_factors[0]
+    q_num = np.polymul(np.polymul(a_.num[0][0], gr.num[0][0]), r_num)
+    q_den = np.polymul(np.polymul(a_.den[0][0], gr.den[0][0]), rr.den[0][0])
+    qp_num, qp_den = np.polymul(gr_pm.num[0][0], r_num), np.polymul(gr_pm.den[0][0], rr.den[0][0])
+    wb = d.certificates.disturbance_bandwidth
     P = sig.cont2discrete(sig.tf2ss(member[0], member[1]), dt, method="zoh")
-    Qd = sig.cont2discrete(sig.tf2ss(d.q.num[0][0], d.q.den[0][0]), ts, method="zoh")
-    Rd = sig.cont2discrete(sig.tf2ss(d.q_over_pn.num[0][0], d.q_over_pn.den[0][0]), ts,
-                           method="bilinear")
+    Qd = sig.cont2discrete(sig.tf2ss(q_num, q_den), ts, method="zoh")
+    Rd = sig.cont2discrete(sig.tf2ss(qp_num, qp_den),
+                           2 * np.tan(wb * ts / 2) / wb, method="gbt", alpha=0.5)
     n, r_every = int(round(T / dt)), int(round(ts / dt))
     m_p, m_q = int(round(member[2] / dt)), int(round(d.plant.delay / ts))
     xp = np.zeros(P[0].shape[0]); xq = np.zeros(Qd[0].shape[0]); xr = np.zeros(Rd[0].shape[0])

@@ -20,10 +20,10 @@ import numpy as np
 
 from . import __version__
 from .config import load_config
-from .design import design, spec_fingerprint
+from .design import design, load_design_document, spec_fingerprint
 from .errors import DobsynError, InfeasibleError, InputError
 from .examples import example_names, example_path
-from .files import write_json_atomic, write_npz_atomic
+from .files import jsonable, write_json_atomic, write_npz_atomic
 from .simulate import LoopFilters, run_simulation
 
 __all__ = ["main"]
@@ -59,34 +59,6 @@ def _cmd_design(args) -> int:
     return 0
 
 
-def _load_design_json(path: Path, spec) -> dict:
-    """design.json of this configuration, or InputError naming what does not match."""
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise InputError("design.json", f"cannot read {path}: {e}") from None
-    if not isinstance(doc, dict):
-        raise InputError("design.json", "is not a JSON object")
-    if doc.get("dobsyn_version", "").split(".")[:2] != __version__.split(".")[:2]:
-        raise InputError("design.json", f"was written by dobsyn {doc.get('dobsyn_version')!r}, "
-                         f"this is {__version__}; design again")
-    if doc.get("spec_fingerprint") != spec_fingerprint(spec):
-        raise InputError("design.json", f"{path} was designed for another plant family than "
-                         "this configuration; run 'dobsyn design' again or use another --out")
-    return doc
-
-
-def _jsonable(x):
-    """inf/nan -> None so that the JSON is strict."""
-    if isinstance(x, float) and not np.isfinite(x):
-        return None
-    if isinstance(x, dict):
-        return {k: _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    return x
-
-
 def _cmd_simulate(args) -> int:
     spec = load_config(_config_path(args))
     if args.samples is not None and args.samples < 1:
@@ -95,7 +67,7 @@ def _cmd_simulate(args) -> int:
     design_file = out / "design.json"
     new_design = None
     if design_file.exists():
-        filters = LoopFilters.from_json(_load_design_json(design_file, spec))
+        filters = LoopFilters.from_json(load_design_document(design_file, spec)[0])
         print(f"design     read from {design_file}")
     else:
         new_design = _certified_design(spec)
@@ -106,13 +78,13 @@ def _cmd_simulate(args) -> int:
     names = list(spec.uncertain)
     summary = res.summary()
     doc = {"dobsyn_version": __version__, "spec_fingerprint": spec_fingerprint(spec),
-           "scenario": _jsonable(dataclasses.asdict(spec.simulation)),
+           "scenario": jsonable(dataclasses.asdict(spec.simulation)),
            "param_names": names, "summary": summary,
            "samples": [{"params": p, "metrics": m} for p, m in zip(res.params, res.metrics)],
            "elapsed_s": elapsed}
     if new_design is not None:
         write_json_atomic(design_file, new_design.to_dict())
-    write_json_atomic(out / "simulation.json", _jsonable(doc))
+    write_json_atomic(out / "simulation.json", jsonable(doc))
     if args.save_trajectories:
         write_npz_atomic(out / "trajectories.npz", t=res.t, y=res.y, u=res.u,
                          params=np.array([[p[k] for k in names] for p in res.params]).reshape(
@@ -133,7 +105,7 @@ def _write_comparison(out: Path, c) -> dict:
     from .files import write_figure_atomic, write_text_atomic
     from .report import envelope_figure, tradeoff_figure
 
-    doc = _jsonable({**c.to_dict(), "dobsyn_version": __version__})
+    doc = jsonable({**c.to_dict(), "dobsyn_version": __version__})
     for name, fig in (("tradeoff", tradeoff_figure(c.tradeoff, c.rs_margin)),
                       ("envelope", envelope_figure(c))):
         write_figure_atomic(fig, out / "figures" / f"{name}.png")
@@ -170,21 +142,11 @@ def _report(out: Path, d, sim, comparison_doc, comparison=None) -> Path:
 
 def _cmd_report(args) -> int:
     """Rebuild the report of DIR from its design.json (config kept inside) and what else is there."""
-    from .config import loads_config
-
     out = Path(args.dir)
     design_file = out / "design.json"
     if not design_file.exists():
         raise InputError("DIR", f"{design_file} not found: run 'dobsyn design ... --out {out}'")
-    try:
-        stored = json.loads(design_file.read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError) as e:
-        raise InputError("design.json", f"cannot read {design_file}: {e}") from None
-    if not isinstance(stored, dict) or not stored.get("config_toml"):
-        raise InputError("design.json", "has no config_toml (written by an older dobsyn or "
-                         "from the Python API); design again with the CLI")
-    spec = loads_config(stored["config_toml"])
-    _load_design_json(design_file, spec)  # version and fingerprint
+    _, spec = load_design_document(design_file)
     d = design(spec)
     sim = run_simulation(LoopFilters.from_design(d), spec, samples=args.samples)
     comp = None
@@ -227,6 +189,20 @@ def _fmt(x) -> str:
     return "n/a" if x is None else f"{x:.4g}"
 
 
+def _cmd_export(args) -> int:
+    """Discretise a certified design at --ts, verify the sampled loop, write the filter."""
+    from .digital import DiscreteDOB
+    from .export import write_export
+
+    path = Path(args.design)
+    dob = DiscreteDOB.from_file(path / "design.json" if path.is_dir() else path, args.ts,
+                                args.u_min, args.u_max)
+    print(dob.certificates.summary())
+    for f in write_export(dob, args.out, args.format):
+        print(f"wrote {f}")
+    return 0
+
+
 def _cmd_examples(args) -> int:
     for name in example_names():
         print(f"{name:12s} {example_path(name)}")
@@ -246,8 +222,15 @@ def _inputs(p: argparse.ArgumentParser, samples: bool = True, report: bool = Tru
         p.add_argument("--report", action="store_true", help="also write DIR/report.html and .md")
 
 
+class _Parser(argparse.ArgumentParser):
+    """Usage errors as one line and exit status 2, like every other bad input."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: {message} (see '{self.prog} --help')\n")
+
+
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="dobsyn", description=(
+    p = _Parser(prog="dobsyn", description=(
         "H-infinity optimal disturbance observers for stable plants with RHP zeros and dead time."))
     sub = p.add_subparsers(dest="command", required=True)
     d = sub.add_parser("design", help="design and certify a Q filter; writes DIR/design.json")
@@ -272,13 +255,26 @@ def _parser() -> argparse.ArgumentParser:
     m.add_argument("--out", default="dobsyn-demo", help="output folder (default: dobsyn-demo)")
     m.add_argument("--samples", type=int, default=40, help="random family members simulated")
     m.set_defaults(func=_cmd_demo)
+    x = sub.add_parser("export", help="discretise a design at sample time TS, certify the sampled "
+                       "loop, write DIR/dob.json (and dob.h, dob.c)")
+    x.add_argument("design", help="design.json written by 'dobsyn design' (or its folder)")
+    x.add_argument("--ts", type=float, required=True, help="sample time, s")
+    x.add_argument("--out", default="out", help="output folder (default: out)")
+    x.add_argument("--format", choices=("c", "json"), default="c",
+                   help="c: dob.h, dob.c and dob.json (default); json: dob.json only")
+    x.add_argument("--u-min", type=float, help="actuator lower limit (default: [simulation] u_min)")
+    x.add_argument("--u-max", type=float, help="actuator upper limit (default: [simulation] u_max)")
+    x.set_defaults(func=_cmd_export)
     e = sub.add_parser("examples", help="list the shipped example configurations")
     e.set_defaults(func=_cmd_examples)
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    try:
+        args = _parser().parse_args(argv)
+    except SystemExit as e:  # usage errors (status 2) and --help (0), already printed
+        return int(e.code or 0)
     try:
         return args.func(args)
     except DobsynError as e:

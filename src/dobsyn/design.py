@@ -13,6 +13,7 @@ import hashlib
 import json
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import control
 import numpy as np
@@ -20,6 +21,7 @@ import numpy as np
 from . import __version__
 from .certificates import Certificates, certify, characteristic_band, frequency_grid
 from .config import Spec
+from .errors import InputError
 from .family import PlantFamily
 from .loop import QFilter
 from .plant import DelayPlant
@@ -27,7 +29,8 @@ from .prefilter import Prefilter, imc_prefilter
 from .synthesis.hinf import HinfOptions, HinfResult, hinf_dob
 from .weights import WeightFit, fit_uncertainty_weight, performance_weight, uncertainty_envelope
 
-__all__ = ["Design", "design", "uncertainty_weight", "spec_fingerprint"]
+__all__ = ["Design", "design", "uncertainty_weight", "spec_fingerprint", "verification_members",
+           "load_design_document"]
 
 FIT_POINTS, CHECK_POINTS = 300, 3000
 
@@ -55,6 +58,44 @@ def spec_fingerprint(spec: Spec) -> str:
                       "uncertain": {k: list(v) for k, v in spec.uncertain.items()}},
                      sort_keys=True, default=str)
     return hashlib.sha256(key.encode()).hexdigest()[:16]
+
+
+def verification_members(spec: Spec, fitted: list[DelayPlant] | None = None) -> list[DelayPlant]:
+    """The members every certificate is computed on: those the W_T fit saw (``fitted``:
+    nominal, corners, seeded draws) plus as many fresh draws from another seed (out of
+    sample)."""
+    family = spec.family()
+    fitted = family.members() if fitted is None else fitted
+    return list(fitted) + family.members(family.sample_params(seed=spec.seed + 1))
+
+
+def load_design_document(path: Path, spec: Spec | None = None) -> tuple[dict, Spec]:
+    """Read a design.json: dobsyn version, keys and spec fingerprint checked.
+
+    Without ``spec`` the configuration stored in the file (``config_toml``) is used, and the
+    file must agree with it; with ``spec`` the file must have been designed for that spec.
+    Raises :class:`InputError` naming what does not match.
+    """
+    from .config import loads_config
+    try:
+        doc = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise InputError("design.json", f"cannot read {path}: {e}") from None
+    if not isinstance(doc, dict):
+        raise InputError("design.json", "is not a JSON object")
+    version = doc.get("dobsyn_version")
+    if not isinstance(version, str) or version.split(".")[:2] != __version__.split(".")[:2]:
+        raise InputError("design.json", f"was written by dobsyn {version!r}, this is "
+                         f"{__version__}; design again")
+    if spec is None:
+        if not isinstance(doc.get("config_toml"), str) or not doc["config_toml"]:
+            raise InputError("design.json", "has no config_toml (written from the Python API?); "
+                             "design again with the CLI")
+        spec = loads_config(doc["config_toml"])
+    if doc.get("spec_fingerprint") != spec_fingerprint(spec):
+        raise InputError("design.json", f"{path} was designed for another plant family than "
+                         "this configuration; run 'dobsyn design' again or use another --out")
+    return doc, spec
 
 
 @dataclass(frozen=True)
@@ -183,8 +224,7 @@ def design(spec: Spec) -> Design:
                        peak=d.peak, ms=d.ms, es=d.es, rolloff_frequency=d.rolloff_frequency,
                        performance_weight=d.performance_weight)
     res = hinf_dob(plant, w_t, opts)
-    # verify on the fit members plus as many fresh draws (another seed): out of sample
-    members = fitted_on + family.members(family.sample_params(seed=spec.seed + 1))
+    members = verification_members(spec, fitted_on)
     cert = certify(res.qfilter, family, w_t, members, gamma=res.gamma,
                    pade_order=res.pade_order, pade_error=res.pade_error)
     pre = imc_prefilter(plant, spec.prefilter_lambda, cert.disturbance_bandwidth)

@@ -4,6 +4,7 @@ folder, then ``os.replace`` (atomic on POSIX)."""
 from __future__ import annotations
 
 import json
+import math
 import os
 import tempfile
 from pathlib import Path
@@ -12,7 +13,19 @@ from typing import Callable
 _UMASK = os.umask(0)
 os.umask(_UMASK)
 
-__all__ = ["write_text_atomic", "write_json_atomic", "write_npz_atomic", "write_figure_atomic"]
+__all__ = ["write_text_atomic", "write_json_atomic", "write_npz_atomic", "write_figure_atomic",
+           "jsonable"]
+
+
+def jsonable(x):
+    """inf/nan -> None (recursively) so that the JSON is strict."""
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, dict):
+        return {k: jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [jsonable(v) for v in x]
+    return x
 
 
 def _atomic(path: str | Path, write: Callable[[str], None]) -> Path:

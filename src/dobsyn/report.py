@@ -6,6 +6,8 @@ degrees, times in s.  Every figure is computed with exact delays.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import matplotlib
 
 matplotlib.use("Agg")  # files only, no display needed
@@ -241,7 +243,7 @@ def _headline(design) -> list[tuple[str, str]]:
 
 
 def write_report(out, design, sim=None, comparison: dict | None = None,
-                 envelope_results=None) -> "Path":
+                 envelope_results=None) -> Path:
     """Write ``out/report.md``, ``out/report.html`` (figures embedded) and ``out/figures``.
 
     ``comparison`` is a comparison.json document; ``envelope_results`` the in-process

@@ -14,10 +14,11 @@ their exact discretisations:
 
 * continuous DOB (default): every block's input is taken piecewise linear between the
   samples (first-order hold, exact for piecewise-linear inputs, error O(dt^2) otherwise);
-* digital DOB (``sample_time`` Ts, a multiple of dt): Q e^{-taun s} and Q Pn^{-1} are a
-  discrete controller at Ts (Q e^{-taun s} step-invariant with the fractional delay exact,
-  Q Pn^{-1} by Tustin); the plant sees the held command (zero-order hold split exactly at
-  the fractional delay) plus the disturbance (first-order hold).
+* digital DOB (``sample_time`` Ts, a multiple of dt): the filters of
+  :class:`dobsyn.digital.DiscreteDOB` (Q e^{-taun s} step-invariant with the fractional
+  delay exact, Q Pn^{-1} by Tustin prewarped at the DOB bandwidth, fast modes of R
+  residualised); the plant sees the held command (zero-order hold split exactly at the
+  fractional delay) plus the disturbance (first-order hold).
 
 Every delay in the loop must be at least dt (then no algebraic loop exists); shorter ones
 are rejected.  All members advance together in arrays of shape (members, states).
@@ -162,9 +163,13 @@ def _series(factors) -> tuple[np.ndarray, ...]:
     Building Q from its factors keeps every block small and well scaled; one companion
     form of the product would have coefficients spanning many decades.
     """
-    a, b, c, d = _ss(factors[0])
-    for f in factors[1:]:
-        a2, b2, c2, d2 = _ss(f)  # x2' = a2 x2 + b2 (c x + d v)
+    return cascade([_ss(f) for f in factors])
+
+
+def cascade(blocks) -> tuple[np.ndarray, ...]:
+    """Series connection of SISO (A, B, C, D) blocks, first block first (continuous or discrete)."""
+    a, b, c, d = blocks[0]
+    for a2, b2, c2, d2 in blocks[1:]:  # x2' = a2 x2 + b2 (c x + d v)
         n1, n2 = a.shape[0], a2.shape[0]
         big = np.zeros((n1 + n2, n1 + n2))
         big[:n1, :n1], big[n1:, n1:], big[n1:, :n1] = a, a2, b2 @ c
@@ -489,22 +494,26 @@ def _simulate_chunk(plants: Sequence[DelayPlant], filters: LoopFilters, sc: Scen
     mq, fq = (v[0] for v in _split_delay(np.array([filters.delay]), dt))
     bank = _PlantBank.build(plants, dt, f_p)
     if digital:
+        from .digital import discretize  # the deployed DiscreteDOB's filters, in state space
         _require(bool(np.all((m_p >= 1) | (bank.d == 0))), "the delay of a biproper plant",
                  min(p.delay for p in plants), dt)
         r_every = int(round(sc.sample_time / dt))
-        ts = r_every * dt
-        mq_ts, fq_ts = (v[0] for v in _split_delay(np.array([filters.delay]), ts))
+        dd = discretize(filters, r_every * dt)
+        filters = dd.continuous   # fast modes of R residualised as deployed
+        qd_phi, qd_ga, qd_gb, _, mq_ts = dd.q_ss
+        a2d, b2d, c2d, d2d = dd.qp_ss
     else:
         _require(bool(np.all(m_p >= 1)), "a plant delay", min(p.delay for p in plants), dt)
         _require(mq >= 1, "the nominal delay", filters.delay, dt)
-        r_every, ts, mq_ts, fq_ts = 1, dt, 0, 0.0
+        r_every, mq_ts = 1, 0
     qa, qb, qc, _ = _series(filters.q_factors)
     q_phi, q_g0, q_g1 = discretize_foh(qa, qb, dt)
     _, q_ga, q_gb = discretize_zoh_split(qa, qb, dt, fq)
-    qd_phi, qd_ga, qd_gb = discretize_zoh_split(qa, qb, ts, fq_ts)
     a2, b2, c2, d2 = _series(filters.q_over_pn_factors)
     p_phi, p_g0, p_g1 = discretize_foh(a2, b2, dt)
-    a2d, b2d, c2d, d2d, _ = scipy.signal.cont2discrete((a2, b2, c2, d2), ts, method="bilinear")
+    if not digital:  # unused placeholders of the right shapes
+        qd_phi, qd_ga, qd_gb = q_phi, q_ga, q_gb
+        a2d, b2d, c2d, d2d = p_phi, p_g0, c2, d2
     stair_u = np.zeros(N + 1) if saturating else ex.ur_stair
     col = lambda v: np.ascontiguousarray(v[:, 0])
     y, u = np.zeros((len(plants), N + 1)), np.zeros((len(plants), N + 1))

@@ -1,0 +1,563 @@
+"""The DOB as a discrete filter at a sample time Ts, and the certificates of the sampled loop.
+
+::
+
+    u_r[k] ------------------>(+)-- u[k] --[sat]--+---> ua[k], held on [k Ts, (k+1) Ts)
+                               ^ -                 |
+                               |                   |
+                   dhat[k] = qp[k] - q[k]          |
+                               |                   |
+      q[k]  = (z^{-L} Hq~(z) ua)[k]      <---------+   Q e^{-taun s}: step invariant (ZOH)
+      qp[k] = (Hqp(z) y_meas)[k]         <-- y_meas[k] Q Pn^{-1}: Tustin, prewarped
+
+Why these two discretisations:
+
+* The Q path is driven by the held command ``ua``, which *is* piecewise constant, so the
+  step-invariant (zero-order-hold) equivalent is exact: ``q[k]`` equals the continuous
+  ``(Q e^{-taun s} ua)(k Ts)``.  The delay ``taun = (m + f) Ts`` (whole samples m, fraction
+  f in [0, 1)) is kept exactly by the modified z-transform: the held input switches at
+  ``f Ts`` inside the step (Franklin, Powell & Workman, *Digital Control of Dynamic
+  Systems*, 3rd ed. 1998, section 6.3; Astrom & Wittenmark, *Computer-Controlled
+  Systems*, 3rd ed. 1997, section 2.3).  No Thiran or Lagrange approximation is needed.
+* The y path is driven by a sampled continuous signal, for which no discretisation is
+  exact.  Tustin maps the open left half plane onto the open unit disk and the whole
+  jw axis onto the unit circle, so it keeps Q Pn^{-1} stable, its DC gain (hence
+  ``Q(0) = 1`` offset-free recovery) and its peak gain (the noise bound R4).  It is
+  prewarped at the DOB bandwidth w_b, where the loop's cancellation matters most:
+  ``s = (w_b / tan(w_b Ts / 2)) (z - 1)/(z + 1)`` (Astrom & Wittenmark section 8.2).
+
+Before discretising, the poles and zeros of R faster than the Nyquist frequency pi/Ts
+are residualised (DC gain kept), as method.md section 6 pitfall 3 demands; A and Gr are
+untouched, so Q still vanishes at every RHP zero.  Both filters are realised as
+second-order sections: poles mapped exactly (``e^{p Ts}``, bilinear image), zeros of the
+ZOH equivalent as invariant zeros (SLICOT AB08ND through python-control), the relative
+degree of the Q path carried as a whole-sample delay line of length L.
+
+The sampled loop is certified against the ZOH-sampled family (modified z-transform of
+every member, exact delays): ``M_d = 1 - Hq + Hqp Pd`` is the discrete counterpart of
+method.md Eq. (5) (nominally ``M = 1 + Q' Delta``), and every certificate of
+:mod:`dobsyn.certificates` that depends on the loop is recomputed on the unit circle.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import control
+import numpy as np
+import scipy.linalg
+import scipy.signal
+
+from . import __version__
+from .certificates import (_first_crossing, _refined_max, characteristic_band,
+                           frequency_grid, winding_number)
+from .errors import InfeasibleError, InputError
+from .files import jsonable
+from .plant import DelayPlant
+from .simulate import LoopFilters, _series, _split_delay, _ss, cascade, discretize_zoh_split
+
+__all__ = ["DiscreteFilters", "DiscreteDOB", "SampledCertificates", "discretize",
+           "residualise_fast_modes", "zoh_freqresp", "certify_sampled", "dob_bandwidth"]
+
+
+# -------------------------------------------------------------------- pieces
+def residualise_fast_modes(sys: control.TransferFunction, w_max: float
+                           ) -> tuple[control.TransferFunction, tuple[complex, ...]]:
+    """Drop the left-half-plane poles and zeros of ``sys`` with ``|root| > w_max``.
+
+    Each dropped factor ``(s - r)`` becomes the constant ``(-r)``, so the DC gain and the
+    response well below ``|r|`` are kept (singular-perturbation residualisation of a fast
+    mode).  Zeros are all dropped; poles only as long as the result stays proper
+    (fastest first).  Right-half-plane roots are never touched.  Returns the new transfer
+    function and the removed roots.
+    """
+    z, p, k = scipy.signal.tf2zpk(sys.num[0][0], sys.den[0][0])
+    fast = lambda r: r.real < 0 and abs(r) > w_max
+
+    def groups(roots):  # a real root or a conjugate pair, as one unit
+        return [[r] if abs(r.imag) <= 1e-12 * abs(r) else [r, np.conj(r)]
+                for r in roots if r.imag >= -1e-12 * abs(r)]
+
+    keep_z, removed, gain = [], [], complex(k)
+    for g in groups(z):
+        if fast(g[0]):
+            removed += g
+            gain *= np.prod([-r for r in g])
+        else:
+            keep_z += g
+    keep_p = [g for g in groups(p)]
+    for g in sorted((g for g in keep_p if fast(g[0])), key=lambda g: -abs(g[0])):
+        if sum(map(len, keep_p)) - len(g) >= len(keep_z):
+            keep_p.remove(g)
+            removed += g
+            gain /= np.prod([-r for r in g])
+    if not removed:
+        return sys, ()
+    poles = [r for g in keep_p for r in g]
+    num = np.real(gain) * np.real(np.poly(keep_z)) if keep_z else np.array([np.real(gain)])
+    return control.tf(num, np.real(np.poly(poles)) if poles else [1.0]), tuple(removed)
+
+
+def dob_bandwidth(filters: LoopFilters) -> float | None:
+    """First w with ``|1 - Q(jw) e^{-jw taun}| = 1/sqrt 2`` (as :func:`dobsyn.certify`)."""
+    roots = np.concatenate([np.atleast_1d(r) for f in filters.q_factors
+                            for r in (f.poles(), f.zeros())] + [np.zeros(0)])
+    mags = np.abs(roots[np.abs(roots) > 0])
+    if mags.size == 0:
+        return None
+    w = frequency_grid((mags.min() / 100, mags.max() * 100), 3000)
+    from .weights import tf_freqresp
+    s_abs = lambda x: np.abs(1 - np.prod([tf_freqresp(f, x) for f in filters.q_factors], axis=0)
+                             * np.exp(-1j * x * filters.delay))
+    return _first_crossing(s_abs, 1 / np.sqrt(2), w)
+
+
+def _conjugate_pairs(r: np.ndarray) -> np.ndarray:
+    """Snap near-real roots to real and make complex pairs exact conjugates (for zpk2sos)."""
+    out = []
+    for x in np.atleast_1d(r).astype(complex):
+        if abs(x.imag) <= 1e-9 * max(1.0, abs(x)):
+            out.append(complex(x.real, 0.0))
+        elif x.imag > 0:
+            out += [x, np.conj(x)]
+    return np.array(out, dtype=complex)
+
+
+def invariant_zeros(a, b, c, d) -> np.ndarray:
+    """Finite zeros of a SISO state-space system: generalised eigenvalues of the Rosenbrock
+    pencil ``[[A, B], [C, D]] - z [[I, 0], [0, 0]]`` (QZ, LAPACK ggev).
+
+    Used instead of AB08ND, whose rank decisions drop the sampling zero near -1 of a fast
+    sampled filter (first Markov parameter ~1e-5).
+    """
+    n = a.shape[0]
+    pencil = np.block([[a, b], [c, d]])
+    e = np.zeros((n + 1, n + 1))
+    e[:n, :n] = np.eye(n)
+    alpha, beta = scipy.linalg.eig(pencil, e, right=False, homogeneous_eigvals=True)
+    finite = np.abs(beta) > 1e-8 * np.abs(alpha)
+    return alpha[finite] / beta[finite]
+
+
+def _sos_freqresp(sos: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    return scipy.signal.sosfreqz(sos, worN=np.asarray(theta, float))[1]
+
+
+def _zoh_parts(a, b, ts: float, delay: float):
+    """``x+ = Phi x + Ga v[k-m-1] + Gb v[k-m]`` for an input delayed by ``(m + f) Ts``."""
+    m, f = (int(v[0]) if i == 0 else float(v[0])
+            for i, v in enumerate(_split_delay(np.array([delay]), ts)))
+    phi, ga, gb = discretize_zoh_split(a, b, ts, f)
+    return phi, ga, gb, m, f
+
+
+def zoh_freqresp(plant: DelayPlant, ts: float, w: np.ndarray) -> np.ndarray:
+    """Frequency response at ``z = e^{jw Ts}`` of the ZOH-sampled ``P(s) e^{-tau s}``.
+
+    Modified z-transform with the delay ``tau = (m + f) Ts`` exact::
+
+        Pd(z) = z^{-m} [ c (zI - Phi)^{-1} (Gb + Ga z^{-1}) + d z^{-[f > 0]} ]
+    """
+    a, b, c, d = _ss(plant.tf)
+    phi, ga, gb, m, f = _zoh_parts(a, b, ts, plant.delay)
+    z = np.exp(1j * np.asarray(w, float) * ts)
+    return (_split_ss_resp(phi, ga, gb, c, z) + d[0, 0] * (1 / z if f > 0 else 1.0)) * z ** (-m)
+
+
+def _split_ss_resp(phi, ga, gb, c, z: np.ndarray) -> np.ndarray:
+    """``c (zI - Phi)^{-1} (Gb + Ga z^{-1})`` at the points z."""
+    n = phi.shape[0]
+    if n == 0:
+        return np.zeros(z.shape, dtype=complex)
+    lhs = z[:, None, None] * np.eye(n)[None] - phi[None]
+    rhs = (gb[:, 0][None, :] + ga[:, 0][None, :] / z[:, None])[..., None]
+    return np.linalg.solve(lhs, rhs)[..., 0] @ c[0]
+
+
+# ------------------------------------------------------------ discretisation
+@dataclass(frozen=True, eq=False)
+class DiscreteFilters:
+    """The two filters of the discrete DOB at ``ts`` (module docstring).
+
+    ``q_sos`` realises ``Hq~``; the Q path is ``z^{-q_delay} Hq~(z)`` (``q_delay >= 1``
+    whole samples: the delay of taun plus the relative degree).  ``qp_sos`` realises
+    ``Hqp``.  Sections are rows ``[b0, b1, b2, 1, a1, a2]`` (scipy's layout, z^{-1}).
+    ``q_ss = (Phi, Ga, Gb, c, m)`` and ``qp_ss = (a, b, c, d)`` are the same filters in
+    state space (the simulator's digital mode runs these).
+    """
+
+    ts: float
+    prewarp: float | None
+    removed_modes: tuple
+    continuous: LoopFilters
+    q_sos: np.ndarray
+    q_delay: int
+    qp_sos: np.ndarray
+    q_ss: tuple
+    qp_ss: tuple
+
+    @property
+    def realisation_error(self) -> float:
+        """max over both paths of ``|H_sos - H_ss| / max |H_ss|`` on 2000 points of the unit
+        circle: the sections reproduce the exact discretisation (a self-check)."""
+        w = np.logspace(np.log10(self.nyquist) - 6, np.log10(self.nyquist), 2000)
+        z = np.exp(1j * w * self.ts)
+        phi, ga, gb, c, m = self.q_ss
+        exact_q = _split_ss_resp(phi, ga, gb, c, z) * z ** (-m)
+        a, b, c2, d = self.qp_ss
+        exact_qp = _split_ss_resp(a, np.zeros_like(b), b, c2, z) + d[0, 0]
+        err = lambda h, e: np.max(np.abs(h - e)) / max(np.max(np.abs(e)), 1e-300)
+        return float(max(err(self.q_freqresp(w), exact_q), err(self.qp_freqresp(w), exact_qp)))
+
+    @property
+    def nyquist(self) -> float:
+        return math.pi / self.ts
+
+    def q_freqresp(self, w: np.ndarray) -> np.ndarray:
+        """``Hq(e^{jw Ts})``, the deployed Q e^{-taun s}."""
+        theta = np.asarray(w, float) * self.ts
+        return _sos_freqresp(self.q_sos, theta) * np.exp(-1j * theta * self.q_delay)
+
+    def qp_freqresp(self, w: np.ndarray) -> np.ndarray:
+        """``Hqp(e^{jw Ts})``, the deployed Q Pn^{-1}."""
+        return _sos_freqresp(self.qp_sos, np.asarray(w, float) * self.ts)
+
+
+def _sample_time(ts) -> float:
+    if isinstance(ts, bool) or not (isinstance(ts, (int, float)) and math.isfinite(ts) and ts > 0):
+        raise InputError("ts", f"the sample time must be a positive number of seconds, got {ts!r}")
+    return float(ts)
+
+
+def _q_path(factors, delay: float, ts: float):
+    """SOS and delay line of the ZOH equivalent of ``prod(factors) e^{-delay s}``."""
+    a, b, c, d = _series(factors)
+    if a.shape[0] == 0:   # Q = 0 (a feedback controller run as a DOB loop)
+        return np.array([[0.0, 0, 0, 1, 0, 0]]), 1, (np.zeros((0, 0)), np.zeros((0, 1)),
+                                                    np.zeros((0, 1)), np.zeros((1, 0)), 0)
+    if abs(d[0, 0]) > 0:
+        raise InputError("q", "Q must be strictly proper to be run as a digital DOB")
+    phi, ga, gb, m, f = _zoh_parts(a, b, ts, delay)
+    # Hq = z^{-m} c (zI - Phi)^{-1}(Gb + Ga z^{-1}) = z^{-m-[f>0]} G(z), G proper:
+    #   f > 0:  G = c Gb + c (zI - Phi)^{-1} (Phi Gb + Ga);   f = 0:  G = c (zI - Phi)^{-1} Gb
+    g = (phi, phi @ gb + ga, c, c @ gb) if f > 0 else (phi, gb, c, np.zeros((1, 1)))
+    extra = 1 if f > 0 else 0
+    zeros = _conjugate_pairs(invariant_zeros(*g))
+    cont_poles = _conjugate_pairs(np.concatenate([np.atleast_1d(fa.poles()) for fa in factors]))
+    poles = _conjugate_pairs(np.exp(cont_poles * ts))
+    rel = poles.size - zeros.size
+    # gain from G(1) = Q(0); 1 - e^{p Ts} by expm1 keeps slow poles accurate
+    g1 = float((g[2] @ np.linalg.solve(np.eye(phi.shape[0]) - g[0], g[1]) + g[3])[0, 0])
+    k = g1 * np.prod(-np.expm1(cont_poles * ts)) / np.prod(1 - zeros)
+    sos = scipy.signal.zpk2sos(np.concatenate([zeros, np.zeros(rel)]), poles, float(np.real(k)))
+    return sos, m + extra + rel, (phi, ga, gb, c, m)
+
+
+def discretize(filters: LoopFilters, ts: float) -> DiscreteFilters:
+    """The discrete DOB of ``filters`` at ``ts`` (see the module docstring).
+
+    Fast modes are residualised in the factors Q and Q Pn^{-1} share (R of a structured
+    design), so both change consistently; the prewarp frequency is the DOB bandwidth of
+    the given Q (plain Tustin if it has none below the Nyquist frequency).
+    """
+    ts = _sample_time(ts)
+    wn = math.pi / ts
+    removed: list = []
+    swap = {}
+    for f in filters.q_factors:
+        if any(f is g for g in filters.q_over_pn_factors):
+            new, gone = residualise_fast_modes(f, wn)
+            swap[id(f)], removed = new, removed + list(gone)
+    cont = LoopFilters(tuple(swap.get(id(f), f) for f in filters.q_factors),
+                       tuple(swap.get(id(f), f) for f in filters.q_over_pn_factors),
+                       filters.prefilter, filters.delay)
+    wb = dob_bandwidth(filters)
+    prewarp = wb if (wb is not None and wb < wn) else None
+    fs = prewarp / (2 * math.tan(prewarp * ts / 2)) if prewarp else 1 / ts
+
+    q_sos, q_delay, q_ss = _q_path(cont.q_factors, cont.delay, ts)
+
+    zs, ps, k = [], [], 1.0
+    for f in cont.q_over_pn_factors:
+        z, p, kk = scipy.signal.tf2zpk(f.num[0][0], f.den[0][0])
+        zs.append(z), ps.append(p)
+        k *= kk
+    zd, pd, kd = scipy.signal.bilinear_zpk(np.concatenate(zs), np.concatenate(ps), k, fs)
+    qp_sos = scipy.signal.zpk2sos(_conjugate_pairs(zd), _conjugate_pairs(pd), float(np.real(kd)))
+    qp_ss = cascade([tuple(np.atleast_2d(x) for x in scipy.signal.cont2discrete(
+        _ss(f), 1 / fs, method="bilinear")[:4]) for f in cont.q_over_pn_factors])
+    return DiscreteFilters(ts, prewarp, tuple(removed), cont, q_sos, int(q_delay), qp_sos,
+                           q_ss, qp_ss)
+
+
+# ------------------------------------------------------------- certificates
+@dataclass(frozen=True)
+class SampledCertificates:
+    """Certificates of the sampled loop (module docstring), beside the continuous ones.
+
+    ``family_worst_rs = max_p max_w |M_d - 1| = max |Hqp Pd - Hq|`` is the sampled
+    counterpart of ``max |Delta_p Q'|``; ``nominal_mismatch = max |M_d - 1|`` of the nominal
+    model (exactly 0 in continuous time).  Stability: winding of ``M_d(e^{jw Ts})`` around
+    0 over the unit circle for every member (all blocks are stable and ``M_d(inf) = 1``, so
+    zero winding means no closed-loop pole outside the unit circle).
+    """
+
+    ts: float
+    nyquist_frequency: float
+    prewarp_frequency: float | None
+    removed_modes: tuple
+    q_dc: float
+    loop_dc: float
+    noise_gain: float
+    continuous_noise_gain: float
+    family_worst_rs: float
+    continuous_family_worst_rs: float
+    nominal_mismatch: float
+    family_members_checked: int
+    family_all_stable: bool
+    family_unstable_members: tuple
+    family_min_abs_m: float
+    disturbance_bandwidth: float | None
+    continuous_disturbance_bandwidth: float | None
+    realisation_error: float
+
+    @property
+    def margin_loss(self) -> float:
+        """How much of the RS margin sampling costs (positive: lost)."""
+        return self.family_worst_rs - self.continuous_family_worst_rs
+
+    def failures(self, rs_target: float = 1.0, noise_gain: float = np.inf) -> list[str]:
+        out = []
+        if not self.realisation_error <= 1e-6:
+            out.append(f"the second-order sections deviate {self.realisation_error:.2g} from the "
+                       "exact discretisation")
+        if abs(self.q_dc - 1) > 1e-6 or abs(self.loop_dc - 1) > 1e-6:
+            out.append(f"DC gains Hq(1) = {self.q_dc:.6g}, Hqp(1) Pd(1) = {self.loop_dc:.6g} != 1")
+        if not self.family_all_stable:
+            out.append(f"the sampled loop is unstable for members {list(self.family_unstable_members)}")
+        if self.family_worst_rs > rs_target:
+            out.append(f"sampled family worst |M_d - 1| = {self.family_worst_rs:.4g} > RS target "
+                       f"{rs_target:.4g} (continuous {self.continuous_family_worst_rs:.4g})")
+        if self.noise_gain > noise_gain * (1 + 1e-6):
+            out.append(f"sampled noise gain max |Hqp| = {self.noise_gain:.4g} > {noise_gain:.4g}")
+        return out
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["removed_modes"] = [[float(np.real(r)), float(np.imag(r))] for r in self.removed_modes]
+        d["family_unstable_members"] = list(self.family_unstable_members)
+        d["margin_loss"] = self.margin_loss
+        return d
+
+    def summary(self) -> str:
+        f = lambda x: "n/a" if x is None else f"{x:.4g}"
+        return "\n".join([
+            f"sampled    Ts = {self.ts:g} s (Nyquist {self.nyquist_frequency:.4g} rad/s), Tustin "
+            f"prewarped at {f(self.prewarp_frequency)} rad/s, {len(self.removed_modes)} fast "
+            "modes of R residualised",
+            f"margin     sampled family worst |M_d - 1| = {self.family_worst_rs:.4g} (continuous "
+            f"{self.continuous_family_worst_rs:.4g}, loss {self.margin_loss:+.3g}) over "
+            f"{self.family_members_checked} members, "
+            + ("all stable" if self.family_all_stable else
+               f"UNSTABLE for {list(self.family_unstable_members)}"),
+            f"noise      max |Hqp| = {self.noise_gain:.4g} (continuous {self.continuous_noise_gain:.4g}); "
+            f"nominal mismatch max |M_d - 1| = {self.nominal_mismatch:.3g}; bandwidth "
+            f"{f(self.disturbance_bandwidth)} rad/s (continuous "
+            f"{f(self.continuous_disturbance_bandwidth)})",
+        ])
+
+
+def certify_sampled(df: DiscreteFilters, nominal: DelayPlant, members: Sequence[DelayPlant],
+                    continuous: Mapping[str, float | None], points: int = 3000
+                    ) -> SampledCertificates:
+    """The sampled-loop certificates of ``df`` against the ZOH-sampled ``members``.
+
+    ``continuous`` holds the continuous design's ``noise_gain``, ``family_worst_rs`` and
+    ``disturbance_bandwidth`` (as in design.json) for the comparison.  Frequencies run from
+    the plant's characteristic band up to the Nyquist frequency, where ``M_d`` is real.
+    """
+    ts, wn = df.ts, df.nyquist
+    lo = min(characteristic_band(nominal)[0], wn / 1e4)
+    w = frequency_grid((lo, wn), points)
+    hq, hqp = df.q_freqresp, df.qp_freqresp
+    m_of = [lambda x, p=p: 1 - hq(x) + hqp(x) * zoh_freqresp(p, ts, x) for p in members]
+    m_nom = lambda x: 1 - hq(x) + hqp(x) * zoh_freqresp(nominal, ts, x)
+
+    worst, unstable, min_m = 0.0, [], np.inf
+    for i, m in enumerate(m_of):
+        worst = max(worst, _refined_max(lambda x, m=m: np.abs(m(x) - 1), w)[0])
+        n_wind, mm = winding_number(m, (lo, wn), points)
+        min_m = min(min_m, mm)
+        if n_wind != 0 or mm <= 1e-9:
+            unstable.append(i)
+    zero = np.array([0.0])
+    sens = lambda x: np.abs((1 - hq(x)) / m_nom(x))
+    return SampledCertificates(
+        ts=ts, nyquist_frequency=wn, prewarp_frequency=df.prewarp,
+        removed_modes=df.removed_modes,
+        q_dc=float(np.real(hq(zero)[0])),
+        loop_dc=float(np.real(hqp(zero)[0] * zoh_freqresp(nominal, ts, zero)[0])),
+        noise_gain=_refined_max(lambda x: np.abs(hqp(x)), w)[0],
+        continuous_noise_gain=float(continuous["noise_gain"]),
+        family_worst_rs=float(worst),
+        continuous_family_worst_rs=float(continuous["family_worst_rs"]),
+        nominal_mismatch=_refined_max(lambda x: np.abs(m_nom(x) - 1), w)[0],
+        family_members_checked=len(members), family_all_stable=not unstable,
+        family_unstable_members=tuple(unstable), family_min_abs_m=float(min_m),
+        disturbance_bandwidth=_first_crossing(sens, 1 / np.sqrt(2), w),
+        continuous_disturbance_bandwidth=continuous.get("disturbance_bandwidth"),
+        realisation_error=df.realisation_error)
+
+
+# ------------------------------------------------------------------ the DOB
+def _sos_step(sos, z: np.ndarray, x: float) -> float:
+    """One sample through a cascade of direct-form-II-transposed sections (as dob.c)."""
+    for i, (b0, b1, b2, _, a1, a2) in enumerate(sos):
+        y = b0 * x + z[i, 0]
+        z[i, 0] = b1 * x - a1 * y + z[i, 1]
+        z[i, 1] = b2 * x - a2 * y
+        x = y
+    return x
+
+
+def _limit(v, name: str) -> float:
+    if v is None:
+        return -math.inf if name == "u_min" else math.inf
+    if not isinstance(v, (int, float)) or math.isnan(v):
+        raise InputError(name, f"must be a number, got {v!r}")
+    return float(v)
+
+
+class DiscreteDOB:
+    """The deployable discrete DOB: ``step(y_meas, u_r) -> u`` once per sample.
+
+    ``u[k] = sat(u_r[k] - (Hqp y_meas)[k] + (Hq ua)[k])``; with ``antiwindup`` (default)
+    the Q path is fed the applied, saturated command ``ua`` so the disturbance estimate
+    does not wind up while the actuator is at a limit; ``antiwindup=False`` feeds the
+    unsaturated command (for comparison only).  The state is three arrays: the Q path's
+    delay line and the two sections' states.
+
+    Build with :meth:`from_design` or :meth:`from_file`; both refuse (``InfeasibleError``)
+    a sample time at which the sampled loop fails its certificates, and (``InputError``)
+    one that cannot represent the allpass factor or the DOB bandwidth.
+    """
+
+    def __init__(self, filters: DiscreteFilters, u_min: float | None = None,
+                 u_max: float | None = None, antiwindup: bool = True,
+                 certificates: SampledCertificates | None = None, fingerprint: str = ""):
+        self.filters = filters
+        self.u_min, self.u_max = _limit(u_min, "u_min"), _limit(u_max, "u_max")
+        if self.u_min >= self.u_max:
+            raise InputError("u_max", f"must exceed u_min ({self.u_max:g} <= {self.u_min:g})")
+        self.antiwindup = antiwindup
+        self.certificates = certificates
+        self.fingerprint = fingerprint
+        self._q = tuple(map(tuple, filters.q_sos.tolist()))
+        self._qp = tuple(map(tuple, filters.qp_sos.tolist()))
+        self.reset()
+
+    @property
+    def ts(self) -> float:
+        return self.filters.ts
+
+    def reset(self) -> None:
+        """Zero every state (the loop at rest)."""
+        self.q_state = np.zeros((len(self._q), 2))
+        self.qp_state = np.zeros((len(self._qp), 2))
+        self.u_line = np.zeros(self.filters.q_delay)
+        self.head = 0
+
+    def step(self, y_meas: float, u_r: float) -> float:
+        """The command for this sample from the measurement and the outer controller's command."""
+        q = _sos_step(self._q, self.q_state, float(self.u_line[self.head]))
+        qp = _sos_step(self._qp, self.qp_state, float(y_meas))
+        u = float(u_r) - (qp - q)
+        ua = min(max(u, self.u_min), self.u_max)
+        self.u_line[self.head] = ua if self.antiwindup else u
+        self.head = self.head + 1 if self.head + 1 < self.u_line.size else 0
+        return ua
+
+    # ---------------------------------------------------------------- builders
+    @classmethod
+    def from_design(cls, design, ts: float, u_min: float | None = None,
+                    u_max: float | None = None, verify: bool = True) -> "DiscreteDOB":
+        """From a :class:`~dobsyn.design.Design`; limits default to its ``[simulation]`` ones."""
+        from .design import spec_fingerprint, verification_members
+        c = design.certificates
+        return cls._build(LoopFilters.from_design(design), design.spec, ts, u_min, u_max,
+                          {"noise_gain": c.noise_gain, "family_worst_rs": c.family_worst_rs,
+                           "disturbance_bandwidth": c.disturbance_bandwidth},
+                          verification_members(design.spec) if verify else None,
+                          spec_fingerprint(design.spec))
+
+    @classmethod
+    def from_file(cls, path: str | Path, ts: float, u_min: float | None = None,
+                  u_max: float | None = None, verify: bool = True) -> "DiscreteDOB":
+        """From a design.json written by ``dobsyn design`` (version and fingerprint checked)."""
+        from .design import load_design_document, verification_members
+        doc, spec = load_design_document(Path(path))
+        try:
+            cert = doc["certificates"]
+            cont = {k: cert[k] for k in ("noise_gain", "family_worst_rs", "disturbance_bandwidth")}
+        except (KeyError, TypeError) as e:
+            raise InputError("design.json", f"missing certificates entry {e}") from None
+        return cls._build(LoopFilters.from_json(doc), spec, ts, u_min, u_max, cont,
+                          verification_members(spec) if verify else None,
+                          doc["spec_fingerprint"])
+
+    @classmethod
+    def _build(cls, filters, spec, ts, u_min, u_max, continuous, members, fingerprint):
+        sim = spec.simulation
+        u_min = sim.u_min if u_min is None else u_min
+        u_max = sim.u_max if u_max is None else u_max
+        plant = spec.family().nominal
+        _check_representable(_sample_time(ts), plant, continuous.get("disturbance_bandwidth"))
+        df = discretize(filters, ts)
+        cert = None
+        if members is not None:
+            cert = certify_sampled(df, plant, members, continuous)
+            d = spec.design
+            bad = cert.failures(1.0 if d.fixed else d.rs_target, d.noise_gain)
+            if bad:
+                raise InfeasibleError(f"sample time {df.ts:g} s: the sampled loop fails its "
+                                      "certificates: " + "; ".join(bad) + "; sample faster")
+        return cls(df, u_min, u_max, certificates=cert, fingerprint=fingerprint)
+
+    def to_dict(self) -> dict:
+        """The exported filter: sections, delay line, limits, how it was discretised."""
+        df = self.filters
+        lim = lambda v: v if math.isfinite(v) else None
+        return {
+            "format": "dobsyn-discrete-dob", "dobsyn_version": __version__, "ts": df.ts, "spec_fingerprint": self.fingerprint,
+            "equation": "u[k] = sat(u_r[k] - qp[k] + q[k]); q = z^-L Hq~(z) ua, qp = Hqp(z) y_meas",
+            "q_path": {"delay_samples": df.q_delay, "sos": df.q_sos.tolist(),
+                       "discretisation": "step invariant (ZOH) of Q e^{-taun s}, taun = (m + f) Ts "
+                                         "exact (modified z-transform)"},
+            "q_over_pn": {"sos": df.qp_sos.tolist(),
+                          "discretisation": "Tustin" + (f" prewarped at {df.prewarp:.6g} rad/s"
+                                                        if df.prewarp else "")},
+            "sos_layout": "[b0, b1, b2, a0 = 1, a1, a2] per section, in z^-1, direct form II "
+                          "transposed, cascaded",
+            "u_min": lim(self.u_min), "u_max": lim(self.u_max),
+            "removed_modes": [[float(np.real(r)), float(np.imag(r))] for r in df.removed_modes],
+            "sampled_certificates": None if self.certificates is None else self.certificates.to_dict(),
+        }
+
+    def to_json(self) -> str:
+        return json.dumps(jsonable(self.to_dict()), indent=2) + "\n"
+
+
+def _check_representable(ts: float, plant: DelayPlant, bandwidth: float | None) -> None:
+    """The Nyquist frequency must lie above every RHP zero (else the allpass factor aliases)
+    and above the DOB bandwidth; the delay is exact at any Ts."""
+    wn = math.pi / ts
+    if plant.rhp_zeros.size and np.max(np.abs(plant.rhp_zeros)) >= wn:
+        raise InputError("ts", f"{ts:g} s is too long: its Nyquist frequency {wn:.4g} rad/s is "
+                         f"below the RHP zero at {np.max(np.abs(plant.rhp_zeros)):.4g} rad/s")
+    if bandwidth is not None and bandwidth >= wn:
+        raise InputError("ts", f"{ts:g} s is too long: its Nyquist frequency {wn:.4g} rad/s is "
+                         f"below the DOB bandwidth {bandwidth:.4g} rad/s")
