@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import control
 import numpy as np
 
-from .certificates import characteristic_band, frequency_grid, winding_number
+from .certificates import characteristic_band, frequency_grid, hinf_norm, winding_number
 from .loop import QFilter
 from .plant import DelayPlant
 from .simulate import LoopFilters
@@ -32,7 +32,7 @@ from .weights import tf_freqresp
 __all__ = ["Method", "binomial_q", "conventional_dob", "allpass_dob", "no_dob", "simc_pid",
            "simc_rules", "hinf_method", "tune", "METHOD_NAMES"]
 
-METHOD_NAMES = ("hinf_dob", "conventional_dob", "allpass_dob", "no_dob", "pid")
+METHOD_NAMES = ("hinf_dob", "convex_dob", "conventional_dob", "allpass_dob", "no_dob", "pid")
 
 
 @dataclass(frozen=True)
@@ -99,13 +99,18 @@ def allpass_dob(plant, lam, w_t, prefilter) -> Method:
                                        {"lam": lam, "order": rho}), prefilter)
 
 
-def hinf_method(design) -> Method:
-    """The H-infinity DOB of :func:`dobsyn.design` in the same terms."""
+def hinf_method(design, name: str = "hinf_dob") -> Method:
+    """A design of :func:`dobsyn.design` (either engine) in the same terms; the RS margin is
+    ``||W_T Q||_inf`` with the design's W_T for both, so the column compares like with like."""
     c = design.certificates
-    return Method("hinf_dob", LoopFilters.from_design(design),
+    rs = c.robust_stability_margin
+    if rs is None:   # the convex engine does not use W_T; measure it anyway
+        rs = hinf_norm((design.uncertainty_weight,) + tuple(design.qfilter.q_factors))
+    return Method(name, LoopFilters.from_design(design),
                   {"wb": design.synthesis.wb, "q_order": design.qfilter.order,
-                   "noise_gain_bound": design.spec.design.noise_gain},
-                  c.q_stable and c.q_over_pn_stable, float(c.robust_stability_margin),
+                   "noise_gain_bound": design.spec.design.noise_gain,
+                   "bandwidth": c.disturbance_bandwidth},
+                  c.q_stable and c.q_over_pn_stable, float(rs),
                   float(c.noise_gain), "", design.qfilter)
 
 

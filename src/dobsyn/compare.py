@@ -28,10 +28,12 @@ class Comparison:
     results: dict[str, SimulationResult]   #: name -> simulation (not serialised)
     rs_margin: float
     noise_limit: float
+    optimality_gap: dict | None = None     #: H-infinity against the convex optimum
 
     def to_dict(self) -> dict:
         return {"rs_margin": self.rs_margin, "noise_limit": self.noise_limit,
-                "methods": self.methods, "tradeoff": self.tradeoff}
+                "methods": self.methods, "tradeoff": self.tradeoff,
+                "optimality_gap": self.optimality_gap}
 
 
 def _metrics(m: bl.Method, res: SimulationResult | None) -> dict:
@@ -47,12 +49,38 @@ def _metrics(m: bl.Method, res: SimulationResult | None) -> dict:
     return out
 
 
-def _methods(design, members, noise_limit, rs):
+def _convex_design(design):
+    """The convex engine on the same spec (RS target, noise bound, family), or None."""
+    from .design import design as redesign
+    spec = design.spec
+    try:
+        return redesign(dataclasses.replace(spec, design=dataclasses.replace(
+            spec.design, engine="convex", objective="bandwidth")))
+    except InfeasibleError:
+        return None
+
+
+def optimality_gap(hinf, convex) -> dict:
+    """Bandwidths (|1 - Q'| = 1/sqrt 2) of the H-infinity design and the convex optimum."""
+    hb = hinf.certificates.disturbance_bandwidth
+    cb = convex.certificates.disturbance_bandwidth
+    return {"hinf_bandwidth": hb, "convex_bandwidth": cb,
+            "ratio": cb / hb if hb and cb else None,
+            "statement": f"H-infinity bandwidth {hb:.3g} rad/s, convex optimum {cb:.3g} rad/s at "
+                         f"the same RS target ({hinf.spec.design.rs_target:g}) and noise gain "
+                         f"({hinf.spec.design.noise_gain:g}); the convex RS constraint holds on "
+                         f"the {convex.certificates.family_members_checked} sampled members, the "
+                         "H-infinity one on the fitted W_T"}
+
+
+def _methods(design, members, noise_limit, rs, convex=None):
     plant, w_t, f = design.plant, design.uncertainty_weight, design.prefilter.f
     scale = max([abs(z) for z in plant.rhp_zeros] + [1.0 / plant.delay if plant.delay else 0.0]
                 + [abs(p) for p in plant.poles])
     lam_lo, lam_hi = 1e-3 / scale, 1e4 / scale
     out = [bl.hinf_method(design)]
+    if convex is not None:
+        out.append(bl.hinf_method(convex, "convex_dob"))
     for make, name in ((lambda lam: bl.conventional_dob(plant, lam, w_t, f), "conventional_dob"),
                        (lambda lam: bl.allpass_dob(plant, lam, w_t, f), "allpass_dob")):
         m, ok = bl.tune(make, lam_lo, lam_hi, rs, noise_limit)
@@ -80,9 +108,10 @@ def compare(design, samples: int | None = None, seed: int | None = None,
     params = family_run_params(spec, samples, seed)
     members = fam.members(params)
     sc = spec.simulation
-    rs = float(design.certificates.robust_stability_margin)
+    rs = float(bl.hinf_method(design).robust_stability_margin)
     noise_limit = spec.design.noise_gain
-    methods = _methods(design, members, noise_limit, rs)
+    convex = _convex_design(design) if design.engine == "hinf" else None
+    methods = _methods(design, members, noise_limit, rs, convex)
     sim = lambda m: simulate_batch(m.filters, fam.nominal, members, sc, params)
     results, rows = {}, []
     for m in methods:
@@ -123,7 +152,8 @@ def compare(design, samples: int | None = None, seed: int | None = None,
                 pts.append({"knob": base * k, "noise_gain": mk.noise_gain,
                             "worst_iae": worst(mk) if mk.internally_stable else None})
             curves[m.name] = sorted(pts, key=lambda p: p["noise_gain"])
-    return Comparison(rows, curves, results, rs, noise_limit)
+    return Comparison(rows, curves, results, rs, noise_limit,
+                      optimality_gap(design, convex) if convex is not None else None)
 
 
 def _fmt(x, spec=".4g") -> str:

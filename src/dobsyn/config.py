@@ -44,6 +44,10 @@ class DesignSpec:
     es: float = 1e-4
     rolloff_frequency: float | None = None
     performance_weight: control.TransferFunction | None = None  #: user W_S: bandwidth fixed
+    engine: str = "hinf"            #: "hinf" (method.md section 3) or "convex"
+    objective: str = "bandwidth"    #: convex engine: "bandwidth" or "ise"
+    basis_size: int = 12            #: convex engine: Laguerre functions
+    basis_pole: float | None = None #: convex engine: Laguerre pole, rad/s
 
     @property
     def fixed(self) -> bool:
@@ -196,7 +200,14 @@ def _delay(t: Mapping[str, Any]) -> str | float:
 def _design(t: Mapping[str, Any]) -> DesignSpec:
     _keys(t, "design", {"bandwidth", "rs_target", "noise_gain", "max_order",
                         "disturbance_frequencies", "peak", "ms", "es", "rolloff_frequency",
-                        "performance_weight"})
+                        "performance_weight", "engine", "objective", "basis_size", "basis_pole"})
+    engine = t.get("engine", "hinf")
+    if engine not in ("hinf", "convex"):
+        raise InputError("design.engine", f"must be \"hinf\" or \"convex\", got {engine!r}")
+    objective = t.get("objective", "bandwidth")
+    if objective not in ("bandwidth", "ise"):
+        raise InputError("design.objective", f"must be \"bandwidth\" or \"ise\", got {objective!r}")
+    pole = t.get("basis_pole")
     d = DesignSpec()
     bw = t.get("bandwidth", "max")
     if bw == "max":
@@ -225,7 +236,10 @@ def _design(t: Mapping[str, Any]) -> DesignSpec:
         rolloff_frequency=None if roll is None else _number(roll, "design.rolloff_frequency",
                                                             positive=True),
         performance_weight=(_tf(t["performance_weight"], "design.performance_weight")
-                            if "performance_weight" in t else None))
+                            if "performance_weight" in t else None),
+        engine=engine, objective=objective,
+        basis_size=_integer(t.get("basis_size", d.basis_size), "design.basis_size", 1, 80),
+        basis_pole=None if pole is None else _number(pole, "design.basis_pole", positive=True))
 
 
 _SIGNAL_KEYS = {"step": {"time", "value"}, "ramp": {"time", "slope"},

@@ -26,6 +26,7 @@ from .family import PlantFamily
 from .loop import QFilter
 from .plant import DelayPlant
 from .prefilter import Prefilter, imc_prefilter
+from .synthesis.convex import ConvexOptions, ConvexResult, convex_dob
 from .synthesis.hinf import HinfOptions, HinfResult, hinf_dob
 from .weights import WeightFit, fit_uncertainty_weight, performance_weight, uncertainty_envelope
 
@@ -122,10 +123,18 @@ class Design:
     def q_over_pn(self) -> control.TransferFunction:
         return self.qfilter.q_over_pn
 
+    @property
+    def engine(self) -> str:
+        return "convex" if isinstance(self.synthesis, ConvexResult) else "hinf"
+
     def failures(self) -> list[str]:
         d = self.spec.design
         rs = 1.0 if d.fixed else d.rs_target
-        return self.certificates.failures(rs_target=rs, noise_gain=d.noise_gain)
+        out = self.certificates.failures(rs_target=rs, noise_gain=d.noise_gain)
+        if self.engine == "convex" and self.certificates.family_worst_rs > rs:
+            # no W_T here: the members themselves carry the RS requirement
+            out.append(f"family worst |Delta Q'| = {self.certificates.family_worst_rs:.4g} > {rs:.4g}")
+        return out
 
     @property
     def passed(self) -> bool:
@@ -157,12 +166,20 @@ class Design:
             "performance": {"disturbance_bandwidth": c.disturbance_bandwidth,
                             "noise_gain": c.noise_gain, "sensitivity_peak": c.sensitivity_peak,
                             "recovery_bandwidth": c.recovery_bandwidth},
-            "synthesis": {"engine": "hinf", "gamma": self.synthesis.gamma,
+            "synthesis": {"engine": self.engine, "gamma": self.synthesis.gamma,
                           "pade_order": self.synthesis.pade_order,
                           "pade_error": self.synthesis.pade_error,
                           "r_full_order": self.synthesis.full_order,
                           "q_order": self.qfilter.order, "rs_target": self.spec.design.rs_target,
-                          "noise_gain_bound": self.spec.design.noise_gain},
+                          "noise_gain_bound": self.spec.design.noise_gain,
+                          **({"objective": self.spec.design.objective,
+                              "objective_value": self.synthesis.objective_value,
+                              "basis_size": self.synthesis.full_order,
+                              "basis_pole": self.synthesis.basis_pole,
+                              "solves": self.synthesis.solves,
+                              "refinements": self.synthesis.refinements,
+                              "solve_time_s": self.synthesis.solve_time}
+                             if self.engine == "convex" else {})},
             "elapsed_s": self.elapsed,
             "config_toml": self.spec.source,
         }
@@ -172,8 +189,11 @@ class Design:
         lines = [
             f"plant      {self.plant.summary()}",
             f"Q          order {self.qfilter.order} (R {self.qfilter.q_factors[2].den[0][0].size - 1} "
-            f"of {self.synthesis.full_order}), Pade order {self.synthesis.pade_order}, "
-            f"gamma {self.synthesis.gamma:.3g}",
+            f"of {self.synthesis.full_order}), "
+            + (f"Pade order {self.synthesis.pade_order}, gamma {self.synthesis.gamma:.3g}"
+               if self.engine == "hinf" else
+               f"convex engine ({self.spec.design.objective} {self.synthesis.objective_value:.4g}, "
+               f"{self.synthesis.solves} solves, no Pade, no W_T)"),
             f"bandwidth  {_fmt(c.disturbance_bandwidth)} rad/s (|1 - Q'| = 1/sqrt 2); "
             f"nominal recovered up to {_fmt(c.recovery_bandwidth)} rad/s",
             f"robust     ||W_T Q|| = {_fmt(c.robust_stability_margin)} (target "
@@ -223,12 +243,21 @@ def design(spec: Spec) -> Design:
                        max_order=d.max_order, disturbance_frequencies=d.disturbance_frequencies,
                        peak=d.peak, ms=d.ms, es=d.es, rolloff_frequency=d.rolloff_frequency,
                        performance_weight=d.performance_weight)
-    res = hinf_dob(plant, w_t, opts)
     members = verification_members(spec, fitted_on)
-    cert = certify(res.qfilter, family, w_t, members, gamma=res.gamma,
-                   pade_order=res.pade_order, pade_error=res.pade_error)
+    if d.engine == "convex":
+        res = convex_dob(plant, members, ConvexOptions(
+            rs_target=d.rs_target, noise_gain=d.noise_gain, objective=d.objective,
+            basis_size=d.basis_size, basis_pole=d.basis_pole, max_order=d.max_order,
+            rolloff_frequency=d.rolloff_frequency, disturbance_frequencies=d.disturbance_frequencies,
+            peak=d.peak, ms=d.ms, es=d.es, bandwidth=d.bandwidth))
+        cert = certify(res.qfilter, family, None, members, gamma=res.gamma)
+    else:
+        res = hinf_dob(plant, w_t, opts)
+        cert = certify(res.qfilter, family, w_t, members, gamma=res.gamma,
+                       pade_order=res.pade_order, pade_error=res.pade_error)
     pre = imc_prefilter(plant, spec.prefilter_lambda, cert.disturbance_bandwidth)
     ws = (d.performance_weight if d.performance_weight is not None else
-          performance_weight(res.wb, d.ms, d.es, d.disturbance_frequencies, d.peak))
+          performance_weight(res.wb if res.wb is not None else cert.disturbance_bandwidth,
+                             d.ms, d.es, d.disturbance_frequencies, d.peak))
     return Design(spec, plant, res.qfilter, w_t, fit, ws, pre, cert, res,
                   time.perf_counter() - t0)

@@ -42,7 +42,8 @@ def tradeoff_figure(tradeoff: dict, rs_margin: float):
 
 def envelope_figure(comparison):
     """Output deviation from the nominal reference response: nominal bold, family band."""
-    names = [n for n in ("hinf_dob", "allpass_dob", "pid", "no_dob") if n in comparison.results]
+    names = [n for n in ("hinf_dob", "convex_dob", "allpass_dob", "pid", "no_dob")
+             if n in comparison.results]
     fig, axes = plt.subplots(len(names), 1, figsize=(7.0, 2.0 * len(names) + 0.6), sharex=True,
                              squeeze=False)
     for ax, name in zip(axes[:, 0], names):
@@ -275,6 +276,8 @@ def write_report(out, design, sim=None, comparison: dict | None = None,
           "| quantity | value |", "|---|---|"] + [f"| {k} | {v} |" for k, v in head] + [""]
     if comparison is not None:
         md += ["## Comparison", ""] + markdown_rows(comparison["methods"]) + [""]
+        if comparison.get("optimality_gap"):
+            md += [f"Optimality gap: {comparison['optimality_gap']['statement']}.", ""]
     for name in figs:
         md += [f"![{name}](figures/{name}.png)", "", f"*{CAPTIONS[name]}*", ""]
     write_text_atomic(out / "report.md", "\n".join(md))

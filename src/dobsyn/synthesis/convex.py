@@ -1,0 +1,357 @@
+"""Convex Q design on the exact-delay loop: the best Q a fixed basis can express.
+
+The nominal DOB loop is affine in Q (method.md Eq. 6: ``Y = Pn e^{-taun s}(1 - Q e^{-taun s}) D``),
+so with
+
+    Q = A * Gr * R,    R = c_0 + sum_{k<N} c_k L_k(s),
+    L_k(s) = sqrt(2p)/(s + p) * ((s - p)/(s + p))^k      (Laguerre functions, orthonormal in H2;
+                                                           Wahlberg, IEEE TAC 36(5), 1991)
+
+every requirement below is convex in c and is imposed on a frequency grid with the delay and
+every family member exact (no Padé, no fitted W_T):
+
+* ``|Delta_p(jw) Q(jw)| <= rs_target`` for every member p: since Delta_p is a scalar this is
+  ``|Q(jw)| max_p |Delta_p(jw)| <= rs_target`` (method.md R3 on the members themselves);
+* ``|Q(jw) Pn(jw)^{-1}| <= noise_gain`` (R4) on the grid and at w = infinity;
+* ``Q(0) = 1`` (linear);
+* objective ``"bandwidth"``: largest wb (bisection) with ``|1 - Q'(jw)| <= 1/sqrt 2`` on
+  ``w <= wb`` (the certificates' definition of bandwidth), minimising there the weighted
+  sensitivity peak ``max |W_S (1 - Q')|`` of the H-infinity engine's W_S(wb);
+* objective ``"ise"``: nominal ISE of the step-disturbance response,
+  ``(1/pi) int_0^inf |Pn (1 - Q') / (jw)|^2 dw`` by Parseval (a quadratic in c), with
+  ``Q'(j w_i) = 1`` at every disturbance frequency w_i (else the ISE of a sine is infinite).
+
+A and Gr are exact factors; R is realised in state space directly (the Laguerre chain is a
+lower-triangular state matrix, never a sum of powers of transfer functions), reduced by
+balanced truncation (R only, DC matched), and every constraint is re-checked on a dense grid;
+a violation tightens the constraints, adds the offending frequencies and solves again.
+Solved with cvxpy and the Clarabel interior-point solver.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import control
+import numpy as np
+
+from ..certificates import characteristic_band, frequency_grid, hinf_norm
+from ..errors import InfeasibleError
+from ..loop import QFilter
+from ..plant import DelayPlant
+from ..weights import performance_weight, tf_freqresp
+from .hinf import rolloff_filter
+
+__all__ = ["ConvexOptions", "ConvexResult", "convex_dob", "laguerre_ss", "laguerre_freqresp",
+           "ise_step"]
+
+SENS_LEVEL = 1 / np.sqrt(2)
+MARGIN = 0.97   #: constraints are imposed at this fraction of their bounds, then tightened
+
+
+@dataclass(frozen=True)
+class ConvexOptions:
+    rs_target: float = 0.8
+    noise_gain: float = 20.0
+    objective: str = "bandwidth"            #: "bandwidth" or "ise"
+    basis_size: int = 12                    #: N Laguerre functions (plus the constant)
+    basis_pole: float | None = None         #: p (rad/s); None = the bandwidth scale
+    grid_points: int = 400
+    max_order: int = 8
+    reduction_tol: float = 0.02
+    rolloff_frequency: float | None = None  #: 1/eps of Gr; None = 10 x bandwidth scale
+    disturbance_frequencies: tuple = ()
+    peak: float = 20.0
+    ms: float = 2.0
+    es: float = 1e-4
+    bandwidth: float | None = None          #: fixed wb for "bandwidth"; None = maximise
+    reduce: bool = True
+
+
+@dataclass(frozen=True)
+class ConvexResult:
+    qfilter: QFilter
+    rolloff: control.TransferFunction
+    wb: float | None           #: bandwidth constraint met (objective "bandwidth")
+    objective_value: float     #: weighted-sensitivity peak, or nominal ISE
+    coefficients: np.ndarray   #: c of the full-order R
+    r_full: control.StateSpace
+    full_order: int
+    basis_pole: float
+    solve_time: float
+    solves: int
+    refinements: int
+    grid_points: int
+    rs_margin: float           #: dense-grid max_p max_w |Delta_p Q'| (members optimised on)
+    noise_gain: float          #: ||Q Pn^{-1}||_inf (AB13DD)
+    pade_order: int | None = None
+    pade_error: float | None = None
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def gamma(self) -> float:
+        return self.objective_value
+
+
+# ------------------------------------------------------------------ the basis
+def laguerre_ss(n: int, p: float) -> tuple[np.ndarray, np.ndarray]:
+    """``x' = A x + B v`` with ``x_k = L_k(s) v``: A lower triangular (-p on the diagonal,
+    -2p below), ``B = sqrt(2p) 1``; from ``(s + p) x_k = (s - p) x_{k-1}``."""
+    a = -p * np.eye(n) - 2 * p * np.tril(np.ones((n, n)), -1)
+    return a, np.full((n, 1), np.sqrt(2 * p))
+
+
+def laguerre_freqresp(n: int, p: float, w: np.ndarray) -> np.ndarray:
+    """``[1, L_0(jw), ..., L_{n-1}(jw)]`` as a (W, n + 1) array (the allpass powers have unit
+    modulus, so this is well conditioned for any n)."""
+    s = 1j * np.asarray(w, float)
+    ap = (s - p) / (s + p)
+    cols = [np.ones_like(s)] + [np.sqrt(2 * p) / (s + p) * ap ** k for k in range(n)]
+    return np.stack(cols, axis=1)
+
+
+def _r_ss(c: np.ndarray, p: float) -> control.StateSpace:
+    a, b = laguerre_ss(c.size - 1, p)
+    return control.ss(a, b, c[None, 1:], [[c[0]]])
+
+
+def ise_step(plant: DelayPlant, q_resp, w: np.ndarray) -> float:
+    """``(1/pi) int |Pn (1 - Q e^{-jw taun}) / (jw)|^2 dw`` by the trapezoid rule on ``w``
+    (log grid; the segment [0, w_0] taken at its end value)."""
+    y = _ise_integrand(plant, q_resp, w)
+    return float((np.trapezoid(y, w) + w[0] * y[0]) / np.pi)
+
+
+def _ise_integrand(plant, q_resp, w):
+    return np.abs(plant.freqresp(w) * (1 - q_resp * np.exp(-1j * w * plant.delay)) / (1j * w)) ** 2
+
+
+# ------------------------------------------------------------------ the problem
+class _Problem:
+    """The fixed data of one design; ``solve(wb)`` is one convex programme."""
+
+    def __init__(self, plant: DelayPlant, members: Sequence[DelayPlant], opts: ConvexOptions):
+        self.plant, self.opts = plant, opts
+        self.rho = max(plant.relative_degree, 1)
+        lims = [abs(z) for z in plant.rhp_zeros] + ([1 / plant.delay] if plant.delay > 0 else [])
+        self.w_lim = float(min(lims)) if lims else float(max(abs(p) for p in plant.poles))
+        self.w_roll = opts.rolloff_frequency or 10 * self.w_lim
+        self.rolloff = rolloff_filter(1 / self.w_roll, self.rho)
+        self.p = opts.basis_pole or self.w_lim
+        self.members = list(members)
+        band = characteristic_band(plant)
+        self.band = (band[0], max(band[1], 100 * self.w_roll))
+        self.w = frequency_grid(self.band, opts.grid_points)
+        # the optimum sits on its constraints: keep a margin for the grid gaps and the reduction
+        self.scale_rs, self.scale_noise, self.scale_sens = MARGIN, MARGIN, MARGIN
+        # Gr / PM at infinity (biproper), for the noise gain's high-frequency limit
+        gp = QFilter.from_structure(plant, self.rolloff, control.tf([1.0], [1.0])).q_over_pn_factors[0]
+        self.gp_inf = abs(gp.num[0][0][0] / gp.den[0][0][0]) if gp.num[0][0].size == gp.den[0][0].size else 0.0
+        self.gp = gp
+        self.solves = 0
+
+    def envelope(self, w: np.ndarray) -> np.ndarray:
+        pn = self.plant.freqresp(w)
+        return np.max([np.abs(m.freqresp(w) / pn - 1) for m in self.members], axis=0)
+
+    def add_points(self, w_new) -> None:
+        self.w = np.unique(np.concatenate([self.w, np.atleast_1d(w_new)]))
+
+    def solve(self, wb: float | None, feasibility: bool = False):
+        """Optimal c at bandwidth constraint wb (objective "bandwidth") or the ISE optimum."""
+        import cvxpy as cp
+        if wb is not None and self.opts.objective != "ise":
+            self.add_points([wb])   # the bandwidth edge itself is constrained
+        o, w = self.opts, self.w
+        n = o.basis_size
+        phi = laguerre_freqresp(n, self.p, w)
+        ag = tf_freqresp(self.plant.allpass, w) * tf_freqresp(self.rolloff, w)
+        qm = ag[:, None] * phi                          # Q(jw) = qm @ c
+        qpm = tf_freqresp(self.gp, w)[:, None] * phi    # Q Pn^-1 (jw) = qpm @ c
+        delay = np.exp(-1j * w * self.plant.delay)
+        c = cp.Variable(n + 1)
+        cons = [laguerre_freqresp(n, self.p, np.array([0.0]))[0].real @ c == 1.0]
+
+        def mag_le(mat, bound, offset=None):
+            """|offset + mat c| <= bound, elementwise, as second-order cones."""
+            re = mat.real @ c + (0 if offset is None else offset.real)
+            im = mat.imag @ c + (0 if offset is None else offset.imag)
+            return cp.SOC(bound, cp.vstack([re, im]))  # columns are the cones
+
+        env = self.envelope(w)
+        keep = env > 1e-12
+        if np.any(keep):
+            cons.append(mag_le(qm[keep] * env[keep, None], np.full(keep.sum(), o.rs_target * self.scale_rs)))
+        cons.append(mag_le(qpm, np.full(w.size, o.noise_gain * self.scale_noise)))
+        if self.gp_inf > 0:
+            cons.append(cp.abs(self.gp_inf * c[0]) <= o.noise_gain * self.scale_noise)
+        one = np.ones(w.size, dtype=complex)
+        sens = -(qm * delay[:, None])                  # 1 - Q' = one + sens @ c
+        if o.objective == "ise":
+            for wi in o.disturbance_frequencies:
+                row = laguerre_freqresp(n, self.p, np.array([wi]))[0]
+                val = (tf_freqresp(self.plant.allpass, np.array([wi]))[0]
+                       * tf_freqresp(self.rolloff, np.array([wi]))[0] * np.exp(-1j * wi * self.plant.delay))
+                cons += [(val * row).real @ c == 1.0, (val * row).imag @ c == 0.0]
+            pn = self.plant.freqresp(w)
+            base = pn * delay / (1j * w)               # Y = base (1 - Q')
+            wt = np.gradient(w)                        # trapezoid-like weights on the grid
+            wt[0] += w[0]
+            g = np.sqrt(wt / np.pi)[:, None]
+            ya, yb = (g[:, 0] * base), (g * base[:, None] * sens)
+            # ISE = ||y||^2: minimise the norm (one second-order cone, better conditioned
+            # for the interior-point solver than the square)
+            obj = cp.norm(cp.hstack([yb.real @ c + ya.real, yb.imag @ c + ya.imag]))
+        else:
+            low = w <= wb
+            if np.any(low):
+                cons.append(mag_le(sens[low], np.full(low.sum(), SENS_LEVEL * self.scale_sens),
+                                   one[low]))
+            wsr = tf_freqresp(performance_weight(wb, o.ms, o.es, o.disturbance_frequencies, o.peak), w)
+            gam = cp.Variable()
+            cons.append(mag_le(sens * wsr[:, None], cp.hstack([gam] * w.size), wsr * one))
+            obj = gam
+        prob = cp.Problem(cp.Minimize(0 if feasibility and o.objective != "ise" else obj), cons)
+        self.solves += 1
+        try:
+            with warnings.catch_warnings():  # "inaccurate" solutions are re-checked anyway
+                warnings.simplefilter("ignore")
+                prob.solve(solver=cp.CLARABEL)
+        except cp.SolverError:
+            return None, np.inf
+        if prob.status not in ("optimal", "optimal_inaccurate") or c.value is None:
+            return None, np.inf
+        value = float(obj.value) if not feasibility or o.objective == "ise" else 0.0
+        if o.objective == "ise":
+            value = value ** 2
+        return np.asarray(c.value, float), value
+
+    def qfilter(self, r) -> QFilter:
+        return QFilter.from_structure(self.plant, self.rolloff, _tf(r))
+
+    def check(self, qf: QFilter, wb: float | None, w_dense: np.ndarray, members) -> tuple[bool, list]:
+        """Every constraint on the dense grid; returns (ok, frequencies where one fails)."""
+        o = self.opts
+        q = qf.q_resp(w_dense)
+        pn = self.plant.freqresp(w_dense)
+        env = np.max([np.abs(m.freqresp(w_dense) / pn - 1) for m in members], axis=0)
+        bad = list(w_dense[np.abs(q) * env > o.rs_target])
+        qp = np.abs(qf.q_over_pn_resp(w_dense))
+        bad += list(w_dense[qp > o.noise_gain])
+        if o.objective != "ise" and wb is not None:
+            s = np.abs(1 - q * np.exp(-1j * w_dense * self.plant.delay))
+            bad += list(w_dense[(w_dense <= wb) & (s > SENS_LEVEL * (1 + 1e-9))])
+        noise = hinf_norm(qf.q_over_pn_factors)
+        stable = np.all(np.real(qf.q_factors[2].poles()) < 0)
+        return (not bad and noise <= o.noise_gain * (1 + 1e-6) and bool(stable)), bad
+
+
+def _tf(r: control.StateSpace) -> control.TransferFunction:
+    t = control.ss2tf(r)
+    return control.tf(t.num[0][0], t.den[0][0])
+
+
+def _reduce(prob: _Problem, c: np.ndarray, wb, w_dense, members):
+    """Smallest R (balanced truncation of the Laguerre realisation, DC matched) that keeps
+    every constraint on the dense grid and the objective: for "bandwidth" the sensitivity
+    bound up to wb is one of the constraints; for "ise" the ISE may grow by reduction_tol
+    (relative).  Returns (QFilter, R) or (None, frequencies where constraints failed)."""
+    o = prob.opts
+    fixed = prob.plant.allpass.den[0][0].size - 1 + prob.rho
+    r_full = _r_ss(c, prob.p)
+    ag = tf_freqresp(prob.plant.allpass, prob.w) * tf_freqresp(prob.rolloff, prob.w)
+    ise_full = ise_step(prob.plant, ag * (laguerre_freqresp(c.size - 1, prob.p, prob.w) @ c), prob.w)
+    last_bad: list = []
+    for n in range(1, min(max(o.max_order - fixed, 1), r_full.nstates) + 1):
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                r = control.balred(r_full, n, method="matchdc") if n < r_full.nstates else r_full
+        except Exception:
+            continue
+        dc = float(np.real(control.dcgain(r)))
+        if dc == 0 or not np.all(np.linalg.eigvals(r.A).real < 0):
+            continue
+        r = r * (1.0 / dc)
+        qf = prob.qfilter(r)
+        if o.objective == "ise" and ise_step(prob.plant, qf.q_resp(prob.w), prob.w) > (
+                1 + o.reduction_tol) * ise_full:
+            continue
+        ok, bad = prob.check(qf, wb, w_dense, members)
+        if ok:
+            return qf, r
+        last_bad = bad
+    return None, last_bad
+
+
+def convex_dob(plant: DelayPlant, members: Sequence[DelayPlant],
+               opts: ConvexOptions = ConvexOptions(),
+               verify_members: Sequence[DelayPlant] | None = None) -> ConvexResult:
+    """Convex DOB design (module docstring); members are the family's sampled plants the
+    constraints hold for, ``verify_members`` (default: the same) those re-checked after
+    reduction on a dense grid."""
+    if opts.objective not in ("bandwidth", "ise"):
+        raise ValueError(f"unknown objective {opts.objective!r}")
+    t0 = time.perf_counter()
+    prob = _Problem(plant, members, opts)
+    verify_members = list(verify_members or members)
+    w_dense = frequency_grid(prob.band, 3000)
+
+    def at(wb):
+        c, val = prob.solve(wb)
+        return c, val
+
+    wb = opts.bandwidth
+    if opts.objective == "bandwidth" and wb is None:
+        lo, hi = None, None
+        for cand in prob.w_lim * np.logspace(-3, 1, 9):
+            c, _ = prob.solve(cand, feasibility=True)
+            if c is None:
+                hi = cand
+                break
+            lo = cand
+        if lo is None:
+            raise InfeasibleError("convex engine: no Q meets the RS target and noise bound even at "
+                                  f"bandwidth {prob.w_lim * 1e-3:.3g} rad/s")
+        if hi is not None:
+            while hi / lo > 1.01:
+                mid = np.sqrt(lo * hi)
+                c, _ = prob.solve(mid, feasibility=True)
+                lo, hi = (mid, hi) if c is not None else (lo, mid)
+        wb = lo
+    refinements = 0
+    for refinements in range(12):
+        c, val = at(wb)
+        if c is None:
+            if opts.objective == "bandwidth" and opts.bandwidth is None:
+                wb *= 0.98          # tightened constraints: step the bandwidth back
+                continue
+            raise InfeasibleError("convex engine: the constraints cannot be met "
+                                  f"(objective {opts.objective}, bandwidth {wb})")
+        r_full = _r_ss(c, prob.p)
+        if opts.reduce:
+            qf, r = _reduce(prob, c, wb, w_dense, verify_members)
+        else:
+            qf = prob.qfilter(r_full)
+            ok, bad = prob.check(qf, wb, w_dense, verify_members)
+            qf, r = (qf, r_full) if ok else (None, bad)
+        if qf is not None:
+            rs = float(np.max(np.abs(qf.q_resp(w_dense)) * np.max(
+                [np.abs(m.freqresp(w_dense) / plant.freqresp(w_dense) - 1) for m in verify_members], axis=0)))
+            if opts.objective == "ise":
+                val = ise_step(plant, qf.q_resp(prob.w), prob.w)
+            return ConvexResult(qf, prob.rolloff, wb, float(val), c, r_full, int(c.size - 1),
+                                prob.p, time.perf_counter() - t0, prob.solves, refinements,
+                                int(prob.w.size), rs, hinf_norm(qf.q_over_pn_factors))
+        # a constraint was lost between the grid points or by the reduction: refine, tighten
+        prob.add_points(r if isinstance(r, list) and r else [])
+        prob.scale_rs *= 0.98
+        prob.scale_noise *= 0.98
+        prob.scale_sens *= 0.98
+        if opts.objective == "bandwidth" and opts.bandwidth is None:
+            wb *= 0.97      # the maximised bandwidth edge is the hardest part to reduce
+    raise InfeasibleError(f"convex engine: no Q of order <= {opts.max_order} keeps every "
+                          "constraint after reduction; raise design.max_order or basis_size")
