@@ -90,7 +90,8 @@ def test_convex_constraints_hold_on_a_dense_grid_after_reduction(convex_process,
     """The test's own 200k-point grid on the members the engine optimised on."""
     from dobsyn.design import verification_members
     d = convex_process
-    assert d.qfilter.order < d.synthesis.full_order + 3       # R was reduced
+    r_order = d.qfilter.q_factors[2].den[0][0].size - 1
+    assert r_order < d.synthesis.full_order                  # R was reduced from the chain
     w = np.geomspace(1e-4, 1e5, 200_000)
     s = 1j * w
     q = tf_eval(d.q.num[0][0], d.q.den[0][0], s)

@@ -91,7 +91,9 @@ def winding_number(m_of_w, band: tuple[float, float], points: int = 4000,
     M is real at w = 0 and tends to 1; by conjugate symmetry the winding over the whole
     axis is twice the unwrapped phase change over [0, w_max] divided by 2 pi.  The grid
     is refined wherever consecutive phase steps exceed pi/4.  ``band[1]`` must lie where
-    ``|M - 1| < 1`` from there on (Q strictly proper: :func:`characteristic_band` ensures it).
+    ``|M - 1| < 1`` from there on (Q strictly proper: :func:`characteristic_band` ensures it),
+    or, for a sampled loop, be the Nyquist frequency, where ``M`` is real again and the
+    same count covers the whole unit circle (:mod:`dobsyn.digital`).
     """
     w = np.concatenate([[0.0], frequency_grid(band, points)])
     m = m_of_w(w)

@@ -174,7 +174,8 @@ def _cmd_demo(args) -> int:
     print("[4/4] report")
     path = _report(out, d, sim, doc, c)
     rows = {m["name"]: m for m in c.methods}
-    best = min((m for m in c.methods if m["name"] != "hinf_dob" and m["worst_iae"] is not None),
+    best = min((m for m in c.methods if m["name"] not in ("hinf_dob", "convex_dob")
+                and m["worst_iae"] is not None),
                key=lambda m: m["worst_iae"])
     cert = d.certificates
     print(f"bandwidth {cert.disturbance_bandwidth:.3g} rad/s, RS margin "

@@ -20,7 +20,7 @@ import numpy as np
 
 from . import __version__
 from .certificates import Certificates, certify, characteristic_band, frequency_grid
-from .config import Spec
+from .config import Spec, loads_config
 from .errors import InputError
 from .family import PlantFamily
 from .loop import QFilter
@@ -77,7 +77,6 @@ def load_design_document(path: Path, spec: Spec | None = None) -> tuple[dict, Sp
     file must agree with it; with ``spec`` the file must have been designed for that spec.
     Raises :class:`InputError` naming what does not match.
     """
-    from .config import loads_config
     try:
         doc = json.loads(Path(path).read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:

@@ -55,13 +55,15 @@ import scipy.signal
 from . import __version__
 from .certificates import (_first_crossing, _refined_max, characteristic_band,
                            frequency_grid, winding_number)
+from .design import load_design_document, spec_fingerprint, verification_members
 from .errors import InfeasibleError, InputError
 from .files import jsonable
-from .plant import DelayPlant
+from .loop import QFilter, sensitivity
+from .plant import DelayPlant, conjugate_closed
 from .simulate import LoopFilters, _series, _split_delay, _ss, cascade, discretize_zoh_split
 
 __all__ = ["DiscreteFilters", "DiscreteDOB", "SampledCertificates", "discretize",
-           "residualise_fast_modes", "zoh_freqresp", "certify_sampled", "dob_bandwidth"]
+           "residualise_fast_modes", "zoh_freqresp", "zoh_sampler", "certify_sampled", "dob_bandwidth"]
 
 
 # -------------------------------------------------------------------- pieces
@@ -104,27 +106,18 @@ def residualise_fast_modes(sys: control.TransferFunction, w_max: float
 
 def dob_bandwidth(filters: LoopFilters) -> float | None:
     """First w with ``|1 - Q(jw) e^{-jw taun}| = 1/sqrt 2`` (as :func:`dobsyn.certify`)."""
-    roots = np.concatenate([np.atleast_1d(r) for f in filters.q_factors
-                            for r in (f.poles(), f.zeros())] + [np.zeros(0)])
+    qf = QFilter(filters.q_factors, filters.q_over_pn_factors, filters.delay)
+    roots = np.concatenate([np.atleast_1d(r) for f in qf.q_factors for r in (f.poles(), f.zeros())])
     mags = np.abs(roots[np.abs(roots) > 0])
     if mags.size == 0:
         return None
     w = frequency_grid((mags.min() / 100, mags.max() * 100), 3000)
-    from .weights import tf_freqresp
-    s_abs = lambda x: np.abs(1 - np.prod([tf_freqresp(f, x) for f in filters.q_factors], axis=0)
-                             * np.exp(-1j * x * filters.delay))
-    return _first_crossing(s_abs, 1 / np.sqrt(2), w)
+    return _first_crossing(lambda x: np.abs(sensitivity(qf, x)), 1 / np.sqrt(2), w)
 
 
-def _conjugate_pairs(r: np.ndarray) -> np.ndarray:
-    """Snap near-real roots to real and make complex pairs exact conjugates (for zpk2sos)."""
-    out = []
-    for x in np.atleast_1d(r).astype(complex):
-        if abs(x.imag) <= 1e-9 * max(1.0, abs(x)):
-            out.append(complex(x.real, 0.0))
-        elif x.imag > 0:
-            out += [x, np.conj(x)]
-    return np.array(out, dtype=complex)
+def _pairs(r) -> np.ndarray:
+    """Exact conjugate pairs for zpk2sos (roots from eigenvalue solvers are near-pairs)."""
+    return conjugate_closed(r, tol=1e-9)
 
 
 def invariant_zeros(a, b, c, d) -> np.ndarray:
@@ -149,8 +142,8 @@ def _sos_freqresp(sos: np.ndarray, theta: np.ndarray) -> np.ndarray:
 
 def _zoh_parts(a, b, ts: float, delay: float):
     """``x+ = Phi x + Ga v[k-m-1] + Gb v[k-m]`` for an input delayed by ``(m + f) Ts``."""
-    m, f = (int(v[0]) if i == 0 else float(v[0])
-            for i, v in enumerate(_split_delay(np.array([delay]), ts)))
+    m, f = (v[0] for v in _split_delay(np.array([delay]), ts))
+    m, f = int(m), float(f)
     phi, ga, gb = discretize_zoh_split(a, b, ts, f)
     return phi, ga, gb, m, f
 
@@ -162,10 +155,18 @@ def zoh_freqresp(plant: DelayPlant, ts: float, w: np.ndarray) -> np.ndarray:
 
         Pd(z) = z^{-m} [ c (zI - Phi)^{-1} (Gb + Ga z^{-1}) + d z^{-[f > 0]} ]
     """
+    return zoh_sampler(plant, ts)(w)
+
+
+def zoh_sampler(plant: DelayPlant, ts: float):
+    """:func:`zoh_freqresp` of one plant as a function of w (the discretisation done once)."""
     a, b, c, d = _ss(plant.tf)
     phi, ga, gb, m, f = _zoh_parts(a, b, ts, plant.delay)
-    z = np.exp(1j * np.asarray(w, float) * ts)
-    return (_split_ss_resp(phi, ga, gb, c, z) + d[0, 0] * (1 / z if f > 0 else 1.0)) * z ** (-m)
+
+    def resp(w):
+        z = np.exp(1j * np.asarray(w, float) * ts)
+        return (_split_ss_resp(phi, ga, gb, c, z) + d[0, 0] * (1 / z if f > 0 else 1.0)) * z ** (-m)
+    return resp
 
 
 def _split_ss_resp(phi, ga, gb, c, z: np.ndarray) -> np.ndarray:
@@ -246,9 +247,9 @@ def _q_path(factors, delay: float, ts: float):
     #   f > 0:  G = c Gb + c (zI - Phi)^{-1} (Phi Gb + Ga);   f = 0:  G = c (zI - Phi)^{-1} Gb
     g = (phi, phi @ gb + ga, c, c @ gb) if f > 0 else (phi, gb, c, np.zeros((1, 1)))
     extra = 1 if f > 0 else 0
-    zeros = _conjugate_pairs(invariant_zeros(*g))
-    cont_poles = _conjugate_pairs(np.concatenate([np.atleast_1d(fa.poles()) for fa in factors]))
-    poles = _conjugate_pairs(np.exp(cont_poles * ts))
+    zeros = _pairs(invariant_zeros(*g))
+    cont_poles = _pairs(np.concatenate([np.atleast_1d(fa.poles()) for fa in factors]))
+    poles = _pairs(np.exp(cont_poles * ts))
     rel = poles.size - zeros.size
     # gain from G(1) = Q(0); 1 - e^{p Ts} by expm1 keeps slow poles accurate
     g1 = float((g[2] @ np.linalg.solve(np.eye(phi.shape[0]) - g[0], g[1]) + g[3])[0, 0])
@@ -287,7 +288,7 @@ def discretize(filters: LoopFilters, ts: float) -> DiscreteFilters:
         zs.append(z), ps.append(p)
         k *= kk
     zd, pd, kd = scipy.signal.bilinear_zpk(np.concatenate(zs), np.concatenate(ps), k, fs)
-    qp_sos = scipy.signal.zpk2sos(_conjugate_pairs(zd), _conjugate_pairs(pd), float(np.real(kd)))
+    qp_sos = scipy.signal.zpk2sos(_pairs(zd), _pairs(pd), float(np.real(kd)))
     qp_ss = cascade([tuple(np.atleast_2d(x) for x in scipy.signal.cont2discrete(
         _ss(f), 1 / fs, method="bilinear")[:4]) for f in cont.q_over_pn_factors])
     return DiscreteFilters(ts, prewarp, tuple(removed), cont, q_sos, int(q_delay), qp_sos,
@@ -348,7 +349,7 @@ class SampledCertificates:
 
     def to_dict(self) -> dict:
         d = asdict(self)
-        d["removed_modes"] = [[float(np.real(r)), float(np.imag(r))] for r in self.removed_modes]
+        d["removed_modes"] = _roots_json(self.removed_modes)
         d["family_unstable_members"] = list(self.family_unstable_members)
         d["margin_loss"] = self.margin_loss
         return d
@@ -384,8 +385,9 @@ def certify_sampled(df: DiscreteFilters, nominal: DelayPlant, members: Sequence[
     lo = min(characteristic_band(nominal)[0], wn / 1e4)
     w = frequency_grid((lo, wn), points)
     hq, hqp = df.q_freqresp, df.qp_freqresp
-    m_of = [lambda x, p=p: 1 - hq(x) + hqp(x) * zoh_freqresp(p, ts, x) for p in members]
-    m_nom = lambda x: 1 - hq(x) + hqp(x) * zoh_freqresp(nominal, ts, x)
+    m_of = [lambda x, pd=zoh_sampler(p, ts): 1 - hq(x) + hqp(x) * pd(x) for p in members]
+    pd_nom = zoh_sampler(nominal, ts)
+    m_nom = lambda x: 1 - hq(x) + hqp(x) * pd_nom(x)
 
     worst, unstable, min_m = 0.0, [], np.inf
     for i, m in enumerate(m_of):
@@ -400,7 +402,7 @@ def certify_sampled(df: DiscreteFilters, nominal: DelayPlant, members: Sequence[
         ts=ts, nyquist_frequency=wn, prewarp_frequency=df.prewarp,
         removed_modes=df.removed_modes,
         q_dc=float(np.real(hq(zero)[0])),
-        loop_dc=float(np.real(hqp(zero)[0] * zoh_freqresp(nominal, ts, zero)[0])),
+        loop_dc=float(np.real(hqp(zero)[0] * pd_nom(zero)[0])),
         noise_gain=_refined_max(lambda x: np.abs(hqp(x)), w)[0],
         continuous_noise_gain=float(continuous["noise_gain"]),
         family_worst_rs=float(worst),
@@ -486,7 +488,6 @@ class DiscreteDOB:
     def from_design(cls, design, ts: float, u_min: float | None = None,
                     u_max: float | None = None, verify: bool = True) -> "DiscreteDOB":
         """From a :class:`~dobsyn.design.Design`; limits default to its ``[simulation]`` ones."""
-        from .design import spec_fingerprint, verification_members
         c = design.certificates
         return cls._build(LoopFilters.from_design(design), design.spec, ts, u_min, u_max,
                           {"noise_gain": c.noise_gain, "family_worst_rs": c.family_worst_rs,
@@ -498,7 +499,6 @@ class DiscreteDOB:
     def from_file(cls, path: str | Path, ts: float, u_min: float | None = None,
                   u_max: float | None = None, verify: bool = True) -> "DiscreteDOB":
         """From a design.json written by ``dobsyn design`` (version and fingerprint checked)."""
-        from .design import load_design_document, verification_members
         doc, spec = load_design_document(Path(path))
         try:
             cert = doc["certificates"]
@@ -543,12 +543,16 @@ class DiscreteDOB:
             "sos_layout": "[b0, b1, b2, a0 = 1, a1, a2] per section, in z^-1, direct form II "
                           "transposed, cascaded",
             "u_min": lim(self.u_min), "u_max": lim(self.u_max),
-            "removed_modes": [[float(np.real(r)), float(np.imag(r))] for r in df.removed_modes],
+            "removed_modes": _roots_json(df.removed_modes),
             "sampled_certificates": None if self.certificates is None else self.certificates.to_dict(),
         }
 
     def to_json(self) -> str:
         return json.dumps(jsonable(self.to_dict()), indent=2) + "\n"
+
+
+def _roots_json(roots) -> list:
+    return [[float(np.real(r)), float(np.imag(r))] for r in roots]
 
 
 def _check_representable(ts: float, plant: DelayPlant, bandwidth: float | None) -> None:

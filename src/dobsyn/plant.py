@@ -19,7 +19,7 @@ import numpy as np
 
 from .errors import InputError
 
-__all__ = ["DelayPlant", "allpass", "poly_from_roots"]
+__all__ = ["DelayPlant", "allpass", "poly_from_roots", "conjugate_closed"]
 
 #: Roots with |Re| below this (relative to 1 + |root|) count as on the imaginary axis.
 AXIS_TOL = 1e-9
@@ -32,11 +32,12 @@ def poly_from_roots(roots: np.ndarray) -> np.ndarray:
     return np.real(np.poly(roots))
 
 
-def _conjugate_closed(r: np.ndarray) -> np.ndarray:
-    """Snap near-real roots to the real axis and make complex pairs exact conjugates."""
+def conjugate_closed(r: np.ndarray, tol: float = 1e-10) -> np.ndarray:
+    """Snap near-real roots (``|Im| <= tol (1 + |z|)``) to the real axis and make complex
+    pairs exact conjugates (each pair rebuilt from its upper member)."""
     out = []
-    for z in r:
-        if abs(z.imag) <= 1e-10 * (1 + abs(z)):
+    for z in np.atleast_1d(r).astype(complex):
+        if abs(z.imag) <= tol * (1 + abs(z)):
             out.append(complex(z.real, 0.0))
         elif z.imag > 0:
             out.extend([z, np.conj(z)])
@@ -117,7 +118,7 @@ class DelayPlant:
     def rhp_zeros(self) -> np.ndarray:
         """The xi_i of method.md section 1, conjugate-closed, with multiplicity."""
         z = self.zeros
-        return _conjugate_closed(z[z.real > 0])
+        return conjugate_closed(z[z.real > 0])
 
     @property
     def order(self) -> int:
@@ -136,7 +137,7 @@ class DelayPlant:
     def stable_num(self) -> np.ndarray:
         """``N(s)`` of method.md section 1: ``num = N * prod(-s + xi)``."""
         z = self.zeros
-        lhp = _conjugate_closed(z[z.real < 0])
+        lhp = conjugate_closed(z[z.real < 0])
         m = len(self.rhp_zeros)
         return self.num[0] * (-1.0) ** m * poly_from_roots(lhp)
 

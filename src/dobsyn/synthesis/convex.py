@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import time
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Sequence
 
 import control
@@ -89,7 +89,6 @@ class ConvexResult:
     noise_gain: float          #: ||Q Pn^{-1}||_inf (AB13DD)
     pade_order: int | None = None
     pade_error: float | None = None
-    extra: dict = field(default_factory=dict)
 
     @property
     def gamma(self) -> float:
@@ -152,10 +151,13 @@ class _Problem:
         self.gp_inf = abs(gp.num[0][0][0] / gp.den[0][0][0]) if gp.num[0][0].size == gp.den[0][0].size else 0.0
         self.gp = gp
         self.solves = 0
+        self._env = None
 
-    def envelope(self, w: np.ndarray) -> np.ndarray:
-        pn = self.plant.freqresp(w)
-        return np.max([np.abs(m.freqresp(w) / pn - 1) for m in self.members], axis=0)
+    def envelope(self) -> np.ndarray:
+        """``max_p |Delta_p(jw)|`` on the current grid (recomputed only when the grid grows)."""
+        if self._env is None or self._env.size != self.w.size:
+            self._env = envelope(self.plant, self.members, self.w)
+        return self._env
 
     def add_points(self, w_new) -> None:
         self.w = np.unique(np.concatenate([self.w, np.atleast_1d(w_new)]))
@@ -181,7 +183,7 @@ class _Problem:
             im = mat.imag @ c + (0 if offset is None else offset.imag)
             return cp.SOC(bound, cp.vstack([re, im]))  # columns are the cones
 
-        env = self.envelope(w)
+        env = self.envelope()
         keep = env > 1e-12
         if np.any(keep):
             cons.append(mag_le(qm[keep] * env[keep, None], np.full(keep.sum(), o.rs_target * self.scale_rs)))
@@ -232,12 +234,12 @@ class _Problem:
     def qfilter(self, r) -> QFilter:
         return QFilter.from_structure(self.plant, self.rolloff, _tf(r))
 
-    def check(self, qf: QFilter, wb: float | None, w_dense: np.ndarray, members) -> tuple[bool, list]:
-        """Every constraint on the dense grid; returns (ok, frequencies where one fails)."""
+    def check(self, qf: QFilter, wb: float | None, w_dense: np.ndarray, env: np.ndarray
+              ) -> tuple[bool, list]:
+        """Every constraint on the dense grid (``env`` the members' envelope there); returns
+        (ok, frequencies where one fails)."""
         o = self.opts
         q = qf.q_resp(w_dense)
-        pn = self.plant.freqresp(w_dense)
-        env = np.max([np.abs(m.freqresp(w_dense) / pn - 1) for m in members], axis=0)
         bad = list(w_dense[np.abs(q) * env > o.rs_target])
         qp = np.abs(qf.q_over_pn_resp(w_dense))
         bad += list(w_dense[qp > o.noise_gain])
@@ -249,12 +251,18 @@ class _Problem:
         return (not bad and noise <= o.noise_gain * (1 + 1e-6) and bool(stable)), bad
 
 
+def envelope(plant: DelayPlant, members: Sequence[DelayPlant], w: np.ndarray) -> np.ndarray:
+    """``max_p |Delta_p(jw)|``, exact delays."""
+    pn = plant.freqresp(w)
+    return np.max([np.abs(m.freqresp(w) / pn - 1) for m in members], axis=0)
+
+
 def _tf(r: control.StateSpace) -> control.TransferFunction:
     t = control.ss2tf(r)
     return control.tf(t.num[0][0], t.den[0][0])
 
 
-def _reduce(prob: _Problem, c: np.ndarray, wb, w_dense, members):
+def _reduce(prob: _Problem, c: np.ndarray, wb, w_dense, env_dense):
     """Smallest R (balanced truncation of the Laguerre realisation, DC matched) that keeps
     every constraint on the dense grid and the objective: for "bandwidth" the sensitivity
     bound up to wb is one of the constraints; for "ise" the ISE may grow by reduction_tol
@@ -262,8 +270,10 @@ def _reduce(prob: _Problem, c: np.ndarray, wb, w_dense, members):
     o = prob.opts
     fixed = prob.plant.allpass.den[0][0].size - 1 + prob.rho
     r_full = _r_ss(c, prob.p)
-    ag = tf_freqresp(prob.plant.allpass, prob.w) * tf_freqresp(prob.rolloff, prob.w)
-    ise_full = ise_step(prob.plant, ag * (laguerre_freqresp(c.size - 1, prob.p, prob.w) @ c), prob.w)
+    if o.objective == "ise":
+        ag = tf_freqresp(prob.plant.allpass, prob.w) * tf_freqresp(prob.rolloff, prob.w)
+        ise_full = ise_step(prob.plant, ag * (laguerre_freqresp(c.size - 1, prob.p, prob.w) @ c),
+                            prob.w)
     last_bad: list = []
     for n in range(1, min(max(o.max_order - fixed, 1), r_full.nstates) + 1):
         try:
@@ -280,7 +290,7 @@ def _reduce(prob: _Problem, c: np.ndarray, wb, w_dense, members):
         if o.objective == "ise" and ise_step(prob.plant, qf.q_resp(prob.w), prob.w) > (
                 1 + o.reduction_tol) * ise_full:
             continue
-        ok, bad = prob.check(qf, wb, w_dense, members)
+        ok, bad = prob.check(qf, wb, w_dense, env_dense)
         if ok:
             return qf, r
         last_bad = bad
@@ -297,12 +307,8 @@ def convex_dob(plant: DelayPlant, members: Sequence[DelayPlant],
         raise ValueError(f"unknown objective {opts.objective!r}")
     t0 = time.perf_counter()
     prob = _Problem(plant, members, opts)
-    verify_members = list(verify_members or members)
     w_dense = frequency_grid(prob.band, 3000)
-
-    def at(wb):
-        c, val = prob.solve(wb)
-        return c, val
+    env_dense = envelope(plant, list(verify_members or members), w_dense)
 
     wb = opts.bandwidth
     if opts.objective == "bandwidth" and wb is None:
@@ -324,7 +330,7 @@ def convex_dob(plant: DelayPlant, members: Sequence[DelayPlant],
         wb = lo
     refinements = 0
     for refinements in range(12):
-        c, val = at(wb)
+        c, val = prob.solve(wb)
         if c is None:
             if opts.objective == "bandwidth" and opts.bandwidth is None:
                 wb *= 0.98          # tightened constraints: step the bandwidth back
@@ -333,21 +339,20 @@ def convex_dob(plant: DelayPlant, members: Sequence[DelayPlant],
                                   f"(objective {opts.objective}, bandwidth {wb})")
         r_full = _r_ss(c, prob.p)
         if opts.reduce:
-            qf, r = _reduce(prob, c, wb, w_dense, verify_members)
+            qf, r = _reduce(prob, c, wb, w_dense, env_dense)
         else:
             qf = prob.qfilter(r_full)
-            ok, bad = prob.check(qf, wb, w_dense, verify_members)
+            ok, bad = prob.check(qf, wb, w_dense, env_dense)
             qf, r = (qf, r_full) if ok else (None, bad)
         if qf is not None:
-            rs = float(np.max(np.abs(qf.q_resp(w_dense)) * np.max(
-                [np.abs(m.freqresp(w_dense) / plant.freqresp(w_dense) - 1) for m in verify_members], axis=0)))
+            rs = float(np.max(np.abs(qf.q_resp(w_dense)) * env_dense))
             if opts.objective == "ise":
                 val = ise_step(plant, qf.q_resp(prob.w), prob.w)
             return ConvexResult(qf, prob.rolloff, wb, float(val), c, r_full, int(c.size - 1),
                                 prob.p, time.perf_counter() - t0, prob.solves, refinements,
                                 int(prob.w.size), rs, hinf_norm(qf.q_over_pn_factors))
         # a constraint was lost between the grid points or by the reduction: refine, tighten
-        prob.add_points(r if isinstance(r, list) and r else [])
+        prob.add_points(r)
         prob.scale_rs *= 0.98
         prob.scale_noise *= 0.98
         prob.scale_sens *= 0.98
