@@ -215,7 +215,7 @@ def test_cli_simulate_writes_results_and_trajectories(tmp_path, capsys):
 @pytest.mark.parametrize("edit,msg", [
     (("dt = 0.001", "dt = 0.0"), "simulation.dt: must be > 0"),
     (("t_final = 30.0", "t_final = 0.0001"), "simulation.t_final"),
-    (("dt = 0.001", "dt = 0.5"), "shorter than dt"),
+    (("dt = 0.001", "dt = -0.5"), "simulation.dt"),
     (('type = "step", time = 10.0', 'type = "pulse", time = 10.0'), "unknown signal type 'pulse'"),
     (("dt = 0.001", "dt = 0.001\nsamples = 0"), "simulation.samples"),
     (("dt = 0.001", "dt = 0.001\nsample_time = 0.0015"), "simulation.sample_time"),

@@ -14,7 +14,7 @@ Public API (method.md is the design reference)::
 __version__ = "0.1.0"
 
 from .certificates import Certificates, certify  # noqa: E402
-from .config import DesignSpec, Spec, load_config, parse_config  # noqa: E402
+from .config import DesignSpec, Spec, load_config, loads_config, parse_config  # noqa: E402
 from .design import Design, design, uncertainty_weight  # noqa: E402
 from .digital import DiscreteDOB, SampledCertificates, discretize  # noqa: E402
 from .errors import DobsynError, InfeasibleError, InputError  # noqa: E402
@@ -29,7 +29,7 @@ from .weights import (actuator_weight, fit_uncertainty_weight, makeweight,  # no
                       performance_weight)
 
 __all__ = ["__version__", "Certificates", "certify", "DesignSpec", "Spec", "load_config",
-           "parse_config", "Design", "design", "uncertainty_weight", "DobsynError",
+           "loads_config", "parse_config", "Design", "design", "uncertainty_weight", "DobsynError",
            "InfeasibleError", "InputError", "PlantFamily", "PlantModel", "QFilter",
            "DelayPlant", "allpass", "Prefilter", "imc_prefilter", "HinfOptions", "hinf_dob",
            "actuator_weight", "fit_uncertainty_weight", "makeweight", "performance_weight",

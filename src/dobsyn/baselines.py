@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import control
 import numpy as np
 
-from .certificates import characteristic_band, frequency_grid, hinf_norm, winding_number
+from .certificates import characteristic_band, frequency_grid, winding_number
 from .loop import QFilter
 from .plant import DelayPlant
 from .simulate import LoopFilters
@@ -104,8 +104,6 @@ def hinf_method(design, name: str = "hinf_dob") -> Method:
     ``||W_T Q||_inf`` with the design's W_T for both, so the column compares like with like."""
     c = design.certificates
     rs = c.robust_stability_margin
-    if rs is None:   # the convex engine does not use W_T; measure it anyway
-        rs = hinf_norm((design.uncertainty_weight,) + tuple(design.qfilter.q_factors))
     return Method(name, LoopFilters.from_design(design),
                   {"wb": design.synthesis.wb, "q_order": design.qfilter.order,
                    "noise_gain_bound": design.spec.design.noise_gain,

@@ -75,7 +75,7 @@ def _cmd_simulate(args) -> int:
     t0 = time.perf_counter()
     res = run_simulation(filters, spec, args.samples, args.seed, progress=True)
     elapsed = time.perf_counter() - t0
-    names = list(spec.uncertain)
+    names = spec.family().names
     summary = res.summary()
     doc = {"dobsyn_version": __version__, "spec_fingerprint": spec_fingerprint(spec),
            "scenario": jsonable(dataclasses.asdict(spec.simulation)),

@@ -89,9 +89,10 @@ def _methods(design, members, noise_limit, rs, convex=None):
             m = dataclasses.replace(m, note=why)
         out.append(m)
     out.append(bl.no_dob(plant, f))
-    theta = bl.simc_rules(plant)["theta"]
-    pid, ok = bl.tune(lambda tc: bl.simc_pid(plant, tc, w_t, members), 1e-3 * theta,
-                      1e3 * theta, rs, noise_limit)
+    rules = bl.simc_rules(plant, 1.0)
+    ref = rules["theta"] or rules["tau1"]   # a delay-free first-order plant has theta = 0
+    pid, ok = bl.tune(lambda tc: bl.simc_pid(plant, tc, w_t, members), 1e-3 * ref,
+                      1e3 * ref, rs, noise_limit)
     if not ok:
         pid = dataclasses.replace(pid, note=pid.note or f"cannot meet RS margin {rs:.3g}")
     out.append(pid)

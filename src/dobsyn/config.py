@@ -11,13 +11,14 @@ import math
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import control
 import numpy as np
 
 from .errors import InputError
-from .family import PlantFamily, PlantModel
+from .family import DELAY, GAIN, RESERVED, PlantFamily, PlantModel, relative_intervals
+from .plant import DelayPlant
 from .simulate import Scenario, Signal
 
 if sys.version_info >= (3, 11):
@@ -29,6 +30,13 @@ __all__ = ["Spec", "DesignSpec", "load_config", "loads_config", "parse_config"]
 
 _SECTIONS = {"plant", "uncertainty", "design", "prefilter", "simulation"}
 
+#: Relative uncertainty assumed when a configuration gives none (see
+#: :func:`dobsyn.family.relative_intervals`): +-10 % gain and +-10 % delay, the usual
+#: identification accuracy of a step-test model (Skogestad & Postlethwaite 2005, section 7.4;
+#: the +-10 % gain and delay perturbations of the Astrom-Hagglund PID benchmark studies).
+DEFAULT_RELATIVE = {"gain": 0.1, "delay": 0.1}
+_REL_NOMINAL = {GAIN: 1.0, DELAY: 0.0}
+
 
 @dataclass(frozen=True)
 class DesignSpec:
@@ -37,7 +45,7 @@ class DesignSpec:
     bandwidth: float | None = None   #: None = "max": maximise under the RS target
     rs_target: float = 0.8
     noise_gain: float = 20.0
-    max_order: int = 8
+    max_order: int | None = None    #: None = "auto": raised up to AUTO_ORDER_CAP as needed
     disturbance_frequencies: tuple[float, ...] = ()
     peak: float = 20.0
     ms: float = 2.0
@@ -70,10 +78,89 @@ class Spec:
     prefilter_lambda: float | None = None
     simulation: Scenario = Scenario()
     source: str | None = None   #: the TOML text it was read from (kept in design.json)
+    relative: Mapping[str, float] = field(default_factory=dict)  #: {"gain": g, "delay": d}
+    members: tuple[DelayPlant, ...] = ()   #: explicit family members (identified models)
+    assumed_uncertainty: bool = False      #: relative = DEFAULT_RELATIVE, none was given
 
     def family(self) -> PlantFamily:
-        return PlantFamily(self.model, dict(self.nominal), dict(self.uncertain),
-                           self.samples, self.seed)
+        """The plant family: parameter intervals, relative gain/delay ranges, or the
+        explicit members (:class:`~dobsyn.family.PlantFamily`)."""
+        nominal = self.model.build(self.nominal)
+        rel = relative_intervals(self.relative, nominal.delay,
+                                 float(np.max(np.abs(nominal.poles))) if nominal.order else 1.0)
+        return PlantFamily(self.model, {**self.nominal, **{k: _REL_NOMINAL[k] for k in rel}},
+                           {**self.uncertain, **rel}, self.samples, self.seed,
+                           tuple(self.members))
+
+    def uncertainty_description(self) -> str:
+        """One line: where the family comes from (printed in the design summary)."""
+        parts = []
+        if self.uncertain:
+            parts.append(f"{len(self.uncertain)} parameter interval(s)")
+        if self.relative:
+            parts.append(", ".join(f"+-{100 * v:g} % {k}" for k, v in self.relative.items()))
+        if self.members:
+            parts.append(f"{len(self.members)} explicit member(s)")
+        if self.weight is not None:
+            parts.append("given W_T")
+        text = "; ".join(parts) or "none"
+        return text + (" (assumed: the configuration gives no uncertainty; "
+                       "[uncertainty] strict = true refuses instead)" if self.assumed_uncertainty
+                       else "")
+
+    @classmethod
+    def from_tf(cls, plant, delay: float = 0.0, *, relative: Mapping[str, float] | None = None,
+                members: Sequence | None = None, weight=None, design: "DesignSpec | None" = None,
+                simulation: Scenario | None = None, **options) -> "Spec":
+        """A problem from python-control objects, no TOML needed.
+
+        Parameters
+        ----------
+        plant : control.TransferFunction or control.StateSpace
+            Nominal rational part ``Pn`` (SISO, stable).
+        delay : float
+            Nominal delay ``taun`` in seconds.
+        relative : dict, optional
+            Relative half-widths ``{"gain": 0.1, "delay": 0.1}`` of the family
+            (:func:`dobsyn.family.relative_intervals`).
+        members : sequence of (model, delay) pairs, optional
+            Explicit family members, e.g. identified at several operating points; W_T is
+            fitted over them.
+        weight : control.TransferFunction, optional
+            ``W_T`` given instead of a family.
+        design, simulation : DesignSpec, Scenario, optional
+            ``[design]`` and ``[simulation]``; ``options`` are :class:`DesignSpec` fields
+            (``rs_target=0.7``, ...) applied on top of ``design``.
+
+        Returns
+        -------
+        Spec
+            With no family and no weight the default ``DEFAULT_RELATIVE`` is assumed, as
+            for a configuration file.
+
+        Raises
+        ------
+        InputError
+            Invalid plant, member or option (the field is named).
+        """
+        pn = DelayPlant.from_tf(plant, delay)
+        model = PlantModel(num=tuple(float(x) for x in pn.num),
+                           den=tuple(float(x) for x in pn.den), delay=float(pn.delay))
+        explicit = tuple(_member_from_tf(m, f"members[{i}]") for i, m in enumerate(members or ()))
+        unknown = sorted(set(options) - {f.name for f in dataclasses.fields(DesignSpec)})
+        if unknown:
+            raise InputError(f"design.{unknown[0]}", "unknown option")
+        d = dataclasses.replace(design or DesignSpec(), **options)
+        rel = dict(relative or {})
+        for k, v in rel.items():
+            if k not in ("gain", "delay"):
+                raise InputError(f"relative.{k}", "unknown key (allowed: delay, gain)")
+            _number(v, f"relative.{k}", lo=0.0, hi=0.99)
+        assumed = not (rel or explicit or weight is not None)
+        return _checked(cls(model=model, nominal={}, weight=weight, design=d,
+                            simulation=simulation or Scenario(),
+                            relative=dict(DEFAULT_RELATIVE) if assumed else rel,
+                            members=explicit, assumed_uncertainty=assumed))
 
 
 # ---------------------------------------------------------------- primitives
@@ -150,8 +237,8 @@ def _list(v: Any, fld: str) -> list:
 
 
 # ---------------------------------------------------------------- sections
-def _plant(t: Mapping[str, Any]) -> tuple[PlantModel, dict, dict]:
-    _keys(t, "plant", {"model", "num", "den", "delay", "nominal", "uncertain"})
+def _plant(t: Mapping[str, Any]) -> tuple[PlantModel, dict, dict, tuple[DelayPlant, ...]]:
+    _keys(t, "plant", {"model", "num", "den", "delay", "nominal", "uncertain", "members"})
     if "model" in t and ("num" in t or "den" in t):
         raise InputError("plant", "give either model or num/den, not both")
     if "model" in t:
@@ -182,12 +269,54 @@ def _plant(t: Mapping[str, Any]) -> tuple[PlantModel, dict, dict]:
         uncertain[k] = (lo, hi)
 
     used = model.parameter_names()
+    reserved = sorted(used & set(RESERVED))
+    if reserved:
+        raise InputError("plant.model", f"parameter name '{reserved[0]}' is reserved "
+                         f"(reserved: {', '.join(RESERVED)})")
     missing, unused = sorted(used - set(nominal)), sorted(set(nominal) - used)
     if missing:
         raise InputError("plant.nominal", f"missing nominal value for parameter '{missing[0]}'")
     if unused:
         raise InputError(f"plant.nominal.{unused[0]}", "unknown parameter: the model does not use it")
-    return model, nominal, uncertain
+    members = _members(t["members"]) if "members" in t else ()
+    if members and uncertain:
+        raise InputError("plant.members", "give either [plant.uncertain] intervals or "
+                         "[[plant.members]], not both")
+    return model, nominal, uncertain, members
+
+
+def _members(v: Any) -> tuple[DelayPlant, ...]:
+    """``[[plant.members]]``: explicit family members, each ``num``, ``den`` (numbers) and
+    ``delay`` (s, default 0)."""
+    if not isinstance(v, list) or not v:
+        raise InputError("plant.members", "must be a non-empty array of tables "
+                         "([[plant.members]] with num, den, delay)")
+    out = []
+    for i, m in enumerate(v):
+        fld = f"plant.members[{i}]"
+        m = _table(m, fld)
+        _keys(m, fld, {"num", "den", "delay"})
+        if "num" not in m or "den" not in m:
+            raise InputError(fld, "needs num and den")
+        num = [_number(c, f"{fld}.num[{j}]") for j, c in enumerate(_list(m["num"], f"{fld}.num"))]
+        den = [_number(c, f"{fld}.den[{j}]") for j, c in enumerate(_list(m["den"], f"{fld}.den"))]
+        out.append(DelayPlant.from_coefficients(
+            num, den, _number(m.get("delay", 0.0), f"{fld}.delay", lo=0.0), field=fld))
+    return tuple(out)
+
+
+def _member_from_tf(m: Any, fld: str) -> DelayPlant:
+    """A (model, delay) pair, or a model alone (delay 0), as an explicit family member."""
+    if isinstance(m, DelayPlant):
+        return m
+    sys, delay = (m if isinstance(m, tuple) and len(m) == 2 else (m, 0.0))
+    if not isinstance(sys, (control.TransferFunction, control.StateSpace)):
+        raise InputError(fld, "must be a python-control model or a (model, delay) pair")
+    try:
+        p = DelayPlant.from_tf(sys, _number(delay, f"{fld}.delay", lo=0.0))
+    except InputError as e:
+        raise InputError(fld, e.problem) from None
+    return dataclasses.replace(p, field=fld)
 
 
 def _delay(t: Mapping[str, Any]) -> str | float:
@@ -201,6 +330,8 @@ def _design(t: Mapping[str, Any]) -> DesignSpec:
     _keys(t, "design", {"bandwidth", "rs_target", "noise_gain", "max_order",
                         "disturbance_frequencies", "peak", "ms", "es", "rolloff_frequency",
                         "performance_weight", "engine", "objective", "basis_size", "basis_pole"})
+    if isinstance(t.get("max_order"), str) and t["max_order"] != "auto":
+        raise InputError("design.max_order", f"must be \"auto\" or an integer, got {t['max_order']!r}")
     engine = t.get("engine", "hinf")
     if engine not in ("hinf", "convex"):
         raise InputError("design.engine", f"must be \"hinf\" or \"convex\", got {engine!r}")
@@ -228,7 +359,8 @@ def _design(t: Mapping[str, Any]) -> DesignSpec:
     return DesignSpec(
         bandwidth=bw, rs_target=rs,
         noise_gain=_number(t.get("noise_gain", d.noise_gain), "design.noise_gain", positive=True),
-        max_order=_integer(t.get("max_order", d.max_order), "design.max_order", 2, 60),
+        max_order=(None if t.get("max_order", "auto") == "auto"
+                   else _integer(t["max_order"], "design.max_order", 2, 60)),
         disturbance_frequencies=fr,
         peak=_number(t.get("peak", d.peak), "design.peak", lo=1.0),
         ms=_number(t.get("ms", d.ms), "design.ms", lo=1.0),
@@ -318,12 +450,24 @@ def parse_config(doc: Mapping[str, Any]) -> Spec:
     _keys(doc, "", _SECTIONS)
     if "plant" not in doc:
         raise InputError("plant", "missing [plant] section")
-    model, nominal, uncertain = _plant(_table(doc["plant"], "plant"))
+    model, nominal, uncertain, members = _plant(_table(doc["plant"], "plant"))
     unc = _table(doc.get("uncertainty", {}), "uncertainty")
-    _keys(unc, "uncertainty", {"weight", "samples", "seed", "order"})
+    _keys(unc, "uncertainty", {"weight", "samples", "seed", "order", "gain", "delay", "strict"})
     weight = _tf(unc["weight"], "uncertainty.weight") if "weight" in unc else None
+    relative = {k: _number(unc[k], f"uncertainty.{k}", lo=0.0, hi=0.99)
+                for k in ("gain", "delay") if k in unc}
+    strict = unc.get("strict", False)
+    if not isinstance(strict, bool):
+        raise InputError("uncertainty.strict", f"must be true or false, got {strict!r}")
+    if members and relative:
+        raise InputError("plant.members", "give either [[plant.members]] or relative "
+                         "[uncertainty] gain/delay, not both")
     pre = _table(doc.get("prefilter", {}), "prefilter")
     _keys(pre, "prefilter", {"lambda"})
+    assumed = not (weight is not None or uncertain or relative or members)
+    if assumed and strict:
+        raise InputError("plant.uncertain", "no uncertain parameters, no [[plant.members]] and "
+                         "no [uncertainty] weight or gain/delay (strict = true: nothing assumed)")
     spec = Spec(
         model=model, nominal=nominal, uncertain=uncertain, weight=weight,
         samples=_integer(unc.get("samples", 32), "uncertainty.samples", 0, 100_000),
@@ -332,12 +476,16 @@ def parse_config(doc: Mapping[str, Any]) -> Spec:
         design=_design(_table(doc.get("design", {}), "design")),
         prefilter_lambda=(None if "lambda" not in pre
                           else _number(pre["lambda"], "prefilter.lambda", positive=True)),
-        simulation=parse_simulation(_table(doc.get("simulation", {}), "simulation")))
-    fam = spec.family()  # validates the nominal plant (stable, proper, ...)
-    fam.members(fam.corner_params())  # and every corner of the family
-    if weight is None and not uncertain:
-        raise InputError("plant.uncertain", "no uncertain parameters and no [uncertainty] weight: "
-                         "give one of them so robust stability can be designed for")
+        simulation=parse_simulation(_table(doc.get("simulation", {}), "simulation")),
+        relative=dict(DEFAULT_RELATIVE) if assumed else relative, members=members,
+        assumed_uncertainty=assumed)
+    return _checked(spec)
+
+
+def _checked(spec: Spec) -> Spec:
+    """Build the nominal plant and every corner of the family (validates both)."""
+    fam = spec.family()
+    fam.members(fam.corner_params())
     return spec
 
 

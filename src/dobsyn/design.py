@@ -56,7 +56,9 @@ def spec_fingerprint(spec: Spec) -> str:
     m = spec.model
     key = json.dumps({"model": m.model, "num": list(m.num), "den": list(m.den),
                       "delay": m.delay, "nominal": dict(spec.nominal),
-                      "uncertain": {k: list(v) for k, v in spec.uncertain.items()}},
+                      "uncertain": {k: list(v) for k, v in spec.uncertain.items()},
+                      "relative": dict(spec.relative),
+                      "members": [[list(p.num), list(p.den), p.delay] for p in spec.members]},
                      sort_keys=True, default=str)
     return hashlib.sha256(key.encode()).hexdigest()[:16]
 
@@ -129,8 +131,10 @@ class Design:
     def failures(self) -> list[str]:
         d = self.spec.design
         rs = 1.0 if d.fixed else d.rs_target
-        out = self.certificates.failures(rs_target=rs, noise_gain=d.noise_gain)
-        if self.engine == "convex" and self.certificates.family_worst_rs > rs:
+        convex = self.engine == "convex"
+        out = self.certificates.failures(rs_target=np.inf if convex else rs,
+                                         noise_gain=d.noise_gain)
+        if convex and self.certificates.family_worst_rs > rs:
             # no W_T here: the members themselves carry the RS requirement
             out.append(f"family worst |Delta Q'| = {self.certificates.family_worst_rs:.4g} > {rs:.4g}")
         return out
@@ -151,6 +155,13 @@ class Design:
                       "cancelled_factors": p.cancelled, "dc_gain": p.dc_gain,
                       "nominal_parameters": dict(self.spec.nominal),
                       "uncertain_parameters": {k: list(v) for k, v in self.spec.uncertain.items()}},
+            "uncertainty": {"description": self.spec.uncertainty_description(),
+                            "assumed_default": self.spec.assumed_uncertainty,
+                            "relative": dict(self.spec.relative),
+                            "intervals": {k: list(v) for k, v in
+                                          self.spec.family().intervals.items()},
+                            "members": [{"num": _coef(m.num), "den": _coef(m.den),
+                                         "delay": m.delay} for m in self.spec.members]},
             "q": _tfd(self.q),
             "q_over_pn": _tfd(self.q_over_pn),
             "q_factors": {"allpass": _tfd(p.allpass), "rolloff": _tfd(self.synthesis.rolloff),
@@ -187,6 +198,7 @@ class Design:
         c = self.certificates
         lines = [
             f"plant      {self.plant.summary()}",
+            f"family     {self.spec.uncertainty_description()}",
             f"Q          order {self.qfilter.order} (R {self.qfilter.q_factors[2].den[0][0].size - 1} "
             f"of {self.synthesis.full_order}), "
             + (f"Pade order {self.synthesis.pade_order}, gamma {self.synthesis.gamma:.3g}"
@@ -249,7 +261,8 @@ def design(spec: Spec) -> Design:
             basis_size=d.basis_size, basis_pole=d.basis_pole, max_order=d.max_order,
             rolloff_frequency=d.rolloff_frequency, disturbance_frequencies=d.disturbance_frequencies,
             peak=d.peak, ms=d.ms, es=d.es, bandwidth=d.bandwidth))
-        cert = certify(res.qfilter, family, None, members, gamma=res.gamma)
+        # ||W_T Q|| is reported for the one schema; the members carry the RS requirement
+        cert = certify(res.qfilter, family, w_t, members, gamma=res.gamma)
     else:
         res = hinf_dob(plant, w_t, opts)
         cert = certify(res.qfilter, family, w_t, members, gamma=res.gamma,

@@ -17,10 +17,45 @@ from .errors import InputError
 from .expr import cancel_common, names_in, parse_rational, parse_scalar
 from .plant import DelayPlant
 
-__all__ = ["PlantModel", "PlantFamily", "MAX_CORNERS"]
+__all__ = ["PlantModel", "PlantFamily", "MAX_CORNERS", "GAIN", "DELAY", "MEMBER",
+           "relative_intervals"]
 
 #: Above this many uncertain parameters corners are subsampled (2**10 members).
 MAX_CORNERS = 1024
+
+#: Reserved parameter names of relative uncertainty: a factor on the rational part (its gain)
+#: and an offset, in seconds, added to the delay; both 1 and 0 for the nominal plant.
+GAIN, DELAY = "gain_factor", "delay_offset"
+#: Reserved parameter naming an explicit family member (1, 2, ...; 0 is the nominal plant).
+MEMBER = "member"
+RESERVED = (GAIN, DELAY, MEMBER)
+#: A delay below this fraction of the fastest time constant counts as none.
+DELAY_FREE = 1e-6
+
+
+def relative_intervals(relative: Mapping[str, float], delay: float,
+                       fastest_pole: float) -> dict[str, tuple[float, float]]:
+    """Intervals of :data:`GAIN` and :data:`DELAY` for relative half-widths ``gain`` and ``delay``.
+
+    ``k P(s) e^{-(taun + dtau) s}`` with ``k in [1 - gain, 1 + gain]`` and
+    ``dtau in [-delay taun, +delay taun]``.  A delay-free plant (``taun max|p| <= 1e-6``)
+    gets an unmodelled delay ``dtau in [0, delay / max|p|]`` instead, a fraction of the
+    fastest modelled time constant: a relative range of a zero delay would be empty, and a
+    model without any high-frequency uncertainty would let the DOB bandwidth grow without
+    bound.  This is the
+    gain-and-delay uncertainty of Skogestad & Postlethwaite, *Multivariable Feedback
+    Control*, 2nd ed., 2005, section 7.4 (Eq. 7.26), where the delay range also stands for
+    neglected fast dynamics.
+    """
+    out: dict[str, tuple[float, float]] = {}
+    g = float(relative.get("gain", 0.0))
+    if g > 0:
+        out[GAIN] = (1.0 - g, 1.0 + g)
+    d = float(relative.get("delay", 0.0))
+    if d > 0:
+        out[DELAY] = ((-d * delay, d * delay) if delay * fastest_pole > DELAY_FREE
+                      else (0.0, d / fastest_pole))
+    return out
 
 
 @dataclass(frozen=True)
@@ -65,7 +100,9 @@ class PlantModel:
             return []
         S = len(params)
         cols = {k: np.array([p[k] for p in params], dtype=float) for k in params[0]}
-        delay = np.broadcast_to(parse_scalar(self.delay, cols, "plant.delay"), (S,))
+        gain = cols.pop(GAIN, np.ones(S))
+        delay = np.broadcast_to(parse_scalar(self.delay, cols, "plant.delay"), (S,)) \
+            + cols.pop(DELAY, np.zeros(S))
         if self.model is not None:
             r = parse_rational(self.model, cols, "plant.model")
             rows, pre = [r.row(i) for i in range(S)], r.cancelled
@@ -75,8 +112,8 @@ class PlantModel:
             num, den = coef(self.num, "num"), coef(self.den, "den")
             rows, pre = [(num[i], den[i]) for i in range(S)], 0
         out = []
-        for (n, d), tau in zip(rows, delay):
-            n, d, removed = cancel_common(n, d)
+        for (n, d), tau, k in zip(rows, delay, gain):
+            n, d, removed = cancel_common(k * n, d)
             out.append(DelayPlant.from_coefficients(n, d, float(tau), cancelled=pre + removed,
                                                     field=field))
         return out
@@ -84,10 +121,13 @@ class PlantModel:
 
 @dataclass(frozen=True)
 class PlantFamily:
-    """Nominal parameters plus closed intervals for the uncertain ones.
+    """Nominal parameters plus closed intervals for the uncertain ones, or an explicit list.
 
-    Members are the nominal plant, the interval corners and ``n_samples``
-    uniform draws from a generator seeded with ``seed``, in that order.
+    Members are the nominal plant, the interval corners and ``n_samples`` uniform draws
+    from a generator seeded with ``seed``, in that order.  With ``explicit`` members (the
+    engineer's identified models, say from several step tests) the family is the nominal
+    plant and exactly those, each named by the parameter :data:`MEMBER` = 1, 2, ...;
+    intervals and draws are then not used.
     """
 
     model: PlantModel
@@ -95,10 +135,11 @@ class PlantFamily:
     intervals: Mapping[str, tuple[float, float]] = field(default_factory=dict)
     n_samples: int = 32
     seed: int = 0
+    explicit: tuple[DelayPlant, ...] = ()
 
     @property
     def names(self) -> list[str]:
-        return list(self.intervals)
+        return [MEMBER] if self.explicit else list(self.intervals)
 
     @property
     def nominal(self) -> DelayPlant:
@@ -108,6 +149,10 @@ class PlantFamily:
         object.__setattr__(self, "_nominal", self.model.build(self.nominal_params))
 
     def corner_params(self) -> list[dict[str, float]]:
+        """The interval corners (subsampled above :data:`MAX_CORNERS`), or the explicit members."""
+        if self.explicit:
+            return [{**self.nominal_params, MEMBER: float(i)}
+                    for i in range(1, len(self.explicit) + 1)]
         names = self.names
         if not names:
             return []
@@ -118,9 +163,10 @@ class PlantFamily:
         return [{**self.nominal_params, **dict(zip(names, c))} for c in combos]
 
     def sample_params(self, n: int | None = None, seed: int | None = None) -> list[dict[str, float]]:
+        """``n`` seeded uniform draws from the intervals (none for an explicit family)."""
         n = self.n_samples if n is None else n
         names = self.names
-        if not names or n <= 0:
+        if not names or n <= 0 or self.explicit:
             return []
         rng = np.random.default_rng(self.seed if seed is None else seed)
         lo = np.array([self.intervals[k][0] for k in names])
@@ -133,7 +179,13 @@ class PlantFamily:
         return [dict(self.nominal_params)] + self.corner_params() + self.sample_params()
 
     def members(self, params: Sequence[Mapping[str, float]] | None = None) -> list[DelayPlant]:
+        """The plants of ``params`` (default :meth:`member_params`), validated."""
         params = self.member_params() if params is None else list(params)
+        index = [int(p.get(MEMBER, 0)) for p in params]
+        built = iter(self._build([p for p, i in zip(params, index) if i == 0]))
+        return [self.explicit[i - 1] if i else next(built) for i in index]
+
+    def _build(self, params: list[Mapping[str, float]]) -> list[DelayPlant]:
         try:
             return self.model.build_many(params, field="plant")
         except InputError:

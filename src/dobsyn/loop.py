@@ -65,8 +65,13 @@ class QFilter:
 
     @classmethod
     def from_q(cls, plant: DelayPlant, q: control.TransferFunction) -> "QFilter":
-        """Any Q with the plain inverse ``Q Pn^{-1} = Q D / num`` (e.g. a conventional DOB)."""
-        return cls((q,), (q, control.tf(plant.den, plant.num)), plant.delay)
+        """Any Q with the plain inverse ``Q Pn^{-1} = Q D / num`` (e.g. a conventional DOB).
+
+        ``Q Pn^{-1}`` is one factor: ``D/num`` alone is improper whenever Pn is strictly
+        proper, and only the product has a realisation (proper when reldeg Q >= reldeg Pn).
+        """
+        qp = control.tf(np.polymul(q.num[0][0], plant.den), np.polymul(q.den[0][0], plant.num))
+        return cls((q,), (qp,), plant.delay)
 
     @cached_property
     def q(self) -> control.TransferFunction:

@@ -20,8 +20,9 @@ their exact discretisations:
   residualised); the plant sees the held command (zero-order hold split exactly at the
   fractional delay) plus the disturbance (first-order hold).
 
-Every delay in the loop must be at least dt (then no algebraic loop exists); shorter ones
-are rejected.  All members advance together in arrays of shape (members, states).
+A delay below dt (zero included) makes a step implicit in the new command; it is solved
+exactly, the loop being linear in it (:func:`_implicit_terms`).  All members advance
+together in arrays of shape (members, states).
 """
 
 from __future__ import annotations
@@ -149,10 +150,11 @@ def _ss(sys) -> tuple[np.ndarray, ...]:
     """
     if not np.any(sys.num[0][0]):  # Q = 0 of a feedback controller or of no DOB at all
         return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.zeros((1, 1))
-    a, b, c, d = scipy.signal.tf2ss(sys.num[0][0], sys.den[0][0])
+    num, den = np.trim_zeros(sys.num[0][0], "f"), np.trim_zeros(sys.den[0][0], "f")
+    if den.size == 1:   # a static gain (A = 1 without RHP zeros): no state, scipy gives one
+        return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.array([[num[0] / den[0]]])
+    a, b, c, d = scipy.signal.tf2ss(num, den)
     a, b, c, d = (np.atleast_2d(np.asarray(x, float)) for x in (a, b, c, d))
-    if a.size == 0:
-        return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), d
     _, (scale, _) = scipy.linalg.matrix_balance(a, permute=False, separate=True)
     return a * (1 / scale)[:, None] * scale[None, :], b / scale[:, None], c * scale[None, :], d
 
@@ -331,9 +333,15 @@ def _block_loop(i0, i1, y_out, u_out,
                 qd_phi, qd_ga, qd_gb, mq_ts,              # digital: Q e^{-taun s} at Ts
                 a2d, b2d, c2d, d2d, r_every,              # digital: Q Pn^-1, Tustin at Ts
                 w_stair, w_smooth, q_stair, ur_stair, ur_smooth, noise,
-                u_min, u_max, saturating, digital):
+                u_min, u_max, saturating, digital,
+                zpT, zy, zq, beta):                       # implicit step: delays below dt
     """Members i0..i1-1 step by step (the loop of the module docstring), the member axis
-    innermost so that every state update is a vector operation over the block."""
+    innermost so that every state update is a vector operation over the block.
+
+    A delay below dt makes the first-order-hold step implicit: the new command u_{k+1}
+    enters the new states linearly (plant ``zpT``, output ``zy``, Q path ``zq``), so the
+    step is taken with u_{k+1} = 0, the command solved from ``u = v + beta u`` and the
+    states corrected (:func:`_implicit_terms`)."""
     N1 = noise.shape[1]
     N = N1 - 1
     B = i1 - i0
@@ -440,7 +448,22 @@ def _block_loop(i0, i1, y_out, u_out,
             _estimate(q1, q2, qc, x1, c2, x2, d2, ym)
             for j in range(B):
                 v = ur_smooth[k + 1] - (q2[j] - q1[j])
-                U[k + 1, j] = min(max(v + ur_stair[k + 1], u_min), u_max) if saturating else v
+                gain = 1.0 / (1.0 - beta[i0 + j])
+                if saturating:
+                    uj = min(max((v + ur_stair[k + 1]) * gain, u_min), u_max)
+                else:
+                    uj = v * gain
+                U[k + 1, j] = uj
+                if beta[i0 + j] != 0.0 or zy[i0 + j] != 0.0:
+                    dy = zy[i0 + j] * uj
+                    Y[k + 1, j] += dy
+                    ym[j] += dy
+                    for a in range(n):
+                        xp[a, j] += zpT[a, i0 + j] * uj
+                    for a in range(n1):
+                        x1[a, j] += zq[a] * uj
+                    for a in range(n2):
+                        x2[a, j] += p_g1[a] * dy
         ym_prev, ym = ym, ym_prev
     for j in range(B):
         for k in range(N1):
@@ -503,8 +526,6 @@ def _simulate_chunk(plants: Sequence[DelayPlant], filters: LoopFilters, sc: Scen
         qd_phi, qd_ga, qd_gb, _, mq_ts = dd.q_ss
         a2d, b2d, c2d, d2d = dd.qp_ss
     else:
-        _require(bool(np.all(m_p >= 1)), "a plant delay", min(p.delay for p in plants), dt)
-        _require(mq >= 1, "the nominal delay", filters.delay, dt)
         r_every, mq_ts = 1, 0
     qa, qb, qc, _ = _series(filters.q_factors)
     q_phi, q_g0, q_g1 = discretize_foh(qa, qb, dt)
@@ -514,6 +535,12 @@ def _simulate_chunk(plants: Sequence[DelayPlant], filters: LoopFilters, sc: Scen
     if not digital:  # unused placeholders of the right shapes
         qd_phi, qd_ga, qd_gb = q_phi, q_ga, q_gb
         a2d, b2d, c2d, d2d = p_phi, p_g0, c2, d2
+    if digital:
+        zp, zy, zq, beta = np.zeros_like(bank.c), np.zeros(len(plants)), np.zeros(qa.shape[0]), \
+            np.zeros(len(plants))
+    else:
+        zp, zy, zq, beta = _implicit_terms(bank, m_p, f_p, int(mq), float(fq), qc[0], q_g1[:, 0],
+                                           c2[0], p_g1[:, 0], float(d2[0, 0]))
     stair_u = np.zeros(N + 1) if saturating else ex.ur_stair
     col = lambda v: np.ascontiguousarray(v[:, 0])
     y, u = np.zeros((len(plants), N + 1)), np.zeros((len(plants), N + 1))
@@ -528,8 +555,32 @@ def _simulate_chunk(plants: Sequence[DelayPlant], filters: LoopFilters, sc: Scen
                    int(r_every),
                    ex.d_stair + (0.0 if (saturating or digital) else ex.ur_stair), ex.d_smooth,
                    stair_u, ex.ur_stair, ex.ur_smooth, noise,
-                   float(sc.u_min), float(sc.u_max), saturating, digital)
+                   float(sc.u_min), float(sc.u_max), saturating, digital,
+                   np.ascontiguousarray(zp.T), zy, zq, beta)
     return y, u
+
+
+def _implicit_terms(bank: _PlantBank, m_p, f_p, mq: int, fq: float, qc, q_g1, c2, p_g1, d2):
+    """How the new command u_{k+1} enters one FOH step when a delay is below dt.
+
+    The plant input at ``t_{k+1} - tau`` is ``(1 - f) u_{k+1} + f u_k`` when ``tau = f dt``
+    (m = 0), so u_{k+1} adds ``(1 - f) G1 u_{k+1}`` to the plant state and ``zy u_{k+1}``,
+    ``zy = (1 - f)(c G1 + d)``, to y; likewise ``(1 - fq) G1_Q`` to the state of
+    ``Q e^{-taun s}``; y then enters ``Q Pn^{-1}`` through its ``G1`` and ``d``.  The
+    estimate is ``u = v + beta u`` with ``beta = (1 - fq) c_Q G1_Q - (c_2 G1_2 + d_2) zy``;
+    ``1 - beta = 0`` is an algebraic loop without a solution (a biproper plant and filter
+    without delay whose loop gain at infinity is -1), refused as bad input.
+    """
+    S = bank.c.shape[0]
+    direct = (m_p == 0).astype(float) * (1.0 - f_p)
+    zp = direct[:, None] * bank.g[:, 1, :]
+    zy = direct * (np.einsum("sn,sn->s", bank.c, bank.g[:, 1, :]) + bank.d)
+    zq = (1.0 - fq) * q_g1 if mq == 0 else np.zeros_like(q_g1)
+    beta = float(qc @ zq) - (float(c2 @ p_g1) + d2) * zy
+    if np.any(np.abs(1.0 - beta) < 1e-9):
+        raise InputError("plant.delay", "the loop without delay is algebraic and ill-posed "
+                         "(1 + loop gain at infinity = 0)")
+    return zp, zy, np.ascontiguousarray(zq), np.ascontiguousarray(beta + np.zeros(S))
 
 
 @numba.njit(cache=True)
@@ -689,7 +740,7 @@ def family_run_params(spec, samples: int | None = None, seed: int | None = None)
     fam = spec.family()
     sc = spec.simulation
     n = sc.samples if samples is None else samples
-    return ([dict(spec.nominal)] + fam.corner_params()
+    return ([dict(fam.nominal_params)] + fam.corner_params()
             + fam.sample_params(n, seed=sc.seed if seed is None else seed))
 
 

@@ -43,7 +43,7 @@ from ..errors import InfeasibleError
 from ..loop import QFilter
 from ..plant import DelayPlant
 from ..weights import performance_weight, tf_freqresp
-from .hinf import rolloff_filter
+from .hinf import order_limit, rolloff_filter, structure_order
 
 __all__ = ["ConvexOptions", "ConvexResult", "convex_dob", "laguerre_ss", "laguerre_freqresp",
            "ise_step"]
@@ -60,7 +60,7 @@ class ConvexOptions:
     basis_size: int = 12                    #: N Laguerre functions (plus the constant)
     basis_pole: float | None = None         #: p (rad/s); None = the bandwidth scale
     grid_points: int = 400
-    max_order: int = 8
+    max_order: int | None = None            #: order limit of Q; None = "auto"
     reduction_tol: float = 0.02
     rolloff_frequency: float | None = None  #: 1/eps of Gr; None = 10 x bandwidth scale
     disturbance_frequencies: tuple = ()
@@ -268,14 +268,14 @@ def _reduce(prob: _Problem, c: np.ndarray, wb, w_dense, env_dense):
     bound up to wb is one of the constraints; for "ise" the ISE may grow by reduction_tol
     (relative).  Returns (QFilter, R) or (None, frequencies where constraints failed)."""
     o = prob.opts
-    fixed = prob.plant.allpass.den[0][0].size - 1 + prob.rho
+    fixed = structure_order(prob.plant)
     r_full = _r_ss(c, prob.p)
     if o.objective == "ise":
         ag = tf_freqresp(prob.plant.allpass, prob.w) * tf_freqresp(prob.rolloff, prob.w)
         ise_full = ise_step(prob.plant, ag * (laguerre_freqresp(c.size - 1, prob.p, prob.w) @ c),
                             prob.w)
     last_bad: list = []
-    for n in range(1, min(max(o.max_order - fixed, 1), r_full.nstates) + 1):
+    for n in range(1, min(max(order_limit(o.max_order) - fixed, 1), r_full.nstates) + 1):
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
@@ -358,5 +358,6 @@ def convex_dob(plant: DelayPlant, members: Sequence[DelayPlant],
         prob.scale_sens *= 0.98
         if opts.objective == "bandwidth" and opts.bandwidth is None:
             wb *= 0.97      # the maximised bandwidth edge is the hardest part to reduce
-    raise InfeasibleError(f"convex engine: no Q of order <= {opts.max_order} keeps every "
-                          "constraint after reduction; raise design.max_order or basis_size")
+    raise InfeasibleError(f"max_order: convex engine: no Q of order <= "
+                          f"{order_limit(opts.max_order)} keeps every constraint after "
+                          "reduction; raise design.max_order or basis_size")

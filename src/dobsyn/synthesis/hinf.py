@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import control
 import numpy as np
+import scipy.linalg
 
 from ..certificates import characteristic_band, frequency_grid, hinf_norm
 from ..errors import InfeasibleError
@@ -34,7 +35,21 @@ from ..plant import DelayPlant
 from ..weights import actuator_weight, performance_weight, tf_freqresp
 
 __all__ = ["HinfOptions", "HinfResult", "virtual_plant", "rolloff_filter", "synthesize_r", "hinfsyn_suboptimal",
-           "hinf_dob", "bandwidth_limit"]
+           "hinf_dob", "bandwidth_limit", "structure_order", "order_limit", "AUTO_ORDER_CAP"]
+
+#: Hard cap of the order of Q when ``max_order`` is "auto" (None): the reduction takes the
+#: smallest R that keeps the specification, so this only bounds the search.
+AUTO_ORDER_CAP = 40
+
+
+def structure_order(plant: DelayPlant) -> int:
+    """Order of the fixed factors ``A Gr`` of Q: the RHP zeros plus ``max(rho, 1)``."""
+    return plant.allpass.den[0][0].size - 1 + max(plant.relative_degree, 1)
+
+
+def order_limit(max_order: int | None) -> int:
+    """The order limit of Q in force: ``max_order``, or :data:`AUTO_ORDER_CAP` for "auto"."""
+    return AUTO_ORDER_CAP if max_order is None else int(max_order)
 
 
 @dataclass(frozen=True)
@@ -44,7 +59,7 @@ class HinfOptions:
     rs_target: float = 0.8
     noise_gain: float = 20.0
     bandwidth: float | None = None      #: fixed W_S bandwidth wb (rad/s); None = maximise
-    max_order: int = 8                  #: order limit of the reduced Q (A, Gr and R together)
+    max_order: int | None = None        #: order limit of Q (A, Gr and R); None = "auto"
     disturbance_frequencies: tuple[float, ...] = ()
     peak: float = 20.0                  #: W_S gain at each disturbance frequency
     ms: float = 2.0                     #: high-frequency bound on |1 - Q'|
@@ -113,7 +128,12 @@ def hinfsyn_suboptimal(p: control.StateSpace, gamma_factor: float = 1.05
     """
     from slycot import sb10ad
     n, m, np_ = p.A.shape[0], p.B.shape[1], p.C.shape[0]
-    args = (p.A, p.B, p.C, p.D)
+    # SB10AD does not balance: W_2 of a high relative degree plant (gain ~ 1/eps^rho at high
+    # frequency) beside slow weights fails its rank tests unless the state is rescaled
+    # (LAPACK gebal through matrix_balance; a similarity, so gamma and K's transfer function
+    # are unchanged)
+    _, (sc, _) = scipy.linalg.matrix_balance(p.A, permute=False, separate=True)
+    args = (p.A * (1 / sc)[:, None] * sc[None, :], p.B / sc[:, None], p.C * sc[None, :], p.D)
     gam = sb10ad(n, m, np_, 1, 1, 1e6, *args, job=1, gtol=1e-4)[0]
     out = sb10ad(n, m, np_, 1, 1, gamma_factor * gam, *args, job=4)
     return control.ss(out[1], out[2], out[3], out[4]), float(gam)
@@ -214,8 +234,7 @@ class _Engine:
     def reduce(self, res: HinfResult) -> HinfResult | None:
         """Smallest R order whose Q stays within ``reduction_tol`` of the full one and meets the spec."""
         o = self.opts
-        fixed = self.plant.allpass.den[0][0].size - 1 + self.rho
-        allowed = o.max_order - fixed
+        allowed = order_limit(o.max_order) - structure_order(self.plant)
         q_full = res.qfilter.q_resp(self.w)
         for n in range(1, min(allowed, res.full_order) + 1):
             if n == res.full_order:
@@ -289,8 +308,8 @@ def hinf_dob(plant: DelayPlant, w_t: control.TransferFunction, opts: HinfOptions
         r = eng.solve(lo)
         if eng.acceptable(r):
             best = r
-    raise InfeasibleError(f"no Q of order <= {opts.max_order} meets the specification; "
-                          "raise design.max_order")
+    raise InfeasibleError(f"max_order: no Q of order <= {order_limit(opts.max_order)} meets the "
+                          "specification" + ("; raise design.max_order" if opts.max_order else ""))
 
 
 def _precheck(plant: DelayPlant, w_t, opts: HinfOptions) -> None:
@@ -304,10 +323,10 @@ def _precheck(plant: DelayPlant, w_t, opts: HinfOptions) -> None:
         raise InfeasibleError(
             f"noise gain bound {opts.noise_gain:.3g} < 1/|Pn(0)| = {floor:.3g}, the least "
             "|Q Pn^-1| at w = 0 with Q(0) = 1 (raise design.noise_gain)")
-    fixed = plant.allpass.den[0][0].size - 1 + max(plant.relative_degree, 1)
-    if opts.max_order <= fixed:
+    fixed = structure_order(plant)
+    if order_limit(opts.max_order) <= fixed:
         raise InfeasibleError(
-            f"design.max_order = {opts.max_order} leaves no room for R: A and Gr alone have "
+            f"design.max_order = {order_limit(opts.max_order)} leaves no room for R: A and Gr alone have "
             f"order {fixed}")
 
 
