@@ -30,7 +30,7 @@ from .synthesis.hinf import rolloff_filter
 from .weights import tf_freqresp
 
 __all__ = ["Method", "binomial_q", "conventional_dob", "allpass_dob", "no_dob", "simc_pid",
-           "simc_rules", "hinf_method", "tune", "METHOD_NAMES"]
+           "simc_rules", "hinf_method", "tune", "failed_method", "METHOD_NAMES"]
 
 METHOD_NAMES = ("hinf_dob", "convex_dob", "conventional_dob", "allpass_dob", "no_dob", "pid")
 
@@ -110,6 +110,13 @@ def hinf_method(design, name: str = "hinf_dob") -> Method:
                    "bandwidth": c.disturbance_bandwidth},
                   c.q_stable and c.q_over_pn_stable, float(rs),
                   float(c.noise_gain), "", design.qfilter)
+
+
+def failed_method(name: str, why: str) -> Method:
+    """A row for a method that could not be designed: not simulated, ``why`` in its note."""
+    zero = control.tf([0.0], [1.0])
+    return Method(name, LoopFilters((zero,), (zero,), zero, 0.0), {}, False, float("nan"),
+                  float("nan"), why)
 
 
 def no_dob(plant, prefilter) -> Method:

@@ -52,11 +52,29 @@ def frequency_grid(band: tuple[float, float], points: int = 2000) -> np.ndarray:
 
 
 def hinf_norm(factors) -> float:
-    """``||prod factors||_inf`` of stable rational factors, by AB13DD on their series connection."""
+    """``||prod factors||_inf`` of stable rational factors.
+
+    AB13DD (Bruinsma-Steinbuch) on their series connection, and the peak of the product of
+    the factors' own frequency responses on a grid spanning every root, refined near its
+    top; the larger of the two.  The grid guards AB13DD against ill-conditioned
+    realisations: for ``Gr/PM`` of a plant with a sixfold pole it reported 18.5 where the
+    factors peak at 20.03.
+    """
     sys = control.ss(factors[0])
     for f in factors[1:]:
         sys = sys * control.ss(f)
-    return float(control.linfnorm(sys, tol=1e-8)[0])
+    ab = float(control.linfnorm(sys, tol=1e-8)[0])
+    mags = np.abs(np.concatenate([np.atleast_1d(r) for f in factors
+                                  for r in (f.poles(), f.zeros())] + [np.ones(1)]))
+    mags = mags[mags > 0]
+    w = frequency_grid((mags.min() / 100.0, mags.max() * 100.0), 2000)
+    resp = lambda x: np.abs(np.prod([_tf_resp(f, x) for f in factors], axis=0))
+    return max(ab, _refined_max(resp, w)[0])
+
+
+def _tf_resp(sys, w):
+    s = 1j * np.asarray(w, dtype=float)
+    return np.polyval(sys.num[0][0], s) / np.polyval(sys.den[0][0], s)
 
 
 def _refined_max(f, w: np.ndarray) -> tuple[float, float]:

@@ -16,6 +16,7 @@ import numpy as np
 
 from . import baselines as bl
 from .errors import InfeasibleError
+from .family import DELAY_FREE
 from .simulate import SimulationResult, family_run_params, simulate_batch
 
 __all__ = ["Comparison", "compare", "markdown_table", "markdown_rows"]
@@ -50,14 +51,15 @@ def _metrics(m: bl.Method, res: SimulationResult | None) -> dict:
 
 
 def _convex_design(design):
-    """The convex engine on the same spec (RS target, noise bound, family), or None."""
+    """The convex engine on the same spec (RS target, noise bound, family): (design, None),
+    or (None, why it failed)."""
     from .design import design as redesign
     spec = design.spec
     try:
         return redesign(dataclasses.replace(spec, design=dataclasses.replace(
-            spec.design, engine="convex", objective="bandwidth")))
-    except InfeasibleError:
-        return None
+            spec.design, engine="convex", objective="bandwidth"))), None
+    except (InfeasibleError, ValueError, ArithmeticError) as e:   # solver failures too
+        return None, f"convex engine failed: {' '.join(str(e).split())[:200]}"
 
 
 def optimality_gap(hinf, convex) -> dict:
@@ -75,8 +77,10 @@ def optimality_gap(hinf, convex) -> dict:
 
 def _methods(design, members, noise_limit, rs, convex=None):
     plant, w_t, f = design.plant, design.uncertainty_weight, design.prefilter.f
-    scale = max([abs(z) for z in plant.rhp_zeros] + [1.0 / plant.delay if plant.delay else 0.0]
-                + [abs(p) for p in plant.poles])
+    fast = max([abs(p) for p in plant.poles] + [abs(z) for z in plant.rhp_zeros] + [1e-300])
+    # a delay below DELAY_FREE of the fastest time constant counts as none (1e-300 s would
+    # put lam at 1e-303 s, whose powers underflow)
+    scale = max(fast, 1.0 / plant.delay if plant.delay * fast > DELAY_FREE else 0.0)
     lam_lo, lam_hi = 1e-3 / scale, 1e4 / scale
     out = [bl.hinf_method(design)]
     if convex is not None:
@@ -90,7 +94,8 @@ def _methods(design, members, noise_limit, rs, convex=None):
         out.append(m)
     out.append(bl.no_dob(plant, f))
     rules = bl.simc_rules(plant, 1.0)
-    ref = rules["theta"] or rules["tau1"]   # a delay-free first-order plant has theta = 0
+    # a delay-free first-order plant has theta = 0: tau_c then scales with the lag
+    ref = max(rules["theta"], 1e-2 * rules["tau1"])
     pid, ok = bl.tune(lambda tc: bl.simc_pid(plant, tc, w_t, members), 1e-3 * ref,
                       1e3 * ref, rs, noise_limit)
     if not ok:
@@ -111,8 +116,10 @@ def compare(design, samples: int | None = None, seed: int | None = None,
     sc = spec.simulation
     rs = float(bl.hinf_method(design).robust_stability_margin)
     noise_limit = spec.design.noise_gain
-    convex = _convex_design(design) if design.engine == "hinf" else None
+    convex, convex_failure = _convex_design(design) if design.engine == "hinf" else (None, None)
     methods = _methods(design, members, noise_limit, rs, convex)
+    if convex_failure is not None:
+        methods.insert(1, bl.failed_method("convex_dob", convex_failure))
     sim = lambda m: simulate_batch(m.filters, fam.nominal, members, sc, params)
     results, rows = {}, []
     for m in methods:
@@ -162,6 +169,8 @@ def _fmt(x, spec=".4g") -> str:
         return "-"
     if isinstance(x, bool):
         return "yes" if x else "no"
+    if np.isnan(x):
+        return "-"
     return format(x, spec) if np.isfinite(x) else "inf"
 
 

@@ -245,8 +245,11 @@ def _split_delay(delay: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
 
 def _require(ok: bool, what: str, delay: float, h: float) -> None:
     if not ok:
-        raise InputError("simulation.dt", f"{what} {delay:g} s is shorter than dt = {h:g} s "
-                         "(the loop would be algebraic); reduce dt")
+        raise InputError("simulation.dt", f"{what} {delay:g} s is shorter than dt = {h:g} s: "
+                         "the sampled command would act on the same sample's output "
+                         + ("(reduce dt)" if delay > 0 else
+                            "(no dt fixes a delay-free biproper plant: simulate the "
+                            "continuous DOB, without sample_time)"))
 
 
 @dataclass
