@@ -16,19 +16,10 @@ from dobsyn.cli import main
 from dobsyn.examples import example_path
 
 from reference import rk4_dob, tf_eval, verify
+from test_design import PROCESS
 
 ROOT = Path(__file__).resolve().parents[1]
-PROCESS_NOMINAL_ONLY = """
-[plant]
-model = "K*(-Tz*s + 1)/((T1*s + 1)*(T2*s + 1))"
-delay = "tau"
-[plant.nominal]
-K = 1.0
-Tz = 0.5
-T1 = 1.0
-T2 = 2.0
-tau = 0.3
-"""
+PROCESS_NOMINAL_ONLY = PROCESS.split("[plant.uncertain]")[0]   # only [plant]
 PN = ([-0.5, 1.0], [2.0, 3.0, 1.0])   # (-0.5 s + 1)/((s + 1)(2 s + 1)), by hand
 
 
