@@ -30,7 +30,8 @@ def _run(argv):
 
 
 def _default_family(num, den, delay, seed=3):
-    """+-10 % gain and delay (an unmodelled delay up to 0.1/max|p| without one), by hand."""
+    """+-10 % gain and delay (an unmodelled delay up to 0.1/max|p| without one), by hand,
+    with the documented threshold of a delay-free plant (delay max|p| <= 1e-6)."""
     fast = float(np.max(np.abs(np.roots(den)))) if len(den) > 1 else 1.0
     lo, hi = (-0.1 * delay, 0.1 * delay) if delay * fast > 1e-6 else (0.0, 0.1 / fast)
     rng = np.random.default_rng(seed)
@@ -73,9 +74,11 @@ BASE = {"plant": {"model": "K*(-Tz*s + 1)/((T1*s + 1)*(T2*s + 1))", "delay": "ta
                   "uncertain": {"K": [0.8, 1.2], "tau": [0.2, 0.4]}},
         "design": {"rs_target": 0.8, "noise_gain": 20.0}, "simulation": {"dt": 0.001}}
 
-#: (path, values that must be refused) -- wrong type, out of range, huge, non-finite, text
+#: (section, key) -> values that must be refused: wrong type, out of range, huge, non-finite,
+#: text; a value may come as (strategy, field) when the error rightly names another field
 NUMBER = [st.text(max_size=5), st.booleans(), st.lists(st.integers(), max_size=2),
           st.just(math.nan), st.just(math.inf), st.just({"a": 1})]
+ALL_PARAMS = "K*Tz*T1*T2*tau*"
 FIELDS = {
     ("design", "rs_target"): NUMBER + [st.floats(1.0, 1e300), st.floats(-1e300, 0.0)],
     ("design", "noise_gain"): NUMBER + [st.floats(-1e300, 0.0)],
@@ -86,15 +89,16 @@ FIELDS = {
     ("design", "engine"): [st.text(max_size=8).filter(lambda t: t not in ("hinf", "convex")),
                            st.integers()],
     ("design", "bogus_key"): [st.integers()],
-    ("plant", "model"): [st.integers(), st.just("K*(s+1)**(1/2)/(s+2)"),
-                         st.just("K/(s+1)\u00e9"), st.just("__import__('os')"),
-                         st.just("K/(T1*s + 1"), st.just("s**400/(s+1)")],
+    ("plant", "model"): [st.integers(), st.just(ALL_PARAMS + "(s+1)**(1/2)/(s+2)"),
+                         st.just(ALL_PARAMS + "1/(s+1)\u00e9"), st.just("__import__('os')"),
+                         st.just(ALL_PARAMS + "1/(T1*s + 1"),
+                         (st.just(ALL_PARAMS + "s**400/(s+1)"), "plant")],   # improper
     ("plant", "delay"): NUMBER[1:] + [st.floats(-1e300, -1e-9), st.just("tau - 1")],
     ("plant", "uncertain"): [st.just({"K": [1.2, 0.8]}), st.just({"K": [0.9]}),
                              st.just({"Q": [0.8, 1.2]}), st.just({"K": "wide"}),
                              st.just({"K": [2.0, 3.0]})],
-    ("plant", "nominal"): [st.just({"K": 1.0}), st.just({"K": "one", "Tz": 0.5, "T1": 1.0,
-                                                         "T2": 2.0, "tau": 0.3})],
+    ("plant", "nominal"): [(st.just({"K": 1.0}), "plant.uncertain.tau"),   # tau has no nominal
+                           st.just({"K": "one", "Tz": 0.5, "T1": 1.0, "T2": 2.0, "tau": 0.3})],
     ("uncertainty", "gain"): NUMBER + [st.floats(1.0, 1e300), st.floats(-1e300, -1e-9)],
     ("uncertainty", "strict"): [st.integers(), st.text(max_size=3)],
     ("simulation", "dt"): NUMBER + [st.floats(-1e300, 0.0), st.just(1e-300)],
@@ -131,13 +135,15 @@ def _toml(doc: dict) -> str:
 @st.composite
 def broken_configs(draw):
     (sec, key) = draw(st.sampled_from(sorted(FIELDS)))
-    value = draw(st.one_of(FIELDS[(sec, key)]))
+    choice = draw(st.sampled_from(FIELDS[(sec, key)]))
+    strategy, field = choice if isinstance(choice, tuple) else (choice, f"{sec}.{key}")
+    value = draw(strategy)
     doc = json.loads(json.dumps(BASE))
     doc.setdefault(sec, {})[key] = value
     if draw(st.booleans()) and sec != "plant":   # sometimes drop a section too
         doc.pop(draw(st.sampled_from(["design", "simulation"])), None)
         doc.setdefault(sec, {})[key] = value
-    return f"{sec}.{key}" if key not in ("uncertain", "nominal") else f"{sec}.{key}", _toml(doc)
+    return field, _toml(doc)
 
 
 @settings(max_examples=150, deadline=None, derandomize=True, database=None,
@@ -152,8 +158,8 @@ def test_config_fuzz_exits_2_with_one_line_naming_the_field(case, tmp_path):
     lines = err.strip().splitlines()
     assert rc == 2, err
     assert len(lines) == 1 and lines[0].startswith("dobsyn: "), err
-    named = lines[0][len("dobsyn: "):]
-    assert named.startswith(field) or named.startswith(field.split(".")[0]), (field, named)
+    named = lines[0][len("dobsyn: "):].split(":")[0]
+    assert named == field or named.startswith((field + ".", field + "[")), (field, named)
     assert not (tmp_path / "o").exists()
 
 

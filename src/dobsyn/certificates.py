@@ -25,6 +25,7 @@ from scipy.optimize import brentq, minimize_scalar
 from .family import PlantFamily
 from .loop import QFilter, loop_m, recovery_error, sensitivity
 from .plant import DelayPlant
+from .weights import tf_freqresp
 
 __all__ = ["Certificates", "certify", "frequency_grid", "characteristic_band", "hinf_norm"]
 
@@ -68,13 +69,8 @@ def hinf_norm(factors) -> float:
                                   for r in (f.poles(), f.zeros())] + [np.ones(1)]))
     mags = mags[mags > 0]
     w = frequency_grid((mags.min() / 100.0, mags.max() * 100.0), 2000)
-    resp = lambda x: np.abs(np.prod([_tf_resp(f, x) for f in factors], axis=0))
+    resp = lambda x: np.abs(np.prod([tf_freqresp(f, x) for f in factors], axis=0))
     return max(ab, _refined_max(resp, w)[0])
-
-
-def _tf_resp(sys, w):
-    s = 1j * np.asarray(w, dtype=float)
-    return np.polyval(sys.num[0][0], s) / np.polyval(sys.den[0][0], s)
 
 
 def _refined_max(f, w: np.ndarray) -> tuple[float, float]:

@@ -16,7 +16,6 @@ import numpy as np
 
 from . import baselines as bl
 from .errors import InfeasibleError
-from .family import DELAY_FREE
 from .simulate import SimulationResult, family_run_params, simulate_batch
 
 __all__ = ["Comparison", "compare", "markdown_table", "markdown_rows"]
@@ -77,10 +76,9 @@ def optimality_gap(hinf, convex) -> dict:
 
 def _methods(design, members, noise_limit, rs, convex=None):
     plant, w_t, f = design.plant, design.uncertainty_weight, design.prefilter.f
-    fast = max([abs(p) for p in plant.poles] + [abs(z) for z in plant.rhp_zeros] + [1e-300])
-    # a delay below DELAY_FREE of the fastest time constant counts as none (1e-300 s would
-    # put lam at 1e-303 s, whose powers underflow)
-    scale = max(fast, 1.0 / plant.delay if plant.delay * fast > DELAY_FREE else 0.0)
+    # a numerically absent delay (1e-300 s) must not set lam (1e-303 s: its powers underflow)
+    scale = max([abs(z) for z in plant.rhp_zeros] + [abs(p) for p in plant.poles]
+                + [0.0 if plant.delay_free else 1.0 / plant.delay, 1e-300])
     lam_lo, lam_hi = 1e-3 / scale, 1e4 / scale
     out = [bl.hinf_method(design)]
     if convex is not None:

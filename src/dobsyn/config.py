@@ -17,7 +17,7 @@ import control
 import numpy as np
 
 from .errors import InputError
-from .family import DELAY, GAIN, RESERVED, PlantFamily, PlantModel, relative_intervals
+from .family import RELATIVE_NOMINAL, RESERVED, PlantFamily, PlantModel, relative_intervals
 from .plant import DelayPlant
 from .simulate import Scenario, Signal
 
@@ -35,7 +35,6 @@ _SECTIONS = {"plant", "uncertainty", "design", "prefilter", "simulation"}
 #: identification accuracy of a step-test model (Skogestad & Postlethwaite 2005, section 7.4;
 #: the +-10 % gain and delay perturbations of the Astrom-Hagglund PID benchmark studies).
 DEFAULT_RELATIVE = {"gain": 0.1, "delay": 0.1}
-_REL_NOMINAL = {GAIN: 1.0, DELAY: 0.0}
 
 
 @dataclass(frozen=True)
@@ -85,10 +84,8 @@ class Spec:
     def family(self) -> PlantFamily:
         """The plant family: parameter intervals, relative gain/delay ranges, or the
         explicit members (:class:`~dobsyn.family.PlantFamily`)."""
-        nominal = self.model.build(self.nominal)
-        rel = relative_intervals(self.relative, nominal.delay,
-                                 float(np.max(np.abs(nominal.poles))) if nominal.order else 1.0)
-        return PlantFamily(self.model, {**self.nominal, **{k: _REL_NOMINAL[k] for k in rel}},
+        rel = relative_intervals(self.relative, self.model.build(self.nominal))
+        return PlantFamily(self.model, {**self.nominal, **{k: RELATIVE_NOMINAL[k] for k in rel}},
                            {**self.uncertain, **rel}, self.samples, self.seed,
                            tuple(self.members))
 

@@ -18,7 +18,7 @@ from .expr import cancel_common, names_in, parse_rational, parse_scalar
 from .plant import DelayPlant
 
 __all__ = ["PlantModel", "PlantFamily", "MAX_CORNERS", "GAIN", "DELAY", "MEMBER",
-           "relative_intervals"]
+           "RELATIVE_NOMINAL", "relative_intervals"]
 
 #: Above this many uncertain parameters corners are subsampled (2**10 members).
 MAX_CORNERS = 1024
@@ -29,20 +29,20 @@ GAIN, DELAY = "gain_factor", "delay_offset"
 #: Reserved parameter naming an explicit family member (1, 2, ...; 0 is the nominal plant).
 MEMBER = "member"
 RESERVED = (GAIN, DELAY, MEMBER)
-#: A delay below this fraction of the fastest time constant counts as none.
-DELAY_FREE = 1e-6
+#: Values of the relative-uncertainty parameters for the nominal plant.
+RELATIVE_NOMINAL = {GAIN: 1.0, DELAY: 0.0}
 
 
-def relative_intervals(relative: Mapping[str, float], delay: float,
-                       fastest_pole: float) -> dict[str, tuple[float, float]]:
+def relative_intervals(relative: Mapping[str, float], plant: DelayPlant
+                       ) -> dict[str, tuple[float, float]]:
     """Intervals of :data:`GAIN` and :data:`DELAY` for relative half-widths ``gain`` and ``delay``.
 
     ``k P(s) e^{-(taun + dtau) s}`` with ``k in [1 - gain, 1 + gain]`` and
-    ``dtau in [-delay taun, +delay taun]``.  A delay-free plant (``taun max|p| <= 1e-6``)
-    gets an unmodelled delay ``dtau in [0, delay / max|p|]`` instead, a fraction of the
-    fastest modelled time constant: a relative range of a zero delay would be empty, and a
-    model without any high-frequency uncertainty would let the DOB bandwidth grow without
-    bound.  This is the
+    ``dtau in [-delay taun, +delay taun]``.  A delay-free plant
+    (:attr:`~dobsyn.plant.DelayPlant.delay_free`) gets an unmodelled delay
+    ``dtau in [0, delay / max|p|]`` instead, a fraction of the fastest modelled time
+    constant: a relative range of a zero delay would be empty, and a model without any
+    high-frequency uncertainty would let the DOB bandwidth grow without bound.  This is the
     gain-and-delay uncertainty of Skogestad & Postlethwaite, *Multivariable Feedback
     Control*, 2nd ed., 2005, section 7.4 (Eq. 7.26), where the delay range also stands for
     neglected fast dynamics.
@@ -53,8 +53,8 @@ def relative_intervals(relative: Mapping[str, float], delay: float,
         out[GAIN] = (1.0 - g, 1.0 + g)
     d = float(relative.get("delay", 0.0))
     if d > 0:
-        out[DELAY] = ((-d * delay, d * delay) if delay * fastest_pole > DELAY_FREE
-                      else (0.0, d / fastest_pole))
+        out[DELAY] = ((0.0, d / plant.fastest_rate) if plant.delay_free
+                      else (-d * plant.delay, d * plant.delay))
     return out
 
 

@@ -23,6 +23,8 @@ __all__ = ["DelayPlant", "allpass", "poly_from_roots", "conjugate_closed"]
 
 #: Roots with |Re| below this (relative to 1 + |root|) count as on the imaginary axis.
 AXIS_TOL = 1e-9
+#: A delay below this fraction of the fastest time constant counts as none.
+DELAY_FREE = 1e-6
 
 
 def poly_from_roots(roots: np.ndarray) -> np.ndarray:
@@ -127,6 +129,17 @@ class DelayPlant:
     @property
     def relative_degree(self) -> int:
         return self.den.size - self.num.size
+
+    @property
+    def fastest_rate(self) -> float:
+        """``max|p|`` over the poles (rad/s); 1 for a static gain."""
+        return float(np.max(np.abs(self.poles))) if self.order else 1.0
+
+    @property
+    def delay_free(self) -> bool:
+        """True when ``delay max|p| <= DELAY_FREE``: the delay is numerically none, and
+        1/delay must not set a frequency scale."""
+        return self.delay * self.fastest_rate <= DELAY_FREE
 
     @property
     def dc_gain(self) -> float:

@@ -574,7 +574,6 @@ def _implicit_terms(bank: _PlantBank, m_p, f_p, mq: int, fq: float, qc, q_g1, c2
     ``1 - beta = 0`` is an algebraic loop without a solution (a biproper plant and filter
     without delay whose loop gain at infinity is -1), refused as bad input.
     """
-    S = bank.c.shape[0]
     direct = (m_p == 0).astype(float) * (1.0 - f_p)
     zp = direct[:, None] * bank.g[:, 1, :]
     zy = direct * (np.einsum("sn,sn->s", bank.c, bank.g[:, 1, :]) + bank.d)
@@ -583,7 +582,7 @@ def _implicit_terms(bank: _PlantBank, m_p, f_p, mq: int, fq: float, qc, q_g1, c2
     if np.any(np.abs(1.0 - beta) < 1e-9):
         raise InputError("plant.delay", "the loop without delay is algebraic and ill-posed "
                          "(1 + loop gain at infinity = 0)")
-    return zp, zy, np.ascontiguousarray(zq), np.ascontiguousarray(beta + np.zeros(S))
+    return zp, zy, np.ascontiguousarray(zq), np.ascontiguousarray(beta)
 
 
 @numba.njit(cache=True)

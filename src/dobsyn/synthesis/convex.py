@@ -40,7 +40,6 @@ import numpy as np
 
 from ..certificates import characteristic_band, frequency_grid, hinf_norm
 from ..errors import InfeasibleError
-from ..family import DELAY_FREE
 from ..loop import QFilter
 from ..plant import DelayPlant
 from ..weights import performance_weight, tf_freqresp
@@ -136,9 +135,7 @@ class _Problem:
     def __init__(self, plant: DelayPlant, members: Sequence[DelayPlant], opts: ConvexOptions):
         self.plant, self.opts = plant, opts
         self.rho = max(plant.relative_degree, 1)
-        fast = float(np.max(np.abs(plant.poles))) if plant.order else 1.0
-        lims = [abs(z) for z in plant.rhp_zeros] + (
-            [1 / plant.delay] if plant.delay * fast > DELAY_FREE else [])
+        lims = [abs(z) for z in plant.rhp_zeros] + ([] if plant.delay_free else [1 / plant.delay])
         self.w_lim = float(min(lims)) if lims else float(max(abs(p) for p in plant.poles))
         self.w_roll = opts.rolloff_frequency or 10 * self.w_lim
         self.rolloff = rolloff_filter(1 / self.w_roll, self.rho)

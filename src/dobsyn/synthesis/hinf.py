@@ -88,7 +88,7 @@ class HinfResult:
 def bandwidth_limit(plant: DelayPlant, w_t: control.TransferFunction, rs_target: float) -> float:
     """Scale of achievable bandwidth: min(smallest |xi|, 1/taun, where |W_T| reaches rs_target)."""
     lims = [abs(z) for z in plant.rhp_zeros]
-    if plant.delay > 0 and np.isfinite(1.0 / plant.delay):
+    if not plant.delay_free:
         lims.append(1.0 / plant.delay)
     w = np.logspace(-6, 8, 1401)
     over = np.flatnonzero(np.abs(tf_freqresp(w_t, w)) >= rs_target)
