@@ -1,6 +1,6 @@
 """Benchmark: cost of one sample of the discrete DOB, in Python and in the exported C.
 
-Rotary flexible arm (method.md section 7) at Ts = 2 ms.  Prints, in one process:
+Rotary flexible arm (docs/method.md section 7) at Ts = 2 ms.  Prints, in one process:
 
 * building the DiscreteDOB (discretisation + sampled-loop certificates over the family);
 * ``DiscreteDOB.step`` per sample (pure Python over the sections);

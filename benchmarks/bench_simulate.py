@@ -1,6 +1,6 @@
 """Benchmark: exact-delay batch simulation against the python-control baseline.
 
-Runs, in one process, the rotary flexible-arm example (method.md section 7): N family
+Runs, in one process, the rotary flexible-arm example (docs/method.md section 7): N family
 members (default 1000), 20 s at dt = 1 ms, step plus periodic input disturbance.  The
 baseline is what a python-control user would write: for each plant, the DOB loop as a
 state-space interconnection with Pade(5) delays, then ``control.forced_response``; it is

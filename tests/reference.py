@@ -97,7 +97,7 @@ def verify(design: dict, members: list[tuple], rs_target: float = 1.0,
 
 
 def process_plant(K, Tz, T1, T2, tau):
-    """method.md section 7 process plant, written out by hand."""
+    """docs/method.md section 7 process plant, written out by hand."""
     return ([-K * Tz, K], np.polymul([T1, 1.0], [T2, 1.0]), tau)
 
 

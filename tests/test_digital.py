@@ -76,7 +76,7 @@ def test_q_over_pn_is_tustin_prewarped_at_the_bandwidth(process_design, filters)
 
 @pytest.mark.filterwarnings("ignore::scipy.linalg.LinAlgWarning")  # the plain Tustin below
 def test_fast_modes_are_residualised_before_tustin(process_design):
-    """method.md pitfall 3: R with poles near -5e6 rad/s.  Plain Tustin at 10 ms puts them at
+    """docs/method.md pitfall 3: R with poles near -5e6 rad/s.  Plain Tustin at 10 ms puts them at
     z = -0.99992 (a mode at the Nyquist rate); dobsyn residualises them first."""
     qf = process_design.qfilter
     a_, gr, r = qf.q_factors

@@ -1,4 +1,4 @@
-"""The four pitfalls of method.md section 6, reproduced and guarded against."""
+"""The four pitfalls of docs/method.md section 6, reproduced and guarded against."""
 
 import dataclasses
 import warnings

@@ -1,6 +1,6 @@
 """dobsyn: H-infinity optimal disturbance observers for stable NMP plants with dead time.
 
-Public API (method.md is the design reference)::
+Public API (docs/method.md is the design reference)::
 
     import dobsyn
     spec = dobsyn.load_config("process.toml")

@@ -6,7 +6,7 @@ Every method is a :class:`Method`: the filters the simulator runs (the DOB loop 
 computed from, with exact delays:
 
 * ``robust_stability_margin = max_w |W_T T|``, T the nominal complementary sensitivity
-  (``Q e^{-taun s}`` for a DOB, ``L/(1 + L)`` for a feedback controller), method.md R3;
+  (``Q e^{-taun s}`` for a DOB, ``L/(1 + L)`` for a feedback controller), docs/method.md R3;
 * ``noise_gain = max_w |u/n|`` nominal (``|Q Pn^{-1}|`` for a DOB, ``|C/(1 + L)|`` for C);
 * internal stability of the DOB filters (Q and Q Pn^{-1} stable) or of the feedback loop
   (exact-delay Nyquist of every family member).

@@ -1,15 +1,15 @@
-"""Certificates of a DOB design, computed on the exact-delay loop (method.md section 5).
+"""Certificates of a DOB design, computed on the exact-delay loop (docs/method.md section 5).
 
 Each number is a computation:
 
 * stability/properness of ``Q`` and ``Q Pn^{-1}``: roots of the assembled
   denominators (the polynomials that get implemented), degrees;
 * ``robust_stability_margin = ||W_T Q||_inf`` (rational, so exact: SLICOT AB13DD
-  through ``control.linfnorm``), method.md R3;
+  through ``control.linfnorm``), docs/method.md R3;
 * ``family_worst_rs = max_p max_w |Delta_p Q'|`` on a dense grid with local refinement;
 * exact-delay Nyquist: the winding number of ``M(jw) = 1 + Q' Delta_p`` around 0 for
   every member, on a grid refined until consecutive phase steps are below pi/4;
-* ``noise_gain = ||Q Pn^{-1}||_inf`` (AB13DD), method.md R4;
+* ``noise_gain = ||Q Pn^{-1}||_inf`` (AB13DD), docs/method.md R4;
 * ``disturbance_bandwidth``: first w where ``|1 - Q'(jw)| = 1/sqrt 2``;
 * ``recovery_bandwidth``: first w where ``max_p |Delta_p (1 - Q')/M| = 0.1``.
 """
@@ -174,7 +174,7 @@ class Certificates:
 def certify(qf: QFilter, family: PlantFamily, w_t: control.TransferFunction | None = None,
             members: list[DelayPlant] | None = None, points: int = 3000,
             **synthesis_info) -> Certificates:
-    """Every check of method.md section 5 on the exact-delay loop; see the module docstring.
+    """Every check of docs/method.md section 5 on the exact-delay loop; see the module docstring.
 
     ``members`` defaults to the family's nominal, corners and samples;
     ``synthesis_info`` (gamma, pade_order, pade_error) is recorded as given.

@@ -39,7 +39,7 @@ DEFAULT_RELATIVE = {"gain": 0.1, "delay": 0.1}
 
 @dataclass(frozen=True)
 class DesignSpec:
-    """``[design]``: what the synthesis aims at (method.md sections 2-3)."""
+    """``[design]``: what the synthesis aims at (docs/method.md sections 2-3)."""
 
     bandwidth: float | None = None   #: None = "max": maximise under the RS target
     rs_target: float = 0.8
@@ -51,7 +51,7 @@ class DesignSpec:
     es: float = 1e-4
     rolloff_frequency: float | None = None
     performance_weight: control.TransferFunction | None = None  #: user W_S: bandwidth fixed
-    engine: str = "hinf"            #: "hinf" (method.md section 3) or "convex"
+    engine: str = "hinf"            #: "hinf" (docs/method.md section 3) or "convex"
     objective: str = "bandwidth"    #: convex engine: "bandwidth" or "ise"
     basis_size: int = 12            #: convex engine: Laguerre functions
     basis_pole: float | None = None #: convex engine: Laguerre pole, rad/s

@@ -41,7 +41,7 @@ def uncertainty_weight(family: PlantFamily, max_order: int = 4,
     """Fit ``W_T`` over ``max_p |Delta_p(jw)|`` (exact delays) of every family member.
 
     Fitted on a 300-point grid, checked (and the gain raised if needed) on a
-    3000-point grid over the same band (method.md section 3).  ``members`` defaults to
+    3000-point grid over the same band (docs/method.md section 3).  ``members`` defaults to
     the family's nominal, corners and samples.
     """
     members = family.members() if members is None else members

@@ -27,7 +27,7 @@ Why these two discretisations:
   ``s = (w_b / tan(w_b Ts / 2)) (z - 1)/(z + 1)`` (Astrom & Wittenmark section 8.2).
 
 Before discretising, the poles and zeros of R faster than the Nyquist frequency pi/Ts
-are residualised (DC gain kept), as method.md section 6 pitfall 3 demands; A and Gr are
+are residualised (DC gain kept), as docs/method.md section 6 pitfall 3 demands; A and Gr are
 untouched, so Q still vanishes at every RHP zero.  Both filters are realised as
 second-order sections: poles mapped exactly (``e^{p Ts}``, bilinear image), zeros of the
 ZOH equivalent as invariant zeros (SLICOT AB08ND through python-control), the relative
@@ -35,7 +35,7 @@ degree of the Q path carried as a whole-sample delay line of length L.
 
 The sampled loop is certified against the ZOH-sampled family (modified z-transform of
 every member, exact delays): ``M_d = 1 - Hq + Hqp Pd`` is the discrete counterpart of
-method.md Eq. (5) (nominally ``M = 1 + Q' Delta``), and every certificate of
+docs/method.md Eq. (5) (nominally ``M = 1 + Q' Delta``), and every certificate of
 :mod:`dobsyn.certificates` that depends on the loop is recomputed on the unit circle.
 """
 

@@ -1,6 +1,6 @@
 """Parametric plant models and the uncertain plant family.
 
-method.md section 1: every member is ``P e^{-tau s} = Pn e^{-taun s} (1 + Delta_p)``, so
+docs/method.md section 1: every member is ``P e^{-tau s} = Pn e^{-taun s} (1 + Delta_p)``, so
 
     Delta_p(jw) = P(jw) e^{-jw tau} / (Pn(jw) e^{-jw taun}) - 1        (delays exact)
 """

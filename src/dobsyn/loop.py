@@ -1,4 +1,4 @@
-"""The DOB loop of method.md Fig. 1, evaluated in frequency with exact delays.
+"""The DOB loop of docs/method.md Fig. 1, evaluated in frequency with exact delays.
 
 ::
 
@@ -12,7 +12,7 @@
 
 With ``Q' = Q e^{-taun s}`` and ``P e^{-tau s} = Pn e^{-taun s}(1 + Delta)``:
 
-    M    = 1 - Q' + Pn^{-1} P Q e^{-tau s} = 1 + Q' Delta         (method.md Eq. 5)
+    M    = 1 - Q' + Pn^{-1} P Q e^{-tau s} = 1 + Q' Delta         (docs/method.md Eq. 5)
     y/d  = P e^{-tau s} (1 - Q') / M                                 (Eq. 5)
     Pc   = P e^{-tau s} / M,   Pc/(Pn e^{-taun s}) - 1 = Delta (1 - Q') / M   (section 5)
 
@@ -56,7 +56,7 @@ class QFilter:
     @classmethod
     def from_structure(cls, plant: DelayPlant, rolloff: control.TransferFunction,
                        r: control.TransferFunction) -> "QFilter":
-        """``Q = A Gr R``, ``Q Pn^{-1} = Gr R D / (N prod(s + conj xi))`` (method.md section 3)."""
+        """``Q = A Gr R``, ``Q Pn^{-1} = Gr R D / (N prod(s + conj xi))`` (docs/method.md section 3)."""
         # Gr/PM as one biproper factor: every factor then has a state-space realisation
         gr_over_pm = control.tf(np.polymul(rolloff.num[0][0], plant.den),
                                 np.polymul(rolloff.den[0][0],
@@ -108,6 +108,6 @@ def loop_m(qf: QFilter, deltas: np.ndarray, w: np.ndarray) -> np.ndarray:
 
 
 def recovery_error(qf: QFilter, deltas: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """``|Pc / (Pn e^{-taun s}) - 1| = |Delta (1 - Q')/M|`` per member (method.md section 5)."""
+    """``|Pc / (Pn e^{-taun s}) - 1| = |Delta (1 - Q')/M|`` per member (docs/method.md section 5)."""
     deltas = np.atleast_2d(deltas)
     return np.abs(deltas * sensitivity(qf, w)[None, :] / loop_m(qf, deltas, w))

@@ -1,4 +1,4 @@
-"""Physical plant models of the shipped examples (method.md section 7)."""
+"""Physical plant models of the shipped examples (docs/method.md section 7)."""
 
 from __future__ import annotations
 

@@ -1,9 +1,9 @@
 """Stable rational plant with an exact dead time, and its factorisation.
 
-method.md section 1:  ``Pn(s) = N(s)/D(s) * prod_i (-s + xi_i)``, ``Re xi_i > 0``,
+docs/method.md section 1:  ``Pn(s) = N(s)/D(s) * prod_i (-s + xi_i)``, ``Re xi_i > 0``,
 the delay ``e^{-tau s}`` carried separately and exactly.
 
-method.md section 2 (R1): the allpass that holds every RHP zero,
+docs/method.md section 2 (R1): the allpass that holds every RHP zero,
 ``A(s) = prod_i (-s + xi_i)/(s + conj(xi_i))``, ``A(0) = 1``, and the
 minimum-phase rest ``PM = Pn / A = N prod_i (s + conj xi_i) / D``, built from
 factors (never by polynomial division).
@@ -47,7 +47,7 @@ def conjugate_closed(r: np.ndarray, tol: float = 1e-10) -> np.ndarray:
 
 
 def allpass(xi: np.ndarray) -> control.TransferFunction:
-    """``A(s) = prod (-s + xi)/(s + conj xi)`` (method.md R1), ``A(0) = 1``."""
+    """``A(s) = prod (-s + xi)/(s + conj xi)`` (docs/method.md R1), ``A(0) = 1``."""
     num = poly_from_roots(xi) * (-1.0) ** len(xi)
     den = poly_from_roots(-np.conj(xi))
     return control.tf(num, den)
@@ -118,7 +118,7 @@ class DelayPlant:
 
     @cached_property
     def rhp_zeros(self) -> np.ndarray:
-        """The xi_i of method.md section 1, conjugate-closed, with multiplicity."""
+        """The xi_i of docs/method.md section 1, conjugate-closed, with multiplicity."""
         z = self.zeros
         return conjugate_closed(z[z.real > 0])
 
@@ -148,7 +148,7 @@ class DelayPlant:
     # ---------------------------------------------------------- factorisation
     @cached_property
     def stable_num(self) -> np.ndarray:
-        """``N(s)`` of method.md section 1: ``num = N * prod(-s + xi)``."""
+        """``N(s)`` of docs/method.md section 1: ``num = N * prod(-s + xi)``."""
         z = self.zeros
         lhp = conjugate_closed(z[z.real < 0])
         m = len(self.rhp_zeros)
@@ -156,7 +156,7 @@ class DelayPlant:
 
     @cached_property
     def allpass(self) -> control.TransferFunction:
-        """``A(s)``, method.md R1."""
+        """``A(s)``, docs/method.md R1."""
         return allpass(self.rhp_zeros)
 
     @cached_property
@@ -166,7 +166,7 @@ class DelayPlant:
 
     @cached_property
     def minimum_phase(self) -> control.TransferFunction:
-        """``PM = Pn/A = N prod(s + conj xi)/D`` from factors (method.md section 4)."""
+        """``PM = Pn/A = N prod(s + conj xi)/D`` from factors (docs/method.md section 4)."""
         return control.tf(np.polymul(self.stable_num, self.allpass_den), self.den)
 
     @cached_property

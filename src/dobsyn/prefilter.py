@@ -1,4 +1,4 @@
-"""H2 / IMC prefilter (method.md section 4).
+"""H2 / IMC prefilter (docs/method.md section 4).
 
 For step references the ISE-optimal IMC controller of ``Pn = A PM`` is ``PM^{-1}``
 (Morari & Zafiriou 1989, Sec. 4.3); detuned by ``f = 1/(lam s + 1)^rho``:
@@ -48,7 +48,7 @@ def default_lambda(plant: DelayPlant, bandwidth: float | None = None) -> float:
 
 def imc_prefilter(plant: DelayPlant, lam: float | None = None,
                   bandwidth: float | None = None) -> Prefilter:
-    """``F = PM^{-1}/(lam s + 1)^rho`` and ``C = F/(1 - F Pn)`` (method.md section 4);
+    """``F = PM^{-1}/(lam s + 1)^rho`` and ``C = F/(1 - F Pn)`` (docs/method.md section 4);
     ``lam`` defaults to :func:`default_lambda` of the plant and the DOB ``bandwidth``."""
     lam = default_lambda(plant, bandwidth) if lam is None else float(lam)
     if not (np.isfinite(lam) and lam > 0):

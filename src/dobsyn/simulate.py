@@ -1,4 +1,4 @@
-"""Exact-delay time simulation of the DOB loop over a plant family (method.md Fig. 1).
+"""Exact-delay time simulation of the DOB loop over a plant family (docs/method.md Fig. 1).
 
 ::
 

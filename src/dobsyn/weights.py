@@ -2,12 +2,12 @@
 
 * :func:`makeweight`            first-order weight through (0, dc), (wc, 1), (inf, hf)
                                 (MATLAB ``makeweight``; Skogestad & Postlethwaite 2005, Eq. 2.105).
-* :func:`performance_weight`    ``W_S = (s/Ms + wb)/(s + wb es)`` (method.md section 3,
+* :func:`performance_weight`    ``W_S = (s/Ms + wb)/(s + wb es)`` (docs/method.md section 3,
                                 S&P Eq. 2.105) times a lightly damped peak at each
                                 known disturbance frequency (beyond the paper).
 * :func:`actuator_weight`       ``W_2 = Gr / (PM * noise_gain)`` so that
-                                ``W_2 R = Q Pn^{-1} / noise_gain`` (method.md R4, section 3).
-* :func:`uncertainty_envelope`  ``max_p |Delta_p(jw)|`` (method.md section 3).
+                                ``W_2 R = Q Pn^{-1} / noise_gain`` (docs/method.md R4, section 3).
+* :func:`uncertainty_envelope`  ``max_p |Delta_p(jw)|`` (docs/method.md section 3).
 * :func:`fit_uncertainty_weight` stable minimum-phase ``W_T`` with ``|W_T| >= envelope``,
                                 the role of MATLAB's ``ucover``.
 """
@@ -65,7 +65,7 @@ def actuator_weight(pm: control.TransferFunction, gr: control.TransferFunction,
     """``W_2 = Gr / (PM noise_gain)``: biproper, stable, minimum phase.
 
     With ``R = K Sv`` the synthesis bounds ``|W_2 R| = |Q Pn^{-1}| / noise_gain``
-    (method.md section 3) because ``Q Pn^{-1} = Gr R / PM``.
+    (docs/method.md section 3) because ``Q Pn^{-1} = Gr R / PM``.
     """
     return control.tf(np.polymul(gr.num[0][0], pm.den[0][0]),
                       np.polymul(gr.den[0][0], pm.num[0][0]) * noise_gain)

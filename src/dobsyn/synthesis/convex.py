@@ -1,6 +1,6 @@
 """Convex Q design on the exact-delay loop: the best Q a fixed basis can express.
 
-The nominal DOB loop is affine in Q (method.md Eq. 6: ``Y = Pn e^{-taun s}(1 - Q e^{-taun s}) D``),
+The nominal DOB loop is affine in Q (docs/method.md Eq. 6: ``Y = Pn e^{-taun s}(1 - Q e^{-taun s}) D``),
 so with
 
     Q = A * Gr * R,    R = c_0 + sum_{k<N} c_k L_k(s),
@@ -11,7 +11,7 @@ every requirement below is convex in c and is imposed on a frequency grid with t
 every family member exact (no Padé, no fitted W_T):
 
 * ``|Delta_p(jw) Q(jw)| <= rs_target`` for every member p: since Delta_p is a scalar this is
-  ``|Q(jw)| max_p |Delta_p(jw)| <= rs_target`` (method.md R3 on the members themselves);
+  ``|Q(jw)| max_p |Delta_p(jw)| <= rs_target`` (docs/method.md R3 on the members themselves);
 * ``|Q(jw) Pn(jw)^{-1}| <= noise_gain`` (R4) on the grid and at w = infinity;
 * ``Q(0) = 1`` (linear);
 * objective ``"bandwidth"``: largest wb (bisection) with ``|1 - Q'(jw)| <= 1/sqrt 2`` on

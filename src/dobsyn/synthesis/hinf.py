@@ -1,4 +1,4 @@
-"""H-infinity synthesis of the Q filter through the allpass virtual plant (method.md section 3).
+"""H-infinity synthesis of the Q filter through the allpass virtual plant (docs/method.md section 3).
 
 Virtual plant and mixed-sensitivity problem::
 
@@ -15,7 +15,7 @@ Virtual plant and mixed-sensitivity problem::
 
 Then ``R = K Sv`` and ``Q = A Gr R``, ``Q Pn^{-1} = Gr R / PM`` from factors.
 ``R`` alone is reduced (balanced residualisation keeps R(0)); ``A`` and ``Gr`` stay
-exact (method.md section 6, pitfall 2).  The Padé order is raised until the exact
+exact (docs/method.md section 6, pitfall 2).  The Padé order is raised until the exact
 loop matches the designed one: ``max_w |W_S Q| |e^{-jw taun} - Pade_k| <= pade_tol * gamma``.
 """
 
@@ -98,7 +98,7 @@ def bandwidth_limit(plant: DelayPlant, w_t: control.TransferFunction, rs_target:
 
 
 def rolloff_filter(eps: float, rho: int) -> control.TransferFunction:
-    """``Gr = 1/(eps s + 1)^rho`` (method.md section 3)."""
+    """``Gr = 1/(eps s + 1)^rho`` (docs/method.md section 3)."""
     den = np.array([1.0])
     for _ in range(rho):
         den = np.polymul(den, [eps, 1.0])
@@ -107,7 +107,7 @@ def rolloff_filter(eps: float, rho: int) -> control.TransferFunction:
 
 def virtual_plant(plant: DelayPlant, rolloff: control.TransferFunction, pade_order: int
                   ) -> control.TransferFunction:
-    """``Gv = A * Pade_k(taun) * Gr`` (method.md section 3)."""
+    """``Gv = A * Pade_k(taun) * Gr`` (docs/method.md section 3)."""
     gv = plant.allpass * rolloff
     return gv * _pade(plant.delay, pade_order) if pade_order > 0 else gv
 
@@ -123,7 +123,7 @@ def hinfsyn_suboptimal(p: control.StateSpace, gamma_factor: float = 1.05
     ``gamma_factor * gamma_opt``.
 
     The controller at the optimum itself is ill-conditioned (poles near -1e7 rad/s,
-    method.md section 6 pitfall 3); a few percent above it it is not.
+    docs/method.md section 6 pitfall 3); a few percent above it it is not.
     Returns ``(K, gamma_opt)``.
     """
     from slycot import sb10ad
@@ -263,7 +263,7 @@ class _Engine:
 
 def hinf_dob(plant: DelayPlant, w_t: control.TransferFunction, opts: HinfOptions = HinfOptions()
              ) -> HinfResult:
-    """H-infinity DOB design, bandwidth maximised under the RS target (method.md section 3).
+    """H-infinity DOB design, bandwidth maximised under the RS target (docs/method.md section 3).
 
     The search scans ``wb`` geometrically over ``[1e-3, 10] x bandwidth_limit`` and bisects
     (in log wb) between the largest accepted and the next rejected value; a design is

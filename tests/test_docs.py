@@ -1,0 +1,37 @@
+"""The method reference ships in the repository, and every citation of it resolves."""
+
+import re
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+METHOD = (ROOT / "docs" / "method.md").read_text(encoding="utf-8")
+SOURCES = [p for p in (ROOT / "src").rglob("*") if p.suffix in (".py", ".toml")]
+
+
+def _cited(pattern):
+    for p in SOURCES + [ROOT / "README.md"]:
+        for m in re.finditer(pattern, p.read_text(encoding="utf-8")):
+            yield p.name, m.group(1)
+
+
+def test_nothing_points_outside_the_repository():
+    for p in SOURCES + [ROOT / "README.md"]:
+        assert "../shared" not in p.read_text(encoding="utf-8"), p
+
+
+def test_every_cited_section_exists():
+    sections = set(re.findall(r"^## (\d+)\.", METHOD, re.M))
+    cited = list(_cited(r"docs/method\.md,? sections? (\d+)"))
+    assert len(cited) > 20   # the docstrings do cite it
+    for where, n in cited:
+        assert n in sections, f"{where} cites section {n}"
+
+
+def test_every_cited_equation_and_requirement_exists():
+    eqs = set(re.findall(r"\((\d+)\)\s*$", METHOD, re.M))
+    for where, n in _cited(r"docs/method\.md,? Eq\. \(?(\d+)"):
+        assert n in eqs, f"{where} cites Eq. {n}"
+    for where, r in _cited(r"docs/method\.md,? (R\d)"):
+        assert f"**{r}," in METHOD, f"{where} cites {r}"
+    for where, n in _cited(r"pitfall (\d)"):
+        assert re.search(rf"^{n}\. ", METHOD, re.M), f"{where} cites pitfall {n}"
