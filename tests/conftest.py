@@ -1,3 +1,4 @@
+import dataclasses
 import itertools
 
 import numpy as np
@@ -24,9 +25,18 @@ def process_members(n_random=40, seed=123):
 
 @pytest.fixture(scope="session")
 def process_spec():
-    return dobsyn.load_config(example_path("process"))
+    """The shipped process example with the source's H-infinity engine: the tests of the
+    seed method, certificates, simulation and export run on it (fast and fixed)."""
+    spec = dobsyn.load_config(example_path("process"))
+    return dataclasses.replace(spec, design=dataclasses.replace(spec.design, engine="hinf"))
 
 
 @pytest.fixture(scope="session")
 def process_design(process_spec):
     return dobsyn.design(process_spec)
+
+
+@pytest.fixture(scope="session")
+def process_best():
+    """The shipped process example as a user gets it: engine "best"."""
+    return dobsyn.design(dobsyn.load_config(example_path("process")))

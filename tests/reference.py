@@ -91,7 +91,11 @@ def verify(design: dict, members: list[tuple], rs_target: float = 1.0,
     out["unstable_members"] = unstable
     assert not unstable, f"exact-delay Nyquist fails for members {unstable}"
     assert worst < 1 or not unstable
-    if "rs_margin" in out:
+    # the RS requirement the design claims: ||W_T Q|| for an H-infinity design, the members'
+    # own |Delta_p Q'| for the other engines (engine "best" included)
+    if design.get("synthesis", {}).get("requested_engine", "hinf") != "hinf":
+        assert worst <= rs_target * (1 + 1e-3), f"family worst |Delta Q'| {worst}"
+    elif "rs_margin" in out:
         assert out["rs_margin"] <= rs_target * (1 + 1e-3), f"RS margin {out['rs_margin']}"
     return out
 

@@ -89,7 +89,7 @@ def test_a_delay_free_plant_gets_an_unmodelled_delay():
 def test_auto_order_designs_where_a_fixed_limit_is_too_small():
     """An FOPDT (K = 1, T = 1, tau = 0.5) needs R of order 12 at its best bandwidth: a limit
     of 4 refuses it naming max_order, the default "auto" designs it and it verifies."""
-    spec = dobsyn.Spec.from_tf(control.tf([1.0], [1.0, 1.0]), 0.5, max_order=4)
+    spec = dobsyn.Spec.from_tf(control.tf([1.0], [1.0, 1.0]), 0.5, max_order=4, engine="hinf")
     with pytest.raises(dobsyn.InfeasibleError, match="max_order"):
         dobsyn.design(spec)
     d = dobsyn.design(dataclasses.replace(spec, design=dataclasses.replace(
@@ -228,7 +228,7 @@ def test_process_example_from_python_objects_equals_the_toml_design(process_spec
     toml = (f"[plant]\nnum = {fmt(pn.num)}\nden = {fmt(pn.den)}\ndelay = {pn.delay!r}\n"
             + "".join(f"[[plant.members]]\nnum = {fmt(m.num)}\nden = {fmt(m.den)}\n"
                       f"delay = {m.delay!r}\n" for m in members)
-            + "[design]\nmax_order = 8\n")
+            + "[design]\nmax_order = 8\nengine = \"hinf\"\n")
     d2 = dobsyn.design(dobsyn.loads_config(toml))
     assert np.allclose(d2.to_dict()["q"]["num"], q0["num"], rtol=1e-8, atol=1e-12)
     assert d2.spec.family().names == ["member"]

@@ -36,7 +36,7 @@ PROCESS = textwrap.dedent("""
 def cli_design(tmp_path_factory):
     out = tmp_path_factory.mktemp("design")
     cfg = out / "p.toml"
-    cfg.write_text(PROCESS)
+    cfg.write_text(PROCESS + '[design]\nengine = "hinf"\n')   # the source's method
     assert main(["design", str(cfg), "--out", str(out / "o")]) == 0
     return json.loads((out / "o" / "design.json").read_text())
 

@@ -255,18 +255,18 @@ def test_sections_reproduce_the_state_space_filters(process_design, filters):
 
 # ------------------------------------------------------------------- CLI
 @pytest.fixture(scope="module")
-def design_file(process_design, tmp_path_factory):
+def design_file(tmp_path_factory):
     out = tmp_path_factory.mktemp("design")
     assert main(["design", "--example", "process", "--out", str(out)]) == 0
     return out / "design.json"
 
 
-def test_export_writes_c_and_json(design_file, tmp_path, process_design):
+def test_export_writes_c_and_json(design_file, tmp_path, process_best):
     out = tmp_path / "fw"
     assert main(["export", str(design_file), "--ts", "0.01", "--out", str(out)]) == 0
     assert sorted(p.name for p in out.iterdir()) == ["dob.c", "dob.h", "dob.json"]
     doc = json.loads((out / "dob.json").read_text())
-    ref = DiscreteDOB.from_design(process_design, 0.01, verify=False)
+    ref = DiscreteDOB.from_design(process_best, 0.01, verify=False)   # what the CLI designed
     assert doc["ts"] == 0.01 and doc["q_path"]["delay_samples"] == ref.filters.q_delay
     np.testing.assert_allclose(doc["q_path"]["sos"], ref.filters.q_sos, rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(doc["q_over_pn"]["sos"], ref.filters.qp_sos, rtol=1e-12, atol=1e-15)

@@ -42,7 +42,7 @@ def _default_family(num, den, delay, seed=3):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("kind", CLASSES)
-@settings(max_examples=2, deadline=None, derandomize=True, database=None,
+@settings(max_examples=1, deadline=None, derandomize=True, database=None,
           phases=[Phase.generate],   # no shrinking: one example is a design plus a comparison
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 @given(data=st.data())

@@ -51,7 +51,7 @@ def test_every_returned_design_verifies(plant):
     tau_box = (0.8 * delay, 1.2 * delay)
     spec = Spec(model=PlantModel(builder=build(num, den)), nominal={"K": k0, "tau": delay},
                 uncertain={"K": (0.85, 1.15), "tau": tau_box}, samples=8,
-                design=DesignSpec(max_order=10))
+                design=DesignSpec(max_order=10, engine="hinf"))
     try:
         d = dobsyn.design(spec)
     except dobsyn.InfeasibleError as e:
@@ -73,7 +73,7 @@ def test_designs_are_returned_for_a_spread_of_plants():
         spec = Spec(model=PlantModel(builder=build(np.asarray(num), den)),
                     nominal={"K": 1.0, "tau": delay},
                     uncertain={"K": (0.85, 1.15), "tau": (0.8 * delay, 1.2 * delay)}, samples=8,
-                    design=DesignSpec(max_order=10))
+                    design=DesignSpec(max_order=10, engine="hinf"))
         d = dobsyn.design(spec)
         members = [(k * np.asarray(num), den, t) for k in (0.85, 1.15) for t in (0.8 * delay, 1.2 * delay)]
         verify(d.to_dict(), members, rs_target=0.8, noise_bound=20.0, n=60_000)

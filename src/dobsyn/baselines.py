@@ -5,14 +5,17 @@ Every method is a :class:`Method`: the filters the simulator runs (the DOB loop 
 ``Q Pn^{-1} = C``, ``F = C``) and the nominal frequency responses its figures of merit are
 computed from, with exact delays:
 
-* ``robust_stability_margin = max_w |W_T T|``, T the nominal complementary sensitivity
-  (``Q e^{-taun s}`` for a DOB, ``L/(1 + L)`` for a feedback controller), docs/method.md R3;
+* ``robust_stability_margin = max_w u(w) |T|``, T the nominal complementary sensitivity
+  (``Q e^{-taun s}`` for a DOB, ``L/(1 + L)`` for a feedback controller), docs/method.md R3,
+  with ``u`` the uncertainty magnitude: the members' envelope ``max_p |Delta_p(jw)|``
+  (:func:`member_envelope`, the one measure for every method in a comparison) or ``|W_T|``;
 * ``noise_gain = max_w |u/n|`` nominal (``|Q Pn^{-1}|`` for a DOB, ``|C/(1 + L)|`` for C);
+* ``sensitivity_peak = max_w |S|`` nominal (``|1 - Q'|`` for a DOB, ``|1/(1 + L)|`` for C);
 * internal stability of the DOB filters (Q and Q Pn^{-1} stable) or of the feedback loop
   (exact-delay Nyquist of every family member).
 
-Fixed-form methods are tuned over their one knob (lam, or tau_c) for the same RS margin and
-noise-gain limit as the H-infinity design (:func:`tune`).
+Fixed-form methods are tuned over their one knob (lam, or tau_c) to the user's limits: RS
+target, noise-gain bound and sensitivity peak (:func:`tune`).
 """
 
 from __future__ import annotations
@@ -32,7 +35,8 @@ from .weights import tf_freqresp
 __all__ = ["Method", "binomial_q", "conventional_dob", "allpass_dob", "no_dob", "simc_pid",
            "simc_rules", "hinf_method", "tune", "failed_method", "METHOD_NAMES"]
 
-METHOD_NAMES = ("hinf_dob", "convex_dob", "conventional_dob", "allpass_dob", "no_dob", "pid")
+METHOD_NAMES = ("dobsyn", "hinf_dob", "convex_dob", "conventional_dob", "allpass_dob", "no_dob",
+                "pid")
 
 
 @dataclass(frozen=True)
@@ -47,12 +51,15 @@ class Method:
     noise_gain: float
     note: str = ""
     qfilter: QFilter | None = field(default=None, compare=False)
+    sensitivity_peak: float = float("nan")
+    default: bool = False      #: the design dobsyn gives by default
 
     def to_dict(self) -> dict:
-        return {"name": self.name, "tuning": self.tuning,
+        return {"name": self.name, "default": self.default, "tuning": self.tuning,
                 "internally_stable": self.internally_stable,
                 "robust_stability_margin": self.robust_stability_margin,
-                "noise_gain": self.noise_gain, "note": self.note}
+                "noise_gain": self.noise_gain, "sensitivity_peak": self.sensitivity_peak,
+                "note": self.note}
 
 
 def binomial_q(lam: float, order: int) -> control.TransferFunction:
@@ -64,10 +71,25 @@ def _grid(plant: DelayPlant) -> np.ndarray:
     return frequency_grid(characteristic_band(plant), 4000)
 
 
+def member_envelope(plant: DelayPlant, members) -> np.ndarray:
+    """``max_p |Delta_p(jw)|`` on the baselines' grid (:func:`_grid`), exact delays."""
+    w = _grid(plant)
+    pn = plant.freqresp(w)
+    return np.max([np.abs(m.freqresp(w) / pn - 1.0) for m in members], axis=0)
+
+
+def _uncertainty(unc, plant: DelayPlant, w: np.ndarray) -> np.ndarray:
+    """The uncertainty magnitude on ``w``: a :func:`member_envelope` array or ``|W_T(jw)|``."""
+    if isinstance(unc, np.ndarray):
+        return unc
+    return np.abs(tf_freqresp(unc, w))
+
+
 def _dob_method(name, plant, qf: QFilter, w_t, tuning) -> Method:
     w = _grid(plant)
     q = qf.q_resp(w)
-    rs = float(np.max(np.abs(tf_freqresp(w_t, w) * q)))
+    rs = float(np.max(_uncertainty(w_t, plant, w) * np.abs(q)))
+    peak = float(np.max(np.abs(1 - q * np.exp(-1j * w * plant.delay))))
     qp_poles = np.roots(qf.q_over_pn.den[0][0])
     stable = bool(np.all(np.roots(qf.q.den[0][0]).real < 0) and np.all(qp_poles.real < 0))
     note = ""
@@ -80,7 +102,7 @@ def _dob_method(name, plant, qf: QFilter, w_t, tuning) -> Method:
         noise = float(np.max(np.abs(qf.q_over_pn_resp(w))))
     filters = LoopFilters(tuple(qf.q_factors), tuple(qf.q_over_pn_factors),
                           control.tf([1.0], [1.0]), qf.delay)
-    return Method(name, filters, tuning, stable, rs, noise, note, qf)
+    return Method(name, filters, tuning, stable, rs, noise, note, qf, peak)
 
 
 def conventional_dob(plant, lam, w_t, prefilter) -> Method:
@@ -99,17 +121,24 @@ def allpass_dob(plant, lam, w_t, prefilter) -> Method:
                                        {"lam": lam, "order": rho}), prefilter)
 
 
-def hinf_method(design, name: str = "hinf_dob") -> Method:
-    """A design of :func:`dobsyn.design` (either engine) in the same terms; the RS margin is
-    ``||W_T Q||_inf`` with the design's W_T for both, so the column compares like with like."""
+def hinf_method(design, name: str = "hinf_dob", unc=None, default: bool = False) -> Method:
+    """A design of :func:`dobsyn.design` (any engine) in the same terms as the baselines.
+
+    The RS margin is ``max_w u |Q'|`` with ``u`` the uncertainty magnitude the baselines are
+    measured with (``unc``: a :func:`member_envelope`, or the design's W_T by default), so the
+    column compares like with like."""
     c = design.certificates
-    rs = c.robust_stability_margin
+    w = _grid(design.plant)
+    q = design.qfilter.q_resp(w)
+    rs = float(np.max(_uncertainty(design.uncertainty_weight if unc is None else unc,
+                                   design.plant, w) * np.abs(q)))
     return Method(name, LoopFilters.from_design(design),
-                  {"wb": design.synthesis.wb, "q_order": design.qfilter.order,
+                  {"engine": design.engine, "wb": design.synthesis.wb,
+                   "q_order": design.qfilter.order,
                    "noise_gain_bound": design.spec.design.noise_gain,
                    "bandwidth": c.disturbance_bandwidth},
-                  c.q_stable and c.q_over_pn_stable, float(rs),
-                  float(c.noise_gain), "", design.qfilter)
+                  c.q_stable and c.q_over_pn_stable, rs,
+                  float(c.noise_gain), "", design.qfilter, float(c.sensitivity_peak), default)
 
 
 def failed_method(name: str, why: str) -> Method:
@@ -172,8 +201,9 @@ def simc_pid(plant: DelayPlant, tau_c, w_t, members) -> Method:
     cw = tf_freqresp(c, w)
     loop = plant.freqresp(w) * cw
     t = loop / (1 + loop)
-    rs = float(np.max(np.abs(tf_freqresp(w_t, w) * t)))
+    rs = float(np.max(_uncertainty(w_t, plant, w) * np.abs(t)))
     noise = float(np.max(np.abs(cw / (1 + loop))))
+    peak = float(np.max(np.abs(1 / (1 + loop))))
     band = characteristic_band(plant)
     f0 = r["Kc"] / r["tau_I"]  # lim s L(s) / P(0) as s -> 0 (the integrator's residue)
     unstable = []
@@ -189,19 +219,21 @@ def simc_pid(plant: DelayPlant, tau_c, w_t, members) -> Method:
     note = f"unstable for family members {unstable}" if unstable else ""
     filters = LoopFilters((control.tf([0.0], [1.0]),), (c,), c, plant.delay)
     return Method("pid", filters, {k: float(v) for k, v in r.items()}, not unstable, rs, noise,
-                  note)
+                  note, None, peak)
 
 
 # --------------------------------------------------------------------- tuning
 def tune(make, lo: float, hi: float, rs_target: float, noise_limit: float,
-         iters: int = 40) -> tuple[Method, bool]:
+         iters: int = 40, ms: float = np.inf) -> tuple[Method, bool]:
     """Smallest knob value in [lo, hi] (bisection in log) whose method meets
-    ``robust_stability_margin <= rs_target`` and ``noise_gain <= noise_limit``.
+    ``robust_stability_margin <= rs_target``, ``noise_gain <= noise_limit`` and
+    ``sensitivity_peak <= ms``.
 
-    Both figures fall as the knob (lam, tau_c) grows.  Returns the method and whether the
+    The figures fall as the knob (lam, tau_c) grows.  Returns the method and whether the
     targets were met; when even ``hi`` fails, the method at ``hi`` is returned with False.
     """
-    ok = lambda m: (m.robust_stability_margin <= rs_target and m.noise_gain <= noise_limit)
+    ok = lambda m: (m.robust_stability_margin <= rs_target and m.noise_gain <= noise_limit
+                    and not m.sensitivity_peak > ms)
     m_hi = make(hi)
     if not ok(m_hi):
         return m_hi, False

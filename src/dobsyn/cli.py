@@ -163,7 +163,7 @@ def _cmd_demo(args) -> int:
     t0 = time.perf_counter()
     spec = load_config(example_path("rotary"))
     out = Path(args.out)
-    print("[1/4] design (H-infinity DOB for the rotary arm with camera delay)")
+    print("[1/4] design (the best certified DOB for the rotary arm with camera delay)")
     d = _certified_design(spec)
     print("[2/4] simulate the family with exact delays")
     sim = run_simulation(LoopFilters.from_design(d), spec, samples=args.samples, progress=True)
@@ -174,12 +174,12 @@ def _cmd_demo(args) -> int:
     print("[4/4] report")
     path = _report(out, d, sim, doc, c)
     rows = {m["name"]: m for m in c.methods}
-    best = min((m for m in c.methods if m["name"] not in ("hinf_dob", "convex_dob")
+    best = min((m for m in c.methods if m["name"] not in ("dobsyn", "hinf_dob", "convex_dob")
                 and m["worst_iae"] is not None),
                key=lambda m: m["worst_iae"])
-    cert = d.certificates
-    print(f"bandwidth {cert.disturbance_bandwidth:.3g} rad/s, RS margin "
-          f"{cert.robust_stability_margin:.3f}, worst-case IAE {rows['hinf_dob']['worst_iae']:.4g} "
+    print(f"{d.engine} design, bandwidth {d.certificates.disturbance_bandwidth:.3g} rad/s, RS "
+          f"margin {rows['dobsyn']['robust_stability_margin']:.3f}, worst-case IAE "
+          f"{rows['dobsyn']['worst_iae']:.4g} "
           f"against {best['worst_iae']:.4g} for the best baseline ({best['name']}); "
           f"{time.perf_counter() - t0:.0f} s")
     print(f"open {path}")

@@ -1,10 +1,13 @@
 """Side-by-side comparison of the H-infinity DOB with the baselines on the same family.
 
 Every method is simulated on the same members (nominal, corners, seeded draws) and the same
-``[simulation]`` scenario; the fixed-form methods are tuned (baselines.tune) to the RS margin
-the H-infinity design reached and to its noise-gain bound.  Trade-off curves sweep each
-method's knob under that RS margin: the H-infinity noise-gain bound, the allpass lam, the PID
-tau_c, each point giving (noise gain, worst-case IAE).
+``[simulation]`` scenario.  Rows: ``dobsyn`` (the design given, ``"default": true``), the
+source's H-infinity design ``hinf_dob``, the convex bandwidth optimum ``convex_dob``, and the
+baselines, each fixed form tuned (baselines.tune) to the user's limits: RS target, noise-gain
+bound and sensitivity peak ``ms``.  The RS margin of every row is measured the same way,
+``max_w max_p |Delta_p| |T|`` over the design's verification members.  Trade-off curves sweep
+each method's knob: the noise-gain bound of the two designs, the allpass lam, the PID tau_c,
+each point giving (noise gain, worst-case IAE).
 """
 
 from __future__ import annotations
@@ -39,26 +42,29 @@ class Comparison:
 def _metrics(m: bl.Method, res: SimulationResult | None) -> dict:
     out = m.to_dict()
     if res is None:
-        out.update(worst_iae=None, mean_iae=None, worst_peak=None, control_rms=None,
-                   fraction_stable=None)
+        out.update(worst_iae=None, mean_iae=None, nominal_iae=None, worst_peak=None,
+                   control_rms=None, fraction_stable=None)
         return out
     s = res.summary()
-    out.update(worst_iae=s["worst_iae"], mean_iae=s["mean_iae"], worst_peak=s["worst_peak"],
+    out.update(worst_iae=s["worst_iae"], mean_iae=s["mean_iae"], nominal_iae=s["nominal_iae"],
+               worst_peak=s["worst_peak"],
                control_rms=float(np.mean([x["u_rms"] for x in res.metrics])),
                fraction_stable=s["fraction_stable"])
     return out
 
 
-def _convex_design(design):
-    """The convex engine on the same spec (RS target, noise bound, family): (design, None),
-    or (None, why it failed)."""
+def _engine_design(design, engine: str):
+    """The design of ``engine`` on the same spec (limits, family): ``design`` itself when it
+    was made by that engine, else a new one.  Returns (design, None) or (None, why not)."""
     from .design import design as redesign
     spec = design.spec
+    if spec.design.engine == engine:
+        return design, None
     try:
         return redesign(dataclasses.replace(spec, design=dataclasses.replace(
-            spec.design, engine="convex", objective="bandwidth"))), None
+            spec.design, engine=engine, objective="bandwidth"))), None
     except (InfeasibleError, ValueError, ArithmeticError) as e:   # solver failures too
-        return None, f"convex engine failed: {' '.join(str(e).split())[:200]}"
+        return None, f"{engine} engine failed: {' '.join(str(e).split())[:200]}"
 
 
 def optimality_gap(hinf, convex) -> dict:
@@ -74,30 +80,29 @@ def optimality_gap(hinf, convex) -> dict:
                          "H-infinity one on the fitted W_T"}
 
 
-def _methods(design, members, noise_limit, rs, convex=None):
-    plant, w_t, f = design.plant, design.uncertainty_weight, design.prefilter.f
+def _baselines(design, members, env, rs, noise_limit, ms):
+    """The fixed-form and PID baselines, each tuned to the user's limits on the same measure."""
+    plant, f = design.plant, design.prefilter.f
     # a numerically absent delay (1e-300 s) must not set lam (1e-303 s: its powers underflow)
     scale = max([abs(z) for z in plant.rhp_zeros] + [abs(p) for p in plant.poles]
                 + [0.0 if plant.delay_free else 1.0 / plant.delay, 1e-300])
     lam_lo, lam_hi = 1e-3 / scale, 1e4 / scale
-    out = [bl.hinf_method(design)]
-    if convex is not None:
-        out.append(bl.hinf_method(convex, "convex_dob"))
-    for make, name in ((lambda lam: bl.conventional_dob(plant, lam, w_t, f), "conventional_dob"),
-                       (lambda lam: bl.allpass_dob(plant, lam, w_t, f), "allpass_dob")):
-        m, ok = bl.tune(make, lam_lo, lam_hi, rs, noise_limit)
+    out = []
+    limits = f"RS margin {rs:.3g}, noise gain {noise_limit:g} and sensitivity peak {ms:g}"
+    for make, name in ((lambda lam: bl.conventional_dob(plant, lam, env, f), "conventional_dob"),
+                       (lambda lam: bl.allpass_dob(plant, lam, env, f), "allpass_dob")):
+        m, ok = bl.tune(make, lam_lo, lam_hi, rs, noise_limit, ms=ms)
         if not ok:
-            why = m.note or (f"cannot meet RS margin {rs:.3g} with noise gain <= {noise_limit:g}")
-            m = dataclasses.replace(m, note=why)
+            m = dataclasses.replace(m, note=m.note or f"cannot meet {limits}")
         out.append(m)
     out.append(bl.no_dob(plant, f))
     rules = bl.simc_rules(plant, 1.0)
     # a delay-free first-order plant has theta = 0: tau_c then scales with the lag
     ref = max(rules["theta"], 1e-2 * rules["tau1"])
-    pid, ok = bl.tune(lambda tc: bl.simc_pid(plant, tc, w_t, members), 1e-3 * ref,
-                      1e3 * ref, rs, noise_limit)
+    pid, ok = bl.tune(lambda tc: bl.simc_pid(plant, tc, env, members), 1e-3 * ref,
+                      1e3 * ref, rs, noise_limit, ms=ms)
     if not ok:
-        pid = dataclasses.replace(pid, note=pid.note or f"cannot meet RS margin {rs:.3g}")
+        pid = dataclasses.replace(pid, note=pid.note or f"cannot meet {limits}")
     out.append(pid)
     return out
 
@@ -106,18 +111,24 @@ def compare(design, samples: int | None = None, seed: int | None = None,
             tradeoff: bool = True, progress: bool = False) -> Comparison:
     """Run every method of :data:`dobsyn.baselines.METHOD_NAMES` on the design's family."""
     from .design import design as redesign  # the trade-off curve re-runs the synthesis
+    from .design import verification_members
 
     spec = design.spec
     fam = spec.family()
     params = family_run_params(spec, samples, seed)
     members = fam.members(params)
     sc = spec.simulation
-    rs = float(bl.hinf_method(design).robust_stability_margin)
-    noise_limit = spec.design.noise_gain
-    convex, convex_failure = _convex_design(design) if design.engine == "hinf" else (None, None)
-    methods = _methods(design, members, noise_limit, rs, convex)
-    if convex_failure is not None:
-        methods.insert(1, bl.failed_method("convex_dob", convex_failure))
+    rs, noise_limit, ms = spec.design.rs_target, spec.design.noise_gain, spec.design.ms
+    # one robustness measure for every row: the members' envelope max_p |Delta_p|
+    env = bl.member_envelope(design.plant, verification_members(spec))
+    seed_design, seed_failure = _engine_design(design, "hinf")
+    convex, convex_failure = _engine_design(design, "convex")
+    methods = [bl.hinf_method(design, "dobsyn", env, default=True),
+               bl.hinf_method(seed_design, "hinf_dob", env) if seed_design is not None
+               else bl.failed_method("hinf_dob", seed_failure),
+               bl.hinf_method(convex, "convex_dob", env) if convex is not None
+               else bl.failed_method("convex_dob", convex_failure)]
+    methods += _baselines(design, members, env, rs, noise_limit, ms)
     sim = lambda m: simulate_batch(m.filters, fam.nominal, members, sc, params)
     results, rows = {}, []
     for m in methods:
@@ -131,20 +142,22 @@ def compare(design, samples: int | None = None, seed: int | None = None,
     curves: dict[str, list[dict]] = {}
     if tradeoff:
         worst = lambda m: sim(m).summary()["worst_iae"]
-        pts = []
-        for k in (0.25, 0.5, 2.0):
-            sp = dataclasses.replace(spec, design=dataclasses.replace(
-                spec.design, noise_gain=noise_limit * k))
-            try:
-                d2 = redesign(sp)
-            except InfeasibleError:
+        for i, (name, base) in enumerate((("dobsyn", design), ("hinf_dob", seed_design))):
+            if base is None or (i and base is design):
                 continue
-            pts.append({"knob": noise_limit * k, "noise_gain": d2.certificates.noise_gain,
-                        "worst_iae": worst(bl.hinf_method(d2))})
-        hm = methods[0]
-        pts.append({"knob": noise_limit, "noise_gain": hm.noise_gain,
-                    "worst_iae": rows[0]["worst_iae"]})
-        curves["hinf_dob"] = sorted(pts, key=lambda p: p["noise_gain"])
+            pts = []
+            for k in (0.25, 0.5, 2.0):
+                sp = dataclasses.replace(base.spec, design=dataclasses.replace(
+                    base.spec.design, noise_gain=noise_limit * k))
+                try:
+                    d2 = redesign(sp)
+                except InfeasibleError:
+                    continue
+                pts.append({"knob": noise_limit * k, "noise_gain": d2.certificates.noise_gain,
+                            "worst_iae": worst(bl.hinf_method(d2, name, env))})
+            pts.append({"knob": noise_limit, "noise_gain": methods[i].noise_gain,
+                        "worst_iae": rows[i]["worst_iae"]})
+            curves[name] = sorted(pts, key=lambda p: p["noise_gain"])
         for m in methods:
             if m.name not in ("allpass_dob", "pid") or not m.internally_stable:
                 continue
@@ -152,14 +165,14 @@ def compare(design, samples: int | None = None, seed: int | None = None,
             base = m.tuning[key]
             pts = []
             for k in (1.0, 1.5, 2.5, 4.0):
-                mk = (bl.allpass_dob(design.plant, base * k, design.uncertainty_weight,
-                                     design.prefilter.f) if key == "lam" else
-                      bl.simc_pid(design.plant, base * k, design.uncertainty_weight, members))
+                mk = (bl.allpass_dob(design.plant, base * k, env, design.prefilter.f)
+                      if key == "lam" else bl.simc_pid(design.plant, base * k, env, members))
                 pts.append({"knob": base * k, "noise_gain": mk.noise_gain,
                             "worst_iae": worst(mk) if mk.internally_stable else None})
             curves[m.name] = sorted(pts, key=lambda p: p["noise_gain"])
     return Comparison(rows, curves, results, rs, noise_limit,
-                      optimality_gap(design, convex) if convex is not None else None)
+                      optimality_gap(seed_design, convex)
+                      if convex is not None and seed_design is not None else None)
 
 
 def _fmt(x, spec=".4g") -> str:

@@ -51,8 +51,8 @@ class DesignSpec:
     es: float = 1e-4
     rolloff_frequency: float | None = None
     performance_weight: control.TransferFunction | None = None  #: user W_S: bandwidth fixed
-    engine: str = "hinf"            #: "hinf" (docs/method.md section 3) or "convex"
-    objective: str = "bandwidth"    #: convex engine: "bandwidth" or "ise"
+    engine: str = "best"            #: "best", "hinf" (docs/method.md section 3) or "convex"
+    objective: str = "bandwidth"    #: convex engine: "bandwidth", "ise" or "iae"
     basis_size: int = 12            #: convex engine: Laguerre functions
     basis_pole: float | None = None #: convex engine: Laguerre pole, rad/s
 
@@ -329,12 +329,14 @@ def _design(t: Mapping[str, Any]) -> DesignSpec:
                         "performance_weight", "engine", "objective", "basis_size", "basis_pole"})
     if isinstance(t.get("max_order"), str) and t["max_order"] != "auto":
         raise InputError("design.max_order", f"must be \"auto\" or an integer, got {t['max_order']!r}")
-    engine = t.get("engine", "hinf")
-    if engine not in ("hinf", "convex"):
-        raise InputError("design.engine", f"must be \"hinf\" or \"convex\", got {engine!r}")
+    engine = t.get("engine", "best")
+    if engine not in ("best", "hinf", "convex"):
+        raise InputError("design.engine", f"must be \"best\", \"hinf\" or \"convex\", "
+                         f"got {engine!r}")
     objective = t.get("objective", "bandwidth")
-    if objective not in ("bandwidth", "ise"):
-        raise InputError("design.objective", f"must be \"bandwidth\" or \"ise\", got {objective!r}")
+    if objective not in ("bandwidth", "ise", "iae"):
+        raise InputError("design.objective", f"must be \"bandwidth\", \"ise\" or \"iae\", "
+                         f"got {objective!r}")
     pole = t.get("basis_pole")
     d = DesignSpec()
     bw = t.get("bandwidth", "max")

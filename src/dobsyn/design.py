@@ -1,7 +1,9 @@
 """The design pipeline and its result.
 
     Spec -> PlantFamily -> W_T (given, or fitted to the exact-delay envelope)
-         -> H-infinity Q (synthesis/hinf.py) -> IMC prefilter -> certificates
+         -> Q (engine "best": the H-infinity, fixed-form and convex-IAE candidates, the one
+            with the least worst-case IAE over the family within every limit; or one engine)
+         -> IMC prefilter -> certificates
 
 ``design(spec)`` returns a frozen :class:`Design`; ``Design.to_dict()`` is the
 ``design.json`` schema of issue 2 (coefficients in descending powers of s).
@@ -9,10 +11,11 @@
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import control
@@ -21,19 +24,24 @@ import numpy as np
 from . import __version__
 from .certificates import Certificates, certify, characteristic_band, frequency_grid
 from .config import Spec, loads_config
-from .errors import InputError
+from .errors import InfeasibleError, InputError
 from .family import PlantFamily
 from .loop import QFilter
 from .plant import DelayPlant
 from .prefilter import Prefilter, imc_prefilter
+from .simulate import LoopFilters, simulate_batch
 from .synthesis.convex import ConvexOptions, ConvexResult, convex_dob
-from .synthesis.hinf import HinfOptions, HinfResult, hinf_dob
+from .synthesis.fixed import FixedResult, fixed_form, smallest_admissible_lam
+from .synthesis.hinf import AUTO_ORDER_CAP, HinfOptions, HinfResult, hinf_dob, order_limit
 from .weights import WeightFit, fit_uncertainty_weight, performance_weight, uncertainty_envelope
 
 __all__ = ["Design", "design", "uncertainty_weight", "spec_fingerprint", "verification_members",
            "load_design_document"]
 
 FIT_POINTS, CHECK_POINTS = 300, 3000
+SETTLE = 10.0          #: objective horizon past the last disturbance event, in (taun + T_max)
+ACTIVE = 0.95          #: a limit counts as active when the design reaches this fraction of it
+LAM_STEP, LAM_STEPS = 1.25, 12   #: fixed-form scan above the fastest admissible lam
 
 
 def uncertainty_weight(family: PlantFamily, max_order: int = 4,
@@ -112,8 +120,9 @@ class Design:
     performance_weight: control.TransferFunction
     prefilter: Prefilter
     certificates: Certificates
-    synthesis: HinfResult
+    synthesis: HinfResult | ConvexResult | FixedResult
     elapsed: float
+    selection: dict | None = field(default=None, compare=False)   #: engine "best": candidates
 
     @property
     def q(self) -> control.TransferFunction:
@@ -126,18 +135,54 @@ class Design:
 
     @property
     def engine(self) -> str:
-        return "convex" if isinstance(self.synthesis, ConvexResult) else "hinf"
+        """The engine whose Q this is: "hinf", "convex" or "fixed" (the allpass fixed form)."""
+        if isinstance(self.synthesis, ConvexResult):
+            return "convex"
+        return "fixed" if isinstance(self.synthesis, FixedResult) else "hinf"
+
+    @property
+    def on_members(self) -> bool:
+        """True when robust stability is required of the members themselves (engines "best"
+        and "convex"); engine "hinf" requires ``||W_T Q|| <= rs_target``."""
+        return self.spec.design.engine != "hinf"
 
     def failures(self) -> list[str]:
         d = self.spec.design
         rs = 1.0 if d.fixed else d.rs_target
-        convex = self.engine == "convex"
-        out = self.certificates.failures(rs_target=np.inf if convex else rs,
+        out = self.certificates.failures(rs_target=np.inf if self.on_members else rs,
                                          noise_gain=d.noise_gain)
-        if convex and self.certificates.family_worst_rs > rs:
-            # no W_T here: the members themselves carry the RS requirement
+        if self.on_members and self.certificates.family_worst_rs > rs:
             out.append(f"family worst |Delta Q'| = {self.certificates.family_worst_rs:.4g} > {rs:.4g}")
+        if self.spec.design.engine == "best" and self.certificates.sensitivity_peak > d.ms * (1 + 1e-3):
+            out.append(f"sensitivity peak {self.certificates.sensitivity_peak:.4g} > ms {d.ms:g}")
         return out
+
+    def limits(self) -> list[str]:
+        """The user's limits the design reaches (within 5 %: the convex engine keeps 3 % off):
+        ``rs_target``, ``noise_gain``, ``ms``, ``max_order``; empty when none binds (then the
+        engine's own structure, its weights, Pade order or fixed form, stopped it)."""
+        c, d = self.certificates, self.spec.design
+        # an H-infinity Q is stopped by its own RS figure ||W_T Q||, whatever chose it
+        rs = c.robust_stability_margin if self.engine == "hinf" else c.family_worst_rs
+        out = []
+        if rs is not None and rs >= ACTIVE * d.rs_target:
+            out.append("rs_target")
+        if c.noise_gain >= ACTIVE * d.noise_gain:
+            out.append("noise_gain")
+        if c.sensitivity_peak >= ACTIVE * d.ms:
+            out.append("ms")
+        if self.qfilter.order >= order_limit(d.max_order) and d.max_order is not None:
+            out.append("max_order")
+        return out
+
+    def limit_statement(self) -> str:
+        """One line for the summary and design.json: what stops the design."""
+        lim = self.limits()
+        if lim:
+            return "limited by " + ", ".join(lim)
+        why = {"hinf": "the H-infinity weights and Pade order", "fixed": "the fixed form's one knob",
+               "convex": "the basis"}[self.engine]
+        return f"no user limit active: stopped by {why}"
 
     @property
     def passed(self) -> bool:
@@ -176,13 +221,16 @@ class Design:
             "performance": {"disturbance_bandwidth": c.disturbance_bandwidth,
                             "noise_gain": c.noise_gain, "sensitivity_peak": c.sensitivity_peak,
                             "recovery_bandwidth": c.recovery_bandwidth},
-            "synthesis": {"engine": self.engine, "gamma": self.synthesis.gamma,
+            "synthesis": {"engine": self.engine, "requested_engine": self.spec.design.engine,
+                          "limits": self.limits(), "limit_statement": self.limit_statement(),
+                          "selection": self.selection,
+                          "gamma": self.synthesis.gamma,
                           "pade_order": self.synthesis.pade_order,
                           "pade_error": self.synthesis.pade_error,
                           "r_full_order": self.synthesis.full_order,
                           "q_order": self.qfilter.order, "rs_target": self.spec.design.rs_target,
                           "noise_gain_bound": self.spec.design.noise_gain,
-                          **({"objective": self.spec.design.objective,
+                          **({"objective": self.synthesis.objective,
                               "objective_value": self.synthesis.objective_value,
                               "basis_size": self.synthesis.full_order,
                               "basis_pole": self.synthesis.basis_pole,
@@ -201,10 +249,13 @@ class Design:
             f"family     {self.spec.uncertainty_description()}",
             f"Q          order {self.qfilter.order} (R {self.qfilter.q_factors[2].den[0][0].size - 1} "
             f"of {self.synthesis.full_order}), "
-            + (f"Pade order {self.synthesis.pade_order}, gamma {self.synthesis.gamma:.3g}"
-               if self.engine == "hinf" else
-               f"convex engine ({self.spec.design.objective} {self.synthesis.objective_value:.4g}, "
-               f"{self.synthesis.solves} solves, no Pade, no W_T)"),
+            + {"hinf": lambda s: f"H-infinity, Pade order {s.pade_order}, gamma {s.gamma:.3g}",
+               "convex": lambda s: f"convex engine ({s.objective} {s.objective_value:.4g}, "
+                                   f"{s.solves} solves, no Pade, no W_T)",
+               "fixed": lambda s: f"fixed form A/(lam s + 1)^rho, lam = {s.lam:.4g} s"
+               }[self.engine](self.synthesis),
+            *([f"chosen     {self.selection['statement']}"] if self.selection else []),
+            f"limits     {self.limit_statement()}",
             f"bandwidth  {_fmt(c.disturbance_bandwidth)} rad/s (|1 - Q'| = 1/sqrt 2); "
             f"nominal recovered up to {_fmt(c.recovery_bandwidth)} rad/s",
             f"robust     ||W_T Q|| = {_fmt(c.robust_stability_margin)} (target "
@@ -235,9 +286,9 @@ def _fmt(x) -> str:
 def design(spec: Spec) -> Design:
     """Run the whole pipeline of this module's docstring; certificates included.
 
-    Raises :class:`~dobsyn.errors.InfeasibleError` when the automatic bandwidth
-    search finds no robustly stable Q.  A fixed ``design.bandwidth`` is designed
-    as asked and its certificates say whether it holds (``Design.failures()``).
+    Raises :class:`~dobsyn.errors.InfeasibleError` when no Q meets the limits (naming the
+    one that stops it).  A fixed ``design.bandwidth`` or a user ``W_S`` is an H-infinity
+    design as asked, and its certificates say whether it holds (``Design.failures()``).
     """
     t0 = time.perf_counter()
     family = spec.family()
@@ -250,26 +301,152 @@ def design(spec: Spec) -> Design:
     else:
         w_t = spec.weight
     d = spec.design
-    opts = HinfOptions(rs_target=d.rs_target, noise_gain=d.noise_gain, bandwidth=d.bandwidth,
-                       max_order=d.max_order, disturbance_frequencies=d.disturbance_frequencies,
-                       peak=d.peak, ms=d.ms, es=d.es, rolloff_frequency=d.rolloff_frequency,
-                       performance_weight=d.performance_weight)
     members = verification_members(spec, fitted_on)
-    if d.engine == "convex":
-        res = convex_dob(plant, members, ConvexOptions(
-            rs_target=d.rs_target, noise_gain=d.noise_gain, objective=d.objective,
-            basis_size=d.basis_size, basis_pole=d.basis_pole, max_order=d.max_order,
-            rolloff_frequency=d.rolloff_frequency, disturbance_frequencies=d.disturbance_frequencies,
-            peak=d.peak, ms=d.ms, es=d.es, bandwidth=d.bandwidth))
-        # ||W_T Q|| is reported for the one schema; the members carry the RS requirement
-        cert = certify(res.qfilter, family, w_t, members, gamma=res.gamma)
+    selection = None
+    engine = "hinf" if (d.engine == "best" and d.fixed) else d.engine
+    if engine == "best":
+        res, selection = _best(spec, plant, w_t, fitted_on, members)
+    elif engine == "convex":
+        res = convex_dob(plant, members, _convex_options(spec, d.objective))
     else:
-        res = hinf_dob(plant, w_t, opts)
-        cert = certify(res.qfilter, family, w_t, members, gamma=res.gamma,
-                       pade_order=res.pade_order, pade_error=res.pade_error)
+        res = hinf_dob(plant, w_t, _hinf_options(d))
+    # ||W_T Q|| is reported for every engine (one schema); which RS figure is required
+    # depends on the engine (Design.on_members)
+    cert = certify(res.qfilter, family, w_t, members, gamma=res.gamma,
+                   pade_order=res.pade_order, pade_error=res.pade_error)
     pre = imc_prefilter(plant, spec.prefilter_lambda, cert.disturbance_bandwidth)
     ws = (d.performance_weight if d.performance_weight is not None else
           performance_weight(res.wb if res.wb is not None else cert.disturbance_bandwidth,
                              d.ms, d.es, d.disturbance_frequencies, d.peak))
     return Design(spec, plant, res.qfilter, w_t, fit, ws, pre, cert, res,
-                  time.perf_counter() - t0)
+                  time.perf_counter() - t0, selection)
+
+
+def _hinf_options(d) -> HinfOptions:
+    return HinfOptions(rs_target=d.rs_target, noise_gain=d.noise_gain, bandwidth=d.bandwidth,
+                       max_order=d.max_order, disturbance_frequencies=d.disturbance_frequencies,
+                       peak=d.peak, ms=d.ms, es=d.es, rolloff_frequency=d.rolloff_frequency,
+                       performance_weight=d.performance_weight)
+
+
+def _convex_options(spec: Spec, objective: str) -> ConvexOptions:
+    d, sc = spec.design, spec.simulation
+    return ConvexOptions(
+        rs_target=d.rs_target, noise_gain=d.noise_gain, objective=objective,
+        basis_size=d.basis_size, basis_pole=d.basis_pole, max_order=d.max_order,
+        rolloff_frequency=d.rolloff_frequency, disturbance_frequencies=d.disturbance_frequencies,
+        peak=d.peak, ms=d.ms, es=d.es, bandwidth=d.bandwidth,
+        disturbance=objective_scenario(spec).disturbance,
+        t_final=objective_scenario(spec).t_final, dt=sc.dt)
+
+
+def objective_scenario(spec: Spec):
+    """What the default design is judged on: the configured disturbances (default a unit
+    step at the plant input), continuous DOB, no reference, no noise, no saturation, over
+    the horizon or at least :data:`SETTLE` x (taun + slowest time constant) past the last
+    disturbance event (a horizon that ends right after a step would reward a slow Q)."""
+    sc = spec.simulation
+    plant = spec.model.build(spec.nominal)
+    slow = plant.delay + (float(np.max(1.0 / np.abs(plant.poles))) if plant.order else 0.0)
+    last = max([s.time for s in sc.disturbance] + [0.0])
+    return dataclasses.replace(sc, reference=(), noise_std=0.0, sample_time=None,
+                               u_min=-np.inf, u_max=np.inf,
+                               t_final=max(sc.t_final, last + SETTLE * slow))
+
+
+def worst_iae(qf: QFilter, plant: DelayPlant, members: list[DelayPlant], scenario) -> float:
+    """Worst IAE of ``y`` over ``members`` in ``scenario`` (exact-delay simulation); inf when
+    one is not finite.  Stability is not judged here (a short horizon can end while a
+    response still rises): the exact-delay Nyquist of the certificates decides it."""
+    zero = control.tf([0.0], [1.0])
+    r = simulate_batch(LoopFilters(tuple(qf.q_factors), tuple(qf.q_over_pn_factors), zero,
+                                   qf.delay), plant, members, scenario)
+    iae = np.array([m["iae"] for m in r.metrics], dtype=float)
+    return float(np.max(iae)) if np.all(np.isfinite(iae)) else float("inf")
+
+
+def _best(spec: Spec, plant: DelayPlant, w_t, fitted_on, members):
+    """Engine "best": the least worst-case IAE over the fitted members (nominal, corners,
+    draws) in :func:`objective_scenario` among the candidates that keep, on every
+    verification member, ``|Delta_p Q'| <= rs_target``, ``|Q Pn^-1| <= noise_gain`` and
+    ``|1 - Q'| <= ms``:
+
+    * ``hinf``: the source's H-infinity design (docs/method.md section 3);
+    * ``fixed``: ``A/(lam s + 1)^rho`` from the fastest admissible lam upward in steps of
+      :data:`LAM_STEP`, the best of the scan (docs/method.md section 12);
+    * ``convex_iae``: the nominal-IAE optimum of the convex engine (section 11).
+
+    So the result is never worse, on this measure, than the best fixed form or the
+    H-infinity design under the same limits.  Returns (result, selection record).
+    """
+    d = spec.design
+    sc = objective_scenario(spec)
+    cost = lambda qf: worst_iae(qf, plant, fitted_on, sc)
+    cands: list[tuple[str, object, float, str]] = []
+
+    def admissible(qf) -> tuple[bool, dict]:
+        r = fixed_form_figures(plant, qf, members)
+        ok = (r["rs_margin"] <= d.rs_target * (1 + 1e-6) and r["noise_gain"] <= d.noise_gain
+              * (1 + 1e-6) and r["sensitivity_peak"] <= d.ms * (1 + 1e-3))
+        return ok, r
+
+    notes = []
+    try:
+        h = hinf_dob(plant, w_t, _hinf_options(d))
+        cands.append(("hinf", h))
+    except InfeasibleError as e:
+        notes.append({"name": "hinf", "feasible": False, "note": str(e)})
+    try:
+        f0 = smallest_admissible_lam(plant, members, d.rs_target, d.noise_gain, d.ms)
+        best_f, best_c, worse = f0, cost(f0.qfilter), 0
+        for k in range(1, LAM_STEPS + 1):   # IAE is not monotone in lam: scan, keep the best
+            f = fixed_form(plant, f0.lam * LAM_STEP ** k, members)
+            c = cost(f.qfilter)
+            if c < best_c:
+                best_f, best_c, worse = f, c, 0
+            else:
+                worse += 1
+                if worse >= 2:
+                    break
+        cands.append(("fixed", best_f))
+    except InfeasibleError as e:
+        notes.append({"name": "fixed", "feasible": False, "note": str(e)})
+    try:
+        cands.append(("convex_iae", convex_dob(plant, members, _convex_options(spec, "iae"))))
+    except (InfeasibleError, ValueError, ArithmeticError) as e:   # solver failures too
+        notes.append({"name": "convex_iae", "feasible": False,
+                      "note": " ".join(str(e).split())[:200]})
+    table, chosen = list(notes), None
+    for name, res in cands:
+        ok, fig = admissible(res.qfilter)
+        value = cost(res.qfilter)
+        miss = [k for k, v, b in (("rs_target", fig["rs_margin"], d.rs_target),
+                                  ("noise_gain", fig["noise_gain"], d.noise_gain),
+                                  ("ms", fig["sensitivity_peak"], d.ms)) if v > b * (1 + 1e-3)]
+        note = ("misses " + ", ".join(miss)) if miss else (
+            "" if np.isfinite(value) else "a member's IAE is not finite")
+        table.append({"name": name, "feasible": ok, "worst_iae": value, **fig,
+                      "q_order": res.qfilter.order, "note": note})
+        if ok and np.isfinite(value) and (chosen is None or value < chosen[2]):
+            chosen = (name, res, value)
+    if chosen is None:
+        raise InfeasibleError("no candidate meets every limit: " + "; ".join(
+            f"{t['name']}: {t['note']}" for t in table))
+    name, res, value = chosen
+    others = [t for t in table if t["name"] != name and t.get("worst_iae") is not None]
+    statement = f"{name} (worst-case IAE {value:.4g}" + "".join(
+        f", {t['name']} {t['worst_iae']:.4g}" + ("" if t["feasible"] else " (misses a limit)")
+        for t in others) + ")"
+    return res, {"objective": "worst_iae", "objective_value": value, "chosen": name,
+                 "members": len(fitted_on), "candidates": table, "statement": statement}
+
+
+def fixed_form_figures(plant: DelayPlant, qf: QFilter, members) -> dict:
+    """The three limit figures of any Q (see :mod:`dobsyn.synthesis.fixed`)."""
+    from .certificates import hinf_norm
+    from .loop import sensitivity
+    from .synthesis.convex import envelope
+    w = frequency_grid(characteristic_band(plant, qf), CHECK_POINTS)
+    return {"rs_margin": float(np.max(np.abs(qf.q_resp(w)) * envelope(plant, members, w))),
+            "noise_gain": hinf_norm(qf.q_over_pn_factors),
+            "sensitivity_peak": float(np.max(np.abs(sensitivity(qf, w))))}

@@ -18,8 +18,8 @@ __all__ = ["tradeoff_figure", "envelope_figure", "frequency_figure", "uncertaint
            "robustness_figure", "pole_zero_figure", "recovery_figure", "time_figure",
            "write_report", "CAPTIONS"]
 
-_COLORS = {"hinf_dob": "C0", "allpass_dob": "C1", "pid": "C2", "no_dob": "C7",
-           "conventional_dob": "C3"}
+_COLORS = {"dobsyn": "C4", "hinf_dob": "C0", "allpass_dob": "C1", "pid": "C2", "no_dob": "C7",
+           "conventional_dob": "C3", "convex_dob": "C5"}
 
 
 def tradeoff_figure(tradeoff: dict, rs_margin: float):
@@ -42,7 +42,7 @@ def tradeoff_figure(tradeoff: dict, rs_margin: float):
 
 def envelope_figure(comparison):
     """Output deviation from the nominal reference response: nominal bold, family band."""
-    names = [n for n in ("hinf_dob", "convex_dob", "allpass_dob", "pid", "no_dob")
+    names = [n for n in ("dobsyn", "hinf_dob", "convex_dob", "allpass_dob", "pid", "no_dob")
              if n in comparison.results]
     fig, axes = plt.subplots(len(names), 1, figsize=(7.0, 2.0 * len(names) + 0.6), sharex=True,
                              squeeze=False)

@@ -19,7 +19,11 @@ every family member exact (no Padé, no fitted W_T):
   sensitivity peak ``max |W_S (1 - Q')|`` of the H-infinity engine's W_S(wb);
 * objective ``"ise"``: nominal ISE of the step-disturbance response,
   ``(1/pi) int_0^inf |Pn (1 - Q') / (jw)|^2 dw`` by Parseval (a quadratic in c), with
-  ``Q'(j w_i) = 1`` at every disturbance frequency w_i (else the ISE of a sine is infinite).
+  ``Q'(j w_i) = 1`` at every disturbance frequency w_i (else the ISE of a sine is infinite);
+* objective ``"iae"``: nominal IAE ``int |y(t)| dt`` of the response to the configured
+  disturbance signals over the horizon, ``y = Pn e^{-taun s}(1 - Q e^{-taun s}) d`` (Eq. 6),
+  affine in c through the time responses of the basis (a linear programme in c), with the
+  sensitivity peak bounded, ``|1 - Q'(jw)| <= ms``.
 
 A and Gr are exact factors; R is realised in state space directly (the Laguerre chain is a
 lower-triangular state matrix, never a sum of powers of transfer functions), reduced by
@@ -37,11 +41,13 @@ from typing import Sequence
 
 import control
 import numpy as np
+import scipy.signal
 
 from ..certificates import characteristic_band, frequency_grid, hinf_norm
 from ..errors import InfeasibleError
 from ..loop import QFilter
 from ..plant import DelayPlant
+from ..simulate import evaluate
 from ..weights import performance_weight, tf_freqresp
 from .hinf import order_limit, rolloff_filter, structure_order
 
@@ -49,6 +55,7 @@ __all__ = ["ConvexOptions", "ConvexResult", "convex_dob", "laguerre_ss", "laguer
            "ise_step"]
 
 SENS_LEVEL = 1 / np.sqrt(2)
+IAE_POINTS = 3000   #: time samples of the IAE objective (a linear programme of this size)
 MARGIN = 0.97   #: constraints are imposed at this fraction of their bounds, then tightened
 
 
@@ -69,6 +76,9 @@ class ConvexOptions:
     es: float = 1e-4
     bandwidth: float | None = None          #: fixed wb for "bandwidth"; None = maximise
     reduce: bool = True
+    disturbance: tuple = ()                 #: "iae": the disturbance Signals at the plant input
+    t_final: float = 30.0                   #: "iae": horizon, s
+    dt: float = 0.001                       #: "iae": step of the basis responses, s
 
 
 @dataclass(frozen=True)
@@ -89,6 +99,7 @@ class ConvexResult:
     noise_gain: float          #: ||Q Pn^{-1}||_inf (AB13DD)
     pade_order: int | None = None
     pade_error: float | None = None
+    objective: str = "bandwidth"
 
     @property
     def gamma(self) -> float:
@@ -152,6 +163,7 @@ class _Problem:
         self.gp = gp
         self.solves = 0
         self._env = None
+        self._basis = None
 
     def envelope(self) -> np.ndarray:
         """``max_p |Delta_p(jw)|`` on the current grid (recomputed only when the grid grows)."""
@@ -163,9 +175,10 @@ class _Problem:
         self.w = np.unique(np.concatenate([self.w, np.atleast_1d(w_new)]))
 
     def solve(self, wb: float | None, feasibility: bool = False):
-        """Optimal c at bandwidth constraint wb (objective "bandwidth") or the ISE optimum."""
+        """Optimal c at bandwidth constraint wb (objective "bandwidth"), or the ISE / IAE
+        optimum."""
         import cvxpy as cp
-        if wb is not None and self.opts.objective != "ise":
+        if wb is not None and self.opts.objective == "bandwidth":
             self.add_points([wb])   # the bandwidth edge itself is constrained
         o, w = self.opts, self.w
         n = o.basis_size
@@ -192,7 +205,11 @@ class _Problem:
             cons.append(cp.abs(self.gp_inf * c[0]) <= o.noise_gain * self.scale_noise)
         one = np.ones(w.size, dtype=complex)
         sens = -(qm * delay[:, None])                  # 1 - Q' = one + sens @ c
-        if o.objective == "ise":
+        if o.objective == "iae":
+            cons.append(mag_le(sens, np.full(w.size, o.ms * self.scale_sens), one))
+            t, y0, basis = self.time_basis()
+            obj = cp.norm1(y0 - basis @ c) * (t[1] - t[0])
+        elif o.objective == "ise":
             for wi in o.disturbance_frequencies:
                 row = laguerre_freqresp(n, self.p, np.array([wi]))[0]
                 val = (tf_freqresp(self.plant.allpass, np.array([wi]))[0]
@@ -216,7 +233,8 @@ class _Problem:
             gam = cp.Variable()
             cons.append(mag_le(sens * wsr[:, None], cp.hstack([gam] * w.size), wsr * one))
             obj = gam
-        prob = cp.Problem(cp.Minimize(0 if feasibility and o.objective != "ise" else obj), cons)
+        prob = cp.Problem(cp.Minimize(0 if feasibility and o.objective == "bandwidth" else obj),
+                          cons)
         self.solves += 1
         try:
             with warnings.catch_warnings():  # "inaccurate" solutions are re-checked anyway
@@ -226,10 +244,48 @@ class _Problem:
             return None, np.inf
         if prob.status not in ("optimal", "optimal_inaccurate") or c.value is None:
             return None, np.inf
-        value = float(obj.value) if not feasibility or o.objective == "ise" else 0.0
+        value = float(obj.value) if not feasibility or o.objective != "bandwidth" else 0.0
         if o.objective == "ise":
             value = value ** 2
         return np.asarray(c.value, float), value
+
+    def time_basis(self):
+        """``(t, y0, B)`` with the nominal disturbance response ``y = y0 - B c`` on a grid of
+        at most :data:`IAE_POINTS` points: ``y0 = Pn e^{-taun s} d`` and column k the response
+        of ``Pn A Gr L_k e^{-2 taun s}`` (k = 0 the constant term), computed once."""
+        if self._basis is None:
+            t = self.iae_grid()
+            d = evaluate(self.opts.disturbance, t)
+            pag = control.tf(self.plant.num, self.plant.den) * self.plant.allpass * self.rolloff
+            v = _lsim(pag, d, t)
+            a, b = laguerre_ss(self.opts.basis_size, self.p)
+            chain = scipy.signal.lsim((a, b, np.eye(a.shape[0]), np.zeros((a.shape[0], 1))),
+                                      v, t)[1].reshape(t.size, -1)
+            cols = np.column_stack([v, chain])
+            tau = self.plant.delay
+            y0 = _shift(_lsim(control.tf(self.plant.num, self.plant.den), d, t), t, tau)
+            basis = np.column_stack([_shift(col, t, 2 * tau) for col in cols.T])
+            self._basis = (t, y0, basis)
+        return self._basis
+
+    def iae_grid(self) -> np.ndarray:
+        """At most :data:`IAE_POINTS` + 1 samples over the horizon, a whole multiple of dt
+        (the responses are exact for inputs linear between samples; the final design is
+        judged by the exact simulator)."""
+        o = self.opts
+        h = o.dt * max(1, int(np.ceil(o.t_final / o.dt / IAE_POINTS)))
+        return np.arange(int(round(o.t_final / h)) + 1) * h
+
+    def nominal_iae(self, qf: QFilter) -> float:
+        """IAE of ``Pn e^{-taun s}(1 - Q e^{-taun s}) d`` on the basis grid (any Q)."""
+        t = self.iae_grid()
+        d = evaluate(self.opts.disturbance, t)
+        pn = control.tf(self.plant.num, self.plant.den)
+        yq = d
+        for f in qf.q_factors + (pn,):
+            yq = _lsim(f, yq, t)
+        y = _shift(_lsim(pn, d, t), t, self.plant.delay) - _shift(yq, t, 2 * self.plant.delay)
+        return float(np.trapezoid(np.abs(y), t))
 
     def qfilter(self, r) -> QFilter:
         return QFilter.from_structure(self.plant, self.rolloff, _tf(r))
@@ -243,12 +299,27 @@ class _Problem:
         bad = list(w_dense[np.abs(q) * env > o.rs_target])
         qp = np.abs(qf.q_over_pn_resp(w_dense))
         bad += list(w_dense[qp > o.noise_gain])
-        if o.objective != "ise" and wb is not None:
-            s = np.abs(1 - q * np.exp(-1j * w_dense * self.plant.delay))
+        s = np.abs(1 - q * np.exp(-1j * w_dense * self.plant.delay))
+        if o.objective == "bandwidth" and wb is not None:
             bad += list(w_dense[(w_dense <= wb) & (s > SENS_LEVEL * (1 + 1e-9))])
+        if o.objective == "iae":
+            bad += list(w_dense[s > o.ms])
         noise = hinf_norm(qf.q_over_pn_factors)
         stable = np.all(np.real(qf.q_factors[2].poles()) < 0)
         return (not bad and noise <= o.noise_gain * (1 + 1e-6) and bool(stable)), bad
+
+
+def _lsim(sys: control.TransferFunction, u: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Response of a proper SISO transfer function to ``u`` (linear between samples)."""
+    num, den = np.trim_zeros(sys.num[0][0], "f"), np.trim_zeros(sys.den[0][0], "f")
+    if den.size == 1:
+        return u * num[-1] / den[0] if num.size == 1 else u * 0.0
+    return scipy.signal.lsim((num, den), u, t)[1]
+
+
+def _shift(sig: np.ndarray, t: np.ndarray, tau: float) -> np.ndarray:
+    """``sig(t - tau)``, zero before tau (linear interpolation between samples)."""
+    return np.interp(t - tau, t, sig, left=0.0) if tau > 0 else sig
 
 
 def envelope(plant: DelayPlant, members: Sequence[DelayPlant], w: np.ndarray) -> np.ndarray:
@@ -274,6 +345,8 @@ def _reduce(prob: _Problem, c: np.ndarray, wb, w_dense, env_dense):
         ag = tf_freqresp(prob.plant.allpass, prob.w) * tf_freqresp(prob.rolloff, prob.w)
         ise_full = ise_step(prob.plant, ag * (laguerre_freqresp(c.size - 1, prob.p, prob.w) @ c),
                             prob.w)
+    elif o.objective == "iae":
+        iae_full = prob.nominal_iae(prob.qfilter(r_full))
     last_bad: list = []
     for n in range(1, min(max(order_limit(o.max_order) - fixed, 1), r_full.nstates) + 1):
         try:
@@ -291,6 +364,8 @@ def _reduce(prob: _Problem, c: np.ndarray, wb, w_dense, env_dense):
                 1 + o.reduction_tol) * ise_full:
             continue
         ok, bad = prob.check(qf, wb, w_dense, env_dense)
+        if ok and o.objective == "iae" and prob.nominal_iae(qf) > (1 + o.reduction_tol) * iae_full:
+            continue
         if ok:
             return qf, r
         last_bad = bad
@@ -303,7 +378,7 @@ def convex_dob(plant: DelayPlant, members: Sequence[DelayPlant],
     """Convex DOB design (module docstring); members are the family's sampled plants the
     constraints hold for, ``verify_members`` (default: the same) those re-checked after
     reduction on a dense grid."""
-    if opts.objective not in ("bandwidth", "ise"):
+    if opts.objective not in ("bandwidth", "ise", "iae"):
         raise ValueError(f"unknown objective {opts.objective!r}")
     t0 = time.perf_counter()
     prob = _Problem(plant, members, opts)
@@ -348,9 +423,12 @@ def convex_dob(plant: DelayPlant, members: Sequence[DelayPlant],
             rs = float(np.max(np.abs(qf.q_resp(w_dense)) * env_dense))
             if opts.objective == "ise":
                 val = ise_step(plant, qf.q_resp(prob.w), prob.w)
+            elif opts.objective == "iae":
+                val = prob.nominal_iae(qf)
             return ConvexResult(qf, prob.rolloff, wb, float(val), c, r_full, int(c.size - 1),
                                 prob.p, time.perf_counter() - t0, prob.solves, refinements,
-                                int(prob.w.size), rs, hinf_norm(qf.q_over_pn_factors))
+                                int(prob.w.size), rs, hinf_norm(qf.q_over_pn_factors),
+                                objective=opts.objective)
         # a constraint was lost between the grid points or by the reduction: refine, tighten
         prob.add_points(r)
         prob.scale_rs *= 0.98

@@ -1,0 +1,132 @@
+"""The benchmark suite: every method on every plant of benchmarks/suite/ and the shipped examples.
+
+    python benchmarks/suite.py [--samples N] [--out DIR] [PLANT ...]
+
+For each plant: ``dobsyn.design`` at defaults (engine "best"), then ``dobsyn.compare`` (no
+trade-off curves) on the nominal, the corners and N seeded draws of its family, with the
+configured scenario (default: a unit step at the plant input).  Every baseline is tuned to the
+same limits (RS target 0.8 on the members, noise gain 20, sensitivity peak 2).  Prints and
+writes ``DIR/suite.md`` (the table), ``DIR/suite.json`` and ``DIR/suite.png`` (worst IAE of each
+method relative to the default design, per plant).  The ratio column is the default design's
+worst IAE over the best baseline's (pid, allpass_dob, conventional_dob): below 1, dobsyn wins.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent / "src"))
+
+import dobsyn  # noqa: E402
+from dobsyn.compare import compare  # noqa: E402
+from dobsyn.examples import example_path  # noqa: E402
+
+BASELINES = ("pid", "allpass_dob", "conventional_dob")
+SHOWN = ("dobsyn", "hinf_dob", "convex_dob") + BASELINES
+
+
+def plants() -> dict[str, Path]:
+    out = {p.stem: p for p in sorted((HERE / "suite").glob("*.toml"))}
+    out.update({name: example_path(name) for name in ("process", "rotary")})
+    return out
+
+
+def run(name: str, path: Path, samples: int) -> dict:
+    t0 = time.perf_counter()
+    spec = dobsyn.load_config(path)
+    d = dobsyn.design(spec)
+    c = compare(d, samples=samples, seed=0, tradeoff=False)
+    rows = {m["name"]: m for m in c.methods}
+    base = [rows[b] for b in BASELINES if rows[b]["worst_iae"] is not None]
+    best = min(base, key=lambda m: m["worst_iae"]) if base else None
+    ours = rows["dobsyn"]["worst_iae"]
+    return {"plant": name, "summary": d.plant.summary(), "engine": d.engine,
+            "limits": d.limit_statement(), "rows": {k: rows[k] for k in SHOWN if k in rows},
+            "best_baseline": best["name"] if best else None,
+            "ratio": ours / best["worst_iae"] if best and ours is not None else None,
+            "elapsed_s": time.perf_counter() - t0}
+
+
+def _f(x, fmt=".3g"):
+    return "-" if x is None else format(x, fmt)
+
+
+def table(results: list[dict]) -> str:
+    head = ["| plant | dobsyn (engine) | worst IAE: dobsyn | hinf_dob | convex_dob | pid | "
+            "allpass_dob | conventional_dob | nominal IAE dobsyn | noise gain | RS margin | Ms | "
+            "ratio to best baseline | limits |", "|" + "---|" * 14]
+    lines = list(head)
+    for r in results:
+        rows = r["rows"]
+        dob = rows["dobsyn"]
+        iae = lambda k: _f(rows.get(k, {}).get("worst_iae"), ".4g")
+        lines.append(
+            f"| {r['plant']} | {r['engine']} | {iae('dobsyn')} | {iae('hinf_dob')} | "
+            f"{iae('convex_dob')} | {iae('pid')} | {iae('allpass_dob')} | "
+            f"{iae('conventional_dob')} | {_f(dob.get('nominal_iae'), '.4g')} | "
+            f"{_f(dob['noise_gain'])} | {_f(dob['robust_stability_margin'])} | "
+            f"{_f(dob['sensitivity_peak'])} | {_f(r['ratio'], '.3f')} | {r['limits']} |")
+    return "\n".join(lines) + "\n"
+
+
+def figure(results: list[dict], path: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    x = np.arange(len(results))
+    for k, name in enumerate(SHOWN[1:]):
+        vals = [r["rows"].get(name, {}).get("worst_iae") for r in results]
+        rel = [v / r["rows"]["dobsyn"]["worst_iae"] if v is not None else np.nan
+               for v, r in zip(vals, results)]
+        ax.plot(x + 0.08 * (k - 2), rel, "o", label=name)
+    ax.axhline(1.0, color="k", lw=1)
+    ax.set_yscale("log")
+    ax.set_xticks(x, [r["plant"] for r in results], rotation=60, ha="right", fontsize=8)
+    ax.set_ylabel("worst IAE / dobsyn's (above 1: dobsyn better)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("plant", nargs="*", help="plant names (default: all)")
+    ap.add_argument("--samples", type=int, default=5)
+    ap.add_argument("--out", default=str(HERE / "suite-results"))
+    args = ap.parse_args()
+    known = plants()
+    names = args.plant or list(known)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    results = []
+    for name in names:
+        try:
+            r = run(name, known[name], args.samples)
+        except dobsyn.DobsynError as e:
+            print(f"{name}: {e}", flush=True)
+            continue
+        results.append(r)
+        print(f"{name:16s} {r['engine']:7s} ratio {_f(r['ratio'], '.3f')} "
+              f"({r['best_baseline']}) {r['elapsed_s']:.0f} s", flush=True)
+    md = table(results)
+    print(md)
+    wins = sum(1 for r in results if r["ratio"] is not None and r["ratio"] <= 1.0)
+    print(f"dobsyn at or below the best baseline on {wins} of {len(results)} plants; "
+          f"{time.perf_counter() - t0:.0f} s")
+    (out / "suite.md").write_text(md, encoding="utf-8")
+    (out / "suite.json").write_text(json.dumps(results, indent=1, default=float), encoding="utf-8")
+    figure(results, out / "suite.png")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

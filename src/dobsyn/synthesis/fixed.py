@@ -1,0 +1,93 @@
+"""The fixed-form DOB ``Q = A(s)/(lam s + 1)^rho`` at the limits the user set.
+
+The allpass-corrected textbook filter (docs/method.md section 12): ``Q = A Gr`` with
+``Gr = 1/(lam s + 1)^rho`` and ``R = 1``, so it is a ``Q = A Gr R`` design like the others and
+shares their realisation and certificates.  Its one knob lam is bounded below by the same
+exact limits as every engine, checked on a frequency grid with every sampled member:
+
+* ``max_p max_w |Delta_p(jw) Q(jw)| <= rs_target`` (R3 on the members themselves),
+* ``max_w |Q Pn^{-1}(jw)| <= noise_gain`` (R4), and
+* ``max_w |1 - Q'(jw)| <= ms`` (the nominal sensitivity peak).
+
+All three fall as lam grows (a slower Q), so the smallest admissible lam is found by
+bisection in log lam; which lam is best for the disturbance scenario is decided by the
+caller, who can simulate (:func:`dobsyn.design.design`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import control
+import numpy as np
+
+from ..certificates import characteristic_band, frequency_grid, hinf_norm
+from ..errors import InfeasibleError
+from ..loop import QFilter, sensitivity
+from ..plant import DelayPlant
+from .convex import envelope
+from .hinf import rolloff_filter
+
+__all__ = ["FixedResult", "fixed_form", "smallest_admissible_lam", "LIMIT_GRID_POINTS"]
+
+LIMIT_GRID_POINTS = 3000   #: grid of the limit checks (the certificates refine afterwards)
+
+
+@dataclass(frozen=True)
+class FixedResult:
+    """A fixed-form design in the fields every engine's result has."""
+
+    qfilter: QFilter
+    rolloff: control.TransferFunction
+    lam: float
+    rs_margin: float            #: max_p max_w |Delta_p Q'| on the grid
+    noise_gain: float           #: ||Q Pn^{-1}||_inf
+    sensitivity_peak: float     #: max_w |1 - Q'| on the grid
+    wb: float | None = None
+    gamma: float | None = None
+    pade_order: int | None = None
+    pade_error: float | None = None
+    full_order: int = 0         #: R = 1 has no state
+
+
+def fixed_form(plant: DelayPlant, lam: float, members: Sequence[DelayPlant],
+               w: np.ndarray | None = None) -> FixedResult:
+    """``Q = A/(lam s + 1)^rho`` with its three limit figures (module docstring)."""
+    rho = max(plant.relative_degree, 1)
+    gr = rolloff_filter(lam, rho)
+    qf = QFilter.from_structure(plant, gr, control.tf([1.0], [1.0]))
+    w = frequency_grid(characteristic_band(plant, qf), LIMIT_GRID_POINTS) if w is None else w
+    rs = float(np.max(np.abs(qf.q_resp(w)) * envelope(plant, members, w)))
+    return FixedResult(qf, gr, float(lam), rs, hinf_norm(qf.q_over_pn_factors),
+                       float(np.max(np.abs(sensitivity(qf, w)))))
+
+
+def smallest_admissible_lam(plant: DelayPlant, members: Sequence[DelayPlant], rs_target: float,
+                            noise_gain: float, ms: float, iters: int = 30) -> FixedResult:
+    """The fastest fixed form within every limit (bisection in log lam on a fixed grid).
+
+    Raises :class:`InfeasibleError` naming the limit when even a very slow filter fails.
+    """
+    scale = max([abs(z) for z in plant.rhp_zeros] + [abs(p) for p in plant.poles]
+                + [0.0 if plant.delay_free else 1.0 / plant.delay, 1e-300])
+    lo, hi = 1e-4 / scale, 1e4 / scale
+    w = frequency_grid(characteristic_band(plant), LIMIT_GRID_POINTS)
+    ok = lambda r: (r.rs_margin <= rs_target and r.noise_gain <= noise_gain
+                    and r.sensitivity_peak <= ms)
+    best = fixed_form(plant, hi, members, w)
+    if not ok(best):
+        raise InfeasibleError(
+            f"fixed form: even lam = {hi:.3g} s misses a limit (rs {best.rs_margin:.3g} vs "
+            f"rs_target {rs_target:g}, noise gain {best.noise_gain:.3g} vs {noise_gain:g}, "
+            f"sensitivity peak {best.sensitivity_peak:.3g} vs ms {ms:g})")
+    for _ in range(iters):
+        mid = np.sqrt(lo * hi)
+        r = fixed_form(plant, mid, members, w)
+        if ok(r):
+            hi, best = mid, r
+        else:
+            lo = mid
+        if hi / lo < 1.002:
+            break
+    return best

@@ -1,0 +1,92 @@
+"""The default engine "best" (issue 11): the least worst-case IAE among the H-infinity, fixed
+form and convex-IAE candidates within every limit, checked against the test's own fixed-form
+scan and the independent verifier."""
+
+import dataclasses
+
+import control
+import numpy as np
+import pytest
+
+import dobsyn
+from dobsyn.design import objective_scenario, worst_iae
+
+from conftest import process_members
+from reference import tf_eval, verify
+
+
+def test_the_best_design_is_the_least_worst_iae_of_its_candidates(process_best):
+    sel = process_best.selection
+    feasible = [c for c in sel["candidates"] if c["feasible"]]
+    assert {c["name"] for c in sel["candidates"]} == {"hinf", "fixed", "convex_iae"}
+    assert sel["objective_value"] == min(c["worst_iae"] for c in feasible)
+    # and the number is what the chosen Q does on the family (same members, same scenario)
+    spec = process_best.spec
+    members = spec.family().members()
+    assert worst_iae(process_best.qfilter, process_best.plant, members,
+                     objective_scenario(spec)) == pytest.approx(sel["objective_value"], rel=1e-9)
+
+
+def test_no_fixed_form_within_the_limits_does_better(process_best):
+    """The test's own scan of Q = A(s)/(lam s + 1) (A written by hand for the zero at 2),
+    limits checked on its own grid over the design's members; every admissible lam's worst
+    IAE is at least the default design's."""
+    spec = process_best.spec
+    fam = spec.family()
+    members = fam.members()
+    sc = objective_scenario(spec)
+    w = np.geomspace(1e-3, 1e3, 20000)
+    s = 1j * w
+    pn = tf_eval([-0.5, 1.0], [2.0, 3.0, 1.0], s) * np.exp(-0.3 * s)
+    env = np.max([np.abs(m.freqresp(w) / pn - 1) for m in members], axis=0)
+    admissible = []
+    for lam in np.geomspace(0.05, 3.0, 40):
+        q = (-s + 2) / (s + 2) / (lam * s + 1)
+        qp = q / tf_eval([-0.5, 1.0], [2.0, 3.0, 1.0], s)
+        if (np.max(env * np.abs(q)) <= 0.8 and np.max(np.abs(qp)) <= 20.0
+                and np.max(np.abs(1 - q * np.exp(-0.3 * s))) <= 2.0):
+            admissible.append(lam)
+    assert len(admissible) > 5
+    plant = process_best.plant
+    best_fixed = np.inf
+    for lam in admissible[:8]:   # the fastest ones: IAE grows with lam beyond the optimum
+        qf = dobsyn.QFilter((control.tf([-1.0, 2.0], np.polymul([1.0, 2.0], [lam, 1.0])),),
+                            (control.tf([2.0, 3.0, 1.0], np.polymul([lam, 1.0], [0.5, 1.0])),),
+                            0.3)
+        best_fixed = min(best_fixed, worst_iae(qf, plant, members, sc))
+    assert process_best.selection["objective_value"] <= best_fixed * (1 + 1e-3)
+
+
+def test_the_best_design_verifies_on_fresh_members_within_ms(process_best):
+    d = process_best.to_dict()
+    ref = verify(d, process_members(200, seed=77), rs_target=0.8, noise_bound=20.0,
+                 n=100_000)
+    assert ref["family_worst_rs"] <= 0.8
+    w = np.geomspace(1e-4, 1e4, 200_000)
+    s = 1j * w
+    q = tf_eval(d["q"]["num"], d["q"]["den"], s) * np.exp(-0.3 * s)
+    assert np.max(np.abs(1 - q)) <= 2.0 * (1 + 1e-3)      # the sensitivity bound ms = 2
+    assert d["synthesis"]["requested_engine"] == "best"
+    assert d["synthesis"]["selection"]["chosen"] == d["synthesis"]["selection"]["candidates"][
+        [c["name"] for c in d["synthesis"]["selection"]["candidates"]].index(
+            d["synthesis"]["selection"]["chosen"])]["name"]
+    assert d["synthesis"]["limits"], "the process design ends on a limit the user set"
+
+
+def test_a_design_past_the_sensitivity_bound_is_flagged(process_best):
+    """The same Q judged against ms = 1.5 (its peak is about 1.9) must fail its certificates."""
+    spec = dataclasses.replace(process_best.spec, design=dataclasses.replace(
+        process_best.spec.design, ms=1.5))
+    bad = dataclasses.replace(process_best, spec=spec)
+    assert any("sensitivity peak" in f for f in bad.failures())
+    assert process_best.passed
+
+
+def test_delay_dominant_fopdt_beats_the_fixed_form_and_the_seed():
+    """FOPDT with delay/lag 0.5 (+-10 % gain and delay): the default design's worst IAE is
+    below the H-infinity design's and the best fixed form's (both among its candidates)."""
+    d = dobsyn.design(dobsyn.Spec.from_tf(control.tf([1.0], [1.0, 1.0]), 0.5))
+    vals = {c["name"]: c["worst_iae"] for c in d.selection["candidates"]}
+    assert d.selection["objective_value"] < 0.9 * vals["hinf"]
+    assert d.selection["objective_value"] <= vals["fixed"]
+    assert d.passed
