@@ -189,14 +189,14 @@ def _documented_keys() -> dict[str, list[str]]:
     return out
 
 
-@pytest.mark.parametrize("engine", ["hinf", "convex"])
-def test_design_json_of_both_engines_has_every_documented_key(engine, process_spec):
+@pytest.mark.parametrize("engine", ["best", "hinf", "convex"])
+def test_design_json_of_every_engine_has_every_documented_key(engine, process_spec):
     spec = dataclasses.replace(process_spec, design=dataclasses.replace(
         process_spec.design, engine=engine))
     doc = json.loads(json.dumps(dobsyn.design(spec).to_dict()))
     nullable = {"config_toml", "wb", "pade_order", "pade_error", "gamma", "objective",
                 "objective_value", "basis_size", "basis_pole", "solves", "refinements",
-                "solve_time_s", "fit_order", "recovery_bandwidth", "lambda"}
+                "solve_time_s", "fit_order", "recovery_bandwidth", "lambda", "selection"}
     keys = _documented_keys()
     assert set(keys) >= {"top", "plant", "certificates", "synthesis", "uncertainty"}
     for sec, names in keys.items():

@@ -58,8 +58,9 @@ def _engine_design(design, engine: str):
     was made by that engine, else a new one.  Returns (design, None) or (None, why not)."""
     from .design import design as redesign
     spec = design.spec
-    if spec.design.engine == engine:
-        return design, None
+    if spec.design.engine == engine or (engine == "hinf" and design.engine == "hinf"
+                                        and not spec.design.fixed):
+        return design, None   # engine "best" chose the H-infinity design: the same Q
     try:
         return redesign(dataclasses.replace(spec, design=dataclasses.replace(
             spec.design, engine=engine, objective="bandwidth"))), None
@@ -146,7 +147,7 @@ def compare(design, samples: int | None = None, seed: int | None = None,
             if base is None or (i and base is design):
                 continue
             pts = []
-            for k in (0.25, 0.5, 2.0):
+            for k in (0.5, 2.0):
                 sp = dataclasses.replace(base.spec, design=dataclasses.replace(
                     base.spec.design, noise_gain=noise_limit * k))
                 try:
@@ -187,15 +188,18 @@ def _fmt(x, spec=".4g") -> str:
 
 def markdown_rows(methods: list[dict]) -> list[str]:
     """Table lines for comparison.json method entries, best worst-case IAE first."""
-    head = ["| method | internally stable | RS margin | noise gain | worst IAE | mean IAE | "
-            "worst peak | control RMS | tuning | note |", "|---|---|---|---|---|---|---|---|---|---|"]
+    head = ["| method | internally stable | RS margin | noise gain | Ms | worst IAE | mean IAE | "
+            "worst peak | control RMS | tuning | note |",
+            "|---|---|---|---|---|---|---|---|---|---|---|"]
     order = sorted(methods, key=lambda m: (m["worst_iae"] is None, m["worst_iae"] or 0.0))
     lines = list(head)
     for m in order:
         tuning = ", ".join(f"{k}={_fmt(v, '.3g') if isinstance(v, float) else v}"
                            for k, v in m["tuning"].items())
-        lines.append(f"| {m['name']} | {_fmt(m['internally_stable'])} | "
+        lines.append(f"| {m['name']}{' (default)' if m.get('default') else ''} | "
+                     f"{_fmt(m['internally_stable'])} | "
                      f"{_fmt(m['robust_stability_margin'], '.3f')} | {_fmt(m['noise_gain'], '.3g')} | "
+                     f"{_fmt(m.get('sensitivity_peak'), '.3g')} | "
                      f"{_fmt(m['worst_iae'])} | {_fmt(m['mean_iae'])} | {_fmt(m['worst_peak'])} | "
                      f"{_fmt(m['control_rms'])} | {tuning} | {m['note']} |")
     return lines
