@@ -13,7 +13,6 @@ import scipy.signal
 
 import dobsyn
 from dobsyn.cli import main
-from dobsyn.examples import example_path
 
 from reference import rk4_dob, tf_eval, verify
 from test_design import PROCESS

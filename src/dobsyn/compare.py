@@ -84,10 +84,7 @@ def optimality_gap(hinf, convex) -> dict:
 def _baselines(design, members, env, rs, noise_limit, ms):
     """The fixed-form and PID baselines, each tuned to the user's limits on the same measure."""
     plant, f = design.plant, design.prefilter.f
-    # a numerically absent delay (1e-300 s) must not set lam (1e-303 s: its powers underflow)
-    scale = max([abs(z) for z in plant.rhp_zeros] + [abs(p) for p in plant.poles]
-                + [0.0 if plant.delay_free else 1.0 / plant.delay, 1e-300])
-    lam_lo, lam_hi = 1e-3 / scale, 1e4 / scale
+    lam_lo, lam_hi = 1e-3 / plant.fastest_scale, 1e4 / plant.fastest_scale
     out = []
     limits = f"RS margin {rs:.3g}, noise gain {noise_limit:g} and sensitivity peak {ms:g}"
     for make, name in ((lambda lam: bl.conventional_dob(plant, lam, env, f), "conventional_dob"),

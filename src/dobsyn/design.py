@@ -31,8 +31,8 @@ from .plant import DelayPlant
 from .prefilter import Prefilter, imc_prefilter
 from .simulate import LoopFilters, simulate_batch
 from .synthesis.convex import ConvexOptions, ConvexResult, convex_dob
-from .synthesis.fixed import FixedResult, fixed_form, smallest_admissible_lam
-from .synthesis.hinf import AUTO_ORDER_CAP, HinfOptions, HinfResult, hinf_dob, order_limit
+from .synthesis.fixed import FixedResult, fixed_form, limit_figures, smallest_admissible_lam
+from .synthesis.hinf import HinfOptions, HinfResult, hinf_dob, order_limit
 from .weights import WeightFit, fit_uncertainty_weight, performance_weight, uncertainty_envelope
 
 __all__ = ["Design", "design", "uncertainty_weight", "spec_fingerprint", "verification_members",
@@ -385,7 +385,7 @@ def _best(spec: Spec, plant: DelayPlant, w_t, fitted_on, members):
     cands: list[tuple[str, object, float, str]] = []
 
     def admissible(qf) -> tuple[bool, dict]:
-        r = fixed_form_figures(plant, qf, members)
+        r = limit_figures(plant, qf, members)
         ok = (r["rs_margin"] <= d.rs_target * (1 + 1e-6) and r["noise_gain"] <= d.noise_gain
               * (1 + 1e-6) and r["sensitivity_peak"] <= d.ms * (1 + 1e-3))
         return ok, r
@@ -440,13 +440,3 @@ def _best(spec: Spec, plant: DelayPlant, w_t, fitted_on, members):
     return res, {"objective": "worst_iae", "objective_value": value, "chosen": name,
                  "members": len(fitted_on), "candidates": table, "statement": statement}
 
-
-def fixed_form_figures(plant: DelayPlant, qf: QFilter, members) -> dict:
-    """The three limit figures of any Q (see :mod:`dobsyn.synthesis.fixed`)."""
-    from .certificates import hinf_norm
-    from .loop import sensitivity
-    from .synthesis.convex import envelope
-    w = frequency_grid(characteristic_band(plant, qf), CHECK_POINTS)
-    return {"rs_margin": float(np.max(np.abs(qf.q_resp(w)) * envelope(plant, members, w))),
-            "noise_gain": hinf_norm(qf.q_over_pn_factors),
-            "sensitivity_peak": float(np.max(np.abs(sensitivity(qf, w))))}

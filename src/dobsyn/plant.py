@@ -136,6 +136,13 @@ class DelayPlant:
         return float(np.max(np.abs(self.poles))) if self.order else 1.0
 
     @property
+    def fastest_scale(self) -> float:
+        """The fastest rate of the plant (rad/s): max over |poles|, |RHP zeros| and 1/delay
+        (unless :attr:`delay_free`); the scale the fixed forms' knobs are searched around."""
+        return max([abs(z) for z in self.rhp_zeros] + [abs(p) for p in self.poles]
+                   + [0.0 if self.delay_free else 1.0 / self.delay, 1e-300])
+
+    @property
     def delay_free(self) -> bool:
         """True when ``delay max|p| <= DELAY_FREE``: the delay is numerically none, and
         1/delay must not set a frequency scale."""

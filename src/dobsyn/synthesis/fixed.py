@@ -29,7 +29,8 @@ from ..plant import DelayPlant
 from .convex import envelope
 from .hinf import rolloff_filter
 
-__all__ = ["FixedResult", "fixed_form", "smallest_admissible_lam", "LIMIT_GRID_POINTS"]
+__all__ = ["FixedResult", "fixed_form", "limit_figures", "smallest_admissible_lam",
+           "LIMIT_GRID_POINTS"]
 
 LIMIT_GRID_POINTS = 3000   #: grid of the limit checks (the certificates refine afterwards)
 
@@ -57,10 +58,20 @@ def fixed_form(plant: DelayPlant, lam: float, members: Sequence[DelayPlant],
     rho = max(plant.relative_degree, 1)
     gr = rolloff_filter(lam, rho)
     qf = QFilter.from_structure(plant, gr, control.tf([1.0], [1.0]))
+    fig = limit_figures(plant, qf, members, w)
+    return FixedResult(qf, gr, float(lam), fig["rs_margin"], fig["noise_gain"],
+                       fig["sensitivity_peak"])
+
+
+def limit_figures(plant: DelayPlant, qf: QFilter, members: Sequence[DelayPlant],
+                  w: np.ndarray | None = None) -> dict:
+    """The three limit figures of any Q (module docstring): ``rs_margin`` (members),
+    ``noise_gain`` (exact norm) and ``sensitivity_peak``, on ``w`` (default a grid over the
+    plant's and Q's roots)."""
     w = frequency_grid(characteristic_band(plant, qf), LIMIT_GRID_POINTS) if w is None else w
-    rs = float(np.max(np.abs(qf.q_resp(w)) * envelope(plant, members, w)))
-    return FixedResult(qf, gr, float(lam), rs, hinf_norm(qf.q_over_pn_factors),
-                       float(np.max(np.abs(sensitivity(qf, w)))))
+    return {"rs_margin": float(np.max(np.abs(qf.q_resp(w)) * envelope(plant, members, w))),
+            "noise_gain": hinf_norm(qf.q_over_pn_factors),
+            "sensitivity_peak": float(np.max(np.abs(sensitivity(qf, w))))}
 
 
 def smallest_admissible_lam(plant: DelayPlant, members: Sequence[DelayPlant], rs_target: float,
@@ -69,9 +80,7 @@ def smallest_admissible_lam(plant: DelayPlant, members: Sequence[DelayPlant], rs
 
     Raises :class:`InfeasibleError` naming the limit when even a very slow filter fails.
     """
-    scale = max([abs(z) for z in plant.rhp_zeros] + [abs(p) for p in plant.poles]
-                + [0.0 if plant.delay_free else 1.0 / plant.delay, 1e-300])
-    lo, hi = 1e-4 / scale, 1e4 / scale
+    lo, hi = 1e-4 / plant.fastest_scale, 1e4 / plant.fastest_scale
     w = frequency_grid(characteristic_band(plant), LIMIT_GRID_POINTS)
     ok = lambda r: (r.rs_margin <= rs_target and r.noise_gain <= noise_gain
                     and r.sensitivity_peak <= ms)
