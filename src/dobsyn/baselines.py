@@ -29,6 +29,7 @@ from .certificates import characteristic_band, frequency_grid, winding_number
 from .loop import QFilter
 from .plant import DelayPlant
 from .simulate import LoopFilters
+from .synthesis.fixed import smallest_passing
 from .synthesis.hinf import rolloff_filter
 from .weights import tf_freqresp
 
@@ -234,17 +235,4 @@ def tune(make, lo: float, hi: float, rs_target: float, noise_limit: float,
     """
     ok = lambda m: (m.robust_stability_margin <= rs_target and m.noise_gain <= noise_limit
                     and not m.sensitivity_peak > ms)
-    m_hi = make(hi)
-    if not ok(m_hi):
-        return m_hi, False
-    best = m_hi
-    for _ in range(iters):
-        mid = np.sqrt(lo * hi)
-        m = make(mid)
-        if ok(m):
-            hi, best = mid, m
-        else:
-            lo = mid
-        if hi / lo < 1.001:
-            break
-    return best, True
+    return smallest_passing(make, ok, lo, hi, iters)

@@ -30,7 +30,7 @@ from .convex import envelope
 from .hinf import rolloff_filter
 
 __all__ = ["FixedResult", "fixed_form", "limit_figures", "smallest_admissible_lam",
-           "LIMIT_GRID_POINTS"]
+           "smallest_passing", "LIMIT_GRID_POINTS"]
 
 LIMIT_GRID_POINTS = 3000   #: grid of the limit checks (the certificates refine afterwards)
 
@@ -84,19 +84,30 @@ def smallest_admissible_lam(plant: DelayPlant, members: Sequence[DelayPlant], rs
     w = frequency_grid(characteristic_band(plant), LIMIT_GRID_POINTS)
     ok = lambda r: (r.rs_margin <= rs_target and r.noise_gain <= noise_gain
                     and r.sensitivity_peak <= ms)
-    best = fixed_form(plant, hi, members, w)
-    if not ok(best):
+    best, found = smallest_passing(lambda lam: fixed_form(plant, lam, members, w), ok, lo, hi,
+                                   iters, 1.002)
+    if not found:
         raise InfeasibleError(
             f"fixed form: even lam = {hi:.3g} s misses a limit (rs {best.rs_margin:.3g} vs "
             f"rs_target {rs_target:g}, noise gain {best.noise_gain:.3g} vs {noise_gain:g}, "
             f"sensitivity peak {best.sensitivity_peak:.3g} vs ms {ms:g})")
+    return best
+
+
+def smallest_passing(make, ok, lo: float, hi: float, iters: int = 40, ratio: float = 1.001):
+    """Bisection in log knob for the smallest value in [lo, hi] whose ``make(knob)`` passes
+    ``ok`` (which must be monotone: passing from some knob upward).  Returns
+    ``(result, True)``, or ``(make(hi), False)`` when even ``hi`` fails."""
+    best = make(hi)
+    if not ok(best):
+        return best, False
     for _ in range(iters):
         mid = np.sqrt(lo * hi)
-        r = fixed_form(plant, mid, members, w)
+        r = make(mid)
         if ok(r):
             hi, best = mid, r
         else:
             lo = mid
-        if hi / lo < 1.002:
+        if hi / lo < ratio:
             break
-    return best
+    return best, True
