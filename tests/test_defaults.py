@@ -259,3 +259,21 @@ def test_from_tf_bad_input_names_the_field(kwargs, field):
     with pytest.raises(dobsyn.InputError) as e:
         dobsyn.Spec.from_tf(control.tf([1.0], [1.0, 1.0]), 0.1, **kwargs)
     assert e.value.field == field
+
+
+def test_convex_basis_auto_moves_to_the_larger_basis_when_the_first_fails(monkeypatch,
+                                                                          process_spec):
+    """basis_size = "auto": when the 12-function basis cannot meet the constraints (forced
+    here), the 24-function one is tried; a fixed basis_size is not retried."""
+    from dobsyn.synthesis import convex
+    solve = convex._Problem.solve
+    monkeypatch.setattr(convex._Problem, "solve", lambda self, *a, **k: (
+        (None, float("inf")) if self.opts.basis_size == 12 else solve(self, *a, **k)))
+    fam = process_spec.family()
+    opts = convex.ConvexOptions(objective="iae", disturbance=process_spec.simulation.disturbance)
+    res = convex.convex_dob(fam.nominal, fam.members(), opts)
+    assert res.full_order == 24 and res.coefficients.size == 25
+    with pytest.raises(dobsyn.InfeasibleError):
+        convex.convex_dob(fam.nominal, fam.members(), dataclasses.replace(opts, basis_size=12))
+    assert dobsyn.loads_config("[plant]\nnum = [1.0]\nden = [1.0, 1.0]\n[design]\n"
+                               'basis_size = "auto"\n').design.basis_size is None

@@ -53,7 +53,7 @@ class DesignSpec:
     performance_weight: control.TransferFunction | None = None  #: user W_S: bandwidth fixed
     engine: str = "best"            #: "best", "hinf" (docs/method.md section 3) or "convex"
     objective: str = "bandwidth"    #: convex engine: "bandwidth", "ise" or "iae"
-    basis_size: int = 12            #: convex engine: Laguerre functions
+    basis_size: int | None = None   #: convex engine: Laguerre functions; None = "auto"
     basis_pole: float | None = None #: convex engine: Laguerre pole, rad/s
 
     @property
@@ -369,7 +369,8 @@ def _design(t: Mapping[str, Any]) -> DesignSpec:
         performance_weight=(_tf(t["performance_weight"], "design.performance_weight")
                             if "performance_weight" in t else None),
         engine=engine, objective=objective,
-        basis_size=_integer(t.get("basis_size", d.basis_size), "design.basis_size", 1, 80),
+        basis_size=(None if t.get("basis_size", "auto") == "auto"
+                    else _integer(t["basis_size"], "design.basis_size", 1, 80)),
         basis_pole=None if pole is None else _number(pole, "design.basis_pole", positive=True))
 
 

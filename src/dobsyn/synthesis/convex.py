@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import time
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Sequence
 
 import control
@@ -57,6 +57,7 @@ __all__ = ["ConvexOptions", "ConvexResult", "convex_dob", "laguerre_ss", "laguer
 SENS_LEVEL = 1 / np.sqrt(2)
 IAE_POINTS = 3000   #: time samples of the IAE objective (a linear programme of this size)
 MARGIN = 0.97   #: constraints are imposed at this fraction of their bounds, then tightened
+AUTO_BASIS = (12, 24)   #: basis sizes tried in turn for basis_size = "auto"
 
 
 @dataclass(frozen=True)
@@ -64,7 +65,7 @@ class ConvexOptions:
     rs_target: float = 0.8
     noise_gain: float = 20.0
     objective: str = "bandwidth"            #: "bandwidth" or "ise"
-    basis_size: int = 12                    #: N Laguerre functions (plus the constant)
+    basis_size: int | None = None           #: N Laguerre functions; None = "auto" (AUTO_BASIS)
     basis_pole: float | None = None         #: p (rad/s); None = the bandwidth scale
     grid_points: int = 400
     max_order: int | None = None            #: order limit of Q; None = "auto"
@@ -377,9 +378,17 @@ def convex_dob(plant: DelayPlant, members: Sequence[DelayPlant],
                verify_members: Sequence[DelayPlant] | None = None) -> ConvexResult:
     """Convex DOB design (module docstring); members are the family's sampled plants the
     constraints hold for, ``verify_members`` (default: the same) those re-checked after
-    reduction on a dense grid."""
+    reduction on a dense grid.  ``basis_size = None`` tries :data:`AUTO_BASIS` in turn until
+    one meets every constraint after reduction."""
     if opts.objective not in ("bandwidth", "ise", "iae"):
         raise ValueError(f"unknown objective {opts.objective!r}")
+    if opts.basis_size is None:
+        for n in AUTO_BASIS:
+            try:
+                return convex_dob(plant, members, replace(opts, basis_size=n), verify_members)
+            except InfeasibleError as e:
+                last = e
+        raise last
     t0 = time.perf_counter()
     prob = _Problem(plant, members, opts)
     w_dense = frequency_grid(prob.band, 3000)
