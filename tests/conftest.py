@@ -1,3 +1,11 @@
+import os
+
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    # one pytest worker per core: a worker's BLAS and numba threads would only contend with
+    # the other workers (set before numpy and numba are imported)
+    for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+        os.environ.setdefault(_var, "1")
+
 import dataclasses
 import itertools
 
