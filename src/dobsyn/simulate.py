@@ -28,6 +28,7 @@ together in arrays of shape (members, states).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import os
 import sys
@@ -35,6 +36,7 @@ from concurrent.futures import Executor
 from dataclasses import dataclass
 from typing import Mapping, Sequence
 
+import control
 import numba
 import numpy as np
 
@@ -102,17 +104,22 @@ class _PlantBank:
         S, n = len(plants), max(1, max(p.order for p in plants))
         bank = cls(np.zeros((S, n, n)), np.zeros((S, 4, n)), np.zeros((S, n)), np.zeros(S))
         for i, p in enumerate(plants):
-            a, b, c, d = ss_realization(p.tf)
-            bank.d[i] = d[0, 0]
-            k = a.shape[0]
-            if k == 0:
-                continue
-            phi, g0, g1 = discretize_foh(a, b, dt)
-            _, ga, gb = discretize_zoh_split(a, b, dt, frac[i])
-            bank.phi[i, :k, :k] = phi
-            bank.g[i, :, :k] = np.stack([g0[:, 0], g1[:, 0], ga[:, 0], gb[:, 0]])
-            bank.c[i, :k] = c[0]
+            phi, g, c, d = _member_steps(tuple(p.num), tuple(p.den), dt, float(frac[i]))
+            k = phi.shape[0]
+            bank.phi[i, :k, :k], bank.g[i, :, :k], bank.c[i, :k], bank.d[i] = phi, g, c, d
         return bank
+
+
+@functools.lru_cache(maxsize=4096)
+def _member_steps(num: tuple, den: tuple, dt: float, frac: float):
+    """One member's ``(Phi, [G0, G1, Ga, Gb], c, d)``: cached, because a tuning run simulates
+    the same members for every candidate filter (hundreds of times)."""
+    a, b, c, d = ss_realization(control.tf(list(num), list(den)))
+    if a.shape[0] == 0:
+        return np.zeros((0, 0)), np.zeros((4, 0)), np.zeros(0), float(d[0, 0])
+    phi, g0, g1 = discretize_foh(a, b, dt)
+    _, ga, gb = discretize_zoh_split(a, b, dt, frac)
+    return phi, np.stack([g0[:, 0], g1[:, 0], ga[:, 0], gb[:, 0]]), c[0], float(d[0, 0])
 
 
 @dataclass(frozen=True)

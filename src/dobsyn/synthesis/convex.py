@@ -58,6 +58,10 @@ SENS_LEVEL = 1 / np.sqrt(2)
 IAE_POINTS = 3000   #: time samples of the IAE objective (a linear programme of this size)
 MARGIN = 0.97   #: constraints are imposed at this fraction of their bounds, then tightened
 AUTO_BASIS = (12, 24)   #: basis sizes tried in turn for basis_size = "auto"
+TIGHTEN = 0.98         #: the least tightening of the bounds after a failed reduction
+TIGHTEN_FLOOR = 0.85   #: the most, in one refinement
+#: the bandwidths (x the bandwidth scale) that bracket the largest feasible one
+BRACKET_GRID = np.logspace(-3, 1, 9)
 
 
 @dataclass(frozen=True)
@@ -294,20 +298,27 @@ class _Problem:
     def check(self, qf: QFilter, wb: float | None, w_dense: np.ndarray, env: np.ndarray
               ) -> tuple[bool, list]:
         """Every constraint on the dense grid (``env`` the members' envelope there); returns
-        (ok, frequencies where one fails)."""
+        (ok, frequencies where one fails, excess): ``excess`` is each constraint's figure
+        over its bound (RS, noise gain, sensitivity), above 1 where it fails."""
         o = self.opts
         q = qf.q_resp(w_dense)
-        bad = list(w_dense[np.abs(q) * env > o.rs_target])
+        rs = np.abs(q) * env
+        bad = list(w_dense[rs > o.rs_target])
         qp = np.abs(qf.q_over_pn_resp(w_dense))
         bad += list(w_dense[qp > o.noise_gain])
         s = np.abs(1 - q * np.exp(-1j * w_dense * self.plant.delay))
+        sens = 0.0
         if o.objective == "bandwidth" and wb is not None:
-            bad += list(w_dense[(w_dense <= wb) & (s > SENS_LEVEL * (1 + 1e-9))])
+            low = w_dense <= wb
+            bad += list(w_dense[low & (s > SENS_LEVEL * (1 + 1e-9))])
+            sens = float(np.max(s[low], initial=0.0)) / SENS_LEVEL
         if o.objective == "iae":
             bad += list(w_dense[s > o.ms])
+            sens = float(np.max(s)) / o.ms
         noise = hinf_norm(qf.q_over_pn_factors)
         stable = np.all(np.real(qf.q_factors[2].poles()) < 0)
-        return (not bad and noise <= o.noise_gain * (1 + 1e-6) and bool(stable)), bad
+        excess = np.array([np.max(rs) / o.rs_target, max(noise, np.max(qp)) / o.noise_gain, sens])
+        return (not bad and noise <= o.noise_gain * (1 + 1e-6) and bool(stable)), bad, excess
 
 
 def _lsim(sys: control.TransferFunction, u: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -338,7 +349,8 @@ def _reduce(prob: _Problem, c: np.ndarray, wb, w_dense, env_dense):
     """Smallest R (balanced truncation of the Laguerre realisation, DC matched) that keeps
     every constraint on the dense grid and the objective: for "bandwidth" the sensitivity
     bound up to wb is one of the constraints; for "ise" the ISE may grow by reduction_tol
-    (relative).  Returns (QFilter, R) or (None, frequencies where constraints failed)."""
+    (relative).  Returns (QFilter, R), or (None, (frequencies where constraints failed, the
+    excess of the highest order tried: :meth:`_Problem.check`))."""
     o = prob.opts
     fixed = structure_order(prob.plant)
     r_full = _r_ss(c, prob.p)
@@ -348,7 +360,7 @@ def _reduce(prob: _Problem, c: np.ndarray, wb, w_dense, env_dense):
                             prob.w)
     elif o.objective == "iae":
         iae_full = prob.nominal_iae(prob.qfilter(r_full))
-    last_bad: list = []
+    last_bad: tuple = ([], np.ones(3))
     for n in range(1, min(max(order_limit(o.max_order) - fixed, 1), r_full.nstates) + 1):
         try:
             with warnings.catch_warnings():
@@ -364,13 +376,28 @@ def _reduce(prob: _Problem, c: np.ndarray, wb, w_dense, env_dense):
         if o.objective == "ise" and ise_step(prob.plant, qf.q_resp(prob.w), prob.w) > (
                 1 + o.reduction_tol) * ise_full:
             continue
-        ok, bad = prob.check(qf, wb, w_dense, env_dense)
+        ok, bad, excess = prob.check(qf, wb, w_dense, env_dense)
         if ok and o.objective == "iae" and prob.nominal_iae(qf) > (1 + o.reduction_tol) * iae_full:
             continue
         if ok:
             return qf, r
-        last_bad = bad
+        last_bad = (bad, excess)
     return None, last_bad
+
+
+def _bracket(feasible, grid: np.ndarray) -> tuple[float | None, float | None]:
+    """``(lo, hi)``: adjacent points of the increasing ``grid``, ``lo`` the largest feasible
+    and ``hi`` the next (None beyond the ends), searched outward from the middle point:
+    feasibility falls with the bandwidth, and the edge lies near the middle (the bandwidth
+    scale), so this takes two or three programmes where a scan from below takes six."""
+    i = len(grid) // 2
+    if feasible(grid[i]):
+        while i + 1 < len(grid) and feasible(grid[i + 1]):
+            i += 1
+        return float(grid[i]), (float(grid[i + 1]) if i + 1 < len(grid) else None)
+    while i > 0 and not feasible(grid[i - 1]):
+        i -= 1
+    return (float(grid[i - 1]) if i > 0 else None), float(grid[i])
 
 
 def convex_dob(plant: DelayPlant, members: Sequence[DelayPlant],
@@ -396,13 +423,8 @@ def convex_dob(plant: DelayPlant, members: Sequence[DelayPlant],
 
     wb = opts.bandwidth
     if opts.objective == "bandwidth" and wb is None:
-        lo, hi = None, None
-        for cand in prob.w_lim * np.logspace(-3, 1, 9):
-            c, _ = prob.solve(cand, feasibility=True)
-            if c is None:
-                hi = cand
-                break
-            lo = cand
+        lo, hi = _bracket(lambda wb: prob.solve(wb, feasibility=True)[0] is not None,
+                          prob.w_lim * BRACKET_GRID)
         if lo is None:
             raise InfeasibleError("convex engine: no Q meets the RS target and noise bound even at "
                                   f"bandwidth {prob.w_lim * 1e-3:.3g} rad/s")
@@ -426,8 +448,8 @@ def convex_dob(plant: DelayPlant, members: Sequence[DelayPlant],
             qf, r = _reduce(prob, c, wb, w_dense, env_dense)
         else:
             qf = prob.qfilter(r_full)
-            ok, bad = prob.check(qf, wb, w_dense, env_dense)
-            qf, r = (qf, r_full) if ok else (None, bad)
+            ok, bad, excess = prob.check(qf, wb, w_dense, env_dense)
+            qf, r = (qf, r_full) if ok else (None, (bad, excess))
         if qf is not None:
             rs = float(np.max(np.abs(qf.q_resp(w_dense)) * env_dense))
             if opts.objective == "ise":
@@ -439,10 +461,14 @@ def convex_dob(plant: DelayPlant, members: Sequence[DelayPlant],
                                 int(prob.w.size), rs, hinf_norm(qf.q_over_pn_factors),
                                 objective=opts.objective)
         # a constraint was lost between the grid points or by the reduction: refine, tighten
-        prob.add_points(r)
-        prob.scale_rs *= 0.98
-        prob.scale_noise *= 0.98
-        prob.scale_sens *= 0.98
+        bad, excess = r
+        prob.add_points(bad)
+        # tighten each bound by what the reduced filter exceeds it by (at least TIGHTEN):
+        # a reduction that overshoots the noise gain by 15 % is not cured by 2 % steps
+        step = np.clip(1.0 / np.maximum(excess, 1e-300), TIGHTEN_FLOOR, TIGHTEN)
+        prob.scale_rs *= step[0]
+        prob.scale_noise *= step[1]
+        prob.scale_sens *= step[2]
         if opts.objective == "bandwidth" and opts.bandwidth is None:
             wb *= 0.97      # the maximised bandwidth edge is the hardest part to reduce
     raise InfeasibleError(f"max_order: convex engine: no Q of order <= "
