@@ -15,7 +15,8 @@ import time
 import dobsyn
 from dobsyn.design import verification_members
 from dobsyn.examples import example_path
-from dobsyn.synthesis.convex import ConvexOptions, _Problem
+from dobsyn.options import DesignSpec
+from dobsyn.synthesis.convex import _Problem
 
 
 def main():
@@ -26,7 +27,7 @@ def main():
     print(" basis  grid   solve s   objective")
     for n in (4, 8, 12, 16, 24):
         for g in (200, 400, 800):
-            prob = _Problem(plant, members, ConvexOptions(basis_size=n, grid_points=g))
+            prob = _Problem(plant, members, DesignSpec(basis_size=n, grid_points=g))
             t0 = time.perf_counter()
             _, val = prob.solve(0.5)
             print(f"{n:6d} {g:5d} {time.perf_counter() - t0:9.3f}   {val:.4f}")

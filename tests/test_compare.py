@@ -62,7 +62,7 @@ def test_pid_unstable_member_detected(process_design):
     sc = dobsyn.Scenario(t_final=60.0, dt=1e-3)
     r = simulate_batch(m.filters, d.plant, members, sc)
     flagged = [int(i) for i in m.note.split("[")[1].rstrip("]").split(",")]
-    assert [i for i, x in enumerate(r.metrics) if not x["stable"]] == flagged
+    assert list(np.flatnonzero(~r.metrics["stable"])) == flagged
 
 
 @pytest.fixture(scope="module")

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 import dobsyn
-from dobsyn.synthesis.convex import ConvexOptions, convex_dob, laguerre_freqresp, laguerre_ss
+from dobsyn.options import DesignSpec
+from dobsyn.synthesis.convex import convex_dob, laguerre_freqresp, laguerre_ss
 
 from conftest import process_members
 from reference import tf_eval, verify
@@ -48,8 +49,8 @@ def test_laguerre_chain_realises_the_basis():
 @pytest.fixture(scope="module")
 def ise_runs():
     plant = _fopdt()
-    opts = ConvexOptions(objective="ise", noise_gain=1e5, rolloff_frequency=400.0,
-                         basis_pole=4.0, reduce=False, grid_points=600)
+    opts = DesignSpec(objective="ise", noise_gain=1e5, rolloff_frequency=400.0,
+                      basis_pole=4.0, reduce=False, grid_points=600)
     return {n: convex_dob(plant, [plant], dataclasses.replace(opts, basis_size=n))
             for n in (1, 2, 4, 8, 16, 32)}
 

@@ -273,10 +273,12 @@ def test_convex_basis_auto_moves_to_the_larger_basis_when_the_first_fails(monkey
     monkeypatch.setattr(convex._Problem, "solve", lambda self, *a, **k: (
         (None, float("inf")) if self.opts.basis_size == 12 else solve(self, *a, **k)))
     fam = process_spec.family()
-    opts = convex.ConvexOptions(objective="iae", disturbance=process_spec.simulation.disturbance)
-    res = convex.convex_dob(fam.nominal, fam.members(), opts)
+    opts = dobsyn.DesignSpec(objective="iae")
+    sc = dobsyn.Scenario(disturbance=process_spec.simulation.disturbance)
+    res = convex.convex_dob(fam.nominal, fam.members(), opts, scenario=sc)
     assert res.full_order == 24 and res.coefficients.size == 25
     with pytest.raises(dobsyn.InfeasibleError):
-        convex.convex_dob(fam.nominal, fam.members(), dataclasses.replace(opts, basis_size=12))
+        convex.convex_dob(fam.nominal, fam.members(), dataclasses.replace(opts, basis_size=12),
+                          scenario=sc)
     assert dobsyn.loads_config("[plant]\nnum = [1.0]\nden = [1.0, 1.0]\n[design]\n"
                                'basis_size = "auto"\n').design.basis_size is None

@@ -12,7 +12,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "dobsyn"
 LAYERS = [
     {"errors", "files", "examples"},
     {"lti", "expr"},
-    {"plant", "models", "weights", "family", "loop", "scenario", "config"},
+    {"options", "plant", "models", "weights", "family", "loop", "scenario", "config"},
     {"synthesis", "synthesis.hinf", "synthesis.convex", "synthesis.fixed", "synthesis.fsp",
      "prefilter"},
     {"certificates", "digital", "simulate"},

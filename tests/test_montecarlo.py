@@ -31,8 +31,8 @@ def test_streamed_metrics_equal_the_full_simulation(setup):
     assert mc.summary() == pytest.approx(full.summary(), rel=1e-12)
     recs = mc.to_records()
     assert [r["params"] for r in recs] == full.params
-    for r, m in zip(recs, full.metrics):
-        for k, v in m.items():
+    for r, m in zip(recs, full.to_records()):
+        for k, v in m["metrics"].items():
             assert r["metrics"][k] == pytest.approx(v, rel=1e-12) if v is not None \
                 else r["metrics"][k] is None
 

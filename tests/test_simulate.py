@@ -124,17 +124,17 @@ def test_metrics_hand_checkable_signals():
     e = np.exp(-t)
     m = run_metrics(t, np.vstack([e, np.where((t >= 1) & (t < 3), 2.0, 0.0)]), np.zeros_like(t),
                     np.vstack([np.full_like(t, 0.5), -np.ones_like(t)]), t_dist=0.0)
-    assert m[0]["iae"] == pytest.approx(1 - np.exp(-20), rel=1e-6)
-    assert m[0]["ise"] == pytest.approx(0.5 * (1 - np.exp(-40)), rel=1e-6)
-    assert m[0]["peak"] == pytest.approx(1.0)
-    assert m[0]["settling_time"] == pytest.approx(np.log(20), abs=2e-3)
-    assert m[0]["u_rms"] == pytest.approx(0.5) and m[0]["u_peak"] == pytest.approx(0.5)
-    assert m[0]["stable"]
-    assert m[1]["iae"] == pytest.approx(4.0, abs=5e-3) and m[1]["peak"] == 2.0
+    assert m["iae"][0] == pytest.approx(1 - np.exp(-20), rel=1e-6)
+    assert m["ise"][0] == pytest.approx(0.5 * (1 - np.exp(-40)), rel=1e-6)
+    assert m["peak"][0] == pytest.approx(1.0)
+    assert m["settling_time"][0] == pytest.approx(np.log(20), abs=2e-3)
+    assert m["u_rms"][0] == pytest.approx(0.5) and m["u_peak"][0] == pytest.approx(0.5)
+    assert m["stable"][0]
+    assert m["iae"][1] == pytest.approx(4.0, abs=5e-3) and m["peak"][1] == 2.0
     grow = run_metrics(t, np.exp(0.3 * t)[None, :], np.zeros_like(t), np.zeros((1, t.size)), 0.0)
-    assert not grow[0]["stable"]
+    assert not grow["stable"][0]
     blow = run_metrics(t, np.full((1, t.size), np.inf), np.zeros_like(t), np.zeros((1, t.size)), 0.0)
-    assert not blow[0]["stable"] and blow[0]["iae"] == float("inf")
+    assert not blow["stable"][0] and blow["iae"][0] == float("inf")
 
 
 def hand_loop(plant, lam):
@@ -151,11 +151,11 @@ def test_iae_pure_delay_and_first_order(num, den):
     plant = dobsyn.DelayPlant.from_coefficients(num, den, tau)
     sc = Scenario(t_final=40.0, dt=1e-3, disturbance=(Signal("step", time=1.0, value=dv),))
     r = simulate_batch(hand_loop(plant, lam), plant, [plant], sc)
-    assert r.metrics[0]["iae"] == pytest.approx(dv * (tau + lam), rel=1e-5)
+    assert r.metrics["iae"][0] == pytest.approx(dv * (tau + lam), rel=1e-5)
     assert np.min(r.y[0]) >= -1e-12                     # y >= 0, so IAE is its area
     if den == [1.0]:                                    # pure delay: y = d on [t0 + tau, t0 + 2 tau)
-        assert r.metrics[0]["peak"] == pytest.approx(dv, rel=1e-9)
-    assert r.metrics[0]["stable"]
+        assert r.metrics["peak"][0] == pytest.approx(dv, rel=1e-9)
+    assert r.metrics["stable"][0]
 
 
 def test_noise_reproducible_and_chunking_invariant(process_design, filters):
@@ -179,7 +179,7 @@ def test_process_pool_executor_gives_the_same_result(process_design, filters):
     with ProcessPoolExecutor(max_workers=2) as ex:
         remote = simulate_batch(filters, d.plant, plants, sc, executor=ex, chunk=3)
     np.testing.assert_array_equal(local.y, remote.y)
-    assert local.metrics == remote.metrics
+    assert local.to_records() == remote.to_records()
 
 
 def test_diverging_member_reported_not_raised(process_design, filters):
@@ -187,7 +187,7 @@ def test_diverging_member_reported_not_raised(process_design, filters):
     far = plant_of(process_plant(K=3.0, Tz=1.5, T1=0.3, T2=2.0, tau=1.2))
     sc = Scenario(t_final=40.0, dt=1e-3, disturbance=STEP_D)
     r = simulate_batch(filters, d.plant, [d.plant, far], sc)
-    assert r.metrics[0]["stable"] and not r.metrics[1]["stable"]
+    assert r.metrics["stable"][0] and not r.metrics["stable"][1]
     assert r.summary()["fraction_stable"] == 0.5
 
 
@@ -269,5 +269,5 @@ def test_saturation_limits_the_applied_command_and_recovers(process_design, filt
     sat = simulate_batch(filters, d.plant, [d.plant], sc)
     assert np.max(free.u[0]) > 0.3
     assert np.max(sat.u[0]) <= 0.2 + 1e-12
-    assert sat.metrics[0]["stable"] and abs(sat.y[0, -1]) < 1e-3
-    assert sat.metrics[0]["iae"] != pytest.approx(free.metrics[0]["iae"], rel=1e-3)
+    assert sat.metrics["stable"][0] and abs(sat.y[0, -1]) < 1e-3
+    assert sat.metrics["iae"][0] != pytest.approx(free.metrics["iae"][0], rel=1e-3)

@@ -89,7 +89,7 @@ def _cmd_simulate(args) -> int:
         samples = res.to_records()
     else:
         res = run_simulation(filters, spec, args.samples, args.seed, progress=True)
-        samples = [{"params": p, "metrics": m} for p, m in zip(res.params, res.metrics)]
+        samples = res.to_records()
     elapsed = time.perf_counter() - t0
     names = spec.family().names
     summary = res.summary()

@@ -13,6 +13,7 @@ each point giving (noise gain, worst-case IAE).
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,12 +23,57 @@ from .design import tuning_cost
 from .errors import InfeasibleError
 from .simulate import SimulationResult, family_run_params, simulate_batch
 
-__all__ = ["Comparison", "compare", "markdown_table", "markdown_rows"]
+__all__ = ["Comparison", "MethodRow", "compare", "markdown_table", "markdown_rows"]
+
+
+@dataclass(frozen=True)
+class MethodRow(Mapping):
+    """One method of the comparison: its limit figures (:class:`dobsyn.baselines.Method`)
+    and what its simulation over the members gave (None where it was not simulated).
+
+    A read-only mapping with the keys of comparison.json's ``methods`` entries, so
+    ``row.worst_iae`` and ``row["worst_iae"]`` are the same figure.
+    """
+
+    name: str
+    default: bool
+    tuning: dict
+    internally_stable: bool
+    robust_stability_margin: float | None
+    noise_gain: float | None
+    sensitivity_peak: float | None
+    note: str
+    worst_iae: float | None = None       #: worst IAE over the stable members
+    mean_iae: float | None = None
+    nominal_iae: float | None = None
+    worst_peak: float | None = None      #: worst peak deviation after the disturbance
+    control_rms: float | None = None     #: mean over the members of the command's RMS
+    fraction_stable: float | None = None
+
+    def __getitem__(self, key: str):
+        if key not in _ROW_KEYS:
+            raise KeyError(key)
+        return getattr(self, key)
+
+    def __iter__(self):
+        return iter(_ROW_KEYS)
+
+    def __len__(self) -> int:
+        return len(_ROW_KEYS)
+
+    def to_dict(self) -> dict:
+        """The comparison.json entry."""
+        return {k: getattr(self, k) for k in _ROW_KEYS}
+
+
+_ROW_KEYS = tuple(f.name for f in dataclasses.fields(MethodRow))
 
 
 @dataclass(frozen=True)
 class Comparison:
-    methods: list[dict]                    #: one entry per method (comparison.json schema)
+    """Every method's row, fronts and simulations on the design's family (:func:`compare`)."""
+
+    methods: list[MethodRow]               #: one row per method, dobsyn's first
     tradeoff: dict[str, list[dict]]        #: name -> [{knob, noise_gain, worst_iae}]
     results: dict[str, SimulationResult]   #: name -> simulation (not serialised)
     rs_margin: float
@@ -35,23 +81,21 @@ class Comparison:
     optimality_gap: dict | None = None     #: H-infinity against the convex optimum
 
     def to_dict(self) -> dict:
+        """comparison.json's content."""
         return {"rs_margin": self.rs_margin, "noise_limit": self.noise_limit,
-                "methods": self.methods, "tradeoff": self.tradeoff,
+                "methods": [m.to_dict() for m in self.methods], "tradeoff": self.tradeoff,
                 "optimality_gap": self.optimality_gap}
 
 
-def _metrics(m: bl.Method, res: SimulationResult | None) -> dict:
-    out = m.to_dict()
+def _metrics(m: bl.Method, res: SimulationResult | None) -> MethodRow:
+    row = MethodRow(**m.to_dict())
     if res is None:
-        out.update(worst_iae=None, mean_iae=None, nominal_iae=None, worst_peak=None,
-                   control_rms=None, fraction_stable=None)
-        return out
+        return row
     s = res.summary()
-    out.update(worst_iae=s["worst_iae"], mean_iae=s["mean_iae"], nominal_iae=s["nominal_iae"],
-               worst_peak=s["worst_peak"],
-               control_rms=float(np.mean([x["u_rms"] for x in res.metrics])),
-               fraction_stable=s["fraction_stable"])
-    return out
+    return dataclasses.replace(row, worst_iae=s["worst_iae"], mean_iae=s["mean_iae"],
+                               nominal_iae=s["nominal_iae"], worst_peak=s["worst_peak"],
+                               control_rms=float(np.mean(res.metrics["u_rms"])),
+                               fraction_stable=s["fraction_stable"])
 
 
 def _engine_design(design, engine: str):

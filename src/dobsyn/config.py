@@ -20,6 +20,7 @@ import numpy as np
 
 from . import __version__
 from .errors import InputError
+from .options import DesignSpec
 from .family import RELATIVE_NOMINAL, RESERVED, PlantFamily, PlantModel, relative_intervals
 from .plant import DelayPlant
 from .scenario import Scenario, Signal
@@ -42,31 +43,6 @@ DEFAULT_RELATIVE = {"gain": 0.1, "delay": 0.1}
 #: the design engines: the least worst-case IAE among the others' designs, the source's
 #: H-infinity method, the convex Laguerre programme, the fixed form A/(lam s + 1)^rho
 ENGINES = ("best", "hinf", "convex", "fixed")
-
-
-@dataclass(frozen=True)
-class DesignSpec:
-    """``[design]``: what the synthesis aims at (docs/method.md sections 2-3)."""
-
-    bandwidth: float | None = None   #: None = "max": maximise under the RS target
-    rs_target: float = 0.8
-    noise_gain: float = 20.0
-    max_order: int | None = None    #: None = "auto": raised up to AUTO_ORDER_CAP as needed
-    disturbance_frequencies: tuple[float, ...] = ()
-    peak: float = 20.0
-    ms: float = 2.0
-    es: float = 1e-4
-    rolloff_frequency: float | None = None
-    performance_weight: control.TransferFunction | None = None  #: user W_S: bandwidth fixed
-    engine: str = "best"            #: "best", "hinf" (docs/method.md section 3), "convex", "fixed"
-    objective: str = "bandwidth"    #: convex engine: "bandwidth", "ise" or "iae"
-    basis_size: int | None = None   #: convex engine: Laguerre functions; None = "auto"
-    basis_pole: float | None = None #: convex engine: Laguerre pole, rad/s
-
-    @property
-    def fixed(self) -> bool:
-        """True when the bandwidth is not searched (fixed wb or a user W_S)."""
-        return self.bandwidth is not None or self.performance_weight is not None
 
 
 @dataclass(frozen=True)

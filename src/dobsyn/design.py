@@ -29,12 +29,12 @@ from .loop import LoopFilters, QFilter
 from .plant import DelayPlant
 from .prefilter import Prefilter, imc_prefilter
 from .simulate import worst_iae as worst_case_iae
-from .synthesis.convex import AUTO_BASIS, ConvexOptions, ConvexResult, convex_dob
+from .synthesis.convex import AUTO_BASIS, ConvexResult, convex_dob
 from .synthesis.convex import envelope
 from .synthesis.fixed import (LIMIT_GRID_POINTS, FixedResult, fixed_form, least_cost_upward,
                               limit_figures, limit_slack, smallest_admissible_lam)
 from .synthesis.fsp import FspResult, best_fsp
-from .synthesis.hinf import HinfOptions, HinfResult, hinf_dob, order_limit
+from .synthesis.hinf import HinfResult, hinf_dob, order_limit
 from .weights import WeightFit, fit_uncertainty_weight, performance_weight, uncertainty_envelope
 
 __all__ = ["Design", "design", "load_design", "StoredSynthesis", "uncertainty_weight",
@@ -331,11 +331,11 @@ def design(spec: Spec) -> Design:
     if engine == "best":
         res, selection = _best(spec, plant, w_t, fitted_on, members)
     elif engine == "convex":
-        res = convex_dob(plant, members, _convex_options(spec, d.objective))
+        res = _convex(spec, plant, members, d.objective)
     elif engine == "fixed":
         res = best_fixed_form(spec, plant, fitted_on, members)
     else:
-        res = hinf_dob(plant, w_t, _hinf_options(d))
+        res = hinf_dob(plant, w_t, d)
     # ||W_T Q|| is reported for every engine (one schema); which RS figure is required
     # depends on the engine (Design.on_members)
     cert = certify(res.qfilter, family, w_t, members, gamma=res.gamma,
@@ -399,22 +399,13 @@ def load_design(path, spec: Spec | None = None) -> Design:
     return Design(spec, plant, qf, w_t, fit, ws, pre, cert, stored, elapsed, selection)
 
 
-def _hinf_options(d) -> HinfOptions:
-    return HinfOptions(rs_target=d.rs_target, noise_gain=d.noise_gain, bandwidth=d.bandwidth,
-                       max_order=d.max_order, disturbance_frequencies=d.disturbance_frequencies,
-                       peak=d.peak, ms=d.ms, es=d.es, rolloff_frequency=d.rolloff_frequency,
-                       performance_weight=d.performance_weight)
-
-
-def _convex_options(spec: Spec, objective: str) -> ConvexOptions:
-    d, sc = spec.design, spec.simulation
-    return ConvexOptions(
-        rs_target=d.rs_target, noise_gain=d.noise_gain, objective=objective,
-        basis_size=d.basis_size, basis_pole=d.basis_pole, max_order=d.max_order,
-        rolloff_frequency=d.rolloff_frequency, disturbance_frequencies=d.disturbance_frequencies,
-        peak=d.peak, ms=d.ms, es=d.es, bandwidth=d.bandwidth,
-        disturbance=objective_scenario(spec).disturbance,
-        t_final=objective_scenario(spec).t_final, dt=sc.dt)
+def _convex(spec: Spec, plant, members, objective: str, basis_size=None):
+    """The convex engine on ``spec``'s options with ``objective`` (and ``basis_size``, if
+    given), its "iae" objective on :func:`objective_scenario`."""
+    opts = dataclasses.replace(spec.design, objective=objective)
+    if basis_size is not None:
+        opts = dataclasses.replace(opts, basis_size=basis_size)
+    return convex_dob(plant, members, opts, scenario=objective_scenario(spec))
 
 
 def objective_scenario(spec: Spec):
@@ -510,7 +501,7 @@ def _best(spec: Spec, plant: DelayPlant, w_t, fitted_on, members):
 
     notes = []
     try:
-        h = hinf_dob(plant, w_t, _hinf_options(d))
+        h = hinf_dob(plant, w_t, d)
         cands.append(("hinf", h))
     except InfeasibleError as e:
         notes.append({"name": "hinf", "feasible": False, "note": str(e)})
@@ -541,8 +532,7 @@ def _best(spec: Spec, plant: DelayPlant, w_t, fitted_on, members):
         if convex and others and cost(convex[-1].qfilter) > LARGER_BASIS_WITHIN * min(others):
             break
         try:
-            convex.append(convex_dob(plant, members, dataclasses.replace(
-                _convex_options(spec, "iae"), basis_size=n)))
+            convex.append(_convex(spec, plant, members, "iae", n))
         except (InfeasibleError, ValueError, ArithmeticError) as e:   # solver failures too
             why = " ".join(str(e).split())[:200]
     if convex:

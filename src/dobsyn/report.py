@@ -51,7 +51,7 @@ def envelope_figure(comparison):
     for ax, name in zip(axes[:, 0], names):
         r = comparison.results[name]
         e = r.y - r.y_target[None, :]
-        ok = np.array([m["stable"] for m in r.metrics])
+        ok = r.metrics["stable"]
         col = _COLORS.get(name)
         if ok.any():
             ax.fill_between(r.t, e[ok].min(axis=0), e[ok].max(axis=0), color=col, alpha=0.3,
@@ -212,7 +212,7 @@ def recovery_figure(design):
 
 
 def time_figure(sim):
-    ok = np.array([m["stable"] for m in sim.metrics])
+    ok = sim.metrics["stable"]
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(7.0, 5.6), sharex=True)
     for ax, x in ((a1, sim.y), (a2, sim.u)):
         if ok.any():

@@ -53,7 +53,10 @@ from .scenario import Scenario, evaluate
 
 __all__ = ["SimulationResult", "MonteCarloResult", "monte_carlo", "simulate_batch",
            "simulate", "worst_iae", "run_simulation", "family_run_params", "run_metrics",
-           "member_noise"]
+           "metrics_summary", "metric_records", "member_noise", "METRIC_KEYS"]
+
+#: the per-run metrics, in the order of the compiled metrics kernel's columns
+METRIC_KEYS = ("iae", "ise", "peak", "settling_time", "u_rms", "u_peak", "stable")
 
 
 # ------------------------------------------------------------------------ signals
@@ -66,18 +69,15 @@ class SimulationResult:
     u: np.ndarray              #: (S, N) applied command
     y_target: np.ndarray       #: (N,) nominal loop's reference response (A f e^{-taun s} r)
     params: list[dict]
-    metrics: list[dict]
+    metrics: dict              #: key of METRIC_KEYS -> array over the runs (run_metrics)
 
     def summary(self) -> dict:
-        iae = np.array([m["iae"] for m in self.metrics])
-        stable = np.array([m["stable"] for m in self.metrics])
-        ok = iae[stable]
-        return {"samples": len(self.metrics), "fraction_stable": float(np.mean(stable)),
-                "worst_iae": float(ok.max()) if ok.size else None,
-                "mean_iae": float(ok.mean()) if ok.size else None,
-                "nominal_iae": float(iae[0]),
-                "worst_peak": float(max(m["peak"] for m, s in zip(self.metrics, stable) if s))
-                if ok.size else None}
+        """:func:`metrics_summary` of the runs."""
+        return metrics_summary(self.metrics)
+
+    def to_records(self) -> list[dict]:
+        """:func:`metric_records`: one ``{"params", "metrics"}`` per run."""
+        return metric_records(self.metrics, self.params)
 
 
 # ---------------------------------------------------------------------- engine
@@ -514,24 +514,50 @@ def _metrics_kernel(t, y, target, u, t_dist, band):
 
 
 def run_metrics(t: np.ndarray, y: np.ndarray, target: np.ndarray, u: np.ndarray,
-                t_dist: float, settle_band: float = 0.05) -> list[dict]:
-    """Metrics per run from ``e = y - target`` and the applied command ``u`` (rows = runs).
+                t_dist: float, settle_band: float = 0.05) -> dict[str, np.ndarray]:
+    """Metrics per run from ``e = y - target`` and the applied command ``u`` (rows = runs),
+    one array per key of :data:`METRIC_KEYS`:
 
     * ``iae = int |e| dt``, ``ise = int e^2 dt`` (trapezoid) over the whole run;
     * ``peak = max |e|`` for t >= t_dist (first disturbance onset);
     * ``settling_time``: from t_dist until |e| last leaves ``settle_band * peak``
-      (None if it is still outside at the end);
+      (NaN if it is still outside at the end);
     * ``u_rms``, ``u_peak`` of the applied command;
     * ``stable``: finite, |e| < 1e6, and the last fifth of the run no larger than twice
       the fifth before it (bounded and not growing).
+
+    Every figure but ``stable`` is inf on a run that left the finite numbers.
     """
     m = _metrics_kernel(np.asarray(t, float), np.atleast_2d(y), np.asarray(target, float),
                         np.atleast_2d(u), float(t_dist), float(settle_band))
-    inf = float("inf")
-    return [{"iae": r[0] if r[7] else inf, "ise": r[1] if r[7] else inf,
-             "peak": r[2] if r[7] else inf, "settling_time": None if r[3] < 0 else float(r[3]),
-             "u_rms": r[4] if r[7] else inf, "u_peak": r[5] if r[7] else inf,
-             "stable": bool(r[6])} for r in m.tolist()]
+    finite = m[:, 7] > 0
+    out = {k: np.where(finite, m[:, j], np.inf) for j, k in enumerate(METRIC_KEYS[:-1])}
+    out["settling_time"] = np.where(m[:, 3] < 0, np.nan, m[:, 3])
+    out["stable"] = m[:, 6] > 0
+    return out
+
+
+def metrics_summary(metrics: Mapping[str, np.ndarray]) -> dict:
+    """Samples, fraction stable, worst / mean IAE and worst peak over the stable runs, and
+    the nominal (first) run's IAE."""
+    iae, stable = metrics["iae"], metrics["stable"]
+    ok = iae[stable]
+    return {"samples": int(iae.size), "fraction_stable": float(np.mean(stable)),
+            "worst_iae": float(ok.max()) if ok.size else None,
+            "mean_iae": float(ok.mean()) if ok.size else None,
+            "nominal_iae": float(iae[0]),
+            "worst_peak": float(metrics["peak"][stable].max()) if ok.size else None}
+
+
+def metric_records(metrics: Mapping[str, np.ndarray], params: Sequence[Mapping]) -> list[dict]:
+    """One ``{"params": ..., "metrics": ...}`` per run (simulation.json's ``samples``);
+    a settling time that never came is None."""
+    out = []
+    for i, p in enumerate(params):
+        m = {k: metrics[k][i].item() for k in METRIC_KEYS}
+        m["settling_time"] = None if math.isnan(m["settling_time"]) else m["settling_time"]
+        out.append({"params": dict(p), "metrics": m})
+    return out
 
 
 # ------------------------------------------------------------------------ batch
@@ -678,7 +704,7 @@ def worst_iae(filters: LoopFilters, nominal: DelayPlant, members: Sequence[Delay
     response still rises): an exact-delay Nyquist decides it.  The cost every tuned method
     and the default design are ranked by."""
     r = simulate_batch(filters, nominal, members, scenario)
-    iae = np.array([m["iae"] for m in r.metrics], dtype=float)
+    iae = r.metrics["iae"]
     return float(np.max(iae)) if np.all(np.isfinite(iae)) else float("inf")
 
 
@@ -695,28 +721,15 @@ class MonteCarloResult:
     metrics: dict
 
     def summary(self) -> dict:
-        """The same figures as :meth:`SimulationResult.summary`."""
-        iae, stable = self.metrics["iae"], self.metrics["stable"]
-        ok = iae[stable]
-        return {"samples": int(iae.size), "fraction_stable": float(np.mean(stable)),
-                "worst_iae": float(ok.max()) if ok.size else None,
-                "mean_iae": float(ok.mean()) if ok.size else None,
-                "nominal_iae": float(iae[0]),
-                "worst_peak": float(self.metrics["peak"][stable].max()) if ok.size else None}
+        """:func:`metrics_summary` of the members (as :meth:`SimulationResult.summary`)."""
+        return metrics_summary(self.metrics)
 
     def to_records(self) -> list[dict]:
         """One ``{"params": ..., "metrics": ...}`` per member (simulation.json's samples)."""
-        keys = list(self.metrics)
-        out = []
-        for i in range(self.params.shape[0]):
-            m = {k: self.metrics[k][i].item() for k in keys}
-            m["settling_time"] = None if math.isnan(m["settling_time"]) else m["settling_time"]
-            out.append({"params": dict(zip(self.param_names, self.params[i].tolist())),
-                        "metrics": m})
-        return out
+        return metric_records(self.metrics, [dict(zip(self.param_names, row))
+                                             for row in self.params.tolist()])
 
 
-_METRIC_KEYS = ("iae", "ise", "peak", "settling_time", "u_rms", "u_peak", "stable")
 
 
 def _metric_chunk(family, rows: list, filters: LoopFilters, sc: Scenario, target: np.ndarray,
@@ -725,8 +738,7 @@ def _metric_chunk(family, rows: list, filters: LoopFilters, sc: Scenario, target
     reduced to their metrics; the trajectories never leave this call."""
     y, u = _simulate_chunk(family.members(rows), filters, sc, first, parallel=parallel)
     m = run_metrics(sc.time(), y, target, u, sc.disturbance_start)
-    return np.array([[r[k] if r[k] is not None else math.nan for k in _METRIC_KEYS]
-                     for r in m], dtype=float)
+    return np.column_stack([m[k] for k in METRIC_KEYS]).astype(float)
 
 
 def monte_carlo(filters: LoopFilters, spec, samples: int | None = None, seed: int | None = None,
@@ -770,7 +782,7 @@ def monte_carlo(filters: LoopFilters, spec, samples: int | None = None, seed: in
     names = tuple(sorted(params[0])) if params and params[0] else ()
     S = len(params)
     target = target_response(filters, fam.nominal, sc)
-    out = np.empty((S, len(_METRIC_KEYS)))
+    out = np.empty((S, len(METRIC_KEYS)))
     slices = [slice(i, min(i + chunk, S)) for i in range(0, S, chunk)]
     done = 0
 
@@ -792,7 +804,7 @@ def monte_carlo(filters: LoopFilters, spec, samples: int | None = None, seed: in
             s = futs[f]
             out[s] = f.result()
             report(s)
-    metrics = {k: out[:, j] for j, k in enumerate(_METRIC_KEYS)}
+    metrics = {k: out[:, j] for j, k in enumerate(METRIC_KEYS)}
     metrics["stable"] = metrics["stable"].astype(bool)
     values = np.array([[p.get(k, math.nan) for k in names] for p in params]).reshape(S, len(names))
     return MonteCarloResult(names, values, metrics)

@@ -47,11 +47,12 @@ from ..errors import InfeasibleError
 from ..loop import QFilter
 from ..lti import characteristic_band, frequency_grid, hinf_norm, rolloff_filter, tf_freqresp
 from ..plant import DelayPlant
-from ..scenario import evaluate
+from ..options import DesignSpec
+from ..scenario import Scenario, evaluate
 from ..weights import performance_weight
 from .hinf import order_limit, structure_order
 
-__all__ = ["ConvexOptions", "ConvexResult", "convex_dob", "laguerre_ss", "laguerre_freqresp",
+__all__ = ["ConvexResult", "convex_dob", "laguerre_ss", "laguerre_freqresp",
            "ise_step"]
 
 SENS_LEVEL = 1 / np.sqrt(2)
@@ -62,28 +63,6 @@ TIGHTEN = 0.98         #: the least tightening of the bounds after a failed redu
 TIGHTEN_FLOOR = 0.85   #: the most, in one refinement
 #: the bandwidths (x the bandwidth scale) that bracket the largest feasible one
 BRACKET_GRID = np.logspace(-3, 1, 9)
-
-
-@dataclass(frozen=True)
-class ConvexOptions:
-    rs_target: float = 0.8
-    noise_gain: float = 20.0
-    objective: str = "bandwidth"            #: "bandwidth" or "ise"
-    basis_size: int | None = None           #: N Laguerre functions; None = "auto" (AUTO_BASIS)
-    basis_pole: float | None = None         #: p (rad/s); None = the bandwidth scale
-    grid_points: int = 400
-    max_order: int | None = None            #: order limit of Q; None = "auto"
-    reduction_tol: float = 0.02
-    rolloff_frequency: float | None = None  #: 1/eps of Gr; None = 10 x bandwidth scale
-    disturbance_frequencies: tuple = ()
-    peak: float = 20.0
-    ms: float = 2.0
-    es: float = 1e-4
-    bandwidth: float | None = None          #: fixed wb for "bandwidth"; None = maximise
-    reduce: bool = True
-    disturbance: tuple = ()                 #: "iae": the disturbance Signals at the plant input
-    t_final: float = 30.0                   #: "iae": horizon, s
-    dt: float = 0.001                       #: "iae": step of the basis responses, s
 
 
 @dataclass(frozen=True)
@@ -148,8 +127,9 @@ def _ise_integrand(plant, q_resp, w):
 class _Problem:
     """The fixed data of one design; ``solve(wb)`` is one convex programme."""
 
-    def __init__(self, plant: DelayPlant, members: Sequence[DelayPlant], opts: ConvexOptions):
-        self.plant, self.opts = plant, opts
+    def __init__(self, plant: DelayPlant, members: Sequence[DelayPlant], opts: DesignSpec,
+                 scenario: Scenario = Scenario()):
+        self.plant, self.opts, self.scenario = plant, opts, scenario
         self.rho = max(plant.relative_degree, 1)
         lims = [abs(z) for z in plant.rhp_zeros] + ([] if plant.delay_free else [1 / plant.delay])
         self.w_lim = float(min(lims)) if lims else float(max(abs(p) for p in plant.poles))
@@ -260,7 +240,7 @@ class _Problem:
         of ``Pn A Gr L_k e^{-2 taun s}`` (k = 0 the constant term), computed once."""
         if self._basis is None:
             t = self.iae_grid()
-            d = evaluate(self.opts.disturbance, t)
+            d = evaluate(self.scenario.disturbance, t)
             pag = control.tf(self.plant.num, self.plant.den) * self.plant.allpass * self.rolloff
             v = _lsim(pag, d, t)
             a, b = laguerre_ss(self.opts.basis_size, self.p)
@@ -277,14 +257,14 @@ class _Problem:
         """At most :data:`IAE_POINTS` + 1 samples over the horizon, a whole multiple of dt
         (the responses are exact for inputs linear between samples; the final design is
         judged by the exact simulator)."""
-        o = self.opts
-        h = o.dt * max(1, int(np.ceil(o.t_final / o.dt / IAE_POINTS)))
-        return np.arange(int(round(o.t_final / h)) + 1) * h
+        sc = self.scenario
+        h = sc.dt * max(1, int(np.ceil(sc.t_final / sc.dt / IAE_POINTS)))
+        return np.arange(int(round(sc.t_final / h)) + 1) * h
 
     def nominal_iae(self, qf: QFilter) -> float:
         """IAE of ``Pn e^{-taun s}(1 - Q e^{-taun s}) d`` on the basis grid (any Q)."""
         t = self.iae_grid()
-        d = evaluate(self.opts.disturbance, t)
+        d = evaluate(self.scenario.disturbance, t)
         pn = control.tf(self.plant.num, self.plant.den)
         yq = d
         for f in qf.q_factors + (pn,):
@@ -401,23 +381,26 @@ def _bracket(feasible, grid: np.ndarray) -> tuple[float | None, float | None]:
 
 
 def convex_dob(plant: DelayPlant, members: Sequence[DelayPlant],
-               opts: ConvexOptions = ConvexOptions(),
-               verify_members: Sequence[DelayPlant] | None = None) -> ConvexResult:
+               opts: DesignSpec = DesignSpec(),
+               verify_members: Sequence[DelayPlant] | None = None,
+               scenario: Scenario = Scenario()) -> ConvexResult:
     """Convex DOB design (module docstring); members are the family's sampled plants the
     constraints hold for, ``verify_members`` (default: the same) those re-checked after
-    reduction on a dense grid.  ``basis_size = None`` tries :data:`AUTO_BASIS` in turn until
+    reduction on a dense grid, ``scenario`` the disturbances, horizon and step of the
+    ``"iae"`` objective.  ``basis_size = None`` tries :data:`AUTO_BASIS` in turn until
     one meets every constraint after reduction."""
     if opts.objective not in ("bandwidth", "ise", "iae"):
         raise ValueError(f"unknown objective {opts.objective!r}")
     if opts.basis_size is None:
         for n in AUTO_BASIS:
             try:
-                return convex_dob(plant, members, replace(opts, basis_size=n), verify_members)
+                return convex_dob(plant, members, replace(opts, basis_size=n), verify_members,
+                                  scenario)
             except InfeasibleError as e:
                 last = e
         raise last
     t0 = time.perf_counter()
-    prob = _Problem(plant, members, opts)
+    prob = _Problem(plant, members, opts, scenario)
     w_dense = frequency_grid(prob.band, 3000)
     env_dense = envelope(plant, list(verify_members or members), w_dense)
 

@@ -33,10 +33,11 @@ import scipy.linalg
 from ..errors import InfeasibleError
 from ..lti import characteristic_band, frequency_grid, hinf_norm, rolloff_filter, tf_freqresp
 from ..loop import QFilter
+from ..options import DesignSpec
 from ..plant import DelayPlant
 from ..weights import actuator_weight, performance_weight
 
-__all__ = ["HinfOptions", "HinfResult", "virtual_plant", "synthesize_r", "hinfsyn_suboptimal",
+__all__ = ["HinfResult", "virtual_plant", "synthesize_r", "hinfsyn_suboptimal",
            "hinf_dob", "bandwidth_limit", "structure_order", "order_limit", "AUTO_ORDER_CAP"]
 
 #: Hard cap of the order of Q when ``max_order`` is "auto" (None): the reduction takes the
@@ -52,25 +53,6 @@ def structure_order(plant: DelayPlant) -> int:
 def order_limit(max_order: int | None) -> int:
     """The order limit of Q in force: ``max_order``, or :data:`AUTO_ORDER_CAP` for "auto"."""
     return AUTO_ORDER_CAP if max_order is None else int(max_order)
-
-
-@dataclass(frozen=True)
-class HinfOptions:
-    """Tuning of the H-infinity engine (every field has a usable default)."""
-
-    rs_target: float = 0.8
-    noise_gain: float = 20.0
-    bandwidth: float | None = None      #: fixed W_S bandwidth wb (rad/s); None = maximise
-    max_order: int | None = None        #: order limit of Q (A, Gr and R); None = "auto"
-    disturbance_frequencies: tuple[float, ...] = ()
-    peak: float = 20.0                  #: W_S gain at each disturbance frequency
-    ms: float = 2.0                     #: high-frequency bound on |1 - Q'|
-    es: float = 1e-4                    #: low-frequency bound on |1 - Q'|
-    rolloff_frequency: float | None = None  #: 1/eps of Gr; None = 10 x bandwidth_limit
-    pade_tol: float = 0.05              #: allowed excess of the exact weighted sensitivity over gamma
-    pade_max: int = 12
-    reduction_tol: float = 0.02         #: max_w |Q_red - Q_full| accepted
-    performance_weight: control.TransferFunction | None = None  #: user W_S (bandwidth fixed)
 
 
 @dataclass(frozen=True)
@@ -155,7 +137,7 @@ def _normalise_dc(r: control.StateSpace) -> control.StateSpace:
 class _Engine:
     """Holds the fixed parts of one problem while the bandwidth is searched."""
 
-    def __init__(self, plant: DelayPlant, w_t, opts: HinfOptions):
+    def __init__(self, plant: DelayPlant, w_t, opts: DesignSpec):
         self.plant, self.w_t, self.opts = plant, w_t, opts
         self.rho = max(plant.relative_degree, 1)  # Q strictly proper: no neutral delay loop
         self.w_lim = bandwidth_limit(plant, w_t, opts.rs_target)
@@ -257,7 +239,7 @@ class _Engine:
         return None
 
 
-def hinf_dob(plant: DelayPlant, w_t: control.TransferFunction, opts: HinfOptions = HinfOptions()
+def hinf_dob(plant: DelayPlant, w_t: control.TransferFunction, opts: DesignSpec = DesignSpec()
              ) -> HinfResult:
     """H-infinity DOB design, bandwidth maximised under the RS target (docs/method.md section 3).
 
@@ -272,7 +254,7 @@ def hinf_dob(plant: DelayPlant, w_t: control.TransferFunction, opts: HinfOptions
         The nominal plant ``Pn e^{-taun s}``.
     w_t : control.TransferFunction
         The uncertainty weight ``W_T``.
-    opts : HinfOptions, optional
+    opts : DesignSpec, optional
         Limits and weights.
 
     Returns
@@ -331,7 +313,7 @@ def hinf_dob(plant: DelayPlant, w_t: control.TransferFunction, opts: HinfOptions
                           "specification" + ("; raise design.max_order" if opts.max_order else ""))
 
 
-def _precheck(plant: DelayPlant, w_t, opts: HinfOptions) -> None:
+def _precheck(plant: DelayPlant, w_t, opts: DesignSpec) -> None:
     wt0 = abs(tf_freqresp(w_t, np.array([0.0]))[0])
     if wt0 >= opts.rs_target:
         raise InfeasibleError(
@@ -349,7 +331,7 @@ def _precheck(plant: DelayPlant, w_t, opts: HinfOptions) -> None:
             f"order {fixed}")
 
 
-def _limit_message(plant: DelayPlant, w_t, opts: HinfOptions, best: float) -> str:
+def _limit_message(plant: DelayPlant, w_t, opts: DesignSpec, best: float) -> str:
     parts = []
     if len(plant.rhp_zeros):
         parts.append(f"RHP zero at {min(abs(z) for z in plant.rhp_zeros):.3g} rad/s")

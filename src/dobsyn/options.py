@@ -1,0 +1,81 @@
+"""The design options: one frozen type for the ``[design]`` table and both synthesis engines.
+
+The configuration reader fills the fields a user sets (docs/method.md section 2: the limits;
+section 3: the performance weight; sections 11 and 13: the engines); the engine-tuning fields at the
+end keep their defaults unless set from Python.  Each engine reads what it needs from the same
+object, so a field is declared and defaulted once.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import control
+
+__all__ = ["DesignSpec"]
+
+
+@dataclass(frozen=True)
+class DesignSpec:
+    """``[design]``: what the synthesis aims at, and how the engines search for it.
+
+    Attributes
+    ----------
+    rs_target : float
+        Robust-stability target: ``|W_T Q| <= rs_target`` (H-infinity engine) and
+        ``|Delta_p Q'| <= rs_target`` on every sampled member (docs/method.md Eq. 8).
+    noise_gain : float
+        Bound on ``|Q Pn^-1|`` at every frequency and at infinity (Eq. 9).
+    ms : float
+        Bound on the nominal sensitivity peak ``max_w |1 - Q'(jw)|`` (Eq. 17).
+    max_order : int or None
+        Order limit of Q (A, Gr and R); None = "auto", raised up to ``AUTO_ORDER_CAP``.
+    bandwidth : float or None
+        Fixed W_S bandwidth wb in rad/s; None = "max": maximised under the limits.
+    disturbance_frequencies, peak, es : tuple of float, float, float
+        W_S: sines rejected exactly, its gain there, its low-frequency floor (section 3).
+    rolloff_frequency : float or None
+        ``1/eps`` of ``Gr = 1/(eps s + 1)^rho``; None = 10 x the bandwidth scale.
+    performance_weight : control.TransferFunction or None
+        A user W_S (fixes the bandwidth).
+    engine : str
+        "best", "hinf", "convex" or "fixed" (docs/method.md sections 3, 11, 13).
+    objective : str
+        Convex engine: "bandwidth", "ise" or "iae".
+    basis_size, basis_pole : int or None, float or None
+        Convex engine: Laguerre functions (None = "auto") and their pole in rad/s.
+    grid_points : int
+        Convex engine: frequency points of the programme before refinement.
+    reduce : bool
+        Convex engine: reduce R by balanced truncation.
+    reduction_tol : float
+        ``max_w |Q_red - Q_full|`` accepted (H-infinity), relative objective loss (convex).
+    pade_tol, pade_max : float, int
+        H-infinity engine: allowed excess of the exact-delay weighted sensitivity over the
+        designed level, and the highest Padé order tried (Eq. 13).
+    """
+
+    rs_target: float = 0.8
+    noise_gain: float = 20.0
+    ms: float = 2.0
+    max_order: int | None = None
+    bandwidth: float | None = None
+    disturbance_frequencies: tuple[float, ...] = ()
+    peak: float = 20.0
+    es: float = 1e-4
+    rolloff_frequency: float | None = None
+    performance_weight: control.TransferFunction | None = None
+    engine: str = "best"
+    objective: str = "bandwidth"
+    basis_size: int | None = None
+    basis_pole: float | None = None
+    grid_points: int = 400
+    reduce: bool = True
+    reduction_tol: float = 0.02
+    pade_tol: float = 0.05
+    pade_max: int = 12
+
+    @property
+    def fixed(self) -> bool:
+        """True when the bandwidth is not searched (fixed wb or a user W_S)."""
+        return self.bandwidth is not None or self.performance_weight is not None
