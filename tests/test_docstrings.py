@@ -3,6 +3,7 @@ docstring; every public function's has numpydoc ``Parameters`` naming each of it
 parameters and a ``Returns`` section.  Checked here by parsing the sections (as
 python-control's docstrings_test does), with a deliberately bad docstring that must fail."""
 
+import importlib
 import inspect
 import re
 
@@ -59,6 +60,28 @@ def problems(obj) -> list[str]:
 @pytest.mark.parametrize("name", [n for n in dobsyn.__all__ if n != "__version__"])
 def test_every_public_name_is_documented(name):
     assert problems(getattr(dobsyn, name)) == []
+
+
+#: public modules whose own ``__all__`` is held to the same standard
+MODULES = ["errors", "files", "examples", "lti", "expr", "options", "plant", "models", "weights",
+           "family", "loop", "scenario", "config", "certificates"]
+
+
+def _module_names():
+    for mod_name in MODULES:
+        mod = importlib.import_module(f"dobsyn.{mod_name}")
+        for name in mod.__all__:
+            obj = getattr(mod, name)
+            # functions and classes defined there (constants and re-exports are checked
+            # where they live)
+            if (inspect.isfunction(obj) or inspect.isclass(obj)) and obj.__module__ == mod.__name__:
+                yield f"{mod_name}.{name}"
+
+
+@pytest.mark.parametrize("qualified", list(_module_names()))
+def test_every_public_module_name_is_documented(qualified):
+    mod_name, name = qualified.rsplit(".", 1)
+    assert problems(getattr(importlib.import_module(f"dobsyn.{mod_name}"), name)) == []
 
 
 def test_the_check_flags_an_undocumented_parameter():

@@ -535,7 +535,19 @@ def loads_config(text: str) -> Spec:
 
 # ------------------------------------------------------------- design.json identity
 def spec_fingerprint(spec: Spec) -> str:
-    """A hash of what determines the plant family, so a design.json can be matched to its config."""
+    """A hash of what determines the plant family, so a design.json can be matched to its config.
+
+    Parameters
+    ----------
+    spec : Spec
+        The problem.
+
+    Returns
+    -------
+    str
+        16 hexadecimal digits of the SHA-256 of the model, nominal values, intervals,
+        relative ranges and explicit members.
+    """
     m = spec.model
     key = json.dumps({"model": m.model, "num": list(m.num), "den": list(m.den),
                       "delay": m.delay, "nominal": dict(spec.nominal),
@@ -549,7 +561,20 @@ def spec_fingerprint(spec: Spec) -> str:
 def verification_members(spec: Spec, fitted: list[DelayPlant] | None = None) -> list[DelayPlant]:
     """The members every certificate is computed on: those the W_T fit saw (``fitted``:
     nominal, corners, seeded draws) plus as many fresh draws from another seed (out of
-    sample)."""
+    sample).
+
+    Parameters
+    ----------
+    spec : Spec
+        The problem (family, samples, seed).
+    fitted : list of DelayPlant, optional
+        The fitted members; default the family's own.
+
+    Returns
+    -------
+    list of DelayPlant
+        ``fitted`` followed by the fresh draws (seed ``spec.seed + 1``).
+    """
     family = spec.family()
     fitted = family.members() if fitted is None else fitted
     return list(fitted) + family.members(family.sample_params(seed=spec.seed + 1))
@@ -560,7 +585,25 @@ def load_design_document(path: Path, spec: Spec | None = None) -> tuple[dict, Sp
 
     Without ``spec`` the configuration stored in the file (``config_toml``) is used, and the
     file must agree with it; with ``spec`` the file must have been designed for that spec.
-    Raises :class:`InputError` naming what does not match.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The design.json.
+    spec : Spec, optional
+        The configuration it must belong to.
+
+    Returns
+    -------
+    doc : dict
+        The parsed document.
+    spec : Spec
+        ``spec``, or the one read from ``config_toml``.
+
+    Raises
+    ------
+    InputError
+        Unreadable, another dobsyn version, no stored configuration, or another plant family.
     """
     try:
         doc = json.loads(Path(path).read_text(encoding="utf-8"))

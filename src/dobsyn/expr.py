@@ -242,7 +242,25 @@ def _parse_uncached(text: str, field: str) -> ast.AST:
 
 
 def names_in(text: str, field: str) -> set[str]:
-    """Parameter names an expression uses (excluding ``s`` and ``pi``)."""
+    """Parameter names an expression uses (excluding ``s`` and ``pi``).
+
+    Parameters
+    ----------
+    text : str
+        The expression.
+    field : str
+        The configuration field it came from (named in errors).
+
+    Returns
+    -------
+    set of str
+        The parameter names.
+
+    Raises
+    ------
+    InputError
+        When the text is not in the grammar.
+    """
     tree = _parse(text, field)
     return {n.id for n in ast.walk(tree) if isinstance(n, ast.Name)} - {"s", "pi"}
 
@@ -252,6 +270,26 @@ def parse_rational(text: str, params: Mapping[str, float], field: str = "plant.m
 
     Parameter values may be arrays (one entry per family member): the result then has
     one row per member.
+
+    Parameters
+    ----------
+    text : str
+        The expression (numbers, parameters, ``s``, ``pi``, ``+ - * / **``, parentheses).
+    params : mapping of str to float or numpy.ndarray
+        Parameter values.
+    field : str, optional
+        The configuration field (named in errors).
+
+    Returns
+    -------
+    Rational
+        Numerator and denominator rows, descending powers of s.
+
+    Raises
+    ------
+    InputError
+        Outside the grammar, an unknown parameter, non-finite coefficients or identically
+        zero.
     """
     try:
         r = _walk(_parse(text, field), params, field)
@@ -267,7 +305,24 @@ def parse_rational(text: str, params: Mapping[str, float], field: str = "plant.m
 def parse_scalar(text: str | float, params: Mapping[str, float], field: str):
     """Evaluate a number or an s-free expression of parameters (e.g. a delay).
 
-    A float for scalar parameters; an array when parameter values are arrays.
+    Parameters
+    ----------
+    text : str or float
+        A number or an expression without ``s``.
+    params : mapping of str to float or numpy.ndarray
+        Parameter values.
+    field : str
+        The configuration field (named in errors).
+
+    Returns
+    -------
+    float or numpy.ndarray
+        A float for scalar parameters; an array when parameter values are arrays.
+
+    Raises
+    ------
+    InputError
+        A boolean, a dependence on s, or a non-finite value.
     """
     if isinstance(text, bool):
         raise InputError(field, "must be a number or an expression")
@@ -287,12 +342,24 @@ def cancel_common(num: np.ndarray, den: np.ndarray, tol: float = 1e-6
                   ) -> tuple[np.ndarray, np.ndarray, int]:
     """Cancel numerator/denominator roots that coincide to relative ``tol``.
 
-    ``tol`` is looser than :data:`CANCEL_TOL` because computed roots of
-    repeated factors are only accurate to about sqrt(machine epsilon).
+    ``tol`` is looser than :data:`CANCEL_TOL` because computed roots of repeated factors are
+    only accurate to about sqrt(machine epsilon).  Roots are matched one to one, nearest
+    first; the gain is preserved by re-expanding the survivors and matching the leading
+    coefficients.
 
-    Returns ``(num, den, removed)``.  Roots are matched one to one, nearest
-    first; the gain is preserved by re-expanding the survivors and matching the
-    leading coefficients.
+    Parameters
+    ----------
+    num, den : numpy.ndarray
+        Polynomial coefficients, descending powers of s.
+    tol : float, optional
+        Relative root distance ``|z - p| <= tol (1 + |z|)`` taken as a common factor.
+
+    Returns
+    -------
+    num, den : numpy.ndarray
+        The reduced polynomials.
+    removed : int
+        How many root pairs were cancelled.
     """
     num, den = _trim(num), _trim(den)
     zn, pn = list(np.roots(num)), list(np.roots(den))

@@ -42,10 +42,24 @@ def relative_intervals(relative: Mapping[str, float], plant: DelayPlant
     (:attr:`~dobsyn.plant.DelayPlant.delay_free`) gets an unmodelled delay
     ``dtau in [0, delay / max|p|]`` instead, a fraction of the fastest modelled time
     constant: a relative range of a zero delay would be empty, and a model without any
-    high-frequency uncertainty would let the DOB bandwidth grow without bound.  This is the
-    gain-and-delay uncertainty of Skogestad & Postlethwaite, *Multivariable Feedback
-    Control*, 2nd ed., 2005, section 7.4 (Eq. 7.26), where the delay range also stands for
-    neglected fast dynamics.
+    high-frequency uncertainty would let the DOB bandwidth grow without bound.
+
+    Parameters
+    ----------
+    relative : mapping of str to float
+        ``{"gain": g, "delay": d}``, either may be missing.
+    plant : DelayPlant
+        The nominal plant.
+
+    Returns
+    -------
+    dict of str to tuple of float
+        The reserved parameter names and their intervals.
+
+    References
+    ----------
+    S. Skogestad and I. Postlethwaite, *Multivariable Feedback Control*, 2nd ed., Wiley, 2005,
+    section 7.4 (Eq. 7.26), where the delay range also stands for neglected fast dynamics.
     """
     out: dict[str, tuple[float, float]] = {}
     g = float(relative.get("gain", 0.0))

@@ -18,7 +18,18 @@ __all__ = ["write_text_atomic", "write_json_atomic", "write_npz_atomic", "write_
 
 
 def jsonable(x):
-    """inf/nan -> None (recursively) so that the JSON is strict."""
+    """``inf``/``nan`` -> None (recursively) so that the JSON is strict.
+
+    Parameters
+    ----------
+    x : object
+        Floats, dicts, lists and tuples of them (other values pass through).
+
+    Returns
+    -------
+    object
+        The same structure, tuples as lists, non-finite floats as None.
+    """
     if isinstance(x, float) and not math.isfinite(x):
         return None
     if isinstance(x, dict):
@@ -45,14 +56,56 @@ def _atomic(path: str | Path, write: Callable[[str], None]) -> Path:
 
 
 def write_text_atomic(path: str | Path, text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` through a temporary name in the same folder.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        Destination; its folder is created.
+    text : str
+        Content.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``; on any error nothing is left behind.
+    """
     return _atomic(path, lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))
 
 
 def write_json_atomic(path: str | Path, data) -> Path:
+    """Write ``data`` as indented JSON through a temporary name (:func:`write_text_atomic`).
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        Destination.
+    data : object
+        JSON-serialisable data (pass it through :func:`jsonable` for strict JSON).
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+    """
     return write_text_atomic(path, json.dumps(data, indent=2, allow_nan=True) + "\n")
 
 
 def write_npz_atomic(path: str | Path, **arrays) -> Path:
+    """Write arrays as a compressed ``.npz`` through a temporary name.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        Destination.
+    **arrays : numpy.ndarray
+        Named arrays (``numpy.savez_compressed``).
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+    """
     import numpy as np
 
     def save(tmp):
@@ -62,5 +115,20 @@ def write_npz_atomic(path: str | Path, **arrays) -> Path:
 
 
 def write_figure_atomic(fig, path: str | Path, dpi: int = 120) -> Path:
-    """Save a matplotlib figure as PNG through a temporary name."""
+    """Save a matplotlib figure as PNG through a temporary name.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure.
+    path : str or pathlib.Path
+        Destination.
+    dpi : int, optional
+        Resolution.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+    """
     return _atomic(path, lambda tmp: fig.savefig(tmp, dpi=dpi, format="png"))

@@ -100,17 +100,62 @@ class QFilter:
 
 
 def sensitivity(qf: QFilter, w: np.ndarray) -> np.ndarray:
-    """``1 - Q'(jw)``: the nominal disturbance-to-output shape of Eq. (6)."""
+    """``1 - Q'(jw)``: the nominal disturbance-to-output shape of docs/method.md Eq. (6).
+
+    Parameters
+    ----------
+    qf : QFilter
+        The filter.
+    w : numpy.ndarray
+        Frequencies in rad/s.
+
+    Returns
+    -------
+    numpy.ndarray
+        Complex ``1 - Q(jw) e^{-jw taun}``.
+    """
     return 1.0 - qf.q_prime(w)
 
 
 def loop_m(qf: QFilter, deltas: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """``M = 1 + Q' Delta_p`` for each row of ``deltas`` (Eq. 5)."""
+    """``M = 1 + Q' Delta_p`` for each row of ``deltas`` (docs/method.md Eq. 5): the member's
+    loop is stable iff M does not encircle 0.
+
+    Parameters
+    ----------
+    qf : QFilter
+        The filter.
+    deltas : numpy.ndarray
+        Relative deviations ``Delta_p(jw)``, one row per member.
+    w : numpy.ndarray
+        Frequencies in rad/s.
+
+    Returns
+    -------
+    numpy.ndarray
+        Complex ``M``, one row per member.
+    """
     return 1.0 + qf.q_prime(w)[None, :] * np.atleast_2d(deltas)
 
 
 def recovery_error(qf: QFilter, deltas: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """``|Pc / (Pn e^{-taun s}) - 1| = |Delta (1 - Q')/M|`` per member (docs/method.md section 5)."""
+    """``|Pc / (Pn e^{-taun s}) - 1| = |Delta (1 - Q')/M|`` per member (docs/method.md section 5):
+    how far the DOB makes each member look like the nominal plant.
+
+    Parameters
+    ----------
+    qf : QFilter
+        The filter.
+    deltas : numpy.ndarray
+        Relative deviations ``Delta_p(jw)``, one row per member.
+    w : numpy.ndarray
+        Frequencies in rad/s.
+
+    Returns
+    -------
+    numpy.ndarray
+        Real, one row per member.
+    """
     deltas = np.atleast_2d(deltas)
     return np.abs(deltas * sensitivity(qf, w)[None, :] / loop_m(qf, deltas, w))
 

@@ -19,18 +19,58 @@ __all__ = ["tf_freqresp", "frequency_grid", "characteristic_band", "refined_max"
 
 
 def tf_freqresp(sys: control.TransferFunction, w: np.ndarray) -> np.ndarray:
-    """Complex ``sys(jw)`` of a SISO transfer function, by polynomial evaluation."""
+    """Complex ``sys(jw)`` of a SISO transfer function, by polynomial evaluation.
+
+    Parameters
+    ----------
+    sys : control.TransferFunction
+        SISO, proper or not.
+    w : numpy.ndarray
+        Frequencies in rad/s.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``num(jw) / den(jw)``, complex, the shape of ``w``.
+    """
     s = 1j * np.asarray(w, dtype=float)
     return np.polyval(sys.num[0][0], s) / np.polyval(sys.den[0][0], s)
 
 
 def frequency_grid(band: tuple[float, float], points: int = 2000) -> np.ndarray:
+    """Logarithmically spaced frequencies over ``band``.
+
+    Parameters
+    ----------
+    band : tuple of float
+        ``(w_min, w_max)`` in rad/s, both positive.
+    points : int, optional
+        Number of frequencies.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``points`` frequencies from ``w_min`` to ``w_max`` inclusive.
+    """
     return np.logspace(np.log10(band[0]), np.log10(band[1]), points)
 
 
 def characteristic_band(plant, qf=None) -> tuple[float, float]:
     """Frequencies (rad/s) spanning every pole, zero and the delay corner 1/taun (capped at
-    1000x the fastest root), widened 100x."""
+    1000x the fastest root), widened 100x.
+
+    Parameters
+    ----------
+    plant : DelayPlant
+        Anything with ``poles``, ``zeros`` and ``delay``.
+    qf : QFilter, optional
+        Its factors' poles and zeros are spanned too.
+
+    Returns
+    -------
+    tuple of float
+        ``(w_min, w_max)``.
+    """
     roots = [plant.poles, plant.zeros]
     if qf is not None:
         for f in qf.q_factors + qf.q_over_pn_factors:
@@ -44,7 +84,23 @@ def characteristic_band(plant, qf=None) -> tuple[float, float]:
 
 
 def refined_max(f, w: np.ndarray) -> tuple[float, float]:
-    """max of a scalar function of w over a grid, refined by a bounded search near the top point."""
+    """Maximum of a scalar function of w over a grid, refined by a bounded search near the top
+    point (Brent's method in log w between its neighbours).
+
+    Parameters
+    ----------
+    f : callable
+        ``f(w) -> numpy.ndarray`` of real values, vectorised over ``w``.
+    w : numpy.ndarray
+        Increasing frequency grid.
+
+    Returns
+    -------
+    value : float
+        The refined maximum.
+    w_peak : float
+        Where it is attained.
+    """
     v = f(w)
     k = int(np.argmax(v))
     lo, hi = np.log(w[max(k - 1, 0)]), np.log(w[min(k + 1, w.size - 1)])
@@ -57,7 +113,23 @@ def refined_max(f, w: np.ndarray) -> tuple[float, float]:
 
 
 def first_crossing(f, level: float, w: np.ndarray) -> float | None:
-    """Smallest w where a function starting below ``level`` reaches it (brentq on the bracket)."""
+    """Smallest w where a function starting below ``level`` reaches it (brentq on the bracket).
+
+    Parameters
+    ----------
+    f : callable
+        ``f(w) -> numpy.ndarray``, vectorised over ``w``.
+    level : float
+        The level to reach.
+    w : numpy.ndarray
+        Increasing frequency grid that brackets the crossing.
+
+    Returns
+    -------
+    float or None
+        The crossing frequency; ``w[0]`` if ``f`` starts at or above ``level``; None if it
+        never reaches it on the grid.
+    """
     v = f(w) - level
     above = np.flatnonzero(v >= 0)
     if above.size == 0:
@@ -76,6 +148,21 @@ def hinf_norm(factors) -> float:
     top; the larger of the two.  The grid guards AB13DD against ill-conditioned
     realisations: for ``Gr/PM`` of a plant with a sixfold pole it reported 18.5 where the
     factors peak at 20.03.
+
+    Parameters
+    ----------
+    factors : sequence of control.TransferFunction
+        Stable, proper SISO factors of the product.
+
+    Returns
+    -------
+    float
+        The H-infinity norm of the product.
+
+    References
+    ----------
+    N. A. Bruinsma and M. Steinbuch, "A fast algorithm to compute the H-infinity norm of a
+    transfer function matrix", Systems & Control Letters 14, 1990 (SLICOT AB13DD).
     """
     sys = control.ss(factors[0])
     for f in factors[1:]:
@@ -99,6 +186,25 @@ def winding_number(m_of_w, band: tuple[float, float], points: int = 4000,
     ``|M - 1| < 1`` from there on (Q strictly proper: :func:`characteristic_band` ensures it),
     or, for a sampled loop, be the Nyquist frequency, where ``M`` is real again and the
     same count covers the whole unit circle (:mod:`dobsyn.digital`).
+
+    Parameters
+    ----------
+    m_of_w : callable
+        ``M(w) -> numpy.ndarray`` of complex values, vectorised, defined at ``w = 0``.
+    band : tuple of float
+        ``(w_min, w_max)`` of the logarithmic grid (0 is added in front).
+    points : int, optional
+        Initial grid size.
+    max_refine : int, optional
+        Rounds of bisection where the phase jumps.
+
+    Returns
+    -------
+    winding : int
+        Net encirclements of the origin (0 for a stable loop by the Nyquist criterion on a
+        stable open loop, docs/method.md section 5).
+    min_modulus : float
+        ``min_w |M(jw)|`` on the refined grid (distance to the critical point).
     """
     w = np.concatenate([[0.0], frequency_grid(band, points)])
     m = m_of_w(w)
@@ -115,7 +221,20 @@ def winding_number(m_of_w, band: tuple[float, float], points: int = 4000,
 
 
 def rolloff_filter(eps: float, rho: int) -> control.TransferFunction:
-    """``Gr = 1/(eps s + 1)^rho`` (docs/method.md section 3)."""
+    """``Gr = 1/(eps s + 1)^rho`` (docs/method.md Eq. 10).
+
+    Parameters
+    ----------
+    eps : float
+        Time constant in seconds.
+    rho : int
+        Order (the relative degree the filter adds).
+
+    Returns
+    -------
+    control.TransferFunction
+        ``Gr``, with ``Gr(0) = 1``.
+    """
     den = np.array([1.0])
     for _ in range(rho):
         den = np.polymul(den, [eps, 1.0])
@@ -127,6 +246,16 @@ def ss_realization(sys) -> tuple[np.ndarray, ...]:
 
     scipy's controllable canonical form, then a diagonal similarity (LAPACK gebal through
     ``matrix_balance``) so that rows and columns of A have comparable norms.
+
+    Parameters
+    ----------
+    sys : control.TransferFunction
+        Proper SISO transfer function.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        ``(A, B, C, D)`` as 2-D arrays; no state for a zero or a static gain.
     """
     if not np.any(sys.num[0][0]):  # Q = 0 of a feedback controller or of no DOB at all
         return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.zeros((1, 1))
@@ -144,12 +273,33 @@ def series_realization(factors) -> tuple[np.ndarray, ...]:
 
     Building Q from its factors keeps every block small and well scaled; one companion
     form of the product would have coefficients spanning many decades.
+
+    Parameters
+    ----------
+    factors : sequence of control.TransferFunction
+        Proper SISO factors, the first applied first.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        ``(A, B, C, D)`` of the product (:func:`cascade` of :func:`ss_realization`).
     """
     return cascade([ss_realization(f) for f in factors])
 
 
 def cascade(blocks) -> tuple[np.ndarray, ...]:
-    """Series connection of SISO (A, B, C, D) blocks, first block first (continuous or discrete)."""
+    """Series connection of SISO (A, B, C, D) blocks, first block first (continuous or discrete).
+
+    Parameters
+    ----------
+    blocks : sequence of tuple of numpy.ndarray
+        ``(A, B, C, D)`` per block.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        ``(A, B, C, D)`` of the series connection, block-lower-triangular ``A``.
+    """
     a, b, c, d = blocks[0]
     for a2, b2, c2, d2 in blocks[1:]:  # x2' = a2 x2 + b2 (c x + d v)
         n1, n2 = a.shape[0], a2.shape[0]
@@ -163,7 +313,25 @@ def cascade(blocks) -> tuple[np.ndarray, ...]:
 
 def expm_blocks(a: np.ndarray, b: np.ndarray, h: float) -> tuple[np.ndarray, ...]:
     """``Phi = e^{Ah}``, ``Gam = int_0^h e^{As} ds B``, ``Lam = int_0^h e^{As}(h - s)/h ds B``
-    from one exponential of ``[[A, B, 0], [0, 0, I/h], [0, 0, 0]] h`` (Van Loan 1978)."""
+    from one exponential of ``[[A, B, 0], [0, 0, I/h], [0, 0, 0]] h``.
+
+    Parameters
+    ----------
+    a, b : numpy.ndarray
+        State and input matrices.
+    h : float
+        Step in seconds.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        ``(Phi, Gam, Lam)``.
+
+    References
+    ----------
+    C. F. Van Loan, "Computing integrals involving the matrix exponential", IEEE
+    Trans. Automatic Control 23(3), 1978.
+    """
     n, m = a.shape[0], b.shape[1]
     big = np.zeros((n + 2 * m, n + 2 * m))
     big[:n, :n], big[:n, n:n + m] = a * h, b * h
@@ -173,13 +341,43 @@ def expm_blocks(a: np.ndarray, b: np.ndarray, h: float) -> tuple[np.ndarray, ...
 
 
 def discretize_foh(a, b, h):
-    """Triangle-hold (FOH) step: ``x+ = Phi x + G0 v_k + G1 v_{k+1}`` for v linear on the step."""
+    """Triangle-hold (FOH) step: ``x+ = Phi x + G0 v_k + G1 v_{k+1}`` for v linear on the step
+    (docs/method.md section 9).
+
+    Parameters
+    ----------
+    a, b : numpy.ndarray
+        State and input matrices.
+    h : float
+        Step in seconds.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        ``(Phi, G0, G1)`` with ``G0 = Gam - Lam`` and ``G1 = Lam`` (:func:`expm_blocks`).
+    """
     phi, gam, lam = expm_blocks(np.atleast_2d(a), np.atleast_2d(b), h)
     return phi, gam - lam, lam
 
 
 def discretize_zoh_split(a, b, h, alpha):
-    """ZOH step with the input switching at ``alpha h``: ``x+ = Phi x + Ga v_old + Gb v_new``."""
+    """ZOH step with the input switching at ``alpha h``: ``x+ = Phi x + Ga v_old + Gb v_new``
+    (a step input delayed by a fraction of the step stays exact).
+
+    Parameters
+    ----------
+    a, b : numpy.ndarray
+        State and input matrices.
+    h : float
+        Step in seconds.
+    alpha : float
+        Switching instant as a fraction of the step, in [0, 1].
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        ``(Phi, Ga, Gb)``.
+    """
     a, b = np.atleast_2d(a), np.atleast_2d(b)
     phi1, gam1, _ = expm_blocks(a, b, alpha * h)
     phi2, gam2, _ = expm_blocks(a, b, (1 - alpha) * h)
@@ -187,7 +385,22 @@ def discretize_zoh_split(a, b, h, alpha):
 
 
 def split_delay(delay: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
-    """``delay = (m + f) h`` with integer m and f in [0, 1) (rounding noise snapped)."""
+    """``delay = (m + f) h`` with integer m and f in [0, 1) (rounding noise snapped).
+
+    Parameters
+    ----------
+    delay : numpy.ndarray
+        Delays in seconds.
+    h : float
+        Step in seconds.
+
+    Returns
+    -------
+    m : numpy.ndarray of int
+        Whole steps.
+    f : numpy.ndarray
+        Fractions of a step.
+    """
     ratio = np.asarray(delay, float) / h
     m = np.floor(ratio + 1e-9).astype(int)
     f = ratio - m

@@ -11,7 +11,19 @@ __all__ = ["process_plant", "rotary_arm_plant"]
 
 
 def process_plant(K=1.0, Tz=0.5, T1=1.0, T2=2.0, tau=0.3) -> DelayPlant:
-    """``K (-Tz s + 1)/((T1 s + 1)(T2 s + 1)) e^{-tau s}``: inverse response (RHP zero 1/Tz)."""
+    """``K (-Tz s + 1)/((T1 s + 1)(T2 s + 1)) e^{-tau s}``: inverse response (RHP zero 1/Tz),
+    the process example of docs/method.md section 7.
+
+    Parameters
+    ----------
+    K, Tz, T1, T2, tau : float, optional
+        Gain, zero and lag time constants (s), delay (s).
+
+    Returns
+    -------
+    DelayPlant
+        The plant.
+    """
     return DelayPlant.from_coefficients([-K * Tz, K], np.polymul([T1, 1.0], [T2, 1.0]), tau)
 
 
@@ -34,6 +46,24 @@ def rotary_arm_plant(r=(100.0, -150.0, 60.0), h=(100.0, 80.0, 40.0), w1=2 * np.p
     body's r0 (the tip first moves backwards), and the numerator of G_tip then has real zeros
     in mirror pairs; with light damping the pair splits into a left- and a right-half-plane
     zero. With the nominal values P has DC gain 1 and RHP zeros at about 31.7 and 147.9 rad/s.
+
+    Parameters
+    ----------
+    r, h : tuple of float, optional
+        Modal residues ``(r0, r1, r2)`` of the tip and ``(h0, h1, h2)`` of the hub.
+    w1, w2 : float, optional
+        Modal frequencies in rad/s.
+    z : float, optional
+        Modal damping ratio.
+    Kp, Kd : float, optional
+        Hub PD gains.
+    tau : float, optional
+        Camera delay in seconds.
+
+    Returns
+    -------
+    DelayPlant
+        The closed hub loop from theta_ref to the measured tip angle.
     """
     modes = [np.array([1.0, 0.0, 0.0]), np.array([1.0, 2 * z * w1, w1 ** 2]),
              np.array([1.0, 2 * z * w2, w2 ** 2])]

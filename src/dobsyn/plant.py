@@ -28,7 +28,18 @@ DELAY_FREE = 1e-6
 
 
 def poly_from_roots(roots: np.ndarray) -> np.ndarray:
-    """Real monic polynomial with the given (conjugate-closed) roots."""
+    """Real monic polynomial with the given (conjugate-closed) roots.
+
+    Parameters
+    ----------
+    roots : numpy.ndarray
+        Roots, complex ones in conjugate pairs (:func:`conjugate_closed`).
+
+    Returns
+    -------
+    numpy.ndarray
+        Coefficients, descending powers; ``[1.0]`` for no roots.
+    """
     if len(roots) == 0:
         return np.array([1.0])
     return np.real(np.poly(roots))
@@ -36,7 +47,20 @@ def poly_from_roots(roots: np.ndarray) -> np.ndarray:
 
 def conjugate_closed(r: np.ndarray, tol: float = 1e-10) -> np.ndarray:
     """Snap near-real roots (``|Im| <= tol (1 + |z|)``) to the real axis and make complex
-    pairs exact conjugates (each pair rebuilt from its upper member)."""
+    pairs exact conjugates (each pair rebuilt from its upper member).
+
+    Parameters
+    ----------
+    r : numpy.ndarray
+        Computed roots of a real polynomial.
+    tol : float, optional
+        Relative imaginary part below which a root is real.
+
+    Returns
+    -------
+    numpy.ndarray
+        Complex roots, pairs exactly conjugate.
+    """
     out = []
     for z in np.atleast_1d(r).astype(complex):
         if abs(z.imag) <= tol * (1 + abs(z)):

@@ -42,6 +42,20 @@ class Signal:
 
 
 def evaluate(signals: Sequence[Signal], t: np.ndarray) -> np.ndarray:
+    """The sum of ``signals`` sampled at ``t``.
+
+    Parameters
+    ----------
+    signals : sequence of Signal
+        Steps, ramps, sines and arrays (each zero before its start).
+    t : numpy.ndarray
+        Times in seconds.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``sum_i signals[i](t)``; zeros for no signal.
+    """
     out = np.zeros_like(t)
     for s in signals:
         out = out + s(t)

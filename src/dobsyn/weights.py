@@ -60,7 +60,23 @@ def makeweight(dc: float, wc: float, hf: float) -> control.TransferFunction:
 
 
 def resonant_peak(w0: float, peak: float, zeta: float = 0.5) -> control.TransferFunction:
-    """``(s^2 + 2 zeta w0 s + w0^2)/(s^2 + 2 (zeta/peak) w0 s + w0^2)``: gain ``peak`` at w0, ~1 elsewhere."""
+    """``(s^2 + 2 zeta w0 s + w0^2)/(s^2 + 2 (zeta/peak) w0 s + w0^2)``: gain ``peak`` at w0,
+    about 1 elsewhere (the W_S factor of a sinusoidal disturbance, docs/method.md section 3).
+
+    Parameters
+    ----------
+    w0 : float
+        Disturbance frequency in rad/s.
+    peak : float
+        Gain at ``w0``.
+    zeta : float, optional
+        Damping of the numerator (the width of the peak).
+
+    Returns
+    -------
+    control.TransferFunction
+        The factor.
+    """
     return control.tf([1.0, 2 * zeta * w0, w0 ** 2], [1.0, 2 * zeta / peak * w0, w0 ** 2])
 
 
@@ -125,7 +141,19 @@ def actuator_weight(pm: control.TransferFunction, gr: control.TransferFunction,
 
 
 def uncertainty_envelope(deltas: np.ndarray) -> np.ndarray:
-    """``max_p |Delta_p(jw)|`` over the member axis of a (members, freqs) array."""
+    """``max_p |Delta_p(jw)|`` over the member axis of a (members, freqs) array (docs/method.md
+    section 8).
+
+    Parameters
+    ----------
+    deltas : numpy.ndarray
+        ``Delta_p(jw) = P_p(jw) e^{-jw tau_p} / (Pn(jw) e^{-jw taun}) - 1`` per member (rows).
+
+    Returns
+    -------
+    numpy.ndarray
+        The envelope per frequency.
+    """
     return np.max(np.abs(deltas), axis=0)
 
 
