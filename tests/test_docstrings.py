@@ -1,5 +1,5 @@
-"""The public API is documented (issue 13 item 3): every name in ``dobsyn.__all__`` has a
-docstring; every public function's has numpydoc ``Parameters`` naming each of its
+"""The public API is documented (issue 13 item 3): every name in ``dobsyn.__all__`` and in
+each public module's ``__all__`` has a docstring; every public function's has numpydoc ``Parameters`` naming each of its
 parameters and a ``Returns`` section.  Checked here by parsing the sections (as
 python-control's docstrings_test does), with a deliberately bad docstring that must fail."""
 
@@ -64,7 +64,9 @@ def test_every_public_name_is_documented(name):
 
 #: public modules whose own ``__all__`` is held to the same standard
 MODULES = ["errors", "files", "examples", "lti", "expr", "options", "plant", "models", "weights",
-           "family", "loop", "scenario", "config", "certificates"]
+           "family", "loop", "scenario", "config", "synthesis.hinf", "synthesis.convex",
+           "synthesis.fixed", "synthesis.fsp", "prefilter", "certificates", "digital", "simulate",
+           "design", "baselines", "compare", "report", "export", "batch"]
 
 
 def _module_names():

@@ -66,7 +66,20 @@ class Method:
 
 
 def binomial_q(lam: float, order: int) -> control.TransferFunction:
-    """Binomial Q = 1/(lam s + 1)^order (the textbook DOB filter), Q(0) = 1."""
+    """Binomial Q = 1/(lam s + 1)^order (the textbook DOB filter), Q(0) = 1.
+
+    Parameters
+    ----------
+    lam : float
+        Time constant, s.
+    order : int
+        Order.
+
+    Returns
+    -------
+    control.TransferFunction
+        ``Q``.
+    """
     return rolloff_filter(lam, order)
 
 
@@ -75,7 +88,20 @@ def _grid(plant: DelayPlant) -> np.ndarray:
 
 
 def member_envelope(plant: DelayPlant, members) -> np.ndarray:
-    """``max_p |Delta_p(jw)|`` on the baselines' grid (:func:`_grid`), exact delays."""
+    """``max_p |Delta_p(jw)|`` on the baselines' grid (:func:`_grid`), exact delays.
+
+    Parameters
+    ----------
+    plant : DelayPlant
+        The nominal plant.
+    members : sequence of DelayPlant
+        The members.
+
+    Returns
+    -------
+    numpy.ndarray
+        The envelope on the baselines' frequency grid.
+    """
     w = _grid(plant)
     pn = plant.freqresp(w)
     return np.max([np.abs(m.freqresp(w) / pn - 1.0) for m in members], axis=0)
@@ -109,7 +135,24 @@ def _dob_method(name, plant, qf: QFilter, w_t, tuning) -> Method:
 
 
 def conventional_dob(plant, lam, w_t, prefilter) -> Method:
-    """Binomial Q with the plain inverse ``Q Pn^{-1} = Q D/num`` (unstable if Pn is NMP)."""
+    """Binomial Q with the plain inverse ``Q Pn^{-1} = Q D/num`` (unstable if Pn is NMP).
+
+    Parameters
+    ----------
+    plant : DelayPlant
+        The nominal plant.
+    lam : float
+        Filter time constant, s.
+    w_t : numpy.ndarray or control.TransferFunction
+        The uncertainty magnitude of the RS margin (:func:`member_envelope` or ``W_T``).
+    prefilter : control.TransferFunction
+        The reference prefilter F.
+
+    Returns
+    -------
+    Method
+        Filters, tuning and the limit figures.
+    """
     rho = max(plant.relative_degree, 1)
     m = _dob_method("conventional_dob", plant, QFilter.from_q(plant, binomial_q(lam, rho)),
                     w_t, {"lam": lam, "order": rho})
@@ -117,7 +160,24 @@ def conventional_dob(plant, lam, w_t, prefilter) -> Method:
 
 
 def allpass_dob(plant, lam, w_t, prefilter) -> Method:
-    """``Q = A(s)/(lam s + 1)^rho``: the allpass-corrected fixed form of earlier NMP-DOB work."""
+    """``Q = A(s)/(lam s + 1)^rho``: the allpass-corrected fixed form of earlier NMP-DOB work.
+
+    Parameters
+    ----------
+    plant : DelayPlant
+        The nominal plant.
+    lam : float
+        Filter time constant, s.
+    w_t : numpy.ndarray or control.TransferFunction
+        The uncertainty magnitude of the RS margin (:func:`member_envelope` or ``W_T``).
+    prefilter : control.TransferFunction
+        The reference prefilter F.
+
+    Returns
+    -------
+    Method
+        Filters, tuning and the limit figures.
+    """
     rho = max(plant.relative_degree, 1)
     qf = QFilter.from_structure(plant, rolloff_filter(lam, rho), control.tf([1.0], [1.0]))
     return _with_prefilter(_dob_method("allpass_dob", plant, qf, w_t,
@@ -129,7 +189,24 @@ def hinf_method(design, name: str = "hinf_dob", unc=None, default: bool = False)
 
     The RS margin is ``max_w u |Q'|`` with ``u`` the uncertainty magnitude the baselines are
     measured with (``unc``: a :func:`member_envelope`, or the design's W_T by default), so the
-    column compares like with like."""
+    column compares like with like.
+
+    Parameters
+    ----------
+    design : Design
+        The design.
+    name : str, optional
+        The row's name.
+    unc : numpy.ndarray or control.TransferFunction
+        The uncertainty magnitude of the RS margin: a :func:`member_envelope` or ``W_T``. Default the design's W_T.
+    default : bool, optional
+        Mark it as the default design's row.
+
+    Returns
+    -------
+    Method
+        Filters, tuning and the limit figures.
+    """
     c = design.certificates
     w = _grid(design.plant)
     q = design.qfilter.q_resp(w)
@@ -145,14 +222,40 @@ def hinf_method(design, name: str = "hinf_dob", unc=None, default: bool = False)
 
 
 def failed_method(name: str, why: str) -> Method:
-    """A row for a method that could not be designed: not simulated, ``why`` in its note."""
+    """A row for a method that could not be designed: not simulated, ``why`` in its note.
+
+    Parameters
+    ----------
+    name : str
+        The method.
+    why : str
+        The reason.
+
+    Returns
+    -------
+    Method
+        Filters, tuning and the limit figures.
+    """
     zero = control.tf([0.0], [1.0])
     return Method(name, LoopFilters((zero,), (zero,), zero, 0.0), {}, False, float("nan"),
                   float("nan"), why)
 
 
 def no_dob(plant, prefilter) -> Method:
-    """The H2/IMC prefilter alone, ``u = F r``: nothing estimates or rejects the disturbance."""
+    """The H2/IMC prefilter alone, ``u = F r``: nothing estimates or rejects the disturbance.
+
+    Parameters
+    ----------
+    plant : DelayPlant
+        The nominal plant.
+    prefilter : control.TransferFunction
+        The reference prefilter F.
+
+    Returns
+    -------
+    Method
+        Filters, tuning and the limit figures.
+    """
     zero = control.tf([0.0], [1.0])
     return Method("no_dob", LoopFilters((zero,), (zero,), prefilter, plant.delay),
                   {"lambda": None}, True, 0.0, 0.0,
@@ -198,6 +301,19 @@ def simc_rules(plant: DelayPlant, tau_c: float | None = None) -> dict:
     (tight control).  A first-order model (``tau2 = 0``) gets the "improved" SIMC derivative
     ``tau_D = theta/3`` (Grimholt and Skogestad 2018, J. Process Control 70), which brings the
     rule close to the IAE-optimal PID on delay-dominant plants.
+
+    Parameters
+    ----------
+    plant : DelayPlant
+        The nominal plant.
+    tau_c : float, optional
+        Closed-loop time constant, s.
+
+    Returns
+    -------
+    dict
+        ``Kc``, ``tau_I``, ``tau_D``, ``tau_c`` and the half-rule model (``k``, ``theta``,
+        ``tau1``, ``tau2``).
     """
     r = half_rule(plant, 2)
     theta, tau1 = r["theta"], r["tau1"]
@@ -213,7 +329,24 @@ DERIVATIVE_FILTER = 0.1   #: default tau_F/tau_D of the series PID's derivative 
 def pid_tf(kc: float, tau_i: float, tau_d: float,
            tau_f: float | None = None) -> control.TransferFunction:
     """Series PID ``Kc (tau_I s + 1)(tau_D s + 1)/(tau_I s (tau_F s + 1))``, default
-    ``tau_F = DERIVATIVE_FILTER tau_D``; a PI when ``tau_D = 0``."""
+    ``tau_F = DERIVATIVE_FILTER tau_D``; a PI when ``tau_D = 0``.
+
+    Parameters
+    ----------
+    kc : float
+        Gain.
+    tau_i : float
+        Integral time, s.
+    tau_d : float
+        Derivative time, s (0: a PI).
+    tau_f : float, optional
+        Derivative filter time constant, s.
+
+    Returns
+    -------
+    control.TransferFunction
+        ``C``.
+    """
     if tau_d <= 0:
         return control.tf([kc * tau_i, kc], [tau_i, 0.0])
     tau_f = DERIVATIVE_FILTER * tau_d if tau_f is None else tau_f
@@ -231,7 +364,28 @@ def pid_method(name: str, plant: DelayPlant, c: control.TransferFunction, tuning
     """A one-degree-of-freedom controller C on the delayed plant, in the baselines' terms
     (module docstring; ``T = L/(1 + L)``, noise gain ``max_w |C/(1 + L)|`` including
     ``w -> inf``, ``S = 1/(1 + L)``).  Internal stability: the exact-delay Nyquist of every
-    member in ``members``; ``None`` skips it (an optimiser's inner loop, checked after)."""
+    member in ``members``; ``None`` skips it (an optimiser's inner loop, checked after).
+
+    Parameters
+    ----------
+    name : str
+        The row's name.
+    plant : DelayPlant
+        The nominal plant.
+    c : control.TransferFunction
+        The controller.
+    tuning : dict
+        Its parameters (``Kc`` and ``tau_I`` are needed for the Nyquist test).
+    unc : numpy.ndarray or control.TransferFunction
+        The uncertainty magnitude of the RS margin: a :func:`member_envelope` or ``W_T``.
+    members : sequence of DelayPlant, optional
+        The members whose loops are certified.
+
+    Returns
+    -------
+    Method
+        Filters, tuning and the limit figures.
+    """
     w = _grid(plant)
     cw = tf_freqresp(c, w)
     loop = plant.freqresp(w) * cw
@@ -265,7 +419,24 @@ def unstable_members(c: control.TransferFunction, tuning: dict, plant: DelayPlan
 
 
 def simc_pid(plant: DelayPlant, tau_c, w_t, members) -> Method:
-    """SIMC PID on the delayed plant, certified by the exact-delay Nyquist of every member."""
+    """SIMC PID on the delayed plant, certified by the exact-delay Nyquist of every member.
+
+    Parameters
+    ----------
+    plant : DelayPlant
+        The nominal plant.
+    tau_c : float
+        Closed-loop time constant, s.
+    w_t : numpy.ndarray or control.TransferFunction
+        The uncertainty magnitude of the RS margin.
+    members : sequence of DelayPlant or None
+        The members whose loops are certified.
+
+    Returns
+    -------
+    Method
+        Filters, tuning and the limit figures.
+    """
     r = simc_rules(plant, tau_c)
     return pid_method("simc_pid", plant, pid_tf(r["Kc"], r["tau_I"], r["tau_D"]), r, w_t,
                       members)
@@ -278,7 +449,38 @@ def optimal_pid(plant: DelayPlant, start: Method, unc, members, limits: Limits, 
     from the tuned SIMC PID ``start``, as in Grimholt and Skogestad (2018), J. Process
     Control 70, "Optimal PI and PID control of first-order plus delay processes", whose
     optimum is the least IAE at a given Ms; here the RS target and noise bound hold too.
-    Every member's loop is certified by its exact-delay Nyquist."""
+    Every member's loop is certified by its exact-delay Nyquist.
+
+    Parameters
+    ----------
+    plant : DelayPlant
+        The nominal plant.
+    start : Method
+        An admissible PID (the tuned SIMC PID).
+    unc : numpy.ndarray or control.TransferFunction
+        The uncertainty magnitude of the RS margin: a :func:`member_envelope` or ``W_T``.
+    members : sequence of DelayPlant
+        The members whose loops are certified.
+    limits : Limits
+        RS target, noise gain, sensitivity peak.
+    cost : callable
+        ``method -> float``, the worst-case IAE (:func:`dobsyn.design.tuning_cost`).
+    iterations : int, optional
+        Optimiser evaluations.
+
+    Returns
+    -------
+    method : Method
+        The optimal PID (never worse than ``start``).
+    cost : float
+        Its cost.
+
+    References
+    ----------
+    C. Grimholt and S. Skogestad, "Optimal PI and PID control of first-order plus delay
+    processes and evaluation of the original and improved SIMC rules", J. Process Control 70,
+    2018.
+    """
     t = start.tuning
     tau_d = t["tau_D"] if t["tau_D"] > 0 else 1e-2 * t["tau_I"]
     x0 = np.log([t["Kc"], t["tau_I"], tau_d, DERIVATIVE_FILTER * tau_d])
@@ -295,7 +497,24 @@ def optimal_pid(plant: DelayPlant, start: Method, unc, members, limits: Limits, 
 # ----------------------------------------------------- filtered Smith predictor
 def fsp(plant: DelayPlant, t0: float, tf: float, unc) -> Method:
     """The filtered Smith predictor of :func:`~dobsyn.synthesis.fsp.fsp_filter` (a DOB with
-    ``Q = Fr C P0/(1 + C P0)``, prefilter ``C/(1 + C P0)``) in the baselines' terms."""
+    ``Q = Fr C P0/(1 + C P0)``, prefilter ``C/(1 + C P0)``) in the baselines' terms.
+
+    Parameters
+    ----------
+    plant : DelayPlant
+        The nominal plant.
+    t0 : float
+        Primary closed-loop time constant, s.
+    tf : float
+        Robustness-filter time constant, s.
+    unc : numpy.ndarray or control.TransferFunction
+        The uncertainty magnitude of the RS margin: a :func:`member_envelope` or ``W_T``.
+
+    Returns
+    -------
+    Method
+        Filters, tuning and the limit figures.
+    """
     r = fsp_filter(plant, t0, tf)
     if r is None:
         return failed_method("fsp", f"primary loop unstable at t0 = {t0:.3g} (or Q biproper)")
@@ -305,7 +524,28 @@ def fsp(plant: DelayPlant, t0: float, tf: float, unc) -> Method:
 def optimal_fsp(plant: DelayPlant, unc, limits: Limits, cost,
                 iterations: int = OPTIMISER_ITERATIONS) -> tuple[Method, float]:
     """The FSP with the least ``cost`` within ``limits``
-    (:func:`~dobsyn.synthesis.fsp.best_fsp`); a row with the reason when none is admissible."""
+    (:func:`~dobsyn.synthesis.fsp.best_fsp`); a row with the reason when none is admissible.
+
+    Parameters
+    ----------
+    plant : DelayPlant
+        The nominal plant.
+    unc : numpy.ndarray or control.TransferFunction
+        The uncertainty magnitude of the RS margin: a :func:`member_envelope` or ``W_T``.
+    limits : Limits
+        RS target, noise gain, sensitivity peak.
+    cost : callable
+        ``method -> float`` (:func:`dobsyn.design.tuning_cost`).
+    iterations : int, optional
+        Optimiser evaluations.
+
+    Returns
+    -------
+    method : Method
+        The best admissible FSP, or a failed row.
+    cost : float
+        Its cost (inf when none).
+    """
     m, c = best_fsp(plant, limits.slack, cost, lambda t0, tf: fsp(plant, t0, tf, unc),
                     iterations)
     if m is None:
@@ -323,6 +563,26 @@ def tune(make, lo: float, hi: float, limits: Limits, cost=None,
 
     The figures fall as the knob (lam, tau_c) grows.  Returns the method and whether the
     limits were met; when even ``hi`` fails, the method at ``hi`` is returned with False.
+
+    Parameters
+    ----------
+    make : callable
+        ``knob -> Method``.
+    lo, hi : float
+        The knob's bracket.
+    limits : Limits
+        RS target, noise gain, sensitivity peak.
+    cost : callable, optional
+        ``method -> float`` (:func:`dobsyn.design.tuning_cost`).
+    iters : int, optional
+        Bisection steps.
+
+    Returns
+    -------
+    method : Method
+        The tuned method.
+    met : bool
+        Whether the limits were met.
     """
     (knob, m), ok = smallest_passing(lambda k: (k, make(k)), lambda r: limits.met(r[1]),
                                      lo, hi, iters)

@@ -72,7 +72,24 @@ def design_one(config: str, folder: str, compare: bool = False,
                export_ts: float | None = None) -> FleetRow:
     """Design one configuration into ``folder`` (design.json; comparison.json with
     ``compare``; dob.json, dob.h, dob.c with ``export_ts``) and return its row.  Never
-    raises for a bad or infeasible configuration: the row says what happened."""
+    raises for a bad or infeasible configuration: the row says what happened.
+
+    Parameters
+    ----------
+    config : str
+        Path of the TOML configuration.
+    folder : str
+        Output folder of this configuration.
+    compare : bool, optional
+        Also run :func:`dobsyn.compare.compare` (no fronts).
+    export_ts : float, optional
+        Also discretise and export at this sample time.
+
+    Returns
+    -------
+    FleetRow
+        Status (``ok``, ``bad_input``, ``infeasible``, ``error``), message and figures.
+    """
     from .config import load_config
     from .design import design, worst_iae, objective_scenario
 
@@ -126,7 +143,32 @@ def run_batch(configs: Sequence[str], out: str | Path, scheduler: str | None = N
     Parallelism: a ``dask.distributed.Client`` (given as ``client``, or connected to the
     ``scheduler`` address, e.g. ``tcp://host:8786``), else ``workers`` local processes
     (default: the CPU count).  The configurations must be readable by the workers (a path
-    on a shared file system, for a remote cluster)."""
+    on a shared file system, for a remote cluster).
+
+    Parameters
+    ----------
+    configs : sequence of str
+        Configuration paths.
+    out : str or pathlib.Path
+        Output folder: one sub-folder per configuration and the fleet files.
+    scheduler : str, optional
+        Address of a Dask scheduler.
+    workers : int, optional
+        Local worker processes.
+    compare : bool, optional
+        Compare each design with the baselines.
+    export_ts : float, optional
+        Export each design at this sample time.
+    client : dask.distributed.Client, optional
+        An open client (used instead of ``scheduler``).
+    progress : bool, optional
+        Print a line per finished configuration.
+
+    Returns
+    -------
+    list of FleetRow
+        In the order of ``configs``.
+    """
     out = Path(out)
     configs = [str(Path(c).resolve()) for c in configs]
     folders = [str(out / n) for n in _names(configs)]
@@ -163,7 +205,18 @@ def run_batch(configs: Sequence[str], out: str | Path, scheduler: str | None = N
 
 
 def fleet_csv(rows: Sequence[FleetRow]) -> str:
-    """The fleet table as CSV, one header line, the columns of :class:`FleetRow`."""
+    """The fleet table as CSV, one header line, the columns of :class:`FleetRow`.
+
+    Parameters
+    ----------
+    rows : sequence of FleetRow
+        The rows.
+
+    Returns
+    -------
+    str
+        CSV text.
+    """
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     names = [f.name for f in fields(FleetRow)]
@@ -176,7 +229,18 @@ def fleet_csv(rows: Sequence[FleetRow]) -> str:
 
 def fleet_figure(rows: Sequence[FleetRow]):
     """Worst-case IAE of every designed loop against its delay, coloured by the limit that
-    stops it; failed configurations listed in the title."""
+    stops it; failed configurations listed in the title.
+
+    Parameters
+    ----------
+    rows : sequence of FleetRow
+        The rows.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure.
+    """
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -202,6 +266,18 @@ def fleet_figure(rows: Sequence[FleetRow]):
 
 
 def summary(rows: Sequence[FleetRow]) -> str:
+    """One line: how many configurations ended in each status, and the range of worst-case IAE.
+
+    Parameters
+    ----------
+    rows : sequence of FleetRow
+        The rows.
+
+    Returns
+    -------
+    str
+        E.g. ``"5 ok, 1 bad_input; worst-case IAE 0.3 to 1.2"``.
+    """
     counts = {s: sum(r.status == s for r in rows) for s in STATUSES}
     iae = [r.worst_iae for r in rows if r.worst_iae is not None]
     return (", ".join(f"{n} {s}" for s, n in counts.items() if n) +
@@ -210,7 +286,18 @@ def summary(rows: Sequence[FleetRow]) -> str:
 
 def exit_status(rows: Sequence[FleetRow]) -> int:
     """0 when every configuration was designed; else the single commands' status of the worst
-    row: 1 for an internal error, 3 for an infeasible, 2 for a bad configuration."""
+    row: 1 for an internal error, 3 for an infeasible, 2 for a bad configuration.
+
+    Parameters
+    ----------
+    rows : sequence of FleetRow
+        The rows.
+
+    Returns
+    -------
+    int
+        The exit status of ``dobsyn batch``.
+    """
     statuses = {r.status for r in rows}
     for status, code in (("error", 1), ("infeasible", 3), ("bad_input", 2)):
         if status in statuses:

@@ -163,7 +163,31 @@ def _baselines(design, members, env, limits: bl.Limits, cost):
 
 def compare(design, samples: int | None = None, seed: int | None = None,
             tradeoff: bool = True, progress: bool = False) -> Comparison:
-    """Run every method of :data:`dobsyn.baselines.METHOD_NAMES` on the design's family."""
+    """Run every method of :data:`dobsyn.baselines.METHOD_NAMES` on the design's family.
+
+    Every baseline is tuned to the design's limits (RS target on the members, noise gain,
+    sensitivity peak) for the least worst-case IAE of the objective scenario, then every
+    admissible method is simulated on the same members (nominal, corners, seeded draws) and
+    the ``[simulation]`` scenario (docs/method.md section 12).
+
+    Parameters
+    ----------
+    design : Design
+        The default design (its spec, family and limits).
+    samples : int, optional
+        Seeded draws besides the nominal and corners (default ``[simulation] samples``).
+    seed : int, optional
+        Seed of the draws.
+    tradeoff : bool, optional
+        Also compute each method's front at :data:`FRONT_NOISE` x the noise bound.
+    progress : bool, optional
+        Print a line per method.
+
+    Returns
+    -------
+    Comparison
+        Rows (:class:`MethodRow`), fronts, simulations and the optimality gap.
+    """
     from .design import verification_members
 
     spec = design.spec
@@ -268,7 +292,18 @@ def _fmt(x, spec=".4g") -> str:
 
 
 def markdown_rows(methods: list[dict]) -> list[str]:
-    """Table lines for comparison.json method entries, best worst-case IAE first."""
+    """Table lines for comparison.json method entries, best worst-case IAE first.
+
+    Parameters
+    ----------
+    methods : sequence of mapping
+        :class:`MethodRow` objects or the entries of a comparison.json.
+
+    Returns
+    -------
+    list of str
+        Header, separator and one line per method.
+    """
     head = ["| method | internally stable | RS margin | noise gain | Ms | worst IAE | mean IAE | "
             "worst peak | control RMS | tuning | note |",
             "|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -287,5 +322,16 @@ def markdown_rows(methods: list[dict]) -> list[str]:
 
 
 def markdown_table(c: Comparison) -> str:
-    """The comparison as a Markdown table, best worst-case IAE first among simulated methods."""
+    """The comparison as a Markdown table, best worst-case IAE first among simulated methods.
+
+    Parameters
+    ----------
+    c : Comparison
+        The comparison.
+
+    Returns
+    -------
+    str
+        The table, newline-terminated.
+    """
     return "\n".join(markdown_rows(c.methods)) + "\n"

@@ -76,6 +76,20 @@ def residualise_fast_modes(sys: control.TransferFunction, w_max: float
     mode).  Zeros are all dropped; poles only as long as the result stays proper
     (fastest first).  Right-half-plane roots are never touched.  Returns the new transfer
     function and the removed roots.
+
+    Parameters
+    ----------
+    sys : control.TransferFunction
+        A stable SISO filter.
+    w_max : float
+        Roots faster than this (rad/s) are residualised.
+
+    Returns
+    -------
+    reduced : control.TransferFunction
+        The filter without them, same DC gain.
+    removed : tuple of complex
+        The roots removed.
     """
     z, p, k = scipy.signal.tf2zpk(sys.num[0][0], sys.den[0][0])
     fast = lambda r: r.real < 0 and abs(r) > w_max
@@ -105,7 +119,18 @@ def residualise_fast_modes(sys: control.TransferFunction, w_max: float
 
 
 def dob_bandwidth(filters: LoopFilters) -> float | None:
-    """First w with ``|1 - Q(jw) e^{-jw taun}| = 1/sqrt 2`` (as :func:`dobsyn.certify`)."""
+    """First w with ``|1 - Q(jw) e^{-jw taun}| = 1/sqrt 2`` (as :func:`dobsyn.certify`).
+
+    Parameters
+    ----------
+    filters : LoopFilters
+        The loop's filters.
+
+    Returns
+    -------
+    float or None
+        The bandwidth in rad/s; None if ``|1 - Q'|`` never reaches 1/sqrt 2.
+    """
     qf = QFilter(filters.q_factors, filters.q_over_pn_factors, filters.delay)
     roots = np.concatenate([np.atleast_1d(r) for f in qf.q_factors for r in (f.poles(), f.zeros())])
     mags = np.abs(roots[np.abs(roots) > 0])
@@ -154,12 +179,39 @@ def zoh_freqresp(plant: DelayPlant, ts: float, w: np.ndarray) -> np.ndarray:
     Modified z-transform with the delay ``tau = (m + f) Ts`` exact::
 
         Pd(z) = z^{-m} [ c (zI - Phi)^{-1} (Gb + Ga z^{-1}) + d z^{-[f > 0]} ]
+
+    Parameters
+    ----------
+    plant : DelayPlant
+        The plant.
+    ts : float
+        Sample time in seconds.
+    w : numpy.ndarray
+        Frequencies in rad/s, up to the Nyquist frequency.
+
+    Returns
+    -------
+    numpy.ndarray
+        Complex ``Pd(e^{jw Ts})``.
     """
     return zoh_sampler(plant, ts)(w)
 
 
 def zoh_sampler(plant: DelayPlant, ts: float):
-    """:func:`zoh_freqresp` of one plant as a function of w (the discretisation done once)."""
+    """:func:`zoh_freqresp` of one plant as a function of w (the discretisation done once).
+
+    Parameters
+    ----------
+    plant : DelayPlant
+        The plant.
+    ts : float
+        Sample time in seconds.
+
+    Returns
+    -------
+    callable
+        ``w -> Pd(e^{jw Ts})``.
+    """
     a, b, c, d = ss_realization(plant.tf)
     phi, ga, gb, m, f = _zoh_parts(a, b, ts, plant.delay)
 
@@ -397,6 +449,25 @@ def certify_sampled(df: DiscreteFilters, nominal: DelayPlant, members: Sequence[
     ``continuous`` holds the continuous design's ``noise_gain``, ``family_worst_rs`` and
     ``disturbance_bandwidth`` (as in design.json) for the comparison.  Frequencies run from
     the plant's characteristic band up to the Nyquist frequency, where ``M_d`` is real.
+
+    Parameters
+    ----------
+    df : DiscreteFilters
+        The discrete Q e^{-taun s}, Q Pn^{-1} and prefilter.
+    nominal : DelayPlant
+        The nominal plant.
+    members : sequence of DelayPlant
+        The members sampled and checked (Nyquist of each ``M_d``).
+    continuous : mapping of str to float or None
+        The continuous design's figures.
+    points : int, optional
+        Frequency grid size.
+
+    Returns
+    -------
+    SampledCertificates
+        Stability of every member, RS margin, noise gain and bandwidth of the sampled loop,
+        and their loss against the continuous design.
     """
     ts, wn = df.ts, df.nyquist
     lo = min(characteristic_band(nominal)[0], wn / 1e4)

@@ -33,6 +33,22 @@ def _table(rows) -> str:
 
 
 def c_header(dob: DiscreteDOB, prefix: str = "dob") -> str:
+    """The C header of a discrete DOB: its sample time, the section counts, the delay in
+    samples, the command limits, the state struct (zeroed to start) and the
+    ``<prefix>_step`` prototype (docs/method.md section 10).
+
+    Parameters
+    ----------
+    dob : DiscreteDOB
+        The certified discrete DOB.
+    prefix : str, optional
+        Prefix of every C name.
+
+    Returns
+    -------
+    str
+        The header text.
+    """
     df = dob.filters
     P = prefix.upper()
     limits = "".join(f"#define {P}_{name} ({_num(v)})\n"
@@ -67,6 +83,22 @@ double {prefix}_step({prefix}_state_t *s, double y_meas, double u_r);
 
 
 def c_source(dob: DiscreteDOB, prefix: str = "dob") -> str:
+    """The C source of a discrete DOB: the second-order-section tables of ``Q e^{-taun s}``
+    (ZOH) and ``Q Pn^{-1}`` (Tustin), the delay line, and the step function (direct form II
+    transposed per section, no dynamic memory).
+
+    Parameters
+    ----------
+    dob : DiscreteDOB
+        The certified discrete DOB.
+    prefix : str, optional
+        Prefix of every C name.
+
+    Returns
+    -------
+    str
+        The source text.
+    """
     df = dob.filters
     P = prefix.upper()
     clamp = "".join(f"#ifdef {P}_{lim}\n    if (u {op} {P}_{lim}) u = {P}_{lim};\n#endif\n"
@@ -120,6 +152,20 @@ def write_export(dob: DiscreteDOB, out: str | Path, fmt: str = "c") -> list[Path
 
     Every text is generated before the first file is written, and each file is written
     whole through a temporary name.
+
+    Parameters
+    ----------
+    dob : DiscreteDOB
+        The certified discrete DOB.
+    out : str or pathlib.Path
+        Output folder.
+    fmt : str, optional
+        ``"c"`` (json, header and source) or ``"json"``.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files written.
     """
     out = Path(out)
     texts = {"dob.json": dob.to_json()}

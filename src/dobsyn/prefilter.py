@@ -38,7 +38,20 @@ def default_lambda(plant: DelayPlant, bandwidth: float | None = None) -> float:
     """``lam = max(taun, 1/min|xi|, 1/bandwidth)``: no faster than the RHP zero and the delay
     allow, nor than the DOB rejects disturbances (so that the reference step does not ask
     for a larger command than the disturbance does); the fastest pole's time constant for a
-    plant with none of these."""
+    plant with none of these.
+
+    Parameters
+    ----------
+    plant : DelayPlant
+        The nominal plant.
+    bandwidth : float, optional
+        The DOB's disturbance bandwidth in rad/s.
+
+    Returns
+    -------
+    float
+        The prefilter time constant lam in seconds (docs/method.md section 4).
+    """
     cands = [plant.delay] + [1.0 / abs(z) for z in plant.rhp_zeros]
     if bandwidth:
         cands.append(1.0 / bandwidth)

@@ -24,7 +24,20 @@ _COLORS = {"dobsyn": "C4", "hinf_dob": "C0", "allpass_dob": "C1", "pid": "C2", "
 
 def tradeoff_figure(tradeoff: dict, rs_margin: float):
     """Each method's front: worst-case IAE against noise gain, every method tuned at the
-    same RS target and ms for each noise-gain bound (:func:`dobsyn.compare.compare`)."""
+    same RS target and ms for each noise-gain bound (:func:`dobsyn.compare.compare`).
+
+    Parameters
+    ----------
+    tradeoff : dict
+        ``Comparison.tradeoff``: method name -> points ``{knob, noise_gain, worst_iae}``.
+    rs_margin : float
+        The RS target the fronts were tuned at (in the title).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (close it after saving).
+    """
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     for name, pts in tradeoff.items():
         pts = [p for p in pts if p["worst_iae"] is not None]
@@ -43,7 +56,18 @@ def tradeoff_figure(tradeoff: dict, rs_margin: float):
 
 
 def envelope_figure(comparison):
-    """Output deviation from the nominal reference response: nominal bold, family band."""
+    """Output deviation from the nominal reference response: nominal bold, family band.
+
+    Parameters
+    ----------
+    comparison : Comparison
+        An in-process comparison (its simulations).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (close it after saving).
+    """
     names = [n for n in ("dobsyn", "hinf_dob", "convex_dob", "allpass_dob", "pid", "fsp", "no_dob")
              if n in comparison.results]
     fig, axes = plt.subplots(len(names), 1, figsize=(7.0, 2.0 * len(names) + 0.6), sharex=True,
@@ -105,6 +129,19 @@ def _perturbed(rows: np.ndarray) -> np.ndarray:
 
 
 def frequency_figure(design):
+    """|1 - Q'|, |Q'| and |Q Pn^-1| against the bounds the design met (gamma/|W_S|,
+    rs_target/|W_T|, the noise-gain limit): docs/method.md sections 2-3.
+
+    Parameters
+    ----------
+    design : Design
+        The design.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (close it after saving).
+    """
     from .lti import tf_freqresp
     w = _w(design)
     qf = design.qfilter
@@ -128,6 +165,19 @@ def frequency_figure(design):
 
 
 def uncertainty_figure(design):
+    """The members' |Delta_p(jw)| and the uncertainty weight |W_T| over them (docs/method.md
+    section 8).
+
+    Parameters
+    ----------
+    design : Design
+        The design.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (close it after saving).
+    """
     from .lti import tf_freqresp
     w = _w(design)
     fam = design.spec.family()
@@ -147,6 +197,19 @@ def uncertainty_figure(design):
 
 
 def robustness_figure(design):
+    """|Delta_p Q'| of every member against 1 and the RS target (docs/method.md Eq. 8 on the
+    members).
+
+    Parameters
+    ----------
+    design : Design
+        The design.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (close it after saving).
+    """
     w = _w(design)
     fam = design.spec.family()
     lq = _perturbed(np.abs(fam.deltas(w, _members(design)) * design.qfilter.q_prime(w)[None, :]))
@@ -165,6 +228,18 @@ def robustness_figure(design):
 
 
 def pole_zero_figure(design):
+    """Poles and zeros of Pn and of Q (A's zeros mirror Pn's RHP zeros).
+
+    Parameters
+    ----------
+    design : Design
+        The design.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (close it after saving).
+    """
     p = design.plant
     q = design.q
     fig, ax = plt.subplots(figsize=(6.4, 4.8))
@@ -184,6 +259,19 @@ def pole_zero_figure(design):
 
 
 def recovery_figure(design):
+    """Bode plot of every member's closed inner loop Pc against the nominal Pn e^{-taun s}: the
+    DOB makes each member look nominal below its bandwidth (docs/method.md section 5).
+
+    Parameters
+    ----------
+    design : Design
+        The design.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (close it after saving).
+    """
     from .loop import loop_m
     w = _w(design)
     plant = design.plant
@@ -212,6 +300,18 @@ def recovery_figure(design):
 
 
 def time_figure(sim):
+    """Output and command of every simulated member (family envelope) and the nominal.
+
+    Parameters
+    ----------
+    sim : SimulationResult
+        The simulation.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (close it after saving).
+    """
     ok = sim.metrics["stable"]
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(7.0, 5.6), sharex=True)
     for ax, x in ((a1, sim.y), (a2, sim.u)):
@@ -251,6 +351,24 @@ def write_report(out, design, sim=None, comparison: dict | None = None,
 
     ``comparison`` is a comparison.json document; ``envelope_results`` the in-process
     comparison (for the per-method envelope figure).
+
+    Parameters
+    ----------
+    out : str or pathlib.Path
+        Output folder.
+    design : Design
+        The design.
+    sim : SimulationResult, optional
+        A family simulation (time figure and table).
+    comparison : dict, optional
+        A comparison.json document.
+    envelope_results : Comparison, optional
+        The in-process comparison.
+
+    Returns
+    -------
+    pathlib.Path
+        ``out/report.html``.
     """
     import base64
     import html

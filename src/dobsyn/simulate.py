@@ -336,7 +336,23 @@ def _run_serial(y, u, *args):
 
 
 def member_noise(sc: Scenario, first: int, count: int) -> np.ndarray:
-    """Measurement noise of members first..first+count-1: one seeded stream per member."""
+    """Measurement noise of members first..first+count-1: one seeded stream per member
+    (``SeedSequence([noise_seed, i])``), so the same whatever the chunking.
+
+    Parameters
+    ----------
+    sc : Scenario
+        Its ``noise_std``, ``noise_seed`` and steps.
+    first : int
+        Index of the first member.
+    count : int
+        Members.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(count, steps + 1)``; zeros without noise.
+    """
     out = np.zeros((count, sc.steps + 1))
     if sc.noise_std > 0:
         for j in range(count):
@@ -527,6 +543,26 @@ def run_metrics(t: np.ndarray, y: np.ndarray, target: np.ndarray, u: np.ndarray,
       the fifth before it (bounded and not growing).
 
     Every figure but ``stable`` is inf on a run that left the finite numbers.
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Times, shape (N,).
+    y : numpy.ndarray
+        Outputs, one row per run.
+    target : numpy.ndarray
+        The reference response, shape (N,).
+    u : numpy.ndarray
+        Applied commands, one row per run.
+    t_dist : float
+        First disturbance onset in seconds.
+    settle_band : float, optional
+        Settling band as a fraction of the peak.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        One array over the runs per key of :data:`METRIC_KEYS`.
     """
     m = _metrics_kernel(np.asarray(t, float), np.atleast_2d(y), np.asarray(target, float),
                         np.atleast_2d(u), float(t_dist), float(settle_band))
@@ -539,7 +575,19 @@ def run_metrics(t: np.ndarray, y: np.ndarray, target: np.ndarray, u: np.ndarray,
 
 def metrics_summary(metrics: Mapping[str, np.ndarray]) -> dict:
     """Samples, fraction stable, worst / mean IAE and worst peak over the stable runs, and
-    the nominal (first) run's IAE."""
+    the nominal (first) run's IAE.
+
+    Parameters
+    ----------
+    metrics : mapping of str to numpy.ndarray
+        :func:`run_metrics` arrays, the nominal run first.
+
+    Returns
+    -------
+    dict
+        ``samples``, ``fraction_stable``, ``worst_iae``, ``mean_iae``, ``nominal_iae``,
+        ``worst_peak`` (None where no run is stable).
+    """
     iae, stable = metrics["iae"], metrics["stable"]
     ok = iae[stable]
     return {"samples": int(iae.size), "fraction_stable": float(np.mean(stable)),
@@ -551,7 +599,20 @@ def metrics_summary(metrics: Mapping[str, np.ndarray]) -> dict:
 
 def metric_records(metrics: Mapping[str, np.ndarray], params: Sequence[Mapping]) -> list[dict]:
     """One ``{"params": ..., "metrics": ...}`` per run (simulation.json's ``samples``);
-    a settling time that never came is None."""
+    a settling time that never came is None.
+
+    Parameters
+    ----------
+    metrics : mapping of str to numpy.ndarray
+        :func:`run_metrics` arrays.
+    params : sequence of mapping
+        Each run's parameters.
+
+    Returns
+    -------
+    list of dict
+        Plain Python numbers, JSON-ready.
+    """
     out = []
     for i, p in enumerate(params):
         m = {k: metrics[k][i].item() for k in METRIC_KEYS}
@@ -631,7 +692,22 @@ def simulate_batch(filters: LoopFilters, nominal: DelayPlant, plants: Sequence[D
 
 
 def family_run_params(spec, samples: int | None = None, seed: int | None = None) -> list[dict]:
-    """Nominal first, then the interval corners, then ``samples`` seeded uniform draws."""
+    """Nominal first, then the interval corners, then ``samples`` seeded uniform draws.
+
+    Parameters
+    ----------
+    spec : Spec
+        The problem (family and ``[simulation]`` samples and seed).
+    samples : int, optional
+        Draws (default ``[simulation] samples``).
+    seed : int, optional
+        Seed of the draws (default ``[simulation] seed``).
+
+    Returns
+    -------
+    list of dict
+        One parameter mapping per run.
+    """
     fam = spec.family()
     sc = spec.simulation
     n = sc.samples if samples is None else samples
@@ -702,7 +778,24 @@ def worst_iae(filters: LoopFilters, nominal: DelayPlant, members: Sequence[Delay
     """Worst IAE of ``y`` over ``members`` in ``scenario`` (exact-delay simulation); inf when
     one is not finite.  Stability is not judged here (a short horizon can end while a
     response still rises): an exact-delay Nyquist decides it.  The cost every tuned method
-    and the default design are ranked by."""
+    and the default design are ranked by.
+
+    Parameters
+    ----------
+    filters : LoopFilters
+        The loop's filters.
+    nominal : DelayPlant
+        The nominal plant (the reference response).
+    members : sequence of DelayPlant
+        The plants simulated.
+    scenario : Scenario
+        Horizon, step and signals.
+
+    Returns
+    -------
+    float
+        ``max_p IAE_p``, inf when any run is not finite.
+    """
     r = simulate_batch(filters, nominal, members, scenario)
     iae = r.metrics["iae"]
     return float(np.max(iae)) if np.all(np.isfinite(iae)) else float("inf")

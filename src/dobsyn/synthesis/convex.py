@@ -93,14 +93,49 @@ class ConvexResult:
 # ------------------------------------------------------------------ the basis
 def laguerre_ss(n: int, p: float) -> tuple[np.ndarray, np.ndarray]:
     """``x' = A x + B v`` with ``x_k = L_k(s) v``: A lower triangular (-p on the diagonal,
-    -2p below), ``B = sqrt(2p) 1``; from ``(s + p) x_k = (s - p) x_{k-1}``."""
+    -2p below), ``B = sqrt(2p) 1``; from ``(s + p) x_k = (s - p) x_{k-1}``.
+
+    Parameters
+    ----------
+    n : int
+        Number of Laguerre functions.
+    p : float
+        Their pole in rad/s.
+
+    Returns
+    -------
+    a : numpy.ndarray
+        ``(n, n)`` state matrix.
+    b : numpy.ndarray
+        ``(n, 1)`` input matrix.
+
+    References
+    ----------
+    B. Wahlberg, "System identification using Laguerre models", IEEE Trans. Automatic
+    Control 36(5), 1991.
+    """
     a = -p * np.eye(n) - 2 * p * np.tril(np.ones((n, n)), -1)
     return a, np.full((n, 1), np.sqrt(2 * p))
 
 
 def laguerre_freqresp(n: int, p: float, w: np.ndarray) -> np.ndarray:
     """``[1, L_0(jw), ..., L_{n-1}(jw)]`` as a (W, n + 1) array (the allpass powers have unit
-    modulus, so this is well conditioned for any n)."""
+    modulus, so this is well conditioned for any n).
+
+    Parameters
+    ----------
+    n : int
+        Number of Laguerre functions.
+    p : float
+        Their pole in rad/s.
+    w : numpy.ndarray
+        Frequencies in rad/s.
+
+    Returns
+    -------
+    numpy.ndarray
+        Complex, one row per frequency, the constant term first.
+    """
     s = 1j * np.asarray(w, float)
     ap = (s - p) / (s + p)
     cols = [np.ones_like(s)] + [np.sqrt(2 * p) / (s + p) * ap ** k for k in range(n)]
@@ -114,7 +149,23 @@ def _r_ss(c: np.ndarray, p: float) -> control.StateSpace:
 
 def ise_step(plant: DelayPlant, q_resp, w: np.ndarray) -> float:
     """``(1/pi) int |Pn (1 - Q e^{-jw taun}) / (jw)|^2 dw`` by the trapezoid rule on ``w``
-    (log grid; the segment [0, w_0] taken at its end value)."""
+    (log grid; the segment [0, w_0] taken at its end value): the nominal ISE of a unit
+    step disturbance by Parseval.
+
+    Parameters
+    ----------
+    plant : DelayPlant
+        The nominal plant.
+    q_resp : numpy.ndarray
+        ``Q(jw)`` on ``w``.
+    w : numpy.ndarray
+        Increasing frequencies in rad/s.
+
+    Returns
+    -------
+    float
+        The ISE.
+    """
     y = _ise_integrand(plant, q_resp, w)
     return float((np.trapezoid(y, w) + w[0] * y[0]) / np.pi)
 
@@ -384,11 +435,35 @@ def convex_dob(plant: DelayPlant, members: Sequence[DelayPlant],
                opts: DesignSpec = DesignSpec(),
                verify_members: Sequence[DelayPlant] | None = None,
                scenario: Scenario = Scenario()) -> ConvexResult:
-    """Convex DOB design (module docstring); members are the family's sampled plants the
-    constraints hold for, ``verify_members`` (default: the same) those re-checked after
-    reduction on a dense grid, ``scenario`` the disturbances, horizon and step of the
-    ``"iae"`` objective.  ``basis_size = None`` tries :data:`AUTO_BASIS` in turn until
-    one meets every constraint after reduction."""
+    """Convex DOB design (module docstring).
+
+    Parameters
+    ----------
+    plant : DelayPlant
+        The nominal plant.
+    members : sequence of DelayPlant
+        The family's sampled plants the constraints hold for, exactly.
+    opts : DesignSpec, optional
+        Limits, objective, basis and grid.  ``basis_size = None`` tries :data:`AUTO_BASIS` in
+        turn until one meets every constraint after reduction.
+    verify_members : sequence of DelayPlant, optional
+        Those re-checked after reduction on a dense grid (default: ``members``).
+    scenario : Scenario, optional
+        The disturbances, horizon and step of the ``"iae"`` objective.
+
+    Returns
+    -------
+    ConvexResult
+        Q (exact A and Gr, reduced R), the bandwidth met, the objective and the solver's
+        figures.
+
+    Raises
+    ------
+    InfeasibleError
+        No Q meets the limits, or none of order <= max_order keeps them after reduction.
+    ValueError
+        An unknown objective.
+    """
     if opts.objective not in ("bandwidth", "ise", "iae"):
         raise ValueError(f"unknown objective {opts.objective!r}")
     if opts.basis_size is None:

@@ -55,7 +55,24 @@ class FixedResult:
 
 def fixed_form(plant: DelayPlant, lam: float, members: Sequence[DelayPlant],
                w: np.ndarray | None = None) -> FixedResult:
-    """``Q = A/(lam s + 1)^rho`` with its three limit figures (module docstring)."""
+    """``Q = A/(lam s + 1)^rho`` with its three limit figures (module docstring).
+
+    Parameters
+    ----------
+    plant : DelayPlant
+        The nominal plant.
+    lam : float
+        The filter time constant in seconds.
+    members : sequence of DelayPlant
+        The members the RS margin is measured on.
+    w : numpy.ndarray, optional
+        Frequency grid (default over the plant's roots).
+
+    Returns
+    -------
+    FixedResult
+        The filter and its ``rs_margin``, ``noise_gain`` and ``sensitivity_peak``.
+    """
     rho = max(plant.relative_degree, 1)
     gr = rolloff_filter(lam, rho)
     qf = QFilter.from_structure(plant, gr, control.tf([1.0], [1.0]))
@@ -67,8 +84,26 @@ def fixed_form(plant: DelayPlant, lam: float, members: Sequence[DelayPlant],
 def limit_figures(plant: DelayPlant, qf: QFilter, members: Sequence[DelayPlant],
                   w: np.ndarray | None = None, env: np.ndarray | None = None) -> dict:
     """The three limit figures of any Q (module docstring): ``rs_margin`` (members),
-    ``noise_gain`` (exact norm) and ``sensitivity_peak``, on ``w`` (default a grid over the
-    plant's and Q's roots); ``env`` is the members' envelope on ``w`` when already known."""
+    ``noise_gain`` (exact norm) and ``sensitivity_peak``.
+
+    Parameters
+    ----------
+    plant : DelayPlant
+        The nominal plant.
+    qf : QFilter
+        The filter.
+    members : sequence of DelayPlant
+        The members of ``max_w max_p |Delta_p Q'|``.
+    w : numpy.ndarray, optional
+        Frequency grid (default a grid over the plant's and Q's roots).
+    env : numpy.ndarray, optional
+        The members' envelope ``max_p |Delta_p|`` on ``w`` when already known.
+
+    Returns
+    -------
+    dict
+        ``{"rs_margin", "noise_gain", "sensitivity_peak"}``.
+    """
     w = frequency_grid(characteristic_band(plant, qf), LIMIT_GRID_POINTS) if w is None else w
     env = envelope(plant, members, w) if env is None else env
     return {"rs_margin": float(np.max(np.abs(qf.q_resp(w)) * env)),
@@ -80,7 +115,26 @@ def smallest_admissible_lam(plant: DelayPlant, members: Sequence[DelayPlant], rs
                             noise_gain: float, ms: float, iters: int = 30) -> FixedResult:
     """The fastest fixed form within every limit (bisection in log lam on a fixed grid).
 
-    Raises :class:`InfeasibleError` naming the limit when even a very slow filter fails.
+    Parameters
+    ----------
+    plant : DelayPlant
+        The nominal plant.
+    members : sequence of DelayPlant
+        The members of the RS margin.
+    rs_target, noise_gain, ms : float
+        The limits.
+    iters : int, optional
+        Bisection steps.
+
+    Returns
+    -------
+    FixedResult
+        The smallest admissible lam's filter.
+
+    Raises
+    ------
+    InfeasibleError
+        Naming the limit when even a very slow filter fails.
     """
     lo, hi = 1e-4 / plant.fastest_scale, 1e4 / plant.fastest_scale
     w = frequency_grid(characteristic_band(plant), LIMIT_GRID_POINTS)
@@ -98,8 +152,28 @@ def smallest_admissible_lam(plant: DelayPlant, members: Sequence[DelayPlant], rs
 
 def smallest_passing(make, ok, lo: float, hi: float, iters: int = 40, ratio: float = 1.001):
     """Bisection in log knob for the smallest value in [lo, hi] whose ``make(knob)`` passes
-    ``ok`` (which must be monotone: passing from some knob upward).  Returns
-    ``(result, True)``, or ``(make(hi), False)`` when even ``hi`` fails."""
+    ``ok`` (which must be monotone: passing from some knob upward).
+
+    Parameters
+    ----------
+    make : callable
+        ``knob -> result``.
+    ok : callable
+        ``result -> bool``.
+    lo, hi : float
+        The bracket, positive.
+    iters : int, optional
+        At most this many bisections.
+    ratio : float, optional
+        Stop when ``hi / lo`` is below it.
+
+    Returns
+    -------
+    result : object
+        ``make`` of the smallest passing knob, or ``make(hi)``.
+    passed : bool
+        False when even ``hi`` fails.
+    """
     best = make(hi)
     if not ok(best):
         return best, False
@@ -117,11 +191,33 @@ def smallest_passing(make, ok, lo: float, hi: float, iters: int = 40, ratio: flo
 
 def least_cost_upward(make, cost, knob0: float, first=None, step: float = KNOB_STEP,
                       steps: int = KNOB_STEPS):
-    """The least ``cost(make(knob))`` over ``knob0 * step**k``, k = 0..steps, from the
-    smallest admissible knob upward (every limit figure falls as the knob grows, so all stay
-    admissible).  The cost (a worst-case IAE) is not monotone in the knob, so this scans;
-    it stops after two rises in a row.  ``first`` is ``make(knob0)`` when already built.
-    Returns ``(result, cost)``."""
+    """The least ``cost(make(knob))`` over ``knob0 * step**k``, k = 0..steps, from the smallest
+    admissible knob upward (every limit figure falls as the knob grows, so all stay
+    admissible).  The cost (a worst-case IAE) is not monotone in the knob, so this scans; it
+    stops after two rises in a row.
+
+    Parameters
+    ----------
+    make : callable
+        ``knob -> result``.
+    cost : callable
+        ``result -> float``.
+    knob0 : float
+        The smallest admissible knob.
+    first : object, optional
+        ``make(knob0)`` when already built.
+    step : float, optional
+        Ratio between scanned knobs.
+    steps : int, optional
+        Most steps.
+
+    Returns
+    -------
+    result : object
+        The least-cost result.
+    cost : float
+        Its cost.
+    """
     best = make(knob0) if first is None else first
     best_c, rises = cost(best), 0
     for k in range(1, steps + 1):
@@ -140,7 +236,20 @@ def limit_slack(figures, limits) -> np.ndarray:
     """``log(limit/figure)`` per limit (RS margin, noise gain, sensitivity peak): all >= 0
     exactly when every limit is met, scaled alike whatever the units (an optimiser's
     inequality constraints).  A non-finite figure counts as far outside, an infinite limit
-    as far inside."""
+    as far inside.
+
+    Parameters
+    ----------
+    figures : sequence of float
+        The measured figures.
+    limits : sequence of float
+        Their bounds, in the same order.
+
+    Returns
+    -------
+    numpy.ndarray
+        One slack per limit.
+    """
     fig = np.asarray(figures, dtype=float)
     lim = np.asarray(limits, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):

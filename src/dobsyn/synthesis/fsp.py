@@ -37,6 +37,23 @@ def half_rule(plant: DelayPlant, order: int = 2) -> dict:
     is the final model's, so the rules are iterated to a fixed point.  On the paper's
     example ``(-0.3s+1)(0.08s+1)/((2s+1)(s+1)(0.4s+1)(0.2s+1)(0.05s+1)^3)`` this gives
     ``theta = 0.77``, ``tau1 = 2``, ``tau2 = 1.2`` (and 1.47, 2.5 for ``order = 1``).
+
+    Parameters
+    ----------
+    plant : DelayPlant
+        The plant (stable; its RHP zeros and LHP numerator terms are reduced as above).
+    order : int, optional
+        1 or 2 lags kept.
+
+    Returns
+    -------
+    dict
+        ``{"k", "theta", "tau1", "tau2"}`` (no ``tau2`` for ``order = 1``).
+
+    References
+    ----------
+    S. Skogestad, "Simple analytic rules for model reduction and PID controller tuning",
+    J. Process Control 13, 2003.
     """
     poles = sorted((1.0 / abs(p) for p in plant.poles), reverse=True)
     z = plant.zeros
@@ -80,7 +97,36 @@ def optimise(make, x0: np.ndarray, slack, cost, check=None,
     Powell 1994: derivative-free, one inequality per entry of ``slack``), from ``x0`` (log
     knobs, admissible).  Never worse than the start: the best admissible point evaluated
     whose ``check(result)`` (a full stability certificate, returning the certified result or
-    None) passes is returned, the start if none.  Returns ``(result, cost)``."""
+    None) passes is returned, the start if none.
+
+    Parameters
+    ----------
+    make : callable
+        ``knobs -> result or None``, knobs positive.
+    x0 : numpy.ndarray
+        Log knobs of an admissible start.
+    slack : callable
+        ``result -> numpy.ndarray`` of limit slacks.
+    cost : callable
+        ``result -> float``.
+    check : callable, optional
+        ``result -> certified result or None``.
+    iterations : int, optional
+        Most evaluations.
+
+    Returns
+    -------
+    result : object
+        The best admissible certified result (the start's if none is better).
+    cost : float
+        Its cost.
+
+    References
+    ----------
+    M. J. D. Powell, "A direct search optimization method that models the objective and
+    constraint functions by linear interpolation", Advances in Optimization and Numerical
+    Analysis, Kluwer, 1994 (COBYLA, scipy.optimize).
+    """
     from scipy.optimize import minimize
 
     seen: dict[tuple, tuple] = {}   # log knobs -> (result, cost, slack), each computed once
@@ -145,6 +191,20 @@ def fsp_filter(plant: DelayPlant, t0: float, tf: float) -> FspResult | None:
     Kc g N_s prod(s + conj xi)/den``, g = 1 or ``tau_I s + 1``, den the primary loop's
     characteristic polynomial.  None when the primary loop is unstable or Q would be
     biproper (a plant of relative degree 0).
+
+    Parameters
+    ----------
+    plant : DelayPlant
+        The nominal plant.
+    t0 : float
+        Closed-loop time constant of the primary loop, s.
+    tf : float
+        Robustness-filter time constant, s.
+
+    Returns
+    -------
+    FspResult or None
+        The DOB form (QFilter, tuning) of the predictor.
     """
     rho = plant.relative_degree
     if rho < 1:
@@ -196,8 +256,28 @@ def best_fsp(plant: DelayPlant, slack, cost, make=None, iterations: int = OPTIMI
     cost on a grid of ``t0`` and ``tf`` (:data:`FSP_START_GRID` x the effective delay theta,
     at least a tenth of the lag;
     the figures are not monotone in them, beta moving with both), then both optimised
-    jointly (:func:`optimise`).  ``make(t0, tf)`` defaults to :func:`fsp_filter`.  Returns
-    ``(result, cost)``, or ``(None, inf)`` when no grid point is admissible."""
+    jointly (:func:`optimise`).  ``make(t0, tf)`` defaults to :func:`fsp_filter`.
+
+    Parameters
+    ----------
+    plant : DelayPlant
+        The nominal plant.
+    slack : callable
+        ``result -> numpy.ndarray`` of limit slacks (>= 0 admissible).
+    cost : callable
+        ``result -> float``.
+    make : callable, optional
+        ``(t0, tf) -> result or None``.
+    iterations : int, optional
+        Optimiser evaluations.
+
+    Returns
+    -------
+    result : FspResult or None
+        The best admissible predictor.
+    cost : float
+        Its cost (inf when none).
+    """
     make = make or (lambda t0, tf: fsp_filter(plant, t0, tf))
     r = half_rule(plant, 1)
     theta = max(r["theta"], 0.1 * r["tau1"])   # a lag-dominant or delay-free plant: the lag

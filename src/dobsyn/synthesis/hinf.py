@@ -46,12 +46,34 @@ AUTO_ORDER_CAP = 40
 
 
 def structure_order(plant: DelayPlant) -> int:
-    """Order of the fixed factors ``A Gr`` of Q: the RHP zeros plus ``max(rho, 1)``."""
+    """Order of the fixed factors ``A Gr`` of Q: the RHP zeros plus ``max(rho, 1)``.
+
+    Parameters
+    ----------
+    plant : DelayPlant
+        The nominal plant.
+
+    Returns
+    -------
+    int
+        ``deg A + max(rho, 1)``.
+    """
     return plant.allpass.den[0][0].size - 1 + max(plant.relative_degree, 1)
 
 
 def order_limit(max_order: int | None) -> int:
-    """The order limit of Q in force: ``max_order``, or :data:`AUTO_ORDER_CAP` for "auto"."""
+    """The order limit of Q in force: ``max_order``, or :data:`AUTO_ORDER_CAP` for "auto".
+
+    Parameters
+    ----------
+    max_order : int or None
+        ``design.max_order``.
+
+    Returns
+    -------
+    int
+        The limit.
+    """
     return AUTO_ORDER_CAP if max_order is None else int(max_order)
 
 
@@ -70,7 +92,23 @@ class HinfResult:
 
 
 def bandwidth_limit(plant: DelayPlant, w_t: control.TransferFunction, rs_target: float) -> float:
-    """Scale of achievable bandwidth: min(smallest |xi|, 1/taun, where |W_T| reaches rs_target)."""
+    """Scale of achievable bandwidth: min(smallest |xi|, 1/taun, where |W_T| reaches rs_target)
+    (the limits of docs/method.md section 2 on a non-minimum-phase, delayed plant).
+
+    Parameters
+    ----------
+    plant : DelayPlant
+        The nominal plant.
+    w_t : control.TransferFunction
+        The uncertainty weight.
+    rs_target : float
+        The robust-stability target.
+
+    Returns
+    -------
+    float
+        The scale in rad/s (10 x the fastest pole when nothing limits).
+    """
     lims = [abs(z) for z in plant.rhp_zeros]
     if not plant.delay_free:
         lims.append(1.0 / plant.delay)
@@ -83,7 +121,22 @@ def bandwidth_limit(plant: DelayPlant, w_t: control.TransferFunction, rs_target:
 
 def virtual_plant(plant: DelayPlant, rolloff: control.TransferFunction, pade_order: int
                   ) -> control.TransferFunction:
-    """``Gv = A * Pade_k(taun) * Gr`` (docs/method.md section 3)."""
+    """``Gv = A * Pade_k(taun) * Gr`` (docs/method.md Eq. 10), the plant the synthesis sees.
+
+    Parameters
+    ----------
+    plant : DelayPlant
+        The nominal plant (its allpass factor A and delay taun).
+    rolloff : control.TransferFunction
+        ``Gr = 1/(eps s + 1)^rho``.
+    pade_order : int
+        Order k of the Padé approximant of ``e^{-taun s}``; 0 leaves the delay out.
+
+    Returns
+    -------
+    control.TransferFunction
+        ``Gv``.
+    """
     gv = plant.allpass * rolloff
     return gv * _pade(plant.delay, pade_order) if pade_order > 0 else gv
 
@@ -100,7 +153,25 @@ def hinfsyn_suboptimal(p: control.StateSpace, gamma_factor: float = 1.05
 
     The controller at the optimum itself is ill-conditioned (poles near -1e7 rad/s,
     docs/method.md section 6 pitfall 3); a few percent above it it is not.
-    Returns ``(K, gamma_opt)``.
+
+    Parameters
+    ----------
+    p : control.StateSpace
+        The generalised plant, one measurement and one control input last.
+    gamma_factor : float, optional
+        The controller's level over the optimum.
+
+    Returns
+    -------
+    k : control.StateSpace
+        The central controller.
+    gamma_opt : float
+        The optimal level.
+
+    References
+    ----------
+    K. Glover and J. C. Doyle, "State-space formulae for all stabilizing controllers that
+    satisfy an H-infinity norm bound", Systems & Control Letters 11, 1988 (SLICOT SB10AD).
     """
     from slycot import sb10ad
     n, m, np_ = p.A.shape[0], p.B.shape[1], p.C.shape[0]
@@ -116,7 +187,23 @@ def hinfsyn_suboptimal(p: control.StateSpace, gamma_factor: float = 1.05
 
 
 def synthesize_r(gv, ws, w2, wt) -> tuple[control.StateSpace, float]:
-    """Mixed-sensitivity synthesis for Gv and ``R = K/(1 + Gv K)``, minimal (TB01PD)."""
+    """Mixed-sensitivity synthesis for Gv and ``R = K/(1 + Gv K)``, minimal (TB01PD); the
+    interconnection is the module docstring's diagram (``control.augw``).
+
+    Parameters
+    ----------
+    gv : control.TransferFunction
+        The virtual plant (:func:`virtual_plant`).
+    ws, w2, wt : control.TransferFunction
+        ``W_S``, ``W_2`` (the noise-gain weight) and ``W_T / rs_target``.
+
+    Returns
+    -------
+    r : control.StateSpace
+        ``R = K Sv``.
+    gamma : float
+        The optimal closed-loop H-infinity level.
+    """
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         p = control.augw(control.ss(gv), control.ss(ws), control.ss(w2), control.ss(wt))
