@@ -22,9 +22,10 @@ import control
 import numpy as np
 
 from .family import PlantFamily
-from .lti import (characteristic_band, first_crossing, frequency_grid, hinf_norm, refined_max,
-                  winding_number)
+from .lti import (CRITICAL_DISTANCE, characteristic_band, first_crossing, frequency_grid,
+                  hinf_norm, refined_max, winding_number)
 from .loop import QFilter, loop_m, recovery_error, sensitivity
+from .options import BANDWIDTH_LEVEL, LIMIT_TOL
 from .plant import DelayPlant
 
 __all__ = ["Certificates", "certify"]
@@ -71,7 +72,7 @@ class Certificates:
             out.append(f"exact-delay Nyquist fails for members {list(self.family_unstable_members)}")
         if self.robust_stability_margin is not None and self.robust_stability_margin > rs_target:
             out.append(f"RS margin ||W_T Q||_inf = {self.robust_stability_margin:.4g} > {rs_target:.4g}")
-        if self.noise_gain > noise_gain * (1 + 1e-6):
+        if self.noise_gain > noise_gain * (1 + LIMIT_TOL):
             out.append(f"noise gain {self.noise_gain:.4g} > {noise_gain:.4g}")
         return out
 
@@ -137,14 +138,14 @@ def certify(qf: QFilter, family: PlantFamily, w_t: control.TransferFunction | No
         for i, d in enumerate(deltas_of):
             n_wind, mm = winding_number(lambda x, d=d: loop_m(qf, d(x), x)[0], band)
             min_m = min(min_m, mm)
-            if n_wind != 0 or mm <= 1e-9:
+            if n_wind != 0 or mm <= CRITICAL_DISTANCE:
                 unstable.append(i)
     else:
         unstable = list(range(len(members)))
 
     s_abs = lambda x: np.abs(sensitivity(qf, x))
     s_peak = refined_max(s_abs, w)[0]
-    bw = first_crossing(s_abs, 1 / np.sqrt(2), w)
+    bw = first_crossing(s_abs, BANDWIDTH_LEVEL, w)
     rec = None
     if len(members) > 1:
         d_all = lambda x: np.max(recovery_error(qf, np.array([d(x) for d in deltas_of]), x), axis=0)

@@ -26,6 +26,7 @@ from .config import Spec, load_design_document, spec_fingerprint, verification_m
 from .errors import InfeasibleError, InputError
 from .family import PlantFamily
 from .loop import LoopFilters, QFilter
+from .options import LIMIT_TOL, MS_TOL
 from .plant import DelayPlant
 from .prefilter import Prefilter, imc_prefilter
 from .simulate import worst_iae as worst_case_iae
@@ -156,7 +157,7 @@ class Design:
                                          noise_gain=d.noise_gain)
         if self.on_members and self.certificates.family_worst_rs > rs:
             out.append(f"family worst |Delta Q'| = {self.certificates.family_worst_rs:.4g} > {rs:.4g}")
-        if self.spec.design.engine in ("best", "fixed") and self.certificates.sensitivity_peak > d.ms * (1 + 1e-3):
+        if self.spec.design.engine in ("best", "fixed") and self.certificates.sensitivity_peak > d.ms * (1 + MS_TOL):
             out.append(f"sensitivity peak {self.certificates.sensitivity_peak:.4g} > ms {d.ms:g}")
         return out
 
@@ -495,8 +496,8 @@ def _best(spec: Spec, plant: DelayPlant, w_t, fitted_on, members):
 
     def admissible(qf) -> tuple[bool, dict]:
         r = limit_figures(plant, qf, members)
-        ok = (r["rs_margin"] <= d.rs_target * (1 + 1e-6) and r["noise_gain"] <= d.noise_gain
-              * (1 + 1e-6) and r["sensitivity_peak"] <= d.ms * (1 + 1e-3))
+        ok = (r["rs_margin"] <= d.rs_target * (1 + LIMIT_TOL) and r["noise_gain"] <= d.noise_gain
+              * (1 + LIMIT_TOL) and r["sensitivity_peak"] <= d.ms * (1 + MS_TOL))
         return ok, r
 
     notes = []
@@ -546,7 +547,7 @@ def _best(spec: Spec, plant: DelayPlant, w_t, fitted_on, members):
         value = cost(res.qfilter)
         miss = [k for k, v, b in (("rs_target", fig["rs_margin"], d.rs_target),
                                   ("noise_gain", fig["noise_gain"], d.noise_gain),
-                                  ("ms", fig["sensitivity_peak"], d.ms)) if v > b * (1 + 1e-3)]
+                                  ("ms", fig["sensitivity_peak"], d.ms)) if v > b * (1 + MS_TOL)]
         note = ("misses " + ", ".join(miss)) if miss else (
             "" if np.isfinite(value) else "a member's IAE is not finite")
         table.append({"name": name, "feasible": ok, "worst_iae": value, **fig,

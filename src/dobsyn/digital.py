@@ -53,13 +53,14 @@ import scipy.linalg
 import scipy.signal
 
 from . import __version__
-from .lti import (cascade, characteristic_band, discretize_zoh_split, first_crossing,
-                  frequency_grid, refined_max, series_realization, split_delay, ss_realization,
-                  winding_number)
+from .lti import (CRITICAL_DISTANCE, cascade, characteristic_band, discretize_zoh_split,
+                  first_crossing, frequency_grid, refined_max, series_realization, split_delay,
+                  ss_realization, winding_number)
 from .config import load_design_document, spec_fingerprint, verification_members
 from .errors import InfeasibleError, InputError
 from .files import jsonable
 from .loop import LoopFilters, QFilter, sensitivity
+from .options import BANDWIDTH_LEVEL, LIMIT_TOL
 from .plant import DelayPlant, conjugate_closed
 
 __all__ = ["DiscreteFilters", "DiscreteDOB", "SampledCertificates", "discretize",
@@ -137,7 +138,7 @@ def dob_bandwidth(filters: LoopFilters) -> float | None:
     if mags.size == 0:
         return None
     w = frequency_grid((mags.min() / 100, mags.max() * 100), 3000)
-    return first_crossing(lambda x: np.abs(sensitivity(qf, x)), 1 / np.sqrt(2), w)
+    return first_crossing(lambda x: np.abs(sensitivity(qf, x)), BANDWIDTH_LEVEL, w)
 
 
 def _pairs(r) -> np.ndarray:
@@ -412,7 +413,7 @@ class SampledCertificates:
         if self.family_worst_rs > rs_target:
             out.append(f"sampled family worst |M_d - 1| = {self.family_worst_rs:.4g} > RS target "
                        f"{rs_target:.4g} (continuous {self.continuous_family_worst_rs:.4g})")
-        if self.noise_gain > noise_gain * (1 + 1e-6):
+        if self.noise_gain > noise_gain * (1 + LIMIT_TOL):
             out.append(f"sampled noise gain max |Hqp| = {self.noise_gain:.4g} > {noise_gain:.4g}")
         return out
 
@@ -482,7 +483,7 @@ def certify_sampled(df: DiscreteFilters, nominal: DelayPlant, members: Sequence[
         worst = max(worst, refined_max(lambda x, m=m: np.abs(m(x) - 1), w)[0])
         n_wind, mm = winding_number(m, (lo, wn), points)
         min_m = min(min_m, mm)
-        if n_wind != 0 or mm <= 1e-9:
+        if n_wind != 0 or mm <= CRITICAL_DISTANCE:
             unstable.append(i)
     zero = np.array([0.0])
     sens = lambda x: np.abs((1 - hq(x)) / m_nom(x))
@@ -498,7 +499,7 @@ def certify_sampled(df: DiscreteFilters, nominal: DelayPlant, members: Sequence[
         nominal_mismatch=refined_max(lambda x: np.abs(m_nom(x) - 1), w)[0],
         family_members_checked=len(members), family_all_stable=not unstable,
         family_unstable_members=tuple(unstable), family_min_abs_m=float(min_m),
-        disturbance_bandwidth=first_crossing(sens, 1 / np.sqrt(2), w),
+        disturbance_bandwidth=first_crossing(sens, BANDWIDTH_LEVEL, w),
         continuous_disturbance_bandwidth=continuous.get("disturbance_bandwidth"),
         realisation_error=df.realisation_error)
 

@@ -15,7 +15,12 @@ from scipy.optimize import brentq, minimize_scalar
 
 __all__ = ["tf_freqresp", "frequency_grid", "characteristic_band", "refined_max", "first_crossing", "hinf_norm",
            "winding_number", "rolloff_filter", "ss_realization", "series_realization", "cascade",
-           "expm_blocks", "discretize_foh", "discretize_zoh_split", "split_delay"]
+           "expm_blocks", "discretize_foh", "discretize_zoh_split", "split_delay",
+           "CRITICAL_DISTANCE"]
+
+#: ``min_w |M(jw)|`` at or below which a loop counts as touching the critical point
+#: (:func:`winding_number`): not certified stable, whatever the winding
+CRITICAL_DISTANCE = 1e-9
 
 
 def tf_freqresp(sys: control.TransferFunction, w: np.ndarray) -> np.ndarray:

@@ -11,8 +11,17 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import control
+import numpy as np
 
-__all__ = ["DesignSpec"]
+__all__ = ["DesignSpec", "LIMIT_TOL", "MS_TOL", "BANDWIDTH_LEVEL"]
+
+#: relative excess of a computed norm (RS margin, noise gain) over its bound that still
+#: counts as meeting it: the solvers and AB13DD agree to about this
+LIMIT_TOL = 1e-6
+#: the same for the sensitivity peak, a grid maximum (refined near its top)
+MS_TOL = 1e-3
+#: ``|1 - Q'(jw)|`` at the disturbance bandwidth (docs/method.md section 5, certificate (c))
+BANDWIDTH_LEVEL = 1 / np.sqrt(2)
 
 
 @dataclass(frozen=True)

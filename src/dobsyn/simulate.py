@@ -172,22 +172,35 @@ def _estimate(q1, q2, c1, x1, c2, x2, d2, ym):
 
 
 @numba.njit(cache=True, fastmath={"reassoc", "contract", "arcp"})
-def _block_loop(i0, i1, y_out, u_out,
-                phiT, gT, cT, dp, m_p, f_p,               # plant bank, member axis last
-                q_phi, q_g0, q_g1, q_ga, q_gb, qc, mq, fq,  # Q e^{-taun s} at dt (FOH + split)
-                p_phi, p_g0, p_g1, c2, d2,                # Q Pn^-1 at dt (FOH)
-                qd_phi, qd_ga, qd_gb, mq_ts,              # digital: Q e^{-taun s} at Ts
-                a2d, b2d, c2d, d2d, r_every,              # digital: Q Pn^-1, Tustin at Ts
-                w_stair, w_smooth, q_stair, ur_stair, ur_smooth, noise,
-                u_min, u_max, saturating, digital,
-                zpT, zy, zq, beta):                       # implicit step: delays below dt
+def _block_loop(i0, i1, y_out, u_out, bank, q_path, qp_path, digital_q, digital_qp, exo,
+                limits, implicit):
     """Members i0..i1-1 step by step (the loop of the module docstring), the member axis
-    innermost so that every state update is a vector operation over the block.
+    innermost so that every state update is a vector operation over the block.  The
+    arguments are tuples, one per block of the loop (built by :func:`_simulate_chunk`):
+
+    * ``bank``: the plants, member axis last: ``(phiT, gT, cT, dp, m_p, f_p)``;
+    * ``q_path``: ``Q e^{-taun s}`` at dt, FOH and split ZOH: ``(q_phi, q_g0, q_g1, q_ga,
+      q_gb, qc, mq, fq)``;
+    * ``qp_path``: ``Q Pn^-1`` at dt, FOH: ``(p_phi, p_g0, p_g1, c2, d2)``;
+    * ``digital_q``, ``digital_qp``: the deployed filters at Ts: ``(qd_phi, qd_ga, qd_gb,
+      mq_ts)`` and ``(a2d, b2d, c2d, d2d, r_every)``;
+    * ``exo``: the exogenous inputs ``(w_stair, w_smooth, q_stair, ur_stair, ur_smooth,
+      noise)``;
+    * ``limits``: ``(u_min, u_max, saturating, digital)``;
+    * ``implicit``: ``(zpT, zy, zq, beta)``.
 
     A delay below dt makes the first-order-hold step implicit: the new command u_{k+1}
     enters the new states linearly (plant ``zpT``, output ``zy``, Q path ``zq``), so the
     step is taken with u_{k+1} = 0, the command solved from ``u = v + beta u`` and the
     states corrected (:func:`_implicit_terms`)."""
+    phiT, gT, cT, dp, m_p, f_p = bank
+    q_phi, q_g0, q_g1, q_ga, q_gb, qc, mq, fq = q_path
+    p_phi, p_g0, p_g1, c2, d2 = qp_path
+    qd_phi, qd_ga, qd_gb, mq_ts = digital_q
+    a2d, b2d, c2d, d2d, r_every = digital_qp
+    w_stair, w_smooth, q_stair, ur_stair, ur_smooth, noise = exo
+    u_min, u_max, saturating, digital = limits
+    zpT, zy, zq, beta = implicit
     N1 = noise.shape[1]
     N = N1 - 1
     B = i1 - i0
@@ -320,19 +333,27 @@ def _block_loop(i0, i1, y_out, u_out,
 _BLOCK = 32  # members advanced together (vector width x a few)
 
 
-@numba.njit(cache=True, parallel=True)
-def _run_parallel(y, u, *args):
-    S = y.shape[0]
-    nb = (S + _BLOCK - 1) // _BLOCK
-    for blk in numba.prange(nb):
-        _block_loop(blk * _BLOCK, min(S, (blk + 1) * _BLOCK), y, u, *args)
+@numba.njit(cache=True, nogil=True)
+def _run_blocks(lo, hi, y, u, *args):
+    """Members lo..hi-1, :data:`_BLOCK` at a time; releases the GIL (:func:`_run`)."""
+    for i0 in range(lo, hi, _BLOCK):
+        _block_loop(i0, min(hi, i0 + _BLOCK), y, u, *args)
 
 
-@numba.njit(cache=True)
-def _run_serial(y, u, *args):
+def _run(y: np.ndarray, u: np.ndarray, args: tuple, parallel: bool) -> None:
+    """Fill ``y`` and ``u`` (members x steps): one block of members per task on
+    ``NUMBA_NUM_THREADS`` threads when ``parallel`` (the compiled loop runs without the GIL
+    and the blocks write disjoint rows), else in this thread.  Threads over blocks instead
+    of a ``prange`` keep one compiled loop whose arguments can be tuples."""
     S = y.shape[0]
-    for i0 in range(0, S, _BLOCK):
-        _block_loop(i0, min(S, i0 + _BLOCK), y, u, *args)
+    starts = range(0, S, _BLOCK)
+    threads = min(numba.config.NUMBA_NUM_THREADS, len(starts)) if parallel else 1
+    if threads <= 1:
+        _run_blocks(0, S, y, u, *args)
+        return
+    from concurrent.futures import ThreadPoolExecutor
+    with ThreadPoolExecutor(threads) as pool:
+        list(pool.map(lambda i0: _run_blocks(i0, min(S, i0 + _BLOCK), y, u, *args), starts))
 
 
 def member_noise(sc: Scenario, first: int, count: int) -> np.ndarray:
@@ -406,19 +427,19 @@ def _simulate_chunk(plants: Sequence[DelayPlant], filters: LoopFilters, sc: Scen
     stair_u = np.zeros(N + 1) if saturating else ex.ur_stair
     col = lambda v: np.ascontiguousarray(v[:, 0])
     y, u = np.zeros((len(plants), N + 1)), np.zeros((len(plants), N + 1))
-    (_run_parallel if parallel else _run_serial)(
-                   y, u, np.ascontiguousarray(bank.phi.transpose(1, 2, 0)),
-                   np.ascontiguousarray(bank.g.transpose(1, 2, 0)),
-                   np.ascontiguousarray(bank.c.T), bank.d, m_p.astype(np.int64), f_p,
-                   q_phi, col(q_g0), col(q_g1), col(q_ga), col(q_gb), qc[0].copy(),
-                   int(mq), float(fq), p_phi, col(p_g0), col(p_g1), c2[0].copy(), float(d2[0, 0]),
-                   qd_phi, col(qd_ga), col(qd_gb), int(mq_ts),
-                   np.ascontiguousarray(a2d), col(b2d), c2d[0].copy(), float(d2d[0, 0]),
-                   int(r_every),
-                   ex.d_stair + (0.0 if (saturating or digital) else ex.ur_stair), ex.d_smooth,
-                   stair_u, ex.ur_stair, ex.ur_smooth, noise,
-                   float(sc.u_min), float(sc.u_max), saturating, digital,
-                   np.ascontiguousarray(zp.T), zy, zq, beta)
+    bank_t = (np.ascontiguousarray(bank.phi.transpose(1, 2, 0)),
+              np.ascontiguousarray(bank.g.transpose(1, 2, 0)), np.ascontiguousarray(bank.c.T),
+              bank.d, m_p.astype(np.int64), f_p)
+    q_path = (q_phi, col(q_g0), col(q_g1), col(q_ga), col(q_gb), qc[0].copy(), int(mq), float(fq))
+    qp_path = (p_phi, col(p_g0), col(p_g1), c2[0].copy(), float(d2[0, 0]))
+    digital_q = (qd_phi, col(qd_ga), col(qd_gb), int(mq_ts))
+    digital_qp = (np.ascontiguousarray(a2d), col(b2d), c2d[0].copy(), float(d2d[0, 0]),
+                  int(r_every))
+    exo = (ex.d_stair + (0.0 if (saturating or digital) else ex.ur_stair), ex.d_smooth,
+           stair_u, ex.ur_stair, ex.ur_smooth, noise)
+    limits = (float(sc.u_min), float(sc.u_max), saturating, digital)
+    implicit = (np.ascontiguousarray(zp.T), zy, zq, beta)
+    _run(y, u, (bank_t, q_path, qp_path, digital_q, digital_qp, exo, limits, implicit), parallel)
     return y, u
 
 

@@ -47,7 +47,7 @@ from ..errors import InfeasibleError
 from ..loop import QFilter
 from ..lti import characteristic_band, frequency_grid, hinf_norm, rolloff_filter, tf_freqresp
 from ..plant import DelayPlant
-from ..options import DesignSpec
+from ..options import BANDWIDTH_LEVEL, LIMIT_TOL, DesignSpec
 from ..scenario import Scenario, evaluate
 from ..weights import performance_weight
 from .hinf import order_limit, structure_order
@@ -55,7 +55,6 @@ from .hinf import order_limit, structure_order
 __all__ = ["ConvexResult", "convex_dob", "laguerre_ss", "laguerre_freqresp",
            "ise_step"]
 
-SENS_LEVEL = 1 / np.sqrt(2)
 IAE_POINTS = 3000   #: time samples of the IAE objective (a linear programme of this size)
 MARGIN = 0.97   #: constraints are imposed at this fraction of their bounds, then tightened
 AUTO_BASIS = (12, 24)   #: basis sizes tried in turn for basis_size = "auto"
@@ -263,7 +262,7 @@ class _Problem:
         else:
             low = w <= wb
             if np.any(low):
-                cons.append(mag_le(sens[low], np.full(low.sum(), SENS_LEVEL * self.scale_sens),
+                cons.append(mag_le(sens[low], np.full(low.sum(), BANDWIDTH_LEVEL * self.scale_sens),
                                    one[low]))
             wsr = tf_freqresp(performance_weight(wb, o.ms, o.es, o.disturbance_frequencies, o.peak), w)
             gam = cp.Variable()
@@ -341,15 +340,15 @@ class _Problem:
         sens = 0.0
         if o.objective == "bandwidth" and wb is not None:
             low = w_dense <= wb
-            bad += list(w_dense[low & (s > SENS_LEVEL * (1 + 1e-9))])
-            sens = float(np.max(s[low], initial=0.0)) / SENS_LEVEL
+            bad += list(w_dense[low & (s > BANDWIDTH_LEVEL * (1 + 1e-9))])
+            sens = float(np.max(s[low], initial=0.0)) / BANDWIDTH_LEVEL
         if o.objective == "iae":
             bad += list(w_dense[s > o.ms])
             sens = float(np.max(s)) / o.ms
         noise = hinf_norm(qf.q_over_pn_factors)
         stable = np.all(np.real(qf.q_factors[2].poles()) < 0)
         excess = np.array([np.max(rs) / o.rs_target, max(noise, np.max(qp)) / o.noise_gain, sens])
-        return (not bad and noise <= o.noise_gain * (1 + 1e-6) and bool(stable)), bad, excess
+        return (not bad and noise <= o.noise_gain * (1 + LIMIT_TOL) and bool(stable)), bad, excess
 
 
 def _lsim(sys: control.TransferFunction, u: np.ndarray, t: np.ndarray) -> np.ndarray:

@@ -33,7 +33,7 @@ import scipy.linalg
 from ..errors import InfeasibleError
 from ..lti import characteristic_band, frequency_grid, hinf_norm, rolloff_filter, tf_freqresp
 from ..loop import QFilter
-from ..options import DesignSpec
+from ..options import LIMIT_TOL, DesignSpec
 from ..plant import DelayPlant
 from ..weights import actuator_weight, performance_weight
 
@@ -294,7 +294,7 @@ class _Engine:
     def acceptable(self, res: HinfResult | None) -> bool:
         o = self.opts
         return (res is not None and res.rs_margin <= o.rs_target
-                and res.noise_gain <= o.noise_gain * (1 + 1e-6) and res.pade_error <= o.pade_tol)
+                and res.noise_gain <= o.noise_gain * (1 + LIMIT_TOL) and res.pade_error <= o.pade_tol)
 
     def reduce(self, res: HinfResult) -> HinfResult | None:
         """Smallest R order whose Q stays within ``reduction_tol`` of the full one and meets the spec."""
