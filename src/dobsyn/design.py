@@ -46,6 +46,21 @@ SETTLE = 10.0          #: objective horizon past the last disturbance event, in 
 ACTIVE = 0.95          #: a limit counts as active when the design reaches this fraction of it
 
 
+_WEIGHTS: dict = {}   # (family fingerprint, samples, seed, order) -> WeightFit
+
+
+def _fitted_weight(spec: Spec, family: PlantFamily, fitted_on: list[DelayPlant]) -> WeightFit:
+    """:func:`uncertainty_weight` of the spec's family, fitted once per family: a comparison
+    redesigns the same family with other engines and noise bounds (the fit is deterministic,
+    and a WeightFit is frozen)."""
+    key = (spec_fingerprint(spec), spec.samples, spec.seed, spec.weight_order)
+    if key not in _WEIGHTS:
+        if len(_WEIGHTS) >= 32:
+            _WEIGHTS.clear()
+        _WEIGHTS[key] = uncertainty_weight(family, spec.weight_order, fitted_on)
+    return _WEIGHTS[key]
+
+
 def uncertainty_weight(family: PlantFamily, max_order: int = 4,
                        members: list[DelayPlant] | None = None) -> WeightFit:
     """Fit ``W_T`` over ``max_p |Delta_p(jw)|`` (exact delays) of every family member.
@@ -321,7 +336,7 @@ def design(spec: Spec) -> Design:
     fitted_on = family.members()
     fit = None
     if spec.weight is None:
-        fit = uncertainty_weight(family, spec.weight_order, fitted_on)
+        fit = _fitted_weight(spec, family, fitted_on)
         w_t = fit.weight
     else:
         w_t = spec.weight

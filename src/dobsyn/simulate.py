@@ -504,13 +504,13 @@ def _foh_filter(sys, x: np.ndarray, dt: float) -> np.ndarray:
 
 
 # --------------------------------------------------------------------- metrics
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True)
 def _metrics_kernel(t, y, target, u, t_dist, band):
     """One pass per run over e = y - target and u; columns as in :func:`run_metrics`."""
     S, N1 = y.shape
     out = np.zeros((S, 8))   # iae, ise, peak, settle, u_rms, u_peak, stable, finite
     n5 = max(N1 // 5, 1)
-    for i in numba.prange(S):
+    for i in range(S):
         iae = ise = peak = usq = upk = emax = last = before = 0.0
         finite = True
         prev = 0.0
