@@ -44,3 +44,31 @@ def test_load_design_names_a_malformed_document(process_best, tmp_path):
     path.write_text(json.dumps(doc), encoding="utf-8")
     with pytest.raises(dobsyn.InputError, match="design.json"):
         dobsyn.load_design(path)
+
+
+def test_every_engine_result_is_a_synthesis_result(process_best, process_design, tmp_path):
+    """One synthesis-result protocol: what each engine returns and what load_design reads
+    back carry the same fields (an object without gamma is not one)."""
+    from dataclasses import dataclass
+
+    from dobsyn.synthesis import SynthesisResult
+    path = tmp_path / "design.json"
+    path.write_text(json.dumps(process_best.to_dict()), encoding="utf-8")
+    from dobsyn.synthesis.fixed import fixed_form
+    from dobsyn.synthesis.fsp import fsp_filter
+    plant = process_design.plant
+    results = [process_best.synthesis, process_design.synthesis,      # convex, hinf
+               dobsyn.load_design(path).synthesis, fixed_form(plant, 1.0, [plant]),
+               fsp_filter(plant, 1.0, 0.5)]
+    for r in results:
+        assert isinstance(r, SynthesisResult), type(r).__name__
+        assert r.rolloff.den[0][0][-1] != 0 and r.full_order >= 0
+
+    @dataclass
+    class NoGamma:
+        rolloff: object = None
+        wb: float = 1.0
+        pade_order: int = 0
+        pade_error: float = 0.0
+        full_order: int = 0
+    assert not isinstance(NoGamma(), SynthesisResult)

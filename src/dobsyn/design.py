@@ -30,12 +30,13 @@ from .options import LIMIT_TOL, MS_TOL
 from .plant import DelayPlant
 from .prefilter import Prefilter, imc_prefilter
 from .simulate import worst_iae as worst_case_iae
+from .synthesis import SynthesisResult
 from .synthesis.convex import AUTO_BASIS, ConvexResult, convex_dob
 from .synthesis.convex import envelope
 from .synthesis.fixed import (LIMIT_GRID_POINTS, FixedResult, fixed_form, least_cost_upward,
                               limit_figures, limit_slack, smallest_admissible_lam)
 from .synthesis.fsp import FspResult, best_fsp
-from .synthesis.hinf import HinfResult, hinf_dob, order_limit
+from .synthesis.hinf import hinf_dob, order_limit
 from .weights import WeightFit, fit_uncertainty_weight, performance_weight, uncertainty_envelope
 
 __all__ = ["Design", "design", "load_design", "StoredSynthesis", "uncertainty_weight",
@@ -128,7 +129,7 @@ class Design:
     performance_weight: control.TransferFunction
     prefilter: Prefilter
     certificates: Certificates
-    synthesis: HinfResult | ConvexResult | FixedResult | FspResult | StoredSynthesis
+    synthesis: SynthesisResult   #: HinfResult, ConvexResult, FixedResult, FspResult or stored
     elapsed: float
     selection: dict | None = field(default=None, compare=False)   #: engine "best": candidates
 

@@ -331,6 +331,7 @@ def _block_loop(i0, i1, y_out, u_out, bank, q_path, qp_path, digital_q, digital_
 
 
 _BLOCK = 32  # members advanced together (vector width x a few)
+METRICS_BLOCK = 256   #: runs per metrics task
 
 
 @numba.njit(cache=True, nogil=True)
@@ -340,20 +341,24 @@ def _run_blocks(lo, hi, y, u, *args):
         _block_loop(i0, min(hi, i0 + _BLOCK), y, u, *args)
 
 
-def _run(y: np.ndarray, u: np.ndarray, args: tuple, parallel: bool) -> None:
-    """Fill ``y`` and ``u`` (members x steps): one block of members per task on
-    ``NUMBA_NUM_THREADS`` threads when ``parallel`` (the compiled loop runs without the GIL
-    and the blocks write disjoint rows), else in this thread.  Threads over blocks instead
-    of a ``prange`` keep one compiled loop whose arguments can be tuples."""
-    S = y.shape[0]
-    starts = range(0, S, _BLOCK)
+def _on_threads(task, S: int, block: int, parallel: bool = True) -> None:
+    """``task(lo, hi)`` over ``range(S)`` in blocks of ``block`` rows, on
+    ``NUMBA_NUM_THREADS`` threads when ``parallel`` (the compiled kernels release the GIL and
+    write disjoint rows), else in this thread.  Threads over blocks instead of a ``prange``
+    keep one compiled kernel, whose arguments can be tuples, and compile faster."""
+    starts = range(0, S, block)
     threads = min(numba.config.NUMBA_NUM_THREADS, len(starts)) if parallel else 1
     if threads <= 1:
-        _run_blocks(0, S, y, u, *args)
+        task(0, S)
         return
     from concurrent.futures import ThreadPoolExecutor
     with ThreadPoolExecutor(threads) as pool:
-        list(pool.map(lambda i0: _run_blocks(i0, min(S, i0 + _BLOCK), y, u, *args), starts))
+        list(pool.map(lambda lo: task(lo, min(S, lo + block)), starts))
+
+
+def _run(y: np.ndarray, u: np.ndarray, args: tuple, parallel: bool) -> None:
+    """Fill ``y`` and ``u`` (members x steps), :data:`_BLOCK` members per task."""
+    _on_threads(lambda lo, hi: _run_blocks(lo, hi, y, u, *args), y.shape[0], _BLOCK, parallel)
 
 
 def member_noise(sc: Scenario, first: int, count: int) -> np.ndarray:
@@ -504,13 +509,13 @@ def _foh_filter(sys, x: np.ndarray, dt: float) -> np.ndarray:
 
 
 # --------------------------------------------------------------------- metrics
-@numba.njit(cache=True)
-def _metrics_kernel(t, y, target, u, t_dist, band):
-    """One pass per run over e = y - target and u; columns as in :func:`run_metrics`."""
-    S, N1 = y.shape
-    out = np.zeros((S, 8))   # iae, ise, peak, settle, u_rms, u_peak, stable, finite
+@numba.njit(cache=True, nogil=True)
+def _metrics_kernel(t, y, target, u, t_dist, band, out, lo, hi):
+    """One pass per run lo..hi-1 over e = y - target and u into ``out`` (columns iae, ise,
+    peak, settle, u_rms, u_peak, stable, finite; as in :func:`run_metrics`)."""
+    N1 = y.shape[1]
     n5 = max(N1 // 5, 1)
-    for i in range(S):
+    for i in range(lo, hi):
         iae = ise = peak = usq = upk = emax = last = before = 0.0
         finite = True
         prev = 0.0
@@ -547,7 +552,6 @@ def _metrics_kernel(t, y, target, u, t_dist, band):
         out[i, 4], out[i, 5] = np.sqrt(usq / N1), upk
         out[i, 6] = 1.0 if (finite and emax < 1e6 and last <= 2 * before + 1e-9) else 0.0
         out[i, 7] = 1.0 if finite else 0.0
-    return out
 
 
 def run_metrics(t: np.ndarray, y: np.ndarray, target: np.ndarray, u: np.ndarray,
@@ -585,8 +589,11 @@ def run_metrics(t: np.ndarray, y: np.ndarray, target: np.ndarray, u: np.ndarray,
     dict of str to numpy.ndarray
         One array over the runs per key of :data:`METRIC_KEYS`.
     """
-    m = _metrics_kernel(np.asarray(t, float), np.atleast_2d(y), np.asarray(target, float),
-                        np.atleast_2d(u), float(t_dist), float(settle_band))
+    y, u = np.atleast_2d(y), np.atleast_2d(u)
+    t, target = np.asarray(t, float), np.asarray(target, float)
+    m = np.zeros((y.shape[0], 8))
+    _on_threads(lambda lo, hi: _metrics_kernel(t, y, target, u, float(t_dist), float(settle_band),
+                                               m, lo, hi), y.shape[0], METRICS_BLOCK)
     finite = m[:, 7] > 0
     out = {k: np.where(finite, m[:, j], np.inf) for j, k in enumerate(METRIC_KEYS[:-1])}
     out["settling_time"] = np.where(m[:, 3] < 0, np.nan, m[:, 3])

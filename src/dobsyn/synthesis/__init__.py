@@ -1,1 +1,38 @@
-"""Q-filter synthesis engines."""
+"""Q-filter synthesis engines, and what every engine's result carries."""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import control
+
+__all__ = ["SynthesisResult"]
+
+
+@runtime_checkable
+class SynthesisResult(Protocol):
+    """The record every engine returns (``HinfResult``, ``ConvexResult``, ``FixedResult``,
+    ``FspResult``) and :func:`dobsyn.load_design` reads back (``StoredSynthesis``): what
+    design.json stores of a synthesis, whichever engine made it.
+
+    Attributes
+    ----------
+    rolloff : control.TransferFunction
+        ``Gr = 1/(eps s + 1)^rho``, the exact factor of ``Q = A Gr R``.
+    wb : float or None
+        The W_S bandwidth the engine designed for (None where it has none).
+    gamma : float or None
+        The H-infinity level reached (None for engines without one).
+    pade_order, pade_error : int or None, float or None
+        The Padé order of the synthesis and its exact-delay check (docs/method.md Eq. 13);
+        None for the engines that carry the delay exactly.
+    full_order : int
+        Order of R before reduction.
+    """
+
+    rolloff: control.TransferFunction
+    wb: float | None
+    gamma: float | None
+    pade_order: int | None
+    pade_error: float | None
+    full_order: int
