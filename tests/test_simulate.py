@@ -1,5 +1,6 @@
 """Exact-delay simulation: accuracy against independent references, metrics, seeds, executors."""
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -271,3 +272,59 @@ def test_saturation_limits_the_applied_command_and_recovers(process_design, filt
     assert np.max(sat.u[0]) <= 0.2 + 1e-12
     assert sat.metrics["stable"][0] and abs(sat.y[0, -1]) < 1e-3
     assert sat.metrics["iae"][0] != pytest.approx(free.metrics["iae"][0], rel=1e-3)
+
+
+def _exact_nominal(d, t):
+    """The nominal loop's response to STEP_D from shifted rational step responses (Eq. 6)."""
+    tau = d.plant.delay
+    return shifted_step(d.plant.tf, t, tau + 1.0) - shifted_step(d.plant.tf * d.q, t, 2 * tau + 1.0)
+
+
+def test_error_estimate_matches_the_exact_error(process_design, filters):
+    """The step-doubling estimate is the true error (against the exact response) within a
+    factor 1.5, at three steps (the delays whole multiples of each, so that the reference's
+    shifts are exact); the true error falls as dt^2."""
+    from dobsyn.simulate import estimate_error
+    d = process_design
+    true, est = [], []
+    for dt in (5e-3, 2.5e-3, 1.25e-3):
+        sc = Scenario(t_final=20.0, dt=dt, disturbance=STEP_D)
+        r = simulate_batch(filters, d.plant, [d.plant], sc)
+        y_ref = _exact_nominal(d, r.t)
+        true.append(np.max(np.abs(r.y[0] - y_ref)) / np.max(np.abs(y_ref)))
+        est.append(estimate_error(filters, d.plant, sc))
+    for a, b in zip(true, est):
+        assert a / 1.5 <= b <= 1.5 * a, (a, b)
+    assert true[0] / true[2] == pytest.approx(16.0, rel=0.25)
+
+
+def test_a_tolerance_halves_dt_until_the_exact_error_meets_it(process_design, filters, tmp_path):
+    from dobsyn.simulate import MAX_HALVINGS, accurate_scenario
+    d = process_design
+    sc = Scenario(t_final=20.0, dt=5e-3, disturbance=STEP_D, tolerance=2e-6)
+    sc2, acc = accurate_scenario(filters, d.plant, sc)
+    assert acc.met and acc.halvings >= 1 and sc2.dt == pytest.approx(5e-3 / 2 ** acc.halvings)
+    r = simulate_batch(filters, d.plant, [d.plant], sc2)
+    y_ref = _exact_nominal(d, r.t)
+    assert np.max(np.abs(r.y[0] - y_ref)) <= 2e-6 * np.max(np.abs(y_ref))
+    # one halving short of it, the exact error is above the tolerance: dt was not halved idly
+    r = simulate_batch(filters, d.plant, [d.plant], dataclasses.replace(sc2, dt=2 * sc2.dt))
+    y_ref = _exact_nominal(d, r.t)
+    assert np.max(np.abs(r.y[0] - y_ref)) > 2e-6 * np.max(np.abs(y_ref)) * 0.9
+    # unreachable: reported as not met, never a silent pass
+    _, acc = accurate_scenario(filters, d.plant, Scenario(t_final=5.0, dt=5e-3,
+                                                          disturbance=STEP_D, tolerance=1e-15))
+    assert acc.met is False and acc.halvings == MAX_HALVINGS
+
+
+def test_cli_simulate_reports_the_accuracy(tmp_path):
+    from dobsyn.examples import example_path
+    cfg = tmp_path / "p.toml"
+    cfg.write_text(example_path("process").read_text().replace(
+        "t_final = 30.0\ndt = 0.001\n", "t_final = 30.0\ndt = 0.004\ntolerance = 1e-7\n")
+        .replace("[design]\n", "[design]\nengine = \"hinf\"\n"))   # the seed's engine: fast
+    assert main(["simulate", str(cfg), "--out", str(tmp_path / "o"), "--samples", "2"]) == 0
+    acc = json.loads((tmp_path / "o" / "simulation.json").read_text())["accuracy"]
+    assert acc["met"] and acc["estimated_error"] <= 1e-7 and acc["dt"] < 0.004
+    cfg.write_text(cfg.read_text().replace("tolerance = 1e-7", "tolerance = 0.5"))
+    assert main(["simulate", str(cfg), "--out", str(tmp_path / "o2")]) == 2

@@ -139,19 +139,13 @@ def conventional_dob(plant, lam, w_t, prefilter) -> Method:
 
     Parameters
     ----------
-    plant : DelayPlant
-        The nominal plant.
-    lam : float
-        Filter time constant, s.
-    w_t : numpy.ndarray or control.TransferFunction
-        The uncertainty magnitude of the RS margin (:func:`member_envelope` or ``W_T``).
-    prefilter : control.TransferFunction
-        The reference prefilter F.
+    plant, lam, w_t, prefilter
+        As :func:`allpass_dob`.
 
     Returns
     -------
     Method
-        Filters, tuning and the limit figures.
+        Internally unstable on a non-minimum-phase plant (the note names the poles).
     """
     rho = max(plant.relative_degree, 1)
     m = _dob_method("conventional_dob", plant, QFilter.from_q(plant, binomial_q(lam, rho)),
@@ -254,7 +248,7 @@ def no_dob(plant, prefilter) -> Method:
     Returns
     -------
     Method
-        Filters, tuning and the limit figures.
+        Zero RS margin and noise gain: nothing feeds the output back.
     """
     zero = control.tf([0.0], [1.0])
     return Method("no_dob", LoopFilters((zero,), (zero,), prefilter, plant.delay),

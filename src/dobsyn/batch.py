@@ -210,7 +210,7 @@ def fleet_csv(rows: Sequence[FleetRow]) -> str:
     Parameters
     ----------
     rows : sequence of FleetRow
-        The rows.
+        The fleet's rows, in the order of the configurations.
 
     Returns
     -------
@@ -234,7 +234,7 @@ def fleet_figure(rows: Sequence[FleetRow]):
     Parameters
     ----------
     rows : sequence of FleetRow
-        The rows.
+        The rows; those without a design are listed in the title.
 
     Returns
     -------
@@ -271,7 +271,7 @@ def summary(rows: Sequence[FleetRow]) -> str:
     Parameters
     ----------
     rows : sequence of FleetRow
-        The rows.
+        The rows of one batch.
 
     Returns
     -------
@@ -291,7 +291,7 @@ def exit_status(rows: Sequence[FleetRow]) -> int:
     Parameters
     ----------
     rows : sequence of FleetRow
-        The rows.
+        Every configuration's row.
 
     Returns
     -------

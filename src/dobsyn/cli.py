@@ -95,8 +95,8 @@ def _cmd_simulate(args) -> int:
     summary = res.summary()
     doc = {"dobsyn_version": __version__, "spec_fingerprint": spec_fingerprint(spec),
            "scenario": jsonable(dataclasses.asdict(spec.simulation)),
-           "param_names": names, "summary": summary, "samples": samples,
-           "elapsed_s": elapsed}
+           "param_names": names, "summary": summary, "accuracy": res.accuracy.to_dict(),
+           "samples": samples, "elapsed_s": elapsed}
     if new_design is not None:
         write_json_atomic(design_file, new_design.to_dict())
     write_json_atomic(out / "simulation.json", jsonable(doc))
@@ -109,6 +109,13 @@ def _cmd_simulate(args) -> int:
           f"{100 * summary['fraction_stable']:.1f} % stable, worst IAE "
           f"{_fmt(summary['worst_iae'])}, mean IAE {_fmt(summary['mean_iae'])}, "
           f"nominal IAE {_fmt(summary['nominal_iae'])}")
+    acc, note = res.accuracy, ""
+    if acc.tolerance is not None:
+        note = (f" (tolerance {acc.tolerance:g} met" + (f", dt halved {acc.halvings}x" if
+                                                        acc.halvings else "") + ")" if acc.met
+                else f" (tolerance {acc.tolerance:g} NOT met after {acc.halvings} halvings of dt)")
+    print(f"accuracy   dt = {acc.dt:g} s, estimated error {acc.estimated_error:.2g} of peak "
+          f"|y|{note}")
     print(f"wrote {out / 'simulation.json'}")
     if args.report:
         _report(out, new_design or load_design(design_file, spec), res, None)

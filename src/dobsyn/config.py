@@ -394,7 +394,7 @@ def _signals(v: Any, fld: str) -> tuple[Signal, ...]:
 def parse_simulation(t: Mapping[str, Any]) -> Scenario:
     """``[simulation]``; every key optional (defaults of :class:`~dobsyn.simulate.Scenario`)."""
     _keys(t, "simulation", {"t_final", "dt", "sample_time", "reference", "disturbance",
-                            "noise", "samples", "seed", "saturation"})
+                            "noise", "samples", "seed", "saturation", "tolerance"})
     d = Scenario()
     dt = _number(t.get("dt", d.dt), "simulation.dt", positive=True)
     t_final = _number(t.get("t_final", d.t_final), "simulation.t_final", positive=True)
@@ -416,6 +416,9 @@ def parse_simulation(t: Mapping[str, Any]) -> Scenario:
     u_max = _number(sat.get("max", 1e300), "simulation.saturation.max")
     if u_min >= u_max:
         raise InputError("simulation.saturation", "min must be below max")
+    tol = t.get("tolerance")
+    if tol is not None:
+        tol = _number(tol, "simulation.tolerance", positive=True, hi=0.1)
     return Scenario(
         t_final=t_final, dt=dt, sample_time=ts,
         reference=_signals(t["reference"], "simulation.reference") if "reference" in t else (),
@@ -425,7 +428,7 @@ def parse_simulation(t: Mapping[str, Any]) -> Scenario:
         noise_seed=_integer(noise.get("seed", 0), "simulation.noise.seed", 0, 2 ** 63 - 1),
         u_min=u_min if "min" in sat else -math.inf, u_max=u_max if "max" in sat else math.inf,
         samples=_integer(t.get("samples", d.samples), "simulation.samples", 1, 1_000_000),
-        seed=_integer(t.get("seed", d.seed), "simulation.seed", 0, 2 ** 63 - 1))
+        seed=_integer(t.get("seed", d.seed), "simulation.seed", 0, 2 ** 63 - 1), tolerance=tol)
 
 
 def parse_config(doc: Mapping[str, Any]) -> Spec:

@@ -60,11 +60,16 @@ from .config import load_design_document, spec_fingerprint, verification_members
 from .errors import InfeasibleError, InputError
 from .files import jsonable
 from .loop import LoopFilters, QFilter, sensitivity
+from .certificates import DC_TOL
 from .options import BANDWIDTH_LEVEL, LIMIT_TOL
 from .plant import DelayPlant, conjugate_closed
 
 __all__ = ["DiscreteFilters", "DiscreteDOB", "SampledCertificates", "discretize",
            "residualise_fast_modes", "zoh_freqresp", "zoh_sampler", "certify_sampled", "dob_bandwidth"]
+
+#: largest relative deviation of the second-order sections from the exact discretisation
+#: that a deployed filter may have (checked on the frequency grid)
+SECTIONS_TOL = 1e-6
 
 
 # -------------------------------------------------------------------- pieces
@@ -203,10 +208,8 @@ def zoh_sampler(plant: DelayPlant, ts: float):
 
     Parameters
     ----------
-    plant : DelayPlant
-        The plant.
-    ts : float
-        Sample time in seconds.
+    plant, ts
+        As :func:`zoh_freqresp`.
 
     Returns
     -------
@@ -403,10 +406,10 @@ class SampledCertificates:
 
     def failures(self, rs_target: float = 1.0, noise_gain: float = np.inf) -> list[str]:
         out = []
-        if not self.realisation_error <= 1e-6:
+        if not self.realisation_error <= SECTIONS_TOL:
             out.append(f"the second-order sections deviate {self.realisation_error:.2g} from the "
                        "exact discretisation")
-        if abs(self.q_dc - 1) > 1e-6 or abs(self.loop_dc - 1) > 1e-6:
+        if abs(self.q_dc - 1) > DC_TOL or abs(self.loop_dc - 1) > DC_TOL:
             out.append(f"DC gains Hq(1) = {self.q_dc:.6g}, Hqp(1) Pd(1) = {self.loop_dc:.6g} != 1")
         if not self.family_all_stable:
             out.append(f"the sampled loop is unstable for members {list(self.family_unstable_members)}")

@@ -89,10 +89,8 @@ def c_source(dob: DiscreteDOB, prefix: str = "dob") -> str:
 
     Parameters
     ----------
-    dob : DiscreteDOB
-        The certified discrete DOB.
-    prefix : str, optional
-        Prefix of every C name.
+    dob, prefix
+        As :func:`c_header` (the source includes ``<prefix>.h``).
 
     Returns
     -------

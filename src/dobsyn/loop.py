@@ -144,12 +144,8 @@ def recovery_error(qf: QFilter, deltas: np.ndarray, w: np.ndarray) -> np.ndarray
 
     Parameters
     ----------
-    qf : QFilter
-        The filter.
-    deltas : numpy.ndarray
-        Relative deviations ``Delta_p(jw)``, one row per member.
-    w : numpy.ndarray
-        Frequencies in rad/s.
+    qf, deltas, w
+        As :func:`loop_m`.
 
     Returns
     -------

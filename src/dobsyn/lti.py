@@ -351,10 +351,8 @@ def discretize_foh(a, b, h):
 
     Parameters
     ----------
-    a, b : numpy.ndarray
-        State and input matrices.
-    h : float
-        Step in seconds.
+    a, b, h
+        As :func:`expm_blocks`.
 
     Returns
     -------
@@ -371,10 +369,8 @@ def discretize_zoh_split(a, b, h, alpha):
 
     Parameters
     ----------
-    a, b : numpy.ndarray
-        State and input matrices.
-    h : float
-        Step in seconds.
+    a, b, h
+        As :func:`expm_blocks`.
     alpha : float
         Switching instant as a fraction of the step, in [0, 1].
 

@@ -135,12 +135,12 @@ def frequency_figure(design):
     Parameters
     ----------
     design : Design
-        The design.
+        Its Q, W_S and gamma, W_T and the noise-gain limit.
 
     Returns
     -------
     matplotlib.figure.Figure
-        The figure (close it after saving).
+        Three panels, sensitivity, complementary sensitivity, noise to u.
     """
     from .lti import tf_freqresp
     w = _w(design)
@@ -171,12 +171,12 @@ def uncertainty_figure(design):
     Parameters
     ----------
     design : Design
-        The design.
+        Its family members and fitted W_T.
 
     Returns
     -------
     matplotlib.figure.Figure
-        The figure (close it after saving).
+        The members' |Delta_p|, their envelope and |W_T|.
     """
     from .lti import tf_freqresp
     w = _w(design)
@@ -203,12 +203,12 @@ def robustness_figure(design):
     Parameters
     ----------
     design : Design
-        The design.
+        Its members and Q (and the RS target).
 
     Returns
     -------
     matplotlib.figure.Figure
-        The figure (close it after saving).
+        One curve per perturbed member, with 1 and rs_target.
     """
     w = _w(design)
     fam = design.spec.family()
@@ -233,12 +233,12 @@ def pole_zero_figure(design):
     Parameters
     ----------
     design : Design
-        The design.
+        Its nominal plant and Q.
 
     Returns
     -------
     matplotlib.figure.Figure
-        The figure (close it after saving).
+        The s-plane, Pn and Q roots.
     """
     p = design.plant
     q = design.q
@@ -265,12 +265,12 @@ def recovery_figure(design):
     Parameters
     ----------
     design : Design
-        The design.
+        Its members, Q and disturbance bandwidth.
 
     Returns
     -------
     matplotlib.figure.Figure
-        The figure (close it after saving).
+        Magnitude and phase of every member's Pc and of Pn e^{-taun s}.
     """
     from .loop import loop_m
     w = _w(design)
@@ -305,12 +305,12 @@ def time_figure(sim):
     Parameters
     ----------
     sim : SimulationResult
-        The simulation.
+        The family simulation (y, u, stability).
 
     Returns
     -------
     matplotlib.figure.Figure
-        The figure (close it after saving).
+        Two panels, y and u: the family's envelope and the nominal run.
     """
     ok = sim.metrics["stable"]
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(7.0, 5.6), sharex=True)

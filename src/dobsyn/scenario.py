@@ -77,6 +77,7 @@ class Scenario:
     u_max: float = math.inf
     samples: int = 200
     seed: int = 0
+    tolerance: float | None = None   #: asked relative accuracy (dobsyn.simulate.accurate_scenario)
 
     @property
     def steps(self) -> int:

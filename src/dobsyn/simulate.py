@@ -53,7 +53,8 @@ from .scenario import Scenario, evaluate
 
 __all__ = ["SimulationResult", "MonteCarloResult", "monte_carlo", "simulate_batch",
            "simulate", "worst_iae", "run_simulation", "family_run_params", "run_metrics",
-           "metrics_summary", "metric_records", "member_noise", "METRIC_KEYS"]
+           "metrics_summary", "metric_records", "member_noise", "METRIC_KEYS", "Accuracy",
+           "estimate_error", "accurate_scenario", "MAX_HALVINGS"]
 
 #: the per-run metrics, in the order of the compiled metrics kernel's columns
 METRIC_KEYS = ("iae", "ise", "peak", "settling_time", "u_rms", "u_peak", "stable")
@@ -70,6 +71,7 @@ class SimulationResult:
     y_target: np.ndarray       #: (N,) nominal loop's reference response (A f e^{-taun s} r)
     params: list[dict]
     metrics: dict              #: key of METRIC_KEYS -> array over the runs (run_metrics)
+    accuracy: "Accuracy | None" = None   #: the step-doubling error estimate (run_simulation)
 
     def summary(self) -> dict:
         """:func:`metrics_summary` of the runs."""
@@ -743,6 +745,108 @@ def family_run_params(spec, samples: int | None = None, seed: int | None = None)
             + fam.sample_params(n, seed=sc.seed if seed is None else seed))
 
 
+@dataclass(frozen=True)
+class Accuracy:
+    """The estimated error of a simulation (:func:`estimate_error`), and what was asked.
+
+    Attributes
+    ----------
+    dt : float
+        The step simulated with.
+    estimated_error : float
+        ``max_t |y_dt - y|`` of the nominal loop over its peak ``|y|``, estimated.
+    tolerance : float or None
+        ``[simulation] tolerance``, if given.
+    halvings : int
+        How many times dt was halved to meet it.
+    """
+
+    dt: float
+    estimated_error: float
+    tolerance: float | None = None
+    halvings: int = 0
+
+    @property
+    def met(self) -> bool | None:
+        """Whether the estimate is within the tolerance (None when none was asked)."""
+        return None if self.tolerance is None else self.estimated_error <= self.tolerance
+
+    def to_dict(self) -> dict:
+        """simulation.json's ``accuracy``."""
+        return {"dt": self.dt, "estimated_error": self.estimated_error,
+                "tolerance": self.tolerance, "met": self.met, "halvings": self.halvings,
+                "method": "step doubling on the nominal loop (Richardson, error O(dt^2))"}
+
+
+MAX_HALVINGS = 6   #: at most dt/64 when a tolerance asks for more accuracy
+
+
+def estimate_error(filters: LoopFilters, nominal: DelayPlant, sc: Scenario) -> float:
+    """Relative error of the nominal loop's output at ``sc.dt``, by step doubling.
+
+    The rational blocks are advanced exactly for inputs linear between samples, so the
+    error of a smooth run is ``C dt^2`` (first-order hold; the delays are exact).  With
+    ``y_h`` the output at step h, ``y_dt - y_{dt/2} = (3/4) C dt^2`` on the common samples,
+    hence ``err(dt) ~ (4/3) max |y_dt - y_{dt/2}|`` (Richardson extrapolation).  The noise
+    is left out: its samples are a model of the sensor, not a numerical error.
+
+    Parameters
+    ----------
+    filters : LoopFilters
+        The loop's filters.
+    nominal : DelayPlant
+        The plant of the estimate.
+    sc : Scenario
+        The scenario (dt, horizon, signals, digital mode, limits).
+
+    Returns
+    -------
+    float
+        The estimated ``max |y_dt - y| / max |y|``; 0 for a zero response.
+
+    References
+    ----------
+    L. F. Richardson, "The deferred approach to the limit", Phil. Trans. R. Soc. A 226, 1927.
+    """
+    quiet = dataclasses.replace(sc, noise_std=0.0)
+    half = dataclasses.replace(quiet, dt=sc.dt / 2)
+    y1 = _simulate_chunk([nominal], filters, quiet)[0][0]
+    y2 = _simulate_chunk([nominal], filters, half)[0][0][::2]
+    n = min(y1.size, y2.size)
+    peak = float(np.max(np.abs(y2[:n])))
+    return 4.0 / 3.0 * float(np.max(np.abs(y1[:n] - y2[:n]))) / peak if peak > 0 else 0.0
+
+
+def accurate_scenario(filters: LoopFilters, nominal: DelayPlant, sc: Scenario
+                      ) -> tuple[Scenario, Accuracy]:
+    """``sc`` with dt halved until :func:`estimate_error` meets ``sc.tolerance`` (at most
+    :data:`MAX_HALVINGS` times); without a tolerance, ``sc`` and its estimate.
+
+    Parameters
+    ----------
+    filters : LoopFilters
+        The loop's filters.
+    nominal : DelayPlant
+        The nominal plant.
+    sc : Scenario
+        The scenario; ``sc.tolerance`` the asked relative accuracy.
+
+    Returns
+    -------
+    scenario : Scenario
+        The scenario to simulate (its dt the accepted step).
+    accuracy : Accuracy
+        The estimate at that step.
+    """
+    err = estimate_error(filters, nominal, sc)
+    k = 0
+    while sc.tolerance is not None and err > sc.tolerance and k < MAX_HALVINGS:
+        sc = dataclasses.replace(sc, dt=sc.dt / 2)
+        err = estimate_error(filters, nominal, sc)
+        k += 1
+    return sc, Accuracy(sc.dt, err, sc.tolerance, k)
+
+
 def run_simulation(filters: LoopFilters, spec, samples: int | None = None,
                    seed: int | None = None, executor: Executor | None = None,
                    progress: bool = False) -> SimulationResult:
@@ -777,8 +881,10 @@ def run_simulation(filters: LoopFilters, spec, samples: int | None = None,
     params = family_run_params(spec, samples, seed)
     plants = fam.members(params)
     chunk = max(64, -(-len(plants) // 10)) if progress else 1000  # ~10 progress updates
-    return simulate_batch(filters, fam.nominal, plants, spec.simulation, params,
-                          executor=executor, chunk=chunk, progress=progress)
+    sc, accuracy = accurate_scenario(filters, fam.nominal, spec.simulation)
+    res = simulate_batch(filters, fam.nominal, plants, sc, params,
+                         executor=executor, chunk=chunk, progress=progress)
+    return dataclasses.replace(res, accuracy=accuracy)
 
 
 def simulate(design, samples: int | None = None, seed: int | None = None,
@@ -840,6 +946,7 @@ class MonteCarloResult:
     param_names: tuple
     params: np.ndarray          #: (S, len(param_names))
     metrics: dict
+    accuracy: Accuracy | None = None   #: the step-doubling error estimate
 
     def summary(self) -> dict:
         """:func:`metrics_summary` of the members (as :meth:`SimulationResult.summary`)."""
@@ -902,6 +1009,7 @@ def monte_carlo(filters: LoopFilters, spec, samples: int | None = None, seed: in
     params = family_run_params(spec, samples, seed)
     names = tuple(sorted(params[0])) if params and params[0] else ()
     S = len(params)
+    sc, accuracy = accurate_scenario(filters, fam.nominal, sc)
     target = target_response(filters, fam.nominal, sc)
     out = np.empty((S, len(METRIC_KEYS)))
     slices = [slice(i, min(i + chunk, S)) for i in range(0, S, chunk)]
@@ -928,4 +1036,4 @@ def monte_carlo(filters: LoopFilters, spec, samples: int | None = None, seed: in
     metrics = {k: out[:, j] for j, k in enumerate(METRIC_KEYS)}
     metrics["stable"] = metrics["stable"].astype(bool)
     values = np.array([[p.get(k, math.nan) for k in names] for p in params]).reshape(S, len(names))
-    return MonteCarloResult(names, values, metrics)
+    return MonteCarloResult(names, values, metrics, accuracy)

@@ -123,10 +123,8 @@ def laguerre_freqresp(n: int, p: float, w: np.ndarray) -> np.ndarray:
 
     Parameters
     ----------
-    n : int
-        Number of Laguerre functions.
-    p : float
-        Their pole in rad/s.
+    n, p
+        As :func:`laguerre_ss`.
     w : numpy.ndarray
         Frequencies in rad/s.
 
