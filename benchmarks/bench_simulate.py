@@ -17,6 +17,7 @@ import time
 import warnings
 
 import control
+import numba
 import numpy as np
 
 import dobsyn
@@ -32,6 +33,16 @@ def pade_loop(plant, design, order=5):
     qd = control.ss(design.q) * control.ss(control.tf(*control.pade(design.plant.delay, order)))
     c_dob = control.ss(design.q_over_pn) * control.feedback(control.ss(control.tf([1.0], [1.0])), qd, sign=1)
     return control.feedback(pd, c_dob)
+
+
+def flops_per_member_step(n: int, n1: int, n2: int) -> int:
+    """Multiply-adds of one member's step of the continuous loop, counted from the kernel
+    (``simulate._block_loop``), 2 flops each: the plant's ``Phi x + G [e0 e1 ea eb]`` and
+    output (dense per member, ``2n^2 + 10n + 2``), Q e^{-taun s}'s FOH step with its delayed,
+    interpolated input (``2 n1^2 + 14 n1``), Q Pn^-1's (``2 n2^2 + 6 n2``), the estimate
+    ``c_Q x1 - c_2 x2 - d_2 y`` (``2 n1 + 2 n2 + 2``) and the delay-buffer interpolations
+    (about 30)."""
+    return 2 * n * n + 10 * n + 2 + 2 * n1 * n1 + 16 * n1 + 2 * n2 * n2 + 8 * n2 + 32
 
 
 def main():
@@ -65,6 +76,15 @@ def main():
     print(f"dobsyn: simulate            {t_sim:8.2f} s   ({1e6 * t_sim / args.members:.0f} us/plant)")
     print(f"dobsyn: total               {ours:8.2f} s   "
           f"({100 * res.summary()['fraction_stable']:.0f} % stable)")
+    from dobsyn.lti import series_realization
+    n = max(p.order for p in plants)
+    n1 = series_realization(filters.q_factors)[0].shape[0]
+    n2 = series_realization(filters.q_over_pn_factors)[0].shape[0]
+    flops = flops_per_member_step(n, n1, n2)
+    steps = args.members * sc.steps
+    print(f"loop: {n} + {n1} + {n2} states, {flops} flops per member-step; "
+          f"{1e9 * t_sim / steps:.0f} ns per member-step, {flops * steps / t_sim / 1e9:.2f} GFLOP/s "
+          f"on {numba.config.NUMBA_NUM_THREADS} threads")
 
     nb = min(args.baseline_members, args.members)
     t = sc.time()
