@@ -10,7 +10,7 @@ from pathlib import Path
 SRC = Path(__file__).resolve().parents[1] / "src" / "dobsyn"
 
 LAYERS = [
-    {"errors", "files", "examples"},
+    {"errors", "files", "examples", "progress"},
     {"lti", "expr"},
     {"options", "plant", "models", "weights", "family", "loop", "scenario", "config"},
     {"synthesis", "synthesis.hinf", "synthesis.convex", "synthesis.fixed", "synthesis.fsp",

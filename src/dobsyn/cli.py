@@ -43,7 +43,7 @@ def _config_path(args) -> Path:
 
 
 def _certified_design(spec):
-    d = design(spec)
+    d = design(spec, progress=True)
     print(d.summary())
     failures = d.failures()
     if failures:

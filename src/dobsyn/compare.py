@@ -21,6 +21,7 @@ import numpy as np
 from . import baselines as bl
 from .design import tuning_cost
 from .errors import InfeasibleError
+from .progress import progress_bar, ticker
 from .simulate import SimulationResult, family_run_params, simulate_batch
 
 __all__ = ["Comparison", "MethodRow", "compare", "markdown_table", "markdown_rows"]
@@ -143,9 +144,10 @@ def _pid_baselines(plant, env, members, limits, cost,
     return simc, bl.optimal_pid(plant, simc, env, members, limits, cost, iterations)[0]
 
 
-def _baselines(design, members, env, limits: bl.Limits, cost):
+def _baselines(design, members, env, limits: bl.Limits, cost, tick=lambda what: None):
     """The fixed-form, PID and FSP baselines, each tuned to the user's limits on the same
-    RS measure and to the least worst-case IAE (:func:`dobsyn.design.tuning_cost`)."""
+    RS measure and to the least worst-case IAE (:func:`dobsyn.design.tuning_cost`);
+    ``tick(name)`` after each."""
     plant, f = design.plant, design.prefilter.f
     lam_lo, lam_hi = 1e-3 / plant.fastest_scale, 1e4 / plant.fastest_scale
     out = []
@@ -155,9 +157,12 @@ def _baselines(design, members, env, limits: bl.Limits, cost):
         if not ok and m.internally_stable:   # not simulated: it would break a limit
             m = bl.failed_method(m.name, f"no lam meets {limits.statement()}")
         out.append(m)
+        tick(m.name)
     out.append(bl.no_dob(plant, f))
     out += _pid_baselines(plant, env, members, limits, cost)
+    tick("pid")
     out.append(bl.optimal_fsp(plant, env, limits, cost)[0])
+    tick("fsp")
     return out
 
 
@@ -181,7 +186,7 @@ def compare(design, samples: int | None = None, seed: int | None = None,
     tradeoff : bool, optional
         Also compute each method's front at :data:`FRONT_NOISE` x the noise bound.
     progress : bool, optional
-        Print a line per method.
+        Show a progress bar (:mod:`dobsyn.progress`).
 
     Returns
     -------
@@ -194,30 +199,44 @@ def compare(design, samples: int | None = None, seed: int | None = None,
     fam = spec.family()
     params = family_run_params(spec, samples, seed)
     members = fam.members(params)
-    sc = spec.simulation
     d = spec.design
     limits = bl.Limits(d.rs_target, d.noise_gain, d.ms)
     cost = tuning_cost(spec)
     # one robustness measure for every row: the members' envelope max_p |Delta_p|
     env = bl.member_envelope(design.plant, verification_members(spec))
+    steps = 2 + 4 + len(bl.METHOD_NAMES) + (len(FRONTS) if tradeoff else 0)
+    with progress_bar(steps, "compare", progress) as bar:
+        return _compare(design, params, members, limits, cost, env, tradeoff, ticker(bar))
+
+
+#: the methods with a front, in the order they are computed
+FRONTS = ("dobsyn", "hinf_dob", "allpass_dob", "pid", "fsp")
+
+
+def _compare(design, params, members, limits, cost, env, tradeoff, tick) -> Comparison:
+    """:func:`compare` once its members, limits, cost and envelope are set; ``tick(what)``
+    after each step."""
+    spec = design.spec
+    fam, sc = spec.family(), spec.simulation
     seed_design, seed_failure = _engine_design(design, "hinf")
+    tick("hinf_dob")
     convex, convex_failure = _engine_design(design, "convex")
+    tick("convex_dob")
     methods = [bl.hinf_method(design, "dobsyn", env, default=True),
                bl.hinf_method(seed_design, "hinf_dob", env) if seed_design is not None
                else bl.failed_method("hinf_dob", seed_failure),
                bl.hinf_method(convex, "convex_dob", env) if convex is not None
                else bl.failed_method("convex_dob", convex_failure)]
-    methods += _baselines(design, members, env, limits, cost)
+    methods += _baselines(design, members, env, limits, cost, tick)
     sim = lambda m: simulate_batch(m.filters, fam.nominal, members, sc, params)
     results, rows = {}, []
     for m in methods:
         res = sim(m) if m.internally_stable else None
-        if progress:
-            print(f"  compared {m.name}", flush=True)
+        tick(f"simulated {m.name}")
         if res is not None:
             results[m.name] = res
         rows.append(_metrics(m, res))
-    curves = (_fronts(design, seed_design, methods, rows, env, members, limits, cost, sim)
+    curves = (_fronts(design, seed_design, methods, rows, env, members, limits, cost, sim, tick)
               if tradeoff else {})
     return Comparison(rows, curves, results, limits.rs_target, limits.noise_gain,
                       optimality_gap(seed_design, convex)
@@ -228,7 +247,8 @@ FRONT_NOISE = (0.5, 2.0)   #: the fronts' noise-gain bounds, as multiples of the
 FRONT_ITERATIONS = 60      #: optimiser evaluations per front point of ``pid`` and ``fsp``
 
 
-def _fronts(design, seed_design, methods, rows, env, members, limits, cost, sim):
+def _fronts(design, seed_design, methods, rows, env, members, limits, cost, sim,
+            tick=lambda what: None):
     """Each method's front: its worst IAE (same members, same scenario) when tuned at the
     noise-gain bounds :data:`FRONT_NOISE` x the user's, the RS target and ms unchanged.
     The default design's front re-runs the engine that made it (not every candidate)."""
@@ -269,15 +289,20 @@ def _fronts(design, seed_design, methods, rows, env, members, limits, cost, sim)
         return at
 
     front("dobsyn", engine_at(design, "dobsyn"))
+    tick("front dobsyn")
     if seed_design is not None and seed_design is not design:
         front("hinf_dob", engine_at(seed_design, "hinf_dob"))
+    tick("front hinf_dob")
     plant, f = design.plant, design.prefilter.f
     lam = by_name["allpass_dob"][0].tuning.get("lam", 1.0)
     front("allpass_dob", lambda lim: bl.tune(lambda x: bl.allpass_dob(plant, x, env, f),
                                              lam / 100, lam * 100, lim, cost)[0])
+    tick("front allpass_dob")
     front("pid", lambda lim: _pid_baselines(plant, env, members, lim, cost,
                                             FRONT_ITERATIONS)[1])
+    tick("front pid")
     front("fsp", lambda lim: bl.optimal_fsp(plant, env, lim, cost, FRONT_ITERATIONS)[0])
+    tick("front fsp")
     return curves
 
 

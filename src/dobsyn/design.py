@@ -27,6 +27,7 @@ from .errors import InfeasibleError, InputError
 from .family import PlantFamily
 from .loop import LoopFilters, QFilter
 from .options import LIMIT_TOL, MS_TOL
+from .progress import progress_bar, ticker
 from .plant import DelayPlant
 from .prefilter import Prefilter, imc_prefilter
 from .simulate import worst_iae as worst_case_iae
@@ -305,7 +306,7 @@ def _fmt(x) -> str:
     return "n/a" if x is None else f"{x:.4g}"
 
 
-def design(spec: Spec) -> Design:
+def design(spec: Spec, progress: bool = False) -> Design:
     """Run the whole pipeline of this module's docstring; certificates included.
 
     Raises :class:`~dobsyn.errors.InfeasibleError` when no Q meets the limits (naming the
@@ -316,6 +317,8 @@ def design(spec: Spec) -> Design:
     ----------
     spec : Spec
         The configuration (family, limits, engine, scenario).
+    progress : bool, optional
+        Show a progress bar over the candidates and the certificates (:mod:`dobsyn.progress`).
 
     Returns
     -------
@@ -331,6 +334,14 @@ def design(spec: Spec) -> Design:
     ----------
     docs/method.md sections 3 and 13.
     """
+    best = spec.design.engine == "best" and not spec.design.fixed
+    steps = 3 + len(AUTO_BASIS) + 2 if best else 2   # candidates, the choice, certificates
+    with progress_bar(steps, "design", progress) as bar:
+        return _design(spec, ticker(bar))
+
+
+def _design(spec: Spec, tick) -> Design:
+    """:func:`design`; ``tick(what)`` after each candidate and the certificates."""
     t0 = time.perf_counter()
     family = spec.family()
     plant = family.nominal
@@ -346,17 +357,19 @@ def design(spec: Spec) -> Design:
     selection = None
     engine = "hinf" if (d.engine == "best" and d.fixed) else d.engine
     if engine == "best":
-        res, selection = _best(spec, plant, w_t, fitted_on, members)
+        res, selection = _best(spec, plant, w_t, fitted_on, members, tick)
     elif engine == "convex":
         res = _convex(spec, plant, members, d.objective)
     elif engine == "fixed":
         res = best_fixed_form(spec, plant, fitted_on, members)
     else:
         res = hinf_dob(plant, w_t, d)
+    tick(engine)
     # ||W_T Q|| is reported for every engine (one schema); which RS figure is required
     # depends on the engine (Design.on_members)
     cert = certify(res.qfilter, family, w_t, members, gamma=res.gamma,
                    pade_order=res.pade_order, pade_error=res.pade_error)
+    tick("certificates")
     pre = imc_prefilter(plant, spec.prefilter_lambda, cert.disturbance_bandwidth)
     ws = (d.performance_weight if d.performance_weight is not None else
           performance_weight(res.wb if res.wb is not None else cert.disturbance_bandwidth,
@@ -486,7 +499,7 @@ def best_fixed_form(spec: Spec, plant: DelayPlant, fitted_on: list[DelayPlant],
     return best
 
 
-def _best(spec: Spec, plant: DelayPlant, w_t, fitted_on, members):
+def _best(spec: Spec, plant: DelayPlant, w_t, fitted_on, members, tick=lambda what: None):
     """Engine "best": the least worst-case IAE over the fitted members (nominal, corners,
     draws) in :func:`objective_scenario` among the candidates that keep, on every
     verification member, ``|Delta_p Q'| <= rs_target``, ``|Q Pn^-1| <= noise_gain`` and
@@ -522,10 +535,12 @@ def _best(spec: Spec, plant: DelayPlant, w_t, fitted_on, members):
         cands.append(("hinf", h))
     except InfeasibleError as e:
         notes.append({"name": "hinf", "feasible": False, "note": str(e)})
+    tick("hinf")
     try:
         cands.append(("fixed", best_fixed_form(spec, plant, fitted_on, members)))
     except InfeasibleError as e:
         notes.append({"name": "fixed", "feasible": False, "note": str(e)})
+    tick("fixed")
     if plant.relative_degree >= 1 and not plant.delay_free:
         w = frequency_grid(characteristic_band(plant), LIMIT_GRID_POINTS)
         env = envelope(plant, members, w)   # once: the knobs move Q, not the members
@@ -541,6 +556,7 @@ def _best(spec: Spec, plant: DelayPlant, w_t, fitted_on, members):
         else:
             notes.append({"name": "fsp", "feasible": False,
                           "note": "no filter time constants on the start grid meet the limits"})
+    tick("fsp")
     others = [cost(r.qfilter) for _, r in cands if admissible(r.qfilter)[0]]
     convex, why = [], ""
     for n in AUTO_BASIS if d.basis_size is None else (d.basis_size,):
@@ -552,6 +568,7 @@ def _best(spec: Spec, plant: DelayPlant, w_t, fitted_on, members):
             convex.append(_convex(spec, plant, members, "iae", n))
         except (InfeasibleError, ValueError, ArithmeticError) as e:   # solver failures too
             why = " ".join(str(e).split())[:200]
+        tick(f"convex_iae ({n} functions)")
     if convex:
         cands.append(("convex_iae", min(convex, key=lambda r: (not admissible(r.qfilter)[0],
                                                                cost(r.qfilter)))))

@@ -31,7 +31,6 @@ import dataclasses
 import functools
 import math
 import os
-import sys
 from concurrent.futures import Executor
 from dataclasses import dataclass
 from typing import Mapping, Sequence
@@ -49,6 +48,7 @@ from .loop import LoopFilters
 from .lti import (discretize_foh, discretize_zoh_split, expm_blocks, series_realization,
                   split_delay, ss_realization)
 from .plant import DelayPlant
+from .progress import progress_bar
 from .scenario import Scenario, evaluate
 
 __all__ = ["SimulationResult", "MonteCarloResult", "monte_carlo", "simulate_batch",
@@ -692,7 +692,7 @@ def simulate_batch(filters: LoopFilters, nominal: DelayPlant, plants: Sequence[D
     chunk : int, optional
         Members per chunk.
     progress : bool, optional
-        Print a progress line.
+        Show a progress bar (:mod:`dobsyn.progress`).
 
     Returns
     -------
@@ -702,17 +702,19 @@ def simulate_batch(filters: LoopFilters, nominal: DelayPlant, plants: Sequence[D
     sc = scenario
     S = len(plants)
     slices = [slice(i, min(i + chunk, S)) for i in range(0, S, chunk)]
-    if executor is None:
-        parts = []
-        for n_done, s in enumerate(slices, 1):
-            parts.append(_simulate_chunk(plants[s], filters, sc, s.start, parallel=True))
-            if progress:
-                print(f"\r  simulated {s.stop}/{S} plants", end="" if n_done < len(slices)
-                      else "\n", file=sys.stderr, flush=True)
-    else:
-        futs = [executor.submit(_simulate_chunk, list(plants[s]), filters, sc, s.start)
-                for s in slices]
-        parts = [f.result() for f in futs]
+    with progress_bar(S, "simulate", progress, unit="plant") as bar:
+        if executor is None:
+            parts = []
+            for s in slices:
+                parts.append(_simulate_chunk(plants[s], filters, sc, s.start, parallel=True))
+                bar.update(s.stop - s.start)
+        else:
+            futs = [executor.submit(_simulate_chunk, list(plants[s]), filters, sc, s.start)
+                    for s in slices]
+            parts = []
+            for s, f in zip(slices, futs):
+                parts.append(f.result())
+                bar.update(s.stop - s.start)
     y = parts[0][0] if len(parts) == 1 else np.concatenate([p[0] for p in parts])
     u = parts[0][1] if len(parts) == 1 else np.concatenate([p[1] for p in parts])
     t = sc.time()
@@ -863,7 +865,7 @@ def run_simulation(filters: LoopFilters, spec, samples: int | None = None,
     executor : concurrent.futures.Executor, optional
         Where chunks of members run.
     progress : bool, optional
-        Print a progress line.
+        Show a progress bar (:mod:`dobsyn.progress`).
 
     Returns
     -------
@@ -1013,26 +1015,19 @@ def monte_carlo(filters: LoopFilters, spec, samples: int | None = None, seed: in
     target = target_response(filters, fam.nominal, sc)
     out = np.empty((S, len(METRIC_KEYS)))
     slices = [slice(i, min(i + chunk, S)) for i in range(0, S, chunk)]
-    done = 0
-
-    def report(s):
-        nonlocal done
-        done += s.stop - s.start
-        if progress:
-            print(f"\r  simulated {done}/{S} plants", end="" if done < S else "\n",
-                  file=sys.stderr, flush=True)
-
-    if executor is None:
-        for s in slices:
-            out[s] = _metric_chunk(fam, params[s], filters, sc, target, s.start, parallel=True)
-            report(s)
-    else:
-        futs = {executor.submit(_metric_chunk, fam, params[s], filters, sc, target, s.start): s
-                for s in slices}
-        for f in as_completed(futs):
-            s = futs[f]
-            out[s] = f.result()
-            report(s)
+    with progress_bar(S, "Monte Carlo", progress, unit="plant") as bar:
+        if executor is None:
+            for s in slices:
+                out[s] = _metric_chunk(fam, params[s], filters, sc, target, s.start,
+                                       parallel=True)
+                bar.update(s.stop - s.start)
+        else:
+            futs = {executor.submit(_metric_chunk, fam, params[s], filters, sc, target,
+                                    s.start): s for s in slices}
+            for f in as_completed(futs):
+                s = futs[f]
+                out[s] = f.result()
+                bar.update(s.stop - s.start)
     metrics = {k: out[:, j] for j, k in enumerate(METRIC_KEYS)}
     metrics["stable"] = metrics["stable"].astype(bool)
     values = np.array([[p.get(k, math.nan) for k in names] for p in params]).reshape(S, len(names))
