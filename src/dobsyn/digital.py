@@ -70,6 +70,7 @@ __all__ = ["DiscreteFilters", "DiscreteDOB", "SampledCertificates", "discretize"
 #: largest relative deviation of the second-order sections from the exact discretisation
 #: that a deployed filter may have (checked on the frequency grid)
 SECTIONS_TOL = 1e-6
+SECTIONS_GRID_POINTS = 2000   #: six decades below the Nyquist frequency
 
 
 # -------------------------------------------------------------------- pieces
@@ -259,9 +260,10 @@ class DiscreteFilters:
 
     @property
     def realisation_error(self) -> float:
-        """max over both paths of ``|H_sos - H_ss| / max |H_ss|`` on 2000 points of the unit
-        circle: the sections reproduce the exact discretisation (a self-check)."""
-        w = np.logspace(np.log10(self.nyquist) - 6, np.log10(self.nyquist), 2000)
+        """max over both paths of ``|H_sos - H_ss| / max |H_ss|`` on :data:`SECTIONS_GRID_POINTS`
+        points of the unit circle: the sections reproduce the exact discretisation (a
+        self-check)."""
+        w = frequency_grid((self.nyquist * 1e-6, self.nyquist), SECTIONS_GRID_POINTS)
         z = np.exp(1j * w * self.ts)
         phi, ga, gb, c, m = self.q_ss
         exact_q = _split_ss_resp(phi, ga, gb, c, z) * z ** (-m)

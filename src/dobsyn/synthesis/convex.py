@@ -62,6 +62,7 @@ TIGHTEN = 0.98         #: the least tightening of the bounds after a failed redu
 TIGHTEN_FLOOR = 0.85   #: the most, in one refinement
 #: the bandwidths (x the bandwidth scale) that bracket the largest feasible one
 BRACKET_GRID = np.logspace(-3, 1, 9)
+CHECK_POINTS = 3000   #: the dense grid every constraint is re-checked on after reduction
 
 
 @dataclass(frozen=True)
@@ -473,7 +474,7 @@ def convex_dob(plant: DelayPlant, members: Sequence[DelayPlant],
         raise last
     t0 = time.perf_counter()
     prob = _Problem(plant, members, opts, scenario)
-    w_dense = frequency_grid(prob.band, 3000)
+    w_dense = frequency_grid(prob.band, CHECK_POINTS)
     env_dense = envelope(plant, list(verify_members or members), w_dense)
 
     wb = opts.bandwidth

@@ -43,6 +43,12 @@ __all__ = ["HinfResult", "virtual_plant", "synthesize_r", "hinfsyn_suboptimal",
 #: Hard cap of the order of Q when ``max_order`` is "auto" (None): the reduction takes the
 #: smallest R that keeps the specification, so this only bounds the search.
 AUTO_ORDER_CAP = 40
+#: frequencies (rad/s) scanned for where |W_T| first reaches the RS target (100 per decade)
+WT_SCAN = np.logspace(-6, 8, 1401)
+#: bandwidths (x the bandwidth scale) of the H-infinity search before its bisection
+BANDWIDTH_SCAN = np.logspace(-3, 1, 17)
+#: frequency points of the engine's exact-delay checks
+ENGINE_GRID_POINTS = 1500
 
 
 def structure_order(plant: DelayPlant) -> int:
@@ -112,7 +118,7 @@ def bandwidth_limit(plant: DelayPlant, w_t: control.TransferFunction, rs_target:
     lims = [abs(z) for z in plant.rhp_zeros]
     if not plant.delay_free:
         lims.append(1.0 / plant.delay)
-    w = np.logspace(-6, 8, 1401)
+    w = WT_SCAN
     over = np.flatnonzero(np.abs(tf_freqresp(w_t, w)) >= rs_target)
     if over.size:
         lims.append(w[over[0]])
@@ -239,7 +245,8 @@ class _Engine:
         self.pade_order = 0 if plant.delay * w_roll < 0.05 else 2
         self.band = characteristic_band(plant)
         self.last_error = ""
-        self.w = frequency_grid((self.band[0], max(self.band[1], 100 * w_roll)), 1500)
+        self.w = frequency_grid((self.band[0], max(self.band[1], 100 * w_roll)),
+                                ENGINE_GRID_POINTS)
 
     def qfilter(self, r: control.StateSpace) -> QFilter:
         return QFilter.from_structure(self.plant, self.rolloff, _r_tf(r))
@@ -367,7 +374,7 @@ def hinf_dob(plant: DelayPlant, w_t: control.TransferFunction, opts: DesignSpec 
         red = eng.reduce(res)
         return red if red is not None else res
 
-    grid = eng.w_lim * np.logspace(-3, 1, 17)
+    grid = eng.w_lim * BANDWIDTH_SCAN
     results = [eng.solve(wb) for wb in grid]
     ok = [i for i, r in enumerate(results) if eng.acceptable(r)]
     if not ok:
@@ -424,7 +431,7 @@ def _limit_message(plant: DelayPlant, w_t, opts: DesignSpec, best: float) -> str
         parts.append(f"RHP zero at {min(abs(z) for z in plant.rhp_zeros):.3g} rad/s")
     if plant.delay > 0:
         parts.append(f"delay {plant.delay:.3g} s")
-    w = np.logspace(-4, 6, 1001)
+    w = WT_SCAN
     over = np.flatnonzero(np.abs(tf_freqresp(w_t, w)) >= opts.rs_target)
     if over.size:
         parts.append(f"uncertainty |W_T| reaches {opts.rs_target:.3g} at {w[over[0]]:.3g} rad/s")
