@@ -85,3 +85,14 @@ def test_cli_simulate_on_a_scheduler_writes_the_same_samples(process_design, tmp
     assert [s["params"] for s in a["samples"]] == [s["params"] for s in b["samples"]]
     for x, y in zip(a["samples"], b["samples"]):
         assert x["metrics"]["iae"] == pytest.approx(y["metrics"]["iae"], rel=1e-12)
+
+
+@pytest.mark.parametrize("first, count", [(0, 7), (5, 1), (123, 40), (999, 3)])
+def test_draws_from_their_indices_equal_the_whole_sequence(setup, first, count):
+    """A worker makes draws first..first+count-1 without the ones before (the generator
+    advanced past them): the same numbers as slicing the whole seeded sequence."""
+    _, spec = setup
+    fam = spec.family()
+    whole = fam.sample_params(first + count + 10, seed=7)
+    assert fam.sample_rows(first, count, seed=7) == whole[first:first + count]
+    assert fam.sample_rows(first, count, seed=8) != whole[first:first + count]

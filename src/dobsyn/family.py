@@ -178,14 +178,37 @@ class PlantFamily:
 
     def sample_params(self, n: int | None = None, seed: int | None = None) -> list[dict[str, float]]:
         """``n`` seeded uniform draws from the intervals (none for an explicit family)."""
-        n = self.n_samples if n is None else n
+        return self.sample_rows(0, self.n_samples if n is None else n, seed)
+
+    def sample_rows(self, first: int, count: int, seed: int | None = None
+                    ) -> list[dict[str, float]]:
+        """Draws ``first .. first + count - 1`` of :meth:`sample_params`, the same numbers for
+        any ``n`` above them, without drawing the ones before: the generator (PCG64) is
+        advanced past them, one 64-bit output per uniform double.  A worker builds its chunk
+        of a million-member Monte Carlo this way.
+
+        Parameters
+        ----------
+        first : int
+            Index of the first draw.
+        count : int
+            Number of draws.
+        seed : int, optional
+            Seed of the draws (default the family's).
+
+        Returns
+        -------
+        list of dict
+            The draws' parameters (none for an explicit family).
+        """
         names = self.names
-        if not names or n <= 0 or self.explicit:
+        if not names or count <= 0 or self.explicit:
             return []
         rng = np.random.default_rng(self.seed if seed is None else seed)
+        rng.bit_generator.advance(first * len(names))
         lo = np.array([self.intervals[k][0] for k in names])
         hi = np.array([self.intervals[k][1] for k in names])
-        draws = lo + (hi - lo) * rng.random((n, len(names)))
+        draws = lo + (hi - lo) * rng.random((count, len(names)))
         return [{**self.nominal_params, **dict(zip(names, row))} for row in draws]
 
     def member_params(self) -> list[dict[str, float]]:

@@ -962,13 +962,26 @@ class MonteCarloResult:
 
 
 
-def _metric_chunk(family, rows: list, filters: LoopFilters, sc: Scenario, target: np.ndarray,
-                  first: int, parallel: bool = False) -> np.ndarray:
-    """Members ``first..`` built from their parameters here (on the worker), simulated, and
-    reduced to their metrics; the trajectories never leave this call."""
-    y, u = _simulate_chunk(family.members(rows), filters, sc, first, parallel=parallel)
+def _run_params(family, prefix: list, lo: int, hi: int, seed: int) -> list[dict]:
+    """Runs ``lo..hi-1`` of :func:`family_run_params`: the ``prefix`` (nominal, corners), then
+    the seeded draws, made from their indices (:meth:`~dobsyn.family.PlantFamily.sample_rows`)."""
+    P = len(prefix)
+    draws = family.sample_rows(max(lo - P, 0), hi - max(lo, P), seed) if hi > P else []
+    return list(prefix[lo:min(hi, P)]) + draws
+
+
+def _metric_chunk(family, prefix: list, lo: int, hi: int, seed: int, names: tuple,
+                  filters: LoopFilters, sc: Scenario, target: np.ndarray,
+                  parallel: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Members ``lo..hi-1`` made from their indices here (on the worker), simulated, and
+    reduced to their metrics and parameters; neither the trajectories nor the parent's list
+    of a million parameter sets exist."""
+    rows = _run_params(family, prefix, lo, hi, seed)
+    y, u = _simulate_chunk(family.members(rows), filters, sc, lo, parallel=parallel)
     m = run_metrics(sc.time(), y, target, u, sc.disturbance_start)
-    return np.column_stack([m[k] for k in METRIC_KEYS]).astype(float)
+    values = np.array([[p.get(k, math.nan) for k in names] for p in rows]).reshape(len(rows),
+                                                                                len(names))
+    return np.column_stack([m[k] for k in METRIC_KEYS]).astype(float), values
 
 
 def monte_carlo(filters: LoopFilters, spec, samples: int | None = None, seed: int | None = None,
@@ -1008,27 +1021,29 @@ def monte_carlo(filters: LoopFilters, spec, samples: int | None = None, seed: in
         raise InputError("--chunk", f"must be >= 1, got {chunk}")
     fam = spec.family()
     sc = spec.simulation
-    params = family_run_params(spec, samples, seed)
-    names = tuple(sorted(params[0])) if params and params[0] else ()
-    S = len(params)
+    draw_seed = sc.seed if seed is None else seed
+    # seeded draws as in family_run_params (none for an explicit family or no intervals)
+    n = 0 if (fam.explicit or not fam.names) else (sc.samples if samples is None else samples)
+    prefix = [dict(fam.nominal_params)] + fam.corner_params()
+    names = tuple(sorted(prefix[0])) if prefix[0] else ()
+    S = len(prefix) + n        # the run list of family_run_params, never built here
     sc, accuracy = accurate_scenario(filters, fam.nominal, sc)
     target = target_response(filters, fam.nominal, sc)
     out = np.empty((S, len(METRIC_KEYS)))
+    values = np.empty((S, len(names)))
     slices = [slice(i, min(i + chunk, S)) for i in range(0, S, chunk)]
+    task = lambda s: (fam, prefix, s.start, s.stop, draw_seed, names, filters, sc, target)
     with progress_bar(S, "Monte Carlo", progress, unit="plant") as bar:
         if executor is None:
             for s in slices:
-                out[s] = _metric_chunk(fam, params[s], filters, sc, target, s.start,
-                                       parallel=True)
+                out[s], values[s] = _metric_chunk(*task(s), parallel=True)
                 bar.update(s.stop - s.start)
         else:
-            futs = {executor.submit(_metric_chunk, fam, params[s], filters, sc, target,
-                                    s.start): s for s in slices}
+            futs = {executor.submit(_metric_chunk, *task(s)): s for s in slices}
             for f in as_completed(futs):
                 s = futs[f]
-                out[s] = f.result()
+                out[s], values[s] = f.result()
                 bar.update(s.stop - s.start)
     metrics = {k: out[:, j] for j, k in enumerate(METRIC_KEYS)}
     metrics["stable"] = metrics["stable"].astype(bool)
-    values = np.array([[p.get(k, math.nan) for k in names] for p in params]).reshape(S, len(names))
     return MonteCarloResult(names, values, metrics, accuracy)
