@@ -79,17 +79,19 @@ def _cmd_simulate(args) -> int:
         new_design = _certified_design(spec)
         filters = LoopFilters.from_design(new_design)
     t0 = time.perf_counter()
+    from .simulate import monte_carlo
     if args.scheduler:   # streamed from the cluster's workers: metrics only come back
         from dask.distributed import Client
 
-        from .simulate import monte_carlo
         with Client(args.scheduler) as client:
             res = monte_carlo(filters, spec, args.samples, args.seed, client.get_executor(),
                               args.chunk, progress=True)
-        samples = res.to_records()
-    else:
+    elif args.save_trajectories or args.report:   # the trajectories are asked for
         res = run_simulation(filters, spec, args.samples, args.seed, progress=True)
-        samples = res.to_records()
+    else:   # metrics only, streamed chunk by chunk: 1e5 members fit in memory
+        res = monte_carlo(filters, spec, args.samples, args.seed, None, args.chunk,
+                          progress=True)
+    samples = res.to_records()
     elapsed = time.perf_counter() - t0
     names = spec.family().names
     summary = res.summary()
@@ -305,7 +307,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="also write DIR/trajectories.npz (t, y, u, params, param_names)")
     s.add_argument("--scheduler", help="address of a Dask scheduler (tcp://host:8786): the "
                    "members are simulated on its workers and only their metrics come back")
-    s.add_argument("--chunk", type=int, default=1000, help="members per task with --scheduler "
+    s.add_argument("--chunk", type=int, default=1000, help="members per streamed task "
                    "(default 1000; the results do not depend on it)")
     s.set_defaults(func=_cmd_simulate)
     c = sub.add_parser("compare", help="the H-infinity DOB against conventional, allpass, "
