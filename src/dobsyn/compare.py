@@ -288,21 +288,22 @@ def _fronts(design, seed_design, methods, rows, env, members, limits, cost, sim,
             return bl.hinf_method(redesign(sp), name, env)
         return at
 
-    front("dobsyn", engine_at(design, "dobsyn"))
-    tick("front dobsyn")
-    if seed_design is not None and seed_design is not design:
-        front("hinf_dob", engine_at(seed_design, "hinf_dob"))
-    tick("front hinf_dob")
     plant, f = design.plant, design.prefilter.f
     lam = by_name["allpass_dob"][0].tuning.get("lam", 1.0)
-    front("allpass_dob", lambda lim: bl.tune(lambda x: bl.allpass_dob(plant, x, env, f),
-                                             lam / 100, lam * 100, lim, cost)[0])
-    tick("front allpass_dob")
-    front("pid", lambda lim: _pid_baselines(plant, env, members, lim, cost,
-                                            FRONT_ITERATIONS)[1])
-    tick("front pid")
-    front("fsp", lambda lim: bl.optimal_fsp(plant, env, lim, cost, FRONT_ITERATIONS)[0])
-    tick("front fsp")
+    tuned_at = {   # name -> (the method tuned at given limits), one entry per FRONTS name
+        "dobsyn": engine_at(design, "dobsyn"),
+        # engine "best" chose the H-infinity design: its front is the dobsyn one
+        "hinf_dob": (engine_at(seed_design, "hinf_dob")
+                     if seed_design is not None and seed_design is not design else None),
+        "allpass_dob": lambda lim: bl.tune(lambda x: bl.allpass_dob(plant, x, env, f),
+                                           lam / 100, lam * 100, lim, cost)[0],
+        "pid": lambda lim: _pid_baselines(plant, env, members, lim, cost, FRONT_ITERATIONS)[1],
+        "fsp": lambda lim: bl.optimal_fsp(plant, env, lim, cost, FRONT_ITERATIONS)[0],
+    }
+    for name in FRONTS:
+        if tuned_at[name] is not None:
+            front(name, tuned_at[name])
+        tick(f"front {name}")
     return curves
 
 
