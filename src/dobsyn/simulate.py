@@ -810,13 +810,21 @@ def estimate_error(filters: LoopFilters, nominal: DelayPlant, sc: Scenario) -> f
     ----------
     L. F. Richardson, "The deferred approach to the limit", Phil. Trans. R. Soc. A 226, 1927.
     """
-    quiet = dataclasses.replace(sc, noise_std=0.0)
-    half = dataclasses.replace(quiet, dt=sc.dt / 2)
-    y1 = _simulate_chunk([nominal], filters, quiet)[0][0]
-    y2 = _simulate_chunk([nominal], filters, half)[0][0][::2]
-    n = min(y1.size, y2.size)
-    peak = float(np.max(np.abs(y2[:n])))
-    return 4.0 / 3.0 * float(np.max(np.abs(y1[:n] - y2[:n]))) / peak if peak > 0 else 0.0
+    return _richardson(_nominal_output(filters, nominal, sc, sc.dt),
+                       _nominal_output(filters, nominal, sc, sc.dt / 2))
+
+
+def _nominal_output(filters: LoopFilters, nominal: DelayPlant, sc: Scenario, dt: float):
+    """The nominal loop's output in ``sc`` at step ``dt``, noise off."""
+    return _simulate_chunk([nominal], filters, dataclasses.replace(sc, noise_std=0.0, dt=dt))[0][0]
+
+
+def _richardson(coarse: np.ndarray, fine: np.ndarray) -> float:
+    """``(4/3) max |coarse - fine| / max |fine|`` on the common samples (fine at half the step)."""
+    fine = fine[::2]
+    n = min(coarse.size, fine.size)
+    peak = float(np.max(np.abs(fine[:n])))
+    return 4.0 / 3.0 * float(np.max(np.abs(coarse[:n] - fine[:n]))) / peak if peak > 0 else 0.0
 
 
 def accurate_scenario(filters: LoopFilters, nominal: DelayPlant, sc: Scenario
@@ -840,12 +848,14 @@ def accurate_scenario(filters: LoopFilters, nominal: DelayPlant, sc: Scenario
     accuracy : Accuracy
         The estimate at that step.
     """
-    err = estimate_error(filters, nominal, sc)
-    k = 0
+    coarse = _nominal_output(filters, nominal, sc, sc.dt)
+    fine = _nominal_output(filters, nominal, sc, sc.dt / 2)
+    err, k = _richardson(coarse, fine), 0
     while sc.tolerance is not None and err > sc.tolerance and k < MAX_HALVINGS:
+        # the last fine run is the next coarse one
         sc = dataclasses.replace(sc, dt=sc.dt / 2)
-        err = estimate_error(filters, nominal, sc)
-        k += 1
+        coarse, fine = fine, _nominal_output(filters, nominal, sc, sc.dt / 2)
+        err, k = _richardson(coarse, fine), k + 1
     return sc, Accuracy(sc.dt, err, sc.tolerance, k)
 
 
