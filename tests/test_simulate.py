@@ -328,3 +328,59 @@ def test_cli_simulate_reports_the_accuracy(tmp_path):
     assert acc["met"] and acc["estimated_error"] <= 1e-7 and acc["dt"] < 0.004
     cfg.write_text(cfg.read_text().replace("tolerance = 1e-7", "tolerance = 0.5"))
     assert main(["simulate", str(cfg), "--out", str(tmp_path / "o2")]) == 2
+
+
+def _freq(a, b, c, s):
+    return np.array([(c @ np.linalg.solve(si * np.eye(a.shape[0]) - a, b))[0, 0] for si in s])
+
+
+@pytest.mark.parametrize("den", [
+    np.convolve([1, 0.2, 25], [1, 3]),                       # lightly damped pair, a real pole
+    np.convolve(np.convolve([1, 40], [1, 40]), [1, 0.4, 4]),  # a double pole: one Jordan block
+    np.convolve([1, 2.0, 1.0 + 1e-9], np.convolve([1, 1.0], [1, 5, 100])),  # a near-double pole
+])
+def test_block_diagonal_keeps_the_transfer_function(den):
+    """The block-diagonal realisation the simulator steps has the original frequency response
+    (evaluated here by direct solves), A zero outside the reported blocks, and a double
+    pole kept in one block (splitting it would need an unbounded transformation)."""
+    from dobsyn.lti import block_diagonal
+    n = len(den) - 1
+    a = np.diag(np.ones(n - 1), -1)
+    a[0] = -np.asarray(den[1:], float)
+    b, c = np.eye(n)[:, :1], np.arange(1.0, n + 1)[None, :]
+    a2, b2, c2, sizes = block_diagonal(a, b, c)
+    s = 1j * np.geomspace(0.01, 1e3, 60)
+    ref = _freq(a, b, c, s)
+    assert np.max(np.abs(_freq(a2, b2, c2, s) - ref) / np.abs(ref)) < 1e-10
+    ends = np.cumsum(sizes)
+    mask = np.zeros((n, n), bool)
+    for lo, hi in zip(ends - sizes, ends):
+        mask[lo:hi, lo:hi] = True
+    assert sizes.sum() == n and np.all(a2[~mask] == 0.0)
+    poles = np.roots(den)
+    for lo, hi in zip(ends - sizes, ends):
+        block_poles = np.linalg.eigvals(a2[lo:hi, lo:hi])
+        # every repeated (or nearly repeated) pole lies in one block with its twin
+        for p in block_poles:
+            twins = np.sum(np.abs(poles - p) < 1e-3 * (1 + abs(p)))
+            assert np.sum(np.abs(block_poles - p) < 1e-3 * (1 + abs(p))) == twins
+
+
+def test_lightly_damped_loop_with_repeated_filter_poles_matches_the_exact_response():
+    """A lightly damped plant with a RHP zero, and Q = F Pn with F a double pole and a
+    complex pair: Q Pn^{-1} = F, so nominally M = 1 and y = Pn e^{-tau s}(1 - Q e^{-tau s}) d
+    for any stable F (docs/method.md Eq. 6), built here from shifted step responses.  The
+    simulator steps both filters block-diagonalised; the error falls as dt^2."""
+    pn = control.tf([-25.0, 75.0], np.convolve([1, 0.2, 25], [1, 3]))
+    f = control.tf([1.0], np.convolve(np.convolve([0.05, 1], [0.05, 1]), [0.01, 0.1, 1]))
+    tau = 0.05
+    plant = dobsyn.DelayPlant.from_coefficients(pn.num[0][0], pn.den[0][0], tau)
+    filters = LoopFilters((pn, f), (f,), control.tf([1.0], [1.0]), tau)
+    errs = []
+    for dt in (1e-3, 2.5e-4):
+        sc = Scenario(t_final=8.0, dt=dt, disturbance=STEP_D)
+        r = simulate_batch(filters, plant, [plant], sc)
+        y_ref = shifted_step(pn, r.t, tau + 1.0) - shifted_step(pn * pn * f, r.t, 2 * tau + 1.0)
+        errs.append(np.max(np.abs(r.y[0] - y_ref)) / np.max(np.abs(y_ref)))
+    assert errs[1] < 2e-6, errs
+    assert errs[0] / errs[1] == pytest.approx(16.0, rel=0.3), errs

@@ -16,11 +16,15 @@ from scipy.optimize import brentq, minimize_scalar
 __all__ = ["tf_freqresp", "frequency_grid", "characteristic_band", "refined_max", "first_crossing", "hinf_norm",
            "winding_number", "rolloff_filter", "ss_realization", "series_realization", "cascade",
            "expm_blocks", "discretize_foh", "discretize_zoh_split", "split_delay",
-           "CRITICAL_DISTANCE"]
+           "block_diagonal", "CRITICAL_DISTANCE", "BLOCK_CONDMAX"]
 
 #: ``min_w |M(jw)|`` at or below which a loop counts as touching the critical point
 #: (:func:`winding_number`): not certified stable, whatever the winding
 CRITICAL_DISTANCE = 1e-9
+
+#: bound on the condition number of the block-diagonalising similarity
+#: (:func:`block_diagonal`): rounding in the new coordinates grows at most by this factor
+BLOCK_CONDMAX = 100.0
 
 
 def tf_freqresp(sys: control.TransferFunction, w: np.ndarray) -> np.ndarray:
@@ -314,6 +318,45 @@ def cascade(blocks) -> tuple[np.ndarray, ...]:
         c = np.hstack([d2 @ c, c2])
         a, d = big, d2 @ d
     return a, b, c, d
+
+
+def block_diagonal(a: np.ndarray, b: np.ndarray, c: np.ndarray,
+                   condmax: float = BLOCK_CONDMAX) -> tuple:
+    """Similar realisation ``(S^-1 A S, S^-1 B, C S)`` with ``S^-1 A S`` block diagonal.
+
+    ``S = D T``: ``D`` the diagonal, power-of-two balancing of A (LAPACK gebal, exact in
+    floating point), ``T`` the block-diagonalising transformation of the balanced matrix with
+    ``cond(T) <= condmax`` (SLICOT MB03RD through ``control.bdschur``); eigenvalues too close
+    to be split within that bound share a block, in real Schur form.  The input-output map is
+    unchanged; the exponential ``e^{Ah}`` of a block-diagonal A is block diagonal with the
+    same blocks, so a step costs ``sum n_i^2`` multiply-adds instead of ``n^2``.
+
+    Parameters
+    ----------
+    a, b, c : numpy.ndarray
+        ``(n, n)``, ``(n, m)`` and ``(p, n)``.
+    condmax : float
+        Bound on ``cond(T)``.
+
+    Returns
+    -------
+    tuple
+        ``(A, B, C, sizes)``: the new matrices and the block sizes along the diagonal.
+
+    References
+    ----------
+    C. Bavely and G. W. Stewart, "An algorithm for computing reducing subspaces by block
+    diagonalization", SIAM J. Numer. Anal. 16(2), 1979 (SLICOT MB03RD).
+    """
+    n = a.shape[0]
+    if n == 0:
+        return a, b, c, np.zeros(0, dtype=int)
+    _, (scale, _) = scipy.linalg.matrix_balance(a, permute=False, separate=True)
+    ab = a * (1 / scale)[:, None] * scale[None, :]
+    blocks, t, sizes = control.bdschur(ab, condmax=condmax, sort="continuous")
+    b_new = np.linalg.solve(t, b / scale[:, None])
+    mask = scipy.linalg.block_diag(*[np.ones((k, k)) for k in sizes]).astype(bool)
+    return np.where(mask, blocks, 0.0), b_new, (c * scale[None, :]) @ t, np.asarray(sizes, int)
 
 
 def expm_blocks(a: np.ndarray, b: np.ndarray, h: float) -> tuple[np.ndarray, ...]:

@@ -45,7 +45,7 @@ if "NUMBA_THREADING_LAYER" not in os.environ:
 
 from .errors import InputError
 from .loop import LoopFilters
-from .lti import (discretize_foh, discretize_zoh_split, expm_blocks, series_realization,
+from .lti import (block_diagonal, discretize_foh, discretize_zoh_split, expm_blocks, series_realization,
                   split_delay, ss_realization)
 from .plant import DelayPlant
 from .progress import progress_bar
@@ -148,15 +148,32 @@ class _Exogenous:
         return cls(steps(sc.disturbance), rest(sc.disturbance), dF * r_stair, ur_smooth)
 
 
+def _rows(phi: np.ndarray, sizes: np.ndarray) -> tuple:
+    """``phi`` within its diagonal blocks (:func:`dobsyn.lti.block_diagonal`) row by row:
+    ``(start, column, value)``, row ``a``'s entries at ``start[a]:start[a + 1]``."""
+    ends = np.cumsum(sizes)
+    starts = ends - sizes
+    cols, vals, ptr = [], [], [0]
+    for lo, hi in zip(starts, ends):
+        for a in range(lo, hi):
+            cols.extend(range(lo, hi))
+            vals.extend(phi[a, lo:hi])
+            ptr.append(len(cols))
+    return np.array(ptr, np.int64), np.array(cols, np.int64), np.array(vals, float)
+
+
 @numba.njit(inline="always")
-def _acc_matvec(out, mat, x):
-    """out[a, :] += sum_b mat[a, b] x[b, :] (one shared matrix, a block of members)."""
-    for a in range(mat.shape[0]):
-        oa = out[a]
-        for b in range(mat.shape[1]):
-            w, xb = mat[a, b], x[b]
+def _shared_step(xn, start, col, val, x):
+    """x = xn + mat x over a block of members, ``mat`` shared and given by its nonzero rows
+    ``(start, col, val)`` (:func:`_rows`); ``xn`` holds the input terms, left as scratch."""
+    for a in range(start.size - 1):
+        for p in range(start[a], start[a + 1]):
+            w, c = val[p], col[p]
             for j in range(x.shape[1]):
-                oa[j] += w * xb[j]
+                xn[a, j] += w * x[c, j]
+    for a in range(start.size - 1):
+        for j in range(x.shape[1]):
+            x[a, j] = xn[a, j]
 
 
 @numba.njit(inline="always")
@@ -171,6 +188,18 @@ def _estimate(q1, q2, c1, x1, c2, x2, d2, ym):
     for a in range(c2.size):
         for j in range(ym.size):
             q2[j] += c2[a] * x2[a, j]
+
+
+@numba.njit(inline="always")
+def _copy_out(out, i0, local, offset):
+    """out[i0 + j, k] = local[k, j] + offset[k], a tile of steps at a time (a transpose)."""
+    N1, B = local.shape
+    for k0 in range(0, N1, 64):
+        k1 = min(N1, k0 + 64)
+        for j in range(B):
+            row = out[i0 + j]
+            for k in range(k0, k1):
+                row[k] = local[k, j] + offset[k]
 
 
 @numba.njit(cache=True, fastmath={"reassoc", "contract", "arcp"})
@@ -191,6 +220,11 @@ def _block_loop(i0, i1, y_out, u_out, bank, q_path, qp_path, digital_q, digital_
     * ``limits``: ``(u_min, u_max, saturating, digital)``;
     * ``implicit``: ``(zpT, zy, zq, beta)``.
 
+    The shared filters' matrices are given by their nonzero rows (:func:`_rows`).  The
+    members' data are first copied into block-local arrays: the time loop then indexes from
+    zero and takes no array views (each view is an atomic reference count, contended when
+    the threads share the array; profiled at a third of the loop's time).
+
     A delay below dt makes the first-order-hold step implicit: the new command u_{k+1}
     enters the new states linearly (plant ``zpT``, output ``zy``, Q path ``zq``), so the
     step is taken with u_{k+1} = 0, the command solved from ``u = v + beta u`` and the
@@ -206,17 +240,35 @@ def _block_loop(i0, i1, y_out, u_out, bank, q_path, qp_path, digital_q, digital_
     N1 = noise.shape[1]
     N = N1 - 1
     B = i1 - i0
-    n, n1, n2 = phiT.shape[0], q_phi.shape[0], p_phi.shape[0]
+    n, n1, n2 = phiT.shape[0], q_phi[0].size - 1, p_phi[0].size - 1
+    phi, g, c, z = np.empty((n, n, B)), np.empty((4, n, B)), np.empty((n, B)), np.empty((n, B))
+    dl, zyl, gain, ml, fl = np.empty(B), np.empty(B), np.empty(B), np.empty(B, np.int64), np.empty(B)
+    implicit_any = False
+    for j in range(B):
+        for a in range(n):
+            for b_ in range(n):
+                phi[a, b_, j] = phiT[a, b_, i0 + j]
+            for i in range(4):
+                g[i, a, j] = gT[i, a, i0 + j]
+            c[a, j], z[a, j] = cT[a, i0 + j], zpT[a, i0 + j]
+        dl[j], zyl[j], ml[j], fl[j] = dp[i0 + j], zy[i0 + j], m_p[i0 + j], f_p[i0 + j]
+        gain[j] = 1.0 / (1.0 - beta[i0 + j])
+        implicit_any = implicit_any or beta[i0 + j] != 0.0 or zy[i0 + j] != 0.0
     xp, xn = np.zeros((n, B)), np.zeros((n, B))
     x1, x1n = np.zeros((n1, B)), np.zeros((n1, B))
     x2, x2n = np.zeros((n2, B)), np.zeros((n2, B))
     U = np.zeros((N1 + 1, B))        # u_cont (continuous) or held command (digital)
-    Y = np.zeros((N1, B))            # block-local output, copied out row-wise at the end
+    Y = np.empty((N1, B))            # the noise, overwritten by the output as the loop goes
+    for j in range(B):
+        for k in range(N1):
+            Y[k, j] = noise[i0 + j, k]
     uc = np.zeros((N // max(r_every, 1) + 2, B))
     e0, e1, ea, eb, v1 = np.zeros(B), np.zeros(B), np.zeros(B), np.zeros(B), np.zeros(B)
     ym, ym_prev, q1, q2 = np.zeros(B), np.zeros(B), np.zeros(B), np.zeros(B)
+    yk = np.zeros(B)
     for j in range(B):
-        ym_prev[j] = noise[i0 + j, 0]
+        ym_prev[j] = Y[0, j]
+        Y[0, j] = 0.0
     if digital:
         for j in range(B):
             U[0, j] = min(max(ur_stair[0] + ur_smooth[0] - d2d * ym_prev[j], u_min), u_max)
@@ -234,7 +286,7 @@ def _block_loop(i0, i1, y_out, u_out, bank, q_path, qp_path, digital_q, digital_
     for k in range(N):
         # plant inputs at the delayed times, per member (delays differ)
         for j in range(B):
-            m, f = m_p[i0 + j], f_p[i0 + j]
+            m, f = ml[j], fl[j]
             ks = k - m
             so = w_stair[ks - 1] if ks >= 1 else 0.0
             sn = w_stair[ks] if ks >= 0 else 0.0
@@ -252,20 +304,20 @@ def _block_loop(i0, i1, y_out, u_out, bank, q_path, qp_path, digital_q, digital_
                 vv = a1
             v1[j] = vv + (sn if f > 0 else (w_stair[ks + 1] if ks >= -1 else 0.0)) + s1
         for a in range(n):
-            xa, h0, h1, ha, hb = xn[a], gT[0, a, i0:i1], gT[1, a, i0:i1], gT[2, a, i0:i1], gT[3, a, i0:i1]
             for j in range(B):
-                xa[j] = h0[j] * e0[j] + h1[j] * e1[j] + ha[j] * ea[j] + hb[j] * eb[j]
+                xn[a, j] = g[0, a, j] * e0[j] + g[1, a, j] * e1[j] + g[2, a, j] * ea[j] + g[3, a, j] * eb[j]
             for b_ in range(n):
-                pa, xb = phiT[a, b_, i0:i1], xp[b_]
                 for j in range(B):
-                    xa[j] += pa[j] * xb[j]   # per-member matrices: not _acc_matvec
-        xp, xn = xn, xp
+                    xn[a, j] += phi[a, b_, j] * xp[b_, j]   # per-member matrices
         for j in range(B):
-            yk = dp[i0 + j] * v1[j]
-            for a in range(n):
-                yk += cT[a, i0 + j] * xp[a, j]
-            Y[k + 1, j] = yk
-            ym[j] = yk + noise[i0 + j, k + 1]
+            yk[j] = dl[j] * v1[j]
+        for a in range(n):
+            for j in range(B):
+                xp[a, j] = xn[a, j]
+                yk[j] += c[a, j] * xn[a, j]
+        for j in range(B):
+            ym[j] = yk[j] + Y[k + 1, j]
+            Y[k + 1, j] = yk[j]
         if digital:
             if (k + 1) % r_every == 0:
                 jc = (k + 1) // r_every
@@ -282,10 +334,8 @@ def _block_loop(i0, i1, y_out, u_out, bank, q_path, qp_path, digital_q, digital_
                 for a in range(n2):
                     for j in range(B):
                         x2n[a, j] = b2d[a] * ym[j]
-                _acc_matvec(x1n, qd_phi, x1)
-                _acc_matvec(x2n, a2d, x2)
-                x1, x1n = x1n, x1
-                x2, x2n = x2n, x2
+                _shared_step(x1n, qd_phi[0], qd_phi[1], qd_phi[2], x1)
+                _shared_step(x2n, a2d[0], a2d[1], a2d[2], x2)
             else:
                 for j in range(B):
                     U[k + 1, j] = U[k, j]
@@ -293,43 +343,44 @@ def _block_loop(i0, i1, y_out, u_out, bank, q_path, qp_path, digital_q, digital_
             kq = k - mq
             qo = q_stair[kq - 1] if kq >= 1 else 0.0
             qn = q_stair[kq] if kq >= 0 else 0.0
+            # Q's input at the nominal delay, interpolated in the command history: rows
+            # before the start read as zero through their weights (no branch per member)
+            w_m, w_0, w_p = (1.0 if kq >= 1 else 0.0), (1.0 if kq >= 0 else 0.0), (1.0 if kq >= -1 else 0.0)
+            r_m, r_0, r_p = max(kq - 1, 0), max(kq, 0), max(kq + 1, 0)
             for a in range(n1):
-                base = q_ga[a] * qo + q_gb[a] * qn
+                base, h0, h1 = q_ga[a] * qo + q_gb[a] * qn, q_g0[a], q_g1[a]
                 for j in range(B):
-                    uq0 = (1 - fq) * (U[kq, j] if kq >= 0 else 0.0) + fq * (U[kq - 1, j] if kq >= 1 else 0.0)
-                    uq1 = (1 - fq) * (U[kq + 1, j] if kq >= -1 else 0.0) + fq * (U[kq, j] if kq >= 0 else 0.0)
-                    x1n[a, j] = base + q_g0[a] * uq0 + q_g1[a] * uq1
+                    u_0 = w_0 * U[r_0, j]
+                    x1n[a, j] = (base + h0 * ((1 - fq) * u_0 + fq * w_m * U[r_m, j])
+                                 + h1 * ((1 - fq) * w_p * U[r_p, j] + fq * u_0))
             for a in range(n2):
                 for j in range(B):
                     x2n[a, j] = p_g0[a] * ym_prev[j] + p_g1[a] * ym[j]
-            _acc_matvec(x1n, q_phi, x1)
-            _acc_matvec(x2n, p_phi, x2)
-            x1, x1n = x1n, x1
-            x2, x2n = x2n, x2
+            _shared_step(x1n, q_phi[0], q_phi[1], q_phi[2], x1)
+            _shared_step(x2n, p_phi[0], p_phi[1], p_phi[2], x2)
             _estimate(q1, q2, qc, x1, c2, x2, d2, ym)
             for j in range(B):
                 v = ur_smooth[k + 1] - (q2[j] - q1[j])
-                gain = 1.0 / (1.0 - beta[i0 + j])
                 if saturating:
-                    uj = min(max((v + ur_stair[k + 1]) * gain, u_min), u_max)
+                    U[k + 1, j] = min(max((v + ur_stair[k + 1]) * gain[j], u_min), u_max)
                 else:
-                    uj = v * gain
-                U[k + 1, j] = uj
-                if beta[i0 + j] != 0.0 or zy[i0 + j] != 0.0:
-                    dy = zy[i0 + j] * uj
+                    U[k + 1, j] = v * gain[j]
+            if implicit_any:
+                for j in range(B):
+                    uj = U[k + 1, j]
+                    dy = zyl[j] * uj
                     Y[k + 1, j] += dy
                     ym[j] += dy
                     for a in range(n):
-                        xp[a, j] += zpT[a, i0 + j] * uj
+                        xp[a, j] += z[a, j] * uj
                     for a in range(n1):
                         x1[a, j] += zq[a] * uj
                     for a in range(n2):
                         x2[a, j] += p_g1[a] * dy
-        ym_prev, ym = ym, ym_prev
-    for j in range(B):
-        for k in range(N1):
-            y_out[i0 + j, k] = Y[k, j]
-            u_out[i0 + j, k] = U[k, j] + (0.0 if (digital or saturating) else ur_stair[k])
+        for j in range(B):
+            ym_prev[j] = ym[j]
+    _copy_out(y_out, i0, Y, np.zeros(N1))
+    _copy_out(u_out, i0, U[:N1], np.zeros(N1) if (digital or saturating) else ur_stair)
 
 
 _BLOCK = 32  # members advanced together (vector width x a few)
@@ -413,18 +464,25 @@ def _simulate_chunk(plants: Sequence[DelayPlant], filters: LoopFilters, sc: Scen
         r_every = int(round(sc.sample_time / dt))
         dd = discretize(filters, r_every * dt)
         filters = dd.continuous   # fast modes of R residualised as deployed
-        qd_phi, qd_ga, qd_gb, _, mq_ts = dd.q_ss
-        a2d, b2d, c2d, d2d = dd.qp_ss
+        qd_phi, qd_g, qd_c, qd_sizes = block_diagonal(dd.q_ss[0], np.hstack(dd.q_ss[1:3]),
+                                                      dd.q_ss[3])
+        qd_ga, qd_gb, mq_ts = qd_g[:, :1], qd_g[:, 1:], dd.q_ss[4]
+        a2d, b2d, c2d, qp_sizes = block_diagonal(*dd.qp_ss[:3])
+        d2d = dd.qp_ss[3]
     else:
         r_every, mq_ts = 1, 0
-    qa, qb, qc, _ = series_realization(filters.q_factors)
+    # the filters every member shares, block diagonal: a step costs sum n_i^2, not n^2
+    qa, qb, qc, q_sizes = block_diagonal(*series_realization(filters.q_factors)[:3])
     q_phi, q_g0, q_g1 = discretize_foh(qa, qb, dt)
     _, q_ga, q_gb = discretize_zoh_split(qa, qb, dt, fq)
     a2, b2, c2, d2 = series_realization(filters.q_over_pn_factors)
+    a2, b2, c2, p_sizes = block_diagonal(a2, b2, c2)
     p_phi, p_g0, p_g1 = discretize_foh(a2, b2, dt)
-    if not digital:  # unused placeholders of the right shapes
-        qd_phi, qd_ga, qd_gb = q_phi, q_ga, q_gb
-        a2d, b2d, c2d, d2d = p_phi, p_g0, c2, d2
+    if digital:   # the deployed filters' state and output replace the continuous ones
+        qc = qd_c
+    else:   # unused placeholders of the right shapes
+        qd_phi, qd_ga, qd_gb, qd_sizes = q_phi, q_ga, q_gb, q_sizes
+        a2d, b2d, c2d, d2d, qp_sizes = p_phi, p_g0, c2, d2, p_sizes
     if digital:
         zp, zy, zq, beta = np.zeros_like(bank.c), np.zeros(len(plants)), np.zeros(qa.shape[0]), \
             np.zeros(len(plants))
@@ -437,10 +495,11 @@ def _simulate_chunk(plants: Sequence[DelayPlant], filters: LoopFilters, sc: Scen
     bank_t = (np.ascontiguousarray(bank.phi.transpose(1, 2, 0)),
               np.ascontiguousarray(bank.g.transpose(1, 2, 0)), np.ascontiguousarray(bank.c.T),
               bank.d, m_p.astype(np.int64), f_p)
-    q_path = (q_phi, col(q_g0), col(q_g1), col(q_ga), col(q_gb), qc[0].copy(), int(mq), float(fq))
-    qp_path = (p_phi, col(p_g0), col(p_g1), c2[0].copy(), float(d2[0, 0]))
-    digital_q = (qd_phi, col(qd_ga), col(qd_gb), int(mq_ts))
-    digital_qp = (np.ascontiguousarray(a2d), col(b2d), c2d[0].copy(), float(d2d[0, 0]),
+    q_path = (_rows(q_phi, q_sizes), col(q_g0), col(q_g1), col(q_ga), col(q_gb), qc[0].copy(),
+              int(mq), float(fq))
+    qp_path = (_rows(p_phi, p_sizes), col(p_g0), col(p_g1), c2[0].copy(), float(d2[0, 0]))
+    digital_q = (_rows(qd_phi, qd_sizes), col(qd_ga), col(qd_gb), int(mq_ts))
+    digital_qp = (_rows(a2d, qp_sizes), col(b2d), c2d[0].copy(), float(d2d[0, 0]),
                   int(r_every))
     exo = (ex.d_stair + (0.0 if (saturating or digital) else ex.ur_stair), ex.d_smooth,
            stair_u, ex.ur_stair, ex.ur_smooth, noise)
