@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from dobsyn.errors import InputError
-from dobsyn.expr import cancel_common, names_in, parse_rational, parse_scalar
+from dobsyn.expr import cancel_common, names_in, parse_rational, parse_scalar, polynomial_roots
 from dobsyn.family import PlantModel
 
 
@@ -95,3 +95,25 @@ def test_division_by_zero():
 def test_deep_nesting_is_an_input_error():
     with pytest.raises(InputError):
         parse_rational("(" * 5000 + "s" + ")" * 5000, {})
+
+
+def test_polynomial_roots_batched_as_np_roots():
+    """Mixed lengths, real and complex roots, and the cases left to np.roots (a zero leading
+    or trailing coefficient, a constant, a line): each equal to np.roots of the same row."""
+    rng = np.random.default_rng(4)
+    polys = [np.poly(rng.uniform(-5, -0.1, 4)), np.poly([-1, -2 + 3j, -2 - 3j]),
+             rng.standard_normal(6), [0.0, 1.0, 3.0, 2.0], [1.0, 2.0, 0.0], [2.0], [1.0, 4.0],
+             np.convolve([1, 0.2, 25], [1, 3])]
+    for p, r in zip(polys, polynomial_roots(polys)):
+        ref = np.roots(p)
+        assert r.dtype.kind == ref.dtype.kind and r.shape == ref.shape
+        assert np.allclose(np.sort_complex(r), np.sort_complex(ref), rtol=1e-12, atol=1e-14)
+
+
+def test_family_members_keep_their_roots():
+    """Members built a family at once carry the poles and zeros of their own coefficients."""
+    model = PlantModel(model="k*(1 - z*s)/((T*s + 1)*(s*s/w/w + 0.2*s/w + 1))", delay=0.1)
+    params = [dict(k=1.0 + 0.1 * i, z=0.5 + 0.01 * i, T=2.0 - 0.1 * i, w=3.0 + i) for i in range(5)]
+    for m in model.build_many(params):
+        assert np.allclose(np.sort_complex(m.poles), np.sort_complex(np.roots(m.den)), rtol=1e-10)
+        assert np.allclose(np.sort_complex(m.zeros), np.sort_complex(np.roots(m.num)), rtol=1e-10)

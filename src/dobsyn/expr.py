@@ -22,7 +22,8 @@ import numpy as np
 
 from .errors import InputError
 
-__all__ = ["Rational", "parse_rational", "parse_scalar", "cancel_common", "names_in"]
+__all__ = ["Rational", "parse_rational", "parse_scalar", "cancel_common", "polynomial_roots",
+           "names_in"]
 
 #: Relative tolerance for treating two polynomials, or a pole and a zero, as equal.
 CANCEL_TOL = 1e-7
@@ -338,7 +339,43 @@ def parse_scalar(text: str | float, params: Mapping[str, float], field: str):
     return float(v[0]) if v.size == 1 else v
 
 
-def cancel_common(num: np.ndarray, den: np.ndarray, tol: float = 1e-6
+def polynomial_roots(polys) -> list[np.ndarray]:
+    """Roots of many polynomials, as ``np.roots`` gives them, in one batched call.
+
+    ``np.roots`` takes the eigenvalues of the companion matrix (first row ``-p[1:]/p[0]``,
+    ones below the diagonal); here the companions of every polynomial of one length go to
+    one stacked LAPACK ``geev`` call (``np.linalg.eigvals``), the same routine on the same
+    matrices.  A polynomial with a zero leading or trailing coefficient goes to ``np.roots``.
+
+    Parameters
+    ----------
+    polys : sequence of numpy.ndarray
+        1-D coefficient arrays, descending powers of s.
+
+    Returns
+    -------
+    list of numpy.ndarray
+        The roots of each, real when all are real (as ``np.roots``).
+    """
+    polys = [np.asarray(p, dtype=float) for p in polys]
+    out: list = [None] * len(polys)
+    by_length: dict = {}
+    for i, p in enumerate(polys):
+        if p.size > 2 and p[0] != 0 and p[-1] != 0:
+            by_length.setdefault(p.size, []).append(i)
+        else:
+            out[i] = np.roots(p)
+    for size, idx in by_length.items():
+        q = np.array([polys[i] for i in idx])
+        comp = np.zeros((len(idx), size - 1, size - 1))
+        comp[:, 0, :] = -q[:, 1:] / q[:, :1]
+        comp[:, np.arange(1, size - 1), np.arange(size - 2)] = 1.0
+        for i, r in zip(idx, np.linalg.eigvals(comp)):
+            out[i] = r.real.copy() if np.all(r.imag == 0) else r
+    return out
+
+
+def cancel_common(num: np.ndarray, den: np.ndarray, tol: float = 1e-6, roots=None
                   ) -> tuple[np.ndarray, np.ndarray, int]:
     """Cancel numerator/denominator roots that coincide to relative ``tol``.
 
@@ -353,6 +390,8 @@ def cancel_common(num: np.ndarray, den: np.ndarray, tol: float = 1e-6
         Polynomial coefficients, descending powers of s.
     tol : float, optional
         Relative root distance ``|z - p| <= tol (1 + |z|)`` taken as a common factor.
+    roots : tuple of numpy.ndarray, optional
+        ``(zeros, poles)`` already computed (:func:`polynomial_roots` of a whole family).
 
     Returns
     -------
@@ -362,7 +401,7 @@ def cancel_common(num: np.ndarray, den: np.ndarray, tol: float = 1e-6
         How many root pairs were cancelled.
     """
     num, den = _trim(num), _trim(den)
-    zn, pn = list(np.roots(num)), list(np.roots(den))
+    zn, pn = (list(r) for r in (roots or (np.roots(num), np.roots(den))))
     removed = 0
     keep_z = []
     for z in zn:

@@ -14,7 +14,7 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 
 from .errors import InputError
-from .expr import cancel_common, names_in, parse_rational, parse_scalar
+from .expr import cancel_common, names_in, parse_rational, parse_scalar, polynomial_roots
 from .plant import DelayPlant
 
 __all__ = ["PlantModel", "PlantFamily", "MAX_CORNERS", "GAIN", "DELAY", "MEMBER",
@@ -125,11 +125,15 @@ class PlantModel:
                 parse_scalar(c, cols, f"plant.{key}[{i}]"), (S,)) for i, c in enumerate(cs)])
             num, den = coef(self.num, "num"), coef(self.den, "den")
             rows, pre = [(num[i], den[i]) for i in range(S)], 0
+        nums = [k * n for (n, _), k in zip(rows, gain)]
+        dens = [d for _, d in rows]
+        zeros, poles = polynomial_roots(nums), polynomial_roots(dens)
         out = []
-        for (n, d), tau, k in zip(rows, delay, gain):
-            n, d, removed = cancel_common(k * n, d)
+        for n, d, tau, z, p in zip(nums, dens, delay, zeros, poles):
+            n, d, removed = cancel_common(n, d, roots=(z, p))
             out.append(DelayPlant.from_coefficients(n, d, float(tau), cancelled=pre + removed,
-                                                    field=field))
+                                                    field=field,
+                                                    roots=None if removed else (z, p)))
         return out
 
 

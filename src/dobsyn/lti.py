@@ -14,7 +14,8 @@ import scipy.signal
 from scipy.optimize import brentq, minimize_scalar
 
 __all__ = ["tf_freqresp", "frequency_grid", "characteristic_band", "refined_max", "first_crossing", "hinf_norm",
-           "winding_number", "rolloff_filter", "ss_realization", "series_realization", "cascade",
+           "winding_number", "rolloff_filter", "ss_realization", "companion_realizations",
+           "series_realization", "cascade",
            "expm_blocks", "discretize_foh", "discretize_zoh_split", "split_delay",
            "block_diagonal", "CRITICAL_DISTANCE", "BLOCK_CONDMAX"]
 
@@ -253,8 +254,7 @@ def rolloff_filter(eps: float, rho: int) -> control.TransferFunction:
 def ss_realization(sys) -> tuple[np.ndarray, ...]:
     """Balanced-scaling realisation of a SISO transfer function.
 
-    scipy's controllable canonical form, then a diagonal similarity (LAPACK gebal through
-    ``matrix_balance``) so that rows and columns of A have comparable norms.
+    The controllable canonical form of :func:`companion_realizations`.
 
     Parameters
     ----------
@@ -271,10 +271,52 @@ def ss_realization(sys) -> tuple[np.ndarray, ...]:
     num, den = np.trim_zeros(sys.num[0][0], "f"), np.trim_zeros(sys.den[0][0], "f")
     if den.size == 1:   # a static gain (A = 1 without RHP zeros): no state, scipy gives one
         return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.array([[num[0] / den[0]]])
-    a, b, c, d = scipy.signal.tf2ss(num, den)
-    a, b, c, d = (np.atleast_2d(np.asarray(x, float)) for x in (a, b, c, d))
-    _, (scale, _) = scipy.linalg.matrix_balance(a, permute=False, separate=True)
-    return a * (1 / scale)[:, None] * scale[None, :], b / scale[:, None], c * scale[None, :], d
+    return tuple(x[0] for x in companion_realizations(num[None, :], den[None, :]))
+
+
+def companion_realizations(num: np.ndarray, den: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Balanced controllable canonical forms of S transfer functions of one order k >= 1.
+
+    With ``den`` scaled monic and ``num`` padded to k + 1 coefficients: ``A`` has first row
+    ``-den[1:]`` and ones below the diagonal, ``B = e_1``, ``C = num[1:] - num[0] den[1:]``,
+    ``D = num[0]`` (scipy's ``tf2ss`` form); then a diagonal power-of-two similarity per
+    system (LAPACK gebal through ``matrix_balance``) so that rows and columns of A have
+    comparable norms.
+
+    Parameters
+    ----------
+    num : numpy.ndarray
+        ``(S, <= k + 1)`` numerator coefficients, descending powers of s.
+    den : numpy.ndarray
+        ``(S, k + 1)`` denominator coefficients, leading ones nonzero.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        ``(A, B, C, D)`` of shapes ``(S, k, k)``, ``(S, k, 1)``, ``(S, 1, k)``, ``(S, 1, 1)``.
+
+    References
+    ----------
+    T. Kailath, *Linear Systems*, Prentice-Hall, 1980, section 2.1 (controller form);
+    B. N. Parlett and C. Reinsch, "Balancing a matrix for calculation of eigenvalues and
+    eigenvectors", Numer. Math. 13, 1969 (gebal).
+    """
+    S, k = den.shape[0], den.shape[1] - 1
+    lead = den[:, :1]
+    den = den / lead
+    num = np.hstack([np.zeros((S, k + 1 - num.shape[1])), num]) / lead
+    a = np.zeros((S, k, k))
+    a[:, 0, :] = -den[:, 1:]
+    a[:, np.arange(1, k), np.arange(k - 1)] = 1.0
+    b = np.zeros((S, k, 1))
+    b[:, 0, 0] = 1.0
+    c = (num[:, 1:] - num[:, :1] * den[:, 1:])[:, None, :]
+    for i in range(S):
+        _, (scale, _) = scipy.linalg.matrix_balance(a[i], permute=False, separate=True)
+        a[i] *= (1 / scale)[:, None] * scale[None, :]
+        b[i] /= scale[:, None]
+        c[i] *= scale[None, :]
+    return a, b, c, num[:, :1, None]
 
 
 def series_realization(factors) -> tuple[np.ndarray, ...]:
@@ -366,26 +408,28 @@ def expm_blocks(a: np.ndarray, b: np.ndarray, h: float) -> tuple[np.ndarray, ...
     Parameters
     ----------
     a, b : numpy.ndarray
-        State and input matrices.
-    h : float
-        Step in seconds.
+        State and input matrices ``(n, n)`` and ``(n, m)``, or stacks of them ``(S, n, n)``
+        and ``(S, n, m)`` (one batched exponential for many systems).
+    h : float or numpy.ndarray
+        Step in seconds; an array ``(S,)`` gives each system of a stack its own.
 
     Returns
     -------
     tuple of numpy.ndarray
-        ``(Phi, Gam, Lam)``.
+        ``(Phi, Gam, Lam)``, stacked like ``a``.
 
     References
     ----------
     C. F. Van Loan, "Computing integrals involving the matrix exponential", IEEE
     Trans. Automatic Control 23(3), 1978.
     """
-    n, m = a.shape[0], b.shape[1]
-    big = np.zeros((n + 2 * m, n + 2 * m))
-    big[:n, :n], big[:n, n:n + m] = a * h, b * h
-    big[n:n + m, n + m:] = np.eye(m)
+    n, m = a.shape[-1], b.shape[-1]
+    hh = np.asarray(h, float)[..., None, None]
+    big = np.zeros(a.shape[:-2] + (n + 2 * m, n + 2 * m))
+    big[..., :n, :n], big[..., :n, n:n + m] = a * hh, b * hh
+    big[..., n:n + m, n + m:] = np.eye(m)
     e = scipy.linalg.expm(big)
-    return e[:n, :n], e[:n, n:n + m], e[:n, n + m:]
+    return e[..., :n, :n], e[..., :n, n:n + m], e[..., :n, n + m:]
 
 
 def discretize_foh(a, b, h):
@@ -414,15 +458,15 @@ def discretize_zoh_split(a, b, h, alpha):
     ----------
     a, b, h
         As :func:`expm_blocks`.
-    alpha : float
-        Switching instant as a fraction of the step, in [0, 1].
+    alpha : float or numpy.ndarray
+        Switching instant as a fraction of the step, in [0, 1] (per system of a stack).
 
     Returns
     -------
     tuple of numpy.ndarray
         ``(Phi, Ga, Gb)``.
     """
-    a, b = np.atleast_2d(a), np.atleast_2d(b)
+    a, b, alpha = np.atleast_2d(a), np.atleast_2d(b), np.asarray(alpha, float)
     phi1, gam1, _ = expm_blocks(a, b, alpha * h)
     phi2, gam2, _ = expm_blocks(a, b, (1 - alpha) * h)
     return phi2 @ phi1, phi2 @ gam1, gam2

@@ -97,7 +97,8 @@ class DelayPlant:
     """``P(s) e^{-delay s}`` with ``P = num/den`` rational (descending powers of s).
 
     Construct through :meth:`from_coefficients`, which validates: proper,
-    stable, no zero on the imaginary axis, non-negative finite delay.
+    stable, no zero on the imaginary axis, non-negative finite delay (its ``roots``,
+    ``(zeros, poles)``, when the caller computed them for a whole family at once).
     """
 
     num: np.ndarray
@@ -108,7 +109,8 @@ class DelayPlant:
 
     @classmethod
     def from_coefficients(cls, num, den, delay: float, cancelled: int = 0,
-                          field: str = "plant", require_stable: bool = True) -> "DelayPlant":
+                          field: str = "plant", require_stable: bool = True,
+                          roots: tuple | None = None) -> "DelayPlant":
         num = np.atleast_1d(np.asarray(num, dtype=float))
         den = np.atleast_1d(np.asarray(den, dtype=float))
         for name, p in (("num", num), ("den", den)):
@@ -126,6 +128,9 @@ class DelayPlant:
                              f"> denominator degree {den.size - 1}")
         lead = den[0]
         plant = cls(num / lead, den / lead, float(delay), cancelled, field)
+        if roots is not None:   # (zeros, poles) computed for a whole family at once
+            plant.__dict__["zeros"] = roots[0] if num.size > 1 else np.zeros(0, dtype=complex)
+            plant.__dict__["poles"] = roots[1]
         poles = plant.poles
         if require_stable and np.any(poles.real >= -AXIS_TOL * (1 + np.abs(poles))):
             bad = poles[poles.real >= -AXIS_TOL * (1 + np.abs(poles))][0]

@@ -35,7 +35,6 @@ from concurrent.futures import Executor
 from dataclasses import dataclass
 from typing import Mapping, Sequence
 
-import control
 import numba
 import numpy as np
 
@@ -45,8 +44,9 @@ if "NUMBA_THREADING_LAYER" not in os.environ:
 
 from .errors import InputError
 from .loop import LoopFilters
-from .lti import (block_diagonal, discretize_foh, discretize_zoh_split, expm_blocks, series_realization,
-                  split_delay, ss_realization)
+from .lti import (block_diagonal, companion_realizations, discretize_foh,
+                  discretize_zoh_split, expm_blocks, series_realization, split_delay,
+                  ss_realization)
 from .plant import DelayPlant
 from .progress import progress_bar
 from .scenario import Scenario, evaluate
@@ -92,9 +92,10 @@ def _require(ok: bool, what: str, delay: float, h: float) -> None:
                             "continuous DOB, without sample_time)"))
 
 
-@dataclass
+@dataclass(frozen=True)
 class _PlantBank:
-    """Discretised members padded to a common order: x+ = Phi x + sum_i G[:, i] v_i."""
+    """Discretised members padded to a common order: x+ = Phi x + sum_i G[:, i] v_i.
+    Read-only: :func:`_bank` shares it between the runs that simulate the same members."""
 
     phi: np.ndarray   # (S, n, n)
     g: np.ndarray     # (S, 4, n): FOH (G0, G1) then ZOH split (Ga, Gb)
@@ -103,25 +104,35 @@ class _PlantBank:
 
     @classmethod
     def build(cls, plants: Sequence[DelayPlant], dt: float, frac: np.ndarray) -> "_PlantBank":
-        S, n = len(plants), max(1, max(p.order for p in plants))
-        bank = cls(np.zeros((S, n, n)), np.zeros((S, 4, n)), np.zeros((S, n)), np.zeros(S))
-        for i, p in enumerate(plants):
-            phi, g, c, d = _member_steps(tuple(p.num), tuple(p.den), dt, float(frac[i]))
-            k = phi.shape[0]
-            bank.phi[i, :k, :k], bank.g[i, :, :k], bank.c[i, :k], bank.d[i] = phi, g, c, d
-        return bank
+        return _bank(tuple((tuple(p.num), tuple(p.den)) for p in plants), float(dt),
+                     tuple(float(f) for f in frac))
 
 
-@functools.lru_cache(maxsize=4096)
-def _member_steps(num: tuple, den: tuple, dt: float, frac: float):
-    """One member's ``(Phi, [G0, G1, Ga, Gb], c, d)``: cached, because a tuning run simulates
-    the same members for every candidate filter (hundreds of times)."""
-    a, b, c, d = ss_realization(control.tf(list(num), list(den)))
-    if a.shape[0] == 0:
-        return np.zeros((0, 0)), np.zeros((4, 0)), np.zeros(0), float(d[0, 0])
-    phi, g0, g1 = discretize_foh(a, b, dt)
-    _, ga, gb = discretize_zoh_split(a, b, dt, frac)
-    return phi, np.stack([g0[:, 0], g1[:, 0], ga[:, 0], gb[:, 0]]), c[0], float(d[0, 0])
+@functools.lru_cache(maxsize=16)
+def _bank(members: tuple, dt: float, frac: tuple) -> _PlantBank:
+    """The bank of ``members`` (``(num, den)`` tuples), members of one order discretised
+    together (one batched exponential per hold); cached, because a tuning run simulates the
+    same members for every candidate filter (hundreds of times)."""
+    S = len(members)
+    orders = np.array([len(den) - 1 for _, den in members])
+    n = max(1, int(orders.max()))
+    phi, g, c, d = np.zeros((S, n, n)), np.zeros((S, 4, n)), np.zeros((S, n)), np.zeros(S)
+    frac = np.asarray(frac)
+    for k in np.unique(orders):
+        idx = np.flatnonzero(orders == k)
+        num = np.array([np.r_[np.zeros(k + 1 - len(members[i][0])), members[i][0]] for i in idx])
+        den = np.array([members[i][1] for i in idx])
+        if k == 0:
+            d[idx] = num[:, 0] / den[:, 0]
+            continue
+        a, b, cc, dd = companion_realizations(num, den)
+        phi[idx, :k, :k], g0, g1 = discretize_foh(a, b, dt)
+        _, ga, gb = discretize_zoh_split(a, b, dt, frac[idx])
+        g[idx, :, :k] = np.stack([g0[..., 0], g1[..., 0], ga[..., 0], gb[..., 0]], axis=1)
+        c[idx, :k], d[idx] = cc[:, 0], dd[:, 0, 0]
+    for x in (phi, g, c, d):
+        x.setflags(write=False)
+    return _PlantBank(phi, g, c, d)
 
 
 @dataclass(frozen=True)
@@ -190,18 +201,6 @@ def _estimate(q1, q2, c1, x1, c2, x2, d2, ym):
             q2[j] += c2[a] * x2[a, j]
 
 
-@numba.njit(inline="always")
-def _copy_out(out, i0, local, offset):
-    """out[i0 + j, k] = local[k, j] + offset[k], a tile of steps at a time (a transpose)."""
-    N1, B = local.shape
-    for k0 in range(0, N1, 64):
-        k1 = min(N1, k0 + 64)
-        for j in range(B):
-            row = out[i0 + j]
-            for k in range(k0, k1):
-                row[k] = local[k, j] + offset[k]
-
-
 @numba.njit(cache=True, fastmath={"reassoc", "contract", "arcp"})
 def _block_loop(i0, i1, y_out, u_out, bank, q_path, qp_path, digital_q, digital_qp, exo,
                 limits, implicit):
@@ -257,18 +256,20 @@ def _block_loop(i0, i1, y_out, u_out, bank, q_path, qp_path, digital_q, digital_
     xp, xn = np.zeros((n, B)), np.zeros((n, B))
     x1, x1n = np.zeros((n1, B)), np.zeros((n1, B))
     x2, x2n = np.zeros((n2, B)), np.zeros((n2, B))
-    U = np.zeros((N1 + 1, B))        # u_cont (continuous) or held command (digital)
-    Y = np.empty((N1, B))            # the noise, overwritten by the output as the loop goes
-    for j in range(B):
-        for k in range(N1):
-            Y[k, j] = noise[i0 + j, k]
+    # u_cont (continuous) or the held command (digital): a ring of the last L steps, as
+    # far back as the delays read (row i & mask holds step i)
+    L = 4
+    while L < max(mq, ml.max()) + 4:
+        L *= 2
+    mask = L - 1
+    U = np.zeros((L, B))
+    u_off = np.zeros(N1) if (digital or saturating) else ur_stair
     uc = np.zeros((N // max(r_every, 1) + 2, B))
     e0, e1, ea, eb, v1 = np.zeros(B), np.zeros(B), np.zeros(B), np.zeros(B), np.zeros(B)
     ym, ym_prev, q1, q2 = np.zeros(B), np.zeros(B), np.zeros(B), np.zeros(B)
     yk = np.zeros(B)
     for j in range(B):
-        ym_prev[j] = Y[0, j]
-        Y[0, j] = 0.0
+        ym_prev[j] = noise[i0 + j, 0]
     if digital:
         for j in range(B):
             U[0, j] = min(max(ur_stair[0] + ur_smooth[0] - d2d * ym_prev[j], u_min), u_max)
@@ -283,7 +284,13 @@ def _block_loop(i0, i1, y_out, u_out, bank, q_path, qp_path, digital_q, digital_
         for j in range(B):
             v = ur_smooth[0] - d2 * ym_prev[j]
             U[0, j] = min(max(v + ur_stair[0], u_min), u_max) if saturating else v
+    for j in range(B):
+        y_out[i0 + j, 0] = 0.0
+        u_out[i0 + j, 0] = U[0, j] + u_off[0]
     for k in range(N):
+        kk = (k + 1) & mask
+        for j in range(B):
+            U[kk, j] = 0.0   # step k + 1, not yet known (read as 0 by an implicit step)
         # plant inputs at the delayed times, per member (delays differ)
         for j in range(B):
             m, f = ml[j], fl[j]
@@ -293,13 +300,14 @@ def _block_loop(i0, i1, y_out, u_out, bank, q_path, qp_path, digital_q, digital_
             s0 = (1 - f) * (w_smooth[ks] if ks >= 0 else 0.0) + f * (w_smooth[ks - 1] if ks >= 1 else 0.0)
             s1 = (1 - f) * (w_smooth[ks + 1] if ks >= -1 else 0.0) + f * (w_smooth[ks] if ks >= 0 else 0.0)
             if digital:
-                uo = U[ks - 1, j] if ks >= 1 else 0.0
-                un = U[ks, j] if ks >= 0 else 0.0
+                uo = U[(ks - 1) & mask, j] if ks >= 1 else 0.0
+                un = U[ks & mask, j] if ks >= 0 else 0.0
                 ea[j], eb[j], e0[j], e1[j] = so + uo, sn + un, s0, s1
-                vv = un if f > 0 else (U[ks + 1, j] if ks >= -1 else 0.0)
+                vv = un if f > 0 else (U[(ks + 1) & mask, j] if ks >= -1 else 0.0)
             else:
-                a0 = (1 - f) * (U[ks, j] if ks >= 0 else 0.0) + f * (U[ks - 1, j] if ks >= 1 else 0.0)
-                a1 = (1 - f) * (U[ks + 1, j] if ks >= -1 else 0.0) + f * (U[ks, j] if ks >= 0 else 0.0)
+                u0 = U[ks & mask, j] if ks >= 0 else 0.0
+                a0 = (1 - f) * u0 + f * (U[(ks - 1) & mask, j] if ks >= 1 else 0.0)
+                a1 = (1 - f) * (U[(ks + 1) & mask, j] if ks >= -1 else 0.0) + f * u0
                 ea[j], eb[j], e0[j], e1[j] = so, sn, s0 + a0, s1 + a1
                 vv = a1
             v1[j] = vv + (sn if f > 0 else (w_stair[ks + 1] if ks >= -1 else 0.0)) + s1
@@ -316,8 +324,7 @@ def _block_loop(i0, i1, y_out, u_out, bank, q_path, qp_path, digital_q, digital_
                 xp[a, j] = xn[a, j]
                 yk[j] += c[a, j] * xn[a, j]
         for j in range(B):
-            ym[j] = yk[j] + Y[k + 1, j]
-            Y[k + 1, j] = yk[j]
+            ym[j] = yk[j] + noise[i0 + j, k + 1]
         if digital:
             if (k + 1) % r_every == 0:
                 jc = (k + 1) // r_every
@@ -326,7 +333,7 @@ def _block_loop(i0, i1, y_out, u_out, bank, q_path, qp_path, digital_q, digital_
                 for j in range(B):
                     uj = min(max(ur_stair[k + 1] + ur_smooth[k + 1] - (q2[j] - q1[j]), u_min), u_max)
                     uc[jc, j] = uj
-                    U[k + 1, j] = uj
+                    U[kk, j] = uj
                 for a in range(n1):
                     for j in range(B):
                         x1n[a, j] = (qd_ga[a] * (uc[jj - 1, j] if jj >= 1 else 0.0)
@@ -338,7 +345,7 @@ def _block_loop(i0, i1, y_out, u_out, bank, q_path, qp_path, digital_q, digital_
                 _shared_step(x2n, a2d[0], a2d[1], a2d[2], x2)
             else:
                 for j in range(B):
-                    U[k + 1, j] = U[k, j]
+                    U[kk, j] = U[k & mask, j]
         else:
             kq = k - mq
             qo = q_stair[kq - 1] if kq >= 1 else 0.0
@@ -346,7 +353,7 @@ def _block_loop(i0, i1, y_out, u_out, bank, q_path, qp_path, digital_q, digital_
             # Q's input at the nominal delay, interpolated in the command history: rows
             # before the start read as zero through their weights (no branch per member)
             w_m, w_0, w_p = (1.0 if kq >= 1 else 0.0), (1.0 if kq >= 0 else 0.0), (1.0 if kq >= -1 else 0.0)
-            r_m, r_0, r_p = max(kq - 1, 0), max(kq, 0), max(kq + 1, 0)
+            r_m, r_0, r_p = max(kq - 1, 0) & mask, max(kq, 0) & mask, max(kq + 1, 0) & mask
             for a in range(n1):
                 base, h0, h1 = q_ga[a] * qo + q_gb[a] * qn, q_g0[a], q_g1[a]
                 for j in range(B):
@@ -362,14 +369,14 @@ def _block_loop(i0, i1, y_out, u_out, bank, q_path, qp_path, digital_q, digital_
             for j in range(B):
                 v = ur_smooth[k + 1] - (q2[j] - q1[j])
                 if saturating:
-                    U[k + 1, j] = min(max((v + ur_stair[k + 1]) * gain[j], u_min), u_max)
+                    U[kk, j] = min(max((v + ur_stair[k + 1]) * gain[j], u_min), u_max)
                 else:
-                    U[k + 1, j] = v * gain[j]
+                    U[kk, j] = v * gain[j]
             if implicit_any:
                 for j in range(B):
-                    uj = U[k + 1, j]
+                    uj = U[kk, j]
                     dy = zyl[j] * uj
-                    Y[k + 1, j] += dy
+                    yk[j] += dy
                     ym[j] += dy
                     for a in range(n):
                         xp[a, j] += z[a, j] * uj
@@ -379,8 +386,8 @@ def _block_loop(i0, i1, y_out, u_out, bank, q_path, qp_path, digital_q, digital_
                         x2[a, j] += p_g1[a] * dy
         for j in range(B):
             ym_prev[j] = ym[j]
-    _copy_out(y_out, i0, Y, np.zeros(N1))
-    _copy_out(u_out, i0, U[:N1], np.zeros(N1) if (digital or saturating) else ur_stair)
+            y_out[i0 + j, k + 1] = yk[j]
+            u_out[i0 + j, k + 1] = U[kk, j] + u_off[k + 1]
 
 
 _BLOCK = 32  # members advanced together (vector width x a few)
