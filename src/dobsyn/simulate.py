@@ -201,7 +201,7 @@ def _estimate(q1, q2, c1, x1, c2, x2, d2, ym):
             q2[j] += c2[a] * x2[a, j]
 
 
-@numba.njit(cache=True, fastmath={"reassoc", "contract", "arcp"})
+@numba.njit(cache=True, nogil=True, fastmath={"reassoc", "contract", "arcp"})
 def _block_loop(i0, i1, y_out, u_out, bank, q_path, qp_path, digital_q, digital_qp, exo,
                 limits, implicit):
     """Members i0..i1-1 step by step (the loop of the module docstring), the member axis
@@ -242,7 +242,7 @@ def _block_loop(i0, i1, y_out, u_out, bank, q_path, qp_path, digital_q, digital_
     n, n1, n2 = phiT.shape[0], q_phi[0].size - 1, p_phi[0].size - 1
     phi, g, c, z = np.empty((n, n, B)), np.empty((4, n, B)), np.empty((n, B)), np.empty((n, B))
     dl, zyl, gain, ml, fl = np.empty(B), np.empty(B), np.empty(B), np.empty(B, np.int64), np.empty(B)
-    implicit_any = False
+    implicit_any, m_max = False, mq
     for j in range(B):
         for a in range(n):
             for b_ in range(n):
@@ -253,13 +253,14 @@ def _block_loop(i0, i1, y_out, u_out, bank, q_path, qp_path, digital_q, digital_
         dl[j], zyl[j], ml[j], fl[j] = dp[i0 + j], zy[i0 + j], m_p[i0 + j], f_p[i0 + j]
         gain[j] = 1.0 / (1.0 - beta[i0 + j])
         implicit_any = implicit_any or beta[i0 + j] != 0.0 or zy[i0 + j] != 0.0
+        m_max = max(m_max, ml[j])
     xp, xn = np.zeros((n, B)), np.zeros((n, B))
     x1, x1n = np.zeros((n1, B)), np.zeros((n1, B))
     x2, x2n = np.zeros((n2, B)), np.zeros((n2, B))
     # u_cont (continuous) or the held command (digital): a ring of the last L steps, as
     # far back as the delays read (row i & mask holds step i)
     L = 4
-    while L < max(mq, ml.max()) + 4:
+    while L < m_max + 4:
         L *= 2
     mask = L - 1
     U = np.zeros((L, B))
@@ -394,13 +395,6 @@ _BLOCK = 32  # members advanced together (vector width x a few)
 METRICS_BLOCK = 256   #: runs per metrics task
 
 
-@numba.njit(cache=True, nogil=True)
-def _run_blocks(lo, hi, y, u, *args):
-    """Members lo..hi-1, :data:`_BLOCK` at a time; releases the GIL (:func:`_run`)."""
-    for i0 in range(lo, hi, _BLOCK):
-        _block_loop(i0, min(hi, i0 + _BLOCK), y, u, *args)
-
-
 def _on_threads(task, S: int, block: int, parallel: bool = True) -> None:
     """``task(lo, hi)`` over ``range(S)`` in blocks of ``block`` rows, on
     ``NUMBA_NUM_THREADS`` threads when ``parallel`` (the compiled kernels release the GIL and
@@ -417,8 +411,13 @@ def _on_threads(task, S: int, block: int, parallel: bool = True) -> None:
 
 
 def _run(y: np.ndarray, u: np.ndarray, args: tuple, parallel: bool) -> None:
-    """Fill ``y`` and ``u`` (members x steps), :data:`_BLOCK` members per task."""
-    _on_threads(lambda lo, hi: _run_blocks(lo, hi, y, u, *args), y.shape[0], _BLOCK, parallel)
+    """Fill ``y`` and ``u`` (members x steps), :data:`_BLOCK` members per call of the kernel
+    (called from Python: a compiled caller would have LLVM inline and optimise the kernel
+    a second time, 2 s of the first-use compilation)."""
+    def task(lo, hi):
+        for i0 in range(lo, hi, _BLOCK):
+            _block_loop(i0, min(hi, i0 + _BLOCK), y, u, *args)
+    _on_threads(task, y.shape[0], _BLOCK, parallel)
 
 
 def member_noise(sc: Scenario, first: int, count: int) -> np.ndarray:
