@@ -215,7 +215,7 @@ def _block_loop(i0, i1, y_out, u_out, bank, q_path, qp_path, digital_q, digital_
     * ``digital_q``, ``digital_qp``: the deployed filters at Ts: ``(qd_phi, qd_ga, qd_gb,
       mq_ts)`` and ``(a2d, b2d, c2d, d2d, r_every)``;
     * ``exo``: the exogenous inputs ``(w_stair, w_smooth, q_stair, ur_stair, ur_smooth,
-      noise)``;
+      noise)``, ``noise`` of shape (0, 0) without noise;
     * ``limits``: ``(u_min, u_max, saturating, digital)``;
     * ``implicit``: ``(zpT, zy, zq, beta)``.
 
@@ -236,7 +236,8 @@ def _block_loop(i0, i1, y_out, u_out, bank, q_path, qp_path, digital_q, digital_
     w_stair, w_smooth, q_stair, ur_stair, ur_smooth, noise = exo
     u_min, u_max, saturating, digital = limits
     zpT, zy, zq, beta = implicit
-    N1 = noise.shape[1]
+    N1 = ur_stair.size
+    noisy = noise.shape[0] > 0   # else no noise, and no (members, steps) array of zeros
     N = N1 - 1
     B = i1 - i0
     n, n1, n2 = phiT.shape[0], q_phi[0].size - 1, p_phi[0].size - 1
@@ -270,7 +271,7 @@ def _block_loop(i0, i1, y_out, u_out, bank, q_path, qp_path, digital_q, digital_
     ym, ym_prev, q1, q2 = np.zeros(B), np.zeros(B), np.zeros(B), np.zeros(B)
     yk = np.zeros(B)
     for j in range(B):
-        ym_prev[j] = noise[i0 + j, 0]
+        ym_prev[j] = noise[i0 + j, 0] if noisy else 0.0
     if digital:
         for j in range(B):
             U[0, j] = min(max(ur_stair[0] + ur_smooth[0] - d2d * ym_prev[j], u_min), u_max)
@@ -325,7 +326,7 @@ def _block_loop(i0, i1, y_out, u_out, bank, q_path, qp_path, digital_q, digital_
                 xp[a, j] = xn[a, j]
                 yk[j] += c[a, j] * xn[a, j]
         for j in range(B):
-            ym[j] = yk[j] + noise[i0 + j, k + 1]
+            ym[j] = yk[j] + (noise[i0 + j, k + 1] if noisy else 0.0)
         if digital:
             if (k + 1) % r_every == 0:
                 jc = (k + 1) // r_every
@@ -458,7 +459,7 @@ def _simulate_chunk(plants: Sequence[DelayPlant], filters: LoopFilters, sc: Scen
     dt, N = sc.dt, sc.steps
     digital = sc.sample_time is not None
     saturating = math.isfinite(sc.u_min) or math.isfinite(sc.u_max)
-    noise = member_noise(sc, first, len(plants))
+    noise = member_noise(sc, first, len(plants)) if sc.noise_std > 0 else np.zeros((0, 0))
     ex = _Exogenous.build(filters, sc)
     m_p, f_p = split_delay(np.array([p.delay for p in plants]), dt)
     mq, fq = (v[0] for v in split_delay(np.array([filters.delay]), dt))
