@@ -42,7 +42,7 @@ def run(name: str, path: Path, samples: int) -> dict:
     spec = dobsyn.load_config(path)
     d = dobsyn.design(spec)
     c = compare(d, samples=samples, seed=0, tradeoff=False)
-    rows = {m["name"]: m for m in c.methods}
+    rows = {m["name"]: dict(m) for m in c.methods}
     base = [rows[b] for b in BASELINES if rows[b]["worst_iae"] is not None]
     best = min(base, key=lambda m: m["worst_iae"]) if base else None
     ours = rows["dobsyn"]["worst_iae"]

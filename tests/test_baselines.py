@@ -101,9 +101,10 @@ def _pid_lead_lag_iae(kc, ti, td, tf, delay, t_final=25.0, dt=1e-3):
     return iae
 
 
-def _iae_extrapolated(*args):
-    """The held-input simulation is first order in dt: Richardson's 2 I(dt/2) - I(dt)."""
-    return 2 * _pid_lead_lag_iae(*args, dt=5e-4) - _pid_lead_lag_iae(*args, dt=1e-3)
+def _iae_extrapolated(*args, dt=1e-3):
+    """The held-input simulation is first order in dt: Richardson's 2 I(dt/2) - I(dt)
+    (dt well below the lead-lag's tau_F, where the first-order term dominates)."""
+    return 2 * _pid_lead_lag_iae(*args, dt=dt / 2) - _pid_lead_lag_iae(*args, dt=dt)
 
 
 def _peak_sensitivity(kc, ti, td, tf, delay):
@@ -132,7 +133,8 @@ def test_optimal_pid_reaches_the_brute_force_optimum_within_ms():
     best, value = bl.optimal_pid(plant, start, env, [plant], limits, cost)
     assert value <= cost(start) + 1e-12          # never worse than the start
     t = best.tuning
-    own = float(_iae_extrapolated(t["Kc"], t["tau_I"], t["tau_D"], t["tau_F"], delay))
+    own = float(_iae_extrapolated(t["Kc"], t["tau_I"], t["tau_D"], t["tau_F"], delay,
+                                  dt=delay / np.ceil(delay / min(1e-3, t["tau_F"] / 20))))
     assert own == pytest.approx(value, rel=2e-3)   # the two simulations agree
     assert _peak_sensitivity(t["Kc"], t["tau_I"], t["tau_D"], t["tau_F"], delay) <= ms * 1.002
     # the brute-force PI optimum at the same Ms

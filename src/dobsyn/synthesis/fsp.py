@@ -18,9 +18,13 @@ from ..lti import rolloff_filter
 from ..plant import DelayPlant
 
 __all__ = ["half_rule", "FspResult", "fsp_filter", "best_fsp", "optimise", "FSP_START_GRID",
-           "OPTIMISER_ITERATIONS"]
+           "OPTIMISER_ITERATIONS", "OPTIMISER_RESTARTS", "RESTART_GAIN"]
 
 OPTIMISER_ITERATIONS = 150   #: COBYLA evaluations for an optimal PID or FSP tuning
+#: COBYLA restarts from the best admissible point while one gains more than
+#: :data:`RESTART_GAIN` of the cost (its simplex can stop short of the optimum)
+OPTIMISER_RESTARTS = 3
+RESTART_GAIN = 1e-3
 
 
 def half_rule(plant: DelayPlant, order: int = 2) -> dict:
@@ -95,9 +99,11 @@ def optimise(make, x0: np.ndarray, slack, cost, check=None,
              iterations: int = OPTIMISER_ITERATIONS):
     """The least ``cost`` over ``make(exp(x))`` subject to ``slack(result) >= 0`` (COBYLA,
     Powell 1994: derivative-free, one inequality per entry of ``slack``), from ``x0`` (log
-    knobs, admissible).  Never worse than the start: the best admissible point evaluated
-    whose ``check(result)`` (a full stability certificate, returning the certified result or
-    None) passes is returned, the start if none.
+    knobs, admissible), restarted from the best admissible point (at most
+    :data:`OPTIMISER_RESTARTS` times, while a run gains more than :data:`RESTART_GAIN` of the
+    cost).  Never worse than the start: the best admissible point evaluated whose
+    ``check(result)`` (a full stability certificate, returning the certified result or None)
+    passes is returned, the start if none.
 
     Parameters
     ----------
@@ -112,7 +118,7 @@ def optimise(make, x0: np.ndarray, slack, cost, check=None,
     check : callable, optional
         ``result -> certified result or None``.
     iterations : int, optional
-        Most evaluations.
+        Most evaluations per run.
 
     Returns
     -------
@@ -129,24 +135,30 @@ def optimise(make, x0: np.ndarray, slack, cost, check=None,
     """
     from scipy.optimize import minimize
 
-    seen: dict[tuple, tuple] = {}   # log knobs -> (result, cost, slack), each computed once
+    seen: dict[tuple, tuple] = {}   # log knobs -> (result, cost, slack, x), each computed once
     check = check or (lambda r: r)
 
     def at(x):
         key = tuple(np.round(x, 12))
         if key not in seen:
             m = make(np.exp(x))
-            seen[key] = (m, cost(m), np.asarray(slack(m), dtype=float))
+            seen[key] = (m, cost(m), np.asarray(slack(m), dtype=float), np.array(x, float))
         return seen[key]
 
     start = at(np.asarray(x0, dtype=float))
     cap = 1e3 * start[1]   # an unstable trial's inf cost, bounded for COBYLA's merit function
-    minimize(lambda x: min(at(x)[1], cap), x0, method="COBYLA",
-             constraints=[{"type": "ineq", "fun": lambda x: at(x)[2]}],
-             options={"maxiter": iterations, "rhobeg": 0.3, "tol": 1e-3})
-    ranked = sorted((v for v in seen.values() if np.all(v[2] >= 0) and v[1] < start[1]),
-                    key=lambda v: v[1])
-    for m, c, _ in ranked[:5]:
+    admissible = lambda: sorted((v for v in seen.values() if np.all(v[2] >= 0)
+                                 and v[1] < start[1]), key=lambda v: v[1])
+    x, best = start[3], start[1]
+    for _ in range(1 + OPTIMISER_RESTARTS):
+        minimize(lambda x: min(at(x)[1], cap), x, method="COBYLA",
+                 constraints=[{"type": "ineq", "fun": lambda x: at(x)[2]}],
+                 options={"maxiter": iterations, "rhobeg": 0.3, "tol": 1e-3})
+        ranked = admissible()
+        if not ranked or ranked[0][1] > best * (1 - RESTART_GAIN):
+            break
+        x, best = ranked[0][3], ranked[0][1]
+    for m, c, _, _ in admissible()[:5]:
         checked = check(m)
         if checked is not None:
             return checked, c
