@@ -94,7 +94,8 @@ def test_delay_dominant_fopdt_beats_the_fixed_form_and_the_seed():
 
 def test_engine_fixed_is_the_best_candidate_alone_and_verifies(process_best):
     """engine = "fixed" returns the "fixed" candidate of engine "best" (same Q, same worst IAE),
-    verified independently on fresh members; its Q is A(s)/(lam s + 1) for the zero at 2."""
+    verified independently on fresh members; its Q is A(s)/(lam s + 1) for the zero at 2, times
+    the lead-lag when that refinement won."""
     spec = dataclasses.replace(process_best.spec, design=dataclasses.replace(
         process_best.spec.design, engine="fixed"))
     d = dobsyn.design(spec)
@@ -108,5 +109,51 @@ def test_engine_fixed_is_the_best_candidate_alone_and_verifies(process_best):
     w = np.geomspace(1e-3, 1e3, 2000)
     s = 1j * w
     hand = (-s + 2) / (s + 2) / (lam * s + 1)
+    if d.synthesis.lead is not None:   # the lead-lag refinement won: (alpha s + 1)/(gamma s + 1)
+        alpha, gamma = d.synthesis.lead
+        hand = hand * (alpha * s + 1) / (gamma * s + 1)
+        assert doc["synthesis"]["lead"] == [alpha, gamma]
     assert np.max(np.abs(tf_eval(doc["q"]["num"], doc["q"]["den"], s) - hand)) < 1e-9
     assert not d.failures()
+
+
+@pytest.mark.slow
+def test_the_lead_lag_beats_every_equal_time_constant_form_on_a_delay_dominant_plant(tmp_path):
+    """e^{-s}/(0.1 s + 1)^2 (Astrom and Hagglund's G1, T = 0.1): engine "fixed" refines the
+    form with a lead-lag, ``Q = (alpha s + 1)/((lam s + 1)^2 (gamma s + 1))``.  Checked here:
+    Q is that product (evaluated by hand), it keeps every limit on this test's own grid, and
+    its worst IAE is over 1 % below that of every admissible ``1/(lam s + 1)^2`` of this
+    test's own scan (the same members and scenario)."""
+    cfg = tmp_path / "g1.toml"
+    cfg.write_text('[plant]\nmodel = "1/(0.1*s + 1)**2"\ndelay = 1.0\n[design]\nengine = "fixed"\n')
+    spec = dobsyn.load_config(cfg)
+    d = dobsyn.design(spec)
+    assert d.passed and d.synthesis.lead is not None
+    lam, (alpha, gamma) = d.synthesis.lam, d.synthesis.lead
+    w = np.geomspace(1e-3, 1e3, 20000)
+    s = 1j * w
+    doc = d.to_dict()
+    hand = (alpha * s + 1) / ((lam * s + 1) ** 2 * (gamma * s + 1))
+    q = tf_eval(doc["q"]["num"], doc["q"]["den"], s)
+    assert np.max(np.abs(q - hand)) < 1e-9
+    fam = spec.family()
+    members = fam.members()
+    pn = 1 / (0.1 * s + 1) ** 2 * np.exp(-s)
+    env = np.max([np.abs(m.freqresp(w) / pn - 1) for m in members], axis=0)
+
+    def admissible(q):
+        return (np.max(env * np.abs(q)) <= 0.8 * (1 + 1e-3)
+                and np.max(np.abs(q * (0.1 * s + 1) ** 2)) <= 20.0 * (1 + 1e-3)
+                and np.max(np.abs(1 - q * np.exp(-s))) <= 2.0 * (1 + 1e-3))
+    assert admissible(hand)
+    sc = objective_scenario(spec)
+    ours = worst_iae(d.qfilter, d.plant, members, sc)
+    plain = []
+    for lam_ in np.geomspace(0.02, 1.0, 30):
+        if admissible(1 / (lam_ * s + 1) ** 2):
+            qf = dobsyn.QFilter((control.tf([1.0], np.polymul([lam_, 1.0], [lam_, 1.0])),),
+                                (control.tf(np.polymul([0.1, 1.0], [0.1, 1.0]),
+                                            np.polymul([lam_, 1.0], [lam_, 1.0])),), 1.0)
+            plain.append(worst_iae(qf, d.plant, members, sc))
+    assert len(plain) > 5
+    assert ours < 0.99 * min(plain), (ours, min(plain))

@@ -34,9 +34,10 @@ from .simulate import worst_iae as worst_case_iae
 from .synthesis import SynthesisResult
 from .synthesis.convex import AUTO_BASIS, ConvexResult, convex_dob
 from .synthesis.convex import envelope
-from .synthesis.fixed import (LIMIT_GRID_POINTS, FixedResult, fixed_form, least_cost_upward,
-                              limit_figures, limit_slack, smallest_admissible_lam)
-from .synthesis.fsp import FspResult, best_fsp
+from .synthesis.fixed import (LIMIT_GRID_POINTS, FixedResult, fixed_form, lead_form,
+                              least_cost_upward, limit_figures, limit_slack,
+                              smallest_admissible_lam)
+from .synthesis.fsp import FspResult, best_fsp, optimise
 from .synthesis.hinf import hinf_dob, order_limit
 from .weights import WeightFit, fit_uncertainty_weight, performance_weight, uncertainty_envelope
 
@@ -110,6 +111,7 @@ class StoredSynthesis:
     solves: int | None = None
     refinements: int | None = None
     solve_time: float | None = None
+    lead: tuple | None = None   #: the fixed form's lead-lag (alpha, gamma), if any
 
     @property
     def lam(self) -> float:
@@ -201,7 +203,7 @@ class Design:
         lim = self.limits()
         if lim:
             return "limited by " + ", ".join(lim)
-        why = {"hinf": "the H-infinity weights and Pade order", "fixed": "the fixed form's one knob",
+        why = {"hinf": "the H-infinity weights and Pade order", "fixed": "the fixed form's time constants (their least IAE is inside the limits)",
                "convex": "the basis", "fsp": "the predictor's structure"}[self.engine]
         return f"no user limit active: stopped by {why}"
 
@@ -258,7 +260,9 @@ class Design:
                               "solves": self.synthesis.solves,
                               "refinements": self.synthesis.refinements,
                               "solve_time_s": self.synthesis.solve_time}
-                             if self.engine == "convex" else {})},
+                             if self.engine == "convex" else {}),
+                          **({"lead": (list(self.synthesis.lead) if self.synthesis.lead
+                                       else None)} if self.engine == "fixed" else {})},
             "elapsed_s": self.elapsed,
             "config_toml": self.spec.source,
         }
@@ -273,7 +277,9 @@ class Design:
             + {"hinf": lambda s: f"H-infinity, Pade order {s.pade_order}, gamma {s.gamma:.3g}",
                "convex": lambda s: f"convex engine ({s.objective} {s.objective_value:.4g}, "
                                    f"{s.solves} solves, no Pade, no W_T)",
-               "fixed": lambda s: f"fixed form A/(lam s + 1)^rho, lam = {s.lam:.4g} s",
+               "fixed": lambda s: f"fixed form A/(lam s + 1)^rho, lam = {s.lam:.4g} s" + (
+                   f", lead-lag (alpha s + 1)/(gamma s + 1), alpha = {s.lead[0]:.4g} s, "
+                   f"gamma = {s.lead[1]:.4g} s" if s.lead else ""),
                "fsp": lambda s: "filtered Smith predictor, PI primary and filter (Gr = 1/(tf s"
                                 " + 1)^rho)"
                }[self.engine](self.synthesis),
@@ -414,7 +420,8 @@ def load_design(path, spec: Spec | None = None) -> Design:
             syn["engine"], tf(doc["q_factors"]["rolloff"]), doc["performance_weight"]["wb"],
             syn["gamma"], syn["pade_order"], syn["pade_error"], int(syn["r_full_order"]),
             syn.get("objective"), syn.get("objective_value"), syn.get("basis_pole"),
-            syn.get("solves"), syn.get("refinements"), syn.get("solve_time_s"))
+            syn.get("solves"), syn.get("refinements"), syn.get("solve_time_s"),
+            tuple(syn["lead"]) if syn.get("lead") else None)
         qf = QFilter.from_structure(plant, stored.rolloff, tf(doc["q_factors"]["r"]))
         w_t = tf(doc["uncertainty_weight"])
         fit = (WeightFit(w_t, int(doc["uncertainty_weight"]["fit_order"]), float("nan"),
@@ -453,9 +460,28 @@ def objective_scenario(spec: Spec):
 
 
 TUNING_STEPS = 3000   #: time steps of the scenario knobs are tuned on (a coarser dt)
+LEAD_MARGIN = 1e-3    #: the lead-lag's limits as log(limit/figure) >= this
+LEAD_ITERATIONS = 60  #: COBYLA evaluations per run of the lead-lag refinement
 #: engine "best" tries the next basis size only while the convex optimum is within this
 #: factor of the best other candidate's worst-case IAE
 LARGER_BASIS_WITHIN = 1.25
+
+
+def tuning_step(spec: Spec) -> float:
+    """The step of the scenario knobs are tuned on: ``max(dt, horizon/TUNING_STEPS)``.
+
+    Parameters
+    ----------
+    spec : Spec
+        The configuration.
+
+    Returns
+    -------
+    float
+        Seconds.
+    """
+    sc = objective_scenario(spec)
+    return max(sc.dt, sc.t_final / TUNING_STEPS)
 
 
 def tuning_cost(spec: Spec):
@@ -464,8 +490,7 @@ def tuning_cost(spec: Spec):
     family's nominal and corners (the worst member of a gain-and-delay family is a corner), at
     ``dt >= horizon/TUNING_STEPS``.  A function of a :class:`~dobsyn.loop.LoopFilters` holder
     (``.filters``) or a :class:`QFilter`; candidates are then ranked on the full objective."""
-    sc = objective_scenario(spec)
-    sc = dataclasses.replace(sc, dt=max(sc.dt, sc.t_final / TUNING_STEPS))
+    sc = dataclasses.replace(objective_scenario(spec), dt=tuning_step(spec))
     fam = spec.family()
     on = [fam.nominal] + fam.members(fam.corner_params())
     zero = control.tf([0.0], [1.0])
@@ -490,13 +515,34 @@ def best_fixed_form(spec: Spec, plant: DelayPlant, fitted_on: list[DelayPlant],
                     members: list[DelayPlant]) -> FixedResult:
     """Engine "fixed": ``A/(lam s + 1)^rho`` with the least worst-case IAE over ``fitted_on``
     in :func:`objective_scenario`, scanned upward from the fastest lam whose limit figures on
-    ``members`` meet every limit (docs/method.md section 12)."""
+    ``members`` meet every limit (docs/method.md section 12); then the same with a lead-lag
+    (:func:`~dobsyn.synthesis.fixed.lead_form`), its three time constants optimised from
+    that lam for the tuning cost under the same limits (COBYLA,
+    :func:`~dobsyn.synthesis.fsp.optimise`), the lag kept at or above the tuning step (a faster
+    one is resolved by no step of the tuning simulation, and the optimiser would exploit
+    that error); the better of the two on the objective."""
     d = spec.design
     sc = objective_scenario(spec)
+    objective = lambda f: worst_iae(f.qfilter, plant, fitted_on, sc)
     f0 = smallest_admissible_lam(plant, members, d.rs_target, d.noise_gain, d.ms)
-    best, _ = least_cost_upward(lambda lam: fixed_form(plant, lam, members),
-                                lambda f: worst_iae(f.qfilter, plant, fitted_on, sc), f0.lam, f0)
-    return best
+    best, _ = least_cost_upward(lambda lam: fixed_form(plant, lam, members), objective,
+                                f0.lam, f0)
+    if plant.relative_degree < 1:   # Q biproper: no lead-lag keeps the relative degree
+        return best
+    w = frequency_grid(characteristic_band(plant), LIMIT_GRID_POINTS)
+    env = envelope(plant, members, w)
+    step = tuning_step(spec)
+    make = lambda k: lead_form(plant, k[0], k[1], k[2], members, w, env)
+    # a margin under each limit: COBYLA ends on the active one, checked here on a grid and
+    # by the certificates on a refined one
+    slack = lambda f: np.append(limit_slack([f.rs_margin, f.noise_gain, f.sensitivity_peak],
+                                            [d.rs_target, d.noise_gain, d.ms]) - LEAD_MARGIN,
+                                np.log(f.lead[1] / step))
+    tuned = tuning_cost(spec)
+    start = max(step, 0.5 * best.lam)   # R = 1: the plain form, admissible
+    lead, _ = optimise(make, np.log([best.lam, start, start]), slack, lambda f: tuned(f.qfilter),
+                       iterations=LEAD_ITERATIONS)
+    return lead if lead.lead is not None and objective(lead) < objective(best) else best
 
 
 def _best(spec: Spec, plant: DelayPlant, w_t, fitted_on, members, tick=lambda what: None):

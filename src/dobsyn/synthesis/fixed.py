@@ -12,6 +12,11 @@ exact limits as every engine, checked on a frequency grid with every sampled mem
 All three fall as lam grows (a slower Q), so the smallest admissible lam is found by
 bisection in log lam; which lam is best for the disturbance scenario is decided by the
 caller, who can simulate (:func:`dobsyn.design.design`).
+
+:func:`lead_form` adds one lead-lag ``R = (alpha s + 1)/(gamma s + 1)``, which keeps the
+relative degree: ``alpha = lam`` gives ``A/((lam s + 1)^(rho-1) (gamma s + 1))``, the rho
+time constants no longer equal (on a delay-dominant plant one slow pole and fast ones that
+only make ``Q Pn^{-1}`` proper), and ``alpha = gamma`` the plain form.
 """
 
 from __future__ import annotations
@@ -28,7 +33,7 @@ from ..lti import characteristic_band, frequency_grid, hinf_norm, rolloff_filter
 from ..plant import DelayPlant
 from .convex import envelope
 
-__all__ = ["FixedResult", "fixed_form", "limit_figures", "smallest_admissible_lam",
+__all__ = ["FixedResult", "fixed_form", "lead_form", "limit_figures", "smallest_admissible_lam",
            "smallest_passing", "least_cost_upward", "limit_slack", "LIMIT_GRID_POINTS", "KNOB_STEP",
            "KNOB_STEPS"]
 
@@ -50,7 +55,8 @@ class FixedResult:
     gamma: float | None = None
     pade_order: int | None = None
     pade_error: float | None = None
-    full_order: int = 0         #: R = 1 has no state
+    full_order: int = 0         #: R = 1 has no state (1 with a lead-lag)
+    lead: tuple | None = None   #: (alpha, gamma) of R = (alpha s + 1)/(gamma s + 1), if any
 
 
 def fixed_form(plant: DelayPlant, lam: float, members: Sequence[DelayPlant],
@@ -79,6 +85,40 @@ def fixed_form(plant: DelayPlant, lam: float, members: Sequence[DelayPlant],
     fig = limit_figures(plant, qf, members, w)
     return FixedResult(qf, gr, float(lam), fig["rs_margin"], fig["noise_gain"],
                        fig["sensitivity_peak"])
+
+
+def lead_form(plant: DelayPlant, lam: float, alpha: float, gamma: float,
+              members: Sequence[DelayPlant], w: np.ndarray | None = None,
+              env: np.ndarray | None = None) -> FixedResult:
+    """``Q = A/(lam s + 1)^rho (alpha s + 1)/(gamma s + 1)`` with its three limit figures
+    (module docstring).
+
+    Parameters
+    ----------
+    plant : DelayPlant
+        The nominal plant.
+    lam : float
+        The roll-off time constant in seconds.
+    alpha, gamma : float
+        The lead-lag's zero and pole time constants in seconds.
+    members : sequence of DelayPlant
+        The members the RS margin is measured on.
+    w : numpy.ndarray, optional
+        Frequency grid (default over the plant's roots).
+    env : numpy.ndarray, optional
+        The members' envelope on ``w`` when already known.
+
+    Returns
+    -------
+    FixedResult
+        The filter and its figures, ``lead = (alpha, gamma)``.
+    """
+    rho = max(plant.relative_degree, 1)
+    gr = rolloff_filter(lam, rho)
+    qf = QFilter.from_structure(plant, gr, control.tf([alpha, 1.0], [gamma, 1.0]))
+    fig = limit_figures(plant, qf, members, w, env)
+    return FixedResult(qf, gr, float(lam), fig["rs_margin"], fig["noise_gain"],
+                       fig["sensitivity_peak"], full_order=1, lead=(float(alpha), float(gamma)))
 
 
 def limit_figures(plant: DelayPlant, qf: QFilter, members: Sequence[DelayPlant],
