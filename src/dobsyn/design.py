@@ -203,7 +203,8 @@ class Design:
         lim = self.limits()
         if lim:
             return "limited by " + ", ".join(lim)
-        why = {"hinf": "the H-infinity weights and Pade order", "fixed": "the fixed form's time constants (their least IAE is inside the limits)",
+        why = {"hinf": "the H-infinity weights and Pade order",
+               "fixed": "the fixed form's time constants (their least IAE is inside the limits)",
                "convex": "the basis", "fsp": "the predictor's structure"}[self.engine]
         return f"no user limit active: stopped by {why}"
 
@@ -525,24 +526,34 @@ def best_fixed_form(spec: Spec, plant: DelayPlant, fitted_on: list[DelayPlant],
     sc = objective_scenario(spec)
     objective = lambda f: worst_iae(f.qfilter, plant, fitted_on, sc)
     f0 = smallest_admissible_lam(plant, members, d.rs_target, d.noise_gain, d.ms)
-    best, _ = least_cost_upward(lambda lam: fixed_form(plant, lam, members), objective,
-                                f0.lam, f0)
+    best, best_cost = least_cost_upward(lambda lam: fixed_form(plant, lam, members), objective,
+                                        f0.lam, f0)
     if plant.relative_degree < 1:   # Q biproper: no lead-lag keeps the relative degree
         return best
-    w = frequency_grid(characteristic_band(plant), LIMIT_GRID_POINTS)
-    env = envelope(plant, members, w)
+    w, env = _limit_grid(plant, members)
     step = tuning_step(spec)
     make = lambda k: lead_form(plant, k[0], k[1], k[2], members, w, env)
     # a margin under each limit: COBYLA ends on the active one, checked here on a grid and
     # by the certificates on a refined one
-    slack = lambda f: np.append(limit_slack([f.rs_margin, f.noise_gain, f.sensitivity_peak],
-                                            [d.rs_target, d.noise_gain, d.ms]) - LEAD_MARGIN,
-                                np.log(f.lead[1] / step))
+    slack = lambda f: np.append(_slack(d, [f.rs_margin, f.noise_gain, f.sensitivity_peak])
+                                - LEAD_MARGIN, np.log(f.lead[1] / step))
     tuned = tuning_cost(spec)
     start = max(step, 0.5 * best.lam)   # R = 1: the plain form, admissible
     lead, _ = optimise(make, np.log([best.lam, start, start]), slack, lambda f: tuned(f.qfilter),
                        iterations=LEAD_ITERATIONS)
-    return lead if lead.lead is not None and objective(lead) < objective(best) else best
+    return lead if lead.lead is not None and objective(lead) < best_cost else best
+
+
+def _limit_grid(plant: DelayPlant, members) -> tuple[np.ndarray, np.ndarray]:
+    """The grid of the knob searches' limit checks and the members' envelope on it (once:
+    the knobs move Q, not the members)."""
+    w = frequency_grid(characteristic_band(plant), LIMIT_GRID_POINTS)
+    return w, envelope(plant, members, w)
+
+
+def _slack(d, figures) -> np.ndarray:
+    """``log(limit/figure)`` of (RS margin, noise gain, sensitivity peak), >= 0 when admissible."""
+    return limit_slack(figures, [d.rs_target, d.noise_gain, d.ms])
 
 
 def _best(spec: Spec, plant: DelayPlant, w_t, fitted_on, members, tick=lambda what: None):
@@ -588,13 +599,11 @@ def _best(spec: Spec, plant: DelayPlant, w_t, fitted_on, members, tick=lambda wh
         notes.append({"name": "fixed", "feasible": False, "note": str(e)})
     tick("fixed")
     if plant.relative_degree >= 1 and not plant.delay_free:
-        w = frequency_grid(characteristic_band(plant), LIMIT_GRID_POINTS)
-        env = envelope(plant, members, w)   # once: the knobs move Q, not the members
+        w, env = _limit_grid(plant, members)
 
-        def slack(r) -> np.ndarray:   # log(limit/figure) per limit, >= 0 when admissible
+        def slack(r) -> np.ndarray:
             f = limit_figures(plant, r.qfilter, members, w, env)
-            return limit_slack([f["rs_margin"], f["noise_gain"], f["sensitivity_peak"]],
-                               [d.rs_target, d.noise_gain, d.ms])
+            return _slack(d, [f["rs_margin"], f["noise_gain"], f["sensitivity_peak"]])
         tuned = tuning_cost(spec)
         fsp, _ = best_fsp(plant, slack, lambda r: tuned(r.qfilter))
         if fsp is not None:
