@@ -282,3 +282,22 @@ def test_convex_basis_auto_moves_to_the_larger_basis_when_the_first_fails(monkey
                           scenario=sc)
     assert dobsyn.loads_config("[plant]\nnum = [1.0]\nden = [1.0, 1.0]\n[design]\n"
                                'basis_size = "auto"\n').design.basis_size is None
+
+
+def test_the_default_horizon_lets_a_slow_loop_settle(tmp_path):
+    """Without t_final the horizon is 30 s or 10 x (delay + slowest time constant) past the
+    last event, whichever is longer (a 30 s run of this plant, delay 9.27 s, ends before its
+    DOB loop settles and every member read as not settled); a given t_final is kept, and
+    the python-control path does the same."""
+    text = ('[plant]\nmodel = "1.88*(1 - 6.72*s)/((8.79*s + 1)*(5.75*s + 1))"\ndelay = 9.27\n')
+    cfg = tmp_path / "slow.toml"
+    cfg.write_text(text)
+    assert dobsyn.load_config(cfg).simulation.t_final == pytest.approx(1.0 + 10 * (9.27 + 8.79))
+    cfg.write_text(text + "[simulation]\nt_final = 30.0\n")
+    assert dobsyn.load_config(cfg).simulation.t_final == 30.0
+    fast = tmp_path / "fast.toml"
+    fast.write_text('[plant]\nmodel = "(1 - 0.5*s)/(s + 1)"\ndelay = 0.3\n')
+    assert dobsyn.load_config(fast).simulation.t_final == 30.0
+    spec = dobsyn.Spec.from_tf(control.tf([-6.72 * 1.88, 1.88], np.polymul([8.79, 1], [5.75, 1])),
+                               9.27)
+    assert spec.simulation.t_final == pytest.approx(1.0 + 10 * (9.27 + 8.79))

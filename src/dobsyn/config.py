@@ -23,7 +23,7 @@ from .errors import InputError
 from .options import DesignSpec
 from .family import RELATIVE_NOMINAL, RESERVED, PlantFamily, PlantModel, relative_intervals
 from .plant import DelayPlant
-from .scenario import Scenario, Signal
+from .scenario import Scenario, Signal, settled_horizon
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -110,7 +110,9 @@ class Spec:
             ``W_T`` given instead of a family.
         design, simulation : DesignSpec, Scenario, optional
             ``[design]`` and ``[simulation]``; ``options`` are :class:`DesignSpec` fields
-            (``rs_target=0.7``, ...) applied on top of ``design``.
+            (``rs_target=0.7``, ...) applied on top of ``design``.  Without ``simulation``
+            the default scenario's horizon is stretched until a slow loop settles, as for a
+            configuration file without ``t_final``.
 
         Returns
         -------
@@ -137,10 +139,11 @@ class Spec:
                 raise InputError(f"relative.{k}", "unknown key (allowed: delay, gain)")
             _number(v, f"relative.{k}", lo=0.0, hi=0.99)
         assumed = not (rel or explicit or weight is not None)
-        return _checked(cls(model=model, nominal={}, weight=weight, design=d,
+        spec = _checked(cls(model=model, nominal={}, weight=weight, design=d,
                             simulation=simulation or Scenario(),
                             relative=dict(DEFAULT_RELATIVE) if assumed else rel,
                             members=explicit, assumed_uncertainty=assumed))
+        return spec if simulation is not None else _settling(spec)
 
 
 # ---------------------------------------------------------------- primitives
@@ -461,6 +464,7 @@ def parse_config(doc: Mapping[str, Any]) -> Spec:
                          "[uncertainty] gain/delay, not both")
     pre = _table(doc.get("prefilter", {}), "prefilter")
     _keys(pre, "prefilter", {"lambda"})
+    sim = _table(doc.get("simulation", {}), "simulation")
     assumed = not (weight is not None or uncertain or relative or members)
     if assumed and strict:
         raise InputError("plant.uncertain", "no uncertain parameters, no [[plant.members]] and "
@@ -473,10 +477,23 @@ def parse_config(doc: Mapping[str, Any]) -> Spec:
         design=_design(_table(doc.get("design", {}), "design")),
         prefilter_lambda=(None if "lambda" not in pre
                           else _number(pre["lambda"], "prefilter.lambda", positive=True)),
-        simulation=parse_simulation(_table(doc.get("simulation", {}), "simulation")),
+        simulation=parse_simulation(sim),
         relative=dict(DEFAULT_RELATIVE) if assumed else relative, members=members,
         assumed_uncertainty=assumed)
-    return _checked(spec)
+    spec = _checked(spec)
+    return spec if "t_final" in sim else _settling(spec)
+
+
+def _settling(spec: Spec) -> Spec:
+    """The default horizon (no ``t_final`` given), stretched until a slow loop settles
+    (:func:`~dobsyn.scenario.settled_horizon`)."""
+    sc = spec.simulation
+    t_final = settled_horizon(spec.model.build(spec.nominal), sc.disturbance + sc.reference,
+                              sc.t_final)
+    if t_final / sc.dt > 5e7:
+        raise InputError("simulation.t_final", f"the plant needs about {t_final:.3g} s to "
+                         f"settle, more than 5e7 steps of dt = {sc.dt:g}: set t_final or dt")
+    return dataclasses.replace(spec, simulation=dataclasses.replace(sc, t_final=t_final))
 
 
 def _checked(spec: Spec) -> Spec:

@@ -30,6 +30,7 @@ from .options import LIMIT_TOL, MS_TOL
 from .progress import progress_bar, ticker
 from .plant import DelayPlant
 from .prefilter import Prefilter, imc_prefilter
+from .scenario import settled_horizon
 from .simulate import worst_iae as worst_case_iae
 from .synthesis import SynthesisResult
 from .synthesis.convex import AUTO_BASIS, ConvexResult, convex_dob
@@ -45,7 +46,6 @@ __all__ = ["Design", "design", "load_design", "StoredSynthesis", "uncertainty_we
            "spec_fingerprint", "verification_members", "load_design_document"]
 
 FIT_POINTS, CHECK_POINTS = 300, 3000
-SETTLE = 10.0          #: objective horizon past the last disturbance event, in (taun + T_max)
 ACTIVE = 0.95          #: a limit counts as active when the design reaches this fraction of it
 
 
@@ -449,15 +449,13 @@ def _convex(spec: Spec, plant, members, objective: str, basis_size=None):
 def objective_scenario(spec: Spec):
     """What the default design is judged on: the configured disturbances (default a unit
     step at the plant input), continuous DOB, no reference, no noise, no saturation, over
-    the horizon or at least :data:`SETTLE` x (taun + slowest time constant) past the last
+    the horizon or at least :data:`~dobsyn.scenario.SETTLE` x (taun + slowest time constant) past the last
     disturbance event (a horizon that ends right after a step would reward a slow Q)."""
     sc = spec.simulation
     plant = spec.model.build(spec.nominal)
-    slow = plant.delay + (float(np.max(1.0 / np.abs(plant.poles))) if plant.order else 0.0)
-    last = max([s.time for s in sc.disturbance] + [0.0])
     return dataclasses.replace(sc, reference=(), noise_std=0.0, sample_time=None,
                                u_min=-np.inf, u_max=np.inf,
-                               t_final=max(sc.t_final, last + SETTLE * slow))
+                               t_final=settled_horizon(plant, sc.disturbance, sc.t_final))
 
 
 TUNING_STEPS = 3000   #: time steps of the scenario knobs are tuned on (a coarser dt)

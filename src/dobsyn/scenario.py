@@ -12,7 +12,10 @@ from typing import Sequence
 
 import numpy as np
 
-__all__ = ["Signal", "Scenario", "evaluate"]
+__all__ = ["Signal", "Scenario", "evaluate", "settled_horizon", "SETTLE"]
+
+#: a horizon reaches this many (delay + slowest time constant) past the last event
+SETTLE = 10.0
 
 
 @dataclass(frozen=True)
@@ -89,3 +92,27 @@ class Scenario:
     @property
     def disturbance_start(self) -> float:
         return min((s.time for s in self.disturbance), default=0.0)
+
+
+def settled_horizon(plant, signals: Sequence[Signal], at_least: float) -> float:
+    """``max(at_least, t_last + SETTLE (tau + T_max))``: long enough for the loop to settle
+    after the last event of ``signals`` (a horizon that ends before it rewards a slow loop,
+    and a response still moving reads as not settled).
+
+    Parameters
+    ----------
+    plant : DelayPlant
+        Its delay ``tau`` and slowest time constant ``T_max = max 1/|p|`` over its poles.
+    signals : sequence of Signal
+        The events (their ``time``).
+    at_least : float
+        The shortest horizon returned, in seconds.
+
+    Returns
+    -------
+    float
+        Seconds.
+    """
+    slow = plant.delay + (float(np.max(1.0 / np.abs(plant.poles))) if plant.order else 0.0)
+    last = max([s.time for s in signals] + [0.0])
+    return max(at_least, last + SETTLE * slow)
