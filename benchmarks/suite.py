@@ -24,10 +24,9 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "src"))
 
 import dobsyn  # noqa: E402
-from dobsyn.compare import compare  # noqa: E402
+from dobsyn.compare import BASELINES, best_baseline, compare  # noqa: E402
 from dobsyn.examples import example_path  # noqa: E402
 
-BASELINES = ("pid", "simc_pid", "fsp", "allpass_dob", "conventional_dob")
 SHOWN = ("dobsyn", "hinf_dob", "convex_dob") + BASELINES
 
 
@@ -43,13 +42,11 @@ def run(name: str, path: Path, samples: int) -> dict:
     d = dobsyn.design(spec)
     c = compare(d, samples=samples, seed=0, tradeoff=False)
     rows = {m["name"]: dict(m) for m in c.methods}
-    base = [rows[b] for b in BASELINES if rows[b]["worst_iae"] is not None]
-    best = min(base, key=lambda m: m["worst_iae"]) if base else None
-    ours = rows["dobsyn"]["worst_iae"]
+    best, ratio = best_baseline(c.methods)
     return {"plant": name, "summary": d.plant.summary(), "engine": d.engine,
             "limits": d.limit_statement(), "rows": {k: rows[k] for k in SHOWN if k in rows},
             "best_baseline": best["name"] if best else None,
-            "ratio": ours / best["worst_iae"] if best and ours is not None else None,
+            "ratio": ratio,
             "elapsed_s": time.perf_counter() - t0}
 
 

@@ -477,13 +477,19 @@ def optimal_pid(plant: DelayPlant, start: Method, unc, members, limits: Limits, 
     """
     t = start.tuning
     tau_d = t["tau_D"] if t["tau_D"] > 0 else 1e-2 * t["tau_I"]
-    x0 = np.log([t["Kc"], t["tau_I"], tau_d, DERIVATIVE_FILTER * tau_d])
+    # the knobs are logs, so the gain's sign (that of the plant: reverse acting < 0) is fixed
+    sign = float(np.sign(t["Kc"]))
+    x0 = np.log([abs(t["Kc"]), t["tau_I"], tau_d, DERIVATIVE_FILTER * tau_d])
 
     def make(k, members=None):
+        k = [sign * k[0], *k[1:]]
         tuning = {"Kc": k[0], "tau_I": k[1], "tau_D": k[2], "tau_F": k[3]}
         return pid_method("pid", plant, pid_tf(*k), tuning, unc, members)
 
-    check = lambda m: make([m.tuning[n] for n in ("Kc", "tau_I", "tau_D", "tau_F")], members)
+    def check(m):
+        knobs = [m.tuning[n] for n in ("Kc", "tau_I", "tau_D", "tau_F")]
+        return make([abs(knobs[0]), *knobs[1:]], members)
+
     return optimise(make, x0, limits.slack, cost,
                     lambda m: (lambda c: c if c.internally_stable else None)(check(m)), iterations)
 

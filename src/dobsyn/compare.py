@@ -24,7 +24,12 @@ from .errors import InfeasibleError
 from .progress import progress_bar, ticker
 from .simulate import SimulationResult, family_run_params, simulate_batch
 
-__all__ = ["Comparison", "MethodRow", "compare", "markdown_table", "markdown_rows"]
+__all__ = ["Comparison", "MethodRow", "compare", "markdown_table", "markdown_rows",
+           "table_cells", "BASELINES", "best_baseline"]
+
+#: the methods engineers use today, each tuned at its best to the user's limits (the source's
+#: H-infinity design and the convex optimum are dobsyn's own engines, not baselines)
+BASELINES = ("pid", "simc_pid", "fsp", "allpass_dob", "conventional_dob")
 
 
 @dataclass(frozen=True)
@@ -317,8 +322,60 @@ def _fmt(x, spec=".4g") -> str:
     return format(x, spec) if np.isfinite(x) else "inf"
 
 
-def markdown_rows(methods: list[dict]) -> list[str]:
-    """Table lines for comparison.json method entries, best worst-case IAE first.
+def best_baseline(methods) -> tuple[Mapping | None, float | None]:
+    """The baseline (:data:`BASELINES`) with the least worst-case IAE, and the default
+    design's worst-case IAE over it.
+
+    Parameters
+    ----------
+    methods : sequence of mapping
+        :class:`MethodRow` objects or the entries of a comparison.json.
+
+    Returns
+    -------
+    best : mapping or None
+        The best simulated baseline row (None when no baseline was simulated).
+    ratio : float or None
+        The default row's worst-case IAE over ``best``'s (None when either is missing).
+    """
+    rows = {m["name"]: m for m in methods}
+    base = [rows[b] for b in BASELINES if b in rows and rows[b]["worst_iae"] is not None]
+    best = min(base, key=lambda m: m["worst_iae"]) if base else None
+    ours = rows["dobsyn"]["worst_iae"] if "dobsyn" in rows else None
+    return best, (ours / best["worst_iae"] if best is not None and ours is not None else None)
+
+
+def table_cells(methods) -> list[list[str]]:
+    """The comparison table as cells: the header, then one row per method, best worst-case
+    IAE first (unsimulated methods last); the default design's name ends in "(default)".
+
+    Parameters
+    ----------
+    methods : sequence of mapping
+        :class:`MethodRow` objects or the entries of a comparison.json.
+
+    Returns
+    -------
+    list of list of str
+        The header row and the method rows.
+    """
+    head = ["method", "internally stable", "RS margin", "noise gain", "Ms", "worst IAE",
+            "mean IAE", "worst peak", "control RMS", "tuning", "note"]
+    order = sorted(methods, key=lambda m: (m["worst_iae"] is None, m["worst_iae"] or 0.0))
+    rows = [head]
+    for m in order:
+        tuning = ", ".join(f"{k}={_fmt(v, '.3g') if isinstance(v, float) else v}"
+                           for k, v in m["tuning"].items())
+        rows.append([m["name"] + (" (default)" if m.get("default") else ""),
+                     _fmt(m["internally_stable"]), _fmt(m["robust_stability_margin"], ".3f"),
+                     _fmt(m["noise_gain"], ".3g"), _fmt(m.get("sensitivity_peak"), ".3g"),
+                     _fmt(m["worst_iae"]), _fmt(m["mean_iae"]), _fmt(m["worst_peak"]),
+                     _fmt(m["control_rms"]), tuning, m["note"]])
+    return rows
+
+
+def markdown_rows(methods) -> list[str]:
+    """:func:`table_cells` as Markdown table lines (header, separator, one per method).
 
     Parameters
     ----------
@@ -330,21 +387,9 @@ def markdown_rows(methods: list[dict]) -> list[str]:
     list of str
         Header, separator and one line per method.
     """
-    head = ["| method | internally stable | RS margin | noise gain | Ms | worst IAE | mean IAE | "
-            "worst peak | control RMS | tuning | note |",
-            "|---|---|---|---|---|---|---|---|---|---|---|"]
-    order = sorted(methods, key=lambda m: (m["worst_iae"] is None, m["worst_iae"] or 0.0))
-    lines = list(head)
-    for m in order:
-        tuning = ", ".join(f"{k}={_fmt(v, '.3g') if isinstance(v, float) else v}"
-                           for k, v in m["tuning"].items())
-        lines.append(f"| {m['name']}{' (default)' if m.get('default') else ''} | "
-                     f"{_fmt(m['internally_stable'])} | "
-                     f"{_fmt(m['robust_stability_margin'], '.3f')} | {_fmt(m['noise_gain'], '.3g')} | "
-                     f"{_fmt(m.get('sensitivity_peak'), '.3g')} | "
-                     f"{_fmt(m['worst_iae'])} | {_fmt(m['mean_iae'])} | {_fmt(m['worst_peak'])} | "
-                     f"{_fmt(m['control_rms'])} | {tuning} | {m['note']} |")
-    return lines
+    cells = table_cells(methods)
+    line = lambda row: "| " + " | ".join(c.replace("|", "\\|") for c in row) + " |"
+    return [line(cells[0]), "|" + "---|" * len(cells[0])] + [line(r) for r in cells[1:]]
 
 
 def markdown_table(c: Comparison) -> str:

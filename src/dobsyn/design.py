@@ -42,7 +42,7 @@ from .synthesis.fsp import FspResult, best_fsp, optimise
 from .synthesis.hinf import hinf_dob, order_limit
 from .weights import WeightFit, fit_uncertainty_weight, performance_weight, uncertainty_envelope
 
-__all__ = ["Design", "design", "load_design", "StoredSynthesis", "uncertainty_weight",
+__all__ = ["Design", "Bound", "design", "load_design", "StoredSynthesis", "uncertainty_weight",
            "spec_fingerprint", "verification_members", "load_design_document"]
 
 FIT_POINTS, CHECK_POINTS = 300, 3000
@@ -121,6 +121,45 @@ class StoredSynthesis:
 
 
 @dataclass(frozen=True)
+class Bound:
+    """One limit of the user's and the figure a design is certified by against it.
+
+    Attributes
+    ----------
+    name : str
+        The limit's configuration key: ``rs_target``, ``noise_gain`` or ``ms``.
+    figure : str
+        What is measured, e.g. ``"||W_T Q||"`` or ``"family worst |Delta_p Q'| over 69
+        members"``.
+    value : float or None
+        The figure (None when it cannot be computed: ``||W_T Q||`` of an unstable Q).
+    limit : float
+        The limit it must not exceed.
+    tol : float
+        Relative tolerance of the comparison (0: exact).
+    """
+
+    name: str
+    figure: str
+    value: float | None
+    limit: float
+    tol: float = 0.0
+
+    @property
+    def held(self) -> bool:
+        """True when the figure is at or below the limit (within ``tol``)."""
+        return self.value is not None and self.value <= self.limit * (1 + self.tol)
+
+    def failure(self) -> str:
+        """One line saying which figure exceeds which limit."""
+        return f"{self.figure} = {_fmt(self.value)} > {self.name} {self.limit:.4g}"
+
+    def statement(self) -> str:
+        """``figure = value (name limit)``, for summaries and reports."""
+        return f"{self.figure} = {_fmt(self.value)} ({self.name} {self.limit:.4g})"
+
+
+@dataclass(frozen=True)
 class Design:
     """A certified H-infinity DOB design (see :func:`design`)."""
 
@@ -169,16 +208,40 @@ class Design:
         "convex" and "fixed"); engine "hinf" requires ``||W_T Q|| <= rs_target``."""
         return self.spec.design.engine != "hinf"
 
-    def failures(self) -> list[str]:
-        d = self.spec.design
+    def bounds(self) -> tuple[Bound, ...]:
+        """The user's limits this design is held to, each against the figure its engine is
+        certified by: robust stability on the members themselves (``max_p |Delta_p Q'|``,
+        engines "best", "convex", "fixed") or through the fitted weight (``||W_T Q||``, engine
+        "hinf"; a fixed bandwidth or user W_S only needs it below 1); the noise gain; the
+        sensitivity peak where the engine holds it ("best", "fixed").
+
+        Returns
+        -------
+        tuple of Bound
+            ``rs_target``, ``noise_gain`` and, where held, ``ms``.
+        """
+        c, d = self.certificates, self.spec.design
         rs = 1.0 if d.fixed else d.rs_target
-        out = self.certificates.failures(rs_target=np.inf if self.on_members else rs,
-                                         noise_gain=d.noise_gain)
-        if self.on_members and self.certificates.family_worst_rs > rs:
-            out.append(f"family worst |Delta Q'| = {self.certificates.family_worst_rs:.4g} > {rs:.4g}")
-        if self.spec.design.engine in ("best", "fixed") and self.certificates.sensitivity_peak > d.ms * (1 + MS_TOL):
-            out.append(f"sensitivity peak {self.certificates.sensitivity_peak:.4g} > ms {d.ms:g}")
-        return out
+        out = [Bound("rs_target", f"family worst |Delta_p Q'| over {c.family_members_checked} "
+                     "members", c.family_worst_rs, rs) if self.on_members else
+               Bound("rs_target", "||W_T Q||", c.robust_stability_margin, rs),
+               Bound("noise_gain", "||Q Pn^-1||", c.noise_gain, d.noise_gain, LIMIT_TOL)]
+        if d.engine in ("best", "fixed"):
+            out.append(Bound("ms", "sensitivity peak max |1 - Q'|", c.sensitivity_peak, d.ms, MS_TOL))
+        return tuple(out)
+
+    def failures(self) -> list[str]:
+        """What does not hold: the structural certificates (stability and properness of Q and
+        Q Pn^-1, Q(0) = 1, the exact-delay Nyquist of every member) and each of
+        :meth:`bounds`.
+
+        Returns
+        -------
+        list of str
+            One line per failure; empty when the design is certified.
+        """
+        out = self.certificates.failures(rs_target=np.inf, noise_gain=np.inf)
+        return out + [b.failure() for b in self.bounds() if not b.held and b.value is not None]
 
     def limits(self) -> list[str]:
         """The user's limits the design reaches (within 5 %: the convex engine keeps 3 % off):
@@ -207,6 +270,33 @@ class Design:
                "fixed": "the fixed form's time constants (their least IAE is inside the limits)",
                "convex": "the basis", "fsp": "the predictor's structure"}[self.engine]
         return f"no user limit active: stopped by {why}"
+
+    def verdict(self) -> list[str]:
+        """The answer first, in words: certified or not (members checked, exact-delay
+        Nyquist, each of :meth:`bounds` against its limit), then what holds the design back.
+
+        Returns
+        -------
+        list of str
+            The certification line, one line per bound, the limit statement.
+        """
+        c = self.certificates
+        fails = self.failures()
+        head = (f"Certified on the exact-delay loop: {c.family_members_checked} members "
+                "checked, Nyquist all stable" if not fails else
+                "NOT certified: " + "; ".join(fails))
+        marks = [("held" if b.held else "EXCEEDED") + ": " + b.statement() for b in self.bounds()]
+        return [head, *marks, self.limit_statement().capitalize()]
+
+    def _repr_html_(self) -> str:
+        """The verdict and the summary, for notebooks."""
+        import html
+        v = self.verdict()
+        ok = "#1a7f37" if self.passed else "#b42318"
+        items = "".join(f"<li>{html.escape(x)}</li>" for x in v[1:])
+        return (f'<div id="verdict" style="border-left:4px solid {ok};padding:4px 10px">'
+                f"<b>{html.escape(v[0])}</b><ul>{items}</ul></div>"
+                f"<pre>{html.escape(self.summary())}</pre>")
 
     @property
     def passed(self) -> bool:
@@ -268,6 +358,18 @@ class Design:
             "config_toml": self.spec.source,
         }
 
+    def _robust_statement(self) -> str:
+        """The RS figure the design is held to against the target, the other one beside it
+        marked as information (a W_T bound is no target for a design made without one)."""
+        c, rs = self.certificates, self.bounds()[0]
+        if self.on_members:
+            return (f"family worst |Delta_p Q'| = {c.family_worst_rs:.3g} over "
+                    f"{c.family_members_checked} members (target {rs.limit:g}); ||W_T Q|| = "
+                    f"{_fmt(c.robust_stability_margin)} (fitted W_T, not a bound of this design)")
+        return (f"||W_T Q|| = {_fmt(c.robust_stability_margin)} (target {rs.limit:g}); family "
+                f"worst |Delta_p Q'| = {c.family_worst_rs:.3g} over {c.family_members_checked} "
+                "members")
+
     def summary(self) -> str:
         c = self.certificates
         lines = [
@@ -288,9 +390,7 @@ class Design:
             f"limits     {self.limit_statement()}",
             f"bandwidth  {_fmt(c.disturbance_bandwidth)} rad/s (|1 - Q'| = 1/sqrt 2); "
             f"nominal recovered up to {_fmt(c.recovery_bandwidth)} rad/s",
-            f"robust     ||W_T Q|| = {_fmt(c.robust_stability_margin)} (target "
-            f"{self.spec.design.rs_target:g}); family worst |Delta Q'| = {c.family_worst_rs:.3g} "
-            f"over {c.family_members_checked} members, Nyquist "
+            f"robust     {self._robust_statement()}, Nyquist "
             + ("all stable" if c.family_all_stable else f"FAILS for {list(c.family_unstable_members)}"),
             f"noise      ||Q Pn^-1|| = {c.noise_gain:.4g} (bound {self.spec.design.noise_gain:g}); "
             f"peak |1 - Q'| = {c.sensitivity_peak:.3g}",

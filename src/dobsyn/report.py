@@ -16,7 +16,7 @@ import numpy as np  # noqa: E402
 
 __all__ = ["tradeoff_figure", "envelope_figure", "frequency_figure", "uncertainty_figure",
            "robustness_figure", "pole_zero_figure", "recovery_figure", "time_figure",
-           "write_report", "CAPTIONS"]
+           "write_report", "verdict", "CAPTIONS"]
 
 _COLORS = {"dobsyn": "C4", "hinf_dob": "C0", "allpass_dob": "C1", "pid": "C2", "no_dob": "C7",
            "conventional_dob": "C3", "convex_dob": "C5", "fsp": "C6", "simc_pid": "C8"}
@@ -94,6 +94,10 @@ CAPTIONS = {
     "frequency": "Q filter against its weights: |1 - Q'| should lie under gamma/|W_S| (small at low "
                  "frequency and at each disturbance frequency), |Q'| under rs_target/|W_T| where "
                  "the uncertainty is large, |Q Pn^-1| under the noise-gain limit.",
+    "frequency_members": "Q filter against the limits it is certified by: |1 - Q'| under the "
+                         "sensitivity-peak limit ms, |Q'| under rs_target / max_p |Delta_p| (the "
+                         "RS certificate on the members themselves), |Q Pn^-1| under the "
+                         "noise-gain limit.",
     "uncertainty": "Multiplicative uncertainty of every checked member (grey) and their envelope: "
                    "the fitted |W_T| must lie on or above the envelope everywhere.",
     "robustness": "Small-gain robust-stability test on the exact-delay loop: every |Delta_p Q'| "
@@ -129,13 +133,18 @@ def _perturbed(rows: np.ndarray) -> np.ndarray:
 
 
 def frequency_figure(design):
-    """|1 - Q'|, |Q'| and |Q Pn^-1| against the bounds the design met (gamma/|W_S|,
-    rs_target/|W_T|, the noise-gain limit): docs/method.md sections 2-3.
+    """|1 - Q'|, |Q'| and |Q Pn^-1| against the bounds the design was held to
+    (:meth:`dobsyn.design.Design.bounds`): docs/method.md sections 2-3.
+
+    An H-infinity design shows the bound its synthesis met, ``gamma/|W_S|``, and
+    ``rs_target/|W_T|``; a design certified on the members (engines "best", "convex",
+    "fixed", and the FSP) shows the sensitivity-peak limit ``ms`` where it holds one and
+    ``rs_target / max_p |Delta_p|``, the bound on ``|Q'|`` that its RS certificate is.
 
     Parameters
     ----------
     design : Design
-        Its Q, W_S and gamma, W_T and the noise-gain limit.
+        Its Q, its bounds, W_S and gamma (H-infinity), or its members.
 
     Returns
     -------
@@ -144,17 +153,30 @@ def frequency_figure(design):
     """
     from .lti import tf_freqresp
     w = _w(design)
-    qf = design.qfilter
+    qf, d = design.qfilter, design.spec.design
     qd = qf.q_prime(w)
+    held = {b.name: b for b in design.bounds()}
     fig, axes = plt.subplots(3, 1, figsize=(7.0, 7.5), sharex=True)
     axes[0].loglog(w, np.abs(1 - qd), "C0", label="|1 - Q'|")
-    axes[0].loglog(w, design.synthesis.gamma / np.abs(tf_freqresp(design.performance_weight, w)),
-                   "k--", label="gamma/|W_S| (the bound the synthesis met)")
+    if design.synthesis.gamma is not None:
+        axes[0].loglog(w, design.synthesis.gamma / np.abs(tf_freqresp(design.performance_weight,
+                                                                      w)),
+                       "k--", label="gamma/|W_S| (the bound the synthesis met)")
+    if "ms" in held:
+        axes[0].axhline(d.ms, color="k", ls=":", label="ms (sensitivity-peak limit)")
     axes[1].loglog(w, np.abs(qd), "C1", label="|Q'|")
-    axes[1].loglog(w, design.spec.design.rs_target / np.abs(tf_freqresp(design.uncertainty_weight, w)),
-                   "k--", label="rs_target/|W_T|")
+    if design.on_members:
+        env = np.abs(design.spec.family().deltas(w, _members(design))).max(axis=0)
+        with np.errstate(divide="ignore"):
+            axes[1].loglog(w, held["rs_target"].limit / env, "k--",
+                           label="rs_target / max_p |Delta_p| (the members' RS bound)")
+    else:
+        axes[1].loglog(w, held["rs_target"].limit
+                       / np.abs(tf_freqresp(design.uncertainty_weight, w)),
+                       "k--", label="rs_target/|W_T|")
+    axes[1].set_ylim(bottom=max(np.abs(qd).min(), 1e-6), top=10.0)
     axes[2].loglog(w, np.abs(qf.q_over_pn_resp(w)), "C2", label="|Q Pn^-1|")
-    axes[2].axhline(design.spec.design.noise_gain, color="k", ls="--", label="noise-gain limit")
+    axes[2].axhline(d.noise_gain, color="k", ls="--", label="noise-gain limit")
     for ax, lab in zip(axes, ["sensitivity", "complementary", "noise to u"]):
         ax.set_ylabel(f"{lab} (abs)")
         ax.grid(True, which="both", alpha=0.3)
@@ -333,16 +355,83 @@ def _headline(design) -> list[tuple[str, str]]:
     d = design.to_dict()
     c, p = d["certificates"], d["plant"]
     z = ", ".join(f"{re:.4g}" + (f"{im:+.4g}j" if im else "") for re, im in p["rhp_zeros"])
-    return [("RHP zeros (rad/s)", z or "none"), ("delay (s)", f"{p['delay']:.4g}"),
-            ("disturbance bandwidth (rad/s)", f"{d['performance']['disturbance_bandwidth']:.4g}"),
-            ("RS margin ||W_T Q||", f"{c['robust_stability_margin']:.4g}"),
-            ("family worst |Delta Q'|", f"{c['family_worst_rs']:.4g}"),
+    rs_held = "family worst |Delta Q'|" if design.on_members else "RS margin ||W_T Q||"
+    rs_info = "RS margin ||W_T Q||" if design.on_members else "family worst |Delta Q'|"
+    rs_fig = {"family worst |Delta Q'|": c["family_worst_rs"],
+              "RS margin ||W_T Q||": c["robust_stability_margin"]}
+    return [("engine", design.engine), ("RHP zeros (rad/s)", z or "none"),
+            ("delay (s)", f"{p['delay']:.4g}"),
+            ("disturbance bandwidth (rad/s)", _num(d["performance"]["disturbance_bandwidth"])),
+            (f"{rs_held} (target {design.spec.design.rs_target:g})", _num(rs_fig[rs_held])),
+            (rs_info + (" (fitted W_T, information)" if design.on_members else ""),
+             _num(rs_fig[rs_info])),
             ("family members checked", str(c["family_members_checked"])),
             ("exact-delay Nyquist", "all stable" if c["family_all_stable"] else "FAILS"),
-            ("noise gain ||Q Pn^-1||", f"{c['noise_gain']:.4g}"),
-            ("nominal recovered up to (rad/s)", f"{d['performance']['recovery_bandwidth']:.4g}"
-             if d["performance"]["recovery_bandwidth"] else "n/a"),
+            (f"noise gain ||Q Pn^-1|| (bound {design.spec.design.noise_gain:g})",
+             _num(c["noise_gain"])),
+            (f"sensitivity peak (ms {design.spec.design.ms:g})", _num(c["sensitivity_peak"])),
+            ("nominal recovered up to (rad/s)", _num(d["performance"]["recovery_bandwidth"])),
             ("Q order", str(d["synthesis"]["q_order"]))]
+
+
+def _num(x) -> str:
+    return "n/a" if x is None else f"{x:.4g}"
+
+
+def verdict(design, comparison: dict | None = None) -> list[str]:
+    """The verdict at the top of the report: :meth:`dobsyn.design.Design.verdict`, then, with
+    a comparison, the default design's worst-case IAE against the best baseline's.
+
+    Parameters
+    ----------
+    design : Design
+        The design.
+    comparison : dict, optional
+        A comparison.json document.
+
+    Returns
+    -------
+    list of str
+        The certification line first, then one line per finding.
+    """
+    from .compare import best_baseline
+    out = design.verdict()
+    if comparison is not None:
+        best, ratio = best_baseline(comparison["methods"])
+        if ratio is not None:
+            word = "below" if ratio < 1 else ("above" if ratio > 1 else "equal to")
+            out.append(f"Worst-case IAE {100 * abs(1 - ratio):.1f} % {word} the best baseline "
+                       f"({best['name']}, {best['worst_iae']:.4g}), every method tuned to the "
+                       "same limits on the same members and scenario")
+    return out
+
+
+_CSS = ("body{font-family:system-ui,sans-serif;max-width:62em;margin:auto;padding:0 1em;"
+        "color:#1f2328;line-height:1.45}"
+        "#verdict{border-left:6px solid var(--v);background:#f6f8fa;padding:.6em 1em;"
+        "margin:1em 0}#verdict h2{margin:.2em 0;font-size:1.15em}"
+        ".scroll{overflow-x:auto}table{border-collapse:collapse;margin:.5em 0}"
+        "td,th{border:1px solid #d0d7de;padding:3px 7px;text-align:left}"
+        "tr.default{font-weight:bold;background:#fff8c5}"
+        "img{max-width:100%;height:auto}figure{margin:1.5em 0}"
+        "figcaption{font-style:italic;font-size:.92em}"
+        "@media print{#verdict{background:none}figure{break-inside:avoid}}")
+
+
+def _html_table(cells: list[list[str]]) -> str:
+    """Rows of cells as an HTML table, the first row the header, a "(default)" row marked."""
+    import html
+    out = []
+    for i, row in enumerate(cells):
+        tag = "th" if i == 0 else "td"
+        cls = ' class="default"' if i and row[0].endswith("(default)") else ""
+        out.append(f"<tr{cls}>" + "".join(f"<{tag}>{html.escape(c)}</{tag}>" for c in row)
+                   + "</tr>")
+    return '<div class="scroll"><table>' + "".join(out) + "</table></div>"
+
+
+def _md_cell(text: str) -> str:
+    return text.replace("|", "\\|")
 
 
 def write_report(out, design, sim=None, comparison: dict | None = None,
@@ -350,7 +439,8 @@ def write_report(out, design, sim=None, comparison: dict | None = None,
     """Write ``out/report.md``, ``out/report.html`` (figures embedded) and ``out/figures``.
 
     ``comparison`` is a comparison.json document; ``envelope_results`` the in-process
-    comparison (for the per-method envelope figure).
+    comparison (for the per-method envelope figure).  Both pages open with the
+    :func:`verdict`.
 
     Parameters
     ----------
@@ -372,9 +462,8 @@ def write_report(out, design, sim=None, comparison: dict | None = None,
     """
     import base64
     import html
-    from pathlib import Path
 
-    from .compare import markdown_rows
+    from .compare import markdown_rows, table_cells
     from .files import write_figure_atomic, write_text_atomic
 
     out = Path(out)
@@ -391,33 +480,34 @@ def write_report(out, design, sim=None, comparison: dict | None = None,
     for name, fig in figs.items():
         paths[name] = write_figure_atomic(fig, out / "figures" / f"{name}.png")
         plt.close(fig)
-    head = _headline(design)
-    md = ["# dobsyn design report", "", f"Plant: {design.plant.summary()}", "",
-          "| quantity | value |", "|---|---|"] + [f"| {k} | {v} |" for k, v in head] + [""]
+    head, v = _headline(design), verdict(design, comparison)
+    md = ["# dobsyn design report", "", f"**{v[0]}**", ""] + [f"- {x}" for x in v[1:]] + [
+        "", f"Plant: {design.plant.summary()}", "",
+        "| quantity | value |", "|---|---|"] + [f"| {_md_cell(k)} | {_md_cell(x)} |"
+                                              for k, x in head] + [""]
     if comparison is not None:
         md += ["## Comparison", ""] + markdown_rows(comparison["methods"]) + [""]
         if comparison.get("optimality_gap"):
             md += [f"Optimality gap: {comparison['optimality_gap']['statement']}.", ""]
+    caption = {n: CAPTIONS["frequency_members" if n == "frequency" and design.on_members else n]
+               for n in figs}
     for name in figs:
-        md += [f"![{name}](figures/{name}.png)", "", f"*{CAPTIONS[name]}*", ""]
+        md += [f"![{name}](figures/{name}.png)", "", f"*{caption[name]}*", ""]
     write_text_atomic(out / "report.md", "\n".join(md))
-    body = [f"<h1>dobsyn design report</h1><p>Plant: {html.escape(design.plant.summary())}</p>",
-            "<table><tr><th>quantity</th><th>value</th></tr>"]
-    body += [f"<tr><td>{html.escape(k)}</td><td>{html.escape(v)}</td></tr>" for k, v in head]
-    body.append("</table>")
+    colour = "#1a7f37" if design.passed else "#b42318"
+    body = ["<h1>dobsyn design report</h1>",
+            f'<section id="verdict" style="--v:{colour}"><h2>{html.escape(v[0])}</h2><ul>'
+            + "".join(f"<li>{html.escape(x)}</li>" for x in v[1:]) + "</ul></section>",
+            f"<p>Plant: {html.escape(design.plant.summary())}</p>",
+            _html_table([["quantity", "value"]] + [list(r) for r in head])]
     if comparison is not None:
-        rows = markdown_rows(comparison["methods"])
-        cells = [[c.strip() for c in r.strip("|").split("|")] for r in rows if not r.startswith("|---")]
-        body.append("<h2>Comparison</h2><table>" + "".join(
-            "<tr>" + "".join(f"<{'th' if i == 0 else 'td'}>{html.escape(c)}</{'th' if i == 0 else 'td'}>"
-                             for c in row) + "</tr>" for i, row in enumerate(cells)) + "</table>")
+        body.append("<h2>Comparison</h2>" + _html_table(table_cells(comparison["methods"])))
     for name, path in paths.items():
         b64 = base64.b64encode(path.read_bytes()).decode()
         body.append(f'<figure><img alt="{name}" src="data:image/png;base64,{b64}">'
-                    f"<figcaption>{html.escape(CAPTIONS[name])}</figcaption></figure>")
-    page = ("<!DOCTYPE html><html><head><meta charset='utf-8'><title>dobsyn report</title>"
-            "<style>body{font-family:sans-serif;max-width:60em;margin:auto}"
-            "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:2px 6px}"
-            "img{max-width:100%}figcaption{font-style:italic;margin-bottom:2em}</style></head>"
+                    f"<figcaption>{html.escape(caption[name])}</figcaption></figure>")
+    page = ("<!DOCTYPE html><html><head><meta charset='utf-8'>"
+            "<meta name='viewport' content='width=device-width, initial-scale=1'>"
+            f"<title>dobsyn report</title><style>{_CSS}</style></head>"
             "<body>" + "".join(body) + "</body></html>")
     return write_text_atomic(out / "report.html", page)
