@@ -284,20 +284,34 @@ def test_convex_basis_auto_moves_to_the_larger_basis_when_the_first_fails(monkey
                                'basis_size = "auto"\n').design.basis_size is None
 
 
-def test_the_default_horizon_lets_a_slow_loop_settle(tmp_path):
-    """Without t_final the horizon is 30 s or 10 x (delay + slowest time constant) past the
-    last event, whichever is longer (a 30 s run of this plant, delay 9.27 s, ends before its
-    DOB loop settles and every member read as not settled); a given t_final is kept, and
-    the python-control path does the same."""
+def test_the_default_horizon_and_step_come_from_the_plant(tmp_path):
+    """Without t_final the horizon is 10 response times (delay + the poles' decay time
+    constants) past the last event, the default disturbance at a round tenth of the response
+    time; without dt the step is 1/100 of the fastest of the delay and the time constants of
+    the poles and zeros (a 30 s run of the slow plant, delay 9.27 s, ended before its DOB loop
+    settled); a given t_final or dt is kept, and the python-control path does the same.
+    The figures are worked out here by hand."""
     text = ('[plant]\nmodel = "1.88*(1 - 6.72*s)/((8.79*s + 1)*(5.75*s + 1))"\ndelay = 9.27\n')
     cfg = tmp_path / "slow.toml"
     cfg.write_text(text)
-    assert dobsyn.load_config(cfg).simulation.t_final == pytest.approx(1.0 + 10 * (9.27 + 8.79))
-    cfg.write_text(text + "[simulation]\nt_final = 30.0\n")
-    assert dobsyn.load_config(cfg).simulation.t_final == 30.0
+    sc = dobsyn.load_config(cfg).simulation
+    t_r = 9.27 + 8.79 + 5.75
+    assert sc.disturbance[0].time == 1.0          # 10^floor(log10(2.381))
+    assert sc.t_final == pytest.approx(1.0 + 10 * t_r)
+    assert sc.dt == pytest.approx(5.75 / 100) and "5.75" in sc.dt_reason
+    assert sc.tolerance == 1e-3
+    cfg.write_text(text + "[simulation]\nt_final = 30.0\ndt = 0.01\n")
+    sc = dobsyn.load_config(cfg).simulation
+    assert (sc.t_final, sc.dt, sc.dt_reason, sc.tolerance) == (30.0, 0.01, "given", None)
     fast = tmp_path / "fast.toml"
     fast.write_text('[plant]\nmodel = "(1 - 0.5*s)/(s + 1)"\ndelay = 0.3\n')
-    assert dobsyn.load_config(fast).simulation.t_final == 30.0
+    sc = dobsyn.load_config(fast).simulation
+    assert sc.disturbance[0].time == pytest.approx(0.1)
+    assert sc.t_final == pytest.approx(0.1 + 10 * 1.3) and sc.dt == pytest.approx(0.003)
+    fast.write_text('[plant]\nmodel = "(1 - 0.5*s)/(s + 1)"\ndelay = 0.3\n'
+                    '[simulation]\nsample_time = 0.01\n')
+    assert dobsyn.load_config(fast).simulation.dt == pytest.approx(0.01 / 4)   # whole fraction
     spec = dobsyn.Spec.from_tf(control.tf([-6.72 * 1.88, 1.88], np.polymul([8.79, 1], [5.75, 1])),
                                9.27)
-    assert spec.simulation.t_final == pytest.approx(1.0 + 10 * (9.27 + 8.79))
+    assert spec.simulation.t_final == pytest.approx(1.0 + 10 * t_r)
+    assert spec.simulation.dt == pytest.approx(5.75 / 100)

@@ -21,8 +21,10 @@ import numpy as np
 from . import baselines as bl
 from .design import tuning_cost
 from .errors import InfeasibleError
+from .loop import LoopFilters
 from .progress import progress_bar, ticker
-from .simulate import SimulationResult, family_run_params, simulate_batch
+from .simulate import (Accuracy, SimulationResult, accurate_scenario, decimated,
+                       family_run_params, simulate_batch)
 
 __all__ = ["Comparison", "MethodRow", "compare", "markdown_table", "markdown_rows",
            "table_cells", "BASELINES", "best_baseline"]
@@ -85,10 +87,12 @@ class Comparison:
     rs_margin: float
     noise_limit: float
     optimality_gap: dict | None = None     #: H-infinity against the convex optimum
+    accuracy: Accuracy | None = None       #: the step every method was simulated at
 
     def to_dict(self) -> dict:
         """comparison.json's content."""
         return {"rs_margin": self.rs_margin, "noise_limit": self.noise_limit,
+                "accuracy": None if self.accuracy is None else self.accuracy.to_dict(),
                 "methods": [m.to_dict() for m in self.methods], "tradeoff": self.tradeoff,
                 "optimality_gap": self.optimality_gap}
 
@@ -222,7 +226,10 @@ def _compare(design, params, members, limits, cost, env, tradeoff, tick) -> Comp
     """:func:`compare` once its members, limits, cost and envelope are set; ``tick(what)``
     after each step."""
     spec = design.spec
-    fam, sc = spec.family(), spec.simulation
+    fam = spec.family()
+    # one step for every method: the default design's, halved until the tolerance holds
+    sc, accuracy = accurate_scenario(LoopFilters.from_design(design), fam.nominal,
+                                     spec.simulation)
     seed_design, seed_failure = _engine_design(design, "hinf")
     tick("hinf_dob")
     convex, convex_failure = _engine_design(design, "convex")
@@ -233,7 +240,8 @@ def _compare(design, params, members, limits, cost, env, tradeoff, tick) -> Comp
                bl.hinf_method(convex, "convex_dob", env) if convex is not None
                else bl.failed_method("convex_dob", convex_failure)]
     methods += _baselines(design, members, env, limits, cost, tick)
-    sim = lambda m: simulate_batch(m.filters, fam.nominal, members, sc, params)
+    # figures need no more than FIGURE_POINTS samples of each method's runs
+    sim = lambda m: decimated(simulate_batch(m.filters, fam.nominal, members, sc, params))
     results, rows = {}, []
     for m in methods:
         res = sim(m) if m.internally_stable else None
@@ -245,7 +253,7 @@ def _compare(design, params, members, limits, cost, env, tradeoff, tick) -> Comp
               if tradeoff else {})
     return Comparison(rows, curves, results, limits.rs_target, limits.noise_gain,
                       optimality_gap(seed_design, convex)
-                      if convex is not None and seed_design is not None else None)
+                      if convex is not None and seed_design is not None else None, accuracy)
 
 
 FRONT_NOISE = (0.5, 2.0)   #: the fronts' noise-gain bounds, as multiples of the user's

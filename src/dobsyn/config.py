@@ -23,7 +23,8 @@ from .errors import InputError
 from .options import DesignSpec
 from .family import RELATIVE_NOMINAL, RESERVED, PlantFamily, PlantModel, relative_intervals
 from .plant import DelayPlant
-from .scenario import Scenario, Signal, settled_horizon
+from .scenario import (DEFAULT_TOLERANCE, SETTLE, STEP_BUDGET, Scenario, Signal,
+                       default_event_time, default_step, settled_horizon, response_time)
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -143,7 +144,7 @@ class Spec:
                             simulation=simulation or Scenario(),
                             relative=dict(DEFAULT_RELATIVE) if assumed else rel,
                             members=explicit, assumed_uncertainty=assumed))
-        return spec if simulation is not None else _settling(spec)
+        return spec if simulation is not None else _time_defaults(spec, set())
 
 
 # ---------------------------------------------------------------- primitives
@@ -401,15 +402,17 @@ def parse_simulation(t: Mapping[str, Any]) -> Scenario:
     d = Scenario()
     dt = _number(t.get("dt", d.dt), "simulation.dt", positive=True)
     t_final = _number(t.get("t_final", d.t_final), "simulation.t_final", positive=True)
-    if t_final < dt:
+    both = "dt" in t and "t_final" in t   # otherwise completed from the plant (_time_defaults)
+    if both and t_final < dt:
         raise InputError("simulation.t_final", f"{t_final:g} is shorter than dt = {dt:g}")
-    if t_final / dt > 5e7:
-        raise InputError("simulation.dt", "more than 5e7 steps: raise dt or shorten t_final")
+    if both and t_final / dt > MAX_STEPS:
+        raise InputError("simulation.dt", f"more than {MAX_STEPS:.0e} steps: raise dt or "
+                         "shorten t_final")
     ts = t.get("sample_time")
     if ts is not None:
         ts = _number(ts, "simulation.sample_time", positive=True)
         r = ts / dt
-        if r < 1 - 1e-9 or abs(r - round(r)) > 1e-6:
+        if "dt" in t and (r < 1 - 1e-9 or abs(r - round(r)) > 1e-6):
             raise InputError("simulation.sample_time", f"must be a whole multiple of dt = {dt:g}")
     noise = _table(t.get("noise", {}), "simulation.noise")
     _keys(noise, "simulation.noise", {"std", "seed"})
@@ -480,20 +483,47 @@ def parse_config(doc: Mapping[str, Any]) -> Spec:
         simulation=parse_simulation(sim),
         relative=dict(DEFAULT_RELATIVE) if assumed else relative, members=members,
         assumed_uncertainty=assumed)
-    spec = _checked(spec)
-    return spec if "t_final" in sim else _settling(spec)
+    return _time_defaults(_checked(spec), set(sim))
 
 
-def _settling(spec: Spec) -> Spec:
-    """The default horizon (no ``t_final`` given), stretched until a slow loop settles
-    (:func:`~dobsyn.scenario.settled_horizon`)."""
-    sc = spec.simulation
-    t_final = settled_horizon(spec.model.build(spec.nominal), sc.disturbance + sc.reference,
-                              sc.t_final)
-    if t_final / sc.dt > 5e7:
-        raise InputError("simulation.t_final", f"the plant needs about {t_final:.3g} s to "
-                         f"settle, more than 5e7 steps of dt = {sc.dt:g}: set t_final or dt")
-    return dataclasses.replace(spec, simulation=dataclasses.replace(sc, t_final=t_final))
+MAX_STEPS = 5e7   #: most time steps of a run a configuration may ask for
+
+
+def _time_defaults(spec: Spec, given) -> Spec:
+    """Complete ``[simulation]`` from the plant's own time scales where ``given`` (the keys
+    the user set) lacks them, so that the same plant in other time units gets the same run:
+    the default disturbance step at :func:`~dobsyn.scenario.default_event_time`, ``dt`` by
+    :func:`~dobsyn.scenario.default_step` (checked later against
+    :data:`~dobsyn.scenario.DEFAULT_TOLERANCE` by step doubling), the horizon
+    :func:`~dobsyn.scenario.settled_horizon`; a default that would need more than
+    :data:`~dobsyn.scenario.STEP_BUDGET` steps is coarsened to it, and says so."""
+    sc, plant = spec.simulation, spec.model.build(spec.nominal)
+    if response_time(plant) <= 0:   # static and delay-free: nothing to scale by
+        return spec
+    if "disturbance" not in given:
+        sc = dataclasses.replace(sc, disturbance=tuple(
+            dataclasses.replace(s, time=default_event_time(plant)) for s in sc.disturbance))
+    signals = sc.disturbance + sc.reference
+    if "t_final" not in given:
+        last = max(s.time for s in signals) if signals else 0.0
+        sc = dataclasses.replace(
+            sc, t_final=settled_horizon(plant, signals, 0.0),
+            horizon_reason=f"the last event at {last:.3g} s + {SETTLE:g} response times "
+                           f"(delay + decay time constants, {response_time(plant):.3g} s)")
+    if "dt" not in given:
+        dt, why = default_step(plant, signals, sc.sample_time)
+        if sc.t_final / dt > STEP_BUDGET:
+            n = math.ceil(sc.t_final / dt / STEP_BUDGET)
+            dt, why = dt * n, why + f", coarsened {n}x to the {STEP_BUDGET:.0e}-step budget"
+            if sc.sample_time is not None:   # still a whole fraction of the sample time
+                dt = sc.sample_time / max(1, math.floor(sc.sample_time / dt))
+        sc = dataclasses.replace(sc, dt=dt, dt_reason=why,
+                                 tolerance=sc.tolerance or DEFAULT_TOLERANCE)
+    if sc.t_final / sc.dt > MAX_STEPS:
+        raise InputError("simulation.dt" if "dt" in given else "simulation.t_final",
+                         f"the plant needs about {sc.t_final:.3g} s to settle, more than "
+                         f"{MAX_STEPS:.0e} steps of dt = {sc.dt:g}: set t_final or dt")
+    return dataclasses.replace(spec, simulation=sc)
 
 
 def _checked(spec: Spec) -> Spec:

@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,7 +23,8 @@ import numpy as np
 from . import __version__
 from .certificates import Certificates, certify
 from .lti import characteristic_band, frequency_grid
-from .config import Spec, load_design_document, spec_fingerprint, verification_members
+from .config import (MAX_STEPS, Spec, load_design_document, spec_fingerprint,
+                     verification_members)
 from .errors import InfeasibleError, InputError
 from .family import PlantFamily
 from .loop import LoopFilters, QFilter
@@ -31,6 +33,7 @@ from .progress import progress_bar, ticker
 from .plant import DelayPlant
 from .prefilter import Prefilter, imc_prefilter
 from .scenario import settled_horizon
+from .simulate import accurate_scenario, estimate_error
 from .simulate import worst_iae as worst_case_iae
 from .synthesis import SynthesisResult
 from .synthesis.convex import AUTO_BASIS, ConvexResult, convex_dob
@@ -298,6 +301,36 @@ class Design:
                 f"<b>{html.escape(v[0])}</b><ul>{items}</ul></div>"
                 f"<pre>{html.escape(self.summary())}</pre>")
 
+    @functools.cached_property
+    def time_grid(self) -> dict:
+        """How the runs are timed and why (design.json ``time_grid``): the scenario's dt and
+        horizon with the rule that chose each ("given" when configured; docs/method.md
+        section 9), the design objective's horizon and tuning step, and the step-doubling
+        estimate (docs/method.md Eq. 22) of this Q's objective run at dt against the
+        tolerance (met, or simulate and compare halve dt until it is).
+
+        Returns
+        -------
+        dict
+            ``dt``, ``dt_reason``, ``t_final``, ``horizon_reason``, ``objective_horizon``,
+            ``tuning_step``, ``estimated_error``, ``tolerance``, ``met``.
+        """
+        sc, obj = self.spec.simulation, objective_scenario(self.spec)
+        err = estimate_error(LoopFilters.from_design(self), self.plant, obj)
+        return {"dt": sc.dt, "dt_reason": sc.dt_reason, "t_final": sc.t_final,
+                "horizon_reason": sc.horizon_reason, "objective_horizon": obj.t_final,
+                "tuning_step": tuning_step(self.spec), "estimated_error": err,
+                "tolerance": sc.tolerance,
+                "met": None if sc.tolerance is None else bool(err <= sc.tolerance)}
+
+    def _time_statement(self) -> str:
+        g = self.time_grid
+        tol = "" if g["tolerance"] is None else (
+            f" (tolerance {g['tolerance']:g}" + ("" if g["met"] else
+                                                  ", not met: simulations halve dt") + ")")
+        return (f"dt {g['dt']:.3g} s ({g['dt_reason']}), horizon {g['t_final']:.4g} s "
+                f"({g['horizon_reason']}); error estimate {g['estimated_error']:.2g}{tol}")
+
     @property
     def passed(self) -> bool:
         return not self.failures()
@@ -354,6 +387,7 @@ class Design:
                              if self.engine == "convex" else {}),
                           **({"lead": (list(self.synthesis.lead) if self.synthesis.lead
                                        else None)} if self.engine == "fixed" else {})},
+            "time_grid": self.time_grid,
             "elapsed_s": self.elapsed,
             "config_toml": self.spec.source,
         }
@@ -394,6 +428,7 @@ class Design:
             + ("all stable" if c.family_all_stable else f"FAILS for {list(c.family_unstable_members)}"),
             f"noise      ||Q Pn^-1|| = {c.noise_gain:.4g} (bound {self.spec.design.noise_gain:g}); "
             f"peak |1 - Q'| = {c.sensitivity_peak:.3g}",
+            f"steps      {self._time_statement()}",
             f"time       {self.elapsed:.2f} s",
         ]
         return "\n".join(lines)
@@ -444,7 +479,40 @@ def design(spec: Spec, progress: bool = False) -> Design:
     best = spec.design.engine == "best" and not spec.design.fixed
     steps = 3 + len(AUTO_BASIS) + 2 if best else 2   # candidates, the choice, certificates
     with progress_bar(steps, "design", progress) as bar:
-        return _design(spec, ticker(bar))
+        out = _design(spec, ticker(bar))
+    refined = _refined_step(out)
+    if refined is None:
+        return out
+    with progress_bar(steps, "design (finer step)", progress) as bar:
+        again = _design(refined, ticker(bar))
+    return dataclasses.replace(again, elapsed=out.elapsed + again.elapsed)
+
+
+def _stored_step(doc: dict, spec: Spec) -> Spec:
+    """``spec`` with the step its design was made at (design.json ``time_grid``), where dobsyn
+    chose it and refined it for that Q (:func:`_refined_step`); a configured dt is kept."""
+    sc, grid = spec.simulation, doc.get("time_grid")
+    if sc.dt_reason == "given" or not isinstance(grid, dict) or grid.get("dt") == sc.dt:
+        return spec
+    dt, why = grid.get("dt"), grid.get("dt_reason")
+    if not (isinstance(dt, float) and 0 < dt < sc.dt and sc.t_final / dt <= MAX_STEPS
+            and isinstance(why, str)):
+        raise InputError("design.json", f"time_grid.dt must be a step below the rule's "
+                         f"{sc.dt:g} s with its dt_reason, got {dt!r}")
+    return dataclasses.replace(spec, simulation=dataclasses.replace(sc, dt=dt, dt_reason=why))
+
+
+def _refined_step(d: Design) -> Spec | None:
+    """A step chosen by dobsyn (not configured) that the design's own objective run does not
+    meet the tolerance at (its Q is faster than the plant's time scales): the spec with dt
+    halved until it does (:func:`~dobsyn.simulate.accurate_scenario`), to design again at;
+    None when the step holds or was given."""
+    sc = d.spec.simulation
+    if sc.dt_reason == "given" or d.time_grid["met"] is not False:
+        return None
+    fine, acc = accurate_scenario(LoopFilters.from_design(d), d.plant, objective_scenario(d.spec))
+    why = f"{sc.dt_reason}, halved {acc.halvings}x for this design's Q (error {acc.estimated_error:.2g})"
+    return dataclasses.replace(d.spec, simulation=dataclasses.replace(sc, dt=fine.dt, dt_reason=why))
 
 
 def _design(spec: Spec, tick) -> Design:
@@ -512,6 +580,7 @@ def load_design(path, spec: Spec | None = None) -> Design:
         When the file is unreadable, malformed or made for another family.
     """
     doc, spec = load_design_document(Path(path), spec)
+    spec = _stored_step(doc, spec)
     try:
         tf = lambda k: control.tf(k["num"], k["den"])
         family = spec.family()

@@ -312,7 +312,8 @@ def companion_realizations(num: np.ndarray, den: np.ndarray) -> tuple[np.ndarray
     b[:, 0, 0] = 1.0
     c = (num[:, 1:] - num[:, :1] * den[:, 1:])[:, None, :]
     for i in range(S):
-        _, (scale, _) = scipy.linalg.matrix_balance(a[i], permute=False, separate=True)
+        with np.errstate(invalid="ignore"):   # scipy casts its unused permutation to int
+            _, (scale, _) = scipy.linalg.matrix_balance(a[i], permute=False, separate=True)
         a[i] *= (1 / scale)[:, None] * scale[None, :]
         b[i] /= scale[:, None]
         c[i] *= scale[None, :]

@@ -12,10 +12,21 @@ from typing import Sequence
 
 import numpy as np
 
-__all__ = ["Signal", "Scenario", "evaluate", "settled_horizon", "SETTLE"]
+__all__ = ["Signal", "Scenario", "evaluate", "settled_horizon", "response_time", "time_scales",
+           "default_step", "default_event_time", "SETTLE", "STEPS_PER_SCALE", "RESOLVED",
+           "DEFAULT_TOLERANCE", "STEP_BUDGET"]
 
-#: a horizon reaches this many (delay + slowest time constant) past the last event
+#: a horizon reaches this many response times (delay + decay time constants) past the last event
 SETTLE = 10.0
+#: the default step resolves the fastest relevant time scale in this many steps
+STEPS_PER_SCALE = 100
+#: time scales shorter than this fraction of the slowest are not resolved by the default step
+#: (the exact discretisation integrates them; only the signals' interpolation sees dt)
+RESOLVED = 1e-3
+#: relative accuracy (docs/method.md Eq. 22) a step chosen by dobsyn is checked against
+DEFAULT_TOLERANCE = 1e-3
+#: most time steps per member of a run at defaults; a longer one is coarsened, and says so
+STEP_BUDGET = 2_000_000
 
 
 @dataclass(frozen=True)
@@ -81,6 +92,8 @@ class Scenario:
     samples: int = 200
     seed: int = 0
     tolerance: float | None = None   #: asked relative accuracy (dobsyn.simulate.accurate_scenario)
+    dt_reason: str = "given"         #: why this dt (the rule of :func:`default_step`)
+    horizon_reason: str = "given"    #: why this t_final (:func:`settled_horizon`)
 
     @property
     def steps(self) -> int:
@@ -94,15 +107,35 @@ class Scenario:
         return min((s.time for s in self.disturbance), default=0.0)
 
 
-def settled_horizon(plant, signals: Sequence[Signal], at_least: float) -> float:
-    """``max(at_least, t_last + SETTLE (tau + T_max))``: long enough for the loop to settle
-    after the last event of ``signals`` (a horizon that ends before it rewards a slow loop,
-    and a response still moving reads as not settled).
+def response_time(plant) -> float:
+    """``tau + sum_i 1/|Re p_i|``: the delay plus the decay time constants of the poles, the
+    time the plant takes to respond (a chain of n lags takes the sum of their time
+    constants, its mean residence time; a lightly damped pair counts its envelope's
+    ``1/(zeta w_n)`` twice); 0 for a static, delay-free plant.
 
     Parameters
     ----------
     plant : DelayPlant
-        Its delay ``tau`` and slowest time constant ``T_max = max 1/|p|`` over its poles.
+        The plant.
+
+    Returns
+    -------
+    float
+        Seconds.
+    """
+    return plant.delay + float(np.sum(1.0 / np.abs(plant.poles.real))) if plant.order else \
+        plant.delay
+
+
+def settled_horizon(plant, signals: Sequence[Signal], at_least: float) -> float:
+    """``max(at_least, t_last + SETTLE T_r)``, ``T_r`` the :func:`response_time`: long enough
+    for the loop to settle after the last event of ``signals`` (a horizon that ends before
+    it rewards a slow loop, and a response still moving reads as not settled).
+
+    Parameters
+    ----------
+    plant : DelayPlant
+        The plant (its :func:`response_time`).
     signals : sequence of Signal
         The events (their ``time``).
     at_least : float
@@ -113,6 +146,87 @@ def settled_horizon(plant, signals: Sequence[Signal], at_least: float) -> float:
     float
         Seconds.
     """
-    slow = plant.delay + (float(np.max(1.0 / np.abs(plant.poles))) if plant.order else 0.0)
     last = max([s.time for s in signals] + [0.0])
-    return max(at_least, last + SETTLE * slow)
+    return max(at_least, last + SETTLE * response_time(plant))
+
+
+def time_scales(plant, signals: Sequence[Signal] = ()) -> list[tuple[float, str]]:
+    """The time scales a run must resolve: the dead time (unless numerically none), the time
+    constants ``1/|p|`` of the poles and ``1/|z|`` of the zeros, ``1/w`` of each sine signal;
+    those below :data:`RESOLVED` x :func:`response_time` are dropped (a pole a thousand times
+    faster than the plant's response is integrated exactly and leaves no trace at dt).
+
+    Parameters
+    ----------
+    plant : DelayPlant
+        The nominal plant.
+    signals : sequence of Signal, optional
+        The scenario's signals (their sine frequencies).
+
+    Returns
+    -------
+    list of (float, str)
+        Seconds and what each is, fastest first.
+    """
+    out = [] if plant.delay_free else [(plant.delay, f"the {plant.delay:.3g} s dead time")]
+    out += [(1.0 / abs(p), f"the time constant 1/|p| = {1.0 / abs(p):.3g} s")
+            for p in plant.poles if abs(p) > 0]
+    out += [(1.0 / abs(z), f"the zero's 1/|z| = {1.0 / abs(z):.3g} s")
+            for z in plant.zeros if abs(z) > 0]
+    out += [(1.0 / s.frequency, f"the {s.frequency:.3g} rad/s sine's 1/w")
+            for s in signals if s.type == "sine" and s.frequency > 0]
+    floor = RESOLVED * response_time(plant)
+    return sorted(x for x in out if x[0] >= floor)
+
+
+def default_step(plant, signals: Sequence[Signal] = (), sample_time: float | None = None
+                 ) -> tuple[float, str]:
+    """The step of a run when none is given: the fastest of :func:`time_scales` over
+    :data:`STEPS_PER_SCALE`, then the largest whole fraction of the sample time at or below it
+    (a digital DOB's sample time must be a whole number of steps).  Its accuracy is checked
+    after the design by step doubling (docs/method.md Eq. 22).
+
+    Parameters
+    ----------
+    plant : DelayPlant
+        The nominal plant.
+    signals : sequence of Signal, optional
+        The scenario's signals.
+    sample_time : float, optional
+        The digital DOB's sample time, s.
+
+    Returns
+    -------
+    dt : float
+        Seconds.
+    reason : str
+        The rule, in words (``"1/100 of the 600 s dead time"``).
+    """
+    scales = time_scales(plant, signals)
+    if not scales:
+        dt, why = 1e-3, "1 ms: the plant has no time scale (static, no delay)"
+    else:
+        fast, what = scales[0]
+        dt, why = fast / STEPS_PER_SCALE, f"1/{STEPS_PER_SCALE} of {what}"
+    if sample_time is not None:
+        n = max(1, math.ceil(sample_time / dt - 1e-9))
+        dt, why = sample_time / n, why + f", as 1/{n} of the {sample_time:.3g} s sample time"
+    return dt, why
+
+
+def default_event_time(plant) -> float:
+    """When the default disturbance step comes: a round tenth of :func:`response_time` (a
+    power of ten), 1 s for a plant without one.  The response from rest does not depend on it.
+
+    Parameters
+    ----------
+    plant : DelayPlant
+        The nominal plant.
+
+    Returns
+    -------
+    float
+        Seconds.
+    """
+    slow = response_time(plant)
+    return 10.0 ** math.floor(math.log10(slow / 10.0)) if slow > 0 else 1.0

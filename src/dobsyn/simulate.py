@@ -54,7 +54,13 @@ from .scenario import Scenario, evaluate
 __all__ = ["SimulationResult", "MonteCarloResult", "monte_carlo", "simulate_batch",
            "simulate", "worst_iae", "run_simulation", "family_run_params", "run_metrics",
            "metrics_summary", "metric_records", "member_noise", "METRIC_KEYS", "Accuracy",
-           "estimate_error", "accurate_scenario", "MAX_HALVINGS"]
+           "estimate_error", "accurate_scenario", "MAX_HALVINGS", "MEMORY_SHARE",
+           "memory_budget", "trajectory_bytes", "members_per_run", "decimated"]
+
+#: most of the machine's memory the trajectories of one run may hold
+MEMORY_SHARE = 0.25
+#: samples a trajectory kept for figures is thinned to (:func:`decimated`)
+FIGURE_POINTS = 5000
 
 #: the per-run metrics, in the order of the compiled metrics kernel's columns
 METRIC_KEYS = ("iae", "ise", "peak", "settling_time", "u_rms", "u_peak", "stable")
@@ -728,6 +734,91 @@ def target_response(filters: LoopFilters, nominal: DelayPlant, sc: Scenario) -> 
     return _simulate_chunk([nominal], filters, quiet)[0][0]
 
 
+def memory_budget() -> int:
+    """:data:`MEMORY_SHARE` of this machine's physical memory, in bytes.
+
+    Returns
+    -------
+    int
+        Bytes.
+    """
+    try:
+        total = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):   # no sysconf: assume 8 GiB
+        total = 8 << 30
+    return int(MEMORY_SHARE * total)
+
+
+def trajectory_bytes(members: int, sc: Scenario) -> int:
+    """What the trajectories of ``members`` runs of ``sc`` hold: ``y`` and ``u`` (and the
+    noise samples, when there is noise) in float64 over ``sc.steps + 1`` samples.
+
+    Parameters
+    ----------
+    members : int
+        Runs.
+    sc : Scenario
+        Horizon, step and noise.
+
+    Returns
+    -------
+    int
+        Bytes.
+    """
+    return members * (sc.steps + 1) * 8 * (3 if sc.noise_std > 0 else 2)
+
+
+def _require_memory(members: int, sc: Scenario) -> None:
+    """Refuse, before allocating, a run whose trajectories exceed :func:`memory_budget`."""
+    need, budget = trajectory_bytes(members, sc), memory_budget()
+    if need > budget:
+        raise InputError("simulation", f"{members} members x {sc.steps + 1} steps need "
+                         f"{need / 2 ** 30:.1f} GiB of trajectories, over the "
+                         f"{budget / 2 ** 30:.1f} GiB budget ({MEMORY_SHARE:.0%} of this "
+                         "machine's memory): fewer samples, a larger dt or a shorter t_final "
+                         "(dobsyn simulate without --save-trajectories keeps metrics only)")
+
+
+def members_per_run(sc: Scenario) -> int:
+    """How many members one run of ``sc`` may hold within a quarter of the memory budget (a
+    metrics-only caller runs its members in groups of this size).
+
+    Parameters
+    ----------
+    sc : Scenario
+        Horizon, step and noise.
+
+    Returns
+    -------
+    int
+        Members, at least 1.
+    """
+    return max(1, memory_budget() // (4 * trajectory_bytes(1, sc)))
+
+
+def decimated(res: SimulationResult, points: int = FIGURE_POINTS) -> SimulationResult:
+    """``res`` with its trajectories thinned to at most about ``points`` samples (metrics,
+    computed on the full run, unchanged): what a figure needs of a long run.
+
+    Parameters
+    ----------
+    res : SimulationResult
+        A simulation.
+    points : int, optional
+        Samples kept.
+
+    Returns
+    -------
+    SimulationResult
+        The same result, every k-th sample of ``t``, ``y``, ``u`` and ``y_target``.
+    """
+    k = -(-res.t.size // points)
+    if k <= 1:
+        return res
+    return dataclasses.replace(res, t=res.t[::k], y=res.y[:, ::k], u=res.u[:, ::k],
+                               y_target=res.y_target[::k])
+
+
 def simulate_batch(filters: LoopFilters, nominal: DelayPlant, plants: Sequence[DelayPlant],
                    scenario: Scenario, params: Sequence[Mapping[str, float]] | None = None,
                    executor: Executor | None = None, chunk: int = 1000,
@@ -767,6 +858,7 @@ def simulate_batch(filters: LoopFilters, nominal: DelayPlant, plants: Sequence[D
     """
     sc = scenario
     S = len(plants)
+    _require_memory(S, sc)
     slices = [slice(i, min(i + chunk, S)) for i in range(0, S, chunk)]
     with progress_bar(S, "simulate", progress, unit="plant") as bar:
         if executor is None:
@@ -1008,8 +1100,9 @@ def worst_iae(filters: LoopFilters, nominal: DelayPlant, members: Sequence[Delay
     float
         ``max_p IAE_p``, inf when any run is not finite.
     """
-    r = simulate_batch(filters, nominal, members, scenario)
-    iae = r.metrics["iae"]
+    n = members_per_run(scenario)   # metrics only: a long run in groups that fit
+    iae = np.concatenate([simulate_batch(filters, nominal, members[i:i + n], scenario)
+                          .metrics["iae"] for i in range(0, len(members), n)])
     return float(np.max(iae)) if np.all(np.isfinite(iae)) else float("inf")
 
 
@@ -1107,6 +1200,7 @@ def monte_carlo(filters: LoopFilters, spec, samples: int | None = None, seed: in
     target = target_response(filters, fam.nominal, sc)
     out = np.empty((S, len(METRIC_KEYS)))
     values = np.empty((S, len(names)))
+    chunk = min(chunk, members_per_run(sc))   # a chunk's trajectories within the budget
     slices = [slice(i, min(i + chunk, S)) for i in range(0, S, chunk)]
     task = lambda s: (fam, prefix, s.start, s.stop, draw_seed, names, filters, sc, target)
     with progress_bar(S, "Monte Carlo", progress, unit="plant") as bar:

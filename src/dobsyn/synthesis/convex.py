@@ -216,13 +216,16 @@ class _Problem:
             self.add_points([wb])   # the bandwidth edge itself is constrained
         o, w = self.opts, self.w
         n = o.basis_size
-        phi = laguerre_freqresp(n, self.p, w)
+        # columns of unit DC gain (p/(s + p) ((s - p)/(s + p))^k): the coefficients do not
+        # scale with sqrt(p), so the programme is as well conditioned in hours as in ms
+        unit = np.concatenate([[1.0], np.full(n, np.sqrt(self.p / 2))])
+        phi = laguerre_freqresp(n, self.p, w) * unit
         ag = tf_freqresp(self.plant.allpass, w) * tf_freqresp(self.rolloff, w)
         qm = ag[:, None] * phi                          # Q(jw) = qm @ c
         qpm = tf_freqresp(self.gp, w)[:, None] * phi    # Q Pn^-1 (jw) = qpm @ c
         delay = np.exp(-1j * w * self.plant.delay)
         c = cp.Variable(n + 1)
-        cons = [laguerre_freqresp(n, self.p, np.array([0.0]))[0].real @ c == 1.0]
+        cons = [(laguerre_freqresp(n, self.p, np.array([0.0]))[0].real * unit) @ c == 1.0]
 
         def mag_le(mat, bound, offset=None):
             """|offset + mat c| <= bound, elementwise, as second-order cones."""
@@ -242,10 +245,11 @@ class _Problem:
         if o.objective == "iae":
             cons.append(mag_le(sens, np.full(w.size, o.ms * self.scale_sens), one))
             t, y0, basis = self.time_basis()
-            obj = cp.norm1(y0 - basis @ c) * (t[1] - t[0])
+            # the mean |y| on the grid (IAE / horizon): the same figure in any time unit
+            obj = cp.norm1(y0 - (basis * unit) @ c) / t.size
         elif o.objective == "ise":
             for wi in o.disturbance_frequencies:
-                row = laguerre_freqresp(n, self.p, np.array([wi]))[0]
+                row = laguerre_freqresp(n, self.p, np.array([wi]))[0] * unit
                 val = (tf_freqresp(self.plant.allpass, np.array([wi]))[0]
                        * tf_freqresp(self.rolloff, np.array([wi]))[0] * np.exp(-1j * wi * self.plant.delay))
                 cons += [(val * row).real @ c == 1.0, (val * row).imag @ c == 0.0]
@@ -281,7 +285,9 @@ class _Problem:
         value = float(obj.value) if not feasibility or o.objective != "bandwidth" else 0.0
         if o.objective == "ise":
             value = value ** 2
-        return np.asarray(c.value, float), value
+        elif o.objective == "iae":
+            value *= t.size * (t[1] - t[0])
+        return np.asarray(c.value, float) * unit, value
 
     def time_basis(self):
         """``(t, y0, B)`` with the nominal disturbance response ``y = y0 - B c`` on a grid of
@@ -355,7 +361,12 @@ def _lsim(sys: control.TransferFunction, u: np.ndarray, t: np.ndarray) -> np.nda
     num, den = np.trim_zeros(sys.num[0][0], "f"), np.trim_zeros(sys.den[0][0], "f")
     if den.size == 1:
         return u * num[-1] / den[0] if num.size == 1 else u * 0.0
-    return scipy.signal.lsim((num, den), u, t)[1]
+    # in the time unit h of the grid, G(s'/h): a companion realisation of coefficients that
+    # span p^n (poles of 1e-5 rad/s in a plant written in seconds) overflows in the exponential
+    h = t[1] - t[0]
+    scale = lambda c: c * h ** -np.arange(c.size - 1, -1, -1, dtype=float)
+    num, den = scale(num), scale(den)
+    return scipy.signal.lsim((num / den[0], den / den[0]), u, t / h)[1]
 
 
 def _shift(sig: np.ndarray, t: np.ndarray, tau: float) -> np.ndarray:
@@ -390,13 +401,18 @@ def _reduce(prob: _Problem, c: np.ndarray, wb, w_dense, env_dense):
     elif o.objective == "iae":
         iae_full = prob.nominal_iae(prob.qfilter(r_full))
     last_bad: tuple = ([], np.ones(3))
+    # reduced in the time unit 1/p, R(p s') = C (s' - A/p)^-1 B/p + D, and scaled back: the
+    # truncation then does not depend on the units the plant is written in
+    p = prob.p
+    r_unit = control.ss(r_full.A / p, r_full.B / p, r_full.C, r_full.D)
     for n in range(1, min(max(order_limit(o.max_order) - fixed, 1), r_full.nstates) + 1):
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                r = control.balred(r_full, n, method="matchdc") if n < r_full.nstates else r_full
+                r = control.balred(r_unit, n, method="matchdc") if n < r_full.nstates else r_unit
         except Exception:
             continue
+        r = control.ss(r.A * p, r.B * p, r.C, r.D)
         dc = float(np.real(control.dcgain(r)))
         if dc == 0 or not np.all(np.linalg.eigvals(r.A).real < 0):
             continue

@@ -228,8 +228,10 @@ def fsp_filter(plant: DelayPlant, t0: float, tf: float) -> FspResult | None:
     tau_i = min(r["tau1"], 4 * (t0 + theta0))
     d = plant.den
     # a PI zero placed on a pole of P0 is cancelled by construction: (tau_I s + 1) | D
-    quot, rem = np.polydiv(d, [tau_i, 1.0])
-    if np.max(np.abs(rem)) <= 1e-9 * np.max(np.abs(d)):
+    quot, _ = np.polydiv(d, [tau_i, 1.0])
+    # D(-1/tau_I) against the size of its terms there: a test in no particular time unit
+    z = -1.0 / tau_i
+    if abs(np.polyval(d, z)) <= 1e-9 * np.polyval(np.abs(d), abs(z)):
         g, d_c = np.array([1.0]), quot
     else:
         g, d_c = np.array([tau_i, 1.0]), d
