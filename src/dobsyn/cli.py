@@ -235,12 +235,21 @@ def _fmt(x) -> str:
 
 def _cmd_export(args) -> int:
     """Discretise a certified design at --ts, verify the sampled loop, write the filter."""
-    from .digital import DiscreteDOB
+    from .config import load_design_document
+    from .digital import DiscreteDOB, largest_sample_time
     from .export import write_export
 
     path = Path(args.design)
-    dob = DiscreteDOB.from_file(path / "design.json" if path.is_dir() else path, args.ts,
-                                args.u_min, args.u_max)
+    path = path / "design.json" if path.is_dir() else path
+    make = lambda ts: DiscreteDOB.from_file(path, ts, args.u_min, args.u_max)
+    if args.ts is None:
+        doc, spec = load_design_document(path)
+        bw = doc.get("performance", {}).get("disturbance_bandwidth")
+        dob, statement = largest_sample_time(make, spec.family().nominal,
+                                             bw if isinstance(bw, float) else None)
+        print(statement)
+    else:
+        dob = make(args.ts)
     print(dob.certificates.summary())
     for f in write_export(dob, args.out, args.format):
         print(f"wrote {f}")
@@ -326,7 +335,8 @@ def _parser() -> argparse.ArgumentParser:
     x = sub.add_parser("export", help="discretise a design at sample time TS, certify the sampled "
                        "loop, write DIR/dob.json (and dob.h, dob.c)")
     x.add_argument("design", help="design.json written by 'dobsyn design' (or its folder)")
-    x.add_argument("--ts", type=float, required=True, help="sample time, s")
+    x.add_argument("--ts", type=float, help="sample time, s (default: the largest of the "
+                   "1-2-5 series that keeps every sampled-loop certificate, proposed and said)")
     x.add_argument("--out", default="out", help="output folder (default: out)")
     x.add_argument("--format", choices=("c", "json"), default="c",
                    help="c: dob.h, dob.c and dob.json (default); json: dob.json only")

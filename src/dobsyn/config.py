@@ -526,10 +526,24 @@ def _time_defaults(spec: Spec, given) -> Spec:
     return dataclasses.replace(spec, simulation=sc)
 
 
+SCALE_SPAN = 1e10   #: most the fastest and slowest rates of one plant may be apart
+
+
 def _checked(spec: Spec) -> Spec:
-    """Build the nominal plant and every corner of the family (validates both)."""
+    """Build the nominal plant and every corner of the family (validates both), and refuse a
+    nominal plant whose rates (its poles, zeros and 1/delay) span more than
+    :data:`SCALE_SPAN`: in double precision the roots of its polynomials, the grids and the
+    exponentials of one step cannot hold both ends."""
     fam = spec.family()
     fam.members(fam.corner_params())
+    p = fam.nominal
+    rates = [abs(r) for r in np.concatenate([p.poles, p.zeros]) if abs(r) > 0]
+    rates += [] if p.delay_free else [1.0 / p.delay]
+    if rates and max(rates) > SCALE_SPAN * min(rates):
+        raise InputError("plant", f"its time scales run from {1 / max(rates):.3g} s to "
+                         f"{1 / min(rates):.3g} s, more than {SCALE_SPAN:.0e} apart: no step and "
+                         "no frequency grid holds both in double precision; leave out the fast "
+                         "dynamics (a static gain at the plant's time scale) or the slow ones")
     return spec
 
 

@@ -744,7 +744,12 @@ def _best(spec: Spec, plant: DelayPlant, w_t, fitted_on, members, tick=lambda wh
     """
     d = spec.design
     sc = objective_scenario(spec)
-    cost = lambda qf: worst_iae(qf, plant, fitted_on, sc)
+    seen: dict[int, tuple] = {}   # id(Q) -> (Q, its cost): each candidate simulated once
+
+    def cost(qf) -> float:
+        if id(qf) not in seen:
+            seen[id(qf)] = (qf, worst_iae(qf, plant, fitted_on, sc))
+        return seen[id(qf)][1]
     cands: list[tuple[str, object, float, str]] = []
 
     def admissible(qf) -> tuple[bool, dict]:

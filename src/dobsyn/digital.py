@@ -41,6 +41,7 @@ docs/method.md Eq. (5) (nominally ``M = 1 + Q' Delta``), and every certificate o
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from dataclasses import asdict, dataclass
@@ -54,8 +55,8 @@ import scipy.signal
 
 from . import __version__
 from .lti import (CRITICAL_DISTANCE, cascade, characteristic_band, discretize_zoh_split,
-                  first_crossing, frequency_grid, refined_max, series_realization, split_delay,
-                  ss_realization, winding_number)
+                  first_crossing, frequency_grid, in_time_unit, refined_max, series_realization,
+                  split_delay, ss_realization, winding_number)
 from .config import load_design_document, spec_fingerprint, verification_members
 from .errors import InfeasibleError, InputError
 from .files import jsonable
@@ -65,7 +66,11 @@ from .options import BANDWIDTH_LEVEL, LIMIT_TOL
 from .plant import DelayPlant, conjugate_closed
 
 __all__ = ["DiscreteFilters", "DiscreteDOB", "SampledCertificates", "discretize",
-           "residualise_fast_modes", "zoh_freqresp", "zoh_sampler", "certify_sampled", "dob_bandwidth"]
+           "residualise_fast_modes", "zoh_freqresp", "zoh_sampler", "certify_sampled",
+           "dob_bandwidth", "largest_sample_time", "TS_SERIES", "TS_DECADES"]
+
+TS_SERIES = (5.0, 2.0, 1.0)   #: the sample times proposed, x 10^k: what a controller offers
+TS_DECADES = 5               #: decades below the representable limit searched
 
 #: largest relative deviation of the second-order sections from the exact discretisation
 #: that a deployed filter may have (checked on the frequency grid)
@@ -217,8 +222,9 @@ def zoh_sampler(plant: DelayPlant, ts: float):
     callable
         ``w -> Pd(e^{jw Ts})``.
     """
-    a, b, c, d = ss_realization(plant.tf)
-    phi, ga, gb, m, f = _zoh_parts(a, b, ts, plant.delay)
+    h = _time_unit([plant.tf])   # in the plant's own time unit, as discretize
+    a, b, c, d = ss_realization(in_time_unit(plant.tf, h))
+    phi, ga, gb, m, f = _zoh_parts(a, b, ts / h, plant.delay / h)
 
     def resp(w):
         z = np.exp(1j * np.asarray(w, float) * ts)
@@ -341,6 +347,43 @@ def discretize(filters: LoopFilters, ts: float) -> DiscreteFilters:
     Franklin, Powell and Workman (1998), chapter 6; docs/method.md section 10.
     """
     ts = _sample_time(ts)
+    # in the filters' own time unit h (a filter of 1e4 rad/s sampled at 10 us is the same
+    # problem as one of 1 rad/s at 0.1 s): the z-domain filters are the same, and the
+    # companion forms, exponentials and invariant zeros are computed on coefficients near 1
+    h = _time_unit(filters)
+    df = _discretize_unit(_in_unit(filters, h), ts / h)
+    return dataclasses.replace(df, ts=ts, prewarp=df.prewarp and df.prewarp / h,
+                               removed_modes=tuple(np.asarray(df.removed_modes) / h),
+                               continuous=_in_unit(df.continuous, 1.0 / h))
+
+
+def _time_unit(filters) -> float:
+    """1 / the geometric mean of the pole magnitudes of ``filters`` (LoopFilters or a
+    sequence of transfer functions); 1 s when they have none."""
+    if isinstance(filters, LoopFilters):
+        filters = filters.q_factors + filters.q_over_pn_factors
+    poles = np.concatenate([np.atleast_1d(f.poles()) for f in filters] + [np.zeros(0)])
+    mags = np.abs(poles[np.abs(poles) > 0])
+    return float(np.exp(-np.mean(np.log(mags)))) if mags.size else 1.0
+
+
+def _in_unit(filters: LoopFilters, h: float) -> LoopFilters:
+    """``filters`` with time in units of h (:func:`~dobsyn.lti.in_time_unit`); a factor Q and
+    Q Pn^-1 share stays shared (the residualisation of R tells them apart by identity)."""
+    done: dict = {}
+
+    def unit(f):
+        if id(f) not in done:
+            done[id(f)] = in_time_unit(f, h)
+        return done[id(f)]
+    return LoopFilters(tuple(map(unit, filters.q_factors)),
+                       tuple(map(unit, filters.q_over_pn_factors)),
+                       filters.prefilter, filters.delay / h)
+
+
+def _discretize_unit(filters: LoopFilters, ts: float) -> DiscreteFilters:
+    """:func:`discretize` of filters written in their own time unit (:func:`_time_unit`),
+    ``ts`` in that unit."""
     wn = math.pi / ts
     removed: list = []
     swap = {}
@@ -659,3 +702,53 @@ def _check_representable(ts: float, plant: DelayPlant, bandwidth: float | None) 
     if bandwidth is not None and bandwidth >= wn:
         raise InputError("ts", f"{ts:g} s is too long: its Nyquist frequency {wn:.4g} rad/s is "
                          f"below the DOB bandwidth {bandwidth:.4g} rad/s")
+
+
+def largest_sample_time(make, plant: DelayPlant, bandwidth: float | None):
+    """The largest sample time of the 1-2-5 series (:data:`TS_SERIES` x 10^k) that keeps
+    every sampled-loop certificate, tried downward from the representable limit (the
+    Nyquist frequency above the RHP zeros and the DOB bandwidth, :func:`_check_representable`)
+    for :data:`TS_DECADES` decades.  The certificates need not fail monotonically with Ts, so
+    the first that passes from above is taken, never one interpolated between tries.
+
+    Parameters
+    ----------
+    make : callable
+        ``ts -> DiscreteDOB``, certified (raises InfeasibleError when the sampled loop fails,
+        InputError when ts cannot represent the design).
+    plant : DelayPlant
+        The nominal plant (its RHP zeros).
+    bandwidth : float or None
+        The continuous design's disturbance bandwidth, rad/s.
+
+    Returns
+    -------
+    dob : DiscreteDOB
+        The filter at the proposed sample time.
+    statement : str
+        The proposal in words, with the next larger try and why it failed.
+
+    Raises
+    ------
+    InfeasibleError
+        When no sample time in the searched decades keeps the certificates.
+    """
+    rates = [float(np.max(np.abs(plant.rhp_zeros)))] if plant.rhp_zeros.size else []
+    rates += [bandwidth] if bandwidth else []
+    limit = math.pi / max(rates or [plant.fastest_scale])
+    k = math.floor(math.log10(limit))
+    tries = [m * 10.0 ** (k - j) for j in range(TS_DECADES + 1) for m in TS_SERIES]
+    why = None
+    for ts in (t for t in tries if t < limit):
+        try:
+            dob = make(ts)
+        except (InfeasibleError, InputError) as e:
+            why = (ts, str(e).split(": ", 1)[-1])
+            continue
+        above = (f"; {why[0]:g} s fails ({why[1]})" if why else "")
+        return dob, (f"Ts = {ts:g} s proposed: the largest of the 1-2-5 series below the "
+                     f"representable {limit:.3g} s that keeps every sampled-loop certificate"
+                     + above)
+    raise InfeasibleError(f"no sample time from {limit:.3g} s down {TS_DECADES} decades keeps "
+                          "the sampled-loop certificates" + (f" ({why[1]})" if why else ""))
+

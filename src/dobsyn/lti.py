@@ -17,7 +17,7 @@ __all__ = ["tf_freqresp", "frequency_grid", "characteristic_band", "refined_max"
            "winding_number", "rolloff_filter", "ss_realization", "companion_realizations",
            "series_realization", "cascade",
            "expm_blocks", "discretize_foh", "discretize_zoh_split", "split_delay",
-           "block_diagonal", "CRITICAL_DISTANCE", "BLOCK_CONDMAX"]
+           "block_diagonal", "in_time_unit", "CRITICAL_DISTANCE", "BLOCK_CONDMAX"]
 
 #: ``min_w |M(jw)|`` at or below which a loop counts as touching the critical point
 #: (:func:`winding_number`): not certified stable, whatever the winding
@@ -249,6 +249,38 @@ def rolloff_filter(eps: float, rho: int) -> control.TransferFunction:
     for _ in range(rho):
         den = np.polymul(den, [eps, 1.0])
     return control.tf([1.0], den)
+
+
+def in_time_unit(sys: control.TransferFunction, h: float) -> control.TransferFunction:
+    """``G(s'/h)``: the same filter with time measured in units of ``h`` seconds (``s' = h
+    s``), denominator monic.  Coefficient k of ``s^n`` becomes ``c_k h^{-n}``, so a filter
+    with poles near ``1/h`` gets coefficients near 1: what a companion realisation, its
+    exponential or its invariant zeros need when the plant is written in hours or in
+    microseconds (coefficients spanning ``p^n`` overflow or lose the small roots).
+
+    Parameters
+    ----------
+    sys : control.TransferFunction
+        A SISO filter in seconds.
+    h : float
+        The time unit, s.
+
+    Returns
+    -------
+    control.TransferFunction
+        ``G(s'/h)``: the response at ``w' = w h`` equals ``G(jw)``.
+
+    Examples
+    --------
+    >>> import control
+    >>> g = in_time_unit(control.tf([1.0], [3600.0, 1.0]), 3600.0)
+    >>> [float(x) for x in g.num[0][0]], [float(x) for x in g.den[0][0]]
+    ([1.0], [1.0, 1.0])
+    """
+    num, den = np.trim_zeros(sys.num[0][0], "f"), np.trim_zeros(sys.den[0][0], "f")
+    scale = lambda c: c * float(h) ** -np.arange(c.size - 1, -1, -1, dtype=float)
+    num, den = scale(np.asarray(num, float)), scale(np.asarray(den, float))
+    return control.tf(num / den[0], den / den[0])
 
 
 def ss_realization(sys) -> tuple[np.ndarray, ...]:

@@ -19,12 +19,42 @@ import numpy as np
 
 from .errors import InputError
 
-__all__ = ["DelayPlant", "allpass", "poly_from_roots", "conjugate_closed"]
+__all__ = ["DelayPlant", "allpass", "poly_from_roots", "conjugate_closed", "modes",
+           "REAL_ROOT"]
 
 #: Roots with |Re| below this (relative to 1 + |root|) count as on the imaginary axis.
 AXIS_TOL = 1e-9
 #: A delay below this fraction of the fastest time constant counts as none.
 DELAY_FREE = 1e-6
+#: A root with |Im| below this fraction of |root| is real: a repeated real root comes out of
+#: the root finder split by eps^(1/k) into a near pair (6e-6 for a triple root)
+REAL_ROOT = 1e-4
+
+
+def modes(roots: np.ndarray) -> np.ndarray:
+    """The real roots (near pairs of a repeated real root counted as real, by their real
+    parts) and one root of each complex pair: a plant's modes, from its poles.
+
+    Parameters
+    ----------
+    roots : numpy.ndarray
+        Roots closed under conjugation.
+
+    Returns
+    -------
+    numpy.ndarray
+        Real roots as real numbers, complex ones with positive imaginary part.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> np.round(modes(np.roots([1.0, 3.0, 3.0, 1.0])), 4).tolist()   # (s + 1)^3
+    [(-1+0j), (-1+0j), (-1+0j)]
+    """
+    roots = np.asarray(roots, complex)
+    real = np.abs(roots.imag) <= REAL_ROOT * np.abs(roots)
+    return np.concatenate([np.sort(roots[real].real).astype(complex),
+                           roots[~real & (roots.imag > 0)]])
 
 
 def poly_from_roots(roots: np.ndarray) -> np.ndarray:

@@ -12,6 +12,8 @@ from typing import Sequence
 
 import numpy as np
 
+from .plant import modes
+
 __all__ = ["Signal", "Scenario", "evaluate", "settled_horizon", "response_time", "time_scales",
            "default_step", "default_event_time", "SETTLE", "STEPS_PER_SCALE", "RESOLVED",
            "DEFAULT_TOLERANCE", "STEP_BUDGET"]
@@ -108,10 +110,11 @@ class Scenario:
 
 
 def response_time(plant) -> float:
-    """``tau + sum_i 1/|Re p_i|``: the delay plus the decay time constants of the poles, the
-    time the plant takes to respond (a chain of n lags takes the sum of their time
-    constants, its mean residence time; a lightly damped pair counts its envelope's
-    ``1/(zeta w_n)`` twice); 0 for a static, delay-free plant.
+    """``tau + sum_k 1/|Re p_k|`` over the real poles and one pole of each complex pair: the
+    delay plus the decay time constants of the modes, the time the plant takes to respond (a
+    chain of n lags takes the sum of their time constants, its mean residence time; a
+    lightly damped pair's envelope decays as ``e^{-zeta w_n t}``); 0 for a static,
+    delay-free plant (docs/method.md Eq. 23).
 
     Parameters
     ----------
@@ -123,8 +126,7 @@ def response_time(plant) -> float:
     float
         Seconds.
     """
-    return plant.delay + float(np.sum(1.0 / np.abs(plant.poles.real))) if plant.order else \
-        plant.delay
+    return plant.delay + float(np.sum(1.0 / np.abs(modes(plant.poles).real)))
 
 
 def settled_horizon(plant, signals: Sequence[Signal], at_least: float) -> float:
@@ -153,8 +155,9 @@ def settled_horizon(plant, signals: Sequence[Signal], at_least: float) -> float:
 def time_scales(plant, signals: Sequence[Signal] = ()) -> list[tuple[float, str]]:
     """The time scales a run must resolve: the dead time (unless numerically none), the time
     constants ``1/|p|`` of the poles and ``1/|z|`` of the zeros, ``1/w`` of each sine signal;
-    those below :data:`RESOLVED` x :func:`response_time` are dropped (a pole a thousand times
-    faster than the plant's response is integrated exactly and leaves no trace at dt).
+    those but the delay below :data:`RESOLVED` x :func:`response_time` are dropped (a pole a
+    thousand times faster than the plant's response is integrated exactly and leaves no
+    trace at dt).
 
     Parameters
     ----------
@@ -168,23 +171,23 @@ def time_scales(plant, signals: Sequence[Signal] = ()) -> list[tuple[float, str]
     list of (float, str)
         Seconds and what each is, fastest first.
     """
-    out = [] if plant.delay_free else [(plant.delay, f"the {plant.delay:.3g} s dead time")]
-    out += [(1.0 / abs(p), f"the time constant 1/|p| = {1.0 / abs(p):.3g} s")
-            for p in plant.poles if abs(p) > 0]
+    delay = [] if plant.delay_free else [(plant.delay, f"the {plant.delay:.3g} s dead time")]
+    out = [(1.0 / abs(p), f"the time constant 1/|p| = {1.0 / abs(p):.3g} s")
+           for p in plant.poles if abs(p) > 0]
     out += [(1.0 / abs(z), f"the zero's 1/|z| = {1.0 / abs(z):.3g} s")
             for z in plant.zeros if abs(z) > 0]
     out += [(1.0 / s.frequency, f"the {s.frequency:.3g} rad/s sine's 1/w")
             for s in signals if s.type == "sine" and s.frequency > 0]
     floor = RESOLVED * response_time(plant)
-    return sorted(x for x in out if x[0] >= floor)
+    return sorted(delay + [x for x in out if x[0] >= floor])   # the delay always counts
 
 
 def default_step(plant, signals: Sequence[Signal] = (), sample_time: float | None = None
                  ) -> tuple[float, str]:
     """The step of a run when none is given: the fastest of :func:`time_scales` over
     :data:`STEPS_PER_SCALE`, then the largest whole fraction of the sample time at or below it
-    (a digital DOB's sample time must be a whole number of steps).  Its accuracy is checked
-    after the design by step doubling (docs/method.md Eq. 22).
+    (a digital DOB's sample time must be a whole number of steps), docs/method.md Eq. 24.
+    Its accuracy is checked after the design by step doubling (docs/method.md Eq. 22).
 
     Parameters
     ----------

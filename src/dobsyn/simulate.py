@@ -730,6 +730,8 @@ def target_response(filters: LoopFilters, nominal: DelayPlant, sc: Scenario) -> 
     For a DOB nominally ``M = 1`` and this is ``Pn e^{-taun s} F r = A f e^{-taun s} r``;
     for a feedback controller it is ``T r``.  Simulated by the same engine.
     """
+    if not sc.reference:   # a loop at rest stays at rest: nothing to simulate
+        return np.zeros(sc.steps + 1)
     quiet = dataclasses.replace(sc, disturbance=(), noise_std=0.0)
     return _simulate_chunk([nominal], filters, quiet)[0][0]
 

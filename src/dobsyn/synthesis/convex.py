@@ -45,7 +45,8 @@ import scipy.signal
 
 from ..errors import InfeasibleError
 from ..loop import QFilter
-from ..lti import characteristic_band, frequency_grid, hinf_norm, rolloff_filter, tf_freqresp
+from ..lti import (characteristic_band, frequency_grid, hinf_norm, in_time_unit, rolloff_filter,
+                   tf_freqresp)
 from ..plant import DelayPlant
 from ..options import BANDWIDTH_LEVEL, LIMIT_TOL, DesignSpec
 from ..scenario import Scenario, evaluate
@@ -361,12 +362,9 @@ def _lsim(sys: control.TransferFunction, u: np.ndarray, t: np.ndarray) -> np.nda
     num, den = np.trim_zeros(sys.num[0][0], "f"), np.trim_zeros(sys.den[0][0], "f")
     if den.size == 1:
         return u * num[-1] / den[0] if num.size == 1 else u * 0.0
-    # in the time unit h of the grid, G(s'/h): a companion realisation of coefficients that
-    # span p^n (poles of 1e-5 rad/s in a plant written in seconds) overflows in the exponential
-    h = t[1] - t[0]
-    scale = lambda c: c * h ** -np.arange(c.size - 1, -1, -1, dtype=float)
-    num, den = scale(num), scale(den)
-    return scipy.signal.lsim((num / den[0], den / den[0]), u, t / h)[1]
+    h = t[1] - t[0]   # in the grid's time unit (lti.in_time_unit)
+    g = in_time_unit(sys, h)
+    return scipy.signal.lsim((g.num[0][0], g.den[0][0]), u, t / h)[1]
 
 
 def _shift(sig: np.ndarray, t: np.ndarray, tau: float) -> np.ndarray:

@@ -15,7 +15,7 @@ import numpy as np
 
 from ..loop import QFilter
 from ..lti import rolloff_filter
-from ..plant import DelayPlant
+from ..plant import DelayPlant, modes
 
 __all__ = ["half_rule", "FspResult", "fsp_filter", "best_fsp", "optimise", "FSP_START_GRID",
            "OPTIMISER_ITERATIONS", "OPTIMISER_RESTARTS", "RESTART_GAIN"]
@@ -241,7 +241,7 @@ def fsp_filter(plant: DelayPlant, t0: float, tf: float) -> FspResult | None:
     t_num = kc * np.polymul(g, plant.num)          # C P0/(1 + C P0) = t_num/den
     s_num = kc * np.polymul([tau_i, 1.0], d_c)     # C/(1 + C P0) = s_num/den
     beta = 0.0
-    real = [x.real for x in plant.poles if abs(x.imag) <= 1e-9 * abs(x)]
+    real = [x.real for x in modes(plant.poles) if x.imag == 0]
     if real and plant.delay > 0:
         p = max(real)   # the slowest real pole
         fr_p = np.exp(plant.delay * p) * np.polyval(den, p) / np.polyval(t_num, p)

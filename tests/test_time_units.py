@@ -1,0 +1,175 @@
+"""Any time unit, either sign (issue 25): the design problem is invariant under P(s) -> P(a s)
+(Q(s) -> Q(a s), bandwidth / a, IAE x a) and under P -> -P, and dobsyn must be too, at
+defaults (a configuration with only [plant]).  Every design is also checked by the test's own
+frequency responses (tests/reference.py) on its scaled family."""
+
+import json
+
+import numpy as np
+import pytest
+
+import dobsyn
+from dobsyn.cli import main
+
+from plant_classes import nominal_toml
+from reference import verify
+
+SCALES = (1e-4, 1e-2, 1.0, 1e2, 1e4)
+
+#: (num, den, delay) in seconds: an inverse-response process (the convex optimum wins), a
+#: delay-dominant second-order lag (the filtered Smith predictor wins), a lightly damped mode
+PLANTS = {
+    "nmp_delay": ([-0.5, 1.0], np.polymul([1.0, 1.0], [2.0, 1.0]), 0.3),
+    "sopdt": ([1.0], [0.01, 0.2, 1.0], 1.0),
+    "damped": ([25.0], np.polymul([0.5, 1.0], [1.0, 2 * 0.05 * 5.0, 25.0]), 0.2),
+}
+
+
+def scaled(num, den, delay, a):
+    """P(s/a) e^{-a tau s}: the same plant with every time multiplied by a (hand-written)."""
+    sc = lambda c: [float(x) * a ** (len(c) - 1 - i) for i, x in enumerate(c)]
+    return sc(num), sc(den), delay * a
+
+
+def family(num, den, delay):
+    """The assumed +-10 % gain and +-10 % delay, corners and centre, by hand."""
+    return [(k * np.asarray(num), den, delay * e) for k in (0.9, 1.0, 1.1) for e in (0.9, 1.1)]
+
+
+def _design(tmp_path, num, den, delay, name):
+    cfg = tmp_path / f"{name}.toml"
+    cfg.write_text(nominal_toml(num, den, delay))
+    out = tmp_path / name
+    assert main(["design", str(cfg), "--out", str(out)]) == 0
+    return json.loads((out / "design.json").read_text()), cfg, out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name, scales", [("sopdt", SCALES), ("nmp_delay", SCALES[::2]),
+                                          ("damped", SCALES[::2])])
+def test_a_change_of_time_unit_changes_nothing_but_the_unit(name, scales, tmp_path):
+    num, den, delay = PLANTS[name]
+    ref = None
+    for a in scales:
+        n, d, tau = scaled(num, den, delay, a)
+        doc, _, _ = _design(tmp_path, n, d, tau, f"a{a:g}")
+        verify(doc, family(n, d, tau), rs_target=0.8, noise_bound=20.0, n=20_000)
+        grid = doc["time_grid"]
+        assert grid["met"] and grid["dt"] < tau and grid["t_final"] / grid["dt"] <= 2e6, grid
+        sel = doc["synthesis"]["selection"]
+        got = (doc["synthesis"]["engine"], sel["objective_value"] / a,
+               doc["performance"]["disturbance_bandwidth"] * a, grid["dt"] / a)
+        ref = ref or got
+        assert got[0] == ref[0], (a, got, ref)
+        np.testing.assert_allclose(got[1:3], ref[1:3], rtol=0.02, err_msg=f"a = {a}")
+
+
+@pytest.mark.slow
+def test_compare_and_report_at_the_extreme_units_and_a_reverse_acting_plant(tmp_path):
+    """Microseconds and hours: compare (every baseline tuned) and the report run, every
+    method's worst IAE scales as a; -P in hours gives the same figures as P."""
+    num, den, delay = PLANTS["nmp_delay"]
+    rows = {}
+    for a, sign in ((1e-4, 1.0), (1e4, 1.0), (1e4, -1.0)):
+        n, d, tau = scaled(num, den, delay, a)
+        _, cfg, out = _design(tmp_path, sign * np.asarray(n), d, tau, f"a{a:g}{sign:+g}")
+        assert main(["compare", str(cfg), "--out", str(out), "--samples", "3",
+                     "--no-tradeoff", "--report"]) == 0
+        html = (out / "report.html").read_text()
+        assert 'id="verdict"' in html and "Certified" in html
+        methods = json.loads((out / "comparison.json").read_text())["methods"]
+        rows[a, sign] = {m["name"]: m["worst_iae"] / a for m in methods if m["worst_iae"]}
+    base = rows[1e-4, 1.0]
+    for key, r in rows.items():
+        for m in ("dobsyn", "pid", "fsp", "allpass_dob", "simc_pid"):
+            assert r[m] == pytest.approx(base[m], rel=0.02), (key, m)
+
+
+def test_a_thermal_process_in_seconds_designs_at_defaults(tmp_path):
+    """1/(3600 s + 1) e^{-600 s}: the 1 ms default step made the design objective hold 4e7
+    steps per member and be killed for memory; now the step follows the plant."""
+    doc, _, _ = _design(tmp_path, [1.0], [3600.0, 1.0], 600.0, "thermal")
+    g = doc["time_grid"]
+    assert g["dt"] == pytest.approx(6.0) and "600 s dead time" in g["dt_reason"]
+    assert g["t_final"] == pytest.approx(100.0 + 10 * 4200.0) and g["met"]
+    verify(doc, family([1.0], [3600.0, 1.0], 600.0), rs_target=0.8, noise_bound=20.0, n=20_000)
+
+
+def test_a_current_loop_runs_on_a_grid_finer_than_its_dead_time(tmp_path):
+    """1/(0.001 s + 1) e^{-0.0001 s}: the step is below the dead time and meets the error
+    tolerance by step doubling (halved for the design's fast Q, and said)."""
+    doc, _, out = _design(tmp_path, [1.0], [0.001, 1.0], 1e-4, "current")
+    g = doc["time_grid"]
+    assert g["dt"] <= 1e-6 and g["met"] and g["estimated_error"] <= g["tolerance"]
+    # read back, the design keeps the step it was made at
+    d = dobsyn.load_design(out / "design.json")
+    assert d.spec.simulation.dt == g["dt"]
+
+
+def test_time_scales_numbers_cannot_hold_are_refused(tmp_path, capsys):
+    """A pole at 1e9 rad/s beside one at 1e-6 rad/s: exit 2, one line naming the plant."""
+    cfg = tmp_path / "wide.toml"
+    cfg.write_text(nominal_toml([1.0], [1e-3, 1e6, 1.0], 100.0))
+    assert main(["design", str(cfg), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("dobsyn: plant:") and "apart" in err[0]
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_run_that_cannot_fit_in_memory_is_refused_before_allocating():
+    """Trajectories beyond a quarter of the machine's memory: exit 2 with the figure."""
+    from dobsyn.loop import LoopFilters
+    from dobsyn.simulate import memory_budget, simulate_batch, trajectory_bytes
+    spec = dobsyn.Spec.from_tf(__import__("control").tf([1.0], [1.0, 1.0]), 0.5)
+    sc = spec.simulation
+    members = int(memory_budget() // trajectory_bytes(1, sc)) + 1
+    plants = [spec.family().nominal] * members
+    with pytest.raises(dobsyn.InputError, match="GiB of trajectories, over the"):
+        simulate_batch(LoopFilters((), (), None, 0.5), plants[0], plants, sc)
+
+
+def test_export_proposes_a_sample_time_in_the_plant_s_own_unit(tmp_path, capsys):
+    """Without --ts the largest 1-2-5 sample time that keeps the sampled certificates is
+    proposed; in microseconds it is the same proposal x 1e-4 and the same z-domain sections
+    (the filters are discretised in their own time unit: in seconds the sections of a
+    1e4 rad/s filter at 10 us deviated 12 % from the exact discretisation)."""
+    num, den, delay = PLANTS["nmp_delay"]
+    docs = {}
+    for a in (1.0, 1e-4):
+        n, d, tau = scaled(num, den, delay, a)
+        _, _, out = _design(tmp_path, n, d, tau, f"x{a:g}")
+        capsys.readouterr()
+        assert main(["export", str(out), "--out", str(out / "fw")]) == 0
+        said = capsys.readouterr().out
+        assert "proposed: the largest of the 1-2-5 series" in said
+        docs[a] = json.loads((out / "fw" / "dob.json").read_text())
+    ts = {a: doc["ts"] for a, doc in docs.items()}
+    assert ts[1e-4] == pytest.approx(1e-4 * ts[1.0])
+    for path in ("q_path", "q_over_pn"):
+        np.testing.assert_allclose(docs[1e-4][path]["sos"], docs[1.0][path]["sos"], atol=1e-7)
+    assert docs[1e-4]["q_path"]["delay_samples"] == docs[1.0]["q_path"]["delay_samples"]
+
+
+def test_doctests_of_the_unit_helpers():
+    import doctest
+
+    import dobsyn.lti
+    import dobsyn.plant
+    for mod in (dobsyn.lti, dobsyn.plant):
+        res = doctest.testmod(mod)
+        assert res.attempted > 0 and res.failed == 0, mod.__name__
+
+
+@pytest.mark.parametrize("h", [1e-6, 3.0, 3600.0])
+def test_in_time_unit_keeps_the_response(h):
+    """G(s'/h) at w' = w h equals G(jw), by numpy's polyval on the original coefficients."""
+    import control
+
+    from dobsyn.lti import in_time_unit
+    num, den = [2.0, -0.5, 1.0], np.polymul([h, 1.0], [0.1 * h * h, 0.3 * h, 1.0])
+    g = in_time_unit(control.tf(num, den), h)
+    w = np.geomspace(1e-3, 1e3, 50) / h
+    want = np.polyval(num, 1j * w) / np.polyval(den, 1j * w)
+    got = np.polyval(g.num[0][0], 1j * w * h) / np.polyval(g.den[0][0], 1j * w * h)
+    np.testing.assert_allclose(got, want, rtol=1e-10)
+    assert g.den[0][0][0] == 1.0 and np.max(np.abs(g.den[0][0])) < 1e3
