@@ -35,7 +35,8 @@ def main(names):
         c = compare(d)
         t2 = time.perf_counter()
         row = next(m for m in c.methods if m.get("default"))
-        print(f" {name:8s}  {t1 - t0:6.1f} ({DESIGN_TARGET:.0f})        {t2 - t1:6.1f} ({COMPARE_TARGET:.0f})"
+        print(f" {name:8s}  {t1 - t0:6.1f} ({DESIGN_TARGET:.0f})        "
+              f"{t2 - t1:6.1f} ({COMPARE_TARGET:.0f})"
               f"          {(t2 - t1) / (t1 - t0):5.2f}x          {row['worst_iae']:.4g}")
 
 

@@ -35,9 +35,11 @@ def main():
     h = dobsyn.design(spec)
     th = time.perf_counter() - t0
     t0 = time.perf_counter()
-    c = dobsyn.design(dataclasses.replace(spec, design=dataclasses.replace(spec.design, engine="convex")))
+    convex = dataclasses.replace(spec.design, engine="convex")
+    c = dobsyn.design(dataclasses.replace(spec, design=convex))
     tc = time.perf_counter() - t0
-    print(f"whole design: H-infinity {th:.2f} s (bandwidth {h.certificates.disturbance_bandwidth:.3g} "
+    print(f"whole design: H-infinity {th:.2f} s "
+          f"(bandwidth {h.certificates.disturbance_bandwidth:.3g} "
           f"rad/s), convex {tc:.2f} s ({c.synthesis.solves} solves, bandwidth "
           f"{c.certificates.disturbance_bandwidth:.3g} rad/s); ratio {tc / th:.1f}x")
 

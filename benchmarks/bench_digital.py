@@ -88,7 +88,7 @@ def main():
     y = 0.01 * rng.standard_normal(args.samples)
     ur = np.full(args.samples, 0.1)
     t0 = time.perf_counter()
-    u_py = np.array([dob.step(a, b) for a, b in zip(y.tolist(), ur.tolist())])
+    u_py = np.array([dob.step(a, b) for a, b in zip(y.tolist(), ur.tolist(), strict=False)])
     t_py = (time.perf_counter() - t0) / args.samples
     dob.reset()
     t0 = time.perf_counter()
@@ -111,7 +111,7 @@ def main():
                         str(tmp / "dob.c")], check=True)
         ns = float(subprocess.run([str(exe)], capture_output=True, text=True,
                                   check=True).stdout.split()[0])
-        lines = "".join(f"{a!r} {b!r}\n" for a, b in zip(y.tolist(), ur.tolist()))
+        lines = "".join(f"{a!r} {b!r}\n" for a, b in zip(y.tolist(), ur.tolist(), strict=False))
         u_c = np.array(subprocess.run([str(exe), "check"], input=lines, capture_output=True,
                                       text=True, check=True).stdout.split(), float)
     print(f"dob_step (C, -O2)     {ns / 1e3:8.4f} us/sample  (Python step / C = "

@@ -24,8 +24,8 @@ import numpy as np
 
 import dobsyn
 from dobsyn.examples import example_path
-from dobsyn.lti import block_diagonal, series_realization
 from dobsyn.loop import LoopFilters
+from dobsyn.lti import block_diagonal, series_realization
 from dobsyn.scenario import Scenario, Signal
 from dobsyn.simulate import simulate_batch
 
@@ -34,7 +34,8 @@ def pade_loop(plant, design, order=5):
     """y/d of the DOB loop with Pade delays: Pd / (1 + Pd QPn/(1 - Qd))."""
     pd = control.ss(plant.tf) * control.ss(control.tf(*control.pade(plant.delay, order)))
     qd = control.ss(design.q) * control.ss(control.tf(*control.pade(design.plant.delay, order)))
-    c_dob = control.ss(design.q_over_pn) * control.feedback(control.ss(control.tf([1.0], [1.0])), qd, sign=1)
+    one = control.ss(control.tf([1.0], [1.0]))
+    c_dob = control.ss(design.q_over_pn) * control.feedback(one, qd, sign=1)
     return control.feedback(pd, c_dob)
 
 
@@ -83,7 +84,8 @@ def main():
     t_sim = time.perf_counter() - t0
     ours = t_build + t_sim
     print(f"dobsyn: build {args.members} members  {t_build:8.2f} s")
-    print(f"dobsyn: simulate            {t_sim:8.2f} s   ({1e6 * t_sim / args.members:.0f} us/plant)")
+    print(f"dobsyn: simulate            {t_sim:8.2f} s   "
+          f"({1e6 * t_sim / args.members:.0f} us/plant)")
     print(f"dobsyn: total (first run)   {ours:8.2f} s   "
           f"({100 * res.summary()['fraction_stable']:.0f} % stable)")
     # the marginal cost: the same work again on new members, once the process has its memory

@@ -32,8 +32,8 @@ def draw(rng: np.random.Generator) -> dict:
 
 
 def config(p: dict) -> str:
-    return (f'[plant]\nmodel = "K*(1 - z*s)/((T1*s + 1)*(T2*s + 1))"\ndelay = "tau"\n'
-            f"[plant.nominal]\n" + "".join(f"{k} = {v:.6g}\n" for k, v in p.items()))
+    return ('[plant]\nmodel = "K*(1 - z*s)/((T1*s + 1)*(T2*s + 1))"\ndelay = "tau"\n'
+            "[plant.nominal]\n" + "".join(f"{k} = {v:.6g}\n" for k, v in p.items()))
 
 
 def main() -> int:

@@ -62,7 +62,8 @@ def table(results: list[dict]) -> str:
     for r in results:
         rows = r["rows"]
         dob = rows["dobsyn"]
-        iae = lambda k: _f(rows.get(k, {}).get("worst_iae"), ".4g")
+        def iae(k, rows=rows):
+            return _f(rows.get(k, {}).get("worst_iae"), ".4g")
         lines.append(
             f"| {r['plant']} | {r['engine']} | {iae('dobsyn')} | {iae('hinf_dob')} | "
             f"{iae('convex_dob')} | {iae('pid')} | {iae('simc_pid')} | {iae('fsp')} | "
@@ -83,7 +84,7 @@ def figure(results: list[dict], path: Path) -> None:
     for k, name in enumerate(SHOWN[1:]):
         vals = [r["rows"].get(name, {}).get("worst_iae") for r in results]
         rel = [v / r["rows"]["dobsyn"]["worst_iae"] if v is not None else np.nan
-               for v, r in zip(vals, results)]
+               for v, r in zip(vals, results, strict=False)]
         ax.plot(x + 0.06 * (k - 3), rel, "o", label=name)
     ax.axhline(1.0, color="k", lw=1)
     ax.set_yscale("log")

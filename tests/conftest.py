@@ -14,7 +14,6 @@ import pytest
 
 import dobsyn
 from dobsyn.examples import example_path
-
 from reference import process_plant
 
 PROCESS_NOMINAL = dict(K=1.0, Tz=0.5, T1=1.0, T2=2.0, tau=0.3)
@@ -24,7 +23,7 @@ PROCESS_BOX = dict(K=(0.8, 1.2), Tz=(0.4, 0.6), T1=(0.8, 1.2), tau=(0.2, 0.4))
 def process_members(n_random=40, seed=123):
     """Corners and random draws of the process family, built by the test's own formula."""
     names = list(PROCESS_BOX)
-    pts = [dict(zip(names, c)) for c in itertools.product(*PROCESS_BOX.values())]
+    pts = [dict(zip(names, c, strict=False)) for c in itertools.product(*PROCESS_BOX.values())]
     rng = np.random.default_rng(seed)
     for _ in range(n_random):
         pts.append({k: rng.uniform(*PROCESS_BOX[k]) for k in names})

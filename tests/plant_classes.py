@@ -23,7 +23,8 @@ def _unit_dc(num, den, k=1.0):
 
 @st.composite
 def plants(draw, kind: str):
-    f = lambda lo, hi: draw(st.floats(lo, hi, allow_nan=False, allow_infinity=False))
+    def f(lo, hi):
+        return draw(st.floats(lo, hi, allow_nan=False, allow_infinity=False))
     k = f(0.5, 3.0) * draw(st.sampled_from([1.0, -1.0]))
     if kind == "fopdt":
         t = f(0.2, 5.0)
@@ -48,13 +49,14 @@ def plants(draw, kind: str):
         den = _poly([-f(0.3, 3.0) for _ in range(3)])
         return _unit_dc(_poly(zs), den, k) + (f(0.0, 0.5),)
     if kind == "inner_loop":
-        # G = r0/s^2 + sum_i r_i/(s^2 + 2 z w_i s + w_i^2) under a PD loop: P = Kp G/(1 + (Kp + Kd s) G)
+        # G = r0/s^2 + sum_i r_i/(s^2 + 2 z w_i s + w_i^2) under a PD loop:
+        # P = Kp G/(1 + (Kp + Kd s) G)
         n_modes = draw(st.integers(1, 3))
         ws = sorted(f(2.0, 40.0) for _ in range(n_modes))
         z = 0.02
         res = [f(-2.0, 2.0) * w * w for w in ws]
         num, den = np.array([1.0]), np.array([1.0, 0.0, 0.0])  # 1/s^2 term
-        for w, r in zip(ws, res):
+        for w, r in zip(ws, res, strict=False):
             mode = np.array([1.0, 2 * z * w, w * w])
             num = np.polyadd(np.polymul(num, mode), r * den)
             den = np.polymul(den, mode)
@@ -73,5 +75,6 @@ def plants(draw, kind: str):
 
 def nominal_toml(num, den, delay, extra: str = "") -> str:
     """A configuration with only [plant]: what a new user writes first."""
-    fmt = lambda v: "[" + ", ".join(repr(float(x)) for x in v) + "]"
+    def fmt(v):
+        return "[" + ", ".join(repr(float(x)) for x in v) + "]"
     return f"[plant]\nnum = {fmt(num)}\nden = {fmt(den)}\ndelay = {float(delay)!r}\n" + extra

@@ -244,7 +244,8 @@ def sampled_loop_poles(q_sos, q_delay, qp_sos, plant, ts):
     K[:n_p] -= Dr * cp                  # y[k] = cp x_p[k]
     A = np.zeros((N, N))
     # u line: slot i holds u[k-1-i]; u[k-m] is slot m-1 (or u[k] itself when m = 0)
-    u_at = lambda j: K if j == 0 else np.eye(N)[o_u + j - 1]
+    def u_at(j):
+        return K if j == 0 else np.eye(N)[o_u + j - 1]
     A[:n_p, :n_p] = F
     A[:n_p] += np.outer(Ga, u_at(m + 1)) + np.outer(Gb, u_at(m))
     A[o_u] = K

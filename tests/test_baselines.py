@@ -126,7 +126,8 @@ def test_optimal_pid_reaches_the_brute_force_optimum_within_ms():
     limits = bl.Limits(rs_target=10.0, noise_gain=1e3, ms=ms)
     env = bl.member_envelope(plant, [plant])
     sc = Scenario(t_final=25.0, dt=2e-3, disturbance=(Signal("step", time=0.0, value=1.0),))
-    cost = lambda m: worst_iae(m.filters, plant, [plant], sc)
+    def cost(m):
+        return worst_iae(m.filters, plant, [plant], sc)
     start, ok = bl.tune(lambda tc: bl.simc_pid(plant, tc, env, None), 1e-2, 1e2, limits, cost)
     assert ok
     start = bl.simc_pid(plant, start.tuning["tau_c"], env, [plant])
@@ -139,8 +140,9 @@ def test_optimal_pid_reaches_the_brute_force_optimum_within_ms():
     assert _peak_sensitivity(t["Kc"], t["tau_I"], t["tau_D"], t["tau_F"], delay) <= ms * 1.002
     # the brute-force PI optimum at the same Ms
     kc, ti = np.meshgrid(np.linspace(0.1, 1.2, 41), np.linspace(0.3, 2.0, 41))
-    peaks = np.array([[_peak_sensitivity(a, b, 0.0, 1.0, delay) for a, b in zip(r1, r2)]
-                      for r1, r2 in zip(kc, ti)])
+    peaks = np.array([[_peak_sensitivity(a, b, 0.0, 1.0, delay)
+                       for a, b in zip(r1, r2, strict=True)]
+                      for r1, r2 in zip(kc, ti, strict=True)])
     iae = _iae_extrapolated(kc, ti, 0.0, 1.0, delay)
     pi_best = float(np.min(np.where(peaks <= ms, iae, np.inf)))
     assert np.isfinite(pi_best)
@@ -151,9 +153,11 @@ def test_optimiser_keeps_a_start_that_cannot_be_improved():
     """A cost that rises everywhere away from the start: optimise returns the start itself."""
     plant = dobsyn.DelayPlant.from_coefficients([1.0], [1.0, 1.0], 1.0)
     env = bl.member_envelope(plant, [plant])
-    make = lambda k: bl.fsp(plant, k[0], k[1], env)
+    def make(k):
+        return bl.fsp(plant, k[0], k[1], env)
     x0 = np.log([1.0, 0.5])
-    cost = lambda m: (np.log(m.tuning["t0"]) ** 2 + np.log(m.tuning["tf"] / 0.5) ** 2)
+    def cost(m):
+        return (np.log(m.tuning["t0"]) ** 2 + np.log(m.tuning["tf"] / 0.5) ** 2)
     m, c = bl.optimise(make, x0, bl.Limits(10.0, 1e3, 10.0).slack, cost, None, 40)
     assert c == 0.0 and m.tuning["t0"] == pytest.approx(1.0)
 

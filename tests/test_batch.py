@@ -11,8 +11,8 @@ import pytest
 
 import dobsyn
 from dobsyn.batch import FleetRow, run_batch
-from dobsyn.design import objective_scenario, worst_iae
 from dobsyn.cli import main
+from dobsyn.design import objective_scenario, worst_iae
 
 PLANTS = {
     "fopdt": ("[1.0]", "[1.0, 1.0]", 0.5),
@@ -63,7 +63,7 @@ def test_every_config_has_a_row_in_order_with_its_status(fleet):
 
 def test_the_table_equals_single_designs(fleet):
     configs, out, rows = fleet
-    for c, r in zip(configs, rows):
+    for c, r in zip(configs, rows, strict=False):
         if r.status != "ok":
             continue
         d = dobsyn.design(dobsyn.load_config(c))     # in this process, not on the cluster
@@ -88,7 +88,7 @@ def test_fleet_json_and_csv_hold_the_same_rows(fleet):
     with open(out / "fleet.csv", newline="", encoding="utf-8") as f:
         table = list(csv.DictReader(f))
     assert [t["status"] for t in table] == [r.status for r in rows]
-    for t, r in zip(table, rows):
+    for t, r in zip(table, rows, strict=False):
         if r.status == "ok":
             assert float(t["worst_iae"]) == pytest.approx(r.worst_iae, rel=1e-12)
     assert set(table[0]) == set(FleetRow.__dataclass_fields__)

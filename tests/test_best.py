@@ -9,9 +9,8 @@ import numpy as np
 import pytest
 
 import dobsyn
-from dobsyn.design import objective_scenario, worst_iae
-
 from conftest import process_members
+from dobsyn.design import objective_scenario, worst_iae
 from reference import tf_eval, verify
 
 

@@ -6,7 +6,6 @@ import pytest
 
 from dobsyn import QFilter, certify
 from dobsyn.lti import rolloff_filter
-
 from reference import nyquist_encirclements, process_plant, tf_eval, verify
 
 
@@ -105,7 +104,8 @@ def test_recovery_bandwidth_matches_definition(fam):
     pn = tf_eval(plant.num, plant.den, s) * np.exp(-s * plant.delay)
     err = np.zeros_like(w)
     for a, b, t in members_of(fam):
-        pc = tf_eval(a, b, s) * np.exp(-s * t) / (1 + q * (tf_eval(a, b, s) * np.exp(-s * t) / pn - 1))
+        p = tf_eval(a, b, s) * np.exp(-s * t)
+        pc = p / (1 + q * (p / pn - 1))
         err = np.maximum(err, np.abs(pc / pn - 1))
     first = w[np.flatnonzero(err >= 0.1)[0]]
     assert c.recovery_bandwidth == pytest.approx(first, rel=2e-3)

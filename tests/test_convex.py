@@ -7,10 +7,9 @@ import numpy as np
 import pytest
 
 import dobsyn
+from conftest import process_members
 from dobsyn.options import DesignSpec
 from dobsyn.synthesis.convex import convex_dob, laguerre_freqresp, laguerre_ss
-
-from conftest import process_members
 from reference import tf_eval, verify
 
 K, T, TAU = 1.0, 1.0, 0.5
@@ -42,7 +41,8 @@ def test_laguerre_chain_realises_the_basis():
     a, b = laguerre_ss(5, 2.0)
     assert np.allclose(a, np.tril(a)) and np.allclose(np.diag(a), -2.0)
     w = np.array([0.1, 1.0, 7.0])
-    cols = np.array([[np.linalg.solve(1j * x * np.eye(5) - a, b)[k, 0] for k in range(5)] for x in w])
+    cols = np.array([[np.linalg.solve(1j * x * np.eye(5) - a, b)[k, 0] for k in range(5)]
+                     for x in w])
     assert np.allclose(cols, laguerre_freqresp(5, 2.0, w)[:, 1:], rtol=1e-12)
 
 
@@ -58,7 +58,8 @@ def ise_runs():
 def test_ise_objective_approaches_the_projection_optimum(ise_runs):
     opt = ise_optimum()
     values = [ise_runs[n].objective_value for n in sorted(ise_runs)]
-    assert all(b <= a * (1 + 1e-6) for a, b in zip(values, values[1:]))   # monotone in N
+    # monotone in N
+    assert all(b <= a * (1 + 1e-6) for a, b in zip(values, values[1:], strict=False))
     assert values[0] > 1.3 * opt                                           # a small basis is poor
     assert opt <= values[-1] <= 1.04 * opt                                 # and N = 32 is near it
     q = ise_runs[32].qfilter.q
@@ -98,7 +99,8 @@ def test_convex_constraints_hold_on_a_dense_grid_after_reduction(convex_process,
     q = tf_eval(d.q.num[0][0], d.q.den[0][0], s)
     qp = tf_eval(d.q_over_pn.num[0][0], d.q_over_pn.den[0][0], s)
     pn = d.plant.freqresp(w)
-    worst = max(np.max(np.abs(q * (m.freqresp(w) / pn - 1))) for m in verification_members(process_spec))
+    worst = max(np.max(np.abs(q * (m.freqresp(w) / pn - 1)))
+                for m in verification_members(process_spec))
     assert worst <= 0.8
     assert np.max(np.abs(qp)) <= 20.0
     assert abs(tf_eval(d.q.num[0][0], d.q.den[0][0], 0.0) - 1) < 1e-9
@@ -117,7 +119,8 @@ def test_bad_engine_and_objective_are_one_line_errors(tmp_path, capsys):
     from dobsyn.cli import main
     from dobsyn.examples import example_path
     text = example_path("process").read_text()
-    for key, val, field in (("engine", '"lmi"', "design.engine"), ("objective", '"h2"', "design.objective"),
+    for key, val, field in (("engine", '"lmi"', "design.engine"),
+                            ("objective", '"h2"', "design.objective"),
                             ("basis_size", "0", "design.basis_size")):
         cfg = tmp_path / f"{key}.toml"
         cfg.write_text(text.replace("[design]\n", f"[design]\n{key} = {val}\n"))

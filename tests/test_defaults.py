@@ -14,7 +14,6 @@ import scipy.signal
 import dobsyn
 from dobsyn import baselines as bl
 from dobsyn.cli import main
-
 from reference import rk4_dob, tf_eval, verify
 from test_design import PROCESS
 
@@ -147,7 +146,8 @@ def test_sub_dt_member_delay_matches_an_independent_rk4():
     sc = dobsyn.Scenario(t_final=4.0, dt=0.001, samples=1)
     r = dobsyn.simulate_batch(dobsyn.LoopFilters.from_design(design), design.plant,
                               [member], sc)
-    step = lambda t: 1.0 if t >= 1.0 else 0.0
+    def step(t):
+        return 1.0 if t >= 1.0 else 0.0
     t, y, _ = rk4_dob(([1.1], [1.0, 1.0], 0.0004), ((d["q"]["num"], d["q"]["den"]), 0.002),
                       (d["q_over_pn"]["num"], d["q_over_pn"]["den"]), step, lambda t: 0.0,
                       4.0, 0.0001)
@@ -226,7 +226,8 @@ def test_process_example_from_python_objects_equals_the_toml_design(process_spec
     assert np.allclose(q1["num"], q0["num"], rtol=1e-8, atol=1e-12)
     assert np.allclose(q1["den"], q0["den"], rtol=1e-8, atol=1e-12)
 
-    fmt = lambda v: "[" + ", ".join(repr(float(x)) for x in v) + "]"
+    def fmt(v):
+        return "[" + ", ".join(repr(float(x)) for x in v) + "]"
     toml = (f"[plant]\nnum = {fmt(pn.num)}\nden = {fmt(pn.den)}\ndelay = {pn.delay!r}\n"
             + "".join(f"[[plant.members]]\nnum = {fmt(m.num)}\nden = {fmt(m.den)}\n"
                       f"delay = {m.delay!r}\n" for m in members)
@@ -245,7 +246,7 @@ def test_relative_intervals_from_python_and_from_toml_agree():
     assert not a.assumed_uncertainty and not b.assumed_uncertainty
     ma, mb = a.family().members(), b.family().members()
     assert len(ma) == len(mb) == 1 + 4 + 32
-    for x, y in zip(ma, mb):
+    for x, y in zip(ma, mb, strict=False):
         assert np.allclose(x.num, y.num) and x.delay == pytest.approx(y.delay)
     gains = sorted(m.dc_gain for m in ma)
     assert gains[0] == pytest.approx(0.8) and gains[-1] == pytest.approx(1.2)

@@ -9,9 +9,8 @@ import numpy as np
 import pytest
 
 import dobsyn
-from dobsyn.cli import main
-
 from conftest import process_members
+from dobsyn.cli import main
 from reference import verify
 
 PROCESS = textwrap.dedent("""
@@ -73,7 +72,8 @@ def test_prefilter_gives_allpass_times_f(process_design):
     d = process_design
     pre, plant = d.prefilter, d.plant
     s = 1j * np.geomspace(1e-3, 1e3, 500)
-    ev = lambda t: np.polyval(t.num[0][0], s) / np.polyval(t.den[0][0], s)
+    def ev(t):
+        return np.polyval(t.num[0][0], s) / np.polyval(t.den[0][0], s)
     pn = np.polyval(plant.num, s) / np.polyval(plant.den, s)
     lam = pre.lam
     a = ev(plant.allpass)
@@ -93,7 +93,8 @@ def test_summary_is_printed(tmp_path, capsys):
 
 
 BAD = [
-    ("model = \"K/(s+1)\"\n[plant.nominal]\nK = 1.0\nKK = 2.0\n", "plant.nominal.KK: unknown parameter"),
+    ("model = \"K/(s+1)\"\n[plant.nominal]\nK = 1.0\nKK = 2.0\n",
+     "plant.nominal.KK: unknown parameter"),
     ("model = \"K/(s+1)\"\n", "plant.nominal: missing nominal value for parameter 'K'"),
     ("model = \"K/(s+1)\"\n[plant.nominal]\nK = 1.0\n[plant.uncertain]\nK = [1.2, 0.8]\n",
      "plant.uncertain.K: interval low 1.2 > high 0.8"),
@@ -103,9 +104,11 @@ BAD = [
     ("model = \"1/(s-1)\"\n", "unstable plant"),
     ("model = \"(s**2 + 1)/(s+1)**3\"\n", "zero on the imaginary axis"),
     ("model = \"1/(s+1)\"\ndelay = -0.1\n", "plant.delay: must be >= 0"),
-    ("model = \"1/(s+1)\"\ndelay = \"-tau\"\n[plant.nominal]\ntau = 0.1\n", "must be a finite number >= 0"),
+    ("model = \"1/(s+1)\"\ndelay = \"-tau\"\n[plant.nominal]\ntau = 0.1\n",
+     "must be a finite number >= 0"),
     ("model = \"__import__('os')\"\n", "plant.model:"),
-    ("model = \"1/(s+1)\"\n[plant.uncertain]\nK = [0.8, 1.2]\n", "plant.uncertain.K: missing nominal value"),
+    ("model = \"1/(s+1)\"\n[plant.uncertain]\nK = [0.8, 1.2]\n",
+     "plant.uncertain.K: missing nominal value"),
     ("num = [1]\n", "plant: needs model"),
     ("model = \"1/(s+1)\"\nfoo = 1\n", "plant.foo: unknown key"),
 ]
@@ -114,7 +117,8 @@ BAD = [
 @pytest.mark.parametrize("body,msg", BAD)
 def test_bad_input_exit_2_one_line_nothing_written(tmp_path, capsys, body, msg):
     cfg = tmp_path / "bad.toml"
-    tail = "" if "[uncertainty]" in body else "\n[uncertainty]\nweight = { num = [0.5, 0.2], den = [0.25, 1.0] }\n"
+    tail = ("" if "[uncertainty]" in body
+            else "\n[uncertainty]\nweight = { num = [0.5, 0.2], den = [0.25, 1.0] }\n")
     cfg.write_text("[plant]\n" + body + tail)
     out = tmp_path / "out"
     assert main(["design", str(cfg), "--out", str(out)]) == 2
@@ -130,7 +134,8 @@ def test_bad_input_exit_2_one_line_nothing_written(tmp_path, capsys, body, msg):
     ("[design]\nbandwidth = \"fast\"\n", "design.bandwidth"),
     ("[design]\nmax_order = 2.5\n", "design.max_order: must be an integer"),
     ("[design]\ndisturbance_frequencies = [1.5, -2]\n", "design.disturbance_frequencies[1]"),
-    ("[uncertainty]\nweight = { num = [1], den = [1, -1] }\n", "uncertainty.weight: weight must be stable"),
+    ("[uncertainty]\nweight = { num = [1], den = [1, -1] }\n",
+     "uncertainty.weight: weight must be stable"),
     ("[nonsense]\n", "nonsense: unknown key"),
     ("this is not toml", "config: invalid TOML"),
 ])

@@ -12,6 +12,7 @@ import scipy.linalg
 import scipy.signal as sig
 
 import dobsyn
+from conftest import process_members
 from dobsyn.cli import main
 from dobsyn.design import verification_members
 from dobsyn.digital import DiscreteDOB, certify_sampled, discretize
@@ -20,8 +21,6 @@ from dobsyn.export import c_header, c_source
 from dobsyn.loop import LoopFilters
 from dobsyn.scenario import Scenario, Signal
 from dobsyn.simulate import simulate_batch
-
-from conftest import process_members
 from reference import process_plant, sampled_loop_poles, sos_ss, zoh_delay_plant
 
 
@@ -72,8 +71,8 @@ def test_q_over_pn_is_tustin_prewarped_at_the_bandwidth(process_design, filters)
     assert np.max(np.abs(got - expect) / np.abs(expect)) <= 1e-8
     # exact at the bandwidth itself
     g_wb = sig.sosfreqz(df.qp_sos, worN=[wb * ts])[1][0]
-    assert g_wb == pytest.approx(np.polyval(qpn.num[0][0], 1j * wb) / np.polyval(qpn.den[0][0], 1j * wb),
-                                 rel=1e-9)
+    want = np.polyval(qpn.num[0][0], 1j * wb) / np.polyval(qpn.den[0][0], 1j * wb)
+    assert g_wb == pytest.approx(want, rel=1e-9)
 
 
 @pytest.mark.filterwarnings("ignore::scipy.linalg.LinAlgWarning")  # the plain Tustin below
@@ -121,7 +120,8 @@ def test_a_failing_sample_time_is_refused_and_a_good_one_reports_its_loss(proces
     dob = DiscreteDOB.from_design(process_design, 0.01)
     c = dob.certificates
     assert c.family_all_stable and c.failures(0.8, 20.0) == []
-    assert c.continuous_family_worst_rs == pytest.approx(process_design.certificates.family_worst_rs)
+    assert c.continuous_family_worst_rs == pytest.approx(
+        process_design.certificates.family_worst_rs)
     assert 0 <= c.margin_loss < 0.01 and c.q_dc == pytest.approx(1, abs=1e-9)
     assert c.loop_dc == pytest.approx(1, abs=1e-9)
     assert c.family_members_checked == len(verification_members(process_design.spec))
@@ -173,7 +173,8 @@ def test_saturation_uses_the_applied_command_and_does_not_wind_up(process_design
     member = process_plant(1.0, 0.5, 1.0, 2.0, 0.3)
     under = {}
     for end in (1100, 2100):
-        dist = lambda k: 1.0 if 100 <= k < end else 0.0
+        def dist(k, end=end):
+            return 1.0 if 100 <= k < end else 0.0
         for name, kw in (("linear", {}), ("applied", dict(u_min=-lim, u_max=lim)),
                          ("unsaturated", dict(u_min=-lim, u_max=lim))):
             dob = DiscreteDOB.from_design(process_design, ts, verify=False, **kw)
@@ -216,10 +217,10 @@ int main(void) {
     n = 10_000
     y = 0.3 * np.cumsum(rng.standard_normal(n)) / np.sqrt(n) + 0.05 * rng.standard_normal(n)
     ur = np.where(np.arange(n) % 2000 < 1000, 0.5, -0.5)
-    lines = "".join(f"{a!r} {b!r}\n" for a, b in zip(y.tolist(), ur.tolist()))
+    lines = "".join(f"{a!r} {b!r}\n" for a, b in zip(y.tolist(), ur.tolist(), strict=False))
     out = subprocess.run([str(exe)], input=lines, capture_output=True, text=True, check=True)
     u_c = np.array([float(v) for v in out.stdout.split()])
-    u_py = np.array([dob.step(a, b) for a, b in zip(y, ur)])
+    u_py = np.array([dob.step(a, b) for a, b in zip(y, ur, strict=False)])
     assert u_c.size == n
     assert np.any(np.abs(u_py) == 1.5)          # saturation exercised
     assert np.max(np.abs(u_c - u_py)) <= 1e-9
@@ -241,7 +242,8 @@ def test_sections_reproduce_the_state_space_filters(process_design, filters):
         if ss is None:   # Q path: x+ = Phi x + Ga v[k-m-1] + Gb v[k-m]
             phi, ga, gb, cq, m = df.q_ss
             xs, h = np.zeros(phi.shape[0]), np.zeros(n)
-            v = lambda j: 1.0 if j == 0 else 0.0
+            def v(j):
+                return 1.0 if j == 0 else 0.0
             for k in range(n):
                 h[k] = cq[0] @ xs
                 xs = phi @ xs + ga[:, 0] * v(k - m - 1) + gb[:, 0] * v(k - m)

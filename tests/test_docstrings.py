@@ -1,7 +1,8 @@
 """The public API is documented (issue 13 item 3): every name in ``dobsyn.__all__`` and in
-each public module's ``__all__`` has a docstring; every public function's has numpydoc ``Parameters`` naming each of its
-parameters and a ``Returns`` section.  Checked here by parsing the sections (as
-python-control's docstrings_test does), with a deliberately bad docstring that must fail."""
+each public module's ``__all__`` has a docstring; every public function's has numpydoc
+``Parameters`` naming each of its parameters and a ``Returns`` section.  Checked here by
+parsing the sections (as python-control's docstrings_test does), with a deliberately bad
+docstring that must fail."""
 
 import importlib
 import inspect

@@ -104,7 +104,7 @@ def test_polynomial_roots_batched_as_np_roots():
     polys = [np.poly(rng.uniform(-5, -0.1, 4)), np.poly([-1, -2 + 3j, -2 - 3j]),
              rng.standard_normal(6), [0.0, 1.0, 3.0, 2.0], [1.0, 2.0, 0.0], [2.0], [1.0, 4.0],
              np.convolve([1, 0.2, 25], [1, 3])]
-    for p, r in zip(polys, polynomial_roots(polys)):
+    for p, r in zip(polys, polynomial_roots(polys), strict=False):
         ref = np.roots(p)
         assert r.dtype.kind == ref.dtype.kind and r.shape == ref.shape
         assert np.allclose(np.sort_complex(r), np.sort_complex(ref), rtol=1e-12, atol=1e-14)

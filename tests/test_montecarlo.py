@@ -31,7 +31,7 @@ def test_streamed_metrics_equal_the_full_simulation(setup):
     assert mc.summary() == pytest.approx(full.summary(), rel=1e-12)
     recs = mc.to_records()
     assert [r["params"] for r in recs] == full.params
-    for r, m in zip(recs, full.to_records()):
+    for r, m in zip(recs, full.to_records(), strict=False):
         for k, v in m["metrics"].items():
             assert r["metrics"][k] == pytest.approx(v, rel=1e-12) if v is not None \
                 else r["metrics"][k] is None
@@ -83,7 +83,7 @@ def test_cli_simulate_on_a_scheduler_writes_the_same_samples(process_design, tmp
             for d in ("local", "cluster"))
     assert a["summary"] == pytest.approx(b["summary"], rel=1e-12)
     assert [s["params"] for s in a["samples"]] == [s["params"] for s in b["samples"]]
-    for x, y in zip(a["samples"], b["samples"]):
+    for x, y in zip(a["samples"], b["samples"], strict=False):
         assert x["metrics"]["iae"] == pytest.approx(y["metrics"]["iae"], rel=1e-12)
 
 

@@ -12,7 +12,6 @@ from dobsyn import QFilter, certify
 from dobsyn.lti import rolloff_filter
 from dobsyn.options import DesignSpec
 from dobsyn.synthesis.hinf import _Engine, hinfsyn_suboptimal, virtual_plant
-
 from reference import tf_eval
 
 
@@ -65,7 +64,8 @@ def test_reducing_whole_q_breaks_internal_stability_ours_keeps_it(process_design
     assert not bad.q_over_pn_stable
     # the project: A kept exact, so Q vanishes at 2 to rounding and Q Pn^-1 is stable
     num = d.q.num[0][0]
-    assert abs(np.polyval(num, 2.0)) <= 1e-12 * np.sum(np.abs(num) * 2.0 ** np.arange(num.size)[::-1])
+    scale = np.sum(np.abs(num) * 2.0 ** np.arange(num.size)[::-1])
+    assert abs(np.polyval(num, 2.0)) <= 1e-12 * scale
     assert np.all(np.roots(d.q_over_pn.den[0][0]).real < 0)
 
 
@@ -91,9 +91,11 @@ def test_noise_gain_bound_is_what_keeps_q_over_pn_small(process_spec):
         process_spec.design, noise_gain=1e4, bandwidth=tight.synthesis.wb))
     loose = dobsyn.design(loose_spec)
     s = 1j * np.geomspace(1e-3, 1e5, 20001)
-    ng = lambda d: np.max(np.abs(tf_eval(d.q_over_pn.num[0][0], d.q_over_pn.den[0][0], s)))
+    def ng(d):
+        return np.max(np.abs(tf_eval(d.q_over_pn.num[0][0], d.q_over_pn.den[0][0], s)))
     assert ng(tight) <= 20.0 * 1.001
-    fast = lambda d: np.max(np.abs(np.roots(d.q_over_pn.den[0][0])))
+    def fast(d):
+        return np.max(np.abs(np.roots(d.q_over_pn.den[0][0])))
     assert fast(loose) > 10 * fast(tight)     # a near-zero control weight: far faster modes
 
 
@@ -119,15 +121,18 @@ def test_allpass_q_competitive_on_steps_hinf_wins_on_periodic(process_spec):
         process_spec.design, disturbance_frequencies=(1.0,)))
     d = dobsyn.design(spec)
     plant = d.plant
-    lam = allpass_lambda_for_margin(plant, d.uncertainty_weight, d.certificates.robust_stability_margin)
+    lam = allpass_lambda_for_margin(plant, d.uncertainty_weight,
+                                    d.certificates.robust_stability_margin)
     q_ap = plant.allpass * rolloff_filter(lam, plant.relative_degree)
     t = np.linspace(0, 80, 80001)
     tau = plant.delay
-    iae = lambda q: np.trapezoid(np.abs(shifted_step(plant.tf, t, tau)
-                                        - shifted_step(plant.tf * q, t, 2 * tau)), t)
+    def iae(q):
+        return np.trapezoid(np.abs(shifted_step(plant.tf, t, tau)
+                                            - shifted_step(plant.tf * q, t, 2 * tau)), t)
     # easy plant, step disturbance: the tuned fixed form is competitive (pitfall 4)
     assert iae(q_ap) < 1.5 * iae(d.q)
     # periodic disturbance at 1 rad/s: |1 - Q'| is where the H-infinity design pays off
     s = 1j * 1.0
-    att = lambda q: abs(1 - tf_eval(q.num[0][0], q.den[0][0], s) * np.exp(-s * tau))
+    def att(q):
+        return abs(1 - tf_eval(q.num[0][0], q.den[0][0], s) * np.exp(-s * tau))
     assert att(d.q) < 0.2 * att(q_ap)

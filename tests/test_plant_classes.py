@@ -13,7 +13,6 @@ from hypothesis import HealthCheck, Phase, given, note, settings
 from hypothesis import strategies as st
 
 from dobsyn.cli import main
-
 from plant_classes import CLASSES, nominal_toml, plants
 from reference import verify
 

@@ -9,7 +9,6 @@ from hypothesis import strategies as st
 import dobsyn
 from dobsyn.config import DesignSpec, Spec
 from dobsyn.family import PlantModel
-
 from reference import verify
 
 
@@ -21,7 +20,8 @@ def nmp_plants(draw):
             poles.append(-draw(st.floats(0.2, 5.0)))
         else:
             wn, z = draw(st.floats(0.3, 5.0)), draw(st.floats(0.2, 0.9))
-            poles += [complex(-z * wn, wn * np.sqrt(1 - z * z)), complex(-z * wn, -wn * np.sqrt(1 - z * z))]
+            wd = wn * np.sqrt(1 - z * z)
+            poles += [complex(-z * wn, wd), complex(-z * wn, -wd)]
     if draw(st.booleans()):
         rhp = [draw(st.floats(0.5, 10.0)) for _ in range(draw(st.integers(1, 2)))]
     else:
@@ -75,5 +75,6 @@ def test_designs_are_returned_for_a_spread_of_plants():
                     uncertain={"K": (0.85, 1.15), "tau": (0.8 * delay, 1.2 * delay)}, samples=8,
                     design=DesignSpec(max_order=10, engine="hinf"))
         d = dobsyn.design(spec)
-        members = [(k * np.asarray(num), den, t) for k in (0.85, 1.15) for t in (0.8 * delay, 1.2 * delay)]
+        members = [(k * np.asarray(num), den, t) for k in (0.85, 1.15)
+                   for t in (0.8 * delay, 1.2 * delay)]
         verify(d.to_dict(), members, rs_target=0.8, noise_bound=20.0, n=60_000)

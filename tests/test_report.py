@@ -1,4 +1,5 @@
-"""The report renders: figures are real PNGs, numbers in the text equal design.json / comparison.json."""
+"""The report renders: figures are real PNGs, numbers in the text equal design.json /
+comparison.json, the verdict states the certificate each engine used."""
 
 import json
 import re

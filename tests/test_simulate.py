@@ -16,7 +16,6 @@ from dobsyn.cli import main
 from dobsyn.loop import LoopFilters
 from dobsyn.scenario import Scenario, Signal
 from dobsyn.simulate import run_metrics, simulate_batch
-
 from reference import process_plant, rk4_dob
 
 STEP_D = (Signal("step", time=1.0, value=1.0),)
@@ -44,7 +43,8 @@ def test_nominal_identity_eq6(process_design, filters):
     r = simulate_batch(filters, d.plant, [d.plant], sc)
     t = r.t
     tau = d.plant.delay
-    y_ref = shifted_step(d.plant.tf, t, tau + 1.0) - shifted_step(d.plant.tf * d.q, t, 2 * tau + 1.0)
+    y_ref = (shifted_step(d.plant.tf, t, tau + 1.0)
+             - shifted_step(d.plant.tf * d.q, t, 2 * tau + 1.0))
     assert np.max(np.abs(r.y[0] - y_ref)) <= 1e-6 * np.max(np.abs(y_ref))
 
 
@@ -64,7 +64,8 @@ def test_perturbed_matches_rk4_reference(process_design, filters, member):
 
 
 def test_reference_step_nominal_follows_target(process_design, filters):
-    """Nominally M = 1, so y = Pn e^{-taun s} F r = A f e^{-taun s} r exactly (prefilter jump included)."""
+    """Nominally M = 1, so y = Pn e^{-taun s} F r = A f e^{-taun s} r exactly (prefilter jump
+    included)."""
     d = process_design
     sc = Scenario(t_final=15.0, dt=1e-3, reference=(Signal("step", time=0.5, value=1.0),),
                   disturbance=())
@@ -102,9 +103,10 @@ def test_digital_controller_matches_sampled_data_reference(process_design, filte
                            2 * np.tan(wb * ts / 2) / wb, method="gbt", alpha=0.5)
     n, r_every = int(round(T / dt)), int(round(ts / dt))
     m_p, m_q = int(round(member[2] / dt)), int(round(d.plant.delay / ts))
-    xp = np.zeros(P[0].shape[0]); xq = np.zeros(Qd[0].shape[0]); xr = np.zeros(Rd[0].shape[0])
-    u = np.zeros(n + 1); uc = np.zeros(n // r_every + 1); y = np.zeros(n + 1)
-    dist = lambda k: 1.0 if k * dt >= 1.0 - 1e-12 else 0.0
+    xp, xq, xr = (np.zeros(m[0].shape[0]) for m in (P, Qd, Rd))
+    u, uc, y = np.zeros(n + 1), np.zeros(n // r_every + 1), np.zeros(n + 1)
+    def dist(k):
+        return 1.0 if k * dt >= 1.0 - 1e-12 else 0.0
     for k in range(n + 1):
         y[k] = (P[2] @ xp)[0]
         if k % r_every == 0:
@@ -134,7 +136,8 @@ def test_metrics_hand_checkable_signals():
     assert m["iae"][1] == pytest.approx(4.0, abs=5e-3) and m["peak"][1] == 2.0
     grow = run_metrics(t, np.exp(0.3 * t)[None, :], np.zeros_like(t), np.zeros((1, t.size)), 0.0)
     assert not grow["stable"][0]
-    blow = run_metrics(t, np.full((1, t.size), np.inf), np.zeros_like(t), np.zeros((1, t.size)), 0.0)
+    blow = run_metrics(t, np.full((1, t.size), np.inf), np.zeros_like(t), np.zeros((1, t.size)),
+                       0.0)
     assert not blow["stable"][0] and blow["iae"][0] == float("inf")
 
 
@@ -147,14 +150,15 @@ def hand_loop(plant, lam):
 
 @pytest.mark.parametrize("num,den", [([1.0], [1.0]), ([1.0], [2.0, 1.0])])
 def test_iae_pure_delay_and_first_order(num, den):
-    """y = P e^{-tau s}(1 - Q e^{-tau s}) d >= 0 has area d (tau + lam) for any stable P with P(0)=1."""
+    """y = P e^{-tau s}(1 - Q e^{-tau s}) d >= 0 has area d (tau + lam) for any stable P with
+    P(0) = 1."""
     tau, lam, dv = 0.25, 0.5, 0.7
     plant = dobsyn.DelayPlant.from_coefficients(num, den, tau)
     sc = Scenario(t_final=40.0, dt=1e-3, disturbance=(Signal("step", time=1.0, value=dv),))
     r = simulate_batch(hand_loop(plant, lam), plant, [plant], sc)
     assert r.metrics["iae"][0] == pytest.approx(dv * (tau + lam), rel=1e-5)
     assert np.min(r.y[0]) >= -1e-12                     # y >= 0, so IAE is its area
-    if den == [1.0]:                                    # pure delay: y = d on [t0 + tau, t0 + 2 tau)
+    if den == [1.0]:               # pure delay: y = d on [t0 + tau, t0 + 2 tau)
         assert r.metrics["peak"][0] == pytest.approx(dv, rel=1e-9)
     assert r.metrics["stable"][0]
 
@@ -258,7 +262,8 @@ def test_signals_evaluate_as_documented():
     assert list(Signal("ramp", time=1.0, slope=0.5)(t)) == [0, 0, 0.5, 1.0]
     np.testing.assert_allclose(Signal("sine", time=1.0, amplitude=2.0, frequency=np.pi / 2)(t),
                                [0, 0, 2, 0], atol=1e-12)
-    np.testing.assert_allclose(Signal("array", t=(0.5, 2.5), values=(1.0, 3.0))(t), [0, 1.5, 2.5, 3.0])
+    np.testing.assert_allclose(Signal("array", t=(0.5, 2.5), values=(1.0, 3.0))(t),
+                               [0, 1.5, 2.5, 3.0])
 
 
 def test_saturation_limits_the_applied_command_and_recovers(process_design, filters):
@@ -293,7 +298,7 @@ def test_error_estimate_matches_the_exact_error(process_design, filters):
         y_ref = _exact_nominal(d, r.t)
         true.append(np.max(np.abs(r.y[0] - y_ref)) / np.max(np.abs(y_ref)))
         est.append(estimate_error(filters, d.plant, sc))
-    for a, b in zip(true, est):
+    for a, b in zip(true, est, strict=False):
         assert a / 1.5 <= b <= 1.5 * a, (a, b)
     assert true[0] / true[2] == pytest.approx(16.0, rel=0.25)
 
@@ -354,11 +359,11 @@ def test_block_diagonal_keeps_the_transfer_function(den):
     assert np.max(np.abs(_freq(a2, b2, c2, s) - ref) / np.abs(ref)) < 1e-10
     ends = np.cumsum(sizes)
     mask = np.zeros((n, n), bool)
-    for lo, hi in zip(ends - sizes, ends):
+    for lo, hi in zip(ends - sizes, ends, strict=False):
         mask[lo:hi, lo:hi] = True
     assert sizes.sum() == n and np.all(a2[~mask] == 0.0)
     poles = np.roots(den)
-    for lo, hi in zip(ends - sizes, ends):
+    for lo, hi in zip(ends - sizes, ends, strict=False):
         block_poles = np.linalg.eigvals(a2[lo:hi, lo:hi])
         # every repeated (or nearly repeated) pole lies in one block with its twin
         for p in block_poles:

@@ -2,9 +2,8 @@ import numpy as np
 import pytest
 
 import dobsyn
-from dobsyn.weights import makeweight, performance_weight, resonant_peak
-
 from conftest import PROCESS_NOMINAL, process_members
+from dobsyn.weights import makeweight, performance_weight, resonant_peak
 from reference import process_plant, tf_eval
 
 
@@ -42,7 +41,8 @@ def test_fitted_weight_overbounds_independent_envelope(process_spec):
     s = 1j * w
     pn_num, pn_den, taun = process_plant(**PROCESS_NOMINAL)
     pn = tf_eval(pn_num, pn_den, s) * np.exp(-s * taun)
-    env = np.max([np.abs(tf_eval(a, b, s) * np.exp(-s * t) / pn - 1) for a, b, t in corners], axis=0)
+    env = np.max([np.abs(tf_eval(a, b, s) * np.exp(-s * t) / pn - 1) for a, b, t in corners],
+                 axis=0)
     wt = np.abs(tf_eval(n, d, s))
     assert np.all(wt >= env * (1 - 1e-6))
     # and it is not absurdly loose: within 6 dB of the envelope on average

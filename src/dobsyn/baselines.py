@@ -27,8 +27,14 @@ import control
 import numpy as np
 
 from .loop import LoopFilters, QFilter
-from .lti import (characteristic_band, frequency_grid, hinf_norm, rolloff_filter, tf_freqresp,
-                  winding_number)
+from .lti import (
+    characteristic_band,
+    frequency_grid,
+    hinf_norm,
+    rolloff_filter,
+    tf_freqresp,
+    winding_number,
+)
 from .plant import DelayPlant
 from .synthesis.fixed import least_cost_upward, limit_slack, smallest_passing
 from .synthesis.fsp import OPTIMISER_ITERATIONS, best_fsp, fsp_filter, half_rule, optimise
@@ -192,7 +198,8 @@ def hinf_method(design, name: str = "hinf_dob", unc=None, default: bool = False)
     name : str, optional
         The row's name.
     unc : numpy.ndarray or control.TransferFunction
-        The uncertainty magnitude of the RS margin: a :func:`member_envelope` or ``W_T``. Default the design's W_T.
+        The uncertainty magnitude of the RS margin: a :func:`member_envelope` or ``W_T``.
+        Default the design's W_T.
     default : bool, optional
         Mark it as the default design's row.
 

@@ -21,10 +21,10 @@ import csv
 import io
 import multiprocessing
 import time
+from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
@@ -91,7 +91,7 @@ def design_one(config: str, folder: str, compare: bool = False,
         Status (``ok``, ``bad_input``, ``infeasible``, ``error``), message and figures.
     """
     from .config import load_config
-    from .design import design, worst_iae, objective_scenario
+    from .design import design, objective_scenario, worst_iae
 
     t0 = time.perf_counter()
     out = Path(folder)
@@ -172,7 +172,7 @@ def run_batch(configs: Sequence[str], out: str | Path, scheduler: str | None = N
     out = Path(out)
     configs = [str(Path(c).resolve()) for c in configs]
     folders = [str(out / n) for n in _names(configs)]
-    args = [(c, f, compare, export_ts) for c, f in zip(configs, folders)]
+    args = [(c, f, compare, export_ts) for c, f in zip(configs, folders, strict=False)]
     rows: list[FleetRow | None] = [None] * len(args)
 
     def done(i, row):

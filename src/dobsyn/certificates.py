@@ -22,9 +22,16 @@ import control
 import numpy as np
 
 from .family import PlantFamily
-from .lti import (CRITICAL_DISTANCE, characteristic_band, first_crossing, frequency_grid,
-                  hinf_norm, refined_max, winding_number)
 from .loop import QFilter, loop_m, recovery_error, sensitivity
+from .lti import (
+    CRITICAL_DISTANCE,
+    characteristic_band,
+    first_crossing,
+    frequency_grid,
+    hinf_norm,
+    refined_max,
+    winding_number,
+)
 from .options import BANDWIDTH_LEVEL, LIMIT_TOL
 from .plant import DelayPlant
 
@@ -69,9 +76,11 @@ class Certificates:
         if abs(self.dc_gain - 1.0) > DC_TOL:
             out.append(f"Q(0) = {self.dc_gain:.6g} != 1")
         if not self.family_all_stable:
-            out.append(f"exact-delay Nyquist fails for members {list(self.family_unstable_members)}")
+            out.append("exact-delay Nyquist fails for members "
+                       f"{list(self.family_unstable_members)}")
         if self.robust_stability_margin is not None and self.robust_stability_margin > rs_target:
-            out.append(f"RS margin ||W_T Q||_inf = {self.robust_stability_margin:.4g} > {rs_target:.4g}")
+            out.append(f"RS margin ||W_T Q||_inf = {self.robust_stability_margin:.4g} > "
+                       f"{rs_target:.4g}")
         if self.noise_gain > noise_gain * (1 + LIMIT_TOL):
             out.append(f"noise gain {self.noise_gain:.4g} > {noise_gain:.4g}")
         return out
@@ -143,12 +152,14 @@ def certify(qf: QFilter, family: PlantFamily, w_t: control.TransferFunction | No
     else:
         unstable = list(range(len(members)))
 
-    s_abs = lambda x: np.abs(sensitivity(qf, x))
+    def s_abs(x):
+        return np.abs(sensitivity(qf, x))
     s_peak = refined_max(s_abs, w)[0]
     bw = first_crossing(s_abs, BANDWIDTH_LEVEL, w)
     rec = None
     if len(members) > 1:
-        d_all = lambda x: np.max(recovery_error(qf, np.array([d(x) for d in deltas_of]), x), axis=0)
+        def d_all(x):
+            return np.max(recovery_error(qf, np.array([d(x) for d in deltas_of]), x), axis=0)
         rec = first_crossing(d_all, RECOVERY_TOL, w)
     return Certificates(
         q_stable=q_stable, q_proper=q_proper, q_over_pn_stable=qp_stable,

@@ -9,12 +9,11 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import os
 import sys
-from pathlib import Path
-
-import json
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -135,7 +134,8 @@ def _write_comparison(out: Path, c) -> dict:
         write_figure_atomic(fig, out / "figures" / f"{name}.png")
         plt.close(fig)
     write_text_atomic(out / "comparison.md", "# Comparison\n\n" + markdown_table(c)
-                      + "\n![trade-off](figures/tradeoff.png)\n\n![responses](figures/envelope.png)\n")
+                      + "\n![trade-off](figures/tradeoff.png)\n\n"
+                      "![responses](figures/envelope.png)\n")
     write_json_atomic(out / "comparison.json", doc)
     return doc
 
@@ -241,7 +241,8 @@ def _cmd_export(args) -> int:
 
     path = Path(args.design)
     path = path / "design.json" if path.is_dir() else path
-    make = lambda ts: DiscreteDOB.from_file(path, ts, args.u_min, args.u_max)
+    def make(ts):
+        return DiscreteDOB.from_file(path, ts, args.u_min, args.u_max)
     if args.ts is None:
         doc, spec = load_design_document(path)
         bw = doc.get("performance", {}).get("disturbance_bandwidth")
@@ -324,7 +325,8 @@ def _parser() -> argparse.ArgumentParser:
     _inputs(c)
     c.add_argument("--no-tradeoff", action="store_true", help="skip the trade-off curves")
     c.set_defaults(func=_cmd_compare)
-    r = sub.add_parser("report", help="write DIR/report.html and DIR/report.md from DIR/design.json")
+    r = sub.add_parser("report", help="write DIR/report.html and DIR/report.md from "
+                       "DIR/design.json")
     r.add_argument("dir", help="folder holding design.json (and comparison.json if any)")
     r.add_argument("--samples", type=int, default=20, help="random members in the time responses")
     r.set_defaults(func=_cmd_report)

@@ -23,8 +23,14 @@ from .design import tuning_cost
 from .errors import InfeasibleError
 from .loop import LoopFilters
 from .progress import progress_bar, ticker
-from .simulate import (Accuracy, SimulationResult, accurate_scenario, decimated,
-                       family_run_params, simulate_batch)
+from .simulate import (
+    Accuracy,
+    SimulationResult,
+    accurate_scenario,
+    decimated,
+    family_run_params,
+    simulate_batch,
+)
 
 __all__ = ["Comparison", "MethodRow", "compare", "markdown_table", "markdown_rows",
            "table_cells", "BASELINES", "best_baseline"]
@@ -241,7 +247,8 @@ def _compare(design, params, members, limits, cost, env, tradeoff, tick) -> Comp
                else bl.failed_method("convex_dob", convex_failure)]
     methods += _baselines(design, members, env, limits, cost, tick)
     # figures need no more than FIGURE_POINTS samples of each method's runs
-    sim = lambda m: decimated(simulate_batch(m.filters, fam.nominal, members, sc, params))
+    def sim(m):
+        return decimated(simulate_batch(m.filters, fam.nominal, members, sc, params))
     results, rows = {}, []
     for m in methods:
         res = sim(m) if m.internally_stable else None
@@ -266,8 +273,9 @@ def _fronts(design, seed_design, methods, rows, env, members, limits, cost, sim,
     noise-gain bounds :data:`FRONT_NOISE` x the user's, the RS target and ms unchanged.
     The default design's front re-runs the engine that made it (not every candidate)."""
     from .design import design as redesign
-    worst = lambda m: sim(m).summary()["worst_iae"]
-    by_name = {m.name: (m, r) for m, r in zip(methods, rows)}
+    def worst(m):
+        return sim(m).summary()["worst_iae"]
+    by_name = {m.name: (m, r) for m, r in zip(methods, rows, strict=False)}
     curves: dict[str, list[dict]] = {}
 
     def front(name, at_limit):
@@ -396,7 +404,8 @@ def markdown_rows(methods) -> list[str]:
         Header, separator and one line per method.
     """
     cells = table_cells(methods)
-    line = lambda row: "| " + " | ".join(c.replace("|", "\\|") for c in row) + " |"
+    def line(row):
+        return "| " + " | ".join(c.replace("|", "\\|") for c in row) + " |"
     return [line(cells[0]), "|" + "---|" * len(cells[0])] + [line(r) for r in cells[1:]]
 
 

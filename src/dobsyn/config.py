@@ -11,20 +11,30 @@ import hashlib
 import json
 import math
 import sys
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import control
 import numpy as np
 
 from . import __version__
 from .errors import InputError
-from .options import DesignSpec
 from .family import RELATIVE_NOMINAL, RESERVED, PlantFamily, PlantModel, relative_intervals
+from .options import DesignSpec
 from .plant import DelayPlant
-from .scenario import (DEFAULT_TOLERANCE, SETTLE, STEP_BUDGET, Scenario, Signal,
-                       default_event_time, default_step, settled_horizon, response_time)
+from .scenario import (
+    DEFAULT_TOLERANCE,
+    SETTLE,
+    STEP_BUDGET,
+    Scenario,
+    Signal,
+    default_event_time,
+    default_step,
+    response_time,
+    settled_horizon,
+)
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -91,8 +101,8 @@ class Spec:
 
     @classmethod
     def from_tf(cls, plant, delay: float = 0.0, *, relative: Mapping[str, float] | None = None,
-                members: Sequence | None = None, weight=None, design: "DesignSpec | None" = None,
-                simulation: Scenario | None = None, **options) -> "Spec":
+                members: Sequence | None = None, weight=None, design: DesignSpec | None = None,
+                simulation: Scenario | None = None, **options) -> Spec:
         """A problem from python-control objects, no TOML needed.
 
         Parameters
@@ -202,8 +212,9 @@ def _tf(v: Any, fld: str) -> control.TransferFunction:
     _keys(t, fld, {"num", "den"})
     if "num" not in t or "den" not in t:
         raise InputError(fld, "needs both num and den")
-    num = np.array([_number(c, f"{fld}.num[{i}]") for i, c in enumerate(_list(t["num"], f"{fld}.num"))])
-    den = np.array([_number(c, f"{fld}.den[{i}]") for i, c in enumerate(_list(t["den"], f"{fld}.den"))])
+    num, den = (np.array([_number(c, f"{fld}.{k}[{i}]")
+                          for i, c in enumerate(_list(t[k], f"{fld}.{k}"))])
+                for k in ("num", "den"))
     num, den = np.trim_zeros(num, "f"), np.trim_zeros(den, "f")
     if den.size == 0 or num.size == 0:
         raise InputError(fld, "numerator and denominator must not be zero")
@@ -261,7 +272,8 @@ def _plant(t: Mapping[str, Any]) -> tuple[PlantModel, dict, dict, tuple[DelayPla
     if missing:
         raise InputError("plant.nominal", f"missing nominal value for parameter '{missing[0]}'")
     if unused:
-        raise InputError(f"plant.nominal.{unused[0]}", "unknown parameter: the model does not use it")
+        raise InputError(f"plant.nominal.{unused[0]}",
+                         "unknown parameter: the model does not use it")
     members = _members(t["members"]) if "members" in t else ()
     if members and uncertain:
         raise InputError("plant.members", "give either [plant.uncertain] intervals or "
@@ -315,7 +327,8 @@ def _design(t: Mapping[str, Any]) -> DesignSpec:
                         "disturbance_frequencies", "peak", "ms", "es", "rolloff_frequency",
                         "performance_weight", "engine", "objective", "basis_size", "basis_pole"})
     if isinstance(t.get("max_order"), str) and t["max_order"] != "auto":
-        raise InputError("design.max_order", f"must be \"auto\" or an integer, got {t['max_order']!r}")
+        raise InputError("design.max_order",
+                         f"must be \"auto\" or an integer, got {t['max_order']!r}")
     engine = t.get("engine", "best")
     if engine not in ENGINES:
         raise InputError("design.engine", "must be one of " + ", ".join(
@@ -378,7 +391,7 @@ def _signal(v: Any, fld: str) -> Signal:
               for i, x in enumerate(_list(t.get("values"), f"{fld}.values"))]
         if len(ts) != len(vs):
             raise InputError(fld, "t and values must have the same length")
-        if any(b <= a for a, b in zip(ts, ts[1:])):
+        if any(b <= a for a, b in zip(ts, ts[1:], strict=False)):
             raise InputError(f"{fld}.t", "must be strictly increasing")
         return Signal("array", t=tuple(ts), values=tuple(vs))
     nums = {k: _number(t[k], f"{fld}.{k}") for k in _SIGNAL_KEYS[kind] if k in t}
@@ -569,7 +582,8 @@ def load_config(path: str | Path) -> Spec:
     try:
         text = p.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as e:
-        raise InputError("config", f"cannot read {p}: {getattr(e, 'strerror', None) or e}") from None
+        why = getattr(e, "strerror", None) or e
+        raise InputError("config", f"cannot read {p}: {why}") from None
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:

@@ -22,25 +22,30 @@ import numpy as np
 
 from . import __version__
 from .certificates import Certificates, certify
-from .lti import characteristic_band, frequency_grid
-from .config import (MAX_STEPS, Spec, load_design_document, spec_fingerprint,
-                     verification_members)
+from .config import MAX_STEPS, Spec, load_design_document, spec_fingerprint, verification_members
 from .errors import InfeasibleError, InputError
 from .family import PlantFamily
 from .loop import LoopFilters, QFilter
+from .lti import characteristic_band, frequency_grid
 from .options import LIMIT_TOL, MS_TOL
-from .progress import progress_bar, ticker
 from .plant import DelayPlant
 from .prefilter import Prefilter, imc_prefilter
+from .progress import progress_bar, ticker
 from .scenario import settled_horizon
 from .simulate import accurate_scenario, estimate_error
 from .simulate import worst_iae as worst_case_iae
 from .synthesis import SynthesisResult
-from .synthesis.convex import AUTO_BASIS, ConvexResult, convex_dob
-from .synthesis.convex import envelope
-from .synthesis.fixed import (LIMIT_GRID_POINTS, FixedResult, fixed_form, lead_form,
-                              least_cost_upward, limit_figures, limit_slack,
-                              smallest_admissible_lam)
+from .synthesis.convex import AUTO_BASIS, ConvexResult, convex_dob, envelope
+from .synthesis.fixed import (
+    LIMIT_GRID_POINTS,
+    FixedResult,
+    fixed_form,
+    lead_form,
+    least_cost_upward,
+    limit_figures,
+    limit_slack,
+    smallest_admissible_lam,
+)
 from .synthesis.fsp import FspResult, best_fsp, optimise
 from .synthesis.hinf import hinf_dob, order_limit
 from .weights import WeightFit, fit_uncertainty_weight, performance_weight, uncertainty_envelope
@@ -230,7 +235,8 @@ class Design:
                Bound("rs_target", "||W_T Q||", c.robust_stability_margin, rs),
                Bound("noise_gain", "||Q Pn^-1||", c.noise_gain, d.noise_gain, LIMIT_TOL)]
         if d.engine in ("best", "fixed"):
-            out.append(Bound("ms", "sensitivity peak max |1 - Q'|", c.sensitivity_peak, d.ms, MS_TOL))
+            out.append(Bound("ms", "sensitivity peak max |1 - Q'|", c.sensitivity_peak, d.ms,
+                             MS_TOL))
         return tuple(out)
 
     def failures(self) -> list[str]:
@@ -362,7 +368,8 @@ class Design:
             "controller": _tfd(self.prefilter.controller),
             "uncertainty_weight": {**_tfd(self.uncertainty_weight),
                                    "fitted": self.weight_fit is not None,
-                                   "fit_order": None if self.weight_fit is None else self.weight_fit.order},
+                                   "fit_order": (None if self.weight_fit is None
+                                                 else self.weight_fit.order)},
             "performance_weight": {**_tfd(self.performance_weight), "wb": self.synthesis.wb},
             "certificates": {**c.to_dict(), "passed": self.passed, "failures": self.failures()},
             "performance": {"disturbance_bandwidth": c.disturbance_bandwidth,
@@ -409,7 +416,8 @@ class Design:
         lines = [
             f"plant      {self.plant.summary()}",
             f"family     {self.spec.uncertainty_description()}",
-            f"Q          order {self.qfilter.order} (R {self.qfilter.q_factors[2].den[0][0].size - 1} "
+            f"Q          order {self.qfilter.order} "
+            f"(R {self.qfilter.q_factors[2].den[0][0].size - 1} "
             f"of {self.synthesis.full_order}), "
             + {"hinf": lambda s: f"H-infinity, Pade order {s.pade_order}, gamma {s.gamma:.3g}",
                "convex": lambda s: f"convex engine ({s.objective} {s.objective_value:.4g}, "
@@ -425,7 +433,8 @@ class Design:
             f"bandwidth  {_fmt(c.disturbance_bandwidth)} rad/s (|1 - Q'| = 1/sqrt 2); "
             f"nominal recovered up to {_fmt(c.recovery_bandwidth)} rad/s",
             f"robust     {self._robust_statement()}, Nyquist "
-            + ("all stable" if c.family_all_stable else f"FAILS for {list(c.family_unstable_members)}"),
+            + ("all stable" if c.family_all_stable
+               else f"FAILS for {list(c.family_unstable_members)}"),
             f"noise      ||Q Pn^-1|| = {c.noise_gain:.4g} (bound {self.spec.design.noise_gain:g}); "
             f"peak |1 - Q'| = {c.sensitivity_peak:.3g}",
             f"steps      {self._time_statement()}",
@@ -511,8 +520,10 @@ def _refined_step(d: Design) -> Spec | None:
     if sc.dt_reason == "given" or d.time_grid["met"] is not False:
         return None
     fine, acc = accurate_scenario(LoopFilters.from_design(d), d.plant, objective_scenario(d.spec))
-    why = f"{sc.dt_reason}, halved {acc.halvings}x for this design's Q (error {acc.estimated_error:.2g})"
-    return dataclasses.replace(d.spec, simulation=dataclasses.replace(sc, dt=fine.dt, dt_reason=why))
+    why = (f"{sc.dt_reason}, halved {acc.halvings}x for this design's Q "
+           f"(error {acc.estimated_error:.2g})")
+    return dataclasses.replace(d.spec, simulation=dataclasses.replace(sc, dt=fine.dt,
+                                                                      dt_reason=why))
 
 
 def _design(spec: Spec, tick) -> Design:
@@ -582,7 +593,8 @@ def load_design(path, spec: Spec | None = None) -> Design:
     doc, spec = load_design_document(Path(path), spec)
     spec = _stored_step(doc, spec)
     try:
-        tf = lambda k: control.tf(k["num"], k["den"])
+        def tf(k):
+            return control.tf(k["num"], k["den"])
         family = spec.family()
         plant = family.nominal
         syn = doc["synthesis"]
@@ -618,7 +630,8 @@ def _convex(spec: Spec, plant, members, objective: str, basis_size=None):
 def objective_scenario(spec: Spec):
     """What the default design is judged on: the configured disturbances (default a unit
     step at the plant input), continuous DOB, no reference, no noise, no saturation, over
-    the horizon or at least :data:`~dobsyn.scenario.SETTLE` x (taun + slowest time constant) past the last
+    the horizon or at least :data:`~dobsyn.scenario.SETTLE` response times (docs/method.md
+    Eq. 23) past the last
     disturbance event (a horizon that ends right after a step would reward a slow Q)."""
     sc = spec.simulation
     plant = spec.model.build(spec.nominal)
@@ -691,7 +704,8 @@ def best_fixed_form(spec: Spec, plant: DelayPlant, fitted_on: list[DelayPlant],
     that error); the better of the two on the objective."""
     d = spec.design
     sc = objective_scenario(spec)
-    objective = lambda f: worst_iae(f.qfilter, plant, fitted_on, sc)
+    def objective(f):
+        return worst_iae(f.qfilter, plant, fitted_on, sc)
     f0 = smallest_admissible_lam(plant, members, d.rs_target, d.noise_gain, d.ms)
     best, best_cost = least_cost_upward(lambda lam: fixed_form(plant, lam, members), objective,
                                         f0.lam, f0)
@@ -699,11 +713,13 @@ def best_fixed_form(spec: Spec, plant: DelayPlant, fitted_on: list[DelayPlant],
         return best
     w, env = _limit_grid(plant, members)
     step = tuning_step(spec)
-    make = lambda k: lead_form(plant, k[0], k[1], k[2], members, w, env)
+    def make(k):
+        return lead_form(plant, k[0], k[1], k[2], members, w, env)
     # a margin under each limit: COBYLA ends on the active one, checked here on a grid and
     # by the certificates on a refined one
-    slack = lambda f: np.append(_slack(d, [f.rs_margin, f.noise_gain, f.sensitivity_peak])
-                                - LEAD_MARGIN, np.log(f.lead[1] / step))
+    def slack(f):
+        return np.append(_slack(d, [f.rs_margin, f.noise_gain, f.sensitivity_peak])
+                                    - LEAD_MARGIN, np.log(f.lead[1] / step))
     tuned = tuning_cost(spec)
     start = max(step, 0.5 * best.lam)   # R = 1: the plain form, admissible
     lead, _ = optimise(make, np.log([best.lam, start, start]), slack, lambda f: tuned(f.qfilter),

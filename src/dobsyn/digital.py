@@ -44,9 +44,9 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Mapping, Sequence
 
 import control
 import numpy as np
@@ -54,14 +54,25 @@ import scipy.linalg
 import scipy.signal
 
 from . import __version__
-from .lti import (CRITICAL_DISTANCE, cascade, characteristic_band, discretize_zoh_split,
-                  first_crossing, frequency_grid, in_time_unit, refined_max, series_realization,
-                  split_delay, ss_realization, winding_number)
+from .certificates import DC_TOL
 from .config import load_design_document, spec_fingerprint, verification_members
 from .errors import InfeasibleError, InputError
 from .files import jsonable
 from .loop import LoopFilters, QFilter, sensitivity
-from .certificates import DC_TOL
+from .lti import (
+    CRITICAL_DISTANCE,
+    cascade,
+    characteristic_band,
+    discretize_zoh_split,
+    first_crossing,
+    frequency_grid,
+    in_time_unit,
+    refined_max,
+    series_realization,
+    split_delay,
+    ss_realization,
+    winding_number,
+)
 from .options import BANDWIDTH_LEVEL, LIMIT_TOL
 from .plant import DelayPlant, conjugate_closed
 
@@ -104,7 +115,8 @@ def residualise_fast_modes(sys: control.TransferFunction, w_max: float
         The roots removed.
     """
     z, p, k = scipy.signal.tf2zpk(sys.num[0][0], sys.den[0][0])
-    fast = lambda r: r.real < 0 and abs(r) > w_max
+    def fast(r):
+        return r.real < 0 and abs(r) > w_max
 
     def groups(roots):  # a real root or a conjugate pair, as one unit
         return [[r] if abs(r.imag) <= 1e-12 * abs(r) else [r, np.conj(r)]
@@ -275,7 +287,8 @@ class DiscreteFilters:
         exact_q = _split_ss_resp(phi, ga, gb, c, z) * z ** (-m)
         a, b, c2, d = self.qp_ss
         exact_qp = _split_ss_resp(a, np.zeros_like(b), b, c2, z) + d[0, 0]
-        err = lambda h, e: np.max(np.abs(h - e)) / max(np.max(np.abs(e)), 1e-300)
+        def err(h, e):
+            return np.max(np.abs(h - e)) / max(np.max(np.abs(e)), 1e-300)
         return float(max(err(self.q_freqresp(w), exact_q), err(self.qp_freqresp(w), exact_qp)))
 
     @property
@@ -457,7 +470,8 @@ class SampledCertificates:
         if abs(self.q_dc - 1) > DC_TOL or abs(self.loop_dc - 1) > DC_TOL:
             out.append(f"DC gains Hq(1) = {self.q_dc:.6g}, Hqp(1) Pd(1) = {self.loop_dc:.6g} != 1")
         if not self.family_all_stable:
-            out.append(f"the sampled loop is unstable for members {list(self.family_unstable_members)}")
+            out.append("the sampled loop is unstable for members "
+                       f"{list(self.family_unstable_members)}")
         if self.family_worst_rs > rs_target:
             out.append(f"sampled family worst |M_d - 1| = {self.family_worst_rs:.4g} > RS target "
                        f"{rs_target:.4g} (continuous {self.continuous_family_worst_rs:.4g})")
@@ -473,7 +487,8 @@ class SampledCertificates:
         return d
 
     def summary(self) -> str:
-        f = lambda x: "n/a" if x is None else f"{x:.4g}"
+        def f(x):
+            return "n/a" if x is None else f"{x:.4g}"
         return "\n".join([
             f"sampled    Ts = {self.ts:g} s (Nyquist {self.nyquist_frequency:.4g} rad/s), Tustin "
             f"prewarped at {f(self.prewarp_frequency)} rad/s, {len(self.removed_modes)} fast "
@@ -483,7 +498,8 @@ class SampledCertificates:
             f"{self.family_members_checked} members, "
             + ("all stable" if self.family_all_stable else
                f"UNSTABLE for {list(self.family_unstable_members)}"),
-            f"noise      max |Hqp| = {self.noise_gain:.4g} (continuous {self.continuous_noise_gain:.4g}); "
+            f"noise      max |Hqp| = {self.noise_gain:.4g} "
+            f"(continuous {self.continuous_noise_gain:.4g}); "
             f"nominal mismatch max |M_d - 1| = {self.nominal_mismatch:.3g}; bandwidth "
             f"{f(self.disturbance_bandwidth)} rad/s (continuous "
             f"{f(self.continuous_disturbance_bandwidth)})",
@@ -522,9 +538,12 @@ def certify_sampled(df: DiscreteFilters, nominal: DelayPlant, members: Sequence[
     lo = min(characteristic_band(nominal)[0], wn / 1e4)
     w = frequency_grid((lo, wn), points)
     hq, hqp = df.q_freqresp, df.qp_freqresp
-    m_of = [lambda x, pd=zoh_sampler(p, ts): 1 - hq(x) + hqp(x) * pd(x) for p in members]
+    def loop_of(pd):   # M_d of one member, its sampler bound now
+        return lambda x: 1 - hq(x) + hqp(x) * pd(x)
+    m_of = [loop_of(zoh_sampler(p, ts)) for p in members]
     pd_nom = zoh_sampler(nominal, ts)
-    m_nom = lambda x: 1 - hq(x) + hqp(x) * pd_nom(x)
+    def m_nom(x):
+        return 1 - hq(x) + hqp(x) * pd_nom(x)
 
     worst, unstable, min_m = 0.0, [], np.inf
     for i, m in enumerate(m_of):
@@ -534,7 +553,8 @@ def certify_sampled(df: DiscreteFilters, nominal: DelayPlant, members: Sequence[
         if n_wind != 0 or mm <= CRITICAL_DISTANCE:
             unstable.append(i)
     zero = np.array([0.0])
-    sens = lambda x: np.abs((1 - hq(x)) / m_nom(x))
+    def sens(x):
+        return np.abs((1 - hq(x)) / m_nom(x))
     return SampledCertificates(
         ts=ts, nyquist_frequency=wn, prewarp_frequency=df.prewarp,
         removed_modes=df.removed_modes,
@@ -623,7 +643,7 @@ class DiscreteDOB:
     # ---------------------------------------------------------------- builders
     @classmethod
     def from_design(cls, design, ts: float, u_min: float | None = None,
-                    u_max: float | None = None, verify: bool = True) -> "DiscreteDOB":
+                    u_max: float | None = None, verify: bool = True) -> DiscreteDOB:
         """From a :class:`~dobsyn.design.Design`; limits default to its ``[simulation]`` ones."""
         c = design.certificates
         return cls._build(LoopFilters.from_design(design), design.spec, ts, u_min, u_max,
@@ -634,7 +654,7 @@ class DiscreteDOB:
 
     @classmethod
     def from_file(cls, path: str | Path, ts: float, u_min: float | None = None,
-                  u_max: float | None = None, verify: bool = True) -> "DiscreteDOB":
+                  u_max: float | None = None, verify: bool = True) -> DiscreteDOB:
         """From a design.json written by ``dobsyn design`` (version and fingerprint checked)."""
         doc, spec = load_design_document(Path(path))
         try:
@@ -667,9 +687,11 @@ class DiscreteDOB:
     def to_dict(self) -> dict:
         """The exported filter: sections, delay line, limits, how it was discretised."""
         df = self.filters
-        lim = lambda v: v if math.isfinite(v) else None
+        def lim(v):
+            return v if math.isfinite(v) else None
         return {
-            "format": "dobsyn-discrete-dob", "dobsyn_version": __version__, "ts": df.ts, "spec_fingerprint": self.fingerprint,
+            "format": "dobsyn-discrete-dob", "dobsyn_version": __version__, "ts": df.ts,
+            "spec_fingerprint": self.fingerprint,
             "equation": "u[k] = sat(u_r[k] - qp[k] + q[k]); q = z^-L Hq~(z) ua, qp = Hqp(z) y_meas",
             "q_path": {"delay_samples": df.q_delay, "sos": df.q_sos.tolist(),
                        "discretisation": "step invariant (ZOH) of Q e^{-taun s}, taun = (m + f) Ts "
@@ -681,7 +703,8 @@ class DiscreteDOB:
                           "transposed, cascaded",
             "u_min": lim(self.u_min), "u_max": lim(self.u_max),
             "removed_modes": _roots_json(df.removed_modes),
-            "sampled_certificates": None if self.certificates is None else self.certificates.to_dict(),
+            "sampled_certificates": (None if self.certificates is None
+                                     else self.certificates.to_dict()),
         }
 
     def to_json(self) -> str:

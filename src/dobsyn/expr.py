@@ -15,8 +15,8 @@ from __future__ import annotations
 import ast
 import functools
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Mapping
 
 import numpy as np
 
@@ -79,7 +79,7 @@ class Rational:
     cancelled: int = 0  #: pole/zero pairs cancelled while building it
 
     @staticmethod
-    def const(c) -> "Rational":
+    def const(c) -> Rational:
         c = np.asarray(c, dtype=float).reshape(-1, 1)
         return Rational(c, np.ones_like(c))
 
@@ -92,9 +92,10 @@ class Rational:
 
     def row(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         """Member i as 1-D (num, den), leading zeros trimmed."""
-        return _trim(self.num[min(i, self.num.shape[0] - 1)]), _trim(self.den[min(i, self.den.shape[0] - 1)])
+        return (_trim(self.num[min(i, self.num.shape[0] - 1)]),
+                _trim(self.den[min(i, self.den.shape[0] - 1)]))
 
-    def __add__(self, o: "Rational") -> "Rational":
+    def __add__(self, o: Rational) -> Rational:
         k = self.cancelled + o.cancelled
         c = _same_up_to_scale(self.den, o.den)
         if c is not None:  # common denominator: keep it, do not square it
@@ -102,28 +103,28 @@ class Rational:
         return _norm(_polyadd(_conv(self.num, o.den), _conv(o.num, self.den)),
                      _conv(self.den, o.den), k)
 
-    def __neg__(self) -> "Rational":
+    def __neg__(self) -> Rational:
         return Rational(-self.num, self.den, self.cancelled)
 
-    def __sub__(self, o: "Rational") -> "Rational":
+    def __sub__(self, o: Rational) -> Rational:
         return self + (-o)
 
-    def __mul__(self, o: "Rational") -> "Rational":
+    def __mul__(self, o: Rational) -> Rational:
         # Cancel identical factors before multiplying so that closed-loop
         # expressions such as G/(1 + K G) do not carry the open-loop poles twice.
         a, d, k1 = _cancel_pair(self.num, o.den)
         c, b, k2 = _cancel_pair(o.num, self.den)
         return _norm(_conv(a, c), _conv(b, d), self.cancelled + o.cancelled + k1 + k2)
 
-    def inv(self) -> "Rational":
+    def inv(self) -> Rational:
         if np.any(np.all(self.num == 0, axis=1)):
             raise ZeroDivisionError("division by zero")
         return Rational(self.den, self.num, self.cancelled)
 
-    def __truediv__(self, o: "Rational") -> "Rational":
+    def __truediv__(self, o: Rational) -> Rational:
         return self * o.inv()
 
-    def __pow__(self, k: int) -> "Rational":
+    def __pow__(self, k: int) -> Rational:
         if k < 0:
             return self.inv() ** (-k)
         out = Rational.const(1.0)
@@ -370,7 +371,7 @@ def polynomial_roots(polys) -> list[np.ndarray]:
         comp = np.zeros((len(idx), size - 1, size - 1))
         comp[:, 0, :] = -q[:, 1:] / q[:, :1]
         comp[:, np.arange(1, size - 1), np.arange(size - 2)] = 1.0
-        for i, r in zip(idx, np.linalg.eigvals(comp)):
+        for i, r in zip(idx, np.linalg.eigvals(comp), strict=False):
             out[i] = r.real.copy() if np.all(r.imag == 0) else r
     return out
 

@@ -8,8 +8,8 @@ docs/method.md section 1: every member is ``P e^{-tau s} = Pn e^{-taun s} (1 + D
 from __future__ import annotations
 
 import itertools
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -121,15 +121,17 @@ class PlantModel:
             r = parse_rational(self.model, cols, "plant.model")
             rows, pre = [r.row(i) for i in range(S)], r.cancelled
         else:
-            coef = lambda cs, key: np.column_stack([np.broadcast_to(
-                parse_scalar(c, cols, f"plant.{key}[{i}]"), (S,)) for i, c in enumerate(cs)])
+            def coef(cs, key):
+                return np.column_stack([
+                    np.broadcast_to(parse_scalar(c, cols, f"plant.{key}[{i}]"), (S,))
+                    for i, c in enumerate(cs)])
             num, den = coef(self.num, "num"), coef(self.den, "den")
             rows, pre = [(num[i], den[i]) for i in range(S)], 0
-        nums = [k * n for (n, _), k in zip(rows, gain)]
+        nums = [k * n for (n, _), k in zip(rows, gain, strict=False)]
         dens = [d for _, d in rows]
         zeros, poles = polynomial_roots(nums), polynomial_roots(dens)
         out = []
-        for n, d, tau, z, p in zip(nums, dens, delay, zeros, poles):
+        for n, d, tau, z, p in zip(nums, dens, delay, zeros, poles, strict=False):
             n, d, removed = cancel_common(n, d, roots=(z, p))
             out.append(DelayPlant.from_coefficients(n, d, float(tau), cancelled=pre + removed,
                                                     field=field,
@@ -176,11 +178,12 @@ class PlantFamily:
             return []
         combos = list(itertools.product(*[self.intervals[n] for n in names])) \
             if 2 ** len(names) <= MAX_CORNERS else \
-            [tuple(self.intervals[n][b] for n, b in zip(names, bits))
+            [tuple(self.intervals[n][b] for n, b in zip(names, bits, strict=False))
              for bits in np.random.default_rng(self.seed).integers(0, 2, (MAX_CORNERS, len(names)))]
-        return [{**self.nominal_params, **dict(zip(names, c))} for c in combos]
+        return [{**self.nominal_params, **dict(zip(names, c, strict=False))} for c in combos]
 
-    def sample_params(self, n: int | None = None, seed: int | None = None) -> list[dict[str, float]]:
+    def sample_params(self, n: int | None = None,
+                      seed: int | None = None) -> list[dict[str, float]]:
         """``n`` seeded uniform draws from the intervals (none for an explicit family)."""
         return self.sample_rows(0, self.n_samples if n is None else n, seed)
 
@@ -213,7 +216,7 @@ class PlantFamily:
         lo = np.array([self.intervals[k][0] for k in names])
         hi = np.array([self.intervals[k][1] for k in names])
         draws = lo + (hi - lo) * rng.random((count, len(names)))
-        return [{**self.nominal_params, **dict(zip(names, row))} for row in draws]
+        return [{**self.nominal_params, **dict(zip(names, row, strict=False))} for row in draws]
 
     def member_params(self) -> list[dict[str, float]]:
         """Nominal, corners, then seeded samples."""
@@ -223,7 +226,7 @@ class PlantFamily:
         """The plants of ``params`` (default :meth:`member_params`), validated."""
         params = self.member_params() if params is None else list(params)
         index = [int(p.get(MEMBER, 0)) for p in params]
-        built = iter(self._build([p for p, i in zip(params, index) if i == 0]))
+        built = iter(self._build([p for p, i in zip(params, index, strict=False) if i == 0]))
         return [self.explicit[i - 1] if i else next(built) for i in index]
 
     def _build(self, params: list[Mapping[str, float]]) -> list[DelayPlant]:

@@ -7,8 +7,8 @@ import json
 import math
 import os
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 _UMASK = os.umask(0)
 os.umask(_UMASK)

@@ -22,16 +22,16 @@ cancellation.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Mapping
 from functools import cached_property
 
 import control
 import numpy as np
 
 from .errors import InputError
-from .plant import DelayPlant
 from .lti import tf_freqresp
+from .plant import DelayPlant
 
 __all__ = ["QFilter", "LoopFilters", "sensitivity", "loop_m", "recovery_error"]
 
@@ -57,8 +57,9 @@ class QFilter:
 
     @classmethod
     def from_structure(cls, plant: DelayPlant, rolloff: control.TransferFunction,
-                       r: control.TransferFunction) -> "QFilter":
-        """``Q = A Gr R``, ``Q Pn^{-1} = Gr R D / (N prod(s + conj xi))`` (docs/method.md section 3)."""
+                       r: control.TransferFunction) -> QFilter:
+        """``Q = A Gr R``, ``Q Pn^{-1} = Gr R D / (N prod(s + conj xi))`` (docs/method.md
+        section 3)."""
         # Gr/PM as one biproper factor: every factor then has a state-space realisation
         gr_over_pm = control.tf(np.polymul(rolloff.num[0][0], plant.den),
                                 np.polymul(rolloff.den[0][0],
@@ -66,7 +67,7 @@ class QFilter:
         return cls((plant.allpass, rolloff, r), (gr_over_pm, r), plant.delay)
 
     @classmethod
-    def from_q(cls, plant: DelayPlant, q: control.TransferFunction) -> "QFilter":
+    def from_q(cls, plant: DelayPlant, q: control.TransferFunction) -> QFilter:
         """Any Q with the plain inverse ``Q Pn^{-1} = Q D / num`` (e.g. a conventional DOB).
 
         ``Q Pn^{-1}`` is one factor: ``D/num`` alone is improper whenever Pn is strictly
@@ -166,18 +167,19 @@ class LoopFilters:
     delay: float
 
     @classmethod
-    def from_design(cls, design) -> "LoopFilters":
+    def from_design(cls, design) -> LoopFilters:
         qf = design.qfilter
         return cls(tuple(qf.q_factors), tuple(qf.q_over_pn_factors), design.prefilter.f,
                    qf.delay)
 
     @classmethod
-    def from_json(cls, d: Mapping) -> "LoopFilters":
+    def from_json(cls, d: Mapping) -> LoopFilters:
         """From a design.json document: Q rebuilt from its stored factors (A, Gr, R)."""
         try:
             p = d["plant"]
             plant = DelayPlant.from_coefficients(p["num"], p["den"], p["delay"])
-            tf = lambda k: control.tf(k["num"], k["den"])
+            def tf(k):
+                return control.tf(k["num"], k["den"])
             fac = d["q_factors"]
             qf = QFilter.from_structure(plant, tf(fac["rolloff"]), tf(fac["r"]))
             return cls(tuple(qf.q_factors), tuple(qf.q_over_pn_factors), tf(d["prefilter"]),

@@ -13,7 +13,8 @@ import scipy.linalg
 import scipy.signal
 from scipy.optimize import brentq, minimize_scalar
 
-__all__ = ["tf_freqresp", "frequency_grid", "characteristic_band", "refined_max", "first_crossing", "hinf_norm",
+__all__ = ["tf_freqresp", "frequency_grid", "characteristic_band", "refined_max", "first_crossing",
+           "hinf_norm",
            "winding_number", "rolloff_filter", "ss_realization", "companion_realizations",
            "series_realization", "cascade",
            "expm_blocks", "discretize_foh", "discretize_zoh_split", "split_delay",
@@ -182,7 +183,8 @@ def hinf_norm(factors) -> float:
                                   for r in (f.poles(), f.zeros())] + [np.ones(1)]))
     mags = mags[mags > 0]
     w = frequency_grid((mags.min() / 100.0, mags.max() * 100.0), 2000)
-    resp = lambda x: np.abs(np.prod([tf_freqresp(f, x) for f in factors], axis=0))
+    def resp(x):
+        return np.abs(np.prod([tf_freqresp(f, x) for f in factors], axis=0))
     return max(ab, refined_max(resp, w)[0])
 
 
@@ -278,7 +280,8 @@ def in_time_unit(sys: control.TransferFunction, h: float) -> control.TransferFun
     ([1.0], [1.0, 1.0])
     """
     num, den = np.trim_zeros(sys.num[0][0], "f"), np.trim_zeros(sys.den[0][0], "f")
-    scale = lambda c: c * float(h) ** -np.arange(c.size - 1, -1, -1, dtype=float)
+    def scale(c):
+        return c * float(h) ** -np.arange(c.size - 1, -1, -1, dtype=float)
     num, den = scale(np.asarray(num, float)), scale(np.asarray(den, float))
     return control.tf(num / den[0], den / den[0])
 

@@ -26,9 +26,10 @@ __all__ = ["DelayPlant", "allpass", "poly_from_roots", "conjugate_closed", "mode
 AXIS_TOL = 1e-9
 #: A delay below this fraction of the fastest time constant counts as none.
 DELAY_FREE = 1e-6
-#: A root with |Im| below this fraction of |root| is real: a repeated real root comes out of
-#: the root finder split by eps^(1/k) into a near pair (6e-6 for a triple root)
-REAL_ROOT = 1e-4
+#: A root with |Im| below this fraction of |root| is real: a real root of multiplicity k comes
+#: out of the root finder split by about eps^(1/k) (6e-6 for k = 3, 0.011 for k = 8); a true
+#: pair this close to the axis has damping above 0.9987 and acts as two real poles
+REAL_ROOT = 0.05
 
 
 def modes(roots: np.ndarray) -> np.ndarray:
@@ -140,7 +141,7 @@ class DelayPlant:
     @classmethod
     def from_coefficients(cls, num, den, delay: float, cancelled: int = 0,
                           field: str = "plant", require_stable: bool = True,
-                          roots: tuple | None = None) -> "DelayPlant":
+                          roots: tuple | None = None) -> DelayPlant:
         num = np.atleast_1d(np.asarray(num, dtype=float))
         den = np.atleast_1d(np.asarray(den, dtype=float))
         for name, p in (("num", num), ("den", den)):
@@ -174,7 +175,7 @@ class DelayPlant:
         return plant
 
     @classmethod
-    def from_tf(cls, sys, delay: float = 0.0) -> "DelayPlant":
+    def from_tf(cls, sys, delay: float = 0.0) -> DelayPlant:
         """From a SISO python-control ``TransferFunction`` or ``StateSpace`` and a delay."""
         tf = control.ss2tf(sys) if isinstance(sys, control.StateSpace) else control.tf(sys)
         if tf.ninputs != 1 or tf.noutputs != 1:

@@ -20,8 +20,8 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from .plant import DelayPlant
 from .lti import rolloff_filter
+from .plant import DelayPlant
 
 __all__ = ["Prefilter", "imc_prefilter", "default_lambda"]
 

@@ -4,7 +4,7 @@ stderr, hidden when stderr is not a terminal (logs and tests stay clean)."""
 from __future__ import annotations
 
 import sys
-from typing import Callable
+from collections.abc import Callable
 
 __all__ = ["progress_bar", "ticker"]
 

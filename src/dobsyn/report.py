@@ -72,7 +72,7 @@ def envelope_figure(comparison):
              if n in comparison.results]
     fig, axes = plt.subplots(len(names), 1, figsize=(7.0, 2.0 * len(names) + 0.6), sharex=True,
                              squeeze=False)
-    for ax, name in zip(axes[:, 0], names):
+    for ax, name in zip(axes[:, 0], names, strict=False):
         r = comparison.results[name]
         e = r.y - r.y_target[None, :]
         ok = r.metrics["stable"]
@@ -91,8 +91,9 @@ def envelope_figure(comparison):
 
 
 CAPTIONS = {
-    "frequency": "Q filter against its weights: |1 - Q'| should lie under gamma/|W_S| (small at low "
-                 "frequency and at each disturbance frequency), |Q'| under rs_target/|W_T| where "
+    "frequency": "Q filter against its weights: |1 - Q'| should lie under gamma/|W_S| (small "
+                 "at low frequency and at each disturbance frequency), |Q'| under "
+                 "rs_target/|W_T| where "
                  "the uncertainty is large, |Q Pn^-1| under the noise-gain limit.",
     "frequency_members": "Q filter against the limits it is certified by: |1 - Q'| under the "
                          "sensitivity-peak limit ms, |Q'| under rs_target / max_p |Delta_p| (the "
@@ -177,7 +178,7 @@ def frequency_figure(design):
     axes[1].set_ylim(bottom=max(np.abs(qd).min(), 1e-6), top=10.0)
     axes[2].loglog(w, np.abs(qf.q_over_pn_resp(w)), "C2", label="|Q Pn^-1|")
     axes[2].axhline(d.noise_gain, color="k", ls="--", label="noise-gain limit")
-    for ax, lab in zip(axes, ["sensitivity", "complementary", "noise to u"]):
+    for ax, lab in zip(axes, ["sensitivity", "complementary", "noise to u"], strict=False):
         ax.set_ylabel(f"{lab} (abs)")
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)

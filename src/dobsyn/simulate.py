@@ -31,9 +31,9 @@ import dataclasses
 import functools
 import math
 import os
+from collections.abc import Mapping, Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass
-from typing import Mapping, Sequence
 
 import numba
 import numpy as np
@@ -44,9 +44,16 @@ if "NUMBA_THREADING_LAYER" not in os.environ:
 
 from .errors import InputError
 from .loop import LoopFilters
-from .lti import (block_diagonal, companion_realizations, discretize_foh,
-                  discretize_zoh_split, expm_blocks, series_realization, split_delay,
-                  ss_realization)
+from .lti import (
+    block_diagonal,
+    companion_realizations,
+    discretize_foh,
+    discretize_zoh_split,
+    expm_blocks,
+    series_realization,
+    split_delay,
+    ss_realization,
+)
 from .plant import DelayPlant
 from .progress import progress_bar
 from .scenario import Scenario, evaluate
@@ -77,7 +84,7 @@ class SimulationResult:
     y_target: np.ndarray       #: (N,) nominal loop's reference response (A f e^{-taun s} r)
     params: list[dict]
     metrics: dict              #: key of METRIC_KEYS -> array over the runs (run_metrics)
-    accuracy: "Accuracy | None" = None   #: the step-doubling error estimate (run_simulation)
+    accuracy: Accuracy | None = None   #: the step-doubling error estimate (run_simulation)
 
     def summary(self) -> dict:
         """:func:`metrics_summary` of the runs."""
@@ -109,7 +116,7 @@ class _PlantBank:
     d: np.ndarray     # (S,)
 
     @classmethod
-    def build(cls, plants: Sequence[DelayPlant], dt: float, frac: np.ndarray) -> "_PlantBank":
+    def build(cls, plants: Sequence[DelayPlant], dt: float, frac: np.ndarray) -> _PlantBank:
         return _bank(tuple((tuple(p.num), tuple(p.den)) for p in plants), float(dt),
                      tuple(float(f) for f in frac))
 
@@ -152,10 +159,12 @@ class _Exogenous:
     ur_smooth: np.ndarray   # the rest of F r
 
     @classmethod
-    def build(cls, filters: LoopFilters, sc: Scenario) -> "_Exogenous":
+    def build(cls, filters: LoopFilters, sc: Scenario) -> _Exogenous:
         t = sc.time()
-        steps = lambda sigs: evaluate([s for s in sigs if s.type == "step"], t)
-        rest = lambda sigs: evaluate([s for s in sigs if s.type != "step"], t)
+        def steps(sigs):
+            return evaluate([s for s in sigs if s.type == "step"], t)
+        def rest(sigs):
+            return evaluate([s for s in sigs if s.type != "step"], t)
         a, b, c, d = ss_realization(filters.prefilter)
         r_stair = steps(sc.reference)
         dF = float(d[0, 0])
@@ -171,7 +180,7 @@ def _rows(phi: np.ndarray, sizes: np.ndarray) -> tuple:
     ends = np.cumsum(sizes)
     starts = ends - sizes
     cols, vals, ptr = [], [], [0]
-    for lo, hi in zip(starts, ends):
+    for lo, hi in zip(starts, ends, strict=False):
         for a in range(lo, hi):
             cols.extend(range(lo, hi))
             vals.extend(phi[a, lo:hi])
@@ -248,7 +257,8 @@ def _block_loop(i0, i1, y_out, u_out, bank, q_path, qp_path, digital_q, digital_
     B = i1 - i0
     n, n1, n2 = phiT.shape[0], q_phi[0].size - 1, p_phi[0].size - 1
     phi, g, c, z = np.empty((n, n, B)), np.empty((4, n, B)), np.empty((n, B)), np.empty((n, B))
-    dl, zyl, gain, ml, fl = np.empty(B), np.empty(B), np.empty(B), np.empty(B, np.int64), np.empty(B)
+    dl, zyl, gain, fl = np.empty(B), np.empty(B), np.empty(B), np.empty(B)
+    ml = np.empty(B, np.int64)
     implicit_any, m_max = False, mq
     for j in range(B):
         for a in range(n):
@@ -305,8 +315,10 @@ def _block_loop(i0, i1, y_out, u_out, bank, q_path, qp_path, digital_q, digital_
             ks = k - m
             so = w_stair[ks - 1] if ks >= 1 else 0.0
             sn = w_stair[ks] if ks >= 0 else 0.0
-            s0 = (1 - f) * (w_smooth[ks] if ks >= 0 else 0.0) + f * (w_smooth[ks - 1] if ks >= 1 else 0.0)
-            s1 = (1 - f) * (w_smooth[ks + 1] if ks >= -1 else 0.0) + f * (w_smooth[ks] if ks >= 0 else 0.0)
+            s0 = ((1 - f) * (w_smooth[ks] if ks >= 0 else 0.0)
+                  + f * (w_smooth[ks - 1] if ks >= 1 else 0.0))
+            s1 = ((1 - f) * (w_smooth[ks + 1] if ks >= -1 else 0.0)
+                  + f * (w_smooth[ks] if ks >= 0 else 0.0))
             if digital:
                 uo = U[(ks - 1) & mask, j] if ks >= 1 else 0.0
                 un = U[ks & mask, j] if ks >= 0 else 0.0
@@ -321,7 +333,8 @@ def _block_loop(i0, i1, y_out, u_out, bank, q_path, qp_path, digital_q, digital_
             v1[j] = vv + (sn if f > 0 else (w_stair[ks + 1] if ks >= -1 else 0.0)) + s1
         for a in range(n):
             for j in range(B):
-                xn[a, j] = g[0, a, j] * e0[j] + g[1, a, j] * e1[j] + g[2, a, j] * ea[j] + g[3, a, j] * eb[j]
+                xn[a, j] = (g[0, a, j] * e0[j] + g[1, a, j] * e1[j] + g[2, a, j] * ea[j]
+                            + g[3, a, j] * eb[j])
             for b_ in range(n):
                 for j in range(B):
                     xn[a, j] += phi[a, b_, j] * xp[b_, j]   # per-member matrices
@@ -339,7 +352,8 @@ def _block_loop(i0, i1, y_out, u_out, bank, q_path, qp_path, digital_q, digital_
                 jj = jc - mq_ts
                 _estimate(q1, q2, qc, x1, c2d, x2, d2d, ym)
                 for j in range(B):
-                    uj = min(max(ur_stair[k + 1] + ur_smooth[k + 1] - (q2[j] - q1[j]), u_min), u_max)
+                    uj = min(max(ur_stair[k + 1] + ur_smooth[k + 1] - (q2[j] - q1[j]), u_min),
+                             u_max)
                     uc[jc, j] = uj
                     U[kk, j] = uj
                 for a in range(n1):
@@ -360,7 +374,9 @@ def _block_loop(i0, i1, y_out, u_out, bank, q_path, qp_path, digital_q, digital_
             qn = q_stair[kq] if kq >= 0 else 0.0
             # Q's input at the nominal delay, interpolated in the command history: rows
             # before the start read as zero through their weights (no branch per member)
-            w_m, w_0, w_p = (1.0 if kq >= 1 else 0.0), (1.0 if kq >= 0 else 0.0), (1.0 if kq >= -1 else 0.0)
+            w_m = 1.0 if kq >= 1 else 0.0
+            w_0 = 1.0 if kq >= 0 else 0.0
+            w_p = 1.0 if kq >= -1 else 0.0
             r_m, r_0, r_p = max(kq - 1, 0) & mask, max(kq, 0) & mask, max(kq + 1, 0) & mask
             for a in range(n1):
                 base, h0, h1 = q_ga[a] * qo + q_gb[a] * qn, q_g0[a], q_g1[a]
@@ -503,7 +519,8 @@ def _simulate_chunk(plants: Sequence[DelayPlant], filters: LoopFilters, sc: Scen
         zp, zy, zq, beta = _implicit_terms(bank, m_p, f_p, int(mq), float(fq), qc[0], q_g1[:, 0],
                                            c2[0], p_g1[:, 0], float(d2[0, 0]))
     stair_u = np.zeros(N + 1) if saturating else ex.ur_stair
-    col = lambda v: np.ascontiguousarray(v[:, 0])
+    def col(v):
+        return np.ascontiguousarray(v[:, 0])
     y, u = np.zeros((len(plants), N + 1)), np.zeros((len(plants), N + 1))
     bank_t = (np.ascontiguousarray(bank.phi.transpose(1, 2, 0)),
               np.ascontiguousarray(bank.g.transpose(1, 2, 0)), np.ascontiguousarray(bank.c.T),
@@ -872,7 +889,7 @@ def simulate_batch(filters: LoopFilters, nominal: DelayPlant, plants: Sequence[D
             futs = [executor.submit(_simulate_chunk, list(plants[s]), filters, sc, s.start)
                     for s in slices]
             parts = []
-            for s, f in zip(slices, futs):
+            for s, f in zip(slices, futs, strict=False):
                 parts.append(f.result())
                 bar.update(s.stop - s.start)
     y = parts[0][0] if len(parts) == 1 else np.concatenate([p[0] for p in parts])
@@ -1127,7 +1144,7 @@ class MonteCarloResult:
 
     def to_records(self) -> list[dict]:
         """One ``{"params": ..., "metrics": ...}`` per member (simulation.json's samples)."""
-        return metric_records(self.metrics, [dict(zip(self.param_names, row))
+        return metric_records(self.metrics, [dict(zip(self.param_names, row, strict=False))
                                              for row in self.params.tolist()])
 
 
@@ -1204,7 +1221,8 @@ def monte_carlo(filters: LoopFilters, spec, samples: int | None = None, seed: in
     values = np.empty((S, len(names)))
     chunk = min(chunk, members_per_run(sc))   # a chunk's trajectories within the budget
     slices = [slice(i, min(i + chunk, S)) for i in range(0, S, chunk)]
-    task = lambda s: (fam, prefix, s.start, s.stop, draw_seed, names, filters, sc, target)
+    def task(s):
+        return (fam, prefix, s.start, s.stop, draw_seed, names, filters, sc, target)
     with progress_bar(S, "Monte Carlo", progress, unit="plant") as bar:
         if executor is None:
             for s in slices:

@@ -183,7 +183,7 @@ def _theta_to_tf(theta: np.ndarray) -> control.TransferFunction:
     z, p = np.exp(theta[1:1 + n]), np.exp(theta[1 + n:])
     k = np.exp(theta[0])
     num, den = np.array([k]), np.array([1.0])
-    for zi, pi in zip(z, p):
+    for zi, pi in zip(z, p, strict=False):
         num = np.polymul(num, [1.0 / zi, 1.0])
         den = np.polymul(den, [1.0 / pi, 1.0])
     return control.tf(num / den[0], den / den[0])

@@ -1,6 +1,7 @@
 """Convex Q design on the exact-delay loop: the best Q a fixed basis can express.
 
-The nominal DOB loop is affine in Q (docs/method.md Eq. 6: ``Y = Pn e^{-taun s}(1 - Q e^{-taun s}) D``),
+The nominal DOB loop is affine in Q (docs/method.md Eq. 6:
+``Y = Pn e^{-taun s}(1 - Q e^{-taun s}) D``),
 so with
 
     Q = A * Gr * R,    R = c_0 + sum_{k<N} c_k L_k(s),
@@ -36,8 +37,8 @@ from __future__ import annotations
 
 import time
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from typing import Sequence
 
 import control
 import numpy as np
@@ -45,10 +46,16 @@ import scipy.signal
 
 from ..errors import InfeasibleError
 from ..loop import QFilter
-from ..lti import (characteristic_band, frequency_grid, hinf_norm, in_time_unit, rolloff_filter,
-                   tf_freqresp)
-from ..plant import DelayPlant
+from ..lti import (
+    characteristic_band,
+    frequency_grid,
+    hinf_norm,
+    in_time_unit,
+    rolloff_filter,
+    tf_freqresp,
+)
 from ..options import BANDWIDTH_LEVEL, LIMIT_TOL, DesignSpec
+from ..plant import DelayPlant
 from ..scenario import Scenario, evaluate
 from ..weights import performance_weight
 from .hinf import order_limit, structure_order
@@ -193,8 +200,10 @@ class _Problem:
         # the optimum sits on its constraints: keep a margin for the grid gaps and the reduction
         self.scale_rs, self.scale_noise, self.scale_sens = MARGIN, MARGIN, MARGIN
         # Gr / PM at infinity (biproper), for the noise gain's high-frequency limit
-        gp = QFilter.from_structure(plant, self.rolloff, control.tf([1.0], [1.0])).q_over_pn_factors[0]
-        self.gp_inf = abs(gp.num[0][0][0] / gp.den[0][0][0]) if gp.num[0][0].size == gp.den[0][0].size else 0.0
+        one = control.tf([1.0], [1.0])
+        gp = QFilter.from_structure(plant, self.rolloff, one).q_over_pn_factors[0]
+        num, den = gp.num[0][0], gp.den[0][0]
+        self.gp_inf = abs(num[0] / den[0]) if num.size == den.size else 0.0
         self.gp = gp
         self.solves = 0
         self._env = None
@@ -237,7 +246,8 @@ class _Problem:
         env = self.envelope()
         keep = env > 1e-12
         if np.any(keep):
-            cons.append(mag_le(qm[keep] * env[keep, None], np.full(keep.sum(), o.rs_target * self.scale_rs)))
+            cons.append(mag_le(qm[keep] * env[keep, None],
+                               np.full(keep.sum(), o.rs_target * self.scale_rs)))
         cons.append(mag_le(qpm, np.full(w.size, o.noise_gain * self.scale_noise)))
         if self.gp_inf > 0:
             cons.append(cp.abs(self.gp_inf * c[0]) <= o.noise_gain * self.scale_noise)
@@ -246,13 +256,14 @@ class _Problem:
         if o.objective == "iae":
             cons.append(mag_le(sens, np.full(w.size, o.ms * self.scale_sens), one))
             t, y0, basis = self.time_basis()
-            # the mean |y| on the grid (IAE / horizon): the same figure in any time unit
-            obj = cp.norm1(y0 - (basis * unit) @ c) / t.size
+            # IAE in the basis' time unit 1/p: the same figure, near 1, in any time unit
+            obj = cp.norm1(y0 - (basis * unit) @ c) * ((t[1] - t[0]) * self.p)
         elif o.objective == "ise":
             for wi in o.disturbance_frequencies:
                 row = laguerre_freqresp(n, self.p, np.array([wi]))[0] * unit
                 val = (tf_freqresp(self.plant.allpass, np.array([wi]))[0]
-                       * tf_freqresp(self.rolloff, np.array([wi]))[0] * np.exp(-1j * wi * self.plant.delay))
+                       * tf_freqresp(self.rolloff, np.array([wi]))[0]
+                       * np.exp(-1j * wi * self.plant.delay))
                 cons += [(val * row).real @ c == 1.0, (val * row).imag @ c == 0.0]
             pn = self.plant.freqresp(w)
             base = pn * delay / (1j * w)               # Y = base (1 - Q')
@@ -268,7 +279,8 @@ class _Problem:
             if np.any(low):
                 cons.append(mag_le(sens[low], np.full(low.sum(), BANDWIDTH_LEVEL * self.scale_sens),
                                    one[low]))
-            wsr = tf_freqresp(performance_weight(wb, o.ms, o.es, o.disturbance_frequencies, o.peak), w)
+            ws = performance_weight(wb, o.ms, o.es, o.disturbance_frequencies, o.peak)
+            wsr = tf_freqresp(ws, w)
             gam = cp.Variable()
             cons.append(mag_le(sens * wsr[:, None], cp.hstack([gam] * w.size), wsr * one))
             obj = gam
@@ -287,7 +299,7 @@ class _Problem:
         if o.objective == "ise":
             value = value ** 2
         elif o.objective == "iae":
-            value *= t.size * (t[1] - t[0])
+            value /= self.p
         return np.asarray(c.value, float) * unit, value
 
     def time_basis(self):

@@ -21,8 +21,8 @@ only make ``Q Pn^{-1}`` proper), and ``alpha = gamma`` the plain form.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import control
 import numpy as np
@@ -178,8 +178,9 @@ def smallest_admissible_lam(plant: DelayPlant, members: Sequence[DelayPlant], rs
     """
     lo, hi = 1e-4 / plant.fastest_scale, 1e4 / plant.fastest_scale
     w = frequency_grid(characteristic_band(plant), LIMIT_GRID_POINTS)
-    ok = lambda r: (r.rs_margin <= rs_target and r.noise_gain <= noise_gain
-                    and r.sensitivity_peak <= ms)
+    def ok(r):
+        return (r.rs_margin <= rs_target and r.noise_gain <= noise_gain
+                        and r.sensitivity_peak <= ms)
     best, found = smallest_passing(lambda lam: fixed_form(plant, lam, members, w), ok, lo, hi,
                                    iters, 1.002)
     if not found:

@@ -147,8 +147,9 @@ def optimise(make, x0: np.ndarray, slack, cost, check=None,
 
     start = at(np.asarray(x0, dtype=float))
     cap = 1e3 * start[1]   # an unstable trial's inf cost, bounded for COBYLA's merit function
-    admissible = lambda: sorted((v for v in seen.values() if np.all(v[2] >= 0)
-                                 and v[1] < start[1]), key=lambda v: v[1])
+    def admissible():
+        return sorted((v for v in seen.values() if np.all(v[2] >= 0)
+                                     and v[1] < start[1]), key=lambda v: v[1])
     x, best = start[3], start[1]
     for _ in range(1 + OPTIMISER_RESTARTS):
         minimize(lambda x: min(at(x)[1], cap), x, method="COBYLA",
@@ -300,6 +301,7 @@ def best_fsp(plant: DelayPlant, slack, cost, make=None, iterations: int = OPTIMI
     if not ok:
         return None, np.inf
     start = min(ok, key=cost)
-    guarded = lambda m: -np.ones(3) if m is None else slack(m)
+    def guarded(m):
+        return -np.ones(3) if m is None else slack(m)
     return optimise(lambda k: make(k[0], k[1]), np.log([start.tuning["t0"], start.tuning["tf"]]),
                     guarded, lambda m: np.inf if m is None else cost(m), None, iterations)

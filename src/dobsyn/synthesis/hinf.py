@@ -1,4 +1,5 @@
-"""H-infinity synthesis of the Q filter through the allpass virtual plant (docs/method.md section 3).
+"""H-infinity synthesis of the Q filter through the allpass virtual plant (docs/method.md
+section 3).
 
 Virtual plant and mixed-sensitivity problem::
 
@@ -17,8 +18,9 @@ Then ``R = K Sv`` and ``Q = A Gr R``, ``Q Pn^{-1} = Gr R / PM`` from factors.
 ``R`` alone is reduced (balanced residualisation keeps R(0)); ``A`` and ``Gr`` stay
 exact (docs/method.md section 6, pitfall 2).  A design is accepted by its exact-delay
 weighted sensitivity: the Padé order is raised until ``max_w |W_S (1 - Q e^{-jw taun})|``
-is within ``pade_tol`` of the designed level (:meth:`_Engine.pade_error`), up to ``pade_max``; past it the bandwidth is not accepted, and the
-design says it stopped at the approximation.
+is within ``pade_tol`` of the designed level (:meth:`_Engine.pade_error`), up to
+``pade_max``; past it the bandwidth is not accepted, and the design says it stopped at the
+approximation.
 """
 
 from __future__ import annotations
@@ -31,8 +33,8 @@ import numpy as np
 import scipy.linalg
 
 from ..errors import InfeasibleError
-from ..lti import characteristic_band, frequency_grid, hinf_norm, rolloff_filter, tf_freqresp
 from ..loop import QFilter
+from ..lti import characteristic_band, frequency_grid, hinf_norm, rolloff_filter, tf_freqresp
 from ..options import LIMIT_TOL, DesignSpec
 from ..plant import DelayPlant
 from ..weights import actuator_weight, performance_weight
@@ -301,10 +303,12 @@ class _Engine:
     def acceptable(self, res: HinfResult | None) -> bool:
         o = self.opts
         return (res is not None and res.rs_margin <= o.rs_target
-                and res.noise_gain <= o.noise_gain * (1 + LIMIT_TOL) and res.pade_error <= o.pade_tol)
+                and res.noise_gain <= o.noise_gain * (1 + LIMIT_TOL)
+                and res.pade_error <= o.pade_tol)
 
     def reduce(self, res: HinfResult) -> HinfResult | None:
-        """Smallest R order whose Q stays within ``reduction_tol`` of the full one and meets the spec."""
+        """Smallest R order whose Q stays within ``reduction_tol`` of the full one and meets
+        the spec."""
         o = self.opts
         allowed = order_limit(o.max_order) - structure_order(self.plant)
         q_full = res.qfilter.q_resp(self.w)
@@ -370,7 +374,8 @@ def hinf_dob(plant: DelayPlant, w_t: control.TransferFunction, opts: DesignSpec 
     if opts.bandwidth is not None or opts.performance_weight is not None:
         res = eng.solve(float(opts.bandwidth or 0.0))
         if res is None:
-            raise InfeasibleError(f"H-infinity synthesis failed at bandwidth {opts.bandwidth} rad/s")
+            raise InfeasibleError("H-infinity synthesis failed at bandwidth "
+                                  f"{opts.bandwidth} rad/s")
         red = eng.reduce(res)
         return red if red is not None else res
 
@@ -421,8 +426,8 @@ def _precheck(plant: DelayPlant, w_t, opts: DesignSpec) -> None:
     fixed = structure_order(plant)
     if order_limit(opts.max_order) <= fixed:
         raise InfeasibleError(
-            f"design.max_order = {order_limit(opts.max_order)} leaves no room for R: A and Gr alone have "
-            f"order {fixed}")
+            f"design.max_order = {order_limit(opts.max_order)} leaves no room for R: A and Gr "
+            f"alone have order {fixed}")
 
 
 def _limit_message(plant: DelayPlant, w_t, opts: DesignSpec, best: float) -> str:
