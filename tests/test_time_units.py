@@ -175,3 +175,26 @@ def test_in_time_unit_keeps_the_response(h):
     got = np.polyval(g.num[0][0], 1j * w * h) / np.polyval(g.den[0][0], 1j * w * h)
     np.testing.assert_allclose(got, want, rtol=1e-10)
     assert g.den[0][0][0] == 1.0 and np.max(np.abs(g.den[0][0])) < 1e3
+
+
+def test_a_long_comparison_runs_in_groups_with_the_same_metrics(process_design, monkeypatch):
+    """compare's runs go in groups that fit the memory budget, thinned for figures: with a
+    budget of two members per group, the metrics equal one whole run's and the trajectories
+    are its every k-th sample."""
+    import importlib
+
+    from dobsyn.loop import LoopFilters
+    sim = importlib.import_module("dobsyn.simulate")   # dobsyn.simulate is also the function
+    sc = process_design.spec.simulation
+    filters = LoopFilters.from_design(process_design)
+    fam = process_design.spec.family()
+    plants = fam.members(fam.corner_params()[:5])
+    whole = sim.simulate_batch(filters, fam.nominal, plants, sc)
+    monkeypatch.setattr(sim, "memory_budget", lambda: 4 * 2 * sim.trajectory_bytes(1, sc))
+    assert sim.members_per_run(sc) == 2
+    thin = sim.simulate_thinned(filters, fam.nominal, plants, sc, points=1000)
+    for k in whole.metrics:
+        np.testing.assert_array_equal(thin.metrics[k], whole.metrics[k])
+    step = -(-whole.t.size // 1000)
+    np.testing.assert_array_equal(thin.y, whole.y[:, ::step])
+    np.testing.assert_array_equal(thin.t, whole.t[::step])

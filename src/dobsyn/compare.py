@@ -27,9 +27,8 @@ from .simulate import (
     Accuracy,
     SimulationResult,
     accurate_scenario,
-    decimated,
     family_run_params,
-    simulate_batch,
+    simulate_thinned,
 )
 
 __all__ = ["Comparison", "MethodRow", "compare", "markdown_table", "markdown_rows",
@@ -246,9 +245,10 @@ def _compare(design, params, members, limits, cost, env, tradeoff, tick) -> Comp
                bl.hinf_method(convex, "convex_dob", env) if convex is not None
                else bl.failed_method("convex_dob", convex_failure)]
     methods += _baselines(design, members, env, limits, cost, tick)
-    # figures need no more than FIGURE_POINTS samples of each method's runs
+    # every method on the same members, in groups within the memory budget; figures need no
+    # more than FIGURE_POINTS samples of each run
     def sim(m):
-        return decimated(simulate_batch(m.filters, fam.nominal, members, sc, params))
+        return simulate_thinned(m.filters, fam.nominal, members, sc, params)
     results, rows = {}, []
     for m in methods:
         res = sim(m) if m.internally_stable else None

@@ -62,7 +62,8 @@ __all__ = ["SimulationResult", "MonteCarloResult", "monte_carlo", "simulate_batc
            "simulate", "worst_iae", "run_simulation", "family_run_params", "run_metrics",
            "metrics_summary", "metric_records", "member_noise", "METRIC_KEYS", "Accuracy",
            "estimate_error", "accurate_scenario", "MAX_HALVINGS", "MEMORY_SHARE",
-           "memory_budget", "trajectory_bytes", "members_per_run", "decimated"]
+           "memory_budget", "trajectory_bytes", "members_per_run", "decimated",
+           "simulate_thinned"]
 
 #: most of the machine's memory the trajectories of one run may hold
 MEMORY_SHARE = 0.25
@@ -836,6 +837,38 @@ def decimated(res: SimulationResult, points: int = FIGURE_POINTS) -> SimulationR
         return res
     return dataclasses.replace(res, t=res.t[::k], y=res.y[:, ::k], u=res.u[:, ::k],
                                y_target=res.y_target[::k])
+
+
+def simulate_thinned(filters: LoopFilters, nominal: DelayPlant, plants: Sequence[DelayPlant],
+                     scenario: Scenario, params: Sequence[Mapping[str, float]] | None = None,
+                     points: int = FIGURE_POINTS) -> SimulationResult:
+    """:func:`simulate_batch` in groups of :func:`members_per_run`, each group's trajectories
+    :func:`decimated` before the next runs: the metrics of the full runs and figure-sized
+    trajectories of any number of members within the memory budget.
+
+    Parameters
+    ----------
+    filters, nominal, plants, scenario, params
+        As :func:`simulate_batch`.
+    points : int, optional
+        Samples kept per trajectory.
+
+    Returns
+    -------
+    SimulationResult
+        Metrics of every run, trajectories thinned to about ``points`` samples.
+    """
+    n, S = members_per_run(scenario), len(plants)
+    params = list(params or [{}] * S)
+    parts = [decimated(simulate_batch(filters, nominal, plants[i:i + n], scenario,
+                                      params[i:i + n]), points) for i in range(0, S, n)]
+    if len(parts) == 1:
+        return parts[0]
+    first = parts[0]
+    return dataclasses.replace(
+        first, y=np.concatenate([p.y for p in parts]), u=np.concatenate([p.u for p in parts]),
+        params=params, metrics={k: np.concatenate([p.metrics[k] for p in parts])
+                                for k in first.metrics})
 
 
 def simulate_batch(filters: LoopFilters, nominal: DelayPlant, plants: Sequence[DelayPlant],
