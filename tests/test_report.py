@@ -2,8 +2,11 @@
 comparison.json, the verdict states the certificate each engine used."""
 
 import json
+import os
 import re
+import shutil
 import struct
+from pathlib import Path
 
 import pytest
 
@@ -186,3 +189,97 @@ def test_report_when_the_fsp_wins(tmp_path):
     items = _verdict_items(html)
     assert items[0].startswith("Certified") and any("sensitivity peak" in x for x in items)
     assert "gamma/|W_S|" not in (out / "report.md").read_text()
+
+
+def test_the_verdict_names_a_sample_time_that_passes_and_the_next_larger_fails(tmp_path):
+    """The verdict's next command exports (exit 0) at its Ts; the next larger value of the
+    1-2-5 series is refused (it is the largest that keeps the sampled certificates)."""
+    from dobsyn.examples import example_path
+    out = tmp_path / "o"
+    assert main(["design", str(example_path("process")), "--out", str(out), "--report"]) == 0
+    md = (out / "report.md").read_text()
+    ts = float(re.search(r"Next: dobsyn export \S+ --ts (\S+) --out firmware", md).group(1))
+    assert main(["export", str(out), "--ts", repr(ts), "--out", str(tmp_path / "fw")]) == 0
+    mant, exp = f"{ts:e}".split("e")
+    up = {1: 2, 2: 5, 5: 10}[round(float(mant))] * 10.0 ** int(exp)
+    assert main(["export", str(out), "--ts", repr(up), "--out", str(tmp_path / "fw2")]) in (2, 3)
+
+
+# ------------------------------------------------------------ in a real browser
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+CHROME_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                "--disable-background-networking", "--disable-component-update",
+                "--disable-sync", "--allow-file-access-from-files"]
+
+PROBE = """<html><body style="margin:0"><script>
+const out = {};
+function check(width) {
+  return new Promise(res => {
+    const f = document.createElement('iframe');
+    f.style.width = width + 'px'; f.style.height = '900px'; f.style.border = '0';
+    f.src = %s;
+    f.onload = () => {
+      const d = f.contentDocument, v = d.getElementById('verdict');
+      out[width] = {sw: d.documentElement.scrollWidth, cw: d.documentElement.clientWidth,
+        items: v ? [...v.querySelectorAll('h2, li')].map(e => e.innerText) : null,
+        imgs: [...d.images].map(i => i.complete && i.naturalWidth > 100)};
+      res();
+    };
+    document.body.appendChild(f);
+  });
+}
+Promise.all([check(1280), check(390)]).then(() => { document.title = JSON.stringify(out); });
+</script></body></html>"""
+
+
+def rendered(page, tmp_path) -> dict:
+    """Width, scroll width, verdict items and decoded images of ``page`` in headless Chromium
+    at 1280 and 390 px (the page in an iframe of that width; read back through the DOM)."""
+    import subprocess
+    probe = tmp_path / "probe.html"
+    probe.write_text(PROBE % json.dumps(page.resolve().as_uri()))
+    dom = subprocess.run([CHROMIUM, *CHROME_FLAGS, f"--user-data-dir={tmp_path / 'profile'}",
+                          "--window-size=1400,1000", "--virtual-time-budget=20000",
+                          "--dump-dom", probe.as_uri()],
+                         capture_output=True, text=True, timeout=120).stdout
+    title = re.search(r"<title>(.*)</title>", dom, re.S)
+    assert title, dom[-500:]
+    return json.loads(html_unescape(title.group(1)))
+
+
+needs_browser = pytest.mark.skipif(CHROMIUM is None and not os.environ.get("CI"),
+                                   reason="no chromium here (.ci/run installs it)")
+
+
+@pytest.mark.slow
+@needs_browser
+def test_the_report_in_a_real_browser(demo_dir, tmp_path):
+    """Headless Chromium: the verdict is there and complete, every figure decodes, nothing
+    overflows horizontally at laptop and phone widths; a screenshot is kept in .artifacts/."""
+    import subprocess
+    got = rendered(demo_dir / "report.html", tmp_path)
+    for width in ("1280", "390"):
+        r = got[width]
+        assert r["sw"] <= r["cw"], (width, r["sw"], r["cw"])
+        items = r["items"]
+        assert items[0].startswith("Certified on the exact-delay loop")
+        for word in ("rs_target", "noise_gain", "ms", "Limited by", "best baseline",
+                     "Next: dobsyn export"):
+            assert any(word in x for x in items), (width, word, items)
+        assert len(r["imgs"]) == 8 and all(r["imgs"]), r["imgs"]
+    art = Path(__file__).resolve().parents[1] / ".artifacts"
+    art.mkdir(exist_ok=True)
+    for w in (1280, 390):
+        subprocess.run([CHROMIUM, *CHROME_FLAGS, f"--user-data-dir={tmp_path / f'p{w}'}",
+                        f"--window-size={w},2000", f"--screenshot={art / f'report-{w}.png'}",
+                        (demo_dir / "report.html").as_uri()], capture_output=True, timeout=120)
+        assert png_size((art / f"report-{w}.png").read_bytes())[0] == w
+
+
+@needs_browser
+def test_the_browser_check_flags_a_page_that_overflows(tmp_path):
+    bad = tmp_path / "bad.html"
+    bad.write_text('<html><body><div id="verdict"><h2>x</h2></div>'
+                   '<div style="width:2000px">wide</div><img src="missing.png"></body></html>')
+    r = rendered(bad, tmp_path)["390"]
+    assert r["sw"] > r["cw"] and r["imgs"] == [False]

@@ -16,7 +16,7 @@ import numpy as np  # noqa: E402
 
 __all__ = ["tradeoff_figure", "envelope_figure", "frequency_figure", "uncertainty_figure",
            "robustness_figure", "pole_zero_figure", "recovery_figure", "time_figure",
-           "write_report", "verdict", "CAPTIONS"]
+           "write_report", "verdict", "next_step", "CAPTIONS"]
 
 _COLORS = {"dobsyn": "C4", "hinf_dob": "C0", "allpass_dob": "C1", "pid": "C2", "no_dob": "C7",
            "conventional_dob": "C3", "convex_dob": "C5", "fsp": "C6", "simc_pid": "C8"}
@@ -379,9 +379,40 @@ def _num(x) -> str:
     return "n/a" if x is None else f"{x:.4g}"
 
 
-def verdict(design, comparison: dict | None = None) -> list[str]:
+def next_step(design, design_file: str = "DIR/design.json") -> str:
+    """The command that deploys a certified design: ``dobsyn export`` at the largest sample
+    time of the 1-2-5 series that keeps every sampled-loop certificate
+    (:func:`~dobsyn.digital.largest_sample_time`), or why there is none.
+
+    Parameters
+    ----------
+    design : Design
+        The design.
+    design_file : str, optional
+        Its design.json, as the command should name it.
+
+    Returns
+    -------
+    str
+        One line.
+    """
+    from .digital import DiscreteDOB, largest_sample_time
+    from .errors import DobsynError
+    if not design.passed:
+        return "Next: revise the limits or the family; an uncertified design is not exported"
+    try:
+        dob, _ = largest_sample_time(lambda ts: DiscreteDOB.from_design(design, ts),
+                                     design.plant, design.certificates.disturbance_bandwidth)
+    except DobsynError as e:
+        return f"Next: no digital implementation found ({e})"
+    return (f"Next: dobsyn export {design_file} --ts {dob.ts:g} --out firmware (the largest "
+            "1-2-5 sample time that keeps every sampled-loop certificate)")
+
+
+def verdict(design, comparison: dict | None = None, next_line: str | None = None) -> list[str]:
     """The verdict at the top of the report: :meth:`dobsyn.design.Design.verdict`, then, with
-    a comparison, the default design's worst-case IAE against the best baseline's.
+    a comparison, the default design's worst-case IAE against the best baseline's, then the
+    next command (:func:`next_step`).
 
     Parameters
     ----------
@@ -389,6 +420,8 @@ def verdict(design, comparison: dict | None = None) -> list[str]:
         The design.
     comparison : dict, optional
         A comparison.json document.
+    next_line : str, optional
+        The :func:`next_step` line, if computed.
 
     Returns
     -------
@@ -404,7 +437,7 @@ def verdict(design, comparison: dict | None = None) -> list[str]:
             out.append(f"Worst-case IAE {100 * abs(1 - ratio):.1f} % {word} the best baseline "
                        f"({best['name']}, {best['worst_iae']:.4g}), every method tuned to the "
                        "same limits on the same members and scenario")
-    return out
+    return out + ([next_line] if next_line else [])
 
 
 _CSS = ("body{font-family:system-ui,sans-serif;max-width:62em;margin:auto;padding:0 1em;"
@@ -481,7 +514,8 @@ def write_report(out, design, sim=None, comparison: dict | None = None,
     for name, fig in figs.items():
         paths[name] = write_figure_atomic(fig, out / "figures" / f"{name}.png")
         plt.close(fig)
-    head, v = _headline(design), verdict(design, comparison)
+    head = _headline(design)
+    v = verdict(design, comparison, next_step(design, str(out / "design.json")))
     md = ["# dobsyn design report", "", f"**{v[0]}**", ""] + [f"- {x}" for x in v[1:]] + [
         "", f"Plant: {design.plant.summary()}", "",
         "| quantity | value |", "|---|---|"] + [f"| {_md_cell(k)} | {_md_cell(x)} |"
