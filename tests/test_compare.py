@@ -163,3 +163,23 @@ def test_a_reverse_acting_plant_is_the_same_problem():
     for name in ("pid", "simc_pid", "fsp"):
         assert rp[name]["tuning"]["Kc"] > 0 > rn[name]["tuning"]["Kc"], name
         assert rn[name]["internally_stable"], name
+
+
+def test_notebook_views_of_a_comparison_and_a_simulation(comparison):
+    """Comparison._repr_html_: every method's row, the default's marked, best worst IAE first,
+    the ratio to the best baseline worked out here; SimulationResult._repr_html_: its
+    summary figures."""
+    import re
+    page = comparison._repr_html_()
+    rows = re.findall(r"<tr( class=\"default\")?><td>([^<]+)</td>", page)
+    names = [n for _, n in rows]
+    assert sorted(n.replace(" (default)", "") for n in names) == sorted(bl.METHOD_NAMES)
+    assert [n for c, n in rows if c] == ["dobsyn (default)"]
+    iae = {m["name"]: m["worst_iae"] for m in comparison.methods}
+    ranked = sorted((n for n in iae if iae[n] is not None), key=iae.get)
+    assert [n.replace(" (default)", "") for n in names[:len(ranked)]] == ranked
+    base = min(iae[n] for n in ("pid", "simc_pid", "fsp", "allpass_dob", "conventional_dob")
+                if iae[n] is not None)
+    assert f"{iae['dobsyn'] / base:.3f}</p>" in page
+    sim = comparison.results["dobsyn"]
+    assert f"{sim.summary()['worst_iae']:.4g}" in sim._repr_html_()

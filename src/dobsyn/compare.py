@@ -32,7 +32,7 @@ from .simulate import (
 )
 
 __all__ = ["Comparison", "MethodRow", "compare", "markdown_table", "markdown_rows",
-           "table_cells", "BASELINES", "best_baseline"]
+           "table_cells", "html_table", "BASELINES", "best_baseline"]
 
 #: the methods engineers use today, each tuned at its best to the user's limits (the source's
 #: H-infinity design and the convex optimum are dobsyn's own engines, not baselines)
@@ -93,6 +93,15 @@ class Comparison:
     noise_limit: float
     optimality_gap: dict | None = None     #: H-infinity against the convex optimum
     accuracy: Accuracy | None = None       #: the step every method was simulated at
+
+    def _repr_html_(self) -> str:
+        """The comparison table, best worst-case IAE first, the default row marked, and how
+        it compares with the best baseline, for notebooks."""
+        import html
+        best, ratio = best_baseline(self.methods)
+        line = ("" if ratio is None else f"<p>default design's worst-case IAE / best baseline "
+                f"({html.escape(best['name'])}): {ratio:.3f}</p>")
+        return line + html_table(table_cells(self.methods))
 
     def to_dict(self) -> dict:
         """comparison.json's content."""
@@ -388,6 +397,30 @@ def table_cells(methods) -> list[list[str]]:
                      _fmt(m["worst_iae"]), _fmt(m["mean_iae"]), _fmt(m["worst_peak"]),
                      _fmt(m["control_rms"]), tuning, m["note"]])
     return rows
+
+
+def html_table(cells: list[list[str]]) -> str:
+    """Rows of cells as an HTML table (in a horizontally scrolling box), the first row the
+    header, a row whose first cell ends in "(default)" marked ``class="default"``.
+
+    Parameters
+    ----------
+    cells : list of list of str
+        :func:`table_cells` or any header-first rows.
+
+    Returns
+    -------
+    str
+        The HTML, cells escaped.
+    """
+    import html
+    out = []
+    for i, row in enumerate(cells):
+        tag = "th" if i == 0 else "td"
+        cls = ' class="default"' if i and row[0].endswith("(default)") else ""
+        out.append(f"<tr{cls}>" + "".join(f"<{tag}>{html.escape(c)}</{tag}>" for c in row)
+                   + "</tr>")
+    return '<div class="scroll"><table>' + "".join(out) + "</table></div>"
 
 
 def markdown_rows(methods) -> list[str]:

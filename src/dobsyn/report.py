@@ -452,18 +452,6 @@ _CSS = ("body{font-family:system-ui,sans-serif;max-width:62em;margin:auto;paddin
         "@media print{#verdict{background:none}figure{break-inside:avoid}}")
 
 
-def _html_table(cells: list[list[str]]) -> str:
-    """Rows of cells as an HTML table, the first row the header, a "(default)" row marked."""
-    import html
-    out = []
-    for i, row in enumerate(cells):
-        tag = "th" if i == 0 else "td"
-        cls = ' class="default"' if i and row[0].endswith("(default)") else ""
-        out.append(f"<tr{cls}>" + "".join(f"<{tag}>{html.escape(c)}</{tag}>" for c in row)
-                   + "</tr>")
-    return '<div class="scroll"><table>' + "".join(out) + "</table></div>"
-
-
 def _md_cell(text: str) -> str:
     return text.replace("|", "\\|")
 
@@ -497,7 +485,7 @@ def write_report(out, design, sim=None, comparison: dict | None = None,
     import base64
     import html
 
-    from .compare import markdown_rows, table_cells
+    from .compare import html_table, markdown_rows, table_cells
     from .files import write_figure_atomic, write_text_atomic
 
     out = Path(out)
@@ -534,9 +522,9 @@ def write_report(out, design, sim=None, comparison: dict | None = None,
             f'<section id="verdict" style="--v:{colour}"><h2>{html.escape(v[0])}</h2><ul>'
             + "".join(f"<li>{html.escape(x)}</li>" for x in v[1:]) + "</ul></section>",
             f"<p>Plant: {html.escape(design.plant.summary())}</p>",
-            _html_table([["quantity", "value"]] + [list(r) for r in head])]
+            html_table([["quantity", "value"]] + [list(r) for r in head])]
     if comparison is not None:
-        body.append("<h2>Comparison</h2>" + _html_table(table_cells(comparison["methods"])))
+        body.append("<h2>Comparison</h2>" + html_table(table_cells(comparison["methods"])))
     for name, path in paths.items():
         b64 = base64.b64encode(path.read_bytes()).decode()
         body.append(f'<figure><img alt="{name}" src="data:image/png;base64,{b64}">'

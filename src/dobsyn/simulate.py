@@ -95,6 +95,17 @@ class SimulationResult:
         """:func:`metric_records`: one ``{"params", "metrics"}`` per run."""
         return metric_records(self.metrics, self.params)
 
+    def _repr_html_(self) -> str:
+        """The summary and the step's accuracy as a table, for notebooks."""
+        import html
+        rows = [(k, "n/a" if v is None else f"{v:.4g}") for k, v in self.summary().items()]
+        if self.accuracy is not None:
+            rows.append(("dt (s), estimated error", f"{self.accuracy.dt:.3g}, "
+                         f"{self.accuracy.estimated_error:.2g}"))
+        cells = "".join(f"<tr><td>{html.escape(k)}</td><td>{html.escape(v)}</td></tr>"
+                        for k, v in rows)
+        return f"<table><tr><th>simulation</th><th>value</th></tr>{cells}</table>"
+
 
 # ---------------------------------------------------------------------- engine
 def _require(ok: bool, what: str, delay: float, h: float) -> None:
