@@ -50,8 +50,8 @@ from .synthesis.fsp import FspResult, best_fsp, optimise
 from .synthesis.hinf import hinf_dob, order_limit
 from .weights import WeightFit, fit_uncertainty_weight, performance_weight, uncertainty_envelope
 
-__all__ = ["Design", "Bound", "design", "load_design", "StoredSynthesis", "uncertainty_weight",
-           "spec_fingerprint", "verification_members", "load_design_document"]
+__all__ = ["Design", "Bound", "verdict_html", "design", "load_design", "StoredSynthesis",
+           "uncertainty_weight", "spec_fingerprint", "verification_members", "load_design_document"]
 
 FIT_POINTS, CHECK_POINTS = 300, 3000
 ACTIVE = 0.95          #: a limit counts as active when the design reaches this fraction of it
@@ -165,6 +165,31 @@ class Bound:
     def statement(self) -> str:
         """``figure = value (name limit)``, for summaries and reports."""
         return f"{self.figure} = {_fmt(self.value)} ({self.name} {self.limit:.4g})"
+
+
+def verdict_html(lines: list[str], passed: bool) -> str:
+    """Verdict lines (:meth:`Design.verdict`, or the report's longer list) as the
+    ``<section id="verdict">`` of the report and the notebook view: the first line as its
+    heading, the others as a list, a green or red rule by ``passed``; styled inline, so it
+    reads the same without the report's stylesheet.
+
+    Parameters
+    ----------
+    lines : list of str
+        The certification line first, then one line per finding.
+    passed : bool
+        Whether the design is certified.
+
+    Returns
+    -------
+    str
+        The HTML, text escaped.
+    """
+    import html
+    colour = "#1a7f37" if passed else "#b42318"
+    items = "".join(f"<li>{html.escape(x)}</li>" for x in lines[1:])
+    return (f'<section id="verdict" style="border-left:6px solid {colour}">'
+            f'<h2>{html.escape(lines[0])}</h2><ul>{items}</ul></section>')
 
 
 @dataclass(frozen=True)
@@ -300,12 +325,8 @@ class Design:
     def _repr_html_(self) -> str:
         """The verdict and the summary, for notebooks."""
         import html
-        v = self.verdict()
-        ok = "#1a7f37" if self.passed else "#b42318"
-        items = "".join(f"<li>{html.escape(x)}</li>" for x in v[1:])
-        return (f'<div id="verdict" style="border-left:4px solid {ok};padding:4px 10px">'
-                f"<b>{html.escape(v[0])}</b><ul>{items}</ul></div>"
-                f"<pre>{html.escape(self.summary())}</pre>")
+        return (verdict_html(self.verdict(), self.passed)
+                + f"<pre>{html.escape(self.summary())}</pre>")
 
     @functools.cached_property
     def time_grid(self) -> dict:

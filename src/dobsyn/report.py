@@ -442,7 +442,7 @@ def verdict(design, comparison: dict | None = None, next_line: str | None = None
 
 _CSS = ("body{font-family:system-ui,sans-serif;max-width:62em;margin:auto;padding:0 1em;"
         "color:#1f2328;line-height:1.45}"
-        "#verdict{border-left:6px solid var(--v);background:#f6f8fa;padding:.6em 1em;"
+        "#verdict{background:#f6f8fa;padding:.6em 1em;"
         "margin:1em 0}#verdict h2{margin:.2em 0;font-size:1.15em}"
         ".scroll{overflow-x:auto}table{border-collapse:collapse;margin:.5em 0}"
         "td,th{border:1px solid #d0d7de;padding:3px 7px;text-align:left}"
@@ -486,6 +486,7 @@ def write_report(out, design, sim=None, comparison: dict | None = None,
     import html
 
     from .compare import html_table, markdown_rows, table_cells
+    from .design import verdict_html
     from .files import write_figure_atomic, write_text_atomic
 
     out = Path(out)
@@ -517,10 +518,7 @@ def write_report(out, design, sim=None, comparison: dict | None = None,
     for name in figs:
         md += [f"![{name}](figures/{name}.png)", "", f"*{caption[name]}*", ""]
     write_text_atomic(out / "report.md", "\n".join(md))
-    colour = "#1a7f37" if design.passed else "#b42318"
-    body = ["<h1>dobsyn design report</h1>",
-            f'<section id="verdict" style="--v:{colour}"><h2>{html.escape(v[0])}</h2><ul>'
-            + "".join(f"<li>{html.escape(x)}</li>" for x in v[1:]) + "</ul></section>",
+    body = ["<h1>dobsyn design report</h1>", verdict_html(v, design.passed),
             f"<p>Plant: {html.escape(design.plant.summary())}</p>",
             html_table([["quantity", "value"]] + [list(r) for r in head])]
     if comparison is not None:
