@@ -320,7 +320,8 @@ class Design:
                 "checked, Nyquist all stable" if not fails else
                 "NOT certified: " + "; ".join(fails))
         marks = [("held" if b.held else "EXCEEDED") + ": " + b.statement() for b in self.bounds()]
-        return [head, *marks, self.limit_statement().capitalize()]
+        why = self.limit_statement()
+        return [head, *marks, why[:1].upper() + why[1:]]   # "IAE" stays upper case
 
     def _repr_html_(self) -> str:
         """The verdict and the summary, for notebooks."""
