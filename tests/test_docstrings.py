@@ -67,7 +67,10 @@ def test_every_public_name_is_documented(name):
 MODULES = ["errors", "files", "examples", "progress", "lti", "expr", "options", "plant", "models",
            "weights", "family", "loop", "scenario", "config", "synthesis.hinf", "synthesis.convex",
            "synthesis.fixed", "synthesis.fsp", "prefilter", "certificates", "digital", "simulate",
-           "design", "baselines", "compare", "report", "export", "batch"]
+           "design", "baselines", "compare", "report", "export", "batch",
+           "identification.data", "identification.response", "identification.structures",
+           "identification.fit", "identification.diagnostics", "identification.uncertainty",
+           "identification.identify"]
 
 
 def _module_names():

@@ -11,8 +11,11 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "dobsyn"
 
 LAYERS = [
     {"errors", "files", "examples", "progress"},
-    {"lti", "expr"},
-    {"options", "plant", "models", "weights", "family", "loop", "scenario", "config"},
+    {"lti", "expr", "identification.response", "identification.structures",
+     "identification.data"},
+    {"options", "plant", "models", "weights", "family", "loop", "scenario", "config",
+     "identification.fit", "identification.diagnostics", "identification.uncertainty",
+     "identification.identify", "identification"},
     {"synthesis", "synthesis.hinf", "synthesis.convex", "synthesis.fixed", "synthesis.fsp",
      "prefilter"},
     {"certificates", "digital", "simulate"},

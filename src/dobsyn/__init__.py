@@ -42,6 +42,8 @@ _HOME = {
     "DiscreteDOB": "digital", "SampledCertificates": "digital", "discretize": "digital",
     "Design": "design", "design": "design", "uncertainty_weight": "design",
     "load_design": "design",
+    "identify": "identification", "Identification": "identification",
+    "Experiment": "identification", "read_csv": "identification",
 }
 
 __all__ = ["__version__", *_HOME]

@@ -22,7 +22,7 @@ from .config import load_config
 from .design import design, load_design, load_design_document, spec_fingerprint
 from .errors import DobsynError, InfeasibleError, InputError
 from .examples import example_names, example_path
-from .files import jsonable, write_json_atomic, write_npz_atomic
+from .files import jsonable, write_json_atomic, write_npz_atomic, write_text_atomic
 from .loop import LoopFilters
 from .simulate import run_simulation
 
@@ -178,7 +178,12 @@ def _cmd_compare(args) -> int:
 
 def _report(out: Path, d, sim, comparison_doc, comparison=None) -> Path:
     from .report import write_report
-    path = write_report(out, d, sim, comparison_doc, comparison)
+    ident_doc = None
+    toml = out / "identified.toml"
+    if (out / "identification.json").exists() and toml.exists() and \
+            spec_fingerprint(load_config(toml)) == spec_fingerprint(d.spec):
+        ident_doc = json.loads((out / "identification.json").read_text(encoding="utf-8"))
+    path = write_report(out, d, sim, comparison_doc, comparison, ident_doc)
     print(f"report     {path}")
     return path
 
@@ -277,6 +282,35 @@ def _cmd_batch(args) -> int:
     return exit_status(rows)
 
 
+def _cmd_identify(args) -> int:
+    """Step tests -> identified.toml (+ identification.json, a figure per record); with
+    --design the design of that configuration follows."""
+    from .identification import identify, read_csv
+    from .report import identification_figures
+
+    columns = tuple(c.strip() for c in args.columns.split(","))
+    if len(columns) != 3 or not all(columns):
+        raise InputError("--columns", f"must name three columns (time, input, output), got "
+                         f"{args.columns!r}")
+    records = [read_csv(f, columns, args.hold) for f in args.files]
+    validation = [read_csv(f, columns, args.hold) for f in args.validation or ()]
+    ident = identify(records, structure=args.structure, drift=args.drift,
+                     validation=validation)
+    print(ident.summary())
+    out = Path(args.out)
+    for path in identification_figures(out, ident):
+        print(f"wrote {path}")
+    write_json_atomic(out / "identification.json", jsonable(ident.to_dict()))
+    toml = write_text_atomic(out / "identified.toml", ident.to_toml())
+    print(f"wrote {out / 'identification.json'}\nwrote {toml}")
+    if args.design:
+        d = _certified_design(load_config(toml))
+        print(f"wrote {write_json_atomic(out / 'design.json', d.to_dict())}")
+        if args.report:
+            _report(out, d, None, None)
+    return 0
+
+
 def _cmd_examples(args) -> int:
     for name in example_names():
         print(f"{name:12s} {example_path(name)}")
@@ -357,6 +391,26 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--export", type=float, metavar="TS", help="also export every design at "
                    "sample time TS (DIR/<name>/dob.json, dob.h, dob.c)")
     b.set_defaults(func=_cmd_batch)
+    i = sub.add_parser("identify", help="fit a process model with dead time to step tests; "
+                       "writes DIR/identified.toml (a configuration), identification.json and "
+                       "a figure per record")
+    i.add_argument("files", nargs="+", metavar="FILE", help="CSV files, a header row naming "
+                   "the columns; several files are several tests of one process")
+    i.add_argument("--out", default="out", help="output folder (default: out)")
+    i.add_argument("--columns", default="t,u,y", help="time, input and output column names "
+                   "(default: t,u,y)")
+    i.add_argument("--hold", choices=("zoh", "foh"), default="zoh", help="the input between "
+                   "samples: held (zoh, a controller output; default) or linear (foh)")
+    i.add_argument("--structure", default="auto", choices=("auto", "p1d", "p2d", "p2dz", "p3dz"),
+                   help="model structure (default auto: p1d, p2d or p2dz on BIC and on what "
+                   "the data resolves)")
+    i.add_argument("--drift", action="store_true", help="also fit a linear drift per record")
+    i.add_argument("--validation", nargs="+", metavar="FILE", help="records kept out of the "
+                   "fit: their fit is reported and the family must contain them")
+    i.add_argument("--design", action="store_true", help="continue into 'dobsyn design' of "
+                   "DIR/identified.toml")
+    i.add_argument("--report", action="store_true", help="with --design: also write the report")
+    i.set_defaults(func=_cmd_identify)
     e = sub.add_parser("examples", help="list the shipped example configurations")
     e.set_defaults(func=_cmd_examples)
     return p

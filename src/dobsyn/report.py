@@ -352,6 +352,93 @@ def time_figure(sim):
     return fig
 
 
+def identification_figure(ident, k: int):
+    """Record ``k`` of an identification: data against the model (top), the residuals
+    (middle), their autocorrelation with its 99 % band (bottom).
+
+    Parameters
+    ----------
+    ident : Identification
+        What :func:`dobsyn.identification.identify` returned.
+    k : int
+        The record.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure.
+    """
+    e, f, tests = ident.experiments[k], ident.fits[k], ident.tests[k]
+    fig, ax = plt.subplots(3, 1, figsize=(7, 7), constrained_layout=True)
+    ax[0].plot(e.t, e.y, ".", ms=2, color="0.5", label="measured")
+    ax[0].plot(e.t, f.yhat[0], color="C0", label=f"{f.structure.name} model")
+    ax[0].set_title(f"{e.name}: fit {ident.fit_percents()[k]:.1f} %")
+    ax[0].legend(loc="best")
+    ax[1].plot(e.t, e.y - f.yhat[0], color="C1", lw=0.8)
+    ax[1].set_ylabel("residual")
+    lags = np.arange(tests.autocorrelation.size)
+    ax[2].stem(lags[1:], tests.autocorrelation[1:], basefmt=" ")
+    ax[2].axhspan(-tests.band, tests.band, color="C2", alpha=0.2, label="99 % band (white)")
+    ax[2].set_xlabel("lag (samples)")
+    ax[2].set_ylabel("autocorrelation")
+    ax[2].legend(loc="best")
+    return fig
+
+
+def identification_figures(out, ident) -> list[Path]:
+    """Write ``out/figures/identification_<k>.png``, one per record.
+
+    Parameters
+    ----------
+    out : str or pathlib.Path
+        Output folder.
+    ident : Identification
+        The identification.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files written.
+    """
+    from .files import write_figure_atomic
+
+    paths = []
+    for k in range(len(ident.experiments)):
+        fig = identification_figure(ident, k)
+        paths.append(write_figure_atomic(fig, Path(out) / "figures" / f"identification_{k}.png"))
+        plt.close(fig)
+    return paths
+
+
+def identification_rows(doc: dict) -> list[list[str]]:
+    """The identification section's table from identification.json: one row per parameter
+    (estimate, 95 % interval, family interval) and one per record (fit %, residual tests).
+
+    Parameters
+    ----------
+    doc : dict
+        An identification.json document.
+
+    Returns
+    -------
+    list of list of str
+        Header row first.
+    """
+    rows = [["", "value", "95 % interval", "in the family"]]
+    fam = doc["family"].get("intervals", {})
+    for k, v in doc["nominal"]["params"].items():
+        lo, hi = doc["nominal"]["interval"][k]
+        f = fam.get(k)
+        rows.append([k, f"{v:.5g}", f"[{lo:.4g}, {hi:.4g}]",
+                     f"[{f[0]:.4g}, {f[1]:.4g}]" if f else "per record"])
+    for r in doc["records"]:
+        t = r["residual_tests"]
+        tests = "white" if t["white"] else "correlated"
+        tests += ", independent of u" if t["independent_of_input"] else ", correlated with u"
+        rows.append([r["name"], f"fit {r['fit_percent']:.1f} %", tests, ""])
+    return rows
+
+
 def _headline(design) -> list[tuple[str, str]]:
     d = design.to_dict()
     c, p = d["certificates"], d["plant"]
@@ -457,7 +544,7 @@ def _md_cell(text: str) -> str:
 
 
 def write_report(out, design, sim=None, comparison: dict | None = None,
-                 envelope_results=None) -> Path:
+                 envelope_results=None, identification: dict | None = None) -> Path:
     """Write ``out/report.md``, ``out/report.html`` (figures embedded) and ``out/figures``.
 
     ``comparison`` is a comparison.json document; ``envelope_results`` the in-process
@@ -476,6 +563,9 @@ def write_report(out, design, sim=None, comparison: dict | None = None,
         A comparison.json document.
     envelope_results : Comparison, optional
         The in-process comparison.
+    identification : dict, optional
+        The identification.json document the plant came from; its section embeds the
+        record figures already in ``out/figures`` (:func:`identification_figures`).
 
     Returns
     -------
@@ -515,6 +605,14 @@ def write_report(out, design, sim=None, comparison: dict | None = None,
             md += [f"Optimality gap: {comparison['optimality_gap']['statement']}.", ""]
     caption = {n: CAPTIONS["frequency_members" if n == "frequency" and design.on_members else n]
                for n in figs}
+    id_figs = sorted((out / "figures").glob("identification_*.png")) if identification else []
+    if identification is not None:
+        rows = identification_rows(identification)
+        md += ["## Identification", "", f"Structure {identification['structure']} "
+               f"({identification['title']}): {identification['reason']}.", "",
+               "| " + " | ".join(rows[0]) + " |", "|---" * len(rows[0]) + "|"]
+        md += ["| " + " | ".join(_md_cell(c) for c in r) + " |" for r in rows[1:]] + [""]
+        md += [f"![{p.stem}](figures/{p.name})" for p in id_figs] + [""]
     for name in figs:
         md += [f"![{name}](figures/{name}.png)", "", f"*{caption[name]}*", ""]
     write_text_atomic(out / "report.md", "\n".join(md))
@@ -523,6 +621,14 @@ def write_report(out, design, sim=None, comparison: dict | None = None,
             html_table([["quantity", "value"]] + [list(r) for r in head])]
     if comparison is not None:
         body.append("<h2>Comparison</h2>" + html_table(table_cells(comparison["methods"])))
+    if identification is not None:
+        body.append("<h2>Identification</h2><p>" + html.escape(
+            f"Structure {identification['structure']} ({identification['title']}): "
+            f"{identification['reason']}.") + "</p>" + html_table(identification_rows(
+                identification)))
+        paths.update({p.stem: p for p in id_figs})
+        caption.update({p.stem: "Record, model, residuals and their autocorrelation"
+                        for p in id_figs})
     for name, path in paths.items():
         b64 = base64.b64encode(path.read_bytes()).decode()
         body.append(f'<figure><img alt="{name}" src="data:image/png;base64,{b64}">'

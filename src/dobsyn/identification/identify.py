@@ -1,0 +1,348 @@
+"""``identify``: from step tests to the plant family a design can trust.
+
+records -> checked experiments (:mod:`.data`) -> a fit of each candidate structure
+(:mod:`.fit`) -> the structure chosen on an information criterion and on what the data
+resolves -> residual tests (:mod:`.diagnostics`) -> the family the data supports, widened
+until it contains the records (:mod:`.uncertainty`) -> ``identified.toml``, the
+configuration ``dobsyn design`` reads (docs/identify.md).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import __version__
+from ..config import loads_config
+from ..errors import InputError
+from .data import Experiment, experiments_from
+from .diagnostics import ResidualTests, fit_percent, residual_tests
+from .fit import CONFIDENCE, ModelFit, fit_structure
+from .structures import AUTO_CANDIDATES, STRUCTURES, Structure
+from .uncertainty import (
+    CONTAIN_FRACTION,
+    CONTAIN_SIGMAS,
+    Member,
+    bounded,
+    box_corners,
+    family_members,
+    widened,
+)
+
+__all__ = ["Identification", "identify", "STRUCTURE_CHOICES"]
+
+#: What ``structure`` accepts.
+STRUCTURE_CHOICES = ("auto", *STRUCTURES)
+#: Records of one process respond within this factor of each other's time scale.
+SAME_PROCESS_RATIO = 20.0
+
+
+@dataclass(frozen=True)
+class Identification:
+    """What ``identify`` found.
+
+    Attributes
+    ----------
+    experiments : tuple of Experiment
+        The records fitted.
+    validation : tuple of Experiment
+        Records kept out of the fit, used to validate it.
+    nominal : ModelFit
+        The chosen structure fitted to all records at once.
+    fits : tuple of ModelFit
+        The chosen structure fitted to each record alone.
+    reason : str
+        Why this structure, in words.
+    candidates : tuple of dict
+        Every structure tried: name, BIC, fit %, residual tests passed, unresolved parameter.
+    tests : tuple of ResidualTests
+        Residual tests of each record's own fit.
+    widening : float
+        Factor applied to the confidence half-widths so that the family contains the data.
+    containment : float
+        Least share of samples of any record inside the family's envelope.
+    drift : bool
+        Whether a linear drift was fitted.
+    """
+
+    experiments: tuple[Experiment, ...]
+    validation: tuple[Experiment, ...]
+    nominal: ModelFit
+    fits: tuple[ModelFit, ...]
+    reason: str
+    candidates: tuple[dict, ...]
+    tests: tuple[ResidualTests, ...]
+    widening: float
+    containment: float
+    drift: bool
+    validation_fit: tuple[float, ...] = field(default=())
+
+    @property
+    def structure(self) -> Structure:
+        """The chosen structure."""
+        return self.nominal.structure
+
+    def intervals(self) -> dict[str, tuple[float, float]]:
+        """The family's parameter intervals (one record): confidence times ``widening``."""
+        return {n: bounded(self.nominal, n, self.widening) for n in self.structure.parameters}
+
+    def members(self) -> list[Member]:
+        """The family's explicit members (several records)."""
+        return [m for f, e in zip(self.fits, self.experiments, strict=True)
+                for m in family_members(f, self.widening, e.name)]
+
+    def fit_percents(self) -> list[float]:
+        """Fit % of each record's own fit."""
+        return [fit_percent(e.y, f.yhat[0]) for e, f in zip(self.experiments, self.fits,
+                                                            strict=True)]
+
+    def summary(self) -> str:
+        """A few lines for the terminal."""
+        st, p = self.structure, self.nominal.params
+        lines = [f"structure  {st.name}: {st.title}", f"  why      {self.reason}",
+                 "nominal    " + ", ".join(f"{k} = {v:.5g} +- {self.nominal.half_width[k]:.2g}"
+                                          for k, v in p.items())]
+        for e, fp, t in zip(self.experiments, self.fit_percents(), self.tests, strict=True):
+            verdict = "residuals white and independent of the input" if t.passed else (
+                "residuals " + ", ".join(x for x, ok in (("correlated", t.white),
+                                                         ("correlated with the input",
+                                                          t.independent)) if not ok))
+            lines.append(f"record     {e.name}: fit {fp:.1f} %, {verdict}")
+        for e, fp in zip(self.validation, self.validation_fit, strict=True):
+            lines.append(f"validation {e.name}: fit {fp:.1f} %")
+        lines.append(f"family     {self._family_words()}")
+        return "\n".join(lines)
+
+    def _family_words(self) -> str:
+        kind = ("the box of the parameters' intervals" if len(self.experiments) == 1 else
+                f"{len(self.members())} members from {len(self.experiments)} records")
+        why = "" if self.widening == 1.0 else (
+            f", intervals widened {self.widening:g}x so that the family contains the data")
+        return (f"{kind} ({CONFIDENCE:.0%} confidence{why}); "
+                f"{self.containment:.1%} of samples inside its envelope +-{CONTAIN_SIGMAS:g} sigma")
+
+    def to_toml(self) -> str:
+        """``identified.toml``: the configuration ``dobsyn design`` reads, each number with a
+        comment saying where it came from."""
+        st, nom = self.structure, self.nominal
+        src = ", ".join(f"{e.name} ({e.t.size} samples, {e.hold})" for e in self.experiments)
+        out = [f"# Identified by dobsyn {__version__} (dobsyn identify) from {src}.",
+               f"# Structure {st.name}, {st.title}: {self.reason}.",
+               "# Time in the data's unit; input and output are deviations from the operating "
+               "point",
+               "# " + ", ".join(f"u0 = {e.u0:.6g}, y0 = {y0:.6g} ({e.name})" for e, y0 in
+                                zip(self.experiments, nom.offsets, strict=True)) + ".",
+               "", "[plant]", f'model = "{st.model}"', 'delay = "tau"', "", "[plant.nominal]"]
+        how = "fitted to every record" if len(self.experiments) > 1 else "output-error fit"
+        for k, v in nom.params.items():
+            out.append(f"{k} = {v!r}   # {how}; +- {nom.half_width[k]:.3g} ({CONFIDENCE:.0%})")
+        widen = "" if self.widening == 1.0 else f" widened {self.widening:g}x to contain the data"
+        if len(self.experiments) == 1:
+            out += ["", "[plant.uncertain]"]
+            for k, (lo, hi) in self.intervals().items():
+                out.append(f"{k} = [{lo!r}, {hi!r}]   # {CONFIDENCE:.0%} interval "
+                           f"(Gauss-Newton){widen}")
+        else:
+            for m in self.members():
+                out += ["", f"[[plant.members]]   # {m.origin}{widen}",
+                        f"num = [{', '.join(repr(c) for c in m.num)}]",
+                        f"den = [{', '.join(repr(c) for c in m.den)}]", f"delay = {m.delay!r}"]
+        return "\n".join(out) + "\n"
+
+    def to_dict(self) -> dict:
+        """``identification.json``."""
+        nom = self.nominal
+
+        def fit_doc(f: ModelFit) -> dict:
+            return {"params": f.params, "std": f.std,
+                    "interval": {k: list(f.interval(k)) for k in f.params},
+                    "bic": f.bic, "samples": f.samples}
+
+        records = [{"name": e.name, "samples": int(e.t.size), "hold": e.hold, "u0": e.u0,
+                    "y0": y0, "drift": b, "fit_percent": fp, "fit": fit_doc(f),
+                    "residual_tests": t.to_dict()}
+                   for e, y0, b, fp, f, t in zip(self.experiments, nom.offsets, nom.drifts,
+                                                 self.fit_percents(), self.fits, self.tests,
+                                                 strict=True)]
+        fam: dict = {"confidence": CONFIDENCE, "widening": self.widening,
+                     "containment": self.containment, "contain_sigmas": CONTAIN_SIGMAS,
+                     "contain_fraction": CONTAIN_FRACTION}
+        if len(self.experiments) == 1:
+            fam["intervals"] = {k: list(v) for k, v in self.intervals().items()}
+        else:
+            fam["members"] = [{"num": list(m.num), "den": list(m.den), "delay": m.delay,
+                               "origin": m.origin} for m in self.members()]
+        return {"dobsyn_version": __version__, "structure": self.structure.name,
+                "title": self.structure.title, "model": self.structure.model,
+                "reason": self.reason, "candidates": list(self.candidates),
+                "drift": self.drift, "nominal": fit_doc(nom), "records": records,
+                "validation": [{"name": e.name, "fit_percent": fp} for e, fp in
+                               zip(self.validation, self.validation_fit, strict=True)],
+                "family": fam}
+
+
+def _start_from(simpler: ModelFit, structure: Structure) -> np.ndarray:
+    """A simpler structure's optimum as a start: the extra zero at 0, the extra lag small."""
+    p = simpler.params
+    v = {"T": p["T"], "zeta": p.get("zeta", 1.0), "Tz": p.get("Tz", 0.0),
+         "T3": 0.1 * p["T"]}
+    return np.array([v[n] for n in structure.shape] + [p["tau"]])
+
+
+def _fit_each(structure: Structure, exps, drift, simpler: list[ModelFit] | None):
+    starts = [[_start_from(f, structure)] for f in simpler] if simpler else [[]] * len(exps)
+    return [fit_structure(structure, [e], drift=drift, starts=s)
+            for e, s in zip(exps, starts, strict=True)]
+
+
+def _unresolved(structure: Structure, fits: Sequence[ModelFit]) -> str | None:
+    """The parameter that makes ``structure`` richer than its simpler one, if some record's
+    interval of it does not exclude zero (``Tz``: the zero; ``T3``: the third lag)."""
+    extra = {"p2dz": "Tz", "p3dz": "T3"}.get(structure.name)
+    if extra and not all(f.resolved(extra) for f in fits):
+        return extra
+    return None
+
+
+def _choose(exps, structure: str, drift: bool):
+    """Fit the candidates, choose one; returns (fits, reason, candidates)."""
+    names = list(AUTO_CANDIDATES) if structure == "auto" else [structure]
+    tried: dict[str, list[ModelFit]] = {}
+    order = ["p1d", "p2d", "p2dz", "p3dz"]
+    for name in order[:order.index(max(names, key=order.index)) + 1]:
+        prev = tried.get(STRUCTURES[name].simpler) if STRUCTURES[name].simpler else None
+        if name in names or any(order.index(n) > order.index(name) for n in names):
+            tried[name] = _fit_each(STRUCTURES[name], exps, drift, prev)
+    candidates = []
+    for name in names:
+        fits = tried[name]
+        candidates.append({
+            "structure": name, "bic": float(sum(f.bic for f in fits)),
+            "fit_percent": float(np.mean([fit_percent(e.y, f.yhat[0])
+                                          for e, f in zip(exps, fits, strict=True)])),
+            "residuals_pass": all(residual_tests(e.y - f.yhat[0], e.u).passed
+                                  for e, f in zip(exps, fits, strict=True)),
+            "unresolved": _unresolved(STRUCTURES[name], fits)})
+    best = min(candidates, key=lambda c: c["bic"])
+    reason = (f"least BIC ({best['bic']:.1f}) of {', '.join(names)}" if len(names) > 1
+              else "as asked")
+    name = best["structure"]
+    while (extra := _unresolved(STRUCTURES[name], tried[name])) is not None:
+        simpler = STRUCTURES[name].simpler
+        reason += (f"; {name} dropped: the data does not resolve {extra} (its "
+                   f"{CONFIDENCE:.0%} interval contains 0), so {simpler}")
+        name = simpler
+        if name not in tried:
+            tried[name] = _fit_each(STRUCTURES[name], exps, drift, None)
+    return tried[name], reason, tuple(candidates)
+
+
+def _same_process(fits: Sequence[ModelFit], exps: Sequence[Experiment]) -> None:
+    """Records whose gains have opposite signs or whose time scales differ by more than
+    ``SAME_PROCESS_RATIO`` cannot be one process."""
+    ref = fits[0]
+    scale = [f.params["tau"] + sum(np.abs(np.roots(f.polynomials()[1])) ** -1) for f in fits]
+    for f, e, s in zip(fits[1:], exps[1:], scale[1:], strict=True):
+        if np.sign(f.params["K"]) != np.sign(ref.params["K"]) and f.resolved("K"):
+            raise InputError(e.name, f"gain {f.params['K']:.3g} has the opposite sign of "
+                             f"{exps[0].name}'s ({ref.params['K']:.3g}): the records cannot be "
+                             "one process")
+        if max(s / scale[0], scale[0] / s) > SAME_PROCESS_RATIO:
+            raise InputError(e.name, f"responds on a time scale {s:.3g} against "
+                             f"{exps[0].name}'s {scale[0]:.3g}: the records cannot be one "
+                             "process")
+
+
+def _offsets(nominal: ModelFit, e: Experiment, drift: bool) -> tuple[float, float, float]:
+    """A validation record under the nominal dynamics: its operating point (and drift) by
+    least squares, and the fit %."""
+    from .response import response
+    num, den = nominal.polynomials()
+    s = response(num, den, nominal.params["tau"], e.t, e.v, e.hold)
+    cols = [np.ones_like(e.t)] + ([e.t - e.t[0]] if drift else [])
+    a = np.column_stack(cols)
+    coef, *_ = np.linalg.lstsq(a, e.y - s, rcond=None)
+    yhat = s + a @ coef
+    return float(coef[0]), float(coef[1]) if drift else 0.0, fit_percent(e.y, yhat)
+
+
+def identify(data, *, structure: str = "auto", drift: bool = False, hold: str = "zoh",
+             validation=()) -> Identification:
+    """Identify a process model with dead time, and the family the data supports, from step
+    tests.
+
+    Parameters
+    ----------
+    data : Experiment, tuple, mapping or DataFrame, or a sequence of them
+        The records fitted: ``(t, u, y)`` arrays or tables with ``t``, ``u``, ``y`` columns
+        (:func:`.data.read_csv` reads files).  Each starts at rest.
+    structure : str
+        ``auto`` (choose among ``p1d``, ``p2d``, ``p2dz`` on BIC and on what the data
+        resolves) or one of :data:`STRUCTURES`.
+    drift : bool
+        Also fit a linear drift per record.
+    hold : {"zoh", "foh"}
+        How the input went between samples (for arrays; records carry their own).
+    validation : same as ``data``
+        Records kept out of the fit: their fit % is reported and the family must contain
+        them.
+
+    Returns
+    -------
+    Identification
+        The structure, the fits, the residual tests and the family; ``to_toml()`` is the
+        configuration ``dobsyn design`` reads.
+
+    Raises
+    ------
+    InputError
+        Records that cannot be identified or cannot be one process, an unknown structure.
+
+    Examples
+    --------
+    A first-order step test with dead time, sampled at 0.1:
+
+    >>> import numpy as np
+    >>> t = np.arange(0, 30, 0.1)
+    >>> u = np.where(t >= 1, 1.0, 0.0)
+    >>> y = 2 * np.where(t >= 1.45, 1 - np.exp(-(t - 1.45) / 3), 0.0)
+    >>> y += 0.01 * np.random.default_rng(0).standard_normal(t.size)
+    >>> r = identify((t, u, y), structure="p1d")
+    >>> {k: round(v, 2) for k, v in r.nominal.params.items()}
+    {'K': 2.0, 'T': 3.0, 'tau': 0.45}
+    """
+    if structure not in STRUCTURE_CHOICES:
+        raise InputError("structure", f"must be one of {', '.join(STRUCTURE_CHOICES)}, got "
+                         f"{structure!r}")
+    exps = experiments_from(data, hold)
+    checks_v = experiments_from(validation, hold) if len(validation) else []
+    fits, reason, candidates = _choose(exps, structure, drift)
+    _same_process(fits, exps)
+    st = fits[0].structure
+    nominal = fits[0] if len(exps) == 1 else fit_structure(
+        st, exps, drift=drift, starts=[_start_from(f, st) for f in fits])
+    tests = tuple(residual_tests(e.y - f.yhat[0], e.u) for e, f in zip(exps, fits,
+                                                                        strict=True))
+    vals = [_offsets(nominal, e, drift) for e in checks_v]
+    checks = [(e, f.offsets[0], f.drifts[0]) for e, f in zip(exps, fits, strict=True)]
+    checks += [(e, y0, b) for e, (y0, b, _) in zip(checks_v, vals, strict=True)]
+    if len(exps) == 1:
+        def build(scale):
+            return box_corners(nominal, scale)
+    else:
+        def build(scale):
+            return [m for f, e in zip(fits, exps, strict=True)
+                    for m in family_members(f, scale, e.name)]
+    scale, inside = widened(build, checks)
+    if scale > 1.0 and all(t.passed for t in tests):
+        reason += "; the residuals are white but a validation record needed a wider family"
+    elif scale > 1.0:
+        reason += (f"; the residuals show what {st.name} does not explain, so the family is "
+                   f"widened {scale:g}x")
+    result = Identification(tuple(exps), tuple(checks_v), nominal, tuple(fits), reason,
+                            candidates, tests, scale, inside, drift,
+                            tuple(v[2] for v in vals))
+    loads_config(result.to_toml())   # what is written is a configuration dobsyn reads
+    return result
