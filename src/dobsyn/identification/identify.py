@@ -197,12 +197,22 @@ def _fit_each(structure: Structure, exps, drift, simpler: list[ModelFit] | None)
             for e, s in zip(exps, starts, strict=True)]
 
 
-def _unresolved(structure: Structure, fits: Sequence[ModelFit]) -> str | None:
-    """The parameter that makes ``structure`` richer than its simpler one, if some record's
-    interval of it does not exclude zero (``Tz``: the zero; ``T3``: the third lag)."""
+def _unresolved(structure: Structure, tried: dict[str, list[ModelFit]]) -> str | None:
+    """Why the data does not show what makes ``structure`` richer than its simpler one
+    (``Tz`` the zero, ``T3`` the third lag), or None: some record's interval of the extra
+    parameter holds zero, or the simpler structure has no larger a BIC."""
+    simpler = structure.simpler
     extra = {"p2dz": "Tz", "p3dz": "T3"}.get(structure.name)
-    if extra and not all(f.resolved(extra) for f in fits):
-        return extra
+    if extra is None or simpler is None:
+        return None
+    fits = tried[structure.name]
+    if not all(f.resolved(extra) for f in fits):
+        return (f"the data does not resolve {extra} (its {CONFIDENCE:.0%} interval contains "
+                "0)")
+    bic, bic_simple = (sum(f.bic for f in tried[n]) for n in (structure.name, simpler))
+    if bic_simple <= bic:
+        return (f"{simpler} explains the data as well (BIC {bic_simple:.1f} against "
+                f"{bic:.1f})")
     return None
 
 
@@ -211,10 +221,9 @@ def _choose(exps, structure: str, drift: bool):
     names = list(AUTO_CANDIDATES) if structure == "auto" else [structure]
     tried: dict[str, list[ModelFit]] = {}
     order = ["p1d", "p2d", "p2dz", "p3dz"]
-    for name in order[:order.index(max(names, key=order.index)) + 1]:
+    for name in order[:order.index(max(names, key=order.index)) + 1]:   # simpler ones too
         prev = tried.get(STRUCTURES[name].simpler) if STRUCTURES[name].simpler else None
-        if name in names or any(order.index(n) > order.index(name) for n in names):
-            tried[name] = _fit_each(STRUCTURES[name], exps, drift, prev)
+        tried[name] = _fit_each(STRUCTURES[name], exps, drift, prev)
     candidates = []
     for name in names:
         fits = tried[name]
@@ -224,18 +233,15 @@ def _choose(exps, structure: str, drift: bool):
                                           for e, f in zip(exps, fits, strict=True)])),
             "residuals_pass": all(residual_tests(e.y - f.yhat[0], e.u).passed
                                   for e, f in zip(exps, fits, strict=True)),
-            "unresolved": _unresolved(STRUCTURES[name], fits)})
+            "unresolved": _unresolved(STRUCTURES[name], tried)})
     best = min(candidates, key=lambda c: c["bic"])
     reason = (f"least BIC ({best['bic']:.1f}) of {', '.join(names)}" if len(names) > 1
               else "as asked")
     name = best["structure"]
-    while (extra := _unresolved(STRUCTURES[name], tried[name])) is not None:
+    while (why := _unresolved(STRUCTURES[name], tried)) is not None:
         simpler = STRUCTURES[name].simpler
-        reason += (f"; {name} dropped: the data does not resolve {extra} (its "
-                   f"{CONFIDENCE:.0%} interval contains 0), so {simpler}")
+        reason += f"; {name} dropped: {why}, so {simpler}"
         name = simpler
-        if name not in tried:
-            tried[name] = _fit_each(STRUCTURES[name], exps, drift, None)
     return tried[name], reason, tuple(candidates)
 
 
