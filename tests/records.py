@@ -1,9 +1,11 @@
 """Step-test records for the identification tests, simulated independently of dobsyn.
 
-scipy only: the model discretised exactly (``cont2discrete``, ZOH or FOH) on a grid ``fine``
-times finer than the record, the delay a whole number of fine steps, run by ``lfilter``,
-then sampled.  A ZOH input is constant on every fine step and an FOH input linear on it, so
-the record is exact; nothing here uses dobsyn's grid merging or its matrix exponentials.
+scipy only: the model in state space (``tf2ss``) discretised exactly (``cont2discrete``, ZOH
+or FOH) on a grid ``fine`` times finer than the record, the delay a whole number of fine
+steps, run by ``dlsim`` (a transfer-function ``lfilter`` loses a seventh-order plant's gain
+to roundoff at such steps), then sampled.  A ZOH input is constant on every fine step and an
+FOH input linear on it, so the record is exact; nothing here uses dobsyn's grid merging or its
+matrix exponentials.
 """
 
 from __future__ import annotations
@@ -22,8 +24,10 @@ def simulate_record(num, den, tau, t, u, hold="zoh", fine=20):
     v = np.asarray(u, float) - u[0]
     vf = v[np.minimum(k // fine, t.size - 1)] if hold == "zoh" else np.interp(t[0] + k * h, t, v)
     vf = np.concatenate([np.zeros(d), vf])[:k.size]
-    numd, dend, _ = scipy.signal.cont2discrete((num, den), h, method=hold)
-    return scipy.signal.lfilter(np.ravel(numd), dend, vf)[::fine]
+    a, b, c, d_ = scipy.signal.tf2ss(num, den)
+    sysd = scipy.signal.cont2discrete((a, b, c, d_), h, method=hold)
+    _, y, _ = scipy.signal.dlsim(sysd, vf)
+    return np.ravel(y)[::fine]
 
 
 def noisy(y, noise, seed, y0=0.0, drift=0.0, t=None):

@@ -15,7 +15,7 @@ from dobsyn.errors import InputError
 from dobsyn.identification import experiment, identify
 from dobsyn.identification.diagnostics import residual_tests
 from dobsyn.identification.response import response
-from dobsyn.identification.uncertainty import CONTAIN_FRACTION, containment, family_members
+from dobsyn.identification.uncertainty import CONTAIN_FRACTION, box_corners, containment
 from records import noisy, simulate_record, tf_of
 
 #: true plants, one per structure; delays fractional in the record's sample time (0.1)
@@ -166,17 +166,33 @@ def _high_order_record(noise=0.01, seed=0):
     return (num, den, 0.5), (t, u, noisy(simulate_record(num, den, 0.5, t, u), noise, seed))
 
 
-def test_a_structure_that_does_not_fit_is_flagged_and_its_family_widened():
+def test_a_structure_that_does_not_fit_is_flagged_and_the_better_fits_join_its_family():
     _, rec = _high_order_record()
     r = identify(rec, structure="p1d")
     assert not r.tests[0].passed
-    assert r.widening > 1.0 and "widened" in r.reason
+    assert "p2dz" in r.richer and "join the family" in r.reason and "--structure" in r.reason
     assert r.containment >= CONTAIN_FRACTION
+    assert any("(p2dz)" in m.origin for m in r.family)
+    assert "[plant.uncertain]" not in r.to_toml()
+    # the p1d box alone does not contain the record: the richer members were needed
     e = r.experiments[0]
-    # the same family at the unwidened intervals does not contain the record: the widening
-    # was needed, not decoration
-    narrow = family_members(r.nominal, 1.0, e.name)
-    assert containment(narrow, e, r.nominal.offsets[0], 0.0) < CONTAIN_FRACTION
+    assert containment(box_corners(r.nominal, 1.0), e, r.nominal.offsets[0], 0.0) \
+        < CONTAIN_FRACTION
+
+
+def test_a_validation_record_the_family_misses_widens_it():
+    """Fitted at one load, validated at another whose gain is 8 % higher: the intervals are
+    widened until the validation record lies inside the family."""
+    t = np.arange(0.0, 25.0, 0.1)
+    u = np.where(t >= 1.0, 1.0, 0.0)
+    fit = (t, u, noisy(simulate_record([1.0], [2.0, 1.0], 0.4, t, u), 0.01, 0))
+    val = (t, u, noisy(simulate_record([1.08], [2.0, 1.0], 0.4, t, u), 0.01, 1))
+    r = identify(fit, structure="p1d", validation=[val])
+    assert r.tests[0].passed and r.widening > 1.0 and "widened" in r.reason
+    assert r.containment >= CONTAIN_FRACTION
+    assert r.intervals()["K"][1] >= 1.06
+    plain = identify(fit, structure="p1d")
+    assert plain.widening == 1.0 and plain.intervals()["K"][1] < 1.03
 
 
 def test_several_records_give_one_member_each():
@@ -188,7 +204,7 @@ def test_several_records_give_one_member_each():
     r = identify(recs, structure="p1d")
     fits = [(f.params["K"], f.params["tau"]) for f in r.fits]
     assert np.allclose(fits, truths, atol=0.03)
-    assert len(r.members()) == 3 * 7
+    assert len(r.family) == 3 * 7
     assert min(f[0] for f in fits) < r.nominal.params["K"] < max(f[0] for f in fits)
     text = r.to_toml()
     assert text.count("[[plant.members]]") == 21 and "[plant.uncertain]" not in text

@@ -65,6 +65,15 @@ class Identification:
         Least share of samples of any record inside the family's envelope.
     drift : bool
         Whether a linear drift was fitted.
+    family : tuple of Member
+        The family as explicit members; empty when it is the box of the nominal's intervals
+        (one record whose residuals pass).
+    richer : tuple of str
+        Structures that explain the data better than the chosen one and whose fits are in
+        the family (when the chosen one's residuals fail: what a step test cannot show of
+        the faster dynamics is then not assumed away).
+    validation_fit : tuple of float
+        Fit % of each validation record under the nominal model.
     """
 
     experiments: tuple[Experiment, ...]
@@ -77,6 +86,8 @@ class Identification:
     widening: float
     containment: float
     drift: bool
+    family: tuple[Member, ...] = ()
+    richer: tuple[str, ...] = ()
     validation_fit: tuple[float, ...] = field(default=())
 
     @property
@@ -85,13 +96,8 @@ class Identification:
         return self.nominal.structure
 
     def intervals(self) -> dict[str, tuple[float, float]]:
-        """The family's parameter intervals (one record): confidence times ``widening``."""
+        """The nominal's parameter intervals: confidence times ``widening``."""
         return {n: bounded(self.nominal, n, self.widening) for n in self.structure.parameters}
-
-    def members(self) -> list[Member]:
-        """The family's explicit members (several records)."""
-        return [m for f, e in zip(self.fits, self.experiments, strict=True)
-                for m in family_members(f, self.widening, e.name)]
 
     def fit_percents(self) -> list[float]:
         """Fit % of each record's own fit."""
@@ -116,8 +122,10 @@ class Identification:
         return "\n".join(lines)
 
     def _family_words(self) -> str:
-        kind = ("the box of the parameters' intervals" if len(self.experiments) == 1 else
-                f"{len(self.members())} members from {len(self.experiments)} records")
+        kind = ("the box of the parameters' intervals" if not self.family else
+                f"{len(self.family)} members from {len(self.experiments)} record(s)")
+        if self.richer:
+            kind += f" with the fits of {', '.join(self.richer)}"
         why = "" if self.widening == 1.0 else (
             f", intervals widened {self.widening:g}x so that the family contains the data")
         return (f"{kind} ({CONFIDENCE:.0%} confidence{why}); "
@@ -139,13 +147,13 @@ class Identification:
         for k, v in nom.params.items():
             out.append(f"{k} = {v!r}   # {how}; +- {nom.half_width[k]:.3g} ({CONFIDENCE:.0%})")
         widen = "" if self.widening == 1.0 else f" widened {self.widening:g}x to contain the data"
-        if len(self.experiments) == 1:
+        if not self.family:
             out += ["", "[plant.uncertain]"]
             for k, (lo, hi) in self.intervals().items():
                 out.append(f"{k} = [{lo!r}, {hi!r}]   # {CONFIDENCE:.0%} interval "
                            f"(Gauss-Newton){widen}")
         else:
-            for m in self.members():
+            for m in self.family:
                 out += ["", f"[[plant.members]]   # {m.origin}{widen}",
                         f"num = [{', '.join(repr(c) for c in m.num)}]",
                         f"den = [{', '.join(repr(c) for c in m.den)}]", f"delay = {m.delay!r}"]
@@ -169,11 +177,11 @@ class Identification:
         fam: dict = {"confidence": CONFIDENCE, "widening": self.widening,
                      "containment": self.containment, "contain_sigmas": CONTAIN_SIGMAS,
                      "contain_fraction": CONTAIN_FRACTION}
-        if len(self.experiments) == 1:
-            fam["intervals"] = {k: list(v) for k, v in self.intervals().items()}
-        else:
+        fam["intervals"] = {k: list(v) for k, v in self.intervals().items()}
+        fam["richer_structures"] = list(self.richer)
+        if self.family:
             fam["members"] = [{"num": list(m.num), "den": list(m.den), "delay": m.delay,
-                               "origin": m.origin} for m in self.members()]
+                               "origin": m.origin} for m in self.family]
         return {"dobsyn_version": __version__, "structure": self.structure.name,
                 "title": self.structure.title, "model": self.structure.model,
                 "reason": self.reason, "candidates": list(self.candidates),
@@ -242,7 +250,23 @@ def _choose(exps, structure: str, drift: bool):
         simpler = STRUCTURES[name].simpler
         reason += f"; {name} dropped: {why}, so {simpler}"
         name = simpler
-    return tried[name], reason, tuple(candidates)
+    return tried[name], reason, tuple(candidates), tried
+
+
+def _richer(st: Structure, exps, drift: bool, tried: dict) -> dict[str, list[ModelFit]]:
+    """Structures richer than ``st`` (up to ``p2dz``, or ``p3dz`` above it) with a smaller
+    total BIC: they explain what ``st`` leaves in the residuals."""
+    order = ["p1d", "p2d", "p2dz", "p3dz"]
+    top = max(order.index("p2dz"), order.index(st.name) + 1)
+    out = {}
+    own = sum(f.bic for f in tried[st.name])
+    for name in order[order.index(st.name) + 1:top + 1]:
+        if name not in tried:
+            prev = tried.get(STRUCTURES[name].simpler)
+            tried[name] = _fit_each(STRUCTURES[name], exps, drift, prev)
+        if sum(f.bic for f in tried[name]) < own:
+            out[name] = tried[name]
+    return out
 
 
 def _same_process(fits: Sequence[ModelFit], exps: Sequence[Experiment]) -> None:
@@ -262,16 +286,16 @@ def _same_process(fits: Sequence[ModelFit], exps: Sequence[Experiment]) -> None:
 
 
 def _offsets(nominal: ModelFit, e: Experiment, drift: bool) -> tuple[float, float, float]:
-    """A validation record under the nominal dynamics: its operating point (and drift) by
-    least squares, and the fit %."""
+    """A validation record under the nominal model: its operating point (and drift), by least
+    squares with the gain left free so that a gain the record does not share cannot bias the
+    operating point, then the fit % of the nominal (its own gain) from there."""
     from .response import response
     num, den = nominal.polynomials()
     s = response(num, den, nominal.params["tau"], e.t, e.v, e.hold)
-    cols = [np.ones_like(e.t)] + ([e.t - e.t[0]] if drift else [])
-    a = np.column_stack(cols)
-    coef, *_ = np.linalg.lstsq(a, e.y - s, rcond=None)
-    yhat = s + a @ coef
-    return float(coef[0]), float(coef[1]) if drift else 0.0, fit_percent(e.y, yhat)
+    a = np.column_stack([s, np.ones_like(e.t)] + ([e.t - e.t[0]] if drift else []))
+    coef, *_ = np.linalg.lstsq(a, e.y, rcond=None)
+    base = a[:, 1:] @ coef[1:]
+    return float(coef[1]), float(coef[2]) if drift else 0.0, fit_percent(e.y, s + base)
 
 
 def identify(data, *, structure: str = "auto", drift: bool = False, hold: str = "zoh",
@@ -324,31 +348,39 @@ def identify(data, *, structure: str = "auto", drift: bool = False, hold: str = 
                          f"{structure!r}")
     exps = experiments_from(data, hold)
     checks_v = experiments_from(validation, hold) if len(validation) else []
-    fits, reason, candidates = _choose(exps, structure, drift)
+    fits, reason, candidates, tried = _choose(exps, structure, drift)
     _same_process(fits, exps)
     st = fits[0].structure
     nominal = fits[0] if len(exps) == 1 else fit_structure(
         st, exps, drift=drift, starts=[_start_from(f, st) for f in fits])
     tests = tuple(residual_tests(e.y - f.yhat[0], e.u) for e, f in zip(exps, fits,
                                                                         strict=True))
+    richer = {} if all(t.passed for t in tests) else _richer(st, exps, drift, tried)
     vals = [_offsets(nominal, e, drift) for e in checks_v]
     checks = [(e, f.offsets[0], f.drifts[0]) for e, f in zip(exps, fits, strict=True)]
     checks += [(e, y0, b) for e, (y0, b, _) in zip(checks_v, vals, strict=True)]
-    if len(exps) == 1:
-        def build(scale):
-            return box_corners(nominal, scale)
-    else:
-        def build(scale):
-            return [m for f, e in zip(fits, exps, strict=True)
-                    for m in family_members(f, scale, e.name)]
+    explicit = len(exps) > 1 or bool(richer)
+
+    def build(scale):
+        own = box_corners(nominal, scale) if len(exps) == 1 else [
+            m for f, e in zip(fits, exps, strict=True) for m in family_members(f, scale, e.name)]
+        return own + [m for name, fs in richer.items() for f, e in zip(fs, exps, strict=True)
+                      for m in family_members(f, 1.0, f"{e.name} ({name})")]
     scale, inside = widened(build, checks)
-    if scale > 1.0 and all(t.passed for t in tests):
-        reason += "; the residuals are white but a validation record needed a wider family"
+    if richer:
+        reason += (f"; the residuals show what {st.name} does not explain, so the fits of "
+                   f"{', '.join(richer)} (which explain it better) join the family and a "
+                   f"design must respect them (a nominal that fits: --structure "
+                   f"{min(richer, key=lambda n: sum(f.bic for f in richer[n]))})")
+    if inside < CONTAIN_FRACTION:
+        reason += (f"; even widened {scale:g}x the family holds only {inside:.0%} of the "
+                   "records: they may not be one process at one operating point")
     elif scale > 1.0:
-        reason += (f"; the residuals show what {st.name} does not explain, so the family is "
-                   f"widened {scale:g}x")
+        reason += (f"; the intervals are widened {scale:g}x so that the family contains the "
+                   "records")
     result = Identification(tuple(exps), tuple(checks_v), nominal, tuple(fits), reason,
                             candidates, tests, scale, inside, drift,
+                            tuple(build(scale)) if explicit else (), tuple(richer),
                             tuple(v[2] for v in vals))
     loads_config(result.to_toml())   # what is written is a configuration dobsyn reads
     return result

@@ -31,7 +31,8 @@ __all__ = ["Member", "bounded", "box_corners", "family_members", "containment", 
 #: Envelope margin in noise standard deviations, and the share of samples inside it.
 CONTAIN_SIGMAS, CONTAIN_FRACTION = 3.0, 0.99
 #: Factors tried on the interval half-widths, in order.
-WIDENING = (1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0)
+WIDENING = (1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 24.0, 32.0, 48.0, 64.0, 96.0,
+            128.0, 192.0, 256.0)
 
 
 @dataclass(frozen=True)
@@ -139,8 +140,11 @@ def box_corners(fit: ModelFit, scale: float) -> list[Member]:
     """
     names = fit.structure.parameters
     ranges = [bounded(fit, n, scale) for n in names]
-    return [_member(fit, dict(zip(names, c, strict=True)), "corner")
-            for c in itertools.product(*ranges)]
+    ends = itertools.product(*[((lo, "low"), (hi, "high")) for lo, hi in ranges])
+    return [_member(fit, {n: v for n, (v, _) in zip(names, c, strict=True)},
+                    "corner: " + ", ".join(f"{n} {e}" for n, (_, e) in zip(names, c,
+                                                                            strict=True)))
+            for c in ends]
 
 
 def containment(members: Sequence[Member], exp: Experiment, y0: float, drift: float) -> float:
