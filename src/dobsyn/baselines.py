@@ -35,6 +35,7 @@ from .lti import (
     tf_freqresp,
     winding_number,
 )
+from .options import OPTIMISER_MARGIN
 from .plant import DelayPlant
 from .synthesis.fixed import least_cost_upward, limit_slack, smallest_passing
 from .synthesis.fsp import OPTIMISER_ITERATIONS, best_fsp, fsp_filter, half_rule, optimise
@@ -284,10 +285,11 @@ class Limits:
                 and not m.sensitivity_peak > self.ms)
 
     def slack(self, m: Method) -> np.ndarray:
-        """``log(limit/figure)`` per limit: all >= 0 exactly when :meth:`met` (an optimiser's
-        inequality constraints, scaled alike whatever the units)."""
+        """``log(limit/figure)`` per limit less :data:`~dobsyn.options.OPTIMISER_MARGIN`: all
+        >= 0 when :meth:`met` with that margin (an optimiser's inequality constraints, scaled
+        alike whatever the units; the same margin as the design's optimised forms)."""
         return limit_slack([m.robust_stability_margin, m.noise_gain, m.sensitivity_peak],
-                           [self.rs_target, self.noise_gain, self.ms])
+                           [self.rs_target, self.noise_gain, self.ms]) - OPTIMISER_MARGIN
 
     def statement(self) -> str:
         return (f"RS margin {self.rs_target:.3g}, noise gain {self.noise_gain:g} and "

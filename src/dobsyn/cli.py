@@ -21,7 +21,7 @@ from . import __version__
 from .config import load_config
 from .design import design, load_design, load_design_document, spec_fingerprint
 from .errors import DobsynError, InfeasibleError, InputError
-from .examples import example_names, example_path
+from .examples import data_names, data_path, example_names, example_path
 from .files import jsonable, write_json_atomic, write_npz_atomic, write_text_atomic
 from .loop import LoopFilters
 from .simulate import run_simulation
@@ -292,7 +292,16 @@ def _cmd_identify(args) -> int:
     if len(columns) != 3 or not all(columns):
         raise InputError("--columns", f"must name three columns (time, input, output), got "
                          f"{args.columns!r}")
-    records = [read_csv(f, columns, args.hold) for f in args.files]
+    files = list(args.files)
+    if args.example is not None:
+        try:
+            files.insert(0, str(data_path(args.example)))
+        except KeyError:
+            raise InputError("--example", f"unknown step test '{args.example}' (available: "
+                             f"{', '.join(data_names())})") from None
+    if not files:
+        raise InputError("FILE", "give step-test CSV files or --example NAME")
+    records = [read_csv(f, columns, args.hold) for f in files]
     validation = [read_csv(f, columns, args.hold) for f in args.validation or ()]
     ident = identify(records, structure=args.structure, drift=args.drift,
                      validation=validation)
@@ -313,7 +322,9 @@ def _cmd_identify(args) -> int:
 
 def _cmd_examples(args) -> int:
     for name in example_names():
-        print(f"{name:12s} {example_path(name)}")
+        print(f"{name:16s} {example_path(name)}")
+    for name in data_names():
+        print(f"{name:16s} {data_path(name)}  (step test: dobsyn identify --example {name})")
     return 0
 
 
@@ -394,8 +405,9 @@ def _parser() -> argparse.ArgumentParser:
     i = sub.add_parser("identify", help="fit a process model with dead time to step tests; "
                        "writes DIR/identified.toml (a configuration), identification.json and "
                        "a figure per record")
-    i.add_argument("files", nargs="+", metavar="FILE", help="CSV files, a header row naming "
+    i.add_argument("files", nargs="*", metavar="FILE", help="CSV files, a header row naming "
                    "the columns; several files are several tests of one process")
+    i.add_argument("--example", help="use a shipped step test (see 'dobsyn examples')")
     i.add_argument("--out", default="out", help="output folder (default: out)")
     i.add_argument("--columns", default="t,u,y", help="time, input and output column names "
                    "(default: t,u,y)")
@@ -411,7 +423,8 @@ def _parser() -> argparse.ArgumentParser:
                    "DIR/identified.toml")
     i.add_argument("--report", action="store_true", help="with --design: also write the report")
     i.set_defaults(func=_cmd_identify)
-    e = sub.add_parser("examples", help="list the shipped example configurations")
+    e = sub.add_parser("examples", help="list the shipped example configurations and step "
+                       "tests")
     e.set_defaults(func=_cmd_examples)
     return p
 

@@ -27,7 +27,7 @@ from .errors import InfeasibleError, InputError
 from .family import PlantFamily
 from .loop import LoopFilters, QFilter
 from .lti import characteristic_band, frequency_grid
-from .options import LIMIT_TOL, MS_TOL
+from .options import LIMIT_TOL, MS_TOL, OPTIMISER_MARGIN
 from .plant import DelayPlant
 from .prefilter import Prefilter, imc_prefilter
 from .progress import progress_bar, ticker
@@ -663,7 +663,6 @@ def objective_scenario(spec: Spec):
 
 
 TUNING_STEPS = 3000   #: time steps of the scenario knobs are tuned on (a coarser dt)
-LEAD_MARGIN = 1e-3    #: the lead-lag's limits as log(limit/figure) >= this
 LEAD_ITERATIONS = 60  #: COBYLA evaluations per run of the lead-lag refinement
 #: engine "best" tries the next basis size only while the convex optimum is within this
 #: factor of the best other candidate's worst-case IAE
@@ -741,7 +740,7 @@ def best_fixed_form(spec: Spec, plant: DelayPlant, fitted_on: list[DelayPlant],
     # by the certificates on a refined one
     def slack(f):
         return np.append(_slack(d, [f.rs_margin, f.noise_gain, f.sensitivity_peak])
-                                    - LEAD_MARGIN, np.log(f.lead[1] / step))
+                                    - OPTIMISER_MARGIN, np.log(f.lead[1] / step))
     tuned = tuning_cost(spec)
     start = max(step, 0.5 * best.lam)   # R = 1: the plain form, admissible
     lead, _ = optimise(make, np.log([best.lam, start, start]), slack, lambda f: tuned(f.qfilter),
@@ -813,7 +812,8 @@ def _best(spec: Spec, plant: DelayPlant, w_t, fitted_on, members, tick=lambda wh
 
         def slack(r) -> np.ndarray:
             f = limit_figures(plant, r.qfilter, members, w, env)
-            return _slack(d, [f["rs_margin"], f["noise_gain"], f["sensitivity_peak"]])
+            return _slack(d, [f["rs_margin"], f["noise_gain"], f["sensitivity_peak"]]) \
+                - OPTIMISER_MARGIN
         tuned = tuning_cost(spec)
         fsp, _ = best_fsp(plant, slack, lambda r: tuned(r.qfilter))
         if fsp is not None:

@@ -13,13 +13,17 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-__all__ = ["DesignSpec", "LIMIT_TOL", "MS_TOL", "BANDWIDTH_LEVEL"]
+__all__ = ["DesignSpec", "LIMIT_TOL", "MS_TOL", "OPTIMISER_MARGIN", "BANDWIDTH_LEVEL"]
 
 #: relative excess of a computed norm (RS margin, noise gain) over its bound that still
 #: counts as meeting it: the solvers and AB13DD agree to about this
 LIMIT_TOL = 1e-6
 #: the same for the sensitivity peak, a grid maximum (refined near its top)
 MS_TOL = 1e-3
+#: what an optimised form (lead-lag, FSP, the tuned baselines) keeps inside every limit, as
+#: ``log(limit/figure) >= OPTIMISER_MARGIN``: COBYLA ends on the active limit, which it
+#: checks on a grid, and the certificates check it on a refined one
+OPTIMISER_MARGIN = 1e-3
 #: ``|1 - Q'(jw)|`` at the disturbance bandwidth (docs/method.md section 5, certificate (c))
 BANDWIDTH_LEVEL = 1 / np.sqrt(2)
 

@@ -1,11 +1,18 @@
-"""Shipped example configurations (TOML), listed by ``dobsyn examples``."""
+"""Shipped example configurations (TOML) and step-test records (CSV, for ``dobsyn
+identify``), listed by ``dobsyn examples``.
+
+``wood_berry_step.csv``: Wood and Berry's distillation column, reflux to top composition
+``12.8 e^{-s} / (16.7 s + 1)`` (minutes; Chem. Eng. Sci. 28, 1973), a 0.1 lb/min reflux step
+at 10 min, 0.04 mol % noise, 0.001 mol %/min drift (made by tests/test_example_record.py;
+docs/identify.md walks through it).
+"""
 
 from __future__ import annotations
 
 from importlib import resources
 from pathlib import Path
 
-__all__ = ["example_names", "example_path"]
+__all__ = ["example_names", "example_path", "data_names", "data_path"]
 
 
 def example_names() -> list[str]:
@@ -41,3 +48,38 @@ def example_path(name: str) -> Path:
     if name not in example_names():
         raise KeyError(name)
     return Path(str(resources.files(__name__) / f"{name}.toml"))
+
+
+def data_names() -> list[str]:
+    """Names of the shipped step-test records (CSV).
+
+    Returns
+    -------
+    list of str
+        Sorted names, e.g. ``["wood_berry_step"]``.
+    """
+    return sorted(p.name[:-4] for p in resources.files(__name__).iterdir()
+                  if p.name.endswith(".csv"))
+
+
+def data_path(name: str) -> Path:
+    """Path of a shipped step-test record.
+
+    Parameters
+    ----------
+    name : str
+        One of :func:`data_names`.
+
+    Returns
+    -------
+    pathlib.Path
+        The CSV file.
+
+    Raises
+    ------
+    KeyError
+        For an unknown name.
+    """
+    if name not in data_names():
+        raise KeyError(name)
+    return Path(str(resources.files(__name__) / f"{name}.csv"))
