@@ -39,6 +39,15 @@ def test_identify_recovers_the_published_model_from_it():
     assert r.tests[0].passed
 
 
+
+def test_a_drift_left_out_is_not_taken_for_a_slow_mode():
+    """Without --drift the richer structures explain the drift by a mode slower than the
+    record (K 288, T 664); the data does not show it settle, so they are dropped."""
+    r = identify(read_csv(data_path("wood_berry_step")))
+    assert "dropped" in r.reason
+    assert r.nominal.slowest < 120.0 and abs(r.nominal.params["K"] - 12.8) < 1.5
+
+
 if __name__ == "__main__":   # writes the shipped file
     import sys
     t, u, y = make_record()

@@ -37,6 +37,8 @@ CONFIDENCE = 0.95
 GRID_T, GRID_TAU = 12, 16
 #: Local solutions refined from the grid.
 GRID_STARTS = 3
+#: A search variable this close to a bound (share of its range) ended on it.
+BOUND_TOL = 1e-3
 
 
 @dataclass(frozen=True)
@@ -67,6 +69,10 @@ class ModelFit:
         Samples fitted.
     n_params : int
         Parameters estimated (dynamics, offsets and drifts).
+    at_bound : tuple of str
+        Shape parameters the search ended on a bound of (not resolved by the data).
+    span : float
+        The longest record's duration.
     """
 
     structure: Structure
@@ -80,6 +86,13 @@ class ModelFit:
     rss: float
     samples: int
     n_params: int
+    at_bound: tuple[str, ...] = ()
+    span: float = np.inf
+
+    @property
+    def slowest(self) -> float:
+        """The slowest time constant ``1 / min |Re p|`` of the model's poles."""
+        return float(1.0 / np.min(np.abs(np.roots(self.polynomials()[1]).real)))
 
     @property
     def bic(self) -> float:
@@ -237,10 +250,13 @@ def fit_structure(structure: Structure, exps: Sequence[Experiment], *, drift: bo
                                              xtol=1e-10, ftol=1e-12) for sol in rough[:2]),
                key=lambda sol: sol.cost)
     shape, tau = problem.decode(best.x)
-    return _result(problem, shape, tau)
+    near = np.minimum(best.x - lo, hi - best.x)[:-1] < BOUND_TOL * (hi - lo)[:-1]
+    bound = tuple(n for n, a in zip(structure.shape, near, strict=True) if a)
+    return _result(problem, shape, tau, bound)
 
 
-def _result(problem: _Problem, shape: np.ndarray, tau: float) -> ModelFit:
+def _result(problem: _Problem, shape: np.ndarray, tau: float,
+            at_bound: tuple[str, ...] = ()) -> ModelFit:
     """The fit at an optimum: parameters, covariance, model outputs."""
     st = problem.structure
     coef, res = problem.solve(shape, tau)
@@ -261,7 +277,8 @@ def _result(problem: _Problem, shape: np.ndarray, tau: float) -> ModelFit:
                  zip(units, coef[1:1 + n_e], drifts, problem.exps, strict=True))
     return ModelFit(st, params, dict(zip(names, std.tolist(), strict=True)),
                     dict(zip(names, (tq * std).tolist(), strict=True)), cov[:k, :k],
-                    tuple(coef[1:1 + n_e].tolist()), drifts, yhat, float(res @ res), n, p)
+                    tuple(coef[1:1 + n_e].tolist()), drifts, yhat, float(res @ res), n, p,
+                    at_bound, problem.span)
 
 
 def _model(problem: _Problem, theta: np.ndarray) -> np.ndarray:

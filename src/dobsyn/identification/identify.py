@@ -140,8 +140,11 @@ class Identification:
                f"# Structure {st.name}, {st.title}: {self.reason}.",
                "# Time in the data's unit; input and output are deviations from the operating "
                "point",
-               "# " + ", ".join(f"u0 = {e.u0:.6g}, y0 = {y0:.6g} ({e.name})" for e, y0 in
-                                zip(self.experiments, nom.offsets, strict=True)) + ".",
+               "# " + ", ".join(f"u0 = {e.u0:.6g}, y0 = {y0:.6g}"
+                                + (f", drift {b:.3g} per time unit" if self.drift else "")
+                                + f" ({e.name})" for e, y0, b in
+                                zip(self.experiments, nom.offsets, nom.drifts, strict=True))
+               + ".",
                "", "[plant]", f'model = "{st.model}"', 'delay = "tau"', "", "[plant.nominal]"]
         how = "fitted to every record" if len(self.experiments) > 1 else "output-error fit"
         for k, v in nom.params.items():
@@ -206,14 +209,24 @@ def _fit_each(structure: Structure, exps, drift, simpler: list[ModelFit] | None)
 
 
 def _unresolved(structure: Structure, tried: dict[str, list[ModelFit]]) -> str | None:
-    """Why the data does not show what makes ``structure`` richer than its simpler one
-    (``Tz`` the zero, ``T3`` the third lag), or None: some record's interval of the extra
-    parameter holds zero, or the simpler structure has no larger a BIC."""
+    """Why the data does not show what makes ``structure`` richer than its simpler one, or
+    None: a shape parameter ended on its search bound, a time constant is longer than the
+    record (its gain is an extrapolation, a drift mistaken for a slow mode), the interval
+    of the extra parameter (``Tz`` the zero, ``T3`` the third lag) holds zero, or the
+    simpler structure has no larger a BIC."""
     simpler = structure.simpler
-    extra = {"p2dz": "Tz", "p3dz": "T3"}.get(structure.name)
-    if extra is None or simpler is None:
+    if simpler is None:
         return None
     fits = tried[structure.name]
+    for f in fits:
+        if f.at_bound:
+            return f"{', '.join(f.at_bound)} ended on its search bound"
+        if f.slowest > f.span:
+            return (f"its slowest time constant ({f.slowest:.3g}) is longer than the record "
+                    f"({f.span:.3g}): the data does not show it settle (a drift? --drift)")
+    extra = {"p2dz": "Tz", "p3dz": "T3"}.get(structure.name)
+    if extra is None:
+        return None
     if not all(f.resolved(extra) for f in fits):
         return (f"the data does not resolve {extra} (its {CONFIDENCE:.0%} interval contains "
                 "0)")
