@@ -286,6 +286,23 @@ def test_records_that_cannot_be_one_process(tmp_path, capsys):
     assert not (tmp_path / "o").exists()
 
 
+def test_bootstrap_intervals_on_request(tmp_path):
+    """Residual bootstrap: reproducible for a seed, of the Gauss-Newton intervals' size on a
+    well-posed fit (within a factor 2), named in identified.toml; bad counts refused."""
+    _, t, u, y = _record("p1d", 0.02)
+    gn = identify((t, u, y), structure="p1d")
+    b1 = identify((t, u, y), structure="p1d", bootstrap=30, seed=4)
+    b2 = identify((t, u, y), structure="p1d", bootstrap=30, seed=4)
+    assert b1.nominal.half_width == b2.nominal.half_width
+    assert b1.nominal.params == gn.nominal.params
+    for k, h in gn.nominal.half_width.items():
+        assert 0.5 < b1.nominal.half_width[k] / h < 2.0, k
+    assert "bootstrap, 30 resamples" in b1.to_toml()
+    for bad in (-1, 1):
+        with pytest.raises(InputError, match="bootstrap"):
+            identify((t, u, y), structure="p1d", bootstrap=bad)
+
+
 def test_python_input_forms_agree():
     _, t, u, y = _record("p1d", 0.01)
     a = identify((t, u, y), structure="p1d").nominal.params

@@ -304,7 +304,7 @@ def _cmd_identify(args) -> int:
     records = [read_csv(f, columns, args.hold) for f in files]
     validation = [read_csv(f, columns, args.hold) for f in args.validation or ()]
     ident = identify(records, structure=args.structure, drift=args.drift,
-                     validation=validation)
+                     validation=validation, bootstrap=args.bootstrap, seed=args.seed)
     print(ident.summary())
     out = Path(args.out)
     for path in identification_figures(out, ident):
@@ -417,6 +417,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="model structure (default auto: p1d, p2d or p2dz on BIC and on what "
                    "the data resolves)")
     i.add_argument("--drift", action="store_true", help="also fit a linear drift per record")
+    i.add_argument("--bootstrap", type=int, default=0, metavar="N", help="intervals from N "
+                   "bootstrap resamples of the residuals (default: Gauss-Newton covariance)")
+    i.add_argument("--seed", type=int, default=0, help="seed of the bootstrap (default 0)")
     i.add_argument("--validation", nargs="+", metavar="FILE", help="records kept out of the "
                    "fit: their fit is reported and the family must contain them")
     i.add_argument("--design", action="store_true", help="continue into 'dobsyn design' of "

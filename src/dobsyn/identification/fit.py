@@ -29,7 +29,7 @@ from .data import Experiment, noise_level
 from .response import response
 from .structures import Structure
 
-__all__ = ["ModelFit", "fit_structure", "CONFIDENCE"]
+__all__ = ["ModelFit", "fit_structure", "bootstrapped", "CONFIDENCE"]
 
 #: Confidence level of the parameter intervals.
 CONFIDENCE = 0.95
@@ -216,7 +216,7 @@ def _seeds(structure: Structure, t1: float, tau1: float) -> list[np.ndarray]:
 
 
 def fit_structure(structure: Structure, exps: Sequence[Experiment], *, drift: bool = False,
-                  starts: Sequence[np.ndarray] = ()) -> ModelFit:
+                  starts: Sequence[np.ndarray] = (), search: bool = True) -> ModelFit:
     """Fit one structure to experiments that share their dynamics.
 
     Parameters
@@ -229,6 +229,8 @@ def fit_structure(structure: Structure, exps: Sequence[Experiment], *, drift: bo
         Also fit a linear drift per experiment.
     starts : sequence of numpy.ndarray
         Extra starting points ``(shape..., tau)`` (a simpler structure's optimum).
+    search : bool
+        Also start from the grid (False: from ``starts`` only, a refit near a known optimum).
 
     Returns
     -------
@@ -237,9 +239,11 @@ def fit_structure(structure: Structure, exps: Sequence[Experiment], *, drift: bo
     """
     problem = _Problem(structure, exps, drift)
     lo, hi = problem.bounds()
-    grid = _grid_starts(problem)
-    candidates = [s for g in grid[:1] for s in _seeds(structure, *g)]
-    candidates += [s for g in grid[1:] for s in _seeds(structure, *g)[:1]] + list(starts)
+    candidates = list(starts)
+    if search:
+        grid = _grid_starts(problem)
+        candidates += [s for g in grid[:1] for s in _seeds(structure, *g)]
+        candidates += [s for g in grid[1:] for s in _seeds(structure, *g)[:1]]
     z0s = [np.clip(np.append(structure.to_search(c[:-1]), c[-1] / problem.span),
                    lo + 1e-9, hi - 1e-9) for c in candidates]
     # every start to a loose tolerance, then the best two polished
@@ -306,3 +310,48 @@ def _jacobian(problem: _Problem, theta: np.ndarray) -> np.ndarray:
             continue
         cols.append((_model(problem, up) - _model(problem, dn)) / (2 * h))
     return np.column_stack(cols)
+
+
+def bootstrapped(fit: ModelFit, exps: Sequence[Experiment], drift: bool, resamples: int,
+                 seed: int) -> ModelFit:
+    """The fit with bootstrap intervals: the residuals resampled with replacement onto the
+    model output, refitted from the optimum ``resamples`` times; each half-width the larger
+    distance from the estimate to the 2.5 and 97.5 % percentiles (B. Efron and
+    R. Tibshirani, *An Introduction to the Bootstrap*, 1993, sections 9.5 and 13.3).
+
+    Parameters
+    ----------
+    fit : ModelFit
+        The fit to the records.
+    exps : sequence of Experiment
+        The records.
+    drift : bool
+        Whether the fit has a drift.
+    resamples : int
+        Bootstrap replications.
+    seed : int
+        Seed of the resampling.
+
+    Returns
+    -------
+    ModelFit
+        ``fit`` with ``half_width`` (and ``std``, the bootstrap standard deviation) replaced.
+    """
+    import dataclasses
+
+    rng = np.random.default_rng(seed)
+    st = fit.structure
+    start = np.array([fit.params[p] for p in (*st.shape, "tau")])
+    names = st.parameters
+    draws = []
+    for _ in range(resamples):
+        fake = [dataclasses.replace(e, y=yh + (e.y - yh)[rng.integers(0, e.y.size, e.y.size)])
+                for e, yh in zip(exps, fit.yhat, strict=True)]
+        f = fit_structure(st, fake, drift=drift, starts=[start], search=False)
+        draws.append([f.params[n] for n in names])
+    d = np.array(draws)
+    lo, hi = np.percentile(d, [50 * (1 - CONFIDENCE), 50 * (1 + CONFIDENCE)], axis=0)
+    est = np.array([fit.params[n] for n in names])
+    half = np.maximum(hi - est, est - lo)
+    return dataclasses.replace(fit, half_width=dict(zip(names, half.tolist(), strict=True)),
+                               std=dict(zip(names, d.std(axis=0).tolist(), strict=True)))

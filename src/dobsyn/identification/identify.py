@@ -19,7 +19,7 @@ from ..config import loads_config
 from ..errors import InputError
 from .data import Experiment, experiments_from
 from .diagnostics import ResidualTests, fit_percent, residual_tests
-from .fit import CONFIDENCE, ModelFit, fit_structure
+from .fit import CONFIDENCE, ModelFit, bootstrapped, fit_structure
 from .structures import AUTO_CANDIDATES, STRUCTURES, Structure
 from .uncertainty import (
     CONTAIN_FRACTION,
@@ -74,6 +74,8 @@ class Identification:
         the faster dynamics is then not assumed away).
     validation_fit : tuple of float
         Fit % of each validation record under the nominal model.
+    bootstrap : int
+        Bootstrap replications behind the intervals (0: Gauss-Newton).
     """
 
     experiments: tuple[Experiment, ...]
@@ -89,6 +91,7 @@ class Identification:
     family: tuple[Member, ...] = ()
     richer: tuple[str, ...] = ()
     validation_fit: tuple[float, ...] = field(default=())
+    bootstrap: int = 0
 
     @property
     def structure(self) -> Structure:
@@ -152,9 +155,9 @@ class Identification:
         widen = "" if self.widening == 1.0 else f" widened {self.widening:g}x to contain the data"
         if not self.family:
             out += ["", "[plant.uncertain]"]
+            how = f"bootstrap, {self.bootstrap} resamples" if self.bootstrap else "Gauss-Newton"
             for k, (lo, hi) in self.intervals().items():
-                out.append(f"{k} = [{lo!r}, {hi!r}]   # {CONFIDENCE:.0%} interval "
-                           f"(Gauss-Newton){widen}")
+                out.append(f"{k} = [{lo!r}, {hi!r}]   # {CONFIDENCE:.0%} interval ({how}){widen}")
         else:
             for m in self.family:
                 out += ["", f"[[plant.members]]   # {m.origin}{widen}",
@@ -178,6 +181,8 @@ class Identification:
                                                  self.fit_percents(), self.fits, self.tests,
                                                  strict=True)]
         fam: dict = {"confidence": CONFIDENCE, "widening": self.widening,
+                     "intervals_from": (f"bootstrap ({self.bootstrap} resamples)"
+                                        if self.bootstrap else "Gauss-Newton covariance"),
                      "containment": self.containment, "contain_sigmas": CONTAIN_SIGMAS,
                      "contain_fraction": CONTAIN_FRACTION}
         fam["intervals"] = {k: list(v) for k, v in self.intervals().items()}
@@ -312,7 +317,7 @@ def _offsets(nominal: ModelFit, e: Experiment, drift: bool) -> tuple[float, floa
 
 
 def identify(data, *, structure: str = "auto", drift: bool = False, hold: str = "zoh",
-             validation=()) -> Identification:
+             validation=(), bootstrap: int = 0, seed: int = 0) -> Identification:
     """Identify a process model with dead time, and the family the data supports, from step
     tests.
 
@@ -331,6 +336,10 @@ def identify(data, *, structure: str = "auto", drift: bool = False, hold: str = 
     validation : same as ``data``
         Records kept out of the fit: their fit % is reported and the family must contain
         them.
+    bootstrap : int
+        Bootstrap replications for the intervals (0: Gauss-Newton intervals).
+    seed : int
+        Seed of the bootstrap.
 
     Returns
     -------
@@ -361,11 +370,18 @@ def identify(data, *, structure: str = "auto", drift: bool = False, hold: str = 
                          f"{structure!r}")
     exps = experiments_from(data, hold)
     checks_v = experiments_from(validation, hold) if len(validation) else []
+    if not isinstance(bootstrap, int) or bootstrap < 0 or bootstrap == 1:
+        raise InputError("bootstrap", f"must be 0 or at least 2 replications, got {bootstrap!r}")
     fits, reason, candidates, tried = _choose(exps, structure, drift)
     _same_process(fits, exps)
     st = fits[0].structure
+    if bootstrap:
+        fits = [bootstrapped(f, [e], drift, bootstrap, seed + i)
+                for i, (f, e) in enumerate(zip(fits, exps, strict=True))]
     nominal = fits[0] if len(exps) == 1 else fit_structure(
         st, exps, drift=drift, starts=[_start_from(f, st) for f in fits])
+    if bootstrap and len(exps) > 1:
+        nominal = bootstrapped(nominal, exps, drift, bootstrap, seed + len(exps))
     tests = tuple(residual_tests(e.y - f.yhat[0], e.u) for e, f in zip(exps, fits,
                                                                         strict=True))
     richer = {} if all(t.passed for t in tests) else _richer(st, exps, drift, tried)
@@ -394,6 +410,6 @@ def identify(data, *, structure: str = "auto", drift: bool = False, hold: str = 
     result = Identification(tuple(exps), tuple(checks_v), nominal, tuple(fits), reason,
                             candidates, tests, scale, inside, drift,
                             tuple(build(scale)) if explicit else (), tuple(richer),
-                            tuple(v[2] for v in vals))
+                            tuple(v[2] for v in vals), bootstrap)
     loads_config(result.to_toml())   # what is written is a configuration dobsyn reads
     return result
