@@ -62,7 +62,7 @@ def main() -> int:
                   f"({r['best_baseline']}) {r['elapsed_s']:.0f} s", flush=True)
     print(suite.table(results))
     ratios = [r["ratio"] for r in results if r["ratio"] is not None]
-    wins = sum(1 for x in ratios if x <= 1.0)
+    wins = sum(1 for x in ratios if suite.at_or_below(x))
     print(f"dobsyn at or below the best baseline on {wins} of {len(results)} random plants "
           f"(median ratio {np.median(ratios):.3f}, worst {max(ratios):.3f}); "
           f"{time.perf_counter() - t0:.0f} s")

@@ -30,6 +30,17 @@ from dobsyn.examples import example_path  # noqa: E402
 SHOWN = ("dobsyn", "hinf_dob", "convex_dob") + BASELINES
 
 
+#: A ratio within this of 1 is a tie: when the FSP wins the design it is the same method as
+#: the FSP baseline, tuned on the design's members instead of the comparison's (the two
+#: optima differ by ~1e-7, far inside the simulation's 1e-3 accuracy)
+TIE = 1e-6
+
+
+def at_or_below(ratio) -> bool:
+    """The default design is at or below the best baseline (a :data:`TIE` counts)."""
+    return ratio is not None and ratio <= 1.0 + TIE
+
+
 def plants() -> dict[str, Path]:
     out = {p.stem: p for p in sorted((HERE / "suite").glob("*.toml"))}
     out.update({name: example_path(name) for name in ("process", "rotary")})
@@ -119,9 +130,9 @@ def main() -> int:
               f"({r['best_baseline']}) {r['elapsed_s']:.0f} s", flush=True)
     md = table(results)
     print(md)
-    wins = sum(1 for r in results if r["ratio"] is not None and r["ratio"] <= 1.0)
-    print(f"dobsyn at or below the best baseline on {wins} of {len(results)} plants; "
-          f"{time.perf_counter() - t0:.0f} s")
+    wins = sum(1 for r in results if at_or_below(r["ratio"]))
+    print(f"dobsyn at or below the best baseline on {wins} of {len(results)} plants (a tie "
+          f"within {TIE:g} counts); {time.perf_counter() - t0:.0f} s")
     (out / "suite.md").write_text(md, encoding="utf-8")
     (out / "suite.json").write_text(json.dumps(results, indent=1, default=float), encoding="utf-8")
     figure(results, out / "suite.png")
