@@ -21,6 +21,8 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
+DOCS = HERE.parent / "docs" / "suite.md"
+README = HERE.parent / "README.md"
 sys.path.insert(0, str(HERE.parent / "src"))
 
 import dobsyn  # noqa: E402
@@ -136,7 +138,41 @@ def main() -> int:
     (out / "suite.md").write_text(md, encoding="utf-8")
     (out / "suite.json").write_text(json.dumps(results, indent=1, default=float), encoding="utf-8")
     figure(results, out / "suite.png")
+    if not args.plant:   # the whole suite: the table in the docs is this run's
+        write_docs(results, time.perf_counter() - t0)
     return 0
+
+
+def headline(results: list[dict]) -> str:
+    """The README's short table: each plant's default design against its best baseline."""
+    rows = ["| plant | dobsyn engine | dobsyn | best baseline | baseline | ratio |",
+            "|---|---|---|---|---|---|"]
+    for r in results:
+        b, iae = r["best_baseline"], r["rows"]["dobsyn"]["worst_iae"]
+        base = _f(r["rows"][b]["worst_iae"], ".4g") if b else "-"
+        rows.append(f"| {r['plant']} | {r['engine']} | {_f(iae, '.4g')} | {b} | {base} | "
+                    f"{_f(r['ratio'], '.3f')} |")
+    return "\n".join(rows)
+
+
+def write_docs(results: list[dict], elapsed: float, path: Path = DOCS,
+               readme: Path = README) -> None:
+    """docs/suite.md, the table of a whole-suite run, and the README's headline table
+    between its ``suite:begin`` and ``suite:end`` markers: as measured, not typed by hand."""
+    text = readme.read_text(encoding="utf-8")
+    begin, end = "<!-- suite:begin -->", "<!-- suite:end -->"
+    head, rest = text.split(begin)
+    readme.write_text(head + begin + "\n" + headline(results) + "\n" + end
+                      + rest.split(end, 1)[1], encoding="utf-8")
+    wins = sum(1 for r in results if at_or_below(r["ratio"]))
+    text = ["# The benchmark suite, as last measured", "",
+            "Written by `python benchmarks/suite.py` (all plants, 5 draws) from its results; "
+            "what the suite is and how to read it: [comparison.md](comparison.md#the-benchmark-"
+            "suite).", "",
+            f"dobsyn at or below the best baseline on {wins} of {len(results)} plants (a ratio "
+            f"within {TIE:g} of 1 is a tie); {elapsed:.0f} s on the 2-core CI machine.", "",
+            table(results)]
+    path.write_text("\n".join(text) + "\n", encoding="utf-8")
 
 
 if __name__ == "__main__":

@@ -181,8 +181,8 @@ def test_compare_runs_every_method_on_an_fopdt():
 
 # ------------------------------------------------------------ one schema
 def _documented_keys() -> dict[str, list[str]]:
-    """The design.json reference of the README: ``section: key, key, ...`` lines."""
-    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    """The design.json reference (docs/design-json.md): ``section: key, key, ...`` lines."""
+    text = (ROOT / "docs" / "design-json.md").read_text(encoding="utf-8")
     block = re.search(r"<!-- design.json keys -->\n```text\n(.*?)```", text, re.S).group(1)
     out = {}
     for line in block.strip().splitlines():

@@ -6,16 +6,18 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 METHOD = (ROOT / "docs" / "method.md").read_text(encoding="utf-8")
 SOURCES = [p for p in (ROOT / "src").rglob("*") if p.suffix in (".py", ".toml")]
+PAGES = [ROOT / "README.md", ROOT / "CHANGELOG.md", ROOT / "benchmarks" / "README.md",
+         *sorted((ROOT / "docs").glob("*.md"))]
 
 
 def _cited(pattern):
-    for p in SOURCES + [ROOT / "README.md"]:
+    for p in SOURCES + PAGES:
         for m in re.finditer(pattern, p.read_text(encoding="utf-8")):
             yield p.name, m.group(1)
 
 
 def test_nothing_points_outside_the_repository():
-    for p in SOURCES + [ROOT / "README.md"]:
+    for p in SOURCES + PAGES:
         assert "../shared" not in p.read_text(encoding="utf-8"), p
 
 
@@ -35,3 +37,18 @@ def test_every_cited_equation_and_requirement_exists():
         assert f"**{r}," in METHOD, f"{where} cites {r}"
     for where, n in _cited(r"pitfall (\d)"):
         assert re.search(rf"^{n}\. ", METHOD, re.M), f"{where} cites pitfall {n}"
+
+
+def test_every_relative_link_resolves():
+    """The README and the docs link each other; a page moved or renamed breaks a link."""
+    for page in PAGES:
+        for target in re.findall(r"\]\(([^)#:]+)(?:#[^)]*)?\)", page.read_text(encoding="utf-8")):
+            assert (page.parent / target).exists(), f"{page.name} links {target}"
+
+
+def test_the_readme_fits_on_a_screen_and_the_index_names_every_page():
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    assert len(readme.splitlines()) <= 200
+    index = (ROOT / "docs" / "index.md").read_text(encoding="utf-8")
+    for page in (ROOT / "docs").glob("*.md"):
+        assert page.name == "index.md" or f"({page.name}" in index, page.name

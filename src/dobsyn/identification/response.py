@@ -2,7 +2,7 @@
 
 Output-error identification simulates the model on the data's own grid, with the input
 held between samples as the controller held it (zero-order hold) or linear between them
-(``foh``), and the dead time exact (docs/method.md section 10):
+(``foh``), and the dead time exact (docs/method.md section 14):
 
     y(t_k) = C x(t_k),   x' = A x + B v(t),   v(t) = u(t - tau) - u0.
 
