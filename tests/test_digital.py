@@ -276,9 +276,11 @@ def test_export_writes_c_and_json(design_file, tmp_path, process_best):
     np.testing.assert_allclose(doc["q_over_pn"]["sos"], ref.filters.qp_sos, rtol=1e-12, atol=1e-15)
     assert doc["sampled_certificates"]["family_all_stable"] is True
     assert "typedef struct dob_state" in (out / "dob.h").read_text()
-    # the JSON round trip: a DiscreteDOB from the file runs the same filter
+    # the JSON round trip: a DiscreteDOB from the file runs the same filter (Q rebuilt from
+    # the stored factors, so equal to rounding: the sections agree to ~1e-15)
     again = DiscreteDOB.from_file(design_file, 0.01, verify=False)
-    np.testing.assert_array_equal(again.filters.q_sos, ref.filters.q_sos)
+    np.testing.assert_allclose(again.filters.q_sos, ref.filters.q_sos, rtol=1e-12, atol=1e-13)
+    np.testing.assert_allclose(again.filters.qp_sos, ref.filters.qp_sos, rtol=1e-12, atol=1e-12)
     json_only = tmp_path / "js"
     assert main(["export", str(design_file), "--ts", "0.01", "--out", str(json_only),
                  "--format", "json"]) == 0
@@ -304,7 +306,7 @@ def test_export_bad_input(design_file, tmp_path, capsys, args, status, text):
 
 @pytest.mark.parametrize("edit, text", [
     (lambda d: d.update(dobsyn_version="0.0.1"), "written by dobsyn '0.0.1'"),
-    (lambda d: d.pop("q_factors"), "missing or malformed entry"),
+    (lambda d: d.pop("q_factors"), "q_factors.allpass: is missing"),
     (lambda d: d.pop("config_toml"), "has no config_toml"),
     (lambda d: d.update(spec_fingerprint="0" * 16), "another plant family"),
 ])

@@ -13,7 +13,7 @@ LAYERS = [
     {"errors", "files", "examples", "progress"},
     {"lti", "expr", "identification.response", "identification.structures",
      "identification.data"},
-    {"options", "plant", "models", "weights", "family", "loop", "scenario", "config",
+    {"options", "plant", "models", "weights", "family", "loop", "scenario", "config", "designfile",
      "identification.fit", "identification.diagnostics", "identification.uncertainty",
      "identification.identify", "identification"},
     {"synthesis", "synthesis.hinf", "synthesis.convex", "synthesis.fixed", "synthesis.fsp",

@@ -240,7 +240,7 @@ def _fmt(x) -> str:
 
 def _cmd_export(args) -> int:
     """Discretise a certified design at --ts, verify the sampled loop, write the filter."""
-    from .config import load_design_document
+    from .designfile import load_design_document
     from .digital import DiscreteDOB, largest_sample_time
     from .export import write_export
 

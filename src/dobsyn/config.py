@@ -7,8 +7,6 @@ Errors are :class:`~dobsyn.errors.InputError` naming the field (``plant.uncertai
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
 import math
 import sys
 from collections.abc import Mapping, Sequence
@@ -19,7 +17,6 @@ from typing import Any
 import control
 import numpy as np
 
-from . import __version__
 from .errors import InputError
 from .family import RELATIVE_NOMINAL, RESERVED, PlantFamily, PlantModel, relative_intervals
 from .options import DesignSpec
@@ -41,8 +38,8 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["Spec", "DesignSpec", "load_config", "loads_config", "parse_config", "spec_fingerprint",
-           "verification_members", "load_design_document", "ENGINES", "DEFAULT_RELATIVE"]
+__all__ = ["Spec", "DesignSpec", "load_config", "loads_config", "parse_config",
+           "verification_members", "ENGINES", "DEFAULT_RELATIVE"]
 
 _SECTIONS = {"plant", "uncertainty", "design", "prefilter", "simulation"}
 
@@ -611,31 +608,6 @@ def loads_config(text: str) -> Spec:
     return dataclasses.replace(parse_config(doc), source=text)
 
 
-# ------------------------------------------------------------- design.json identity
-def spec_fingerprint(spec: Spec) -> str:
-    """A hash of what determines the plant family, so a design.json can be matched to its config.
-
-    Parameters
-    ----------
-    spec : Spec
-        The problem.
-
-    Returns
-    -------
-    str
-        16 hexadecimal digits of the SHA-256 of the model, nominal values, intervals,
-        relative ranges and explicit members.
-    """
-    m = spec.model
-    key = json.dumps({"model": m.model, "num": list(m.num), "den": list(m.den),
-                      "delay": m.delay, "nominal": dict(spec.nominal),
-                      "uncertain": {k: list(v) for k, v in spec.uncertain.items()},
-                      "relative": dict(spec.relative),
-                      "members": [[list(p.num), list(p.den), p.delay] for p in spec.members]},
-                     sort_keys=True, default=str)
-    return hashlib.sha256(key.encode()).hexdigest()[:16]
-
-
 def verification_members(spec: Spec, fitted: list[DelayPlant] | None = None) -> list[DelayPlant]:
     """The members every certificate is computed on: those the W_T fit saw (``fitted``:
     nominal, corners, seeded draws) plus as many fresh draws from another seed (out of
@@ -656,49 +628,3 @@ def verification_members(spec: Spec, fitted: list[DelayPlant] | None = None) -> 
     family = spec.family()
     fitted = family.members() if fitted is None else fitted
     return list(fitted) + family.members(family.sample_params(seed=spec.seed + 1))
-
-
-def load_design_document(path: Path, spec: Spec | None = None) -> tuple[dict, Spec]:
-    """Read a design.json: dobsyn version, keys and spec fingerprint checked.
-
-    Without ``spec`` the configuration stored in the file (``config_toml``) is used, and the
-    file must agree with it; with ``spec`` the file must have been designed for that spec.
-
-    Parameters
-    ----------
-    path : pathlib.Path
-        The design.json.
-    spec : Spec, optional
-        The configuration it must belong to.
-
-    Returns
-    -------
-    doc : dict
-        The parsed document.
-    spec : Spec
-        ``spec``, or the one read from ``config_toml``.
-
-    Raises
-    ------
-    InputError
-        Unreadable, another dobsyn version, no stored configuration, or another plant family.
-    """
-    try:
-        doc = json.loads(Path(path).read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise InputError("design.json", f"cannot read {path}: {e}") from None
-    if not isinstance(doc, dict):
-        raise InputError("design.json", "is not a JSON object")
-    version = doc.get("dobsyn_version")
-    if not isinstance(version, str) or version.split(".")[:2] != __version__.split(".")[:2]:
-        raise InputError("design.json", f"was written by dobsyn {version!r}, this is "
-                         f"{__version__}; design again")
-    if spec is None:
-        if not isinstance(doc.get("config_toml"), str) or not doc["config_toml"]:
-            raise InputError("design.json", "has no config_toml (written from the Python API?); "
-                             "design again with the CLI")
-        spec = loads_config(doc["config_toml"])
-    if doc.get("spec_fingerprint") != spec_fingerprint(spec):
-        raise InputError("design.json", f"{path} was designed for another plant family than "
-                         "this configuration; run 'dobsyn design' again or use another --out")
-    return doc, spec

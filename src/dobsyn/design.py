@@ -22,7 +22,8 @@ import numpy as np
 
 from . import __version__
 from .certificates import Certificates, certify
-from .config import MAX_STEPS, Spec, load_design_document, spec_fingerprint, verification_members
+from .config import MAX_STEPS, Spec, verification_members
+from .designfile import load_design_document, spec_fingerprint
 from .errors import InfeasibleError, InputError
 from .family import PlantFamily
 from .loop import LoopFilters, QFilter

@@ -55,7 +55,8 @@ import scipy.signal
 
 from . import __version__
 from .certificates import DC_TOL
-from .config import load_design_document, spec_fingerprint, verification_members
+from .config import verification_members
+from .designfile import load_design_document, spec_fingerprint
 from .errors import InfeasibleError, InputError
 from .files import jsonable
 from .loop import LoopFilters, QFilter, sensitivity
