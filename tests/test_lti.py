@@ -1,0 +1,160 @@
+"""The lti helpers checked one by one against independent implementations (issue 20 item 5):
+scipy's matrix exponential and quadrature, scipy.signal's ZOH/FOH discretisations,
+python-control's frequency responses, analytic resonance peaks, and winding numbers counted
+from root locations; edge cases included (repeated poles, a pole at the origin, delays
+below one step or a whole number of steps up to rounding)."""
+
+from __future__ import annotations
+
+import control
+import numpy as np
+import pytest
+import scipy.integrate
+import scipy.linalg
+import scipy.signal
+
+from dobsyn.lti import (
+    companion_realizations,
+    discretize_foh,
+    discretize_zoh_split,
+    expm_blocks,
+    hinf_norm,
+    split_delay,
+    tf_freqresp,
+    winding_number,
+)
+
+#: (A, B): distinct real poles, a complex pair, a repeated pole (Jordan block), a pole at 0
+SYSTEMS = {
+    "distinct": (np.array([[-1.0, 0.0], [0.0, -3.0]]), np.array([[1.0], [2.0]])),
+    "complex": (np.array([[0.0, 1.0], [-4.0, -0.4]]), np.array([[0.0], [1.0]])),
+    "repeated": (np.array([[-2.0, 1.0, 0.0], [0.0, -2.0, 1.0], [0.0, 0.0, -2.0]]),
+                 np.array([[0.0], [0.0], [1.0]])),
+    "integrator": (np.array([[0.0, 1.0], [0.0, -1.0]]), np.array([[0.0], [1.0]])),
+}
+
+
+def _integral(a, b, lo, hi, weight=lambda s: 1.0):
+    """int_lo^hi e^{A s} weight(s) ds B by adaptive quadrature."""
+    val, _ = scipy.integrate.quad_vec(lambda s: scipy.linalg.expm(a * s) @ b * weight(s), lo, hi,
+                                      epsabs=1e-13, epsrel=1e-12)
+    return val
+
+
+@pytest.mark.parametrize("name", list(SYSTEMS))
+def test_expm_blocks_against_expm_and_quadrature(name):
+    a, b = SYSTEMS[name]
+    h = 0.37
+    phi, gam, lam = expm_blocks(a, b, h)
+    np.testing.assert_allclose(phi, scipy.linalg.expm(a * h), rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(gam, _integral(a, b, 0, h), rtol=1e-10, atol=1e-13)
+    np.testing.assert_allclose(lam, _integral(a, b, 0, h, lambda s: (h - s) / h), rtol=1e-10,
+                               atol=1e-13)
+
+
+def test_expm_blocks_stacks_systems_and_steps():
+    a1, b1 = SYSTEMS["distinct"]
+    a2, b2 = SYSTEMS["complex"]
+    phi, gam, _ = expm_blocks(np.stack([a1, a2]), np.stack([b1, b2]), np.array([0.1, 0.7]))
+    for k, (a, b, h) in enumerate(((a1, b1, 0.1), (a2, b2, 0.7))):
+        np.testing.assert_allclose(phi[k], scipy.linalg.expm(a * h), rtol=1e-12)
+        np.testing.assert_allclose(gam[k], _integral(a, b, 0, h), rtol=1e-10, atol=1e-13)
+
+
+def _run(phi, g0, g1, c, v):
+    x = np.zeros(phi.shape[0])
+    out = []
+    for k in range(v.size - 1):
+        out.append(c @ x)
+        x = phi @ x + (g0 @ [v[k]]) + (g1 @ [v[k + 1]])
+    return np.array(out)
+
+
+@pytest.mark.parametrize("name", list(SYSTEMS))
+def test_discretize_foh_against_scipy_cont2discrete(name):
+    a, b = SYSTEMS[name]
+    c = np.ones((1, a.shape[0]))
+    h = 0.05
+    v = np.random.default_rng(1).standard_normal(200)
+    v[0] = 0.0   # at rest: scipy's FOH state is x - G1 v, the same only when v(0) = 0
+    phi, g0, g1 = discretize_foh(a, b, h)
+    ours = _run(phi, g0, g1, c[0], v)
+    ad, bd, cd, dd, _ = scipy.signal.cont2discrete((a, b, c, np.zeros((1, 1))), h, "foh")
+    _, ref, _ = scipy.signal.dlsim((ad, bd, cd, dd, h), v)
+    np.testing.assert_allclose(ours, ref[:-1, 0], rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize("alpha", [0.0, 0.3, 1.0])
+@pytest.mark.parametrize("name", list(SYSTEMS))
+def test_discretize_zoh_split_against_two_zoh_steps(name, alpha):
+    """The input switches at alpha h: scipy's ZOH over alpha h with the old value, then over
+    (1 - alpha) h with the new one."""
+    a, b = SYSTEMS[name]
+    h = 0.2
+    phi, ga, gb = discretize_zoh_split(a, b, h, alpha)
+    n = a.shape[0]
+    c, d = np.eye(n), np.zeros((n, 1))
+
+    def zoh(t):
+        if t == 0:
+            return np.eye(n), np.zeros((n, 1))
+        ad, bd, *_ = scipy.signal.cont2discrete((a, b, c, d), t, "zoh")
+        return ad, bd
+    a1, b1 = zoh(alpha * h)
+    a2, b2 = zoh((1 - alpha) * h)
+    np.testing.assert_allclose(phi, a2 @ a1, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(ga, a2 @ b1, rtol=1e-10, atol=1e-13)
+    np.testing.assert_allclose(gb, b2, rtol=1e-10, atol=1e-13)
+
+
+def test_split_delay_edge_cases():
+    m, f = split_delay(np.array([0.0, 0.03, 0.3, 0.35, 1.0 - 1e-13]), 0.1)
+    np.testing.assert_array_equal(m, [0, 0, 3, 3, 10])        # 0.3 / 0.1 = 2.9999999999999996
+    np.testing.assert_allclose(f, [0.0, 0.3, 0.0, 0.5, 0.0], atol=1e-9)
+
+
+def test_tf_freqresp_against_python_control():
+    sys = control.tf([-0.5, 1.0], [2.0, 3.0, 1.0])
+    w = np.geomspace(1e-3, 1e3, 200)
+    ref = control.frequency_response(sys, w)
+    np.testing.assert_allclose(tf_freqresp(sys, w), ref.magnitude * np.exp(1j * ref.phase),
+                               rtol=1e-12)
+
+
+def test_companion_realizations_have_the_transfer_function():
+    num = np.array([[0.0, -0.5, 1.0], [1.0, 0.2, 3.0]])
+    den = np.array([[2.0, 3.0, 1.0], [1.0, 0.4, 4.0]])
+    a, b, c, d = companion_realizations(num, den)
+    for k in range(2):
+        for s in (0.3j, 1.0 + 2.0j, 10j):
+            g = c[k] @ np.linalg.solve(s * np.eye(2) - a[k], b[k]) + d[k]
+            assert abs(g[0, 0] - np.polyval(num[k], s) / np.polyval(den[k], s)) < 1e-12
+
+
+@pytest.mark.parametrize("zeta", [0.5, 0.05, 0.001])
+def test_hinf_norm_finds_the_resonance_peak(zeta):
+    """``1/(s^2 + 2 zeta s + 1)`` peaks at ``1/(2 zeta sqrt(1 - zeta^2))`` (500 for
+    zeta = 0.001, a peak a plain grid misses); python-control's AB13DD norm agrees."""
+    h = control.tf([1.0], [1.0, 2 * zeta, 1.0])
+    exact = 1.0 / (2 * zeta * np.sqrt(1 - zeta ** 2))
+    assert hinf_norm([h]) == pytest.approx(exact, rel=1e-6)
+    assert float(control.linfnorm(control.ss(h))[0]) == pytest.approx(exact, rel=1e-6)
+    # a product of factors is the norm of the product
+    lag = control.tf([1.0], [0.1, 1.0])
+    peak = np.max(np.abs(tf_freqresp(h * lag, np.linspace(0.99, 1.01, 200001)
+                                     * np.sqrt(1 - 2 * zeta ** 2))))
+    assert hinf_norm([h, lag]) == pytest.approx(peak, rel=1e-5)
+
+
+@pytest.mark.parametrize("rhp", [0, 1, 2, 3])
+def test_winding_number_counts_the_right_half_plane_zeros(rhp):
+    """``M = p/q`` with ``q`` stable and monic ``p`` of the same degree: going up the
+    imaginary axis, M winds once clockwise about 0 per right-half-plane zero of p."""
+    rng = np.random.default_rng(rhp)
+    zeros = np.concatenate([rng.uniform(0.2, 5.0, rhp), -rng.uniform(0.2, 5.0, 4 - rhp)])
+    poles = -rng.uniform(0.2, 5.0, 4)
+    p, q = np.poly(zeros), np.poly(poles)
+    n, m_min = winding_number(lambda w: np.polyval(p, 1j * w) / np.polyval(q, 1j * w),
+                              (1e-3, 1e4))
+    assert n == -rhp
+    assert m_min > 0
