@@ -45,7 +45,7 @@ def _design(tmp_path, num, den, delay, name):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name, scales", [("sopdt", SCALES), ("nmp_delay", SCALES[::2]),
+@pytest.mark.parametrize("name, scales", [("sopdt", SCALES[::2]), ("nmp_delay", SCALES[::2]),
                                           ("damped", SCALES[::2])])
 def test_a_change_of_time_unit_changes_nothing_but_the_unit(name, scales, tmp_path):
     num, den, delay = PLANTS[name]

@@ -29,7 +29,7 @@ from .data import Experiment, noise_level
 from .response import response
 from .structures import Structure
 
-__all__ = ["ModelFit", "fit_structure", "bootstrapped", "CONFIDENCE"]
+__all__ = ["ModelFit", "fit_structure", "delay_grid", "bootstrapped", "CONFIDENCE"]
 
 #: Confidence level of the parameter intervals.
 CONFIDENCE = 0.95
@@ -172,12 +172,27 @@ class _Problem:
         return np.array(lo + [0.0]), np.array(hi + [self.tau_max / self.span])
 
 
-def _grid_starts(problem: _Problem) -> list[np.ndarray]:
-    """The best ``(T, tau)`` points of a grid, as first-order shapes (zeta = 1 spreads the
-    lag over a double pole; no zero, T3 small)."""
-    ts = np.geomspace(problem.dt, problem.span, GRID_T)
-    taus = np.linspace(0.0, problem.tau_max, GRID_TAU)
-    first = _Problem(_first_order(), problem.exps, problem.drift)
+def delay_grid(exps: Sequence[Experiment], drift: bool = False) -> list[np.ndarray]:
+    """The best ``(T, tau)`` points of a first-order fit on a ``GRID_T x GRID_TAU`` grid (T
+    logarithmic from the sample interval to the record's length, tau linear up to 80 % of
+    what follows the first input move), distinct minima in the delay: the starts of the
+    search (computed once per set of records, shared by every structure).
+
+    Parameters
+    ----------
+    exps : sequence of Experiment
+        The records.
+    drift : bool
+        Whether a drift is fitted.
+
+    Returns
+    -------
+    list of numpy.ndarray
+        Up to ``GRID_STARTS`` points ``(T, tau)``, best first.
+    """
+    first = _Problem(_first_order(), exps, drift)
+    ts = np.geomspace(first.dt, first.span, GRID_T)
+    taus = np.linspace(0.0, first.tau_max, GRID_TAU)
     costs = np.array([[np.sum(first.residual(np.array([np.log(t), tau / first.span])) ** 2)
                        for tau in taus] for t in ts])
     best = []
@@ -216,7 +231,8 @@ def _seeds(structure: Structure, t1: float, tau1: float) -> list[np.ndarray]:
 
 
 def fit_structure(structure: Structure, exps: Sequence[Experiment], *, drift: bool = False,
-                  starts: Sequence[np.ndarray] = (), search: bool = True) -> ModelFit:
+                  starts: Sequence[np.ndarray] = (), search: bool = True,
+                  grid: Sequence[np.ndarray] | None = None) -> ModelFit:
     """Fit one structure to experiments that share their dynamics.
 
     Parameters
@@ -231,6 +247,8 @@ def fit_structure(structure: Structure, exps: Sequence[Experiment], *, drift: bo
         Extra starting points ``(shape..., tau)`` (a simpler structure's optimum).
     search : bool
         Also start from the grid (False: from ``starts`` only, a refit near a known optimum).
+    grid : sequence of numpy.ndarray, optional
+        :func:`delay_grid` of these records, when already computed.
 
     Returns
     -------
@@ -241,7 +259,7 @@ def fit_structure(structure: Structure, exps: Sequence[Experiment], *, drift: bo
     lo, hi = problem.bounds()
     candidates = list(starts)
     if search:
-        grid = _grid_starts(problem)
+        grid = delay_grid(exps, drift) if grid is None else grid
         candidates += [s for g in grid[:1] for s in _seeds(structure, *g)]
         candidates += [s for g in grid[1:] for s in _seeds(structure, *g)[:1]]
     z0s = [np.clip(np.append(structure.to_search(c[:-1]), c[-1] / problem.span),

@@ -19,7 +19,7 @@ from ..config import loads_config
 from ..errors import InputError
 from .data import Experiment, experiments_from
 from .diagnostics import ResidualTests, fit_percent, residual_tests
-from .fit import CONFIDENCE, ModelFit, bootstrapped, fit_structure
+from .fit import CONFIDENCE, ModelFit, bootstrapped, delay_grid, fit_structure
 from .structures import AUTO_CANDIDATES, STRUCTURES, Structure
 from .uncertainty import (
     CONTAIN_FRACTION,
@@ -207,10 +207,10 @@ def _start_from(simpler: ModelFit, structure: Structure) -> np.ndarray:
     return np.array([v[n] for n in structure.shape] + [p["tau"]])
 
 
-def _fit_each(structure: Structure, exps, drift, simpler: list[ModelFit] | None):
+def _fit_each(structure: Structure, exps, drift, simpler: list[ModelFit] | None, grids):
     starts = [[_start_from(f, structure)] for f in simpler] if simpler else [[]] * len(exps)
-    return [fit_structure(structure, [e], drift=drift, starts=s)
-            for e, s in zip(exps, starts, strict=True)]
+    return [fit_structure(structure, [e], drift=drift, starts=s, grid=g)
+            for e, s, g in zip(exps, starts, grids, strict=True)]
 
 
 def _unresolved(structure: Structure, tried: dict[str, list[ModelFit]]) -> str | None:
@@ -247,9 +247,10 @@ def _choose(exps, structure: str, drift: bool):
     names = list(AUTO_CANDIDATES) if structure == "auto" else [structure]
     tried: dict[str, list[ModelFit]] = {}
     order = ["p1d", "p2d", "p2dz", "p3dz"]
+    grids = [delay_grid([e], drift) for e in exps]
     for name in order[:order.index(max(names, key=order.index)) + 1]:   # simpler ones too
         prev = tried.get(STRUCTURES[name].simpler) if STRUCTURES[name].simpler else None
-        tried[name] = _fit_each(STRUCTURES[name], exps, drift, prev)
+        tried[name] = _fit_each(STRUCTURES[name], exps, drift, prev, grids)
     candidates = []
     for name in names:
         fits = tried[name]
@@ -268,10 +269,10 @@ def _choose(exps, structure: str, drift: bool):
         simpler = STRUCTURES[name].simpler
         reason += f"; {name} dropped: {why}, so {simpler}"
         name = simpler
-    return tried[name], reason, tuple(candidates), tried
+    return tried[name], reason, tuple(candidates), (tried, grids)
 
 
-def _richer(st: Structure, exps, drift: bool, tried: dict) -> dict[str, list[ModelFit]]:
+def _richer(st: Structure, exps, drift: bool, tried: dict, grids) -> dict[str, list[ModelFit]]:
     """Structures richer than ``st`` (up to ``p2dz``, or ``p3dz`` above it) with a smaller
     total BIC: they explain what ``st`` leaves in the residuals."""
     order = ["p1d", "p2d", "p2dz", "p3dz"]
@@ -281,7 +282,7 @@ def _richer(st: Structure, exps, drift: bool, tried: dict) -> dict[str, list[Mod
     for name in order[order.index(st.name) + 1:top + 1]:
         if name not in tried:
             prev = tried.get(STRUCTURES[name].simpler)
-            tried[name] = _fit_each(STRUCTURES[name], exps, drift, prev)
+            tried[name] = _fit_each(STRUCTURES[name], exps, drift, prev, grids)
         if sum(f.bic for f in tried[name]) < own:
             out[name] = tried[name]
     return out
@@ -372,7 +373,7 @@ def identify(data, *, structure: str = "auto", drift: bool = False, hold: str = 
     checks_v = experiments_from(validation, hold) if len(validation) else []
     if not isinstance(bootstrap, int) or bootstrap < 0 or bootstrap == 1:
         raise InputError("bootstrap", f"must be 0 or at least 2 replications, got {bootstrap!r}")
-    fits, reason, candidates, tried = _choose(exps, structure, drift)
+    fits, reason, candidates, (tried, grids) = _choose(exps, structure, drift)
     _same_process(fits, exps)
     st = fits[0].structure
     if bootstrap:
@@ -384,7 +385,7 @@ def identify(data, *, structure: str = "auto", drift: bool = False, hold: str = 
         nominal = bootstrapped(nominal, exps, drift, bootstrap, seed + len(exps))
     tests = tuple(residual_tests(e.y - f.yhat[0], e.u) for e, f in zip(exps, fits,
                                                                         strict=True))
-    richer = {} if all(t.passed for t in tests) else _richer(st, exps, drift, tried)
+    richer = {} if all(t.passed for t in tests) else _richer(st, exps, drift, tried, grids)
     vals = [_offsets(nominal, e, drift) for e in checks_v]
     checks = [(e, f.offsets[0], f.drifts[0]) for e, f in zip(exps, fits, strict=True)]
     checks += [(e, y0, b) for e, (y0, b, _) in zip(checks_v, vals, strict=True)]
