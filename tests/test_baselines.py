@@ -14,6 +14,7 @@ import pytest
 import dobsyn
 from dobsyn import baselines as bl
 from dobsyn.scenario import Scenario, Signal
+from dobsyn.search import optimise
 from dobsyn.simulate import simulate_batch, worst_iae
 
 
@@ -158,7 +159,7 @@ def test_optimiser_keeps_a_start_that_cannot_be_improved():
     x0 = np.log([1.0, 0.5])
     def cost(m):
         return (np.log(m.tuning["t0"]) ** 2 + np.log(m.tuning["tf"] / 0.5) ** 2)
-    m, c = bl.optimise(make, x0, bl.Limits(10.0, 1e3, 10.0).slack, cost, None, 40)
+    m, c = optimise(make, x0, bl.Limits(10.0, 1e3, 10.0).slack, cost, None, 40)
     assert c == 0.0 and m.tuning["t0"] == pytest.approx(1.0)
 
 

@@ -64,13 +64,13 @@ def test_every_public_name_is_documented(name):
 
 
 #: public modules whose own ``__all__`` is held to the same standard
-MODULES = ["errors", "files", "examples", "progress", "lti", "expr", "options", "plant", "models",
-           "weights", "family", "loop", "scenario", "config", "designfile", "synthesis.hinf",
-           "synthesis.convex", "synthesis.fixed", "synthesis.fsp", "prefilter", "certificates",
-           "digital", "simulate", "design", "baselines", "compare", "report", "export", "batch",
-           "identification.data", "identification.response", "identification.structures",
-           "identification.fit", "identification.diagnostics", "identification.uncertainty",
-           "identification.identify"]
+MODULES = ["errors", "files", "examples", "progress", "lti", "expr", "search", "options", "plant",
+           "models", "weights", "family", "loop", "scenario", "config", "designfile",
+           "synthesis.hinf", "synthesis.convex", "synthesis.fixed", "synthesis.fsp", "prefilter",
+           "certificates", "digital", "simulate", "design", "baselines", "compare", "report",
+           "export", "batch", "identification.data", "identification.response",
+           "identification.structures", "identification.fit", "identification.diagnostics",
+           "identification.uncertainty", "identification.identify"]
 
 
 def _module_names():

@@ -14,7 +14,9 @@ from dobsyn.config import load_config
 from dobsyn.errors import InputError
 from dobsyn.identification import experiment, identify
 from dobsyn.identification.diagnostics import residual_tests
+from dobsyn.identification.fit import fit_structure
 from dobsyn.identification.response import response
+from dobsyn.identification.structures import STRUCTURES
 from dobsyn.identification.uncertainty import CONTAIN_FRACTION, box_corners, containment
 from records import noisy, simulate_record, tf_of
 
@@ -104,9 +106,9 @@ def test_intervals_are_calibrated(case):
     n = 50
     for seed in range(n):
         _, t, u, y = _record(case, 0.02, seed=100 + seed, t_end=20.0)
-        r = identify((t, u, y), structure=structure)
+        fit = fit_structure(STRUCTURES[structure], [experiment(t, u, y)])
         for k, v in TRUTHS[case].items():
-            lo, hi = r.nominal.interval(k)
+            lo, hi = fit.interval(k)
             hits[k] += lo <= v <= hi
     coverage = {k: h / n for k, h in hits.items()}
     assert 0.90 <= sum(hits.values()) / (n * len(hits)) <= 0.99, coverage

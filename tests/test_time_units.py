@@ -152,16 +152,6 @@ def test_export_proposes_a_sample_time_in_the_plant_s_own_unit(tmp_path, capsys)
     assert docs[1e-4]["q_path"]["delay_samples"] == docs[1.0]["q_path"]["delay_samples"]
 
 
-def test_doctests_of_the_unit_helpers():
-    import doctest
-
-    import dobsyn.lti
-    import dobsyn.plant
-    for mod in (dobsyn.lti, dobsyn.plant):
-        res = doctest.testmod(mod)
-        assert res.attempted > 0 and res.failed == 0, mod.__name__
-
-
 @pytest.mark.parametrize("h", [1e-6, 3.0, 3600.0])
 def test_in_time_unit_keeps_the_response(h):
     """G(s'/h) at w' = w h equals G(jw), by numpy's polyval on the original coefficients."""

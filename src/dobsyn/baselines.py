@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 import control
 import numpy as np
 
+from .family import envelope
 from .loop import LoopFilters, QFilter
 from .lti import (
     characteristic_band,
@@ -37,12 +38,12 @@ from .lti import (
 )
 from .options import OPTIMISER_MARGIN
 from .plant import DelayPlant
-from .synthesis.fixed import least_cost_upward, limit_slack, smallest_passing
-from .synthesis.fsp import OPTIMISER_ITERATIONS, best_fsp, fsp_filter, half_rule, optimise
+from .search import OPTIMISER_ITERATIONS, least_cost_upward, limit_slack, optimise, smallest_passing
+from .synthesis.fsp import best_fsp, fsp_filter, half_rule
 
 __all__ = ["Method", "Limits", "binomial_q", "conventional_dob", "allpass_dob", "no_dob",
            "half_rule", "simc_rules", "simc_pid", "pid_tf", "pid_method", "optimal_pid", "fsp",
-           "optimal_fsp", "optimise", "hinf_method", "tune", "failed_method", "member_envelope",
+           "optimal_fsp", "hinf_method", "tune", "failed_method", "member_envelope",
            "METHOD_NAMES"]
 
 METHOD_NAMES = ("dobsyn", "hinf_dob", "convex_dob", "conventional_dob", "allpass_dob", "no_dob",
@@ -109,9 +110,7 @@ def member_envelope(plant: DelayPlant, members) -> np.ndarray:
     numpy.ndarray
         The envelope on the baselines' frequency grid.
     """
-    w = _grid(plant)
-    pn = plant.freqresp(w)
-    return np.max([np.abs(m.freqresp(w) / pn - 1.0) for m in members], axis=0)
+    return envelope(plant, members, _grid(plant))
 
 
 def _uncertainty(unc, plant: DelayPlant, w: np.ndarray) -> np.ndarray:
@@ -568,7 +567,7 @@ def tune(make, lo: float, hi: float, limits: Limits, cost=None,
          iters: int = 40) -> tuple[Method, bool]:
     """The smallest knob value in [lo, hi] (bisection in log) whose method meets
     ``limits``; with ``cost``, the least-cost knob from there upward
-    (:func:`~dobsyn.synthesis.fixed.least_cost_upward`).
+    (:func:`~dobsyn.search.least_cost_upward`).
 
     The figures fall as the knob (lam, tau_c) grows.  Returns the method and whether the
     limits were met; when even ``hi`` fails, the method at ``hi`` is returned with False.

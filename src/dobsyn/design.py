@@ -25,7 +25,7 @@ from .certificates import Certificates, certify
 from .config import MAX_STEPS, Spec, verification_members
 from .designfile import load_design_document, spec_fingerprint
 from .errors import InfeasibleError, InputError
-from .family import PlantFamily
+from .family import PlantFamily, envelope
 from .loop import LoopFilters, QFilter
 from .lti import characteristic_band, frequency_grid
 from .options import LIMIT_TOL, MS_TOL, OPTIMISER_MARGIN
@@ -33,23 +33,22 @@ from .plant import DelayPlant
 from .prefilter import Prefilter, imc_prefilter
 from .progress import progress_bar, ticker
 from .scenario import settled_horizon
+from .search import least_cost_upward, limit_slack, optimise
 from .simulate import accurate_scenario, estimate_error
 from .simulate import worst_iae as worst_case_iae
 from .synthesis import SynthesisResult
-from .synthesis.convex import AUTO_BASIS, ConvexResult, convex_dob, envelope
+from .synthesis.convex import AUTO_BASIS, ConvexResult, convex_dob
 from .synthesis.fixed import (
     LIMIT_GRID_POINTS,
     FixedResult,
     fixed_form,
     lead_form,
-    least_cost_upward,
     limit_figures,
-    limit_slack,
     smallest_admissible_lam,
 )
-from .synthesis.fsp import FspResult, best_fsp, optimise
+from .synthesis.fsp import FspResult, best_fsp
 from .synthesis.hinf import hinf_dob, order_limit
-from .weights import WeightFit, fit_uncertainty_weight, performance_weight, uncertainty_envelope
+from .weights import WeightFit, fit_uncertainty_weight, performance_weight
 
 __all__ = ["Design", "Bound", "verdict_html", "design", "load_design", "StoredSynthesis",
            "uncertainty_weight", "spec_fingerprint", "verification_members", "load_design_document"]
@@ -98,8 +97,9 @@ def uncertainty_weight(family: PlantFamily, max_order: int = 4,
     members = family.members() if members is None else members
     band = characteristic_band(family.nominal)
     w, wd = frequency_grid(band, FIT_POINTS), frequency_grid(band, CHECK_POINTS)
-    return fit_uncertainty_weight(w, uncertainty_envelope(family.deltas(w, members)), wd,
-                                  uncertainty_envelope(family.deltas(wd, members)), max_order)
+    plant = family.nominal
+    return fit_uncertainty_weight(w, envelope(plant, members, w), wd,
+                                  envelope(plant, members, wd), max_order)
 
 
 @dataclass(frozen=True)
@@ -721,7 +721,7 @@ def best_fixed_form(spec: Spec, plant: DelayPlant, fitted_on: list[DelayPlant],
     ``members`` meet every limit (docs/method.md section 12); then the same with a lead-lag
     (:func:`~dobsyn.synthesis.fixed.lead_form`), its three time constants optimised from
     that lam for the tuning cost under the same limits (COBYLA,
-    :func:`~dobsyn.synthesis.fsp.optimise`), the lag kept at or above the tuning step (a faster
+    :func:`~dobsyn.search.optimise`), the lag kept at or above the tuning step (a faster
     one is resolved by no step of the tuning simulation, and the optimiser would exploit
     that error); the better of the two on the objective."""
     d = spec.design
@@ -769,7 +769,7 @@ def _best(spec: Spec, plant: DelayPlant, w_t, fitted_on, members, tick=lambda wh
 
     * ``hinf``: the source's H-infinity design (docs/method.md section 3);
     * ``fixed``: ``A/(lam s + 1)^rho`` from the fastest admissible lam upward in steps of
-      :data:`~dobsyn.synthesis.fixed.KNOB_STEP`, the best of the scan (docs/method.md section 12);
+      :data:`~dobsyn.search.KNOB_STEP`, the best of the scan (docs/method.md section 12);
     * ``fsp``: the filtered Smith predictor, which is a DOB (docs/method.md section 12, Eq.
       20), its two time constants optimised for the same cost under the same limits;
     * ``convex_iae``: the nominal-IAE optimum of the convex engine (section 11), on each

@@ -192,7 +192,6 @@ def load_design_document(path: Path, spec: Spec | None = None) -> tuple[dict, Sp
     if not isinstance(version, str) or version.split(".")[:2] != __version__.split(".")[:2]:
         raise InputError("design.json", f"was written by dobsyn {version!r}, this is "
                          f"{__version__}; design again")
-    validate_document(doc)
     if spec is None:
         if not isinstance(doc.get("config_toml"), str) or not doc["config_toml"]:
             raise InputError("design.json", "has no config_toml (written from the Python API?); "
@@ -201,4 +200,4 @@ def load_design_document(path: Path, spec: Spec | None = None) -> tuple[dict, Sp
     if doc.get("spec_fingerprint") != spec_fingerprint(spec):
         raise InputError("design.json", f"{path} was designed for another plant family than "
                          "this configuration; run 'dobsyn design' again or use another --out")
-    return doc, spec
+    return validate_document(doc), spec

@@ -18,7 +18,7 @@ from .expr import cancel_common, names_in, parse_rational, parse_scalar, polynom
 from .plant import DelayPlant
 
 __all__ = ["PlantModel", "PlantFamily", "MAX_CORNERS", "GAIN", "DELAY", "MEMBER",
-           "RELATIVE_NOMINAL", "relative_intervals"]
+           "RELATIVE_NOMINAL", "relative_intervals", "envelope"]
 
 #: Above this many uncertain parameters corners are subsampled (2**10 members).
 MAX_CORNERS = 1024
@@ -247,3 +247,26 @@ class PlantFamily:
         members = self.members() if members is None else members
         pn = self.nominal.freqresp(w)
         return np.array([m.freqresp(w) / pn - 1.0 for m in members])
+
+
+def envelope(plant: DelayPlant, members: Sequence[DelayPlant], w: np.ndarray) -> np.ndarray:
+    """``max_p |Delta_p(jw)|`` with ``Delta_p = P_p e^{-jw tau_p} / (Pn e^{-jw taun}) - 1``,
+    exact delays (docs/method.md section 8): the one envelope the W_T fit, the convex and
+    fixed-form limits and the baselines' RS margin are all measured with.
+
+    Parameters
+    ----------
+    plant : DelayPlant
+        The nominal.
+    members : sequence of DelayPlant
+        The members.
+    w : numpy.ndarray
+        Frequencies, rad per time unit.
+
+    Returns
+    -------
+    numpy.ndarray
+        The envelope at ``w``.
+    """
+    pn = plant.freqresp(w)
+    return np.max([np.abs(m.freqresp(w) / pn - 1.0) for m in members], axis=0)

@@ -7,7 +7,6 @@
                                 known disturbance frequency (beyond the paper).
 * :func:`actuator_weight`       ``W_2 = Gr / (PM * noise_gain)`` so that
                                 ``W_2 R = Q Pn^{-1} / noise_gain`` (docs/method.md R4, section 3).
-* :func:`uncertainty_envelope`  ``max_p |Delta_p(jw)|`` (docs/method.md section 3).
 * :func:`fit_uncertainty_weight` stable minimum-phase ``W_T`` with ``|W_T| >= envelope``,
                                 the role of MATLAB's ``ucover``.
 """
@@ -21,7 +20,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 __all__ = ["makeweight", "performance_weight", "resonant_peak", "actuator_weight",
-           "uncertainty_envelope", "fit_uncertainty_weight", "WeightFit"]
+           "fit_uncertainty_weight", "WeightFit"]
 
 
 def makeweight(dc: float, wc: float, hf: float) -> control.TransferFunction:
@@ -138,23 +137,6 @@ def actuator_weight(pm: control.TransferFunction, gr: control.TransferFunction,
     """
     return control.tf(np.polymul(gr.num[0][0], pm.den[0][0]),
                       np.polymul(gr.den[0][0], pm.num[0][0]) * noise_gain)
-
-
-def uncertainty_envelope(deltas: np.ndarray) -> np.ndarray:
-    """``max_p |Delta_p(jw)|`` over the member axis of a (members, freqs) array (docs/method.md
-    section 8).
-
-    Parameters
-    ----------
-    deltas : numpy.ndarray
-        ``Delta_p(jw) = P_p(jw) e^{-jw tau_p} / (Pn(jw) e^{-jw taun}) - 1`` per member (rows).
-
-    Returns
-    -------
-    numpy.ndarray
-        The envelope per frequency.
-    """
-    return np.max(np.abs(deltas), axis=0)
 
 
 @dataclass(frozen=True)

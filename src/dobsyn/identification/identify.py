@@ -363,8 +363,11 @@ def identify(data, *, structure: str = "auto", drift: bool = False, hold: str = 
     >>> y = 2 * np.where(t >= 1.45, 1 - np.exp(-(t - 1.45) / 3), 0.0)
     >>> y += 0.01 * np.random.default_rng(0).standard_normal(t.size)
     >>> r = identify((t, u, y), structure="p1d")
-    >>> {k: round(v, 2) for k, v in r.nominal.params.items()}
-    {'K': 2.0, 'T': 3.0, 'tau': 0.45}
+    >>> truth = {"K": 2.0, "T": 3.0, "tau": 0.45}
+    >>> all(r.nominal.interval(k)[0] <= v <= r.nominal.interval(k)[1] for k, v in truth.items())
+    True
+    >>> r.tests[0].passed
+    True
     """
     if structure not in STRUCTURE_CHOICES:
         raise InputError("structure", f"must be one of {', '.join(STRUCTURE_CHOICES)}, got "

@@ -45,6 +45,7 @@ import numpy as np
 import scipy.signal
 
 from ..errors import InfeasibleError
+from ..family import envelope
 from ..loop import QFilter
 from ..lti import (
     characteristic_band,
@@ -382,12 +383,6 @@ def _lsim(sys: control.TransferFunction, u: np.ndarray, t: np.ndarray) -> np.nda
 def _shift(sig: np.ndarray, t: np.ndarray, tau: float) -> np.ndarray:
     """``sig(t - tau)``, zero before tau (linear interpolation between samples)."""
     return np.interp(t - tau, t, sig, left=0.0) if tau > 0 else sig
-
-
-def envelope(plant: DelayPlant, members: Sequence[DelayPlant], w: np.ndarray) -> np.ndarray:
-    """``max_p |Delta_p(jw)|``, exact delays."""
-    pn = plant.freqresp(w)
-    return np.max([np.abs(m.freqresp(w) / pn - 1) for m in members], axis=0)
 
 
 def _tf(r: control.StateSpace) -> control.TransferFunction:

@@ -28,17 +28,16 @@ import control
 import numpy as np
 
 from ..errors import InfeasibleError
+from ..family import envelope
 from ..loop import QFilter, sensitivity
 from ..lti import characteristic_band, frequency_grid, hinf_norm, rolloff_filter
 from ..plant import DelayPlant
-from .convex import envelope
+from ..search import smallest_passing
 
 __all__ = ["FixedResult", "fixed_form", "lead_form", "limit_figures", "smallest_admissible_lam",
-           "smallest_passing", "least_cost_upward", "limit_slack", "LIMIT_GRID_POINTS", "KNOB_STEP",
-           "KNOB_STEPS"]
+           "LIMIT_GRID_POINTS"]
 
 LIMIT_GRID_POINTS = 3000   #: grid of the limit checks (the certificates refine afterwards)
-KNOB_STEP, KNOB_STEPS = 1.25, 12   #: scan above the smallest admissible knob (lam, tau_c)
 
 
 @dataclass(frozen=True)
@@ -191,110 +190,3 @@ def smallest_admissible_lam(plant: DelayPlant, members: Sequence[DelayPlant], rs
     return best
 
 
-def smallest_passing(make, ok, lo: float, hi: float, iters: int = 40, ratio: float = 1.001):
-    """Bisection in log knob for the smallest value in [lo, hi] whose ``make(knob)`` passes
-    ``ok`` (which must be monotone: passing from some knob upward).
-
-    Parameters
-    ----------
-    make : callable
-        ``knob -> result``.
-    ok : callable
-        ``result -> bool``.
-    lo, hi : float
-        The bracket, positive.
-    iters : int, optional
-        At most this many bisections.
-    ratio : float, optional
-        Stop when ``hi / lo`` is below it.
-
-    Returns
-    -------
-    result : object
-        ``make`` of the smallest passing knob, or ``make(hi)``.
-    passed : bool
-        False when even ``hi`` fails.
-    """
-    best = make(hi)
-    if not ok(best):
-        return best, False
-    for _ in range(iters):
-        mid = np.sqrt(lo * hi)
-        r = make(mid)
-        if ok(r):
-            hi, best = mid, r
-        else:
-            lo = mid
-        if hi / lo < ratio:
-            break
-    return best, True
-
-
-def least_cost_upward(make, cost, knob0: float, first=None, step: float = KNOB_STEP,
-                      steps: int = KNOB_STEPS):
-    """The least ``cost(make(knob))`` over ``knob0 * step**k``, k = 0..steps, from the smallest
-    admissible knob upward (every limit figure falls as the knob grows, so all stay
-    admissible).  The cost (a worst-case IAE) is not monotone in the knob, so this scans; it
-    stops after two rises in a row.
-
-    Parameters
-    ----------
-    make : callable
-        ``knob -> result``.
-    cost : callable
-        ``result -> float``.
-    knob0 : float
-        The smallest admissible knob.
-    first : object, optional
-        ``make(knob0)`` when already built.
-    step : float, optional
-        Ratio between scanned knobs.
-    steps : int, optional
-        Most steps.
-
-    Returns
-    -------
-    result : object
-        The least-cost result.
-    cost : float
-        Its cost.
-    """
-    best = make(knob0) if first is None else first
-    best_c, rises = cost(best), 0
-    for k in range(1, steps + 1):
-        r = make(knob0 * step ** k)
-        c = cost(r)
-        if c < best_c:
-            best, best_c, rises = r, c, 0
-        else:
-            rises += 1
-            if rises >= 2:
-                break
-    return best, best_c
-
-
-def limit_slack(figures, limits) -> np.ndarray:
-    """``log(limit/figure)`` per limit (RS margin, noise gain, sensitivity peak): all >= 0
-    exactly when every limit is met, scaled alike whatever the units (an optimiser's
-    inequality constraints).  A non-finite figure counts as far outside, an infinite limit
-    as far inside.
-
-    Parameters
-    ----------
-    figures : sequence of float
-        The measured figures.
-    limits : sequence of float
-        Their bounds, in the same order.
-
-    Returns
-    -------
-    numpy.ndarray
-        One slack per limit.
-    """
-    fig = np.asarray(figures, dtype=float)
-    lim = np.asarray(limits, dtype=float)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        out = np.log(lim / fig)
-    out[~np.isfinite(fig)] = -1e3
-    out[np.isinf(lim)] = 1e3
-    return np.where(np.isnan(out), -1e3, out)

@@ -16,15 +16,9 @@ import numpy as np
 from ..loop import QFilter
 from ..lti import rolloff_filter
 from ..plant import DelayPlant, modes
+from ..search import OPTIMISER_ITERATIONS, optimise
 
-__all__ = ["half_rule", "FspResult", "fsp_filter", "best_fsp", "optimise", "FSP_START_GRID",
-           "OPTIMISER_ITERATIONS", "OPTIMISER_RESTARTS", "RESTART_GAIN"]
-
-OPTIMISER_ITERATIONS = 150   #: COBYLA evaluations for an optimal PID or FSP tuning
-#: COBYLA restarts from the best admissible point while one gains more than
-#: :data:`RESTART_GAIN` of the cost (its simplex can stop short of the optimum)
-OPTIMISER_RESTARTS = 3
-RESTART_GAIN = 1e-3
+__all__ = ["half_rule", "FspResult", "fsp_filter", "best_fsp", "FSP_START_GRID"]
 
 
 def half_rule(plant: DelayPlant, order: int = 2) -> dict:
@@ -93,77 +87,6 @@ def half_rule(plant: DelayPlant, order: int = 2) -> dict:
     if order == 2:
         out["tau2"] = kept[1]
     return out
-
-
-def optimise(make, x0: np.ndarray, slack, cost, check=None,
-             iterations: int = OPTIMISER_ITERATIONS):
-    """The least ``cost`` over ``make(exp(x))`` subject to ``slack(result) >= 0`` (COBYLA,
-    Powell 1994: derivative-free, one inequality per entry of ``slack``), from ``x0`` (log
-    knobs, admissible), restarted from the best admissible point (at most
-    :data:`OPTIMISER_RESTARTS` times, while a run gains more than :data:`RESTART_GAIN` of the
-    cost).  Never worse than the start: the best admissible point evaluated whose
-    ``check(result)`` (a full stability certificate, returning the certified result or None)
-    passes is returned, the start if none.
-
-    Parameters
-    ----------
-    make : callable
-        ``knobs -> result or None``, knobs positive.
-    x0 : numpy.ndarray
-        Log knobs of an admissible start.
-    slack : callable
-        ``result -> numpy.ndarray`` of limit slacks.
-    cost : callable
-        ``result -> float``.
-    check : callable, optional
-        ``result -> certified result or None``.
-    iterations : int, optional
-        Most evaluations per run.
-
-    Returns
-    -------
-    result : object
-        The best admissible certified result (the start's if none is better).
-    cost : float
-        Its cost.
-
-    References
-    ----------
-    M. J. D. Powell, "A direct search optimization method that models the objective and
-    constraint functions by linear interpolation", Advances in Optimization and Numerical
-    Analysis, Kluwer, 1994 (COBYLA, scipy.optimize).
-    """
-    from scipy.optimize import minimize
-
-    seen: dict[tuple, tuple] = {}   # log knobs -> (result, cost, slack, x), each computed once
-    check = check or (lambda r: r)
-
-    def at(x):
-        key = tuple(np.round(x, 12))
-        if key not in seen:
-            m = make(np.exp(x))
-            seen[key] = (m, cost(m), np.asarray(slack(m), dtype=float), np.array(x, float))
-        return seen[key]
-
-    start = at(np.asarray(x0, dtype=float))
-    cap = 1e3 * start[1]   # an unstable trial's inf cost, bounded for COBYLA's merit function
-    def admissible():
-        return sorted((v for v in seen.values() if np.all(v[2] >= 0)
-                                     and v[1] < start[1]), key=lambda v: v[1])
-    x, best = start[3], start[1]
-    for _ in range(1 + OPTIMISER_RESTARTS):
-        minimize(lambda x: min(at(x)[1], cap), x, method="COBYLA",
-                 constraints=[{"type": "ineq", "fun": lambda x: at(x)[2]}],
-                 options={"maxiter": iterations, "rhobeg": 0.3, "tol": 1e-3})
-        ranked = admissible()
-        if not ranked or ranked[0][1] > best * (1 - RESTART_GAIN):
-            break
-        x, best = ranked[0][3], ranked[0][1]
-    for m, c, _, _ in admissible()[:5]:
-        checked = check(m)
-        if checked is not None:
-            return checked, c
-    return check(start[0]) or start[0], start[1]
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,201 @@
+"""Searches the engines and the baselines share: a bisection for the smallest admissible knob,
+an upward scan for the least cost, COBYLA under the limits, and the limits as slacks.
+
+Generic numerics (numpy and scipy only): the fixed form's lam, the PID's tau_c, the filtered
+Smith predictor's and the lead-lag's time constants are all tuned by these, so every method is
+searched the same way under the same limits (docs/method.md section 12).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["smallest_passing", "least_cost_upward", "limit_slack", "optimise", "KNOB_STEP",
+           "KNOB_STEPS", "OPTIMISER_ITERATIONS", "OPTIMISER_RESTARTS", "RESTART_GAIN"]
+
+KNOB_STEP, KNOB_STEPS = 1.25, 12   #: scan above the smallest admissible knob (lam, tau_c)
+OPTIMISER_ITERATIONS = 150   #: COBYLA evaluations for an optimal PID or FSP tuning
+#: COBYLA restarts from the best admissible point, while a run gains more than
+#: :data:`RESTART_GAIN` of the cost (its simplex can stop short of the optimum)
+OPTIMISER_RESTARTS = 3
+RESTART_GAIN = 1e-3
+
+
+def smallest_passing(make, ok, lo: float, hi: float, iters: int = 40, ratio: float = 1.001):
+    """Bisection in log knob for the smallest value in [lo, hi] whose ``make(knob)`` passes
+    ``ok`` (which must be monotone: passing from some knob upward).
+
+    Parameters
+    ----------
+    make : callable
+        ``knob -> result``.
+    ok : callable
+        ``result -> bool``.
+    lo, hi : float
+        The bracket, positive.
+    iters : int, optional
+        At most this many bisections.
+    ratio : float, optional
+        Stop when ``hi / lo`` is below it.
+
+    Returns
+    -------
+    result : object
+        ``make`` of the smallest passing knob, or ``make(hi)``.
+    passed : bool
+        False when even ``hi`` fails.
+    """
+    best = make(hi)
+    if not ok(best):
+        return best, False
+    for _ in range(iters):
+        mid = np.sqrt(lo * hi)
+        r = make(mid)
+        if ok(r):
+            hi, best = mid, r
+        else:
+            lo = mid
+        if hi / lo < ratio:
+            break
+    return best, True
+
+
+def least_cost_upward(make, cost, knob0: float, first=None, step: float = KNOB_STEP,
+                      steps: int = KNOB_STEPS):
+    """The least ``cost(make(knob))`` over ``knob0 * step**k``, k = 0..steps, from the smallest
+    admissible knob upward (every limit figure falls as the knob grows, so all stay
+    admissible).  The cost (a worst-case IAE) is not monotone in the knob, so this scans; it
+    stops after two rises in a row.
+
+    Parameters
+    ----------
+    make : callable
+        ``knob -> result``.
+    cost : callable
+        ``result -> float``.
+    knob0 : float
+        The smallest admissible knob.
+    first : object, optional
+        ``make(knob0)`` when already built.
+    step : float, optional
+        Ratio between scanned knobs.
+    steps : int, optional
+        Most steps.
+
+    Returns
+    -------
+    result : object
+        The least-cost result.
+    cost : float
+        Its cost.
+    """
+    best = make(knob0) if first is None else first
+    best_c, rises = cost(best), 0
+    for k in range(1, steps + 1):
+        r = make(knob0 * step ** k)
+        c = cost(r)
+        if c < best_c:
+            best, best_c, rises = r, c, 0
+        else:
+            rises += 1
+            if rises >= 2:
+                break
+    return best, best_c
+
+
+def limit_slack(figures, limits) -> np.ndarray:
+    """``log(limit/figure)`` per limit (RS margin, noise gain, sensitivity peak): all >= 0
+    exactly when every limit is met, scaled alike whatever the units (an optimiser's
+    inequality constraints).  A non-finite figure counts as far outside, an infinite limit
+    as far inside.
+
+    Parameters
+    ----------
+    figures : sequence of float
+        The measured figures.
+    limits : sequence of float
+        Their bounds, in the same order.
+
+    Returns
+    -------
+    numpy.ndarray
+        One slack per limit.
+    """
+    fig = np.asarray(figures, dtype=float)
+    lim = np.asarray(limits, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = np.log(lim / fig)
+    out[~np.isfinite(fig)] = -1e3
+    out[np.isinf(lim)] = 1e3
+    return np.where(np.isnan(out), -1e3, out)
+
+
+def optimise(make, x0: np.ndarray, slack, cost, check=None,
+             iterations: int = OPTIMISER_ITERATIONS):
+    """The least ``cost`` over ``make(exp(x))`` subject to ``slack(result) >= 0`` (COBYLA,
+    Powell 1994: derivative-free, one inequality per entry of ``slack``), from ``x0`` (log
+    knobs, admissible), restarted from the best admissible point (at most
+    :data:`OPTIMISER_RESTARTS` times, while a run gains more than :data:`RESTART_GAIN` of the
+    cost).  Never worse than the start: the best admissible point evaluated whose
+    ``check(result)`` (a full stability certificate, returning the certified result or None)
+    passes is returned, the start if none.
+
+    Parameters
+    ----------
+    make : callable
+        ``knobs -> result or None``, knobs positive.
+    x0 : numpy.ndarray
+        Log knobs of an admissible start.
+    slack : callable
+        ``result -> numpy.ndarray`` of limit slacks.
+    cost : callable
+        ``result -> float``.
+    check : callable, optional
+        ``result -> certified result or None``.
+    iterations : int, optional
+        Most evaluations per run.
+
+    Returns
+    -------
+    result : object
+        The best admissible certified result (the start's if none is better).
+    cost : float
+        Its cost.
+
+    References
+    ----------
+    M. J. D. Powell, "A direct search optimization method that models the objective and
+    constraint functions by linear interpolation", Advances in Optimization and Numerical
+    Analysis, Kluwer, 1994 (COBYLA, scipy.optimize).
+    """
+    from scipy.optimize import minimize
+
+    seen: dict[tuple, tuple] = {}   # log knobs -> (result, cost, slack, x), each computed once
+    check = check or (lambda r: r)
+
+    def at(x):
+        key = tuple(np.round(x, 12))
+        if key not in seen:
+            m = make(np.exp(x))
+            seen[key] = (m, cost(m), np.asarray(slack(m), dtype=float), np.array(x, float))
+        return seen[key]
+
+    start = at(np.asarray(x0, dtype=float))
+    cap = 1e3 * start[1]   # an unstable trial's inf cost, bounded for COBYLA's merit function
+    def admissible():
+        return sorted((v for v in seen.values() if np.all(v[2] >= 0)
+                                     and v[1] < start[1]), key=lambda v: v[1])
+    x, best = start[3], start[1]
+    for _ in range(1 + OPTIMISER_RESTARTS):
+        minimize(lambda x: min(at(x)[1], cap), x, method="COBYLA",
+                 constraints=[{"type": "ineq", "fun": lambda x: at(x)[2]}],
+                 options={"maxiter": iterations, "rhobeg": 0.3, "tol": 1e-3})
+        ranked = admissible()
+        if not ranked or ranked[0][1] > best * (1 - RESTART_GAIN):
+            break
+        x, best = ranked[0][3], ranked[0][1]
+    for m, c, _, _ in admissible()[:5]:
+        checked = check(m)
+        if checked is not None:
+            return checked, c
+    return check(start[0]) or start[0], start[1]

@@ -1,0 +1,27 @@
+"""Every ``>>>`` Example in dobsyn's docstrings runs and gives what it shows (issue 20 item
+4), as python-control runs its own: found by reading the sources, so a new Example is
+tested without being listed."""
+
+from __future__ import annotations
+
+import doctest
+import importlib
+from pathlib import Path
+
+import pytest
+
+SRC = Path(__file__).resolve().parents[1] / "src" / "dobsyn"
+WITH_EXAMPLES = sorted(
+    ".".join(p.relative_to(SRC.parent).with_suffix("").parts).removesuffix(".__init__")
+    for p in SRC.rglob("*.py") if ">>> " in p.read_text(encoding="utf-8"))
+
+
+def test_the_entry_points_have_examples():
+    assert {"dobsyn.lti", "dobsyn.plant", "dobsyn.identification.identify",
+            "dobsyn.identification.response"} <= set(WITH_EXAMPLES), WITH_EXAMPLES
+
+
+@pytest.mark.parametrize("name", WITH_EXAMPLES)
+def test_examples_run(name):
+    res = doctest.testmod(importlib.import_module(name), optionflags=doctest.ELLIPSIS)
+    assert res.attempted > 0 and res.failed == 0, name
