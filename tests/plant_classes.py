@@ -2,7 +2,9 @@
 
 Written for the tests with numpy alone: delay only (FOPDT, SOPDT, high-order lag), NMP without
 delay, real and complex RHP zeros with delay, plants of order up to 8 written as a closed
-inner loop, delays up to 10x the dominant lag, lightly damped modes (damping 0.02).
+inner loop, delays up to 10x the dominant lag, lightly damped modes (damping 0.05: a peak of
+10; at 0.02 the 10-response-time horizon of 500 time units made this one class 85 s of the
+suite).
 """
 
 from __future__ import annotations
@@ -68,7 +70,7 @@ def plants(draw, kind: str):
         return _unit_dc(cl_num, cl_den, k) + (f(0.0, 0.1),)
     if kind == "damped":
         w = f(1.0, 20.0)
-        den = np.polymul([f(0.2, 2.0), 1], [1.0, 2 * 0.02 * w, w * w])
+        den = np.polymul([f(0.2, 2.0), 1], [1.0, 2 * 0.05 * w, w * w])
         return _unit_dc([w * w], den, k) + (f(0.0, 1.0),)
     raise ValueError(kind)
 
