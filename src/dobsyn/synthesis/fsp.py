@@ -1,9 +1,9 @@
-"""The filtered Smith predictor as a Q filter, and the model reduction and optimiser it needs.
+"""The filtered Smith predictor as a Q filter, and the model reduction it needs.
 
 Skogestad's half rule (:func:`half_rule`) reduces a plant for the SIMC rules; the FSP of
 Normey-Rico and Camacho is a DOB (docs/method.md section 12, Eq. 20), so dobsyn can both
-compare with it and choose it; :func:`optimise` (COBYLA under the user's limits) tunes it
-and the optimal PID.
+compare with it and choose it; :func:`dobsyn.search.optimise` (COBYLA under the user's
+limits) tunes it, as it tunes the optimal PID.
 """
 
 from __future__ import annotations
@@ -194,7 +194,7 @@ def best_fsp(plant: DelayPlant, slack, cost, make=None, iterations: int = OPTIMI
     cost on a grid of ``t0`` and ``tf`` (:data:`FSP_START_GRID` x the effective delay theta,
     at least a tenth of the lag;
     the figures are not monotone in them, beta moving with both), then both optimised
-    jointly (:func:`optimise`).  ``make(t0, tf)`` defaults to :func:`fsp_filter`.
+    jointly (:func:`dobsyn.search.optimise`).  ``make(t0, tf)`` defaults to :func:`fsp_filter`.
 
     Parameters
     ----------
