@@ -15,6 +15,17 @@ from pathlib import Path
 __all__ = ["example_names", "example_path", "data_names", "data_path"]
 
 
+def _names(suffix: str) -> list[str]:
+    return sorted(p.name[:-len(suffix)] for p in resources.files(__name__).iterdir()
+                  if p.name.endswith(suffix))
+
+
+def _path(name: str, suffix: str) -> Path:
+    if name not in _names(suffix):
+        raise KeyError(name)
+    return Path(str(resources.files(__name__) / f"{name}{suffix}"))
+
+
 def example_names() -> list[str]:
     """Names of the shipped example configurations (``dobsyn examples``).
 
@@ -23,8 +34,7 @@ def example_names() -> list[str]:
     list of str
         Sorted names, e.g. ``["process", "rotary", ...]``.
     """
-    return sorted(p.name[:-5] for p in resources.files(__name__).iterdir()
-                  if p.name.endswith(".toml"))
+    return _names(".toml")
 
 
 def example_path(name: str) -> Path:
@@ -45,9 +55,7 @@ def example_path(name: str) -> Path:
     KeyError
         For an unknown name.
     """
-    if name not in example_names():
-        raise KeyError(name)
-    return Path(str(resources.files(__name__) / f"{name}.toml"))
+    return _path(name, ".toml")
 
 
 def data_names() -> list[str]:
@@ -58,8 +66,7 @@ def data_names() -> list[str]:
     list of str
         Sorted names, e.g. ``["wood_berry_step"]``.
     """
-    return sorted(p.name[:-4] for p in resources.files(__name__).iterdir()
-                  if p.name.endswith(".csv"))
+    return _names(".csv")
 
 
 def data_path(name: str) -> Path:
@@ -80,6 +87,4 @@ def data_path(name: str) -> Path:
     KeyError
         For an unknown name.
     """
-    if name not in data_names():
-        raise KeyError(name)
-    return Path(str(resources.files(__name__) / f"{name}.csv"))
+    return _path(name, ".csv")
