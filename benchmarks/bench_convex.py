@@ -13,7 +13,7 @@ import dataclasses
 import time
 
 import dobsyn
-from dobsyn.design import verification_members
+from dobsyn.config import verification_members
 from dobsyn.examples import example_path
 from dobsyn.options import DesignSpec
 from dobsyn.synthesis.convex import _Problem

@@ -14,7 +14,7 @@ import scipy.signal as sig
 import dobsyn
 from conftest import process_members
 from dobsyn.cli import main
-from dobsyn.design import verification_members
+from dobsyn.config import verification_members
 from dobsyn.digital import DiscreteDOB, certify_sampled, discretize
 from dobsyn.errors import InfeasibleError, InputError
 from dobsyn.export import c_header, c_source

@@ -19,7 +19,8 @@ import numpy as np
 
 from . import __version__
 from .config import load_config
-from .design import design, load_design, load_design_document, spec_fingerprint
+from .design import design, load_design
+from .designfile import load_design_document, spec_fingerprint
 from .errors import DobsynError, InfeasibleError, InputError
 from .examples import data_names, data_path, example_names, example_path
 from .files import jsonable, write_json_atomic, write_npz_atomic, write_text_atomic

@@ -216,7 +216,7 @@ def compare(design, samples: int | None = None, seed: int | None = None,
     Comparison
         Rows (:class:`MethodRow`), fronts, simulations and the optimality gap.
     """
-    from .design import verification_members
+    from .config import verification_members
 
     spec = design.spec
     fam = spec.family()

@@ -51,7 +51,7 @@ from .synthesis.hinf import hinf_dob, order_limit
 from .weights import WeightFit, fit_uncertainty_weight, performance_weight
 
 __all__ = ["Design", "Bound", "verdict_html", "design", "load_design", "StoredSynthesis",
-           "uncertainty_weight", "spec_fingerprint", "verification_members", "load_design_document"]
+           "uncertainty_weight"]
 
 FIT_POINTS, CHECK_POINTS = 300, 3000
 ACTIVE = 0.95          #: a limit counts as active when the design reaches this fraction of it
