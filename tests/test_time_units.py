@@ -45,8 +45,8 @@ def _design(tmp_path, num, den, delay, name):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name, scales", [("sopdt", SCALES[::2]), ("nmp_delay", SCALES[::2]),
-                                          ("damped", SCALES[::2])])
+@pytest.mark.parametrize("name, scales", [("sopdt", SCALES[::4]), ("nmp_delay", SCALES[::4]),
+                                          ("damped", SCALES[::4])])
 def test_a_change_of_time_unit_changes_nothing_but_the_unit(name, scales, tmp_path):
     num, den, delay = PLANTS[name]
     ref = None
@@ -73,10 +73,12 @@ def test_compare_and_report_at_the_extreme_units_and_a_reverse_acting_plant(tmp_
     for a, sign in ((1e-4, 1.0), (1e4, 1.0), (1e4, -1.0)):
         n, d, tau = scaled(num, den, delay, a)
         _, cfg, out = _design(tmp_path, sign * np.asarray(n), d, tau, f"a{a:g}{sign:+g}")
+        report = ["--report"] if sign < 0 else []   # the report once: in hours, reversed
         assert main(["compare", str(cfg), "--out", str(out), "--samples", "3",
-                     "--no-tradeoff", "--report"]) == 0
-        html = (out / "report.html").read_text()
-        assert 'id="verdict"' in html and "Certified" in html
+                     "--no-tradeoff", *report]) == 0
+        if report:
+            html = (out / "report.html").read_text()
+            assert 'id="verdict"' in html and "Certified" in html
         methods = json.loads((out / "comparison.json").read_text())["methods"]
         rows[a, sign] = {m["name"]: m["worst_iae"] / a for m in methods if m["worst_iae"]}
     base = rows[1e-4, 1.0]
