@@ -6,6 +6,7 @@ if os.environ.get("PYTEST_XDIST_WORKER"):
     for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
         os.environ.setdefault(_var, "1")
 
+import collections
 import dataclasses
 import itertools
 
@@ -47,3 +48,11 @@ def process_design(process_spec):
 def process_best():
     """The shipped process example as a user gets it: engine "best"."""
     return dobsyn.design(dobsyn.load_config(example_path("process")))
+
+
+def pytest_collection_modifyitems(config, items):
+    """Files with slow tests run first, the most slow tests first: with one worker per file
+    (--dist loadfile) and files taken in collection order, the long files otherwise came last
+    (alphabetically) and left one worker alone with the last of them for minutes."""
+    slow = collections.Counter(str(i.fspath) for i in items if i.get_closest_marker("slow"))
+    items.sort(key=lambda i: -slow[str(i.fspath)])   # stable: a file's own order is kept

@@ -155,6 +155,7 @@ def test_sub_dt_member_delay_matches_an_independent_rk4():
     assert np.max(np.abs(r.y[0] - ref)) < 3e-4 * np.max(np.abs(ref))   # measured 1.3e-4
 
 
+@pytest.mark.slow
 def test_delay_free_plant_compares_exports_and_reports(delay_free, tmp_path):
     from dobsyn.compare import compare
     from dobsyn.report import write_report
