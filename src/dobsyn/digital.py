@@ -507,6 +507,19 @@ class SampledCertificates:
         ])
 
 
+def _on_grids(f):
+    """``f`` remembering its values on the grids it is called on (a grid is its bytes)."""
+    seen: dict[bytes, np.ndarray] = {}
+
+    def g(x):
+        x = np.asarray(x, dtype=float)
+        key = x.tobytes()
+        if key not in seen:
+            seen[key] = f(x)
+        return seen[key]
+    return g
+
+
 def certify_sampled(df: DiscreteFilters, nominal: DelayPlant, members: Sequence[DelayPlant],
                     continuous: Mapping[str, float | None], points: int = 3000
                     ) -> SampledCertificates:
@@ -538,7 +551,8 @@ def certify_sampled(df: DiscreteFilters, nominal: DelayPlant, members: Sequence[
     ts, wn = df.ts, df.nyquist
     lo = min(characteristic_band(nominal)[0], wn / 1e4)
     w = frequency_grid((lo, wn), points)
-    hq, hqp = df.q_freqresp, df.qp_freqresp
+    # every member's M_d is evaluated on the same grids: the filters' responses once per grid
+    hq, hqp = _on_grids(df.q_freqresp), _on_grids(df.qp_freqresp)
     def loop_of(pd):   # M_d of one member, its sampler bound now
         return lambda x: 1 - hq(x) + hqp(x) * pd(x)
     m_of = [loop_of(zoh_sampler(p, ts)) for p in members]
