@@ -248,7 +248,7 @@ def _cmd_export(args) -> int:
     path = Path(args.design)
     path = path / "design.json" if path.is_dir() else path
     def make(ts):
-        return DiscreteDOB.from_file(path, ts, args.u_min, args.u_max)
+        return DiscreteDOB.from_file(path, ts, args.u_min, args.u_max, precision=args.precision)
     if args.ts is None:
         doc, spec = load_design_document(path)
         bw = doc.get("performance", {}).get("disturbance_bandwidth")
@@ -257,6 +257,8 @@ def _cmd_export(args) -> int:
         print(statement)
     else:
         dob = make(args.ts)
+    if dob.realization_note:
+        print(dob.realization_note)
     print(dob.certificates.summary())
     for f in write_export(dob, args.out, args.format):
         print(f"wrote {f}")
@@ -386,8 +388,13 @@ def _parser() -> argparse.ArgumentParser:
     x.add_argument("--ts", type=float, help="sample time, s (default: the largest of the "
                    "1-2-5 series that keeps every sampled-loop certificate, proposed and said)")
     x.add_argument("--out", default="out", help="output folder (default: out)")
-    x.add_argument("--format", choices=("c", "json"), default="c",
-                   help="c: dob.h, dob.c and dob.json (default); json: dob.json only")
+    x.add_argument("--format", choices=("c", "st", "plcopen", "json"), default="c",
+                   help="c: dob.h and dob.c (default); st: dob.st, an IEC 61131-3 FUNCTION_BLOCK; "
+                   "plcopen: dob.xml, the same block in PLCopen XML; json: dob.json only "
+                   "(written with every format)")
+    x.add_argument("--precision", choices=("double", "single"), default="double",
+                   help="the target's arithmetic: double (C double, LREAL; default) or single "
+                   "(C float, REAL): coefficients rounded as stored and re-certified")
     x.add_argument("--u-min", type=float, help="actuator lower limit (default: [simulation] u_min)")
     x.add_argument("--u-max", type=float, help="actuator upper limit (default: [simulation] u_max)")
     x.set_defaults(func=_cmd_export)

@@ -76,6 +76,15 @@ from .lti import (
 )
 from .options import BANDWIDTH_LEVEL, LIMIT_TOL
 from .plant import DelayPlant, conjugate_closed
+from .realization import (
+    FORMS,
+    PRECISIONS,
+    Roundoff,
+    Sections,
+    describe,
+    roundoff,
+    section_pole_radius,
+)
 
 __all__ = ["DiscreteFilters", "DiscreteDOB", "SampledCertificates", "discretize",
            "residualise_fast_modes", "zoh_freqresp", "zoh_sampler", "certify_sampled",
@@ -88,6 +97,9 @@ TS_DECADES = 5               #: decades below the representable limit searched
 #: that a deployed filter may have (checked on the frequency grid)
 SECTIONS_TOL = 1e-6
 SECTIONS_GRID_POINTS = 2000   #: six decades below the Nyquist frequency
+#: largest roundoff bound at u, per unit peak of y, u and u_r, a deployed filter may have
+#: (0.1 % of the signal range: the resolution of a 10-bit actuator)
+ROUNDOFF_LIMIT = 1e-3
 
 
 # -------------------------------------------------------------------- pieces
@@ -276,6 +288,20 @@ class DiscreteFilters:
     qp_sos: np.ndarray
     q_ss: tuple
     qp_ss: tuple
+    form: str = "df2t"
+    precision: str = "double"
+
+    def __post_init__(self):
+        # the sections as the target stores them (form and rounding): every response and
+        # certificate of the deployed filter is computed from these
+        object.__setattr__(self, "q_sections", Sections.from_sos(self.q_sos, self.form,
+                                                                 self.precision))
+        object.__setattr__(self, "qp_sections", Sections.from_sos(self.qp_sos, self.form,
+                                                                  self.precision))
+
+    def realized(self, form: str, precision: str) -> DiscreteFilters:
+        """The same filters stored in another form or precision."""
+        return dataclasses.replace(self, form=form, precision=precision)
 
     @property
     def realisation_error(self) -> float:
@@ -290,7 +316,9 @@ class DiscreteFilters:
         exact_qp = _split_ss_resp(a, np.zeros_like(b), b, c2, z) + d[0, 0]
         def err(h, e):
             return np.max(np.abs(h - e)) / max(np.max(np.abs(e)), 1e-300)
-        return float(max(err(self.q_freqresp(w), exact_q), err(self.qp_freqresp(w), exact_qp)))
+        theta = w * self.ts   # the double sections in z, before any form or rounding
+        q = _sos_freqresp(self.q_sos, theta) * np.exp(-1j * theta * self.q_delay)
+        return float(max(err(q, exact_q), err(_sos_freqresp(self.qp_sos, theta), exact_qp)))
 
     @property
     def nyquist(self) -> float:
@@ -299,11 +327,11 @@ class DiscreteFilters:
     def q_freqresp(self, w: np.ndarray) -> np.ndarray:
         """``Hq(e^{jw Ts})``, the deployed Q e^{-taun s}."""
         theta = np.asarray(w, float) * self.ts
-        return _sos_freqresp(self.q_sos, theta) * np.exp(-1j * theta * self.q_delay)
+        return self.q_sections.freqresp(theta) * np.exp(-1j * theta * self.q_delay)
 
     def qp_freqresp(self, w: np.ndarray) -> np.ndarray:
         """``Hqp(e^{jw Ts})``, the deployed Q Pn^{-1}."""
-        return _sos_freqresp(self.qp_sos, np.asarray(w, float) * self.ts)
+        return self.qp_sections.freqresp(np.asarray(w, float) * self.ts)
 
 
 def _sample_time(ts) -> float:
@@ -457,6 +485,10 @@ class SampledCertificates:
     disturbance_bandwidth: float | None
     continuous_disturbance_bandwidth: float | None
     realisation_error: float
+    precision: str = "double"
+    realization: str = "df2t"
+    section_pole_radius: float = 0.0
+    roundoff: Roundoff | None = None
 
     @property
     def margin_loss(self) -> float:
@@ -468,6 +500,16 @@ class SampledCertificates:
         if not self.realisation_error <= SECTIONS_TOL:
             out.append(f"the second-order sections deviate {self.realisation_error:.2g} from the "
                        "exact discretisation")
+        if not self.section_pole_radius < 1:
+            out.append(f"a section's pole as stored in {self.precision} precision lies at radius "
+                       f"{self.section_pole_radius:.9g} >= 1")
+        r = self.roundoff
+        if r is not None and self.roundoff_per_unit > ROUNDOFF_LIMIT:
+            out.append(f"{self.precision}-precision roundoff may reach {self.roundoff_per_unit:.3g}"
+                       f" of the signal peak at u (limit {ROUNDOFF_LIMIT:g})")
+        if r is not None and not r.settled and self.precision == "single":
+            out.append(f"the roundoff bound did not settle within {r.samples} samples (the loop "
+                       "is too slow for this Ts in single precision)")
         if abs(self.q_dc - 1) > DC_TOL or abs(self.loop_dc - 1) > DC_TOL:
             out.append(f"DC gains Hq(1) = {self.q_dc:.6g}, Hqp(1) Pd(1) = {self.loop_dc:.6g} != 1")
         if not self.family_all_stable:
@@ -480,9 +522,22 @@ class SampledCertificates:
             out.append(f"sampled noise gain max |Hqp| = {self.noise_gain:.4g} > {noise_gain:.4g}")
         return out
 
+    @property
+    def roundoff_per_unit(self) -> float:
+        """The roundoff bound at ``u`` when ``y``, ``u`` and ``u_r`` peak at 1."""
+        r = self.roundoff
+        return 0.0 if r is None else r.bound(1.0, 1.0, 1.0)
+
+    def arithmetic_failures(self) -> list[str]:
+        """The failures another form or precision may cure: sections as stored, roundoff,
+        DC gains (the others are the sampled loop's, whatever the arithmetic)."""
+        return [f for f in self.failures() if f.startswith(("a section", "single-", "double-",
+                                                           "the roundoff", "DC gains"))]
+
     def to_dict(self) -> dict:
         d = asdict(self)
         d["removed_modes"] = _roots_json(self.removed_modes)
+        d["roundoff"] = None if self.roundoff is None else self.roundoff.to_dict()
         d["family_unstable_members"] = list(self.family_unstable_members)
         d["margin_loss"] = self.margin_loss
         return d
@@ -504,6 +559,10 @@ class SampledCertificates:
             f"nominal mismatch max |M_d - 1| = {self.nominal_mismatch:.3g}; bandwidth "
             f"{f(self.disturbance_bandwidth)} rad/s (continuous "
             f"{f(self.continuous_disturbance_bandwidth)})",
+            f"arithmetic {self.precision} precision, {describe(self.realization)} sections: pole "
+            f"radius <= {self.section_pole_radius:.7g}, DC gains {self.q_dc:.7g} / "
+            f"{self.loop_dc:.7g}, roundoff at u <= {self.roundoff_per_unit:.2g} per unit peak of "
+            "y, u and u_r",
         ])
 
 
@@ -521,8 +580,8 @@ def _on_grids(f):
 
 
 def certify_sampled(df: DiscreteFilters, nominal: DelayPlant, members: Sequence[DelayPlant],
-                    continuous: Mapping[str, float | None], points: int = 3000
-                    ) -> SampledCertificates:
+                    continuous: Mapping[str, float | None], points: int = 3000,
+                    with_roundoff: bool = True) -> SampledCertificates:
     """The sampled-loop certificates of ``df`` against the ZOH-sampled ``members``.
 
     ``continuous`` holds the continuous design's ``noise_gain``, ``family_worst_rs`` and
@@ -541,6 +600,8 @@ def certify_sampled(df: DiscreteFilters, nominal: DelayPlant, members: Sequence[
         The continuous design's figures.
     points : int, optional
         Frequency grid size.
+    with_roundoff : bool, optional
+        Also bound the roundoff of the target's arithmetic (:func:`~dobsyn.realization.roundoff`).
 
     Returns
     -------
@@ -584,20 +645,14 @@ def certify_sampled(df: DiscreteFilters, nominal: DelayPlant, members: Sequence[
         family_unstable_members=tuple(unstable), family_min_abs_m=float(min_m),
         disturbance_bandwidth=first_crossing(sens, BANDWIDTH_LEVEL, w),
         continuous_disturbance_bandwidth=continuous.get("disturbance_bandwidth"),
-        realisation_error=df.realisation_error)
+        realisation_error=df.realisation_error, precision=df.precision,
+        realization=df.form,
+        section_pole_radius=section_pole_radius(df.q_sections, df.qp_sections),
+        roundoff=(roundoff(df.q_sections, df.q_delay, df.qp_sections, pd_nom, ts)
+                  if with_roundoff else None))
 
 
 # ------------------------------------------------------------------ the DOB
-def _sos_step(sos, z: np.ndarray, x: float) -> float:
-    """One sample through a cascade of direct-form-II-transposed sections (as dob.c)."""
-    for i, (b0, b1, b2, _, a1, a2) in enumerate(sos):
-        y = b0 * x + z[i, 0]
-        z[i, 0] = b1 * x - a1 * y + z[i, 1]
-        z[i, 1] = b2 * x - a2 * y
-        x = y
-    return x
-
-
 def _limit(v, name: str) -> float:
     if v is None:
         return -math.inf if name == "u_min" else math.inf
@@ -606,23 +661,58 @@ def _limit(v, name: str) -> float:
     return float(v)
 
 
+#: ``DiscreteDOB.status`` values (the ``status`` output of the C and Structured Text code)
+STATUS_AUTOMATIC, STATUS_MANUAL, STATUS_LIMITED = 0, 1, 2
+
+
 class DiscreteDOB:
     """The deployable discrete DOB: ``step(y_meas, u_r) -> u`` once per sample.
 
-    ``u[k] = sat(u_r[k] - (Hqp y_meas)[k] + (Hq ua)[k])``; with ``antiwindup`` (default)
-    the Q path is fed the applied, saturated command ``ua`` so the disturbance estimate
-    does not wind up while the actuator is at a limit; ``antiwindup=False`` feeds the
-    unsaturated command (for comparison only).  The state is three arrays: the Q path's
-    delay line and the two sections' states.
+    ``u[k] = sat(u_r[k] - d_hat[k])``, ``d_hat = (Hqp y_meas)[k] - (Hq ua)[k]``; with
+    ``antiwindup`` (default) the Q path is fed the applied, saturated command ``ua`` so the
+    disturbance estimate does not wind up while the actuator is at a limit;
+    ``antiwindup=False`` feeds the unsaturated command (for comparison only).
+
+    Manual mode (bumpless transfer): ``step(y, u_r, manual=True, u_manual=v)`` applies
+    ``sat(v)`` and feeds it to the Q path, so ``d_hat`` keeps estimating the disturbance
+    from the command the plant really receives.  An outer controller that tracks
+    ``u_manual + d_hat`` while in manual (its command in automatic would then apply exactly
+    ``u_manual``) switches over with no step beyond one sample's change of ``d_hat``.
+
+    The state is three arrays: the Q path's delay line and the two cascades' states; the
+    sections run in ``filters.form`` with the coefficients rounded to ``filters.precision``
+    (the arithmetic here is double precision: the reference that single-precision targets
+    are checked against, within ``certificates.roundoff``).
 
     Build with :meth:`from_design` or :meth:`from_file`; both refuse (``InfeasibleError``)
-    a sample time at which the sampled loop fails its certificates, and (``InputError``)
-    one that cannot represent the allpass factor or the DOB bandwidth.
+    a sample time at which the sampled loop fails its certificates in every form, and
+    (``InputError``) one that cannot represent the allpass factor or the DOB bandwidth.
+
+    Attributes
+    ----------
+    filters : DiscreteFilters
+        The sections, their form and precision, the delay line length.
+    u_min, u_max : float
+        Command limits (infinite when none).
+    antiwindup : bool
+        Feed the Q path the applied command (True) or the unsaturated one.
+    certificates : SampledCertificates or None
+        The sampled-loop certificates of the stored sections (None when not verified).
+    fingerprint : str
+        The design's ``spec_fingerprint``.
+    realization_note : str
+        Which form was taken and why (empty when the first form passed).
+    d_hat : float
+        The disturbance estimate of the last sample.
+    status : int
+        :data:`STATUS_AUTOMATIC`, :data:`STATUS_MANUAL` or :data:`STATUS_LIMITED` (automatic,
+        command at a limit) after the last sample.
     """
 
     def __init__(self, filters: DiscreteFilters, u_min: float | None = None,
                  u_max: float | None = None, antiwindup: bool = True,
-                 certificates: SampledCertificates | None = None, fingerprint: str = ""):
+                 certificates: SampledCertificates | None = None, fingerprint: str = "",
+                 realization_note: str = ""):
         self.filters = filters
         self.u_min, self.u_max = _limit(u_min, "u_min"), _limit(u_max, "u_max")
         if self.u_min >= self.u_max:
@@ -630,8 +720,9 @@ class DiscreteDOB:
         self.antiwindup = antiwindup
         self.certificates = certificates
         self.fingerprint = fingerprint
-        self._q = tuple(map(tuple, filters.q_sos.tolist()))
-        self._qp = tuple(map(tuple, filters.qp_sos.tolist()))
+        self.realization_note = realization_note
+        self._q = filters.q_sections.step_function()
+        self._qp = filters.qp_sections.step_function()
         self.reset()
 
     @property
@@ -640,36 +731,46 @@ class DiscreteDOB:
 
     def reset(self) -> None:
         """Zero every state (the loop at rest)."""
-        self.q_state = np.zeros((len(self._q), 2))
-        self.qp_state = np.zeros((len(self._qp), 2))
+        self.q_state = np.zeros((len(self.filters.q_sos), 2))
+        self.qp_state = np.zeros((len(self.filters.qp_sos), 2))
         self.u_line = np.zeros(self.filters.q_delay)
         self.head = 0
+        self.d_hat = 0.0
+        self.status = STATUS_AUTOMATIC
 
-    def step(self, y_meas: float, u_r: float) -> float:
-        """The command for this sample from the measurement and the outer controller's command."""
-        q = _sos_step(self._q, self.q_state, float(self.u_line[self.head]))
-        qp = _sos_step(self._qp, self.qp_state, float(y_meas))
-        u = float(u_r) - (qp - q)
+    def step(self, y_meas: float, u_r: float, manual: bool = False,
+             u_manual: float = 0.0) -> float:
+        """The command for this sample from the measurement and the outer controller's command
+        (in manual, ``sat(u_manual)``, the states tracking it)."""
+        q = self._q(self.q_state, float(self.u_line[self.head]))
+        qp = self._qp(self.qp_state, float(y_meas))
+        self.d_hat = qp - q
+        u = float(u_manual) if manual else float(u_r) - self.d_hat
         ua = min(max(u, self.u_min), self.u_max)
-        self.u_line[self.head] = ua if self.antiwindup else u
+        self.status = (STATUS_MANUAL if manual else
+                       STATUS_LIMITED if ua != u else STATUS_AUTOMATIC)
+        self.u_line[self.head] = ua if (self.antiwindup or manual) else u
         self.head = self.head + 1 if self.head + 1 < self.u_line.size else 0
         return ua
 
     # ---------------------------------------------------------------- builders
     @classmethod
     def from_design(cls, design, ts: float, u_min: float | None = None,
-                    u_max: float | None = None, verify: bool = True) -> DiscreteDOB:
-        """From a :class:`~dobsyn.design.Design`; limits default to its ``[simulation]`` ones."""
+                    u_max: float | None = None, verify: bool = True,
+                    precision: str = "double") -> DiscreteDOB:
+        """From a :class:`~dobsyn.design.Design`; limits default to its ``[simulation]`` ones;
+        ``precision`` is the target's (``"double"`` or ``"single"``)."""
         c = design.certificates
         return cls._build(LoopFilters.from_design(design), design.spec, ts, u_min, u_max,
                           {"noise_gain": c.noise_gain, "family_worst_rs": c.family_worst_rs,
                            "disturbance_bandwidth": c.disturbance_bandwidth},
                           verification_members(design.spec) if verify else None,
-                          spec_fingerprint(design.spec))
+                          spec_fingerprint(design.spec), precision)
 
     @classmethod
     def from_file(cls, path: str | Path, ts: float, u_min: float | None = None,
-                  u_max: float | None = None, verify: bool = True) -> DiscreteDOB:
+                  u_max: float | None = None, verify: bool = True,
+                  precision: str = "double") -> DiscreteDOB:
         """From a design.json written by ``dobsyn design`` (version and fingerprint checked)."""
         doc, spec = load_design_document(Path(path))
         try:
@@ -679,25 +780,47 @@ class DiscreteDOB:
             raise InputError("design.json", f"missing certificates entry {e}") from None
         return cls._build(LoopFilters.from_json(doc), spec, ts, u_min, u_max, cont,
                           verification_members(spec) if verify else None,
-                          doc["spec_fingerprint"])
+                          doc["spec_fingerprint"], precision)
 
     @classmethod
-    def _build(cls, filters, spec, ts, u_min, u_max, continuous, members, fingerprint):
+    def _build(cls, filters, spec, ts, u_min, u_max, continuous, members, fingerprint,
+               precision="double"):
+        if precision not in PRECISIONS:
+            raise InputError("precision", f"must be one of {sorted(PRECISIONS)}, got "
+                             f"{precision!r}")
         sim = spec.simulation
         u_min = sim.u_min if u_min is None else u_min
         u_max = sim.u_max if u_max is None else u_max
         plant = spec.family().nominal
         _check_representable(_sample_time(ts), plant, continuous.get("disturbance_bandwidth"))
-        df = discretize(filters, ts)
-        cert = None
-        if members is not None:
-            cert = certify_sampled(df, plant, members, continuous)
-            d = spec.design
-            bad = cert.failures(1.0 if d.fixed else d.rs_target, d.noise_gain)
-            if bad:
-                raise InfeasibleError(f"sample time {df.ts:g} s: the sampled loop fails its "
-                                      "certificates: " + "; ".join(bad) + "; sample faster")
-        return cls(df, u_min, u_max, certificates=cert, fingerprint=fingerprint)
+        exact = discretize(filters, ts)
+        if members is None:
+            return cls(exact.realized(FORMS[0], precision), u_min, u_max,
+                       fingerprint=fingerprint)
+        d = spec.design
+        tried = []
+        limits = (1.0 if d.fixed else d.rs_target, d.noise_gain)
+        for form in FORMS:   # the first form whose stored sections keep every certificate
+            df = exact.realized(form, precision)
+            cert = certify_sampled(df, plant, members, continuous, with_roundoff=False)
+            bad = cert.failures(*limits)
+            if not bad:   # the roundoff bound last: it is the costly one
+                cert = dataclasses.replace(cert, roundoff=roundoff(
+                    df.q_sections, df.q_delay, df.qp_sections, zoh_sampler(plant, df.ts), df.ts))
+                bad = cert.failures(*limits)
+            if bad and len(cert.arithmetic_failures()) < len(bad):
+                tried.append((form, "; ".join(bad)))
+                break   # the sampled loop itself fails: no form can cure it
+            if not bad:
+                note = "".join(f"{describe(f)} in {precision} precision fails ({why}); "
+                               for f, why in tried)
+                note += f"{describe(form)} taken" if tried else ""
+                return cls(df, u_min, u_max, certificates=cert, fingerprint=fingerprint,
+                           realization_note=note)
+            tried.append((form, "; ".join(bad)))
+        why = "; ".join(f"{describe(f)}: {b}" for f, b in tried)
+        raise InfeasibleError(f"sample time {exact.ts:g} s: the sampled loop fails its "
+                              f"certificates in {precision} precision ({why}); sample faster")
 
     def to_dict(self) -> dict:
         """The exported filter: sections, delay line, limits, how it was discretised."""
@@ -716,6 +839,15 @@ class DiscreteDOB:
                                                         if df.prewarp else "")},
             "sos_layout": "[b0, b1, b2, a0 = 1, a1, a2] per section, in z^-1, direct form II "
                           "transposed, cascaded",
+            "precision": df.precision,
+            "realization": {
+                "form": df.form, "description": describe(df.form), "note": self.realization_note,
+                "layout": ("[b0, b1, b2, a1, a2]" if df.form == "df2t" else
+                           "[c0, c1, c2, d1, d2] in rho = z - 1: y = c0 x + s1; s1 += c1 x - d1 y"
+                           " + s2; s2 += c2 x - d2 y (s2 updated from its old value)"),
+                "q_coefficients": df.q_sections.coef.tolist(),
+                "qp_coefficients": df.qp_sections.coef.tolist(),
+            },
             "u_min": lim(self.u_min), "u_max": lim(self.u_max),
             "removed_modes": _roots_json(df.removed_modes),
             "sampled_certificates": (None if self.certificates is None
