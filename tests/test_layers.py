@@ -11,7 +11,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "dobsyn"
 
 LAYERS = [
     {"errors", "files", "examples", "progress"},
-    {"lti", "expr", "search", "identification.response", "identification.structures",
+    {"lti", "expr", "search", "realization", "identification.response", "identification.structures",
      "identification.data"},
     {"options", "plant", "models", "weights", "family", "loop", "scenario", "config", "designfile",
      "identification.fit", "identification.diagnostics", "identification.uncertainty",
