@@ -119,13 +119,12 @@ class Sections:
         """The cascade's response at ``z = e^{j theta}``, evaluated in the stored form (in delta
         form ``rho = e^{j theta} - 1 = 2j sin(theta/2) e^{j theta/2}``, without cancellation)."""
         theta = np.asarray(theta, dtype=float)
+        c0, c1, c2, d1, d2 = (col[:, None] for col in self.coef.T)   # sections x points
         if self.form == "df2t":
-            return scipy.signal.sosfreqz(self.z_sos(), worN=theta)[1]
+            w = np.exp(-1j * theta)   # z^-1
+            return np.prod(((c2 * w + c1) * w + c0) / ((d2 * w + d1) * w + 1), axis=0)
         rho = 2j * np.sin(theta / 2) * np.exp(0.5j * theta)
-        h = np.ones(theta.shape, complex)
-        for c0, c1, c2, d1, d2 in self.coef:
-            h *= ((c0 * rho + c1) * rho + c2) / ((rho + d1) * rho + d2)
-        return h
+        return np.prod(((c0 * rho + c1) * rho + c2) / ((rho + d1) * rho + d2), axis=0)
 
     def poles(self) -> np.ndarray:
         """Every section's poles, from the stored coefficients (in delta form ``1 + roots``)."""
