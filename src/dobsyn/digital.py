@@ -581,7 +581,8 @@ def _on_grids(f):
 
 def certify_sampled(df: DiscreteFilters, nominal: DelayPlant, members: Sequence[DelayPlant],
                     continuous: Mapping[str, float | None], points: int = 3000,
-                    with_roundoff: bool = True) -> SampledCertificates:
+                    with_roundoff: bool = True, stop_above: float | None = None
+                    ) -> SampledCertificates:
     """The sampled-loop certificates of ``df`` against the ZOH-sampled ``members``.
 
     ``continuous`` holds the continuous design's ``noise_gain``, ``family_worst_rs`` and
@@ -602,6 +603,9 @@ def certify_sampled(df: DiscreteFilters, nominal: DelayPlant, members: Sequence[
         Frequency grid size.
     with_roundoff : bool, optional
         Also bound the roundoff of the target's arithmetic (:func:`~dobsyn.realization.roundoff`).
+    stop_above : float, optional
+        Stop at the first member that is unstable or whose ``max |M_d - 1|`` exceeds this (the
+        certificate then covers the members checked so far, and fails).
 
     Returns
     -------
@@ -621,13 +625,16 @@ def certify_sampled(df: DiscreteFilters, nominal: DelayPlant, members: Sequence[
     def m_nom(x):
         return 1 - hq(x) + hqp(x) * pd_nom(x)
 
-    worst, unstable, min_m = 0.0, [], np.inf
+    worst, unstable, min_m, checked = 0.0, [], np.inf, 0
     for i, m in enumerate(m_of):
         worst = max(worst, refined_max(lambda x, m=m: np.abs(m(x) - 1), w)[0])
         n_wind, mm = winding_number(m, (lo, wn), points)
         min_m = min(min_m, mm)
+        checked += 1
         if n_wind != 0 or mm <= CRITICAL_DISTANCE:
             unstable.append(i)
+        if stop_above is not None and (unstable or worst > stop_above):
+            break   # failed already: a sample-time search needs no more members
     zero = np.array([0.0])
     def sens(x):
         return np.abs((1 - hq(x)) / m_nom(x))
@@ -641,7 +648,7 @@ def certify_sampled(df: DiscreteFilters, nominal: DelayPlant, members: Sequence[
         family_worst_rs=float(worst),
         continuous_family_worst_rs=float(continuous["family_worst_rs"]),
         nominal_mismatch=refined_max(lambda x: np.abs(m_nom(x) - 1), w)[0],
-        family_members_checked=len(members), family_all_stable=not unstable,
+        family_members_checked=checked, family_all_stable=not unstable,
         family_unstable_members=tuple(unstable), family_min_abs_m=float(min_m),
         disturbance_bandwidth=first_crossing(sens, BANDWIDTH_LEVEL, w),
         continuous_disturbance_bandwidth=continuous.get("disturbance_bandwidth"),
@@ -802,7 +809,8 @@ class DiscreteDOB:
         limits = (1.0 if d.fixed else d.rs_target, d.noise_gain)
         for form in FORMS:   # the first form whose stored sections keep every certificate
             df = exact.realized(form, precision)
-            cert = certify_sampled(df, plant, members, continuous, with_roundoff=False)
+            cert = certify_sampled(df, plant, members, continuous, with_roundoff=False,
+                                   stop_above=limits[0])
             bad = cert.failures(*limits)
             if not bad:   # the roundoff bound last: it is the costly one
                 cert = dataclasses.replace(cert, roundoff=roundoff(
