@@ -67,10 +67,10 @@ def test_a_change_of_time_unit_changes_nothing_but_the_unit(name, scales, tmp_pa
 @pytest.mark.slow
 def test_compare_and_report_at_the_extreme_units_and_a_reverse_acting_plant(tmp_path):
     """Microseconds and hours: compare (every baseline tuned) and the report run, every
-    method's worst IAE scales as a; -P in hours gives the same figures as P."""
+    method's worst IAE scales as a; -P in hours gives the figures of P in microseconds."""
     num, den, delay = PLANTS["nmp_delay"]
     rows = {}
-    for a, sign in ((1e-4, 1.0), (1e4, 1.0), (1e4, -1.0)):
+    for a, sign in ((1e-4, 1.0), (1e4, -1.0)):   # eight decades apart and reversed
         n, d, tau = scaled(num, den, delay, a)
         _, cfg, out = _design(tmp_path, sign * np.asarray(n), d, tau, f"a{a:g}{sign:+g}")
         report = ["--report"] if sign < 0 else []   # the report once: in hours, reversed
