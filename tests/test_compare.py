@@ -144,9 +144,10 @@ def test_cli_compare_reuses_the_design_of_the_same_config_only(tmp_path, capsys)
 @pytest.mark.slow
 def test_a_reverse_acting_plant_is_the_same_problem():
     """-P is P with the sign of the actuator reversed (a cooling valve): the same Q up to
-    rounding (Q depends on P only through Delta = P/Pn - 1 and its RHP zeros), every
-    method's worst-case IAE equal, the PID's and the FSP's gain of the other sign.  The
-    PID baseline took log(Kc) of a negative gain and `dobsyn compare` exited 1."""
+    rounding (Q depends on P only through Delta = P/Pn - 1 and its RHP zeros).  The
+    comparison of a reversed plant (the PID baseline took log(Kc) of a negative gain and
+    `dobsyn compare` exited 1) is tested in tests/test_time_units.py, in hours against the
+    same plant in microseconds."""
     pos = dobsyn.Spec.from_tf(control.tf([2.0], [4.0, 1.0]), 1.0)
     neg = dobsyn.Spec.from_tf(control.tf([-2.0], [4.0, 1.0]), 1.0)
     dp, dn = dobsyn.design(pos), dobsyn.design(neg)
@@ -155,14 +156,6 @@ def test_a_reverse_acting_plant_is_the_same_problem():
     qp = tf_eval(dp.q.num[0][0], dp.q.den[0][0], 1j * w)
     qn = tf_eval(dn.q.num[0][0], dn.q.den[0][0], 1j * w)
     assert np.max(np.abs(qp - qn)) < 1e-3
-    rp = {m["name"]: m for m in compare(dp, samples=3, seed=0, tradeoff=False).methods}
-    rn = {m["name"]: m for m in compare(dn, samples=3, seed=0, tradeoff=False).methods}
-    for name, row in rp.items():
-        if row["worst_iae"] is not None:
-            assert rn[name]["worst_iae"] == pytest.approx(row["worst_iae"], rel=0.01), name
-    for name in ("pid", "simc_pid", "fsp"):
-        assert rp[name]["tuning"]["Kc"] > 0 > rn[name]["tuning"]["Kc"], name
-        assert rn[name]["internally_stable"], name
 
 
 def test_notebook_views_of_a_comparison_and_a_simulation(comparison):

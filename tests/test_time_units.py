@@ -67,7 +67,9 @@ def test_a_change_of_time_unit_changes_nothing_but_the_unit(name, scales, tmp_pa
 @pytest.mark.slow
 def test_compare_and_report_at_the_extreme_units_and_a_reverse_acting_plant(tmp_path):
     """Microseconds and hours: compare (every baseline tuned) and the report run, every
-    method's worst IAE scales as a; -P in hours gives the figures of P in microseconds."""
+    method's worst IAE scales as a; -P in hours gives the figures of P in microseconds, the
+    PID's and the FSP's gains of the other sign, internally stable (a reverse-acting plant
+    made `dobsyn compare` exit 1: the PID baseline took log(Kc) of a negative gain)."""
     num, den, delay = PLANTS["nmp_delay"]
     rows = {}
     for a, sign in ((1e-4, 1.0), (1e4, -1.0)):   # eight decades apart and reversed
@@ -80,11 +82,14 @@ def test_compare_and_report_at_the_extreme_units_and_a_reverse_acting_plant(tmp_
             html = (out / "report.html").read_text()
             assert 'id="verdict"' in html and "Certified" in html
         methods = json.loads((out / "comparison.json").read_text())["methods"]
-        rows[a, sign] = {m["name"]: m["worst_iae"] / a for m in methods if m["worst_iae"]}
-    base = rows[1e-4, 1.0]
-    for key, r in rows.items():
-        for m in ("dobsyn", "pid", "fsp", "allpass_dob", "simc_pid"):
-            assert r[m] == pytest.approx(base[m], rel=0.02), (key, m)
+        rows[a, sign] = {m["name"]: m for m in methods if m["worst_iae"]}
+    base, rev = rows[1e-4, 1.0], rows[1e4, -1.0]
+    for m in ("dobsyn", "pid", "fsp", "allpass_dob", "simc_pid"):
+        assert rev[m]["worst_iae"] / 1e4 == pytest.approx(base[m]["worst_iae"] / 1e-4,
+                                                          rel=0.02), m
+    for m in ("pid", "simc_pid", "fsp"):
+        assert base[m]["tuning"]["Kc"] > 0 > rev[m]["tuning"]["Kc"], m
+        assert rev[m]["internally_stable"], m
 
 
 def test_a_thermal_process_in_seconds_designs_at_defaults(tmp_path):
