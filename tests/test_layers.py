@@ -20,7 +20,7 @@ LAYERS = [
      "prefilter"},
     {"certificates", "digital", "simulate"},
     {"design"},
-    {"baselines", "compare", "report", "export", "batch", "cli", "__init__"},
+    {"baselines", "compare", "optimality", "report", "export", "batch", "cli", "__init__"},
 ]
 LAYER = {m: i for i, layer in enumerate(LAYERS) for m in layer}
 

@@ -51,8 +51,18 @@ def _certified_design(spec):
     return d
 
 
+def _assessed(d, asked: bool):
+    """``d`` with how far it is from the best possible, when asked (--optimality)."""
+    if not asked or d.optimality is not None:
+        return d
+    from .optimality import with_optimality
+    d = with_optimality(d)
+    print(f"optimality {d.optimality['statement']}")
+    return d
+
+
 def _cmd_design(args) -> int:
-    d = _certified_design(load_config(_config_path(args)))
+    d = _assessed(_certified_design(load_config(_config_path(args))), args.optimality)
     out = write_json_atomic(Path(args.out) / "design.json", d.to_dict())
     print(f"wrote {out}")
     if args.report:
@@ -165,8 +175,9 @@ def _cmd_compare(args) -> int:
         raise InputError("--samples", f"must be >= 1, got {args.samples}")
     out = Path(args.out)
     d = _reusable_design(out / "design.json", spec)
-    if d is None:
-        d = _certified_design(spec)
+    fresh = d is None or (args.optimality and d.optimality is None)
+    d = _assessed(d or _certified_design(spec), args.optimality)
+    if fresh:
         write_json_atomic(out / "design.json", d.to_dict())
     c = compare(d, args.samples, args.seed, tradeoff=not args.no_tradeoff, progress=True)
     doc = _write_comparison(out, c)
@@ -213,7 +224,7 @@ def _cmd_demo(args) -> int:
     spec = load_config(example_path("rotary"))
     out = Path(args.out)
     print("[1/4] design (the best certified DOB for the rotary arm with camera delay)")
-    d = _certified_design(spec)
+    d = _assessed(_certified_design(spec), True)
     print("[2/4] simulate the family with exact delays")
     sim = run_simulation(LoopFilters.from_design(d), spec, samples=args.samples, progress=True)
     print("[3/4] compare with the conventional, allpass, no-DOB and PID baselines")
@@ -344,6 +355,12 @@ def _inputs(p: argparse.ArgumentParser, samples: bool = True, report: bool = Tru
         p.add_argument("--report", action="store_true", help="also write DIR/report.html and .md")
 
 
+def _optimality_flag(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--optimality", action="store_true", help="also find how far the design is "
+                   "from the best possible: the least nominal IAE the convex programme finds "
+                   "under the same limits, and the dead-time floor (seconds to a minute)")
+
+
 class _Parser(argparse.ArgumentParser):
     """Usage errors as one line and exit status 2, like every other bad input."""
 
@@ -357,6 +374,7 @@ def _parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
     d = sub.add_parser("design", help="design and certify a Q filter; writes DIR/design.json")
     _inputs(d, samples=False)
+    _optimality_flag(d)
     d.set_defaults(func=_cmd_design)
     s = sub.add_parser("simulate", help="simulate the family with exact delays; writes "
                        "DIR/simulation.json (designs first unless DIR/design.json exists)")
@@ -372,6 +390,7 @@ def _parser() -> argparse.ArgumentParser:
                        "no-DOB and PID baselines on the same family; writes DIR/comparison.json")
     _inputs(c)
     c.add_argument("--no-tradeoff", action="store_true", help="skip the trade-off curves")
+    _optimality_flag(c)
     c.set_defaults(func=_cmd_compare)
     r = sub.add_parser("report", help="write DIR/report.html and DIR/report.md from "
                        "DIR/design.json")

@@ -208,6 +208,8 @@ class Design:
     synthesis: SynthesisResult   #: HinfResult, ConvexResult, FixedResult, FspResult or stored
     elapsed: float
     selection: dict | None = field(default=None, compare=False)   #: engine "best": candidates
+    #: how far from the best possible (:func:`dobsyn.optimality.assess`), when assessed
+    optimality: dict | None = field(default=None, compare=False)
 
     @property
     def q(self) -> control.TransferFunction:
@@ -322,7 +324,8 @@ class Design:
                 "NOT certified: " + "; ".join(fails))
         marks = [("held" if b.held else "EXCEEDED") + ": " + b.statement() for b in self.bounds()]
         why = self.limit_statement()
-        return [head, *marks, why[:1].upper() + why[1:]]   # "IAE" stays upper case
+        best = [self.optimality["statement"]] if self.optimality else []
+        return [head, *marks, why[:1].upper() + why[1:], *best]   # "IAE" stays upper case
 
     def _repr_html_(self) -> str:
         """The verdict and the summary, for notebooks."""
@@ -397,7 +400,8 @@ class Design:
             "certificates": {**c.to_dict(), "passed": self.passed, "failures": self.failures()},
             "performance": {"disturbance_bandwidth": c.disturbance_bandwidth,
                             "noise_gain": c.noise_gain, "sensitivity_peak": c.sensitivity_peak,
-                            "recovery_bandwidth": c.recovery_bandwidth},
+                            "recovery_bandwidth": c.recovery_bandwidth,
+                            "optimality": self.optimality},
             "synthesis": {"engine": self.engine, "requested_engine": self.spec.design.engine,
                           "limits": self.limits(), "limit_statement": self.limit_statement(),
                           "selection": self.selection,
@@ -638,7 +642,19 @@ def load_design(path, spec: Spec | None = None) -> Design:
         raise InputError("design.json", f"missing or malformed entry ({e})") from None
     cert = certify(qf, family, w_t, verification_members(spec, family.members()),
                    gamma=stored.gamma, pade_order=stored.pade_order, pade_error=stored.pade_error)
-    return Design(spec, plant, qf, w_t, fit, ws, pre, cert, stored, elapsed, selection)
+    return Design(spec, plant, qf, w_t, fit, ws, pre, cert, stored, elapsed, selection,
+                  _stored_optimality(doc))
+
+
+def _stored_optimality(doc: dict) -> dict | None:
+    """design.json ``performance.optimality``, checked (the verdict prints its statement)."""
+    o = doc.get("performance", {}).get("optimality")
+    if o is None:
+        return None
+    if not (isinstance(o, dict) and isinstance(o.get("statement"), str)):
+        raise InputError("design.json", "performance.optimality must be a table with a "
+                         "statement, as dobsyn design --optimality writes it")
+    return o
 
 
 def _convex(spec: Spec, plant, members, objective: str, basis_size=None):

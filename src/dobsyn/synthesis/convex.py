@@ -61,7 +61,7 @@ from ..scenario import Scenario, evaluate
 from ..weights import performance_weight
 from .hinf import order_limit, structure_order
 
-__all__ = ["ConvexResult", "convex_dob", "laguerre_ss", "laguerre_freqresp",
+__all__ = ["ConvexResult", "convex_dob", "iae_optimum", "laguerre_ss", "laguerre_freqresp",
            "ise_step"]
 
 IAE_POINTS = 3000   #: time samples of the IAE objective (a linear programme of this size)
@@ -448,6 +448,41 @@ def _bracket(feasible, grid: np.ndarray) -> tuple[float | None, float | None]:
     while i > 0 and not feasible(grid[i - 1]):
         i -= 1
     return (float(grid[i - 1]) if i > 0 else None), float(grid[i])
+
+
+def iae_optimum(plant: DelayPlant, members: Sequence[DelayPlant], opts: DesignSpec,
+                scenario: Scenario, qfilter: QFilter | None = None) -> tuple[float, float | None]:
+    """The ``"iae"`` programme's optimum on ``opts.basis_size`` Laguerre functions at full
+    order, every constraint at its bound on the grid (no margin, no reduction, no
+    realisation: the figure, not a filter), and the nominal IAE of ``qfilter`` on the same
+    time grid (:meth:`_Problem.nominal_iae`) to compare it with.
+
+    Parameters
+    ----------
+    plant, members, opts, scenario
+        As :func:`convex_dob` (``opts.basis_size`` an int).
+    qfilter : QFilter, optional
+        A filter whose nominal IAE is wanted on the same grid.
+
+    Returns
+    -------
+    optimum : float
+        The least nominal IAE of the scenario the basis reaches under the limits.
+    own : float or None
+        ``qfilter``'s nominal IAE on the same grid.
+
+    Raises
+    ------
+    InfeasibleError
+        When the programme has no solution.
+    """
+    prob = _Problem(plant, members, replace(opts, objective="iae"), scenario)
+    prob.scale_rs = prob.scale_noise = prob.scale_sens = 1.0
+    c, value = prob.solve(None)
+    if c is None:
+        raise InfeasibleError(f"convex engine: the IAE programme on {opts.basis_size} functions "
+                              "has no solution")
+    return float(value), (None if qfilter is None else prob.nominal_iae(qfilter))
 
 
 def convex_dob(plant: DelayPlant, members: Sequence[DelayPlant],
