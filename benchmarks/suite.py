@@ -9,7 +9,9 @@ same limits (RS target 0.8 on the members, noise gain 20, sensitivity peak 2).  
 writes ``DIR/suite.md`` (the table), ``DIR/suite.json`` and ``DIR/suite.png`` (worst IAE of each
 method relative to the default design, per plant).  The ratio column is the default design's
 worst IAE over the best baseline's (the optimal pid, simc_pid, fsp, allpass_dob,
-conventional_dob): below 1, dobsyn wins.
+conventional_dob): below 1, dobsyn wins.  How far from the best possible: the default
+design's nominal IAE (on the convex programme's grid) against the best achievable under the
+same limits and the dead-time floor (``dobsyn.optimality``).
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ sys.path.insert(0, str(HERE.parent / "src"))
 import dobsyn  # noqa: E402
 from dobsyn.compare import BASELINES, best_baseline, compare  # noqa: E402
 from dobsyn.examples import example_path  # noqa: E402
+from dobsyn.optimality import assess  # noqa: E402
 
 SHOWN = ("dobsyn", "hinf_dob", "convex_dob") + BASELINES
 
@@ -57,6 +60,7 @@ def run(name: str, path: Path, samples: int) -> dict:
     rows = {m["name"]: dict(m) for m in c.methods}
     best, ratio = best_baseline(c.methods)
     return {"plant": name, "summary": d.plant.summary(), "engine": d.engine,
+            "optimality": assess(d).to_dict(),
             "limits": d.limit_statement(), "rows": {k: rows[k] for k in SHOWN if k in rows},
             "best_baseline": best["name"] if best else None,
             "ratio": ratio,
@@ -69,12 +73,13 @@ def _f(x, fmt=".3g"):
 
 def table(results: list[dict]) -> str:
     head = ["| plant | dobsyn (engine) | worst IAE: dobsyn | hinf_dob | convex_dob | pid | "
-            "simc_pid | fsp | allpass_dob | conventional_dob | nominal IAE dobsyn | noise gain | "
-            "RS margin | Ms | ratio to best baseline | limits |", "|" + "---|" * 16]
+            "simc_pid | fsp | allpass_dob | conventional_dob | nominal IAE dobsyn | best "
+            "achievable nominal IAE | dead-time floor | nominal / best achievable | noise gain | "
+            "RS margin | Ms | ratio to best baseline | limits |", "|" + "---|" * 19]
     lines = list(head)
     for r in results:
         rows = r["rows"]
-        dob = rows["dobsyn"]
+        dob, opt = rows["dobsyn"], r["optimality"]
         def iae(k, rows=rows):
             return _f(rows.get(k, {}).get("worst_iae"), ".4g")
         lines.append(
@@ -82,6 +87,8 @@ def table(results: list[dict]) -> str:
             f"{iae('convex_dob')} | {iae('pid')} | {iae('simc_pid')} | {iae('fsp')} | "
             f"{iae('allpass_dob')} | "
             f"{iae('conventional_dob')} | {_f(dob.get('nominal_iae'), '.4g')} | "
+            f"{_f(opt['best_achievable_iae'], '.4g')} | {_f(opt['dead_time_floor_iae'], '.3g')} | "
+            f"{_f(opt['ratio'], '.3f')} | "
             f"{_f(dob['noise_gain'])} | {_f(dob['robust_stability_margin'])} | "
             f"{_f(dob['sensitivity_peak'])} | {_f(r['ratio'], '.3f')} | {r['limits']} |")
     return "\n".join(lines) + "\n"
