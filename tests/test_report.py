@@ -263,8 +263,8 @@ def test_the_report_in_a_real_browser(demo_dir, tmp_path):
         assert r["sw"] <= r["cw"], (width, r["sw"], r["cw"])
         items = r["items"]
         assert items[0].startswith("Certified on the exact-delay loop")
-        for word in ("rs_target", "noise_gain", "ms", "Limited by", "best baseline",
-                     "Next: dobsyn export"):
+        for word in ("rs_target", "noise_gain", "ms", "More bandwidth would", "best baseline",
+                     "best achievable", "Next: dobsyn export"):
             assert any(word in x for x in items), (width, word, items)
         assert len(r["imgs"]) == 8 and all(r["imgs"]), r["imgs"]
     art = Path(__file__).resolve().parents[1] / ".artifacts"

@@ -25,7 +25,7 @@ from .certificates import Certificates, certify
 from .config import MAX_STEPS, Spec, verification_members
 from .designfile import load_design_document, spec_fingerprint
 from .errors import InfeasibleError, InputError
-from .family import PlantFamily, envelope
+from .family import PlantFamily, deltas, envelope
 from .loop import LoopFilters, QFilter
 from .lti import characteristic_band, frequency_grid
 from .options import LIMIT_TOL, MS_TOL, OPTIMISER_MARGIN
@@ -55,6 +55,7 @@ __all__ = ["Design", "Bound", "verdict_html", "design", "load_design", "StoredSy
 
 FIT_POINTS, CHECK_POINTS = 300, 3000
 ACTIVE = 0.95          #: a limit counts as active when the design reaches this fraction of it
+LIMIT_WORDS_POINTS = 2000   #: frequency points :meth:`Design.limit_reasons` locates limits on
 
 
 _WEIGHTS: dict = {}   # (family fingerprint, samples, seed, order) -> WeightFit
@@ -298,6 +299,48 @@ class Design:
             out.append("max_order")
         return out
 
+    def limit_reasons(self) -> list[str]:
+        """What holds the design back, in words: for each limit of :meth:`limits`, where it
+        binds (frequency, members), recomputed from Q on the verification members.
+
+        Returns
+        -------
+        list of str
+            One sentence per active limit (empty when none binds).
+        """
+        d, c = self.spec.design, self.certificates
+        w = frequency_grid(characteristic_band(self.plant), LIMIT_WORDS_POINTS)
+        qp = self.qfilter.q_prime(w)
+        out = []
+        for lim in self.limits():
+            if lim == "rs_target" and self.engine == "hinf":
+                out.append(f"More bandwidth would break the RS target: ||W_T Q|| = "
+                           f"{c.robust_stability_margin:.3g} of {d.rs_target:g} (W_T fitted over "
+                           "the members' |Delta_p|)")
+            elif lim == "rs_target":
+                rs = np.abs(deltas(self.plant, self.members, w) * qp)
+                peaks = np.max(rs, axis=1)
+                k = int(np.argmax(peaks))
+                near = int(np.sum(peaks >= ACTIVE * d.rs_target))
+                at = w[np.argmax(rs[k])]
+                out.append(f"More bandwidth would break the RS target on {near} of "
+                           f"{len(self.members)} members: |Delta_p Q'| reaches {peaks[k]:.3g} "
+                           f"of {d.rs_target:g} (member {k}, at {at:.3g} rad/s)")
+            elif lim == "noise_gain":
+                g = np.abs(self.qfilter.q_over_pn_resp(w))
+                out.append(f"More bandwidth would raise the noise gain above its bound: "
+                           f"|Q Pn^-1| reaches {c.noise_gain:.3g} of {d.noise_gain:g} (from "
+                           f"{w[np.argmax(g)]:.3g} rad/s up)")
+            elif lim == "ms":
+                sens = np.abs(1 - qp)
+                out.append(f"A faster Q would raise the sensitivity peak above its bound: "
+                           f"|1 - Q'| reaches {c.sensitivity_peak:.3g} of {d.ms:g} (at "
+                           f"{w[np.argmax(sens)]:.3g} rad/s)")
+            else:
+                out.append(f"Q has the most states allowed ({self.qfilter.order}, "
+                           "design.max_order): a higher order could do better")
+        return out
+
     def limit_statement(self) -> str:
         """One line for the summary and design.json: what stops the design."""
         lim = self.limits()
@@ -315,7 +358,9 @@ class Design:
         Returns
         -------
         list of str
-            The certification line, one line per bound, the limit statement.
+            The certification line, one line per bound, what holds the design back
+            (:meth:`limit_reasons`, or the limit statement when no limit binds), and how far
+            from the best possible when assessed.
         """
         c = self.certificates
         fails = self.failures()
@@ -325,7 +370,8 @@ class Design:
         marks = [("held" if b.held else "EXCEEDED") + ": " + b.statement() for b in self.bounds()]
         why = self.limit_statement()
         best = [self.optimality["statement"]] if self.optimality else []
-        return [head, *marks, why[:1].upper() + why[1:], *best]   # "IAE" stays upper case
+        reasons = self.limit_reasons() or [why[:1].upper() + why[1:]]   # "IAE" stays upper
+        return [head, *marks, *reasons, *best]
 
     def _repr_html_(self) -> str:
         """The verdict and the summary, for notebooks."""

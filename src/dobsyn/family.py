@@ -17,7 +17,7 @@ from .errors import InputError
 from .expr import cancel_common, names_in, parse_rational, parse_scalar, polynomial_roots
 from .plant import DelayPlant
 
-__all__ = ["PlantModel", "PlantFamily", "MAX_CORNERS", "GAIN", "DELAY", "MEMBER",
+__all__ = ["PlantModel", "PlantFamily", "deltas", "MAX_CORNERS", "GAIN", "DELAY", "MEMBER",
            "RELATIVE_NOMINAL", "relative_intervals", "envelope"]
 
 #: Above this many uncertain parameters corners are subsampled (2**10 members).
@@ -244,9 +244,29 @@ class PlantFamily:
 
     def deltas(self, w: np.ndarray, members: Sequence[DelayPlant] | None = None) -> np.ndarray:
         """``Delta_p(jw)`` for every member, shape (members, len(w)), exact delays."""
-        members = self.members() if members is None else members
-        pn = self.nominal.freqresp(w)
-        return np.array([m.freqresp(w) / pn - 1.0 for m in members])
+        return deltas(self.nominal, self.members() if members is None else members, w)
+
+
+def deltas(plant: DelayPlant, members: Sequence[DelayPlant], w: np.ndarray) -> np.ndarray:
+    """``Delta_p(jw) = P_p e^{-jw tau_p} / (Pn e^{-jw taun}) - 1`` of every member, shape
+    (members, len(w)), exact delays (docs/method.md Eq. 4).
+
+    Parameters
+    ----------
+    plant : DelayPlant
+        The nominal.
+    members : sequence of DelayPlant
+        The members.
+    w : numpy.ndarray
+        Frequencies, rad per time unit.
+
+    Returns
+    -------
+    numpy.ndarray
+        One row per member.
+    """
+    pn = plant.freqresp(w)
+    return np.array([m.freqresp(w) / pn - 1.0 for m in members])
 
 
 def envelope(plant: DelayPlant, members: Sequence[DelayPlant], w: np.ndarray) -> np.ndarray:
@@ -268,5 +288,4 @@ def envelope(plant: DelayPlant, members: Sequence[DelayPlant], w: np.ndarray) ->
     numpy.ndarray
         The envelope at ``w``.
     """
-    pn = plant.freqresp(w)
-    return np.max([np.abs(m.freqresp(w) / pn - 1.0) for m in members], axis=0)
+    return np.max(np.abs(deltas(plant, members, w)), axis=0)

@@ -466,6 +466,36 @@ def _num(x) -> str:
     return "n/a" if x is None else f"{x:.4g}"
 
 
+def summary_card(head: list[tuple[str, str]]) -> str:
+    """The report's figures at a glance: one tile per (quantity, value) of the headline."""
+    import html
+    tiles = "".join(f'<div class="tile"><span>{html.escape(k)}</span><b>{html.escape(v)}</b>'
+                    "</div>" for k, v in head)
+    return f'<div class="card">{tiles}</div>'
+
+
+def iae_bars(methods) -> str:
+    """Worst-case IAE of every simulated method as an inline SVG bar chart (no external
+    asset), shortest first, the default design's bar highlighted."""
+    import html
+    rows = sorted((m for m in methods if m["worst_iae"] is not None),
+                  key=lambda m: m["worst_iae"])
+    if not rows:
+        return ""
+    top, h, label, width = max(m["worst_iae"] for m in rows), 18, 120, 360
+    bars = []
+    for i, m in enumerate(rows):
+        y, length = 4 + i * h, (width - label - 60) * m["worst_iae"] / top
+        fill = "#d4a72c" if m.get("default") else "#8c959f"
+        bars.append(f'<text x="{label - 4}" y="{y + 12}" text-anchor="end">'
+                    f'{html.escape(m["name"])}</text><rect x="{label}" y="{y}" '
+                    f'width="{length:.1f}" height="{h - 5}" fill="{fill}"/><text '
+                    f'x="{label + length + 4:.1f}" y="{y + 12}">{m["worst_iae"]:.4g}</text>')
+    height = 8 + len(rows) * h
+    return (f'<svg class="bars" viewBox="0 0 {width} {height}" role="img" '
+            f'aria-label="worst-case IAE by method" font-size="11">{"".join(bars)}</svg>')
+
+
 def next_step(design, design_file: str = "DIR/design.json") -> str:
     """The command that deploys a certified design: ``dobsyn export`` at the largest sample
     time of the 1-2-5 series that keeps every sampled-loop certificate
@@ -536,6 +566,10 @@ _CSS = ("body{font-family:system-ui,sans-serif;max-width:62em;margin:auto;paddin
         "tr.default{font-weight:bold;background:#fff8c5}"
         "img{max-width:100%;height:auto}figure{margin:1.5em 0}"
         "figcaption{font-style:italic;font-size:.92em}"
+        ".card{display:grid;grid-template-columns:repeat(auto-fill,minmax(9em,1fr));"
+        "gap:.5em;margin:1em 0}.tile{border:1px solid #d0d7de;border-radius:6px;"
+        "padding:.4em .6em}.tile span{display:block;font-size:.8em;color:#59636e}"
+        ".bars{display:block;width:100%;max-width:440px;height:auto;margin:.5em 0}"
         "@media print{#verdict{background:none}figure{break-inside:avoid}}")
 
 
@@ -617,10 +651,12 @@ def write_report(out, design, sim=None, comparison: dict | None = None,
         md += [f"![{name}](figures/{name}.png)", "", f"*{caption[name]}*", ""]
     write_text_atomic(out / "report.md", "\n".join(md))
     body = ["<h1>dobsyn design report</h1>", verdict_html(v, design.passed),
-            f"<p>Plant: {html.escape(design.plant.summary())}</p>",
-            html_table([["quantity", "value"]] + [list(r) for r in head])]
+            f"<p>Plant: {html.escape(design.plant.summary())}</p>", summary_card(head)]
     if comparison is not None:
-        body.append("<h2>Comparison</h2>" + html_table(table_cells(comparison["methods"])))
+        body.append("<h2>Comparison</h2><p>Sorted by worst-case IAE; the default design's row "
+                    "and bar are highlighted.</p><div>"
+                    + iae_bars(comparison["methods"])
+                    + html_table(table_cells(comparison["methods"])) + "</div>")
     if identification is not None:
         body.append("<h2>Identification</h2><p>" + html.escape(
             f"Structure {identification['structure']} ({identification['title']}): "
