@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from blark import parse_source_code
 
+from ccompile import compile_dob
 from conftest import PROCESS_NOMINAL
 from dobsyn.certificates import DC_TOL
 from dobsyn.cli import main
@@ -236,10 +237,8 @@ def _float32_dob(doc):
 @pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler (cc) on this machine")
 def test_single_precision_c_matches_a_float32_evaluation_of_the_sections(dobs, tmp_path):
     dob = dobs["single"]
-    (tmp_path / "dob.h").write_text(c_header(dob))
-    (tmp_path / "dob.c").write_text(c_source(dob))
     assert "double" not in c_source(dob) and "typedef float dob_real_t;" in c_header(dob)
-    (tmp_path / "main.c").write_text(r"""
+    exe = compile_dob(tmp_path, dob, r"""
 #include <stdio.h>
 #include "dob.h"
 static dob_state_t state;
@@ -253,10 +252,6 @@ int main(void) {
     return 0;
 }
 """)
-    exe = tmp_path / "dobtest"
-    subprocess.run(["cc", "-std=c99", "-O2", "-Wall", "-Wextra", "-pedantic", "-Werror",
-                    "-o", str(exe), str(tmp_path / "main.c"), str(tmp_path / "dob.c")],
-                   check=True, capture_output=True)
     rng = np.random.default_rng(11)
     y = np.float32(0.5 * np.cumsum(rng.standard_normal(N)) / np.sqrt(N)
                    + 0.02 * rng.standard_normal(N))

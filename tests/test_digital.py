@@ -12,12 +12,13 @@ import scipy.linalg
 import scipy.signal as sig
 
 import dobsyn
+from ccompile import compile_dob
 from conftest import process_members
 from dobsyn.cli import main
 from dobsyn.config import verification_members
 from dobsyn.digital import DiscreteDOB, certify_sampled, discretize
 from dobsyn.errors import InfeasibleError, InputError
-from dobsyn.export import c_header, c_source
+from dobsyn.export import c_source
 from dobsyn.loop import LoopFilters
 from dobsyn.scenario import Scenario, Signal
 from dobsyn.simulate import simulate_batch
@@ -195,10 +196,8 @@ def test_saturation_uses_the_applied_command_and_does_not_wind_up(process_design
 @pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler (cc) on this machine")
 def test_exported_c_matches_python_over_10000_samples(process_design, tmp_path):
     dob = DiscreteDOB.from_design(process_design, 0.01, u_min=-1.5, u_max=1.5, verify=False)
-    (tmp_path / "dob.h").write_text(c_header(dob))
-    (tmp_path / "dob.c").write_text(c_source(dob))
     assert "#include <math.h>" not in c_source(dob) and "malloc" not in c_source(dob)
-    (tmp_path / "main.c").write_text(r"""
+    exe = compile_dob(tmp_path, dob, r"""
 #include <stdio.h>
 #include "dob.h"
 static dob_state_t state;   /* static allocation: the struct is complete in dob.h */
@@ -209,10 +208,6 @@ int main(void) {
     return 0;
 }
 """)
-    exe = tmp_path / "dobtest"
-    subprocess.run(["cc", "-std=c99", "-O2", "-Wall", "-Wextra", "-pedantic", "-Werror",
-                    "-o", str(exe), str(tmp_path / "main.c"), str(tmp_path / "dob.c")],
-                   check=True, capture_output=True)
     rng = np.random.default_rng(7)
     n = 10_000
     y = 0.3 * np.cumsum(rng.standard_normal(n)) / np.sqrt(n) + 0.05 * rng.standard_normal(n)

@@ -1,0 +1,18 @@
+"""Compile exported DOB C code with a test driver, as a firmware build would (strict C99)."""
+
+import subprocess
+
+from dobsyn.export import c_header, c_source
+
+
+def compile_dob(tmp_path, dob, main_source: str):
+    """dob.h, dob.c and main.c in ``tmp_path``, built with ``cc -std=c99 -pedantic -Werror``;
+    returns the executable's path."""
+    (tmp_path / "dob.h").write_text(c_header(dob))
+    (tmp_path / "dob.c").write_text(c_source(dob))
+    (tmp_path / "main.c").write_text(main_source)
+    exe = tmp_path / "dobtest"
+    subprocess.run(["cc", "-std=c99", "-O2", "-Wall", "-Wextra", "-pedantic", "-Werror",
+                    "-o", str(exe), str(tmp_path / "main.c"), str(tmp_path / "dob.c")],
+                   check=True, capture_output=True)
+    return exe
