@@ -44,15 +44,29 @@ def _design(tmp_path, num, den, delay, name):
     return json.loads((out / "design.json").read_text()), cfg, out
 
 
+@pytest.fixture(scope="module")
+def designed(tmp_path_factory):
+    """:func:`_design` once per plant and scale for the whole module (the tests that design
+    the same plant at the same scale share it; what each adds, compare or export, goes to
+    its own files in the design's folder)."""
+    root, done = tmp_path_factory.mktemp("designs"), {}
+
+    def get(num, den, delay, name):
+        if name not in done:
+            done[name] = _design(root, num, den, delay, name)
+        return done[name]
+    return get
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name, scales", [("sopdt", SCALES[::4]), ("nmp_delay", SCALES[::4]),
                                           ("damped", SCALES[::4])])
-def test_a_change_of_time_unit_changes_nothing_but_the_unit(name, scales, tmp_path):
+def test_a_change_of_time_unit_changes_nothing_but_the_unit(name, scales, designed):
     num, den, delay = PLANTS[name]
     ref = None
     for a in scales:
         n, d, tau = scaled(num, den, delay, a)
-        doc, _, _ = _design(tmp_path, n, d, tau, f"a{a:g}")
+        doc, _, _ = designed(n, d, tau, f"{name}_a{a:g}")
         verify(doc, family(n, d, tau), rs_target=0.8, noise_bound=20.0, n=20_000)
         grid = doc["time_grid"]
         assert grid["met"] and grid["dt"] < tau and grid["t_final"] / grid["dt"] <= 2e6, grid
@@ -65,7 +79,7 @@ def test_a_change_of_time_unit_changes_nothing_but_the_unit(name, scales, tmp_pa
 
 
 @pytest.mark.slow
-def test_compare_and_report_at_the_extreme_units_and_a_reverse_acting_plant(tmp_path):
+def test_compare_and_report_at_the_extreme_units_and_a_reverse_acting_plant(designed):
     """Microseconds and hours: compare (every baseline tuned) and the report run, every
     method's worst IAE scales as a; -P in hours gives the figures of P in microseconds, the
     PID's and the FSP's gains of the other sign, internally stable (a reverse-acting plant
@@ -74,7 +88,8 @@ def test_compare_and_report_at_the_extreme_units_and_a_reverse_acting_plant(tmp_
     rows = {}
     for a, sign in ((1e-4, 1.0), (1e4, -1.0)):   # eight decades apart and reversed
         n, d, tau = scaled(num, den, delay, a)
-        _, cfg, out = _design(tmp_path, sign * np.asarray(n), d, tau, f"a{a:g}{sign:+g}")
+        _, cfg, out = designed(sign * np.asarray(n), d, tau,
+                               f"nmp_delay_a{a:g}" + ("_reversed" if sign < 0 else ""))
         report = ["--report"] if sign < 0 else []   # the report once: in hours, reversed
         assert main(["compare", str(cfg), "--out", str(out), "--samples", "3",
                      "--no-tradeoff", *report]) == 0
@@ -135,28 +150,28 @@ def test_a_run_that_cannot_fit_in_memory_is_refused_before_allocating():
         simulate_batch(LoopFilters((), (), None, 0.5), plants[0], plants, sc)
 
 
-def test_export_proposes_a_sample_time_in_the_plant_s_own_unit(tmp_path, capsys):
+def test_export_proposes_a_sample_time_in_the_plant_s_own_unit(designed, capsys):
     """Without --ts the largest 1-2-5 sample time that keeps the sampled certificates is
-    proposed; in microseconds it is the same proposal x 1e-4 and the same z-domain sections
+    proposed; in microseconds it is the proposal in hours x 1e-8 and the same z-domain sections
     (the filters are discretised in their own time unit: in seconds the sections of a
     1e4 rad/s filter at 10 us deviated 12 % from the exact discretisation)."""
     num, den, delay = PLANTS["nmp_delay"]
     docs = {}
-    for a in (1.0, 1e-4):
+    for a in (1e4, 1e-4):
         n, d, tau = scaled(num, den, delay, a)
-        _, _, out = _design(tmp_path, n, d, tau, f"x{a:g}")
+        _, _, out = designed(n, d, tau, f"nmp_delay_a{a:g}")
         capsys.readouterr()
         assert main(["export", str(out), "--out", str(out / "fw")]) == 0
         said = capsys.readouterr().out
         assert "proposed: the largest of the 1-2-5 series" in said
         docs[a] = json.loads((out / "fw" / "dob.json").read_text())
     ts = {a: doc["ts"] for a, doc in docs.items()}
-    assert ts[1e-4] == pytest.approx(1e-4 * ts[1.0])
+    assert ts[1e-4] == pytest.approx(1e-8 * ts[1e4])
     for path in ("q_path", "q_over_pn"):
         # the same z-domain filter, to the designs' own agreement (1e-5: solver tolerances)
-        np.testing.assert_allclose(docs[1e-4][path]["sos"], docs[1.0][path]["sos"], rtol=1e-4,
+        np.testing.assert_allclose(docs[1e-4][path]["sos"], docs[1e4][path]["sos"], rtol=1e-4,
                                    atol=1e-6)
-    assert docs[1e-4]["q_path"]["delay_samples"] == docs[1.0]["q_path"]["delay_samples"]
+    assert docs[1e-4]["q_path"]["delay_samples"] == docs[1e4]["q_path"]["delay_samples"]
 
 
 @pytest.mark.parametrize("h", [1e-6, 3.0, 3600.0])
