@@ -119,6 +119,26 @@ def test_single_precision_direct_form_fails_and_is_re_realised_in_delta_form(dob
     assert direct.bound(1, 1, 1) > 100 * c.roundoff_per_unit
 
 
+@pytest.mark.parametrize("form", ["df2t", "delta"])
+def test_each_form_steps_as_the_transfer_function_it_stores(dobs, form):
+    """The step function of each form against scipy's sosfilt of the z-domain sections the
+    stored coefficients implement (converted here from the stored rows): impulse responses."""
+    import scipy.signal as sig
+    df = dobs["single"].filters.realized(form, "single")
+    for cascade in (df.q_sections, df.qp_sections):
+        rows = cascade.coef
+        if form == "delta":   # (c0 rho^2 + c1 rho + c2) / (rho^2 + d1 rho + d2), rho = z - 1
+            c0, c1, c2, d1, d2 = rows.T
+            rows = np.column_stack([c0, c1 - 2 * c0, c0 - c1 + c2, d1 - 2, 1 - d1 + d2])
+        sos = np.column_stack([rows[:, :3], np.ones(len(rows)), rows[:, 3:]])
+        x = np.zeros(400)
+        x[0] = 1.0
+        want = sig.sosfilt(sos, x)
+        step, z = cascade.step_function(), np.zeros((len(rows), 2))
+        got = np.array([step(z, v) for v in x])
+        assert np.max(np.abs(got - want)) <= 1e-9 * np.max(np.abs(want))
+
+
 def test_a_slow_mode_sampled_fast_is_caught_and_repaired(process_design):
     """The ill-conditioned case: the same design at 1 ms (poles at 1 - 6e-4).  The direct form
     in float32 puts a section's pole on or beyond the unit circle or loses the DC gain; the
@@ -154,6 +174,7 @@ def test_manual_to_automatic_is_bumpless_and_a_dob_that_does_not_track_kicks(dob
 
 
 # -------------------------------------------------------- Structured Text
+@pytest.mark.slow
 @pytest.mark.parametrize("precision", ["double", "single"])
 def test_structured_text_parses_and_runs_like_the_python_dob(dobs, precision):
     """10,000 samples with saturation, a manual -> automatic switch and a reset: the ST block

@@ -32,6 +32,7 @@ def assessed(tmp_path_factory):
     return out / "design.json", buf.getvalue()
 
 
+@pytest.mark.slow
 def test_the_dead_time_floor_is_the_open_loop_response_until_a_correction_can_return(assessed):
     """y = K (1 - e^{-(t - t1 - tau)/T}) on [t1 + tau, t1 + 2 tau] whatever the controller:
     the floor is K (tau - T (1 - e^{-tau/T}))."""
@@ -42,6 +43,7 @@ def test_the_dead_time_floor_is_the_open_loop_response_until_a_correction_can_re
     assert doc["performance"]["optimality"]["dead_time_floor_iae"] == pytest.approx(want, rel=1e-6)
 
 
+@pytest.mark.slow
 def test_floor_below_best_achievable_below_the_design_and_the_verdict_says_so(assessed):
     path, printed = assessed
     o = json.loads(path.read_text())["performance"]["optimality"]

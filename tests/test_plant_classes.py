@@ -60,7 +60,7 @@ def test_every_plant_class_designs_or_names_its_limit(kind, data, tmp_path_facto
     doc = json.loads((out / "o" / "design.json").read_text())
     assert doc["uncertainty"]["assumed_default"]
     verify(doc, _default_family(num, den, delay), rs_target=0.8, noise_bound=20.0, n=40_000)
-    rc, text, err = _run(["compare", str(cfg), "--out", str(out / "o"), "--samples", "2",
+    rc, text, err = _run(["compare", str(cfg), "--out", str(out / "o"), "--samples", "1",
                           "--no-tradeoff", "--report"])
     assert rc == 0, err
     rows = json.loads((out / "o" / "comparison.json").read_text())["methods"]

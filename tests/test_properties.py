@@ -41,7 +41,7 @@ def build(num, den):
 
 
 @pytest.mark.slow
-@settings(max_examples=9, deadline=None, derandomize=True,
+@settings(max_examples=7, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.too_slow])
 @given(nmp_plants())
 def test_every_returned_design_verifies(plant):

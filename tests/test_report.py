@@ -8,6 +8,7 @@ import shutil
 import struct
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from dobsyn.cli import main
@@ -283,3 +284,28 @@ def test_the_browser_check_flags_a_page_that_overflows(tmp_path):
                    '<div style="width:2000px">wide</div><img src="missing.png"></body></html>')
     r = rendered(bad, tmp_path)["390"]
     assert r["sw"] > r["cw"] and r["imgs"] == [False]
+
+
+def test_limit_reasons_name_the_members_and_frequency_the_test_computes(process_best):
+    """The RS sentence of the verdict: how many members are within 5 % of the target, which
+    member is worst and where, recomputed here from the stored Q and the members'
+    coefficients by numpy's polyval (exact delays)."""
+    d = process_best
+    reason = next(r for r in d.limit_reasons() if "RS target on" in r)
+    near, total, peak, member, freq = re.search(
+        r"on (\d+) of (\d+) members: \|Delta_p Q'\| reaches ([\d.]+) of [\d.]+ \(member (\d+), "
+        r"at ([\d.]+) rad/s\)", reason).groups()
+    w = np.geomspace(1e-3, 1e3, 20_000)
+    pn = d.plant
+    q = np.polyval(d.q.num[0][0], 1j * w) / np.polyval(d.q.den[0][0], 1j * w)
+    qp = q * np.exp(-1j * w * pn.delay)
+    def resp(p):
+        return np.polyval(p.num, 1j * w) / np.polyval(p.den, 1j * w) * np.exp(-1j * w * p.delay)
+    peaks = np.array([np.max(np.abs((resp(m) / resp(pn) - 1) * qp)) for m in d.members])
+    assert int(total) == len(d.members)
+    assert int(near) == int(np.sum(peaks >= 0.95 * d.spec.design.rs_target))
+    assert int(member) == int(np.argmax(peaks))
+    assert float(peak) == pytest.approx(peaks.max(), rel=5e-3)
+    k = int(member)
+    at = w[np.argmax(np.abs((resp(d.members[k]) / resp(pn) - 1) * qp))]
+    assert float(freq) == pytest.approx(at, rel=0.02)
