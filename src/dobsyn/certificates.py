@@ -6,9 +6,12 @@ Each number is a computation:
   denominators (the polynomials that get implemented), degrees;
 * ``robust_stability_margin = ||W_T Q||_inf`` (rational, so exact: SLICOT AB13DD
   through ``control.linfnorm``), docs/method.md R3;
-* ``family_worst_rs = max_p max_w |Delta_p Q'|`` on a dense grid with local refinement;
+* ``family_worst_rs = max_p max_w |Q'| (|Delta_p| + r_p)`` on a dense grid with local
+  refinement, ``r_p`` a measured member's between-point bound (0 for a model;
+  :mod:`dobsyn.measured`);
 * exact-delay Nyquist: the winding number of ``M(jw) = 1 + Q' Delta_p`` around 0 for
-  every member, on a grid refined until consecutive phase steps are below pi/4;
+  every member, on a grid refined until consecutive phase steps are below pi/4 (for a
+  measured member ``min |M|`` less ``|Q'| r_p``: every response within the bound);
 * ``noise_gain = ||Q Pn^{-1}||_inf`` (AB13DD), docs/method.md R4;
 * ``disturbance_bandwidth``: first w where ``|1 - Q'(jw)| = 1/sqrt 2``;
 * ``recovery_bandwidth``: first w where ``max_p |Delta_p (1 - Q')/M| = 0.1``.
@@ -32,6 +35,7 @@ from .lti import (
     refined_max,
     winding_number,
 )
+from .measured import MeasuredPlant
 from .options import BANDWIDTH_LEVEL, LIMIT_TOL
 from .plant import DelayPlant
 
@@ -138,14 +142,21 @@ def certify(qf: QFilter, family: PlantFamily, w_t: control.TransferFunction | No
     noise = hinf_norm(qf.q_over_pn_factors) if (qp_stable and qp_proper) else float("inf")
 
     deltas_of = [lambda x, m=m: m.freqresp(x) / plant.freqresp(x) - 1.0 for m in members]
+    # a measured member's between-point bound r: |Delta_true - Delta| <= r (dobsyn.measured)
+    radius_of = [lambda x, m=m: m.response_radius(x) / np.abs(plant.freqresp(x))
+                 for m in members]
     worst = 0.0
-    for d in deltas_of:
-        worst = max(worst, refined_max(lambda x, d=d: np.abs(qf.q_prime(x) * d(x)), w)[0])
+    for d, r in zip(deltas_of, radius_of, strict=True):
+        worst = max(worst, refined_max(lambda x, d=d, r=r: np.abs(qf.q_prime(x))
+                                       * (np.abs(d(x)) + r(x)), w)[0])
 
     unstable, min_m = [], np.inf
     if q_stable and qp_stable and qp_proper:
-        for i, d in enumerate(deltas_of):
+        for i, (d, r) in enumerate(zip(deltas_of, radius_of, strict=True)):
             n_wind, mm = winding_number(lambda x, d=d: loop_m(qf, d(x), x)[0], band)
+            if isinstance(members[i], MeasuredPlant):   # every M within |Q'| r of the curve
+                mm = min(mm, -refined_max(lambda x, d=d, r=r: np.abs(qf.q_prime(x)) * r(x)
+                                          - np.abs(loop_m(qf, d(x), x)[0]), w)[0])
             min_m = min(min_m, mm)
             if n_wind != 0 or mm <= CRITICAL_DISTANCE:
                 unstable.append(i)

@@ -22,7 +22,7 @@ from .config import load_config
 from .design import design, load_design
 from .designfile import load_design_document, spec_fingerprint
 from .errors import DobsynError, InfeasibleError, InputError
-from .examples import data_names, data_path, example_names, example_path
+from .examples import data_group, data_names, data_path, example_names, example_path
 from .files import jsonable, write_json_atomic, write_npz_atomic, write_text_atomic
 from .loop import LoopFilters
 from .simulate import run_simulation
@@ -299,7 +299,7 @@ def _cmd_batch(args) -> int:
 def _cmd_identify(args) -> int:
     """Step tests -> identified.toml (+ identification.json, a figure per record); with
     --design the design of that configuration follows."""
-    from .identification import identify, read_csv
+    from .identification import identify, is_frequency_file, read_csv
     from .report import identification_figures
 
     columns = tuple(c.strip() for c in args.columns.split(","))
@@ -309,16 +309,20 @@ def _cmd_identify(args) -> int:
     files = list(args.files)
     if args.example is not None:
         try:
-            files.insert(0, str(data_path(args.example)))
+            files[:0] = [str(p) for p in data_group(args.example)]
         except KeyError:
-            raise InputError("--example", f"unknown step test '{args.example}' (available: "
+            raise InputError("--example", f"unknown data set '{args.example}' (available: "
                              f"{', '.join(data_names())})") from None
     if not files:
-        raise InputError("FILE", "give step-test CSV files or --example NAME")
-    records = [read_csv(f, columns, args.hold) for f in files]
-    validation = [read_csv(f, columns, args.hold) for f in args.validation or ()]
-    ident = identify(records, structure=args.structure, drift=args.drift,
-                     validation=validation, bootstrap=args.bootstrap, seed=args.seed)
+        raise InputError("FILE", "give step-test or frequency-response CSV files or "
+                         "--example NAME")
+    if is_frequency_file(files[0]):
+        ident = _identify_frequency(files, args)
+    else:
+        records = [read_csv(f, columns, args.hold) for f in files]
+        validation = [read_csv(f, columns, args.hold) for f in args.validation or ()]
+        ident = identify(records, structure=args.structure, drift=args.drift,
+                         validation=validation, bootstrap=args.bootstrap, seed=args.seed)
     print(ident.summary())
     out = Path(args.out)
     for path in identification_figures(out, ident):
@@ -332,6 +336,27 @@ def _cmd_identify(args) -> int:
         if args.report:
             _report(out, d, None, None)
     return 0
+
+
+def _identify_frequency(files, args):
+    """Frequency-response files -> the nominal and one measured member each."""
+    from .identification import identify_frd, is_frequency_file, read_frd
+    kinds = [is_frequency_file(f) for f in files]
+    if not all(kinds):
+        raise InputError(files[kinds.index(False)], "is a step test among frequency responses "
+                         "(identify them apart)")
+    order = args.order if args.order == "auto" else _order(args.order)
+    return identify_frd([read_frd(f) for f in files], order=order, between=args.between)
+
+
+def _order(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if not 1 <= n <= 20:
+        raise InputError("--order", f"must be auto or an integer 1..20, got {text!r}")
+    return n
 
 
 def _cmd_examples(args) -> int:
@@ -429,12 +454,21 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--export", type=float, metavar="TS", help="also export every design at "
                    "sample time TS (DIR/<name>/dob.json, dob.h, dob.c)")
     b.set_defaults(func=_cmd_batch)
-    i = sub.add_parser("identify", help="fit a process model with dead time to step tests; "
-                       "writes DIR/identified.toml (a configuration), identification.json and "
-                       "a figure per record")
+    i = sub.add_parser("identify", help="fit a process model with dead time to step tests, or "
+                       "a nominal model and measured members to frequency responses; writes "
+                       "DIR/identified.toml (a configuration), identification.json and a figure "
+                       "per record")
     i.add_argument("files", nargs="*", metavar="FILE", help="CSV files, a header row naming "
-                   "the columns; several files are several tests of one process")
-    i.add_argument("--example", help="use a shipped step test (see 'dobsyn examples')")
+                   "the columns (t,u,y: a step test; w or f with re,im or mag/mag_db,phase_deg "
+                   "and an optional coh: a frequency response); several files are several "
+                   "tests of one process")
+    i.add_argument("--example", help="use a shipped data set (see 'dobsyn examples'; a name "
+                   "stands for all its files NAME_*.csv)")
+    i.add_argument("--order", default="auto", help="frequency responses: order of the fitted "
+                   "models (default auto: by BIC)")
+    i.add_argument("--between", choices=("model", "linear"), default="model",
+                   help="frequency responses: a member's response between measured points "
+                   "(default model: its own fitted model through the points, with a bound)")
     i.add_argument("--out", default="out", help="output folder (default: out)")
     i.add_argument("--columns", default="t,u,y", help="time, input and output column names "
                    "(default: t,u,y)")

@@ -12,13 +12,14 @@ import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import control
 import numpy as np
 
 from .errors import InputError
 from .family import RELATIVE_NOMINAL, RESERVED, PlantFamily, PlantModel, relative_intervals
+from .measured import BETWEEN, MeasuredPlant
 from .options import DesignSpec
 from .plant import DelayPlant
 from .scenario import (
@@ -32,6 +33,10 @@ from .scenario import (
     response_time,
     settled_horizon,
 )
+
+if TYPE_CHECKING:
+    from .identification.frd import FrdIdentification
+    from .identification.frequency import Measurement
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -87,7 +92,11 @@ class Spec:
             parts.append(f"{len(self.uncertain)} parameter interval(s)")
         if self.relative:
             parts.append(", ".join(f"+-{100 * v:g} % {k}" for k, v in self.relative.items()))
-        if self.members:
+        measured = [m for m in self.members if isinstance(m, MeasuredPlant)]
+        if measured:
+            parts.append(f"{len(measured)} measured member(s) (frequency responses; between "
+                         f"the points: {measured[0].between})")
+        elif self.members:
             parts.append(f"{len(self.members)} explicit member(s)")
         if self.weight is not None:
             parts.append("given W_T")
@@ -134,24 +143,93 @@ class Spec:
             Invalid plant, member or option (the field is named).
         """
         pn = DelayPlant.from_tf(plant, delay)
-        model = PlantModel(num=tuple(float(x) for x in pn.num),
-                           den=tuple(float(x) for x in pn.den), delay=float(pn.delay))
         explicit = tuple(_member_from_tf(m, f"members[{i}]") for i, m in enumerate(members or ()))
-        unknown = sorted(set(options) - {f.name for f in dataclasses.fields(DesignSpec)})
-        if unknown:
-            raise InputError(f"design.{unknown[0]}", "unknown option")
-        d = dataclasses.replace(design or DesignSpec(), **options)
-        rel = dict(relative or {})
-        for k, v in rel.items():
-            if k not in ("gain", "delay"):
-                raise InputError(f"relative.{k}", "unknown key (allowed: delay, gain)")
-            _number(v, f"relative.{k}", lo=0.0, hi=0.99)
-        assumed = not (rel or explicit or weight is not None)
-        spec = _checked(cls(model=model, nominal={}, weight=weight, design=d,
-                            simulation=simulation or Scenario(),
-                            relative=dict(DEFAULT_RELATIVE) if assumed else rel,
-                            members=explicit, assumed_uncertainty=assumed))
-        return spec if simulation is not None else _time_defaults(spec, set())
+        return _api_spec(cls, pn.num, pn.den, pn.delay, explicit, relative, weight, design,
+                         simulation, options)
+
+    @classmethod
+    def from_frd(cls, data: Sequence, *, order: int | str = "auto", between: str = "model",
+                 weight=None, design: DesignSpec | None = None,
+                 simulation: Scenario | None = None, **options) -> Spec:
+        """A problem from measured frequency responses: one measured member each, the
+        nominal model fitted to all of them (:func:`dobsyn.identification.identify_frd`).
+
+        Parameters
+        ----------
+        data : sequence
+            python-control ``FrequencyResponseData`` objects (SISO), ``(w, h)`` pairs
+            (rad per time unit, complex response) or
+            :class:`~dobsyn.identification.Measurement` objects: measurements of one plant.
+        order : int or "auto", optional
+            Order of the fitted models.
+        between : {"model", "linear"}, optional
+            The members' response between measured points (:mod:`dobsyn.measured`).
+        weight, design, simulation, **options
+            As :meth:`from_tf`.
+
+        Returns
+        -------
+        Spec
+            With the measured members as the family.
+
+        Raises
+        ------
+        InputError
+            Bad data (named), measurements that cannot be of one plant, or a bad option.
+
+        Examples
+        --------
+        >>> import control, numpy as np
+        >>> w = np.logspace(-1, 1.5, 40)
+        >>> frds = [control.frd(k * np.exp(-0.1j * w) / (1j * w + 1), w) for k in (1.0, 1.2)]
+        >>> spec = Spec.from_frd(frds)
+        >>> len(spec.members), round(spec.family().nominal.delay, 3)
+        (2, 0.1)
+        """
+        from .identification.frd import identify_frd
+        from .identification.frequency import Measurement, measurement
+        if between not in BETWEEN:
+            raise InputError("between", f"must be one of {', '.join(BETWEEN)}, got {between!r}")
+        ms = []
+        for i, d in enumerate(data):
+            name = f"measurement {i + 1}"
+            if isinstance(d, Measurement):
+                ms.append(d)
+            elif isinstance(d, control.FrequencyResponseData):
+                if d.ninputs != 1 or d.noutputs != 1:
+                    raise InputError(name, "only SISO frequency responses are supported")
+                ms.append(measurement(d.omega, d.frdata[0, 0], name=name))
+            elif isinstance(d, tuple) and len(d) == 2:
+                ms.append(measurement(d[0], d[1], name=name))
+            else:
+                raise InputError(name, "must be a FrequencyResponseData, a (w, h) pair or a "
+                                 "Measurement")
+        ident = identify_frd(ms, order=order, between=between)
+        n = ident.nominal
+        return _api_spec(cls, n.num, n.den, n.delay, ident.members, None, weight, design,
+                         simulation, options)
+
+
+def _api_spec(cls, num, den, delay, explicit, relative, weight, design, simulation,
+              options) -> Spec:
+    """The Spec of :meth:`Spec.from_tf` and :meth:`Spec.from_frd`, options checked."""
+    model = PlantModel(num=tuple(float(x) for x in num), den=tuple(float(x) for x in den),
+                       delay=float(delay))
+    unknown = sorted(set(options) - {f.name for f in dataclasses.fields(DesignSpec)})
+    if unknown:
+        raise InputError(f"design.{unknown[0]}", "unknown option")
+    d = dataclasses.replace(design or DesignSpec(), **options)
+    rel = dict(relative or {})
+    for k, v in rel.items():
+        if k not in ("gain", "delay"):
+            raise InputError(f"relative.{k}", "unknown key (allowed: delay, gain)")
+        _number(v, f"relative.{k}", lo=0.0, hi=0.99)
+    assumed = not (rel or explicit or weight is not None)
+    spec = _checked(cls(model=model, nominal={}, weight=weight, design=d,
+                        simulation=simulation or Scenario(),
+                        relative=dict(DEFAULT_RELATIVE) if assumed else rel,
+                        members=tuple(explicit), assumed_uncertainty=assumed))
+    return spec if simulation is not None else _time_defaults(spec, set())
 
 
 # ---------------------------------------------------------------- primitives
@@ -229,11 +307,16 @@ def _list(v: Any, fld: str) -> list:
 
 
 # ---------------------------------------------------------------- sections
-def _plant(t: Mapping[str, Any]) -> tuple[PlantModel, dict, dict, tuple[DelayPlant, ...]]:
-    _keys(t, "plant", {"model", "num", "den", "delay", "nominal", "uncertain", "members"})
+def _plant(t: Mapping[str, Any], frd: FrdIdentification | None = None
+           ) -> tuple[PlantModel, dict, dict, tuple[DelayPlant, ...]]:
+    _keys(t, "plant", {"model", "num", "den", "delay", "nominal", "uncertain", "members", "frd"})
     if "model" in t and ("num" in t or "den" in t):
         raise InputError("plant", "give either model or num/den, not both")
-    if "model" in t:
+    if frd is not None and not ({"model", "num", "den"} & set(t)):
+        n = frd.nominal   # the nominal fitted to the measurements
+        model = PlantModel(num=tuple(float(x) for x in n.num),
+                           den=tuple(float(x) for x in n.den), delay=float(n.delay))
+    elif "model" in t:
         if not isinstance(t["model"], str):
             raise InputError("plant.model", "must be a string expression")
         model = PlantModel(model=t["model"], delay=_delay(t))
@@ -275,7 +358,98 @@ def _plant(t: Mapping[str, Any]) -> tuple[PlantModel, dict, dict, tuple[DelayPla
     if members and uncertain:
         raise InputError("plant.members", "give either [plant.uncertain] intervals or "
                          "[[plant.members]], not both")
+    if frd is not None:
+        if members or uncertain or nominal:
+            raise InputError("plant.frd", "measured members come alone: no [plant.uncertain], "
+                             "[plant.nominal] parameters or [[plant.members]] beside them")
+        members = frd.members
     return model, nominal, uncertain, members
+
+
+#: Keys of a ``[[plant.frd]]`` table.
+FRD_KEYS = {"file", "w", "f", "re", "im", "mag", "mag_db", "phase_deg", "coh", "name", "num",
+            "den", "delay"}
+
+
+def _frd(t: Mapping[str, Any], between: str, base: Path | None,
+         stored: Sequence[Measurement] | None) -> FrdIdentification:
+    """``[[plant.frd]]``: measured members, each a ``file`` (relative to the configuration;
+    the copy kept in a design.json when ``stored``) or inline ``w`` (or ``f``) with ``re`` and
+    ``im`` (or ``mag``/``mag_db`` and ``phase_deg``), optional ``coh``, and optionally its own
+    fitted model ``num``, ``den``, ``delay`` (else fitted here); the nominal is the
+    ``[plant]`` model when one is given, else fitted to all measurements."""
+    # imported here: the identification package also holds the step-test fitter, whose
+    # compiled kernels a configuration without measurements must not load
+    from .identification.frd import identify_frd
+    from .identification.frequency import read_frd
+    v = t["frd"]
+    if not isinstance(v, list) or not v:
+        raise InputError("plant.frd", "must be a non-empty array of tables ([[plant.frd]] "
+                         "with file, or w, re, im)")
+    measurements, models = [], []
+    for i, m in enumerate(v):
+        fld = f"plant.frd[{i}]"
+        m = _table(m, fld)
+        _keys(m, fld, FRD_KEYS)
+        if "file" in m:
+            if not isinstance(m["file"], str) or not m["file"]:
+                raise InputError(f"{fld}.file", "must be a file name")
+            if stored is not None and i < len(stored):
+                measurements.append(stored[i])
+            else:
+                measurements.append(read_frd((base or Path(".")) / m["file"]))
+        else:
+            measurements.append(_inline_frd(m, fld))
+        if "num" in m or "den" in m:
+            if "num" not in m or "den" not in m:
+                raise InputError(fld, "its own model needs both num and den")
+            models.append(tuple(
+                [_number(c, f"{fld}.{k}[{j}]") for j, c in enumerate(_list(m[k], f"{fld}.{k}"))]
+                for k in ("num", "den")) + (_number(m.get("delay", 0.0), f"{fld}.delay", lo=0.0),))
+        else:
+            models.append(None)
+    nominal = None
+    if "num" in t and "den" in t and not any(isinstance(c, str) for c in t["num"] + t["den"]):
+        nominal = ([_number(c, "plant.num") for c in t["num"]],
+                   [_number(c, "plant.den") for c in t["den"]],
+                   _number(t.get("delay", 0.0), "plant.delay", lo=0.0))
+    return identify_frd(measurements, between=between, models=models, nominal=nominal)
+
+
+def _inline_frd(m: Mapping[str, Any], fld: str) -> Measurement:
+    from .identification.frequency import measurement
+    def numbers(key):
+        return np.array([_number(c, f"{fld}.{key}[{j}]")
+                         for j, c in enumerate(_list(m[key], f"{fld}.{key}"))])
+    if "w" in m:
+        w = numbers("w")
+    elif "f" in m:
+        w = 2 * np.pi * numbers("f")
+    else:
+        raise InputError(fld, "needs file, or w (rad/s) or f (Hz)")
+    if "re" in m and "im" in m:
+        re, im = numbers("re"), numbers("im")
+        if re.size != im.size:
+            raise InputError(f"{fld}.im", f"has {im.size} values, re has {re.size}")
+        h = re + 1j * im
+    elif ("mag" in m or "mag_db" in m) and "phase_deg" in m:
+        mag = numbers("mag") if "mag" in m else 10.0 ** (numbers("mag_db") / 20.0)
+        ph = numbers("phase_deg")
+        if mag.size != ph.size:
+            raise InputError(f"{fld}.phase_deg", f"has {ph.size} values, the magnitude "
+                             f"{mag.size}")
+        h = mag * np.exp(1j * np.deg2rad(ph))
+    else:
+        raise InputError(fld, "needs re and im, or mag (or mag_db) and phase_deg")
+    coh = numbers("coh") if "coh" in m else None
+    name = m.get("name", fld)
+    if not isinstance(name, str):
+        raise InputError(f"{fld}.name", "must be a string")
+    try:
+        return measurement(w, h, name=name, coherence=coh)
+    except InputError as e:
+        raise InputError(fld, f"{e.field}: {e.problem}" if e.field != name else e.problem
+                         ) from None
 
 
 def _members(v: Any) -> tuple[DelayPlant, ...]:
@@ -447,13 +621,18 @@ def parse_simulation(t: Mapping[str, Any]) -> Scenario:
         seed=_integer(t.get("seed", d.seed), "simulation.seed", 0, 2 ** 63 - 1), tolerance=tol)
 
 
-def parse_config(doc: Mapping[str, Any]) -> Spec:
+def parse_config(doc: Mapping[str, Any], base: Path | None = None,
+                 stored: Sequence[Measurement] | None = None) -> Spec:
     """Validate a parsed TOML document into a :class:`Spec` (builds the nominal plant).
 
     Parameters
     ----------
     doc : mapping
         A parsed TOML document.
+    base : pathlib.Path, optional
+        The folder ``[[plant.frd]]`` file names are relative to (default: the working one).
+    stored : sequence of Measurement, optional
+        The measurements a design.json keeps, read instead of the files.
 
     Returns
     -------
@@ -463,9 +642,16 @@ def parse_config(doc: Mapping[str, Any]) -> Spec:
     _keys(doc, "", _SECTIONS)
     if "plant" not in doc:
         raise InputError("plant", "missing [plant] section")
-    model, nominal, uncertain, members = _plant(_table(doc["plant"], "plant"))
     unc = _table(doc.get("uncertainty", {}), "uncertainty")
-    _keys(unc, "uncertainty", {"weight", "samples", "seed", "order", "gain", "delay", "strict"})
+    _keys(unc, "uncertainty", {"weight", "samples", "seed", "order", "gain", "delay", "strict",
+                               "between"})
+    between = unc.get("between", "model")
+    if between not in BETWEEN:
+        raise InputError("uncertainty.between", f"must be one of {', '.join(BETWEEN)}, got "
+                         f"{between!r}")
+    plant_t = _table(doc["plant"], "plant")
+    frd = _frd(plant_t, between, base, stored) if "frd" in plant_t else None
+    model, nominal, uncertain, members = _plant(plant_t, frd)
     weight = _tf(unc["weight"], "uncertainty.weight") if "weight" in unc else None
     relative = {k: _number(unc[k], f"uncertainty.{k}", lo=0.0, hi=0.99)
                 for k in ("gain", "delay") if k in unc}
@@ -473,8 +659,8 @@ def parse_config(doc: Mapping[str, Any]) -> Spec:
     if not isinstance(strict, bool):
         raise InputError("uncertainty.strict", f"must be true or false, got {strict!r}")
     if members and relative:
-        raise InputError("plant.members", "give either [[plant.members]] or relative "
-                         "[uncertainty] gain/delay, not both")
+        raise InputError("plant.frd" if frd else "plant.members", "give either explicit or "
+                         "measured members or relative [uncertainty] gain/delay, not both")
     pre = _table(doc.get("prefilter", {}), "prefilter")
     _keys(pre, "prefilter", {"lambda"})
     sim = _table(doc.get("simulation", {}), "simulation")
@@ -585,16 +771,18 @@ def load_config(path: str | Path) -> Spec:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise InputError("config", f"invalid TOML in {p}: {e}") from None
-    return dataclasses.replace(parse_config(doc), source=text)
+    return dataclasses.replace(parse_config(doc, base=p.parent), source=text)
 
 
-def loads_config(text: str) -> Spec:
+def loads_config(text: str, stored: Sequence[Measurement] | None = None) -> Spec:
     """Validate TOML text (for example the copy kept in a design.json).
 
     Parameters
     ----------
     text : str
         TOML text.
+    stored : sequence of Measurement, optional
+        The ``[[plant.frd]]`` measurements a design.json keeps (read instead of files).
 
     Returns
     -------
@@ -605,7 +793,7 @@ def loads_config(text: str) -> Spec:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise InputError("config", f"invalid TOML: {e}") from None
-    return dataclasses.replace(parse_config(doc), source=text)
+    return dataclasses.replace(parse_config(doc, stored=stored), source=text)
 
 
 def verification_members(spec: Spec, fitted: list[DelayPlant] | None = None) -> list[DelayPlant]:

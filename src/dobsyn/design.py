@@ -25,9 +25,10 @@ from .certificates import Certificates, certify
 from .config import MAX_STEPS, Spec, verification_members
 from .designfile import load_design_document, spec_fingerprint
 from .errors import InfeasibleError, InputError
-from .family import PlantFamily, deltas, envelope
+from .family import PlantFamily, deltas, envelope, radii
 from .loop import LoopFilters, QFilter
 from .lti import characteristic_band, frequency_grid
+from .measured import measured_document
 from .options import LIMIT_TOL, MS_TOL, OPTIMISER_MARGIN
 from .plant import DelayPlant
 from .prefilter import Prefilter, imc_prefilter
@@ -318,7 +319,8 @@ class Design:
                            f"{c.robust_stability_margin:.3g} of {d.rs_target:g} (W_T fitted over "
                            "the members' |Delta_p|)")
             elif lim == "rs_target":
-                rs = np.abs(deltas(self.plant, self.members, w) * qp)
+                rs = (np.abs(deltas(self.plant, self.members, w))
+                      + radii(self.plant, self.members, w)) * np.abs(qp)
                 peaks = np.max(rs, axis=1)
                 k = int(np.argmax(peaks))
                 near = int(np.sum(peaks >= ACTIVE * d.rs_target))
@@ -431,7 +433,8 @@ class Design:
                             "intervals": {k: list(v) for k, v in
                                           self.spec.family().intervals.items()},
                             "members": [{"num": _coef(m.num), "den": _coef(m.den),
-                                         "delay": m.delay} for m in self.spec.members]},
+                                         "delay": m.delay} for m in self.spec.members],
+                            "measured": measured_document(self.spec.members)},
             "q": _tfd(self.q),
             "q_over_pn": _tfd(self.q_over_pn),
             "q_factors": {"allpass": _tfd(p.allpass), "rolloff": _tfd(self.synthesis.rolloff),

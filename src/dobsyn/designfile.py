@@ -23,6 +23,8 @@ import numpy as np
 from . import __version__
 from .config import Spec, loads_config
 from .errors import InputError
+from .identification.frequency import Measurement, measurement
+from .measured import MeasuredPlant
 
 __all__ = ["spec_fingerprint", "load_design_document", "validate_document", "MAX_COEFFICIENTS",
            "TRANSFER_FUNCTIONS", "AGREEMENT"]
@@ -48,14 +50,17 @@ def spec_fingerprint(spec: Spec) -> str:
     -------
     str
         16 hexadecimal digits of the SHA-256 of the model, nominal values, intervals,
-        relative ranges and explicit members.
+        relative ranges, explicit members and measured data.
     """
     m = spec.model
     key = json.dumps({"model": m.model, "num": list(m.num), "den": list(m.den),
                       "delay": m.delay, "nominal": dict(spec.nominal),
                       "uncertain": {k: list(v) for k, v in spec.uncertain.items()},
                       "relative": dict(spec.relative),
-                      "members": [[list(p.num), list(p.den), p.delay] for p in spec.members]},
+                      "members": [[list(p.num), list(p.den), p.delay] for p in spec.members],
+                      "measured": [[m.w_data.tolist(), m.h_data.real.tolist(),
+                                    m.h_data.imag.tolist(), m.between] for m in spec.members
+                                   if isinstance(m, MeasuredPlant)]},
                      sort_keys=True, default=str)
     return hashlib.sha256(key.encode()).hexdigest()[:16]
 
@@ -155,6 +160,42 @@ def validate_document(doc) -> dict:
     return doc
 
 
+def _stored_measurements(doc: dict) -> list[Measurement] | None:
+    """The measurements design.json keeps (``uncertainty.measured.members``), checked."""
+    measured = (doc.get("uncertainty") or {}).get("measured") if isinstance(
+        doc.get("uncertainty"), dict) else None
+    if measured is None:
+        return None
+    members = measured.get("members") if isinstance(measured, dict) else None
+    if not isinstance(members, list):
+        raise InputError("design.json uncertainty.measured.members", "must be a list")
+    out = []
+    for i, m in enumerate(members):
+        fld = f"design.json uncertainty.measured.members[{i}]"
+        if not isinstance(m, dict):
+            raise InputError(fld, "must be an object with w, re, im")
+        cols = {}
+        for k in ("w", "re", "im"):
+            v = m.get(k)
+            if not isinstance(v, list) or not all(
+                    isinstance(c, Real) and not isinstance(c, bool) for c in v):
+                raise InputError(f"{fld}.{k}", "must be a list of numbers")
+            cols[k] = np.asarray(v, dtype=float)
+        if cols["re"].size != cols["im"].size:
+            raise InputError(f"{fld}.im", "must have as many values as re")
+        name = m.get("name") if isinstance(m.get("name"), str) else fld
+        coh = m.get("coh")
+        if coh is not None and not (isinstance(coh, list) and all(
+                isinstance(c, Real) and not isinstance(c, bool) for c in coh)):
+            raise InputError(f"{fld}.coh", "must be a list of numbers or null")
+        try:
+            out.append(measurement(cols["w"], cols["re"] + 1j * cols["im"], name=name,
+                                   coherence=coh))
+        except InputError as e:
+            raise InputError(fld, e.problem) from None
+    return out
+
+
 def load_design_document(path: Path, spec: Spec | None = None) -> tuple[dict, Spec]:
     """Read a design.json: dobsyn version, contents (:func:`validate_document`) and spec
     fingerprint checked.
@@ -196,7 +237,7 @@ def load_design_document(path: Path, spec: Spec | None = None) -> tuple[dict, Sp
         if not isinstance(doc.get("config_toml"), str) or not doc["config_toml"]:
             raise InputError("design.json", "has no config_toml (written from the Python API?); "
                              "design again with the CLI")
-        spec = loads_config(doc["config_toml"])
+        spec = loads_config(doc["config_toml"], stored=_stored_measurements(doc))
     if doc.get("spec_fingerprint") != spec_fingerprint(spec):
         raise InputError("design.json", f"{path} was designed for another plant family than "
                          "this configuration; run 'dobsyn design' again or use another --out")

@@ -18,7 +18,7 @@ from .expr import cancel_common, names_in, parse_rational, parse_scalar, polynom
 from .plant import DelayPlant
 
 __all__ = ["PlantModel", "PlantFamily", "deltas", "MAX_CORNERS", "GAIN", "DELAY", "MEMBER",
-           "RELATIVE_NOMINAL", "relative_intervals", "envelope"]
+           "RELATIVE_NOMINAL", "relative_intervals", "envelope", "radii"]
 
 #: Above this many uncertain parameters corners are subsampled (2**10 members).
 MAX_CORNERS = 1024
@@ -269,10 +269,34 @@ def deltas(plant: DelayPlant, members: Sequence[DelayPlant], w: np.ndarray) -> n
     return np.array([m.freqresp(w) / pn - 1.0 for m in members])
 
 
+def radii(plant: DelayPlant, members: Sequence[DelayPlant], w: np.ndarray) -> np.ndarray:
+    """``r_p(w) / |Pn(jw)|``: how far each ``Delta_p`` may be from :func:`deltas` (0 for a
+    model, the between-point bound of a measured member, :mod:`dobsyn.measured`), shape
+    (members, len(w)).
+
+    Parameters
+    ----------
+    plant : DelayPlant
+        The nominal.
+    members : sequence of DelayPlant
+        The members.
+    w : numpy.ndarray
+        Frequencies, rad per time unit.
+
+    Returns
+    -------
+    numpy.ndarray
+        One row per member.
+    """
+    pn = np.abs(plant.freqresp(w))
+    return np.array([m.response_radius(w) / pn for m in members])
+
+
 def envelope(plant: DelayPlant, members: Sequence[DelayPlant], w: np.ndarray) -> np.ndarray:
-    """``max_p |Delta_p(jw)|`` with ``Delta_p = P_p e^{-jw tau_p} / (Pn e^{-jw taun}) - 1``,
-    exact delays (docs/method.md section 8): the one envelope the W_T fit, the convex and
-    fixed-form limits and the baselines' RS margin are all measured with.
+    """``max_p |Delta_p(jw)| + r_p(w)`` with ``Delta_p = P_p e^{-jw tau_p} / (Pn e^{-jw taun})
+    - 1``, exact delays, and ``r_p`` a measured member's between-point bound (:func:`radii`)
+    (docs/method.md section 8): the one envelope the W_T fit, the convex and fixed-form limits
+    and the baselines' RS margin are all measured with.
 
     Parameters
     ----------
@@ -288,4 +312,4 @@ def envelope(plant: DelayPlant, members: Sequence[DelayPlant], w: np.ndarray) ->
     numpy.ndarray
         The envelope at ``w``.
     """
-    return np.max(np.abs(deltas(plant, members, w)), axis=0)
+    return np.max(np.abs(deltas(plant, members, w)) + radii(plant, members, w), axis=0)

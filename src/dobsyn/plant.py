@@ -262,6 +262,12 @@ class DelayPlant:
         s = 1j * np.asarray(w, dtype=float)
         return np.polyval(self.num, s) / np.polyval(self.den, s) * np.exp(-s * self.delay)
 
+    def response_radius(self, w: np.ndarray) -> np.ndarray:
+        """How far the true response may be from :meth:`freqresp`: 0, the model is the
+        plant (a measured member, :class:`dobsyn.measured.MeasuredPlant`, has a bound
+        between its points)."""
+        return np.zeros(np.shape(w))
+
     def summary(self) -> str:
         z = ", ".join(f"{x.real:.4g}" + (f"{x.imag:+.4g}j" if x.imag else "")
                       for x in self.rhp_zeros) or "none"

@@ -385,15 +385,49 @@ def identification_figure(ident, k: int):
     return fig
 
 
+def measurement_figure(ident, k: int):
+    """Measurement ``k`` of a frequency-response identification: magnitude and phase of the
+    data, the member's own model and the nominal.
+
+    Parameters
+    ----------
+    ident : FrdIdentification
+        What :func:`dobsyn.identification.identify_frd` returned.
+    k : int
+        The measurement.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure.
+    """
+    m, f, n = ident.measurements[k], ident.fits[k], ident.nominal
+    w = np.geomspace(m.w[0], m.w[-1], 2000)
+    fig, ax = plt.subplots(2, 1, figsize=(7, 6), sharex=True, constrained_layout=True)
+    for h, style, label in ((m.h, dict(ls="", marker=".", ms=4, color="0.4"), "measured"),
+                            (f.freqresp(w), dict(color="C0"), f"own model, order {f.order}"),
+                            (n.freqresp(w), dict(color="C1", ls="--"), "nominal")):
+        x = m.w if h is m.h else w
+        ax[0].loglog(x, np.abs(h), label=label, **style)
+        ax[1].semilogx(x, np.degrees(np.unwrap(np.angle(h))), **style)
+    ax[0].set_title(f"{m.name}: own model fit {f.fit_percent[0]:.1f} %, nominal "
+                    f"{n.fit_percent[k]:.1f} %")
+    ax[0].set_ylabel("|P(jw)|")
+    ax[0].legend(loc="best")
+    ax[1].set_ylabel("phase (deg)")
+    ax[1].set_xlabel("w (rad per time unit)")
+    return fig
+
+
 def identification_figures(out, ident) -> list[Path]:
-    """Write ``out/figures/identification_<k>.png``, one per record.
+    """Write ``out/figures/identification_<k>.png``, one per record or measurement.
 
     Parameters
     ----------
     out : str or pathlib.Path
         Output folder.
-    ident : Identification
-        The identification.
+    ident : Identification or FrdIdentification
+        The identification (step tests or frequency responses).
 
     Returns
     -------
@@ -403,8 +437,9 @@ def identification_figures(out, ident) -> list[Path]:
     from .files import write_figure_atomic
 
     paths = []
-    for k in range(len(ident.experiments)):
-        fig = identification_figure(ident, k)
+    frequency = hasattr(ident, "measurements")
+    for k in range(len(ident.measurements if frequency else ident.experiments)):
+        fig = measurement_figure(ident, k) if frequency else identification_figure(ident, k)
         paths.append(write_figure_atomic(fig, Path(out) / "figures" / f"identification_{k}.png"))
         plt.close(fig)
     return paths
@@ -424,6 +459,14 @@ def identification_rows(doc: dict) -> list[list[str]]:
     list of list of str
         Header row first.
     """
+    if doc.get("kind") == "frequency_response":
+        rows = [["measurement", "points (rad/s)", "own model", "fit %", "nominal fit %"]]
+        for m, fit in zip(doc["measurements"], doc["nominal"]["fit_percent"], strict=True):
+            o = m["model"]
+            rows.append([m["name"], f"{m['points']} ({m['w_range'][0]:.4g}-"
+                         f"{m['w_range'][1]:.4g})", f"order {o['order']}, delay {o['delay']:.4g}",
+                         f"{o['fit_percent'][0]:.1f}", f"{fit:.1f}"])
+        return rows
     rows = [["", "value", "95 % interval", "in the family"]]
     fam = doc["family"].get("intervals", {})
     for k, v in doc["nominal"]["params"].items():
@@ -663,7 +706,9 @@ def write_report(out, design, sim=None, comparison: dict | None = None,
             f"{identification['reason']}.") + "</p>" + html_table(identification_rows(
                 identification)))
         paths.update({p.stem: p for p in id_figs})
-        caption.update({p.stem: "Record, model, residuals and their autocorrelation"
+        caption.update({p.stem: ("Measured frequency response, the member's own model and the "
+                                 "nominal" if identification.get("kind") == "frequency_response"
+                                 else "Record, model, residuals and their autocorrelation")
                         for p in id_figs})
     for name, path in paths.items():
         b64 = base64.b64encode(path.read_bytes()).decode()

@@ -12,7 +12,7 @@ from __future__ import annotations
 from importlib import resources
 from pathlib import Path
 
-__all__ = ["example_names", "example_path", "data_names", "data_path"]
+__all__ = ["example_names", "example_path", "data_names", "data_path", "data_group"]
 
 
 def _names(suffix: str) -> list[str]:
@@ -88,3 +88,30 @@ def data_path(name: str) -> Path:
         For an unknown name.
     """
     return _path(name, ".csv")
+
+
+def data_group(name: str) -> list[Path]:
+    """The shipped data files of a name: ``NAME.csv``, or every ``NAME_*.csv`` (the
+    measurements of one plant).
+
+    Parameters
+    ----------
+    name : str
+        A data set name.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The CSV files, sorted.
+
+    Raises
+    ------
+    KeyError
+        When no file has that name.
+    """
+    if name in data_names():
+        return [data_path(name)]
+    group = [n for n in data_names() if n.startswith(name + "_")]
+    if not group:
+        raise KeyError(name)
+    return [data_path(n) for n in group]

@@ -15,7 +15,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import __version__
-from ..config import loads_config
 from ..errors import InputError
 from .data import Experiment, experiments_from
 from .diagnostics import ResidualTests, fit_percent, residual_tests
@@ -415,5 +414,6 @@ def identify(data, *, structure: str = "auto", drift: bool = False, hold: str = 
                             candidates, tests, scale, inside, drift,
                             tuple(build(scale)) if explicit else (), tuple(richer),
                             tuple(v[2] for v in vals), bootstrap)
+    from ..config import loads_config  # here: config reads [[plant.frd]] through this package
     loads_config(result.to_toml())   # what is written is a configuration dobsyn reads
     return result

@@ -1,0 +1,234 @@
+"""Measured frequency responses -> a nominal model and one family member per measurement.
+
+Several measurements are several states of one plant (positions, loads, units): each becomes a
+:class:`~dobsyn.measured.MeasuredPlant` (its data, and a model fitted to it alone for time
+simulation and the between-point rule).  The nominal model ``Pn e^{-taun s}`` is the model
+whose weighted error on the farthest measurement is least, among the fit to all of them at
+once (with the order the members' fits chose, their median: a free order would fit their
+average, which is no plant) and each member's own model (the pooled fit of three resonances
+at three frequencies can be poorer than the middle one's own model).  What cannot be one plant
+is refused: measurements whose frequency ranges do not overlap, or whose responses over the
+common range differ in gain by more than :data:`SAME_GAIN` or in phase by more than
+:data:`SAME_PHASE` degrees (medians over the common points: a moving resonance differs at a
+few).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InputError
+from ..measured import MeasuredPlant, measured_plant
+from .frequency import FrequencyFit, Measurement, fit_frequency_model, fit_percent
+
+__all__ = ["FrdIdentification", "identify_frd", "same_plant", "SAME_GAIN", "SAME_PHASE"]
+
+#: The most two measurements of one plant may differ in gain (median over the common points).
+SAME_GAIN = 10.0
+#: The most, in degrees, they may differ in phase (median over the common points).
+SAME_PHASE = 90.0
+
+
+def same_plant(measurements: Sequence[Measurement]) -> None:
+    """Refuse measurements that cannot be of one plant (module docstring).
+
+    Parameters
+    ----------
+    measurements : sequence of Measurement
+        The measurements.
+
+    Raises
+    ------
+    InputError
+        Naming the measurement and the problem.
+    """
+    first = measurements[0]
+    for m in measurements[1:]:
+        lo, hi = max(first.w[0], m.w[0]), min(first.w[-1], m.w[-1])
+        if lo >= hi:
+            raise InputError(m.name, f"its frequencies ({m.w[0]:.4g}-{m.w[-1]:.4g} rad/s) do "
+                             f"not overlap those of {first.name} ({first.w[0]:.4g}-"
+                             f"{first.w[-1]:.4g} rad/s): not measurements of one plant")
+        common = m.w[(m.w >= lo) & (m.w <= hi)]
+        if common.size == 0:
+            continue
+        lw = np.log(first.w)
+        ref = np.exp(np.interp(np.log(common), lw, np.log(np.abs(first.h)))
+                     + 1j * np.interp(np.log(common), lw, np.unwrap(np.angle(first.h))))
+        ratio = np.interp(np.log(common), np.log(m.w), np.abs(m.h)) / np.abs(ref)
+        gain = float(np.exp(np.median(np.abs(np.log(ratio)))))
+        if gain > SAME_GAIN:
+            raise InputError(m.name, f"its gain differs from {first.name}'s by {gain:.3g}x "
+                             f"(median over the common frequencies; at most {SAME_GAIN:g}x): "
+                             "not a measurement of the same plant (units?)")
+        own = m.h[(m.w >= lo) & (m.w <= hi)]
+        phase = float(np.degrees(np.median(np.abs(np.angle(own / ref)))))
+        if phase > SAME_PHASE:
+            raise InputError(m.name, f"its phase differs from {first.name}'s by {phase:.0f} "
+                             f"degrees (median over the common frequencies; at most "
+                             f"{SAME_PHASE:g}): not the same plant (the sign reversed?)")
+
+
+@dataclass(frozen=True)
+class FrdIdentification:
+    """The nominal model and the measured members of :func:`identify_frd`.
+
+    Attributes
+    ----------
+    measurements : tuple of Measurement
+        The data.
+    nominal : FrequencyFit
+        Fitted to all measurements.
+    fits : tuple of FrequencyFit
+        Each member's own model.
+    members : tuple of MeasuredPlant
+        The family members.
+    between : str
+        Their rule between points (:mod:`dobsyn.measured`).
+    """
+
+    measurements: tuple[Measurement, ...]
+    nominal: FrequencyFit
+    fits: tuple[FrequencyFit, ...]
+    members: tuple[MeasuredPlant, ...]
+    between: str
+
+    def summary(self) -> str:
+        """Lines for the terminal: the nominal model and each member's fit."""
+        n = self.nominal
+        out = [f"identified frequency response: {len(self.members)} measurement(s), nominal "
+               f"order {n.order}, delay {n.delay:.4g}"]
+        zeros = np.roots(n.num) if n.num.size > 1 else np.zeros(0)
+        rhp = zeros[zeros.real > 0]
+        out.append("  nominal RHP zeros: " + (", ".join(f"{z:.4g}" for z in rhp) or "none"))
+        for m, f, fn in zip(self.measurements, self.fits, n.fit_percent, strict=True):
+            out.append(f"  {m.name}: {m.w.size} points {m.w[0]:.4g}-{m.w[-1]:.4g} rad/s; own "
+                       f"model order {f.order}, delay {f.delay:.4g}, fit {f.fit_percent[0]:.1f} "
+                       f"%; nominal fit {fn:.1f} %")
+        return "\n".join(out)
+
+    def to_toml(self) -> str:
+        """A configuration: the nominal as ``[plant]``, each measurement inline as
+        ``[[plant.frd]]`` with its own model (so nothing is fitted again when it is read)."""
+        n = self.nominal
+        out = ["# written by dobsyn identify from measured frequency responses",
+               f"# nominal: fitted to all {len(self.members)} measurement(s), order {n.order}; "
+               "fit % per measurement: " + ", ".join(f"{x:.1f}" for x in n.fit_percent),
+               "[plant]", f"num = {_floats(n.num)}", f"den = {_floats(n.den)}",
+               f"delay = {n.delay!r}", "",
+               "[uncertainty]",
+               f'between = "{self.between}"   # the response between measured points '
+               "(docs/frequency.md)", ""]
+        for m, f in zip(self.measurements, self.fits, strict=True):
+            out += [f"[[plant.frd]]   # own model fit {f.fit_percent[0]:.1f} %",
+                    f"name = {_string(m.name)}", f"w = {_floats(m.w)}",
+                    f"re = {_floats(m.h.real)}", f"im = {_floats(m.h.imag)}"]
+            if m.coherence is not None:
+                out.append(f"coh = {_floats(m.coherence)}")
+            out += [f"num = {_floats(f.num)}", f"den = {_floats(f.den)}",
+                    f"delay = {f.delay!r}", ""]
+        return "\n".join(out)
+
+    def to_dict(self) -> dict:
+        """identification.json: the nominal and each member's fit."""
+        def fit(f: FrequencyFit) -> dict:
+            return {"num": f.num.tolist(), "den": f.den.tolist(), "delay": f.delay,
+                    "order": f.order, "fit_percent": list(f.fit_percent), "bic": f.bic}
+        n = self.nominal
+        return {"kind": "frequency_response", "between": self.between,
+                "structure": f"order {n.order}",
+                "title": "rational model with a dead time, by vector fitting",
+                "reason": (f"each measurement's order by BIC, the nominal at their median "
+                           f"({n.order}), delay {n.delay:.4g}; one member per measurement, "
+                           f"between the points: {self.between}"),
+                "nominal": fit(self.nominal),
+                "measurements": [{"name": m.name, "points": int(m.w.size),
+                                  "w_range": [float(m.w[0]), float(m.w[-1])], "model": fit(f)}
+                                 for m, f in zip(self.measurements, self.fits, strict=True)]}
+
+
+def _floats(v) -> str:
+    return "[" + ", ".join(repr(float(x)) for x in np.asarray(v, float)) + "]"
+
+
+def _string(s: str) -> str:
+    return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def identify_frd(measurements: Sequence[Measurement], *, order: int | str = "auto",
+                 between: str = "model",
+                 models: Sequence[tuple | None] | None = None,
+                 nominal: tuple | None = None) -> FrdIdentification:
+    """Fit each measurement's own model and the nominal (module docstring).
+
+    Parameters
+    ----------
+    measurements : sequence of Measurement
+        Measurements of one plant.
+    order : int or "auto", optional
+        Model order of every fit (``"auto"``: each member's by BIC, the nominal the members'
+        median).
+    between : {"model", "linear"}, optional
+        The members' rule between points.
+    models : sequence of (num, den, delay) or None, optional
+        Members' models already fitted (from a configuration), None where one is fitted.
+    nominal : (num, den, delay), optional
+        The nominal model, when given (else fitted).
+
+    Returns
+    -------
+    FrdIdentification
+        The nominal, the members' fits and the members.
+
+    Raises
+    ------
+    InputError
+        Measurements that cannot be of one plant, or a model that is not a valid plant.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from dobsyn.identification.frequency import measurement
+    >>> w = np.logspace(-1, 1.5, 40)
+    >>> ms = [measurement(w, k * np.exp(-0.1j * w) / (1j * w + 1), name=f"m{k}")
+    ...       for k in (1.0, 1.2)]
+    >>> ident = identify_frd(ms)
+    >>> ident.nominal.order, round(ident.nominal.delay, 3), len(ident.members)
+    (1, 0.1, 2)
+    """
+    measurements = tuple(measurements)
+    if not measurements:
+        raise InputError("plant.frd", "no measurement given")
+    same_plant(measurements)
+    models = list(models) if models is not None else [None] * len(measurements)
+    fits = [fit_frequency_model([m], order) if given is None else _given(given, [m])
+            for m, given in zip(measurements, models, strict=True)]
+    nominal_order = int(np.median([f.order for f in fits])) if order == "auto" else order
+    if nominal is None:   # the pooled fit, or a member's own model when that fits all better
+        candidates = [fit_frequency_model(measurements, nominal_order)] + [
+            _given((f.num, f.den, f.delay), measurements) for f in fits]
+        nominal_fit = min(candidates, key=lambda f: _worst_residual(f, measurements))
+    else:
+        nominal_fit = _given(nominal, measurements)
+    members = tuple(measured_plant(f.num, f.den, f.delay, m.w, m.h, between=between,
+                                   name=m.name, field=f"plant.frd[{i}]",
+                                   coherence=m.coherence)
+                    for i, (m, f) in enumerate(zip(measurements, fits, strict=True)))
+    return FrdIdentification(measurements, nominal_fit, tuple(fits), members, between)
+
+
+def _worst_residual(f: FrequencyFit, measurements: Sequence[Measurement]) -> float:
+    """``max_i ||wt_i (h_i - F e^{-j w tau})||`` over the measurements: the nominal is the
+    model the farthest measurement is least far from (the DOB's limits are worst cases)."""
+    return max(float(np.linalg.norm(m.weights * (m.h - f.freqresp(m.w)))) for m in measurements)
+
+
+def _given(model: tuple, measurements: Sequence[Measurement]) -> FrequencyFit:
+    """A model given as (num, den, delay), with its fit on ``measurements``."""
+    num, den, delay = np.asarray(model[0], float), np.asarray(model[1], float), float(model[2])
+    return FrequencyFit(num / den[0], den / den[0], delay, den.size - 1,
+                        tuple(fit_percent(m, num, den, delay) for m in measurements),
+                        float("nan"))

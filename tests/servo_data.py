@@ -1,0 +1,51 @@
+"""Measured frequency responses of a servo, made here with numpy alone (no dobsyn): the true
+plants, the measurement grid and complex noise, for the frequency-response tests and the
+shipped example (src/dobsyn/examples/servo_*.csv).
+
+The servo is a motor with a load on a compliant shaft, a non-collocated sensor (an RHP zero)
+and the drive's sample-and-compute delay:
+
+    P_i(s) = K (1 - s/z) e^{-tau s} / (T s + 1) * wr_i^2 / (s^2 + 2 zeta_i wr_i s + wr_i^2)
+
+with the resonance wr_i moving by 10-20 % between positions and its damping 0.02-0.04.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: (wr, zeta) of the three positions, rad/s: 500 rad/s (80 Hz) moving -10 % and +12 %
+POSITIONS = ((450.0, 0.03), (500.0, 0.02), (560.0, 0.04))
+K, Z, TAU, T = 1.0, 2000.0, 2e-4, 0.01
+
+
+def servo(w, wr, zeta):
+    """P_i(jw) of the module docstring, the delay exact."""
+    s = 1j * np.asarray(w, float)
+    return K * (1 - s / Z) * np.exp(-TAU * s) / (T * s + 1) * wr ** 2 / (
+        s ** 2 + 2 * zeta * wr * s + wr ** 2)
+
+
+def servo_tf(wr, zeta):
+    """(num, den, delay) of P_i, for the independent verifier."""
+    num = K * np.array([-1 / Z, 1.0]) * wr ** 2
+    den = np.polymul([T, 1.0], [1.0, 2 * zeta * wr, wr ** 2])
+    return num, den, TAU
+
+
+def grid(points_per_decade=20, centre=500.0, lo=10.0, hi=10_000.0):
+    """A log grid through [lo, hi] with ``centre`` exactly between two points."""
+    r = 10 ** (1 / points_per_decade)
+    k = np.arange(np.floor(np.log(lo / centre) / np.log(r)), np.ceil(np.log(hi / centre)
+                                                                      / np.log(r)))
+    return centre * r ** (k + 0.5)
+
+
+def measure(w, noise=0.02, seed=0, positions=POSITIONS):
+    """One noisy measurement per position: ``P_i (1 + n)``, n complex normal of rms ``noise``."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for wr, zeta in positions:
+        n = (rng.standard_normal(w.size) + 1j * rng.standard_normal(w.size)) / np.sqrt(2)
+        out.append(servo(w, wr, zeta) * (1 + noise * n))
+    return out
