@@ -49,3 +49,21 @@ def measure(w, noise=0.02, seed=0, positions=POSITIONS):
         n = (rng.standard_normal(w.size) + 1j * rng.standard_normal(w.size)) / np.sqrt(2)
         out.append(servo(w, wr, zeta) * (1 + noise * n))
     return out
+
+
+def example_csv(k: int, seed: int = 2026) -> str:
+    """The shipped example src/dobsyn/examples/servo_<k+1>.csv: position k measured by a
+    stepped sine from 1.6 Hz to 1.6 kHz, 20 points per decade, as a servo analyser writes it
+    (f in Hz, mag_db, phase_deg, coh): coherence 0.99 (2 % noise) up to 3000 rad/s, 0.9 above
+    (the drive's current loop noise; 6.6 % noise)."""
+    w = grid()
+    coh = np.where(w <= 3000.0, 0.99, 0.9)
+    rng = np.random.default_rng(seed + k)
+    sigma = 0.02 * np.sqrt((1 - coh) / coh / (0.01 / 0.99))
+    n = (rng.standard_normal(w.size) + 1j * rng.standard_normal(w.size)) / np.sqrt(2)
+    h = servo(w, *POSITIONS[k]) * (1 + sigma * n)
+    rows = ["f,mag_db,phase_deg,coh"]
+    rows += [f"{float(a) / (2 * np.pi):.6g},{20 * float(np.log10(abs(b))):.5f},"
+             f"{float(np.degrees(np.angle(b))):.4f},{float(c):.2f}"
+             for a, b, c in zip(w, h, coh, strict=True)]
+    return "\n".join(rows) + "\n"

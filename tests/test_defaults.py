@@ -200,7 +200,7 @@ def test_design_json_of_every_engine_has_every_documented_key(engine, process_sp
     nullable = {"config_toml", "wb", "pade_order", "pade_error", "gamma", "objective",
                 "objective_value", "basis_size", "basis_pole", "solves", "refinements",
                 "solve_time_s", "fit_order", "recovery_bandwidth", "lambda", "selection",
-                "optimality"}   # optimality: only with --optimality
+                "optimality", "measured"}   # optimality: with --optimality; measured: FRD only
     keys = _documented_keys()
     assert set(keys) >= {"top", "plant", "certificates", "synthesis", "uncertainty"}
     for sec, names in keys.items():

@@ -362,8 +362,14 @@ def _order(text: str) -> int:
 def _cmd_examples(args) -> int:
     for name in example_names():
         print(f"{name:16s} {example_path(name)}")
+    from .identification import is_frequency_file
     for name in data_names():
-        print(f"{name:16s} {data_path(name)}  (step test: dobsyn identify --example {name})")
+        path = data_path(name)
+        if is_frequency_file(path):
+            group = name.rsplit("_", 1)[0]
+            print(f"{name:16s} {path}  (frequency response: dobsyn identify --example {group})")
+        else:
+            print(f"{name:16s} {path}  (step test: dobsyn identify --example {name})")
     return 0
 
 

@@ -95,7 +95,8 @@ class Spec:
         measured = [m for m in self.members if isinstance(m, MeasuredPlant)]
         if measured:
             parts.append(f"{len(measured)} measured member(s) (frequency responses; between "
-                         f"the points: {measured[0].between})")
+                         f"the points: {measured[0].between}; time simulations use each "
+                         "member's fitted model)")
         elif self.members:
             parts.append(f"{len(self.members)} explicit member(s)")
         if self.weight is not None:

@@ -177,7 +177,7 @@ def measured_plant(num, den, delay: float, w, h, *, between: str = "model", name
                          None if coherence is None else np.asarray(coherence, float))
 
 
-def measured_document(members) -> dict | None:
+def measured_document(members, plant: DelayPlant | None = None, q_prime=None) -> dict | None:
     """The ``uncertainty.measured`` section of design.json: the rule between points and each
     measured member's data (so the file stands alone), or None when there is none.
 
@@ -185,22 +185,48 @@ def measured_document(members) -> dict | None:
     ----------
     members : sequence of DelayPlant
         The family's explicit members.
+    plant : DelayPlant, optional
+        The nominal, with ``q_prime``.
+    q_prime : callable, optional
+        ``w -> Q'(jw)`` of the design: each member then also states
+        ``rs_beyond_data``, the largest ``|Q'| (|Delta| + r)`` below its first and above its
+        last point (what of the RS figure rests on the fitted model alone).
 
     Returns
     -------
     dict or None
-        ``between``, ``rule`` and per member ``name``, ``w``, ``re``, ``im``, ``coh``,
-        ``max_residual`` (the largest ``|e_k|``) and ``max_bound`` (the largest ``rho``).
+        ``between``, ``rule``, ``simulation`` (what time responses use) and per member
+        ``name``, ``w``, ``re``, ``im``, ``coh``, ``max_residual`` (the largest ``|e_k|``),
+        ``end_residuals`` (``|e|`` at the first and last point: the relative error the
+        fitted model is assumed to keep beyond the data) and ``max_bound`` (the largest
+        ``rho``).
     """
     measured = [m for m in members if isinstance(m, MeasuredPlant)]
     if not measured:
         return None
     between = measured[0].between
+
+    def beyond(m):
+        if q_prime is None:
+            return None
+        out = []
+        for w in (np.geomspace(m.w_data[0] * 1e-3, m.w_data[0], 400),
+                  np.geomspace(m.w_data[-1], m.w_data[-1] * 1e3, 400)):
+            pn = plant.freqresp(w)
+            rs = np.abs(q_prime(w)) * (np.abs(m.freqresp(w) / pn - 1)
+                                       + m.response_radius(w) / np.abs(pn))
+            out.append(float(np.max(rs)))
+        return {"below": out[0], "above": out[1]}
     return {"between": between, "rule": BETWEEN_RULES[between],
+            "simulation": "time simulations, the comparison and the report's time responses "
+                          "use each member's fitted model (num, den, delay in members)",
             "members": [{"name": m.name, "w": m.w_data.tolist(), "re": m.h_data.real.tolist(),
                          "im": m.h_data.imag.tolist(),
                          "coh": None if m.coherence is None else m.coherence.tolist(),
                          "max_residual": float(np.max(np.abs(m.residual))),
+                         "end_residuals": [float(abs(m.residual[0])),
+                                           float(abs(m.residual[-1]))],
+                         "rs_beyond_data": beyond(m),
                          "max_bound": float(np.max(m.response_radius(m.w_data)
                                                    / np.abs(DelayPlant.freqresp(m, m.w_data))))}
                         for m in measured]}

@@ -5,6 +5,13 @@ identify``), listed by ``dobsyn examples``.
 ``12.8 e^{-s} / (16.7 s + 1)`` (minutes; Chem. Eng. Sci. 28, 1973), a 0.1 lb/min reflux step
 at 10 min, 0.04 mol % noise, 0.001 mol %/min drift (made by tests/test_example_record.py;
 docs/identify.md walks through it).
+
+``servo_1.csv`` .. ``servo_3.csv``: a servo's frequency response at three positions (a motor
+on a compliant shaft, the resonance at 450, 500 and 560 rad/s, damping 0.02-0.04, a
+non-collocated sensor's RHP zero at 2000 rad/s, a 0.2 ms delay), stepped sine from 1.6 Hz to
+1.6 kHz, 20 points per decade, f / mag_db / phase_deg / coh as a servo analyser writes them
+(made by tests/test_example_servo.py; docs/frequency.md walks through them:
+``dobsyn identify --example servo``).
 """
 
 from __future__ import annotations

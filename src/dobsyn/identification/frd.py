@@ -2,11 +2,14 @@
 
 Several measurements are several states of one plant (positions, loads, units): each becomes a
 :class:`~dobsyn.measured.MeasuredPlant` (its data, and a model fitted to it alone for time
-simulation and the between-point rule).  The nominal model ``Pn e^{-taun s}`` is the model
-whose weighted error on the farthest measurement is least, among the fit to all of them at
-once (with the order the members' fits chose, their median: a free order would fit their
-average, which is no plant) and each member's own model (the pooled fit of three resonances
-at three frequencies can be poorer than the middle one's own model).  What cannot be one plant
+simulation and the between-point rule).  The nominal model ``Pn e^{-taun s}`` is, among the
+fit to all measurements at once (with the order the members' fits chose, their median: a
+free order would fit their average, which is no plant) and each member's own model, the one
+whose largest relative distance ``|h / Pn - 1|`` from any measured point is least: that
+envelope is what the DOB's robust-stability limit is measured with (on the shipped servo the
+pooled least-squares fit of three resonances at three frequencies is 2.27 from the farthest
+point, the middle position's own model 1.96, and its design's worst-case IAE on the true
+plants 14 % lower).  What cannot be one plant
 is refused: measurements whose frequency ranges do not overlap, or whose responses over the
 common range differ in gain by more than :data:`SAME_GAIN` or in phase by more than
 :data:`SAME_PHASE` degrees (medians over the common points: a moving resonance differs at a
@@ -30,6 +33,9 @@ __all__ = ["FrdIdentification", "identify_frd", "same_plant", "SAME_GAIN", "SAME
 SAME_GAIN = 10.0
 #: The most, in degrees, they may differ in phase (median over the common points).
 SAME_PHASE = 90.0
+#: A member's model missing its data by more than this at the first or last point is said:
+#: beyond the measured band only the model is known.
+END_RESIDUAL = 0.1
 
 
 def same_plant(measurements: Sequence[Measurement]) -> None:
@@ -104,10 +110,16 @@ class FrdIdentification:
         zeros = np.roots(n.num) if n.num.size > 1 else np.zeros(0)
         rhp = zeros[zeros.real > 0]
         out.append("  nominal RHP zeros: " + (", ".join(f"{z:.4g}" for z in rhp) or "none"))
-        for m, f, fn in zip(self.measurements, self.fits, n.fit_percent, strict=True):
+        for m, f, fn, p in zip(self.measurements, self.fits, n.fit_percent, self.members,
+                               strict=True):
             out.append(f"  {m.name}: {m.w.size} points {m.w[0]:.4g}-{m.w[-1]:.4g} rad/s; own "
                        f"model order {f.order}, delay {f.delay:.4g}, fit {f.fit_percent[0]:.1f} "
                        f"%; nominal fit {fn:.1f} %")
+            ends = np.abs(p.residual[[0, -1]])
+            if np.max(ends) > END_RESIDUAL:
+                out.append(f"    its model misses the data by {100 * np.max(ends):.0f} % at an "
+                           "end of the measured band: beyond the band the design rests on that "
+                           "model (design.json uncertainty.measured states how much)")
         return "\n".join(out)
 
     def to_toml(self) -> str:
@@ -210,7 +222,7 @@ def identify_frd(measurements: Sequence[Measurement], *, order: int | str = "aut
     if nominal is None:   # the pooled fit, or a member's own model when that fits all better
         candidates = [fit_frequency_model(measurements, nominal_order)] + [
             _given((f.num, f.den, f.delay), measurements) for f in fits]
-        nominal_fit = min(candidates, key=lambda f: _worst_residual(f, measurements))
+        nominal_fit = min(candidates, key=lambda f: _envelope_peak(f, measurements))
     else:
         nominal_fit = _given(nominal, measurements)
     members = tuple(measured_plant(f.num, f.den, f.delay, m.w, m.h, between=between,
@@ -220,10 +232,10 @@ def identify_frd(measurements: Sequence[Measurement], *, order: int | str = "aut
     return FrdIdentification(measurements, nominal_fit, tuple(fits), members, between)
 
 
-def _worst_residual(f: FrequencyFit, measurements: Sequence[Measurement]) -> float:
-    """``max_i ||wt_i (h_i - F e^{-j w tau})||`` over the measurements: the nominal is the
-    model the farthest measurement is least far from (the DOB's limits are worst cases)."""
-    return max(float(np.linalg.norm(m.weights * (m.h - f.freqresp(m.w)))) for m in measurements)
+def _envelope_peak(f: FrequencyFit, measurements: Sequence[Measurement]) -> float:
+    """``max_i max_k |h_ik / Pn(j w_ik) - 1|``: the largest relative distance of a measured
+    point from the candidate nominal (the envelope the RS limit is measured with)."""
+    return max(float(np.max(np.abs(m.h / f.freqresp(m.w) - 1))) for m in measurements)
 
 
 def _given(model: tuple, measurements: Sequence[Measurement]) -> FrequencyFit:
