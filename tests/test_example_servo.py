@@ -45,10 +45,14 @@ def test_the_walk_through_identifies_designs_and_exports(tmp_path):
     measured = doc["uncertainty"]["measured"]
     assert measured["between"] == "model" and len(measured["members"]) == 3
     assert all(m["rs_beyond_data"]["above"] < 0.8 for m in measured["members"])
-    rc, text, err = _run(["export", str(out), "--ts", "1e-4", "--precision", "single",
-                          "--out", str(out / "c")])
+    rc, text, err = _run(["export", str(out), "--ts", "1e-4", "--out", str(out / "c")])
     assert rc == 0, err
     dob = json.loads((out / "c" / "dob.json").read_text())
     assert dob["sampled_certificates"]["family_all_stable"]
-    assert "float" in (out / "c" / "dob.h").read_text()
-    assert np.isclose(dob["ts"], 1e-4)
+    assert np.isclose(dob["ts"], 1e-4) and (out / "c" / "dob.c").exists()
+    # float32 cannot hold this order-15 Q within the 0.1 % roundoff limit at any sample time
+    # of the search: refused in one line (it was an internal error: NaN in a winding count)
+    rc, text, err = _run(["export", str(out), "--precision", "single", "--out",
+                          str(out / "f")])
+    assert rc == 3 and len(err.strip().splitlines()) == 1, err
+    assert not (out / "f").exists()

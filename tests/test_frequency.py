@@ -132,14 +132,22 @@ def test_with_the_bound_the_design_holds_on_every_true_plant(servo_designs):
     measured = doc["uncertainty"]["measured"]
     assert measured["between"] == "model" and "larger residual" in measured["rule"]
     assert len(measured["members"]) == 3 and d.passed
-    # the members' peaks are where the truth peaks: within 1 % of each resonance
+    # at every measured point the data itself, recomputed here from design.json alone
+    q, p = doc["q"], doc["plant"]
+    for m in measured["members"]:
+        s = 1j * np.asarray(m["w"])
+        h = np.asarray(m["re"]) + 1j * np.asarray(m["im"])
+        pn = np.polyval(p["num"], s) / np.polyval(p["den"], s) * np.exp(-s * p["delay"])
+        qd = np.polyval(q["num"], s) / np.polyval(q["den"], s) * np.exp(-s * p["delay"])
+        assert np.max(np.abs((h / pn - 1) * qd)) <= 0.8 * (1 + 1e-6)
+    # each true plant's peak is within the member's estimate plus its stated bound
     wd = np.geomspace(100.0, 2000.0, 200_000)
-    qp = d.qfilter.q_prime(wd)
+    qp = np.abs(d.qfilter.q_prime(wd))
     pn = d.plant.freqresp(wd)
     for (wr, zeta), m in zip(POSITIONS, d.spec.members, strict=True):
-        est = np.abs((m.freqresp(wd) / pn - 1) * qp)
-        true = np.abs((servo(wd, wr, zeta) / pn - 1) * qp)
-        assert abs(wd[np.argmax(est)] - wd[np.argmax(true)]) < 0.01 * wr
+        est = np.abs(m.freqresp(wd) / pn - 1) * qp + m.response_radius(wd) / np.abs(pn) * qp
+        true = np.abs(servo(wd, wr, zeta) / pn - 1) * qp
+        assert np.max(true) <= 1.02 * np.max(est)
 
 
 # ----------------------------------------------------------------- files, objects, design.json

@@ -14,11 +14,13 @@ import scipy.linalg
 import scipy.signal
 
 from dobsyn.lti import (
+    block_diagonal,
     companion_realizations,
     discretize_foh,
     discretize_zoh_split,
     expm_blocks,
     hinf_norm,
+    series_realization,
     split_delay,
     tf_freqresp,
     winding_number,
@@ -158,3 +160,32 @@ def test_winding_number_counts_the_right_half_plane_zeros(rhp):
                               (1e-3, 1e4))
     assert n == -rhp
     assert m_min > 0
+
+
+@pytest.mark.parametrize("order", [2, 6, 12])
+def test_block_diagonal_keeps_the_response_of_a_repeated_pole(order):
+    """Q = A Gr R with a Laguerre R of ``order`` functions (an ``order``-fold pole): its real
+    Schur block is so non-normal that the block form lost 59 % of Q(jw) at order 12 (and the
+    simulated IAE changed 7x with the BLAS thread count); the block form must keep the
+    response of the factors, computed here by numpy polynomials."""
+    p = 2000.0
+    c = np.random.default_rng(order).standard_normal(order + 1)
+    den = np.poly(np.full(order, -p))
+    num = c[0] * den
+    for k in range(order):   # sqrt(2p) (s - p)^k (s + p)^(order - 1 - k)
+        term = np.sqrt(2 * p) * np.polymul(np.poly(np.full(k, p)),
+                                           np.poly(np.full(order - 1 - k, -p)))
+        num = np.polyadd(num, c[k + 1] * term)
+    factors = [control.tf([1.0], [1 / 2050, 1.0]), control.tf([1.0], [1 / 20500 ** 2,
+                                                                      2 / 20500, 1.0]),
+               control.tf(num, den)]
+    a, b, cc, d = series_realization(factors)
+    na, nb, nc, sizes = block_diagonal(a, b, cc)
+    w = np.geomspace(10.0, 1e6, 200)
+    s = 1j * w
+    ref = (np.polyval(num, s) / np.polyval(den, s) / (s / 2050 + 1) / (s / 20500 + 1) ** 2
+           - d[0, 0])
+    got = np.array([(nc @ np.linalg.solve(1j * x * np.eye(na.shape[0]) - na, nb))[0, 0]
+                    for x in w])
+    assert np.max(np.abs(got - ref) / np.max(np.abs(ref))) < 1e-8
+    assert sizes.sum() == order + 3

@@ -24,7 +24,7 @@ from dataclasses import asdict, dataclass
 import control
 import numpy as np
 
-from .family import PlantFamily
+from .family import PlantFamily, with_measured_points
 from .loop import QFilter, loop_m, recovery_error, sensitivity
 from .lti import (
     CRITICAL_DISTANCE,
@@ -126,7 +126,7 @@ def certify(qf: QFilter, family: PlantFamily, w_t: control.TransferFunction | No
     plant = family.nominal
     members = family.members() if members is None else members
     band = characteristic_band(plant, qf)
-    w = frequency_grid(band, points)
+    w = with_measured_points(frequency_grid(band, points), members)
 
     q_poles = np.roots(qf.q.den[0][0])
     qp_poles = np.roots(qf.q_over_pn.den[0][0])

@@ -25,7 +25,7 @@ from .certificates import Certificates, certify
 from .config import MAX_STEPS, Spec, verification_members
 from .designfile import load_design_document, spec_fingerprint
 from .errors import InfeasibleError, InputError
-from .family import PlantFamily, deltas, envelope, radii
+from .family import PlantFamily, deltas, envelope, radii, with_measured_points
 from .loop import LoopFilters, QFilter
 from .lti import characteristic_band, frequency_grid
 from .measured import measured_document
@@ -98,7 +98,8 @@ def uncertainty_weight(family: PlantFamily, max_order: int = 4,
     """
     members = family.members() if members is None else members
     band = characteristic_band(family.nominal)
-    w, wd = frequency_grid(band, FIT_POINTS), frequency_grid(band, CHECK_POINTS)
+    w, wd = (with_measured_points(frequency_grid(band, n), members)
+             for n in (FIT_POINTS, CHECK_POINTS))
     plant = family.nominal
     return fit_uncertainty_weight(w, envelope(plant, members, w), wd,
                                   envelope(plant, members, wd), max_order)
@@ -818,7 +819,8 @@ def best_fixed_form(spec: Spec, plant: DelayPlant, fitted_on: list[DelayPlant],
 def _limit_grid(plant: DelayPlant, members) -> tuple[np.ndarray, np.ndarray]:
     """The grid of the knob searches' limit checks and the members' envelope on it (once:
     the knobs move Q, not the members)."""
-    w = frequency_grid(characteristic_band(plant), LIMIT_GRID_POINTS)
+    w = with_measured_points(frequency_grid(characteristic_band(plant), LIMIT_GRID_POINTS),
+                             members)
     return w, envelope(plant, members, w)
 
 

@@ -579,6 +579,7 @@ def _on_grids(f):
     return g
 
 
+@np.errstate(over="ignore", invalid="ignore", divide="ignore")   # non-finite M_d: not certified
 def certify_sampled(df: DiscreteFilters, nominal: DelayPlant, members: Sequence[DelayPlant],
                     continuous: Mapping[str, float | None], points: int = 3000,
                     with_roundoff: bool = True, stop_above: float | None = None

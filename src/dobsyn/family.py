@@ -15,10 +15,12 @@ import numpy as np
 
 from .errors import InputError
 from .expr import cancel_common, names_in, parse_rational, parse_scalar, polynomial_roots
+from .measured import MeasuredPlant
 from .plant import DelayPlant
 
 __all__ = ["PlantModel", "PlantFamily", "deltas", "MAX_CORNERS", "GAIN", "DELAY", "MEMBER",
-           "RELATIVE_NOMINAL", "relative_intervals", "envelope", "radii"]
+           "RELATIVE_NOMINAL", "relative_intervals", "envelope", "radii",
+           "with_measured_points"]
 
 #: Above this many uncertain parameters corners are subsampled (2**10 members).
 MAX_CORNERS = 1024
@@ -313,3 +315,26 @@ def envelope(plant: DelayPlant, members: Sequence[DelayPlant], w: np.ndarray) ->
         The envelope at ``w``.
     """
     return np.max(np.abs(deltas(plant, members, w)) + radii(plant, members, w), axis=0)
+
+
+def with_measured_points(w: np.ndarray, members: Sequence[DelayPlant]) -> np.ndarray:
+    """``w`` and every measured frequency of the members (:mod:`dobsyn.measured`) inside its
+    range, sorted: a grid on which a limit is held at each measured point exactly.
+
+    Parameters
+    ----------
+    w : numpy.ndarray
+        An increasing grid.
+    members : sequence of DelayPlant
+        The members; those without data add nothing.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``w`` itself when no member is measured.
+    """
+    points = [m.w_data for m in members if isinstance(m, MeasuredPlant)]
+    if not points:
+        return w
+    p = np.concatenate(points)
+    return np.unique(np.concatenate([w, p[(p >= w[0]) & (p <= w[-1])]]))

@@ -216,10 +216,13 @@ def winding_number(m_of_w, band: tuple[float, float], points: int = 4000,
         Net encirclements of the origin (0 for a stable loop by the Nyquist criterion on a
         stable open loop, docs/method.md section 5).
     min_modulus : float
-        ``min_w |M(jw)|`` on the refined grid (distance to the critical point).
+        ``min_w |M(jw)|`` on the refined grid (distance to the critical point); 0 when ``M``
+        is not finite somewhere on the grid (then no count is certified).
     """
     w = np.concatenate([[0.0], frequency_grid(band, points)])
     m = m_of_w(w)
+    if not np.all(np.isfinite(m)):   # a pole on the contour, or an overflow: not certified
+        return 0, 0.0
     for _ in range(max_refine):
         steps = np.abs(np.angle(m[1:] / m[:-1]))
         bad = np.flatnonzero(steps > np.pi / 4)
@@ -434,7 +437,34 @@ def block_diagonal(a: np.ndarray, b: np.ndarray, c: np.ndarray,
     blocks, t, sizes = control.bdschur(ab, condmax=condmax, sort="continuous")
     b_new = np.linalg.solve(t, b / scale[:, None])
     mask = scipy.linalg.block_diag(*[np.ones((k, k)) for k in sizes]).astype(bool)
-    return np.where(mask, blocks, 0.0), b_new, (c * scale[None, :]) @ t, np.asarray(sizes, int)
+    out = np.where(mask, blocks, 0.0), b_new, (c * scale[None, :]) @ t
+    if not _same_response((a, b, c), out):
+        # a near-defective cluster stays one block in real Schur form, whose strictly upper
+        # part can be so large that the block's resolvent and exponential lose every digit
+        # (a 12-fold Laguerre pole: 59 % error in Q(jw)); the balanced matrix is kept whole
+        return ab, b / scale[:, None], c * scale[None, :], np.array([n])
+    return (*out, np.asarray(sizes, int))
+
+
+#: Relative agreement :func:`block_diagonal` requires of its result with its input.
+SAME_RESPONSE = 1e-8
+
+
+def _same_response(first, second, tol: float = SAME_RESPONSE) -> bool:
+    """Whether two realisations ``(A, B, C)`` have the same response (to ``tol`` relative to
+    its largest value) at ``z = lambda_i + |lambda_i| / 2`` beside each eigenvalue of the first
+    and on a circle around them all: where rounding in a non-normal block shows."""
+    lam = np.linalg.eigvals(first[0])
+    r = float(np.max(np.abs(lam))) + 1.0
+    z = np.concatenate([lam + 0.5 * np.abs(lam) + 1e-3 * r,
+                        2 * r * np.exp(1j * np.linspace(0.1, np.pi - 0.1, 8))])
+
+    def response(a, b, c):
+        eye = np.eye(a.shape[0])
+        return np.array([c @ np.linalg.solve(x * eye - a, b) for x in z])
+
+    h1, h2 = response(*first), response(*second)
+    return bool(np.max(np.abs(h1 - h2)) <= tol * np.max(np.abs(h1)))
 
 
 def expm_blocks(a: np.ndarray, b: np.ndarray, h: float) -> tuple[np.ndarray, ...]:

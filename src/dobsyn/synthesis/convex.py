@@ -45,7 +45,7 @@ import numpy as np
 import scipy.signal
 
 from ..errors import InfeasibleError
-from ..family import envelope
+from ..family import envelope, with_measured_points
 from ..loop import QFilter
 from ..lti import (
     characteristic_band,
@@ -197,7 +197,7 @@ class _Problem:
         self.members = list(members)
         band = characteristic_band(plant)
         self.band = (band[0], max(band[1], 100 * self.w_roll))
-        self.w = frequency_grid(self.band, opts.grid_points)
+        self.w = with_measured_points(frequency_grid(self.band, opts.grid_points), members)
         # the optimum sits on its constraints: keep a margin for the grid gaps and the reduction
         self.scale_rs, self.scale_noise, self.scale_sens = MARGIN, MARGIN, MARGIN
         # Gr / PM at infinity (biproper), for the noise gain's high-frequency limit
@@ -530,7 +530,8 @@ def convex_dob(plant: DelayPlant, members: Sequence[DelayPlant],
         raise last
     t0 = time.perf_counter()
     prob = _Problem(plant, members, opts, scenario)
-    w_dense = frequency_grid(prob.band, CHECK_POINTS)
+    w_dense = with_measured_points(frequency_grid(prob.band, CHECK_POINTS),
+                                   list(verify_members or members))
     env_dense = envelope(plant, list(verify_members or members), w_dense)
 
     wb = opts.bandwidth
