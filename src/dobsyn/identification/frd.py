@@ -8,8 +8,8 @@ free order would fit their average, which is no plant) and each member's own mod
 whose largest relative distance ``|h / Pn - 1|`` from any measured point is least: that
 envelope is what the DOB's robust-stability limit is measured with (on the shipped servo the
 pooled least-squares fit of three resonances at three frequencies is 2.27 from the farthest
-point, the middle position's own model 1.96, and its design's worst-case IAE on the true
-plants 14 % lower).  What cannot be one plant
+point, the middle position's own model 1.96, and the default design's worst-case IAE on the
+true plants 0.0122 with it against 0.0235).  What cannot be one plant
 is refused: measurements whose frequency ranges do not overlap, or whose responses over the
 common range differ in gain by more than :data:`SAME_GAIN` or in phase by more than
 :data:`SAME_PHASE` degrees (medians over the common points: a moving resonance differs at a
