@@ -17,8 +17,8 @@ import numpy as np
 from ..errors import InputError
 from .response import HOLDS
 
-__all__ = ["Experiment", "read_csv", "experiment", "experiments_from", "noise_level", "MIN_SAMPLES",
-           "MIN_RESPONSE_TO_NOISE"]
+__all__ = ["Experiment", "read_csv", "read_table", "number_column", "experiment",
+           "experiments_from", "noise_level", "MIN_SAMPLES", "MIN_RESPONSE_TO_NOISE"]
 
 #: Fewer samples than this leave nothing to test the fit on.
 MIN_SAMPLES = 20
@@ -81,6 +81,72 @@ def noise_level(y: np.ndarray) -> float:
     return float(np.median(np.abs(d2 - np.median(d2))) / 0.6745 / np.sqrt(6.0))
 
 
+def read_table(path: Path) -> tuple[list[str], list[list[str]]]:
+    """The header (stripped names) and the non-empty rows of a CSV file.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The file.
+
+    Returns
+    -------
+    header : list of str
+        The first row.
+    rows : list of list of str
+        Every non-empty row, the header first.
+
+    Raises
+    ------
+    InputError
+        Unreadable, not UTF-8 text, or empty (the file named).
+    """
+    try:
+        with path.open(newline="", encoding="utf-8-sig") as fh:
+            rows = [r for r in csv.reader(fh) if any(c.strip() for c in r)]
+    except OSError as e:
+        raise InputError(str(path), f"cannot read: {e.strerror}") from None
+    except UnicodeDecodeError:
+        raise InputError(str(path), "is not a text (UTF-8) CSV file") from None
+    if not rows:
+        raise InputError(str(path), "is empty")
+    return [c.strip() for c in rows[0]], rows
+
+
+def number_column(rows: list[list[str]], header: list[str], col: str, path) -> np.ndarray:
+    """Column ``col`` of a :func:`read_table` table as numbers.
+
+    Parameters
+    ----------
+    rows, header
+        As :func:`read_table` returns them.
+    col : str
+        A name in ``header``.
+    path : str or pathlib.Path
+        The file, for the message.
+
+    Returns
+    -------
+    numpy.ndarray
+        One value per row after the header.
+
+    Raises
+    ------
+    InputError
+        A cell that is not a number (file, column and row named).
+    """
+    j = header.index(col)
+    vals = []
+    for i, r in enumerate(rows[1:], start=2):
+        try:
+            vals.append(float(r[j]))
+        except (ValueError, IndexError):
+            cell = r[j] if j < len(r) else ""
+            raise InputError(f"{path}, column {col}", f"row {i}: '{cell}' is not a "
+                             "number") from None
+    return np.array(vals)
+
+
 def read_csv(path: str | Path, columns: Sequence[str] = ("t", "u", "y"),
              hold: str = "zoh") -> Experiment:
     """Read a step test from a CSV file whose first row names its columns.
@@ -106,32 +172,13 @@ def read_csv(path: str | Path, columns: Sequence[str] = ("t", "u", "y"),
         be identified (named: file, column, row).
     """
     path = Path(path)
-    try:
-        with path.open(newline="", encoding="utf-8-sig") as fh:
-            rows = list(csv.reader(fh))
-    except OSError as e:
-        raise InputError(str(path), f"cannot read: {e.strerror}") from None
-    except UnicodeDecodeError:
-        raise InputError(str(path), "is not a text (UTF-8) CSV file") from None
-    rows = [r for r in rows if any(c.strip() for c in r)]
-    if not rows:
-        raise InputError(str(path), "is empty")
-    header = [c.strip() for c in rows[0]]
+    header, rows = read_table(path)
     data = {}
     for col in columns:
         if col not in header:
             raise InputError(str(path), f"has no column '{col}' (header: {', '.join(header)}; "
                              "--columns names others)")
-        j = header.index(col)
-        vals = []
-        for i, r in enumerate(rows[1:], start=2):
-            try:
-                vals.append(float(r[j]))
-            except (ValueError, IndexError):
-                cell = r[j] if j < len(r) else ""
-                raise InputError(f"{path}, column {col}", f"row {i}: '{cell}' is not a "
-                                 "number") from None
-        data[col] = np.array(vals)
+        data[col] = number_column(rows, header, col, path)
     t, u, y = (data[c] for c in columns)
     return experiment(t, u, y, name=str(path), hold=hold, columns=columns)
 

@@ -19,7 +19,6 @@ Bendat & Piersol, *Random Data*, 4th ed., 2010, Eq. 9.52) when the coherence is 
 
 from __future__ import annotations
 
-import csv
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,6 +28,7 @@ import scipy.optimize
 import scipy.signal
 
 from ..errors import InputError
+from .data import number_column, read_table
 
 __all__ = ["Measurement", "FrequencyFit", "measurement", "read_frd", "is_frequency_file",
            "vector_fit", "fit_frequency_model", "fit_percent", "MIN_POINTS", "MAX_ORDER",
@@ -156,32 +156,6 @@ def measurement(w, h, *, name: str = "measurement 1", coherence=None) -> Measure
     return Measurement(name, w, h, coh)
 
 
-def _column(rows, header, col, path):
-    j = header.index(col)
-    vals = []
-    for i, r in enumerate(rows[1:], start=2):
-        try:
-            vals.append(float(r[j]))
-        except (ValueError, IndexError):
-            cell = r[j] if j < len(r) else ""
-            raise InputError(f"{path}, column {col}", f"row {i}: '{cell}' is not a "
-                             "number") from None
-    return np.array(vals)
-
-
-def _header(path: Path) -> tuple[list[str], list[list[str]]]:
-    try:
-        with path.open(newline="", encoding="utf-8-sig") as fh:
-            rows = [r for r in csv.reader(fh) if any(c.strip() for c in r)]
-    except OSError as e:
-        raise InputError(str(path), f"cannot read: {e.strerror}") from None
-    except UnicodeDecodeError:
-        raise InputError(str(path), "is not a text (UTF-8) CSV file") from None
-    if not rows:
-        raise InputError(str(path), "is empty")
-    return [c.strip() for c in rows[0]], rows
-
-
 def is_frequency_file(path: str | Path) -> bool:
     """True when the CSV header names a frequency column (``w`` or ``f``) and no time column.
 
@@ -195,7 +169,7 @@ def is_frequency_file(path: str | Path) -> bool:
     bool
         Whether :func:`read_frd` (not a step-test reader) reads it.
     """
-    header, _ = _header(Path(path))
+    header, _ = read_table(Path(path))
     return ("w" in header or "f" in header) and "t" not in header
 
 
@@ -223,10 +197,10 @@ def read_frd(path: str | Path) -> Measurement:
         frequency response (named: file, column, row).
     """
     path = Path(path)
-    header, rows = _header(path)
+    header, rows = read_table(path)
 
     def col(name):
-        return _column(rows, header, name, path)
+        return number_column(rows, header, name, path)
 
     if "w" in header:
         w = col("w")
