@@ -45,6 +45,16 @@ def process_design(process_spec):
 
 
 @pytest.fixture(scope="session")
+def process_design_dir(tmp_path_factory):
+    """``dobsyn design --example process`` once per worker: the folder with its design.json
+    (tests that add files to it copy it first)."""
+    from dobsyn.cli import main
+    out = tmp_path_factory.mktemp("process_cli")
+    assert main(["design", "--example", "process", "--out", str(out)]) == 0
+    return out
+
+
+@pytest.fixture(scope="session")
 def process_best():
     """The shipped process example as a user gets it: engine "best"."""
     return dobsyn.design(dobsyn.load_config(example_path("process")))

@@ -1,6 +1,7 @@
 """Baselines' defining properties and the comparison against a direct simulation."""
 
 import json
+import shutil
 
 import control
 import numpy as np
@@ -103,11 +104,10 @@ def test_comparison_numbers_equal_a_direct_simulation(process_design, comparison
     assert ap["mean_iae"] == pytest.approx(s["mean_iae"], rel=1e-9)
 
 
-def test_cli_compare_writes_json_table_and_figures(tmp_path):
-    cfg = tmp_path / "p.toml"
-    src = (dobsyn.examples.example_path("process")).read_text()
-    cfg.write_text(src.replace("t_final = 30.0", "t_final = 20.0"))
+def test_cli_compare_writes_json_table_and_figures(tmp_path, process_design_dir):
+    cfg = dobsyn.examples.example_path("process")
     out = tmp_path / "o"
+    shutil.copytree(process_design_dir, out)   # its design.json is reused (same config)
     # the fronts are checked on the demo's comparison (tests/test_report.py)
     assert main(["compare", str(cfg), "--out", str(out), "--samples", "2", "--no-tradeoff"]) == 0
     doc = json.loads((out / "comparison.json").read_text())

@@ -292,10 +292,8 @@ int main(void) {
 
 # ------------------------------------------------------------------- CLI
 @pytest.fixture(scope="module")
-def design_file(tmp_path_factory):
-    out = tmp_path_factory.mktemp("design")
-    assert main(["design", "--example", "process", "--out", str(out)]) == 0
-    return out / "design.json"
+def design_file(process_design_dir):
+    return process_design_dir / "design.json"
 
 
 @pytest.mark.parametrize("fmt, files", [("st", ["dob.json", "dob.st"]),

@@ -254,10 +254,8 @@ def test_sections_reproduce_the_state_space_filters(process_design, filters):
 
 # ------------------------------------------------------------------- CLI
 @pytest.fixture(scope="module")
-def design_file(tmp_path_factory):
-    out = tmp_path_factory.mktemp("design")
-    assert main(["design", "--example", "process", "--out", str(out)]) == 0
-    return out / "design.json"
+def design_file(process_design_dir):
+    return process_design_dir / "design.json"
 
 
 def test_export_writes_c_and_json(design_file, tmp_path, process_best):

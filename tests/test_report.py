@@ -87,10 +87,9 @@ def test_html_is_self_contained_with_captions(demo_dir):
     assert "RHP zero of Pn is also a zero of" in html
 
 
-def test_report_command_rebuilds_from_design_json(tmp_path, capsys):
-    from dobsyn.examples import example_path
+def test_report_command_rebuilds_from_design_json(tmp_path, capsys, process_design_dir):
     out = tmp_path / "o"
-    assert main(["design", str(example_path("process")), "--out", str(out)]) == 0
+    shutil.copytree(process_design_dir, out)
     assert main(["report", str(out), "--samples", "2"]) == 0
     assert (out / "report.html").exists() and (out / "figures" / "time.png").exists()
     assert main(["report", str(tmp_path / "missing")]) == 2
@@ -192,12 +191,13 @@ def test_report_when_the_fsp_wins(tmp_path):
     assert "gamma/|W_S|" not in (out / "report.md").read_text()
 
 
-def test_the_verdict_names_a_sample_time_that_passes_and_the_next_larger_fails(tmp_path):
+def test_the_verdict_names_a_sample_time_that_passes_and_the_next_larger_fails(
+        tmp_path, process_design_dir):
     """The verdict's next command exports (exit 0) at its Ts; the next larger value of the
     1-2-5 series is refused (it is the largest that keeps the sampled certificates)."""
-    from dobsyn.examples import example_path
     out = tmp_path / "o"
-    assert main(["design", str(example_path("process")), "--out", str(out), "--report"]) == 0
+    shutil.copytree(process_design_dir, out)
+    assert main(["report", str(out), "--samples", "2"]) == 0
     md = (out / "report.md").read_text()
     ts = float(re.search(r"Next: dobsyn export \S+ --ts (\S+) --out firmware", md).group(1))
     assert main(["export", str(out), "--ts", repr(ts), "--out", str(tmp_path / "fw")]) == 0
