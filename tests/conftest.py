@@ -7,7 +7,9 @@ if os.environ.get("PYTEST_XDIST_WORKER"):
         os.environ.setdefault(_var, "1")
 
 import collections
+import contextlib
 import dataclasses
+import io
 import itertools
 
 import numpy as np
@@ -46,11 +48,14 @@ def process_design(process_spec):
 
 @pytest.fixture(scope="session")
 def process_design_dir(tmp_path_factory):
-    """``dobsyn design --example process`` once per worker: the folder with its design.json
-    (tests that add files to it copy it first)."""
+    """``dobsyn design --example process`` once per worker: the folder with its design.json and
+    what the command printed, ``summary.txt`` (tests that add files to it copy it first)."""
     from dobsyn.cli import main
     out = tmp_path_factory.mktemp("process_cli")
-    assert main(["design", "--example", "process", "--out", str(out)]) == 0
+    text = io.StringIO()
+    with contextlib.redirect_stdout(text):
+        assert main(["design", "--example", "process", "--out", str(out)]) == 0
+    (out / "summary.txt").write_text(text.getvalue())
     return out
 
 

@@ -1,7 +1,9 @@
 """Out of the box (issue 12): default uncertainty, automatic order, zero delay everywhere,
 one design.json schema for both engines, problems built from python-control objects."""
 
+import contextlib
 import dataclasses
+import io
 import json
 import re
 from pathlib import Path
@@ -32,12 +34,20 @@ def _default_members(num, den, tau, n=12, seed=5):
 
 # ------------------------------------------------------------ default uncertainty
 @pytest.fixture(scope="module")
-def nominal_only(tmp_path_factory):
+def nominal_only_run(tmp_path_factory):
+    """``dobsyn design`` of a configuration with only [plant]: (design.json, printed summary)."""
     out = tmp_path_factory.mktemp("nominal_only")
     cfg = out / "p.toml"
     cfg.write_text(PROCESS_NOMINAL_ONLY)
-    assert main(["design", str(cfg), "--out", str(out / "o")]) == 0
-    return json.loads((out / "o" / "design.json").read_text())
+    text = io.StringIO()
+    with contextlib.redirect_stdout(text):
+        assert main(["design", str(cfg), "--out", str(out / "o")]) == 0
+    return json.loads((out / "o" / "design.json").read_text()), text.getvalue()
+
+
+@pytest.fixture(scope="module")
+def nominal_only(nominal_only_run):
+    return nominal_only_run[0]
 
 
 def test_nominal_only_config_designs_for_the_documented_default(nominal_only, capsys):
@@ -59,11 +69,8 @@ def test_nominal_only_config_designs_for_the_documented_default(nominal_only, ca
         assert np.all(np.abs(tf_eval(wt["num"], wt["den"], s)) >= delta * (1 - 1e-3))
 
 
-def test_summary_says_the_uncertainty_was_assumed(tmp_path, capsys):
-    cfg = tmp_path / "p.toml"
-    cfg.write_text(PROCESS_NOMINAL_ONLY)
-    assert main(["design", str(cfg), "--out", str(tmp_path / "o")]) == 0
-    assert "+-10 % gain, +-10 % delay (assumed" in capsys.readouterr().out
+def test_summary_says_the_uncertainty_was_assumed(nominal_only_run):
+    assert "+-10 % gain, +-10 % delay (assumed" in nominal_only_run[1]
 
 
 def test_strict_refuses_a_config_without_uncertainty(tmp_path, capsys):

@@ -83,11 +83,8 @@ def test_prefilter_gives_allpass_times_f(process_design):
     assert np.all(np.roots(pre.f.den[0][0]).real < 0)
 
 
-def test_summary_is_printed(tmp_path, capsys):
-    cfg = tmp_path / "p.toml"
-    cfg.write_text(PROCESS)
-    assert main(["design", str(cfg), "--out", str(tmp_path / "o")]) == 0
-    out = capsys.readouterr().out
+def test_summary_is_printed(process_design_dir):
+    out = (process_design_dir / "summary.txt").read_text()
     for word in ["RHP zeros: 2", "bandwidth", "||W_T Q||", "||Q Pn^-1||", "time"]:
         assert word in out
 
