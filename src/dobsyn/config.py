@@ -410,7 +410,8 @@ def _frd(t: Mapping[str, Any], between: str, base: Path | None,
         else:
             models.append(None)
     nominal = None
-    if "num" in t and "den" in t and not any(isinstance(c, str) for c in t["num"] + t["den"]):
+    if isinstance(t.get("num"), list) and isinstance(t.get("den"), list) and not any(
+            isinstance(c, str) for c in t["num"] + t["den"]):
         nominal = ([_number(c, "plant.num") for c in t["num"]],
                    [_number(c, "plant.den") for c in t["den"]],
                    _number(t.get("delay", 0.0), "plant.delay", lo=0.0))

@@ -431,16 +431,11 @@ def _pooled(measurements: Sequence[Measurement]):
 
 
 def _vf_at(w, h, wt, order, tau, iterations=ITERATIONS):
-    """Vector fit of ``h e^{j w tau}`` as (num, den, rss of that fit)."""
-    s = 1j * w
+    """:func:`vector_fit` of ``h e^{j w tau}``: (num, den, weighted rss of that fit)."""
     g = h * np.exp(1j * w * tau)
-    poles = _start_poles(np.abs(w), order)
-    for _ in range(iterations):
-        poles = _relocation_step(s, g, wt, poles)
-    phi = _basis(s, poles)
-    res = _lstsq(phi, g, wt)
-    num, den = _to_tf(poles, res)
-    return num, den, float(np.sum((wt * np.abs(g - phi @ res)) ** 2))
+    num, den = vector_fit(w, g, order, wt, iterations)
+    f = np.polyval(num, 1j * w) / np.polyval(den, 1j * w)
+    return num, den, float(np.sum((wt * np.abs(g - f)) ** 2))
 
 
 class _Zpk:
