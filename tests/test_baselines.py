@@ -118,8 +118,9 @@ def _peak_sensitivity(kc, ti, td, tf, delay):
 @pytest.mark.slow
 def test_optimal_pid_reaches_the_brute_force_optimum_within_ms():
     """e^{-s}/(s+1), Ms <= 1.6 (the noise and RS limits slack): the optimised PID is at
-    least as good as the best PI on a 41 x 41 grid, searched here with this test's own
-    simulation, and within Ms by this test's own frequency response.  As Grimholt and
+    least as good as the best PI on a 41 x 41 grid and within 1 % of the best PID on a
+    four-dimensional grid, both searched here with this test's own simulation, and within Ms
+    by this test's own frequency response.  As Grimholt and
     Skogestad (2018) found for FOPDT plants, the optimal PID beats the optimal PI clearly at
     the same Ms; the optimiser never returns worse than its SIMC start."""
     delay, ms = 1.0, 1.6
@@ -148,6 +149,17 @@ def test_optimal_pid_reaches_the_brute_force_optimum_within_ms():
     pi_best = float(np.min(np.where(peaks <= ms, iae, np.inf)))
     assert np.isfinite(pi_best)
     assert own <= pi_best * 0.9    # the derivative action is worth over 10 % here
+    # the brute-force PID optimum at the same Ms: a 9 x 9 x 7 x 2 grid screened with this
+    # test's simulation at dt = 1 ms, its best five re-simulated with Richardson's step
+    # (a tuner stopped early, at its SIMC start, is 13 % above it)
+    grid = np.stack(np.meshgrid(np.geomspace(0.3, 0.8, 9), np.geomspace(0.4, 1.2, 9),
+                                np.geomspace(0.2, 0.9, 7), [0.005, 0.01]), -1).reshape(-1, 4)
+    grid = grid[[_peak_sensitivity(*g, delay) <= ms for g in grid]]
+    screen = _pid_lead_lag_iae(*grid.T, delay)
+    top = grid[np.argsort(screen)[:5]]
+    pid_best = float(np.min(_iae_extrapolated(*top.T, delay, dt=delay / np.ceil(delay / min(
+        1e-3, top[:, 3].min() / 20)))))
+    assert own <= pid_best * 1.01
 
 
 def test_optimiser_keeps_a_start_that_cannot_be_improved():

@@ -156,3 +156,29 @@ def test_the_lead_lag_beats_every_equal_time_constant_form_on_a_delay_dominant_p
             plain.append(worst_iae(qf, d.plant, members, sc))
     assert len(plain) > 5
     assert ours < 0.99 * min(plain), (ours, min(plain))
+
+
+def test_a_candidate_past_any_limit_is_not_admissible(process_best):
+    """``meets_limits``, the default engine's test of each candidate, against this test's own
+    figures of the chosen Q on the same members (numpy only, 100,000 points): with one limit
+    put 10 % below the test's figure the candidate is refused, with every limit 10 % above
+    it, accepted."""
+    from dobsyn.design import meets_limits
+    d0, doc = process_best.spec.design, process_best.to_dict()
+    members = process_best.members
+    w = np.geomspace(1e-4, 1e4, 100_000)
+    s = 1j * w
+    p = doc["plant"]
+    pn = tf_eval(p["num"], p["den"], s) * np.exp(-p["delay"] * s)
+    q = tf_eval(doc["q"]["num"], doc["q"]["den"], s)
+    env = np.max([np.abs(tf_eval(m.num, m.den, s) * np.exp(-m.delay * s) / pn - 1)
+                  for m in members], axis=0)
+    figures = {"rs_target": float(np.max(env * np.abs(q))),
+               "noise_gain": float(np.max(np.abs(tf_eval(doc["q_over_pn"]["num"],
+                                                          doc["q_over_pn"]["den"], s)))),
+               "ms": float(np.max(np.abs(1 - q * np.exp(-p["delay"] * s))))}
+    for key, value in figures.items():
+        tight = dataclasses.replace(d0, **{key: 0.9 * value})
+        assert not meets_limits(process_best.plant, process_best.qfilter, members, tight)[0], key
+    loose = dataclasses.replace(d0, **{k: 1.1 * v for k, v in figures.items()})
+    assert meets_limits(process_best.plant, process_best.qfilter, members, loose)[0]

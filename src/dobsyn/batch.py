@@ -198,10 +198,11 @@ def run_batch(configs: Sequence[str], out: str | Path, scheduler: str | None = N
             futs = {pool.submit(design_one, *a): i for i, a in enumerate(args)}
             for f in as_completed(futs):
                 done(futs[f], f.result())
-    write_json_atomic(out / "fleet.json", [r.to_dict() for r in rows])
-    write_text_atomic(out / "fleet.csv", fleet_csv(rows))
-    write_figure_atomic(fleet_figure(rows), out / "fleet.png")
-    return rows
+    finished = [r for r in rows if r is not None]   # every one: each future is waited for
+    write_json_atomic(out / "fleet.json", [r.to_dict() for r in finished])
+    write_text_atomic(out / "fleet.csv", fleet_csv(finished))
+    write_figure_atomic(fleet_figure(finished), out / "fleet.png")
+    return finished
 
 
 def fleet_csv(rows: Sequence[FleetRow]) -> str:
@@ -245,12 +246,14 @@ def fleet_figure(rows: Sequence[FleetRow]):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
-    ok = [r for r in rows if r.status == "ok"]
-    for lim in sorted({r.limits for r in ok}):
-        sel = [r for r in ok if r.limits == lim]
-        ax.plot([max(r.delay, 1e-6) for r in sel], [r.worst_iae for r in sel], "o", label=lim)
-        for r in sel:
-            ax.annotate(Path(r.config).stem, (max(r.delay, 1e-6), r.worst_iae), fontsize=7)
+    # (limits, delay, worst IAE, name) of each designed row (design_one fills them together)
+    ok = [(r.limits or "", max(r.delay, 1e-6), r.worst_iae, Path(r.config).stem) for r in rows
+          if r.status == "ok" and r.delay is not None and r.worst_iae is not None]
+    for lim in sorted({p[0] for p in ok}):
+        sel = [p for p in ok if p[0] == lim]
+        ax.plot([p[1] for p in sel], [p[2] for p in sel], "o", label=lim)
+        for _, delay, iae, name in sel:
+            ax.annotate(name, (delay, iae), fontsize=7)
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("nominal delay (s)")

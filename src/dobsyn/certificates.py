@@ -25,7 +25,7 @@ import control
 import numpy as np
 
 from .family import PlantFamily, with_measured_points
-from .loop import QFilter, loop_m, recovery_error, sensitivity
+from .loop import QFilter, recovery_error, return_difference, sensitivity
 from .lti import (
     CRITICAL_DISTANCE,
     characteristic_band,
@@ -153,10 +153,10 @@ def certify(qf: QFilter, family: PlantFamily, w_t: control.TransferFunction | No
     unstable, min_m = [], np.inf
     if q_stable and qp_stable and qp_proper:
         for i, (d, r) in enumerate(zip(deltas_of, radius_of, strict=True)):
-            n_wind, mm = winding_number(lambda x, d=d: loop_m(qf, d(x), x)[0], band)
+            n_wind, mm = winding_number(lambda x, d=d: return_difference(qf, d(x), x)[0], band)
             if isinstance(members[i], MeasuredPlant):   # every M within |Q'| r of the curve
                 mm = min(mm, -refined_max(lambda x, d=d, r=r: np.abs(qf.q_prime(x)) * r(x)
-                                          - np.abs(loop_m(qf, d(x), x)[0]), w)[0])
+                                          - np.abs(return_difference(qf, d(x), x)[0]), w)[0])
             min_m = min(min_m, mm)
             if n_wind != 0 or mm <= CRITICAL_DISTANCE:
                 unstable.append(i)

@@ -89,7 +89,8 @@ def _cmd_simulate(args) -> int:
         new_design = _certified_design(spec)
         filters = LoopFilters.from_design(new_design)
     t0 = time.perf_counter()
-    from .simulate import monte_carlo
+    from .simulate import MonteCarloResult, SimulationResult, monte_carlo
+    res: SimulationResult | MonteCarloResult
     if args.scheduler:   # streamed from the cluster's workers: metrics only come back
         from dask.distributed import Client
 
@@ -102,17 +103,19 @@ def _cmd_simulate(args) -> int:
         res = monte_carlo(filters, spec, args.samples, args.seed, None, args.chunk,
                           progress=True)
     samples = res.to_records()
+    acc = res.accuracy
+    assert acc is not None   # run_simulation and monte_carlo always estimate it
     elapsed = time.perf_counter() - t0
     names = spec.family().names
     summary = res.summary()
     doc = {"dobsyn_version": __version__, "spec_fingerprint": spec_fingerprint(spec),
            "scenario": jsonable(dataclasses.asdict(spec.simulation)),
-           "param_names": names, "summary": summary, "accuracy": res.accuracy.to_dict(),
+           "param_names": names, "summary": summary, "accuracy": acc.to_dict(),
            "samples": samples, "elapsed_s": elapsed}
     if new_design is not None:
         write_json_atomic(design_file, new_design.to_dict())
     write_json_atomic(out / "simulation.json", jsonable(doc))
-    if args.save_trajectories:
+    if args.save_trajectories and isinstance(res, SimulationResult):
         write_npz_atomic(out / "trajectories.npz", t=res.t, y=res.y, u=res.u,
                          params=np.array([[p[k] for k in names] for p in res.params]).reshape(
                              len(res.params), len(names)),
@@ -121,7 +124,7 @@ def _cmd_simulate(args) -> int:
           f"{100 * summary['fraction_stable']:.1f} % stable, worst IAE "
           f"{_fmt(summary['worst_iae'])}, mean IAE {_fmt(summary['mean_iae'])}, "
           f"nominal IAE {_fmt(summary['nominal_iae'])}")
-    acc, note = res.accuracy, ""
+    note = ""
     if acc.tolerance is not None:
         note = (f" (tolerance {acc.tolerance:g} met" + (f", dt halved {acc.halvings}x" if
                                                         acc.halvings else "") + ")" if acc.met

@@ -99,7 +99,8 @@ class Comparison:
         it compares with the best baseline, for notebooks."""
         import html
         best, ratio = best_baseline(self.methods)
-        line = ("" if ratio is None else f"<p>default design's worst-case IAE / best baseline "
+        line = ("" if ratio is None or best is None else
+                f"<p>default design's worst-case IAE / best baseline "
                 f"({html.escape(best['name'])}): {ratio:.3f}</p>")
         return line + html_table(table_cells(self.methods))
 

@@ -274,7 +274,7 @@ def _keys(t: Mapping[str, Any], fld: str, allowed: set[str]) -> None:
 def _coeffs(v: Any, fld: str) -> tuple:
     if not isinstance(v, list) or not v:
         raise InputError(fld, "must be a non-empty list of numbers or expressions")
-    out = []
+    out: list[str | float] = []
     for i, c in enumerate(v):
         if isinstance(c, str):
             out.append(c)
@@ -387,7 +387,8 @@ def _frd(t: Mapping[str, Any], between: str, base: Path | None,
     if not isinstance(v, list) or not v:
         raise InputError("plant.frd", "must be a non-empty array of tables ([[plant.frd]] "
                          "with file, or w, re, im)")
-    measurements, models = [], []
+    measurements: list = []
+    models: list[tuple | None] = []
     for i, m in enumerate(v):
         fld = f"plant.frd[{i}]"
         m = _table(m, fld)
@@ -567,7 +568,7 @@ def _signal(v: Any, fld: str) -> Signal:
         if any(b <= a for a, b in zip(ts, ts[1:], strict=False)):
             raise InputError(f"{fld}.t", "must be strictly increasing")
         return Signal("array", t=tuple(ts), values=tuple(vs))
-    nums = {k: _number(t[k], f"{fld}.{k}") for k in _SIGNAL_KEYS[kind] if k in t}
+    nums: dict[str, Any] = {k: _number(t[k], f"{fld}.{k}") for k in _SIGNAL_KEYS[kind] if k in t}
     if nums.get("time", 0.0) < 0:
         raise InputError(f"{fld}.time", "must be >= 0")
     if kind == "sine" and nums.get("frequency", 0.0) <= 0:

@@ -14,8 +14,10 @@ from __future__ import annotations
 import dataclasses
 import functools
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import control
 import numpy as np
@@ -29,7 +31,7 @@ from .family import PlantFamily, deltas, envelope, radii, with_measured_points
 from .loop import LoopFilters, QFilter
 from .lti import characteristic_band, frequency_grid
 from .measured import measured_document
-from .options import LIMIT_TOL, MS_TOL, OPTIMISER_MARGIN
+from .options import LIMIT_TOL, MS_TOL, OPTIMISER_MARGIN, DesignSpec
 from .plant import DelayPlant
 from .prefilter import Prefilter, imc_prefilter
 from .progress import progress_bar, ticker
@@ -52,7 +54,7 @@ from .synthesis.hinf import hinf_dob, order_limit
 from .weights import WeightFit, fit_uncertainty_weight, performance_weight
 
 __all__ = ["Design", "Bound", "verdict_html", "design", "load_design", "StoredSynthesis",
-           "uncertainty_weight"]
+           "uncertainty_weight", "meets_limits"]
 
 FIT_POINTS, CHECK_POINTS = 300, 3000
 ACTIVE = 0.95          #: a limit counts as active when the design reaches this fraction of it
@@ -419,6 +421,7 @@ class Design:
     def to_dict(self) -> dict:
         c = self.certificates
         p = self.plant
+        syn: Any = self.synthesis   # the convex and fixed records carry fields of their own
         return {
             "dobsyn_version": __version__,
             "spec_fingerprint": spec_fingerprint(self.spec),
@@ -462,15 +465,15 @@ class Design:
                           "r_full_order": self.synthesis.full_order,
                           "q_order": self.qfilter.order, "rs_target": self.spec.design.rs_target,
                           "noise_gain_bound": self.spec.design.noise_gain,
-                          **({"objective": self.synthesis.objective,
-                              "objective_value": self.synthesis.objective_value,
-                              "basis_size": self.synthesis.full_order,
-                              "basis_pole": self.synthesis.basis_pole,
-                              "solves": self.synthesis.solves,
-                              "refinements": self.synthesis.refinements,
-                              "solve_time_s": self.synthesis.solve_time}
+                          **({"objective": syn.objective,
+                              "objective_value": syn.objective_value,
+                              "basis_size": syn.full_order,
+                              "basis_pole": syn.basis_pole,
+                              "solves": syn.solves,
+                              "refinements": syn.refinements,
+                              "solve_time_s": syn.solve_time}
                              if self.engine == "convex" else {}),
-                          **({"lead": (list(self.synthesis.lead) if self.synthesis.lead
+                          **({"lead": (list(syn.lead) if syn.lead
                                        else None)} if self.engine == "fixed" else {})},
             "time_grid": self.time_grid,
             "elapsed_s": self.elapsed,
@@ -635,9 +638,12 @@ def _design(spec: Spec, tick) -> Design:
                    pade_order=res.pade_order, pade_error=res.pade_error)
     tick("certificates")
     pre = imc_prefilter(plant, spec.prefilter_lambda, cert.disturbance_bandwidth)
+    # W_S at the engine's bandwidth, else the design's (else the band's edge: a Q whose
+    # |1 - Q'| never reaches the bandwidth level fails its Q(0) = 1 certificate anyway)
+    wb = next((b for b in (res.wb, cert.disturbance_bandwidth) if b is not None),
+              characteristic_band(plant)[0])
     ws = (d.performance_weight if d.performance_weight is not None else
-          performance_weight(res.wb if res.wb is not None else cert.disturbance_bandwidth,
-                             d.ms, d.es, d.disturbance_frequencies, d.peak))
+          performance_weight(wb, d.ms, d.es, d.disturbance_frequencies, d.peak))
     return Design(spec, plant, res.qfilter, w_t, fit, ws, pre, cert, res,
                   time.perf_counter() - t0, selection)
 
@@ -829,6 +835,39 @@ def _slack(d, figures) -> np.ndarray:
     return limit_slack(figures, [d.rs_target, d.noise_gain, d.ms])
 
 
+def meets_limits(plant: DelayPlant, qf: QFilter, members: Sequence[DelayPlant],
+                 d: DesignSpec) -> tuple[bool, dict]:
+    """The default engine's test of a candidate: on every verification member
+    ``max_w |Delta_p Q'| <= rs_target`` and ``||Q Pn^-1|| <= noise_gain`` (within
+    :data:`~dobsyn.options.LIMIT_TOL`), and ``max_w |1 - Q'| <= ms`` (within
+    :data:`~dobsyn.options.MS_TOL`), the figures of
+    :func:`~dobsyn.synthesis.fixed.limit_figures`.
+
+    Parameters
+    ----------
+    plant : DelayPlant
+        The nominal plant.
+    qf : QFilter
+        The candidate.
+    members : sequence of DelayPlant
+        The verification members.
+    d : DesignSpec
+        The limits.
+
+    Returns
+    -------
+    ok : bool
+        Whether every limit holds.
+    figures : dict
+        ``{"rs_margin", "noise_gain", "sensitivity_peak"}``.
+    """
+    r = limit_figures(plant, qf, members)
+    ok = (r["rs_margin"] <= d.rs_target * (1 + LIMIT_TOL)
+          and r["noise_gain"] <= d.noise_gain * (1 + LIMIT_TOL)
+          and r["sensitivity_peak"] <= d.ms * (1 + MS_TOL))
+    return ok, r
+
+
 def _best(spec: Spec, plant: DelayPlant, w_t, fitted_on, members, tick=lambda what: None):
     """Engine "best": the least worst-case IAE over the fitted members (nominal, corners,
     draws) in :func:`objective_scenario` among the candidates that keep, on every
@@ -856,13 +895,10 @@ def _best(spec: Spec, plant: DelayPlant, w_t, fitted_on, members, tick=lambda wh
         if id(qf) not in seen:
             seen[id(qf)] = (qf, worst_iae(qf, plant, fitted_on, sc))
         return seen[id(qf)][1]
-    cands: list[tuple[str, object, float, str]] = []
+    cands: list[tuple[str, Any]] = []   # (engine, its result: every one has .qfilter)
 
     def admissible(qf) -> tuple[bool, dict]:
-        r = limit_figures(plant, qf, members)
-        ok = (r["rs_margin"] <= d.rs_target * (1 + LIMIT_TOL) and r["noise_gain"] <= d.noise_gain
-              * (1 + LIMIT_TOL) and r["sensitivity_peak"] <= d.ms * (1 + MS_TOL))
-        return ok, r
+        return meets_limits(plant, qf, members, d)
 
     notes = []
     try:
@@ -892,7 +928,8 @@ def _best(spec: Spec, plant: DelayPlant, w_t, fitted_on, members, tick=lambda wh
                           "note": "no filter time constants on the start grid meet the limits"})
     tick("fsp")
     others = [cost(r.qfilter) for _, r in cands if admissible(r.qfilter)[0]]
-    convex, why = [], ""
+    convex: list[ConvexResult] = []
+    why = ""
     for n in AUTO_BASIS if d.basis_size is None else (d.basis_size,):
         # a larger basis costs several solves: worth it only while the convex optimum is in
         # the running (the nominal optimum on more functions is not always better on the family)
@@ -925,10 +962,10 @@ def _best(spec: Spec, plant: DelayPlant, w_t, fitted_on, members, tick=lambda wh
         raise InfeasibleError("no candidate meets every limit: " + "; ".join(
             f"{t['name']}: {t['note']}" for t in table))
     name, res, value = chosen
-    others = [t for t in table if t["name"] != name and t.get("worst_iae") is not None]
+    rest = [t for t in table if t["name"] != name and t.get("worst_iae") is not None]
     statement = f"{name} (worst-case IAE {value:.4g}" + "".join(
         f", {t['name']} {t['worst_iae']:.4g}" + ("" if t["feasible"] else " (misses a limit)")
-        for t in others) + ")"
+        for t in rest) + ")"
     return res, {"objective": "worst_iae", "objective_value": value, "chosen": name,
                  "members": len(fitted_on), "candidates": table, "statement": statement}
 

@@ -143,7 +143,7 @@ def validate_document(doc) -> dict:
         raise InputError("design.json", "is not a JSON object")
     tfs = {p: _transfer_function(doc, p) for p in TRANSFER_FUNCTIONS}
     delay = doc["plant"].get("delay")
-    if isinstance(delay, bool) or not isinstance(delay, Real) or not (
+    if isinstance(delay, bool) or not isinstance(delay, (int, float)) or not (
             math.isfinite(delay) and delay >= 0):
         raise InputError("design.json plant.delay", f"must be a finite number >= 0, got "
                          f"{delay!r}")
@@ -183,7 +183,7 @@ def _stored_measurements(doc: dict) -> list[Measurement] | None:
             cols[k] = np.asarray(v, dtype=float)
         if cols["re"].size != cols["im"].size:
             raise InputError(f"{fld}.im", "must have as many values as re")
-        name = m.get("name") if isinstance(m.get("name"), str) else fld
+        name = m["name"] if isinstance(m.get("name"), str) else fld
         coh = m.get("coh")
         if coh is not None and not (isinstance(coh, list) and all(
                 isinstance(c, Real) and not isinstance(c, bool) for c in coh)):

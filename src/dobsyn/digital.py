@@ -45,8 +45,9 @@ import dataclasses
 import json
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 import control
 import numpy as np
@@ -290,6 +291,8 @@ class DiscreteFilters:
     qp_ss: tuple
     form: str = "df2t"
     precision: str = "double"
+    q_sections: Sections = field(init=False, repr=False)    #: q_sos as the target stores them
+    qp_sections: Sections = field(init=False, repr=False)   #: qp_sos as the target stores them
 
     def __post_init__(self):
         # the sections as the target stores them (form and rounding): every response and
@@ -445,7 +448,8 @@ def _discretize_unit(filters: LoopFilters, ts: float) -> DiscreteFilters:
     zs, ps, k = [], [], 1.0
     for f in cont.q_over_pn_factors:
         z, p, kk = scipy.signal.tf2zpk(f.num[0][0], f.den[0][0])
-        zs.append(z), ps.append(p)
+        zs.append(z)
+        ps.append(p)
         k *= kk
     zd, pd, kd = scipy.signal.bilinear_zpk(np.concatenate(zs), np.concatenate(ps), k, fs)
     qp_sos = scipy.signal.zpk2sos(_pairs(zd), _pairs(pd), float(np.real(kd)))
@@ -581,7 +585,7 @@ def _on_grids(f):
 
 @np.errstate(over="ignore", invalid="ignore", divide="ignore")   # non-finite M_d: not certified
 def certify_sampled(df: DiscreteFilters, nominal: DelayPlant, members: Sequence[DelayPlant],
-                    continuous: Mapping[str, float | None], points: int = 3000,
+                    continuous: Mapping[str, Any], points: int = 3000,
                     with_roundoff: bool = True, stop_above: float | None = None
                     ) -> SampledCertificates:
     """The sampled-loop certificates of ``df`` against the ZOH-sampled ``members``.

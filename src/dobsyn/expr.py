@@ -22,6 +22,9 @@ import numpy as np
 
 from .errors import InputError
 
+#: parameter values by name: one number, or an array of them (every member in one walk)
+Values = Mapping[str, "float | np.ndarray"]
+
 __all__ = ["Rational", "parse_rational", "parse_scalar", "cancel_common", "polynomial_roots",
            "names_in"]
 
@@ -158,8 +161,9 @@ def _norm(num: np.ndarray, den: np.ndarray, cancelled: int = 0) -> Rational:
 _BINOPS = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Pow: "**"}
 
 
-def _walk(node: ast.AST, params: Mapping[str, float], field: str) -> Rational:
-    if isinstance(node, ast.Constant) and type(node.value) in (int, float):
+def _walk(node: ast.AST, params: Values, field: str) -> Rational:
+    if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)) \
+            and not isinstance(node.value, bool):
         return Rational.const(float(node.value))
     if isinstance(node, ast.Name):
         if node.id == "s":
@@ -267,7 +271,7 @@ def names_in(text: str, field: str) -> set[str]:
     return {n.id for n in ast.walk(tree) if isinstance(n, ast.Name)} - {"s", "pi"}
 
 
-def parse_rational(text: str, params: Mapping[str, float], field: str = "plant.model") -> Rational:
+def parse_rational(text: str, params: Values, field: str = "plant.model") -> Rational:
     """Evaluate a model expression to num(s)/den(s) with ``params`` substituted.
 
     Parameter values may be arrays (one entry per family member): the result then has
@@ -304,7 +308,7 @@ def parse_rational(text: str, params: Mapping[str, float], field: str = "plant.m
     return r
 
 
-def parse_scalar(text: str | float, params: Mapping[str, float], field: str):
+def parse_scalar(text: str | float, params: Values, field: str):
     """Evaluate a number or an s-free expression of parameters (e.g. a delay).
 
     Parameters

@@ -158,6 +158,7 @@ class PlantFamily:
     n_samples: int = 32
     seed: int = 0
     explicit: tuple[DelayPlant, ...] = ()
+    _nominal: DelayPlant = field(init=False, repr=False, compare=False)
 
     @property
     def names(self) -> list[str]:
@@ -213,8 +214,9 @@ class PlantFamily:
         names = self.names
         if not names or count <= 0 or self.explicit:
             return []
-        rng = np.random.default_rng(self.seed if seed is None else seed)
-        rng.bit_generator.advance(first * len(names))
+        bits = np.random.PCG64(self.seed if seed is None else seed)   # default_rng's stream
+        bits.advance(first * len(names))
+        rng = np.random.Generator(bits)
         lo = np.array([self.intervals[k][0] for k in names])
         hi = np.array([self.intervals[k][1] for k in names])
         draws = lo + (hi - lo) * rng.random((count, len(names)))

@@ -39,7 +39,7 @@ def jsonable(x):
     return x
 
 
-def _atomic(path: str | Path, write: Callable[[str], None]) -> Path:
+def _atomic(path: str | Path, write: Callable[[str], object]) -> Path:
     """Run ``write(tmp)`` on a temporary file beside ``path``, then rename it into place."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -33,7 +33,8 @@ from .errors import InputError
 from .lti import tf_freqresp
 from .plant import DelayPlant
 
-__all__ = ["QFilter", "LoopFilters", "sensitivity", "loop_m", "recovery_error"]
+__all__ = ["QFilter", "LoopFilters", "sensitivity", "return_difference",
+           "recovery_error"]
 
 
 def _product(factors) -> control.TransferFunction:
@@ -118,9 +119,9 @@ def sensitivity(qf: QFilter, w: np.ndarray) -> np.ndarray:
     return 1.0 - qf.q_prime(w)
 
 
-def loop_m(qf: QFilter, deltas: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """``M = 1 + Q' Delta_p`` for each row of ``deltas`` (docs/method.md Eq. 5): the member's
-    loop is stable iff M does not encircle 0.
+def return_difference(qf: QFilter, deltas: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """The return difference ``M = 1 + Q' Delta_p`` for each row of ``deltas`` (docs/method.md
+    Eq. 5): the member's loop is stable iff M does not encircle 0.
 
     Parameters
     ----------
@@ -146,7 +147,7 @@ def recovery_error(qf: QFilter, deltas: np.ndarray, w: np.ndarray) -> np.ndarray
     Parameters
     ----------
     qf, deltas, w
-        As :func:`loop_m`.
+        As :func:`return_difference`.
 
     Returns
     -------
@@ -154,7 +155,7 @@ def recovery_error(qf: QFilter, deltas: np.ndarray, w: np.ndarray) -> np.ndarray
         Real, one row per member.
     """
     deltas = np.atleast_2d(deltas)
-    return np.abs(deltas * sensitivity(qf, w)[None, :] / loop_m(qf, deltas, w))
+    return np.abs(deltas * sensitivity(qf, w)[None, :] / return_difference(qf, deltas, w))
 
 
 @dataclass(frozen=True)

@@ -295,13 +295,14 @@ def recovery_figure(design):
     matplotlib.figure.Figure
         Magnitude and phase of every member's Pc and of Pn e^{-taun s}.
     """
-    from .loop import loop_m
+    from .loop import return_difference
     w = _w(design)
     plant = design.plant
     fam = design.spec.family()
     members = _members(design)
     deltas = fam.deltas(w, members)
-    pc = np.array([m.freqresp(w) for m in members]) / loop_m(design.qfilter, deltas, w)
+    pc = np.array([m.freqresp(w) for m in members]) \
+        / return_difference(design.qfilter, deltas, w)
     pn = plant.freqresp(w)
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(7.0, 6.0), sharex=True)
     a1.loglog(w, np.abs(pc).T, color="C0", lw=0.6, alpha=0.6)
@@ -592,7 +593,7 @@ def verdict(design, comparison: dict | None = None, next_line: str | None = None
     out = design.verdict()
     if comparison is not None:
         best, ratio = best_baseline(comparison["methods"])
-        if ratio is not None:
+        if ratio is not None and best is not None:
             word = "below" if ratio < 1 else ("above" if ratio > 1 else "equal to")
             out.append(f"Worst-case IAE {100 * abs(1 - ratio):.1f} % {word} the best baseline "
                        f"({best['name']}, {best['worst_iae']:.4g}), every method tuned to the "

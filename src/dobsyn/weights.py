@@ -171,9 +171,9 @@ def _theta_to_tf(theta: np.ndarray) -> control.TransferFunction:
     return control.tf(num / den[0], den / den[0])
 
 
-def _fit_order(w: np.ndarray, le: np.ndarray, n: int) -> np.ndarray | None:
+def _fit_order(w: np.ndarray, le: np.ndarray, n: int) -> np.ndarray:
     lw = np.log(w)
-    best = None
+    fits = []   # (mean log excess, theta) of each start
     lo, hi = lw[0], lw[-1]
     rise = max(le.max() - le[0], 0.0)
     for start in range(3):
@@ -189,10 +189,8 @@ def _fit_order(w: np.ndarray, le: np.ndarray, n: int) -> np.ndarray | None:
                        options={"maxiter": 300, "ftol": 1e-9})
         t = res.x
         t[0] += max(0.0, np.max(le - _log_mag(t, w)))  # restore feasibility exactly
-        cost = np.mean(_log_mag(t, w) - le)
-        if best is None or cost < best[0]:
-            best = (cost, t)
-    return best[1]
+        fits.append((float(np.mean(_log_mag(t, w) - le)), t))
+    return min(fits, key=lambda f: f[0])[1]
 
 
 def fit_uncertainty_weight(w: np.ndarray, envelope: np.ndarray, w_dense: np.ndarray,

@@ -119,7 +119,7 @@ class ModelFit:
         return np.array([self.params[p] for p in self.structure.shape])
 
 
-class _Problem:
+class _SeparableLeastSquares:
     """The separable least-squares problem on a set of experiments."""
 
     def __init__(self, structure: Structure, exps: Sequence[Experiment], drift: bool):
@@ -190,12 +190,12 @@ def delay_grid(exps: Sequence[Experiment], drift: bool = False) -> list[np.ndarr
     list of numpy.ndarray
         Up to ``GRID_STARTS`` points ``(T, tau)``, best first.
     """
-    first = _Problem(_first_order(), exps, drift)
+    first = _SeparableLeastSquares(_first_order(), exps, drift)
     ts = np.geomspace(first.dt, first.span, GRID_T)
     taus = np.linspace(0.0, first.tau_max, GRID_TAU)
     costs = np.array([[np.sum(first.residual(np.array([np.log(t), tau / first.span])) ** 2)
                        for tau in taus] for t in ts])
-    best = []
+    best: list[tuple[int, int]] = []   # grid indices (T, tau) of the starts
     for flat in np.argsort(costs, axis=None):
         i, j = np.unravel_index(flat, costs.shape)
         if all(abs(j - bj) > 1 for _, bj in best):   # distinct delays: distinct minima
@@ -255,7 +255,7 @@ def fit_structure(structure: Structure, exps: Sequence[Experiment], *, drift: bo
     ModelFit
         The best local optimum found, with its covariance.
     """
-    problem = _Problem(structure, exps, drift)
+    problem = _SeparableLeastSquares(structure, exps, drift)
     lo, hi = problem.bounds()
     candidates = list(starts)
     if search:
@@ -277,7 +277,7 @@ def fit_structure(structure: Structure, exps: Sequence[Experiment], *, drift: bo
     return _result(problem, shape, tau, bound)
 
 
-def _result(problem: _Problem, shape: np.ndarray, tau: float,
+def _result(problem: _SeparableLeastSquares, shape: np.ndarray, tau: float,
             at_bound: tuple[str, ...] = ()) -> ModelFit:
     """The fit at an optimum: parameters, covariance, model outputs."""
     st = problem.structure
@@ -303,7 +303,7 @@ def _result(problem: _Problem, shape: np.ndarray, tau: float,
                     at_bound, problem.span)
 
 
-def _model(problem: _Problem, theta: np.ndarray) -> np.ndarray:
+def _model(problem: _SeparableLeastSquares, theta: np.ndarray) -> np.ndarray:
     """Weighted model output at all parameters ``(K, shape..., tau, linear...)``."""
     k = len(problem.structure.shape)
     units = problem.units(theta[1:1 + k], max(theta[1 + k], 0.0))
@@ -311,7 +311,7 @@ def _model(problem: _Problem, theta: np.ndarray) -> np.ndarray:
     return problem.basis(units) @ lin
 
 
-def _jacobian(problem: _Problem, theta: np.ndarray) -> np.ndarray:
+def _jacobian(problem: _SeparableLeastSquares, theta: np.ndarray) -> np.ndarray:
     """Central differences of the model output in every parameter (a step of 1e-5 of its
     size or of the record's time scale, so that a delay near zero stays a delay)."""
     k = len(problem.structure.shape)

@@ -561,7 +561,8 @@ def fit_frequency_model(measurements: Sequence[Measurement], order: int | str = 
     band = (min(float(m.w.min()) for m in measurements),
             max(float(m.w.max()) for m in measurements))
     orders = range(1, max_order + 1) if order == "auto" else [int(order)]
-    fits, since = [], 0
+    fits: list[tuple[np.ndarray, np.ndarray, float, int, float]] = []
+    since = 0
     for n in orders:
         if 2 * n + 1 >= n_res or since >= PATIENCE:
             break

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -248,9 +249,9 @@ def _choose(exps, structure: str, drift: bool):
     order = ["p1d", "p2d", "p2dz", "p3dz"]
     grids = [delay_grid([e], drift) for e in exps]
     for name in order[:order.index(max(names, key=order.index)) + 1]:   # simpler ones too
-        prev = tried.get(STRUCTURES[name].simpler) if STRUCTURES[name].simpler else None
+        prev = tried.get(simpler) if (simpler := STRUCTURES[name].simpler) else None
         tried[name] = _fit_each(STRUCTURES[name], exps, drift, prev, grids)
-    candidates = []
+    candidates: list[dict[str, Any]] = []
     for name in names:
         fits = tried[name]
         candidates.append({
@@ -264,8 +265,8 @@ def _choose(exps, structure: str, drift: bool):
     reason = (f"least BIC ({best['bic']:.1f}) of {', '.join(names)}" if len(names) > 1
               else "as asked")
     name = best["structure"]
-    while (why := _unresolved(STRUCTURES[name], tried)) is not None:
-        simpler = STRUCTURES[name].simpler
+    while ((why := _unresolved(STRUCTURES[name], tried)) is not None
+           and (simpler := STRUCTURES[name].simpler) is not None):
         reason += f"; {name} dropped: {why}, so {simpler}"
         name = simpler
     return tried[name], reason, tuple(candidates), (tried, grids)

@@ -30,9 +30,16 @@ class SynthesisResult(Protocol):
         Order of R before reduction.
     """
 
-    rolloff: control.TransferFunction
-    wb: float | None
-    gamma: float | None
-    pade_order: int | None
-    pade_error: float | None
-    full_order: int
+    # read-only members: the records are frozen dataclasses
+    @property
+    def rolloff(self) -> control.TransferFunction: ...
+    @property
+    def wb(self) -> float | None: ...
+    @property
+    def gamma(self) -> float | None: ...
+    @property
+    def pade_order(self) -> int | None: ...
+    @property
+    def pade_error(self) -> float | None: ...
+    @property
+    def full_order(self) -> int: ...

@@ -182,7 +182,7 @@ def _ise_integrand(plant, q_resp, w):
 
 
 # ------------------------------------------------------------------ the problem
-class _Problem:
+class _ConvexProgramme:
     """The fixed data of one design; ``solve(wb)`` is one convex programme."""
 
     def __init__(self, plant: DelayPlant, members: Sequence[DelayPlant], opts: DesignSpec,
@@ -194,6 +194,9 @@ class _Problem:
         self.w_roll = opts.rolloff_frequency or 10 * self.w_lim
         self.rolloff = rolloff_filter(1 / self.w_roll, self.rho)
         self.p = opts.basis_pole or self.w_lim
+        if opts.basis_size is None:
+            raise ValueError("basis_size: convex_dob resolves 'auto' before the programme")
+        self.n: int = opts.basis_size
         self.members = list(members)
         band = characteristic_band(plant)
         self.band = (band[0], max(band[1], 100 * self.w_roll))
@@ -207,8 +210,8 @@ class _Problem:
         self.gp_inf = abs(num[0] / den[0]) if num.size == den.size else 0.0
         self.gp = gp
         self.solves = 0
-        self._env = None
-        self._basis = None
+        self._env: np.ndarray | None = None
+        self._basis: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def envelope(self) -> np.ndarray:
         """``max_p |Delta_p(jw)|`` on the current grid (recomputed only when the grid grows)."""
@@ -225,8 +228,7 @@ class _Problem:
         import cvxpy as cp
         if wb is not None and self.opts.objective == "bandwidth":
             self.add_points([wb])   # the bandwidth edge itself is constrained
-        o, w = self.opts, self.w
-        n = o.basis_size
+        o, w, n = self.opts, self.w, self.n
         # columns of unit DC gain (p/(s + p) ((s - p)/(s + p))^k): the coefficients do not
         # scale with sqrt(p), so the programme is as well conditioned in hours as in ms
         unit = np.concatenate([[1.0], np.full(n, np.sqrt(self.p / 2))])
@@ -276,6 +278,8 @@ class _Problem:
             # for the interior-point solver than the square)
             obj = cp.norm(cp.hstack([yb.real @ c + ya.real, yb.imag @ c + ya.imag]))
         else:
+            if wb is None:
+                raise ValueError("objective 'bandwidth': solve needs the bandwidth wb")
             low = w <= wb
             if np.any(low):
                 cons.append(mag_le(sens[low], np.full(low.sum(), BANDWIDTH_LEVEL * self.scale_sens),
@@ -312,7 +316,7 @@ class _Problem:
             d = evaluate(self.scenario.disturbance, t)
             pag = control.tf(self.plant.num, self.plant.den) * self.plant.allpass * self.rolloff
             v = _lsim(pag, d, t)
-            a, b = laguerre_ss(self.opts.basis_size, self.p)
+            a, b = laguerre_ss(self.n, self.p)
             chain = scipy.signal.lsim((a, b, np.eye(a.shape[0]), np.zeros((a.shape[0], 1))),
                                       v, t)[1].reshape(t.size, -1)
             cols = np.column_stack([v, chain])
@@ -345,7 +349,7 @@ class _Problem:
         return QFilter.from_structure(self.plant, self.rolloff, _tf(r))
 
     def check(self, qf: QFilter, wb: float | None, w_dense: np.ndarray, env: np.ndarray
-              ) -> tuple[bool, list]:
+              ) -> tuple[bool, list, np.ndarray]:
         """Every constraint on the dense grid (``env`` the members' envelope there); returns
         (ok, frequencies where one fails, excess): ``excess`` is each constraint's figure
         over its bound (RS, noise gain, sensitivity), above 1 where it fails."""
@@ -390,12 +394,12 @@ def _tf(r: control.StateSpace) -> control.TransferFunction:
     return control.tf(t.num[0][0], t.den[0][0])
 
 
-def _reduce(prob: _Problem, c: np.ndarray, wb, w_dense, env_dense):
+def _reduce(prob: _ConvexProgramme, c: np.ndarray, wb, w_dense, env_dense):
     """Smallest R (balanced truncation of the Laguerre realisation, DC matched) that keeps
     every constraint on the dense grid and the objective: for "bandwidth" the sensitivity
     bound up to wb is one of the constraints; for "ise" the ISE may grow by reduction_tol
     (relative).  Returns (QFilter, R), or (None, (frequencies where constraints failed, the
-    excess of the highest order tried: :meth:`_Problem.check`))."""
+    excess of the highest order tried: :meth:`_ConvexProgramme.check`))."""
     o = prob.opts
     fixed = structure_order(prob.plant)
     r_full = _r_ss(c, prob.p)
@@ -455,7 +459,7 @@ def iae_optimum(plant: DelayPlant, members: Sequence[DelayPlant], opts: DesignSp
     """The ``"iae"`` programme's optimum on ``opts.basis_size`` Laguerre functions at full
     order, every constraint at its bound on the grid (no margin, no reduction, no
     realisation: the figure, not a filter), and the nominal IAE of ``qfilter`` on the same
-    time grid (:meth:`_Problem.nominal_iae`) to compare it with.
+    time grid (:meth:`_ConvexProgramme.nominal_iae`) to compare it with.
 
     Parameters
     ----------
@@ -476,7 +480,7 @@ def iae_optimum(plant: DelayPlant, members: Sequence[DelayPlant], opts: DesignSp
     InfeasibleError
         When the programme has no solution.
     """
-    prob = _Problem(plant, members, replace(opts, objective="iae"), scenario)
+    prob = _ConvexProgramme(plant, members, replace(opts, objective="iae"), scenario)
     prob.scale_rs = prob.scale_noise = prob.scale_sens = 1.0
     c, value = prob.solve(None)
     if c is None:
@@ -529,7 +533,7 @@ def convex_dob(plant: DelayPlant, members: Sequence[DelayPlant],
                 last = e
         raise last
     t0 = time.perf_counter()
-    prob = _Problem(plant, members, opts, scenario)
+    prob = _ConvexProgramme(plant, members, opts, scenario)
     w_dense = with_measured_points(frequency_grid(prob.band, CHECK_POINTS),
                                    list(verify_members or members))
     env_dense = envelope(plant, list(verify_members or members), w_dense)
@@ -551,7 +555,7 @@ def convex_dob(plant: DelayPlant, members: Sequence[DelayPlant],
     for refinements in range(12):
         c, val = prob.solve(wb)
         if c is None:
-            if opts.objective == "bandwidth" and opts.bandwidth is None:
+            if opts.objective == "bandwidth" and opts.bandwidth is None and wb is not None:
                 wb *= 0.98          # tightened constraints: step the bandwidth back
                 continue
             raise InfeasibleError("convex engine: the constraints cannot be met "
@@ -582,7 +586,7 @@ def convex_dob(plant: DelayPlant, members: Sequence[DelayPlant],
         prob.scale_rs *= step[0]
         prob.scale_noise *= step[1]
         prob.scale_sens *= step[2]
-        if opts.objective == "bandwidth" and opts.bandwidth is None:
+        if opts.objective == "bandwidth" and opts.bandwidth is None and wb is not None:
             wb *= 0.97      # the maximised bandwidth edge is the hardest part to reduce
     raise InfeasibleError(f"max_order: convex engine: no Q of order <= "
                           f"{order_limit(opts.max_order)} keeps every constraint after "

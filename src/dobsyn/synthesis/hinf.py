@@ -18,7 +18,7 @@ Then ``R = K Sv`` and ``Q = A Gr R``, ``Q Pn^{-1} = Gr R / PM`` from factors.
 ``R`` alone is reduced (balanced residualisation keeps R(0)); ``A`` and ``Gr`` stay
 exact (docs/method.md section 6, pitfall 2).  A design is accepted by its exact-delay
 weighted sensitivity: the Padé order is raised until ``max_w |W_S (1 - Q e^{-jw taun})|``
-is within ``pade_tol`` of the designed level (:meth:`_Engine.pade_error`), up to
+is within ``pade_tol`` of the designed level (:meth:`_BandwidthSearch.pade_error`), up to
 ``pade_max``; past it the bandwidth is not accepted, and the design says it stopped at the
 approximation.
 """
@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
+from typing import TypeGuard
 
 import control
 import numpy as np
@@ -229,7 +230,7 @@ def _normalise_dc(r: control.StateSpace) -> control.StateSpace:
     return r * (1.0 / float(np.real(control.dcgain(r))))
 
 
-class _Engine:
+class _BandwidthSearch:
     """Holds the fixed parts of one problem while the bandwidth is searched."""
 
     def __init__(self, plant: DelayPlant, w_t, opts: DesignSpec):
@@ -300,7 +301,7 @@ class _Engine:
             return o.performance_weight
         return performance_weight(wb, o.ms, o.es, o.disturbance_frequencies, o.peak)
 
-    def acceptable(self, res: HinfResult | None) -> bool:
+    def acceptable(self, res: HinfResult | None) -> TypeGuard[HinfResult]:
         o = self.opts
         return (res is not None and res.rs_margin <= o.rs_target
                 and res.noise_gain <= o.noise_gain * (1 + LIMIT_TOL)
@@ -370,7 +371,7 @@ def hinf_dob(plant: DelayPlant, w_t: control.TransferFunction, opts: DesignSpec 
     The source paper, section 3; Glover and Doyle (1988) for SB10AD; docs/method.md section 3.
     """
     _precheck(plant, w_t, opts)
-    eng = _Engine(plant, w_t, opts)
+    eng = _BandwidthSearch(plant, w_t, opts)
     if opts.bandwidth is not None or opts.performance_weight is not None:
         res = eng.solve(float(opts.bandwidth or 0.0))
         if res is None:
@@ -386,10 +387,11 @@ def hinf_dob(plant: DelayPlant, w_t: control.TransferFunction, opts: DesignSpec 
         if all(r is None for r in results):
             raise InfeasibleError(f"H-infinity synthesis failed at every bandwidth tried "
                                   f"({eng.last_error})")
-        best = min(r.rs_margin for r in results if r is not None)
-        raise InfeasibleError(_limit_message(plant, w_t, opts, best))
+        least = min(r.rs_margin for r in results if r is not None)
+        raise InfeasibleError(_limit_message(plant, w_t, opts, least))
     i = ok[-1]
     lo, best = grid[i], results[i]
+    assert best is not None   # acceptable
     if i + 1 < grid.size:
         hi = grid[i + 1]
         for _ in range(7):
