@@ -27,7 +27,7 @@ from dobsyn.examples import example_path
 from dobsyn.loop import LoopFilters
 from dobsyn.lti import block_diagonal, series_realization
 from dobsyn.scenario import Scenario, Signal
-from dobsyn.simulate import simulate_batch
+from dobsyn.simulation import simulate_batch
 
 
 def pade_loop(plant, design, order=5):
@@ -41,7 +41,7 @@ def pade_loop(plant, design, order=5):
 
 def flops_per_member_step(n: int, nnz1: int, n1: int, nnz2: int, n2: int) -> int:
     """Multiply-adds of one member's step of the continuous loop, counted from the kernel
-    (``simulate._block_loop``), 2 flops each: the plant's ``Phi x + G [e0 e1 ea eb]`` and
+    (``simulation.kernel.block_loop``), 2 flops each: the plant's ``Phi x + G [e0 e1 ea eb]`` and
     output (dense per member, ``2n^2 + 10n + 2``), Q e^{-taun s}'s FOH step with its delayed,
     interpolated input (``2 nnz1 + 14 n1``, ``nnz1`` the entries of its block-diagonal Phi),
     Q Pn^-1's (``2 nnz2 + 6 n2``), the estimate ``c_Q x1 - c_2 x2 - d_2 y``

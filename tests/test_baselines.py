@@ -15,7 +15,7 @@ import dobsyn
 from dobsyn import baselines as bl
 from dobsyn.scenario import Scenario, Signal
 from dobsyn.search import optimise
-from dobsyn.simulate import simulate_batch, worst_iae
+from dobsyn.simulation import simulate_batch, worst_iae
 
 
 def test_half_rule_with_a_lhp_zero_matches_skogestad():

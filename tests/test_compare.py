@@ -11,7 +11,7 @@ import dobsyn
 from dobsyn import baselines as bl
 from dobsyn.cli import main
 from dobsyn.compare import compare, markdown_table
-from dobsyn.simulate import family_run_params, simulate_batch
+from dobsyn.simulation import family_run_params, simulate_batch
 from reference import tf_eval
 
 

@@ -21,7 +21,7 @@ from dobsyn.errors import InfeasibleError, InputError
 from dobsyn.export import c_source
 from dobsyn.loop import LoopFilters
 from dobsyn.scenario import Scenario, Signal
-from dobsyn.simulate import simulate_batch
+from dobsyn.simulation import simulate_batch
 from reference import process_plant, sampled_loop_poles, sos_ss, zoh_delay_plant
 
 

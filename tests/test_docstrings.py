@@ -67,7 +67,9 @@ def test_every_public_name_is_documented(name):
 MODULES = ["errors", "files", "examples", "progress", "lti", "expr", "search", "options", "plant",
            "models", "weights", "family", "loop", "scenario", "config", "designfile",
            "synthesis.hinf", "synthesis.convex", "synthesis.fixed", "synthesis.fsp", "prefilter",
-           "certificates", "digital", "simulate", "design", "baselines", "compare", "report",
+           "certificates", "digital", "simulation", "simulation.kernel", "simulation.assemble",
+           "simulation.metrics", "simulation.accuracy", "simulation.runs",
+           "simulation.montecarlo", "design", "baselines", "compare", "report",
            "export", "batch", "identification.data", "identification.response",
            "identification.structures", "identification.fit", "identification.diagnostics",
            "identification.uncertainty", "identification.identify"]

@@ -20,7 +20,8 @@ LAYERS = [
      "identification.identify", "identification.frd", "identification"},
     {"synthesis", "synthesis.hinf", "synthesis.convex", "synthesis.fixed", "synthesis.fsp",
      "prefilter"},
-    {"certificates", "digital", "simulate"},
+    {"certificates", "digital", "simulation", "simulation.kernel", "simulation.assemble",
+     "simulation.metrics", "simulation.accuracy", "simulation.runs", "simulation.montecarlo"},
     {"design"},
     {"baselines", "compare", "optimality", "report", "export", "batch", "cli", "__init__"},
 ]
@@ -92,13 +93,13 @@ def test_a_layering_violation_is_detected(tmp_path, monkeypatch):
     """The check itself can fail: a model module importing the simulator is reported."""
     fake = dict(_modules())
     bad = tmp_path / "plant.py"
-    bad.write_text("from .simulate import simulate_batch\n")
+    bad.write_text("from .simulation import simulate_batch\n")
     fake["plant"] = bad
     monkeypatch.setattr(sys.modules[__name__], "_modules", lambda: fake)
     try:
         test_imports_point_down_and_name_no_private_helper()
     except AssertionError as e:
-        assert "plant (layer 2) imports simulate (layer 4)" in str(e)
+        assert "plant (layer 2) imports simulation (layer 4)" in str(e)
     else:
         raise AssertionError("the violation was not reported")
 

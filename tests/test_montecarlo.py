@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from dobsyn.loop import LoopFilters
-from dobsyn.simulate import monte_carlo, run_simulation
+from dobsyn.simulation import monte_carlo, run_simulation
 
 
 @pytest.fixture(scope="module")

@@ -6,7 +6,7 @@ import sys
 
 import dobsyn
 from dobsyn.loop import LoopFilters
-from dobsyn.simulate import monte_carlo
+from dobsyn.simulation import monte_carlo
 
 
 class _Terminal(io.StringIO):

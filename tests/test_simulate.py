@@ -15,7 +15,7 @@ import dobsyn
 from dobsyn.cli import main
 from dobsyn.loop import LoopFilters
 from dobsyn.scenario import Scenario, Signal
-from dobsyn.simulate import run_metrics, simulate_batch
+from dobsyn.simulation import run_metrics, simulate_batch
 from reference import process_plant, rk4_dob
 
 STEP_D = (Signal("step", time=1.0, value=1.0),)
@@ -289,7 +289,7 @@ def test_error_estimate_matches_the_exact_error(process_design, filters):
     """The step-doubling estimate is the true error (against the exact response) within a
     factor 1.5, at three steps (the delays whole multiples of each, so that the reference's
     shifts are exact); the true error falls as dt^2."""
-    from dobsyn.simulate import estimate_error
+    from dobsyn.simulation import estimate_error
     d = process_design
     true, est = [], []
     for dt in (5e-3, 2.5e-3, 1.25e-3):
@@ -304,7 +304,7 @@ def test_error_estimate_matches_the_exact_error(process_design, filters):
 
 
 def test_a_tolerance_halves_dt_until_the_exact_error_meets_it(process_design, filters, tmp_path):
-    from dobsyn.simulate import MAX_HALVINGS, accurate_scenario
+    from dobsyn.simulation import MAX_HALVINGS, accurate_scenario
     d = process_design
     sc = Scenario(t_final=20.0, dt=5e-3, disturbance=STEP_D, tolerance=2e-6)
     sc2, acc = accurate_scenario(filters, d.plant, sc)

@@ -141,7 +141,7 @@ def test_time_scales_numbers_cannot_hold_are_refused(tmp_path, capsys):
 def test_a_run_that_cannot_fit_in_memory_is_refused_before_allocating():
     """Trajectories beyond a quarter of the machine's memory: exit 2 with the figure."""
     from dobsyn.loop import LoopFilters
-    from dobsyn.simulate import memory_budget, simulate_batch, trajectory_bytes
+    from dobsyn.simulation import memory_budget, simulate_batch, trajectory_bytes
     spec = dobsyn.Spec.from_tf(__import__("control").tf([1.0], [1.0, 1.0]), 0.5)
     sc = spec.simulation
     members = int(memory_budget() // trajectory_bytes(1, sc)) + 1
@@ -196,7 +196,7 @@ def test_a_long_comparison_runs_in_groups_with_the_same_metrics(process_design, 
     import importlib
 
     from dobsyn.loop import LoopFilters
-    sim = importlib.import_module("dobsyn.simulate")   # dobsyn.simulate is also the function
+    sim = importlib.import_module("dobsyn.simulation.runs")
     sc = process_design.spec.simulation
     filters = LoopFilters.from_design(process_design)
     fam = process_design.spec.family()

@@ -25,7 +25,7 @@ from .errors import DobsynError, InfeasibleError, InputError
 from .examples import data_group, data_names, data_path, example_names, example_path
 from .files import jsonable, write_json_atomic, write_npz_atomic, write_text_atomic
 from .loop import LoopFilters
-from .simulate import run_simulation
+from .simulation import run_simulation
 
 __all__ = ["main"]
 
@@ -89,7 +89,7 @@ def _cmd_simulate(args) -> int:
         new_design = _certified_design(spec)
         filters = LoopFilters.from_design(new_design)
     t0 = time.perf_counter()
-    from .simulate import MonteCarloResult, SimulationResult, monte_carlo
+    from .simulation import MonteCarloResult, SimulationResult, monte_carlo
     res: SimulationResult | MonteCarloResult
     if args.scheduler:   # streamed from the cluster's workers: metrics only come back
         from dask.distributed import Client

@@ -23,7 +23,7 @@ from .design import tuning_cost
 from .errors import InfeasibleError
 from .loop import LoopFilters
 from .progress import progress_bar, ticker
-from .simulate import (
+from .simulation import (
     Accuracy,
     SimulationResult,
     accurate_scenario,

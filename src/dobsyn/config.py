@@ -583,7 +583,7 @@ def _signals(v: Any, fld: str) -> tuple[Signal, ...]:
 
 
 def parse_simulation(t: Mapping[str, Any]) -> Scenario:
-    """``[simulation]``; every key optional (defaults of :class:`~dobsyn.simulate.Scenario`)."""
+    """``[simulation]``; every key optional (defaults of :class:`~dobsyn.scenario.Scenario`)."""
     _keys(t, "simulation", {"t_final", "dt", "sample_time", "reference", "disturbance",
                             "noise", "samples", "seed", "saturation", "tolerance"})
     d = Scenario()

@@ -37,8 +37,8 @@ from .prefilter import Prefilter, imc_prefilter
 from .progress import progress_bar, ticker
 from .scenario import settled_horizon
 from .search import least_cost_upward, limit_slack, optimise
-from .simulate import accurate_scenario, estimate_error
-from .simulate import worst_iae as worst_case_iae
+from .simulation import accurate_scenario, estimate_error
+from .simulation import worst_iae as worst_case_iae
 from .synthesis import SynthesisResult
 from .synthesis.convex import AUTO_BASIS, ConvexResult, convex_dob
 from .synthesis.fixed import (
@@ -595,7 +595,7 @@ def _stored_step(doc: dict, spec: Spec) -> Spec:
 def _refined_step(d: Design) -> Spec | None:
     """A step chosen by dobsyn (not configured) that the design's own objective run does not
     meet the tolerance at (its Q is faster than the plant's time scales): the spec with dt
-    halved until it does (:func:`~dobsyn.simulate.accurate_scenario`), to design again at;
+    halved until it does (:func:`~dobsyn.simulation.accurate_scenario`), to design again at;
     None when the step holds or was given."""
     sc = d.spec.simulation
     if sc.dt_reason == "given" or d.time_grid["met"] is not False:
@@ -781,7 +781,7 @@ def tuning_cost(spec: Spec):
 
 
 def worst_iae(qf: QFilter, plant: DelayPlant, members: list[DelayPlant], scenario) -> float:
-    """:func:`dobsyn.simulate.worst_iae` of the DOB loop of ``qf`` (no prefilter)."""
+    """:func:`dobsyn.simulation.worst_iae` of the DOB loop of ``qf`` (no prefilter)."""
     zero = control.tf([0.0], [1.0])
     return worst_case_iae(LoopFilters(tuple(qf.q_factors), tuple(qf.q_over_pn_factors), zero,
                                       qf.delay), plant, members, scenario)

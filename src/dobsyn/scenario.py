@@ -93,7 +93,7 @@ class Scenario:
     u_max: float = math.inf
     samples: int = 200
     seed: int = 0
-    tolerance: float | None = None   #: asked relative accuracy (dobsyn.simulate.accurate_scenario)
+    tolerance: float | None = None   #: asked relative accuracy (simulation.accurate_scenario)
     dt_reason: str = "given"         #: why this dt (the rule of :func:`default_step`)
     horizon_reason: str = "given"    #: why this t_final (:func:`settled_horizon`)
 

@@ -1,0 +1,158 @@
+"""Per-run figures of simulated trajectories: IAE, ISE, peak, settling time, the command's
+RMS and peak, boundedness (one compiled pass per run), and their summaries."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+
+import numba
+import numpy as np
+
+from .kernel import on_threads
+
+__all__ = ["METRIC_KEYS", "METRICS_BLOCK", "run_metrics", "metrics_summary", "metric_records"]
+
+#: the per-run metrics, in the order of the compiled metrics kernel's columns
+METRIC_KEYS = ("iae", "ise", "peak", "settling_time", "u_rms", "u_peak", "stable")
+METRICS_BLOCK = 256   #: runs per metrics task
+
+
+@numba.njit(cache=True, nogil=True)
+def _metrics_kernel(t, y, target, u, t_dist, band, out, lo, hi):
+    """One pass per run lo..hi-1 over e = y - target and u into ``out`` (columns iae, ise,
+    peak, settle, u_rms, u_peak, stable, finite; as in :func:`run_metrics`)."""
+    N1 = y.shape[1]
+    n5 = max(N1 // 5, 1)
+    for i in range(lo, hi):
+        iae = ise = peak = usq = upk = emax = last = before = 0.0
+        finite = True
+        prev = 0.0
+        for k in range(N1):
+            e = abs(y[i, k] - target[k])
+            uk = abs(u[i, k])
+            if not (np.isfinite(e) and np.isfinite(uk)):
+                finite = False
+                break
+            if k > 0:
+                h = t[k] - t[k - 1]
+                iae += 0.5 * h * (e + prev)
+                ise += 0.5 * h * (e * e + prev * prev)
+            prev = e
+            usq += uk * uk
+            upk = max(upk, uk)
+            emax = max(emax, e)
+            if t[k] >= t_dist:
+                peak = max(peak, e)
+            if k >= N1 - n5:
+                last = max(last, e)
+            elif k >= N1 - 2 * n5:
+                before = max(before, e)
+        settle = -1.0    # -1: did not settle by the end
+        if finite:
+            settle = 0.0
+            for k in range(N1 - 1, -1, -1):
+                if t[k] < t_dist:
+                    break
+                if abs(y[i, k] - target[k]) > band * peak:
+                    settle = t[k + 1] - t_dist if k < N1 - 1 else -1.0
+                    break
+        out[i, 0], out[i, 1], out[i, 2], out[i, 3] = iae, ise, peak, settle
+        out[i, 4], out[i, 5] = np.sqrt(usq / N1), upk
+        out[i, 6] = 1.0 if (finite and emax < 1e6 and last <= 2 * before + 1e-9) else 0.0
+        out[i, 7] = 1.0 if finite else 0.0
+
+
+def run_metrics(t: np.ndarray, y: np.ndarray, target: np.ndarray, u: np.ndarray,
+                t_dist: float, settle_band: float = 0.05) -> dict[str, np.ndarray]:
+    """Metrics per run from ``e = y - target`` and the applied command ``u`` (rows = runs),
+    one array per key of :data:`METRIC_KEYS`:
+
+    * ``iae = int |e| dt``, ``ise = int e^2 dt`` (trapezoid) over the whole run;
+    * ``peak = max |e|`` for t >= t_dist (first disturbance onset);
+    * ``settling_time``: from t_dist until |e| last leaves ``settle_band * peak``
+      (NaN if it is still outside at the end);
+    * ``u_rms``, ``u_peak`` of the applied command;
+    * ``stable``: finite, |e| < 1e6, and the last fifth of the run no larger than twice
+      the fifth before it (bounded and not growing).
+
+    Every figure but ``stable`` is inf on a run that left the finite numbers.
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Times, shape (N,).
+    y : numpy.ndarray
+        Outputs, one row per run.
+    target : numpy.ndarray
+        The reference response, shape (N,).
+    u : numpy.ndarray
+        Applied commands, one row per run.
+    t_dist : float
+        First disturbance onset in seconds.
+    settle_band : float, optional
+        Settling band as a fraction of the peak.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        One array over the runs per key of :data:`METRIC_KEYS`.
+    """
+    y, u = np.atleast_2d(y), np.atleast_2d(u)
+    t, target = np.asarray(t, float), np.asarray(target, float)
+    m = np.zeros((y.shape[0], 8))
+    on_threads(lambda lo, hi: _metrics_kernel(t, y, target, u, float(t_dist), float(settle_band),
+                                               m, lo, hi), y.shape[0], METRICS_BLOCK)
+    finite = m[:, 7] > 0
+    out = {k: np.where(finite, m[:, j], np.inf) for j, k in enumerate(METRIC_KEYS[:-1])}
+    out["settling_time"] = np.where(m[:, 3] < 0, np.nan, m[:, 3])
+    out["stable"] = m[:, 6] > 0
+    return out
+
+
+def metrics_summary(metrics: Mapping[str, np.ndarray]) -> dict:
+    """Samples, fraction stable, worst / mean IAE and worst peak over the stable runs, and
+    the nominal (first) run's IAE.
+
+    Parameters
+    ----------
+    metrics : mapping of str to numpy.ndarray
+        :func:`run_metrics` arrays, the nominal run first.
+
+    Returns
+    -------
+    dict
+        ``samples``, ``fraction_stable``, ``worst_iae``, ``mean_iae``, ``nominal_iae``,
+        ``worst_peak`` (None where no run is stable).
+    """
+    iae, stable = metrics["iae"], metrics["stable"]
+    ok = iae[stable]
+    return {"samples": int(iae.size), "fraction_stable": float(np.mean(stable)),
+            "worst_iae": float(ok.max()) if ok.size else None,
+            "mean_iae": float(ok.mean()) if ok.size else None,
+            "nominal_iae": float(iae[0]),
+            "worst_peak": float(metrics["peak"][stable].max()) if ok.size else None}
+
+
+def metric_records(metrics: Mapping[str, np.ndarray], params: Sequence[Mapping]) -> list[dict]:
+    """One ``{"params": ..., "metrics": ...}`` per run (simulation.json's ``samples``);
+    a settling time that never came is None.
+
+    Parameters
+    ----------
+    metrics : mapping of str to numpy.ndarray
+        :func:`run_metrics` arrays.
+    params : sequence of mapping
+        Each run's parameters.
+
+    Returns
+    -------
+    list of dict
+        Plain Python numbers, JSON-ready.
+    """
+    out = []
+    for i, p in enumerate(params):
+        m = {k: metrics[k][i].item() for k in METRIC_KEYS}
+        m["settling_time"] = None if math.isnan(m["settling_time"]) else m["settling_time"]
+        out.append({"params": dict(p), "metrics": m})
+    return out

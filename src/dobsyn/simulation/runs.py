@@ -1,0 +1,402 @@
+"""Runs of the loop over many members: in chunks on an executor, within the memory budget,
+with metrics; over a design's family (:func:`run_simulation`, :func:`simulate`), and the
+worst-case IAE every tuned method is ranked by (:func:`worst_iae`)."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from collections.abc import Mapping, Sequence
+from concurrent.futures import Executor
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InputError
+from ..loop import LoopFilters
+from ..plant import DelayPlant
+from ..progress import progress_bar
+from ..scenario import Scenario
+from .accuracy import Accuracy, accurate_scenario
+from .assemble import simulate_members
+from .metrics import metric_records, metrics_summary, run_metrics
+
+__all__ = ["SimulationResult", "MEMORY_SHARE", "FIGURE_POINTS", "target_response",
+           "memory_budget", "trajectory_bytes", "members_per_run", "decimated",
+           "simulate_thinned", "simulate_batch", "family_run_params", "run_simulation",
+           "simulate", "worst_iae"]
+
+#: most of the machine's memory the trajectories of one run may hold
+MEMORY_SHARE = 0.25
+#: samples a trajectory kept for figures is thinned to (:func:`decimated`)
+FIGURE_POINTS = 5000
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """Trajectories and metrics of runs of the loop (:func:`simulate_batch`,
+    :func:`run_simulation`).
+
+    Attributes
+    ----------
+    t : numpy.ndarray
+        (N,) sample times.
+    y : numpy.ndarray
+        (S, N) plant output, one row per run.
+    u : numpy.ndarray
+        (S, N) applied command.
+    y_target : numpy.ndarray
+        (N,) the nominal loop's reference response (``A f e^{-taun s} r``).
+    params : list of mapping
+        Each run's member parameters (nominal first, then corners, then draws).
+    metrics : dict
+        Key of :data:`~dobsyn.simulation.metrics.METRIC_KEYS` -> array over the runs
+        (:func:`~dobsyn.simulation.metrics.run_metrics`).
+    accuracy : Accuracy or None
+        The step-doubling error estimate (set by :func:`run_simulation`).
+    """
+
+    t: np.ndarray
+    y: np.ndarray
+    u: np.ndarray
+    y_target: np.ndarray
+    params: list[Mapping[str, float]]
+    metrics: dict
+    accuracy: Accuracy | None = None
+
+    def summary(self) -> dict:
+        """:func:`metrics_summary` of the runs."""
+        return metrics_summary(self.metrics)
+
+    def to_records(self) -> list[dict]:
+        """:func:`metric_records`: one ``{"params", "metrics"}`` per run."""
+        return metric_records(self.metrics, self.params)
+
+    def _repr_html_(self) -> str:
+        """The summary and the step's accuracy as a table, for notebooks."""
+        import html
+        rows = [(k, "n/a" if v is None else f"{v:.4g}") for k, v in self.summary().items()]
+        if self.accuracy is not None:
+            rows.append(("dt (s), estimated error", f"{self.accuracy.dt:.3g}, "
+                         f"{self.accuracy.estimated_error:.2g}"))
+        cells = "".join(f"<tr><td>{html.escape(k)}</td><td>{html.escape(v)}</td></tr>"
+                        for k, v in rows)
+        return f"<table><tr><th>simulation</th><th>value</th></tr>{cells}</table>"
+
+
+def target_response(filters: LoopFilters, nominal: DelayPlant, sc: Scenario) -> np.ndarray:
+    """The nominal loop's response to the reference alone (no disturbance, no noise).
+
+    For a DOB nominally ``M = 1`` and this is ``Pn e^{-taun s} F r = A f e^{-taun s} r``;
+    for a feedback controller it is ``T r``.  Simulated by the same engine.
+
+    Parameters
+    ----------
+    filters : LoopFilters
+        The loop's filters.
+    nominal : DelayPlant
+        The nominal plant.
+    sc : Scenario
+        The scenario (its reference signals).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(steps + 1,)``; zeros without a reference.
+    """
+    if not sc.reference:   # a loop at rest stays at rest: nothing to simulate
+        return np.zeros(sc.steps + 1)
+    quiet = dataclasses.replace(sc, disturbance=(), noise_std=0.0)
+    return simulate_members([nominal], filters, quiet)[0][0]
+
+
+def memory_budget() -> int:
+    """:data:`MEMORY_SHARE` of this machine's physical memory, in bytes.
+
+    Returns
+    -------
+    int
+        Bytes.
+    """
+    try:
+        total = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):   # no sysconf: assume 8 GiB
+        total = 8 << 30
+    return int(MEMORY_SHARE * total)
+
+
+def trajectory_bytes(members: int, sc: Scenario) -> int:
+    """What the trajectories of ``members`` runs of ``sc`` hold: ``y`` and ``u`` (and the
+    noise samples, when there is noise) in float64 over ``sc.steps + 1`` samples.
+
+    Parameters
+    ----------
+    members : int
+        Runs.
+    sc : Scenario
+        Horizon, step and noise.
+
+    Returns
+    -------
+    int
+        Bytes.
+    """
+    return members * (sc.steps + 1) * 8 * (3 if sc.noise_std > 0 else 2)
+
+
+def _require_memory(members: int, sc: Scenario) -> None:
+    """Refuse, before allocating, a run whose trajectories exceed :func:`memory_budget`."""
+    need, budget = trajectory_bytes(members, sc), memory_budget()
+    if need > budget:
+        raise InputError("simulation", f"{members} members x {sc.steps + 1} steps need "
+                         f"{need / 2 ** 30:.1f} GiB of trajectories, over the "
+                         f"{budget / 2 ** 30:.1f} GiB budget ({MEMORY_SHARE:.0%} of this "
+                         "machine's memory): fewer samples, a larger dt or a shorter t_final "
+                         "(dobsyn simulate without --save-trajectories keeps metrics only)")
+
+
+def members_per_run(sc: Scenario) -> int:
+    """How many members one run of ``sc`` may hold within a quarter of the memory budget (a
+    metrics-only caller runs its members in groups of this size).
+
+    Parameters
+    ----------
+    sc : Scenario
+        Horizon, step and noise.
+
+    Returns
+    -------
+    int
+        Members, at least 1.
+    """
+    return max(1, memory_budget() // (4 * trajectory_bytes(1, sc)))
+
+
+def decimated(res: SimulationResult, points: int = FIGURE_POINTS) -> SimulationResult:
+    """``res`` with its trajectories thinned to at most about ``points`` samples (metrics,
+    computed on the full run, unchanged): what a figure needs of a long run.
+
+    Parameters
+    ----------
+    res : SimulationResult
+        A simulation.
+    points : int, optional
+        Samples kept.
+
+    Returns
+    -------
+    SimulationResult
+        The same result, every k-th sample of ``t``, ``y``, ``u`` and ``y_target``.
+    """
+    k = -(-res.t.size // points)
+    if k <= 1:
+        return res
+    return dataclasses.replace(res, t=res.t[::k], y=res.y[:, ::k], u=res.u[:, ::k],
+                               y_target=res.y_target[::k])
+
+
+def simulate_thinned(filters: LoopFilters, nominal: DelayPlant, plants: Sequence[DelayPlant],
+                     scenario: Scenario, params: Sequence[Mapping[str, float]] | None = None,
+                     points: int = FIGURE_POINTS) -> SimulationResult:
+    """:func:`simulate_batch` in groups of :func:`members_per_run`, each group's trajectories
+    :func:`decimated` before the next runs: the metrics of the full runs and figure-sized
+    trajectories of any number of members within the memory budget.
+
+    Parameters
+    ----------
+    filters, nominal, plants, scenario, params
+        As :func:`simulate_batch`.
+    points : int, optional
+        Samples kept per trajectory.
+
+    Returns
+    -------
+    SimulationResult
+        Metrics of every run, trajectories thinned to about ``points`` samples.
+    """
+    n, S = members_per_run(scenario), len(plants)
+    params = list(params or [{}] * S)
+    parts = [decimated(simulate_batch(filters, nominal, plants[i:i + n], scenario,
+                                      params[i:i + n]), points) for i in range(0, S, n)]
+    if len(parts) == 1:
+        return parts[0]
+    first = parts[0]
+    return dataclasses.replace(
+        first, y=np.concatenate([p.y for p in parts]), u=np.concatenate([p.u for p in parts]),
+        params=params, metrics={k: np.concatenate([p.metrics[k] for p in parts])
+                                for k in first.metrics})
+
+
+def simulate_batch(filters: LoopFilters, nominal: DelayPlant, plants: Sequence[DelayPlant],
+                   scenario: Scenario, params: Sequence[Mapping[str, float]] | None = None,
+                   executor: Executor | None = None, chunk: int = 1000,
+                   progress: bool = False) -> SimulationResult:
+    """Simulate every plant in the DOB loop; metrics on ``e = y - y_target``.
+
+    ``y_target`` is the nominal loop's response to the reference alone, so ``e`` holds the
+    disturbance response plus the model-mismatch error.  Member i's noise comes from the stream
+    ``SeedSequence([noise_seed, i])``, so it is the same whatever the chunking or the
+    executor.  ``executor`` (any ``concurrent.futures.Executor``) receives chunks of
+    ``chunk`` members, each run single-threaded there (the executor is the parallelism);
+    in-process, members run on all cores.
+
+    Parameters
+    ----------
+    filters : LoopFilters
+        Q, Q Pn^{-1} (as factors), the prefilter and taun.
+    nominal : DelayPlant
+        The nominal plant (for ``y_target``).
+    plants : sequence of DelayPlant
+        The members simulated.
+    scenario : Scenario
+        Horizon, step, signals, noise and limits.
+    params : sequence of mapping, optional
+        The members' parameters, kept in the result.
+    executor : concurrent.futures.Executor, optional
+        Where chunks run.
+    chunk : int, optional
+        Members per chunk.
+    progress : bool, optional
+        Show a progress bar (:mod:`dobsyn.progress`).
+
+    Returns
+    -------
+    SimulationResult
+        Trajectories and metrics.
+    """
+    sc = scenario
+    S = len(plants)
+    _require_memory(S, sc)
+    slices = [slice(i, min(i + chunk, S)) for i in range(0, S, chunk)]
+    with progress_bar(S, "simulate", progress, unit="plant") as bar:
+        if executor is None:
+            parts = []
+            for s in slices:
+                parts.append(simulate_members(plants[s], filters, sc, s.start, parallel=True))
+                bar.update(s.stop - s.start)
+        else:
+            futs = [executor.submit(simulate_members, list(plants[s]), filters, sc, s.start)
+                    for s in slices]
+            parts = []
+            for s, f in zip(slices, futs, strict=False):
+                parts.append(f.result())
+                bar.update(s.stop - s.start)
+    y = parts[0][0] if len(parts) == 1 else np.concatenate([p[0] for p in parts])
+    u = parts[0][1] if len(parts) == 1 else np.concatenate([p[1] for p in parts])
+    t = sc.time()
+    target = target_response(filters, nominal, sc)
+    metrics = run_metrics(t, y, target, u, sc.disturbance_start)
+    return SimulationResult(t, y, u, target, list(params or [{}] * S), metrics)
+
+
+def family_run_params(spec, samples: int | None = None, seed: int | None = None) -> list[dict]:
+    """Nominal first, then the interval corners, then ``samples`` seeded uniform draws.
+
+    Parameters
+    ----------
+    spec : Spec
+        The problem (family and ``[simulation]`` samples and seed).
+    samples : int, optional
+        Draws (default ``[simulation] samples``).
+    seed : int, optional
+        Seed of the draws (default ``[simulation] seed``).
+
+    Returns
+    -------
+    list of dict
+        One parameter mapping per run.
+    """
+    fam = spec.family()
+    sc = spec.simulation
+    n = sc.samples if samples is None else samples
+    return ([dict(fam.nominal_params)] + fam.corner_params()
+            + fam.sample_params(n, seed=sc.seed if seed is None else seed))
+
+
+def run_simulation(filters: LoopFilters, spec, samples: int | None = None,
+                   seed: int | None = None, executor: Executor | None = None,
+                   progress: bool = False) -> SimulationResult:
+    """Simulate ``spec.simulation`` over the family of ``spec`` (see :func:`family_run_params`).
+
+    Parameters
+    ----------
+    filters : LoopFilters
+        Q, Q Pn^{-1} (as factors), the prefilter and taun.
+    spec : Spec
+        The family and the ``[simulation]`` scenario.
+    samples, seed : int, optional
+        Random members besides nominal and corners, and their seed.
+    executor : concurrent.futures.Executor, optional
+        Where chunks of members run.
+    progress : bool, optional
+        Show a progress bar (:mod:`dobsyn.progress`).
+
+    Returns
+    -------
+    SimulationResult
+        Trajectories and metrics, nominal first.
+
+    Raises
+    ------
+    InputError
+        When ``samples < 1``.
+    """
+    if samples is not None and samples < 1:
+        raise InputError("--samples", f"must be >= 1, got {samples}")
+    fam = spec.family()
+    params = family_run_params(spec, samples, seed)
+    plants = fam.members(params)
+    chunk = max(64, -(-len(plants) // 10)) if progress else 1000  # ~10 progress updates
+    sc, accuracy = accurate_scenario(filters, fam.nominal, spec.simulation)
+    res = simulate_batch(filters, fam.nominal, plants, sc, params,
+                         executor=executor, chunk=chunk, progress=progress)
+    return dataclasses.replace(res, accuracy=accuracy)
+
+
+def simulate(design, samples: int | None = None, seed: int | None = None,
+             executor: Executor | None = None, progress: bool = False) -> SimulationResult:
+    """Simulate a :class:`~dobsyn.design.Design` over its family and scenario.
+
+    Parameters
+    ----------
+    design : Design
+        A design (from :func:`dobsyn.design` or :func:`dobsyn.load_design`).
+    samples, seed, executor, progress
+        As :func:`run_simulation`.
+
+    Returns
+    -------
+    SimulationResult
+        As :func:`run_simulation`.
+    """
+    return run_simulation(LoopFilters.from_design(design), design.spec, samples, seed,
+                          executor, progress)
+
+
+def worst_iae(filters: LoopFilters, nominal: DelayPlant, members: Sequence[DelayPlant],
+              scenario: Scenario) -> float:
+    """Worst IAE of ``y`` over ``members`` in ``scenario`` (exact-delay simulation); inf when
+    one is not finite.  Stability is not judged here (a short horizon can end while a
+    response still rises): an exact-delay Nyquist decides it.  The cost every tuned method
+    and the default design are ranked by.
+
+    Parameters
+    ----------
+    filters : LoopFilters
+        The loop's filters.
+    nominal : DelayPlant
+        The nominal plant (the reference response).
+    members : sequence of DelayPlant
+        The plants simulated.
+    scenario : Scenario
+        Horizon, step and signals.
+
+    Returns
+    -------
+    float
+        ``max_p IAE_p``, inf when any run is not finite.
+    """
+    n = members_per_run(scenario)   # metrics only: a long run in groups that fit
+    iae = np.concatenate([simulate_batch(filters, nominal, members[i:i + n], scenario)
+                          .metrics["iae"] for i in range(0, len(members), n)])
+    return float(np.max(iae)) if np.all(np.isfinite(iae)) else float("inf")
