@@ -1,16 +1,49 @@
-"""The public API is documented (issue 13 item 3): every name in ``dobsyn.__all__`` and in
-each public module's ``__all__`` has a docstring; every public function's has numpydoc
-``Parameters`` naming each of its parameters and a ``Returns`` section.  Checked here by
-parsing the sections (as python-control's docstrings_test does), with a deliberately bad
-docstring that must fail."""
+"""The public API is documented: every function and class in ``dobsyn.__all__`` and in each
+public module's ``__all__``, checked by numpydoc's own validator (``numpydoc.validate``, as
+python-control's docstrings_test does) for the errors in :data:`FUNCTION_CHECKS`; every
+class has a docstring of its own (not the one ``dataclasses`` generates) and documents each
+of its fields under ``Attributes`` or ``Parameters``.  Deliberately bad docstrings must
+fail."""
 
+import dataclasses
 import importlib
 import inspect
 import re
 
 import pytest
+from numpydoc.validate import validate
 
-import dobsyn
+#: numpydoc error codes held on every public function: a docstring (GL08), a summary (SS01),
+#: every parameter documented (PR01), none unknown (PR02), in order (PR03), a Returns
+#: section where a value is returned (RT01), its first line a type (RT02)
+FUNCTION_CHECKS = {"GL08", "SS01", "PR01", "PR02", "PR03", "RT01", "RT02"}
+#: held on every public class (its fields are checked by :func:`field_problems`)
+CLASS_CHECKS = {"GL08", "SS01"}
+
+#: public modules whose own ``__all__`` is held to the same standard
+MODULES = ["errors", "files", "examples", "progress", "lti", "expr", "search", "options", "plant",
+           "models", "weights", "family", "loop", "scenario", "config", "designfile",
+           "synthesis.hinf", "synthesis.convex", "synthesis.fixed", "synthesis.fsp", "prefilter",
+           "certificates", "digital", "simulation", "simulation.kernel", "simulation.assemble",
+           "simulation.metrics", "simulation.accuracy", "simulation.runs",
+           "simulation.montecarlo", "design", "baselines", "compare", "report",
+           "export", "batch", "identification.data", "identification.response",
+           "identification.structures", "identification.fit", "identification.diagnostics",
+           "identification.uncertainty", "identification.identify"]
+
+#: classes whose fields are documented only by ``#:`` comments or in prose, not yet in an
+#: Attributes section (issue 20, item 4): this list may only shrink
+FIELDS_PENDING = {
+    "dobsyn.baselines.Limits", "dobsyn.baselines.Method", "dobsyn.batch.FleetRow",
+    "dobsyn.certificates.Certificates", "dobsyn.compare.Comparison", "dobsyn.compare.MethodRow",
+    "dobsyn.config.Spec", "dobsyn.design.Design", "dobsyn.design.StoredSynthesis",
+    "dobsyn.digital.DiscreteFilters", "dobsyn.digital.SampledCertificates", "dobsyn.expr.Rational",
+    "dobsyn.family.PlantFamily", "dobsyn.family.PlantModel", "dobsyn.loop.LoopFilters",
+    "dobsyn.loop.QFilter", "dobsyn.plant.DelayPlant", "dobsyn.scenario.Scenario",
+    "dobsyn.scenario.Signal", "dobsyn.simulation.assemble.PlantBank",
+    "dobsyn.synthesis.fixed.FixedResult", "dobsyn.synthesis.fsp.FspResult",
+    "dobsyn.weights.WeightFit",
+}
 
 
 def _sections(doc: str) -> dict[str, list[str]]:
@@ -26,7 +59,7 @@ def _sections(doc: str) -> dict[str, list[str]]:
     return out
 
 
-def _documented_parameters(lines: list[str]) -> set[str]:
+def _documented(lines: list[str]) -> set[str]:
     names = set()
     for line in lines:
         if line and not line.startswith(" "):           # "a, b : type" or "**kwargs"
@@ -35,71 +68,98 @@ def _documented_parameters(lines: list[str]) -> set[str]:
     return names
 
 
+def fields(cls) -> list[str]:
+    """The public fields of a dataclass or NamedTuple (init=False ones included: they are
+    attributes a user reads)."""
+    if dataclasses.is_dataclass(cls):
+        return [f.name for f in dataclasses.fields(cls) if not f.name.startswith("_")]
+    if issubclass(cls, tuple) and hasattr(cls, "_fields"):
+        return list(cls._fields)
+    return []
+
+
+def field_problems(cls) -> list[str]:
+    """A class's own docstring (dataclasses generate ``Name(field: type, ...)`` when there is
+    none) and every field under Attributes or Parameters."""
+    doc = cls.__doc__ or ""
+    if doc.startswith(f"{cls.__name__}("):
+        return ["the docstring dataclasses generate"]
+    sec = _sections(inspect.cleandoc(doc))
+    missing = set(fields(cls)) - _documented(sec.get("Attributes", []) + sec.get("Parameters", []))
+    return [f"fields not documented: {sorted(missing)}"] if missing else []
+
+
 def problems(obj) -> list[str]:
-    doc = inspect.getdoc(obj) or ""
-    if not doc:
-        return ["no docstring"]
-    if inspect.isclass(obj) or not callable(obj):
-        return []
-    sec = _sections(doc)
-    sig = inspect.signature(obj)
-    params = [p.name for p in sig.parameters.values() if p.name not in ("self", "cls")]
-    out = []
-    if params:
-        if "Parameters" not in sec:
-            out.append("no Parameters section")
-        else:
-            missing = set(params) - _documented_parameters(sec["Parameters"])
-            if missing:
-                out.append(f"parameters not documented: {sorted(missing)}")
-    if sig.return_annotation not in (None, "None", inspect.Signature.empty) \
-            and "Returns" not in sec:
-        out.append("no Returns section")
+    """numpydoc's errors of :data:`FUNCTION_CHECKS` (functions) or :data:`CLASS_CHECKS` plus
+    :func:`field_problems` (classes)."""
+    qualified = f"{obj.__module__}.{obj.__qualname__}"
+    checks = CLASS_CHECKS if inspect.isclass(obj) else FUNCTION_CHECKS
+    out = [f"{code} {msg}" for code, msg in validate(qualified)["errors"] if code in checks]
+    if inspect.isclass(obj) and qualified not in FIELDS_PENDING:
+        out += field_problems(obj)
     return out
 
 
-@pytest.mark.parametrize("name", [n for n in dobsyn.__all__ if n != "__version__"])
-def test_every_public_name_is_documented(name):
-    assert problems(getattr(dobsyn, name)) == []
-
-
-#: public modules whose own ``__all__`` is held to the same standard
-MODULES = ["errors", "files", "examples", "progress", "lti", "expr", "search", "options", "plant",
-           "models", "weights", "family", "loop", "scenario", "config", "designfile",
-           "synthesis.hinf", "synthesis.convex", "synthesis.fixed", "synthesis.fsp", "prefilter",
-           "certificates", "digital", "simulation", "simulation.kernel", "simulation.assemble",
-           "simulation.metrics", "simulation.accuracy", "simulation.runs",
-           "simulation.montecarlo", "design", "baselines", "compare", "report",
-           "export", "batch", "identification.data", "identification.response",
-           "identification.structures", "identification.fit", "identification.diagnostics",
-           "identification.uncertainty", "identification.identify"]
-
-
-def _module_names():
-    for mod_name in MODULES:
-        mod = importlib.import_module(f"dobsyn.{mod_name}")
+def _names():
+    seen = set()
+    for mod_name in ["", *MODULES]:
+        mod = importlib.import_module(f"dobsyn{'.' if mod_name else ''}{mod_name}")
         for name in mod.__all__:
             obj = getattr(mod, name)
-            # functions and classes defined there (constants and re-exports are checked
-            # where they live)
-            if (inspect.isfunction(obj) or inspect.isclass(obj)) and obj.__module__ == mod.__name__:
-                yield f"{mod_name}.{name}"
+            # functions and classes, each checked once, where it is defined
+            if (inspect.isfunction(obj) or inspect.isclass(obj)) and id(obj) not in seen:
+                seen.add(id(obj))
+                yield f"{obj.__module__}:{obj.__qualname__}"
 
 
-@pytest.mark.parametrize("qualified", list(_module_names()))
-def test_every_public_module_name_is_documented(qualified):
-    mod_name, name = qualified.rsplit(".", 1)
-    assert problems(getattr(importlib.import_module(f"dobsyn.{mod_name}"), name)) == []
+@pytest.mark.parametrize("qualified", list(_names()))
+def test_every_public_name_is_documented(qualified):
+    mod_name, name = qualified.split(":")
+    assert problems(getattr(importlib.import_module(mod_name), name)) == []
 
 
-def test_the_check_flags_an_undocumented_parameter():
-    def bad(a: int, b: float) -> float:
-        """Add.
+def test_the_pending_list_only_names_classes_still_pending():
+    """A class documented since it was listed leaves the list (so that it is held)."""
+    done = []
+    for qualified in FIELDS_PENDING:
+        mod_name, name = qualified.rsplit(".", 1)
+        cls = getattr(importlib.import_module(mod_name), name)
+        if not field_problems(cls):
+            done.append(qualified)
+    assert done == []
 
-        Parameters
-        ----------
-        a : int
-            First.
-        """
-        return a + b
-    assert problems(bad) == ["parameters not documented: ['b']", "no Returns section"]
+
+def bad(a: int, b: float) -> float:
+    """Add.
+
+    Parameters
+    ----------
+    a : int
+        First.
+    """
+    return a + b
+
+
+@dataclasses.dataclass(frozen=True)
+class Undocumented:
+    x: float
+
+
+@dataclasses.dataclass(frozen=True)
+class HalfDocumented:
+    """Two numbers.
+
+    Attributes
+    ----------
+    x : float
+        The first.
+    """
+
+    x: float
+    y: float
+
+
+def test_the_check_flags_bad_docstrings():
+    assert [p.split()[0] for p in problems(bad)] == ["PR01", "RT01"]
+    assert field_problems(Undocumented) == ["the docstring dataclasses generate"]
+    assert field_problems(HalfDocumented) == ["fields not documented: ['y']"]

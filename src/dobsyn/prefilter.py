@@ -28,10 +28,25 @@ __all__ = ["Prefilter", "imc_prefilter", "default_lambda"]
 
 @dataclass(frozen=True)
 class Prefilter:
-    f: control.TransferFunction           #: F = PM^{-1} f
-    controller: control.TransferFunction  #: C = F/(1 - F Pn)
+    """The IMC reference prefilter of the DOB loop (:func:`imc_prefilter`, docs/method.md
+    section 6).
+
+    Attributes
+    ----------
+    f : control.TransferFunction
+        ``F = PM^{-1} f``, the prefilter.
+    controller : control.TransferFunction
+        ``C = F/(1 - F Pn)``, the equivalent feedback controller.
+    lam : float
+        The time constant of ``f = 1/(lam s + 1)^rho``.
+    reference_response : control.TransferFunction
+        ``A f``, the nominal reference response (times ``e^{-taun s}`` in the loop).
+    """
+
+    f: control.TransferFunction
+    controller: control.TransferFunction
     lam: float
-    reference_response: control.TransferFunction  #: A f (times e^{-taun s} in the loop)
+    reference_response: control.TransferFunction
 
 
 def default_lambda(plant: DelayPlant, bandwidth: float | None = None) -> float:

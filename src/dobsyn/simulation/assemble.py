@@ -204,8 +204,10 @@ def simulate_members(plants: Sequence[DelayPlant], filters: LoopFilters, sc: Sce
 
     Returns
     -------
-    y, u : numpy.ndarray
-        (members, steps + 1).
+    y : numpy.ndarray
+        (members, steps + 1) plant outputs.
+    u : numpy.ndarray
+        (members, steps + 1) applied commands.
     """
     dt, N = sc.dt, sc.steps
     digital = sc.sample_time is not None

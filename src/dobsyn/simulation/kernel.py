@@ -35,19 +35,45 @@ BLOCK = 32            #: members advanced together by one kernel call (vector wi
 class Plants(NamedTuple):
     """The members' exact discretisations, member axis last: ``x+ = Phi x + G0 e0 + G1 e1 +
     Ga ea + Gb eb``, ``y = c x + d v`` (FOH ``G0, G1`` of the smooth input, split ZOH
-    ``Ga, Gb`` of the staircase, docs/method.md section 7)."""
+    ``Ga, Gb`` of the staircase, docs/method.md section 7).
 
-    phi: np.ndarray    #: (n, n, S)
-    g: np.ndarray      #: (4, n, S): G0, G1, Ga, Gb
-    c: np.ndarray      #: (n, S)
-    d: np.ndarray      #: (S,)
-    m: np.ndarray      #: (S,) int64: whole steps of each delay
-    f: np.ndarray      #: (S,): its fraction of a step
+    Attributes
+    ----------
+    phi : numpy.ndarray
+        (n, n, S) the step matrices.
+    g : numpy.ndarray
+        (4, n, S): the input columns G0, G1, Ga, Gb.
+    c : numpy.ndarray
+        (n, S) the output rows.
+    d : numpy.ndarray
+        (S,) the direct terms.
+    m : numpy.ndarray
+        (S,) int64: whole steps of each delay.
+    f : numpy.ndarray
+        (S,): its fraction of a step.
+    """
+
+    phi: np.ndarray
+    g: np.ndarray
+    c: np.ndarray
+    d: np.ndarray
+    m: np.ndarray
+    f: np.ndarray
 
 
 class SharedMatrix(NamedTuple):
     """A matrix every member shares, by its nonzero rows within its diagonal blocks: row
-    ``a``'s entries are ``val[start[a]:start[a + 1]]`` in columns ``col[...]``."""
+    ``a``'s entries are ``val[start[a]:start[a + 1]]`` in columns ``col[...]``.
+
+    Attributes
+    ----------
+    start : numpy.ndarray
+        Row a's entries begin at start[a].
+    col : numpy.ndarray
+        Their columns.
+    val : numpy.ndarray
+        Their values.
+    """
 
     start: np.ndarray
     col: np.ndarray
@@ -55,7 +81,27 @@ class SharedMatrix(NamedTuple):
 
 
 class QPath(NamedTuple):
-    """``Q e^{-taun s}`` at dt, driven by the command: FOH and split ZOH."""
+    """``Q e^{-taun s}`` at dt, driven by the command: FOH and split ZOH.
+
+    Attributes
+    ----------
+    phi : SharedMatrix
+        The step matrix.
+    g0 : numpy.ndarray
+        FOH input column of the sample at the step's start.
+    g1 : numpy.ndarray
+        FOH input column of the sample at its end.
+    ga : numpy.ndarray
+        Split-ZOH column of the old staircase value.
+    gb : numpy.ndarray
+        Split-ZOH column of the new one.
+    c : numpy.ndarray
+        Output row.
+    m : int
+        Whole steps of taun.
+    f : float
+        Its fraction of a step.
+    """
 
     phi: SharedMatrix
     g0: np.ndarray
@@ -63,12 +109,26 @@ class QPath(NamedTuple):
     ga: np.ndarray
     gb: np.ndarray
     c: np.ndarray
-    m: int             #: whole steps of taun
-    f: float           #: its fraction of a step
+    m: int
+    f: float
 
 
 class QpPath(NamedTuple):
-    """``Q Pn^-1`` at dt, driven by the measurement: FOH."""
+    """``Q Pn^-1`` at dt, driven by the measurement: FOH.
+
+    Attributes
+    ----------
+    phi : SharedMatrix
+        The step matrix.
+    g0 : numpy.ndarray
+        FOH input column of the sample at the step's start.
+    g1 : numpy.ndarray
+        FOH input column of the sample at its end.
+    c : numpy.ndarray
+        Output row.
+    d : float
+        Direct term.
+    """
 
     phi: SharedMatrix
     g0: np.ndarray
@@ -79,7 +139,21 @@ class QpPath(NamedTuple):
 
 class DigitalQ(NamedTuple):
     """The deployed ``Q e^{-taun s}`` at Ts: step invariant with the fractional delay
-    split, ``m`` whole samples of delay."""
+    split, ``m`` whole samples of delay.
+
+    Attributes
+    ----------
+    phi : SharedMatrix
+        The step matrix.
+    ga : numpy.ndarray
+        Split-ZOH column of the old staircase value.
+    gb : numpy.ndarray
+        Split-ZOH column of the new one.
+    c : numpy.ndarray
+        Output row.
+    m : int
+        Whole samples of delay.
+    """
 
     phi: SharedMatrix
     ga: np.ndarray
@@ -89,7 +163,21 @@ class DigitalQ(NamedTuple):
 
 
 class DigitalQp(NamedTuple):
-    """The deployed ``Q Pn^-1`` at Ts (Tustin), sampled every ``every`` steps of dt."""
+    """The deployed ``Q Pn^-1`` at Ts (Tustin), sampled every ``every`` steps of dt.
+
+    Attributes
+    ----------
+    a : SharedMatrix
+        The step matrix.
+    b : numpy.ndarray
+        Input column.
+    c : numpy.ndarray
+        Output row.
+    d : float
+        Direct term.
+    every : int
+        Steps of dt per sample.
+    """
 
     a: SharedMatrix
     b: np.ndarray
@@ -99,18 +187,44 @@ class DigitalQp(NamedTuple):
 
 
 class Inputs(NamedTuple):
-    """The exogenous inputs on the grid; ``*_stair[k]`` holds on ``[t_k, t_{k+1})``."""
+    """The exogenous inputs on the grid; ``*_stair[k]`` holds on ``[t_k, t_{k+1})``.
 
-    w_stair: np.ndarray    #: staircase at the plant input (disturbance steps, command steps)
-    w_smooth: np.ndarray   #: the rest of the disturbance (FOH)
-    q_stair: np.ndarray    #: the command's staircase as Q e^{-taun s} sees it
-    ur_stair: np.ndarray   #: the prefilter's jumps at reference steps
-    ur_smooth: np.ndarray  #: the rest of F r
-    noise: np.ndarray      #: (S, N + 1) measurement noise, (0, 0) without
+    Attributes
+    ----------
+    w_stair : numpy.ndarray
+        Staircase at the plant input (disturbance steps, command steps).
+    w_smooth : numpy.ndarray
+        The rest of the disturbance (FOH).
+    q_stair : numpy.ndarray
+        The command's staircase as Q e^{-taun s} sees it.
+    ur_stair : numpy.ndarray
+        The prefilter's jumps at reference steps.
+    ur_smooth : numpy.ndarray
+        The rest of F r.
+    noise : numpy.ndarray
+        (S, N + 1) measurement noise, (0, 0) without.
+    """
+
+    w_stair: np.ndarray
+    w_smooth: np.ndarray
+    q_stair: np.ndarray
+    ur_stair: np.ndarray
+    ur_smooth: np.ndarray
+    noise: np.ndarray
 
 
 class Mode(NamedTuple):
-    """Command limits and which DOB runs."""
+    """Command limits and which DOB runs.
+
+    Attributes
+    ----------
+    u_min, u_max : float
+        The command's limits (infinite when unlimited).
+    saturating : bool
+        Whether either is finite.
+    digital : bool
+        The deployed (sampled) DOB runs, else the continuous one.
+    """
 
     u_min: float
     u_max: float
@@ -120,18 +234,52 @@ class Mode(NamedTuple):
 
 class Implicit(NamedTuple):
     """How the new command enters a step when a delay is below dt
-    (:func:`dobsyn.simulation.assemble.implicit_terms`)."""
+    (:func:`dobsyn.simulation.assemble.implicit_terms`).
 
-    zp: np.ndarray     #: (n, S) into the plant state
-    zy: np.ndarray     #: (S,) into y
-    zq: np.ndarray     #: into the Q path's state
-    beta: np.ndarray   #: (S,) u = v + beta u
+    Attributes
+    ----------
+    zp : numpy.ndarray
+        (n, S) into the plant state.
+    zy : numpy.ndarray
+        (S,) into y.
+    zq : numpy.ndarray
+        Into the Q path's state.
+    beta : numpy.ndarray
+        (S,) u = v + beta u.
+    """
+
+    zp: np.ndarray
+    zy: np.ndarray
+    zq: np.ndarray
+    beta: np.ndarray
 
 
 class _Block(NamedTuple):
     """Block-local copies of the members' data: the time loop then indexes from zero and
     takes no array views (each view is an atomic reference count, contended when the
-    threads share an array; profiled at a third of the loop's time)."""
+    threads share an array; profiled at a third of the loop's time).
+
+    Attributes
+    ----------
+    phi : numpy.ndarray
+        The step matrix.
+    g : numpy.ndarray
+        g.
+    c : numpy.ndarray
+        Output row.
+    z : numpy.ndarray
+        z.
+    d : numpy.ndarray
+        Direct term.
+    zy : numpy.ndarray
+        zy.
+    gain : numpy.ndarray
+        1/(1 - beta)
+    f : numpy.ndarray
+        f.
+    m : numpy.ndarray
+        m.
+    """
 
     phi: np.ndarray
     g: np.ndarray
@@ -139,14 +287,28 @@ class _Block(NamedTuple):
     z: np.ndarray
     d: np.ndarray
     zy: np.ndarray
-    gain: np.ndarray   #: 1/(1 - beta)
+    gain: np.ndarray
     f: np.ndarray
     m: np.ndarray
 
 
 class _Drive(NamedTuple):
     """One step's plant inputs per member: staircase ``ea`` (old), ``eb`` (new), smooth
-    ``e0, e1`` at the step's ends, ``v1`` the input at its end (for the direct term)."""
+    ``e0, e1`` at the step's ends, ``v1`` the input at its end (for the direct term).
+
+    Attributes
+    ----------
+    ea : numpy.ndarray
+        ea.
+    eb : numpy.ndarray
+        eb.
+    e0 : numpy.ndarray
+        e0.
+    e1 : numpy.ndarray
+        e1.
+    v1 : numpy.ndarray
+        v1.
+    """
 
     ea: np.ndarray
     eb: np.ndarray

@@ -91,12 +91,14 @@ def monte_carlo(filters: LoopFilters, spec, samples: int | None = None, seed: in
 
     Parameters
     ----------
-    filters, spec, samples, seed, progress
+    filters, spec, samples, seed
         As :func:`run_simulation`.
     executor : concurrent.futures.Executor, optional
         Where the chunks run; in-process on all cores when None.
     chunk : int, optional
         Members per task.
+    progress : bool, optional
+        As :func:`run_simulation`.
 
     Returns
     -------

@@ -76,11 +76,49 @@ CHECK_POINTS = 3000   #: the dense grid every constraint is re-checked on after 
 
 @dataclass(frozen=True)
 class ConvexResult:
+    """The convex engine's design (:func:`convex_dob`, docs/method.md section 11).
+
+    Attributes
+    ----------
+    qfilter : QFilter
+        ``Q = A Gr R`` and ``Q Pn^-1`` as exact factors.
+    rolloff : control.TransferFunction
+        ``Gr = 1/(eps s + 1)^rho``.
+    wb : float or None
+        The bandwidth constraint met (objective "bandwidth").
+    objective_value : float
+        The weighted-sensitivity peak, the nominal ISE or the nominal IAE.
+    coefficients : numpy.ndarray
+        The Laguerre coefficients c of the full-order R.
+    r_full : control.StateSpace
+        The full-order R.
+    full_order : int
+        Its order (the basis size).
+    basis_pole : float
+        The Laguerre pole p, rad/s.
+    solve_time : float
+        Seconds in the solver.
+    solves : int
+        Convex programmes solved.
+    refinements : int
+        Grid refinements after a constraint was lost between points or by reduction.
+    grid_points : int
+        Frequencies of the last programme.
+    rs_margin : float
+        Dense-grid ``max_p max_w |Delta_p Q'|`` (the members optimised on).
+    noise_gain : float
+        ``||Q Pn^-1||_inf`` (AB13DD).
+    pade_order, pade_error : None
+        The delay is exact here (the schema's fields for every engine).
+    objective : str
+        "bandwidth", "ise" or "iae".
+    """
+
     qfilter: QFilter
     rolloff: control.TransferFunction
-    wb: float | None           #: bandwidth constraint met (objective "bandwidth")
-    objective_value: float     #: weighted-sensitivity peak, or nominal ISE
-    coefficients: np.ndarray   #: c of the full-order R
+    wb: float | None
+    objective_value: float
+    coefficients: np.ndarray
     r_full: control.StateSpace
     full_order: int
     basis_pole: float
@@ -88,8 +126,8 @@ class ConvexResult:
     solves: int
     refinements: int
     grid_points: int
-    rs_margin: float           #: dense-grid max_p max_w |Delta_p Q'| (members optimised on)
-    noise_gain: float          #: ||Q Pn^{-1}||_inf (AB13DD)
+    rs_margin: float
+    noise_gain: float
     pade_order: int | None = None
     pade_error: float | None = None
     objective: str = "bandwidth"

@@ -88,6 +88,32 @@ def order_limit(max_order: int | None) -> int:
 
 @dataclass(frozen=True)
 class HinfResult:
+    """The H-infinity engine's design (:func:`hinf_dob`, docs/method.md section 3).
+
+    Attributes
+    ----------
+    qfilter : QFilter
+        ``Q = A Gr R`` and ``Q Pn^-1`` as exact factors.
+    r_full : control.StateSpace
+        The full-order R from SB10AD, before reduction.
+    rolloff : control.TransferFunction
+        ``Gr = 1/(eps s + 1)^rho``.
+    wb : float
+        The W_S bandwidth designed for, rad/s.
+    gamma : float
+        The H-infinity level reached.
+    pade_order : int
+        The Padé order of the synthesis.
+    pade_error : float
+        Its exact-delay check (docs/method.md Eq. 13).
+    full_order : int
+        Order of ``r_full``.
+    rs_margin : float
+        ``||W_T Q||_inf``.
+    noise_gain : float
+        ``||Q Pn^-1||_inf``.
+    """
+
     qfilter: QFilter
     r_full: control.StateSpace
     rolloff: control.TransferFunction
