@@ -13,7 +13,7 @@ LAYERS = [
     {"errors", "files", "examples", "progress"},
     {"lti", "expr", "search", "realization", "identification.response", "identification.structures",
      "identification.frequency",
-     "identification.data"},
+     "identification.data", "lsim"},
     {"options", "plant", "measured", "models", "weights", "family", "loop", "scenario", "config",
      "designfile",
      "identification.fit", "identification.diagnostics", "identification.uncertainty",

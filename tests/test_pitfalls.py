@@ -11,7 +11,7 @@ import dobsyn
 from dobsyn import QFilter, certify
 from dobsyn.lti import rolloff_filter
 from dobsyn.options import DesignSpec
-from dobsyn.synthesis.hinf import _Engine, hinfsyn_suboptimal, virtual_plant
+from dobsyn.synthesis.hinf import _BandwidthSearch, hinfsyn_suboptimal, virtual_plant
 from reference import tf_eval
 
 
@@ -73,7 +73,7 @@ def test_reducing_whole_q_breaks_internal_stability_ours_keeps_it(process_design
 def test_optimal_central_controller_is_ill_conditioned_ours_is_not(process_spec):
     fam = process_spec.family()
     w_t = dobsyn.uncertainty_weight(fam).weight
-    eng = _Engine(fam.nominal, w_t, DesignSpec(noise_gain=20.0))
+    eng = _BandwidthSearch(fam.nominal, w_t, DesignSpec(noise_gain=20.0))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         p = control.augw(control.ss(virtual_plant(fam.nominal, eng.rolloff, 4)),

@@ -61,14 +61,11 @@ def test_every_plant_class_designs_or_names_its_limit(kind, data, tmp_path_facto
     assert doc["uncertainty"]["assumed_default"]
     verify(doc, _default_family(num, den, delay), rs_target=0.8, noise_bound=20.0, n=40_000)
     rc, text, err = _run(["compare", str(cfg), "--out", str(out / "o"), "--samples", "1",
-                          "--no-tradeoff", "--report"])
+                          "--no-tradeoff"])
     assert rc == 0, err
     rows = json.loads((out / "o" / "comparison.json").read_text())["methods"]
     assert {r["name"] for r in rows} >= {"hinf_dob", "allpass_dob", "no_dob", "pid"}
-    # the report renders whichever engine won, its verdict first
-    html = (out / "o" / "report.html").read_text()
-    assert html.index('id="verdict"') < html.index("<figure>")
-    assert ("Certified" in html) == (not doc["certificates"]["failures"])
+    # (the report of each engine that can win is rendered by tests/test_report.py)
 
 
 # ------------------------------------------------------------ config fuzz

@@ -897,8 +897,12 @@ def _best(spec: Spec, plant: DelayPlant, w_t, fitted_on, members, tick=lambda wh
         return seen[id(qf)][1]
     cands: list[tuple[str, Any]] = []   # (engine, its result: every one has .qfilter)
 
+    checked: dict[int, tuple] = {}   # id(Q) -> (Q, meets_limits): each candidate once
+
     def admissible(qf) -> tuple[bool, dict]:
-        return meets_limits(plant, qf, members, d)
+        if id(qf) not in checked:
+            checked[id(qf)] = (qf, meets_limits(plant, qf, members, d))
+        return checked[id(qf)][1]
 
     notes = []
     try:

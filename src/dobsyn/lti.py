@@ -175,12 +175,11 @@ def hinf_norm(factors) -> float:
     N. A. Bruinsma and M. Steinbuch, "A fast algorithm to compute the H-infinity norm of a
     transfer function matrix", Systems & Control Letters 14, 1990 (SLICOT AB13DD).
     """
-    sys = control.ss(factors[0])
-    for f in factors[1:]:
-        sys = sys * control.ss(f)
-    ab = float(control.linfnorm(sys, tol=1e-8)[0])
-    mags = np.abs(np.concatenate([np.atleast_1d(r) for f in factors
-                                  for r in (f.poles(), f.zeros())] + [np.ones(1)]))
+    # the cascade of each factor's own small realisation (python-control's conversion of
+    # each factor was two thirds of the time of a call)
+    ab = float(control.linfnorm(control.ss(*series_realization(factors)), tol=1e-8)[0])
+    mags = np.abs(np.concatenate([np.roots(np.trim_zeros(c, "f")) for f in factors
+                                  for c in (f.num[0][0], f.den[0][0])] + [np.ones(1)]))
     mags = mags[mags > 0]
     w = frequency_grid((mags.min() / 100.0, mags.max() * 100.0), 2000)
     def resp(x):

@@ -14,17 +14,16 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
 from ..errors import InputError
 from ..loop import LoopFilters
+from ..lsim import foh_response, zoh_response
 from ..lti import (
     block_diagonal,
     companion_realizations,
     discretize_foh,
     discretize_zoh_split,
-    expm_blocks,
     series_realization,
     split_delay,
     ss_realization,
@@ -120,8 +119,8 @@ class _Signals:
         r_stair = steps(sc.reference)
         dF = float(d[0, 0])
         # strictly proper part of F driven by the steps: exact ZOH; the rest of r: FOH
-        sp = _zoh_filter((a, b, c, np.zeros_like(d)), r_stair, sc.dt)
-        ur_smooth = sp + _foh_filter(filters.prefilter, rest(sc.reference), sc.dt)
+        sp = zoh_response((a, b, c, np.zeros_like(d)), r_stair, sc.dt)
+        ur_smooth = sp + foh_response(filters.prefilter, rest(sc.reference), sc.dt)
         return cls(steps(sc.disturbance), rest(sc.disturbance), dF * r_stair, ur_smooth)
 
 
@@ -303,42 +302,3 @@ def implicit_terms(bank: PlantBank, m_p: np.ndarray, f_p: np.ndarray, qp: QPath,
                          "(1 + loop gain at infinity = 0)")
     return Implicit(np.ascontiguousarray(zp.T), zy, np.ascontiguousarray(zq),
                     np.ascontiguousarray(beta))
-
-
-@numba.njit(cache=True)
-def _run_lti(phi, g0, g1, c, d, x):
-    """x+ = phi x + g0 v_k + g1 v_{k+1},  y_k = c x_k + d v_k  for one input sequence."""
-    n = phi.shape[0]
-    st, nxt = np.zeros(n), np.zeros(n)
-    out = np.empty_like(x)
-    out[0] = d * x[0]
-    for k in range(x.size - 1):
-        acc = d * x[k + 1]
-        for a in range(n):
-            s_ = g0[a] * x[k] + g1[a] * x[k + 1]
-            for b in range(n):
-                s_ += phi[a, b] * st[b]
-            nxt[a] = s_
-            acc += c[a] * s_
-        st[:] = nxt
-        out[k + 1] = acc
-    return out
-
-
-def _zoh_filter(abcd, x: np.ndarray, dt: float) -> np.ndarray:
-    """Response of a continuous block to x held constant on each step (exact for steps)."""
-    a, b, c, d = abcd
-    if a.shape[0] == 0:
-        return d[0, 0] * x
-    phi, gam, _ = expm_blocks(a, b, dt)
-    return _run_lti(phi, gam[:, 0].copy(), np.zeros(a.shape[0]), c[0].copy(), float(d[0, 0]), x)
-
-
-def _foh_filter(sys, x: np.ndarray, dt: float) -> np.ndarray:
-    """Response of a continuous block to samples x taken piecewise linear (FOH)."""
-    a, b, c, d = ss_realization(sys)
-    if a.shape[0] == 0:
-        return d[0, 0] * x
-    phi, g0, g1 = discretize_foh(a, b, dt)
-    return _run_lti(phi, g0[:, 0].copy(), g1[:, 0].copy(), c[0].copy(), float(d[0, 0]), x)
-

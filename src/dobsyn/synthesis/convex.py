@@ -47,6 +47,7 @@ import scipy.signal
 from ..errors import InfeasibleError
 from ..family import envelope, with_measured_points
 from ..loop import QFilter
+from ..lsim import foh_response
 from ..lti import (
     characteristic_band,
     frequency_grid,
@@ -418,8 +419,7 @@ def _lsim(sys: control.TransferFunction, u: np.ndarray, t: np.ndarray) -> np.nda
     if den.size == 1:
         return u * num[-1] / den[0] if num.size == 1 else u * 0.0
     h = t[1] - t[0]   # in the grid's time unit (lti.in_time_unit)
-    g = in_time_unit(sys, h)
-    return scipy.signal.lsim((g.num[0][0], g.den[0][0]), u, t / h)[1]
+    return foh_response(in_time_unit(sys, h), u, 1.0)
 
 
 def _shift(sig: np.ndarray, t: np.ndarray, tau: float) -> np.ndarray:
