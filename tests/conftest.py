@@ -9,8 +9,10 @@ if os.environ.get("PYTEST_XDIST_WORKER"):
 import collections
 import contextlib
 import dataclasses
+import fcntl
 import io
 import itertools
+import shutil
 
 import numpy as np
 import pytest
@@ -46,16 +48,35 @@ def process_design(process_spec):
     return dobsyn.design(process_spec)
 
 
+@contextlib.contextmanager
+def shared_folder(tmp_path_factory, name: str):
+    """``(folder, first)``: a folder every xdist worker of this session sees, locked while the
+    first worker to ask fills it (``first`` True for that one), so that a fixture made of
+    files is built once per session rather than once per worker."""
+    base = tmp_path_factory.getbasetemp()
+    root = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+    with open(root / f"{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        out = root / name
+        first = not (out / ".done").exists()
+        if first:
+            shutil.rmtree(out, ignore_errors=True)
+            out.mkdir()
+        yield out, first
+        (out / ".done").touch()
+
+
 @pytest.fixture(scope="session")
 def process_design_dir(tmp_path_factory):
-    """``dobsyn design --example process`` once per worker: the folder with its design.json and
-    what the command printed, ``summary.txt`` (tests that add files to it copy it first)."""
+    """``dobsyn design --example process`` once per session: the folder with its design.json
+    and what the command printed, ``summary.txt`` (tests that add files to it copy it first)."""
     from dobsyn.cli import main
-    out = tmp_path_factory.mktemp("process_cli")
-    text = io.StringIO()
-    with contextlib.redirect_stdout(text):
-        assert main(["design", "--example", "process", "--out", str(out)]) == 0
-    (out / "summary.txt").write_text(text.getvalue())
+    with shared_folder(tmp_path_factory, "process_cli") as (out, first):
+        if first:
+            text = io.StringIO()
+            with contextlib.redirect_stdout(text):
+                assert main(["design", "--example", "process", "--out", str(out)]) == 0
+            (out / "summary.txt").write_text(text.getvalue())
     return out
 
 

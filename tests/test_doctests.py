@@ -18,7 +18,9 @@ WITH_EXAMPLES = sorted(
 
 def test_the_entry_points_have_examples():
     assert {"dobsyn.lti", "dobsyn.plant", "dobsyn.identification.identify",
-            "dobsyn.identification.response"} <= set(WITH_EXAMPLES), WITH_EXAMPLES
+            "dobsyn.identification.response", "dobsyn.design", "dobsyn.simulation.runs",
+            "dobsyn.compare", "dobsyn.config", "dobsyn.digital", "dobsyn.lsim"} \
+        <= set(WITH_EXAMPLES), WITH_EXAMPLES
 
 
 @pytest.mark.parametrize("name", WITH_EXAMPLES)

@@ -1,3 +1,6 @@
+"""The plant-expression parser (dobsyn.expr): arithmetic, parameters, removable factors,
+batched evaluation and every kind of text refused (never evaluated)."""
+
 import numpy as np
 import pytest
 

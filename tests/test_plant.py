@@ -1,3 +1,6 @@
+"""DelayPlant (dobsyn.plant): RHP zeros and the allpass factor, the exact-delay frequency
+response, invalid plants refused."""
+
 import numpy as np
 import pytest
 

@@ -1,3 +1,6 @@
+"""The weights (dobsyn.weights): makeweight, the performance weight's shape, and the fitted
+W_T over-bounding the members' envelope computed here."""
+
 import numpy as np
 import pytest
 

@@ -216,6 +216,21 @@ def compare(design, samples: int | None = None, seed: int | None = None,
     -------
     Comparison
         Rows (:class:`MethodRow`), fronts, simulations and the optimality gap.
+
+    Examples
+    --------
+    Every method tuned to the design's limits on the same members; the rows come sorted,
+    the default design marked:
+
+    >>> import control, dobsyn
+    >>> from dobsyn.compare import compare
+    >>> d = dobsyn.design(dobsyn.Spec.from_tf(control.tf([1.0], [1.0, 1.0]), 0.5,
+    ...                                       engine="hinf"))
+    >>> c = compare(d, samples=1, tradeoff=False)
+    >>> {"dobsyn", "pid", "fsp", "simc_pid"} <= {m.name for m in c.methods}
+    True
+    >>> [m.name for m in c.methods if m.default]
+    ['dobsyn']
     """
     from .config import verification_members
 

@@ -142,6 +142,17 @@ class Spec:
         ------
         InputError
             Invalid plant, member or option (the field is named).
+
+        Examples
+        --------
+        ``e^{-0.5 s}/(s + 1)`` with +-20 % gain and a tighter RS target: the nominal, the four
+        corners of (gain, delay) and seeded draws are the family.
+
+        >>> import control, dobsyn
+        >>> spec = dobsyn.Spec.from_tf(control.tf([1.0], [1.0, 1.0]), 0.5,
+        ...                            relative={"gain": 0.2, "delay": 0.1}, rs_target=0.7)
+        >>> spec.design.rs_target, len(spec.family().corner_params())
+        (0.7, 4)
         """
         pn = DelayPlant.from_tf(plant, delay)
         explicit = tuple(_member_from_tf(m, f"members[{i}]") for i, m in enumerate(members or ()))

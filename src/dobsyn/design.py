@@ -565,6 +565,19 @@ def design(spec: Spec, progress: bool = False) -> Design:
     References
     ----------
     docs/method.md sections 3 and 13.
+
+    Examples
+    --------
+    The source's H-infinity design of ``e^{-0.5 s}/(s + 1)`` with the assumed +-10 % gain and
+    delay, certified on its members with exact delays:
+
+    >>> import control, dobsyn
+    >>> spec = dobsyn.Spec.from_tf(control.tf([1.0], [1.0, 1.0]), 0.5, engine="hinf")
+    >>> d = dobsyn.design(spec)
+    >>> d.engine, d.passed
+    ('hinf', True)
+    >>> bool(d.certificates.robust_stability_margin <= spec.design.rs_target)
+    True
     """
     best = spec.design.engine == "best" and not spec.design.fixed
     steps = 3 + len(AUTO_BASIS) + 2 if best else 2   # candidates, the choice, certificates

@@ -771,7 +771,40 @@ class DiscreteDOB:
                     u_max: float | None = None, verify: bool = True,
                     precision: str = "double") -> DiscreteDOB:
         """From a :class:`~dobsyn.design.Design`; limits default to its ``[simulation]`` ones;
-        ``precision`` is the target's (``"double"`` or ``"single"``)."""
+        ``precision`` is the target's (``"double"`` or ``"single"``).
+
+        Parameters
+        ----------
+        design : Design
+            The continuous design.
+        ts : float
+            Sample time, s.
+        u_min, u_max : float, optional
+            Command limits (default the design's ``[simulation]`` ones).
+        verify : bool, optional
+            Certify the sampled loop on the verification members.
+        precision : str, optional
+            ``"double"`` or ``"single"``.
+
+        Returns
+        -------
+        DiscreteDOB
+            At rest; refused when the sampled loop fails its certificates.
+
+        Examples
+        --------
+        An H-infinity design sampled at 10 ms, its sampled loop certified again on every
+        member; at rest, a measured step of 1 gives the command that starts to reject it:
+
+        >>> import control, dobsyn
+        >>> d = dobsyn.design(dobsyn.Spec.from_tf(control.tf([1.0], [1.0, 1.0]), 0.5,
+        ...                                       engine="hinf"))
+        >>> dob = dobsyn.DiscreteDOB.from_design(d, 0.01)
+        >>> dob.certificates.family_all_stable
+        True
+        >>> bool(dob.step(1.0, 0.0) < 0)
+        True
+        """
         c = design.certificates
         return cls._build(LoopFilters.from_design(design), design.spec, ts, u_min, u_max,
                           {"noise_gain": c.noise_gain, "family_worst_rs": c.family_worst_rs,

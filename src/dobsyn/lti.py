@@ -170,6 +170,15 @@ def hinf_norm(factors) -> float:
     float
         The H-infinity norm of the product.
 
+    Examples
+    --------
+    A resonance of damping 0.01 peaks at ``1/(2 zeta sqrt(1 - zeta^2))``:
+
+    >>> import control
+    >>> z = 0.01
+    >>> round(hinf_norm([control.tf([1.0], [1.0, 2 * z, 1.0])]), 4)
+    50.0025
+
     References
     ----------
     N. A. Bruinsma and M. Steinbuch, "A fast algorithm to compute the H-infinity norm of a
@@ -217,6 +226,16 @@ def winding_number(m_of_w, band: tuple[float, float], points: int = 4000,
     min_modulus : float
         ``min_w |M(jw)|`` on the refined grid (distance to the critical point); 0 when ``M``
         is not finite somewhere on the grid (then no count is certified).
+
+    Examples
+    --------
+    ``M = (s - 1)/(s + 1)`` (one RHP zero) encircles the origin once; ``(s + 2)/(s + 1)``
+    does not:
+
+    >>> winding_number(lambda w: (1j * w - 1) / (1j * w + 1), (1e-3, 1e3))[0]
+    -1
+    >>> winding_number(lambda w: (1j * w + 2) / (1j * w + 1), (1e-3, 1e3))[0]
+    0
     """
     w = np.concatenate([[0.0], frequency_grid(band, points)])
     m = m_of_w(w)
@@ -483,6 +502,16 @@ def expm_blocks(a: np.ndarray, b: np.ndarray, h: float) -> tuple[np.ndarray, ...
     tuple of numpy.ndarray
         ``(Phi, Gam, Lam)``, stacked like ``a``.
 
+    Examples
+    --------
+    For ``A = -1``, ``B = 1`` and ``h = 1``: ``e^{-1}``, ``1 - e^{-1}`` and
+    ``int_0^1 e^{-s}(1 - s) ds = e^{-1}``:
+
+    >>> import numpy as np
+    >>> phi, gam, lam = expm_blocks(-np.ones((1, 1)), np.ones((1, 1)), 1.0)
+    >>> np.allclose([phi[0, 0], gam[0, 0], lam[0, 0]], [np.exp(-1), 1 - np.exp(-1), np.exp(-1)])
+    True
+
     References
     ----------
     C. F. Van Loan, "Computing integrals involving the matrix exponential", IEEE
@@ -510,6 +539,15 @@ def discretize_foh(a, b, h):
     -------
     tuple of numpy.ndarray
         ``(Phi, G0, G1)`` with ``G0 = Gam - Lam`` and ``G1 = Lam`` (:func:`expm_blocks`).
+
+    Examples
+    --------
+    An integrator driven by a ramp from 0 to 1 over the step gains exactly 1/2:
+
+    >>> import numpy as np
+    >>> phi, g0, g1 = discretize_foh(np.zeros((1, 1)), np.ones((1, 1)), 1.0)
+    >>> float(phi[0, 0]), float(g0[0, 0] * 0.0 + g1[0, 0] * 1.0)
+    (1.0, 0.5)
     """
     phi, gam, lam = expm_blocks(np.atleast_2d(a), np.atleast_2d(b), h)
     return phi, gam - lam, lam
@@ -530,6 +568,15 @@ def discretize_zoh_split(a, b, h, alpha):
     -------
     tuple of numpy.ndarray
         ``(Phi, Ga, Gb)``.
+
+    Examples
+    --------
+    An integrator whose input switches from 0 to 1 at 0.3 of the step gains exactly 0.7:
+
+    >>> import numpy as np
+    >>> phi, ga, gb = discretize_zoh_split(np.zeros((1, 1)), np.ones((1, 1)), 1.0, 0.3)
+    >>> round(float(ga[0, 0] * 0.0 + gb[0, 0] * 1.0), 12)
+    0.7
     """
     a, b, alpha = np.atleast_2d(a), np.atleast_2d(b), np.asarray(alpha, float)
     phi1, gam1, _ = expm_blocks(a, b, alpha * h)

@@ -368,6 +368,18 @@ def simulate(design, samples: int | None = None, seed: int | None = None,
     -------
     SimulationResult
         As :func:`run_simulation`.
+
+    Examples
+    --------
+    The nominal, the four corners and three seeded draws of an H-infinity design's family,
+    every one stable:
+
+    >>> import control, dobsyn
+    >>> d = dobsyn.design(dobsyn.Spec.from_tf(control.tf([1.0], [1.0, 1.0]), 0.5,
+    ...                                       engine="hinf"))
+    >>> r = dobsyn.simulate(d, samples=3)
+    >>> r.y.shape[0], r.summary()["fraction_stable"]
+    (8, 1.0)
     """
     return run_simulation(LoopFilters.from_design(design), design.spec, samples, seed,
                           executor, progress)
