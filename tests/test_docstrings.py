@@ -31,21 +31,6 @@ MODULES = ["errors", "files", "examples", "progress", "lti", "lsim", "expr", "se
            "identification.structures", "identification.fit", "identification.diagnostics",
            "identification.uncertainty", "identification.identify"]
 
-#: classes whose fields are documented only by ``#:`` comments or in prose, not yet in an
-#: Attributes section (issue 20, item 4): this list may only shrink
-FIELDS_PENDING = {
-    "dobsyn.baselines.Limits", "dobsyn.baselines.Method", "dobsyn.batch.FleetRow",
-    "dobsyn.certificates.Certificates", "dobsyn.compare.Comparison", "dobsyn.compare.MethodRow",
-    "dobsyn.config.Spec", "dobsyn.design.Design", "dobsyn.design.StoredSynthesis",
-    "dobsyn.digital.DiscreteFilters", "dobsyn.digital.SampledCertificates", "dobsyn.expr.Rational",
-    "dobsyn.family.PlantFamily", "dobsyn.family.PlantModel", "dobsyn.loop.LoopFilters",
-    "dobsyn.loop.QFilter", "dobsyn.plant.DelayPlant", "dobsyn.scenario.Scenario",
-    "dobsyn.scenario.Signal", "dobsyn.simulation.assemble.PlantBank",
-    "dobsyn.synthesis.fixed.FixedResult", "dobsyn.synthesis.fsp.FspResult",
-    "dobsyn.weights.WeightFit",
-}
-
-
 def _sections(doc: str) -> dict[str, list[str]]:
     """numpydoc sections: a title line followed by a line of dashes."""
     lines = doc.splitlines()
@@ -95,7 +80,7 @@ def problems(obj) -> list[str]:
     qualified = f"{obj.__module__}.{obj.__qualname__}"
     checks = CLASS_CHECKS if inspect.isclass(obj) else FUNCTION_CHECKS
     out = [f"{code} {msg}" for code, msg in validate(qualified)["errors"] if code in checks]
-    if inspect.isclass(obj) and qualified not in FIELDS_PENDING:
+    if inspect.isclass(obj):
         out += field_problems(obj)
     return out
 
@@ -116,17 +101,6 @@ def _names():
 def test_every_public_name_is_documented(qualified):
     mod_name, name = qualified.split(":")
     assert problems(getattr(importlib.import_module(mod_name), name)) == []
-
-
-def test_the_pending_list_only_names_classes_still_pending():
-    """A class documented since it was listed leaves the list (so that it is held)."""
-    done = []
-    for qualified in FIELDS_PENDING:
-        mod_name, name = qualified.rsplit(".", 1)
-        cls = getattr(importlib.import_module(mod_name), name)
-        if not field_problems(cls):
-            done.append(qualified)
-    assert done == []
 
 
 def bad(a: int, b: float) -> float:

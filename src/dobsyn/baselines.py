@@ -52,7 +52,31 @@ METHOD_NAMES = ("dobsyn", "hinf_dob", "convex_dob", "conventional_dob", "allpass
 
 @dataclass(frozen=True)
 class Method:
-    """One method, ready to simulate and to compare."""
+    """One method, ready to simulate and to compare.
+
+    Attributes
+    ----------
+    name : str
+        The method's name (:data:`METHOD_NAMES`).
+    filters : LoopFilters
+        What the simulator runs.
+    tuning : dict
+        Its knobs (e.g. ``Kc``, ``tau_I``) and how they were chosen.
+    internally_stable : bool
+        Every closed-loop pole of the nominal loop in the left half plane.
+    robust_stability_margin : float
+        Its RS figure against the design's uncertainty.
+    noise_gain : float
+        ``max_w |u/n|``.
+    note : str
+        Why it was not simulated, or a remark.
+    qfilter : QFilter or None
+        The DOB's Q for a DOB method (None for a feedback controller).
+    sensitivity_peak : float
+        ``max_w |S|``.
+    default : bool
+        The design dobsyn gives by default.
+    """
 
     name: str
     filters: LoopFilters
@@ -63,7 +87,7 @@ class Method:
     note: str = ""
     qfilter: QFilter | None = field(default=None, compare=False)
     sensitivity_peak: float = float("nan")
-    default: bool = False      #: the design dobsyn gives by default
+    default: bool = False
 
     def to_dict(self) -> dict:
         return {"name": self.name, "default": self.default, "tuning": self.tuning,
@@ -273,7 +297,17 @@ def _with_prefilter(m: Method, prefilter) -> Method:
 @dataclass(frozen=True)
 class Limits:
     """The user's limits every method is tuned to: the RS target on the members' envelope,
-    the noise-gain bound ``max_w |u/n|`` and the sensitivity peak ``max_w |S|``."""
+    the noise-gain bound ``max_w |u/n|`` and the sensitivity peak ``max_w |S|``.
+
+    Attributes
+    ----------
+    rs_target : float
+        The RS target: ``max_w max_p |Delta_p Q'|`` (or ``|W_T Q|``) at most this.
+    noise_gain : float
+        The bound on ``max_w |u/n|``, the noise gain.
+    ms : float
+        The bound on the sensitivity peak ``max_w |S|`` (infinite: none).
+    """
 
     rs_target: float
     noise_gain: float

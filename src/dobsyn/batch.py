@@ -39,22 +39,58 @@ STATUSES = ("ok", "bad_input", "infeasible", "error")
 
 @dataclass(frozen=True)
 class FleetRow:
-    """One configuration of a batch (a row of ``fleet.json`` and ``fleet.csv``)."""
+    """One configuration of a batch (a row of ``fleet.json`` and ``fleet.csv``).
+
+    Attributes
+    ----------
+    config : str
+        The configuration file.
+    status : str
+        One of :data:`STATUSES`.
+    message : str
+        The error or the limit, in one line.
+    folder : str or None
+        Where its outputs are.
+    plant : str or None
+        The nominal plant, as text.
+    rhp_zeros : str or None
+        Its RHP zeros, as text.
+    delay : float or None
+        Its nominal delay.
+    engine : str or None
+        The engine that won.
+    bandwidth : float or None
+        |1 - Q'| = 1/sqrt 2, rad/s.
+    rs_margin : float or None
+        Family worst |Delta_p Q'| (members).
+    noise_gain : float or None
+        ||Q Pn^-1||_inf.
+    worst_iae : float or None
+        The default design's objective over the family.
+    limits : str or None
+        The limiting constraint(s).
+    best_baseline : str or None
+        With --compare: the best other method.
+    best_baseline_iae : float or None
+        That method's worst-case IAE.
+    elapsed_s : float
+        Seconds for this row.
+    """
 
     config: str
-    status: str                          #: one of :data:`STATUSES`
+    status: str
     message: str = ""
-    folder: str | None = None            #: where its outputs are
+    folder: str | None = None
     plant: str | None = None
     rhp_zeros: str | None = None
     delay: float | None = None
     engine: str | None = None
-    bandwidth: float | None = None       #: |1 - Q'| = 1/sqrt 2, rad/s
-    rs_margin: float | None = None       #: family worst |Delta_p Q'| (members)
-    noise_gain: float | None = None      #: ||Q Pn^-1||_inf
-    worst_iae: float | None = None       #: the default design's objective over the family
-    limits: str | None = None            #: the limiting constraint(s)
-    best_baseline: str | None = None     #: with --compare: the best other method
+    bandwidth: float | None = None
+    rs_margin: float | None = None
+    noise_gain: float | None = None
+    worst_iae: float | None = None
+    limits: str | None = None
+    best_baseline: str | None = None
     best_baseline_iae: float | None = None
     elapsed_s: float = 0.0
 

@@ -47,7 +47,47 @@ DC_TOL = 1e-6
 
 @dataclass(frozen=True)
 class Certificates:
-    """Results of :func:`certify`; ``failures`` lists what does not hold."""
+    """Results of :func:`certify`; ``failures`` lists what does not hold.
+
+    Attributes
+    ----------
+    q_stable : bool
+        Q's assembled denominator is Hurwitz.
+    q_proper : bool
+        Q is strictly proper.
+    q_over_pn_stable : bool
+        ``Q Pn^-1``'s assembled denominator is Hurwitz.
+    q_over_pn_proper : bool
+        ``Q Pn^-1`` is proper.
+    dc_gain : float
+        ``Q(0)`` (1 for a DOB).
+    robust_stability_margin : float or None
+        ``||W_T Q||_inf`` (AB13DD); None for an unstable Q.
+    family_worst_rs : float
+        ``max_p max_w |Q'| (|Delta_p| + r_p)`` on the refined grid.
+    family_members_checked : int
+        Members of the exact-delay Nyquist.
+    family_all_stable : bool
+        Every member's ``M = 1 + Q' Delta_p`` winds 0 times around 0.
+    family_unstable_members : tuple[int, ...]
+        Indices of the members that fail it.
+    family_min_abs_m : float
+        ``min_p min_w |M|`` (less ``|Q'| r_p`` for a measured member).
+    noise_gain : float
+        ``||Q Pn^-1||_inf`` (AB13DD).
+    sensitivity_peak : float
+        ``max_w |1 - Q'|``.
+    disturbance_bandwidth : float or None
+        First w where ``|1 - Q'(jw)| = 1/sqrt 2`` (None if none).
+    recovery_bandwidth : float or None
+        First w where ``max_p |Delta_p (1 - Q')/M| = 0.1`` (None with one member).
+    gamma : float or None
+        The engine's H-infinity level (None without one).
+    pade_order : int or None
+        The synthesis' Padé order (None: the delay exact).
+    pade_error : float or None
+        Its exact-delay check (docs/method.md Eq. 13).
+    """
 
     q_stable: bool
     q_proper: bool

@@ -46,6 +46,37 @@ class MethodRow(Mapping):
 
     A read-only mapping with the keys of comparison.json's ``methods`` entries, so
     ``row.worst_iae`` and ``row["worst_iae"]`` are the same figure.
+
+    Attributes
+    ----------
+    name : str
+        The method's name.
+    default : bool
+        The design dobsyn gives by default.
+    tuning : dict
+        Its knobs.
+    internally_stable : bool
+        As :class:`dobsyn.baselines.Method`.
+    robust_stability_margin : float or None
+        Its RS figure.
+    noise_gain : float or None
+        ``max_w |u/n|``.
+    sensitivity_peak : float or None
+        ``max_w |S|``.
+    note : str
+        Why it was not simulated, or a remark.
+    worst_iae : float or None
+        Worst IAE over the stable members.
+    mean_iae : float or None
+        Mean IAE over the stable members.
+    nominal_iae : float or None
+        The nominal member's IAE.
+    worst_peak : float or None
+        Worst peak deviation after the disturbance.
+    control_rms : float or None
+        Mean over the members of the command's RMS.
+    fraction_stable : float or None
+        Stable members / members.
     """
 
     name: str
@@ -56,11 +87,11 @@ class MethodRow(Mapping):
     noise_gain: float | None
     sensitivity_peak: float | None
     note: str
-    worst_iae: float | None = None       #: worst IAE over the stable members
+    worst_iae: float | None = None
     mean_iae: float | None = None
     nominal_iae: float | None = None
-    worst_peak: float | None = None      #: worst peak deviation after the disturbance
-    control_rms: float | None = None     #: mean over the members of the command's RMS
+    worst_peak: float | None = None
+    control_rms: float | None = None
     fraction_stable: float | None = None
 
     def __getitem__(self, key: str):
@@ -84,15 +115,33 @@ _ROW_KEYS = tuple(f.name for f in dataclasses.fields(MethodRow))
 
 @dataclass(frozen=True)
 class Comparison:
-    """Every method's row, fronts and simulations on the design's family (:func:`compare`)."""
+    """Every method's row, fronts and simulations on the design's family (:func:`compare`).
 
-    methods: list[MethodRow]               #: one row per method, dobsyn's first
-    tradeoff: dict[str, list[dict]]        #: name -> [{knob, noise_gain, worst_iae}]
-    results: dict[str, SimulationResult]   #: name -> simulation (not serialised)
+    Attributes
+    ----------
+    methods : list[MethodRow]
+        One row per method, dobsyn's first.
+    tradeoff : dict[str, list[dict]]
+        Name -> [{knob, noise_gain, worst_iae}].
+    results : dict[str, SimulationResult]
+        Name -> simulation (not serialised).
+    rs_margin : float
+        The RS target every method was tuned to.
+    noise_limit : float
+        The noise-gain bound.
+    optimality_gap : dict or None
+        H-infinity against the convex optimum.
+    accuracy : Accuracy or None
+        The step every method was simulated at.
+    """
+
+    methods: list[MethodRow]
+    tradeoff: dict[str, list[dict]]
+    results: dict[str, SimulationResult]
     rs_margin: float
     noise_limit: float
-    optimality_gap: dict | None = None     #: H-infinity against the convex optimum
-    accuracy: Accuracy | None = None       #: the step every method was simulated at
+    optimality_gap: dict | None = None
+    accuracy: Accuracy | None = None
 
     def _repr_html_(self) -> str:
         """The comparison table, best worst-case IAE first, the default row marked, and how

@@ -60,22 +60,54 @@ ENGINES = ("best", "hinf", "convex", "fixed")
 
 @dataclass(frozen=True)
 class Spec:
-    """A whole problem: the plant family, the uncertainty weight, the design targets."""
+    """A whole problem: the plant family, the uncertainty weight, the design targets.
+
+    Attributes
+    ----------
+    model : PlantModel
+        The plant as an expression or coefficients of named parameters.
+    nominal : Mapping[str, float]
+        The parameters' nominal values.
+    uncertain : Mapping[str, tuple[float, float]]
+        Closed intervals of the uncertain parameters.
+    weight : control.TransferFunction or None
+        User W_T; None = fit to the family.
+    samples : int
+        Seeded family draws for fit and checks.
+    seed : int
+        Seed of the draws.
+    weight_order : int
+        Max order of the fitted W_T.
+    design : DesignSpec
+        The ``[design]`` limits and engine.
+    prefilter_lambda : float or None
+        The reference prefilter's time constant (None: the default rule).
+    simulation : Scenario
+        The ``[simulation]`` scenario.
+    source : str or None
+        The TOML text it was read from (kept in design.json).
+    relative : Mapping[str, float]
+        {"gain": g, "delay": d}.
+    members : tuple[DelayPlant, ...]
+        Explicit family members (identified models).
+    assumed_uncertainty : bool
+        Relative = DEFAULT_RELATIVE, none was given.
+    """
 
     model: PlantModel
     nominal: Mapping[str, float]
     uncertain: Mapping[str, tuple[float, float]] = field(default_factory=dict)
-    weight: control.TransferFunction | None = None   #: user W_T; None = fit to the family
-    samples: int = 32                                 #: seeded family draws for fit and checks
+    weight: control.TransferFunction | None = None
+    samples: int = 32
     seed: int = 0
-    weight_order: int = 4                             #: max order of the fitted W_T
+    weight_order: int = 4
     design: DesignSpec = DesignSpec()
     prefilter_lambda: float | None = None
     simulation: Scenario = Scenario()
-    source: str | None = None   #: the TOML text it was read from (kept in design.json)
-    relative: Mapping[str, float] = field(default_factory=dict)  #: {"gain": g, "delay": d}
-    members: tuple[DelayPlant, ...] = ()   #: explicit family members (identified models)
-    assumed_uncertainty: bool = False      #: relative = DEFAULT_RELATIVE, none was given
+    source: str | None = None
+    relative: Mapping[str, float] = field(default_factory=dict)
+    members: tuple[DelayPlant, ...] = ()
+    assumed_uncertainty: bool = False
 
     def family(self) -> PlantFamily:
         """The plant family: parameter intervals, relative gain/delay ranges, or the

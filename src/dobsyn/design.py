@@ -110,9 +110,41 @@ def uncertainty_weight(family: PlantFamily, max_order: int = 4,
 @dataclass(frozen=True)
 class StoredSynthesis:
     """The synthesis record of a design read back from design.json by :func:`load_design`:
-    what the engine reported, without its solver state (nothing is re-solved)."""
+    what the engine reported, without its solver state (nothing is re-solved).
 
-    engine: str                 #: "hinf", "convex" or "fixed"
+    Attributes
+    ----------
+    engine : str
+        "hinf", "convex" or "fixed".
+    rolloff : control.TransferFunction
+        ``Gr``, the exact factor of ``Q = A Gr R``.
+    wb : float or None
+        The W_S bandwidth designed for.
+    gamma : float or None
+        The H-infinity level (None without one).
+    pade_order : int or None
+        The synthesis' Padé order.
+    pade_error : float or None
+        Its exact-delay check.
+    full_order : int
+        Order of R before reduction.
+    objective : str or None
+        The convex engine's objective.
+    objective_value : float or None
+        Its value.
+    basis_pole : float or None
+        Its Laguerre pole.
+    solves : int or None
+        Its convex programmes solved.
+    refinements : int or None
+        Its grid refinements.
+    solve_time : float or None
+        Its seconds in the solver.
+    lead : tuple or None
+        The fixed form's lead-lag (alpha, gamma), if any.
+    """
+
+    engine: str
     rolloff: control.TransferFunction
     wb: float | None
     gamma: float | None
@@ -125,7 +157,7 @@ class StoredSynthesis:
     solves: int | None = None
     refinements: int | None = None
     solve_time: float | None = None
-    lead: tuple | None = None   #: the fixed form's lead-lag (alpha, gamma), if any
+    lead: tuple | None = None
 
     @property
     def lam(self) -> float:
@@ -200,7 +232,36 @@ def verdict_html(lines: list[str], passed: bool) -> str:
 
 @dataclass(frozen=True)
 class Design:
-    """A certified H-infinity DOB design (see :func:`design`)."""
+    """A certified DOB design (see :func:`design`) and how it was made.
+
+    Attributes
+    ----------
+    spec : Spec
+        The problem it was designed for.
+    plant : DelayPlant
+        The nominal plant.
+    qfilter : QFilter
+        Q and ``Q Pn^-1`` as exact factors.
+    uncertainty_weight : control.TransferFunction
+        ``W_T``, fitted over the members or given.
+    weight_fit : WeightFit or None
+        How ``W_T`` was fitted (None when given).
+    performance_weight : control.TransferFunction
+        ``W_S`` at the design's bandwidth.
+    prefilter : Prefilter
+        The IMC reference prefilter.
+    certificates : Certificates
+        Every certificate, computed on the exact-delay loop.
+    synthesis : SynthesisResult
+        The engine's record: HinfResult, ConvexResult, FixedResult, FspResult or
+        StoredSynthesis.
+    elapsed : float
+        Seconds the design took.
+    selection : dict or None
+        Engine "best": the candidates and the choice.
+    optimality : dict or None
+        How far from the best possible (:func:`dobsyn.optimality.assess`), when assessed.
+    """
 
     spec: Spec
     plant: DelayPlant
@@ -210,10 +271,9 @@ class Design:
     performance_weight: control.TransferFunction
     prefilter: Prefilter
     certificates: Certificates
-    synthesis: SynthesisResult   #: HinfResult, ConvexResult, FixedResult, FspResult or stored
+    synthesis: SynthesisResult
     elapsed: float
-    selection: dict | None = field(default=None, compare=False)   #: engine "best": candidates
-    #: how far from the best possible (:func:`dobsyn.optimality.assess`), when assessed
+    selection: dict | None = field(default=None, compare=False)
     optimality: dict | None = field(default=None, compare=False)
 
     @property

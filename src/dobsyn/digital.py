@@ -278,6 +278,35 @@ class DiscreteFilters:
     ``Hqp``.  Sections are rows ``[b0, b1, b2, 1, a1, a2]`` (scipy's layout, z^{-1}).
     ``q_ss = (Phi, Ga, Gb, c, m)`` and ``qp_ss = (a, b, c, d)`` are the same filters in
     state space (the simulator's digital mode runs these).
+
+    Attributes
+    ----------
+    ts : float
+        Sample time.
+    prewarp : float or None
+        Tustin's prewarping frequency (None: none).
+    removed_modes : tuple
+        Modes of R too fast for ts, residualised.
+    continuous : LoopFilters
+        The continuous filters after residualisation.
+    q_sos : numpy.ndarray
+        Sections of ``Hq~``.
+    q_delay : int
+        Whole samples of the Q path's delay.
+    qp_sos : numpy.ndarray
+        Sections of ``Hqp``.
+    q_ss : tuple
+        ``(Phi, Ga, Gb, c, m)``, the Q path in state space.
+    qp_ss : tuple
+        ``(a, b, c, d)``, ``Hqp`` in state space.
+    form : str
+        The sections' form.
+    precision : str
+        Their coefficients' precision.
+    q_sections : Sections
+        ``q_sos`` as the target stores them.
+    qp_sections : Sections
+        ``qp_sos`` as the target stores them.
     """
 
     ts: float
@@ -291,8 +320,8 @@ class DiscreteFilters:
     qp_ss: tuple
     form: str = "df2t"
     precision: str = "double"
-    q_sections: Sections = field(init=False, repr=False)    #: q_sos as the target stores them
-    qp_sections: Sections = field(init=False, repr=False)   #: qp_sos as the target stores them
+    q_sections: Sections = field(init=False, repr=False)
+    qp_sections: Sections = field(init=False, repr=False)
 
     def __post_init__(self):
         # the sections as the target stores them (form and rounding): every response and
@@ -469,6 +498,53 @@ class SampledCertificates:
     model (exactly 0 in continuous time).  Stability: winding of ``M_d(e^{jw Ts})`` around
     0 over the unit circle for every member (all blocks are stable and ``M_d(inf) = 1``, so
     zero winding means no closed-loop pole outside the unit circle).
+
+    Attributes
+    ----------
+    ts : float
+        Sample time.
+    nyquist_frequency : float
+        ``pi/ts``.
+    prewarp_frequency : float or None
+        Tustin's prewarping frequency (None: none).
+    removed_modes : tuple
+        Modes of R too fast for ts, residualised.
+    q_dc : float
+        ``Hq(1)``.
+    loop_dc : float
+        ``Hqp(1) Pd(1)``.
+    noise_gain : float
+        ``max |Hqp|`` on the unit circle.
+    continuous_noise_gain : float
+        The continuous design's.
+    family_worst_rs : float
+        ``max_p max_w |M_d - 1|``.
+    continuous_family_worst_rs : float
+        The continuous design's ``max |Delta_p Q'|``.
+    nominal_mismatch : float
+        ``max |M_d - 1|`` of the nominal model.
+    family_members_checked : int
+        Members sampled and checked.
+    family_all_stable : bool
+        Every ``M_d`` winds 0 times around 0.
+    family_unstable_members : tuple
+        Indices of those that do not.
+    family_min_abs_m : float
+        ``min_p min_w |M_d|``.
+    disturbance_bandwidth : float or None
+        First w where ``|1 - Hq| = 1/sqrt 2``.
+    continuous_disturbance_bandwidth : float or None
+        The continuous design's.
+    realisation_error : float
+        The sections against the exact discretisation, relative.
+    precision : str
+        ``"double"`` or ``"single"``.
+    realization : str
+        The sections' form (``"df2t"`` or ``"delta"``).
+    section_pole_radius : float
+        The largest pole radius of the sections.
+    roundoff : Roundoff or None
+        The roundoff bound at u (None: not computed).
     """
 
     ts: float

@@ -75,11 +75,21 @@ def _same_up_to_scale(a: np.ndarray, b: np.ndarray) -> np.ndarray | None:
 
 @dataclass(frozen=True)
 class Rational:
-    """num(s)/den(s); arrays of shape (members, coefficients), descending powers of s."""
+    """num(s)/den(s); arrays of shape (members, coefficients), descending powers of s.
+
+    Attributes
+    ----------
+    num : numpy.ndarray
+        Numerators, shape (members, coefficients), descending powers of s.
+    den : numpy.ndarray
+        Denominators, the same shape convention.
+    cancelled : int
+        Pole/zero pairs cancelled while building it.
+    """
 
     num: np.ndarray
     den: np.ndarray
-    cancelled: int = 0  #: pole/zero pairs cancelled while building it
+    cancelled: int = 0
 
     @staticmethod
     def const(c) -> Rational:

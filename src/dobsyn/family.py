@@ -81,6 +81,19 @@ class PlantModel:
     Exactly one of ``model`` and (``num``, ``den``) is given; coefficients may be
     numbers or parameter expressions.  ``delay`` is a number or an expression.
     A user-supplied ``builder(params) -> DelayPlant`` replaces both (Python API).
+
+    Attributes
+    ----------
+    model : str or None
+        The expression of ``P(s)`` in s and the parameters (or None).
+    num : tuple
+        Numerator coefficients, numbers or parameter expressions (descending powers).
+    den : tuple
+        Denominator coefficients, the same.
+    delay : str | float
+        The delay, a number or an expression.
+    builder : Callable[[Mapping[str, float]], DelayPlant] or None
+        ``builder(params) -> DelayPlant``, replacing both (Python API).
     """
 
     model: str | None = None
@@ -150,6 +163,21 @@ class PlantFamily:
     engineer's identified models, say from several step tests) the family is the nominal
     plant and exactly those, each named by the parameter :data:`MEMBER` = 1, 2, ...;
     intervals and draws are then not used.
+
+    Attributes
+    ----------
+    model : PlantModel
+        The plant as an expression or coefficients of named parameters.
+    nominal_params : Mapping[str, float]
+        The parameters' nominal values.
+    intervals : Mapping[str, tuple[float, float]]
+        Closed intervals of the uncertain ones.
+    n_samples : int
+        Uniform draws besides the nominal and the corners.
+    seed : int
+        Their seed.
+    explicit : tuple[DelayPlant, ...]
+        Explicit members (then intervals and draws are not used).
     """
 
     model: PlantModel

@@ -50,6 +50,15 @@ class QFilter:
     """Q and Q Pn^{-1}, each kept as a product of factors.
 
     ``q`` is delay-free; the loop uses ``Q e^{-delay s}`` with ``delay = taun``.
+
+    Attributes
+    ----------
+    q_factors : tuple
+        The factors of ``Q = A Gr R`` (allpass, roll-off, R): their product is Q.
+    q_over_pn_factors : tuple
+        The factors of ``Q Pn^-1``, built from those of Q and Pn (never by cancellation).
+    delay : float
+        The nominal delay ``taun``: the loop uses ``Q e^{-taun s}``.
     """
 
     q_factors: tuple
@@ -160,7 +169,19 @@ def recovery_error(qf: QFilter, deltas: np.ndarray, w: np.ndarray) -> np.ndarray
 
 @dataclass(frozen=True)
 class LoopFilters:
-    """What the simulator needs of a design: Q and Q Pn^{-1} as factors, F, and taun."""
+    """What the simulator needs of a design: Q and Q Pn^{-1} as factors, F, and taun.
+
+    Attributes
+    ----------
+    q_factors : tuple
+        The factors of Q.
+    q_over_pn_factors : tuple
+        The factors of ``Q Pn^-1``.
+    prefilter : control.TransferFunction
+        The reference prefilter F.
+    delay : float
+        The nominal delay ``taun``.
+    """
 
     q_factors: tuple
     q_over_pn_factors: tuple

@@ -130,12 +130,25 @@ class DelayPlant:
     Construct through :meth:`from_coefficients`, which validates: proper,
     stable, no zero on the imaginary axis, non-negative finite delay (its ``roots``,
     ``(zeros, poles)``, when the caller computed them for a whole family at once).
+
+    Attributes
+    ----------
+    num : numpy.ndarray
+        Numerator of P, descending powers of s.
+    den : numpy.ndarray
+        Denominator of P.
+    delay : float
+        The dead time, in the plant's time unit.
+    cancelled : int
+        Pole/zero pairs removed from the written model.
+    field : str
+        The configuration field named in its error messages.
     """
 
     num: np.ndarray
     den: np.ndarray
     delay: float
-    cancelled: int = 0  #: pole/zero pairs removed from the written model
+    cancelled: int = 0
     field: str = field(default="plant", repr=False)
 
     @classmethod

@@ -33,17 +33,39 @@ STEP_BUDGET = 2_000_000
 
 @dataclass(frozen=True)
 class Signal:
-    """One exogenous signal: ``step``, ``ramp``, ``sine`` or ``array`` (summed in lists)."""
+    """One exogenous signal: ``step``, ``ramp``, ``sine`` or ``array`` (summed in lists).
+
+    Attributes
+    ----------
+    type : str
+        ``"step"``, ``"ramp"``, ``"sine"`` or ``"array"``.
+    time : float
+        Onset (the signal is 0 before it).
+    value : float
+        Step height.
+    slope : float
+        Ramp slope per second.
+    amplitude : float
+        Sine amplitude.
+    frequency : float
+        Sine frequency, rad/s.
+    phase : float
+        Sine phase, rad.
+    t : tuple
+        Array sample times (increasing).
+    values : tuple
+        Array values, linearly interpolated, held after the end.
+    """
 
     type: str
     time: float = 0.0
-    value: float = 0.0       #: step height
-    slope: float = 0.0       #: ramp slope per second
-    amplitude: float = 0.0   #: sine amplitude
-    frequency: float = 0.0   #: sine frequency, rad/s
-    phase: float = 0.0       #: sine phase, rad
-    t: tuple = ()            #: array sample times (increasing)
-    values: tuple = ()       #: array values, linearly interpolated, held after the end
+    value: float = 0.0
+    slope: float = 0.0
+    amplitude: float = 0.0
+    frequency: float = 0.0
+    phase: float = 0.0
+    t: tuple = ()
+    values: tuple = ()
 
     def __call__(self, t: np.ndarray) -> np.ndarray:
         on = t >= self.time
@@ -80,7 +102,39 @@ def evaluate(signals: Sequence[Signal], t: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Scenario:
-    """``[simulation]``: horizon, step, signals, noise, optional digital DOB and saturation."""
+    """``[simulation]``: horizon, step, signals, noise, optional digital DOB and saturation.
+
+    Attributes
+    ----------
+    t_final : float
+        Horizon.
+    dt : float
+        Simulation step.
+    sample_time : float or None
+        The digital DOB's sample time (None: the continuous DOB).
+    reference : tuple[Signal, ...]
+        Reference signals (summed).
+    disturbance : tuple[Signal, ...]
+        Input-disturbance signals (summed).
+    noise_std : float
+        Standard deviation of the measurement noise.
+    noise_seed : int
+        Its seed (one stream per member).
+    u_min : float
+        Lower command limit.
+    u_max : float
+        Upper command limit.
+    samples : int
+        Random members of a Monte Carlo run besides the nominal and corners.
+    seed : int
+        Their seed.
+    tolerance : float or None
+        Asked relative accuracy (simulation.accurate_scenario).
+    dt_reason : str
+        Why this dt (the rule of :func:`default_step`).
+    horizon_reason : str
+        Why this t_final (:func:`settled_horizon`).
+    """
 
     t_final: float = 30.0
     dt: float = 0.001
@@ -93,9 +147,9 @@ class Scenario:
     u_max: float = math.inf
     samples: int = 200
     seed: int = 0
-    tolerance: float | None = None   #: asked relative accuracy (simulation.accurate_scenario)
-    dt_reason: str = "given"         #: why this dt (the rule of :func:`default_step`)
-    horizon_reason: str = "given"    #: why this t_final (:func:`settled_horizon`)
+    tolerance: float | None = None
+    dt_reason: str = "given"
+    horizon_reason: str = "given"
 
     @property
     def steps(self) -> int:

@@ -141,12 +141,24 @@ def actuator_weight(pm: control.TransferFunction, gr: control.TransferFunction,
 
 @dataclass(frozen=True)
 class WeightFit:
-    """A fitted ``W_T`` and how it was checked."""
+    """A fitted ``W_T`` and how it was checked.
+
+    Attributes
+    ----------
+    weight : control.TransferFunction
+        ``W_T = k prod_i (s/z_i + 1)/(s/p_i + 1)``.
+    order : int
+        Its order.
+    mean_excess_db : float
+        Mean of ``20 log10(|W_T| / envelope)`` on the fit grid.
+    min_ratio_dense : float
+        ``min |W_T| / envelope`` on the dense check grid (at least 1).
+    """
 
     weight: control.TransferFunction
     order: int
-    mean_excess_db: float   #: mean of 20 log10(|W_T| / envelope) on the fit grid
-    min_ratio_dense: float  #: min |W_T| / envelope on the dense check grid (>= 1)
+    mean_excess_db: float
+    min_ratio_dense: float
 
 
 _FLOOR = 1e-4  # envelope floor: a member set with no gain uncertainty has Delta(0) = 0

@@ -58,12 +58,24 @@ def _require(ok: bool, what: str, delay: float, h: float) -> None:
 @dataclass(frozen=True)
 class PlantBank:
     """Discretised members padded to a common order: x+ = Phi x + sum_i G[:, i] v_i.
-    Read-only: :func:`_bank` shares it between the runs that simulate the same members."""
+    Read-only: :func:`_bank` shares it between the runs that simulate the same members.
 
-    phi: np.ndarray   # (S, n, n)
-    g: np.ndarray     # (S, 4, n): FOH (G0, G1) then ZOH split (Ga, Gb)
-    c: np.ndarray     # (S, n)
-    d: np.ndarray     # (S,)
+    Attributes
+    ----------
+    phi : numpy.ndarray
+        (S, n, n) the step matrices.
+    g : numpy.ndarray
+        (S, 4, n): the FOH columns G0, G1, then the split-ZOH columns Ga, Gb.
+    c : numpy.ndarray
+        (S, n) the output rows.
+    d : numpy.ndarray
+        (S,) the direct terms.
+    """
+
+    phi: np.ndarray
+    g: np.ndarray
+    c: np.ndarray
+    d: np.ndarray
 
     @classmethod
     def build(cls, plants: Sequence[DelayPlant], dt: float, frac: np.ndarray) -> PlantBank:

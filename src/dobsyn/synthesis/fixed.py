@@ -42,20 +42,48 @@ LIMIT_GRID_POINTS = 3000   #: grid of the limit checks (the certificates refine 
 
 @dataclass(frozen=True)
 class FixedResult:
-    """A fixed-form design in the fields every engine's result has."""
+    """A fixed-form design in the fields every engine's result has.
+
+    Attributes
+    ----------
+    qfilter : QFilter
+        ``Q = A/(lam s + 1)^rho`` (times the lead-lag R when it won) as exact factors.
+    rolloff : control.TransferFunction
+        ``Gr = 1/(lam s + 1)^rho``.
+    lam : float
+        The form's time constant.
+    rs_margin : float
+        ``max_p max_w |Delta_p Q'|`` on the grid.
+    noise_gain : float
+        ``||Q Pn^-1||_inf``.
+    sensitivity_peak : float
+        ``max_w |1 - Q'|`` on the grid.
+    wb : float or None
+        None (no W_S bandwidth).
+    gamma : float or None
+        None (no H-infinity level).
+    pade_order : int or None
+        None (the delay is exact).
+    pade_error : float or None
+        None.
+    full_order : int
+        Order of R: 0 (R = 1), 1 with a lead-lag.
+    lead : tuple or None
+        ``(alpha, gamma)`` of ``R = (alpha s + 1)/(gamma s + 1)``, if any.
+    """
 
     qfilter: QFilter
     rolloff: control.TransferFunction
     lam: float
-    rs_margin: float            #: max_p max_w |Delta_p Q'| on the grid
-    noise_gain: float           #: ||Q Pn^{-1}||_inf
-    sensitivity_peak: float     #: max_w |1 - Q'| on the grid
+    rs_margin: float
+    noise_gain: float
+    sensitivity_peak: float
     wb: float | None = None
     gamma: float | None = None
     pade_order: int | None = None
     pade_error: float | None = None
-    full_order: int = 0         #: R = 1 has no state (1 with a lead-lag)
-    lead: tuple | None = None   #: (alpha, gamma) of R = (alpha s + 1)/(gamma s + 1), if any
+    full_order: int = 0
+    lead: tuple | None = None
 
 
 def fixed_form(plant: DelayPlant, lam: float, members: Sequence[DelayPlant],

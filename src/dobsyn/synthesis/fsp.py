@@ -91,12 +91,34 @@ def half_rule(plant: DelayPlant, order: int = 2) -> dict:
 
 @dataclass(frozen=True)
 class FspResult:
-    """A filtered Smith predictor as a ``Q = A Gr R`` design (fields every engine has)."""
+    """A filtered Smith predictor as a ``Q = A Gr R`` design (fields every engine has).
+
+    Attributes
+    ----------
+    qfilter : QFilter
+        ``Q = Fr C P0/(1 + C P0)`` as exact factors.
+    rolloff : control.TransferFunction
+        ``Gr = 1/(tf s + 1)^rho``.
+    prefilter : control.TransferFunction
+        ``C/(1 + C P0)``, the FSP's set-point path.
+    tuning : dict
+        ``t0``, ``tf``, ``Kc``, ``tau_I``, ``beta``.
+    wb : float or None
+        None (no W_S bandwidth).
+    gamma : float or None
+        None (no H-infinity level).
+    pade_order : int or None
+        None (the delay is exact).
+    pade_error : float or None
+        None.
+    full_order : int
+        Order of R.
+    """
 
     qfilter: QFilter
-    rolloff: control.TransferFunction   #: Gr = 1/(tf s + 1)^rho
-    prefilter: control.TransferFunction #: C/(1 + C P0), the FSP's set-point path
-    tuning: dict                        #: t0, tf, Kc, tau_I, beta
+    rolloff: control.TransferFunction
+    prefilter: control.TransferFunction
+    tuning: dict
     wb: float | None = None
     gamma: float | None = None
     pade_order: int | None = None
