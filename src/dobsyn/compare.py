@@ -30,6 +30,7 @@ from .simulation import (
     family_run_params,
     simulate_thinned,
 )
+from .threads import one_blas_thread
 
 __all__ = ["Comparison", "MethodRow", "compare", "markdown_table", "markdown_rows",
            "table_cells", "html_table", "BASELINES", "best_baseline"]
@@ -239,6 +240,7 @@ def _baselines(design, members, env, limits: bl.Limits, cost, tick=lambda what: 
     return out
 
 
+@one_blas_thread
 def compare(design, samples: int | None = None, seed: int | None = None,
             tradeoff: bool = True, progress: bool = False) -> Comparison:
     """Run every method of :data:`dobsyn.baselines.METHOD_NAMES` on the design's family.

@@ -51,6 +51,7 @@ from .synthesis.fixed import (
 )
 from .synthesis.fsp import FspResult, best_fsp
 from .synthesis.hinf import hinf_dob, order_limit
+from .threads import one_blas_thread
 from .weights import WeightFit, fit_uncertainty_weight, performance_weight
 
 __all__ = ["Design", "Bound", "verdict_html", "design", "load_design", "StoredSynthesis",
@@ -598,6 +599,7 @@ def _fmt(x) -> str:
     return "n/a" if x is None else f"{x:.4g}"
 
 
+@one_blas_thread
 def design(spec: Spec, progress: bool = False) -> Design:
     """Run the whole pipeline of this module's docstring; certificates included.
 
@@ -721,6 +723,7 @@ def _design(spec: Spec, tick) -> Design:
                   time.perf_counter() - t0, selection)
 
 
+@one_blas_thread
 def load_design(path, spec: Spec | None = None) -> Design:
     """The :class:`Design` stored in a design.json, without re-running the synthesis.
 

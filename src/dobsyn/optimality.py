@@ -29,6 +29,7 @@ from .config import verification_members
 from .design import Design, objective_scenario, worst_iae
 from .errors import InfeasibleError
 from .synthesis.convex import iae_optimum
+from .threads import one_blas_thread
 
 __all__ = ["Optimality", "assess", "with_optimality", "dead_time_floor", "BASIS_SIZES",
            "BASIS_TOL"]
@@ -133,6 +134,7 @@ def dead_time_floor(design: Design) -> float:
     return float(np.trapezoid(np.abs(y), s))
 
 
+@one_blas_thread
 def assess(design: Design, sizes: tuple = BASIS_SIZES, tol: float = BASIS_TOL) -> Optimality:
     """The design's :class:`Optimality` (module docstring).
 

@@ -25,6 +25,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..measured import MeasuredPlant, measured_plant
+from ..threads import one_blas_thread
 from .frequency import FrequencyFit, Measurement, fit_frequency_model, fit_percent
 
 __all__ = ["FrdIdentification", "identify_frd", "same_plant", "SAME_GAIN", "SAME_PHASE"]
@@ -170,6 +171,7 @@ def _string(s: str) -> str:
     return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
+@one_blas_thread
 def identify_frd(measurements: Sequence[Measurement], *, order: int | str = "auto",
                  between: str = "model",
                  models: Sequence[tuple | None] | None = None,

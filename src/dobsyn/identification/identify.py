@@ -17,6 +17,7 @@ import numpy as np
 
 from .. import __version__
 from ..errors import InputError
+from ..threads import one_blas_thread
 from .data import Experiment, experiments_from
 from .diagnostics import ResidualTests, fit_percent, residual_tests
 from .fit import CONFIDENCE, ModelFit, bootstrapped, delay_grid, fit_structure
@@ -317,6 +318,7 @@ def _offsets(nominal: ModelFit, e: Experiment, drift: bool) -> tuple[float, floa
     return float(coef[1]), float(coef[2]) if drift else 0.0, fit_percent(e.y, s + base)
 
 
+@one_blas_thread
 def identify(data, *, structure: str = "auto", drift: bool = False, hold: str = "zoh",
              validation=(), bootstrap: int = 0, seed: int = 0) -> Identification:
     """Identify a process model with dead time, and the family the data supports, from step

@@ -17,6 +17,7 @@ from ..loop import LoopFilters
 from ..plant import DelayPlant
 from ..progress import progress_bar
 from ..scenario import Scenario
+from ..threads import one_blas_thread
 from .accuracy import Accuracy, accurate_scenario
 from .assemble import simulate_members
 from .metrics import metric_records, metrics_summary, run_metrics
@@ -313,6 +314,7 @@ def family_run_params(spec, samples: int | None = None, seed: int | None = None)
             + fam.sample_params(n, seed=sc.seed if seed is None else seed))
 
 
+@one_blas_thread
 def run_simulation(filters: LoopFilters, spec, samples: int | None = None,
                    seed: int | None = None, executor: Executor | None = None,
                    progress: bool = False) -> SimulationResult:

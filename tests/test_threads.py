@@ -1,0 +1,46 @@
+"""dobsyn's computations run BLAS on one thread whatever the caller set (dobsyn.threads):
+the small products gain nothing from threads, and their rounding then does not depend on
+the machine's core count (a borderline convex programme was solved on two threads and
+reported infeasible on one)."""
+
+import importlib
+
+import control
+from threadpoolctl import threadpool_info, threadpool_limits
+
+import dobsyn
+from dobsyn.threads import one_blas_thread
+
+
+def _blas_threads() -> set[int]:
+    return {i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"}
+
+
+def test_the_limit_holds_inside_and_is_restored_after_a_raise():
+    @one_blas_thread
+    def inside():
+        seen.append(_blas_threads())
+        raise ValueError("out")
+    seen: list = []
+    with threadpool_limits(2, user_api="blas"):
+        try:
+            inside()
+        except ValueError:
+            pass
+        assert seen == [{1}] and _blas_threads() == {2}
+
+
+def test_a_design_runs_blas_on_one_thread(monkeypatch):
+    design_module = importlib.import_module("dobsyn.design")
+    seen = []
+    members = design_module.verification_members
+
+    def recording(*args, **kwargs):
+        seen.append(_blas_threads())
+        return members(*args, **kwargs)
+    monkeypatch.setattr(design_module, "verification_members", recording)
+    with threadpool_limits(2, user_api="blas"):
+        d = dobsyn.design(dobsyn.Spec.from_tf(control.tf([1.0], [1.0, 1.0]), 0.5,
+                                              engine="hinf"))
+        assert _blas_threads() == {2}
+    assert d.passed and seen and all(s == {1} for s in seen)
