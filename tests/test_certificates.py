@@ -109,3 +109,23 @@ def test_recovery_bandwidth_matches_definition(fam):
         err = np.maximum(err, np.abs(pc / pn - 1))
     first = w[np.flatnonzero(err >= 0.1)[0]]
     assert c.recovery_bandwidth == pytest.approx(first, rel=2e-3)
+
+
+def test_each_failed_certificate_is_one_line_naming_it(fam):
+    """``failures`` of a certified design with one certificate turned false at a time: one
+    line each, the words of what failed (a mutant that appended None, or dropped a line,
+    passed every other test)."""
+    import dataclasses
+    good = certify(allpass_q(fam.nominal, 1.5), fam, control.tf([0.5, 0.2], [0.25, 1.0]))
+    assert good.failures() == []
+    cases = {"Q is unstable": {"q_stable": False},
+             "internal stability": {"q_over_pn_stable": False},
+             "improper": {"q_proper": False},
+             "Q(0) = 0.9": {"dc_gain": 0.9},
+             "Nyquist fails for members [3]": {"family_all_stable": False,
+                                               "family_unstable_members": (3,)},
+             "RS margin": {"robust_stability_margin": 1.5},
+             "noise gain 30": {"noise_gain": 30.0}}
+    for words, change in cases.items():
+        lines = dataclasses.replace(good, **change).failures(noise_gain=20.0)
+        assert len(lines) == 1 and isinstance(lines[0], str) and words in lines[0], (words, lines)
