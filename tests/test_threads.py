@@ -23,11 +23,13 @@ def test_the_limit_holds_inside_and_is_restored_after_a_raise():
         raise ValueError("out")
     seen: list = []
     with threadpool_limits(2, user_api="blas"):
+        before = _blas_threads()
+        assert 2 in before   # the premise: a BLAS the caller set to two threads
         try:
             inside()
         except ValueError:
             pass
-        assert seen == [{1}] and _blas_threads() == {2}
+        assert seen == [{1}] and _blas_threads() == before
 
 
 def test_a_design_runs_blas_on_one_thread(monkeypatch):
@@ -40,7 +42,9 @@ def test_a_design_runs_blas_on_one_thread(monkeypatch):
         return members(*args, **kwargs)
     monkeypatch.setattr(design_module, "verification_members", recording)
     with threadpool_limits(2, user_api="blas"):
+        before = _blas_threads()
+        assert 2 in before
         d = dobsyn.design(dobsyn.Spec.from_tf(control.tf([1.0], [1.0, 1.0]), 0.5,
                                               engine="hinf"))
-        assert _blas_threads() == {2}
+        assert _blas_threads() == before
     assert d.passed and seen and all(s == {1} for s in seen)
