@@ -56,8 +56,7 @@ def zoh_response(abcd: tuple, x: np.ndarray, dt: float) -> np.ndarray:
     if a.shape[0] == 0:
         return d[0, 0] * x
     phi, gam, _ = expm_blocks(a, b, dt)
-    return _run_lti(phi, gam[:, 0].copy(), np.zeros(a.shape[0]), c[0].copy(), float(d[0, 0]),
-                    np.ascontiguousarray(x, dtype=float))
+    return _respond(phi, gam, np.zeros_like(gam), c, d, x)
 
 
 def foh_response(sys, x: np.ndarray, dt: float) -> np.ndarray:
@@ -95,5 +94,10 @@ def foh_response(sys, x: np.ndarray, dt: float) -> np.ndarray:
     if a.shape[0] == 0:
         return d[0, 0] * x
     phi, g0, g1 = discretize_foh(a, b, dt)
+    return _respond(phi, g0, g1, c, d, x)
+
+
+def _respond(phi, g0, g1, c, d, x) -> np.ndarray:
+    """:func:`_run_lti` on a SISO step's matrices, as the compiled loop takes them."""
     return _run_lti(phi, g0[:, 0].copy(), g1[:, 0].copy(), c[0].copy(), float(d[0, 0]),
                     np.ascontiguousarray(x, dtype=float))
