@@ -1,7 +1,7 @@
 """Benchmark: convex-engine solve time against basis size and grid size.
 
 Process plant (docs/method.md section 7), objective "bandwidth" at a fixed bandwidth constraint
-(one second-order-cone programme per row, Clarabel), and the whole design (bisection,
+(one second-order-cone program per row, Clarabel), and the whole design (bisection,
 reduction, dense-grid checks) next to the H-infinity engine in the same process.
 
     python benchmarks/bench_convex.py

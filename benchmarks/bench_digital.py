@@ -2,11 +2,11 @@
 
 Rotary flexible arm (docs/method.md section 7) at Ts = 2 ms.  Prints, in one process:
 
-* building the DiscreteDOB (discretisation + sampled-loop certificates over the family);
+* building the DiscreteDOB (discretization + sampled-loop certificates over the family);
 * ``DiscreteDOB.step`` per sample (pure Python over the sections);
 * the per-sample loop a scipy user would otherwise write: ``scipy.signal.sosfilt`` on one
   sample with carried ``zi``, for both filters, plus the delay line;
-* ``dob_step`` of the exported dob.c in double and in float (single precision, re-realised
+* ``dob_step`` of the exported dob.c in double and in float (single precision, re-realized
   as the certificates demand), compiled with ``cc -O2``, timed over 10^7 samples by the C
   program itself (clock_gettime), and its largest deviation from Python;
 * the certificates lost to single precision on both shipped examples;
@@ -135,7 +135,7 @@ def main():
 
 def float32_margins(ts_of: dict[str, float]) -> None:
     """What single precision costs on each shipped example: the certificates of the stored
-    float32 sections against the double ones (a re-realisation said where it was needed)."""
+    float32 sections against the double ones (a re-realization said where it was needed)."""
     for name, ts in ts_of.items():
         d = dobsyn.design(dobsyn.load_config(example_path(name)))
         cd, cs = (DiscreteDOB.from_design(d, ts, precision=p) for p in ("double", "single"))

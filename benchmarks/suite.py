@@ -10,7 +10,7 @@ writes ``DIR/suite.md`` (the table), ``DIR/suite.json`` and ``DIR/suite.png`` (w
 method relative to the default design, per plant).  The ratio column is the default design's
 worst IAE over the best baseline's (the optimal pid, simc_pid, fsp, allpass_dob,
 conventional_dob): below 1, dobsyn wins.  How far from the best possible: the default
-design's nominal IAE (on the convex programme's grid) against the best achievable under the
+design's nominal IAE (on the convex program's grid) against the best achievable under the
 same limits and the dead-time floor (``dobsyn.optimality``).
 """
 

@@ -1,6 +1,6 @@
 """Step-test records for the identification tests, simulated independently of dobsyn.
 
-scipy only: the model in state space (``tf2ss``) discretised exactly (``cont2discrete``, ZOH
+scipy only: the model in state space (``tf2ss``) discretized exactly (``cont2discrete``, ZOH
 or FOH) on a grid ``fine`` times finer than the record, the delay a whole number of fine
 steps, run by ``dlsim`` (a transfer-function ``lfilter`` loses a seventh-order plant's gain
 to roundoff at such steps), then sampled.  A ZOH input is constant on every fine step and an

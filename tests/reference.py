@@ -106,7 +106,7 @@ def process_plant(K, Tz, T1, T2, tau):
 
 
 def _canon(num, den):
-    """Controllable canonical realisation (written here, not taken from dobsyn)."""
+    """Controllable canonical realization (written here, not taken from dobsyn)."""
     den = np.asarray(den, float)
     num = np.concatenate([np.zeros(len(den) - len(num)), np.asarray(num, float)]) / den[0]
     den = den / den[0]

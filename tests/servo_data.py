@@ -33,12 +33,12 @@ def servo_tf(wr, zeta):
     return num, den, TAU
 
 
-def grid(points_per_decade=20, centre=500.0, lo=10.0, hi=10_000.0):
-    """A log grid through [lo, hi] with ``centre`` exactly between two points."""
+def grid(points_per_decade=20, center=500.0, lo=10.0, hi=10_000.0):
+    """A log grid through [lo, hi] with ``center`` exactly between two points."""
     r = 10 ** (1 / points_per_decade)
-    k = np.arange(np.floor(np.log(lo / centre) / np.log(r)), np.ceil(np.log(hi / centre)
+    k = np.arange(np.floor(np.log(lo / center) / np.log(r)), np.ceil(np.log(hi / center)
                                                                       / np.log(r)))
-    return centre * r ** (k + 0.5)
+    return center * r ** (k + 0.5)
 
 
 def measure(w, noise=0.02, seed=0, positions=POSITIONS):
@@ -53,7 +53,7 @@ def measure(w, noise=0.02, seed=0, positions=POSITIONS):
 
 def example_csv(k: int, seed: int = 2026) -> str:
     """The shipped example src/dobsyn/examples/servo_<k+1>.csv: position k measured by a
-    stepped sine from 1.6 Hz to 1.6 kHz, 20 points per decade, as a servo analyser writes it
+    stepped sine from 1.6 Hz to 1.6 kHz, 20 points per decade, as a servo analyzer writes it
     (f in Hz, mag_db, phase_deg, coh): coherence 0.99 (2 % noise) up to 3000 rad/s, 0.9 above
     (the drive's current loop noise; 6.6 % noise)."""
     w = grid()

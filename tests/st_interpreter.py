@@ -272,7 +272,7 @@ class FunctionBlock:
                 raise SyntaxError("arrays start at 0 in the subset")
             values = init if init is not None else [0] * (hi - lo + 1)
             if len(values) != hi - lo + 1:
-                raise SyntaxError("array initialiser of the wrong length")
+                raise SyntaxError("array initializer of the wrong length")
             return [CAST[base](v) for v in values]
         return CAST[typ](init if init is not None else 0)
 

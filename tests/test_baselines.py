@@ -13,8 +13,9 @@ import pytest
 
 import dobsyn
 from dobsyn import baselines as bl
+from dobsyn.reduction import half_rule
 from dobsyn.scenario import Scenario, Signal
-from dobsyn.search import optimise
+from dobsyn.search import optimize
 from dobsyn.simulation import simulate_batch, worst_iae
 
 
@@ -27,7 +28,7 @@ def test_half_rule_with_a_lhp_zero_matches_skogestad():
     for _ in range(3):
         den = np.polymul(den, [0.05, 1])
     p = dobsyn.DelayPlant.from_coefficients(num, den, 0.0)
-    r2, r1 = bl.half_rule(p, 2), bl.half_rule(p, 1)
+    r2, r1 = half_rule(p, 2), half_rule(p, 1)
     assert (r2["theta"], r2["tau1"], r2["tau2"], r2["k"]) == pytest.approx((0.77, 2.0, 1.2, 1.0))
     assert (r1["theta"], r1["tau1"]) == pytest.approx((1.47, 2.5))
     # SIMC with tau_c = theta: Kc = tau1/(k 2 theta), tau_I = min(tau1, 8 theta), tau_D = tau2
@@ -38,7 +39,7 @@ def test_half_rule_with_a_lhp_zero_matches_skogestad():
 def test_half_rule_lhp_zero_larger_than_every_lag():
     """Rule T1: (T0 s + 1)/(tau0 s + 1) ~ T0/tau0 when T0 >= tau0 >= theta (gain raised)."""
     p = dobsyn.DelayPlant.from_coefficients([4.0, 1.0], np.polymul([2.0, 1.0], [1.0, 1.0]), 0.1)
-    r = bl.half_rule(p, 1)
+    r = half_rule(p, 1)
     assert r["k"] == pytest.approx(4.0 / 2.0) and r["tau1"] == pytest.approx(1.0)
     assert r["theta"] == pytest.approx(0.1)
 
@@ -117,12 +118,12 @@ def _peak_sensitivity(kc, ti, td, tf, delay):
 
 @pytest.mark.slow
 def test_optimal_pid_reaches_the_brute_force_optimum_within_ms():
-    """e^{-s}/(s+1), Ms <= 1.6 (the noise and RS limits slack): the optimised PID is at
+    """e^{-s}/(s+1), Ms <= 1.6 (the noise and RS limits slack): the optimized PID is at
     least as good as the best PI on a 41 x 41 grid and within 1 % of the best PID on a
     four-dimensional grid, both searched here with this test's own simulation, and within Ms
     by this test's own frequency response.  As Grimholt and
     Skogestad (2018) found for FOPDT plants, the optimal PID beats the optimal PI clearly at
-    the same Ms; the optimiser never returns worse than its SIMC start."""
+    the same Ms; the optimizer never returns worse than its SIMC start."""
     delay, ms = 1.0, 1.6
     plant = dobsyn.DelayPlant.from_coefficients([1.0], [1.0, 1.0], delay)
     limits = bl.Limits(rs_target=10.0, noise_gain=1e3, ms=ms)
@@ -162,8 +163,8 @@ def test_optimal_pid_reaches_the_brute_force_optimum_within_ms():
     assert own <= pid_best * 1.01
 
 
-def test_optimiser_keeps_a_start_that_cannot_be_improved():
-    """A cost that rises everywhere away from the start: optimise returns the start itself."""
+def test_optimizer_keeps_a_start_that_cannot_be_improved():
+    """A cost that rises everywhere away from the start: optimize returns the start itself."""
     plant = dobsyn.DelayPlant.from_coefficients([1.0], [1.0, 1.0], 1.0)
     env = bl.member_envelope(plant, [plant])
     def make(k):
@@ -171,7 +172,7 @@ def test_optimiser_keeps_a_start_that_cannot_be_improved():
     x0 = np.log([1.0, 0.5])
     def cost(m):
         return (np.log(m.tuning["t0"]) ** 2 + np.log(m.tuning["tf"] / 0.5) ** 2)
-    m, c = optimise(make, x0, bl.Limits(10.0, 1e3, 10.0).slack, cost, None, 40)
+    m, c = optimize(make, x0, bl.Limits(10.0, 1e3, 10.0).slack, cost, None, 40)
     assert c == 0.0 and m.tuning["t0"] == pytest.approx(1.0)
 
 
@@ -183,7 +184,7 @@ def test_fsp_row_is_stable_exactly_when_its_primary_loop_is():
     for t0 in (1e-3, 0.3, 3.0):
         m = bl.fsp(plant, t0, 0.1, bl.member_envelope(plant, [plant]))
         # independent: tau_I s D + Kc (tau_I s + 1) N with the SIMC PI of the delay-free model
-        r = bl.half_rule(dobsyn.DelayPlant.from_coefficients(num, den, 0.0), 1)
+        r = half_rule(dobsyn.DelayPlant.from_coefficients(num, den, 0.0), 1)
         kc, ti = r["tau1"] / (r["k"] * (t0 + r["theta"])), min(r["tau1"], 4 * (t0 + r["theta"]))
         char = np.polyadd(np.polymul([ti, 0.0], den), kc * np.polymul([ti, 1.0], num))
         assert np.any(np.roots(char).real >= 0) == (not m.internally_stable)

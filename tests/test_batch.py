@@ -12,7 +12,8 @@ import pytest
 import dobsyn
 from dobsyn.batch import FleetRow, run_batch
 from dobsyn.cli import main
-from dobsyn.design import objective_scenario, worst_iae
+from dobsyn.design import objective_scenario
+from dobsyn.simulation import worst_iae
 
 PLANTS = {
     "fopdt": ("[1.0]", "[1.0, 1.0]", 0.5),

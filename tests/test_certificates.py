@@ -51,7 +51,7 @@ def test_robust_fixed_form_certificates_match_reference(fam):
 
 
 def test_aggressive_q_is_flagged_non_robust(fam):
-    """A fast allpass Q destabilises part of the family: the exact Nyquist must say which."""
+    """A fast allpass Q destabilizes part of the family: the exact Nyquist must say which."""
     plant = fam.nominal
     qf = allpass_q(plant, 0.02)
     c = certify(qf, fam)

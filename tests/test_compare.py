@@ -53,7 +53,7 @@ def test_conventional_dob_flagged_internally_unstable(process_design):
 
 
 def test_pid_unstable_member_detected(process_design):
-    """An aggressive PID destabilises slow-delay members; the exact Nyquist says which."""
+    """An aggressive PID destabilizes slow-delay members; the exact Nyquist says which."""
     d = process_design
     fam = d.spec.family()
     members = fam.members(fam.corner_params())

@@ -37,7 +37,7 @@ def _ise_fine(q_num, q_den):
     return float(np.trapezoid(np.abs(y) ** 2, w) / np.pi)
 
 
-def test_laguerre_chain_realises_the_basis():
+def test_laguerre_chain_realizes_the_basis():
     a, b = laguerre_ss(5, 2.0)
     assert np.allclose(a, np.tril(a)) and np.allclose(np.diag(a), -2.0)
     w = np.array([0.1, 1.0, 7.0])
@@ -89,7 +89,7 @@ def test_convex_process_design_passes_the_independent_verifier(convex_process):
 
 
 def test_convex_constraints_hold_on_a_dense_grid_after_reduction(convex_process, process_spec):
-    """The test's own 200k-point grid on the members the engine optimised on."""
+    """The test's own 200k-point grid on the members the engine optimized on."""
     from dobsyn.config import verification_members
     d = convex_process
     r_order = d.qfilter.q_factors[2].den[0][0].size - 1

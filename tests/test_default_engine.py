@@ -10,7 +10,8 @@ import pytest
 
 import dobsyn
 from conftest import process_members
-from dobsyn.design import objective_scenario, worst_iae
+from dobsyn.design import objective_scenario
+from dobsyn.simulation import worst_iae
 from reference import tf_eval, verify
 
 

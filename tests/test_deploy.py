@@ -1,5 +1,5 @@
 """Deployment (issue 23): single-precision sections and their certificates, the delta-operator
-re-realisation, bumpless manual/automatic transfer, the IEC 61131-3 Structured Text block
+re-realization, bumpless manual/automatic transfer, the IEC 61131-3 Structured Text block
 (parsed by blark, run by the tests' own interpreter) and PLCopen XML, the float C code."""
 
 import json
@@ -81,7 +81,7 @@ def _st_step(text):
 
 
 # ------------------------------------------------------- precision, forms
-def test_single_precision_direct_form_fails_and_is_re_realised_in_delta_form(dobs, process_design):
+def test_single_precision_direct_form_fails_and_is_re_realized_in_delta_form(dobs, process_design):
     """At 10 ms the process DOB's slowest poles sit at 1 - 6e-3; stored in float32 direct form
     its DC gains move by 8e-5 (the test's own rounding and evaluation), which the certificate
     flags; the delta form keeps them to 2e-7 and is taken, and says so."""
@@ -112,7 +112,7 @@ def test_single_precision_direct_form_fails_and_is_re_realised_in_delta_form(dob
     c = single.certificates
     assert c.precision == "single" and c.realization == "delta" and not c.failures(0.8, 20.0)
     assert c.roundoff.settled and c.roundoff_per_unit < 1e-3
-    # double precision needs no re-realisation; in single, delta form has far less roundoff
+    # double precision needs no re-realization; in single, delta form has far less roundoff
     assert dobs["double"].filters.form == "df2t" and dobs["double"].realization_note == ""
     direct = roundoff(df.q_sections, df.q_delay, df.qp_sections,
                       zoh_sampler(process_design.plant, TS), TS)

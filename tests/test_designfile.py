@@ -1,13 +1,15 @@
-"""The design-file reader (issue 20 item 2): a design.json passed between people is checked
-before anything is built from it. NaN, infinities, wrong types, absurd orders and a stored
-Q that does not equal its factors are exit status 2 naming the field; fuzzed as the
-configuration reader is."""
+"""The design file (issue 20 item 2): one writer and one reader, a schema with an upgrade
+path, and a reader that checks a design.json passed between people before anything is built
+from it. NaN, infinities, wrong types, absurd orders, a stored Q that does not equal its
+factors and a plant that is not the configuration's nominal are exit status 2 naming the
+field; fuzzed as the configuration reader is."""
 
 from __future__ import annotations
 
 import copy
 import json
 
+import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -15,12 +17,12 @@ from hypothesis import strategies as st
 from dobsyn.cli import main
 from dobsyn.designfile import (
     MAX_COEFFICIENTS,
+    SCHEMA,
     TRANSFER_FUNCTIONS,
-    load_design_document,
+    read_design,
     validate_document,
 )
 from dobsyn.errors import InputError
-from dobsyn.loop import LoopFilters
 
 
 @pytest.fixture(scope="module")
@@ -35,12 +37,51 @@ def _at(doc, path):
     return node
 
 
-def test_a_design_file_as_written_is_accepted(document, tmp_path):
-    validate_document(copy.deepcopy(document))
+def _written(doc, tmp_path):
     f = tmp_path / "design.json"
-    f.write_text(json.dumps(document))
-    doc, spec = load_design_document(f)
-    assert doc["q"] == document["q"] and spec.nominal == document["plant"]["nominal_parameters"]
+    f.write_text(json.dumps(doc))
+    return f
+
+
+def test_a_design_file_as_written_is_read_back_as_the_same_filters(document, process_design,
+                                                                     tmp_path):
+    stored = read_design(_written(document, tmp_path))
+    assert document["schema"] == SCHEMA
+    assert stored.spec.nominal == document["plant"]["nominal_parameters"]
+    w = np.geomspace(1e-2, 1e3, 50)
+    for made, read in ((process_design.qfilter, stored.qfilter),):
+        assert np.allclose(read.q_resp(w), made.q_resp(w), rtol=1e-9, atol=0)
+        assert np.allclose(read.q_over_pn_resp(w), made.q_over_pn_resp(w), rtol=1e-9, atol=0)
+    s = 1j * w
+    f = process_design.prefilter.f
+    assert np.allclose(stored.filters.prefilter(s), f(s), rtol=1e-9)
+    assert stored.continuous["noise_gain"] == process_design.certificates.noise_gain
+    assert stored.synthesis.engine == process_design.engine
+
+
+def test_a_schema_1_file_is_upgraded_and_a_newer_schema_refused(document, tmp_path):
+    old = {k: v for k, v in document.items() if k != "schema"}   # dobsyn 0.1.0 before the key
+    assert read_design(_written(old, tmp_path)).document["schema"] == SCHEMA
+    for bad, words in ((SCHEMA + 1, "upgrade dobsyn"), ("2", "positive integer"),
+                       (0, "positive integer"), (True, "positive integer")):
+        with pytest.raises(InputError, match=words) as e:
+            read_design(_written({**document, "schema": bad}, tmp_path))
+        assert "design.json schema" in str(e.value)
+
+
+def test_a_plant_that_is_not_the_configurations_nominal_is_refused(document, tmp_path):
+    """Plant and q_over_pn edited together (so they still agree with each other): the stored
+    loop would not be the loop of the configuration it claims."""
+    doc = copy.deepcopy(document)
+    doc["plant"]["num"] = [c * 1.01 for c in doc["plant"]["num"]]
+    doc["q_over_pn"]["num"] = [c / 1.01 for c in doc["q_over_pn"]["num"]]
+    validate_document(doc)   # consistent in itself
+    with pytest.raises(InputError, match="design.json plant: does not equal"):
+        read_design(_written(doc, tmp_path))
+    doc = copy.deepcopy(document)
+    doc["plant"]["delay"] *= 1.5
+    with pytest.raises(InputError, match="design.json plant.delay"):
+        read_design(_written(doc, tmp_path))
 
 
 @pytest.mark.parametrize("edit, field, words", [
@@ -56,12 +97,21 @@ def test_a_design_file_as_written_is_accepted(document, tmp_path):
     (lambda d: d["prefilter"].update(num="1"), "prefilter.num", "list of numbers"),
     (lambda d: d["q_factors"]["rolloff"].update(den=[0.0, 1.0]), "rolloff.den", "leading"),
     (lambda d: d.pop("uncertainty_weight"), "uncertainty_weight", "missing"),
+    (lambda d: d["synthesis"].update(engine="magic"), "synthesis.engine", "one of"),
+    (lambda d: d["synthesis"].update(r_full_order=2.5), "r_full_order", "integer"),
+    (lambda d: d["synthesis"].update(gamma=float("nan")), "synthesis.gamma", "finite"),
+    (lambda d: d["prefilter"].update({"lambda": -1.0}), "prefilter.lambda", "positive"),
+    (lambda d: d["uncertainty_weight"].update(fitted="yes"), "fitted", "true or false"),
+    (lambda d: d["certificates"].update(noise_gain=None), "certificates.noise_gain", "finite"),
+    (lambda d: d["time_grid"].update(dt=-1.0), "time_grid.dt", "a step below"),
+    (lambda d: d["performance"].update(optimality=3), "optimality", "statement"),
+    (lambda d: d.update(elapsed_s="1"), "design.json elapsed_s", "finite"),
 ])
-def test_each_kind_of_broken_file_is_named(document, edit, field, words):
+def test_each_kind_of_broken_file_is_named(document, tmp_path, edit, field, words):
     doc = copy.deepcopy(document)
     edit(doc)
     with pytest.raises(InputError) as e:
-        validate_document(doc)
+        read_design(_written(doc, tmp_path))
     assert field in str(e.value) and words in str(e.value)
 
 
@@ -84,6 +134,8 @@ def test_export_refuses_them_with_exit_2(document, tmp_path, capsys, edit):
     assert not out.exists()
 
 
+FUZZED = ("schema", "plant", "q", "q_over_pn", "q_factors", "prefilter", "uncertainty_weight",
+          "performance_weight", "synthesis", "certificates", "time_grid", "performance")
 JUNK = st.one_of(st.none(), st.booleans(), st.text(max_size=3), st.just(float("nan")),
                  st.just(float("inf")), st.just(-1e308), st.integers(-3, 3), st.just([]),
                  st.just({}), st.lists(st.floats(allow_nan=True), max_size=4))
@@ -103,20 +155,18 @@ def _paths(node, prefix=()):
 @settings(max_examples=150, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=st.data())
-def test_fuzzed_files_are_refused_or_read_never_crash(document, data):
-    """Any value anywhere in the coefficient sections replaced by junk: the reader and the
-    filter builder either accept the file or raise InputError, nothing else."""
+def test_fuzzed_files_are_refused_or_read_never_crash(document, process_spec, tmp_path, data):
+    """Any value anywhere in the sections the reader builds objects from replaced by junk:
+    the reader either returns the design or raises InputError, nothing else."""
     doc = copy.deepcopy(document)
-    paths = [p for p in _paths({k: doc[k] for k in ("plant", "q", "q_over_pn", "q_factors",
-                                                     "prefilter")}) if p]
+    paths = [p for p in _paths({k: doc[k] for k in FUZZED}) if p]
     path = data.draw(st.sampled_from(paths))
     node = doc
     for k in path[:-1]:
         node = node[k]
     node[path[-1]] = data.draw(JUNK)
     try:
-        validate_document(doc)
-        LoopFilters.from_json(doc)
+        read_design(_written(doc, tmp_path), process_spec)
     except InputError:
         pass
 

@@ -1,4 +1,4 @@
-"""The discrete DOB (dobsyn.digital): discretisation, sampled-loop certificates, saturation,
+"""The discrete DOB (dobsyn.digital): discretization, sampled-loop certificates, saturation,
 C export compiled with the system's cc, and the export command."""
 
 import json
@@ -94,7 +94,7 @@ def test_fast_modes_are_residualised_before_tustin(process_design):
     assert removed[-2:] == pytest.approx([5e6, 5e6]) and np.all(removed > np.pi / ts)
     poles = sig.sos2zpk(df.qp_sos)[1]
     assert np.min(np.abs(poles + 1)) > 0.1 and np.all(np.abs(poles) < 1)
-    assert df.realisation_error < 1e-8
+    assert df.realization_error < 1e-8
 
 
 def test_sampled_certificates_agree_with_closed_loop_eigenvalues(process_design, filters):
@@ -222,7 +222,7 @@ int main(void) {
 
 
 def test_sections_reproduce_the_state_space_filters(process_design, filters):
-    """The test's own realisation of the sections equals the state-space forms the simulator
+    """The test's own realization of the sections equals the state-space forms the simulator
     runs (impulse responses)."""
     df = discretize(filters, 0.01)
     n = 3000
@@ -298,7 +298,7 @@ def test_export_bad_input(design_file, tmp_path, capsys, args, status, text):
 
 
 @pytest.mark.parametrize("edit, text", [
-    (lambda d: d.update(dobsyn_version="0.0.1"), "written by dobsyn '0.0.1'"),
+    (lambda d: d.update(schema=99), "schema: is 99"),
     (lambda d: d.pop("q_factors"), "q_factors.allpass: is missing"),
     (lambda d: d.pop("config_toml"), "has no config_toml"),
     (lambda d: d.update(spec_fingerprint="0" * 16), "another plant family"),

@@ -22,8 +22,8 @@ CLASS_CHECKS = {"GL08", "SS01"}
 
 #: public modules whose own ``__all__`` is held to the same standard
 MODULES = ["errors", "files", "examples", "progress", "threads", "lti", "lsim", "expr", "search",
-           "options", "plant", "models", "weights", "family", "loop", "scenario", "config",
-           "designfile",
+           "options", "plant", "reduction", "models", "weights", "family", "loop", "scenario",
+           "config", "designfile",
            "synthesis.hinf", "synthesis.convex", "synthesis.fixed", "synthesis.fsp", "prefilter",
            "certificates", "digital", "simulation", "simulation.kernel", "simulation.assemble",
            "simulation.metrics", "simulation.accuracy", "simulation.runs",

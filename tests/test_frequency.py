@@ -36,7 +36,7 @@ def _run(argv):
 
 
 def _write(path, w, h, kind="reim"):
-    """A CSV as a servo analyser writes it (rad/s re/im, or Hz with dB or linear magnitude)."""
+    """A CSV as a servo analyzer writes it (rad/s re/im, or Hz with dB or linear magnitude)."""
     w, h = [float(x) for x in w], [complex(x) for x in h]
     if kind == "reim":
         rows = ["w,re,im"] + [f"{a!r},{b.real!r},{b.imag!r}" for a, b in zip(w, h, strict=False)]
@@ -96,7 +96,7 @@ def test_a_measured_member_is_its_data_at_the_points_and_bounded_between():
     assert np.allclose(m.freqresp(w), h, rtol=1e-12)
     model = np.polyval(f.num, 1j * w) / np.polyval(f.den, 1j * w) * np.exp(-1j * w * f.delay)
     e = np.abs(h / model - 1)
-    mid = np.sqrt(w[:-1] * w[1:])   # between-point bound: the larger neighbouring residual
+    mid = np.sqrt(w[:-1] * w[1:])   # between-point bound: the larger neighboring residual
     fm = np.polyval(f.num, 1j * mid) / np.polyval(f.den, 1j * mid) * np.exp(-1j * mid * f.delay)
     assert np.allclose(m.response_radius(mid), np.maximum(e[:-1], e[1:]) * np.abs(fm))
     lin = measured_plant(f.num, f.den, f.delay, w, h, between="linear")

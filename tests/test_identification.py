@@ -98,7 +98,7 @@ def test_each_structure_is_recovered(case, noise):
 @pytest.mark.slow
 @pytest.mark.parametrize("case", ["p1d", "p2dz_rhp"])
 def test_intervals_are_calibrated(case):
-    """Over 50 noise realisations the 95 % intervals hold the true values 90-99 % of the time
+    """Over 50 noise realizations the 95 % intervals hold the true values 90-99 % of the time
     (pooled over the parameters; each parameter at least 85 %, the binomial spread of 50
     draws): calibrated, not merely wide."""
     structure = case.split("_")[0]

@@ -1,5 +1,5 @@
 """The lti helpers checked one by one against independent implementations (issue 20 item 5):
-scipy's matrix exponential and quadrature, scipy.signal's ZOH/FOH discretisations,
+scipy's matrix exponential and quadrature, scipy.signal's ZOH/FOH discretizations,
 python-control's frequency responses, analytic resonance peaks, and winding numbers counted
 from root locations; edge cases included (repeated poles, a pole at the origin, delays
 below one step or a whole number of steps up to rounding)."""

@@ -47,7 +47,7 @@ def test_the_dead_time_floor_is_the_open_loop_response_until_a_correction_can_re
 def test_floor_below_best_achievable_below_the_design_and_the_verdict_says_so(assessed):
     path, printed = assessed
     o = json.loads(path.read_text())["performance"]["optimality"]
-    # grown until it settles, or said why not (here the 96-function programme fails to solve)
+    # grown until it settles, or said why not (here the 96-function program fails to solve)
     assert o["basis_sizes"][0] == 24 and (o["converged"] or o["note"])
     assert o["dead_time_floor_iae"] < o["best_achievable_iae"] <= o["design_nominal_iae"]
     assert o["ratio"] == pytest.approx(o["design_nominal_iae"] / o["best_achievable_iae"])

@@ -279,8 +279,8 @@ def test_convex_basis_auto_moves_to_the_larger_basis_when_the_first_fails(monkey
     """basis_size = "auto": when the 12-function basis cannot meet the constraints (forced
     here), the 24-function one is tried; a fixed basis_size is not retried."""
     from dobsyn.synthesis import convex
-    solve = convex._ConvexProgramme.solve
-    monkeypatch.setattr(convex._ConvexProgramme, "solve", lambda self, *a, **k: (
+    solve = convex._ConvexProgram.solve
+    monkeypatch.setattr(convex._ConvexProgram, "solve", lambda self, *a, **k: (
         (None, float("inf")) if self.opts.basis_size == 12 else solve(self, *a, **k)))
     fam = process_spec.family()
     opts = dobsyn.DesignSpec(objective="iae")

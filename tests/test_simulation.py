@@ -345,7 +345,7 @@ def _freq(a, b, c, s):
     np.convolve([1, 2.0, 1.0 + 1e-9], np.convolve([1, 1.0], [1, 5, 100])),  # a near-double pole
 ])
 def test_block_diagonal_keeps_the_transfer_function(den):
-    """The block-diagonal realisation the simulator steps has the original frequency response
+    """The block-diagonal realization the simulator steps has the original frequency response
     (evaluated here by direct solves), A zero outside the reported blocks, and a double
     pole kept in one block (splitting it would need an unbounded transformation)."""
     from dobsyn.lti import block_diagonal

@@ -1,6 +1,6 @@
 """dobsyn's computations run BLAS on one thread whatever the caller set (dobsyn.threads):
 the small products gain nothing from threads, and their rounding then does not depend on
-the machine's core count (a borderline convex programme was solved on two threads and
+the machine's core count (a borderline convex program was solved on two threads and
 reported infeasible on one)."""
 
 import importlib

@@ -32,7 +32,7 @@ def scaled(num, den, delay, a):
 
 
 def family(num, den, delay):
-    """The assumed +-10 % gain and +-10 % delay, corners and centre, by hand."""
+    """The assumed +-10 % gain and +-10 % delay, corners and center, by hand."""
     return [(k * np.asarray(num), den, delay * e) for k in (0.9, 1.0, 1.1) for e in (0.9, 1.1)]
 
 
@@ -153,8 +153,8 @@ def test_a_run_that_cannot_fit_in_memory_is_refused_before_allocating():
 def test_export_proposes_a_sample_time_in_the_plant_s_own_unit(designed, capsys):
     """Without --ts the largest 1-2-5 sample time that keeps the sampled certificates is
     proposed; in microseconds it is the proposal in hours x 1e-8 and the same z-domain sections
-    (the filters are discretised in their own time unit: in seconds the sections of a
-    1e4 rad/s filter at 10 us deviated 12 % from the exact discretisation)."""
+    (the filters are discretized in their own time unit: in seconds the sections of a
+    1e4 rad/s filter at 10 us deviated 12 % from the exact discretization)."""
     num, den, delay = PLANTS["nmp_delay"]
     docs = {}
     for a in (1e4, 1e-4):

@@ -36,13 +36,14 @@ from .lti import (
     tf_freqresp,
     winding_number,
 )
-from .options import OPTIMISER_MARGIN
+from .options import OPTIMIZER_MARGIN
 from .plant import DelayPlant
-from .search import OPTIMISER_ITERATIONS, least_cost_upward, limit_slack, optimise, smallest_passing
-from .synthesis.fsp import best_fsp, fsp_filter, half_rule
+from .reduction import half_rule
+from .search import OPTIMIZER_ITERATIONS, least_cost_upward, limit_slack, optimize, smallest_passing
+from .synthesis.fsp import best_fsp, fsp_filter
 
 __all__ = ["Method", "Limits", "binomial_q", "conventional_dob", "allpass_dob", "no_dob",
-           "half_rule", "simc_rules", "simc_pid", "pid_tf", "pid_method", "optimal_pid", "fsp",
+           "simc_rules", "simc_pid", "pid_tf", "pid_method", "optimal_pid", "fsp",
            "optimal_fsp", "hinf_method", "tune", "failed_method", "member_envelope",
            "METHOD_NAMES"]
 
@@ -318,11 +319,11 @@ class Limits:
                 and not m.sensitivity_peak > self.ms)
 
     def slack(self, m: Method) -> np.ndarray:
-        """``log(limit/figure)`` per limit less :data:`~dobsyn.options.OPTIMISER_MARGIN`: all
-        >= 0 when :meth:`met` with that margin (an optimiser's inequality constraints, scaled
-        alike whatever the units; the same margin as the design's optimised forms)."""
+        """``log(limit/figure)`` per limit less :data:`~dobsyn.options.OPTIMIZER_MARGIN`: all
+        >= 0 when :meth:`met` with that margin (an optimizer's inequality constraints, scaled
+        alike whatever the units; the same margin as the design's optimized forms)."""
         return limit_slack([m.robust_stability_margin, m.noise_gain, m.sensitivity_peak],
-                           [self.rs_target, self.noise_gain, self.ms]) - OPTIMISER_MARGIN
+                           [self.rs_target, self.noise_gain, self.ms]) - OPTIMIZER_MARGIN
 
     def statement(self) -> str:
         return (f"RS margin {self.rs_target:.3g}, noise gain {self.noise_gain:g} and "
@@ -400,7 +401,7 @@ def pid_method(name: str, plant: DelayPlant, c: control.TransferFunction, tuning
     """A one-degree-of-freedom controller C on the delayed plant, in the baselines' terms
     (module docstring; ``T = L/(1 + L)``, noise gain ``max_w |C/(1 + L)|`` including
     ``w -> inf``, ``S = 1/(1 + L)``).  Internal stability: the exact-delay Nyquist of every
-    member in ``members``; ``None`` skips it (an optimiser's inner loop, checked after).
+    member in ``members``; ``None`` skips it (an optimizer's inner loop, checked after).
 
     Parameters
     ----------
@@ -479,9 +480,9 @@ def simc_pid(plant: DelayPlant, tau_c, w_t, members) -> Method:
 
 
 def optimal_pid(plant: DelayPlant, start: Method, unc, members, limits: Limits, cost,
-                iterations: int = OPTIMISER_ITERATIONS) -> tuple[Method, float]:
+                iterations: int = OPTIMIZER_ITERATIONS) -> tuple[Method, float]:
     """The PID with the least ``cost`` (the worst-case IAE of the scenario over the family)
-    within ``limits``: Kc, tau_I, tau_D and the derivative filter tau_F optimised together
+    within ``limits``: Kc, tau_I, tau_D and the derivative filter tau_F optimized together
     from the tuned SIMC PID ``start``, as in Grimholt and Skogestad (2018), J. Process
     Control 70, "Optimal PI and PID control of first-order plus delay processes", whose
     optimum is the least IAE at a given Ms; here the RS target and noise bound hold too.
@@ -502,7 +503,7 @@ def optimal_pid(plant: DelayPlant, start: Method, unc, members, limits: Limits, 
     cost : callable
         ``method -> float``, the worst-case IAE (:func:`dobsyn.design.tuning_cost`).
     iterations : int, optional
-        Optimiser evaluations.
+        Optimizer evaluations.
 
     Returns
     -------
@@ -532,7 +533,7 @@ def optimal_pid(plant: DelayPlant, start: Method, unc, members, limits: Limits, 
         knobs = [m.tuning[n] for n in ("Kc", "tau_I", "tau_D", "tau_F")]
         return make([abs(knobs[0]), *knobs[1:]], members)
 
-    return optimise(make, x0, limits.slack, cost,
+    return optimize(make, x0, limits.slack, cost,
                     lambda m: (lambda c: c if c.internally_stable else None)(check(m)), iterations)
 
 
@@ -564,7 +565,7 @@ def fsp(plant: DelayPlant, t0: float, tf: float, unc) -> Method:
 
 
 def optimal_fsp(plant: DelayPlant, unc, limits: Limits, cost,
-                iterations: int = OPTIMISER_ITERATIONS) -> tuple[Method, float]:
+                iterations: int = OPTIMIZER_ITERATIONS) -> tuple[Method, float]:
     """The FSP with the least ``cost`` within ``limits``
     (:func:`~dobsyn.synthesis.fsp.best_fsp`); a row with the reason when none is admissible.
 
@@ -579,7 +580,7 @@ def optimal_fsp(plant: DelayPlant, unc, limits: Limits, cost,
     cost : callable
         ``method -> float`` (:func:`dobsyn.design.tuning_cost`).
     iterations : int, optional
-        Optimiser evaluations.
+        Optimizer evaluations.
 
     Returns
     -------

@@ -119,7 +119,7 @@ def design_one(config: str, folder: str, compare: bool = False,
     compare : bool, optional
         Also run :func:`dobsyn.compare.compare` (no fronts).
     export_ts : float, optional
-        Also discretise and export at this sample time.
+        Also discretize and export at this sample time.
 
     Returns
     -------
@@ -127,7 +127,8 @@ def design_one(config: str, folder: str, compare: bool = False,
         Status (``ok``, ``bad_input``, ``infeasible``, ``error``), message and figures.
     """
     from .config import load_config
-    from .design import design, objective_scenario, worst_iae
+    from .design import design, objective_scenario
+    from .simulation import worst_iae
 
     t0 = time.perf_counter()
     out = Path(folder)
@@ -265,7 +266,7 @@ def fleet_csv(rows: Sequence[FleetRow]) -> str:
 
 
 def fleet_figure(rows: Sequence[FleetRow]):
-    """Worst-case IAE of every designed loop against its delay, coloured by the limit that
+    """Worst-case IAE of every designed loop against its delay, colored by the limit that
     stops it; failed configurations listed in the title.
 
     Parameters

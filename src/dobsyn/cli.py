@@ -20,7 +20,7 @@ import numpy as np
 from . import __version__
 from .config import load_config
 from .design import design, load_design
-from .designfile import load_design_document, spec_fingerprint
+from .designfile import read_design, spec_fingerprint
 from .errors import DobsynError, InfeasibleError, InputError
 from .examples import data_group, data_names, data_path, example_names, example_path
 from .files import jsonable, write_json_atomic, write_npz_atomic, write_text_atomic
@@ -83,7 +83,7 @@ def _cmd_simulate(args) -> int:
     design_file = out / "design.json"
     new_design = None
     if design_file.exists():
-        filters = LoopFilters.from_json(load_design_document(design_file, spec)[0])
+        filters = read_design(design_file, spec).filters
         print(f"design     read from {design_file}")
     else:
         new_design = _certified_design(spec)
@@ -156,15 +156,15 @@ def _write_comparison(out: Path, c) -> dict:
 
 def _reusable_design(design_file: Path, spec):
     """The design in ``design_file`` when it was made from this very configuration text (read
-    back, not re-synthesised), else None."""
+    back, not re-synthesized), else None."""
     if not design_file.exists():
         return None
     try:
-        doc, _ = load_design_document(design_file, spec)
+        doc = read_design(design_file, spec).document
     except InputError:
         return None
     if (spec.source is None or doc.get("config_toml") != spec.source
-            or not doc.get("certificates", {}).get("passed")):
+            or not doc["certificates"].get("passed")):
         return None
     print(f"design     read from {design_file}")
     return load_design(design_file, spec)
@@ -204,7 +204,7 @@ def _report(out: Path, d, sim, comparison_doc, comparison=None) -> Path:
 
 
 def _cmd_report(args) -> int:
-    """Rebuild the report of DIR from its design.json (read back, not re-synthesised) and
+    """Rebuild the report of DIR from its design.json (read back, not re-synthesized) and
     what else is there."""
     out = Path(args.dir)
     design_file = out / "design.json"
@@ -254,8 +254,7 @@ def _fmt(x) -> str:
 
 
 def _cmd_export(args) -> int:
-    """Discretise a certified design at --ts, verify the sampled loop, write the filter."""
-    from .designfile import load_design_document
+    """Discretize a certified design at --ts, verify the sampled loop, write the filter."""
     from .digital import DiscreteDOB, largest_sample_time
     from .export import write_export
 
@@ -264,10 +263,9 @@ def _cmd_export(args) -> int:
     def make(ts):
         return DiscreteDOB.from_file(path, ts, args.u_min, args.u_max, precision=args.precision)
     if args.ts is None:
-        doc, spec = load_design_document(path)
-        bw = doc.get("performance", {}).get("disturbance_bandwidth")
-        dob, statement = largest_sample_time(make, spec.family().nominal,
-                                             bw if isinstance(bw, float) else None)
+        stored = read_design(path)
+        dob, statement = largest_sample_time(make, stored.spec.family().nominal,
+                                             stored.continuous["disturbance_bandwidth"])
         print(statement)
     else:
         dob = make(args.ts)
@@ -391,7 +389,7 @@ def _inputs(p: argparse.ArgumentParser, samples: bool = True, report: bool = Tru
 
 def _optimality_flag(p: argparse.ArgumentParser) -> None:
     p.add_argument("--optimality", action="store_true", help="also find how far the design is "
-                   "from the best possible: the least nominal IAE the convex programme finds "
+                   "from the best possible: the least nominal IAE the convex program finds "
                    "under the same limits, and the dead-time floor (seconds to a minute)")
 
 
@@ -435,7 +433,7 @@ def _parser() -> argparse.ArgumentParser:
     m.add_argument("--out", default="dobsyn-demo", help="output folder (default: dobsyn-demo)")
     m.add_argument("--samples", type=int, default=40, help="random family members simulated")
     m.set_defaults(func=_cmd_demo)
-    x = sub.add_parser("export", help="discretise a design at sample time TS, certify the sampled "
+    x = sub.add_parser("export", help="discretize a design at sample time TS, certify the sampled "
                        "loop, write DIR/dob.json (and dob.h, dob.c)")
     x.add_argument("design", help="design.json written by 'dobsyn design' (or its folder)")
     x.add_argument("--ts", type=float, help="sample time, s (default: the largest of the "

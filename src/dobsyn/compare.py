@@ -125,7 +125,7 @@ class Comparison:
     tradeoff : dict[str, list[dict]]
         Name -> [{knob, noise_gain, worst_iae}].
     results : dict[str, SimulationResult]
-        Name -> simulation (not serialised).
+        Name -> simulation (not serialized).
     rs_margin : float
         The RS target every method was tuned to.
     noise_limit : float
@@ -202,8 +202,8 @@ def optimality_gap(hinf, convex) -> dict:
 
 
 def _pid_baselines(plant, env, members, limits, cost,
-                   iterations: int = bl.OPTIMISER_ITERATIONS):
-    """``simc_pid`` (the SIMC rules at their best admissible tau_c) and ``pid`` (optimised
+                   iterations: int = bl.OPTIMIZER_ITERATIONS):
+    """``simc_pid`` (the SIMC rules at their best admissible tau_c) and ``pid`` (optimized
     from it, :func:`dobsyn.baselines.optimal_pid`)."""
     rules = bl.simc_rules(plant, 1.0)
     # a delay-free first-order plant has theta = 0: tau_c then scales with the lag
@@ -340,7 +340,7 @@ def _compare(design, params, members, limits, cost, env, tradeoff, tick) -> Comp
 
 
 FRONT_NOISE = (0.5, 2.0)   #: the fronts' noise-gain bounds, as multiples of the user's
-FRONT_ITERATIONS = 60      #: optimiser evaluations per front point of ``pid`` and ``fsp``
+FRONT_ITERATIONS = 60      #: optimizer evaluations per front point of ``pid`` and ``fsp``
 
 
 def _fronts(design, seed_design, methods, rows, env, members, limits, cost, sim,

@@ -54,7 +54,7 @@ _SECTIONS = {"plant", "uncertainty", "design", "prefilter", "simulation"}
 #: the +-10 % gain and delay perturbations of the Astrom-Hagglund PID benchmark studies).
 DEFAULT_RELATIVE = {"gain": 0.1, "delay": 0.1}
 #: the design engines: the least worst-case IAE among the others' designs, the source's
-#: H-infinity method, the convex Laguerre programme, the fixed form A/(lam s + 1)^rho
+#: H-infinity method, the convex Laguerre program, the fixed form A/(lam s + 1)^rho
 ENGINES = ("best", "hinf", "convex", "fixed")
 
 

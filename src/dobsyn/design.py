@@ -5,8 +5,8 @@
             with the least worst-case IAE over the family within every limit; or one engine)
          -> IMC prefilter -> certificates
 
-``design(spec)`` returns a frozen :class:`Design`; ``Design.to_dict()`` is the
-``design.json`` schema of issue 2 (coefficients in descending powers of s).
+``design(spec)`` returns a frozen :class:`Design`; ``Design.to_dict()`` is its design.json
+document, written and read back by :mod:`dobsyn.designfile`.
 """
 
 from __future__ import annotations
@@ -16,29 +16,25 @@ import functools
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import control
 import numpy as np
 
-from . import __version__
 from .certificates import Certificates, certify
-from .config import MAX_STEPS, Spec, verification_members
-from .designfile import load_design_document, spec_fingerprint
-from .errors import InfeasibleError, InputError
+from .config import Spec, verification_members
+from .designfile import StoredSynthesis, design_document, read_design, spec_fingerprint
+from .errors import InfeasibleError
 from .family import PlantFamily, deltas, envelope, radii, with_measured_points
 from .loop import LoopFilters, QFilter
 from .lti import characteristic_band, frequency_grid
-from .measured import measured_document
-from .options import LIMIT_TOL, MS_TOL, OPTIMISER_MARGIN, DesignSpec
+from .options import LIMIT_TOL, MS_TOL, OPTIMIZER_MARGIN, DesignSpec
 from .plant import DelayPlant
 from .prefilter import Prefilter, imc_prefilter
 from .progress import progress_bar, ticker
 from .scenario import settled_horizon
-from .search import least_cost_upward, limit_slack, optimise
-from .simulation import accurate_scenario, estimate_error
-from .simulation import worst_iae as worst_case_iae
+from .search import least_cost_upward, limit_slack, optimize
+from .simulation import accurate_scenario, estimate_error, worst_iae
 from .synthesis import SynthesisResult
 from .synthesis.convex import AUTO_BASIS, ConvexResult, convex_dob
 from .synthesis.fixed import (
@@ -54,7 +50,7 @@ from .synthesis.hinf import hinf_dob, order_limit
 from .threads import one_blas_thread
 from .weights import WeightFit, fit_uncertainty_weight, performance_weight
 
-__all__ = ["Design", "Bound", "verdict_html", "design", "load_design", "StoredSynthesis",
+__all__ = ["Design", "Bound", "verdict_html", "design", "load_design",
            "uncertainty_weight", "meets_limits"]
 
 FIT_POINTS, CHECK_POINTS = 300, 3000
@@ -106,65 +102,6 @@ def uncertainty_weight(family: PlantFamily, max_order: int = 4,
     plant = family.nominal
     return fit_uncertainty_weight(w, envelope(plant, members, w), wd,
                                   envelope(plant, members, wd), max_order)
-
-
-@dataclass(frozen=True)
-class StoredSynthesis:
-    """The synthesis record of a design read back from design.json by :func:`load_design`:
-    what the engine reported, without its solver state (nothing is re-solved).
-
-    Attributes
-    ----------
-    engine : str
-        "hinf", "convex" or "fixed".
-    rolloff : control.TransferFunction
-        ``Gr``, the exact factor of ``Q = A Gr R``.
-    wb : float or None
-        The W_S bandwidth designed for.
-    gamma : float or None
-        The H-infinity level (None without one).
-    pade_order : int or None
-        The synthesis' Padé order.
-    pade_error : float or None
-        Its exact-delay check.
-    full_order : int
-        Order of R before reduction.
-    objective : str or None
-        The convex engine's objective.
-    objective_value : float or None
-        Its value.
-    basis_pole : float or None
-        Its Laguerre pole.
-    solves : int or None
-        Its convex programmes solved.
-    refinements : int or None
-        Its grid refinements.
-    solve_time : float or None
-        Its seconds in the solver.
-    lead : tuple or None
-        The fixed form's lead-lag (alpha, gamma), if any.
-    """
-
-    engine: str
-    rolloff: control.TransferFunction
-    wb: float | None
-    gamma: float | None
-    pade_order: int | None
-    pade_error: float | None
-    full_order: int
-    objective: str | None = None
-    objective_value: float | None = None
-    basis_pole: float | None = None
-    solves: int | None = None
-    refinements: int | None = None
-    solve_time: float | None = None
-    lead: tuple | None = None
-
-    @property
-    def lam(self) -> float:
-        """The fixed form's lam from ``Gr = 1/(lam s + 1)^rho`` (stored monic)."""
-        den = self.rolloff.den[0][0]
-        return float(den[-1] ** (-1.0 / (den.size - 1)))
 
 
 @dataclass(frozen=True)
@@ -225,9 +162,9 @@ def verdict_html(lines: list[str], passed: bool) -> str:
         The HTML, text escaped.
     """
     import html
-    colour = "#1a7f37" if passed else "#b42318"
+    color = "#1a7f37" if passed else "#b42318"
     items = "".join(f"<li>{html.escape(x)}</li>" for x in lines[1:])
-    return (f'<section id="verdict" style="border-left:6px solid {colour}">'
+    return (f'<section id="verdict" style="border-left:6px solid {color}">'
             f'<h2>{html.escape(lines[0])}</h2><ul>{items}</ul></section>')
 
 
@@ -480,66 +417,8 @@ class Design:
         return not self.failures()
 
     def to_dict(self) -> dict:
-        c = self.certificates
-        p = self.plant
-        syn: Any = self.synthesis   # the convex and fixed records carry fields of their own
-        return {
-            "dobsyn_version": __version__,
-            "spec_fingerprint": spec_fingerprint(self.spec),
-            "plant": {"num": _coef(p.num), "den": _coef(p.den), "delay": p.delay,
-                      "rhp_zeros": [[float(z.real), float(z.imag)] for z in p.rhp_zeros],
-                      "relative_degree": p.relative_degree, "order": p.order,
-                      "cancelled_factors": p.cancelled, "dc_gain": p.dc_gain,
-                      "nominal_parameters": dict(self.spec.nominal),
-                      "uncertain_parameters": {k: list(v) for k, v in self.spec.uncertain.items()}},
-            "uncertainty": {"description": self.spec.uncertainty_description(),
-                            "assumed_default": self.spec.assumed_uncertainty,
-                            "relative": dict(self.spec.relative),
-                            "intervals": {k: list(v) for k, v in
-                                          self.spec.family().intervals.items()},
-                            "members": [{"num": _coef(m.num), "den": _coef(m.den),
-                                         "delay": m.delay} for m in self.spec.members],
-                            "measured": measured_document(self.spec.members, self.plant,
-                                                          self.qfilter.q_prime)},
-            "q": _tfd(self.q),
-            "q_over_pn": _tfd(self.q_over_pn),
-            "q_factors": {"allpass": _tfd(p.allpass), "rolloff": _tfd(self.synthesis.rolloff),
-                          "r": _tfd(self.qfilter.q_factors[2])},
-            "prefilter": {**_tfd(self.prefilter.f), "lambda": self.prefilter.lam},
-            "controller": _tfd(self.prefilter.controller),
-            "uncertainty_weight": {**_tfd(self.uncertainty_weight),
-                                   "fitted": self.weight_fit is not None,
-                                   "fit_order": (None if self.weight_fit is None
-                                                 else self.weight_fit.order)},
-            "performance_weight": {**_tfd(self.performance_weight), "wb": self.synthesis.wb},
-            "certificates": {**c.to_dict(), "passed": self.passed, "failures": self.failures()},
-            "performance": {"disturbance_bandwidth": c.disturbance_bandwidth,
-                            "noise_gain": c.noise_gain, "sensitivity_peak": c.sensitivity_peak,
-                            "recovery_bandwidth": c.recovery_bandwidth,
-                            "optimality": self.optimality},
-            "synthesis": {"engine": self.engine, "requested_engine": self.spec.design.engine,
-                          "limits": self.limits(), "limit_statement": self.limit_statement(),
-                          "selection": self.selection,
-                          "gamma": self.synthesis.gamma,
-                          "pade_order": self.synthesis.pade_order,
-                          "pade_error": self.synthesis.pade_error,
-                          "r_full_order": self.synthesis.full_order,
-                          "q_order": self.qfilter.order, "rs_target": self.spec.design.rs_target,
-                          "noise_gain_bound": self.spec.design.noise_gain,
-                          **({"objective": syn.objective,
-                              "objective_value": syn.objective_value,
-                              "basis_size": syn.full_order,
-                              "basis_pole": syn.basis_pole,
-                              "solves": syn.solves,
-                              "refinements": syn.refinements,
-                              "solve_time_s": syn.solve_time}
-                             if self.engine == "convex" else {}),
-                          **({"lead": (list(syn.lead) if syn.lead
-                                       else None)} if self.engine == "fixed" else {})},
-            "time_grid": self.time_grid,
-            "elapsed_s": self.elapsed,
-            "config_toml": self.spec.source,
-        }
+        """The design.json document (:func:`dobsyn.designfile.design_document`)."""
+        return design_document(self)
 
     def _robust_statement(self) -> str:
         """The RS figure the design is held to against the target, the other one beside it
@@ -583,16 +462,6 @@ class Design:
             f"time       {self.elapsed:.2f} s",
         ]
         return "\n".join(lines)
-
-
-def _coef(p) -> list[float]:
-    return [float(x) for x in np.atleast_1d(p)]
-
-
-def _tfd(sys) -> dict:
-    sys = control.ss2tf(sys) if isinstance(sys, control.StateSpace) else sys
-    lead = sys.den[0][0][0]  # monic denominator
-    return {"num": _coef(sys.num[0][0] / lead), "den": _coef(sys.den[0][0] / lead)}
 
 
 def _fmt(x) -> str:
@@ -651,20 +520,6 @@ def design(spec: Spec, progress: bool = False) -> Design:
     with progress_bar(steps, "design (finer step)", progress) as bar:
         again = _design(refined, ticker(bar))
     return dataclasses.replace(again, elapsed=out.elapsed + again.elapsed)
-
-
-def _stored_step(doc: dict, spec: Spec) -> Spec:
-    """``spec`` with the step its design was made at (design.json ``time_grid``), where dobsyn
-    chose it and refined it for that Q (:func:`_refined_step`); a configured dt is kept."""
-    sc, grid = spec.simulation, doc.get("time_grid")
-    if sc.dt_reason == "given" or not isinstance(grid, dict) or grid.get("dt") == sc.dt:
-        return spec
-    dt, why = grid.get("dt"), grid.get("dt_reason")
-    if not (isinstance(dt, float) and 0 < dt < sc.dt and sc.t_final / dt <= MAX_STEPS
-            and isinstance(why, str)):
-        raise InputError("design.json", f"time_grid.dt must be a step below the rule's "
-                         f"{sc.dt:g} s with its dt_reason, got {dt!r}")
-    return dataclasses.replace(spec, simulation=dataclasses.replace(sc, dt=dt, dt_reason=why))
 
 
 def _refined_step(d: Design) -> Spec | None:
@@ -730,7 +585,7 @@ def load_design(path, spec: Spec | None = None) -> Design:
     Q is rebuilt from its stored factors (``Q = A Gr R``, A from the plant), W_T, W_S and the
     prefilter from their coefficients; the certificates are recomputed from that Q on the
     same members (a check of the stored design, seconds, not a synthesis).  The file is
-    checked by :func:`load_design_document` (version, keys, spec fingerprint).  Raises
+    checked by :func:`~dobsyn.designfile.read_design` (schema, keys, spec fingerprint).  Raises
     :class:`InputError` naming what is missing or malformed.
 
     Parameters
@@ -750,44 +605,17 @@ def load_design(path, spec: Spec | None = None) -> Design:
     InputError
         When the file is unreadable, malformed or made for another family.
     """
-    doc, spec = load_design_document(Path(path), spec)
-    spec = _stored_step(doc, spec)
-    try:
-        def tf(k):
-            return control.tf(k["num"], k["den"])
-        family = spec.family()
-        plant = family.nominal
-        syn = doc["synthesis"]
-        stored = StoredSynthesis(
-            syn["engine"], tf(doc["q_factors"]["rolloff"]), doc["performance_weight"]["wb"],
-            syn["gamma"], syn["pade_order"], syn["pade_error"], int(syn["r_full_order"]),
-            syn.get("objective"), syn.get("objective_value"), syn.get("basis_pole"),
-            syn.get("solves"), syn.get("refinements"), syn.get("solve_time_s"),
-            tuple(syn["lead"]) if syn.get("lead") else None)
-        qf = QFilter.from_structure(plant, stored.rolloff, tf(doc["q_factors"]["r"]))
-        w_t = tf(doc["uncertainty_weight"])
-        fit = (WeightFit(w_t, int(doc["uncertainty_weight"]["fit_order"]), float("nan"),
-                         float("nan")) if doc["uncertainty_weight"]["fitted"] else None)
-        ws = tf(doc["performance_weight"])
-        pre = imc_prefilter(plant, doc["prefilter"]["lambda"])
-        elapsed, selection = float(doc["elapsed_s"]), syn["selection"]
-    except (KeyError, TypeError, ValueError, IndexError) as e:
-        raise InputError("design.json", f"missing or malformed entry ({e})") from None
-    cert = certify(qf, family, w_t, verification_members(spec, family.members()),
-                   gamma=stored.gamma, pade_order=stored.pade_order, pade_error=stored.pade_error)
-    return Design(spec, plant, qf, w_t, fit, ws, pre, cert, stored, elapsed, selection,
-                  _stored_optimality(doc))
-
-
-def _stored_optimality(doc: dict) -> dict | None:
-    """design.json ``performance.optimality``, checked (the verdict prints its statement)."""
-    o = doc.get("performance", {}).get("optimality")
-    if o is None:
-        return None
-    if not (isinstance(o, dict) and isinstance(o.get("statement"), str)):
-        raise InputError("design.json", "performance.optimality must be a table with a "
-                         "statement, as dobsyn design --optimality writes it")
-    return o
+    st = read_design(path, spec)
+    spec, syn = st.spec, st.synthesis
+    family = spec.family()
+    fit = (WeightFit(st.uncertainty_weight, st.weight_fit_order, float("nan"), float("nan"))
+           if st.weight_fit_order is not None else None)
+    cert = certify(st.qfilter, family, st.uncertainty_weight,
+                   verification_members(spec, family.members()),
+                   gamma=syn.gamma, pade_order=syn.pade_order, pade_error=syn.pade_error)
+    return Design(spec, family.nominal, st.qfilter, st.uncertainty_weight, fit,
+                  st.performance_weight, imc_prefilter(family.nominal, st.prefilter_lambda),
+                  cert, syn, st.elapsed, st.selection, st.optimality)
 
 
 def _convex(spec: Spec, plant, members, objective: str, basis_size=None):
@@ -845,22 +673,10 @@ def tuning_cost(spec: Spec):
     sc = dataclasses.replace(objective_scenario(spec), dt=tuning_step(spec))
     fam = spec.family()
     on = [fam.nominal] + fam.members(fam.corner_params())
-    zero = control.tf([0.0], [1.0])
 
     def cost(x) -> float:
-        if isinstance(x, QFilter):
-            x = LoopFilters(tuple(x.q_factors), tuple(x.q_over_pn_factors), zero, x.delay)
-        else:
-            x = x.filters
-        return worst_case_iae(x, fam.nominal, on, sc)
+        return worst_iae(x if isinstance(x, QFilter) else x.filters, fam.nominal, on, sc)
     return cost
-
-
-def worst_iae(qf: QFilter, plant: DelayPlant, members: list[DelayPlant], scenario) -> float:
-    """:func:`dobsyn.simulation.worst_iae` of the DOB loop of ``qf`` (no prefilter)."""
-    zero = control.tf([0.0], [1.0])
-    return worst_case_iae(LoopFilters(tuple(qf.q_factors), tuple(qf.q_over_pn_factors), zero,
-                                      qf.delay), plant, members, scenario)
 
 
 def best_fixed_form(spec: Spec, plant: DelayPlant, fitted_on: list[DelayPlant],
@@ -868,10 +684,10 @@ def best_fixed_form(spec: Spec, plant: DelayPlant, fitted_on: list[DelayPlant],
     """Engine "fixed": ``A/(lam s + 1)^rho`` with the least worst-case IAE over ``fitted_on``
     in :func:`objective_scenario`, scanned upward from the fastest lam whose limit figures on
     ``members`` meet every limit (docs/method.md section 12); then the same with a lead-lag
-    (:func:`~dobsyn.synthesis.fixed.lead_form`), its three time constants optimised from
+    (:func:`~dobsyn.synthesis.fixed.lead_form`), its three time constants optimized from
     that lam for the tuning cost under the same limits (COBYLA,
-    :func:`~dobsyn.search.optimise`), the lag kept at or above the tuning step (a faster
-    one is resolved by no step of the tuning simulation, and the optimiser would exploit
+    :func:`~dobsyn.search.optimize`), the lag kept at or above the tuning step (a faster
+    one is resolved by no step of the tuning simulation, and the optimizer would exploit
     that error); the better of the two on the objective."""
     d = spec.design
     sc = objective_scenario(spec)
@@ -890,10 +706,10 @@ def best_fixed_form(spec: Spec, plant: DelayPlant, fitted_on: list[DelayPlant],
     # by the certificates on a refined one
     def slack(f):
         return np.append(_slack(d, [f.rs_margin, f.noise_gain, f.sensitivity_peak])
-                                    - OPTIMISER_MARGIN, np.log(f.lead[1] / step))
+                                    - OPTIMIZER_MARGIN, np.log(f.lead[1] / step))
     tuned = tuning_cost(spec)
     start = max(step, 0.5 * best.lam)   # R = 1: the plain form, admissible
-    lead, _ = optimise(make, np.log([best.lam, start, start]), slack, lambda f: tuned(f.qfilter),
+    lead, _ = optimize(make, np.log([best.lam, start, start]), slack, lambda f: tuned(f.qfilter),
                        iterations=LEAD_ITERATIONS)
     return lead if lead.lead is not None and objective(lead) < best_cost else best
 
@@ -954,7 +770,7 @@ def _best(spec: Spec, plant: DelayPlant, w_t, fitted_on, members, tick=lambda wh
     * ``fixed``: ``A/(lam s + 1)^rho`` from the fastest admissible lam upward in steps of
       :data:`~dobsyn.search.KNOB_STEP`, the best of the scan (docs/method.md section 12);
     * ``fsp``: the filtered Smith predictor, which is a DOB (docs/method.md section 12, Eq.
-      20), its two time constants optimised for the same cost under the same limits;
+      20), its two time constants optimized for the same cost under the same limits;
     * ``convex_iae``: the nominal-IAE optimum of the convex engine (section 11), on each
       basis size of "auto" (:data:`~dobsyn.synthesis.convex.AUTO_BASIS`), the better one; the
       larger basis only while the smaller one's optimum is within
@@ -998,7 +814,7 @@ def _best(spec: Spec, plant: DelayPlant, w_t, fitted_on, members, tick=lambda wh
         def slack(r) -> np.ndarray:
             f = limit_figures(plant, r.qfilter, members, w, env)
             return _slack(d, [f["rs_margin"], f["noise_gain"], f["sensitivity_peak"]]) \
-                - OPTIMISER_MARGIN
+                - OPTIMIZER_MARGIN
         tuned = tuning_cost(spec)
         fsp, _ = best_fsp(plant, slack, lambda r: tuned(r.qfilter))
         if fsp is not None:

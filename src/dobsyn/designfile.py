@@ -1,41 +1,57 @@
-"""The design file (design.json): its identity and its reader.
+"""The design file (design.json): its schema, writer and reader, in one place.
+
+:func:`design_document` writes a :class:`~dobsyn.design.Design` as the document
+(coefficients in descending powers of s; the keys are listed in docs/design-json.md);
+:func:`read_design` reads one back as objects (:class:`StoredDesign`) for
+:func:`dobsyn.load_design`, :meth:`dobsyn.DiscreteDOB.from_file` and the CLI.
 
 design.json files are passed between people, so what is read is checked before anything is
-built from it: the dobsyn version that wrote it, the plant family it belongs to (the
-fingerprint of the configuration), and every transfer function in it (coefficients finite
-numbers, lists of a bounded length, a nonzero leading denominator coefficient), and the
+built from it: the schema version (older schemas are upgraded, :data:`UPGRADES`; a newer one
+is refused), the plant family it belongs to (the fingerprint of the configuration, and the
+stored plant equal to that family's nominal), every transfer function in it (coefficients
+finite numbers, lists of a bounded length, a nonzero leading denominator coefficient), the
 stored ``q`` and ``q_over_pn`` equal to what their factors give (``Q = A Gr R`` and
-``Q Pn^{-1} = Q / Pn``).  Anything else is refused with :class:`~dobsyn.errors.InputError`
-naming the field (exit status 2), within a second.  The writer is
-:meth:`dobsyn.design.Design.to_dict`; the keys are listed in docs/design-json.md.
+``Q Pn^{-1} = Q / Pn``), and the synthesis record's types.  Anything else is refused with
+:class:`~dobsyn.errors.InputError` naming the field (exit status 2), within a second.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
+from collections.abc import Callable
+from dataclasses import dataclass
 from numbers import Real
 from pathlib import Path
+from typing import Any
 
+import control
 import numpy as np
 
 from . import __version__
-from .config import Spec, loads_config
+from .config import MAX_STEPS, Spec, loads_config
 from .errors import InputError
 from .identification.frequency import Measurement, measurement
-from .measured import MeasuredPlant
+from .loop import LoopFilters, QFilter
+from .measured import MeasuredPlant, measured_document
 
-__all__ = ["spec_fingerprint", "load_design_document", "validate_document", "MAX_COEFFICIENTS",
+__all__ = ["SCHEMA", "UPGRADES", "spec_fingerprint", "design_document", "read_design",
+           "StoredDesign", "StoredSynthesis", "validate_document", "upgrade", "MAX_COEFFICIENTS",
            "TRANSFER_FUNCTIONS", "AGREEMENT"]
 
+#: The design.json schema this dobsyn writes (key ``schema``; CHANGELOG.md lists each change).
+SCHEMA = 2
 #: The longest coefficient list accepted (order 256; dobsyn writes filters of order < 100).
 MAX_COEFFICIENTS = 257
 #: The transfer functions of a design.json, by their path in the document.
 TRANSFER_FUNCTIONS = ("plant", "q", "q_over_pn", "q_factors.allpass", "q_factors.rolloff",
                       "q_factors.r", "prefilter", "uncertainty_weight", "performance_weight")
-#: Relative agreement required between ``q`` (and ``q_over_pn``) and their factors.
+#: Relative agreement required between ``q`` (and ``q_over_pn``) and their factors, and
+#: between the stored plant and the configuration's nominal.
 AGREEMENT = 1e-6
+ENGINES = ("hinf", "convex", "fixed")
 
 
 def spec_fingerprint(spec: Spec) -> str:
@@ -63,6 +79,130 @@ def spec_fingerprint(spec: Spec) -> str:
                                    if isinstance(m, MeasuredPlant)]},
                      sort_keys=True, default=str)
     return hashlib.sha256(key.encode()).hexdigest()[:16]
+
+
+def _coef(p) -> list[float]:
+    return [float(x) for x in np.atleast_1d(p)]
+
+
+def _tfd(sys) -> dict:
+    """``{"num", "den"}`` of a SISO system, the denominator monic."""
+    sys = control.ss2tf(sys) if isinstance(sys, control.StateSpace) else sys
+    lead = sys.den[0][0][0]
+    return {"num": _coef(sys.num[0][0] / lead), "den": _coef(sys.den[0][0] / lead)}
+
+
+def _synthesis_document(design: Any) -> dict:
+    syn = design.synthesis
+    d = design.spec.design
+    out = {"engine": design.engine, "requested_engine": d.engine, "limits": design.limits(),
+           "limit_statement": design.limit_statement(), "selection": design.selection,
+           "gamma": syn.gamma, "pade_order": syn.pade_order, "pade_error": syn.pade_error,
+           "r_full_order": syn.full_order, "q_order": design.qfilter.order,
+           "rs_target": d.rs_target, "noise_gain_bound": d.noise_gain}
+    if design.engine == "convex":
+        out.update(objective=syn.objective, objective_value=syn.objective_value,
+                   basis_size=syn.full_order, basis_pole=syn.basis_pole, solves=syn.solves,
+                   refinements=syn.refinements, solve_time_s=syn.solve_time)
+    if design.engine == "fixed":
+        out["lead"] = list(syn.lead) if syn.lead else None
+    return out
+
+
+def design_document(design: Any) -> dict:
+    """The design.json document of a design (schema :data:`SCHEMA`; docs/design-json.md).
+
+    Parameters
+    ----------
+    design : Design
+        A design made by :func:`dobsyn.design` (or read by :func:`dobsyn.load_design`).
+
+    Returns
+    -------
+    dict
+        The document, JSON-serializable after :func:`dobsyn.files.jsonable`.
+    """
+    c, p, spec = design.certificates, design.plant, design.spec
+    fit = design.weight_fit
+    return {
+        "schema": SCHEMA,
+        "dobsyn_version": __version__,
+        "spec_fingerprint": spec_fingerprint(spec),
+        "plant": {"num": _coef(p.num), "den": _coef(p.den), "delay": p.delay,
+                  "rhp_zeros": [[float(z.real), float(z.imag)] for z in p.rhp_zeros],
+                  "relative_degree": p.relative_degree, "order": p.order,
+                  "cancelled_factors": p.cancelled, "dc_gain": p.dc_gain,
+                  "nominal_parameters": dict(spec.nominal),
+                  "uncertain_parameters": {k: list(v) for k, v in spec.uncertain.items()}},
+        "uncertainty": {"description": spec.uncertainty_description(),
+                        "assumed_default": spec.assumed_uncertainty,
+                        "relative": dict(spec.relative),
+                        "intervals": {k: list(v) for k, v in spec.family().intervals.items()},
+                        "members": [{"num": _coef(m.num), "den": _coef(m.den),
+                                     "delay": m.delay} for m in spec.members],
+                        "measured": measured_document(spec.members, p,
+                                                      design.qfilter.q_prime)},
+        "q": _tfd(design.q),
+        "q_over_pn": _tfd(design.q_over_pn),
+        "q_factors": {"allpass": _tfd(p.allpass), "rolloff": _tfd(design.synthesis.rolloff),
+                      "r": _tfd(design.qfilter.q_factors[2])},
+        "prefilter": {**_tfd(design.prefilter.f), "lambda": design.prefilter.lam},
+        "controller": _tfd(design.prefilter.controller),
+        "uncertainty_weight": {**_tfd(design.uncertainty_weight), "fitted": fit is not None,
+                               "fit_order": None if fit is None else fit.order},
+        "performance_weight": {**_tfd(design.performance_weight), "wb": design.synthesis.wb},
+        "certificates": {**c.to_dict(), "passed": design.passed,
+                         "failures": design.failures()},
+        "performance": {"disturbance_bandwidth": c.disturbance_bandwidth,
+                        "noise_gain": c.noise_gain, "sensitivity_peak": c.sensitivity_peak,
+                        "recovery_bandwidth": c.recovery_bandwidth,
+                        "optimality": design.optimality},
+        "synthesis": _synthesis_document(design),
+        "time_grid": design.time_grid,
+        "elapsed_s": design.elapsed,
+        "config_toml": spec.source,
+    }
+
+
+def _from_schema_1(doc: dict) -> dict:
+    """Schema 1 (dobsyn 0.1.0 before the ``schema`` key) has the keys of schema 2."""
+    return {**doc, "schema": 2}
+
+
+#: ``{n: f}``: ``f`` turns a schema-``n`` document into a schema ``n + 1`` one.
+UPGRADES: dict[int, Callable[[dict], dict]] = {1: _from_schema_1}
+
+
+def upgrade(doc: dict) -> dict:
+    """A design.json document brought to schema :data:`SCHEMA` through :data:`UPGRADES`.
+
+    A document without a ``schema`` key is schema 1.
+
+    Parameters
+    ----------
+    doc : dict
+        The parsed document.
+
+    Returns
+    -------
+    dict
+        The document at schema :data:`SCHEMA` (``doc`` itself when it already is).
+
+    Raises
+    ------
+    InputError
+        A schema that is not a positive integer, or one newer than this dobsyn reads.
+    """
+    n = doc.get("schema", 1)
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise InputError("design.json schema", f"must be a positive integer, got {n!r}")
+    if n > SCHEMA:
+        raise InputError("design.json schema", f"is {n}, written by dobsyn "
+                         f"{doc.get('dobsyn_version')!r}; this dobsyn {__version__} reads "
+                         f"schemas up to {SCHEMA}: upgrade dobsyn")
+    while n < SCHEMA:
+        doc, n = UPGRADES[n](doc), n + 1
+    return doc
 
 
 def _node(doc: dict, path: str):
@@ -120,6 +260,14 @@ def _check_agreement(name: str, stored, product, s) -> None:
                          f"(relative difference {rel[i]:.3g} at w = {s[ok][i].imag:.4g} rad/s)")
 
 
+def _grid(*dens) -> np.ndarray:
+    """61 points of the imaginary axis over six decades about the poles' geometric mean."""
+    roots = np.concatenate([np.roots(d) for d in dens])
+    mags = np.abs(roots[np.abs(roots) > 0])
+    center = float(np.exp(np.mean(np.log(mags)))) if mags.size else 1.0
+    return 1j * center * np.geomspace(1e-3, 1e3, 61)
+
+
 def validate_document(doc) -> dict:
     """Check a parsed design.json (module docstring) and return it.
 
@@ -147,10 +295,7 @@ def validate_document(doc) -> dict:
             math.isfinite(delay) and delay >= 0):
         raise InputError("design.json plant.delay", f"must be a finite number >= 0, got "
                          f"{delay!r}")
-    roots = np.concatenate([np.roots(tfs[p][1]) for p in ("plant", "q")])
-    mags = np.abs(roots[np.abs(roots) > 0])
-    centre = float(np.exp(np.mean(np.log(mags)))) if mags.size else 1.0
-    s = 1j * centre * np.geomspace(1e-3, 1e3, 61)
+    s = _grid(tfs["plant"][1], tfs["q"][1])
     with np.errstate(all="ignore"):   # an overflow is a non-finite value, refused below
         q = _response(tfs["q_factors.allpass"], s) * _response(tfs["q_factors.rolloff"], s) \
             * _response(tfs["q_factors.r"], s)
@@ -196,32 +341,248 @@ def _stored_measurements(doc: dict) -> list[Measurement] | None:
     return out
 
 
-def load_design_document(path: Path, spec: Spec | None = None) -> tuple[dict, Spec]:
-    """Read a design.json: dobsyn version, contents (:func:`validate_document`) and spec
-    fingerprint checked.
+def _number(node: dict, path: str, key: str, optional: bool = True,
+            integer: bool = False) -> Any:
+    v = node.get(key)
+    if v is None and optional:
+        return None
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or (
+            integer and not isinstance(v, int)):
+        kind = "an integer" if integer else "a finite number"
+        raise InputError(f"design.json {path + '.' if path else ''}{key}", f"must be {kind}"
+                         f"{' or null' if optional else ''}, got {v!r}")
+    return v
+
+
+def _table(doc: dict, key: str) -> dict:
+    v = doc.get(key)
+    if not isinstance(v, dict):
+        raise InputError(f"design.json {key}", "must be an object")
+    return v
+
+
+@dataclass(frozen=True)
+class StoredSynthesis:
+    """The synthesis record of a design read back from design.json: what the engine
+    reported, without its solver state (nothing is re-solved).
+
+    Attributes
+    ----------
+    engine : str
+        "hinf", "convex" or "fixed".
+    rolloff : control.TransferFunction
+        ``Gr``, the exact factor of ``Q = A Gr R``.
+    wb : float or None
+        The W_S bandwidth designed for.
+    gamma : float or None
+        The H-infinity level (None without one).
+    pade_order : int or None
+        The synthesis' Padé order.
+    pade_error : float or None
+        Its exact-delay check.
+    full_order : int
+        Order of R before reduction.
+    objective : str or None
+        The convex engine's objective.
+    objective_value : float or None
+        Its value.
+    basis_pole : float or None
+        Its Laguerre pole.
+    solves : int or None
+        Its convex programs solved.
+    refinements : int or None
+        Its grid refinements.
+    solve_time : float or None
+        Its seconds in the solver.
+    lead : tuple or None
+        The fixed form's lead-lag (alpha, gamma), if any.
+    """
+
+    engine: str
+    rolloff: control.TransferFunction
+    wb: float | None
+    gamma: float | None
+    pade_order: int | None
+    pade_error: float | None
+    full_order: int
+    objective: str | None = None
+    objective_value: float | None = None
+    basis_pole: float | None = None
+    solves: int | None = None
+    refinements: int | None = None
+    solve_time: float | None = None
+    lead: tuple | None = None
+
+    @property
+    def lam(self) -> float:
+        """The fixed form's lam from ``Gr = 1/(lam s + 1)^rho`` (stored monic)."""
+        den = self.rolloff.den[0][0]
+        return float(den[-1] ** (-1.0 / (den.size - 1)))
+
+
+def _stored_synthesis(doc: dict, rolloff: control.TransferFunction) -> StoredSynthesis:
+    syn, path = _table(doc, "synthesis"), "synthesis"
+    if syn.get("engine") not in ENGINES:
+        raise InputError("design.json synthesis.engine", f"must be one of {list(ENGINES)}, "
+                         f"got {syn.get('engine')!r}")
+    objective = syn.get("objective")
+    if objective is not None and not isinstance(objective, str):
+        raise InputError("design.json synthesis.objective", "must be a string or null")
+    lead = syn.get("lead")
+    if lead is not None and not (isinstance(lead, list) and len(lead) == 2 and all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+            for v in lead)):
+        raise InputError("design.json synthesis.lead", "must be two finite numbers or null")
+    if not isinstance(syn.get("selection"), (dict, list, type(None))):
+        raise InputError("design.json synthesis.selection", "must be an object, a list or null")
+    return StoredSynthesis(
+        syn["engine"], rolloff, _number(_table(doc, "performance_weight"),
+                                        "performance_weight", "wb"),
+        _number(syn, path, "gamma"), _number(syn, path, "pade_order", integer=True),
+        _number(syn, path, "pade_error"),
+        _number(syn, path, "r_full_order", optional=False, integer=True),
+        objective, _number(syn, path, "objective_value"), _number(syn, path, "basis_pole"),
+        _number(syn, path, "solves", integer=True),
+        _number(syn, path, "refinements", integer=True), _number(syn, path, "solve_time_s"),
+        tuple(lead) if lead else None)
+
+
+@dataclass(frozen=True)
+class StoredDesign:
+    """A design.json read back as objects by :func:`read_design`, every part checked.
+
+    Attributes
+    ----------
+    spec : Spec
+        The configuration it belongs to (the one given, or the stored ``config_toml``),
+        with the simulation step the design was made at (``time_grid.dt``, where dobsyn
+        chose the step and refined it for this Q).
+    qfilter : QFilter
+        Q rebuilt from its stored factors (``Q = A Gr R``, A from the nominal plant).
+    prefilter : control.TransferFunction
+        The reference prefilter F.
+    prefilter_lambda : float
+        Its IMC time constant.
+    uncertainty_weight : control.TransferFunction
+        W_T.
+    weight_fit_order : int or None
+        The order W_T was fitted at, None when it was given.
+    performance_weight : control.TransferFunction
+        W_S.
+    synthesis : StoredSynthesis
+        What the engine reported.
+    continuous : dict
+        The stored continuous-time figures the sampled loop is compared with:
+        ``noise_gain``, ``family_worst_rs``, ``disturbance_bandwidth``.
+    selection : object
+        ``synthesis.selection`` (engine "best": every candidate and why).
+    optimality : dict or None
+        ``performance.optimality``, when assessed.
+    elapsed : float
+        Seconds the design took.
+    fingerprint : str
+        ``spec_fingerprint``.
+    document : dict
+        The document itself, upgraded to schema :data:`SCHEMA`.
+    """
+
+    spec: Spec
+    qfilter: QFilter
+    prefilter: control.TransferFunction
+    prefilter_lambda: float
+    uncertainty_weight: control.TransferFunction
+    weight_fit_order: int | None
+    performance_weight: control.TransferFunction
+    synthesis: StoredSynthesis
+    continuous: dict
+    selection: Any
+    optimality: dict | None
+    elapsed: float
+    fingerprint: str
+    document: dict
+
+    @property
+    def filters(self) -> LoopFilters:
+        """What the simulator and the discretization need: Q, Q Pn^-1, F and taun."""
+        qf = self.qfilter
+        return LoopFilters(tuple(qf.q_factors), tuple(qf.q_over_pn_factors), self.prefilter,
+                           qf.delay)
+
+
+def _stored_step(doc: dict, spec: Spec) -> Spec:
+    """``spec`` with the step its design was made at (``time_grid``), where dobsyn chose it
+    and refined it for that Q; a configured dt is kept."""
+    sc, grid = spec.simulation, doc.get("time_grid")
+    if grid is None:
+        return spec
+    if not isinstance(grid, dict):
+        raise InputError("design.json time_grid", "must be an object")
+    dt, why = _number(grid, "time_grid", "dt", optional=False), grid.get("dt_reason")
+    if sc.dt_reason == "given" and dt > 0 or dt == sc.dt:
+        return spec
+    if not (0 < dt < sc.dt and sc.t_final / dt <= MAX_STEPS and isinstance(why, str)):
+        raise InputError("design.json time_grid.dt", f"must be a step below the rule's "
+                         f"{sc.dt:g} s with its dt_reason, got {dt!r}")
+    return dataclasses.replace(spec, simulation=dataclasses.replace(sc, dt=dt, dt_reason=why))
+
+
+def _stored_optimality(doc: dict) -> dict | None:
+    """``performance.optimality``, checked (the verdict prints its statement)."""
+    o = _table(doc, "performance").get("optimality")
+    if o is None:
+        return None
+    if not (isinstance(o, dict) and isinstance(o.get("statement"), str)):
+        raise InputError("design.json performance.optimality", "must be a table with a "
+                         "statement, as dobsyn design --optimality writes it")
+    return o
+
+
+def _continuous(doc: dict) -> dict:
+    cert = _table(doc, "certificates")
+    return {k: _number(cert, "certificates", k, optional=k == "disturbance_bandwidth")
+            for k in ("noise_gain", "family_worst_rs", "disturbance_bandwidth")}
+
+
+def _tf(doc: dict, path: str) -> control.TransferFunction:
+    return control.tf(*_transfer_function(doc, path))
+
+
+def _check_nominal(doc: dict, spec: Spec) -> None:
+    """The stored plant is the configuration's nominal (same delay, same response)."""
+    nominal = spec.family().nominal
+    if not math.isclose(doc["plant"]["delay"], nominal.delay, rel_tol=AGREEMENT,
+                        abs_tol=1e-12):
+        raise InputError("design.json plant.delay", f"is {doc['plant']['delay']!r}, the "
+                         f"configuration's nominal has {nominal.delay!r}")
+    s = _grid(nominal.den)
+    _check_agreement("plant", _transfer_function(doc, "plant"),
+                     np.polyval(nominal.num, s) / np.polyval(nominal.den, s), s)
+
+
+def read_design(path: str | Path, spec: Spec | None = None) -> StoredDesign:
+    """Read a design.json as objects: schema, contents (:func:`validate_document`), spec
+    fingerprint and nominal plant checked.
 
     Without ``spec`` the configuration stored in the file (``config_toml``) is used, and the
     file must agree with it; with ``spec`` the file must have been designed for that spec.
 
     Parameters
     ----------
-    path : pathlib.Path
+    path : str or pathlib.Path
         The design.json.
     spec : Spec, optional
         The configuration it must belong to.
 
     Returns
     -------
-    doc : dict
-        The parsed document.
-    spec : Spec
-        ``spec``, or the one read from ``config_toml``.
+    StoredDesign
+        The design's parts.
 
     Raises
     ------
     InputError
-        Unreadable, another dobsyn version, malformed, no stored configuration, or another
-        plant family.
+        Unreadable, a newer schema, malformed, no stored configuration, or another plant
+        family; the message names the field.
     """
     try:
         doc = json.loads(Path(path).read_text(encoding="utf-8"))
@@ -229,10 +590,7 @@ def load_design_document(path: Path, spec: Spec | None = None) -> tuple[dict, Sp
         raise InputError("design.json", f"cannot read {path}: {e}") from None
     if not isinstance(doc, dict):
         raise InputError("design.json", "is not a JSON object")
-    version = doc.get("dobsyn_version")
-    if not isinstance(version, str) or version.split(".")[:2] != __version__.split(".")[:2]:
-        raise InputError("design.json", f"was written by dobsyn {version!r}, this is "
-                         f"{__version__}; design again")
+    doc = upgrade(doc)
     if spec is None:
         if not isinstance(doc.get("config_toml"), str) or not doc["config_toml"]:
             raise InputError("design.json", "has no config_toml (written from the Python API?); "
@@ -241,4 +599,23 @@ def load_design_document(path: Path, spec: Spec | None = None) -> tuple[dict, Sp
     if doc.get("spec_fingerprint") != spec_fingerprint(spec):
         raise InputError("design.json", f"{path} was designed for another plant family than "
                          "this configuration; run 'dobsyn design' again or use another --out")
-    return validate_document(doc), spec
+    _check_nominal(validate_document(doc), spec)
+    spec = _stored_step(doc, spec)
+    rolloff = _tf(doc, "q_factors.rolloff")
+    qf = QFilter.from_structure(spec.family().nominal, rolloff, _tf(doc, "q_factors.r"))
+    w_t = _table(doc, "uncertainty_weight")
+    fitted = w_t.get("fitted")
+    if not isinstance(fitted, bool):
+        raise InputError("design.json uncertainty_weight.fitted", "must be true or false")
+    pre = _table(doc, "prefilter")
+    lam = _number(pre, "prefilter", "lambda", optional=False)
+    if not lam > 0:
+        raise InputError("design.json prefilter.lambda", f"must be positive, got {lam!r}")
+    elapsed = _number(doc, "", "elapsed_s", optional=False)
+    return StoredDesign(
+        spec, qf, _tf(doc, "prefilter"), float(lam), _tf(doc, "uncertainty_weight"),
+        _number(w_t, "uncertainty_weight", "fit_order", optional=not fitted, integer=True)
+        if fitted else None,
+        _tf(doc, "performance_weight"), _stored_synthesis(doc, rolloff), _continuous(doc),
+        doc["synthesis"].get("selection"), _stored_optimality(doc), float(elapsed),
+        doc["spec_fingerprint"], doc)

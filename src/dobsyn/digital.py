@@ -10,7 +10,7 @@
       q[k]  = (z^{-L} Hq~(z) ua)[k]      <---------+   Q e^{-taun s}: step invariant (ZOH)
       qp[k] = (Hqp(z) y_meas)[k]         <-- y_meas[k] Q Pn^{-1}: Tustin, prewarped
 
-Why these two discretisations:
+Why these two discretizations:
 
 * The Q path is driven by the held command ``ua``, which *is* piecewise constant, so the
   step-invariant (zero-order-hold) equivalent is exact: ``q[k]`` equals the continuous
@@ -19,16 +19,16 @@ Why these two discretisations:
   ``f Ts`` inside the step (Franklin, Powell & Workman, *Digital Control of Dynamic
   Systems*, 3rd ed. 1998, section 6.3; Astrom & Wittenmark, *Computer-Controlled
   Systems*, 3rd ed. 1997, section 2.3).  No Thiran or Lagrange approximation is needed.
-* The y path is driven by a sampled continuous signal, for which no discretisation is
+* The y path is driven by a sampled continuous signal, for which no discretization is
   exact.  Tustin maps the open left half plane onto the open unit disk and the whole
   jw axis onto the unit circle, so it keeps Q Pn^{-1} stable, its DC gain (hence
   ``Q(0) = 1`` offset-free recovery) and its peak gain (the noise bound R4).  It is
   prewarped at the DOB bandwidth w_b, where the loop's cancellation matters most:
   ``s = (w_b / tan(w_b Ts / 2)) (z - 1)/(z + 1)`` (Astrom & Wittenmark section 8.2).
 
-Before discretising, the poles and zeros of R faster than the Nyquist frequency pi/Ts
+Before discretizing, the poles and zeros of R faster than the Nyquist frequency pi/Ts
 are residualised (DC gain kept), as docs/method.md section 6 pitfall 3 demands; A and Gr are
-untouched, so Q still vanishes at every RHP zero.  Both filters are realised as
+untouched, so Q still vanishes at every RHP zero.  Both filters are realized as
 second-order sections: poles mapped exactly (``e^{p Ts}``, bilinear image), zeros of the
 ZOH equivalent as invariant zeros (SLICOT AB08ND through python-control), the relative
 degree of the Q path carried as a whole-sample delay line of length L.
@@ -57,7 +57,7 @@ import scipy.signal
 from . import __version__
 from .certificates import DC_TOL
 from .config import verification_members
-from .designfile import load_design_document, spec_fingerprint
+from .designfile import read_design, spec_fingerprint
 from .errors import InfeasibleError, InputError
 from .files import jsonable
 from .loop import LoopFilters, QFilter, sensitivity
@@ -94,7 +94,7 @@ __all__ = ["DiscreteFilters", "DiscreteDOB", "SampledCertificates", "discretize"
 TS_SERIES = (5.0, 2.0, 1.0)   #: the sample times proposed, x 10^k: what a controller offers
 TS_DECADES = 5               #: decades below the representable limit searched
 
-#: largest relative deviation of the second-order sections from the exact discretisation
+#: largest relative deviation of the second-order sections from the exact discretization
 #: that a deployed filter may have (checked on the frequency grid)
 SECTIONS_TOL = 1e-6
 SECTIONS_GRID_POINTS = 2000   #: six decades below the Nyquist frequency
@@ -184,7 +184,7 @@ def _pairs(r) -> np.ndarray:
 
 
 def invariant_zeros(a, b, c, d) -> np.ndarray:
-    """Finite zeros of a SISO state-space system: generalised eigenvalues of the Rosenbrock
+    """Finite zeros of a SISO state-space system: generalized eigenvalues of the Rosenbrock
     pencil ``[[A, B], [C, D]] - z [[I, 0], [0, 0]]`` (QZ, LAPACK ggev).
 
     Used instead of AB08ND, whose rank decisions drop the sampling zero near -1 of a fast
@@ -236,7 +236,7 @@ def zoh_freqresp(plant: DelayPlant, ts: float, w: np.ndarray) -> np.ndarray:
 
 
 def zoh_sampler(plant: DelayPlant, ts: float):
-    """:func:`zoh_freqresp` of one plant as a function of w (the discretisation done once).
+    """:func:`zoh_freqresp` of one plant as a function of w (the discretization done once).
 
     Parameters
     ----------
@@ -268,13 +268,13 @@ def _split_ss_resp(phi, ga, gb, c, z: np.ndarray) -> np.ndarray:
     return np.linalg.solve(lhs, rhs)[..., 0] @ c[0]
 
 
-# ------------------------------------------------------------ discretisation
+# ------------------------------------------------------------ discretization
 @dataclass(frozen=True, eq=False)
 class DiscreteFilters:
     """The two filters of the discrete DOB at ``ts`` (module docstring).
 
-    ``q_sos`` realises ``Hq~``; the Q path is ``z^{-q_delay} Hq~(z)`` (``q_delay >= 1``
-    whole samples: the delay of taun plus the relative degree).  ``qp_sos`` realises
+    ``q_sos`` realizes ``Hq~``; the Q path is ``z^{-q_delay} Hq~(z)`` (``q_delay >= 1``
+    whole samples: the delay of taun plus the relative degree).  ``qp_sos`` realizes
     ``Hqp``.  Sections are rows ``[b0, b1, b2, 1, a1, a2]`` (scipy's layout, z^{-1}).
     ``q_ss = (Phi, Ga, Gb, c, m)`` and ``qp_ss = (a, b, c, d)`` are the same filters in
     state space (the simulator's digital mode runs these).
@@ -336,9 +336,9 @@ class DiscreteFilters:
         return dataclasses.replace(self, form=form, precision=precision)
 
     @property
-    def realisation_error(self) -> float:
+    def realization_error(self) -> float:
         """max over both paths of ``|H_sos - H_ss| / max |H_ss|`` on :data:`SECTIONS_GRID_POINTS`
-        points of the unit circle: the sections reproduce the exact discretisation (a
+        points of the unit circle: the sections reproduce the exact discretization (a
         self-check)."""
         w = frequency_grid((self.nyquist * 1e-6, self.nyquist), SECTIONS_GRID_POINTS)
         z = np.exp(1j * w * self.ts)
@@ -535,8 +535,8 @@ class SampledCertificates:
         First w where ``|1 - Hq| = 1/sqrt 2``.
     continuous_disturbance_bandwidth : float or None
         The continuous design's.
-    realisation_error : float
-        The sections against the exact discretisation, relative.
+    realization_error : float
+        The sections against the exact discretization, relative.
     precision : str
         ``"double"`` or ``"single"``.
     realization : str
@@ -564,7 +564,7 @@ class SampledCertificates:
     family_min_abs_m: float
     disturbance_bandwidth: float | None
     continuous_disturbance_bandwidth: float | None
-    realisation_error: float
+    realization_error: float
     precision: str = "double"
     realization: str = "df2t"
     section_pole_radius: float = 0.0
@@ -577,9 +577,9 @@ class SampledCertificates:
 
     def failures(self, rs_target: float = 1.0, noise_gain: float = np.inf) -> list[str]:
         out = []
-        if not self.realisation_error <= SECTIONS_TOL:
-            out.append(f"the second-order sections deviate {self.realisation_error:.2g} from the "
-                       "exact discretisation")
+        if not self.realization_error <= SECTIONS_TOL:
+            out.append(f"the second-order sections deviate {self.realization_error:.2g} from the "
+                       "exact discretization")
         if not self.section_pole_radius < 1:
             out.append(f"a section's pole as stored in {self.precision} precision lies at radius "
                        f"{self.section_pole_radius:.9g} >= 1")
@@ -733,7 +733,7 @@ def certify_sampled(df: DiscreteFilters, nominal: DelayPlant, members: Sequence[
         family_unstable_members=tuple(unstable), family_min_abs_m=float(min_m),
         disturbance_bandwidth=first_crossing(sens, BANDWIDTH_LEVEL, w),
         continuous_disturbance_bandwidth=continuous.get("disturbance_bandwidth"),
-        realisation_error=df.realisation_error, precision=df.precision,
+        realization_error=df.realization_error, precision=df.precision,
         realization=df.form,
         section_pole_radius=section_pole_radius(df.q_sections, df.qp_sections),
         roundoff=(roundoff(df.q_sections, df.q_delay, df.qp_sections, pd_nom, ts)
@@ -893,15 +893,10 @@ class DiscreteDOB:
                   u_max: float | None = None, verify: bool = True,
                   precision: str = "double") -> DiscreteDOB:
         """From a design.json written by ``dobsyn design`` (version and fingerprint checked)."""
-        doc, spec = load_design_document(Path(path))
-        try:
-            cert = doc["certificates"]
-            cont = {k: cert[k] for k in ("noise_gain", "family_worst_rs", "disturbance_bandwidth")}
-        except (KeyError, TypeError) as e:
-            raise InputError("design.json", f"missing certificates entry {e}") from None
-        return cls._build(LoopFilters.from_json(doc), spec, ts, u_min, u_max, cont,
-                          verification_members(spec) if verify else None,
-                          doc["spec_fingerprint"], precision)
+        stored = read_design(path)
+        return cls._build(stored.filters, stored.spec, ts, u_min, u_max, stored.continuous,
+                          verification_members(stored.spec) if verify else None,
+                          stored.fingerprint, precision)
 
     @classmethod
     def _build(cls, filters, spec, ts, u_min, u_max, continuous, members, fingerprint,
@@ -945,7 +940,7 @@ class DiscreteDOB:
                               f"certificates in {precision} precision ({why}); sample faster")
 
     def to_dict(self) -> dict:
-        """The exported filter: sections, delay line, limits, how it was discretised."""
+        """The exported filter: sections, delay line, limits, how it was discretized."""
         df = self.filters
         def lim(v):
             return v if math.isfinite(v) else None
@@ -954,10 +949,10 @@ class DiscreteDOB:
             "spec_fingerprint": self.fingerprint,
             "equation": "u[k] = sat(u_r[k] - qp[k] + q[k]); q = z^-L Hq~(z) ua, qp = Hqp(z) y_meas",
             "q_path": {"delay_samples": df.q_delay, "sos": df.q_sos.tolist(),
-                       "discretisation": "step invariant (ZOH) of Q e^{-taun s}, taun = (m + f) Ts "
+                       "discretization": "step invariant (ZOH) of Q e^{-taun s}, taun = (m + f) Ts "
                                          "exact (modified z-transform)"},
             "q_over_pn": {"sos": df.qp_sos.tolist(),
-                          "discretisation": "Tustin" + (f" prewarped at {df.prewarp:.6g} rad/s"
+                          "discretization": "Tustin" + (f" prewarped at {df.prewarp:.6g} rad/s"
                                                         if df.prewarp else "")},
             "sos_layout": "[b0, b1, b2, a0 = 1, a1, a2] per section, in z^-1, direct form II "
                           "transposed, cascaded",

@@ -81,7 +81,7 @@ def write_json_atomic(path: str | Path, data) -> Path:
     path : str or pathlib.Path
         Destination.
     data : object
-        JSON-serialisable data (pass it through :func:`jsonable` for strict JSON).
+        JSON-serializable data (pass it through :func:`jsonable` for strict JSON).
 
     Returns
     -------

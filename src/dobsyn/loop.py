@@ -22,14 +22,12 @@ cancellation.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cached_property
 
 import control
 import numpy as np
 
-from .errors import InputError
 from .lti import tf_freqresp
 from .plant import DelayPlant
 
@@ -70,7 +68,7 @@ class QFilter:
                        r: control.TransferFunction) -> QFilter:
         """``Q = A Gr R``, ``Q Pn^{-1} = Gr R D / (N prod(s + conj xi))`` (docs/method.md
         section 3)."""
-        # Gr/PM as one biproper factor: every factor then has a state-space realisation
+        # Gr/PM as one biproper factor: every factor then has a state-space realization
         gr_over_pm = control.tf(np.polymul(rolloff.num[0][0], plant.den),
                                 np.polymul(rolloff.den[0][0],
                                            np.polymul(plant.stable_num, plant.allpass_den)))
@@ -81,7 +79,7 @@ class QFilter:
         """Any Q with the plain inverse ``Q Pn^{-1} = Q D / num`` (e.g. a conventional DOB).
 
         ``Q Pn^{-1}`` is one factor: ``D/num`` alone is improper whenever Pn is strictly
-        proper, and only the product has a realisation (proper when reldeg Q >= reldeg Pn).
+        proper, and only the product has a realization (proper when reldeg Q >= reldeg Pn).
         """
         qp = control.tf(np.polymul(q.num[0][0], plant.den), np.polymul(q.den[0][0], plant.num))
         return cls((q,), (qp,), plant.delay)
@@ -189,22 +187,13 @@ class LoopFilters:
     delay: float
 
     @classmethod
+    def from_qfilter(cls, qf: QFilter) -> LoopFilters:
+        """The DOB loop of ``qf`` alone: no prefilter (F = 0, no reference path)."""
+        return cls(tuple(qf.q_factors), tuple(qf.q_over_pn_factors), control.tf([0.0], [1.0]),
+                   qf.delay)
+
+    @classmethod
     def from_design(cls, design) -> LoopFilters:
         qf = design.qfilter
         return cls(tuple(qf.q_factors), tuple(qf.q_over_pn_factors), design.prefilter.f,
                    qf.delay)
-
-    @classmethod
-    def from_json(cls, d: Mapping) -> LoopFilters:
-        """From a design.json document: Q rebuilt from its stored factors (A, Gr, R)."""
-        try:
-            p = d["plant"]
-            plant = DelayPlant.from_coefficients(p["num"], p["den"], p["delay"])
-            def tf(k):
-                return control.tf(k["num"], k["den"])
-            fac = d["q_factors"]
-            qf = QFilter.from_structure(plant, tf(fac["rolloff"]), tf(fac["r"]))
-            return cls(tuple(qf.q_factors), tuple(qf.q_over_pn_factors), tf(d["prefilter"]),
-                       plant.delay)
-        except (KeyError, TypeError, ValueError) as e:
-            raise InputError("design.json", f"missing or malformed entry ({e})") from None

@@ -1,4 +1,4 @@
-"""Responses of rational blocks to sampled inputs, by their exact discretisations and one
+"""Responses of rational blocks to sampled inputs, by their exact discretizations and one
 compiled recursion: held inputs (zero-order hold, exact for steps) and inputs linear between
 the samples (first-order hold, as ``scipy.signal.lsim`` interpolates, without its Python
 loop over the samples)."""

@@ -1,6 +1,6 @@
 """The LTI helpers every other module uses: frequency responses, grids, norms, winding
-numbers, realisations, cascades and discretisations (one place for each, as scipy.signal's
-``_lti_conversion``).  SISO transfer functions are python-control objects; realisations are
+numbers, realizations, cascades and discretizations (one place for each, as scipy.signal's
+``_lti_conversion``).  SISO transfer functions are python-control objects; realizations are
 (A, B, C, D) tuples of 2-D arrays.  Nothing here knows about plants, families or designs
 beyond duck-typed roots (``characteristic_band``).
 """
@@ -96,7 +96,7 @@ def characteristic_band(plant, qf=None) -> tuple[float, float]:
 
 def refined_max(f, w: np.ndarray) -> tuple[float, float]:
     """Maximum of a scalar function of w over a grid, refined by a bounded search near the top
-    point (Brent's method in log w between its neighbours).
+    point (Brent's method in log w between its neighbors).
 
     Parameters
     ----------
@@ -157,7 +157,7 @@ def hinf_norm(factors) -> float:
     AB13DD (Bruinsma-Steinbuch) on their series connection, and the peak of the product of
     the factors' own frequency responses on a grid spanning every root, refined near its
     top; the larger of the two.  The grid guards AB13DD against ill-conditioned
-    realisations: for ``Gr/PM`` of a plant with a sixfold pole it reported 18.5 where the
+    realizations: for ``Gr/PM`` of a plant with a sixfold pole it reported 18.5 where the
     factors peak at 20.03.
 
     Parameters
@@ -184,7 +184,7 @@ def hinf_norm(factors) -> float:
     N. A. Bruinsma and M. Steinbuch, "A fast algorithm to compute the H-infinity norm of a
     transfer function matrix", Systems & Control Letters 14, 1990 (SLICOT AB13DD).
     """
-    # the cascade of each factor's own small realisation (python-control's conversion of
+    # the cascade of each factor's own small realization (python-control's conversion of
     # each factor was two thirds of the time of a call)
     ab = float(control.linfnorm(control.ss(*series_realization(factors)), tol=1e-8)[0])
     mags = np.abs(np.concatenate([np.roots(np.trim_zeros(c, "f")) for f in factors
@@ -277,7 +277,7 @@ def rolloff_filter(eps: float, rho: int) -> control.TransferFunction:
 def in_time_unit(sys: control.TransferFunction, h: float) -> control.TransferFunction:
     """``G(s'/h)``: the same filter with time measured in units of ``h`` seconds (``s' = h
     s``), denominator monic.  Coefficient k of ``s^n`` becomes ``c_k h^{-n}``, so a filter
-    with poles near ``1/h`` gets coefficients near 1: what a companion realisation, its
+    with poles near ``1/h`` gets coefficients near 1: what a companion realization, its
     exponential or its invariant zeros need when the plant is written in hours or in
     microseconds (coefficients spanning ``p^n`` overflow or lose the small roots).
 
@@ -308,7 +308,7 @@ def in_time_unit(sys: control.TransferFunction, h: float) -> control.TransferFun
 
 
 def ss_realization(sys) -> tuple[np.ndarray, ...]:
-    """Balanced-scaling realisation of a SISO transfer function.
+    """Balanced-scaling realization of a SISO transfer function.
 
     The controllable canonical form of :func:`companion_realizations`.
 
@@ -377,7 +377,7 @@ def companion_realizations(num: np.ndarray, den: np.ndarray) -> tuple[np.ndarray
 
 
 def series_realization(factors) -> tuple[np.ndarray, ...]:
-    """Realisation of ``prod factors`` as a cascade of each factor's realisation.
+    """Realization of ``prod factors`` as a cascade of each factor's realization.
 
     Building Q from its factors keeps every block small and well scaled; one companion
     form of the product would have coefficients spanning many decades.
@@ -421,7 +421,7 @@ def cascade(blocks) -> tuple[np.ndarray, ...]:
 
 def block_diagonal(a: np.ndarray, b: np.ndarray, c: np.ndarray,
                    condmax: float = BLOCK_CONDMAX) -> tuple:
-    """Similar realisation ``(S^-1 A S, S^-1 B, C S)`` with ``S^-1 A S`` block diagonal.
+    """Similar realization ``(S^-1 A S, S^-1 B, C S)`` with ``S^-1 A S`` block diagonal.
 
     ``S = D T``: ``D`` the diagonal, power-of-two balancing of A (LAPACK gebal, exact in
     floating point), ``T`` the block-diagonalising transformation of the balanced matrix with
@@ -469,7 +469,7 @@ SAME_RESPONSE = 1e-8
 
 
 def _same_response(first, second, tol: float = SAME_RESPONSE) -> bool:
-    """Whether two realisations ``(A, B, C)`` have the same response (to ``tol`` relative to
+    """Whether two realizations ``(A, B, C)`` have the same response (to ``tol`` relative to
     its largest value) at ``z = lambda_i + |lambda_i| / 2`` beside each eigenvalue of the first
     and on a circle around them all: where rounding in a non-normal block shows."""
     lam = np.linalg.eigvals(first[0])

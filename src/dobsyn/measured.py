@@ -37,7 +37,7 @@ __all__ = ["MeasuredPlant", "BETWEEN", "BETWEEN_RULES", "measured_plant", "measu
 BETWEEN_RULES = {
     "model": "the member's own fitted model times (1 + its relative residual at the points, "
              "interpolated in log w); between-point bound rho |F| with rho the larger residual "
-             "of the two neighbouring points; beyond the data: the fitted model with the end "
+             "of the two neighboring points; beyond the data: the fitted model with the end "
              "residual and its bound",
     "linear": "the data alone, magnitude and phase interpolated in log w; no between-point "
               "bound; beyond the data: the fitted model",

@@ -3,7 +3,7 @@
 * ``best_achievable_iae``: the least nominal IAE of the objective scenario that dobsyn can
   find under the design's limits (``|Delta_p Q'| <= rs_target`` on every verification
   member, ``|Q Pn^-1| <= noise_gain``, ``|1 - Q'| <= ms``, on the convex engine's frequency
-  grid): the optimum of the convex engine's IAE linear programme (docs/method.md section 11)
+  grid): the optimum of the convex engine's IAE linear program (docs/method.md section 11)
   on a full-order Laguerre basis, grown until it changes by less than :data:`BASIS_TOL`.
   Not a proof of optimality (a larger basis may do better, and the limits hold on the grid
   only), the figure a filter of that basis reaches.
@@ -13,7 +13,7 @@
   ``y = Pn e^{-tau s} d`` whatever the controller does (a loop at rest before ``t1``):
   ``floor = int_0^{t1 + 2 tau} |Pn e^{-tau s} d| dt`` (0 without a delay).
 
-The design's own nominal IAE is computed on the programme's time grid, by the same linear
+The design's own nominal IAE is computed on the program's time grid, by the same linear
 simulation, so the ratio compares like with like.
 """
 
@@ -26,8 +26,9 @@ import numpy as np
 import scipy.signal
 
 from .config import verification_members
-from .design import Design, objective_scenario, worst_iae
+from .design import Design, objective_scenario
 from .errors import InfeasibleError
+from .simulation import worst_iae
 from .synthesis.convex import iae_optimum
 from .threads import one_blas_thread
 
@@ -48,8 +49,8 @@ class Optimality:
     design_nominal_iae : float
         The design's nominal IAE in the objective scenario.
     best_achievable_iae : float or None
-        The least of the convex IAE programme's optima under the same limits and the design's
-        own (None when the programme found none).
+        The least of the convex IAE program's optima under the same limits and the design's
+        own (None when the program found none).
     basis_sizes : tuple of int
         The basis sizes solved, in order.
     basis_iae : tuple of float
@@ -80,7 +81,7 @@ class Optimality:
         """One line for the verdict."""
         out = f"Nominal IAE {self.design_nominal_iae:.4g}"
         if self.best_achievable_iae is not None:
-            at = (f"the convex IAE programme on {', '.join(map(str, self.basis_sizes))} "
+            at = (f"the convex IAE program on {', '.join(map(str, self.basis_sizes))} "
                   "Laguerre functions" + ("" if self.converged else ", not converged"))
             out += (f": {self.ratio:.3g}x the best achievable {self.best_achievable_iae:.4g} "
                     f"({at})")
@@ -169,7 +170,7 @@ def assess(design: Design, sizes: tuple = BASIS_SIZES, tol: float = BASIS_TOL) -
         if len(values) >= 2 and abs(values[-1] - values[-2]) <= tol * values[-2]:
             break
     converged = len(values) >= 2 and abs(values[-1] - values[-2]) <= tol * values[-2]
-    if own is None:   # no programme solved: the design's IAE by the simulator
+    if own is None:   # no program solved: the design's IAE by the simulator
         own = worst_iae(design.qfilter, plant, [plant], sc)
     # the least dobsyn finds: the design itself may beat the optimum of a basis
     best = min(values + [own]) if values else None

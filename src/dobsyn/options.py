@@ -13,17 +13,17 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-__all__ = ["DesignSpec", "LIMIT_TOL", "MS_TOL", "OPTIMISER_MARGIN", "BANDWIDTH_LEVEL"]
+__all__ = ["DesignSpec", "LIMIT_TOL", "MS_TOL", "OPTIMIZER_MARGIN", "BANDWIDTH_LEVEL"]
 
 #: relative excess of a computed norm (RS margin, noise gain) over its bound that still
 #: counts as meeting it: the solvers and AB13DD agree to about this
 LIMIT_TOL = 1e-6
 #: the same for the sensitivity peak, a grid maximum (refined near its top)
 MS_TOL = 1e-3
-#: what an optimised form (lead-lag, FSP, the tuned baselines) keeps inside every limit, as
-#: ``log(limit/figure) >= OPTIMISER_MARGIN``: COBYLA ends on the active limit, which it
+#: what an optimized form (lead-lag, FSP, the tuned baselines) keeps inside every limit, as
+#: ``log(limit/figure) >= OPTIMIZER_MARGIN``: COBYLA ends on the active limit, which it
 #: checks on a grid, and the certificates check it on a refined one
-OPTIMISER_MARGIN = 1e-3
+OPTIMIZER_MARGIN = 1e-3
 #: ``|1 - Q'(jw)|`` at the disturbance bandwidth (docs/method.md section 5, certificate (c))
 BANDWIDTH_LEVEL = 1 / np.sqrt(2)
 
@@ -44,7 +44,7 @@ class DesignSpec:
     max_order : int or None
         Order limit of Q (A, Gr and R); None = "auto", raised up to ``AUTO_ORDER_CAP``.
     bandwidth : float or None
-        Fixed W_S bandwidth wb in rad/s; None = "max": maximised under the limits.
+        Fixed W_S bandwidth wb in rad/s; None = "max": maximized under the limits.
     disturbance_frequencies, peak, es : tuple of float, float, float
         W_S: sines rejected exactly, its gain there, its low-frequency floor (section 3).
     rolloff_frequency : float or None
@@ -58,7 +58,7 @@ class DesignSpec:
     basis_size, basis_pole : int or None, float or None
         Convex engine: Laguerre functions (None = "auto") and their pole in rad/s.
     grid_points : int
-        Convex engine: frequency points of the programme before refinement.
+        Convex engine: frequency points of the program before refinement.
     reduce : bool
         Convex engine: reduce R by balanced truncation.
     reduction_tol : float

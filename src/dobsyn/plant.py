@@ -179,7 +179,7 @@ class DelayPlant:
         if require_stable and np.any(poles.real >= -AXIS_TOL * (1 + np.abs(poles))):
             bad = poles[poles.real >= -AXIS_TOL * (1 + np.abs(poles))][0]
             raise InputError(field, f"unstable plant: pole at {bad:.6g} (the method needs a "
-                             "stable plant; close an inner stabilising loop first)")
+                             "stable plant; close an inner stabilizing loop first)")
         z = plant.zeros
         on_axis = np.abs(z.real) <= AXIS_TOL * (1 + np.abs(z))
         if np.any(on_axis):

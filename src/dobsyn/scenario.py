@@ -23,7 +23,7 @@ SETTLE = 10.0
 #: the default step resolves the fastest relevant time scale in this many steps
 STEPS_PER_SCALE = 100
 #: time scales shorter than this fraction of the slowest are not resolved by the default step
-#: (the exact discretisation integrates them; only the signals' interpolation sees dt)
+#: (the exact discretization integrates them; only the signals' interpolation sees dt)
 RESOLVED = 1e-3
 #: relative accuracy (docs/method.md Eq. 22) a step chosen by dobsyn is checked against
 DEFAULT_TOLERANCE = 1e-3

@@ -10,14 +10,14 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["smallest_passing", "least_cost_upward", "limit_slack", "optimise", "KNOB_STEP",
-           "KNOB_STEPS", "OPTIMISER_ITERATIONS", "OPTIMISER_RESTARTS", "RESTART_GAIN"]
+__all__ = ["smallest_passing", "least_cost_upward", "limit_slack", "optimize", "KNOB_STEP",
+           "KNOB_STEPS", "OPTIMIZER_ITERATIONS", "OPTIMIZER_RESTARTS", "RESTART_GAIN"]
 
 KNOB_STEP, KNOB_STEPS = 1.25, 12   #: scan above the smallest admissible knob (lam, tau_c)
-OPTIMISER_ITERATIONS = 150   #: COBYLA evaluations for an optimal PID or FSP tuning
+OPTIMIZER_ITERATIONS = 150   #: COBYLA evaluations for an optimal PID or FSP tuning
 #: COBYLA restarts from the best admissible point, while a run gains more than
 #: :data:`RESTART_GAIN` of the cost (its simplex can stop short of the optimum)
-OPTIMISER_RESTARTS = 3
+OPTIMIZER_RESTARTS = 3
 RESTART_GAIN = 1e-3
 
 
@@ -105,7 +105,7 @@ def least_cost_upward(make, cost, knob0: float, first=None, step: float = KNOB_S
 
 def limit_slack(figures, limits) -> np.ndarray:
     """``log(limit/figure)`` per limit (RS margin, noise gain, sensitivity peak): all >= 0
-    exactly when every limit is met, scaled alike whatever the units (an optimiser's
+    exactly when every limit is met, scaled alike whatever the units (an optimizer's
     inequality constraints).  A non-finite figure counts as far outside, an infinite limit
     as far inside.
 
@@ -130,12 +130,12 @@ def limit_slack(figures, limits) -> np.ndarray:
     return np.where(np.isnan(out), -1e3, out)
 
 
-def optimise(make, x0: np.ndarray, slack, cost, check=None,
-             iterations: int = OPTIMISER_ITERATIONS):
+def optimize(make, x0: np.ndarray, slack, cost, check=None,
+             iterations: int = OPTIMIZER_ITERATIONS):
     """The least ``cost`` over ``make(exp(x))`` subject to ``slack(result) >= 0`` (COBYLA,
     Powell 1994: derivative-free, one inequality per entry of ``slack``), from ``x0`` (log
     knobs, admissible), restarted from the best admissible point (at most
-    :data:`OPTIMISER_RESTARTS` times, while a run gains more than :data:`RESTART_GAIN` of the
+    :data:`OPTIMIZER_RESTARTS` times, while a run gains more than :data:`RESTART_GAIN` of the
     cost).  Never worse than the start: the best admissible point evaluated whose
     ``check(result)`` (a full stability certificate, returning the certified result or None)
     passes is returned, the start if none.
@@ -186,7 +186,7 @@ def optimise(make, x0: np.ndarray, slack, cost, check=None,
         return sorted((v for v in seen.values() if np.all(v[2] >= 0)
                                      and v[1] < start[1]), key=lambda v: v[1])
     x, best = start[3], start[1]
-    for _ in range(1 + OPTIMISER_RESTARTS):
+    for _ in range(1 + OPTIMIZER_RESTARTS):
         minimize(lambda x: min(at(x)[1], cap), x, method="COBYLA",
                  constraints=[{"type": "ineq", "fun": lambda x: at(x)[2]}],
                  options={"maxiter": iterations, "rhobeg": 0.3, "tol": 1e-3})

@@ -189,9 +189,9 @@ def _fit_order(w: np.ndarray, le: np.ndarray, n: int) -> np.ndarray:
     lo, hi = lw[0], lw[-1]
     rise = max(le.max() - le[0], 0.0)
     for start in range(3):
-        centres = lo + (hi - lo) * (np.arange(n) + 0.5 + 0.25 * (start - 1)) / n
-        lz = centres
-        lp = centres + max(rise, 0.5) / n
+        centers = lo + (hi - lo) * (np.arange(n) + 0.5 + 0.25 * (start - 1)) / n
+        lz = centers
+        lp = centers + max(rise, 0.5) / n
         theta0 = np.concatenate([[le[0] + 0.1], lz, lp])
         # start feasible: lift the gain until the constraint holds
         theta0[0] += max(0.0, np.max(le - _log_mag(theta0, w))) + 1e-3
@@ -210,7 +210,7 @@ def fit_uncertainty_weight(w: np.ndarray, envelope: np.ndarray, w_dense: np.ndar
                            tolerance_db: float = 1.0) -> WeightFit:
     """Fit ``W_T = k prod_i (s/z_i + 1)/(s/p_i + 1)``, ``z_i, p_i > 0``, over an envelope.
 
-    Minimises the mean log excess ``mean(log|W_T| - log env)`` subject to
+    Minimizes the mean log excess ``mean(log|W_T| - log env)`` subject to
     ``log|W_T| >= log env`` on the fit grid (SLSQP, a few starts), for orders
     1..max_order; keeps the lowest order within ``tolerance_db`` of the best.
     The gain is then raised until ``|W_T| >= envelope`` on the dense grid too.

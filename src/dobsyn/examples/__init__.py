@@ -9,7 +9,7 @@ docs/identify.md walks through it).
 ``servo_1.csv`` .. ``servo_3.csv``: a servo's frequency response at three positions (a motor
 on a compliant shaft, the resonance at 450, 500 and 560 rad/s, damping 0.02-0.04, a
 non-collocated sensor's RHP zero at 2000 rad/s, a 0.2 ms delay), stepped sine from 1.6 Hz to
-1.6 kHz, 20 points per decade, f / mag_db / phase_deg / coh as a servo analyser writes them
+1.6 kHz, 20 points per decade, f / mag_db / phase_deg / coh as a servo analyzer writes them
 (made by tests/test_example_servo.py; docs/frequency.md walks through them:
 ``dobsyn identify --example servo``).
 """

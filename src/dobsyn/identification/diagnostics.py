@@ -49,7 +49,7 @@ def fit_percent(y: np.ndarray, yhat: np.ndarray) -> float:
 
 
 def correlation(a: np.ndarray, b: np.ndarray, lags: int) -> np.ndarray:
-    """Normalised correlation ``r_ab(k) = sum_t a_t b_{t-k} / sqrt(sum a^2 sum b^2)``,
+    """Normalized correlation ``r_ab(k) = sum_t a_t b_{t-k} / sqrt(sum a^2 sum b^2)``,
     k = 0..lags, of the mean-removed signals.
 
     Parameters

@@ -2,7 +2,7 @@
 fitted to them.
 
 A measurement is ``h_k = P(j w_k) e^{-j w_k tau}`` at increasing frequencies (a sine sweep or
-noise excitation, as a servo analyser writes it), optionally with the coherence ``gamma_k^2``
+noise excitation, as a servo analyzer writes it), optionally with the coherence ``gamma_k^2``
 of each point.  The model
 
     F(s) e^{-tau s},   F(s) = sum_i r_i / (s - a_i)        (strictly proper, Re a_i < 0)
@@ -87,7 +87,7 @@ class Measurement:
     @property
     def weights(self) -> np.ndarray:
         """Least-squares weights: ``1/|h|`` (relative error), times ``sqrt(g / (1 - g))`` of the
-        coherence ``g`` when given, normalised to mean 1."""
+        coherence ``g`` when given, normalized to mean 1."""
         wt = 1.0 / np.abs(self.h)
         if self.coherence is not None:
             g = np.minimum(self.coherence, MAX_COHERENCE)
@@ -240,7 +240,7 @@ def _basis(s: np.ndarray, poles: np.ndarray) -> np.ndarray:
 
 
 def _lstsq(a: np.ndarray, b: np.ndarray, wt: np.ndarray, extra=None) -> np.ndarray:
-    """Real x minimising ``||wt (a x - b)||`` for complex a, b (real and imaginary rows
+    """Real x minimizing ``||wt (a x - b)||`` for complex a, b (real and imaginary rows
     stacked, columns scaled to unit norm), with one more real row ``extra = (row, value)``."""
     aw, bw = a * wt[:, None], b * wt
     ar = np.concatenate([aw.real, aw.imag])

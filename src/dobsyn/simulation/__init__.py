@@ -10,7 +10,7 @@
 
 Delays are buffers of the sampled history, read at ``t - tau`` with the fractional part
 handled exactly for the hold in use; no Padé anywhere.  Rational blocks are advanced by
-their exact discretisations:
+their exact discretizations:
 
 * continuous DOB (default): every block's input is taken piecewise linear between the
   samples (first-order hold, exact for piecewise-linear inputs, error O(dt^2) otherwise);
@@ -26,7 +26,7 @@ exactly, the loop being linear in it.  All members advance together in arrays of
 
 The modules, in the order of the data path:
 
-* :mod:`.assemble`: every block discretised, the kernel's records built;
+* :mod:`.assemble`: every block discretized, the kernel's records built;
 * :mod:`.kernel`: the compiled time loop, one function per stage;
 * :mod:`.metrics`: the per-run figures;
 * :mod:`.accuracy`: the step's error estimate (step doubling);

@@ -1,6 +1,6 @@
-"""Every block of the loop discretised, and the kernel's records assembled.
+"""Every block of the loop discretized, and the kernel's records assembled.
 
-The plants (:class:`PlantBank`: members of one order discretised together, FOH and split
+The plants (:class:`PlantBank`: members of one order discretized together, FOH and split
 ZOH), the shared filters (block diagonal, by their nonzero rows), the exogenous inputs split
 into a staircase (exact by the split ZOH) and a smooth part (FOH), the measurement noise
 (one seeded stream per member) and the implicit step's terms; then
@@ -57,7 +57,7 @@ def _require(ok: bool, what: str, delay: float, h: float) -> None:
 
 @dataclass(frozen=True)
 class PlantBank:
-    """Discretised members padded to a common order: x+ = Phi x + sum_i G[:, i] v_i.
+    """Discretized members padded to a common order: x+ = Phi x + sum_i G[:, i] v_i.
     Read-only: :func:`_bank` shares it between the runs that simulate the same members.
 
     Attributes
@@ -85,7 +85,7 @@ class PlantBank:
 
 @functools.lru_cache(maxsize=16)
 def _bank(members: tuple, dt: float, frac: tuple) -> PlantBank:
-    """The bank of ``members`` (``(num, den)`` tuples), members of one order discretised
+    """The bank of ``members`` (``(num, den)`` tuples), members of one order discretized
     together (one batched exponential per hold); cached, because a tuning run simulates the
     same members for every candidate filter (hundreds of times)."""
     S = len(members)
@@ -193,7 +193,7 @@ def member_noise(sc: Scenario, first: int, count: int) -> np.ndarray:
 
 def simulate_members(plants: Sequence[DelayPlant], filters: LoopFilters, sc: Scenario,
                      first: int = 0, parallel: bool = False) -> tuple[np.ndarray, np.ndarray]:
-    """Discretise every block and run the compiled loop over ``plants``.
+    """Discretize every block and run the compiled loop over ``plants``.
 
     The command is ``u = u_stair + u_cont``: ``u_stair`` (the prefilter's jump at reference
     steps) is exogenous and enters each block by the split ZOH, exactly; ``u_cont`` is

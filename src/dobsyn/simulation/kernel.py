@@ -4,7 +4,7 @@ One step ``t_k -> t_{k+1}`` of the loop of :mod:`dobsyn.simulation` for a block 
 the member axis innermost so that every state update is a vector operation over the block:
 
 1. :func:`_delayed_inputs`: each plant's input at ``t - tau_p``, from the command history;
-2. :func:`_plant_step`: the plants' exact discretisation over the step;
+2. :func:`_plant_step`: the plants' exact discretization over the step;
 3. :func:`_continuous_dob`, or :func:`_digital_sample` at each sample instant (``sample_time``
    set; the command held between samples): the DOB's estimate and the new command;
 4. :func:`_implicit_correction`: a delay below dt makes the step implicit in the new command,
@@ -33,7 +33,7 @@ BLOCK = 32            #: members advanced together by one kernel call (vector wi
 
 
 class Plants(NamedTuple):
-    """The members' exact discretisations, member axis last: ``x+ = Phi x + G0 e0 + G1 e1 +
+    """The members' exact discretizations, member axis last: ``x+ = Phi x + G0 e0 + G1 e1 +
     Ga ea + Gb eb``, ``y = c x + d v`` (FOH ``G0, G1`` of the smooth input, split ZOH
     ``Ga, Gb`` of the staircase, docs/method.md section 7).
 
@@ -616,7 +616,7 @@ def on_threads(task, S: int, block: int, parallel: bool = True) -> None:
 
 def run(y: np.ndarray, u: np.ndarray, records: tuple, parallel: bool) -> None:
     """Fill ``y`` and ``u`` (members x steps), :data:`BLOCK` members per call of the kernel
-    (called from Python: a compiled caller would have LLVM inline and optimise the kernel
+    (called from Python: a compiled caller would have LLVM inline and optimize the kernel
     a second time, 2 s of the first-use compilation).
 
     Parameters

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
-from ..loop import LoopFilters
+from ..loop import LoopFilters, QFilter
 from ..plant import DelayPlant
 from ..progress import progress_bar
 from ..scenario import Scenario
@@ -387,8 +387,8 @@ def simulate(design, samples: int | None = None, seed: int | None = None,
                           executor, progress)
 
 
-def worst_iae(filters: LoopFilters, nominal: DelayPlant, members: Sequence[DelayPlant],
-              scenario: Scenario) -> float:
+def worst_iae(filters: LoopFilters | QFilter, nominal: DelayPlant,
+              members: Sequence[DelayPlant], scenario: Scenario) -> float:
     """Worst IAE of ``y`` over ``members`` in ``scenario`` (exact-delay simulation); inf when
     one is not finite.  Stability is not judged here (a short horizon can end while a
     response still rises): an exact-delay Nyquist decides it.  The cost every tuned method
@@ -396,8 +396,8 @@ def worst_iae(filters: LoopFilters, nominal: DelayPlant, members: Sequence[Delay
 
     Parameters
     ----------
-    filters : LoopFilters
-        The loop's filters.
+    filters : LoopFilters or QFilter
+        The loop's filters; a Q filter alone is its DOB loop without a prefilter.
     nominal : DelayPlant
         The nominal plant (the reference response).
     members : sequence of DelayPlant
@@ -410,6 +410,8 @@ def worst_iae(filters: LoopFilters, nominal: DelayPlant, members: Sequence[Delay
     float
         ``max_p IAE_p``, inf when any run is not finite.
     """
+    if isinstance(filters, QFilter):
+        filters = LoopFilters.from_qfilter(filters)
     n = members_per_run(scenario)   # metrics only: a long run in groups that fit
     iae = np.concatenate([simulate_batch(filters, nominal, members[i:i + n], scenario)
                           .metrics["iae"] for i in range(0, len(members), n)])

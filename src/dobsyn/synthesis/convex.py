@@ -16,17 +16,17 @@ every family member exact (no Padé, no fitted W_T):
 * ``|Q(jw) Pn(jw)^{-1}| <= noise_gain`` (R4) on the grid and at w = infinity;
 * ``Q(0) = 1`` (linear);
 * objective ``"bandwidth"``: largest wb (bisection) with ``|1 - Q'(jw)| <= 1/sqrt 2`` on
-  ``w <= wb`` (the certificates' definition of bandwidth), minimising there the weighted
+  ``w <= wb`` (the certificates' definition of bandwidth), minimizing there the weighted
   sensitivity peak ``max |W_S (1 - Q')|`` of the H-infinity engine's W_S(wb);
 * objective ``"ise"``: nominal ISE of the step-disturbance response,
   ``(1/pi) int_0^inf |Pn (1 - Q') / (jw)|^2 dw`` by Parseval (a quadratic in c), with
   ``Q'(j w_i) = 1`` at every disturbance frequency w_i (else the ISE of a sine is infinite);
 * objective ``"iae"``: nominal IAE ``int |y(t)| dt`` of the response to the configured
   disturbance signals over the horizon, ``y = Pn e^{-taun s}(1 - Q e^{-taun s}) d`` (Eq. 6),
-  affine in c through the time responses of the basis (a linear programme in c), with the
+  affine in c through the time responses of the basis (a linear program in c), with the
   sensitivity peak bounded, ``|1 - Q'(jw)| <= ms``.
 
-A and Gr are exact factors; R is realised in state space directly (the Laguerre chain is a
+A and Gr are exact factors; R is realized in state space directly (the Laguerre chain is a
 lower-triangular state matrix, never a sum of powers of transfer functions), reduced by
 balanced truncation (R only, DC matched), and every constraint is re-checked on a dense grid;
 a violation tightens the constraints, adds the offending frequencies and solves again.
@@ -65,7 +65,7 @@ from .hinf import order_limit, structure_order
 __all__ = ["ConvexResult", "convex_dob", "iae_optimum", "laguerre_ss", "laguerre_freqresp",
            "ise_step"]
 
-IAE_POINTS = 3000   #: time samples of the IAE objective (a linear programme of this size)
+IAE_POINTS = 3000   #: time samples of the IAE objective (a linear program of this size)
 MARGIN = 0.97   #: constraints are imposed at this fraction of their bounds, then tightened
 AUTO_BASIS = (12, 24)   #: basis sizes tried in turn for basis_size = "auto"
 TIGHTEN = 0.98         #: the least tightening of the bounds after a failed reduction
@@ -100,13 +100,13 @@ class ConvexResult:
     solve_time : float
         Seconds in the solver.
     solves : int
-        Convex programmes solved.
+        Convex programs solved.
     refinements : int
         Grid refinements after a constraint was lost between points or by reduction.
     grid_points : int
-        Frequencies of the last programme.
+        Frequencies of the last program.
     rs_margin : float
-        Dense-grid ``max_p max_w |Delta_p Q'|`` (the members optimised on).
+        Dense-grid ``max_p max_w |Delta_p Q'|`` (the members optimized on).
     noise_gain : float
         ``||Q Pn^-1||_inf`` (AB13DD).
     pade_order, pade_error : None
@@ -221,8 +221,8 @@ def _ise_integrand(plant, q_resp, w):
 
 
 # ------------------------------------------------------------------ the problem
-class _ConvexProgramme:
-    """The fixed data of one design; ``solve(wb)`` is one convex programme."""
+class _ConvexProgram:
+    """The fixed data of one design; ``solve(wb)`` is one convex program."""
 
     def __init__(self, plant: DelayPlant, members: Sequence[DelayPlant], opts: DesignSpec,
                  scenario: Scenario = Scenario()):
@@ -234,7 +234,7 @@ class _ConvexProgramme:
         self.rolloff = rolloff_filter(1 / self.w_roll, self.rho)
         self.p = opts.basis_pole or self.w_lim
         if opts.basis_size is None:
-            raise ValueError("basis_size: convex_dob resolves 'auto' before the programme")
+            raise ValueError("basis_size: convex_dob resolves 'auto' before the program")
         self.n: int = opts.basis_size
         self.members = list(members)
         band = characteristic_band(plant)
@@ -269,7 +269,7 @@ class _ConvexProgramme:
             self.add_points([wb])   # the bandwidth edge itself is constrained
         o, w, n = self.opts, self.w, self.n
         # columns of unit DC gain (p/(s + p) ((s - p)/(s + p))^k): the coefficients do not
-        # scale with sqrt(p), so the programme is as well conditioned in hours as in ms
+        # scale with sqrt(p), so the program is as well conditioned in hours as in ms
         unit = np.concatenate([[1.0], np.full(n, np.sqrt(self.p / 2))])
         phi = laguerre_freqresp(n, self.p, w) * unit
         ag = tf_freqresp(self.plant.allpass, w) * tf_freqresp(self.rolloff, w)
@@ -313,7 +313,7 @@ class _ConvexProgramme:
             wt[0] += w[0]
             g = np.sqrt(wt / np.pi)[:, None]
             ya, yb = (g[:, 0] * base), (g * base[:, None] * sens)
-            # ISE = ||y||^2: minimise the norm (one second-order cone, better conditioned
+            # ISE = ||y||^2: minimize the norm (one second-order cone, better conditioned
             # for the interior-point solver than the square)
             obj = cp.norm(cp.hstack([yb.real @ c + ya.real, yb.imag @ c + ya.imag]))
         else:
@@ -432,12 +432,12 @@ def _tf(r: control.StateSpace) -> control.TransferFunction:
     return control.tf(t.num[0][0], t.den[0][0])
 
 
-def _reduce(prob: _ConvexProgramme, c: np.ndarray, wb, w_dense, env_dense):
-    """Smallest R (balanced truncation of the Laguerre realisation, DC matched) that keeps
+def _reduce(prob: _ConvexProgram, c: np.ndarray, wb, w_dense, env_dense):
+    """Smallest R (balanced truncation of the Laguerre realization, DC matched) that keeps
     every constraint on the dense grid and the objective: for "bandwidth" the sensitivity
     bound up to wb is one of the constraints; for "ise" the ISE may grow by reduction_tol
     (relative).  Returns (QFilter, R), or (None, (frequencies where constraints failed, the
-    excess of the highest order tried: :meth:`_ConvexProgramme.check`))."""
+    excess of the highest order tried: :meth:`_ConvexProgram.check`))."""
     o = prob.opts
     fixed = structure_order(prob.plant)
     r_full = _r_ss(c, prob.p)
@@ -481,7 +481,7 @@ def _bracket(feasible, grid: np.ndarray) -> tuple[float | None, float | None]:
     """``(lo, hi)``: adjacent points of the increasing ``grid``, ``lo`` the largest feasible
     and ``hi`` the next (None beyond the ends), searched outward from the middle point:
     feasibility falls with the bandwidth, and the edge lies near the middle (the bandwidth
-    scale), so this takes two or three programmes where a scan from below takes six."""
+    scale), so this takes two or three programs where a scan from below takes six."""
     i = len(grid) // 2
     if feasible(grid[i]):
         while i + 1 < len(grid) and feasible(grid[i + 1]):
@@ -494,10 +494,10 @@ def _bracket(feasible, grid: np.ndarray) -> tuple[float | None, float | None]:
 
 def iae_optimum(plant: DelayPlant, members: Sequence[DelayPlant], opts: DesignSpec,
                 scenario: Scenario, qfilter: QFilter | None = None) -> tuple[float, float | None]:
-    """The ``"iae"`` programme's optimum on ``opts.basis_size`` Laguerre functions at full
+    """The ``"iae"`` program's optimum on ``opts.basis_size`` Laguerre functions at full
     order, every constraint at its bound on the grid (no margin, no reduction, no
-    realisation: the figure, not a filter), and the nominal IAE of ``qfilter`` on the same
-    time grid (:meth:`_ConvexProgramme.nominal_iae`) to compare it with.
+    realization: the figure, not a filter), and the nominal IAE of ``qfilter`` on the same
+    time grid (:meth:`_ConvexProgram.nominal_iae`) to compare it with.
 
     Parameters
     ----------
@@ -516,13 +516,13 @@ def iae_optimum(plant: DelayPlant, members: Sequence[DelayPlant], opts: DesignSp
     Raises
     ------
     InfeasibleError
-        When the programme has no solution.
+        When the program has no solution.
     """
-    prob = _ConvexProgramme(plant, members, replace(opts, objective="iae"), scenario)
+    prob = _ConvexProgram(plant, members, replace(opts, objective="iae"), scenario)
     prob.scale_rs = prob.scale_noise = prob.scale_sens = 1.0
     c, value = prob.solve(None)
     if c is None:
-        raise InfeasibleError(f"convex engine: the IAE programme on {opts.basis_size} functions "
+        raise InfeasibleError(f"convex engine: the IAE program on {opts.basis_size} functions "
                               "has no solution")
     return float(value), (None if qfilter is None else prob.nominal_iae(qfilter))
 
@@ -571,7 +571,7 @@ def convex_dob(plant: DelayPlant, members: Sequence[DelayPlant],
                 last = e
         raise last
     t0 = time.perf_counter()
-    prob = _ConvexProgramme(plant, members, opts, scenario)
+    prob = _ConvexProgram(plant, members, opts, scenario)
     w_dense = with_measured_points(frequency_grid(prob.band, CHECK_POINTS),
                                    list(verify_members or members))
     env_dense = envelope(plant, list(verify_members or members), w_dense)
@@ -625,7 +625,7 @@ def convex_dob(plant: DelayPlant, members: Sequence[DelayPlant],
         prob.scale_noise *= step[1]
         prob.scale_sens *= step[2]
         if opts.objective == "bandwidth" and opts.bandwidth is None and wb is not None:
-            wb *= 0.97      # the maximised bandwidth edge is the hardest part to reduce
+            wb *= 0.97      # the maximized bandwidth edge is the hardest part to reduce
     raise InfeasibleError(f"max_order: convex engine: no Q of order <= "
                           f"{order_limit(opts.max_order)} keeps every constraint after "
                           "reduction; raise design.max_order or basis_size")

@@ -2,7 +2,7 @@
 
 The allpass-corrected textbook filter (docs/method.md section 12): ``Q = A Gr`` with
 ``Gr = 1/(lam s + 1)^rho`` and ``R = 1``, so it is a ``Q = A Gr R`` design like the others and
-shares their realisation and certificates.  Its one knob lam is bounded below by the same
+shares their realization and certificates.  Its one knob lam is bounded below by the same
 exact limits as every engine, checked on a frequency grid with every sampled member:
 
 * ``max_p max_w |Delta_p(jw) Q(jw)| <= rs_target`` (R3 on the members themselves),

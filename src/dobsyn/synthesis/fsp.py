@@ -1,8 +1,7 @@
-"""The filtered Smith predictor as a Q filter, and the model reduction it needs.
+"""The filtered Smith predictor as a Q filter.
 
-Skogestad's half rule (:func:`half_rule`) reduces a plant for the SIMC rules; the FSP of
-Normey-Rico and Camacho is a DOB (docs/method.md section 12, Eq. 20), so dobsyn can both
-compare with it and choose it; :func:`dobsyn.search.optimise` (COBYLA under the user's
+The FSP of Normey-Rico and Camacho is a DOB (docs/method.md section 12, Eq. 20), so dobsyn can both
+compare with it and choose it; :func:`dobsyn.search.optimize` (COBYLA under the user's
 limits) tunes it, as it tunes the optimal PID.
 """
 
@@ -16,77 +15,10 @@ import numpy as np
 from ..loop import QFilter
 from ..lti import rolloff_filter
 from ..plant import DelayPlant, modes
-from ..search import OPTIMISER_ITERATIONS, optimise
+from ..reduction import half_rule
+from ..search import OPTIMIZER_ITERATIONS, optimize
 
-__all__ = ["half_rule", "FspResult", "fsp_filter", "best_fsp", "FSP_START_GRID"]
-
-
-def half_rule(plant: DelayPlant, order: int = 2) -> dict:
-    """Skogestad's model reduction to ``k e^{-theta s}/((tau1 s + 1)(tau2 s + 1))``
-    (``order = 2``) or ``k e^{-theta s}/(tau1 s + 1)`` (``order = 1``).
-
-    Skogestad (2003), J. Process Control 13, section 2: every RHP zero adds its inverse
-    response time constant ``1/|xi|`` to theta; each LHP numerator term ``(T0 s + 1)`` is
-    first cancelled against the closest larger denominator time constant tau0 (rules T2, T3:
-    ``T0/tau0`` when ``T0 >= 5 theta``, else ``(tau0~/tau0)/((tau0~ - T0) s + 1)``,
-    ``tau0~ = min(tau0, 5 theta)``), or, with no larger one, the closest smaller (T1, T1a,
-    T1b: ``T0/tau0``, ``T0/theta``, 1); then the half rule: half of the first neglected time
-    constant goes to the last kept one, the other half and every smaller one to theta.  theta
-    is the final model's, so the rules are iterated to a fixed point.  On the paper's
-    example ``(-0.3s+1)(0.08s+1)/((2s+1)(s+1)(0.4s+1)(0.2s+1)(0.05s+1)^3)`` this gives
-    ``theta = 0.77``, ``tau1 = 2``, ``tau2 = 1.2`` (and 1.47, 2.5 for ``order = 1``).
-
-    Parameters
-    ----------
-    plant : DelayPlant
-        The plant (stable; its RHP zeros and LHP numerator terms are reduced as above).
-    order : int, optional
-        1 or 2 lags kept.
-
-    Returns
-    -------
-    dict
-        ``{"k", "theta", "tau1", "tau2"}`` (no ``tau2`` for ``order = 1``).
-
-    References
-    ----------
-    S. Skogestad, "Simple analytic rules for model reduction and PID controller tuning",
-    J. Process Control 13, 2003.
-    """
-    poles = sorted((1.0 / abs(p) for p in plant.poles), reverse=True)
-    z = plant.zeros
-    lhp = sorted((1.0 / abs(x) for x in z[z.real < 0]), reverse=True)
-    base = plant.delay + sum(1.0 / abs(x) for x in plant.rhp_zeros)
-    theta, k, kept = base, plant.dc_gain, poles
-    for _ in range(50):
-        k, taus = plant.dc_gain, list(poles)
-        for t_z in lhp:
-            larger = [t for t in taus if t >= t_z]
-            if larger:
-                t_p = min(larger)
-                taus.remove(t_p)
-                if t_z >= 5 * theta:                       # T2
-                    k *= t_z / t_p
-                else:                                      # T3
-                    t_eff = min(t_p, 5 * theta)
-                    k *= t_eff / t_p
-                    taus.append(t_eff - t_z)
-            elif taus:
-                t_p = max(taus)
-                taus.remove(t_p)
-                k *= t_z / t_p if t_p >= theta else (t_z / theta if t_z >= theta else 1.0)
-        taus = sorted(taus, reverse=True) + [0.0, 0.0, 0.0]
-        kept = taus[:order]
-        kept[-1] += taus[order] / 2
-        new = base + taus[order] / 2 + sum(taus[order + 1:])
-        if abs(new - theta) <= 1e-12 * max(1.0, new):
-            theta = new
-            break
-        theta = new
-    out = {"k": k, "theta": theta, "tau1": kept[0]}
-    if order == 2:
-        out["tau2"] = kept[1]
-    return out
+__all__ = ["FspResult", "fsp_filter", "best_fsp", "FSP_START_GRID"]
 
 
 @dataclass(frozen=True)
@@ -137,11 +69,12 @@ def fsp_filter(plant: DelayPlant, t0: float, tf: float) -> FspResult | None:
     Solving for u gives ``u = C/(1 + C P0) r - Q Pn^{-1} y + Q e^{-taun s} u`` with
     ``Q = Fr C P0/(1 + C P0)`` and ``Q Pn^{-1} = Fr C/(1 + C P0)`` (docs/method.md Eq. 20): a
     DOB whose Q is the primary loop's complementary sensitivity times the robustness filter.
-    C is the SIMC PI of the delay-free model P0 (its :func:`half_rule` first-order reduction)
-    with closed-loop time constant ``t0``; for a first-order P0 its integral time cancels the
-    lag and ``C P0/(1 + C P0) = 1/(t0 s + 1)``.  ``Fr = (beta s + 1)/(tf s + 1)``, beta placing
-    a zero of ``1 - Q e^{-taun s}`` on the slowest real pole p of P0 (no slow mode in the
-    disturbance response): ``Fr(p) = e^{taun p}/T(p)``; for FOPDT ``k e^{-L s}/(T s + 1)``,
+    C is the SIMC PI of the delay-free model P0 (its :func:`~dobsyn.reduction.half_rule`
+    first-order reduction) with closed-loop time constant ``t0``; for a first-order P0 its
+    integral time cancels the lag and ``C P0/(1 + C P0) = 1/(t0 s + 1)``.
+    ``Fr = (beta s + 1)/(tf s + 1)``, beta placing a zero of ``1 - Q e^{-taun s}`` on the
+    slowest real pole p of P0 (no slow mode in the disturbance response):
+    ``Fr(p) = e^{taun p}/T(p)``; for FOPDT ``k e^{-L s}/(T s + 1)``,
     ``beta = T (1 - (1 - t0/T)(1 - tf/T) e^{-L/T})`` (Eq. 21).
 
     Q is kept in the ``A Gr R`` form of every design, exactly: with ``num = N_s prod(-s +
@@ -211,12 +144,12 @@ def _power(p, k: int) -> np.ndarray:
 FSP_START_GRID = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0)   #: t0 and tf scan, in units of theta
 
 
-def best_fsp(plant: DelayPlant, slack, cost, make=None, iterations: int = OPTIMISER_ITERATIONS):
+def best_fsp(plant: DelayPlant, slack, cost, make=None, iterations: int = OPTIMIZER_ITERATIONS):
     """The FSP of least ``cost`` with ``slack(result) >= 0``: the admissible start of least
     cost on a grid of ``t0`` and ``tf`` (:data:`FSP_START_GRID` x the effective delay theta,
     at least a tenth of the lag;
-    the figures are not monotone in them, beta moving with both), then both optimised
-    jointly (:func:`dobsyn.search.optimise`).  ``make(t0, tf)`` defaults to :func:`fsp_filter`.
+    the figures are not monotone in them, beta moving with both), then both optimized
+    jointly (:func:`dobsyn.search.optimize`).  ``make(t0, tf)`` defaults to :func:`fsp_filter`.
 
     Parameters
     ----------
@@ -229,7 +162,7 @@ def best_fsp(plant: DelayPlant, slack, cost, make=None, iterations: int = OPTIMI
     make : callable, optional
         ``(t0, tf) -> result or None``.
     iterations : int, optional
-        Optimiser evaluations.
+        Optimizer evaluations.
 
     Returns
     -------
@@ -248,5 +181,5 @@ def best_fsp(plant: DelayPlant, slack, cost, make=None, iterations: int = OPTIMI
     start = min(ok, key=cost)
     def guarded(m):
         return -np.ones(3) if m is None else slack(m)
-    return optimise(lambda k: make(k[0], k[1]), np.log([start.tuning["t0"], start.tuning["tf"]]),
+    return optimize(lambda k: make(k[0], k[1]), np.log([start.tuning["t0"], start.tuning["tf"]]),
                     guarded, lambda m: np.inf if m is None else cost(m), None, iterations)

@@ -12,7 +12,7 @@ Virtual plant and mixed-sensitivity problem::
             ^ -                            |
             +------------------------------+
 
-    minimise || [W_S Sv; W_2 K Sv; W_T Tv / rs_target] ||_inf       (augw + hinfsyn, SLICOT SB10AD)
+    minimize || [W_S Sv; W_2 K Sv; W_T Tv / rs_target] ||_inf       (augw + hinfsyn, SLICOT SB10AD)
 
 Then ``R = K Sv`` and ``Q = A Gr R``, ``Q Pn^{-1} = Gr R / PM`` from factors.
 ``R`` alone is reduced (balanced residualisation keeps R(0)); ``A`` and ``Gr`` stay
@@ -192,7 +192,7 @@ def hinfsyn_suboptimal(p: control.StateSpace, gamma_factor: float = 1.05
     Parameters
     ----------
     p : control.StateSpace
-        The generalised plant, one measurement and one control input last.
+        The generalized plant, one measurement and one control input last.
     gamma_factor : float, optional
         The controller's level over the optimum.
 
@@ -251,7 +251,7 @@ def _r_tf(r: control.StateSpace) -> control.TransferFunction:
     return control.ss2tf(r)
 
 
-def _normalise_dc(r: control.StateSpace) -> control.StateSpace:
+def _normalize_dc(r: control.StateSpace) -> control.StateSpace:
     """Scale R so that Q(0) = A(0) Gr(0) R(0) = R(0) = 1 (an ``es``-sized change)."""
     return r * (1.0 / float(np.real(control.dcgain(r))))
 
@@ -306,7 +306,7 @@ class _BandwidthSearch:
             try:
                 r, gam = synthesize_r(virtual_plant(self.plant, self.rolloff, self.pade_order),
                                       ws, self.w2, self.wt_scaled)
-                r = _normalise_dc(r)
+                r = _normalize_dc(r)
             except Exception as e:  # SLICOT reports failure by raising; this wb is infeasible
                 self.last_error = " ".join(str(e).split())[:160]
                 return None
@@ -346,7 +346,7 @@ class _BandwidthSearch:
                 try:
                     with warnings.catch_warnings():
                         warnings.simplefilter("ignore")
-                        r = _normalise_dc(control.balred(res.r_full, n, method="matchdc"))
+                        r = _normalize_dc(control.balred(res.r_full, n, method="matchdc"))
                 except Exception:
                     continue
             if not np.all(np.linalg.eigvals(r.A).real < 0):
@@ -366,7 +366,7 @@ class _BandwidthSearch:
 
 def hinf_dob(plant: DelayPlant, w_t: control.TransferFunction, opts: DesignSpec = DesignSpec()
              ) -> HinfResult:
-    """H-infinity DOB design, bandwidth maximised under the RS target (docs/method.md section 3).
+    """H-infinity DOB design, bandwidth maximized under the RS target (docs/method.md section 3).
 
     The search scans ``wb`` geometrically over ``[1e-3, 10] x bandwidth_limit`` and bisects
     (in log wb) between the largest accepted and the next rejected value; a design is
