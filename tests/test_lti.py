@@ -189,3 +189,23 @@ def test_block_diagonal_keeps_the_response_of_a_repeated_pole(order):
                     for x in w])
     assert np.max(np.abs(got - ref) / np.max(np.abs(ref))) < 1e-8
     assert sizes.sum() == order + 3
+
+
+def test_block_diagonal_splits_distinct_poles_and_keeps_a_repeated_one_whole():
+    """Poles -1, -2, -3 +- 4j and -5 three times, realized as a cascade of factors (as dobsyn
+    builds Q): one block per real pole, one 2x2 for the pair, one 3x3 for the triple pole;
+    nothing outside the blocks; the response that of the polynomials."""
+    num, den = [1.0, 2.0, 10.0], np.poly([-1.0, -2.0, -3 + 4j, -3 - 4j, -5.0, -5.0, -5.0]).real
+    factors = [control.tf([1.0], [1.0, 1.0]), control.tf([1.0], [1.0, 2.0]),
+               control.tf(num, [1.0, 6.0, 25.0]), control.tf([1.0], np.poly([-5.0] * 3))]
+    a, b, c, _ = series_realization(factors)
+    na, nb, nc, sizes = block_diagonal(a, b, c)
+    assert sorted(sizes) == [1, 1, 2, 3]
+    edges = np.cumsum([0, *sizes])
+    outside = np.ones_like(na, dtype=bool)
+    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+        outside[lo:hi, lo:hi] = False
+    assert np.all(na[outside] == 0.0)
+    s = 1j * np.geomspace(0.1, 100.0, 40)
+    got = np.array([(nc @ np.linalg.solve(x * np.eye(7) - na, nb))[0, 0] for x in s])
+    np.testing.assert_allclose(got, np.polyval(num, s) / np.polyval(den, s), rtol=1e-9)

@@ -424,8 +424,8 @@ def block_diagonal(a: np.ndarray, b: np.ndarray, c: np.ndarray,
     """Similar realization ``(S^-1 A S, S^-1 B, C S)`` with ``S^-1 A S`` block diagonal.
 
     ``S = D T``: ``D`` the diagonal, power-of-two balancing of A (LAPACK gebal, exact in
-    floating point), ``T`` the block-diagonalising transformation of the balanced matrix with
-    ``cond(T) <= condmax`` (SLICOT MB03RD through ``control.bdschur``); eigenvalues too close
+    floating point), ``T`` the block-diagonalizing transformation of the balanced matrix with
+    ``cond(T) <= condmax`` (SLICOT MB03RD, :func:`_modal_form`); eigenvalues too close
     to be split within that bound share a block, in real Schur form.  The input-output map is
     unchanged; the exponential ``e^{Ah}`` of a block-diagonal A is block diagonal with the
     same blocks, so a step costs ``sum n_i^2`` multiply-adds instead of ``n^2``.
@@ -452,9 +452,10 @@ def block_diagonal(a: np.ndarray, b: np.ndarray, c: np.ndarray,
         return a, b, c, np.zeros(0, dtype=int)
     _, (scale, _) = scipy.linalg.matrix_balance(a, permute=False, separate=True)
     ab = a * (1 / scale)[:, None] * scale[None, :]
-    blocks, t, sizes = control.bdschur(ab, condmax=condmax, sort="continuous")
+    blocks, t, sizes = _modal_form(ab, condmax)
     b_new = np.linalg.solve(t, b / scale[:, None])
-    mask = scipy.linalg.block_diag(*[np.ones((k, k)) for k in sizes]).astype(bool)
+    block = np.repeat(np.arange(len(sizes)), sizes)   # the block of each row and column
+    mask = block[:, None] == block[None, :]
     out = np.where(mask, blocks, 0.0), b_new, (c * scale[None, :]) @ t
     if not _same_response((a, b, c), out):
         # a near-defective cluster stays one block in real Schur form, whose strictly upper
@@ -462,6 +463,26 @@ def block_diagonal(a: np.ndarray, b: np.ndarray, c: np.ndarray,
         # (a 12-fold Laguerre pole: 59 % error in Q(jw)); the balanced matrix is kept whole
         return ab, b / scale[:, None], c * scale[None, :], np.array([n])
     return (*out, np.asarray(sizes, int))
+
+
+def _modal_form(a: np.ndarray, condmax: float) -> tuple:
+    """``(T^-1 A T, T, sizes)``: SLICOT MB03RD on the real Schur form of ``a`` at the largest
+    bound pmax of 1, ``condmax^(1/2)`` and ``condmax`` on the transformation's elements whose
+    ``cond(T) <= condmax``; the Schur form whole when none does.
+
+    python-control's ``bdschur`` bisects pmax while a block stays defective: up to a hundred
+    MB03RD calls for a repeated pole (the filters' ``(lam s + 1)^rho``), which stays one
+    block whatever pmax, and 4 ms for a 3x3 matrix; three calls take 0.3 ms.
+    """
+    from slycot import mb03rd
+    schur, z = scipy.linalg.schur(a)
+    out = schur, z, np.array([a.shape[0]])
+    for pmax in (1.0, condmax ** 0.5, condmax):
+        blocks, t, sizes, _ = mb03rd(a.shape[0], schur.copy(), z.copy(), pmax=pmax)
+        if np.linalg.cond(t) > condmax:
+            break
+        out = blocks, t, np.asarray(sizes)
+    return out
 
 
 #: Relative agreement :func:`block_diagonal` requires of its result with its input.
@@ -477,9 +498,8 @@ def _same_response(first, second, tol: float = SAME_RESPONSE) -> bool:
     z = np.concatenate([lam + 0.5 * np.abs(lam) + 1e-3 * r,
                         2 * r * np.exp(1j * np.linspace(0.1, np.pi - 0.1, 8))])
 
-    def response(a, b, c):
-        eye = np.eye(a.shape[0])
-        return np.array([c @ np.linalg.solve(x * eye - a, b) for x in z])
+    def response(a, b, c):   # C (zI - A)^-1 B at every z, one batched solve
+        return c @ np.linalg.solve(z[:, None, None] * np.eye(a.shape[0]) - a, b)
 
     h1, h2 = response(*first), response(*second)
     return bool(np.max(np.abs(h1 - h2)) <= tol * np.max(np.abs(h1)))

@@ -198,4 +198,5 @@ def optimize(make, x0: np.ndarray, slack, cost, check=None,
         checked = check(m)
         if checked is not None:
             return checked, c
-    return check(start[0]) or start[0], start[1]
+    checked = check(start[0])
+    return (start[0] if checked is None else checked), start[1]

@@ -1,0 +1,115 @@
+"""The shared searches (dobsyn.search) against results derived by hand: every tuned method
+(the fixed form's lam, the PID's tau_c, the FSP and lead-lag time constants) is found by
+these, so a fault here skews every comparison at once."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from dobsyn.search import least_cost_upward, limit_slack, optimize, smallest_passing
+
+
+class Calls:
+    """``make`` that records the knobs it was asked for and returns them."""
+
+    def __init__(self):
+        self.knobs = []
+
+    def __call__(self, k):
+        self.knobs.append(k)
+        return k
+
+
+def test_bisection_halves_the_log_bracket_toward_the_first_passing_knob():
+    """[1, 10] for "k >= 3.7": log10 brackets [0, 1] -> mid .5 fails -> [.5, 1] -> .75
+    passes -> [.5, .75] -> .625 passes: three bisections give 10**.625."""
+    make = Calls()
+    r, passed = smallest_passing(make, lambda k: k >= 3.7, 1.0, 10.0, iters=3)
+    assert passed and r == pytest.approx(10 ** 0.625, rel=1e-12)
+    assert make.knobs == pytest.approx([10.0, 10 ** 0.5, 10 ** 0.75, 10 ** 0.625], rel=1e-12)
+
+
+def test_bisection_converges_from_above_and_stops_at_its_ratio():
+    r, passed = smallest_passing(Calls(), lambda k: k >= 3.7, 1.0, 10.0)
+    assert passed and 3.7 <= r < 3.7 * 1.001
+    make = Calls()   # ratio 2: after .5 (fails) and .75 (passes) the bracket is 10**.25 < 2
+    r, _ = smallest_passing(make, lambda k: k >= 3.7, 1.0, 10.0, ratio=2.0)
+    assert r == pytest.approx(10 ** 0.75) and len(make.knobs) == 3
+
+
+def test_bisection_reports_a_bracket_whose_top_fails():
+    make = Calls()
+    assert smallest_passing(make, lambda k: k >= 20.0, 1.0, 10.0) == (10.0, False)
+    assert make.knobs == [10.0]
+
+
+def test_the_upward_scan_takes_the_least_cost_and_stops_after_two_rises():
+    """Knobs 1.25**k against (ln k - ln 3)**2: the nearest, 1.25**5 = 3.05, wins; 1.25**6
+    and 1.25**7 rise, so the scan ends there (8 knobs made)."""
+    make = Calls()
+    r, c = least_cost_upward(make, lambda k: (math.log(k) - math.log(3.0)) ** 2, 1.0)
+    assert r == pytest.approx(1.25 ** 5) and c == pytest.approx(math.log(1.25 ** 5 / 3) ** 2)
+    assert make.knobs == pytest.approx([1.25 ** k for k in range(8)])
+
+
+def test_a_single_rise_does_not_stop_the_scan_and_ties_keep_the_smaller_knob():
+    costs = {0: 5.0, 1: 6.0, 2: 4.0, 3: 7.0, 4: 8.0, 5: 1.0}
+    make = Calls()
+    r, c = least_cost_upward(make, lambda k: costs[round(math.log2(k))], 1.0, step=2.0)
+    assert (r, c) == (4.0, 4.0) and make.knobs == [1.0, 2.0, 4.0, 8.0, 16.0]   # 32 unseen
+    make = Calls()
+    assert least_cost_upward(make, lambda k: 1.0, 1.0, step=2.0) == (1.0, 1.0)
+    assert make.knobs == [1.0, 2.0, 4.0]
+
+
+def test_the_scan_reuses_the_first_result_and_ends_at_its_last_step():
+    make = Calls()
+    r, c = least_cost_upward(make, lambda k: -k, 1.0, first=1.0, step=2.0, steps=3)
+    assert (r, c) == (8.0, -8.0) and make.knobs == [2.0, 4.0, 8.0]
+
+
+def test_limit_slack_is_the_log_ratio_with_non_finite_figures_far_outside():
+    s = limit_slack([0.5, 2.0, float("nan"), float("inf"), 1.0, 0.0],
+                    [1.0, 1.0, 1.0, 1.0, float("inf"), 1.0])
+    assert s[:2] == pytest.approx([math.log(2.0), math.log(0.5)])
+    assert list(s[2:4]) == [-1e3, -1e3] and s[4] == 1e3 and s[5] == math.inf
+
+
+def _bowl(k):
+    return (k[0] - 2.0) ** 2 + (k[1] - 3.0) ** 2
+
+
+def test_the_optimizer_finds_the_constrained_minimum():
+    """min (k0 - 2)^2 + (k1 - 3)^2 subject to k0 <= 1.5 from (1, 1): (1.5, 3)."""
+    r, c = optimize(lambda k: k, np.log([1.0, 1.0]), lambda k: [math.log(1.5 / k[0])], _bowl)
+    assert r == pytest.approx([1.5, 3.0], abs=2e-2) and c == pytest.approx(0.25, abs=2e-2)
+    assert r[0] <= 1.5
+
+
+def test_the_optimizer_never_returns_worse_than_its_start_nor_an_unchecked_point():
+    start = np.log([2.0, 3.0])   # the unconstrained minimum itself
+    r, c = optimize(lambda k: k, start, lambda k: [0.0], _bowl)
+    assert c == _bowl(np.exp(start)) and r == pytest.approx(np.exp(start), rel=1e-15)
+    # a check that refuses every other point leaves the start
+    r, c = optimize(lambda k: k, np.log([1.0, 1.0]), lambda k: [1.0], _bowl,
+                    check=lambda k: k if np.allclose(k, 1.0) else None)
+    assert r == pytest.approx([1.0, 1.0]) and c == _bowl([1.0, 1.0])
+    # a check that refuses only the best point: the next admissible one, better than the start
+    seen = []
+
+    def fussy(k):
+        seen.append(_bowl(k))
+        return None if len(seen) == 1 else k
+    r, c = optimize(lambda k: k, np.log([1.0, 1.0]), lambda k: [1.0], _bowl, check=fussy)
+    assert c == _bowl(r) and seen[0] <= c < _bowl([1.0, 1.0])
+
+
+def test_an_infeasible_or_unstable_trial_is_never_the_answer():
+    """Points past the limit (k0 > 1.5) or with an infinite cost (k1 > 3.5) are refused."""
+    def cost(k):
+        return math.inf if k[1] > 3.5 else _bowl(k)
+    r, c = optimize(lambda k: k, np.log([1.0, 1.0]), lambda k: [math.log(1.5 / k[0])], cost)
+    assert r[0] <= 1.5 and r[1] <= 3.5 and math.isfinite(c)
