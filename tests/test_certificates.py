@@ -129,3 +129,36 @@ def test_each_failed_certificate_is_one_line_naming_it(fam):
     for words, change in cases.items():
         lines = dataclasses.replace(good, **change).failures(noise_gain=20.0)
         assert len(lines) == 1 and isinstance(lines[0], str) and words in lines[0], (words, lines)
+
+
+def test_the_remaining_figures_match_a_dense_grid(fam):
+    """The sensitivity peak max |1 - Q'| and the least |M| = |1 + Q' Delta_p| over the
+    members, on the test's own dense grid; the count checked; no W_T, no RS margin."""
+    plant = fam.nominal
+    qf = allpass_q(plant, 1.5)
+    members = members_of(fam)
+    c = certify(qf, fam)
+    s = 1j * np.concatenate([[0.0], np.geomspace(1e-4, 1e4, 200_000)])
+    q = tf_eval(qf.q.num[0][0], qf.q.den[0][0], s) * np.exp(-s * plant.delay)
+    pn = tf_eval(plant.num, plant.den, s) * np.exp(-s * plant.delay)
+    m = [np.min(np.abs(1 + q * (tf_eval(a, b, s) * np.exp(-s * t) / pn - 1)))
+         for a, b, t in members]
+    assert c.sensitivity_peak == pytest.approx(np.max(np.abs(1 - q)), rel=1e-4)
+    assert c.family_min_abs_m == pytest.approx(min(m), rel=1e-3)
+    assert c.family_members_checked == len(members) and c.robust_stability_margin is None
+
+
+def test_a_q_with_a_pole_at_the_origin_or_an_improper_q_over_pn_is_not_certified(fam):
+    """Q = A/(s (s + 1)) has a pole on the axis: not stable (a strict inequality); Q Pn^-1
+    with more zeros than poles has no finite noise gain, and no member can be counted
+    stable then."""
+    plant = fam.nominal
+    marginal = QFilter.from_structure(plant, rolloff_filter(1.5, plant.relative_degree),
+                                      control.tf([1.0], [1.0, 0.0]))
+    c = certify(marginal, fam)
+    assert not c.q_stable and any("Q is unstable" in f for f in c.failures())
+    improper = QFilter.from_structure(plant, control.tf([1.0], [1.0]), control.tf([1.0], [1.0]))
+    assert improper.q_over_pn.num[0][0].size > improper.q_over_pn.den[0][0].size
+    c = certify(improper, fam)
+    assert not c.q_over_pn_proper and c.noise_gain == float("inf")
+    assert list(c.family_unstable_members) == list(range(c.family_members_checked))

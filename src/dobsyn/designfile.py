@@ -543,8 +543,25 @@ def _continuous(doc: dict) -> dict:
             for k in ("noise_gain", "family_worst_rs", "disturbance_bandwidth")}
 
 
-def _tf(doc: dict, path: str) -> control.TransferFunction:
+def _document_tf(doc: dict, path: str) -> control.TransferFunction:
     return control.tf(*_transfer_function(doc, path))
+
+
+def _prefilter_lambda(doc: dict) -> float:
+    lam = _number(_table(doc, "prefilter"), "prefilter", "lambda", optional=False)
+    if not lam > 0:
+        raise InputError("design.json prefilter.lambda", f"must be positive, got {lam!r}")
+    return float(lam)
+
+
+def _fit_order(doc: dict) -> int | None:
+    """The order W_T was fitted at, None when it was given."""
+    w_t = _table(doc, "uncertainty_weight")
+    if not isinstance(w_t.get("fitted"), bool):
+        raise InputError("design.json uncertainty_weight.fitted", "must be true or false")
+    if not w_t["fitted"]:
+        return None
+    return _number(w_t, "uncertainty_weight", "fit_order", optional=False, integer=True)
 
 
 def _check_nominal(doc: dict, spec: Spec) -> None:
@@ -601,21 +618,16 @@ def read_design(path: str | Path, spec: Spec | None = None) -> StoredDesign:
                          "this configuration; run 'dobsyn design' again or use another --out")
     _check_nominal(validate_document(doc), spec)
     spec = _stored_step(doc, spec)
-    rolloff = _tf(doc, "q_factors.rolloff")
-    qf = QFilter.from_structure(spec.family().nominal, rolloff, _tf(doc, "q_factors.r"))
-    w_t = _table(doc, "uncertainty_weight")
-    fitted = w_t.get("fitted")
-    if not isinstance(fitted, bool):
-        raise InputError("design.json uncertainty_weight.fitted", "must be true or false")
-    pre = _table(doc, "prefilter")
-    lam = _number(pre, "prefilter", "lambda", optional=False)
-    if not lam > 0:
-        raise InputError("design.json prefilter.lambda", f"must be positive, got {lam!r}")
-    elapsed = _number(doc, "", "elapsed_s", optional=False)
+    rolloff = _document_tf(doc, "q_factors.rolloff")
+    nominal = spec.family().nominal
     return StoredDesign(
-        spec, qf, _tf(doc, "prefilter"), float(lam), _tf(doc, "uncertainty_weight"),
-        _number(w_t, "uncertainty_weight", "fit_order", optional=not fitted, integer=True)
-        if fitted else None,
-        _tf(doc, "performance_weight"), _stored_synthesis(doc, rolloff), _continuous(doc),
-        doc["synthesis"].get("selection"), _stored_optimality(doc), float(elapsed),
-        doc["spec_fingerprint"], doc)
+        spec=spec,
+        qfilter=QFilter.from_structure(nominal, rolloff, _document_tf(doc, "q_factors.r")),
+        prefilter=_document_tf(doc, "prefilter"), prefilter_lambda=_prefilter_lambda(doc),
+        uncertainty_weight=_document_tf(doc, "uncertainty_weight"),
+        weight_fit_order=_fit_order(doc),
+        performance_weight=_document_tf(doc, "performance_weight"),
+        synthesis=_stored_synthesis(doc, rolloff), continuous=_continuous(doc),
+        selection=doc["synthesis"].get("selection"), optimality=_stored_optimality(doc),
+        elapsed=float(_number(doc, "", "elapsed_s", optional=False)),
+        fingerprint=doc["spec_fingerprint"], document=doc)
