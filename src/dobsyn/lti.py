@@ -465,24 +465,26 @@ def block_diagonal(a: np.ndarray, b: np.ndarray, c: np.ndarray,
     return (*out, np.asarray(sizes, int))
 
 
-def _modal_form(a: np.ndarray, condmax: float) -> tuple:
-    """``(T^-1 A T, T, sizes)``: SLICOT MB03RD on the real Schur form of ``a`` at the largest
-    bound pmax of 1, ``condmax^(1/2)`` and ``condmax`` on the transformation's elements whose
-    ``cond(T) <= condmax``; the Schur form whole when none does.
+def _modal_form(a: np.ndarray, condmax: float, steps: int = 8) -> tuple:
+    """``(T^-1 A T, T, sizes)``: SLICOT MB03RD on the real Schur form of ``a`` at the bounds
+    ``pmax = condmax^(k/steps)``, k = 0..steps, on the transformation's elements; of those
+    with ``cond(T) <= condmax``, the one of least ``sum sizes^2`` (the cost of a step), the
+    smallest pmax on a tie; the Schur form whole when none passes.
 
     python-control's ``bdschur`` bisects pmax while a block stays defective: up to a hundred
-    MB03RD calls for a repeated pole (the filters' ``(lam s + 1)^rho``), which stays one
-    block whatever pmax, and 4 ms for a 3x3 matrix; three calls take 0.3 ms.
+    MB03RD calls for a repeated pole (the filters' ``(lam s + 1)^rho``, one block whatever
+    pmax), 4 ms for a 3x3 matrix; the ladder costs ``steps + 1`` calls and finds the same
+    blocks on the shipped examples (cond(T) is not monotone in pmax, so each rung is tried).
     """
     from slycot import mb03rd
     schur, z = scipy.linalg.schur(a)
-    out = schur, z, np.array([a.shape[0]])
-    for pmax in (1.0, condmax ** 0.5, condmax):
-        blocks, t, sizes, _ = mb03rd(a.shape[0], schur.copy(), z.copy(), pmax=pmax)
-        if np.linalg.cond(t) > condmax:
-            break
-        out = blocks, t, np.asarray(sizes)
-    return out
+    best = schur, z, np.array([a.shape[0]])
+    for k in range(steps + 1):
+        blocks, t, sizes, _ = mb03rd(a.shape[0], schur.copy(), z.copy(),
+                                     pmax=condmax ** (k / steps))
+        if np.linalg.cond(t) <= condmax and np.sum(sizes ** 2) < np.sum(best[2] ** 2):
+            best = blocks, t, np.asarray(sizes)
+    return best
 
 
 #: Relative agreement :func:`block_diagonal` requires of its result with its input.
