@@ -148,6 +148,7 @@ def test_the_remaining_figures_match_a_dense_grid(fam):
     assert c.family_members_checked == len(members) and c.robust_stability_margin is None
 
 
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")   # Q evaluated at its own pole, w = 0
 def test_a_q_with_a_pole_at_the_origin_or_an_improper_q_over_pn_is_not_certified(fam):
     """Q = A/(s (s + 1)) has a pole on the axis: not stable (a strict inequality); Q Pn^-1
     with more zeros than poles has no finite noise gain, and no member can be counted

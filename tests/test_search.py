@@ -76,6 +76,8 @@ def test_limit_slack_is_the_log_ratio_with_non_finite_figures_far_outside():
                     [1.0, 1.0, 1.0, 1.0, float("inf"), 1.0])
     assert s[:2] == pytest.approx([math.log(2.0), math.log(0.5)])
     assert list(s[2:4]) == [-1e3, -1e3] and s[4] == 1e3 and s[5] == math.inf
+    # 0/0 and an undefined limit have no ratio: far outside, never NaN
+    assert list(limit_slack([0.0, 1.0], [0.0, float("nan")])) == [-1e3, -1e3]
 
 
 def _bowl(k):
@@ -113,3 +115,30 @@ def test_an_infeasible_or_unstable_trial_is_never_the_answer():
         return math.inf if k[1] > 3.5 else _bowl(k)
     r, c = optimize(lambda k: k, np.log([1.0, 1.0]), lambda k: [math.log(1.5 / k[0])], cost)
     assert r[0] <= 1.5 and r[1] <= 3.5 and math.isfinite(c)
+
+
+def test_small_costs_and_large_slacks_are_not_confused():
+    """Costs near 1e-3 beside slacks near 7 (an inactive limit): the unconstrained minimum."""
+    r, c = optimize(lambda k: k, np.log([1.0, 1.0]), lambda k: [math.log(1e3 / k[0])],
+                    lambda k: 1e-3 * _bowl(k))
+    assert r == pytest.approx([2.0, 3.0], abs=2e-2) and c < 1e-5
+
+
+def test_the_evaluation_budget_is_iterations_per_run():
+    """At most 1 + OPTIMIZER_RESTARTS runs of ``iterations`` evaluations (plus the start):
+    the tuners' cost, and what keeps a comparison's time bounded."""
+    from dobsyn.search import OPTIMIZER_RESTARTS
+    make = Calls()
+    optimize(make, np.log([0.1, 0.1]), lambda k: [1.0], _bowl, iterations=10)
+    assert 10 < len(make.knobs) <= (1 + OPTIMIZER_RESTARTS) * 10 + 1
+
+
+def test_the_start_is_returned_through_the_check_or_as_it_is():
+    start = np.log([2.0, 3.0])   # nothing improves on it
+
+    def certified(k):
+        return ("certified", tuple(np.round(k, 9)))
+    r, _ = optimize(lambda k: k, start, lambda k: [0.0], _bowl, check=certified)
+    assert r == ("certified", (2.0, 3.0))
+    r, c = optimize(lambda k: k, start, lambda k: [0.0], _bowl, check=lambda k: None)
+    assert r == pytest.approx([2.0, 3.0]) and c == _bowl(np.exp(start))
