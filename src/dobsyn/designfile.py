@@ -435,16 +435,18 @@ def _stored_synthesis(doc: dict, rolloff: control.TransferFunction) -> StoredSyn
         raise InputError("design.json synthesis.lead", "must be two finite numbers or null")
     if not isinstance(syn.get("selection"), (dict, list, type(None))):
         raise InputError("design.json synthesis.selection", "must be an object, a list or null")
+    def number(key, **kw):
+        return _number(syn, path, key, **kw)
     return StoredSynthesis(
-        syn["engine"], rolloff, _number(_table(doc, "performance_weight"),
-                                        "performance_weight", "wb"),
-        _number(syn, path, "gamma"), _number(syn, path, "pade_order", integer=True),
-        _number(syn, path, "pade_error"),
-        _number(syn, path, "r_full_order", optional=False, integer=True),
-        objective, _number(syn, path, "objective_value"), _number(syn, path, "basis_pole"),
-        _number(syn, path, "solves", integer=True),
-        _number(syn, path, "refinements", integer=True), _number(syn, path, "solve_time_s"),
-        tuple(lead) if lead else None)
+        engine=syn["engine"], rolloff=rolloff,
+        wb=_number(_table(doc, "performance_weight"), "performance_weight", "wb"),
+        gamma=number("gamma"), pade_order=number("pade_order", integer=True),
+        pade_error=number("pade_error"),
+        full_order=number("r_full_order", optional=False, integer=True),
+        objective=objective, objective_value=number("objective_value"),
+        basis_pole=number("basis_pole"), solves=number("solves", integer=True),
+        refinements=number("refinements", integer=True), solve_time=number("solve_time_s"),
+        lead=tuple(lead) if lead else None)
 
 
 @dataclass(frozen=True)
