@@ -157,9 +157,28 @@ def test_a_q_with_a_pole_at_the_origin_or_an_improper_q_over_pn_is_not_certified
     marginal = QFilter.from_structure(plant, rolloff_filter(1.5, plant.relative_degree),
                                       control.tf([1.0], [1.0, 0.0]))
     c = certify(marginal, fam)
-    assert not c.q_stable and any("Q is unstable" in f for f in c.failures())
+    assert not c.q_stable and not c.q_over_pn_stable   # Q Pn^-1 keeps the pole at 0
+    assert any("Q is unstable" in f for f in c.failures())
     improper = QFilter.from_structure(plant, control.tf([1.0], [1.0]), control.tf([1.0], [1.0]))
     assert improper.q_over_pn.num[0][0].size > improper.q_over_pn.den[0][0].size
     c = certify(improper, fam)
+    assert c.q_proper   # Q = A itself: biproper is proper
     assert not c.q_over_pn_proper and c.noise_gain == float("inf")
     assert list(c.family_unstable_members) == list(range(c.family_members_checked))
+
+
+def test_the_members_given_are_the_members_checked_and_the_record_is_kept(fam):
+    """certify on a chosen list of members: counted and indexed in that list; the recovery
+    bandwidth needs two plants to differ (None on the nominal alone); the synthesis record
+    (gamma, Pade order and error) is kept as given."""
+    plant = fam.nominal
+    qf = allpass_q(plant, 0.02)   # unstable on part of the family (the test above)
+    members = fam.members()
+    c_all = certify(qf, fam)
+    bad = list(c_all.family_unstable_members)
+    picked = [members[bad[0]], plant]
+    c = certify(qf, fam, members=picked, gamma=1.25, pade_order=3, pade_error=1e-4)
+    assert c.family_members_checked == 2 and list(c.family_unstable_members) == [0]
+    assert (c.gamma, c.pade_order, c.pade_error) == (1.25, 3, 1e-4)
+    assert c.recovery_bandwidth is not None
+    assert certify(allpass_q(plant, 1.5), fam, members=[plant]).recovery_bandwidth is None
