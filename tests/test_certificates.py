@@ -182,3 +182,41 @@ def test_the_members_given_are_the_members_checked_and_the_record_is_kept(fam):
     assert (c.gamma, c.pade_order, c.pade_error) == (1.25, 3, 1e-4)
     assert c.recovery_bandwidth is not None
     assert certify(allpass_q(plant, 1.5), fam, members=[plant]).recovery_bandwidth is None
+
+
+def test_a_measured_member_is_certified_with_its_between_point_bound(fam):
+    """A member known by ten measured points (model rule): its Delta is the residual
+    e_k = h_k / F(j w_k) - 1 interpolated in log w, and anywhere it may be off by
+    r = max(|e_k|, |e_k+1|) |F| / |Pn| (docs/method.md, measured members).  The RS figure is
+    max |Q'| (|Delta| + r) and |M| is bounded below by |1 + Q' Delta| - |Q'| r, computed here
+    on the test's own grid; with the bound, an aggressive Q is refused on this member that
+    the same points joined linearly (no bound) would pass."""
+    from dobsyn.measured import measured_plant
+
+    plant = fam.nominal
+    a, b, tau = members_of(fam)[-1]
+    w_data = np.geomspace(0.02, 20.0, 10)
+    h = tf_eval(a, b, 1j * w_data) * np.exp(-1j * w_data * tau)
+    e = h / (tf_eval(plant.num, plant.den, 1j * w_data) * np.exp(-1j * w_data * plant.delay)) - 1
+
+    w = np.union1d(np.geomspace(1e-4, 1e4, 200_000), w_data)
+    lw = np.log(w_data)
+    delta = (np.interp(np.log(w), lw, e.real) + 1j * np.interp(np.log(w), lw, e.imag))
+    pair = np.maximum(np.abs(e[:-1]), np.abs(e[1:]))
+    k = np.clip(np.searchsorted(w_data, w, side="right") - 1, 0, pair.size - 1)
+    r = np.where(np.isin(w, w_data), np.maximum(pair[k], pair[np.clip(k - 1, 0, None)]), pair[k])
+    r = np.where(w < w_data[0], abs(e[0]), np.where(w > w_data[-1], abs(e[-1]), r))
+
+    for lam, stable in ((0.2, True), (0.07, False)):
+        qf = allpass_q(plant, lam)
+        q = (tf_eval(qf.q.num[0][0], qf.q.den[0][0], 1j * w) * np.exp(-1j * w * plant.delay))
+        member = measured_plant(plant.num, plant.den, plant.delay, w_data, h)
+        c = certify(qf, fam, members=[plant, member])
+        assert c.family_worst_rs == pytest.approx(np.max(np.abs(q) * (np.abs(delta) + r)),
+                                                  rel=1e-3)
+        least = min(1.0, np.min(np.abs(1 + q * delta) - np.abs(q) * r))
+        assert c.family_min_abs_m == pytest.approx(least, rel=1e-3, abs=1e-4)
+        assert c.family_all_stable is stable and c.family_unstable_members == (() if stable
+                                                                               else (1,))
+        joined = measured_plant(plant.num, plant.den, plant.delay, w_data, h, between="linear")
+        assert certify(qf, fam, members=[plant, joined]).family_all_stable
