@@ -28,7 +28,7 @@ def _run_lti(phi, g0, g1, c, d, x):
                 s_ += phi[a, b] * st[b]
             nxt[a] = s_
             acc += c[a] * s_
-        st[:] = nxt
+        st, nxt = nxt, st   # (a slice copy compiles numba's shape-error message: 4 s)
         out[k + 1] = acc
     return out
 

@@ -11,7 +11,8 @@ the member axis innermost so that every state update is a vector operation over 
    corrected here exactly.
 
 The stages run every step are inlined into :func:`block_loop` (one compiled kernel); their
-inputs are the records below, built by :mod:`dobsyn.simulation.assemble`.
+inputs are the records below, built by :mod:`dobsyn.simulation.assemble`.  Each stage reads
+the arrays it needs out of its records once, before its loops over the members.
 """
 
 from __future__ import annotations
@@ -339,12 +340,13 @@ def _copy_block(p, imp, i0, i1):
 def _shared_step(xn, mat, x):
     """``x = xn + mat x`` over a block of members, ``mat`` a :class:`SharedMatrix`; ``xn``
     holds the input terms, left as scratch."""
-    for a in range(mat.start.size - 1):
-        for p in range(mat.start[a], mat.start[a + 1]):
-            w, c = mat.val[p], mat.col[p]
+    start, col, val = mat
+    for a in range(start.size - 1):
+        for p in range(start[a], start[a + 1]):
+            w, c = val[p], col[p]
             for j in range(x.shape[1]):
                 xn[a, j] += w * x[c, j]
-    for a in range(mat.start.size - 1):
+    for a in range(start.size - 1):
         for j in range(x.shape[1]):
             x[a, j] = xn[a, j]
 
@@ -370,27 +372,29 @@ def _delayed_inputs(k, b, inp, U, mask, digital, e):
     the staircase ``w_stair`` and (digital) the held command enter by the split ZOH at the
     fraction f; the smooth parts (and the continuous command) are interpolated linearly at
     ``t - tau_p``, ``(1 - f) v_{k-m} + f v_{k-m-1}``; rows before the start read as zero."""
-    for j in range(b.m.size):
-        m, f = b.m[j], b.f[j]
+    ea, eb, e0, e1, v1 = e
+    w_stair, w_smooth, ms, fs = inp.w_stair, inp.w_smooth, b.m, b.f
+    for j in range(ms.size):
+        m, f = ms[j], fs[j]
         ks = k - m
-        so = inp.w_stair[ks - 1] if ks >= 1 else 0.0
-        sn = inp.w_stair[ks] if ks >= 0 else 0.0
-        s0 = ((1 - f) * (inp.w_smooth[ks] if ks >= 0 else 0.0)
-              + f * (inp.w_smooth[ks - 1] if ks >= 1 else 0.0))
-        s1 = ((1 - f) * (inp.w_smooth[ks + 1] if ks >= -1 else 0.0)
-              + f * (inp.w_smooth[ks] if ks >= 0 else 0.0))
+        so = w_stair[ks - 1] if ks >= 1 else 0.0
+        sn = w_stair[ks] if ks >= 0 else 0.0
+        s0 = ((1 - f) * (w_smooth[ks] if ks >= 0 else 0.0)
+              + f * (w_smooth[ks - 1] if ks >= 1 else 0.0))
+        s1 = ((1 - f) * (w_smooth[ks + 1] if ks >= -1 else 0.0)
+              + f * (w_smooth[ks] if ks >= 0 else 0.0))
         if digital:
             uo = U[(ks - 1) & mask, j] if ks >= 1 else 0.0
             un = U[ks & mask, j] if ks >= 0 else 0.0
-            e.ea[j], e.eb[j], e.e0[j], e.e1[j] = so + uo, sn + un, s0, s1
+            ea[j], eb[j], e0[j], e1[j] = so + uo, sn + un, s0, s1
             vv = un if f > 0 else (U[(ks + 1) & mask, j] if ks >= -1 else 0.0)
         else:
             u0 = U[ks & mask, j] if ks >= 0 else 0.0
             a0 = (1 - f) * u0 + f * (U[(ks - 1) & mask, j] if ks >= 1 else 0.0)
             a1 = (1 - f) * (U[(ks + 1) & mask, j] if ks >= -1 else 0.0) + f * u0
-            e.ea[j], e.eb[j], e.e0[j], e.e1[j] = so, sn, s0 + a0, s1 + a1
+            ea[j], eb[j], e0[j], e1[j] = so, sn, s0 + a0, s1 + a1
             vv = a1
-        e.v1[j] = vv + (sn if f > 0 else (inp.w_stair[ks + 1] if ks >= -1 else 0.0)) + s1
+        v1[j] = vv + (sn if f > 0 else (w_stair[ks + 1] if ks >= -1 else 0.0)) + s1
 
 
 @numba.njit(inline="always")
@@ -398,19 +402,21 @@ def _plant_step(b, e, xp, xn, yk):
     """``x_{k+1} = Phi x_k + G0 e0 + G1 e1 + Ga ea + Gb eb`` (per-member matrices) and
     ``y_{k+1} = c x_{k+1} + d v1``."""
     n, B = xp.shape
+    ea, eb, e0, e1, v1 = e
+    phi, g, c, d = b.phi, b.g, b.c, b.d
     for a in range(n):
         for j in range(B):
-            xn[a, j] = (b.g[0, a, j] * e.e0[j] + b.g[1, a, j] * e.e1[j]
-                        + b.g[2, a, j] * e.ea[j] + b.g[3, a, j] * e.eb[j])
+            xn[a, j] = (g[0, a, j] * e0[j] + g[1, a, j] * e1[j]
+                        + g[2, a, j] * ea[j] + g[3, a, j] * eb[j])
         for c_ in range(n):
             for j in range(B):
-                xn[a, j] += b.phi[a, c_, j] * xp[c_, j]
+                xn[a, j] += phi[a, c_, j] * xp[c_, j]
     for j in range(B):
-        yk[j] = b.d[j] * e.v1[j]
+        yk[j] = d[j] * v1[j]
     for a in range(n):
         for j in range(B):
             xp[a, j] = xn[a, j]
-            yk[j] += b.c[a, j] * xn[a, j]
+            yk[j] += c[a, j] * xn[a, j]
 
 
 @numba.njit(nogil=True, fastmath={"reassoc", "contract", "arcp"})
@@ -422,18 +428,19 @@ def _digital_sample(k, kk, dq, dqp, mode, inp, ym, U, uc, x1, x1n, x2, x2n, q1, 
     jc = (k + 1) // dqp.every
     jj = jc - dq.m
     _estimate(q1, q2, dq.c, x1, dqp.c, x2, dqp.d, ym)
+    r, u_min, u_max = inp.ur_stair[k + 1] + inp.ur_smooth[k + 1], mode.u_min, mode.u_max
     for j in range(ym.size):
-        uj = min(max(inp.ur_stair[k + 1] + inp.ur_smooth[k + 1] - (q2[j] - q1[j]),
-                     mode.u_min), mode.u_max)
+        uj = min(max(r - (q2[j] - q1[j]), u_min), u_max)
         uc[jc, j] = uj
         U[kk, j] = uj
+    ga, gb, b2 = dq.ga, dq.gb, dqp.b
     for a in range(x1.shape[0]):
         for j in range(ym.size):
-            x1n[a, j] = (dq.ga[a] * (uc[jj - 1, j] if jj >= 1 else 0.0)
-                         + dq.gb[a] * (uc[jj, j] if jj >= 0 else 0.0))
+            x1n[a, j] = (ga[a] * (uc[jj - 1, j] if jj >= 1 else 0.0)
+                         + gb[a] * (uc[jj, j] if jj >= 0 else 0.0))
     for a in range(x2.shape[0]):
         for j in range(ym.size):
-            x2n[a, j] = dqp.b[a] * ym[j]
+            x2n[a, j] = b2[a] * ym[j]
     _shared_step(x1n, dq.phi, x1)
     _shared_step(x2n, dqp.a, x2)
 
@@ -454,24 +461,28 @@ def _continuous_dob(k, kk, mask, qp, pp, mode, inp, b, ym, ym_prev, U, x1, x1n, 
     w_0 = 1.0 if kq >= 0 else 0.0
     w_p = 1.0 if kq >= -1 else 0.0
     r_m, r_0, r_p = max(kq - 1, 0) & mask, max(kq, 0) & mask, max(kq + 1, 0) & mask
+    ga, gb, g0, g1 = qp.ga, qp.gb, qp.g0, qp.g1
     for a in range(x1.shape[0]):
-        base, h0, h1 = qp.ga[a] * qo + qp.gb[a] * qn, qp.g0[a], qp.g1[a]
+        base, h0, h1 = ga[a] * qo + gb[a] * qn, g0[a], g1[a]
         for j in range(ym.size):
             u_0 = w_0 * U[r_0, j]
             x1n[a, j] = (base + h0 * ((1 - fq) * u_0 + fq * w_m * U[r_m, j])
                          + h1 * ((1 - fq) * w_p * U[r_p, j] + fq * u_0))
+    p0, p1 = pp.g0, pp.g1
     for a in range(x2.shape[0]):
         for j in range(ym.size):
-            x2n[a, j] = pp.g0[a] * ym_prev[j] + pp.g1[a] * ym[j]
+            x2n[a, j] = p0[a] * ym_prev[j] + p1[a] * ym[j]
     _shared_step(x1n, qp.phi, x1)
     _shared_step(x2n, pp.phi, x2)
     _estimate(q1, q2, qp.c, x1, pp.c, x2, pp.d, ym)
+    rs, rst, gain = inp.ur_smooth[k + 1], inp.ur_stair[k + 1], b.gain
+    u_min, u_max = mode.u_min, mode.u_max
     for j in range(ym.size):
-        v = inp.ur_smooth[k + 1] - (q2[j] - q1[j])
+        v = rs - (q2[j] - q1[j])
         if mode.saturating:
-            U[kk, j] = min(max((v + inp.ur_stair[k + 1]) * b.gain[j], mode.u_min), mode.u_max)
+            U[kk, j] = min(max((v + rst) * gain[j], u_min), u_max)
         else:
-            U[kk, j] = v * b.gain[j]
+            U[kk, j] = v * gain[j]
 
 
 @numba.njit(inline="always")
@@ -479,17 +490,18 @@ def _implicit_correction(kk, b, imp, pp, U, yk, ym, xp, x1, x2):
     """The step was taken with ``u_{k+1} = 0``; the command now known enters the plant
     state (``zp``), its output (``zy``), Q's state (``zq``) and, through y, Q Pn^-1's
     (``G1``), linearly (:func:`dobsyn.simulation.assemble.implicit_terms`)."""
+    zy, z, zq, g1 = b.zy, b.z, imp.zq, pp.g1
     for j in range(ym.size):
         uj = U[kk, j]
-        dy = b.zy[j] * uj
+        dy = zy[j] * uj
         yk[j] += dy
         ym[j] += dy
         for a in range(xp.shape[0]):
-            xp[a, j] += b.z[a, j] * uj
+            xp[a, j] += z[a, j] * uj
         for a in range(x1.shape[0]):
-            x1[a, j] += imp.zq[a] * uj
+            x1[a, j] += zq[a] * uj
         for a in range(x2.shape[0]):
-            x2[a, j] += pp.g1[a] * dy
+            x2[a, j] += g1[a] * dy
 
 
 @numba.njit(cache=True, nogil=True, fastmath={"reassoc", "contract", "arcp"})
@@ -562,16 +574,17 @@ def block_loop(i0, i1, y_out, u_out, plants, qp, pp, dq, dqp, inp, mode, imp):
     for j in range(B):
         y_out[i0 + j, 0] = 0.0
         u_out[i0 + j, 0] = U[0, j] + u_off[0]
+    noise, digital, every = inp.noise, mode.digital, dqp.every
     for k in range(N):
         kk = (k + 1) & mask
         for j in range(B):
             U[kk, j] = 0.0   # step k + 1, not yet known (read as 0 by an implicit step)
-        _delayed_inputs(k, b, inp, U, mask, mode.digital, e)
+        _delayed_inputs(k, b, inp, U, mask, digital, e)
         _plant_step(b, e, xp, xn, yk)
         for j in range(B):
-            ym[j] = yk[j] + (inp.noise[i0 + j, k + 1] if noisy else 0.0)
-        if mode.digital:
-            if (k + 1) % dqp.every == 0:
+            ym[j] = yk[j] + (noise[i0 + j, k + 1] if noisy else 0.0)
+        if digital:
+            if (k + 1) % every == 0:
                 _digital_sample(k, kk, dq, dqp, mode, inp, ym, U, uc, x1, x1n, x2, x2n, q1, q2)
             else:   # between samples the command is held
                 for j in range(B):
