@@ -81,9 +81,11 @@ def process_design_dir(tmp_path_factory):
 
 
 @pytest.fixture(scope="session")
-def process_best():
-    """The shipped process example as a user gets it: engine "best"."""
-    return dobsyn.design(dobsyn.load_config(example_path("process")))
+def process_best(process_design_dir):
+    """The shipped process example as a user gets it: engine "best", the design
+    :func:`process_design_dir` wrote, read back by ``dobsyn.load_design`` (its Q from the
+    stored factors, its certificates recomputed; the design is not run a second time)."""
+    return dobsyn.load_design(process_design_dir / "design.json")
 
 
 def pytest_collection_modifyitems(config, items):

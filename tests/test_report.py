@@ -123,7 +123,7 @@ def process_members_doc():
 
 
 @pytest.mark.parametrize("engine", ["hinf", "convex", "fixed"])
-def test_report_renders_for_each_engine(engine, tmp_path, process_members_doc):
+def test_report_renders_for_each_engine(engine, tmp_path, process_members_doc, process_design):
     """Every engine that can win renders the whole report, and its verdict states the RS
     figure that engine is certified by, checked here on the members by the test's own
     frequency responses (tests/reference.py)."""
@@ -134,8 +134,8 @@ def test_report_renders_for_each_engine(engine, tmp_path, process_members_doc):
     from dobsyn.report import write_report
     from reference import verify
     spec = dobsyn.load_config(example_path("process"))
-    d = dobsyn.design(dataclasses.replace(spec, design=dataclasses.replace(spec.design,
-                                                                            engine=engine)))
+    d = process_design if engine == "hinf" else dobsyn.design(   # (the same design)
+        dataclasses.replace(spec, design=dataclasses.replace(spec.design, engine=engine)))
     assert d.engine == engine
     html = write_report(tmp_path, d).read_text()
     items = _verdict_items(html)
