@@ -318,22 +318,29 @@ class _Drive(NamedTuple):
     v1: np.ndarray
 
 
-@numba.njit(nogil=True)
-def _copy_block(p, imp, i0, i1):
-    B = i1 - i0
-    n = p.phi.shape[0]
-    b = _Block(np.empty((n, n, B)), np.empty((4, n, B)), np.empty((n, B)), np.empty((n, B)),
-               np.empty(B), np.empty(B), np.empty(B), np.empty(B), np.empty(B, np.int64))
-    for j in range(B):
-        for a in range(n):
-            for c_ in range(n):
-                b.phi[a, c_, j] = p.phi[a, c_, i0 + j]
-            for i in range(4):
-                b.g[i, a, j] = p.g[i, a, i0 + j]
-            b.c[a, j], b.z[a, j] = p.c[a, i0 + j], imp.zp[a, i0 + j]
-        b.d[j], b.zy[j], b.m[j], b.f[j] = p.d[i0 + j], imp.zy[i0 + j], p.m[i0 + j], p.f[i0 + j]
-        b.gain[j] = 1.0 / (1.0 - imp.beta[i0 + j])
-    return b
+def block_of(p: Plants, imp: Implicit, i0: int, i1: int) -> _Block:
+    """Members ``i0..i1-1``'s data copied into arrays of their own, member axis last, in
+    NumPy before the compiled call (a compiled copy added a second of first-use
+    compilation).
+
+    Parameters
+    ----------
+    p : Plants
+        All members.
+    imp : Implicit
+        The implicit step's terms.
+    i0, i1 : int
+        The block.
+
+    Returns
+    -------
+    _Block
+        The block's copies, with the command gain ``1/(1 - beta)``.
+    """
+    s = slice(i0, i1)
+    return _Block(p.phi[:, :, s].copy(), p.g[:, :, s].copy(), p.c[:, s].copy(),
+                  imp.zp[:, s].copy(), p.d[s].copy(), imp.zy[s].copy(),
+                  1.0 / (1.0 - imp.beta[s]), p.f[s].copy(), p.m[s].copy())
 
 
 @numba.njit(inline="always")
@@ -505,7 +512,7 @@ def _implicit_correction(kk, b, imp, pp, U, yk, ym, xp, x1, x2):
 
 
 @numba.njit(cache=True, nogil=True, fastmath={"reassoc", "contract", "arcp"})
-def block_loop(i0, i1, y_out, u_out, plants, qp, pp, dq, dqp, inp, mode, imp):
+def block_loop(i0, i1, y_out, u_out, b, qp, pp, dq, dqp, inp, mode, imp):
     """Members ``i0..i1-1`` over the whole horizon into rows of ``y_out`` and ``u_out``
     (the stages of the module docstring, each step).
 
@@ -515,8 +522,8 @@ def block_loop(i0, i1, y_out, u_out, plants, qp, pp, dq, dqp, inp, mode, imp):
         The block of members.
     y_out, u_out : numpy.ndarray
         (S, N + 1) outputs, written in rows i0..i1-1.
-    plants : Plants
-        The members.
+    b : _Block
+        The block's members (:func:`block_of`).
     qp, pp : QPath, QpPath
         The continuous DOB's filters at dt.
     dq, dqp : DigitalQ, DigitalQp
@@ -532,8 +539,7 @@ def block_loop(i0, i1, y_out, u_out, plants, qp, pp, dq, dqp, inp, mode, imp):
     N = inp.ur_stair.size - 1
     noisy = inp.noise.shape[0] > 0   # else no noise, and no (members, steps) array of zeros
     B = i1 - i0
-    b = _copy_block(plants, imp, i0, i1)
-    n, n1, n2 = plants.phi.shape[0], qp.phi.start.size - 1, pp.phi.start.size - 1
+    n, n1, n2 = b.phi.shape[0], qp.phi.start.size - 1, pp.phi.start.size - 1
     implicit_any, m_max = False, qp.m
     for j in range(B):
         implicit_any = implicit_any or imp.beta[i0 + j] != 0.0 or imp.zy[i0 + j] != 0.0
@@ -637,11 +643,15 @@ def run(y: np.ndarray, u: np.ndarray, records: tuple, parallel: bool) -> None:
     y, u : numpy.ndarray
         (S, N + 1) outputs.
     records : tuple
-        ``(plants, qp, pp, dq, dqp, inp, mode, imp)`` as :func:`block_loop` takes them.
+        ``(plants, qp, pp, dq, dqp, inp, mode, imp)``: :func:`block_loop`'s records, all the
+        members' :class:`Plants` in place of one block's (:func:`block_of`).
     parallel : bool
         On the threads (:func:`on_threads`).
     """
+    plants, imp = records[0], records[-1]
+
     def task(lo, hi):
         for i0 in range(lo, hi, BLOCK):
-            block_loop(i0, min(hi, i0 + BLOCK), y, u, *records)
+            i1 = min(hi, i0 + BLOCK)
+            block_loop(i0, i1, y, u, block_of(plants, imp, i0, i1), *records[1:])
     on_threads(task, y.shape[0], BLOCK, parallel)
