@@ -182,6 +182,8 @@ def test_the_members_given_are_the_members_checked_and_the_record_is_kept(fam):
     assert (c.gamma, c.pade_order, c.pade_error) == (1.25, 3, 1e-4)
     assert c.recovery_bandwidth is not None
     assert certify(allpass_q(plant, 1.5), fam, members=[plant]).recovery_bandwidth is None
+    assert certify(allpass_q(plant, 1.5), fam, members=[members[bad[0]]]).recovery_bandwidth \
+        is None   # one member, even off the nominal: no family to recover over
 
 
 def test_a_measured_member_is_certified_with_its_between_point_bound(fam):
