@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import os
 import pickle
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -135,6 +136,8 @@ def main() -> None:
     if args.child_compile:
         child_compile()
         return
+    if shutil.which("valgrind") is None or shutil.which("callgrind_control") is None:
+        raise SystemExit("bench_kernel.py needs valgrind (apt install valgrind)")
     trees = {"this tree": str(Path(__file__).resolve().parents[1] / "src")}
     if args.against:
         trees["--against"] = str(Path(args.against).resolve())
