@@ -27,7 +27,7 @@ import time
 from pathlib import Path
 
 MEMBERS, T_FINAL, DT, RUNS = 32, 2.0, 1e-3, 2
-KERNELS = ("block_loop", "_block_loop", "_run_lti", "_metrics_kernel")
+KERNELS = ("block_loop", "digital_block_loop", "_block_loop", "_run_lti", "_metrics_kernel")
 
 
 def make_case(path: Path) -> None:

@@ -228,40 +228,25 @@ def simulate_members(plants: Sequence[DelayPlant], filters: LoopFilters, sc: Sce
     m_p, f_p = split_delay(np.array([p.delay for p in plants]), dt)
     mq, fq = (v[0] for v in split_delay(np.array([filters.delay]), dt))
     bank = PlantBank.build(plants, dt, f_p)
-    dq = dqp = None
+    S = len(plants)
     if sc.sample_time is not None:
         from ..digital import discretize  # the deployed DiscreteDOB's filters, in state space
         _require(bool(np.all((m_p >= 1) | (bank.d == 0))), "the delay of a biproper plant",
                  min(p.delay for p in plants), dt)
         every = int(round(sc.sample_time / dt))
         dd = discretize(filters, every * dt)
-        filters = dd.continuous   # fast modes of R residualised as deployed
         phi, g, c, sizes = block_diagonal(dd.q_ss[0], np.hstack(dd.q_ss[1:3]), dd.q_ss[3])
         dq = DigitalQ(shared_matrix(phi, sizes), _col(g[:, :1]), _col(g[:, 1:]), c[0].copy(),
                       int(dd.q_ss[4]))
         a, b, c, sizes = block_diagonal(dd.qp_ss[0], dd.qp_ss[1], dd.qp_ss[2])
         dqp = DigitalQp(shared_matrix(a, sizes), _col(b), c[0].copy(), float(dd.qp_ss[3][0, 0]),
                         every)
-    # the filters every member shares, block diagonal: a step costs sum n_i^2, not n^2
-    qa, qb, qc, _ = series_realization(filters.q_factors)
-    qa, qb, qc, q_sizes = block_diagonal(qa, qb, qc)
-    q_phi, q_g0, q_g1 = discretize_foh(qa, qb, dt)
-    _, q_ga, q_gb = discretize_zoh_split(qa, qb, dt, fq)
-    qp = QPath(shared_matrix(q_phi, q_sizes), _col(q_g0), _col(q_g1), _col(q_ga), _col(q_gb),
-               qc[0].copy(), int(mq), float(fq))
-    a2, b2, c2, d2 = series_realization(filters.q_over_pn_factors)
-    a2, b2, c2, p_sizes = block_diagonal(a2, b2, c2)
-    p_phi, p_g0, p_g1 = discretize_foh(a2, b2, dt)
-    pp = QpPath(shared_matrix(p_phi, p_sizes), _col(p_g0), _col(p_g1), c2[0].copy(),
-                float(d2[0, 0]))
-    if dq is None or dqp is None:   # continuous: placeholders of the records' types
-        dq = DigitalQ(qp.phi, qp.ga, qp.gb, qp.c, 0)
-        dqp = DigitalQp(pp.phi, pp.g0, pp.c, pp.d, 1)
-        imp = implicit_terms(bank, m_p, f_p, qp, pp)
+        filt: tuple = (dq, dqp)
+        imp = Implicit(np.zeros((bank.c.shape[1], S)), np.zeros(S), np.zeros(0), np.zeros(S))
     else:
-        S = len(plants)
-        imp = Implicit(np.zeros((bank.c.shape[1], S)), np.zeros(S), np.zeros(qa.shape[0]),
-                       np.zeros(S))
+        qp, pp = _continuous_filters(filters, dt, int(mq), float(fq))
+        filt = (qp, pp)
+        imp = implicit_terms(bank, m_p, f_p, qp, pp)
     members = Plants(np.ascontiguousarray(bank.phi.transpose(1, 2, 0)),
                      np.ascontiguousarray(bank.g.transpose(1, 2, 0)),
                      np.ascontiguousarray(bank.c.T), bank.d, m_p.astype(np.int64), f_p)
@@ -269,13 +254,30 @@ def simulate_members(plants: Sequence[DelayPlant], filters: LoopFilters, sc: Sce
                  np.zeros(N + 1) if saturating else ex.ur_stair, ex.ur_stair, ex.ur_smooth,
                  noise)
     mode = Mode(float(sc.u_min), float(sc.u_max), saturating, digital)
-    y, u = np.zeros((len(plants), N + 1)), np.zeros((len(plants), N + 1))
-    run(y, u, (members, qp, pp, dq, dqp, inp, mode, imp), parallel)
+    y, u = np.zeros((S, N + 1)), np.zeros((S, N + 1))
+    run(y, u, members, imp, filt, inp, mode, parallel)
     return y, u
 
 
 def _col(v: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(v[:, 0])
+
+
+def _continuous_filters(filters: LoopFilters, dt: float, mq: int, fq: float) -> tuple:
+    """The continuous DOB's filters at dt, block diagonal (a step costs ``sum n_i^2``, not
+    ``n^2``): ``Q e^{-taun s}`` (FOH and split ZOH at the fraction ``fq`` of its delay)
+    and ``Q Pn^-1`` (FOH)."""
+    qa, qb, qc, _ = series_realization(filters.q_factors)
+    qa, qb, qc, q_sizes = block_diagonal(qa, qb, qc)
+    q_phi, q_g0, q_g1 = discretize_foh(qa, qb, dt)
+    _, q_ga, q_gb = discretize_zoh_split(qa, qb, dt, fq)
+    qp = QPath(shared_matrix(q_phi, q_sizes), _col(q_g0), _col(q_g1), _col(q_ga), _col(q_gb),
+               qc[0].copy(), mq, fq)
+    a2, b2, c2, d2 = series_realization(filters.q_over_pn_factors)
+    a2, b2, c2, p_sizes = block_diagonal(a2, b2, c2)
+    p_phi, p_g0, p_g1 = discretize_foh(a2, b2, dt)
+    return qp, QpPath(shared_matrix(p_phi, p_sizes), _col(p_g0), _col(p_g1), c2[0].copy(),
+                      float(d2[0, 0]))
 
 
 def implicit_terms(bank: PlantBank, m_p: np.ndarray, f_p: np.ndarray, qp: QPath,

@@ -10,7 +10,8 @@ the member axis innermost so that every state update is a vector operation over 
 4. :func:`_implicit_correction`: a delay below dt makes the step implicit in the new command,
    corrected here exactly.
 
-The stages run every step are inlined into :func:`block_loop` (one compiled kernel); their
+The stages run every step are inlined into :func:`block_loop` (the continuous DOB) and
+:func:`digital_block_loop` (the deployed one), compiled each at its first use; their
 inputs are the records below, built by :mod:`dobsyn.simulation.assemble`.  Each stage reads
 the arrays it needs out of its records once, before its loops over the members.
 """
@@ -28,7 +29,7 @@ if "NUMBA_THREADING_LAYER" not in os.environ:
     numba.config.THREADING_LAYER = "forksafe"  # type: ignore[attr-defined]
 
 __all__ = ["Plants", "SharedMatrix", "QPath", "QpPath", "DigitalQ", "DigitalQp", "Inputs",
-           "Mode", "Implicit", "block_loop", "run", "on_threads", "BLOCK"]
+           "Mode", "Implicit", "block_loop", "digital_block_loop", "run", "on_threads", "BLOCK"]
 
 BLOCK = 32            #: members advanced together by one kernel call (vector width x a few)
 
@@ -511,10 +512,49 @@ def _implicit_correction(kk, b, imp, pp, U, yk, ym, xp, x1, x2):
             x2[a, j] += g1[a] * dy
 
 
+@numba.njit(inline="always")
+def _ring(m_max, B):
+    """The command history as a ring of the last L steps, as far back as the delays read
+    (row ``i & mask`` holds step i): ``(mask, U)``."""
+    L = 4
+    while L < m_max + 4:
+        L *= 2
+    return L - 1, np.zeros((L, B))
+
+
+@numba.njit(inline="always")
+def _measure(k, i0, inp, noisy, yk, ym):
+    """``y_m = y + n`` at ``t_{k+1}``."""
+    noise = inp.noise
+    for j in range(ym.size):
+        ym[j] = yk[j] + (noise[i0 + j, k + 1] if noisy else 0.0)
+
+
+@numba.njit(inline="always")
+def _record(k, kk, i0, U, yk, ym, ym_prev, u_off, y_out, u_out):
+    """Step k + 1's output and command into the members' rows."""
+    for j in range(ym.size):
+        ym_prev[j] = ym[j]
+        y_out[i0 + j, k + 1] = yk[j]
+        u_out[i0 + j, k + 1] = U[kk, j] + u_off[k + 1]
+
+
+@numba.njit(inline="always")
+def _start(i0, B, n, inp):
+    """The block's state at rest and its working rows: ``(xp, xn, e, ym, ym_prev, yk,
+    noisy)``, ``ym_prev`` the measurement at t = 0."""
+    noisy = inp.noise.shape[0] > 0   # else no noise, and no (members, steps) array of zeros
+    e = _Drive(np.zeros(B), np.zeros(B), np.zeros(B), np.zeros(B), np.zeros(B))
+    ym_prev = np.zeros(B)
+    for j in range(B):
+        ym_prev[j] = inp.noise[i0 + j, 0] if noisy else 0.0
+    return np.zeros((n, B)), np.zeros((n, B)), e, np.zeros(B), ym_prev, np.zeros(B), noisy
+
+
 @numba.njit(cache=True, nogil=True, fastmath={"reassoc", "contract", "arcp"})
-def block_loop(i0, i1, y_out, u_out, b, qp, pp, dq, dqp, inp, mode, imp):
-    """Members ``i0..i1-1`` over the whole horizon into rows of ``y_out`` and ``u_out``
-    (the stages of the module docstring, each step).
+def block_loop(i0, i1, y_out, u_out, b, qp, pp, inp, mode, imp):
+    """Members ``i0..i1-1`` with the continuous DOB over the whole horizon into rows of
+    ``y_out`` and ``u_out`` (the stages of the module docstring, each step).
 
     Parameters
     ----------
@@ -525,85 +565,104 @@ def block_loop(i0, i1, y_out, u_out, b, qp, pp, dq, dqp, inp, mode, imp):
     b : _Block
         The block's members (:func:`block_of`).
     qp, pp : QPath, QpPath
-        The continuous DOB's filters at dt.
-    dq, dqp : DigitalQ, DigitalQp
-        The deployed filters (placeholders of the right types when ``mode.digital`` is
-        false).
+        The DOB's filters at dt.
     inp : Inputs
         The exogenous inputs.
     mode : Mode
-        Limits and DOB kind.
+        Limits.
     imp : Implicit
         The implicit step's terms.
     """
     N = inp.ur_stair.size - 1
-    noisy = inp.noise.shape[0] > 0   # else no noise, and no (members, steps) array of zeros
     B = i1 - i0
-    n, n1, n2 = b.phi.shape[0], qp.phi.start.size - 1, pp.phi.start.size - 1
     implicit_any, m_max = False, qp.m
     for j in range(B):
         implicit_any = implicit_any or imp.beta[i0 + j] != 0.0 or imp.zy[i0 + j] != 0.0
         m_max = max(m_max, b.m[j])
-    xp, xn = np.zeros((n, B)), np.zeros((n, B))
-    x1, x1n = np.zeros((n1, B)), np.zeros((n1, B))
-    x2, x2n = np.zeros((n2, B)), np.zeros((n2, B))
-    # u_cont (continuous) or the held command (digital): a ring of the last L steps, as
-    # far back as the delays read (row i & mask holds step i)
-    L = 4
-    while L < m_max + 4:
-        L *= 2
-    mask = L - 1
-    U = np.zeros((L, B))
-    u_off = np.zeros(N + 1) if (mode.digital or mode.saturating) else inp.ur_stair
-    uc = np.zeros((N // max(dqp.every, 1) + 2, B))
-    e = _Drive(np.zeros(B), np.zeros(B), np.zeros(B), np.zeros(B), np.zeros(B))
-    ym, ym_prev, q1, q2 = np.zeros(B), np.zeros(B), np.zeros(B), np.zeros(B)
-    yk = np.zeros(B)
+    mask, U = _ring(m_max, B)
+    xp, xn, e, ym, ym_prev, yk, noisy = _start(i0, B, b.phi.shape[0], inp)
+    x1, x1n = np.zeros((qp.phi.start.size - 1, B)), np.zeros((qp.phi.start.size - 1, B))
+    x2, x2n = np.zeros((pp.phi.start.size - 1, B)), np.zeros((pp.phi.start.size - 1, B))
+    q1, q2 = np.zeros(B), np.zeros(B)
+    u_off = np.zeros(N + 1) if mode.saturating else inp.ur_stair
     for j in range(B):
-        ym_prev[j] = inp.noise[i0 + j, 0] if noisy else 0.0
-    if mode.digital:   # the first sample: filters at rest, the command from y_m(0)
-        for j in range(B):
-            U[0, j] = min(max(inp.ur_stair[0] + inp.ur_smooth[0] - dqp.d * ym_prev[j],
-                              mode.u_min), mode.u_max)
-            uc[0, j] = U[0, j]
-        for a in range(n1):
-            for j in range(B):
-                x1[a, j] = dq.gb[a] * (uc[0, j] if dq.m == 0 else 0.0)
-        for a in range(n2):
-            for j in range(B):
-                x2[a, j] = dqp.b[a] * ym_prev[j]
-    else:
-        for j in range(B):
-            v = inp.ur_smooth[0] - pp.d * ym_prev[j]
-            U[0, j] = min(max(v + inp.ur_stair[0], mode.u_min), mode.u_max) \
-                if mode.saturating else v
-    for j in range(B):
+        v = inp.ur_smooth[0] - pp.d * ym_prev[j]
+        U[0, j] = min(max(v + inp.ur_stair[0], mode.u_min), mode.u_max) \
+            if mode.saturating else v
         y_out[i0 + j, 0] = 0.0
         u_out[i0 + j, 0] = U[0, j] + u_off[0]
-    noise, digital, every = inp.noise, mode.digital, dqp.every
     for k in range(N):
         kk = (k + 1) & mask
         for j in range(B):
             U[kk, j] = 0.0   # step k + 1, not yet known (read as 0 by an implicit step)
-        _delayed_inputs(k, b, inp, U, mask, digital, e)
+        _delayed_inputs(k, b, inp, U, mask, False, e)
         _plant_step(b, e, xp, xn, yk)
+        _measure(k, i0, inp, noisy, yk, ym)
+        _continuous_dob(k, kk, mask, qp, pp, mode, inp, b, ym, ym_prev, U, x1, x1n, x2,
+                        x2n, q1, q2)
+        if implicit_any:
+            _implicit_correction(kk, b, imp, pp, U, yk, ym, xp, x1, x2)
+        _record(k, kk, i0, U, yk, ym, ym_prev, u_off, y_out, u_out)
+
+
+@numba.njit(cache=True, nogil=True, fastmath={"reassoc", "contract", "arcp"})
+def digital_block_loop(i0, i1, y_out, u_out, b, dq, dqp, inp, mode):
+    """Members ``i0..i1-1`` with the deployed (sampled) DOB over the whole horizon into rows
+    of ``y_out`` and ``u_out``; a kernel of its own, compiled only when a sampled loop is
+    simulated.
+
+    Parameters
+    ----------
+    i0, i1 : int
+        The block of members.
+    y_out, u_out : numpy.ndarray
+        (S, N + 1) outputs, written in rows i0..i1-1.
+    b : _Block
+        The block's members (:func:`block_of`).
+    dq, dqp : DigitalQ, DigitalQp
+        The deployed filters.
+    inp : Inputs
+        The exogenous inputs.
+    mode : Mode
+        Limits.
+    """
+    N = inp.ur_stair.size - 1
+    B = i1 - i0
+    m_max = 0
+    for j in range(B):
+        m_max = max(m_max, b.m[j])
+    mask, U = _ring(m_max, B)
+    xp, xn, e, ym, ym_prev, yk, noisy = _start(i0, B, b.phi.shape[0], inp)
+    x1, x1n = np.zeros((dq.phi.start.size - 1, B)), np.zeros((dq.phi.start.size - 1, B))
+    x2, x2n = np.zeros((dqp.a.start.size - 1, B)), np.zeros((dqp.a.start.size - 1, B))
+    q1, q2 = np.zeros(B), np.zeros(B)
+    u_off = np.zeros(N + 1)
+    uc = np.zeros((N // dqp.every + 2, B))   # the command at each sample
+    for j in range(B):   # the first sample: filters at rest, the command from y_m(0)
+        U[0, j] = min(max(inp.ur_stair[0] + inp.ur_smooth[0] - dqp.d * ym_prev[j],
+                          mode.u_min), mode.u_max)
+        uc[0, j] = U[0, j]
+        y_out[i0 + j, 0] = 0.0
+        u_out[i0 + j, 0] = U[0, j]
+    for a in range(x1.shape[0]):
         for j in range(B):
-            ym[j] = yk[j] + (noise[i0 + j, k + 1] if noisy else 0.0)
-        if digital:
-            if (k + 1) % every == 0:
-                _digital_sample(k, kk, dq, dqp, mode, inp, ym, U, uc, x1, x1n, x2, x2n, q1, q2)
-            else:   # between samples the command is held
-                for j in range(B):
-                    U[kk, j] = U[k & mask, j]
-        else:
-            _continuous_dob(k, kk, mask, qp, pp, mode, inp, b, ym, ym_prev, U, x1, x1n, x2,
-                            x2n, q1, q2)
-            if implicit_any:
-                _implicit_correction(kk, b, imp, pp, U, yk, ym, xp, x1, x2)
+            x1[a, j] = dq.gb[a] * (uc[0, j] if dq.m == 0 else 0.0)
+    for a in range(x2.shape[0]):
         for j in range(B):
-            ym_prev[j] = ym[j]
-            y_out[i0 + j, k + 1] = yk[j]
-            u_out[i0 + j, k + 1] = U[kk, j] + u_off[k + 1]
+            x2[a, j] = dqp.b[a] * ym_prev[j]
+    for k in range(N):
+        kk = (k + 1) & mask
+        for j in range(B):
+            U[kk, j] = 0.0   # step k + 1, not yet known (read as 0 by a delay-free plant)
+        _delayed_inputs(k, b, inp, U, mask, True, e)
+        _plant_step(b, e, xp, xn, yk)
+        _measure(k, i0, inp, noisy, yk, ym)
+        if (k + 1) % dqp.every == 0:
+            _digital_sample(k, kk, dq, dqp, mode, inp, ym, U, uc, x1, x1n, x2, x2n, q1, q2)
+        else:   # between samples the command is held
+            for j in range(B):
+                U[kk, j] = U[k & mask, j]
+        _record(k, kk, i0, U, yk, ym, ym_prev, u_off, y_out, u_out)
 
 
 def on_threads(task, S: int, block: int, parallel: bool = True) -> None:
@@ -633,7 +692,8 @@ def on_threads(task, S: int, block: int, parallel: bool = True) -> None:
         list(pool.map(lambda lo: task(lo, min(S, lo + block)), starts))
 
 
-def run(y: np.ndarray, u: np.ndarray, records: tuple, parallel: bool) -> None:
+def run(y: np.ndarray, u: np.ndarray, plants: Plants, imp: Implicit, filters: tuple,
+        inp: Inputs, mode: Mode, parallel: bool) -> None:
     """Fill ``y`` and ``u`` (members x steps), :data:`BLOCK` members per call of the kernel
     (called from Python: a compiled caller would have LLVM inline and optimize the kernel
     a second time, 2 s of the first-use compilation).
@@ -642,16 +702,25 @@ def run(y: np.ndarray, u: np.ndarray, records: tuple, parallel: bool) -> None:
     ----------
     y, u : numpy.ndarray
         (S, N + 1) outputs.
-    records : tuple
-        ``(plants, qp, pp, dq, dqp, inp, mode, imp)``: :func:`block_loop`'s records, all the
-        members' :class:`Plants` in place of one block's (:func:`block_of`).
+    plants : Plants
+        All the members (each block's copied by :func:`block_of`).
+    imp : Implicit
+        The implicit step's terms.
+    filters : tuple
+        ``(dq, dqp)``, the deployed filters, when ``mode.digital`` (:func:`digital_block_loop`),
+        else ``(qp, pp)`` (:func:`block_loop`).
+    inp : Inputs
+        The exogenous inputs.
+    mode : Mode
+        Limits and DOB kind.
     parallel : bool
         On the threads (:func:`on_threads`).
     """
-    plants, imp = records[0], records[-1]
+    kernel, rest = ((digital_block_loop, (*filters, inp, mode)) if mode.digital
+                    else (block_loop, (*filters, inp, mode, imp)))
 
     def task(lo, hi):
         for i0 in range(lo, hi, BLOCK):
             i1 = min(hi, i0 + BLOCK)
-            block_loop(i0, i1, y, u, block_of(plants, imp, i0, i1), *records[1:])
+            kernel(i0, i1, y, u, block_of(plants, imp, i0, i1), *rest)
     on_threads(task, y.shape[0], BLOCK, parallel)
