@@ -113,22 +113,34 @@ def test_recovery_bandwidth_matches_definition(fam):
 
 def test_each_failed_certificate_is_one_line_naming_it(fam):
     """``failures`` of a certified design with one certificate turned false at a time: one
-    line each, the words of what failed (a mutant that appended None, or dropped a line,
-    passed every other test)."""
+    line each, worded as the report and the CLI print it (a mutant that appended None,
+    dropped a line or changed its words passed every other test); a figure at its limit
+    passes."""
     import dataclasses
+
+    from dobsyn.options import LIMIT_TOL
     good = certify(allpass_q(fam.nominal, 1.5), fam, control.tf([0.5, 0.2], [0.25, 1.0]))
     assert good.failures() == []
-    cases = {"Q is unstable": {"q_stable": False},
-             "internal stability": {"q_over_pn_stable": False},
-             "improper": {"q_proper": False},
-             "Q(0) = 0.9": {"dc_gain": 0.9},
-             "Nyquist fails for members [3]": {"family_all_stable": False,
-                                               "family_unstable_members": (3,)},
-             "RS margin": {"robust_stability_margin": 1.5},
-             "noise gain 30": {"noise_gain": 30.0}}
-    for words, change in cases.items():
-        lines = dataclasses.replace(good, **change).failures(noise_gain=20.0)
-        assert len(lines) == 1 and isinstance(lines[0], str) and words in lines[0], (words, lines)
+    improper = "Q Pn^-1 is improper (relative degree R2 fails)"
+    cases = [({"q_stable": False}, "Q is unstable"),
+             ({"q_over_pn_stable": False}, "Q Pn^-1 is unstable (internal stability R1 fails: "
+              "Q does not vanish at the RHP zeros, or Pn^-1 is used directly)"),
+             ({"q_proper": False}, improper),
+             ({"q_over_pn_proper": False}, improper),
+             ({"dc_gain": 0.9}, "Q(0) = 0.9 != 1"),
+             ({"family_all_stable": False, "family_unstable_members": (3, 5)},
+              "exact-delay Nyquist fails for members [3, 5]"),
+             ({"robust_stability_margin": 1.23456}, "RS margin ||W_T Q||_inf = 1.235 > 1"),
+             ({"noise_gain": 30.0}, "noise gain 30 > 20")]
+    for change, line in cases:
+        assert dataclasses.replace(good, **change).failures(noise_gain=20.0) == [line], change
+    at_limit = dataclasses.replace(good, robust_stability_margin=0.8,
+                                   noise_gain=20.0 * (1 + LIMIT_TOL))
+    assert at_limit.failures(rs_target=0.8, noise_gain=20.0) == []
+    assert dataclasses.replace(at_limit, noise_gain=20.00004).failures(
+        rs_target=0.8, noise_gain=20.0) == ["noise gain 20.00004 > 20"]
+    assert dataclasses.replace(good, robust_stability_margin=0.8 + 1e-9).failures(
+        rs_target=0.8) == ["RS margin ||W_T Q||_inf = 0.800000001 > 0.8"]
 
 
 def test_the_remaining_figures_match_a_dense_grid(fam):

@@ -142,3 +142,36 @@ def test_the_start_is_returned_through_the_check_or_as_it_is():
     assert r == ("certified", (2.0, 3.0))
     r, c = optimize(lambda k: k, start, lambda k: [0.0], _bowl, check=lambda k: None)
     assert r == pytest.approx([2.0, 3.0]) and c == _bowl(np.exp(start))
+
+
+def test_each_restart_starts_from_the_best_admissible_point_so_far(monkeypatch):
+    """Runs cut short (6 evaluations) leave the minimum unreached; each next run starts
+    where the best admissible point evaluated so far is, not the start nor the runner-up
+    (scipy's minimize watched through the module the optimizer imports it from)."""
+    import scipy.optimize
+    real, starts, evaluated = scipy.optimize.minimize, [], []
+
+    def watched(fun, x0, **kw):
+        starts.append((np.array(x0, dtype=float), len(evaluated)))
+        return real(fun, x0, **kw)
+    monkeypatch.setattr(scipy.optimize, "minimize", watched)
+
+    def make(k):
+        evaluated.append(np.log(k))
+        return k
+    optimize(make, np.log([0.1, 0.1]), lambda k: [math.log(1.5 / k[0])], _bowl, iterations=6)
+    assert len(starts) >= 2
+    for x0, n in starts[1:]:
+        admissible = [x for x in evaluated[:n] if np.exp(x[0]) <= 1.5]
+        best = min(admissible, key=lambda x: _bowl(np.exp(x)))
+        assert x0 == pytest.approx(best, rel=1e-12, abs=1e-12)
+
+
+def test_the_optimizer_needs_no_gradient():
+    """A cost measured by simulation is flat between its digits: on the bowl rounded to 0.1
+    (zero gradient almost everywhere, so a gradient method stops at its start) the
+    derivative-free search still reaches the constrained minimum's step (0.25 -> 0.2)."""
+    def stairs(k):
+        return math.floor(10 * _bowl(k)) / 10
+    r, c = optimize(lambda k: k, np.log([1.0, 1.0]), lambda k: [math.log(1.5 / k[0])], stairs)
+    assert r[0] <= 1.5 and c <= 0.3

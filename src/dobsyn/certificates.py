@@ -123,16 +123,27 @@ class Certificates:
             out.append("exact-delay Nyquist fails for members "
                        f"{list(self.family_unstable_members)}")
         if self.robust_stability_margin is not None and self.robust_stability_margin > rs_target:
-            out.append(f"RS margin ||W_T Q||_inf = {self.robust_stability_margin:.4g} > "
-                       f"{rs_target:.4g}")
+            figure, limit = _apart(self.robust_stability_margin, rs_target)
+            out.append(f"RS margin ||W_T Q||_inf = {figure} > {limit}")
         if self.noise_gain > noise_gain * (1 + LIMIT_TOL):
-            out.append(f"noise gain {self.noise_gain:.4g} > {noise_gain:.4g}")
+            figure, limit = _apart(self.noise_gain, noise_gain)
+            out.append(f"noise gain {figure} > {limit}")
         return out
 
     def to_dict(self) -> dict:
         d = asdict(self)
         d["family_unstable_members"] = list(self.family_unstable_members)
         return d
+
+
+def _apart(value: float, limit: float) -> tuple[str, str]:
+    """``value`` and ``limit`` to 4 significant digits, more where they would read equal (a
+    figure just past its limit must not print as "0.8 > 0.8")."""
+    for digits in range(4, 18):
+        a, b = f"{value:.{digits}g}", f"{limit:.{digits}g}"
+        if a != b:
+            break
+    return a, b
 
 
 def certify(qf: QFilter, family: PlantFamily, w_t: control.TransferFunction | None = None,
