@@ -107,6 +107,14 @@ def test_the_optimizer_never_returns_worse_than_its_start_nor_an_unchecked_point
         return None if len(seen) == 1 else k
     r, c = optimize(lambda k: k, np.log([1.0, 1.0]), lambda k: [1.0], _bowl, check=fussy)
     assert c == _bowl(r) and seen[0] <= c < _bowl([1.0, 1.0])
+    # at most the five best are checked (each check is a full certificate), then the start
+    calls = []
+
+    def sixth(k):
+        calls.append(k)
+        return k if len(calls) == 6 else None
+    r, c = optimize(lambda k: k, np.log([1.0, 1.0]), lambda k: [1.0], _bowl, check=sixth)
+    assert len(calls) == 6 and r == pytest.approx([1.0, 1.0]) and c == _bowl([1.0, 1.0])
 
 
 def test_an_infeasible_or_unstable_trial_is_never_the_answer():
@@ -144,27 +152,74 @@ def test_the_start_is_returned_through_the_check_or_as_it_is():
     assert r == pytest.approx([2.0, 3.0]) and c == _bowl(np.exp(start))
 
 
-def test_each_restart_starts_from_the_best_admissible_point_so_far(monkeypatch):
-    """Runs cut short (6 evaluations) leave the minimum unreached; each next run starts
-    where the best admissible point evaluated so far is, not the start nor the runner-up
-    (scipy's minimize watched through the module the optimizer imports it from)."""
+def _watched(monkeypatch, x0, cost, limit=1.5, iterations=6):
+    """``optimize`` on ``cost`` subject to ``k0 <= limit`` from ``x0``, with each of its
+    runs' starting point and how many points had been evaluated before it (scipy's minimize
+    watched through the module the optimizer imports it from)."""
     import scipy.optimize
     real, starts, evaluated = scipy.optimize.minimize, [], []
 
-    def watched(fun, x0, **kw):
-        starts.append((np.array(x0, dtype=float), len(evaluated)))
-        return real(fun, x0, **kw)
+    def watched(fun, x, **kw):
+        starts.append((np.array(x, dtype=float), len(evaluated)))
+        return real(fun, x, **kw)
     monkeypatch.setattr(scipy.optimize, "minimize", watched)
 
     def make(k):
         evaluated.append(np.log(k))
         return k
-    optimize(make, np.log([0.1, 0.1]), lambda k: [math.log(1.5 / k[0])], _bowl, iterations=6)
-    assert len(starts) >= 2
+    optimize(make, np.log(x0), lambda k: [math.log(limit / k[0])], cost,
+             iterations=iterations)
+    return starts, evaluated
+
+
+def test_each_restart_starts_from_the_best_admissible_point_so_far(monkeypatch):
+    """Runs cut short (6 evaluations) leave the minimum unreached; each next run starts
+    where the best admissible point evaluated so far is, not the start nor the runner-up."""
+    starts, evaluated = _watched(monkeypatch, [0.1, 0.1], _bowl)
+    assert len(starts) >= 2 and np.array_equal(starts[0][0], np.log([0.1, 0.1]))
     for x0, n in starts[1:]:
         admissible = [x for x in evaluated[:n] if np.exp(x[0]) <= 1.5]
         best = min(admissible, key=lambda x: _bowl(np.exp(x)))
         assert x0 == pytest.approx(best, rel=1e-12, abs=1e-12)
+
+
+@pytest.mark.parametrize("x0", [[0.1, 0.1], [1.4, 2.9], [1.0, 1.0]])
+def test_a_restart_follows_a_run_only_while_runs_gain(monkeypatch, x0):
+    """Another run after each run that lowered the best admissible cost by more than
+    RESTART_GAIN of it, none after one that did not, at most OPTIMIZER_RESTARTS of them (on
+    the bowl lifted by 10, so that a relative gain is not a division by almost zero)."""
+    from dobsyn.search import OPTIMIZER_RESTARTS, RESTART_GAIN
+
+    def cost(k):
+        return 10.0 + _bowl(k)
+    starts, evaluated = _watched(monkeypatch, x0, cost)
+    marks = [n for _, n in starts] + [len(evaluated)]
+
+    def best(n):
+        return min(cost(np.exp(x)) for x in evaluated[:n] if np.exp(x[0]) <= 1.5)
+    assert 1 <= len(starts) <= 1 + OPTIMIZER_RESTARTS
+    for i in range(1, len(marks)):   # run i ended at marks[i]
+        gained = best(marks[i]) < best(marks[i - 1]) * (1 - RESTART_GAIN)
+        assert (i < len(starts)) == gained or i == 1 + OPTIMIZER_RESTARTS
+
+
+def test_the_first_trial_steps_are_0_3_in_log_knobs_and_the_answer_is_precise():
+    """COBYLA's first trials move each knob by 0.3 in log (35 %), the scale of a time
+    constant's uncertainty; it stops at a trust radius of 1e-3, so the constrained minimum
+    (1.5, 3) of the bowl is met to 2e-3."""
+    make = Calls()
+    r, c = optimize(make, np.log([1.0, 1.0]), lambda k: [math.log(1.5 / k[0])], _bowl)
+    steps = np.diff(np.log(make.knobs[:3]), axis=0)
+    assert steps.ravel() == pytest.approx([0.3, 0.0, 0.0, 0.3], abs=1e-12)
+    assert r == pytest.approx([1.5, 3.0], abs=2e-3) and c == pytest.approx(0.25, abs=1e-5)
+
+
+def test_large_costs_are_not_capped_below_their_range():
+    """Costs of thousands (an IAE in other units): the cap that bounds an unstable trial's
+    infinite cost for COBYLA sits far above them, so the minimum is still found."""
+    r, c = optimize(lambda k: k, np.log([1.0, 1.0]), lambda k: [math.log(1.5 / k[0])],
+                    lambda k: 1e3 * _bowl(k))
+    assert r == pytest.approx([1.5, 3.0], abs=2e-3) and c == pytest.approx(250.0, rel=1e-4)
 
 
 def test_the_optimizer_needs_no_gradient():

@@ -138,7 +138,7 @@ def optimize(make, x0: np.ndarray, slack, cost, check=None,
     :data:`OPTIMIZER_RESTARTS` times, while a run gains more than :data:`RESTART_GAIN` of the
     cost).  Never worse than the start: the best admissible point evaluated whose
     ``check(result)`` (a full stability certificate, returning the certified result or None)
-    passes is returned, the start if none.
+    passes is returned, of the five best, else the start.
 
     Parameters
     ----------
