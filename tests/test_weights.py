@@ -64,3 +64,31 @@ def test_fit_on_random_draws_covers_random_draws_mostly(process_spec):
     for a, b, t in process_members(60, seed=7):
         env = np.abs(tf_eval(a, b, s) * np.exp(-s * t) / pn - 1)
         assert np.max(env / wt) < 1.05
+
+
+def test_a_first_order_fit_is_as_tight_as_a_brute_force_search():
+    """W_T = k (s/z + 1)/(s/p + 1) over a delay's envelope ``|e^{-0.1 jw} - 1|`` floored at
+    0.05: the fit's mean log excess on its grid is within 0.005 dB of the least found by the
+    test's own search (a 300 x 300 grid of log z, log p, then a 100 x 100 grid around its
+    best, k lifted until |W_T| >= envelope); a wrong or mis-scaled gradient given to the
+    optimizer leaves it looser."""
+    w = np.geomspace(1e-2, 1e3, 300)
+    env = np.maximum(np.abs(np.exp(-0.1j * w) - 1.0), 0.05)
+    fit = dobsyn.fit_uncertainty_weight(w, env, w, env, max_order=1)
+    n, d = fit.weight.num[0][0], fit.weight.den[0][0]
+    excess = np.mean(20 * np.log10(np.abs(tf_eval(n, d, 1j * w)) / env))
+
+    def search(z_axis, p_axis):
+        lz, lp = (v.ravel()[:, None] for v in np.meshgrid(z_axis, p_axis))
+        shape = 0.5 * (np.log1p((w / np.exp(lz)) ** 2) - np.log1p((w / np.exp(lp)) ** 2))
+        lifted = shape + np.max(np.log(env) - shape, axis=1, keepdims=True)
+        cost = np.mean(20 / np.log(10) * (lifted - np.log(env)), axis=1)
+        i = np.argmin(cost)
+        return cost[i], lz[i, 0], lp[i, 0]
+    axis = np.linspace(np.log(w[0]) - 3, np.log(w[-1]) + 3, 300)
+    _, z0, p0 = search(axis, axis)
+    step = axis[1] - axis[0]
+    best, _, _ = search(np.linspace(z0 - step, z0 + step, 100),
+                        np.linspace(p0 - step, p0 + step, 100))
+    assert fit.order == 1 and np.all(np.abs(tf_eval(n, d, 1j * w)) >= env * (1 - 1e-9))
+    assert best - 0.05 <= excess <= best + 0.005, (excess, best)

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import control
 import numpy as np
 from scipy.optimize import minimize
+from scipy.special import expit
 
 __all__ = ["makeweight", "performance_weight", "resonant_peak", "actuator_weight",
            "fit_uncertainty_weight", "WeightFit"]
@@ -172,6 +173,16 @@ def _log_mag(theta: np.ndarray, w: np.ndarray) -> np.ndarray:
             - 0.5 * np.sum(np.log1p(np.exp(2 * (lw - lp))), axis=1))
 
 
+def _log_mag_jac(theta: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """``d log|W_T(jw)| / d theta`` (rows: w): 1 for ``log k``, ``-sigma(2 (log w - log z_i))``
+    and ``+sigma(2 (log w - log p_i))``, sigma the logistic function (the derivative of
+    ``0.5 log(1 + e^{2x})``): exact gradients, so SLSQP needs no finite differences."""
+    n = (theta.size - 1) // 2
+    lw = np.log(w)[:, None]
+    return np.hstack([np.ones((w.size, 1)), -expit(2 * (lw - theta[1:1 + n])),
+                      expit(2 * (lw - theta[1 + n:]))])
+
+
 def _theta_to_tf(theta: np.ndarray) -> control.TransferFunction:
     n = (theta.size - 1) // 2
     z, p = np.exp(theta[1:1 + n]), np.exp(theta[1 + n:])
@@ -196,7 +207,9 @@ def _fit_order(w: np.ndarray, le: np.ndarray, n: int) -> np.ndarray:
         # start feasible: lift the gain until the constraint holds
         theta0[0] += max(0.0, np.max(le - _log_mag(theta0, w))) + 1e-3
         res = minimize(lambda t: np.mean(_log_mag(t, w) - le), theta0, method="SLSQP",
-                       constraints=[{"type": "ineq", "fun": lambda t: _log_mag(t, w) - le}],
+                       jac=lambda t: np.mean(_log_mag_jac(t, w), axis=0),
+                       constraints=[{"type": "ineq", "fun": lambda t: _log_mag(t, w) - le,
+                                     "jac": lambda t: _log_mag_jac(t, w)}],
                        bounds=[(None, None)] + [(lo - 3, hi + 3)] * (2 * n),
                        options={"maxiter": 300, "ftol": 1e-9})
         t = res.x
