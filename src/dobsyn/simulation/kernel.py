@@ -5,15 +5,18 @@ the member axis innermost so that every state update is a vector operation over 
 
 1. :func:`_delayed_inputs`: each plant's input at ``t - tau_p``, from the command history;
 2. :func:`_plant_step`: the plants' exact discretization over the step;
-3. :func:`_continuous_dob`, or :func:`_digital_sample` at each sample instant (``sample_time``
-   set; the command held between samples): the DOB's estimate and the new command;
+3. the continuous DOB (:func:`_q_inputs` and :func:`_qp_inputs`, the filters' input terms;
+   :func:`_shared_step` each; :func:`_estimate`; :func:`_command`), or
+   :func:`_digital_sample` at each sample instant (``sample_time`` set; the command held
+   between samples): the DOB's estimate and the new command;
 4. :func:`_implicit_correction`: a delay below dt makes the step implicit in the new command,
    corrected here exactly.
 
 The stages run every step are inlined into :func:`block_loop` (the continuous DOB) and
-:func:`digital_block_loop` (the deployed one), compiled each at its first use; their
-inputs are the records below, built by :mod:`dobsyn.simulation.assemble`.  Each stage reads
-the arrays it needs out of its records once, before its loops over the members.
+:func:`digital_block_loop` (the deployed one), compiled each at its first use.  Their
+inputs are the records below, built by :mod:`dobsyn.simulation.assemble`; each kernel names
+the records' arrays once, before its time loop, and hands the stages arrays (a record read
+inside the loop left reference counts there that cost 18 % of the loop's time).
 """
 
 from __future__ import annotations
@@ -294,31 +297,6 @@ class _Block(NamedTuple):
     m: np.ndarray
 
 
-class _Drive(NamedTuple):
-    """One step's plant inputs per member: staircase ``ea`` (old), ``eb`` (new), smooth
-    ``e0, e1`` at the step's ends, ``v1`` the input at its end (for the direct term).
-
-    Attributes
-    ----------
-    ea : numpy.ndarray
-        ea.
-    eb : numpy.ndarray
-        eb.
-    e0 : numpy.ndarray
-        e0.
-    e1 : numpy.ndarray
-        e1.
-    v1 : numpy.ndarray
-        v1.
-    """
-
-    ea: np.ndarray
-    eb: np.ndarray
-    e0: np.ndarray
-    e1: np.ndarray
-    v1: np.ndarray
-
-
 def block_of(p: Plants, imp: Implicit, i0: int, i1: int) -> _Block:
     """Members ``i0..i1-1``'s data copied into arrays of their own, member axis last, in
     NumPy before the compiled call (a compiled copy added a second of first-use
@@ -345,10 +323,10 @@ def block_of(p: Plants, imp: Implicit, i0: int, i1: int) -> _Block:
 
 
 @numba.njit(inline="always")
-def _shared_step(xn, mat, x):
-    """``x = xn + mat x`` over a block of members, ``mat`` a :class:`SharedMatrix`; ``xn``
-    holds the input terms, left as scratch."""
-    start, col, val = mat
+def _shared_step(xn, start, col, val, x):
+    """``x = xn + M x`` over a block of members, ``M`` shared, by its nonzero rows
+    ``(start, col, val)`` (:class:`SharedMatrix`); ``xn`` holds the input terms, left as
+    scratch."""
     for a in range(start.size - 1):
         for p in range(start[a], start[a + 1]):
             w, c = val[p], col[p]
@@ -375,13 +353,11 @@ def _estimate(q1, q2, c1, x1, c2, x2, d2, ym):
 
 
 @numba.njit(inline="always")
-def _delayed_inputs(k, b, inp, U, mask, digital, e):
+def _delayed_inputs(k, ms, fs, w_stair, w_smooth, U, mask, digital, ea, eb, e0, e1, v1):
     """Each plant's input over ``[t_k - tau_p, t_{k+1} - tau_p]``, ``tau_p = (m + f) dt``:
     the staircase ``w_stair`` and (digital) the held command enter by the split ZOH at the
     fraction f; the smooth parts (and the continuous command) are interpolated linearly at
     ``t - tau_p``, ``(1 - f) v_{k-m} + f v_{k-m-1}``; rows before the start read as zero."""
-    ea, eb, e0, e1, v1 = e
-    w_stair, w_smooth, ms, fs = inp.w_stair, inp.w_smooth, b.m, b.f
     for j in range(ms.size):
         m, f = ms[j], fs[j]
         ks = k - m
@@ -406,12 +382,10 @@ def _delayed_inputs(k, b, inp, U, mask, digital, e):
 
 
 @numba.njit(inline="always")
-def _plant_step(b, e, xp, xn, yk):
+def _plant_step(phi, g, c, d, ea, eb, e0, e1, v1, xp, xn, yk):
     """``x_{k+1} = Phi x_k + G0 e0 + G1 e1 + Ga ea + Gb eb`` (per-member matrices) and
     ``y_{k+1} = c x_{k+1} + d v1``."""
     n, B = xp.shape
-    ea, eb, e0, e1, v1 = e
-    phi, g, c, d = b.phi, b.g, b.c, b.d
     for a in range(n):
         for j in range(B):
             xn[a, j] = (g[0, a, j] * e0[j] + g[1, a, j] * e1[j]
@@ -449,56 +423,57 @@ def _digital_sample(k, kk, dq, dqp, mode, inp, ym, U, uc, x1, x1n, x2, x2n, q1, 
     for a in range(x2.shape[0]):
         for j in range(ym.size):
             x2n[a, j] = b2[a] * ym[j]
-    _shared_step(x1n, dq.phi, x1)
-    _shared_step(x2n, dqp.a, x2)
+    _shared_step(x1n, dq.phi.start, dq.phi.col, dq.phi.val, x1)
+    _shared_step(x2n, dqp.a.start, dqp.a.col, dqp.a.val, x2)
 
 
 @numba.njit(inline="always")
-def _continuous_dob(k, kk, mask, qp, pp, mode, inp, b, ym, ym_prev, U, x1, x1n, x2, x2n,
-                    q1, q2):
-    """``Q e^{-taun s}`` advanced on the command at ``t - taun`` (interpolated in the
-    history, its staircase by the split ZOH), ``Q Pn^-1`` on the measurement (FOH); the new
-    command ``u = sat(F r - (q2 - q1))``, scaled by ``1/(1 - beta)`` (a delay below dt:
-    :func:`_implicit_correction`)."""
-    kq = k - qp.m
-    fq = qp.f
-    qo = inp.q_stair[kq - 1] if kq >= 1 else 0.0
-    qn = inp.q_stair[kq] if kq >= 0 else 0.0
-    # rows before the start read as zero through their weights (no branch per member)
+def _q_inputs(k, mask, m, f, q_stair, ga, gb, g0, g1, U, x1n):
+    """The input terms of ``Q e^{-taun s}``'s step, ``taun = (m + f) dt``: its staircase
+    ``q_stair`` by the split ZOH, the command at ``t - taun`` interpolated in the history
+    (FOH); rows before the start read as zero through their weights (no branch per
+    member)."""
+    kq = k - m
+    qo = q_stair[kq - 1] if kq >= 1 else 0.0
+    qn = q_stair[kq] if kq >= 0 else 0.0
     w_m = 1.0 if kq >= 1 else 0.0
     w_0 = 1.0 if kq >= 0 else 0.0
     w_p = 1.0 if kq >= -1 else 0.0
     r_m, r_0, r_p = max(kq - 1, 0) & mask, max(kq, 0) & mask, max(kq + 1, 0) & mask
-    ga, gb, g0, g1 = qp.ga, qp.gb, qp.g0, qp.g1
-    for a in range(x1.shape[0]):
+    for a in range(x1n.shape[0]):
         base, h0, h1 = ga[a] * qo + gb[a] * qn, g0[a], g1[a]
-        for j in range(ym.size):
+        for j in range(x1n.shape[1]):
             u_0 = w_0 * U[r_0, j]
-            x1n[a, j] = (base + h0 * ((1 - fq) * u_0 + fq * w_m * U[r_m, j])
-                         + h1 * ((1 - fq) * w_p * U[r_p, j] + fq * u_0))
-    p0, p1 = pp.g0, pp.g1
-    for a in range(x2.shape[0]):
+            x1n[a, j] = (base + h0 * ((1 - f) * u_0 + f * w_m * U[r_m, j])
+                         + h1 * ((1 - f) * w_p * U[r_p, j] + f * u_0))
+
+
+@numba.njit(inline="always")
+def _qp_inputs(g0, g1, ym_prev, ym, x2n):
+    """The input terms of ``Q Pn^-1``'s step: the measurement at both ends (FOH)."""
+    for a in range(x2n.shape[0]):
         for j in range(ym.size):
-            x2n[a, j] = p0[a] * ym_prev[j] + p1[a] * ym[j]
-    _shared_step(x1n, qp.phi, x1)
-    _shared_step(x2n, pp.phi, x2)
-    _estimate(q1, q2, qp.c, x1, pp.c, x2, pp.d, ym)
-    rs, rst, gain = inp.ur_smooth[k + 1], inp.ur_stair[k + 1], b.gain
-    u_min, u_max = mode.u_min, mode.u_max
-    for j in range(ym.size):
-        v = rs - (q2[j] - q1[j])
-        if mode.saturating:
-            U[kk, j] = min(max((v + rst) * gain[j], u_min), u_max)
+            x2n[a, j] = g0[a] * ym_prev[j] + g1[a] * ym[j]
+
+
+@numba.njit(inline="always")
+def _command(kk, r_smooth, r_stair, gain, u_min, u_max, saturating, q1, q2, U):
+    """``u = sat(F r - (q2 - q1))``, scaled by ``1/(1 - beta)`` (a delay below dt:
+    :func:`_implicit_correction`); without limits the staircase of F r is added after the
+    loop (``u_off``)."""
+    for j in range(q1.size):
+        v = r_smooth - (q2[j] - q1[j])
+        if saturating:
+            U[kk, j] = min(max((v + r_stair) * gain[j], u_min), u_max)
         else:
             U[kk, j] = v * gain[j]
 
 
 @numba.njit(inline="always")
-def _implicit_correction(kk, b, imp, pp, U, yk, ym, xp, x1, x2):
+def _implicit_correction(kk, zy, z, zq, g1, U, yk, ym, xp, x1, x2):
     """The step was taken with ``u_{k+1} = 0``; the command now known enters the plant
-    state (``zp``), its output (``zy``), Q's state (``zq``) and, through y, Q Pn^-1's
+    state (``z``), its output (``zy``), Q's state (``zq``) and, through y, Q Pn^-1's
     (``G1``), linearly (:func:`dobsyn.simulation.assemble.implicit_terms`)."""
-    zy, z, zq, g1 = b.zy, b.z, imp.zq, pp.g1
     for j in range(ym.size):
         uj = U[kk, j]
         dy = zy[j] * uj
@@ -523,9 +498,8 @@ def _ring(m_max, B):
 
 
 @numba.njit(inline="always")
-def _measure(k, i0, inp, noisy, yk, ym):
+def _measure(k, i0, noise, noisy, yk, ym):
     """``y_m = y + n`` at ``t_{k+1}``."""
-    noise = inp.noise
     for j in range(ym.size):
         ym[j] = yk[j] + (noise[i0 + j, k + 1] if noisy else 0.0)
 
@@ -540,15 +514,12 @@ def _record(k, kk, i0, U, yk, ym, ym_prev, u_off, y_out, u_out):
 
 
 @numba.njit(inline="always")
-def _start(i0, B, n, inp):
-    """The block's state at rest and its working rows: ``(xp, xn, e, ym, ym_prev, yk,
-    noisy)``, ``ym_prev`` the measurement at t = 0."""
-    noisy = inp.noise.shape[0] > 0   # else no noise, and no (members, steps) array of zeros
-    e = _Drive(np.zeros(B), np.zeros(B), np.zeros(B), np.zeros(B), np.zeros(B))
+def _first_measurement(i0, B, noise, noisy):
+    """``y_m(0)``: the noise alone, the loop at rest."""
     ym_prev = np.zeros(B)
     for j in range(B):
-        ym_prev[j] = inp.noise[i0 + j, 0] if noisy else 0.0
-    return np.zeros((n, B)), np.zeros((n, B)), e, np.zeros(B), ym_prev, np.zeros(B), noisy
+        ym_prev[j] = noise[i0 + j, 0] if noisy else 0.0
+    return ym_prev
 
 
 @numba.njit(cache=True, nogil=True, fastmath={"reassoc", "contract", "arcp"})
@@ -573,35 +544,51 @@ def block_loop(i0, i1, y_out, u_out, b, qp, pp, inp, mode, imp):
     imp : Implicit
         The implicit step's terms.
     """
-    N = inp.ur_stair.size - 1
+    phi, g, c, d, ms, fs, gain, zp, zy = b.phi, b.g, b.c, b.d, b.m, b.f, b.gain, b.z, b.zy
+    q_start, q_col, q_val = qp.phi
+    q_g0, q_g1, q_ga, q_gb, q_c, q_m, q_f = qp.g0, qp.g1, qp.ga, qp.gb, qp.c, qp.m, qp.f
+    p_start, p_col, p_val = pp.phi
+    p_g0, p_g1, p_c, p_d = pp.g0, pp.g1, pp.c, pp.d
+    w_stair, w_smooth, q_stair = inp.w_stair, inp.w_smooth, inp.q_stair
+    ur_stair, ur_smooth, noise = inp.ur_stair, inp.ur_smooth, inp.noise
+    u_min, u_max, saturating, zq = mode.u_min, mode.u_max, mode.saturating, imp.zq
+    N = ur_stair.size - 1
     B = i1 - i0
-    implicit_any, m_max = False, qp.m
+    noisy = noise.shape[0] > 0   # else no noise, and no (members, steps) array of zeros
+    implicit_any, m_max = False, q_m
     for j in range(B):
         implicit_any = implicit_any or imp.beta[i0 + j] != 0.0 or imp.zy[i0 + j] != 0.0
-        m_max = max(m_max, b.m[j])
+        m_max = max(m_max, ms[j])
     mask, U = _ring(m_max, B)
-    xp, xn, e, ym, ym_prev, yk, noisy = _start(i0, B, b.phi.shape[0], inp)
-    x1, x1n = np.zeros((qp.phi.start.size - 1, B)), np.zeros((qp.phi.start.size - 1, B))
-    x2, x2n = np.zeros((pp.phi.start.size - 1, B)), np.zeros((pp.phi.start.size - 1, B))
-    q1, q2 = np.zeros(B), np.zeros(B)
-    u_off = np.zeros(N + 1) if mode.saturating else inp.ur_stair
+    n, n1, n2 = phi.shape[0], q_start.size - 1, p_start.size - 1
+    xp, xn = np.zeros((n, B)), np.zeros((n, B))
+    x1, x1n, x2, x2n = np.zeros((n1, B)), np.zeros((n1, B)), np.zeros((n2, B)), np.zeros((n2, B))
+    ea, eb, e0, e1, v1 = np.zeros(B), np.zeros(B), np.zeros(B), np.zeros(B), np.zeros(B)
+    ym, yk, q1, q2 = np.zeros(B), np.zeros(B), np.zeros(B), np.zeros(B)
+    ym_prev = _first_measurement(i0, B, noise, noisy)
+    u_off = np.zeros(N + 1) if saturating else ur_stair
     for j in range(B):
-        v = inp.ur_smooth[0] - pp.d * ym_prev[j]
-        U[0, j] = min(max(v + inp.ur_stair[0], mode.u_min), mode.u_max) \
-            if mode.saturating else v
+        v = ur_smooth[0] - p_d * ym_prev[j]
+        U[0, j] = min(max(v + ur_stair[0], u_min), u_max) if saturating else v
         y_out[i0 + j, 0] = 0.0
         u_out[i0 + j, 0] = U[0, j] + u_off[0]
     for k in range(N):
         kk = (k + 1) & mask
         for j in range(B):
             U[kk, j] = 0.0   # step k + 1, not yet known (read as 0 by an implicit step)
-        _delayed_inputs(k, b, inp, U, mask, False, e)
-        _plant_step(b, e, xp, xn, yk)
-        _measure(k, i0, inp, noisy, yk, ym)
-        _continuous_dob(k, kk, mask, qp, pp, mode, inp, b, ym, ym_prev, U, x1, x1n, x2,
-                        x2n, q1, q2)
+        _delayed_inputs(k, ms, fs, w_stair, w_smooth, U, mask, False, ea, eb, e0, e1, v1)
+        _plant_step(phi, g, c, d, ea, eb, e0, e1, v1, xp, xn, yk)
+        _measure(k, i0, noise, noisy, yk, ym)
+        # the continuous DOB: both filters stepped, the estimate, the new command
+        _q_inputs(k, mask, q_m, q_f, q_stair, q_ga, q_gb, q_g0, q_g1, U, x1n)
+        _qp_inputs(p_g0, p_g1, ym_prev, ym, x2n)
+        _shared_step(x1n, q_start, q_col, q_val, x1)
+        _shared_step(x2n, p_start, p_col, p_val, x2)
+        _estimate(q1, q2, q_c, x1, p_c, x2, p_d, ym)
+        _command(kk, ur_smooth[k + 1], ur_stair[k + 1], gain, u_min, u_max, saturating, q1,
+                 q2, U)
         if implicit_any:
-            _implicit_correction(kk, b, imp, pp, U, yk, ym, xp, x1, x2)
+            _implicit_correction(kk, zy, zp, zq, p_g1, U, yk, ym, xp, x1, x2)
         _record(k, kk, i0, U, yk, ym, ym_prev, u_off, y_out, u_out)
 
 
@@ -626,38 +613,43 @@ def digital_block_loop(i0, i1, y_out, u_out, b, dq, dqp, inp, mode):
     mode : Mode
         Limits.
     """
+    phi, g, c, d, ms, fs = b.phi, b.g, b.c, b.d, b.m, b.f
+    w_stair, w_smooth, noise = inp.w_stair, inp.w_smooth, inp.noise
     N = inp.ur_stair.size - 1
     B = i1 - i0
-    m_max = 0
+    noisy = noise.shape[0] > 0
+    m_max, every = 0, dqp.every
     for j in range(B):
-        m_max = max(m_max, b.m[j])
+        m_max = max(m_max, ms[j])
     mask, U = _ring(m_max, B)
-    xp, xn, e, ym, ym_prev, yk, noisy = _start(i0, B, b.phi.shape[0], inp)
-    x1, x1n = np.zeros((dq.phi.start.size - 1, B)), np.zeros((dq.phi.start.size - 1, B))
-    x2, x2n = np.zeros((dqp.a.start.size - 1, B)), np.zeros((dqp.a.start.size - 1, B))
-    q1, q2 = np.zeros(B), np.zeros(B)
+    n, n1, n2 = phi.shape[0], dq.phi.start.size - 1, dqp.a.start.size - 1
+    xp, xn = np.zeros((n, B)), np.zeros((n, B))
+    x1, x1n, x2, x2n = np.zeros((n1, B)), np.zeros((n1, B)), np.zeros((n2, B)), np.zeros((n2, B))
+    ea, eb, e0, e1, v1 = np.zeros(B), np.zeros(B), np.zeros(B), np.zeros(B), np.zeros(B)
+    ym, yk, q1, q2 = np.zeros(B), np.zeros(B), np.zeros(B), np.zeros(B)
+    ym_prev = _first_measurement(i0, B, noise, noisy)
     u_off = np.zeros(N + 1)
-    uc = np.zeros((N // dqp.every + 2, B))   # the command at each sample
+    uc = np.zeros((N // every + 2, B))   # the command at each sample
     for j in range(B):   # the first sample: filters at rest, the command from y_m(0)
         U[0, j] = min(max(inp.ur_stair[0] + inp.ur_smooth[0] - dqp.d * ym_prev[j],
                           mode.u_min), mode.u_max)
         uc[0, j] = U[0, j]
         y_out[i0 + j, 0] = 0.0
         u_out[i0 + j, 0] = U[0, j]
-    for a in range(x1.shape[0]):
+    for a in range(n1):
         for j in range(B):
             x1[a, j] = dq.gb[a] * (uc[0, j] if dq.m == 0 else 0.0)
-    for a in range(x2.shape[0]):
+    for a in range(n2):
         for j in range(B):
             x2[a, j] = dqp.b[a] * ym_prev[j]
     for k in range(N):
         kk = (k + 1) & mask
         for j in range(B):
             U[kk, j] = 0.0   # step k + 1, not yet known (read as 0 by a delay-free plant)
-        _delayed_inputs(k, b, inp, U, mask, True, e)
-        _plant_step(b, e, xp, xn, yk)
-        _measure(k, i0, inp, noisy, yk, ym)
-        if (k + 1) % dqp.every == 0:
+        _delayed_inputs(k, ms, fs, w_stair, w_smooth, U, mask, True, ea, eb, e0, e1, v1)
+        _plant_step(phi, g, c, d, ea, eb, e0, e1, v1, xp, xn, yk)
+        _measure(k, i0, noise, noisy, yk, ym)
+        if (k + 1) % every == 0:
             _digital_sample(k, kk, dq, dqp, mode, inp, ym, U, uc, x1, x1n, x2, x2n, q1, q2)
         else:   # between samples the command is held
             for j in range(B):
