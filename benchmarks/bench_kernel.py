@@ -11,6 +11,12 @@ instructions per member-step; then, with an empty numba cache, the seconds spent
 the simulator's kernels during one default design of the same plant (numba's compile
 events, the kernels' own, nested calls inside).  Needs valgrind (``apt install valgrind``).
 
+Instructions are not the whole cost: a reference count numba leaves in the time loop is a
+few instructions and an indirect call to NRT_incref or NRT_decref (an atomic add) that costs
+tens of cycles.  The kernel of 2026-12-17 executed as many instructions as the single
+function before the split and ran 18 % slower for about 84 such calls a step, so the
+benchmark also reports the indirect calls per member-step (callgrind's branch simulation).
+
     python benchmarks/bench_kernel.py [--against /path/to/old/src]
 """
 
@@ -93,14 +99,15 @@ def child_compile() -> None:
     print(sum(spent.values()))
 
 
-def count(src: str, case: Path) -> float:
-    """Instructions per member-step of ``src``'s kernel."""
+def count(src: str, case: Path) -> tuple[float, float]:
+    """Instructions and indirect calls per member-step of ``src``'s kernel."""
     with tempfile.TemporaryDirectory() as tmp:
         flag, go, out = Path(tmp, "ready"), Path(tmp, "go"), Path(tmp, "callgrind.out")
         env = dict(os.environ, PYTHONPATH=src, NUMBA_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
         proc = subprocess.Popen(
-            ["valgrind", "--tool=callgrind", "--instr-atstart=no", "--collect-atstart=no",
-             "--toggle-collect=Dispatcher_call*", f"--callgrind-out-file={out}",
+            ["valgrind", "--tool=callgrind", "--branch-sim=yes", "--instr-atstart=no",
+             "--collect-atstart=no", "--toggle-collect=Dispatcher_call*",
+             f"--callgrind-out-file={out}",
              sys.executable, __file__, "--child-count", str(case), str(flag), str(go)],
             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         while not flag.exists():
@@ -111,8 +118,11 @@ def count(src: str, case: Path) -> float:
                        stdout=subprocess.DEVNULL)
         go.touch()
         err = proc.communicate()[1]
-        line = next(x for x in err.splitlines() if "Collected" in x)
-        return int(line.split(":")[-1]) / (RUNS * MEMBERS * round(T_FINAL / DT))
+        names = next(x for x in err.splitlines() if "Events" in x).split(":")[-1].split()
+        counts = next(x for x in err.splitlines() if "Collected" in x).split(":")[-1].split()
+        got = dict(zip(names, map(int, counts), strict=True))
+        steps = RUNS * MEMBERS * round(T_FINAL / DT)
+        return got["Ir"] / steps, got["Bi"] / steps
 
 
 def compile_seconds(src: str) -> float:
@@ -145,11 +155,11 @@ def main() -> None:
         case = Path(tmp, "case.pkl")
         make_case(case)
         figures = {name: (count(src, case), compile_seconds(src)) for name, src in trees.items()}
-    for name, (ins, comp) in figures.items():
-        print(f"{name:10s} {ins:7.1f} instructions per member-step, kernels compiled in "
-              f"{comp:5.2f} s")
+    for name, ((ins, calls), comp) in figures.items():
+        print(f"{name:10s} {ins:7.1f} instructions and {calls:5.2f} indirect calls per "
+              f"member-step, kernels compiled in {comp:5.2f} s")
     if args.against:
-        (a, ca), (b, cb) = figures.values()
+        ((a, _), ca), ((b, _), cb) = figures.values()
         print(f"ratio (this tree / --against): instructions {a / b:.3f}, compile time "
               f"{ca / cb:.2f}")
 
