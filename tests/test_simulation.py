@@ -175,6 +175,23 @@ def test_noise_reproducible_and_chunking_invariant(process_design, filters):
     assert np.max(np.abs(c.y - a.y)) > 1e-4
 
 
+@pytest.mark.parametrize("limits", [dict(noise_std=0.01, noise_seed=2),
+                                    dict(sample_time=4e-3, u_max=0.5)])
+def test_a_member_has_the_same_trajectory_in_any_block(process_design, filters, limits):
+    """The kernel advances blocks of members over the threads (19 members: 16 and 3 on two
+    threads); each member's trajectory is the one it has alone, its noise stream and its
+    rows of y and u its own, whatever block and thread it lands in."""
+    from dobsyn.simulation.assemble import simulate_members
+    fam = process_design.spec.family()
+    plants = fam.members(fam.sample_params(19, seed=6))
+    sc = Scenario(t_final=3.0, dt=1e-3, disturbance=STEP_D, **limits)
+    y, u = simulate_members(plants, filters, sc, parallel=True)
+    for i, plant in enumerate(plants):
+        alone = simulate_members([plant], filters, sc, first=i)
+        np.testing.assert_array_equal(y[i], alone[0][0])
+        np.testing.assert_array_equal(u[i], alone[1][0])
+
+
 def test_process_pool_executor_gives_the_same_result(process_design, filters):
     d = process_design
     fam = d.spec.family()

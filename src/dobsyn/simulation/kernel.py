@@ -32,9 +32,10 @@ if "NUMBA_THREADING_LAYER" not in os.environ:
     numba.config.THREADING_LAYER = "forksafe"  # type: ignore[attr-defined]
 
 __all__ = ["Plants", "SharedMatrix", "QPath", "QpPath", "DigitalQ", "DigitalQp", "Inputs",
-           "Mode", "Implicit", "block_loop", "digital_block_loop", "run", "on_threads", "BLOCK"]
+           "Mode", "Implicit", "block_loop", "digital_block_loop", "run", "on_threads",
+           "block_size", "BLOCK"]
 
-BLOCK = 32            #: members advanced together by one kernel call (vector width x a few)
+BLOCK = 64            #: most members advanced together by one kernel call (:func:`block_size`)
 
 
 class Plants(NamedTuple):
@@ -684,11 +685,39 @@ def on_threads(task, S: int, block: int, parallel: bool = True) -> None:
         list(pool.map(lambda lo: task(lo, min(S, lo + block)), starts))
 
 
+def block_size(S: int, threads: int) -> int:
+    """Members per kernel call: :data:`BLOCK`, or fewer when a batch of ``S`` would leave a
+    thread idle (``S / threads`` rounded up to a multiple of 8, whole vectors).  A step's
+    fixed work (the shared filters' rows, the loop's set-up) is spread over the block: on
+    1000 rotary members with two threads, 64 members a call take about 13 % less time than
+    32 (docs/simulation.md).
+
+    Parameters
+    ----------
+    S : int
+        Members in the batch.
+    threads : int
+        Threads that share it.
+
+    Returns
+    -------
+    int
+        At least 8, at most :data:`BLOCK`.
+
+    Examples
+    --------
+    >>> block_size(1000, 2), block_size(73, 2), block_size(73, 1), block_size(3, 2)
+    (64, 40, 64, 8)
+    """
+    even = -(-S // max(threads, 1))
+    return max(8, min(BLOCK, -(-even // 8) * 8))
+
+
 def run(y: np.ndarray, u: np.ndarray, plants: Plants, imp: Implicit, filters: tuple,
         inp: Inputs, mode: Mode, parallel: bool) -> None:
-    """Fill ``y`` and ``u`` (members x steps), :data:`BLOCK` members per call of the kernel
-    (called from Python: a compiled caller would have LLVM inline and optimize the kernel
-    a second time, 2 s of the first-use compilation).
+    """Fill ``y`` and ``u`` (members x steps), :func:`block_size` members per call of the
+    kernel (called from Python: a compiled caller would have LLVM inline and optimize the
+    kernel a second time, 2 s of the first-use compilation).
 
     Parameters
     ----------
@@ -710,9 +739,11 @@ def run(y: np.ndarray, u: np.ndarray, plants: Plants, imp: Implicit, filters: tu
     """
     kernel, rest = ((digital_block_loop, (*filters, inp, mode)) if mode.digital
                     else (block_loop, (*filters, inp, mode, imp)))
+    S = y.shape[0]
+    block = block_size(S, numba.get_num_threads() if parallel else 1)
 
     def task(lo, hi):
-        for i0 in range(lo, hi, BLOCK):
-            i1 = min(hi, i0 + BLOCK)
+        for i0 in range(lo, hi, block):
+            i1 = min(hi, i0 + block)
             kernel(i0, i1, y, u, block_of(plants, imp, i0, i1), *rest)
-    on_threads(task, y.shape[0], BLOCK, parallel)
+    on_threads(task, S, block, parallel)
