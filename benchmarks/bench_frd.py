@@ -27,6 +27,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from doc_markers import write_between
 
 import dobsyn
 from dobsyn.certificates import certify
@@ -108,12 +109,7 @@ def main() -> int:
     elapsed = time.perf_counter() - t0
     text = "\n".join(table) + f"\n\n({elapsed:.0f} s on the 2-core CI machine.)"
     print(text)
-    doc = DOCS.read_text(encoding="utf-8")
-    begin, end = "<!-- bench_frd:begin -->", "<!-- bench_frd:end -->"
-    if begin in doc:
-        head, rest = doc.split(begin)
-        DOCS.write_text(head + begin + "\n" + text + "\n" + end + rest.split(end, 1)[1],
-                        encoding="utf-8")
+    write_between(DOCS, "bench_frd", text)
     return 0
 
 

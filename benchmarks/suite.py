@@ -27,6 +27,8 @@ DOCS = HERE.parent / "docs" / "suite.md"
 README = HERE.parent / "README.md"
 sys.path.insert(0, str(HERE.parent / "src"))
 
+from doc_markers import write_between  # noqa: E402
+
 import dobsyn  # noqa: E402
 from dobsyn.compare import BASELINES, best_baseline, compare  # noqa: E402
 from dobsyn.examples import example_path  # noqa: E402
@@ -166,11 +168,7 @@ def write_docs(results: list[dict], elapsed: float, path: Path = DOCS,
                readme: Path = README) -> None:
     """docs/suite.md, the table of a whole-suite run, and the README's headline table
     between its ``suite:begin`` and ``suite:end`` markers: as measured, not typed by hand."""
-    text = readme.read_text(encoding="utf-8")
-    begin, end = "<!-- suite:begin -->", "<!-- suite:end -->"
-    head, rest = text.split(begin)
-    readme.write_text(head + begin + "\n" + headline(results) + "\n" + end
-                      + rest.split(end, 1)[1], encoding="utf-8")
+    write_between(readme, "suite", headline(results))
     wins = sum(1 for r in results if at_or_below(r["ratio"]))
     text = ["# The benchmark suite, as last measured", "",
             "Written by `python benchmarks/suite.py` (all plants, 5 draws) from its results; "

@@ -85,6 +85,24 @@ def test_comparison_lists_every_method_with_the_schema(comparison):
     assert "| hinf_dob |" in markdown_table(comparison)
 
 
+def test_a_row_past_your_limits_says_so(process_design, comparison):
+    """The engines' own designs are simulated as their engines made them; a figure past the
+    user's limits is named in the row's note (on the process plant the convex bandwidth
+    optimum, not held to ms, has a sensitivity peak of about 2.1 against 2)."""
+    d = process_design.spec.design
+    seen = []
+    for m in comparison.methods:
+        if not m["internally_stable"]:
+            continue
+        for what, value, limit in (("RS margin", m["robust_stability_margin"], d.rs_target),
+                                   ("noise gain", m["noise_gain"], d.noise_gain),
+                                   ("sensitivity peak", m["sensitivity_peak"], d.ms)):
+            if value is not None and value > 1.001 * limit:
+                seen.append(m["name"])
+                assert f"{what} {value:.3g} > {limit:g}" in m["note"], (m["name"], m["note"])
+    assert "convex_dob" in seen   # the premise: a row past a limit
+
+
 def test_comparison_numbers_equal_a_direct_simulation(process_design, comparison):
     """allpass_dob's row: rebuild Q = A/(lam s + 1) by hand and simulate it directly."""
     d = process_design

@@ -36,7 +36,7 @@ from .lti import (
     tf_freqresp,
     winding_number,
 )
-from .options import OPTIMIZER_MARGIN
+from .options import LIMIT_TOL, MS_TOL, OPTIMIZER_MARGIN
 from .plant import DelayPlant
 from .reduction import half_rule
 from .search import OPTIMIZER_ITERATIONS, least_cost_upward, limit_slack, optimize, smallest_passing
@@ -324,6 +324,32 @@ class Limits:
         alike whatever the units; the same margin as the design's optimized forms)."""
         return limit_slack([m.robust_stability_margin, m.noise_gain, m.sensitivity_peak],
                            [self.rs_target, self.noise_gain, self.ms]) - OPTIMIZER_MARGIN
+
+    def exceeded(self, m: Method) -> list[str]:
+        """The limits ``m``'s figures exceed, beyond the tolerances its certificates are read
+        with (:data:`~dobsyn.options.LIMIT_TOL`, :data:`~dobsyn.options.MS_TOL`), one
+        "figure value > limit" each: what a design of an engine that does not hold a limit
+        (the H-infinity and convex bandwidth optima are not held to ``ms``) shows in its
+        comparison row.
+
+        Parameters
+        ----------
+        m : Method
+            A method's figures.
+
+        Returns
+        -------
+        list of str
+            Empty when every limit holds.
+        """
+        out = []
+        for what, value, limit, tol in (
+                ("RS margin", m.robust_stability_margin, self.rs_target, LIMIT_TOL),
+                ("noise gain", m.noise_gain, self.noise_gain, LIMIT_TOL),
+                ("sensitivity peak", m.sensitivity_peak, self.ms, MS_TOL)):
+            if value > limit * (1 + tol):
+                out.append(f"{what} {value:.3g} > {limit:g}")
+        return out
 
     def statement(self) -> str:
         return (f"RS margin {self.rs_target:.3g}, noise gain {self.noise_gain:g} and "

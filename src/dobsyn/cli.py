@@ -221,7 +221,7 @@ def _cmd_report(args) -> int:
 
 def _cmd_demo(args) -> int:
     """Design + simulate + compare + report for the rotary flexible arm."""
-    from .compare import compare
+    from .compare import best_baseline, compare
 
     t0 = time.perf_counter()
     spec = load_config(example_path("rotary"))
@@ -237,14 +237,12 @@ def _cmd_demo(args) -> int:
     print("[4/4] report")
     path = _report(out, d, sim, doc, c)
     rows = {m["name"]: m for m in c.methods}
-    best = min((m for m in c.methods if m["name"] not in ("dobsyn", "hinf_dob", "convex_dob")
-                and m["worst_iae"] is not None),
-               key=lambda m: m["worst_iae"])
+    best = best_baseline(c.methods)[0]
+    against = (f"against {best['worst_iae']:.4g} for the best baseline ({best['name']})"
+               if best is not None else "no baseline simulated")
     print(f"{d.engine} design, bandwidth {d.certificates.disturbance_bandwidth:.3g} rad/s, RS "
           f"margin {rows['dobsyn']['robust_stability_margin']:.3f}, worst-case IAE "
-          f"{rows['dobsyn']['worst_iae']:.4g} "
-          f"against {best['worst_iae']:.4g} for the best baseline ({best['name']}); "
-          f"{time.perf_counter() - t0:.0f} s")
+          f"{rows['dobsyn']['worst_iae']:.4g} {against}; {time.perf_counter() - t0:.0f} s")
     print(f"open {path}")
     return 0
 

@@ -13,7 +13,7 @@ each point giving (noise gain, worst-case IAE).
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -320,6 +320,10 @@ def _compare(design, params, members, limits, cost, env, tradeoff, tick) -> Comp
                else bl.failed_method("hinf_dob", seed_failure),
                bl.hinf_method(convex, "convex_dob", env) if convex is not None
                else bl.failed_method("convex_dob", convex_failure)]
+    # the engines' own designs are simulated as they are; a limit one is not held to is said
+    methods = [dataclasses.replace(m, note="not held to your limits by its engine: "
+                                   + "; ".join(limits.exceeded(m)))
+               if m.internally_stable and limits.exceeded(m) else m for m in methods]
     methods += _baselines(design, members, env, limits, cost, tick)
     # every method on the same members, in groups within the memory budget; figures need no
     # more than FIGURE_POINTS samples of each run
@@ -490,13 +494,15 @@ def html_table(cells: list[list[str]]) -> str:
     return '<div class="scroll"><table>' + "".join(out) + "</table></div>"
 
 
-def markdown_rows(methods) -> list[str]:
+def markdown_rows(methods, columns: Sequence[str] | None = None) -> list[str]:
     """:func:`table_cells` as Markdown table lines (header, separator, one per method).
 
     Parameters
     ----------
     methods : sequence of mapping
         :class:`MethodRow` objects or the entries of a comparison.json.
+    columns : sequence of str, optional
+        The header names to keep, in this order (default every column).
 
     Returns
     -------
@@ -504,9 +510,10 @@ def markdown_rows(methods) -> list[str]:
         Header, separator and one line per method.
     """
     cells = table_cells(methods)
+    keep = [cells[0].index(c) for c in columns] if columns else range(len(cells[0]))
     def line(row):
-        return "| " + " | ".join(c.replace("|", "\\|") for c in row) + " |"
-    return [line(cells[0]), "|" + "---|" * len(cells[0])] + [line(r) for r in cells[1:]]
+        return "| " + " | ".join(row[i].replace("|", "\\|") for i in keep) + " |"
+    return [line(cells[0]), "|" + "---|" * len(keep)] + [line(r) for r in cells[1:]]
 
 
 def markdown_table(c: Comparison) -> str:
