@@ -9,7 +9,8 @@ Rotary flexible arm (docs/method.md section 7) at Ts = 2 ms.  Prints, in one pro
 * ``dob_step`` of the exported dob.c in double and in float (single precision, re-realized
   as the certificates demand), compiled with ``cc -O2``, timed over 10^7 samples by the C
   program itself (clock_gettime), and its largest deviation from Python;
-* the certificates lost to single precision on both shipped examples;
+* the certificates lost to single precision on both shipped examples (written into
+  docs/export.md);
 * the single-precision Structured Text block run by the tests' ST interpreter (a check that
   it runs and agrees, within the stated roundoff bound; its speed means nothing).
 
@@ -28,11 +29,14 @@ from pathlib import Path
 
 import numpy as np
 import scipy.signal as sig
+from doc_markers import write_between
 
 import dobsyn
 from dobsyn.digital import DiscreteDOB
 from dobsyn.examples import example_path
 from dobsyn.export import c_header, c_source, st_source
+
+DOCS = Path(__file__).resolve().parents[1] / "docs" / "export.md"
 
 C_MAIN = r"""
 #define _POSIX_C_SOURCE 199309L
@@ -135,7 +139,11 @@ def main():
 
 def float32_margins(ts_of: dict[str, float]) -> None:
     """What single precision costs on each shipped example: the certificates of the stored
-    float32 sections against the double ones (a re-realization said where it was needed)."""
+    float32 sections against the double ones (a re-realization said where it was needed),
+    printed and written into docs/export.md."""
+    rows = ["| example, Ts | single precision: the form taken | sampled max \\|M_d - 1\\|, "
+            "double -> single | roundoff bound per unit peak, single (double) |",
+            "|---|---|---|---|"]
     for name, ts in ts_of.items():
         d = dobsyn.design(dobsyn.load_config(example_path(name)))
         cd, cs = (DiscreteDOB.from_design(d, ts, precision=p) for p in ("double", "single"))
@@ -145,6 +153,11 @@ def float32_margins(ts_of: dict[str, float]) -> None:
               f"{b.family_worst_rs - a.family_worst_rs:+.1e}); noise gain {a.noise_gain:.6g} -> "
               f"{b.noise_gain:.6g}; DC {b.q_dc:.8f} / {b.loop_dc:.8f}; roundoff bound "
               f"{a.roundoff_per_unit:.1e} -> {b.roundoff_per_unit:.1e} per unit peak")
+        why = (cs.realization_note or "direct form kept").replace("|", "\\|")
+        rows.append(f"| {name}, {ts:g} s | {why} | {a.family_worst_rs:.8f} -> "
+                    f"{b.family_worst_rs:.8f} ({b.family_worst_rs - a.family_worst_rs:+.1e}) | "
+                    f"{b.roundoff_per_unit:.1e} ({a.roundoff_per_unit:.1e}) |")
+    write_between(DOCS, "bench_digital", "\n".join(rows))
 
 
 def c_timing(dob: DiscreteDOB, y: np.ndarray, ur: np.ndarray) -> tuple[float, np.ndarray]:

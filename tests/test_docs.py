@@ -52,3 +52,16 @@ def test_the_readme_fits_on_a_screen_and_the_index_names_every_page():
     index = (ROOT / "docs" / "index.md").read_text(encoding="utf-8")
     for page in (ROOT / "docs").glob("*.md"):
         assert page.name == "index.md" or f"({page.name}" in index, page.name
+
+
+def test_every_measured_block_has_the_script_that_writes_it():
+    """A block between ``<!-- NAME:begin -->`` markers is written by a benchmark script
+    (benchmarks/doc_markers.py), never typed by hand: each has its script, each script's
+    block its markers."""
+    blocks = {(p, m) for p in PAGES
+              for m in re.findall(r"<!-- (\w+):begin -->", p.read_text(encoding="utf-8"))}
+    writers = {m for s in (ROOT / "benchmarks").glob("*.py")
+               for m in re.findall(r'write_between\([^,]+, "(\w+)"', s.read_text(encoding="utf-8"))}
+    assert {m for _, m in blocks} == writers, (blocks, writers)
+    for page, name in blocks:
+        assert page.read_text(encoding="utf-8").count(f"<!-- {name}:end -->") == 1, page
