@@ -134,6 +134,36 @@ def test_export_refuses_them_with_exit_2(document, tmp_path, capsys, edit):
     assert not out.exists()
 
 
+ENGINE = ("control", "scipy.signal", "numba", "matplotlib")
+
+
+def test_export_refuses_them_before_loading_the_engine(document, tmp_path):
+    """A fresh interpreter running ``dobsyn export`` on each broken file exits 2 without
+    importing python-control, scipy.signal, numba or matplotlib (about 2 s together, most of
+    what a refusal took), so the refusal is immediate; reading a good file loads them."""
+    import subprocess
+    import sys
+    files = []
+    for i, edit in enumerate((lambda d: d["q_factors"]["r"]["num"].__setitem__(0, float("nan")),
+                              lambda d: d["q_factors"]["r"].update(den=[1.0] * 3001),
+                              lambda d: d["q"]["den"].__setitem__(1, d["q"]["den"][1] * 1.01),
+                              lambda d: None)):
+        doc = copy.deepcopy(document)
+        edit(doc)
+        files.append(tmp_path / f"design_{i}.json")
+        files[-1].write_text(json.dumps(doc))
+    probe = ("import sys; from dobsyn.cli import main; "
+             "rc = main(['export', sys.argv[1], '--ts', '0', '--out', sys.argv[2]]); "
+             f"print(rc, *[m for m in {ENGINE!r} if m in sys.modules])")
+    for i, f in enumerate(files):
+        out = subprocess.run([sys.executable, "-c", probe, str(f), str(tmp_path / "fw")],
+                             capture_output=True, text=True, check=True).stdout.split()
+        if i < 3:
+            assert out == ["2"], (f.name, out)
+        else:   # the premise: a good file is read with python-control, then --ts 0 refused
+            assert out[0] == "2" and "control" in out[1:], out
+
+
 FUZZED = ("schema", "plant", "q", "q_over_pn", "q_factors", "prefilter", "uncertainty_weight",
           "performance_weight", "synthesis", "certificates", "time_grid", "performance")
 JUNK = st.one_of(st.none(), st.booleans(), st.text(max_size=3), st.just(float("nan")),

@@ -18,14 +18,14 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .config import load_config
-from .design import design, load_design
 from .designfile import read_design, spec_fingerprint
 from .errors import DobsynError, InfeasibleError, InputError
 from .examples import data_group, data_names, data_path, example_names, example_path
 from .files import jsonable, write_json_atomic, write_npz_atomic, write_text_atomic
-from .loop import LoopFilters
-from .simulation import run_simulation
+
+# The engine (python-control, scipy.signal, numba: about 2 s to import) is imported in the
+# commands that use it, after their input is checked: a usage error or a malformed
+# design.json is answered at once.
 
 __all__ = ["main"]
 
@@ -42,7 +42,13 @@ def _config_path(args) -> Path:
     return Path(args.config)
 
 
+def _load_config(path):
+    from .config import load_config
+    return load_config(path)
+
+
 def _certified_design(spec):
+    from .design import design
     d = design(spec, progress=True)
     print(d.summary())
     failures = d.failures()
@@ -62,7 +68,7 @@ def _assessed(d, asked: bool):
 
 
 def _cmd_design(args) -> int:
-    d = _assessed(_certified_design(load_config(_config_path(args))), args.optimality)
+    d = _assessed(_certified_design(_load_config(_config_path(args))), args.optimality)
     out = write_json_atomic(Path(args.out) / "design.json", d.to_dict())
     print(f"wrote {out}")
     if args.report:
@@ -71,7 +77,7 @@ def _cmd_design(args) -> int:
 
 
 def _cmd_simulate(args) -> int:
-    spec = load_config(_config_path(args))
+    spec = _load_config(_config_path(args))
     if args.samples is not None and args.samples < 1:
         raise InputError("--samples", f"must be >= 1, got {args.samples}")
     if args.chunk < 1:
@@ -86,10 +92,11 @@ def _cmd_simulate(args) -> int:
         filters = read_design(design_file, spec).filters
         print(f"design     read from {design_file}")
     else:
+        from .loop import LoopFilters
         new_design = _certified_design(spec)
         filters = LoopFilters.from_design(new_design)
     t0 = time.perf_counter()
-    from .simulation import MonteCarloResult, SimulationResult, monte_carlo
+    from .simulation import MonteCarloResult, SimulationResult, monte_carlo, run_simulation
     res: SimulationResult | MonteCarloResult
     if args.scheduler:   # streamed from the cluster's workers: metrics only come back
         from dask.distributed import Client
@@ -133,6 +140,7 @@ def _cmd_simulate(args) -> int:
           f"|y|{note}")
     print(f"wrote {out / 'simulation.json'}")
     if args.report:
+        from .design import load_design
         _report(out, new_design or load_design(design_file, spec), res, None)
     return 0
 
@@ -167,13 +175,14 @@ def _reusable_design(design_file: Path, spec):
             or not doc["certificates"].get("passed")):
         return None
     print(f"design     read from {design_file}")
+    from .design import load_design
     return load_design(design_file, spec)
 
 
 def _cmd_compare(args) -> int:
     from .compare import compare, markdown_table
 
-    spec = load_config(_config_path(args))
+    spec = _load_config(_config_path(args))
     if args.samples is not None and args.samples < 1:
         raise InputError("--samples", f"must be >= 1, got {args.samples}")
     out = Path(args.out)
@@ -196,7 +205,7 @@ def _report(out: Path, d, sim, comparison_doc, comparison=None) -> Path:
     ident_doc = None
     toml = out / "identified.toml"
     if (out / "identification.json").exists() and toml.exists() and \
-            spec_fingerprint(load_config(toml)) == spec_fingerprint(d.spec):
+            spec_fingerprint(_load_config(toml)) == spec_fingerprint(d.spec):
         ident_doc = json.loads((out / "identification.json").read_text(encoding="utf-8"))
     path = write_report(out, d, sim, comparison_doc, comparison, ident_doc)
     print(f"report     {path}")
@@ -210,6 +219,9 @@ def _cmd_report(args) -> int:
     design_file = out / "design.json"
     if not design_file.exists():
         raise InputError("DIR", f"{design_file} not found: run 'dobsyn design ... --out {out}'")
+    from .design import load_design
+    from .loop import LoopFilters
+    from .simulation import run_simulation
     d = load_design(design_file)
     sim = run_simulation(LoopFilters.from_design(d), d.spec, samples=args.samples)
     comp = None
@@ -222,9 +234,11 @@ def _cmd_report(args) -> int:
 def _cmd_demo(args) -> int:
     """Design + simulate + compare + report for the rotary flexible arm."""
     from .compare import best_baseline, compare
+    from .loop import LoopFilters
+    from .simulation import run_simulation
 
     t0 = time.perf_counter()
-    spec = load_config(example_path("rotary"))
+    spec = _load_config(example_path("rotary"))
     out = Path(args.out)
     print("[1/4] design (the best certified DOB for the rotary arm with camera delay)")
     d = _assessed(_certified_design(spec), True)
@@ -253,15 +267,15 @@ def _fmt(x) -> str:
 
 def _cmd_export(args) -> int:
     """Discretize a certified design at --ts, verify the sampled loop, write the filter."""
+    path = Path(args.design)
+    path = path / "design.json" if path.is_dir() else path
+    stored = read_design(path)   # a malformed file is refused before the engine loads
     from .digital import DiscreteDOB, largest_sample_time
     from .export import write_export
 
-    path = Path(args.design)
-    path = path / "design.json" if path.is_dir() else path
     def make(ts):
         return DiscreteDOB.from_file(path, ts, args.u_min, args.u_max, precision=args.precision)
     if args.ts is None:
-        stored = read_design(path)
         dob, statement = largest_sample_time(make, stored.spec.family().nominal,
                                              stored.continuous["disturbance_bandwidth"])
         print(statement)
@@ -330,7 +344,7 @@ def _cmd_identify(args) -> int:
     toml = write_text_atomic(out / "identified.toml", ident.to_toml())
     print(f"wrote {out / 'identification.json'}\nwrote {toml}")
     if args.design:
-        d = _certified_design(load_config(toml))
+        d = _certified_design(_load_config(toml))
         print(f"wrote {write_json_atomic(out / 'design.json', d.to_dict())}")
         if args.report:
             _report(out, d, None, None)

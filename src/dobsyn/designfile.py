@@ -12,7 +12,10 @@ stored plant equal to that family's nominal), every transfer function in it (coe
 finite numbers, lists of a bounded length, a nonzero leading denominator coefficient), the
 stored ``q`` and ``q_over_pn`` equal to what their factors give (``Q = A Gr R`` and
 ``Q Pn^{-1} = Q / Pn``), and the synthesis record's types.  Anything else is refused with
-:class:`~dobsyn.errors.InputError` naming the field (exit status 2), within a second.
+:class:`~dobsyn.errors.InputError` naming the field (exit status 2), within a second: the
+document's checks (:func:`validate_document`) need numpy only, and what builds objects
+(python-control and the configuration reader, about 2 s to import) is imported where the
+objects are built, after them.
 """
 
 from __future__ import annotations
@@ -25,17 +28,19 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from numbers import Real
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import control
 import numpy as np
 
 from . import __version__
-from .config import MAX_STEPS, Spec, loads_config
 from .errors import InputError
-from .identification.frequency import Measurement, measurement
-from .loop import LoopFilters, QFilter
-from .measured import MeasuredPlant, measured_document
+
+if TYPE_CHECKING:
+    import control
+
+    from .config import Spec
+    from .identification.frequency import Measurement
+    from .loop import LoopFilters, QFilter
 
 __all__ = ["SCHEMA", "UPGRADES", "spec_fingerprint", "design_document", "read_design",
            "StoredDesign", "StoredSynthesis", "validate_document", "upgrade", "MAX_COEFFICIENTS",
@@ -68,6 +73,7 @@ def spec_fingerprint(spec: Spec) -> str:
         16 hexadecimal digits of the SHA-256 of the model, nominal values, intervals,
         relative ranges, explicit members and measured data.
     """
+    from .measured import MeasuredPlant
     m = spec.model
     key = json.dumps({"model": m.model, "num": list(m.num), "den": list(m.den),
                       "delay": m.delay, "nominal": dict(spec.nominal),
@@ -87,6 +93,7 @@ def _coef(p) -> list[float]:
 
 def _tfd(sys) -> dict:
     """``{"num", "den"}`` of a SISO system, the denominator monic."""
+    import control
     sys = control.ss2tf(sys) if isinstance(sys, control.StateSpace) else sys
     lead = sys.den[0][0][0]
     return {"num": _coef(sys.num[0][0] / lead), "den": _coef(sys.den[0][0] / lead)}
@@ -122,6 +129,7 @@ def design_document(design: Any) -> dict:
     dict
         The document, JSON-serializable after :func:`dobsyn.files.jsonable`.
     """
+    from .measured import measured_document
     c, p, spec = design.certificates, design.plant, design.spec
     fit = design.weight_fit
     return {
@@ -311,6 +319,7 @@ def _stored_measurements(doc: dict) -> list[Measurement] | None:
         doc.get("uncertainty"), dict) else None
     if measured is None:
         return None
+    from .identification.frequency import measurement
     members = measured.get("members") if isinstance(measured, dict) else None
     if not isinstance(members, list):
         raise InputError("design.json uncertainty.measured.members", "must be a list")
@@ -506,6 +515,7 @@ class StoredDesign:
     @property
     def filters(self) -> LoopFilters:
         """What the simulator and the discretization need: Q, Q Pn^-1, F and taun."""
+        from .loop import LoopFilters
         qf = self.qfilter
         return LoopFilters(tuple(qf.q_factors), tuple(qf.q_over_pn_factors), self.prefilter,
                            qf.delay)
@@ -514,6 +524,7 @@ class StoredDesign:
 def _stored_step(doc: dict, spec: Spec) -> Spec:
     """``spec`` with the step its design was made at (``time_grid``), where dobsyn chose it
     and refined it for that Q; a configured dt is kept."""
+    from .config import MAX_STEPS
     sc, grid = spec.simulation, doc.get("time_grid")
     if grid is None:
         return spec
@@ -546,6 +557,7 @@ def _continuous(doc: dict) -> dict:
 
 
 def _document_tf(doc: dict, path: str) -> control.TransferFunction:
+    import control
     return control.tf(*_transfer_function(doc, path))
 
 
@@ -607,9 +619,10 @@ def read_design(path: str | Path, spec: Spec | None = None) -> StoredDesign:
         doc = json.loads(Path(path).read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
         raise InputError("design.json", f"cannot read {path}: {e}") from None
-    if not isinstance(doc, dict):
-        raise InputError("design.json", "is not a JSON object")
-    doc = upgrade(doc)
+    doc = validate_document(upgrade(doc) if isinstance(doc, dict) else doc)
+    # after the checks: these load python-control
+    from .config import loads_config
+    from .loop import QFilter
     if spec is None:
         if not isinstance(doc.get("config_toml"), str) or not doc["config_toml"]:
             raise InputError("design.json", "has no config_toml (written from the Python API?); "
@@ -618,7 +631,7 @@ def read_design(path: str | Path, spec: Spec | None = None) -> StoredDesign:
     if doc.get("spec_fingerprint") != spec_fingerprint(spec):
         raise InputError("design.json", f"{path} was designed for another plant family than "
                          "this configuration; run 'dobsyn design' again or use another --out")
-    _check_nominal(validate_document(doc), spec)
+    _check_nominal(doc, spec)
     spec = _stored_step(doc, spec)
     rolloff = _document_tf(doc, "q_factors.rolloff")
     nominal = spec.family().nominal
