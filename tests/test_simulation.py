@@ -254,10 +254,11 @@ def test_cli_simulate_bad_input(tmp_path, capsys, edit, msg):
     assert not out.exists()
 
 
-def test_cli_simulate_rejects_foreign_design_json(tmp_path, capsys):
+def test_cli_simulate_rejects_foreign_design_json(process_design, tmp_path, capsys):
+    """A well-formed design.json of another plant family (its fingerprint) is refused."""
     out = tmp_path / "o"
     out.mkdir()
-    (out / "design.json").write_text(json.dumps({"dobsyn_version": dobsyn.__version__,
+    (out / "design.json").write_text(json.dumps({**process_design.to_dict(),
                                                  "spec_fingerprint": "0000"}))
     assert main(["simulate", str(PROC), "--out", str(out)]) == 2
     assert "designed for another plant family" in capsys.readouterr().err
