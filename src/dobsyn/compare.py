@@ -303,6 +303,16 @@ def compare(design, samples: int | None = None, seed: int | None = None,
 FRONTS = ("dobsyn", "hinf_dob", "allpass_dob", "pid", "fsp")
 
 
+def _said_past(m: bl.Method, limits: bl.Limits) -> bl.Method:
+    """An engine's own design is simulated as its engine made it; a limit it passes is said
+    in its note."""
+    past = limits.exceeded(m)
+    if not (m.internally_stable and past):
+        return m
+    return dataclasses.replace(m, note="not held to your limits by its engine: "
+                               + "; ".join(past))
+
+
 def _compare(design, params, members, limits, cost, env, tradeoff, tick) -> Comparison:
     """:func:`compare` once its members, limits, cost and envelope are set; ``tick(what)``
     after each step."""
@@ -320,10 +330,7 @@ def _compare(design, params, members, limits, cost, env, tradeoff, tick) -> Comp
                else bl.failed_method("hinf_dob", seed_failure),
                bl.hinf_method(convex, "convex_dob", env) if convex is not None
                else bl.failed_method("convex_dob", convex_failure)]
-    # the engines' own designs are simulated as they are; a limit one is not held to is said
-    methods = [dataclasses.replace(m, note="not held to your limits by its engine: "
-                                   + "; ".join(limits.exceeded(m)))
-               if m.internally_stable and limits.exceeded(m) else m for m in methods]
+    methods = [_said_past(m, limits) for m in methods]
     methods += _baselines(design, members, env, limits, cost, tick)
     # every method on the same members, in groups within the memory budget; figures need no
     # more than FIGURE_POINTS samples of each run
