@@ -209,3 +209,18 @@ def test_block_diagonal_splits_distinct_poles_and_keeps_a_repeated_one_whole():
     s = 1j * np.geomspace(0.1, 100.0, 40)
     got = np.array([(nc @ np.linalg.solve(x * np.eye(7) - na, nb))[0, 0] for x in s])
     np.testing.assert_allclose(got, np.polyval(num, s) / np.polyval(den, s), rtol=1e-9)
+
+
+def test_block_diagonal_check_points_miss_every_eigenvalue():
+    """Poles -20, -9.979 and -3: the check beside -20 (``-20 + 10 + 1e-3 r``, r = 21) fell
+    exactly on -9.979, a singular resolvent (a Q of Skogestad's high-order plant exited 1
+    with "Singular matrix"); the block form must come back with the response of the
+    factors, computed here from the poles."""
+    poles = [-20.0, -20 + 10 + 21e-3, -3.0]
+    factors = [control.tf([1.0], [1.0, -p]) for p in poles]
+    a, b, c, _ = series_realization(factors)
+    na, nb, nc, sizes = block_diagonal(a, b, c)
+    assert sorted(sizes) == [1, 1, 1]
+    s = 1j * np.geomspace(0.1, 100.0, 30)
+    got = np.array([(nc @ np.linalg.solve(x * np.eye(3) - na, nb))[0, 0] for x in s])
+    np.testing.assert_allclose(got, 1 / np.prod([s - p for p in poles], axis=0), rtol=1e-9)

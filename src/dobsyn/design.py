@@ -23,7 +23,7 @@ import numpy as np
 
 from .certificates import Certificates, certify
 from .config import Spec, verification_members
-from .designfile import StoredSynthesis, design_document, read_design, spec_fingerprint
+from .designfile import design_document, read_design, spec_fingerprint
 from .errors import InfeasibleError
 from .family import PlantFamily, deltas, envelope, radii, with_measured_points
 from .loop import LoopFilters, QFilter
@@ -45,7 +45,7 @@ from .synthesis.fixed import (
     limit_figures,
     smallest_admissible_lam,
 )
-from .synthesis.fsp import FspResult, best_fsp
+from .synthesis.fsp import best_fsp
 from .synthesis.hinf import hinf_dob, order_limit
 from .threads import one_blas_thread
 from .weights import WeightFit, fit_uncertainty_weight, performance_weight
@@ -226,14 +226,9 @@ class Design:
     @property
     def engine(self) -> str:
         """The engine whose Q this is: "hinf", "convex", "fixed" (the allpass fixed form) or
-        "fsp" (the filtered Smith predictor, chosen by engine "best")."""
-        if isinstance(self.synthesis, StoredSynthesis):
-            return self.synthesis.engine
-        if isinstance(self.synthesis, ConvexResult):
-            return "convex"
-        if isinstance(self.synthesis, FspResult):
-            return "fsp"
-        return "fixed" if isinstance(self.synthesis, FixedResult) else "hinf"
+        "fsp" (the filtered Smith predictor, chosen by engine "best"): the name its synthesis
+        record carries (:data:`dobsyn.synthesis.ENGINES`)."""
+        return self.synthesis.engine
 
     @property
     def members(self) -> list[DelayPlant]:

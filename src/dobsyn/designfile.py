@@ -34,6 +34,7 @@ import numpy as np
 
 from . import __version__
 from .errors import InputError
+from .synthesis import ENGINES
 
 if TYPE_CHECKING:
     import control
@@ -56,7 +57,6 @@ TRANSFER_FUNCTIONS = ("plant", "q", "q_over_pn", "q_factors.allpass", "q_factors
 #: Relative agreement required between ``q`` (and ``q_over_pn``) and their factors, and
 #: between the stored plant and the configuration's nominal.
 AGREEMENT = 1e-6
-ENGINES = ("hinf", "convex", "fixed")
 
 
 def spec_fingerprint(spec: Spec) -> str:

@@ -491,13 +491,29 @@ def _modal_form(a: np.ndarray, condmax: float, steps: int = 8) -> tuple:
 SAME_RESPONSE = 1e-8
 
 
+#: the directions :func:`_beside` tries, the real axis first
+_TURNS = np.exp(1j * np.linspace(0.0, np.pi, 7))
+
+
+def _beside(lam: np.ndarray, rad: np.ndarray) -> np.ndarray:
+    """A point ``lam_i + rad_i e^{j theta}`` beside each eigenvalue, off the spectrum by
+    construction: the first direction of :data:`_TURNS` whose point is at least ``rad_i / 2``
+    from every eigenvalue, else the one farthest from them (a point pushed right from one
+    eigenvalue can land on another: ``-20 + 10 = -10``, a singular resolvent)."""
+    cand = lam[:, None] + rad[:, None] * _TURNS[None, :]
+    gap = np.min(np.abs(cand[:, :, None] - lam[None, None, :]), axis=2) / rad[:, None]
+    ok = gap >= 0.5
+    pick = np.where(ok.any(axis=1), np.argmax(ok, axis=1), np.argmax(gap, axis=1))
+    return cand[np.arange(lam.size), pick]
+
+
 def _same_response(first, second, tol: float = SAME_RESPONSE) -> bool:
     """Whether two realizations ``(A, B, C)`` have the same response (to ``tol`` relative to
     its largest value) at ``z = lambda_i + |lambda_i| / 2`` beside each eigenvalue of the first
     and on a circle around them all: where rounding in a non-normal block shows."""
     lam = np.linalg.eigvals(first[0])
     r = float(np.max(np.abs(lam))) + 1.0
-    z = np.concatenate([lam + 0.5 * np.abs(lam) + 1e-3 * r,
+    z = np.concatenate([_beside(lam, 0.5 * np.abs(lam) + 1e-3 * r),
                         2 * r * np.exp(1j * np.linspace(0.1, np.pi - 0.1, 8))])
 
     def response(a, b, c):   # C (zI - A)^-1 B at every z, one batched solve

@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
-import control
+if TYPE_CHECKING:   # the package is imported by the design-file reader, which stays light
+    import control
 
-__all__ = ["SynthesisResult"]
+__all__ = ["SynthesisResult", "ENGINES"]
+
+#: Every engine a design's Q can come from, by the name its result class carries
+#: (``HinfResult.engine`` ...): the names design.json stores and its reader accepts.
+ENGINES = ("hinf", "convex", "fixed", "fsp")
 
 
 @runtime_checkable
@@ -17,6 +22,8 @@ class SynthesisResult(Protocol):
 
     Attributes
     ----------
+    engine : str
+        The engine's name, one of :data:`ENGINES`.
     rolloff : control.TransferFunction
         ``Gr = 1/(eps s + 1)^rho``, the exact factor of ``Q = A Gr R``.
     wb : float or None
@@ -31,6 +38,8 @@ class SynthesisResult(Protocol):
     """
 
     # read-only members: the records are frozen dataclasses
+    @property
+    def engine(self) -> str: ...
     @property
     def rolloff(self) -> control.TransferFunction: ...
     @property

@@ -39,6 +39,7 @@ import time
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from typing import ClassVar
 
 import control
 import numpy as np
@@ -115,6 +116,8 @@ class ConvexResult:
         "bandwidth", "ise" or "iae".
     """
 
+    #: the engine's name in design.json and summaries (one of :data:`dobsyn.synthesis.ENGINES`)
+    engine: ClassVar[str] = "convex"
     qfilter: QFilter
     rolloff: control.TransferFunction
     wb: float | None

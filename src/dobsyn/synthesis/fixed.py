@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import ClassVar
 
 import control
 import numpy as np
@@ -72,6 +73,8 @@ class FixedResult:
         ``(alpha, gamma)`` of ``R = (alpha s + 1)/(gamma s + 1)``, if any.
     """
 
+    #: the engine's name in design.json and summaries (one of :data:`dobsyn.synthesis.ENGINES`)
+    engine: ClassVar[str] = "fixed"
     qfilter: QFilter
     rolloff: control.TransferFunction
     lam: float

@@ -8,6 +8,7 @@ limits) tunes it, as it tunes the optimal PID.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import control
 import numpy as np
@@ -47,6 +48,8 @@ class FspResult:
         Order of R.
     """
 
+    #: the engine's name in design.json and summaries (one of :data:`dobsyn.synthesis.ENGINES`)
+    engine: ClassVar[str] = "fsp"
     qfilter: QFilter
     rolloff: control.TransferFunction
     prefilter: control.TransferFunction

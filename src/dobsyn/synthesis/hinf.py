@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
-from typing import TypeGuard
+from typing import ClassVar, TypeGuard
 
 import control
 import numpy as np
@@ -114,6 +114,8 @@ class HinfResult:
         ``||Q Pn^-1||_inf``.
     """
 
+    #: the engine's name in design.json and summaries (one of :data:`dobsyn.synthesis.ENGINES`)
+    engine: ClassVar[str] = "hinf"
     qfilter: QFilter
     r_full: control.StateSpace
     rolloff: control.TransferFunction
