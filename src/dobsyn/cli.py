@@ -512,7 +512,48 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+class _ReaderMayLeave:
+    """Standard output that a reader may close (``| head``, a pager quit early): each write
+    is flushed at once, and once the pipe is broken the rest of the output is dropped while
+    the command finishes its work, so that its folder is complete whatever reads the summary
+    (a BrokenPipeError had ended ``dobsyn identify ... | head -1`` with exit 1 between its
+    figures and identified.toml)."""
+
+    def __init__(self, stream) -> None:
+        self.stream, self.gone = stream, False
+
+    def write(self, text: str) -> int:
+        if not self.gone:
+            try:
+                self.stream.write(text)
+                self.stream.flush()
+            except BrokenPipeError:
+                self._leave()
+        return len(text)
+
+    def flush(self) -> None:
+        self.write("")
+
+    def _leave(self) -> None:
+        self.gone = True
+        if self.stream is sys.__stdout__:   # the interpreter flushes fd 1 again at exit
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, self.stream.fileno())
+            os.close(devnull)
+
+    def __getattr__(self, name: str):
+        return getattr(self.stream, name)
+
+
 def main(argv: list[str] | None = None) -> int:
+    stdout, sys.stdout = sys.stdout, _ReaderMayLeave(sys.stdout)  # type: ignore[assignment]
+    try:
+        return _main(argv)
+    finally:
+        sys.stdout = stdout
+
+
+def _main(argv: list[str] | None) -> int:
     try:
         args = _parser().parse_args(argv)
     except SystemExit as e:  # usage errors (status 2) and --help (0), already printed
