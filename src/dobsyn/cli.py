@@ -536,9 +536,10 @@ class _ReaderMayLeave:
 
     def _leave(self) -> None:
         self.gone = True
-        if self.stream is sys.__stdout__:   # the interpreter flushes fd 1 again at exit
+        if self.stream is sys.__stdout__ and sys.__stdout__ is not None:
+            # the interpreter flushes fd 1 again at exit
             devnull = os.open(os.devnull, os.O_WRONLY)
-            os.dup2(devnull, self.stream.fileno())
+            os.dup2(devnull, sys.__stdout__.fileno())
             os.close(devnull)
 
     def __getattr__(self, name: str):
@@ -546,7 +547,7 @@ class _ReaderMayLeave:
 
 
 def main(argv: list[str] | None = None) -> int:
-    stdout, sys.stdout = sys.stdout, _ReaderMayLeave(sys.stdout)  # type: ignore[assignment]
+    stdout, sys.stdout = sys.stdout, _ReaderMayLeave(sys.stdout)
     try:
         return _main(argv)
     finally:
