@@ -173,6 +173,138 @@ def test_manual_to_automatic_is_bumpless_and_a_dob_that_does_not_track_kicks(dob
     assert np.max(np.abs(bad[SWITCH:, 2] - 0.3)) > 100 * max(bump, 1e-6)
 
 
+#: the untracked-manual run: a disturbance the plant sees from MANUAL_STEP, in manual
+MANUAL_D, MANUAL_STEP, RAMP_FROM = 0.5, 300, 900
+
+
+def _untracked_manual_loop(step, n=SWITCH + 600):
+    """The tests' own sampled loop with an outer command that does NOT track while in
+    manual (held at 0, then a ramp from RAMP_FROM), an input disturbance MANUAL_D from
+    MANUAL_STEP, and the outer controller initialized at the switch to ``u_manual + d_hat``
+    (as a PID sets its integrator on the switch), then held.  ``step(y, u_r, manual,
+    u_manual, reset) -> (u, d_hat, status)``; returns rows ``y, u_r, u, d_hat, status``."""
+    F, Ga, Gb, c, m = zoh_delay_plant(process_plant(**PROCESS_NOMINAL), TS)
+    x = np.zeros(F.shape[0])
+    hist = np.zeros(n + m + 2)
+    out = np.zeros((n, 5))
+    d_hat, u_manual, held = 0.0, 0.3, 0.0
+    for k in range(n):
+        y = float(c @ x)
+        manual = k < SWITCH
+        if manual:
+            u_r = 0.0 if k < RAMP_FROM else 1e-3 * (k - RAMP_FROM)
+        else:
+            if k == SWITCH:
+                held = u_manual + d_hat
+            u_r = held
+        u, d_hat, status = step(y, u_r, manual, u_manual, False)
+        out[k] = y, u_r, u, d_hat, status
+        hist[k + m + 1] = float(u) + (MANUAL_D if k >= MANUAL_STEP else 0.0)
+        x = F @ x + Ga * hist[k] + Gb * hist[k + 1]
+    return out
+
+
+#: |u - u_manual| allowed over the 600 samples after the switch: d_hat has settled on the
+#: disturbance by then, so u only moves by what is left of its transient (measured 2e-6)
+SWITCH_BOUND = 1e-3
+
+
+def _assert_bumpless_untracked(run):
+    u, d_hat, status = run[:, 2], run[:, 3], run[:, 4]
+    assert np.all(status[:SWITCH] == 1) and np.all(u[:SWITCH] == 0.3)
+    # in manual the estimate is the disturbance the plant sees, whatever the outer command
+    assert abs(d_hat[SWITCH - 1] - MANUAL_D) < 1e-3
+    assert np.max(np.abs(u[SWITCH:] - 0.3)) < SWITCH_BOUND
+
+
+def test_manual_with_an_outer_command_that_does_not_track_keeps_the_estimate(dobs):
+    """The Q path is fed the applied manual command, not the outer controller's: with the
+    outer command at 0 then ramping in manual, d_hat is the plant's disturbance at the switch
+    and the return to automatic does not kick.  A DOB that fed its Q path ``u_r - d_hat``
+    in manual (a planted bug the tracking test missed) reaches d_hat far from it and kicks."""
+    dob = dobs["double"]
+    _assert_bumpless_untracked(_untracked_manual_loop(_python_step(dob)))
+    dob.reset()
+
+    def fed_outer_command(y, u_r, manual, u_manual, reset):
+        head = dob.head
+        u = dob.step(y, u_r, manual, u_manual)
+        if manual:
+            dob.u_line[head] = u_r - dob.d_hat
+        return u, dob.d_hat, dob.status
+    bad = _untracked_manual_loop(fed_outer_command)
+    with pytest.raises(AssertionError):
+        _assert_bumpless_untracked(bad)
+    assert abs(bad[SWITCH - 1, 3] - MANUAL_D) > 0.1
+
+
+@pytest.mark.parametrize("precision", ["double", "single"])
+def test_the_structured_text_block_keeps_the_estimate_in_untracked_manual(dobs, precision):
+    """The same run through the ST block (the tests' interpreter), and the same planted bug
+    in its text (``u_line[head] := u_r - d_hat`` in manual) caught."""
+    text = st_source(dobs[precision])
+    _assert_bumpless_untracked(_untracked_manual_loop(_st_step(text)))
+    planted = text.replace("u_line[head] := u;",
+                           "IF manual THEN\n    u_line[head] := u_r - d_hat;\nELSE\n"
+                           "    u_line[head] := u;\nEND_IF;")
+    assert planted != text
+    with pytest.raises(AssertionError):
+        _assert_bumpless_untracked(_untracked_manual_loop(_st_step(planted)))
+
+
+@pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler (cc) on this machine")
+def test_the_c_code_keeps_the_estimate_in_untracked_manual(dobs, tmp_path):
+    """The generated C in the same run (dob_manual in manual, dob_step after), fed the loop
+    sample by sample through a pipe; and its planted twin (the delay line fed
+    ``u_manual - d_hat`` in manual) caught."""
+    dob = dobs["double"]
+    driver = r"""
+#include <stdio.h>
+#include "dob.h"
+static dob_state_t state;
+int main(void) {
+    double y, v;
+    int manual;
+    dob_init(&state);
+    setvbuf(stdout, NULL, _IOLBF, 0);
+    while (scanf("%lf %lf %d", &y, &v, &manual) == 3)
+        printf("%.17g %.17g %d
+", manual ? dob_manual(&state, y, v) : dob_step(&state, y, v),
+               state.d_hat, state.status);
+    return 0;
+}
+"""
+
+    def c_step(exe):
+        proc = subprocess.Popen([str(exe)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                text=True)
+
+        def step(y, u_r, manual, u_manual, reset):
+            proc.stdin.write(f"{y!r} {u_manual if manual else u_r!r} {int(manual)}\n")
+            proc.stdin.flush()
+            u, d_hat, status = proc.stdout.readline().split()
+            return float(u), float(d_hat), int(status)
+        return proc, step
+
+    proc, step = c_step(compile_dob(tmp_path / "good", dob, driver))
+    try:
+        _assert_bumpless_untracked(_untracked_manual_loop(step))
+    finally:
+        proc.stdin.close()
+        proc.wait()
+    source = c_source(dob)
+    planted = source.replace("s->u_line[s->head] = u;",
+                             "s->u_line[s->head] = manual ? v - s->d_hat : u;")
+    assert planted != source
+    proc, step = c_step(compile_dob(tmp_path / "bad", dob, driver, source=planted))
+    try:
+        with pytest.raises(AssertionError):
+            _assert_bumpless_untracked(_untracked_manual_loop(step))
+    finally:
+        proc.stdin.close()
+        proc.wait()
+
+
 # -------------------------------------------------------- Structured Text
 @pytest.mark.slow
 @pytest.mark.parametrize("precision", ["double", "single"])

@@ -10,7 +10,7 @@ from pathlib import Path
 SRC = Path(__file__).resolve().parents[1] / "src" / "dobsyn"
 
 LAYERS = [
-    {"errors", "files", "examples", "progress", "threads"},
+    {"errors", "engines", "files", "examples", "progress", "threads"},
     {"lti", "expr", "search", "realization", "identification.response", "identification.structures",
      "identification.frequency",
      "identification.data", "lsim"},

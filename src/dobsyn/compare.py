@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -23,11 +24,13 @@ from .design import tuning_cost
 from .errors import InfeasibleError
 from .loop import LoopFilters
 from .progress import progress_bar, ticker
+from .scenario import HORIZON_DOUBLINGS, SETTLED, STEP_BUDGET, doubled, settles
 from .simulation import (
     Accuracy,
     SimulationResult,
     accurate_scenario,
     family_run_params,
+    late_fraction,
     simulate_thinned,
 )
 from .threads import one_blas_thread
@@ -332,22 +335,38 @@ def _compare(design, params, members, limits, cost, env, tradeoff, tick) -> Comp
                else bl.failed_method("convex_dob", convex_failure)]
     methods = [_said_past(m, limits) for m in methods]
     methods += _baselines(design, members, env, limits, cost, tick)
-    # every method on the same members, in groups within the memory budget; figures need no
-    # more than FIGURE_POINTS samples of each run
+    results, sc = _settled_runs(methods, fam.nominal, members, sc, params, tick)
+    rows = [_metrics(m, results.get(m.name)) for m in methods]
+
     def sim(m):
         return simulate_thinned(m.filters, fam.nominal, members, sc, params)
-    results, rows = {}, []
-    for m in methods:
-        res = sim(m) if m.internally_stable else None
-        tick(f"simulated {m.name}")
-        if res is not None:
-            results[m.name] = res
-        rows.append(_metrics(m, res))
     curves = (_fronts(design, seed_design, methods, rows, env, members, limits, cost, sim, tick)
               if tradeoff else {})
     return Comparison(rows, curves, results, limits.rs_target, limits.noise_gain,
                       optimality_gap(seed_design, convex)
                       if convex is not None and seed_design is not None else None, accuracy)
+
+
+def _settled_runs(methods, nominal, members, sc, params, tick) -> tuple[dict, Any]:
+    """Every internally stable method on the same members and one horizon, in groups within
+    the memory budget (figures need no more than FIGURE_POINTS samples of each run); the
+    horizon doubled for all while one method's error has not settled on a stable run
+    (docs/method.md Eq. 25), where dobsyn chose it.  Returns (name -> result, scenario)."""
+    for k in range(HORIZON_DOUBLINGS + 1):
+        results = {}
+        for m in methods:
+            if m.internally_stable:
+                results[m.name] = simulate_thinned(m.filters, nominal, members, sc, params)
+            if k == 0:
+                tick(f"simulated {m.name}")
+        late = max((late_fraction({key: r.metrics[key][r.metrics["stable"]]
+                                   for key in ("peak", "late_peak")})
+                    for r in results.values()), default=0.0)
+        if (late <= SETTLED or not settles(sc) or sc.horizon_reason == "given"
+                or k == HORIZON_DOUBLINGS or doubled(sc).steps > STEP_BUDGET):
+            break
+        sc = doubled(sc)
+    return results, sc
 
 
 FRONT_NOISE = (0.5, 2.0)   #: the fronts' noise-gain bounds, as multiples of the user's

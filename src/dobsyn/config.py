@@ -17,10 +17,11 @@ from typing import TYPE_CHECKING, Any
 import control
 import numpy as np
 
+from .engines import REQUESTABLE
 from .errors import InputError
 from .family import RELATIVE_NOMINAL, RESERVED, PlantFamily, PlantModel, relative_intervals
 from .measured import BETWEEN, MeasuredPlant
-from .options import DesignSpec
+from .options import DesignSpec, resolve_noise_bound
 from .plant import DelayPlant
 from .scenario import (
     DEFAULT_TOLERANCE,
@@ -55,7 +56,7 @@ _SECTIONS = {"plant", "uncertainty", "design", "prefilter", "simulation"}
 DEFAULT_RELATIVE = {"gain": 0.1, "delay": 0.1}
 #: the design engines: the least worst-case IAE among the others' designs, the source's
 #: H-infinity method, the convex Laguerre program, the fixed form A/(lam s + 1)^rho
-ENGINES = ("best", "hinf", "convex", "fixed")
+ENGINES = REQUESTABLE   #: what ``[design] engine`` accepts
 
 
 @dataclass(frozen=True)
@@ -259,6 +260,11 @@ def _api_spec(cls, num, den, delay, explicit, relative, weight, design, simulati
     """The Spec of :meth:`Spec.from_tf` and :meth:`Spec.from_frd`, options checked."""
     model = PlantModel(num=tuple(float(x) for x in num), den=tuple(float(x) for x in den),
                        delay=float(delay))
+    options = dict(options)
+    if "noise_gain_absolute" in options:   # the configuration's keys: relative unless so named
+        options.update(noise_gain=options.pop("noise_gain_absolute"), noise_relative=None)
+    elif "noise_gain" in options:
+        options["noise_relative"] = options.pop("noise_gain")
     unknown = sorted(set(options) - {f.name for f in dataclasses.fields(DesignSpec)})
     if unknown:
         raise InputError(f"design.{unknown[0]}", "unknown option")
@@ -540,7 +546,7 @@ def _delay(t: Mapping[str, Any]) -> str | float:
 
 
 def _design(t: Mapping[str, Any]) -> DesignSpec:
-    _keys(t, "design", {"bandwidth", "rs_target", "noise_gain", "max_order",
+    _keys(t, "design", {"bandwidth", "rs_target", "noise_gain", "noise_gain_absolute", "max_order",
                         "disturbance_frequencies", "peak", "ms", "es", "rolloff_frequency",
                         "performance_weight", "engine", "objective", "basis_size", "basis_pole"})
     if isinstance(t.get("max_order"), str) and t["max_order"] != "auto":
@@ -572,9 +578,16 @@ def _design(t: Mapping[str, Any]) -> DesignSpec:
     if rs >= 1:
         raise InputError("design.rs_target", f"must be < 1 (robust stability needs it), got {rs:g}")
     roll = t.get("rolloff_frequency")
+    if "noise_gain" in t and "noise_gain_absolute" in t:
+        raise InputError("design.noise_gain_absolute", "give noise_gain (relative to 1/|Pn(0)|) "
+                         "or noise_gain_absolute, not both")
+    absolute = ("noise_gain_absolute" in t and
+                _number(t["noise_gain_absolute"], "design.noise_gain_absolute", positive=True))
     return DesignSpec(
         bandwidth=bw, rs_target=rs,
-        noise_gain=_number(t.get("noise_gain", d.noise_gain), "design.noise_gain", positive=True),
+        noise_relative=None if absolute else _number(
+            t.get("noise_gain", d.noise_relative), "design.noise_gain", positive=True),
+        noise_gain=absolute or d.noise_gain,
         max_order=(None if t.get("max_order", "auto") == "auto"
                    else _integer(t["max_order"], "design.max_order", 2, 60)),
         disturbance_frequencies=fr,
@@ -786,7 +799,7 @@ def _checked(spec: Spec) -> Spec:
                          f"{1 / min(rates):.3g} s, more than {SCALE_SPAN:.0e} apart: no step and "
                          "no frequency grid holds both in double precision; leave out the fast "
                          "dynamics (a static gain at the plant's time scale) or the slow ones")
-    return spec
+    return dataclasses.replace(spec, design=resolve_noise_bound(spec.design, p))
 
 
 def load_config(path: str | Path) -> Spec:

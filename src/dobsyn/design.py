@@ -32,9 +32,9 @@ from .options import LIMIT_TOL, MS_TOL, OPTIMIZER_MARGIN, DesignSpec
 from .plant import DelayPlant
 from .prefilter import Prefilter, imc_prefilter
 from .progress import progress_bar, ticker
-from .scenario import settled_horizon
+from .scenario import SETTLED, settled_horizon
 from .search import least_cost_upward, limit_slack, optimize
-from .simulation import accurate_scenario, estimate_error, worst_iae
+from .simulation import Settling, accurate_scenario, estimate_error, settled_worst_iae, worst_iae
 from .synthesis import SynthesisResult
 from .synthesis.convex import AUTO_BASIS, ConvexResult, convex_dob
 from .synthesis.fixed import (
@@ -227,7 +227,7 @@ class Design:
     def engine(self) -> str:
         """The engine whose Q this is: "hinf", "convex", "fixed" (the allpass fixed form) or
         "fsp" (the filtered Smith predictor, chosen by engine "best"): the name its synthesis
-        record carries (:data:`dobsyn.synthesis.ENGINES`)."""
+        record carries (:data:`dobsyn.engines.ENGINES`)."""
         return self.synthesis.engine
 
     @property
@@ -267,8 +267,8 @@ class Design:
 
     def failures(self) -> list[str]:
         """What does not hold: the structural certificates (stability and properness of Q and
-        Q Pn^-1, Q(0) = 1, the exact-delay Nyquist of every member) and each of
-        :meth:`bounds`.
+        Q Pn^-1, Q(0) = 1, the exact-delay Nyquist of every member), each of :meth:`bounds`,
+        and the settling of the error (:attr:`settling`).
 
         Returns
         -------
@@ -276,7 +276,37 @@ class Design:
             One line per failure; empty when the design is certified.
         """
         out = self.certificates.failures(rs_target=np.inf, noise_gain=np.inf)
-        return out + [b.failure() for b in self.bounds() if not b.held and b.value is not None]
+        out += [b.failure() for b in self.bounds() if not b.held and b.value is not None]
+        s = self.settling
+        if not s.settled:
+            out.append(f"not settled: |e| over the second half of {s.horizon:.4g} s reaches "
+                       f"{s.late_fraction:.3g} of its peak on a member (limit {SETTLED:g})")
+        return out
+
+    @functools.cached_property
+    def settling(self) -> Settling:
+        """The settling certificate (docs/method.md Eq. 25): Q over the family's members in
+        the objective scenario (:func:`objective_scenario`), the horizon doubled until on
+        every member ``|e|`` over the second half of the time after the disturbance stays at
+        or below :data:`~dobsyn.scenario.SETTLED` of its peak; the worst-case IAE over that
+        whole horizon (the figure the candidates were ranked by).
+
+        Returns
+        -------
+        Settling
+            The worst IAE, the horizon, the late fraction and whether it settled.
+        """
+        return settled_worst_iae(self.qfilter, self.plant, self.spec.family().members(),
+                                 objective_scenario(self.spec))
+
+    def _settling_statement(self) -> str:
+        s = self.settling
+        if not s.judged:
+            return "not judged (noise, a ramp or a sine in the scenario: the error never rests)"
+        return (f"|e| <= {s.late_fraction:.2g} of its peak over the second half of "
+                f"{s.horizon:.4g} s on every member (limit {SETTLED:g}"
+                + (f"; the horizon doubled {s.doublings}x" if s.doublings else "") + ")"
+                + ("" if s.settled else ": NOT settled"))
 
     def limits(self) -> list[str]:
         """The user's limits the design reaches (within 5 %: the convex engine keeps 3 % off):
@@ -389,15 +419,20 @@ class Design:
         -------
         dict
             ``dt``, ``dt_reason``, ``t_final``, ``horizon_reason``, ``objective_horizon``,
-            ``tuning_step``, ``estimated_error``, ``tolerance``, ``met``.
+            ``tuning_step``, ``estimated_error``, ``tolerance``, ``met``, and the settling
+            certificate (:attr:`settling`): ``settled_horizon``, ``late_fraction``,
+            ``settle_limit``, ``settled`` (None when the scenario cannot settle).
         """
         sc, obj = self.spec.simulation, objective_scenario(self.spec)
         err = estimate_error(LoopFilters.from_design(self), self.plant, obj)
+        s = self.settling
         return {"dt": sc.dt, "dt_reason": sc.dt_reason, "t_final": sc.t_final,
                 "horizon_reason": sc.horizon_reason, "objective_horizon": obj.t_final,
                 "tuning_step": tuning_step(self.spec), "estimated_error": err,
                 "tolerance": sc.tolerance,
-                "met": None if sc.tolerance is None else bool(err <= sc.tolerance)}
+                "met": None if sc.tolerance is None else bool(err <= sc.tolerance),
+                "settled_horizon": s.horizon, "late_fraction": s.late_fraction,
+                "settle_limit": SETTLED, "settled": s.settled if s.judged else None}
 
     def _time_statement(self) -> str:
         g = self.time_grid
@@ -451,9 +486,11 @@ class Design:
             f"robust     {self._robust_statement()}, Nyquist "
             + ("all stable" if c.family_all_stable
                else f"FAILS for {list(c.family_unstable_members)}"),
-            f"noise      ||Q Pn^-1|| = {c.noise_gain:.4g} (bound {self.spec.design.noise_gain:g}); "
+            f"noise      ||Q Pn^-1|| = {c.noise_gain:.4g} "
+            f"(bound {self.spec.design.noise_statement}); "
             f"peak |1 - Q'| = {c.sensitivity_peak:.3g}",
             f"steps      {self._time_statement()}",
+            f"settled    {self._settling_statement()}",
             f"time       {self.elapsed:.2f} s",
         ]
         return "\n".join(lines)
@@ -511,10 +548,25 @@ def design(spec: Spec, progress: bool = False) -> Design:
         out = _design(spec, ticker(bar))
     refined = _refined_step(out)
     if refined is None:
-        return out
+        return _settled_horizon(out)
     with progress_bar(steps, "design (finer step)", progress) as bar:
         again = _design(refined, ticker(bar))
-    return dataclasses.replace(again, elapsed=out.elapsed + again.elapsed)
+    return _settled_horizon(dataclasses.replace(again, elapsed=out.elapsed + again.elapsed))
+
+
+def _settled_horizon(d: Design) -> Design:
+    """``d`` with its scenario's horizon raised to the one its error settles on
+    (:attr:`Design.settling`), where dobsyn chose the horizon: every later simulation of the
+    design (simulate, compare, the report's figures) then runs to the end of its response."""
+    sc, s = d.spec.simulation, d.settling
+    if sc.horizon_reason == "given" or s.horizon <= sc.t_final:
+        return d
+    spec = dataclasses.replace(d.spec, simulation=dataclasses.replace(
+        sc, t_final=s.horizon, horizon_reason=f"{sc.horizon_reason}; doubled to "
+        f"{s.horizon:.4g} s, where this design's error settles"))
+    out = dataclasses.replace(d, spec=spec)
+    out.__dict__["settling"] = s   # the same Q, members and objective: already judged
+    return out
 
 
 def _refined_step(d: Design) -> Spec | None:

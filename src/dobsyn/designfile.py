@@ -33,8 +33,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from . import __version__
+from .engines import ENGINES
 from .errors import InputError
-from .synthesis import ENGINES
 
 if TYPE_CHECKING:
     import control
@@ -106,7 +106,8 @@ def _synthesis_document(design: Any) -> dict:
            "limit_statement": design.limit_statement(), "selection": design.selection,
            "gamma": syn.gamma, "pade_order": syn.pade_order, "pade_error": syn.pade_error,
            "r_full_order": syn.full_order, "q_order": design.qfilter.order,
-           "rs_target": d.rs_target, "noise_gain_bound": d.noise_gain}
+           "rs_target": d.rs_target, "noise_gain_bound": d.noise_gain,
+           "noise_gain_rule": d.noise_statement}
     if design.engine == "convex":
         out.update(objective=syn.objective, objective_value=syn.objective_value,
                    basis_size=syn.full_order, basis_pole=syn.basis_pole, solves=syn.solves,
@@ -522,21 +523,29 @@ class StoredDesign:
 
 
 def _stored_step(doc: dict, spec: Spec) -> Spec:
-    """``spec`` with the step its design was made at (``time_grid``), where dobsyn chose it
-    and refined it for that Q; a configured dt is kept."""
+    """``spec`` with the step and the horizon its design was made at (``time_grid``), where
+    dobsyn chose them: the step refined for that Q, the horizon raised to where its error
+    settles; a configured dt or t_final is kept."""
     from .config import MAX_STEPS
     sc, grid = spec.simulation, doc.get("time_grid")
     if grid is None:
         return spec
     if not isinstance(grid, dict):
         raise InputError("design.json time_grid", "must be an object")
+    t_final = _number(grid, "time_grid", "t_final")
+    if sc.horizon_reason != "given" and t_final is not None and t_final != sc.t_final:
+        why = grid.get("horizon_reason")
+        if not (sc.t_final < t_final and t_final / sc.dt <= MAX_STEPS and isinstance(why, str)):
+            raise InputError("design.json time_grid.t_final", f"must be a horizon above the "
+                             f"rule's {sc.t_final:g} s with its horizon_reason, got {t_final!r}")
+        sc = dataclasses.replace(sc, t_final=t_final, horizon_reason=why)
     dt, why = _number(grid, "time_grid", "dt", optional=False), grid.get("dt_reason")
-    if sc.dt_reason == "given" and dt > 0 or dt == sc.dt:
-        return spec
-    if not (0 < dt < sc.dt and sc.t_final / dt <= MAX_STEPS and isinstance(why, str)):
-        raise InputError("design.json time_grid.dt", f"must be a step below the rule's "
-                         f"{sc.dt:g} s with its dt_reason, got {dt!r}")
-    return dataclasses.replace(spec, simulation=dataclasses.replace(sc, dt=dt, dt_reason=why))
+    if not (sc.dt_reason == "given" and dt > 0 or dt == sc.dt):
+        if not (0 < dt < sc.dt and sc.t_final / dt <= MAX_STEPS and isinstance(why, str)):
+            raise InputError("design.json time_grid.dt", f"must be a step below the rule's "
+                             f"{sc.dt:g} s with its dt_reason, got {dt!r}")
+        sc = dataclasses.replace(sc, dt=dt, dt_reason=why)
+    return dataclasses.replace(spec, simulation=sc)
 
 
 def _stored_optimality(doc: dict) -> dict | None:

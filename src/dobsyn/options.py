@@ -13,7 +13,11 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-__all__ = ["DesignSpec", "LIMIT_TOL", "MS_TOL", "OPTIMIZER_MARGIN", "BANDWIDTH_LEVEL"]
+__all__ = ["DesignSpec", "LIMIT_TOL", "MS_TOL", "OPTIMIZER_MARGIN", "BANDWIDTH_LEVEL",
+           "DEFAULT_NOISE_RELATIVE", "resolve_noise_bound"]
+
+#: the default noise bound: ``max |Q Pn^-1| <= 20 / |Pn(0)|`` (docs/configuration.md)
+DEFAULT_NOISE_RELATIVE = 20.0
 
 #: relative excess of a computed norm (RS margin, noise gain) over its bound that still
 #: counts as meeting it: the solvers and AB13DD agree to about this
@@ -38,7 +42,18 @@ class DesignSpec:
         Robust-stability target: ``|W_T Q| <= rs_target`` (H-infinity engine) and
         ``|Delta_p Q'| <= rs_target`` on every sampled member (docs/method.md Eq. 8).
     noise_gain : float
-        Bound on ``|Q Pn^-1|`` at every frequency and at infinity (Eq. 9).
+        Bound on ``|Q Pn^-1|`` at every frequency and at infinity (Eq. 9), the figure every
+        engine holds: ``noise_relative / noise_reference`` once the plant is known
+        (:func:`resolve_noise_bound`), or an absolute bound.
+    noise_relative : float or None
+        The noise bound relative to the plant's steady-state inverse gain (the default, 20:
+        high-frequency noise reaches the input at most 20 times more than a steady offset of
+        the same size); None when ``noise_gain`` was given as an absolute bound.
+    noise_reference : float or None
+        The plant gain ``noise_relative`` is relative to: ``|Pn(0)|``, or ``max_w |Pn(jw)|``
+        for a plant whose DC gain is 0 (None until resolved, or absolute).
+    noise_basis : str or None
+        Which of the two: ``"|Pn(0)|"`` or ``"max|Pn|"``.
     ms : float
         Bound on the nominal sensitivity peak ``max_w |1 - Q'(jw)|`` (Eq. 17).
     max_order : int or None
@@ -70,6 +85,9 @@ class DesignSpec:
 
     rs_target: float = 0.8
     noise_gain: float = 20.0
+    noise_relative: float | None = DEFAULT_NOISE_RELATIVE
+    noise_reference: float | None = None
+    noise_basis: str | None = None
     ms: float = 2.0
     max_order: int | None = None
     bandwidth: float | None = None
@@ -89,6 +107,50 @@ class DesignSpec:
     pade_max: int = 12
 
     @property
+    def noise_statement(self) -> str:
+        """The noise bound and its rule: ``"20/|Pn(0)| = 2e+05"`` (relative; the figure in
+        front is ``noise_gain`` times the reference, so a bound changed later still reads
+        right) or ``"20 (absolute)"``."""
+        if self.noise_reference is None:
+            return f"{self.noise_gain:.4g} (absolute)"
+        return (f"{self.noise_gain * self.noise_reference:.4g}/{self.noise_basis} = "
+                f"{self.noise_gain:.4g}")
+
+    @property
     def fixed(self) -> bool:
         """True when the bandwidth is not searched (fixed wb or a user W_S)."""
         return self.bandwidth is not None or self.performance_weight is not None
+
+
+def resolve_noise_bound(d: DesignSpec, plant) -> DesignSpec:
+    """``d`` with its relative noise bound made absolute for ``plant``:
+    ``noise_gain = noise_relative / |Pn(0)|`` (docs/configuration.md), or over
+    ``max_w |Pn(jw)|`` for a plant whose DC gain is 0; an absolute bound unchanged.  The
+    design problem is then invariant under a change of the plant's gain unit, as it is
+    under a change of its time unit: ``k Pn`` gets the same Q, and ``Q Pn^-1 / k``.
+
+    Parameters
+    ----------
+    d : DesignSpec
+        The options.
+    plant : DelayPlant
+        The nominal plant.
+
+    Returns
+    -------
+    DesignSpec
+        The options with ``noise_gain`` the bound the engines hold.
+    """
+    import dataclasses
+
+    from .lti import characteristic_band, frequency_grid
+    if d.noise_relative is None:
+        return dataclasses.replace(d, noise_reference=None, noise_basis=None)
+    dc = abs(complex(plant.freqresp(np.array([0.0]))[0]))
+    if dc > 0 and np.isfinite(dc):
+        ref, basis = dc, "|Pn(0)|"
+    else:
+        w = frequency_grid(characteristic_band(plant), 2000)
+        ref, basis = float(np.max(np.abs(plant.freqresp(w)))), "max|Pn|"
+    return dataclasses.replace(d, noise_gain=d.noise_relative / ref, noise_reference=ref,
+                               noise_basis=basis)

@@ -499,7 +499,7 @@ def _headline(design) -> list[tuple[str, str]]:
              _num(rs_fig[rs_info])),
             ("family members checked", str(c["family_members_checked"])),
             ("exact-delay Nyquist", "all stable" if c["family_all_stable"] else "FAILS"),
-            (f"noise gain ||Q Pn^-1|| (bound {design.spec.design.noise_gain:g})",
+            (f"noise gain ||Q Pn^-1|| (bound {design.spec.design.noise_statement})",
              _num(c["noise_gain"])),
             (f"sensitivity peak (ms {design.spec.design.ms:g})", _num(c["sensitivity_peak"])),
             ("nominal recovered up to (rad/s)", _num(d["performance"]["recovery_bandwidth"])),

@@ -6,6 +6,7 @@ objective read it, nothing here simulates.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -16,7 +17,8 @@ from .plant import modes
 
 __all__ = ["Signal", "Scenario", "evaluate", "settled_horizon", "response_time", "time_scales",
            "default_step", "default_event_time", "SETTLE", "STEPS_PER_SCALE", "RESOLVED",
-           "DEFAULT_TOLERANCE", "STEP_BUDGET"]
+           "DEFAULT_TOLERANCE", "STEP_BUDGET", "SETTLED", "HORIZON_DOUBLINGS", "settles",
+           "doubled"]
 
 #: a horizon reaches this many response times (delay + decay time constants) past the last event
 SETTLE = 10.0
@@ -29,6 +31,11 @@ RESOLVED = 1e-3
 DEFAULT_TOLERANCE = 1e-3
 #: most time steps per member of a run at defaults; a longer one is coarsened, and says so
 STEP_BUDGET = 2_000_000
+#: a run has settled when ``|e|`` over the second half of its time after the first event
+#: stays at or below this fraction of its peak (docs/method.md Eq. 25)
+SETTLED = 1e-3
+#: the most times a horizon is doubled for a loop to settle (32x the plant's horizon)
+HORIZON_DOUBLINGS = 5
 
 
 @dataclass(frozen=True)
@@ -161,6 +168,44 @@ class Scenario:
     @property
     def disturbance_start(self) -> float:
         return min((s.time for s in self.disturbance), default=0.0)
+
+
+def settles(sc: Scenario) -> bool:
+    """Whether the error of ``sc`` goes to rest, so that a horizon can be checked for it: no
+    measurement noise, and every signal a step or an array (held after its end); a ramp or a
+    sine leaves an error that a longer horizon only repeats.
+
+    Parameters
+    ----------
+    sc : Scenario
+        The scenario.
+
+    Returns
+    -------
+    bool
+        True when the settling of its runs can be judged.
+    """
+    return sc.noise_std == 0 and all(s.type in ("step", "array")
+                                     for s in (*sc.disturbance, *sc.reference))
+
+
+def doubled(sc: Scenario) -> Scenario:
+    """``sc`` with twice the time after its first event, the same step (docs/method.md
+    Eq. 25: a loop that has not settled is judged again on this horizon).
+
+    Parameters
+    ----------
+    sc : Scenario
+        The scenario.
+
+    Returns
+    -------
+    Scenario
+        ``t_final = t0 + 2 (t_final - t0)``, ``t0`` the first disturbance onset.
+    """
+    t0 = min(sc.disturbance_start, sc.t_final)
+    return dataclasses.replace(sc, t_final=t0 + 2 * (sc.t_final - t0),
+                               horizon_reason=sc.horizon_reason + ", doubled to settle")
 
 
 def response_time(plant) -> float:

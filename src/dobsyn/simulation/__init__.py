@@ -43,12 +43,15 @@ from .montecarlo import MonteCarloResult, monte_carlo
 from .runs import (
     FIGURE_POINTS,
     MEMORY_SHARE,
+    Settling,
     SimulationResult,
     decimated,
     family_run_params,
+    late_fraction,
     members_per_run,
     memory_budget,
     run_simulation,
+    settled_worst_iae,
     simulate,
     simulate_batch,
     simulate_thinned,
@@ -58,7 +61,9 @@ from .runs import (
 )
 
 __all__ = ["SimulationResult", "MonteCarloResult", "monte_carlo", "simulate_batch",
-           "simulate", "worst_iae", "run_simulation", "family_run_params", "run_metrics",
+           "simulate", "worst_iae", "settled_worst_iae", "Settling", "late_fraction",
+           "run_simulation",
+           "family_run_params", "run_metrics",
            "metrics_summary", "metric_records", "member_noise", "METRIC_KEYS", "Accuracy",
            "estimate_error", "accurate_scenario", "MAX_HALVINGS", "MEMORY_SHARE",
            "memory_budget", "trajectory_bytes", "members_per_run", "decimated",

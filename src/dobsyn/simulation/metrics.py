@@ -14,18 +14,19 @@ from .kernel import on_threads
 __all__ = ["METRIC_KEYS", "METRICS_BLOCK", "run_metrics", "metrics_summary", "metric_records"]
 
 #: the per-run metrics, in the order of the compiled metrics kernel's columns
-METRIC_KEYS = ("iae", "ise", "peak", "settling_time", "u_rms", "u_peak", "stable")
+METRIC_KEYS = ("iae", "ise", "peak", "settling_time", "u_rms", "u_peak", "late_peak", "stable")
 METRICS_BLOCK = 256   #: runs per metrics task
 
 
 @numba.njit(cache=True, nogil=True)
 def _metrics_kernel(t, y, target, u, t_dist, band, out, lo, hi):
     """One pass per run lo..hi-1 over e = y - target and u into ``out`` (columns iae, ise,
-    peak, settle, u_rms, u_peak, stable, finite; as in :func:`run_metrics`)."""
+    peak, settle, u_rms, u_peak, late_peak, stable, finite; as in :func:`run_metrics`)."""
     N1 = y.shape[1]
     n5 = max(N1 // 5, 1)
+    t_late = 0.5 * (max(t_dist, t[0]) + t[N1 - 1])
     for i in range(lo, hi):
-        iae = ise = peak = usq = upk = emax = last = before = 0.0
+        iae = ise = peak = usq = upk = emax = last = before = late = 0.0
         finite = True
         prev = 0.0
         for k in range(N1):
@@ -44,6 +45,8 @@ def _metrics_kernel(t, y, target, u, t_dist, band, out, lo, hi):
             emax = max(emax, e)
             if t[k] >= t_dist:
                 peak = max(peak, e)
+            if t[k] >= t_late:
+                late = max(late, e)
             if k >= N1 - n5:
                 last = max(last, e)
             elif k >= N1 - 2 * n5:
@@ -58,9 +61,10 @@ def _metrics_kernel(t, y, target, u, t_dist, band, out, lo, hi):
                     settle = t[k + 1] - t_dist if k < N1 - 1 else -1.0
                     break
         out[i, 0], out[i, 1], out[i, 2], out[i, 3] = iae, ise, peak, settle
-        out[i, 4], out[i, 5] = np.sqrt(usq / N1), upk
-        out[i, 6] = 1.0 if (finite and emax < 1e6 and last <= 2 * before + 1e-9) else 0.0
-        out[i, 7] = 1.0 if finite else 0.0
+        out[i, 4], out[i, 5], out[i, 6] = np.sqrt(usq / N1), upk, late
+        # relative to the run's own size: a plant's gain unit does not make a loop unstable
+        out[i, 7] = 1.0 if (finite and last <= 2 * before + 1e-9 * emax) else 0.0
+        out[i, 8] = 1.0 if finite else 0.0
 
 
 def run_metrics(t: np.ndarray, y: np.ndarray, target: np.ndarray, u: np.ndarray,
@@ -73,8 +77,12 @@ def run_metrics(t: np.ndarray, y: np.ndarray, target: np.ndarray, u: np.ndarray,
     * ``settling_time``: from t_dist until |e| last leaves ``settle_band * peak``
       (NaN if it is still outside at the end);
     * ``u_rms``, ``u_peak`` of the applied command;
-    * ``stable``: finite, |e| < 1e6, and the last fifth of the run no larger than twice
-      the fifth before it (bounded and not growing).
+    * ``late_peak = max |e|`` over the second half of the run after t_dist (the settling
+      certificate's figure: a settled run has it below ``SETTLED * peak``,
+      :func:`dobsyn.simulation.runs.settled_worst_iae`);
+    * ``stable``: finite, and the last fifth of the run no larger than twice the fifth
+      before it (not growing, in any unit of e; an absolute bound of 1e6 on ``|e|`` called
+      a loop of gain 1e7 unstable).
 
     Every figure but ``stable`` is inf on a run that left the finite numbers.
 
@@ -100,13 +108,13 @@ def run_metrics(t: np.ndarray, y: np.ndarray, target: np.ndarray, u: np.ndarray,
     """
     y, u = np.atleast_2d(y), np.atleast_2d(u)
     t, target = np.asarray(t, float), np.asarray(target, float)
-    m = np.zeros((y.shape[0], 8))
+    m = np.zeros((y.shape[0], 9))
     on_threads(lambda lo, hi: _metrics_kernel(t, y, target, u, float(t_dist), float(settle_band),
                                                m, lo, hi), y.shape[0], METRICS_BLOCK)
-    finite = m[:, 7] > 0
+    finite = m[:, 8] > 0
     out = {k: np.where(finite, m[:, j], np.inf) for j, k in enumerate(METRIC_KEYS[:-1])}
     out["settling_time"] = np.where(m[:, 3] < 0, np.nan, m[:, 3])
-    out["stable"] = m[:, 6] > 0
+    out["stable"] = m[:, 7] > 0
     return out
 
 

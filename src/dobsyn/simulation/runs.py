@@ -16,7 +16,7 @@ from ..errors import InputError
 from ..loop import LoopFilters, QFilter
 from ..plant import DelayPlant
 from ..progress import progress_bar
-from ..scenario import Scenario
+from ..scenario import HORIZON_DOUBLINGS, SETTLED, STEP_BUDGET, Scenario, doubled, settles
 from ..threads import one_blas_thread
 from .accuracy import Accuracy, accurate_scenario
 from .assemble import simulate_members
@@ -25,7 +25,7 @@ from .metrics import metric_records, metrics_summary, run_metrics
 __all__ = ["SimulationResult", "MEMORY_SHARE", "FIGURE_POINTS", "target_response",
            "memory_budget", "trajectory_bytes", "members_per_run", "decimated",
            "simulate_thinned", "simulate_batch", "family_run_params", "run_simulation",
-           "simulate", "worst_iae"]
+           "simulate", "worst_iae", "settled_worst_iae", "Settling", "late_fraction"]
 
 #: most of the machine's memory the trajectories of one run may hold
 MEMORY_SHARE = 0.25
@@ -387,12 +387,69 @@ def simulate(design, samples: int | None = None, seed: int | None = None,
                           executor, progress)
 
 
-def worst_iae(filters: LoopFilters | QFilter, nominal: DelayPlant,
-              members: Sequence[DelayPlant], scenario: Scenario) -> float:
-    """Worst IAE of ``y`` over ``members`` in ``scenario`` (exact-delay simulation); inf when
-    one is not finite.  Stability is not judged here (a short horizon can end while a
-    response still rises): an exact-delay Nyquist decides it.  The cost every tuned method
-    and the default design are ranked by.
+@dataclass(frozen=True)
+class Settling:
+    """The worst-case IAE of a loop judged to the end of its response
+    (:func:`settled_worst_iae`, docs/method.md Eq. 25).
+
+    Attributes
+    ----------
+    worst_iae : float
+        ``max_p IAE_p`` over the whole settled horizon; inf when a run is not finite.
+    horizon : float
+        The horizon it was judged on (the scenario's, doubled while a run had not settled).
+    late_fraction : float
+        ``max_p late_peak_p / peak_p``: the largest ``|e|`` over the second half of the time
+        after the first event, as a fraction of the run's peak (0 for a run without error).
+    doublings : int
+        How many times the horizon was doubled.
+    judged : bool
+        Whether settling applies to the scenario (:func:`dobsyn.scenario.settles`: no noise,
+        steps and held arrays only); when False the horizon is the scenario's.
+    """
+
+    worst_iae: float
+    horizon: float
+    late_fraction: float
+    doublings: int
+    judged: bool
+
+    @property
+    def settled(self) -> bool:
+        """Every run within :data:`~dobsyn.scenario.SETTLED` of rest over the second half."""
+        return (not self.judged) or self.late_fraction <= SETTLED
+
+
+def late_fraction(metrics: Mapping[str, np.ndarray]) -> float:
+    """``max late_peak / peak`` over the finite runs (0 for a run without error): the
+    settling figure of :class:`Settling`.
+
+    Parameters
+    ----------
+    metrics : mapping of str to numpy.ndarray
+        :func:`~dobsyn.simulation.metrics.run_metrics` arrays (``peak``, ``late_peak``).
+
+    Returns
+    -------
+    float
+        The largest fraction; 0 when no run is finite.
+    """
+    peak, late = np.asarray(metrics["peak"]), np.asarray(metrics["late_peak"])
+    ok = np.isfinite(peak) & np.isfinite(late)
+    frac = np.where(ok & (peak > 0), late / np.where(peak > 0, peak, 1.0), 0.0)
+    return float(np.max(frac, initial=0.0))
+
+
+def settled_worst_iae(filters: LoopFilters | QFilter, nominal: DelayPlant,
+                      members: Sequence[DelayPlant], scenario: Scenario,
+                      doublings: int = HORIZON_DOUBLINGS) -> Settling:
+    """Worst IAE of ``y`` over ``members``, the horizon doubled (:func:`~dobsyn.scenario.
+    doubled`) until on every member ``|e|`` over the second half of the time after the first
+    event stays at or below :data:`~dobsyn.scenario.SETTLED` of its peak (docs/method.md
+    Eq. 25): a loop whose error outlasts the window is judged on all of it, not on the part
+    the window shows.  At most ``doublings`` times, and not past
+    :data:`~dobsyn.scenario.STEP_BUDGET` steps a run; a scenario that does not settle
+    (noise, ramps, sines) is judged on its own horizon.
 
     Parameters
     ----------
@@ -403,16 +460,54 @@ def worst_iae(filters: LoopFilters | QFilter, nominal: DelayPlant,
     members : sequence of DelayPlant
         The plants simulated.
     scenario : Scenario
-        Horizon, step and signals.
+        The first horizon, the step and the signals.
+    doublings : int, optional
+        The most times the horizon is doubled.
+
+    Returns
+    -------
+    Settling
+        The worst IAE, the horizon it was judged on and the late fraction there.
+    """
+    if isinstance(filters, QFilter):
+        filters = LoopFilters.from_qfilter(filters)
+    judged, sc = settles(scenario), scenario
+    for k in range(doublings + 1):
+        n = members_per_run(sc)   # metrics only: a long run in groups that fit
+        runs = [simulate_batch(filters, nominal, members[i:i + n], sc).metrics
+                for i in range(0, len(members), n)]
+        m = {key: np.concatenate([r[key] for r in runs]) for key in ("iae", "peak", "late_peak")}
+        if not np.all(np.isfinite(m["iae"])):
+            return Settling(float("inf"), sc.t_final, float("inf"), k, judged)
+        late = late_fraction(m)
+        nxt = doubled(sc)
+        if not judged or late <= SETTLED or k == doublings or nxt.steps > STEP_BUDGET:
+            return Settling(float(np.max(m["iae"])), sc.t_final, late, k, judged)
+        sc = nxt
+    raise AssertionError("unreachable")
+
+
+def worst_iae(filters: LoopFilters | QFilter, nominal: DelayPlant,
+              members: Sequence[DelayPlant], scenario: Scenario) -> float:
+    """Worst IAE of ``y`` over ``members``, judged to the end of the response
+    (:func:`settled_worst_iae`: the horizon doubled until every run has settled); inf when
+    one is not finite.  Stability is not judged here (an exact-delay Nyquist decides it).
+    The cost every tuned method and the default design are ranked by.
+
+    Parameters
+    ----------
+    filters : LoopFilters or QFilter
+        The loop's filters; a Q filter alone is its DOB loop without a prefilter.
+    nominal : DelayPlant
+        The nominal plant (the reference response).
+    members : sequence of DelayPlant
+        The plants simulated.
+    scenario : Scenario
+        The first horizon, the step and the signals.
 
     Returns
     -------
     float
         ``max_p IAE_p``, inf when any run is not finite.
     """
-    if isinstance(filters, QFilter):
-        filters = LoopFilters.from_qfilter(filters)
-    n = members_per_run(scenario)   # metrics only: a long run in groups that fit
-    iae = np.concatenate([simulate_batch(filters, nominal, members[i:i + n], scenario)
-                          .metrics["iae"] for i in range(0, len(members), n)])
-    return float(np.max(iae)) if np.all(np.isfinite(iae)) else float("inf")
+    return settled_worst_iae(filters, nominal, members, scenario).worst_iae

@@ -4,14 +4,12 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
-if TYPE_CHECKING:   # the package is imported by the design-file reader, which stays light
+if TYPE_CHECKING:
     import control
 
-__all__ = ["SynthesisResult", "ENGINES"]
+from ..engines import ENGINES
 
-#: Every engine a design's Q can come from, by the name its result class carries
-#: (``HinfResult.engine`` ...): the names design.json stores and its reader accepts.
-ENGINES = ("hinf", "convex", "fixed", "fsp")
+__all__ = ["SynthesisResult", "ENGINES"]
 
 
 @runtime_checkable

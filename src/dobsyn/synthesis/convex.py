@@ -59,7 +59,7 @@ from ..lti import (
 )
 from ..options import BANDWIDTH_LEVEL, LIMIT_TOL, DesignSpec
 from ..plant import DelayPlant
-from ..scenario import Scenario, evaluate
+from ..scenario import HORIZON_DOUBLINGS, SETTLED, Scenario, doubled, evaluate, settles
 from ..weights import performance_weight
 from .hinf import order_limit, structure_order
 
@@ -116,7 +116,7 @@ class ConvexResult:
         "bandwidth", "ise" or "iae".
     """
 
-    #: the engine's name in design.json and summaries (one of :data:`dobsyn.synthesis.ENGINES`)
+    #: the engine's name in design.json and summaries (one of :data:`dobsyn.engines.ENGINES`)
     engine: ClassVar[str] = "convex"
     qfilter: QFilter
     rolloff: control.TransferFunction
@@ -293,16 +293,20 @@ class _ConvexProgram:
         if np.any(keep):
             cons.append(mag_le(qm[keep] * env[keep, None],
                                np.full(keep.sum(), o.rs_target * self.scale_rs)))
-        cons.append(mag_le(qpm, np.full(w.size, o.noise_gain * self.scale_noise)))
+        # |Q Pn^-1| over its bound, near 1 in any gain unit (a plant of gain 1e-4 has
+        # |Q Pn^-1| near 1e4: unscaled, the interior-point solver reported it infeasible)
+        cons.append(mag_le(qpm / o.noise_gain, np.full(w.size, self.scale_noise)))
         if self.gp_inf > 0:
-            cons.append(cp.abs(self.gp_inf * c[0]) <= o.noise_gain * self.scale_noise)
+            cons.append(cp.abs(self.gp_inf / o.noise_gain * c[0]) <= self.scale_noise)
         one = np.ones(w.size, dtype=complex)
         sens = -(qm * delay[:, None])                  # 1 - Q' = one + sens @ c
         if o.objective == "iae":
             cons.append(mag_le(sens, np.full(w.size, o.ms * self.scale_sens), one))
             t, y0, basis = self.time_basis()
-            # IAE in the basis' time unit 1/p: the same figure, near 1, in any time unit
-            obj = cp.norm1(y0 - (basis * unit) @ c) * ((t[1] - t[0]) * self.p)
+            # IAE in the basis' time unit 1/p and the open-loop peak's unit: the same figure,
+            # near 1, in any time and gain unit
+            ys = float(np.max(np.abs(y0), initial=0.0)) or 1.0
+            obj = cp.norm1((y0 - (basis * unit) @ c) / ys) * ((t[1] - t[0]) * self.p)
         elif o.objective == "ise":
             for wi in o.disturbance_frequencies:
                 row = laguerre_freqresp(n, self.p, np.array([wi]))[0] * unit
@@ -346,7 +350,7 @@ class _ConvexProgram:
         if o.objective == "ise":
             value = value ** 2
         elif o.objective == "iae":
-            value /= self.p
+            value *= ys / self.p
         return np.asarray(c.value, float) * unit, value
 
     def time_basis(self):
@@ -376,16 +380,30 @@ class _ConvexProgram:
         h = sc.dt * max(1, int(np.ceil(sc.t_final / sc.dt / IAE_POINTS)))
         return np.arange(int(round(sc.t_final / h)) + 1) * h
 
-    def nominal_iae(self, qf: QFilter) -> float:
-        """IAE of ``Pn e^{-taun s}(1 - Q e^{-taun s}) d`` on the basis grid (any Q)."""
+    def nominal_response(self, qf: QFilter) -> tuple[np.ndarray, np.ndarray]:
+        """``(t, y)``: ``y = Pn e^{-taun s}(1 - Q e^{-taun s}) d`` on the basis grid (any Q)."""
         t = self.iae_grid()
         d = evaluate(self.scenario.disturbance, t)
         pn = control.tf(self.plant.num, self.plant.den)
         yq = d
         for f in qf.q_factors + (pn,):
             yq = _lsim(f, yq, t)
-        y = _shift(_lsim(pn, d, t), t, self.plant.delay) - _shift(yq, t, 2 * self.plant.delay)
+        return t, _shift(_lsim(pn, d, t), t, self.plant.delay) - _shift(yq, t,
+                                                                         2 * self.plant.delay)
+
+    def nominal_iae(self, qf: QFilter) -> float:
+        """IAE of :meth:`nominal_response` on the basis grid (any Q)."""
+        t, y = self.nominal_response(qf)
         return float(np.trapezoid(np.abs(y), t))
+
+    def nominal_settled(self, qf: QFilter) -> bool:
+        """Whether the nominal error of ``qf`` rests over the second half of the program's
+        time after the first disturbance: ``|y| <= SETTLED max |y|`` there (docs/method.md
+        Eq. 25), the rule the default design's candidates are judged by."""
+        t, y = self.nominal_response(qf)
+        t0 = min(self.scenario.disturbance_start, t[-1])
+        late = np.abs(y[t >= 0.5 * (t0 + t[-1])])
+        return bool(np.max(late, initial=0.0) <= SETTLED * np.max(np.abs(y), initial=0.0))
 
     def qfilter(self, r) -> QFilter:
         return QFilter.from_structure(self.plant, self.rolloff, _tf(r))
@@ -573,6 +591,22 @@ def convex_dob(plant: DelayPlant, members: Sequence[DelayPlant],
             except InfeasibleError as e:
                 last = e
         raise last
+    if opts.objective != "iae" or not settles(scenario):
+        return _convex_on(plant, members, opts, verify_members, scenario)[0]
+    # the IAE program counts the error inside its horizon only, and a Q that moves error
+    # past it wins there: the horizon is doubled until the nominal error has settled in it
+    for _ in range(HORIZON_DOUBLINGS):
+        res, prob = _convex_on(plant, members, opts, verify_members, scenario)
+        if prob.nominal_settled(res.qfilter):
+            return res
+        scenario = doubled(scenario)
+    return _convex_on(plant, members, opts, verify_members, scenario)[0]
+
+
+def _convex_on(plant: DelayPlant, members: Sequence[DelayPlant], opts: DesignSpec,
+               verify_members: Sequence[DelayPlant] | None, scenario: Scenario
+               ) -> tuple[ConvexResult, _ConvexProgram]:
+    """:func:`convex_dob` on one horizon of ``scenario``; the result and its program."""
     t0 = time.perf_counter()
     prob = _ConvexProgram(plant, members, opts, scenario)
     w_dense = with_measured_points(frequency_grid(prob.band, CHECK_POINTS),
@@ -617,7 +651,7 @@ def convex_dob(plant: DelayPlant, members: Sequence[DelayPlant],
             return ConvexResult(qf, prob.rolloff, wb, float(val), c, r_full, int(c.size - 1),
                                 prob.p, time.perf_counter() - t0, prob.solves, refinements,
                                 int(prob.w.size), rs, hinf_norm(qf.q_over_pn_factors),
-                                objective=opts.objective)
+                                objective=opts.objective), prob
         # a constraint was lost between the grid points or by the reduction: refine, tighten
         bad, excess = r
         prob.add_points(bad)

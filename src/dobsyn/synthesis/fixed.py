@@ -73,7 +73,7 @@ class FixedResult:
         ``(alpha, gamma)`` of ``R = (alpha s + 1)/(gamma s + 1)``, if any.
     """
 
-    #: the engine's name in design.json and summaries (one of :data:`dobsyn.synthesis.ENGINES`)
+    #: the engine's name in design.json and summaries (one of :data:`dobsyn.engines.ENGINES`)
     engine: ClassVar[str] = "fixed"
     qfilter: QFilter
     rolloff: control.TransferFunction

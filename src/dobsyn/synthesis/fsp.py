@@ -48,7 +48,7 @@ class FspResult:
         Order of R.
     """
 
-    #: the engine's name in design.json and summaries (one of :data:`dobsyn.synthesis.ENGINES`)
+    #: the engine's name in design.json and summaries (one of :data:`dobsyn.engines.ENGINES`)
     engine: ClassVar[str] = "fsp"
     qfilter: QFilter
     rolloff: control.TransferFunction

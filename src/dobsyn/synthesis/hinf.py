@@ -114,7 +114,7 @@ class HinfResult:
         ``||Q Pn^-1||_inf``.
     """
 
-    #: the engine's name in design.json and summaries (one of :data:`dobsyn.synthesis.ENGINES`)
+    #: the engine's name in design.json and summaries (one of :data:`dobsyn.engines.ENGINES`)
     engine: ClassVar[str] = "hinf"
     qfilter: QFilter
     r_full: control.StateSpace
