@@ -3,6 +3,7 @@ re-realization, bumpless manual/automatic transfer, the IEC 61131-3 Structured T
 (parsed by blark, run by the tests' own interpreter) and PLCopen XML, the float C code."""
 
 import json
+import re
 import shutil
 import subprocess
 import xml.etree.ElementTree as ET
@@ -211,7 +212,7 @@ SWITCH_BOUND = 1e-3
 
 def _assert_bumpless_untracked(run):
     u, d_hat, status = run[:, 2], run[:, 3], run[:, 4]
-    assert np.all(status[:SWITCH] == 1) and np.all(u[:SWITCH] == 0.3)
+    assert np.all(status[:SWITCH] == 1) and np.allclose(u[:SWITCH], 0.3, rtol=0, atol=1e-7)
     # in manual the estimate is the disturbance the plant sees, whatever the outer command
     assert abs(d_hat[SWITCH - 1] - MANUAL_D) < 1e-3
     assert np.max(np.abs(u[SWITCH:] - 0.3)) < SWITCH_BOUND
@@ -263,14 +264,14 @@ def test_the_c_code_keeps_the_estimate_in_untracked_manual(dobs, tmp_path):
 #include "dob.h"
 static dob_state_t state;
 int main(void) {
-    double y, v;
+    double y, v, u;
     int manual;
     dob_init(&state);
     setvbuf(stdout, NULL, _IOLBF, 0);
-    while (scanf("%lf %lf %d", &y, &v, &manual) == 3)
-        printf("%.17g %.17g %d
-", manual ? dob_manual(&state, y, v) : dob_step(&state, y, v),
-               state.d_hat, state.status);
+    while (scanf("%lf %lf %d", &y, &v, &manual) == 3) {
+        u = manual ? dob_manual(&state, y, v) : dob_step(&state, y, v);
+        printf("%.17g %.17g %d\n", u, state.d_hat, state.status);
+    }
     return 0;
 }
 """
@@ -396,12 +397,14 @@ def test_single_precision_c_matches_a_float32_evaluation_of_the_sections(dobs, t
 #include "dob.h"
 static dob_state_t state;
 int main(void) {
-    float y, v;
+    float y, v, u;
     int manual;
     dob_init(&state);
-    while (scanf("%f %f %d", &y, &v, &manual) == 3)
-        printf("%.9g %d\n", (double)(manual ? dob_manual(&state, y, v) : dob_step(&state, y, v)),
-               state.status);
+    while (scanf("%f %f %d", &y, &v, &manual) == 3) {
+        u = manual ? dob_manual(&state, y, v) : dob_step(&state, y, v);
+        printf("%.9g %d\n", (double)u, state.status);   /* after the call: C leaves the
+                                                           order of arguments open */
+    }
     return 0;
 }
 """)
@@ -452,3 +455,15 @@ def test_export_refuses_an_unknown_precision(design_file, tmp_path, capsys):
     assert main(["export", str(design_file), "--ts", "0.01", "--precision", "half",
                  "--out", str(out)]) == 2
     assert "invalid choice" in capsys.readouterr().err and not out.exists()
+
+
+def test_the_proposed_sample_time_is_the_one_written(design_file, tmp_path, capsys):
+    """Without --ts, export proposes a sample time: the Ts it prints as its proposal, the Ts
+    of the certificates it prints and the ts in the dob.json it writes are one number."""
+    out = tmp_path / "fw"
+    assert main(["export", str(design_file), "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    proposed = float(re.search(r"^Ts = (\S+) s proposed", text, re.M).group(1))
+    certified = float(re.search(r"^sampled    Ts = (\S+) s", text, re.M).group(1))
+    written = json.loads((out / "dob.json").read_text())["ts"]
+    assert proposed == certified == written

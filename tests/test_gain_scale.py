@@ -87,12 +87,3 @@ def test_from_tf_reads_the_noise_bound_as_the_configuration_does():
     assert dobsyn.Spec.from_tf(p, 1.0).design.noise_gain == pytest.approx(5.0)
     assert dobsyn.Spec.from_tf(p, 1.0, noise_gain=8).design.noise_gain == pytest.approx(2.0)
     assert dobsyn.Spec.from_tf(p, 1.0, noise_gain_absolute=8).design.noise_gain == 8
-
-
-def test_a_plant_without_dc_gain_is_relative_to_its_peak_gain():
-    """``s/(s + 1)^2``: |Pn(0)| = 0, so the bound is relative to ``max_w |Pn(jw)| = 1/2``
-    (at w = 1), computed here."""
-    spec = dobsyn.loads_config("[plant]\nnum = [1.0, 0.0]\nden = [1.0, 2.0, 1.0]\n"
-                               "delay = 0.5\n")
-    assert spec.design.noise_basis == "max|Pn|"
-    assert spec.design.noise_gain == pytest.approx(20.0 / 0.5, rel=1e-4)

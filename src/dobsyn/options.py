@@ -50,10 +50,8 @@ class DesignSpec:
         high-frequency noise reaches the input at most 20 times more than a steady offset of
         the same size); None when ``noise_gain`` was given as an absolute bound.
     noise_reference : float or None
-        The plant gain ``noise_relative`` is relative to: ``|Pn(0)|``, or ``max_w |Pn(jw)|``
-        for a plant whose DC gain is 0 (None until resolved, or absolute).
-    noise_basis : str or None
-        Which of the two: ``"|Pn(0)|"`` or ``"max|Pn|"``.
+        The plant gain ``noise_relative`` is relative to, ``|Pn(0)|`` (None until resolved,
+        or absolute).
     ms : float
         Bound on the nominal sensitivity peak ``max_w |1 - Q'(jw)|`` (Eq. 17).
     max_order : int or None
@@ -87,7 +85,6 @@ class DesignSpec:
     noise_gain: float = 20.0
     noise_relative: float | None = DEFAULT_NOISE_RELATIVE
     noise_reference: float | None = None
-    noise_basis: str | None = None
     ms: float = 2.0
     max_order: int | None = None
     bandwidth: float | None = None
@@ -113,8 +110,7 @@ class DesignSpec:
         right) or ``"20 (absolute)"``."""
         if self.noise_reference is None:
             return f"{self.noise_gain:.4g} (absolute)"
-        return (f"{self.noise_gain * self.noise_reference:.4g}/{self.noise_basis} = "
-                f"{self.noise_gain:.4g}")
+        return f"{self.noise_gain * self.noise_reference:.4g}/|Pn(0)| = {self.noise_gain:.4g}"
 
     @property
     def fixed(self) -> bool:
@@ -124,8 +120,8 @@ class DesignSpec:
 
 def resolve_noise_bound(d: DesignSpec, plant) -> DesignSpec:
     """``d`` with its relative noise bound made absolute for ``plant``:
-    ``noise_gain = noise_relative / |Pn(0)|`` (docs/configuration.md), or over
-    ``max_w |Pn(jw)|`` for a plant whose DC gain is 0; an absolute bound unchanged.  The
+    ``noise_gain = noise_relative / |Pn(0)|`` (docs/configuration.md; a stable plant has a
+    finite DC gain, and one with a zero at the origin is refused); an absolute bound unchanged.  The
     design problem is then invariant under a change of the plant's gain unit, as it is
     under a change of its time unit: ``k Pn`` gets the same Q, and ``Q Pn^-1 / k``.
 
@@ -143,14 +139,7 @@ def resolve_noise_bound(d: DesignSpec, plant) -> DesignSpec:
     """
     import dataclasses
 
-    from .lti import characteristic_band, frequency_grid
     if d.noise_relative is None:
-        return dataclasses.replace(d, noise_reference=None, noise_basis=None)
+        return dataclasses.replace(d, noise_reference=None)
     dc = abs(complex(plant.freqresp(np.array([0.0]))[0]))
-    if dc > 0 and np.isfinite(dc):
-        ref, basis = dc, "|Pn(0)|"
-    else:
-        w = frequency_grid(characteristic_band(plant), 2000)
-        ref, basis = float(np.max(np.abs(plant.freqresp(w)))), "max|Pn|"
-    return dataclasses.replace(d, noise_gain=d.noise_relative / ref, noise_reference=ref,
-                               noise_basis=basis)
+    return dataclasses.replace(d, noise_gain=d.noise_relative / dc, noise_reference=dc)
