@@ -517,8 +517,9 @@ def iae_optimum(plant: DelayPlant, members: Sequence[DelayPlant], opts: DesignSp
                 scenario: Scenario, qfilter: QFilter | None = None) -> tuple[float, float | None]:
     """The ``"iae"`` program's optimum on ``opts.basis_size`` Laguerre functions at full
     order, every constraint at its bound on the grid (no margin, no reduction, no
-    realization: the figure, not a filter), and the nominal IAE of ``qfilter`` on the same
-    time grid (:meth:`_ConvexProgram.nominal_iae`) to compare it with.
+    realization: the figure, not a filter), its horizon doubled until the optimum's nominal
+    error settles in it (docs/method.md Eq. 25), and the nominal IAE of ``qfilter`` on the
+    same time grid (:meth:`_ConvexProgram.nominal_iae`) to compare it with.
 
     Parameters
     ----------
@@ -539,12 +540,18 @@ def iae_optimum(plant: DelayPlant, members: Sequence[DelayPlant], opts: DesignSp
     InfeasibleError
         When the program has no solution.
     """
-    prob = _ConvexProgram(plant, members, replace(opts, objective="iae"), scenario)
-    prob.scale_rs = prob.scale_noise = prob.scale_sens = 1.0
-    c, value = prob.solve(None)
-    if c is None:
-        raise InfeasibleError(f"convex engine: the IAE program on {opts.basis_size} functions "
-                              "has no solution")
+    for k in range(HORIZON_DOUBLINGS + 1):
+        prob = _ConvexProgram(plant, members, replace(opts, objective="iae"), scenario)
+        prob.scale_rs = prob.scale_noise = prob.scale_sens = 1.0
+        c, value = prob.solve(None)
+        if c is None:
+            raise InfeasibleError(f"convex engine: the IAE program on {opts.basis_size} "
+                                  "functions has no solution")
+        # an optimum that leaves error past the horizon is no bound on the whole response
+        if (k == HORIZON_DOUBLINGS or not settles(scenario)
+                or prob.nominal_settled(prob.qfilter(_r_ss(c, prob.p)))):
+            break
+        scenario = doubled(scenario)
     return float(value), (None if qfilter is None else prob.nominal_iae(qfilter))
 
 
