@@ -65,3 +65,15 @@ def test_every_shipped_example_designs_exports_and_reports(name, tmp_path):
     assert main(["design", "--example", name, "--out", str(out), "--report"]) == 0
     assert main(["export", str(out / "design.json"), "--out", str(out / "fw")]) == 0
     assert (out / "report.html").is_file() and (out / "fw" / "dob.c").is_file()
+
+
+@pytest.mark.slow
+def test_the_readme_walk_through_from_a_step_test_exports(tmp_path):
+    """README "From data to a design": identify the shipped Wood-Berry step test, design from
+    identified.toml with its report, then export the design (the step that failed when the
+    FSP won: docs/identify.md)."""
+    out = tmp_path / "id"
+    assert main(["identify", "--example", "wood_berry_step", "--drift", "--out", str(out)]) == 0
+    assert main(["design", str(out / "identified.toml"), "--out", str(out), "--report"]) == 0
+    assert main(["export", str(out), "--out", str(out / "c")]) == 0
+    assert (out / "c" / "dob.c").is_file() and (out / "report.html").is_file()

@@ -59,9 +59,9 @@ def _toml(num, den, delay) -> str:
             f"delay = {delay!r}\n")
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("i", range(DRAWS))
-def test_a_random_stable_plant_designs_or_names_its_limit(i, tmp_path):
+def check_draw(i: int, tmp_path) -> int:
+    """Draw ``i`` designed at defaults through the CLI: exit 0 with its design.json, or exit 3
+    naming a limit; returns the exit status."""
     num, den, delay, what = draw_plant(np.random.default_rng([SEED, i]))
     cfg = tmp_path / "p.toml"
     cfg.write_text(_toml(num, den, delay))
@@ -73,3 +73,12 @@ def test_a_random_stable_plant_designs_or_names_its_limit(i, tmp_path):
         assert (tmp_path / "o" / "design.json").is_file()
     else:
         assert any(w in err.getvalue() for w in LIMIT_WORDS), (what, err.getvalue())
+    return rc
+
+
+# the even draws here, the odd ones in test_random_plants_cli_odd.py: the test runner keeps
+# a file on one worker, and a draw takes 8 to 110 s
+@pytest.mark.slow
+@pytest.mark.parametrize("i", range(0, DRAWS, 2))
+def test_a_random_stable_plant_designs_or_names_its_limit(i, tmp_path):
+    check_draw(i, tmp_path)
