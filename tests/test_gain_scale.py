@@ -87,3 +87,22 @@ def test_from_tf_reads_the_noise_bound_as_the_configuration_does():
     assert dobsyn.Spec.from_tf(p, 1.0).design.noise_gain == pytest.approx(5.0)
     assert dobsyn.Spec.from_tf(p, 1.0, noise_gain=8).design.noise_gain == pytest.approx(2.0)
     assert dobsyn.Spec.from_tf(p, 1.0, noise_gain_absolute=8).design.noise_gain == 8
+
+
+@pytest.mark.slow
+def test_the_baselines_of_k_p_are_those_of_p_scaled(tmp_path, unit):
+    """compare's tuned baselines follow the same invariance: the optimal PID's Kc is 1/k of
+    the unit plant's, its time constants the same, and every row's worst IAE k times."""
+    from dobsyn.compare import compare
+    k = 1e-4
+    rows = {}
+    for scale, d in ((k, _design(tmp_path, "fopdt", k)), (1.0, unit["fopdt"])):
+        rows[scale] = {m.name: m for m in compare(d, samples=2, tradeoff=False).methods}
+    small, ref = rows[k], rows[1.0]
+    for name in ("pid", "simc_pid", "fsp", "allpass_dob", "dobsyn"):
+        assert small[name].worst_iae / k == pytest.approx(ref[name].worst_iae, rel=5e-3), name
+    for name in ("pid", "simc_pid"):
+        a, b = small[name].tuning, ref[name].tuning
+        assert a["Kc"] * k == pytest.approx(b["Kc"], rel=5e-3), name
+        for key in ("tau_I", "tau_D"):
+            assert a[key] == pytest.approx(b[key], rel=5e-3, abs=1e-9), (name, key)
