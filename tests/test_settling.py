@@ -96,14 +96,15 @@ def test_the_reported_worst_iae_is_the_whole_response(name, step_fit, tmp_path):
 
 
 @pytest.mark.slow
-def test_the_convex_programme_counts_the_error_it_leaves_past_its_horizon(step_fit):
+@pytest.mark.parametrize("basis", [12, 24])
+def test_the_convex_programme_counts_the_error_it_leaves_past_its_horizon(step_fit, basis):
     """The IAE programme alone, on the default objective scenario: the nominal IAE it
     reports is, within 1 %, the nominal IAE to ten times the horizon computed here (it was
     1.5 against 12.1 while its horizon stayed the plant's)."""
     from dobsyn.design import _convex
     spec = dobsyn.load_config(step_fit)
     plant = spec.model.build(spec.nominal)
-    res = _convex(spec, plant, spec.family().members(), "iae", 12)
+    res = _convex(spec, plant, spec.family().members(), "iae", basis)
     sc = objective_scenario(spec)
     qf = res.qfilter
     doc = {"plant": {"num": plant.num, "den": plant.den, "delay": plant.delay},
