@@ -43,6 +43,7 @@ _HOME = {
     "DiscreteDOB": "digital", "SampledCertificates": "digital", "discretize": "digital",
     "Design": "design", "design": "design", "uncertainty_weight": "design",
     "load_design": "design",
+    "compare": "compare", "Comparison": "compare",
     "identify": "identification", "Identification": "identification",
     "Experiment": "identification", "read_csv": "identification",
 }
