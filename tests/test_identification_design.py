@@ -6,6 +6,8 @@ structure fitted and records at operating points whose gains and delays differ."
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 
 import numpy as np
@@ -44,15 +46,28 @@ def test_a_high_order_plant_gives_a_design_stable_on_the_truth(tmp_path, structu
     u = 3.0 + np.where(t >= 1.0, 0.5, 0.0)
     y = noisy(simulate_record(num, den, 0.5, t, u), 0.01, 7, y0=20.0)
     f = _write(tmp_path / "step.csv", t, u, y)
+    if structure == "p1d":
+        # the joined family holds members with delays of thousands of seconds (fitted to a
+        # 30 s record), so the only Q within its limits is so slow that the loop has not
+        # settled after 32 horizons: the settling certificate (docs/method.md Eq. 25) refuses
+        # the design instead of writing one that does nothing for a thousand seconds
+        out = tmp_path / "id"
+        err = io.StringIO()
+        with contextlib.redirect_stderr(err):
+            assert main(["identify", f, "--out", str(out), "--design", "--structure",
+                         "p1d"]) == 3
+        assert "not settled" in err.getvalue() and not (out / "design.json").exists()
+        ident = json.loads((out / "identification.json").read_text())
+        assert ident["records"][0]["residual_tests"]["white"] is False   # the mismatch flagged
+        return
     out, doc, fig = _design_and_verify(tmp_path, [f], [(num, den, 0.5)],
                                        ["--structure", structure])
     ident = json.loads((out / "identification.json").read_text())
-    white = ident["records"][0]["residual_tests"]["white"]
-    assert white == (structure == "auto")     # the mismatch is flagged
+    assert ident["records"][0]["residual_tests"]["white"]
     assert fig["unstable_members"] == []
-    if structure == "auto":   # a design that does something, and holds on the truth
-        assert doc["certificates"]["disturbance_bandwidth"] > 0.2
-        assert fig["family_worst_rs"] < 0.8
+    # a design that does something, and holds on the truth
+    assert doc["certificates"]["disturbance_bandwidth"] > 0.2
+    assert fig["family_worst_rs"] < 0.8
 
 
 @pytest.mark.slow

@@ -59,7 +59,10 @@ def test_every_plant_class_designs_or_names_its_limit(kind, data, tmp_path_facto
         return
     doc = json.loads((out / "o" / "design.json").read_text())
     assert doc["uncertainty"]["assumed_default"]
-    verify(doc, _default_family(num, den, delay), rs_target=0.8, noise_bound=20.0, n=40_000)
+    # the default noise bound is 20/|Pn(0)| (docs/configuration.md), from the coefficients here
+    dc = abs(np.polyval(num, 0.0) / np.polyval(den, 0.0))
+    verify(doc, _default_family(num, den, delay), rs_target=0.8, noise_bound=20.0 / dc,
+           n=40_000)
     rc, text, err = _run(["compare", str(cfg), "--out", str(out / "o"), "--samples", "1",
                           "--no-tradeoff"])
     assert rc == 0, err

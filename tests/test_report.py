@@ -61,7 +61,7 @@ def test_report_numbers_equal_the_json(demo_dir):
     assert t["family worst |Delta Q'| (target 0.8)"] == f"{c['family_worst_rs']:.4g}"
     assert t["RS margin ||W_T Q|| (fitted W_T, information)"] == \
         f"{c['robust_stability_margin']:.4g}"
-    assert t["noise gain ||Q Pn^-1|| (bound 20)"] == f"{c['noise_gain']:.4g}"
+    assert t["noise gain ||Q Pn^-1|| (bound 20/|Pn(0)| = 20)"] == f"{c['noise_gain']:.4g}"
     assert t["disturbance bandwidth (rad/s)"] == f"{d['performance']['disturbance_bandwidth']:.4g}"
     assert t["family members checked"] == str(c["family_members_checked"])
     assert f"held: family worst |Delta_p Q'| over {c['family_members_checked']} members = " \

@@ -24,7 +24,7 @@ from .design import tuning_cost
 from .errors import InfeasibleError
 from .loop import LoopFilters
 from .progress import progress_bar, ticker
-from .scenario import HORIZON_DOUBLINGS, SETTLED, STEP_BUDGET, doubled, settles
+from .scenario import HORIZON_DOUBLINGS, SETTLE_STEPS, SETTLED, doubled, settles
 from .simulation import (
     Accuracy,
     SimulationResult,
@@ -363,7 +363,7 @@ def _settled_runs(methods, nominal, members, sc, params, tick) -> tuple[dict, An
                                    for key in ("peak", "late_peak")})
                     for r in results.values()), default=0.0)
         if (late <= SETTLED or not settles(sc) or sc.horizon_reason == "given"
-                or k == HORIZON_DOUBLINGS or doubled(sc).steps > STEP_BUDGET):
+                or k == HORIZON_DOUBLINGS or doubled(sc).steps > SETTLE_STEPS):
             break
         sc = doubled(sc)
     return results, sc

@@ -17,8 +17,8 @@ from .plant import modes
 
 __all__ = ["Signal", "Scenario", "evaluate", "settled_horizon", "response_time", "time_scales",
            "default_step", "default_event_time", "SETTLE", "STEPS_PER_SCALE", "RESOLVED",
-           "DEFAULT_TOLERANCE", "STEP_BUDGET", "SETTLED", "HORIZON_DOUBLINGS", "settles",
-           "doubled"]
+           "DEFAULT_TOLERANCE", "STEP_BUDGET", "SETTLED", "HORIZON_DOUBLINGS", "SETTLE_STEPS",
+           "settles", "doubled"]
 
 #: a horizon reaches this many response times (delay + decay time constants) past the last event
 SETTLE = 10.0
@@ -36,6 +36,9 @@ STEP_BUDGET = 2_000_000
 SETTLED = 1e-3
 #: the most times a horizon is doubled for a loop to settle (32x the plant's horizon)
 HORIZON_DOUBLINGS = 5
+#: most time steps per member a horizon is doubled to (ten default budgets: a servo at
+#: microsecond steps needs more than one budget to show that it settles)
+SETTLE_STEPS = 20_000_000
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,7 @@ from ..errors import InputError
 from ..loop import LoopFilters, QFilter
 from ..plant import DelayPlant
 from ..progress import progress_bar
-from ..scenario import HORIZON_DOUBLINGS, SETTLED, STEP_BUDGET, Scenario, doubled, settles
+from ..scenario import HORIZON_DOUBLINGS, SETTLE_STEPS, SETTLED, Scenario, doubled, settles
 from ..threads import one_blas_thread
 from .accuracy import Accuracy, accurate_scenario
 from .assemble import simulate_members
@@ -448,7 +448,7 @@ def settled_worst_iae(filters: LoopFilters | QFilter, nominal: DelayPlant,
     event stays at or below :data:`~dobsyn.scenario.SETTLED` of its peak (docs/method.md
     Eq. 25): a loop whose error outlasts the window is judged on all of it, not on the part
     the window shows.  At most ``doublings`` times, and not past
-    :data:`~dobsyn.scenario.STEP_BUDGET` steps a run; a scenario that does not settle
+    :data:`~dobsyn.scenario.SETTLE_STEPS` steps a run; a scenario that does not settle
     (noise, ramps, sines) is judged on its own horizon.
 
     Parameters
@@ -481,7 +481,7 @@ def settled_worst_iae(filters: LoopFilters | QFilter, nominal: DelayPlant,
             return Settling(float("inf"), sc.t_final, float("inf"), k, judged)
         late = late_fraction(m)
         nxt = doubled(sc)
-        if not judged or late <= SETTLED or k == doublings or nxt.steps > STEP_BUDGET:
+        if not judged or late <= SETTLED or k == doublings or nxt.steps > SETTLE_STEPS:
             return Settling(float(np.max(m["iae"])), sc.t_final, late, k, judged)
         sc = nxt
     raise AssertionError("unreachable")
