@@ -386,7 +386,8 @@ class Design:
         Returns
         -------
         list of str
-            The certification line, one line per bound, what holds the design back
+            The certification line, one line per bound and for the settling of the error,
+            what holds the design back
             (:meth:`limit_reasons`, or the limit statement when no limit binds), and how far
             from the best possible when assessed.
         """
@@ -396,6 +397,9 @@ class Design:
                 "checked, Nyquist all stable" if not fails else
                 "NOT certified: " + "; ".join(fails))
         marks = [("held" if b.held else "EXCEEDED") + ": " + b.statement() for b in self.bounds()]
+        if self.settling.judged:   # the settling certificate, docs/method.md Eq. 25
+            marks.append(("held" if self.settling.settled else "EXCEEDED") + ": the error "
+                         "settles, " + self._settling_statement())
         why = self.limit_statement()
         best = [self.optimality["statement"]] if self.optimality else []
         reasons = self.limit_reasons() or [why[:1].upper() + why[1:]]   # "IAE" stays upper
