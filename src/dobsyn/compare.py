@@ -24,7 +24,7 @@ from .design import tuning_cost
 from .errors import InfeasibleError
 from .loop import LoopFilters
 from .progress import progress_bar, ticker
-from .scenario import HORIZON_DOUBLINGS, SETTLE_STEPS, SETTLED, doubled, settles
+from .scenario import HORIZON_DOUBLINGS, next_horizon
 from .simulation import (
     Accuracy,
     SimulationResult,
@@ -362,10 +362,10 @@ def _settled_runs(methods, nominal, members, sc, params, tick) -> tuple[dict, An
         late = max((late_fraction({key: r.metrics[key][r.metrics["stable"]]
                                    for key in ("peak", "late_peak")})
                     for r in results.values()), default=0.0)
-        if (late <= SETTLED or not settles(sc) or sc.horizon_reason == "given"
-                or k == HORIZON_DOUBLINGS or doubled(sc).steps > SETTLE_STEPS):
+        nxt = None if sc.horizon_reason == "given" else next_horizon(sc, late, k)
+        if nxt is None:
             break
-        sc = doubled(sc)
+        sc = nxt
     return results, sc
 
 

@@ -18,7 +18,7 @@ from .plant import modes
 __all__ = ["Signal", "Scenario", "evaluate", "settled_horizon", "response_time", "time_scales",
            "default_step", "default_event_time", "SETTLE", "STEPS_PER_SCALE", "RESOLVED",
            "DEFAULT_TOLERANCE", "STEP_BUDGET", "SETTLED", "HORIZON_DOUBLINGS", "SETTLE_STEPS",
-           "settles", "doubled"]
+           "settles", "doubled", "next_horizon"]
 
 #: a horizon reaches this many response times (delay + decay time constants) past the last event
 SETTLE = 10.0
@@ -209,6 +209,33 @@ def doubled(sc: Scenario) -> Scenario:
     t0 = min(sc.disturbance_start, sc.t_final)
     return dataclasses.replace(sc, t_final=t0 + 2 * (sc.t_final - t0),
                                horizon_reason=sc.horizon_reason + ", doubled to settle")
+
+
+def next_horizon(sc: Scenario, late_fraction: float, doublings: int) -> Scenario | None:
+    """The scenario a run of ``sc`` is judged on again (:func:`doubled`), or None when it has
+    settled (``late_fraction <= SETTLED``, docs/method.md Eq. 25), cannot settle
+    (:func:`settles`), has been doubled :data:`HORIZON_DOUBLINGS` times or would pass
+    :data:`SETTLE_STEPS` steps a member: the one rule every settled figure follows.
+
+    Parameters
+    ----------
+    sc : Scenario
+        The scenario just run.
+    late_fraction : float
+        Its runs' largest ``|e|`` over the second half of the time after the first event,
+        over their peaks.
+    doublings : int
+        How many times ``sc`` is already the doubled horizon.
+
+    Returns
+    -------
+    Scenario or None
+        The doubled scenario, or None to stop.
+    """
+    if late_fraction <= SETTLED or not settles(sc) or doublings >= HORIZON_DOUBLINGS:
+        return None
+    nxt = doubled(sc)
+    return None if nxt.steps > SETTLE_STEPS else nxt
 
 
 def response_time(plant) -> float:

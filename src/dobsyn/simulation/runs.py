@@ -16,7 +16,7 @@ from ..errors import InputError
 from ..loop import LoopFilters, QFilter
 from ..plant import DelayPlant
 from ..progress import progress_bar
-from ..scenario import HORIZON_DOUBLINGS, SETTLE_STEPS, SETTLED, Scenario, doubled, settles
+from ..scenario import HORIZON_DOUBLINGS, SETTLED, Scenario, next_horizon, settles
 from ..threads import one_blas_thread
 from .accuracy import Accuracy, accurate_scenario
 from .assemble import simulate_members
@@ -480,8 +480,8 @@ def settled_worst_iae(filters: LoopFilters | QFilter, nominal: DelayPlant,
         if not np.all(np.isfinite(m["iae"])):
             return Settling(float("inf"), sc.t_final, float("inf"), k, judged)
         late = late_fraction(m)
-        nxt = doubled(sc)
-        if not judged or late <= SETTLED or k == doublings or nxt.steps > SETTLE_STEPS:
+        nxt = next_horizon(sc, late, k) if k < doublings else None
+        if nxt is None:
             return Settling(float(np.max(m["iae"])), sc.t_final, late, k, judged)
         sc = nxt
     raise AssertionError("unreachable")
