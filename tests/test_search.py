@@ -50,7 +50,8 @@ def test_the_upward_scan_takes_the_least_cost_and_stops_after_two_rises():
     """Knobs 1.25**k against (ln k - ln 3)**2: the nearest, 1.25**5 = 3.05, wins; 1.25**6
     and 1.25**7 rise, so the scan ends there (8 knobs made)."""
     make = Calls()
-    r, c = least_cost_upward(make, lambda k: (math.log(k) - math.log(3.0)) ** 2, 1.0)
+    r, c = least_cost_upward(make, lambda k, above: (math.log(k) - math.log(3.0)) ** 2,
+                             1.0)
     assert r == pytest.approx(1.25 ** 5) and c == pytest.approx(math.log(1.25 ** 5 / 3) ** 2)
     assert make.knobs == pytest.approx([1.25 ** k for k in range(8)])
 
@@ -58,16 +59,36 @@ def test_the_upward_scan_takes_the_least_cost_and_stops_after_two_rises():
 def test_a_single_rise_does_not_stop_the_scan_and_ties_keep_the_smaller_knob():
     costs = {0: 5.0, 1: 6.0, 2: 4.0, 3: 7.0, 4: 8.0, 5: 1.0}
     make = Calls()
-    r, c = least_cost_upward(make, lambda k: costs[round(math.log2(k))], 1.0, step=2.0)
+    r, c = least_cost_upward(make, lambda k, above=0: costs[round(math.log2(k))], 1.0,
+                             step=2.0)
     assert (r, c) == (4.0, 4.0) and make.knobs == [1.0, 2.0, 4.0, 8.0, 16.0]   # 32 unseen
     make = Calls()
-    assert least_cost_upward(make, lambda k: 1.0, 1.0, step=2.0) == (1.0, 1.0)
+    assert least_cost_upward(make, lambda k, above=0: 1.0, 1.0, step=2.0) == (1.0, 1.0)
     assert make.knobs == [1.0, 2.0, 4.0]
+
+
+def test_a_cost_that_stops_above_the_best_so_far_gives_the_same_scan():
+    """The scan passes its best cost as ``above``; a cost that then answers only "more"
+    (any value above it, here above + 1e-9) makes the same knobs and returns the same best;
+    a scan that passed a bound below its best (a planted bug) would end elsewhere."""
+    costs = {0: 5.0, 1: 6.0, 2: 4.0, 3: 7.0, 4: 8.0, 5: 1.0}
+    true = lambda k: costs[round(math.log2(k))]   # noqa: E731
+    asked = []
+
+    def bounded(k, above=math.inf):
+        asked.append(above)
+        return above + 1e-9 if true(k) > above else true(k)
+    exact, bound = Calls(), Calls()
+    assert least_cost_upward(bound, bounded, 1.0, step=2.0) == \
+        least_cost_upward(exact, lambda k, above=0: true(k), 1.0, step=2.0) == (4.0, 4.0)
+    assert bound.knobs == exact.knobs
+    assert asked == [math.inf, 5.0, 5.0, 4.0, 4.0]   # the best so far, each time
 
 
 def test_the_scan_reuses_the_first_result_and_ends_at_its_last_step():
     make = Calls()
-    r, c = least_cost_upward(make, lambda k: -k, 1.0, first=1.0, step=2.0, steps=3)
+    r, c = least_cost_upward(make, lambda k, above=0: -k, 1.0, first=1.0, step=2.0,
+                             steps=3)
     assert (r, c) == (8.0, -8.0) and make.knobs == [2.0, 4.0, 8.0]
 
 

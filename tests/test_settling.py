@@ -172,3 +172,42 @@ def test_a_noisy_scenario_is_judged_on_its_own_horizon(fopdt_design):
     sc = dataclasses.replace(objective_scenario(d.spec), noise_std=0.01)
     s = settled_worst_iae(_slow_tail(d.qfilter), d.plant, [d.plant], sc)
     assert s.doublings == 0 and not s.judged and s.settled and s.horizon == sc.t_final
+
+
+def test_the_first_run_may_go_longer_without_changing_the_judgement(fopdt_design):
+    """``start`` (the doublings of the first run, a search's guess) changes only the cost:
+    from every start the same horizon, doublings, late fraction and worst IAE, and that IAE
+    is the test's own trapezoid of |y| on a run of exactly that horizon.  A guess past the
+    horizon that settles is judged on the start of the longer run (a prefix that read the
+    whole run would report the longer horizon's larger IAE)."""
+    d = fopdt_design
+    slow = _slow_tail(d.qfilter, w=0.4, zeta=0.15)
+    sc = objective_scenario(d.spec)
+    members = d.spec.family().members()[:3]
+    ref = settled_worst_iae(slow, d.plant, members, sc)
+    assert 2 <= ref.doublings < 5
+    for start in range(6):
+        assert settled_worst_iae(slow, d.plant, members, sc, start=start) == ref
+    exact = dataclasses.replace(sc, t_final=ref.horizon)
+    run = simulate_batch(LoopFilters.from_qfilter(slow), d.plant, members, exact)
+    assert run.t[-1] == pytest.approx(ref.horizon)
+    own = max(np.trapezoid(np.abs(y), run.t) for y in run.y)
+    assert ref.worst_iae == pytest.approx(own, rel=1e-9)
+
+
+def test_a_bound_stops_the_judgement_once_the_iae_passes_it(fopdt_design):
+    """``above``: the first horizon whose worst IAE passes the bound ends the judgement with
+    ``exceeded`` and a value between the bound and the settled IAE (an IAE only grows with
+    the horizon); a bound above the settled IAE changes nothing."""
+    d = fopdt_design
+    slow = _slow_tail(d.qfilter, w=0.4, zeta=0.15)
+    sc = objective_scenario(d.spec)
+    members = d.spec.family().members()[:3]
+    ref = settled_worst_iae(slow, d.plant, members, sc)
+    window = settled_worst_iae(slow, d.plant, members, sc, doublings=0)
+    cut = settled_worst_iae(slow, d.plant, members, sc, above=0.5 * window.worst_iae)
+    assert cut.exceeded and cut.doublings == 0 and cut.horizon == sc.t_final
+    assert cut.worst_iae == pytest.approx(window.worst_iae)
+    assert 0.5 * window.worst_iae < cut.worst_iae < ref.worst_iae
+    assert settled_worst_iae(slow, d.plant, members, sc, above=1.01 * ref.worst_iae) == ref
+    assert not ref.exceeded

@@ -11,6 +11,7 @@ document, written and read back by :mod:`dobsyn.designfile`.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import time
@@ -34,7 +35,13 @@ from .prefilter import Prefilter, imc_prefilter
 from .progress import progress_bar, ticker
 from .scenario import SETTLED, settled_horizon
 from .search import least_cost_upward, limit_slack, optimize
-from .simulation import Settling, accurate_scenario, estimate_error, settled_worst_iae, worst_iae
+from .simulation import (
+    Settling,
+    accurate_scenario,
+    estimate_error,
+    searching_worst_iae,
+    settled_worst_iae,
+)
 from .synthesis import SynthesisResult
 from .synthesis.convex import AUTO_BASIS, ConvexResult, convex_dob
 from .synthesis.fixed import (
@@ -199,6 +206,12 @@ class Design:
         Engine "best": the candidates and the choice.
     optimality : dict or None
         How far from the best possible (:func:`dobsyn.optimality.assess`), when assessed.
+    stages : dict or None
+        Where ``elapsed`` went (:class:`_Stopwatch`): ``passes`` (2 when a step chosen by
+        dobsyn proved too coarse and the design ran again), ``threads`` (the candidates run
+        concurrently), then seconds per stage (``W_T fit``, each candidate on its own
+        thread, ``candidates`` together, ``choice``, ``certificates``, ``step check``,
+        ``settling``), summed over the passes; None for a design read from a file.
     """
 
     spec: Spec
@@ -213,6 +226,7 @@ class Design:
     elapsed: float
     selection: dict | None = field(default=None, compare=False)
     optimality: dict | None = field(default=None, compare=False)
+    stages: dict | None = field(default=None, compare=False)
 
     @property
     def q(self) -> control.TransferFunction:
@@ -495,9 +509,25 @@ class Design:
             f"peak |1 - Q'| = {c.sensitivity_peak:.3g}",
             f"steps      {self._time_statement()}",
             f"settled    {self._settling_statement()}",
-            f"time       {self.elapsed:.2f} s",
+            f"time       {self._stage_statement()}",
         ]
         return "\n".join(lines)
+
+
+    def _stage_statement(self) -> str:
+        """``elapsed``, then where it went (:attr:`stages`)."""
+        st = dict(self.stages or {})
+        passes, threads = st.pop("passes", 1), st.pop("threads", 1)
+        together = "candidates" in st
+        own = ", ".join(f"{k} {st.pop(k):.2f}" for k in _CANDIDATES if together and k in st)
+        parts = [f"{k} {v:.2f}" + (f" on {threads} threads ({own})" if k == "candidates" else "")
+                 for k, v in st.items()]
+        again = "; 2 passes: the step was refined" if passes > 1 else ""
+        return f"{self.elapsed:.2f} s" + (f" ({'; '.join(parts)}{again})" if parts else "")
+
+
+#: the candidates' stage names (:attr:`Design.stages`)
+_CANDIDATES = ("hinf", "fixed", "fsp", "convex_iae")
 
 
 def _fmt(x) -> str:
@@ -548,14 +578,40 @@ def design(spec: Spec, progress: bool = False) -> Design:
     """
     best = spec.design.engine == "best" and not spec.design.fixed
     steps = 3 + len(AUTO_BASIS) + 2 if best else 2   # candidates, the choice, certificates
+    t0, clock = time.perf_counter(), _Stopwatch()
+    unstepped: dict[str, Any] = {}   # the parts that do not depend on the time step
     with progress_bar(steps, "design", progress) as bar:
-        out = _design(spec, ticker(bar))
-    refined = _refined_step(out)
-    if refined is None:
-        return _settled_horizon(out)
-    with progress_bar(steps, "design (finer step)", progress) as bar:
-        again = _design(refined, ticker(bar))
-    return _settled_horizon(dataclasses.replace(again, elapsed=out.elapsed + again.elapsed))
+        out = _design(spec, ticker(bar), unstepped, clock)
+    with clock("step check"):
+        refined = _refined_step(out)
+    if refined is not None:
+        clock.passes += 1
+        with progress_bar(steps, "design (finer step)", progress) as bar:
+            out = _design(refined, ticker(bar), unstepped, clock)
+    with clock("settling"):
+        out = _settled_horizon(out)
+    return dataclasses.replace(out, elapsed=time.perf_counter() - t0, stages=clock.record())
+
+
+class _Stopwatch:
+    """Seconds per stage of a design, summed over its passes (``with clock("name"): ...``);
+    the stages of the summary's ``time`` line and design.json's ``stage_seconds``."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+        self.passes = 1
+
+    @contextlib.contextmanager
+    def __call__(self, name: str):
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:   # a stage's own thread adds its own key: no two threads add to one
+            self.seconds[name] = self.seconds.get(name, 0.0) + time.perf_counter() - t0
+
+    def record(self) -> dict:
+        """``{"passes": n, "threads": CANDIDATE_THREADS, **seconds}``."""
+        return {"passes": self.passes, "threads": CANDIDATE_THREADS, **self.seconds}
 
 
 def _settled_horizon(d: Design) -> Design:
@@ -588,15 +644,23 @@ def _refined_step(d: Design) -> Spec | None:
                                                                       dt_reason=why))
 
 
-def _design(spec: Spec, tick) -> Design:
-    """:func:`design`; ``tick(what)`` after each candidate and the certificates."""
-    t0 = time.perf_counter()
+def _design(spec: Spec, tick, unstepped: dict[str, Any],
+            clock: _Stopwatch | None = None) -> Design:
+    """:func:`design`; ``tick(what)`` after each candidate and the certificates.
+    ``unstepped`` keeps what a design at another time step of the same spec reuses: the
+    fitted W_T and the H-infinity candidate (frequency-domain computations; a step chosen
+    by dobsyn that proves too coarse for the designed Q makes :func:`design` run again).
+    ``clock`` receives each stage's seconds."""
+    t0, clock = time.perf_counter(), clock or _Stopwatch()
     family = spec.family()
     plant = family.nominal
     fitted_on = family.members()
     fit = None
     if spec.weight is None:
-        fit = _fitted_weight(spec, family, fitted_on)
+        if "fit" not in unstepped:
+            with clock("W_T fit"):
+                unstepped["fit"] = _fitted_weight(spec, family, fitted_on)
+        fit = unstepped["fit"]
         w_t = fit.weight
     else:
         w_t = spec.weight
@@ -605,18 +669,24 @@ def _design(spec: Spec, tick) -> Design:
     selection = None
     engine = "hinf" if (d.engine == "best" and d.fixed) else d.engine
     if engine == "best":
-        res, selection = _best(spec, plant, w_t, fitted_on, members, tick)
+        res, selection = _best(spec, plant, w_t, fitted_on, members, tick, unstepped, clock)
     elif engine == "convex":
-        res = _convex(spec, plant, members, d.objective)
+        with clock("convex"):
+            res = _convex(spec, plant, members, d.objective)
     elif engine == "fixed":
-        res = best_fixed_form(spec, plant, fitted_on, members)
+        with clock("fixed"):
+            res = best_fixed_form(spec, plant, fitted_on, members)
     else:
-        res = hinf_dob(plant, w_t, d)
+        if "hinf" not in unstepped:
+            with clock("hinf"):
+                unstepped["hinf"] = (hinf_dob(plant, w_t, d), None)
+        res = unstepped["hinf"][0]
     tick(engine)
     # ||W_T Q|| is reported for every engine (one schema); which RS figure is required
     # depends on the engine (Design.on_members)
-    cert = certify(res.qfilter, family, w_t, members, gamma=res.gamma,
-                   pade_order=res.pade_order, pade_error=res.pade_error)
+    with clock("certificates"):
+        cert = certify(res.qfilter, family, w_t, members, gamma=res.gamma,
+                       pade_order=res.pade_order, pade_error=res.pade_error)
     tick("certificates")
     pre = imc_prefilter(plant, spec.prefilter_lambda, cert.disturbance_bandwidth)
     # W_S at the engine's bandwidth, else the design's (else the band's edge: a Q whose
@@ -720,13 +790,16 @@ def tuning_cost(spec: Spec):
     :func:`dobsyn.compare.compare`): the worst IAE of :func:`objective_scenario` over the
     family's nominal and corners (the worst member of a gain-and-delay family is a corner), at
     ``dt >= horizon/TUNING_STEPS``.  A function of a :class:`~dobsyn.loop.LoopFilters` holder
-    (``.filters``) or a :class:`QFilter`; candidates are then ranked on the full objective."""
+    (``.filters``) or a :class:`QFilter`, and of ``above``, a bound it may stop at once the
+    cost passes it (:func:`~dobsyn.simulation.searching_worst_iae`); candidates are then
+    ranked on the full objective."""
     sc = dataclasses.replace(objective_scenario(spec), dt=tuning_step(spec))
     fam = spec.family()
     on = [fam.nominal] + fam.members(fam.corner_params())
+    search = searching_worst_iae(fam.nominal, on, sc)
 
-    def cost(x) -> float:
-        return worst_iae(x if isinstance(x, QFilter) else x.filters, fam.nominal, on, sc)
+    def cost(x, above: float = np.inf) -> float:
+        return search(x if isinstance(x, QFilter) else x.filters, above)
     return cost
 
 
@@ -741,9 +814,9 @@ def best_fixed_form(spec: Spec, plant: DelayPlant, fitted_on: list[DelayPlant],
     one is resolved by no step of the tuning simulation, and the optimizer would exploit
     that error); the better of the two on the objective."""
     d = spec.design
-    sc = objective_scenario(spec)
-    def objective(f):
-        return worst_iae(f.qfilter, plant, fitted_on, sc)
+    search = searching_worst_iae(plant, fitted_on, objective_scenario(spec))
+    def objective(f, above=np.inf):
+        return search(f.qfilter, above)
     f0 = smallest_admissible_lam(plant, members, d.rs_target, d.noise_gain, d.ms)
     best, best_cost = least_cost_upward(lambda lam: fixed_form(plant, lam, members), objective,
                                         f0.lam, f0)
@@ -811,7 +884,76 @@ def meets_limits(plant: DelayPlant, qf: QFilter, members: Sequence[DelayPlant],
     return ok, r
 
 
-def _best(spec: Spec, plant: DelayPlant, w_t, fitted_on, members, tick=lambda what: None):
+#: threads the default design's candidates run on: the simulator's kernels and Clarabel
+#: release the GIL, the rest takes turns (measured on the process example: the candidates
+#: in 3.45 s on two threads against 5.11 s one after another)
+CANDIDATE_THREADS = 2
+
+
+def _caught(job, failures: tuple = (InfeasibleError,)) -> tuple[Any, str | None]:
+    """``(job(), None)``, or ``(None, why)`` when the candidate cannot be made: it raised
+    one of ``failures`` (infeasible; for a convex program also its solver's numerical
+    failure, a missing candidate rather than a failed design)."""
+    try:
+        return job(), None
+    except failures as e:
+        return None, str(e)
+
+
+def _concurrently(jobs: dict[str, tuple],
+                  clock: _Stopwatch) -> dict[str, tuple[Any, str | None]]:
+    """Every job of ``jobs`` (name -> (callable, failures)) :func:`_caught`, on
+    :data:`CANDIDATE_THREADS` threads, submitted in order (the longest first), each timed
+    on ``clock`` under its name; each is deterministic and independent of the others, so the
+    results are those of running them one after another."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    def timed(name, job, failures=(InfeasibleError,)):
+        with clock(name):
+            return _caught(job, failures)
+    with ThreadPoolExecutor(CANDIDATE_THREADS, thread_name_prefix="dobsyn-candidate") as pool:
+        futures = {name: pool.submit(timed, name, *job) for name, job in jobs.items()}
+        return {name: f.result() for name, f in futures.items()}
+
+
+def _fsp_candidate(spec: Spec, plant: DelayPlant, members):
+    """The FSP candidate of engine "best": its two time constants optimized for the tuning
+    cost under the limits on ``members`` (:func:`~dobsyn.synthesis.fsp.best_fsp`); None
+    for a plant without delay or relative degree (no predictor to make); raises
+    :class:`InfeasibleError` when no start meets the limits."""
+    if plant.relative_degree < 1 or plant.delay_free:
+        return None
+    d = spec.design
+    w, env = _limit_grid(plant, members)
+
+    def slack(r) -> np.ndarray:
+        f = limit_figures(plant, r.qfilter, members, w, env)
+        return _slack(d, [f["rs_margin"], f["noise_gain"], f["sensitivity_peak"]]) \
+            - OPTIMIZER_MARGIN
+    tuned = tuning_cost(spec)
+    fsp, _ = best_fsp(plant, slack, lambda r: tuned(r.qfilter))
+    if fsp is None:
+        raise InfeasibleError("no filter time constants on the start grid meet the limits")
+    return fsp
+
+
+def _better_basis(convex: list, cost, admissible):
+    """Of the convex optima on each basis size, the admissible one of least cost, else the
+    one of least cost (the first on a tie); a later one is judged only against the best so
+    far (``cost(q, above)`` may stop once it passes it: a nominal optimum on more functions
+    can be far worse on the family, and proving how much worse costs the longest runs of
+    the design)."""
+    best = convex[0]
+    for r in convex[1:]:
+        ok, best_ok = admissible(r.qfilter)[0], admissible(best.qfilter)[0]
+        if (ok and not best_ok) or (ok == best_ok and
+                                    cost(r.qfilter, cost(best.qfilter)) < cost(best.qfilter)):
+            best = r
+    return best
+
+
+def _best(spec: Spec, plant: DelayPlant, w_t, fitted_on, members, tick=lambda what: None,
+          unstepped: dict[str, Any] | None = None, clock: _Stopwatch | None = None):
     """Engine "best": the least worst-case IAE over the fitted members (nominal, corners,
     draws) in :func:`objective_scenario` among the candidates that keep, on every
     verification member, ``|Delta_p Q'| <= rs_target``, ``|Q Pn^-1| <= noise_gain`` and
@@ -829,69 +971,71 @@ def _best(spec: Spec, plant: DelayPlant, w_t, fitted_on, members, tick=lambda wh
 
     So the result is never worse, on this measure, than the best fixed form or the
     H-infinity design under the same limits.  Returns (result, selection record).
+    ``unstepped`` holds (or receives) the H-infinity candidate of a design of the same
+    spec at another time step (it does not depend on the step); ``clock`` receives each
+    candidate's seconds (on its own thread), the candidates' together and the choice's.
     """
+    clock = clock or _Stopwatch()
     d = spec.design
-    sc = objective_scenario(spec)
+    search = searching_worst_iae(plant, fitted_on, objective_scenario(spec))
     seen: dict[int, tuple] = {}   # id(Q) -> (Q, its cost): each candidate simulated once
 
-    def cost(qf) -> float:
-        if id(qf) not in seen:
-            seen[id(qf)] = (qf, worst_iae(qf, plant, fitted_on, sc))
-        return seen[id(qf)][1]
+    def cost(qf, above: float = np.inf) -> float:
+        """The objective of ``qf``, or a lower bound above ``above`` (not kept)."""
+        if id(qf) in seen:
+            return seen[id(qf)][1]
+        with clock("choice"):
+            value = search(qf, above)
+        if value <= above:
+            seen[id(qf)] = (qf, value)
+        return value
     cands: list[tuple[str, Any]] = []   # (engine, its result: every one has .qfilter)
 
     checked: dict[int, tuple] = {}   # id(Q) -> (Q, meets_limits): each candidate once
 
     def admissible(qf) -> tuple[bool, dict]:
         if id(qf) not in checked:
-            checked[id(qf)] = (qf, meets_limits(plant, qf, members, d))
+            with clock("choice"):
+                checked[id(qf)] = (qf, meets_limits(plant, qf, members, d))
         return checked[id(qf)][1]
 
-    notes = []
-    try:
-        h = hinf_dob(plant, w_t, d)
-        cands.append(("hinf", h))
-    except InfeasibleError as e:
-        notes.append({"name": "hinf", "feasible": False, "note": str(e)})
-    tick("hinf")
-    try:
-        cands.append(("fixed", best_fixed_form(spec, plant, fitted_on, members)))
-    except InfeasibleError as e:
-        notes.append({"name": "fixed", "feasible": False, "note": str(e)})
-    tick("fixed")
-    if plant.relative_degree >= 1 and not plant.delay_free:
-        w, env = _limit_grid(plant, members)
-
-        def slack(r) -> np.ndarray:
-            f = limit_figures(plant, r.qfilter, members, w, env)
-            return _slack(d, [f["rs_margin"], f["noise_gain"], f["sensitivity_peak"]]) \
-                - OPTIMIZER_MARGIN
-        tuned = tuning_cost(spec)
-        fsp, _ = best_fsp(plant, slack, lambda r: tuned(r.qfilter))
-        if fsp is not None:
-            cands.append(("fsp", fsp))
-        else:
-            notes.append({"name": "fsp", "feasible": False,
-                          "note": "no filter time constants on the start grid meet the limits"})
-    tick("fsp")
+    sizes = AUTO_BASIS if d.basis_size is None else (d.basis_size,)
+    solver = (InfeasibleError, ValueError, ArithmeticError)
+    unstepped = {} if unstepped is None else unstepped
+    with clock("candidates"):
+        done = _concurrently({   # the longest first
+            "fixed": (lambda: best_fixed_form(spec, plant, fitted_on, members),),
+            "fsp": (lambda: _fsp_candidate(spec, plant, members),),
+            "convex_iae": (lambda: _convex(spec, plant, members, "iae", sizes[0]), solver),
+            **({} if "hinf" in unstepped else {"hinf": (lambda: hinf_dob(plant, w_t, d),)})},
+            clock)
+    done["hinf"] = unstepped.setdefault("hinf", done.get("hinf"))
+    notes: list[dict[str, Any]] = []
+    for name in ("hinf", "fixed", "fsp"):
+        res, why = done[name]
+        if why is not None:
+            notes.append({"name": name, "feasible": False, "note": why})
+        elif res is not None:   # None: no predictor for this plant
+            cands.append((name, res))
+        tick(name)
     others = [cost(r.qfilter) for _, r in cands if admissible(r.qfilter)[0]]
-    convex: list[ConvexResult] = []
-    why = ""
-    for n in AUTO_BASIS if d.basis_size is None else (d.basis_size,):
+    first, why = done["convex_iae"]
+    convex: list[ConvexResult] = [] if first is None else [first]
+    tick(f"convex_iae ({sizes[0]} functions)")
+    for n in sizes[1:]:
         # a larger basis costs several solves: worth it only while the convex optimum is in
         # the running (the nominal optimum on more functions is not always better on the family)
         if convex and others and cost(convex[-1].qfilter) > LARGER_BASIS_WITHIN * min(others):
             break
-        try:
-            convex.append(_convex(spec, plant, members, "iae", n))
-        except (InfeasibleError, ValueError, ArithmeticError) as e:   # solver failures too
-            why = " ".join(str(e).split())[:200]
+        with clock("convex_iae"):
+            res, why = _caught(lambda n=n: _convex(spec, plant, members, "iae", n), solver)
+        convex += [] if res is None else [res]
         tick(f"convex_iae ({n} functions)")
     if convex:
-        cands.append(("convex_iae", min(convex, key=lambda r: (not admissible(r.qfilter)[0],
-                                                               cost(r.qfilter)))))
+        cands.append(("convex_iae", _better_basis(convex, cost, admissible)))
     else:
-        notes.append({"name": "convex_iae", "feasible": False, "note": why})
+        notes.append({"name": "convex_iae", "feasible": False,
+                      "note": " ".join((why or "").split())[:200]})
     table, chosen = list(notes), None
     for name, res in cands:
         ok, fig = admissible(res.qfilter)

@@ -169,6 +169,7 @@ def design_document(design: Any) -> dict:
         "synthesis": _synthesis_document(design),
         "time_grid": design.time_grid,
         "elapsed_s": design.elapsed,
+        "stage_seconds": design.stages,
         "config_toml": spec.source,
     }
 

@@ -65,14 +65,16 @@ def least_cost_upward(make, cost, knob0: float, first=None, step: float = KNOB_S
     """The least ``cost(make(knob))`` over ``knob0 * step**k``, k = 0..steps, from the smallest
     admissible knob upward (every limit figure falls as the knob grows, so all stay
     admissible).  The cost (a worst-case IAE) is not monotone in the knob, so this scans; it
-    stops after two rises in a row.
+    stops after two rises in a row.  Each knob is called ``cost(result, above)`` with the
+    best cost so far: a cost that returns any value above ``above`` once it knows it will
+    pass it (:func:`~dobsyn.simulation.searching_worst_iae`) gives the same scan.
 
     Parameters
     ----------
     make : callable
         ``knob -> result``.
     cost : callable
-        ``result -> float``.
+        ``(result, above) -> float``.
     knob0 : float
         The smallest admissible knob.
     first : object, optional
@@ -90,10 +92,10 @@ def least_cost_upward(make, cost, knob0: float, first=None, step: float = KNOB_S
         Its cost.
     """
     best = make(knob0) if first is None else first
-    best_c, rises = cost(best), 0
+    best_c, rises = cost(best, np.inf), 0
     for k in range(1, steps + 1):
         r = make(knob0 * step ** k)
-        c = cost(r)
+        c = cost(r, best_c)
         if c < best_c:
             best, best_c, rises = r, c, 0
         else:

@@ -21,6 +21,7 @@ inside the loop left reference counts there that cost 18 % of the loop's time).
 
 from __future__ import annotations
 
+import functools
 import os
 from typing import NamedTuple
 
@@ -680,9 +681,16 @@ def on_threads(task, S: int, block: int, parallel: bool = True) -> None:
     if threads <= 1:
         task(0, S)
         return
+    list(_pool().map(lambda lo: task(lo, min(S, lo + block)), starts))
+
+
+@functools.cache
+def _pool():
+    """The threads :func:`on_threads` runs on, started once (a pool a call cost 1.7 ms a
+    run, more than the kernel on a search's few members); the tasks it runs never wait on
+    it, so callers on several threads share it."""
     from concurrent.futures import ThreadPoolExecutor
-    with ThreadPoolExecutor(threads) as pool:
-        list(pool.map(lambda lo: task(lo, min(S, lo + block)), starts))
+    return ThreadPoolExecutor(numba.get_num_threads(), thread_name_prefix="dobsyn-kernel")
 
 
 def block_size(S: int, threads: int) -> int:

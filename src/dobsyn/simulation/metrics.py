@@ -19,10 +19,10 @@ METRICS_BLOCK = 256   #: runs per metrics task
 
 
 @numba.njit(cache=True, nogil=True)
-def _metrics_kernel(t, y, target, u, t_dist, band, out, lo, hi):
-    """One pass per run lo..hi-1 over e = y - target and u into ``out`` (columns iae, ise,
-    peak, settle, u_rms, u_peak, late_peak, stable, finite; as in :func:`run_metrics`)."""
-    N1 = y.shape[1]
+def _metrics_kernel(t, y, target, u, t_dist, band, N1, out, lo, hi):
+    """One pass per run lo..hi-1 over the first ``N1`` samples of e = y - target and u into
+    ``out`` (columns iae, ise, peak, settle, u_rms, u_peak, late_peak, stable, finite; as in
+    :func:`run_metrics`)."""
     n5 = max(N1 // 5, 1)
     t_late = 0.5 * (max(t_dist, t[0]) + t[N1 - 1])
     for i in range(lo, hi):
@@ -68,9 +68,11 @@ def _metrics_kernel(t, y, target, u, t_dist, band, out, lo, hi):
 
 
 def run_metrics(t: np.ndarray, y: np.ndarray, target: np.ndarray, u: np.ndarray,
-                t_dist: float, settle_band: float = 0.05) -> dict[str, np.ndarray]:
+                t_dist: float, settle_band: float = 0.05,
+                upto: int | None = None) -> dict[str, np.ndarray]:
     """Metrics per run from ``e = y - target`` and the applied command ``u`` (rows = runs),
-    one array per key of :data:`METRIC_KEYS`:
+    one array per key of :data:`METRIC_KEYS`, over the run's first ``upto`` samples (a run
+    on a shorter horizon is the start of a longer one):
 
     * ``iae = int |e| dt``, ``ise = int e^2 dt`` (trapezoid) over the whole run;
     * ``peak = max |e|`` for t >= t_dist (first disturbance onset);
@@ -100,6 +102,8 @@ def run_metrics(t: np.ndarray, y: np.ndarray, target: np.ndarray, u: np.ndarray,
         First disturbance onset in seconds.
     settle_band : float, optional
         Settling band as a fraction of the peak.
+    upto : int, optional
+        Samples judged, from the first; default all.
 
     Returns
     -------
@@ -108,9 +112,12 @@ def run_metrics(t: np.ndarray, y: np.ndarray, target: np.ndarray, u: np.ndarray,
     """
     y, u = np.atleast_2d(y), np.atleast_2d(u)
     t, target = np.asarray(t, float), np.asarray(target, float)
+    n = y.shape[1] if upto is None else int(upto)
+    if not 1 <= n <= min(y.shape[1], t.size):
+        raise ValueError(f"upto={upto} outside the {y.shape[1]} samples of the runs")
     m = np.zeros((y.shape[0], 9))
     on_threads(lambda lo, hi: _metrics_kernel(t, y, target, u, float(t_dist), float(settle_band),
-                                               m, lo, hi), y.shape[0], METRICS_BLOCK)
+                                               n, m, lo, hi), y.shape[0], METRICS_BLOCK)
     finite = m[:, 8] > 0
     out = {k: np.where(finite, m[:, j], np.inf) for j, k in enumerate(METRIC_KEYS[:-1])}
     out["settling_time"] = np.where(m[:, 3] < 0, np.nan, m[:, 3])

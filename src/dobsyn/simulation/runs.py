@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass
 
@@ -25,7 +25,8 @@ from .metrics import metric_records, metrics_summary, run_metrics
 __all__ = ["SimulationResult", "MEMORY_SHARE", "FIGURE_POINTS", "target_response",
            "memory_budget", "trajectory_bytes", "members_per_run", "decimated",
            "simulate_thinned", "simulate_batch", "family_run_params", "run_simulation",
-           "simulate", "worst_iae", "settled_worst_iae", "Settling", "late_fraction"]
+           "simulate", "worst_iae", "settled_worst_iae", "Settling", "late_fraction",
+           "horizons", "searching_worst_iae"]
 
 #: most of the machine's memory the trajectories of one run may hold
 MEMORY_SHARE = 0.25
@@ -406,6 +407,10 @@ class Settling:
     judged : bool
         Whether settling applies to the scenario (:func:`dobsyn.scenario.settles`: no noise,
         steps and held arrays only); when False the horizon is the scenario's.
+    exceeded : bool
+        Whether the judgement stopped early because ``worst_iae`` on ``horizon`` already
+        passed the bound it was asked about (``above`` of :func:`settled_worst_iae`): the
+        settled figure is larger still, since an IAE only grows with the horizon.
     """
 
     worst_iae: float
@@ -413,6 +418,7 @@ class Settling:
     late_fraction: float
     doublings: int
     judged: bool
+    exceeded: bool = False
 
     @property
     def settled(self) -> bool:
@@ -440,9 +446,34 @@ def late_fraction(metrics: Mapping[str, np.ndarray]) -> float:
     return float(np.max(frac, initial=0.0))
 
 
+def horizons(scenario: Scenario, doublings: int = HORIZON_DOUBLINGS) -> list[Scenario]:
+    """The horizons :func:`settled_worst_iae` may judge ``scenario`` on: it, then each
+    :func:`~dobsyn.scenario.doubled` one that :func:`~dobsyn.scenario.next_horizon` allows
+    (at most ``doublings``, within :data:`~dobsyn.scenario.SETTLE_STEPS` steps), in order.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The first horizon.
+    doublings : int, optional
+        The most times the horizon is doubled.
+
+    Returns
+    -------
+    list of Scenario
+        One entry for a scenario that does not settle (:func:`~dobsyn.scenario.settles`).
+    """
+    out = [scenario]
+    while (nxt := next_horizon(out[-1], float("inf"), len(out) - 1)) is not None \
+            and len(out) <= doublings:
+        out.append(nxt)
+    return out
+
+
 def settled_worst_iae(filters: LoopFilters | QFilter, nominal: DelayPlant,
                       members: Sequence[DelayPlant], scenario: Scenario,
-                      doublings: int = HORIZON_DOUBLINGS) -> Settling:
+                      doublings: int = HORIZON_DOUBLINGS, start: int = 0,
+                      above: float = float("inf")) -> Settling:
     """Worst IAE of ``y`` over ``members``, the horizon doubled (:func:`~dobsyn.scenario.
     doubled`) until on every member ``|e|`` over the second half of the time after the first
     event stays at or below :data:`~dobsyn.scenario.SETTLED` of its peak (docs/method.md
@@ -450,6 +481,14 @@ def settled_worst_iae(filters: LoopFilters | QFilter, nominal: DelayPlant,
     the window shows.  At most ``doublings`` times, and not past
     :data:`~dobsyn.scenario.SETTLE_STEPS` steps a run; a scenario that does not settle
     (noise, ramps, sines) is judged on its own horizon.
+
+    A run on a horizon is the start of the run on a longer one (the same steps, the same
+    signals), so the first run goes to the ``start``-th doubling at once and every shorter
+    horizon is judged on its start: the result is the same for every ``start``, and a search
+    that passes the doublings its last candidate needed (:func:`searching_worst_iae`) runs
+    each candidate once instead of once per horizon.  An IAE only grows with the horizon, so
+    a search that needs to know only whether a candidate beats ``above`` stops at the first
+    horizon whose worst IAE passes it (``Settling.exceeded``).
 
     Parameters
     ----------
@@ -463,6 +502,10 @@ def settled_worst_iae(filters: LoopFilters | QFilter, nominal: DelayPlant,
         The first horizon, the step and the signals.
     doublings : int, optional
         The most times the horizon is doubled.
+    start : int, optional
+        The doublings of the first run (a guess; it changes the cost, not the result).
+    above : float, optional
+        Stop as soon as the worst IAE on a horizon passes this bound.
 
     Returns
     -------
@@ -471,20 +514,67 @@ def settled_worst_iae(filters: LoopFilters | QFilter, nominal: DelayPlant,
     """
     if isinstance(filters, QFilter):
         filters = LoopFilters.from_qfilter(filters)
-    judged, sc = settles(scenario), scenario
-    for k in range(doublings + 1):
-        n = members_per_run(sc)   # metrics only: a long run in groups that fit
-        runs = [simulate_batch(filters, nominal, members[i:i + n], sc).metrics
+    judged, chain = settles(scenario), horizons(scenario, doublings)
+    judged_to = 0   # horizons before this one are judged (not settled, finite)
+    for last in range(min(max(start, 0), len(chain) - 1), len(chain)):
+        longest = chain[last]
+        n = members_per_run(longest)   # metrics only: a long run in groups that fit
+        runs = [simulate_batch(filters, nominal, members[i:i + n], longest)
                 for i in range(0, len(members), n)]
-        m = {key: np.concatenate([r[key] for r in runs]) for key in ("iae", "peak", "late_peak")}
-        if not np.all(np.isfinite(m["iae"])):
-            return Settling(float("inf"), sc.t_final, float("inf"), k, judged)
-        late = late_fraction(m)
-        nxt = next_horizon(sc, late, k) if k < doublings else None
-        if nxt is None:
-            return Settling(float(np.max(m["iae"])), sc.t_final, late, k, judged)
-        sc = nxt
+        for k in range(judged_to, last + 1):
+            sc = chain[k]
+            parts = [_upto(r, sc) for r in runs]
+            m = {key: np.concatenate([p[key] for p in parts]) for key in ("iae", "peak",
+                                                                           "late_peak")}
+            if not np.all(np.isfinite(m["iae"])):
+                return Settling(float("inf"), sc.t_final, float("inf"), k, judged)
+            late, worst = late_fraction(m), float(np.max(m["iae"]))
+            if k == len(chain) - 1 or late <= SETTLED or worst > above:
+                return Settling(worst, sc.t_final, late, k, judged,
+                                exceeded=late > SETTLED and worst > above)
+        judged_to = last + 1
     raise AssertionError("unreachable")
+
+
+def _upto(res: SimulationResult, sc: Scenario) -> Mapping[str, np.ndarray]:
+    """The metrics of ``res`` (a run on a horizon at least ``sc``'s) on ``sc``'s horizon."""
+    if sc.steps + 1 == res.t.size:
+        return res.metrics
+    return run_metrics(res.t, res.y, res.y_target, res.u, sc.disturbance_start,
+                       upto=sc.steps + 1)
+
+
+def searching_worst_iae(nominal: DelayPlant, members: Sequence[DelayPlant],
+                        scenario: Scenario) -> Callable[..., float]:
+    """:func:`worst_iae` for a search over one loop's knobs: each call's first run goes to
+    the horizon the previous call settled on (``start`` of :func:`settled_worst_iae`), since
+    neighbouring candidates settle alike; the values are :func:`worst_iae`'s.  A call
+    ``cost(filters, above)`` may stop as soon as the value is known to pass ``above`` and
+    return a lower bound of it that passes ``above`` (a scan that compares with its best so
+    far needs no more).
+
+    Parameters
+    ----------
+    nominal : DelayPlant
+        The nominal plant.
+    members : sequence of DelayPlant
+        The plants simulated.
+    scenario : Scenario
+        The first horizon, the step and the signals.
+
+    Returns
+    -------
+    callable
+        ``cost(filters, above=inf) -> float``.
+    """
+    last = 0
+
+    def cost(filters: LoopFilters | QFilter, above: float = float("inf")) -> float:
+        nonlocal last
+        s = settled_worst_iae(filters, nominal, members, scenario, start=last, above=above)
+        last = s.doublings
+        return s.worst_iae
+    return cost
 
 
 def worst_iae(filters: LoopFilters | QFilter, nominal: DelayPlant,

@@ -1,0 +1,88 @@
+"""The default design's speed-ups keep its choices: candidates on threads choose as one after
+another, a second pass at a finer step reuses what does not depend on the step, and the
+stages' seconds are recorded where a user reads them."""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import json
+
+import control
+import pytest
+
+import dobsyn
+
+design_module = importlib.import_module("dobsyn.design")
+
+
+def _spec():
+    return dobsyn.Spec.from_tf(control.tf([1.0], [2.0, 1.0]), 0.5)
+
+
+def _table(d):
+    return [{k: v for k, v in row.items()} for row in d.selection["candidates"]]
+
+
+@pytest.fixture(scope="module")
+def two_threads():
+    return dobsyn.design(_spec())
+
+
+def test_candidates_on_threads_choose_as_one_after_another(two_threads, monkeypatch):
+    """Each candidate is deterministic and independent: on one thread the engine, every
+    candidate's worst IAE and limit figures, and Q's coefficients are the same to the bit."""
+    monkeypatch.setattr(design_module, "CANDIDATE_THREADS", 1)
+    one = dobsyn.design(_spec())
+    assert one.stages["threads"] == 1 and two_threads.stages["threads"] == 2
+    assert one.engine == two_threads.engine
+    assert _table(one) == _table(two_threads)
+    assert one.q.num[0][0].tolist() == two_threads.q.num[0][0].tolist()
+    assert one.q.den[0][0].tolist() == two_threads.q.den[0][0].tolist()
+
+
+def test_the_stages_are_recorded_and_printed(two_threads, tmp_path):
+    """Every candidate and stage has its seconds; the ones run one after another add up to
+    no more than the whole; the summary's time line and design.json carry them."""
+    st = two_threads.stages
+    assert {"W_T fit", "hinf", "fixed", "fsp", "convex_iae", "candidates", "choice",
+            "certificates", "step check", "settling"} <= set(st)
+    serial = sum(st[k] for k in ("W_T fit", "candidates", "choice", "certificates",
+                                 "step check", "settling"))
+    assert 0 < serial <= two_threads.elapsed
+    assert max(st[k] for k in ("hinf", "fixed", "fsp")) <= st["candidates"] + 1e-6
+    line = next(x for x in two_threads.summary().splitlines() if x.startswith("time"))
+    assert f"candidates {st['candidates']:.2f} on 2 threads (" in line
+    assert f"fixed {st['fixed']:.2f}" in line
+    path = tmp_path / "design.json"
+    path.write_text(json.dumps(two_threads.to_dict()))
+    assert json.loads(path.read_text())["stage_seconds"]["passes"] == 1
+
+
+def test_a_second_pass_at_a_finer_step_reuses_the_unstepped_parts(monkeypatch):
+    """A step that proves too coarse makes the design run again at a finer one; W_T and the
+    H-infinity candidate do not depend on the step and are computed once, and the result is
+    the one a design configured at that finer step chooses."""
+    calls = {"hinf": 0, "fit": 0}
+    hinf, fit, refined = (design_module.hinf_dob, design_module._fitted_weight,
+                          design_module._refined_step)
+
+    def counted(name, f):
+        def g(*a, **k):
+            calls[name] += 1
+            return f(*a, **k)
+        return g
+    monkeypatch.setattr(design_module, "hinf_dob", counted("hinf", hinf))
+    monkeypatch.setattr(design_module, "_fitted_weight", counted("fit", fit))
+    spec = _spec()
+    finer = dataclasses.replace(spec.simulation, dt=spec.simulation.dt / 2,
+                                dt_reason="halved by the test")
+    monkeypatch.setattr(design_module, "_refined_step",
+                        lambda d: dataclasses.replace(d.spec, simulation=finer)
+                        if d.spec.simulation.dt > finer.dt else None)
+    twice = dobsyn.design(spec)
+    assert calls == {"hinf": 1, "fit": 1} and twice.stages["passes"] == 2
+    assert "2 passes: the step was refined" in twice.summary()
+    monkeypatch.setattr(design_module, "_refined_step", refined)
+    at_finer = dobsyn.design(dataclasses.replace(spec, simulation=finer))
+    assert twice.engine == at_finer.engine and _table(twice) == _table(at_finer)
