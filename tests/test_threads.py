@@ -48,3 +48,23 @@ def test_a_design_runs_blas_on_one_thread(monkeypatch):
                                               engine="hinf"))
         assert _blas_threads() == before
     assert d.passed and seen and all(s == {1} for s in seen)
+
+
+def _rows_done(_):
+    import numpy as np
+
+    from dobsyn.simulation import kernel
+    out = np.zeros(40)
+    kernel.on_threads(lambda lo, hi: out.__setitem__(slice(lo, hi), 1.0), 40, 8)
+    return float(out.sum())
+
+
+def test_a_forked_child_runs_the_simulator_threads_of_its_own():
+    """The simulator's threads start once per process: a child forked after the parent ran
+    them (a user's process pool on Linux) inherits the pool without its threads and must
+    start its own (it waited forever on the inherited one)."""
+    import multiprocessing
+
+    assert _rows_done(0) == 40.0   # the parent's pool is running
+    with multiprocessing.get_context("fork").Pool(2) as pool:
+        assert pool.map_async(_rows_done, range(2)).get(timeout=120) == [40.0, 40.0]

@@ -693,6 +693,10 @@ def _pool():
     return ThreadPoolExecutor(numba.get_num_threads(), thread_name_prefix="dobsyn-kernel")
 
 
+# a forked child (a user's process pool) inherits the pool but not its threads: it starts its own
+os.register_at_fork(after_in_child=_pool.cache_clear)
+
+
 def block_size(S: int, threads: int) -> int:
     """Members per kernel call: :data:`BLOCK`, or fewer when a batch of ``S`` would leave a
     thread idle (``S / threads`` rounded up to a multiple of 8, whole vectors).  A step's
