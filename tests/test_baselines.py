@@ -129,7 +129,7 @@ def test_optimal_pid_reaches_the_brute_force_optimum_within_ms():
     limits = bl.Limits(rs_target=10.0, noise_gain=1e3, ms=ms)
     env = bl.member_envelope(plant, [plant])
     sc = Scenario(t_final=25.0, dt=2e-3, disturbance=(Signal("step", time=0.0, value=1.0),))
-    def cost(m):
+    def cost(m, above=np.inf):   # the tuner's scan passes its best so far; exact here
         return worst_iae(m.filters, plant, [plant], sc)
     start, ok = bl.tune(lambda tc: bl.simc_pid(plant, tc, env, None), 1e-2, 1e2, limits, cost)
     assert ok
