@@ -908,9 +908,9 @@ def _concurrently(jobs: dict[str, tuple],
     results are those of running them one after another."""
     from concurrent.futures import ThreadPoolExecutor
 
-    def timed(name, job, failures=(InfeasibleError,)):
+    def timed(name, job, *failures):
         with clock(name):
-            return _caught(job, failures)
+            return _caught(job, *failures)
     with ThreadPoolExecutor(CANDIDATE_THREADS, thread_name_prefix="dobsyn-candidate") as pool:
         futures = {name: pool.submit(timed, name, *job) for name, job in jobs.items()}
         return {name: f.result() for name, f in futures.items()}
