@@ -32,10 +32,11 @@ from doc_markers import write_between
 import dobsyn
 from dobsyn.certificates import certify
 from dobsyn.config import loads_config
-from dobsyn.design import objective_scenario, worst_iae
 from dobsyn.examples import data_group
 from dobsyn.identification import identify_frd, read_frd
+from dobsyn.objective import objective_scenario
 from dobsyn.plant import DelayPlant
+from dobsyn.simulation import worst_iae
 
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "frequency.md"
 #: the true plants of the shipped data (tests/servo_data.py)

@@ -12,7 +12,7 @@ import pytest
 import dobsyn
 from dobsyn.batch import FleetRow, run_batch
 from dobsyn.cli import main
-from dobsyn.design import objective_scenario
+from dobsyn.objective import objective_scenario
 from dobsyn.simulation import worst_iae
 
 PLANTS = {

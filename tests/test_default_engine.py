@@ -10,7 +10,7 @@ import pytest
 
 import dobsyn
 from conftest import process_members
-from dobsyn.design import objective_scenario
+from dobsyn.objective import objective_scenario
 from dobsyn.simulation import worst_iae
 from reference import tf_eval, verify
 
@@ -164,7 +164,7 @@ def test_a_candidate_past_any_limit_is_not_admissible(process_best):
     figures of the chosen Q on the same members (numpy only, 100,000 points): with one limit
     put 10 % below the test's figure the candidate is refused, with every limit 10 % above
     it, accepted."""
-    from dobsyn.design import meets_limits
+    from dobsyn.synthesis.choice import meets_limits
     d0, doc = process_best.spec.design, process_best.to_dict()
     members = process_best.members
     w = np.geomspace(1e-4, 1e4, 100_000)

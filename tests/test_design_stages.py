@@ -14,6 +14,7 @@ import pytest
 import dobsyn
 
 design_module = importlib.import_module("dobsyn.design")
+choice = importlib.import_module("dobsyn.synthesis.choice")
 
 
 def _spec():
@@ -32,7 +33,7 @@ def two_threads():
 def test_candidates_on_threads_choose_as_one_after_another(two_threads, monkeypatch):
     """Each candidate is deterministic and independent: on one thread the engine, every
     candidate's worst IAE and limit figures, and Q's coefficients are the same to the bit."""
-    monkeypatch.setattr(design_module, "CANDIDATE_THREADS", 1)
+    monkeypatch.setattr(choice, "CANDIDATE_THREADS", 1)
     one = dobsyn.design(_spec())
     assert one.stages["threads"] == 1 and two_threads.stages["threads"] == 2
     assert one.engine == two_threads.engine
@@ -64,7 +65,7 @@ def test_a_second_pass_at_a_finer_step_reuses_the_unstepped_parts(monkeypatch):
     H-infinity candidate do not depend on the step and are computed once, and the result is
     the one a design configured at that finer step chooses."""
     calls = {"hinf": 0, "fit": 0}
-    hinf, fit, refined = (design_module.hinf_dob, design_module._fitted_weight,
+    hinf, fit, refined = (choice.hinf_dob, design_module._fitted_weight,
                           design_module._refined_step)
 
     def counted(name, f):
@@ -72,7 +73,7 @@ def test_a_second_pass_at_a_finer_step_reuses_the_unstepped_parts(monkeypatch):
             calls[name] += 1
             return f(*a, **k)
         return g
-    monkeypatch.setattr(design_module, "hinf_dob", counted("hinf", hinf))
+    monkeypatch.setattr(choice, "hinf_dob", counted("hinf", hinf))
     monkeypatch.setattr(design_module, "_fitted_weight", counted("fit", fit))
     spec = _spec()
     finer = dataclasses.replace(spec.simulation, dt=spec.simulation.dt / 2,

@@ -22,6 +22,7 @@ LAYERS = [
      "prefilter"},
     {"certificates", "digital", "simulation", "simulation.kernel", "simulation.assemble",
      "simulation.metrics", "simulation.accuracy", "simulation.runs", "simulation.montecarlo"},
+    {"objective", "synthesis.choice", "design_result"},
     {"design"},
     {"baselines", "compare", "optimality", "report", "export", "batch", "cli", "__init__"},
 ]

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import dobsyn
-from dobsyn.design import Design
+from dobsyn.design_result import Design
 from reference import tf_eval
 
 
@@ -18,8 +18,11 @@ def test_load_design_rebuilds_the_design_without_synthesis(process_best, tmp_pat
 
     def no_synthesis(*a, **k):
         raise AssertionError("load_design ran a synthesis")
-    for name in ("hinf_dob", "convex_dob", "_best", "best_fixed_form"):
-        monkeypatch.setattr(dd, name, no_synthesis)
+    choice = importlib.import_module("dobsyn.synthesis.choice")
+    for module, name in ((dd, "hinf_dob"), (dd, "best_candidate"), (dd, "best_fixed_form"),
+                         (dd, "convex_candidate"), (choice, "hinf_dob"),
+                         (choice, "convex_dob")):
+        monkeypatch.setattr(module, name, no_synthesis)
     d = dobsyn.load_design(path)
     assert isinstance(d, Design) and d.engine == process_best.engine
     # the same Q, Q Pn^-1 and prefilter, evaluated here from the two documents' coefficients

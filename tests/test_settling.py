@@ -13,8 +13,8 @@ import pytest
 import scipy.signal
 
 import dobsyn
-from dobsyn.design import objective_scenario
 from dobsyn.loop import LoopFilters, QFilter
+from dobsyn.objective import objective_scenario
 from dobsyn.scenario import SETTLED
 from dobsyn.simulation import settled_worst_iae, simulate_batch
 
@@ -101,10 +101,10 @@ def test_the_convex_programme_counts_the_error_it_leaves_past_its_horizon(step_f
     """The IAE programme alone, on the default objective scenario: the nominal IAE it
     reports is, within 1 %, the nominal IAE to ten times the horizon computed here (it was
     1.5 against 12.1 while its horizon stayed the plant's)."""
-    from dobsyn.design import _convex
+    from dobsyn.synthesis.choice import convex_candidate
     spec = dobsyn.load_config(step_fit)
     plant = spec.model.build(spec.nominal)
-    res = _convex(spec, plant, spec.family().members(), "iae", basis)
+    res = convex_candidate(spec, plant, spec.family().members(), "iae", basis)
     sc = objective_scenario(spec)
     qf = res.qfilter
     doc = {"plant": {"num": plant.num, "den": plant.den, "delay": plant.delay},

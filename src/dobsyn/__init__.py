@@ -41,7 +41,7 @@ _HOME = {
     "simulate_batch": "simulation", "monte_carlo": "simulation",
     "MonteCarloResult": "simulation",
     "DiscreteDOB": "digital", "SampledCertificates": "digital", "discretize": "digital",
-    "Design": "design", "design": "design", "uncertainty_weight": "design",
+    "Design": "design_result", "design": "design", "uncertainty_weight": "weights",
     "load_design": "design",
     "compare": "compare", "Comparison": "compare",
     "identify": "identification", "Identification": "identification",

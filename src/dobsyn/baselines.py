@@ -527,7 +527,7 @@ def optimal_pid(plant: DelayPlant, start: Method, unc, members, limits: Limits, 
     limits : Limits
         RS target, noise gain, sensitivity peak.
     cost : callable
-        ``method -> float``, the worst-case IAE (:func:`dobsyn.design.tuning_cost`).
+        ``method -> float``, the worst-case IAE (:func:`dobsyn.objective.tuning_cost`).
     iterations : int, optional
         Optimizer evaluations.
 
@@ -604,7 +604,7 @@ def optimal_fsp(plant: DelayPlant, unc, limits: Limits, cost,
     limits : Limits
         RS target, noise gain, sensitivity peak.
     cost : callable
-        ``(method, above) -> float`` (:func:`dobsyn.design.tuning_cost`).
+        ``(method, above) -> float`` (:func:`dobsyn.objective.tuning_cost`).
     iterations : int, optional
         Optimizer evaluations.
 
@@ -642,7 +642,7 @@ def tune(make, lo: float, hi: float, limits: Limits, cost=None,
     limits : Limits
         RS target, noise gain, sensitivity peak.
     cost : callable, optional
-        ``(method, above) -> float`` (:func:`dobsyn.design.tuning_cost`).
+        ``(method, above) -> float`` (:func:`dobsyn.objective.tuning_cost`).
     iters : int, optional
         Bisection steps.
 

@@ -127,7 +127,8 @@ def design_one(config: str, folder: str, compare: bool = False,
         Status (``ok``, ``bad_input``, ``infeasible``, ``error``), message and figures.
     """
     from .config import load_config
-    from .design import design, objective_scenario
+    from .design import design
+    from .objective import objective_scenario
     from .simulation import worst_iae
 
     t0 = time.perf_counter()

@@ -20,9 +20,9 @@ from typing import Any
 import numpy as np
 
 from . import baselines as bl
-from .design import tuning_cost
 from .errors import InfeasibleError
 from .loop import LoopFilters
+from .objective import tuning_cost
 from .progress import progress_bar, ticker
 from .scenario import HORIZON_DOUBLINGS, next_horizon
 from .simulation import (
@@ -223,7 +223,7 @@ def _pid_baselines(plant, env, members, limits, cost,
 
 def _baselines(design, members, env, limits: bl.Limits, cost, tick=lambda what: None):
     """The fixed-form, PID and FSP baselines, each tuned to the user's limits on the same
-    RS measure and to the least worst-case IAE (:func:`dobsyn.design.tuning_cost`);
+    RS measure and to the least worst-case IAE (:func:`dobsyn.objective.tuning_cost`);
     ``tick(name)`` after each."""
     plant, f = design.plant, design.prefilter.f
     lam_lo, lam_hi = 1e-3 / plant.fastest_scale, 1e4 / plant.fastest_scale

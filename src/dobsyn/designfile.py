@@ -1,6 +1,6 @@
 """The design file (design.json): its schema, writer and reader, in one place.
 
-:func:`design_document` writes a :class:`~dobsyn.design.Design` as the document
+:func:`design_document` writes a :class:`~dobsyn.design_result.Design` as the document
 (coefficients in descending powers of s; the keys are listed in docs/design-json.md);
 :func:`read_design` reads one back as objects (:class:`StoredDesign`) for
 :func:`dobsyn.load_design`, :meth:`dobsyn.DiscreteDOB.from_file` and the CLI.

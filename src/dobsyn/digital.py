@@ -846,7 +846,7 @@ class DiscreteDOB:
     def from_design(cls, design, ts: float, u_min: float | None = None,
                     u_max: float | None = None, verify: bool = True,
                     precision: str = "double") -> DiscreteDOB:
-        """From a :class:`~dobsyn.design.Design`; limits default to its ``[simulation]`` ones;
+        """From a :class:`~dobsyn.Design`; limits default to its ``[simulation]`` ones;
         ``precision`` is the target's (``"double"`` or ``"single"``).
 
         Parameters

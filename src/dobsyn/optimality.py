@@ -26,8 +26,9 @@ import numpy as np
 import scipy.signal
 
 from .config import verification_members
-from .design import Design, objective_scenario
+from .design_result import Design
 from .errors import InfeasibleError
+from .objective import objective_scenario
 from .simulation import worst_iae
 from .synthesis.convex import iae_optimum
 from .threads import one_blas_thread

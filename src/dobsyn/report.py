@@ -135,7 +135,7 @@ def _perturbed(rows: np.ndarray) -> np.ndarray:
 
 def frequency_figure(design):
     """|1 - Q'|, |Q'| and |Q Pn^-1| against the bounds the design was held to
-    (:meth:`dobsyn.design.Design.bounds`): docs/method.md sections 2-3.
+    (:meth:`dobsyn.design_result.Design.bounds`): docs/method.md sections 2-3.
 
     An H-infinity design shows the bound its synthesis met, ``gamma/|W_S|``, and
     ``rs_target/|W_T|``; a design certified on the members (engines "best", "convex",
@@ -571,7 +571,7 @@ def next_step(design, design_file: str = "DIR/design.json") -> str:
 
 
 def verdict(design, comparison: dict | None = None, next_line: str | None = None) -> list[str]:
-    """The verdict at the top of the report: :meth:`dobsyn.design.Design.verdict`, then, with
+    """The verdict at the top of the report: :meth:`dobsyn.design_result.Design.verdict`, then, with
     a comparison, the default design's worst-case IAE against the best baseline's, then the
     next command (:func:`next_step`).
 
@@ -654,7 +654,7 @@ def write_report(out, design, sim=None, comparison: dict | None = None,
     import html
 
     from .compare import html_table, markdown_rows, table_cells
-    from .design import verdict_html
+    from .design_result import verdict_html
     from .files import write_figure_atomic, write_text_atomic
 
     out = Path(out)

@@ -9,6 +9,7 @@
                                 ``W_2 R = Q Pn^{-1} / noise_gain`` (docs/method.md R4, section 3).
 * :func:`fit_uncertainty_weight` stable minimum-phase ``W_T`` with ``|W_T| >= envelope``,
                                 the role of MATLAB's ``ucover``.
+* :func:`uncertainty_weight`    that fit over a plant family's exact-delay envelope.
 """
 
 from __future__ import annotations
@@ -20,8 +21,15 @@ import numpy as np
 from scipy.optimize import minimize
 from scipy.special import expit
 
+from .family import PlantFamily, with_measured_points
+from .family import envelope as delta_envelope
+from .lti import characteristic_band, frequency_grid
+from .plant import DelayPlant
+
 __all__ = ["makeweight", "performance_weight", "resonant_peak", "actuator_weight",
-           "fit_uncertainty_weight", "WeightFit"]
+           "fit_uncertainty_weight", "uncertainty_weight", "WeightFit"]
+
+FIT_POINTS, CHECK_POINTS = 300, 3000   #: the W_T fit's grid and the grid it is checked on
 
 
 def makeweight(dc: float, wc: float, hf: float) -> control.TransferFunction:
@@ -261,3 +269,35 @@ def fit_uncertainty_weight(w: np.ndarray, envelope: np.ndarray, w_dense: np.ndar
     theta[0] += lift + 1e-6  # a hair above, so the dense check holds after rounding
     ratio = float(np.min(np.exp(_log_mag(theta, w_dense) - led)))
     return WeightFit(_theta_to_tf(theta), n, float(excess), ratio)
+
+
+def uncertainty_weight(family: PlantFamily, max_order: int = 4,
+                       members: list[DelayPlant] | None = None) -> WeightFit:
+    """Fit ``W_T`` over ``max_p |Delta_p(jw)|`` (exact delays) of every family member.
+
+    Fitted on a 300-point grid, checked (and the gain raised if needed) on a
+    3000-point grid over the same band (docs/method.md section 3).  ``members`` defaults to
+    the family's nominal, corners and samples.
+
+    Parameters
+    ----------
+    family : PlantFamily
+        The plant family.
+    max_order : int, optional
+        Largest order of W_T tried.
+    members : list of DelayPlant, optional
+        The members the envelope is taken over.
+
+    Returns
+    -------
+    WeightFit
+        The fitted ``W_T`` and its fit figures.
+    """
+    members = family.members() if members is None else members
+    band = characteristic_band(family.nominal)
+    w, wd = (with_measured_points(frequency_grid(band, n), members)
+             for n in (FIT_POINTS, CHECK_POINTS))
+    plant = family.nominal
+    return fit_uncertainty_weight(w, delta_envelope(plant, members, w), wd,
+                                  delta_envelope(plant, members, wd), max_order)
+

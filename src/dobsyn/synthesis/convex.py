@@ -140,6 +140,14 @@ class ConvexResult:
     def gamma(self) -> float:
         return self.objective_value
 
+    #: what stops a design of this engine when no user limit binds (the summary's words)
+    stopped_by: ClassVar[str] = "the basis"
+
+    def describe(self) -> str:
+        """The summary's words for this Q's engine: its objective and solves."""
+        return (f"convex engine ({self.objective} {self.objective_value:.4g}, "
+                f"{self.solves} solves, no Pade, no W_T)")
+
 
 # ------------------------------------------------------------------ the basis
 def laguerre_ss(n: int, p: float) -> tuple[np.ndarray, np.ndarray]:

@@ -88,6 +88,17 @@ class FixedResult:
     full_order: int = 0
     lead: tuple | None = None
 
+    #: what stops a design of this engine when no user limit binds (the summary's words)
+    stopped_by: ClassVar[str] = ("the fixed form's time constants (their least IAE is inside "
+                                 "the limits)")
+
+    def describe(self) -> str:
+        """The summary's words for this Q's engine: lam, and the lead-lag if any."""
+        lead = self.lead
+        return f"fixed form A/(lam s + 1)^rho, lam = {self.lam:.4g} s" + (
+            f", lead-lag (alpha s + 1)/(gamma s + 1), alpha = {lead[0]:.4g} s, "
+            f"gamma = {lead[1]:.4g} s" if lead else "")
+
 
 def fixed_form(plant: DelayPlant, lam: float, members: Sequence[DelayPlant],
                w: np.ndarray | None = None) -> FixedResult:

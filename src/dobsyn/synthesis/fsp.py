@@ -60,6 +60,13 @@ class FspResult:
     pade_error: float | None = None
     full_order: int = 0
 
+    #: what stops a design of this engine when no user limit binds (the summary's words)
+    stopped_by: ClassVar[str] = "the predictor's structure"
+
+    def describe(self) -> str:
+        """The summary's words for this Q's engine: the predictor's structure."""
+        return "filtered Smith predictor, PI primary and filter (Gr = 1/(tf s + 1)^rho)"
+
 
 def fsp_filter(plant: DelayPlant, t0: float, tf: float) -> FspResult | None:
     """The filtered Smith predictor (Normey-Rico and Camacho 2007, "Control of Dead-time

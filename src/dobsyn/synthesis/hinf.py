@@ -127,6 +127,13 @@ class HinfResult:
     rs_margin: float
     noise_gain: float
 
+    #: what stops a design of this engine when no user limit binds (the summary's words)
+    stopped_by: ClassVar[str] = "the H-infinity weights and Pade order"
+
+    def describe(self) -> str:
+        """The summary's words for this Q's engine: Pade order and gamma."""
+        return f"H-infinity, Pade order {self.pade_order}, gamma {self.gamma:.3g}"
+
 
 def bandwidth_limit(plant: DelayPlant, w_t: control.TransferFunction, rs_target: float) -> float:
     """Scale of achievable bandwidth: min(smallest |xi|, 1/taun, where |W_T| reaches rs_target)
