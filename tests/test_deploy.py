@@ -18,9 +18,9 @@ from dobsyn.certificates import DC_TOL
 from dobsyn.cli import main
 from dobsyn.config import verification_members
 from dobsyn.digital import DiscreteDOB, certify_sampled, discretize, zoh_sampler
+from dobsyn.digital.realization import roundoff
 from dobsyn.export import c_header, c_source, plcopen_xml, st_source
 from dobsyn.loop import LoopFilters
-from dobsyn.realization import roundoff
 from reference import process_plant, zoh_delay_plant
 from st_interpreter import FunctionBlock
 

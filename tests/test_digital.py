@@ -77,9 +77,9 @@ def test_q_over_pn_is_tustin_prewarped_at_the_bandwidth(process_design, filters)
 
 
 @pytest.mark.filterwarnings("ignore::scipy.linalg.LinAlgWarning")  # the plain Tustin below
-def test_fast_modes_are_residualised_before_tustin(process_design):
+def test_fast_modes_are_residualized_before_tustin(process_design):
     """docs/method.md pitfall 3: R with poles near -5e6 rad/s.  Plain Tustin at 10 ms puts them at
-    z = -0.99992 (a mode at the Nyquist rate); dobsyn residualises them first."""
+    z = -0.99992 (a mode at the Nyquist rate); dobsyn residualizes them first."""
     qf = process_design.qfilter
     a_, gr, r = qf.q_factors
     fast = control.tf([1 / 2e3, 1], [1 / 5e6, 1]) * control.tf([1 / 3e3, 1], [1 / 5e6, 1])

@@ -79,7 +79,7 @@ def test_reference_step_nominal_follows_target(process_design, filters):
 def test_digital_controller_matches_sampled_data_reference(process_design, filters):
     """DOB at Ts = 10 ms: the test's own sampled-data loop (plant exact ZOH at dt; controller
     from scipy as the digital DOB is stated: R's zero beyond the Nyquist frequency (pi/Ts =
-    314 rad/s) residualised, Q step-invariant with a 30-sample delay, Q Pn^-1 by Tustin
+    314 rad/s) residualized, Q step-invariant with a 30-sample delay, Q Pn^-1 by Tustin
     prewarped at the design bandwidth)."""
     import scipy.signal as sig
     d = process_design

@@ -10,7 +10,7 @@ Every target computes the same arithmetic as :meth:`DiscreteDOB.step`, in the sa
     u     = sat(manual ? u_manual : u_r - d_hat);  u_line[head] = u;  head = (head + 1) mod L
 
 with the sections in the DOB's form (direct form II transposed or delta operator,
-:mod:`dobsyn.realization`) and the coefficients as stored in its precision (``double`` /
+:mod:`dobsyn.digital.realization`) and the coefficients as stored in its precision (``double`` /
 ``LREAL`` or ``float`` / ``REAL``), so a double target agrees with Python to rounding and a
 single one within ``certificates.roundoff``.  No heap, no libm, no vendor extensions, every
 size a compile-time constant.
@@ -27,8 +27,8 @@ import numpy as np
 
 from . import __version__
 from .digital import DiscreteDOB
+from .digital.realization import describe
 from .files import write_text_atomic
-from .realization import describe
 
 __all__ = ["c_header", "c_source", "st_source", "plcopen_xml", "write_export", "FORMATS"]
 

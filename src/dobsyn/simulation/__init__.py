@@ -17,7 +17,7 @@ their exact discretizations:
 * digital DOB (``sample_time`` Ts, a multiple of dt): the filters of
   :class:`dobsyn.digital.DiscreteDOB` (Q e^{-taun s} step-invariant with the fractional
   delay exact, Q Pn^{-1} by Tustin prewarped at the DOB bandwidth, fast modes of R
-  residualised); the plant sees the held command (zero-order hold split exactly at the
+  residualized); the plant sees the held command (zero-order hold split exactly at the
   fractional delay) plus the disturbance (first-order hold).
 
 A delay below dt (zero included) makes a step implicit in the new command; it is solved

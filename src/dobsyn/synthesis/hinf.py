@@ -15,7 +15,7 @@ Virtual plant and mixed-sensitivity problem::
     minimize || [W_S Sv; W_2 K Sv; W_T Tv / rs_target] ||_inf       (augw + hinfsyn, SLICOT SB10AD)
 
 Then ``R = K Sv`` and ``Q = A Gr R``, ``Q Pn^{-1} = Gr R / PM`` from factors.
-``R`` alone is reduced (balanced residualisation keeps R(0)); ``A`` and ``Gr`` stay
+``R`` alone is reduced (balanced residualization keeps R(0)); ``A`` and ``Gr`` stay
 exact (docs/method.md section 6, pitfall 2).  A design is accepted by its exact-delay
 weighted sensitivity: the Padé order is raised until ``max_w |W_S (1 - Q e^{-jw taun})|``
 is within ``pade_tol`` of the designed level (:meth:`_BandwidthSearch.pade_error`), up to

@@ -50,7 +50,20 @@ ROUNDOFF_MAX_SAMPLES = 2 ** 18
 
 
 def round_to(x, precision: str) -> np.ndarray:
-    """``x`` rounded to the precision the target stores (float64 values either way)."""
+    """``x`` rounded to the precision the target stores (float64 values either way).
+
+    Parameters
+    ----------
+    x : array_like
+        Coefficients.
+    precision : str
+        ``"double"`` or ``"single"`` (:data:`PRECISIONS`).
+
+    Returns
+    -------
+    numpy.ndarray
+        The rounded coefficients, float64.
+    """
     x = np.asarray(x, dtype=float)
     return x.astype(np.float32).astype(float) if precision == "single" else x.copy()
 
@@ -263,10 +276,12 @@ def roundoff(q: Sections, q_delay: int, qp: Sections, plant_freqresp: Callable,
 
     Parameters
     ----------
-    q, qp : Sections
-        The two cascades as the target stores them (their precision sets the unit roundoff).
+    q : Sections
+        The Q path's cascade as the target stores it (its precision sets the unit roundoff).
     q_delay : int
         The Q path's delay line, samples.
+    qp : Sections
+        The ``Q Pn^-1`` cascade as stored.
     plant_freqresp : callable
         ``w -> Pd(e^{jw Ts})``, the nominal ZOH-sampled plant.
     ts : float
@@ -318,11 +333,34 @@ def roundoff(q: Sections, q_delay: int, qp: Sections, plant_freqresp: Callable,
 
 
 def section_pole_radius(*cascades: Sections) -> float:
-    """The largest pole magnitude of the stored sections (below 1: each section stable)."""
+    """The largest pole magnitude of the stored sections (below 1: each section stable).
+
+    Parameters
+    ----------
+    *cascades : Sections
+        The cascades as stored.
+
+    Returns
+    -------
+    float
+        ``max |pole|`` over every section of every cascade.
+    """
     return float(max(np.max(np.abs(c.poles())) for c in cascades))
 
 
 def describe(form: str) -> str:
+    """A realization form in words, for summaries and dob.json.
+
+    Parameters
+    ----------
+    form : str
+        One of :data:`FORMS`.
+
+    Returns
+    -------
+    str
+        e.g. ``"direct form II transposed"``.
+    """
     return {"df2t": "direct form II transposed",
             "delta": "delta operator (rho = z - 1), transposed"}[form]
 

@@ -1,0 +1,289 @@
+"""The deployable discrete DOB, ``step(y_meas, u_r) -> u`` once per sample, built from a
+design or its design.json with the sampled loop certified in the first realization form
+that keeps every certificate; and its dob.json document.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__
+from ..config import verification_members
+from ..designfile import read_design, spec_fingerprint
+from ..errors import InfeasibleError, InputError
+from ..files import jsonable
+from ..loop import LoopFilters
+from ..plant import DelayPlant
+from .discretization import DiscreteFilters, checked_sample_time, discretize, zoh_sampler
+from .realization import FORMS, PRECISIONS, describe, roundoff
+from .sampled import SampledCertificates, certify_sampled, roots_json
+
+__all__ = ["DiscreteDOB", "check_representable", "STATUS_AUTOMATIC", "STATUS_MANUAL",
+           "STATUS_LIMITED"]
+
+
+def _limit(v, name: str) -> float:
+    if v is None:
+        return -math.inf if name == "u_min" else math.inf
+    if not isinstance(v, (int, float)) or math.isnan(v):
+        raise InputError(name, f"must be a number, got {v!r}")
+    return float(v)
+
+
+#: ``DiscreteDOB.status`` values (the ``status`` output of the C and Structured Text code)
+STATUS_AUTOMATIC, STATUS_MANUAL, STATUS_LIMITED = 0, 1, 2
+
+
+class DiscreteDOB:
+    """The deployable discrete DOB: ``step(y_meas, u_r) -> u`` once per sample.
+
+    ``u[k] = sat(u_r[k] - d_hat[k])``, ``d_hat = (Hqp y_meas)[k] - (Hq ua)[k]``; with
+    ``antiwindup`` (default) the Q path is fed the applied, saturated command ``ua`` so the
+    disturbance estimate does not wind up while the actuator is at a limit;
+    ``antiwindup=False`` feeds the unsaturated command (for comparison only).
+
+    Manual mode (bumpless transfer): ``step(y, u_r, manual=True, u_manual=v)`` applies
+    ``sat(v)`` and feeds it to the Q path, so ``d_hat`` keeps estimating the disturbance
+    from the command the plant really receives.  An outer controller that tracks
+    ``u_manual + d_hat`` while in manual (its command in automatic would then apply exactly
+    ``u_manual``) switches over with no step beyond one sample's change of ``d_hat``.
+
+    The state is three arrays: the Q path's delay line and the two cascades' states; the
+    sections run in ``filters.form`` with the coefficients rounded to ``filters.precision``
+    (the arithmetic here is double precision: the reference that single-precision targets
+    are checked against, within ``certificates.roundoff``).
+
+    Build with :meth:`from_design` or :meth:`from_file`; both refuse (``InfeasibleError``)
+    a sample time at which the sampled loop fails its certificates in every form, and
+    (``InputError``) one that cannot represent the allpass factor or the DOB bandwidth.
+
+    Attributes
+    ----------
+    filters : DiscreteFilters
+        The sections, their form and precision, the delay line length.
+    u_min, u_max : float
+        Command limits (infinite when none).
+    antiwindup : bool
+        Feed the Q path the applied command (True) or the unsaturated one.
+    certificates : SampledCertificates or None
+        The sampled-loop certificates of the stored sections (None when not verified).
+    fingerprint : str
+        The design's ``spec_fingerprint``.
+    realization_note : str
+        Which form was taken and why (empty when the first form passed).
+    d_hat : float
+        The disturbance estimate of the last sample.
+    status : int
+        :data:`STATUS_AUTOMATIC`, :data:`STATUS_MANUAL` or :data:`STATUS_LIMITED` (automatic,
+        command at a limit) after the last sample.
+    """
+
+    def __init__(self, filters: DiscreteFilters, u_min: float | None = None,
+                 u_max: float | None = None, antiwindup: bool = True,
+                 certificates: SampledCertificates | None = None, fingerprint: str = "",
+                 realization_note: str = ""):
+        self.filters = filters
+        self.u_min, self.u_max = _limit(u_min, "u_min"), _limit(u_max, "u_max")
+        if self.u_min >= self.u_max:
+            raise InputError("u_max", f"must exceed u_min ({self.u_max:g} <= {self.u_min:g})")
+        self.antiwindup = antiwindup
+        self.certificates = certificates
+        self.fingerprint = fingerprint
+        self.realization_note = realization_note
+        self._q = filters.q_sections.step_function()
+        self._qp = filters.qp_sections.step_function()
+        self.reset()
+
+    @property
+    def ts(self) -> float:
+        return self.filters.ts
+
+    def reset(self) -> None:
+        """Zero every state (the loop at rest)."""
+        self.q_state = np.zeros((len(self.filters.q_sos), 2))
+        self.qp_state = np.zeros((len(self.filters.qp_sos), 2))
+        self.u_line = np.zeros(self.filters.q_delay)
+        self.head = 0
+        self.d_hat = 0.0
+        self.status = STATUS_AUTOMATIC
+
+    def step(self, y_meas: float, u_r: float, manual: bool = False,
+             u_manual: float = 0.0) -> float:
+        """The command for this sample from the measurement and the outer controller's command
+        (in manual, ``sat(u_manual)``, the states tracking it)."""
+        q = self._q(self.q_state, float(self.u_line[self.head]))
+        qp = self._qp(self.qp_state, float(y_meas))
+        self.d_hat = qp - q
+        u = float(u_manual) if manual else float(u_r) - self.d_hat
+        ua = min(max(u, self.u_min), self.u_max)
+        self.status = (STATUS_MANUAL if manual else
+                       STATUS_LIMITED if ua != u else STATUS_AUTOMATIC)
+        self.u_line[self.head] = ua if (self.antiwindup or manual) else u
+        self.head = self.head + 1 if self.head + 1 < self.u_line.size else 0
+        return ua
+
+    # ---------------------------------------------------------------- builders
+    @classmethod
+    def from_design(cls, design, ts: float, u_min: float | None = None,
+                    u_max: float | None = None, verify: bool = True,
+                    precision: str = "double") -> DiscreteDOB:
+        """From a :class:`~dobsyn.Design`; limits default to its ``[simulation]`` ones;
+        ``precision`` is the target's (``"double"`` or ``"single"``).
+
+        Parameters
+        ----------
+        design : Design
+            The continuous design.
+        ts : float
+            Sample time, s.
+        u_min, u_max : float, optional
+            Command limits (default the design's ``[simulation]`` ones).
+        verify : bool, optional
+            Certify the sampled loop on the verification members.
+        precision : str, optional
+            ``"double"`` or ``"single"``.
+
+        Returns
+        -------
+        DiscreteDOB
+            At rest; refused when the sampled loop fails its certificates.
+
+        Examples
+        --------
+        An H-infinity design sampled at 10 ms, its sampled loop certified again on every
+        member; at rest, a measured step of 1 gives the command that starts to reject it:
+
+        >>> import control, dobsyn
+        >>> d = dobsyn.design(dobsyn.Spec.from_tf(control.tf([1.0], [1.0, 1.0]), 0.5,
+        ...                                       engine="hinf"))
+        >>> dob = dobsyn.DiscreteDOB.from_design(d, 0.01)
+        >>> dob.certificates.family_all_stable
+        True
+        >>> bool(dob.step(1.0, 0.0) < 0)
+        True
+        """
+        c = design.certificates
+        return cls._build(LoopFilters.from_design(design), design.spec, ts, u_min, u_max,
+                          {"noise_gain": c.noise_gain, "family_worst_rs": c.family_worst_rs,
+                           "disturbance_bandwidth": c.disturbance_bandwidth},
+                          verification_members(design.spec) if verify else None,
+                          spec_fingerprint(design.spec), precision)
+
+    @classmethod
+    def from_file(cls, path: str | Path, ts: float, u_min: float | None = None,
+                  u_max: float | None = None, verify: bool = True,
+                  precision: str = "double") -> DiscreteDOB:
+        """From a design.json written by ``dobsyn design`` (version and fingerprint checked)."""
+        stored = read_design(path)
+        return cls._build(stored.filters, stored.spec, ts, u_min, u_max, stored.continuous,
+                          verification_members(stored.spec) if verify else None,
+                          stored.fingerprint, precision)
+
+    @classmethod
+    def _build(cls, filters, spec, ts, u_min, u_max, continuous, members, fingerprint,
+               precision="double"):
+        if precision not in PRECISIONS:
+            raise InputError("precision", f"must be one of {sorted(PRECISIONS)}, got "
+                             f"{precision!r}")
+        sim = spec.simulation
+        u_min = sim.u_min if u_min is None else u_min
+        u_max = sim.u_max if u_max is None else u_max
+        plant = spec.family().nominal
+        check_representable(checked_sample_time(ts), plant, continuous.get("disturbance_bandwidth"))
+        exact = discretize(filters, ts)
+        if members is None:
+            return cls(exact.realized(FORMS[0], precision), u_min, u_max,
+                       fingerprint=fingerprint)
+        d = spec.design
+        tried = []
+        limits = (1.0 if d.fixed else d.rs_target, d.noise_gain)
+        for form in FORMS:   # the first form whose stored sections keep every certificate
+            df = exact.realized(form, precision)
+            cert = certify_sampled(df, plant, members, continuous, with_roundoff=False,
+                                   stop_above=limits[0])
+            bad = cert.failures(*limits)
+            if not bad:   # the roundoff bound last: it is the costly one
+                cert = dataclasses.replace(cert, roundoff=roundoff(
+                    df.q_sections, df.q_delay, df.qp_sections, zoh_sampler(plant, df.ts), df.ts))
+                bad = cert.failures(*limits)
+            if bad and len(cert.arithmetic_failures()) < len(bad):
+                tried.append((form, "; ".join(bad)))
+                break   # the sampled loop itself fails: no form can cure it
+            if not bad:
+                note = "".join(f"{describe(f)} in {precision} precision fails ({why}); "
+                               for f, why in tried)
+                note += f"{describe(form)} taken" if tried else ""
+                return cls(df, u_min, u_max, certificates=cert, fingerprint=fingerprint,
+                           realization_note=note)
+            tried.append((form, "; ".join(bad)))
+        why = "; ".join(f"{describe(f)}: {b}" for f, b in tried)
+        raise InfeasibleError(f"sample time {exact.ts:g} s: the sampled loop fails its "
+                              f"certificates in {precision} precision ({why}); sample faster")
+
+    def to_dict(self) -> dict:
+        """The exported filter: sections, delay line, limits, how it was discretized."""
+        df = self.filters
+        def lim(v):
+            return v if math.isfinite(v) else None
+        return {
+            "format": "dobsyn-discrete-dob", "dobsyn_version": __version__, "ts": df.ts,
+            "spec_fingerprint": self.fingerprint,
+            "equation": "u[k] = sat(u_r[k] - qp[k] + q[k]); q = z^-L Hq~(z) ua, qp = Hqp(z) y_meas",
+            "q_path": {"delay_samples": df.q_delay, "sos": df.q_sos.tolist(),
+                       "discretization": "step invariant (ZOH) of Q e^{-taun s}, taun = (m + f) Ts "
+                                         "exact (modified z-transform)"},
+            "q_over_pn": {"sos": df.qp_sos.tolist(),
+                          "discretization": "Tustin" + (f" prewarped at {df.prewarp:.6g} rad/s"
+                                                        if df.prewarp else "")},
+            "sos_layout": "[b0, b1, b2, a0 = 1, a1, a2] per section, in z^-1, direct form II "
+                          "transposed, cascaded",
+            "precision": df.precision,
+            "realization": {
+                "form": df.form, "description": describe(df.form), "note": self.realization_note,
+                "layout": ("[b0, b1, b2, a1, a2]" if df.form == "df2t" else
+                           "[c0, c1, c2, d1, d2] in rho = z - 1: y = c0 x + s1; s1 += c1 x - d1 y"
+                           " + s2; s2 += c2 x - d2 y (s2 updated from its old value)"),
+                "q_coefficients": df.q_sections.coef.tolist(),
+                "qp_coefficients": df.qp_sections.coef.tolist(),
+            },
+            "u_min": lim(self.u_min), "u_max": lim(self.u_max),
+            "removed_modes": roots_json(df.removed_modes),
+            "sampled_certificates": (None if self.certificates is None
+                                     else self.certificates.to_dict()),
+        }
+
+    def to_json(self) -> str:
+        return json.dumps(jsonable(self.to_dict()), indent=2) + "\n"
+
+
+def check_representable(ts: float, plant: DelayPlant, bandwidth: float | None) -> None:
+    """Refuse a sample time that cannot represent the design: the Nyquist frequency must lie
+    above every RHP zero (else the allpass factor aliases) and above the DOB bandwidth; the
+    delay is exact at any Ts.
+
+    Parameters
+    ----------
+    ts : float
+        The sample time.
+    plant : DelayPlant
+        The nominal plant (its RHP zeros).
+    bandwidth : float or None
+        The continuous design's disturbance bandwidth.
+
+    Raises
+    ------
+    InputError
+        Naming ``ts`` and the frequency its Nyquist frequency falls below.
+    """
+    wn = math.pi / ts
+    if plant.rhp_zeros.size and np.max(np.abs(plant.rhp_zeros)) >= wn:
+        raise InputError("ts", f"{ts:g} s is too long: its Nyquist frequency {wn:.4g} rad/s is "
+                         f"below the RHP zero at {np.max(np.abs(plant.rhp_zeros)):.4g} rad/s")
+    if bandwidth is not None and bandwidth >= wn:
+        raise InputError("ts", f"{ts:g} s is too long: its Nyquist frequency {wn:.4g} rad/s is "
+                         f"below the DOB bandwidth {bandwidth:.4g} rad/s")

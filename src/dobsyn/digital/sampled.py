@@ -1,0 +1,304 @@
+"""The certificates of the sampled loop: every certificate of :mod:`dobsyn.certificates`
+that depends on the loop, recomputed on the unit circle against the ZOH-sampled family
+(``M_d = 1 - Hq + Hqp Pd``, the discrete counterpart of docs/method.md Eq. 5), plus the
+stored sections' realization error and roundoff bound.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from ..certificates import DC_TOL
+from ..lti import (
+    CRITICAL_DISTANCE,
+    characteristic_band,
+    first_crossing,
+    frequency_grid,
+    refined_max,
+    winding_number,
+)
+from ..options import BANDWIDTH_LEVEL, LIMIT_TOL
+from ..plant import DelayPlant
+from .discretization import DiscreteFilters, zoh_sampler
+from .realization import Roundoff, describe, roundoff, section_pole_radius
+
+__all__ = ["SampledCertificates", "certify_sampled", "roots_json", "SECTIONS_TOL",
+           "ROUNDOFF_LIMIT"]
+
+#: largest relative deviation of the second-order sections from the exact discretization
+#: that a deployed filter may have (checked on the frequency grid)
+SECTIONS_TOL = 1e-6
+#: largest roundoff bound at u, per unit peak of y, u and u_r, a deployed filter may have
+#: (0.1 % of the signal range: the resolution of a 10-bit actuator)
+ROUNDOFF_LIMIT = 1e-3
+
+
+def roots_json(roots) -> list:
+    """Complex roots as ``[[re, im], ...]`` (JSON has no complex numbers).
+
+    Parameters
+    ----------
+    roots : array_like
+        The roots.
+
+    Returns
+    -------
+    list
+        One ``[re, im]`` pair per root.
+    """
+    return [[float(np.real(r)), float(np.imag(r))] for r in roots]
+
+
+@dataclass(frozen=True)
+class SampledCertificates:
+    """Certificates of the sampled loop (module docstring), beside the continuous ones.
+
+    ``family_worst_rs = max_p max_w |M_d - 1| = max |Hqp Pd - Hq|`` is the sampled
+    counterpart of ``max |Delta_p Q'|``; ``nominal_mismatch = max |M_d - 1|`` of the nominal
+    model (exactly 0 in continuous time).  Stability: winding of ``M_d(e^{jw Ts})`` around
+    0 over the unit circle for every member (all blocks are stable and ``M_d(inf) = 1``, so
+    zero winding means no closed-loop pole outside the unit circle).
+
+    Attributes
+    ----------
+    ts : float
+        Sample time.
+    nyquist_frequency : float
+        ``pi/ts``.
+    prewarp_frequency : float or None
+        Tustin's prewarping frequency (None: none).
+    removed_modes : tuple
+        Modes of R too fast for ts, residualized.
+    q_dc : float
+        ``Hq(1)``.
+    loop_dc : float
+        ``Hqp(1) Pd(1)``.
+    noise_gain : float
+        ``max |Hqp|`` on the unit circle.
+    continuous_noise_gain : float
+        The continuous design's.
+    family_worst_rs : float
+        ``max_p max_w |M_d - 1|``.
+    continuous_family_worst_rs : float
+        The continuous design's ``max |Delta_p Q'|``.
+    nominal_mismatch : float
+        ``max |M_d - 1|`` of the nominal model.
+    family_members_checked : int
+        Members sampled and checked.
+    family_all_stable : bool
+        Every ``M_d`` winds 0 times around 0.
+    family_unstable_members : tuple
+        Indices of those that do not.
+    family_min_abs_m : float
+        ``min_p min_w |M_d|``.
+    disturbance_bandwidth : float or None
+        First w where ``|1 - Hq| = 1/sqrt 2``.
+    continuous_disturbance_bandwidth : float or None
+        The continuous design's.
+    realization_error : float
+        The sections against the exact discretization, relative.
+    precision : str
+        ``"double"`` or ``"single"``.
+    realization : str
+        The sections' form (``"df2t"`` or ``"delta"``).
+    section_pole_radius : float
+        The largest pole radius of the sections.
+    roundoff : Roundoff or None
+        The roundoff bound at u (None: not computed).
+    """
+
+    ts: float
+    nyquist_frequency: float
+    prewarp_frequency: float | None
+    removed_modes: tuple
+    q_dc: float
+    loop_dc: float
+    noise_gain: float
+    continuous_noise_gain: float
+    family_worst_rs: float
+    continuous_family_worst_rs: float
+    nominal_mismatch: float
+    family_members_checked: int
+    family_all_stable: bool
+    family_unstable_members: tuple
+    family_min_abs_m: float
+    disturbance_bandwidth: float | None
+    continuous_disturbance_bandwidth: float | None
+    realization_error: float
+    precision: str = "double"
+    realization: str = "df2t"
+    section_pole_radius: float = 0.0
+    roundoff: Roundoff | None = None
+
+    @property
+    def margin_loss(self) -> float:
+        """How much of the RS margin sampling costs (positive: lost)."""
+        return self.family_worst_rs - self.continuous_family_worst_rs
+
+    def failures(self, rs_target: float = 1.0, noise_gain: float = np.inf) -> list[str]:
+        out = []
+        if not self.realization_error <= SECTIONS_TOL:
+            out.append(f"the second-order sections deviate {self.realization_error:.2g} from the "
+                       "exact discretization")
+        if not self.section_pole_radius < 1:
+            out.append(f"a section's pole as stored in {self.precision} precision lies at radius "
+                       f"{self.section_pole_radius:.9g} >= 1")
+        r = self.roundoff
+        if r is not None and self.roundoff_per_unit > ROUNDOFF_LIMIT:
+            out.append(f"{self.precision}-precision roundoff may reach {self.roundoff_per_unit:.3g}"
+                       f" of the signal peak at u (limit {ROUNDOFF_LIMIT:g})")
+        if r is not None and not r.settled and self.precision == "single":
+            out.append(f"the roundoff bound did not settle within {r.samples} samples (the loop "
+                       "is too slow for this Ts in single precision)")
+        if abs(self.q_dc - 1) > DC_TOL or abs(self.loop_dc - 1) > DC_TOL:
+            out.append(f"DC gains Hq(1) = {self.q_dc:.6g}, Hqp(1) Pd(1) = {self.loop_dc:.6g} != 1")
+        if not self.family_all_stable:
+            out.append("the sampled loop is unstable for members "
+                       f"{list(self.family_unstable_members)}")
+        if self.family_worst_rs > rs_target:
+            out.append(f"sampled family worst |M_d - 1| = {self.family_worst_rs:.4g} > RS target "
+                       f"{rs_target:.4g} (continuous {self.continuous_family_worst_rs:.4g})")
+        if self.noise_gain > noise_gain * (1 + LIMIT_TOL):
+            out.append(f"sampled noise gain max |Hqp| = {self.noise_gain:.4g} > {noise_gain:.4g}")
+        return out
+
+    @property
+    def roundoff_per_unit(self) -> float:
+        """The roundoff bound at ``u`` when ``y``, ``u`` and ``u_r`` peak at 1."""
+        r = self.roundoff
+        return 0.0 if r is None else r.bound(1.0, 1.0, 1.0)
+
+    def arithmetic_failures(self) -> list[str]:
+        """The failures another form or precision may cure: sections as stored, roundoff,
+        DC gains (the others are the sampled loop's, whatever the arithmetic)."""
+        return [f for f in self.failures() if f.startswith(("a section", "single-", "double-",
+                                                           "the roundoff", "DC gains"))]
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["removed_modes"] = roots_json(self.removed_modes)
+        d["roundoff"] = None if self.roundoff is None else self.roundoff.to_dict()
+        d["family_unstable_members"] = list(self.family_unstable_members)
+        d["margin_loss"] = self.margin_loss
+        return d
+
+    def summary(self) -> str:
+        def f(x):
+            return "n/a" if x is None else f"{x:.4g}"
+        return "\n".join([
+            f"sampled    Ts = {self.ts:g} s (Nyquist {self.nyquist_frequency:.4g} rad/s), Tustin "
+            f"prewarped at {f(self.prewarp_frequency)} rad/s, {len(self.removed_modes)} fast "
+            "modes of R residualized",
+            f"margin     sampled family worst |M_d - 1| = {self.family_worst_rs:.4g} (continuous "
+            f"{self.continuous_family_worst_rs:.4g}, loss {self.margin_loss:+.3g}) over "
+            f"{self.family_members_checked} members, "
+            + ("all stable" if self.family_all_stable else
+               f"UNSTABLE for {list(self.family_unstable_members)}"),
+            f"noise      max |Hqp| = {self.noise_gain:.4g} "
+            f"(continuous {self.continuous_noise_gain:.4g}); "
+            f"nominal mismatch max |M_d - 1| = {self.nominal_mismatch:.3g}; bandwidth "
+            f"{f(self.disturbance_bandwidth)} rad/s (continuous "
+            f"{f(self.continuous_disturbance_bandwidth)})",
+            f"arithmetic {self.precision} precision, {describe(self.realization)} sections: pole "
+            f"radius <= {self.section_pole_radius:.7g}, DC gains {self.q_dc:.7g} / "
+            f"{self.loop_dc:.7g}, roundoff at u <= {self.roundoff_per_unit:.2g} per unit peak of "
+            "y, u and u_r",
+        ])
+
+
+def _on_grids(f):
+    """``f`` remembering its values on the grids it is called on (a grid is its bytes)."""
+    seen: dict[bytes, np.ndarray] = {}
+
+    def g(x):
+        x = np.asarray(x, dtype=float)
+        key = x.tobytes()
+        if key not in seen:
+            seen[key] = f(x)
+        return seen[key]
+    return g
+
+
+@np.errstate(over="ignore", invalid="ignore", divide="ignore")   # non-finite M_d: not certified
+def certify_sampled(df: DiscreteFilters, nominal: DelayPlant, members: Sequence[DelayPlant],
+                    continuous: Mapping[str, Any], points: int = 3000,
+                    with_roundoff: bool = True, stop_above: float | None = None
+                    ) -> SampledCertificates:
+    """The sampled-loop certificates of ``df`` against the ZOH-sampled ``members``.
+
+    ``continuous`` holds the continuous design's ``noise_gain``, ``family_worst_rs`` and
+    ``disturbance_bandwidth`` (as in design.json) for the comparison.  Frequencies run from
+    the plant's characteristic band up to the Nyquist frequency, where ``M_d`` is real.
+
+    Parameters
+    ----------
+    df : DiscreteFilters
+        The discrete Q e^{-taun s}, Q Pn^{-1} and prefilter.
+    nominal : DelayPlant
+        The nominal plant.
+    members : sequence of DelayPlant
+        The members sampled and checked (Nyquist of each ``M_d``).
+    continuous : mapping of str to float or None
+        The continuous design's figures.
+    points : int, optional
+        Frequency grid size.
+    with_roundoff : bool, optional
+        Also bound the roundoff of the target's arithmetic (:func:`~dobsyn.realization.roundoff`).
+    stop_above : float, optional
+        Stop at the first member that is unstable or whose ``max |M_d - 1|`` exceeds this (the
+        certificate then covers the members checked so far, and fails).
+
+    Returns
+    -------
+    SampledCertificates
+        Stability of every member, RS margin, noise gain and bandwidth of the sampled loop,
+        and their loss against the continuous design.
+    """
+    ts, wn = df.ts, df.nyquist
+    lo = min(characteristic_band(nominal)[0], wn / 1e4)
+    w = frequency_grid((lo, wn), points)
+    # every member's M_d is evaluated on the same grids: the filters' responses once per grid
+    hq, hqp = _on_grids(df.q_freqresp), _on_grids(df.qp_freqresp)
+    def loop_of(pd):   # M_d of one member, its sampler bound now
+        return lambda x: 1 - hq(x) + hqp(x) * pd(x)
+    m_of = [loop_of(zoh_sampler(p, ts)) for p in members]
+    pd_nom = zoh_sampler(nominal, ts)
+    def m_nom(x):
+        return 1 - hq(x) + hqp(x) * pd_nom(x)
+
+    worst, unstable, min_m, checked = 0.0, [], np.inf, 0
+    for i, m in enumerate(m_of):
+        worst = max(worst, refined_max(lambda x, m=m: np.abs(m(x) - 1), w)[0])
+        n_wind, mm = winding_number(m, (lo, wn), points)
+        min_m = min(min_m, mm)
+        checked += 1
+        if n_wind != 0 or mm <= CRITICAL_DISTANCE:
+            unstable.append(i)
+        if stop_above is not None and (unstable or worst > stop_above):
+            break   # failed already: a sample-time search needs no more members
+    zero = np.array([0.0])
+    def sens(x):
+        return np.abs((1 - hq(x)) / m_nom(x))
+    return SampledCertificates(
+        ts=ts, nyquist_frequency=wn, prewarp_frequency=df.prewarp,
+        removed_modes=df.removed_modes,
+        q_dc=float(np.real(hq(zero)[0])),
+        loop_dc=float(np.real(hqp(zero)[0] * pd_nom(zero)[0])),
+        noise_gain=refined_max(lambda x: np.abs(hqp(x)), w)[0],
+        continuous_noise_gain=float(continuous["noise_gain"]),
+        family_worst_rs=float(worst),
+        continuous_family_worst_rs=float(continuous["family_worst_rs"]),
+        nominal_mismatch=refined_max(lambda x: np.abs(m_nom(x) - 1), w)[0],
+        family_members_checked=checked, family_all_stable=not unstable,
+        family_unstable_members=tuple(unstable), family_min_abs_m=float(min_m),
+        disturbance_bandwidth=first_crossing(sens, BANDWIDTH_LEVEL, w),
+        continuous_disturbance_bandwidth=continuous.get("disturbance_bandwidth"),
+        realization_error=df.realization_error, precision=df.precision,
+        realization=df.form,
+        section_pole_radius=section_pole_radius(df.q_sections, df.qp_sections),
+        roundoff=(roundoff(df.q_sections, df.q_delay, df.qp_sections, pd_nom, ts)
+                  if with_roundoff else None))
