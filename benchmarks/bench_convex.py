@@ -13,9 +13,9 @@ import dataclasses
 import time
 
 import dobsyn
-from dobsyn.config import verification_members
 from dobsyn.examples import example_path
 from dobsyn.options import DesignSpec
+from dobsyn.spec import verification_members
 from dobsyn.synthesis.convex import _Problem
 
 

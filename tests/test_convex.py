@@ -90,7 +90,7 @@ def test_convex_process_design_passes_the_independent_verifier(convex_process):
 
 def test_convex_constraints_hold_on_a_dense_grid_after_reduction(convex_process, process_spec):
     """The test's own 200k-point grid on the members the engine optimized on."""
-    from dobsyn.config import verification_members
+    from dobsyn.spec import verification_members
     d = convex_process
     r_order = d.qfilter.q_factors[2].den[0][0].size - 1
     assert r_order < d.synthesis.full_order                  # R was reduced from the chain

@@ -16,11 +16,11 @@ from ccompile import compile_dob
 from conftest import PROCESS_NOMINAL
 from dobsyn.certificates import DC_TOL
 from dobsyn.cli import main
-from dobsyn.config import verification_members
 from dobsyn.digital import DiscreteDOB, certify_sampled, discretize, zoh_sampler
 from dobsyn.digital.realization import roundoff
 from dobsyn.export import c_header, c_source, plcopen_xml, st_source
 from dobsyn.loop import LoopFilters
+from dobsyn.spec import verification_members
 from reference import process_plant, zoh_delay_plant
 from st_interpreter import FunctionBlock
 

@@ -15,13 +15,13 @@ import dobsyn
 from ccompile import compile_dob
 from conftest import process_members
 from dobsyn.cli import main
-from dobsyn.config import verification_members
 from dobsyn.digital import DiscreteDOB, certify_sampled, discretize
 from dobsyn.errors import InfeasibleError, InputError
 from dobsyn.export import c_source
 from dobsyn.loop import LoopFilters
 from dobsyn.scenario import Scenario, Signal
 from dobsyn.simulation import simulate_batch
+from dobsyn.spec import verification_members
 from reference import process_plant, sampled_loop_poles, sos_ss, zoh_delay_plant
 
 

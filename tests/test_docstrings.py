@@ -23,7 +23,7 @@ CLASS_CHECKS = {"GL08", "SS01"}
 #: public modules whose own ``__all__`` is held to the same standard
 MODULES = ["errors", "files", "examples", "progress", "threads", "lti", "lsim", "expr", "search",
            "options", "plant", "reduction", "models", "weights", "family", "loop", "scenario",
-           "config", "designfile",
+           "spec", "config", "designfile",
            "synthesis.hinf", "synthesis.convex", "synthesis.fixed", "synthesis.fsp", "prefilter",
            "certificates", "digital", "digital.discretization", "digital.realization",
            "digital.sampled", "digital.runtime", "digital.sample_time", "simulation",

@@ -19,7 +19,8 @@ WITH_EXAMPLES = sorted(
 def test_the_entry_points_have_examples():
     assert {"dobsyn.lti", "dobsyn.plant", "dobsyn.identification.identify",
             "dobsyn.identification.response", "dobsyn.design", "dobsyn.simulation.runs",
-            "dobsyn.compare", "dobsyn.config", "dobsyn.digital.runtime", "dobsyn.lsim"} \
+            "dobsyn.compare", "dobsyn.config", "dobsyn.spec", "dobsyn.digital.runtime",
+            "dobsyn.lsim"} \
         <= set(WITH_EXAMPLES), WITH_EXAMPLES
 
 

@@ -19,11 +19,11 @@ import pytest
 
 import dobsyn
 from dobsyn.cli import main
-from dobsyn.config import Spec, load_config
-from dobsyn.designfile import spec_fingerprint
+from dobsyn.config import load_config
 from dobsyn.identification import identify_frd, measurement, read_frd
 from dobsyn.identification.frequency import fit_frequency_model, vector_fit
 from dobsyn.measured import measured_plant
+from dobsyn.spec import Spec
 from reference import verify
 from servo_data import POSITIONS, TAU, Z, grid, measure, servo, servo_tf
 
@@ -159,7 +159,7 @@ def test_files_and_frequency_response_objects_give_the_same_family(tmp_path):
     assert rc == 0, err
     from_files = load_config(tmp_path / "id" / "identified.toml")
     from_objects = Spec.from_frd([control.frd(h, w) for h in data])
-    assert spec_fingerprint(from_files) == spec_fingerprint(from_objects)
+    assert from_files.fingerprint() == from_objects.fingerprint()
     a, b = (dobsyn.design(dataclasses.replace(s, design=dataclasses.replace(
         s.design, engine="fixed"))) for s in (from_files, from_objects))
     assert np.array_equal(a.q.num[0][0], b.q.num[0][0])

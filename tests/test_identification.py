@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from dobsyn.cli import main
-from dobsyn.config import load_config
+from dobsyn.config import load_config, loads_config
 from dobsyn.errors import InputError
 from dobsyn.identification import experiment, identify
 from dobsyn.identification.diagnostics import residual_tests
@@ -37,6 +37,25 @@ def _record(case, noise=0.01, seed=0, t_end=30.0, dt=0.1, y0=4.0):
     u = 10.0 + np.where(t >= 1.0, 1.0, 0.0)
     return structure, t, u, noisy(simulate_record(num, den, TRUTHS[case]["tau"], t, u), noise,
                                   seed, y0)
+
+
+def reads_back(r) -> None:
+    """``identified.toml`` is a configuration dobsyn reads, of the identified family: the
+    nominal values, the intervals or each explicit member as the identification gave them
+    (the reader is dobsyn's own; what is compared is the identification's numbers)."""
+    spec = loads_config(r.to_toml())
+    assert {k: spec.nominal[k] for k in r.nominal.params} == r.nominal.params
+    if r.family:   # the same transfer functions (the reader scales the denominator monic)
+        s = 1j * np.geomspace(1e-2, 1e2, 50)
+        def h(m):
+            return np.polyval(m.num, s) / np.polyval(m.den, s)
+        assert len(spec.members) == len(r.family)
+        for read, made in zip(spec.members, r.family, strict=True):
+            assert read.delay == made.delay
+            assert np.allclose(h(read), h(made), rtol=1e-12, atol=0)
+    else:
+        assert {k: tuple(v) for k, v in spec.uncertain.items()} == \
+            {k: tuple(v) for k, v in r.intervals().items()}
 
 
 # --- the exact response ------------------------------------------------------------------
@@ -93,6 +112,7 @@ def test_each_structure_is_recovered(case, noise):
         if noise == 0.005:
             assert abs(est - v) <= 0.03 * max(abs(v), 0.3), (k, est, v)
     assert abs(r.nominal.offsets[0] - 4.0) < 10 * noise * abs(TRUTHS[case]["K"])
+    reads_back(r)
 
 
 @pytest.mark.slow
@@ -176,6 +196,7 @@ def test_a_structure_that_does_not_fit_is_flagged_and_the_better_fits_join_its_f
     assert r.containment >= CONTAIN_FRACTION
     assert any("(p2dz)" in m.origin for m in r.family)
     assert "[plant.uncertain]" not in r.to_toml()
+    reads_back(r)
     # the p1d box alone does not contain the record: the richer members were needed
     e = r.experiments[0]
     assert containment(box_corners(r.nominal, 1.0), e, r.nominal.offsets[0], 0.0) \
@@ -210,6 +231,7 @@ def test_several_records_give_one_member_each():
     assert min(f[0] for f in fits) < r.nominal.params["K"] < max(f[0] for f in fits)
     text = r.to_toml()
     assert text.count("[[plant.members]]") == 21 and "[plant.uncertain]" not in text
+    reads_back(r)
 
 
 # --- the CLI and bad records -------------------------------------------------------------

@@ -14,7 +14,7 @@ LAYERS = [
     {"lti", "expr", "search", "digital.realization", "lsim", "identification.response",
      "identification.structures", "identification.frequency", "identification.data"},
     {"options", "plant", "reduction", "measured", "models", "weights", "family", "loop", "scenario",
-     "config", "designfile",
+     "spec", "config", "designfile",
      "identification.fit", "identification.diagnostics", "identification.uncertainty",
      "identification.identify", "identification.frd", "identification"},
     {"synthesis", "synthesis.hinf", "synthesis.convex", "synthesis.fixed", "synthesis.fsp",

@@ -7,8 +7,9 @@ from hypothesis import HealthCheck, given, note, settings
 from hypothesis import strategies as st
 
 import dobsyn
-from dobsyn.config import DesignSpec, Spec
 from dobsyn.family import PlantModel
+from dobsyn.options import DesignSpec
+from dobsyn.spec import Spec
 from reference import verify
 
 

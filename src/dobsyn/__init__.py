@@ -32,7 +32,7 @@ _HOME = {
     "Scenario": "scenario", "Signal": "scenario",
     "actuator_weight": "weights", "fit_uncertainty_weight": "weights", "makeweight": "weights",
     "performance_weight": "weights",
-    "DesignSpec": "options", "Spec": "config", "load_config": "config", "loads_config": "config",
+    "DesignSpec": "options", "Spec": "spec", "load_config": "config", "loads_config": "config",
     "parse_config": "config",
     "hinf_dob": "synthesis.hinf",
     "Prefilter": "prefilter", "imc_prefilter": "prefilter",

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .designfile import read_design, spec_fingerprint
+from .designfile import read_design
 from .errors import DobsynError, InfeasibleError, InputError
 from .examples import data_group, data_names, data_path, example_names, example_path
 from .files import jsonable, write_json_atomic, write_npz_atomic, write_text_atomic
@@ -115,7 +115,7 @@ def _cmd_simulate(args) -> int:
     elapsed = time.perf_counter() - t0
     names = spec.family().names
     summary = res.summary()
-    doc = {"dobsyn_version": __version__, "spec_fingerprint": spec_fingerprint(spec),
+    doc = {"dobsyn_version": __version__, "spec_fingerprint": spec.fingerprint(),
            "scenario": jsonable(dataclasses.asdict(spec.simulation)),
            "param_names": names, "summary": summary, "accuracy": acc.to_dict(),
            "samples": samples, "elapsed_s": elapsed}
@@ -205,7 +205,7 @@ def _report(out: Path, d, sim, comparison_doc, comparison=None) -> Path:
     ident_doc = None
     toml = out / "identified.toml"
     if (out / "identification.json").exists() and toml.exists() and \
-            spec_fingerprint(_load_config(toml)) == spec_fingerprint(d.spec):
+            _load_config(toml).fingerprint() == d.spec.fingerprint():
         ident_doc = json.loads((out / "identification.json").read_text(encoding="utf-8"))
     path = write_report(out, d, sim, comparison_doc, comparison, ident_doc)
     print(f"report     {path}")

@@ -286,7 +286,7 @@ def compare(design, samples: int | None = None, seed: int | None = None,
     >>> [m.name for m in c.methods if m.default]
     ['dobsyn']
     """
-    from .config import verification_members
+    from .spec import verification_members
 
     spec = design.spec
     fam = spec.family()

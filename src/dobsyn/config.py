@@ -1,4 +1,6 @@
-"""TOML configuration -> frozen specification objects, every field validated here.
+"""The TOML reader: a configuration file -> a :class:`~dobsyn.spec.Spec`, every field
+validated here (``[plant]`` with its measured ``[[plant.frd]]`` files, ``[uncertainty]``,
+``[design]``, ``[prefilter]``, ``[simulation]``).
 
 Errors are :class:`~dobsyn.errors.InputError` naming the field (``plant.uncertain.K``,
 ``design.rs_target``, ...) and the problem; the CLI prints that one line and exits 2.
@@ -10,7 +12,6 @@ import dataclasses
 import math
 import sys
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -19,21 +20,22 @@ import numpy as np
 
 from .engines import REQUESTABLE
 from .errors import InputError
-from .family import RELATIVE_NOMINAL, RESERVED, PlantFamily, PlantModel, relative_intervals
-from .measured import BETWEEN, MeasuredPlant
-from .options import DesignSpec, resolve_noise_bound
+from .family import RESERVED, PlantModel
+from .measured import BETWEEN
+from .options import DesignSpec
 from .plant import DelayPlant
 from .scenario import (
-    DEFAULT_TOLERANCE,
-    SETTLE,
-    STEP_BUDGET,
     Scenario,
     Signal,
-    default_event_time,
-    default_step,
-    response_time,
-    settled_horizon,
 )
+from .spec import (
+    DEFAULT_RELATIVE,
+    MAX_STEPS,
+    Spec,
+    checked,
+    with_time_defaults,
+)
+from .spec import checked_number as _number
 
 if TYPE_CHECKING:
     from .identification.frd import FrdIdentification
@@ -44,261 +46,18 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = ["Spec", "DesignSpec", "load_config", "loads_config", "parse_config",
-           "verification_members", "ENGINES", "DEFAULT_RELATIVE"]
+__all__ = ["load_config", "loads_config", "parse_config", "parse_simulation", "ENGINES",
+           "FRD_KEYS"]
+
 
 _SECTIONS = {"plant", "uncertainty", "design", "prefilter", "simulation"}
 
-#: Relative uncertainty assumed when a configuration gives none (see
-#: :func:`dobsyn.family.relative_intervals`): +-10 % gain and +-10 % delay, the usual
-#: identification accuracy of a step-test model (Skogestad & Postlethwaite 2005, section 7.4;
-#: the +-10 % gain and delay perturbations of the Astrom-Hagglund PID benchmark studies).
-DEFAULT_RELATIVE = {"gain": 0.1, "delay": 0.1}
 #: the design engines: the least worst-case IAE among the others' designs, the source's
 #: H-infinity method, the convex Laguerre program, the fixed form A/(lam s + 1)^rho
 ENGINES = REQUESTABLE   #: what ``[design] engine`` accepts
 
 
-@dataclass(frozen=True)
-class Spec:
-    """A whole problem: the plant family, the uncertainty weight, the design targets.
-
-    Attributes
-    ----------
-    model : PlantModel
-        The plant as an expression or coefficients of named parameters.
-    nominal : Mapping[str, float]
-        The parameters' nominal values.
-    uncertain : Mapping[str, tuple[float, float]]
-        Closed intervals of the uncertain parameters.
-    weight : control.TransferFunction or None
-        User W_T; None = fit to the family.
-    samples : int
-        Seeded family draws for fit and checks.
-    seed : int
-        Seed of the draws.
-    weight_order : int
-        Max order of the fitted W_T.
-    design : DesignSpec
-        The ``[design]`` limits and engine.
-    prefilter_lambda : float or None
-        The reference prefilter's time constant (None: the default rule).
-    simulation : Scenario
-        The ``[simulation]`` scenario.
-    source : str or None
-        The TOML text it was read from (kept in design.json).
-    relative : Mapping[str, float]
-        {"gain": g, "delay": d}.
-    members : tuple[DelayPlant, ...]
-        Explicit family members (identified models).
-    assumed_uncertainty : bool
-        Relative = DEFAULT_RELATIVE, none was given.
-    """
-
-    model: PlantModel
-    nominal: Mapping[str, float]
-    uncertain: Mapping[str, tuple[float, float]] = field(default_factory=dict)
-    weight: control.TransferFunction | None = None
-    samples: int = 32
-    seed: int = 0
-    weight_order: int = 4
-    design: DesignSpec = DesignSpec()
-    prefilter_lambda: float | None = None
-    simulation: Scenario = Scenario()
-    source: str | None = None
-    relative: Mapping[str, float] = field(default_factory=dict)
-    members: tuple[DelayPlant, ...] = ()
-    assumed_uncertainty: bool = False
-
-    def family(self) -> PlantFamily:
-        """The plant family: parameter intervals, relative gain/delay ranges, or the
-        explicit members (:class:`~dobsyn.family.PlantFamily`)."""
-        rel = relative_intervals(self.relative, self.model.build(self.nominal))
-        return PlantFamily(self.model, {**self.nominal, **{k: RELATIVE_NOMINAL[k] for k in rel}},
-                           {**self.uncertain, **rel}, self.samples, self.seed,
-                           tuple(self.members))
-
-    def uncertainty_description(self) -> str:
-        """One line: where the family comes from (printed in the design summary)."""
-        parts = []
-        if self.uncertain:
-            parts.append(f"{len(self.uncertain)} parameter interval(s)")
-        if self.relative:
-            parts.append(", ".join(f"+-{100 * v:g} % {k}" for k, v in self.relative.items()))
-        measured = [m for m in self.members if isinstance(m, MeasuredPlant)]
-        if measured:
-            parts.append(f"{len(measured)} measured member(s) (frequency responses; between "
-                         f"the points: {measured[0].between}; time simulations use each "
-                         "member's fitted model)")
-        elif self.members:
-            parts.append(f"{len(self.members)} explicit member(s)")
-        if self.weight is not None:
-            parts.append("given W_T")
-        text = "; ".join(parts) or "none"
-        return text + (" (assumed: the configuration gives no uncertainty; "
-                       "[uncertainty] strict = true refuses instead)" if self.assumed_uncertainty
-                       else "")
-
-    @classmethod
-    def from_tf(cls, plant, delay: float = 0.0, *, relative: Mapping[str, float] | None = None,
-                members: Sequence | None = None, weight=None, design: DesignSpec | None = None,
-                simulation: Scenario | None = None, **options) -> Spec:
-        """A problem from python-control objects, no TOML needed.
-
-        Parameters
-        ----------
-        plant : control.TransferFunction or control.StateSpace
-            Nominal rational part ``Pn`` (SISO, stable).
-        delay : float
-            Nominal delay ``taun`` in seconds.
-        relative : dict, optional
-            Relative half-widths ``{"gain": 0.1, "delay": 0.1}`` of the family
-            (:func:`dobsyn.family.relative_intervals`).
-        members : sequence of (model, delay) pairs, optional
-            Explicit family members, e.g. identified at several operating points; W_T is
-            fitted over them.
-        weight : control.TransferFunction, optional
-            ``W_T`` given instead of a family.
-        design, simulation : DesignSpec, Scenario, optional
-            ``[design]`` and ``[simulation]``; ``options`` are :class:`DesignSpec` fields
-            (``rs_target=0.7``, ...) applied on top of ``design``.  Without ``simulation``
-            the default scenario's horizon is stretched until a slow loop settles, as for a
-            configuration file without ``t_final``.
-
-        Returns
-        -------
-        Spec
-            With no family and no weight the default ``DEFAULT_RELATIVE`` is assumed, as
-            for a configuration file.
-
-        Raises
-        ------
-        InputError
-            Invalid plant, member or option (the field is named).
-
-        Examples
-        --------
-        ``e^{-0.5 s}/(s + 1)`` with +-20 % gain and a tighter RS target: the nominal, the four
-        corners of (gain, delay) and seeded draws are the family.
-
-        >>> import control, dobsyn
-        >>> spec = dobsyn.Spec.from_tf(control.tf([1.0], [1.0, 1.0]), 0.5,
-        ...                            relative={"gain": 0.2, "delay": 0.1}, rs_target=0.7)
-        >>> spec.design.rs_target, len(spec.family().corner_params())
-        (0.7, 4)
-        """
-        pn = DelayPlant.from_tf(plant, delay)
-        explicit = tuple(_member_from_tf(m, f"members[{i}]") for i, m in enumerate(members or ()))
-        return _api_spec(cls, pn.num, pn.den, pn.delay, explicit, relative, weight, design,
-                         simulation, options)
-
-    @classmethod
-    def from_frd(cls, data: Sequence, *, order: int | str = "auto", between: str = "model",
-                 weight=None, design: DesignSpec | None = None,
-                 simulation: Scenario | None = None, **options) -> Spec:
-        """A problem from measured frequency responses: one measured member each, the
-        nominal model fitted to all of them (:func:`dobsyn.identification.identify_frd`).
-
-        Parameters
-        ----------
-        data : sequence
-            python-control ``FrequencyResponseData`` objects (SISO), ``(w, h)`` pairs
-            (rad per time unit, complex response) or
-            :class:`~dobsyn.identification.Measurement` objects: measurements of one plant.
-        order : int or "auto", optional
-            Order of the fitted models.
-        between : {"model", "linear"}, optional
-            The members' response between measured points (:mod:`dobsyn.measured`).
-        weight, design, simulation, **options
-            As :meth:`from_tf`.
-
-        Returns
-        -------
-        Spec
-            With the measured members as the family.
-
-        Raises
-        ------
-        InputError
-            Bad data (named), measurements that cannot be of one plant, or a bad option.
-
-        Examples
-        --------
-        >>> import control, numpy as np
-        >>> w = np.logspace(-1, 1.5, 40)
-        >>> frds = [control.frd(k * np.exp(-0.1j * w) / (1j * w + 1), w) for k in (1.0, 1.2)]
-        >>> spec = Spec.from_frd(frds)
-        >>> len(spec.members), round(spec.family().nominal.delay, 3)
-        (2, 0.1)
-        """
-        from .identification.frd import identify_frd
-        from .identification.frequency import Measurement, measurement
-        if between not in BETWEEN:
-            raise InputError("between", f"must be one of {', '.join(BETWEEN)}, got {between!r}")
-        ms = []
-        for i, d in enumerate(data):
-            name = f"measurement {i + 1}"
-            if isinstance(d, Measurement):
-                ms.append(d)
-            elif isinstance(d, control.FrequencyResponseData):
-                if d.ninputs != 1 or d.noutputs != 1:
-                    raise InputError(name, "only SISO frequency responses are supported")
-                ms.append(measurement(d.omega, d.frdata[0, 0], name=name))
-            elif isinstance(d, tuple) and len(d) == 2:
-                ms.append(measurement(d[0], d[1], name=name))
-            else:
-                raise InputError(name, "must be a FrequencyResponseData, a (w, h) pair or a "
-                                 "Measurement")
-        ident = identify_frd(ms, order=order, between=between)
-        n = ident.nominal
-        return _api_spec(cls, n.num, n.den, n.delay, ident.members, None, weight, design,
-                         simulation, options)
-
-
-def _api_spec(cls, num, den, delay, explicit, relative, weight, design, simulation,
-              options) -> Spec:
-    """The Spec of :meth:`Spec.from_tf` and :meth:`Spec.from_frd`, options checked."""
-    model = PlantModel(num=tuple(float(x) for x in num), den=tuple(float(x) for x in den),
-                       delay=float(delay))
-    options = dict(options)
-    if "noise_gain_absolute" in options:   # the configuration's keys: relative unless so named
-        options.update(noise_gain=options.pop("noise_gain_absolute"), noise_relative=None)
-    elif "noise_gain" in options:
-        options["noise_relative"] = options.pop("noise_gain")
-    unknown = sorted(set(options) - {f.name for f in dataclasses.fields(DesignSpec)})
-    if unknown:
-        raise InputError(f"design.{unknown[0]}", "unknown option")
-    d = dataclasses.replace(design or DesignSpec(), **options)
-    rel = dict(relative or {})
-    for k, v in rel.items():
-        if k not in ("gain", "delay"):
-            raise InputError(f"relative.{k}", "unknown key (allowed: delay, gain)")
-        _number(v, f"relative.{k}", lo=0.0, hi=0.99)
-    assumed = not (rel or explicit or weight is not None)
-    spec = _checked(cls(model=model, nominal={}, weight=weight, design=d,
-                        simulation=simulation or Scenario(),
-                        relative=dict(DEFAULT_RELATIVE) if assumed else rel,
-                        members=tuple(explicit), assumed_uncertainty=assumed))
-    return spec if simulation is not None else _time_defaults(spec, set())
-
-
 # ---------------------------------------------------------------- primitives
-def _number(v: Any, fld: str, *, positive: bool = False, lo: float | None = None,
-            hi: float | None = None) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise InputError(fld, f"must be a number, got {v!r}")
-    v = float(v)
-    if not math.isfinite(v):
-        raise InputError(fld, f"must be finite, got {v}")
-    if positive and v <= 0:
-        raise InputError(fld, f"must be > 0, got {v:g}")
-    if lo is not None and v < lo:
-        raise InputError(fld, f"must be >= {lo:g}, got {v:g}")
-    if hi is not None and v > hi:
-        raise InputError(fld, f"must be <= {hi:g}, got {v:g}")
-    return v
-
-
 def _integer(v: Any, fld: str, lo: int, hi: int) -> int:
     if isinstance(v, bool) or not isinstance(v, int):
         raise InputError(fld, f"must be an integer, got {v!r}")
@@ -524,20 +283,6 @@ def _members(v: Any) -> tuple[DelayPlant, ...]:
     return tuple(out)
 
 
-def _member_from_tf(m: Any, fld: str) -> DelayPlant:
-    """A (model, delay) pair, or a model alone (delay 0), as an explicit family member."""
-    if isinstance(m, DelayPlant):
-        return m
-    sys, delay = (m if isinstance(m, tuple) and len(m) == 2 else (m, 0.0))
-    if not isinstance(sys, (control.TransferFunction, control.StateSpace)):
-        raise InputError(fld, "must be a python-control model or a (model, delay) pair")
-    try:
-        p = DelayPlant.from_tf(sys, _number(delay, f"{fld}.delay", lo=0.0))
-    except InputError as e:
-        raise InputError(fld, e.problem) from None
-    return dataclasses.replace(p, field=fld)
-
-
 def _delay(t: Mapping[str, Any]) -> str | float:
     d = t.get("delay", 0.0)
     if isinstance(d, str):
@@ -639,7 +384,24 @@ def _signals(v: Any, fld: str) -> tuple[Signal, ...]:
 
 
 def parse_simulation(t: Mapping[str, Any]) -> Scenario:
-    """``[simulation]``; every key optional (defaults of :class:`~dobsyn.scenario.Scenario`)."""
+    """``[simulation]``; every key optional (defaults of :class:`~dobsyn.scenario.Scenario`).
+
+    Parameters
+    ----------
+    t : Mapping
+        The parsed ``[simulation]`` table.
+
+    Returns
+    -------
+    Scenario
+        The scenario as given (the defaults from the plant's time scales come later,
+        :func:`~dobsyn.spec.with_time_defaults`).
+
+    Raises
+    ------
+    InputError
+        Naming the key that is wrong.
+    """
     _keys(t, "simulation", {"t_final", "dt", "sample_time", "reference", "disturbance",
                             "noise", "samples", "seed", "saturation", "tolerance"})
     d = Scenario()
@@ -738,68 +500,7 @@ def parse_config(doc: Mapping[str, Any], base: Path | None = None,
         simulation=parse_simulation(sim),
         relative=dict(DEFAULT_RELATIVE) if assumed else relative, members=members,
         assumed_uncertainty=assumed)
-    return _time_defaults(_checked(spec), set(sim))
-
-
-MAX_STEPS = 5e7   #: most time steps of a run a configuration may ask for
-
-
-def _time_defaults(spec: Spec, given) -> Spec:
-    """Complete ``[simulation]`` from the plant's own time scales where ``given`` (the keys
-    the user set) lacks them, so that the same plant in other time units gets the same run:
-    the default disturbance step at :func:`~dobsyn.scenario.default_event_time`, ``dt`` by
-    :func:`~dobsyn.scenario.default_step` (checked later against
-    :data:`~dobsyn.scenario.DEFAULT_TOLERANCE` by step doubling), the horizon
-    :func:`~dobsyn.scenario.settled_horizon`; a default that would need more than
-    :data:`~dobsyn.scenario.STEP_BUDGET` steps is coarsened to it, and says so."""
-    sc, plant = spec.simulation, spec.model.build(spec.nominal)
-    if response_time(plant) <= 0:   # static and delay-free: nothing to scale by
-        return spec
-    if "disturbance" not in given:
-        sc = dataclasses.replace(sc, disturbance=tuple(
-            dataclasses.replace(s, time=default_event_time(plant)) for s in sc.disturbance))
-    signals = sc.disturbance + sc.reference
-    if "t_final" not in given:
-        last = max(s.time for s in signals) if signals else 0.0
-        sc = dataclasses.replace(
-            sc, t_final=settled_horizon(plant, signals, 0.0),
-            horizon_reason=f"the last event at {last:.3g} s + {SETTLE:g} response times "
-                           f"(delay + decay time constants, {response_time(plant):.3g} s)")
-    if "dt" not in given:
-        dt, why = default_step(plant, signals, sc.sample_time)
-        if sc.t_final / dt > STEP_BUDGET:
-            n = math.ceil(sc.t_final / dt / STEP_BUDGET)
-            dt, why = dt * n, why + f", coarsened {n}x to the {STEP_BUDGET:.0e}-step budget"
-            if sc.sample_time is not None:   # still a whole fraction of the sample time
-                dt = sc.sample_time / max(1, math.floor(sc.sample_time / dt))
-        sc = dataclasses.replace(sc, dt=dt, dt_reason=why,
-                                 tolerance=sc.tolerance or DEFAULT_TOLERANCE)
-    if sc.t_final / sc.dt > MAX_STEPS:
-        raise InputError("simulation.dt" if "dt" in given else "simulation.t_final",
-                         f"the plant needs about {sc.t_final:.3g} s to settle, more than "
-                         f"{MAX_STEPS:.0e} steps of dt = {sc.dt:g}: set t_final or dt")
-    return dataclasses.replace(spec, simulation=sc)
-
-
-SCALE_SPAN = 1e10   #: most the fastest and slowest rates of one plant may be apart
-
-
-def _checked(spec: Spec) -> Spec:
-    """Build the nominal plant and every corner of the family (validates both), and refuse a
-    nominal plant whose rates (its poles, zeros and 1/delay) span more than
-    :data:`SCALE_SPAN`: in double precision the roots of its polynomials, the grids and the
-    exponentials of one step cannot hold both ends."""
-    fam = spec.family()
-    fam.members(fam.corner_params())
-    p = fam.nominal
-    rates = [abs(r) for r in np.concatenate([p.poles, p.zeros]) if abs(r) > 0]
-    rates += [] if p.delay_free else [1.0 / p.delay]
-    if rates and max(rates) > SCALE_SPAN * min(rates):
-        raise InputError("plant", f"its time scales run from {1 / max(rates):.3g} s to "
-                         f"{1 / min(rates):.3g} s, more than {SCALE_SPAN:.0e} apart: no step and "
-                         "no frequency grid holds both in double precision; leave out the fast "
-                         "dynamics (a static gain at the plant's time scale) or the slow ones")
-    return dataclasses.replace(spec, design=resolve_noise_bound(spec.design, p))
+    return with_time_defaults(checked(spec), set(sim))
 
 
 def load_config(path: str | Path) -> Spec:
@@ -819,6 +520,17 @@ def load_config(path: str | Path) -> Spec:
     ------
     InputError
         Naming the field (or the file) that is wrong; exit status 2 in the CLI.
+
+    Examples
+    --------
+    The shipped process example: an inverse-response plant with dead time and its
+    uncertain parameters:
+
+    >>> import dobsyn
+    >>> from dobsyn.examples import example_path
+    >>> spec = dobsyn.load_config(example_path("process"))
+    >>> spec.family().nominal.delay > 0, sorted(spec.uncertain) != []
+    (True, True)
     """
     p = Path(path)
     try:
@@ -847,6 +559,15 @@ def loads_config(text: str, stored: Sequence[Measurement] | None = None) -> Spec
     -------
     Spec
         As :func:`load_config`, which also names the errors raised.
+
+    Examples
+    --------
+    A plant alone: the +-10 % gain and delay assumed, and said so:
+
+    >>> import dobsyn
+    >>> spec = dobsyn.loads_config("[plant]\\nnum = [1.0]\\nden = [2.0, 1.0]\\ndelay = 0.5")
+    >>> dict(spec.relative), spec.assumed_uncertainty
+    ({'gain': 0.1, 'delay': 0.1}, True)
     """
     try:
         doc = tomllib.loads(text)
@@ -854,24 +575,3 @@ def loads_config(text: str, stored: Sequence[Measurement] | None = None) -> Spec
         raise InputError("config", f"invalid TOML: {e}") from None
     return dataclasses.replace(parse_config(doc, stored=stored), source=text)
 
-
-def verification_members(spec: Spec, fitted: list[DelayPlant] | None = None) -> list[DelayPlant]:
-    """The members every certificate is computed on: those the W_T fit saw (``fitted``:
-    nominal, corners, seeded draws) plus as many fresh draws from another seed (out of
-    sample).
-
-    Parameters
-    ----------
-    spec : Spec
-        The problem (family, samples, seed).
-    fitted : list of DelayPlant, optional
-        The fitted members; default the family's own.
-
-    Returns
-    -------
-    list of DelayPlant
-        ``fitted`` followed by the fresh draws (seed ``spec.seed + 1``).
-    """
-    family = spec.family()
-    fitted = family.members() if fitted is None else fitted
-    return list(fitted) + family.members(family.sample_params(seed=spec.seed + 1))

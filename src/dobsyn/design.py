@@ -18,9 +18,8 @@ import time
 from typing import Any
 
 from .certificates import certify
-from .config import Spec, verification_members
 from .design_result import Design
-from .designfile import read_design, spec_fingerprint
+from .designfile import read_design
 from .family import PlantFamily
 from .loop import LoopFilters
 from .lti import characteristic_band
@@ -29,6 +28,7 @@ from .plant import DelayPlant
 from .prefilter import imc_prefilter
 from .progress import Stopwatch, progress_bar, ticker
 from .simulation import accurate_scenario
+from .spec import Spec, verification_members
 from .synthesis.choice import best_candidate, best_fixed_form, convex_candidate
 from .synthesis.convex import AUTO_BASIS
 from .synthesis.hinf import hinf_dob
@@ -45,7 +45,7 @@ def _fitted_weight(spec: Spec, family: PlantFamily, fitted_on: list[DelayPlant])
     """:func:`uncertainty_weight` of the spec's family, fitted once per family: a comparison
     redesigns the same family with other engines and noise bounds (the fit is deterministic,
     and a WeightFit is frozen)."""
-    key = (spec_fingerprint(spec), spec.samples, spec.seed, spec.weight_order)
+    key = (spec.fingerprint(), spec.samples, spec.seed, spec.weight_order)
     if key not in _WEIGHTS:
         if len(_WEIGHTS) >= 32:
             _WEIGHTS.clear()

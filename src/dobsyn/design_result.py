@@ -16,7 +16,6 @@ import control
 import numpy as np
 
 from .certificates import Certificates
-from .config import Spec, verification_members
 from .designfile import StoredSynthesis, design_document
 from .family import deltas, radii
 from .loop import LoopFilters, QFilter
@@ -27,6 +26,7 @@ from .plant import DelayPlant
 from .prefilter import Prefilter
 from .scenario import SETTLED
 from .simulation import Settling, estimate_error, settled_worst_iae
+from .spec import Spec, verification_members
 from .synthesis import SynthesisResult
 from .synthesis.convex import ConvexResult
 from .synthesis.fixed import FixedResult

@@ -21,7 +21,6 @@ objects are built, after them.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import math
 from collections.abc import Callable
@@ -39,11 +38,11 @@ from .errors import InputError
 if TYPE_CHECKING:
     import control
 
-    from .config import Spec
     from .identification.frequency import Measurement
     from .loop import LoopFilters, QFilter
+    from .spec import Spec
 
-__all__ = ["SCHEMA", "UPGRADES", "spec_fingerprint", "design_document", "read_design",
+__all__ = ["SCHEMA", "UPGRADES", "design_document", "read_design",
            "StoredDesign", "StoredSynthesis", "validate_document", "upgrade", "MAX_COEFFICIENTS",
            "TRANSFER_FUNCTIONS", "AGREEMENT"]
 
@@ -57,34 +56,6 @@ TRANSFER_FUNCTIONS = ("plant", "q", "q_over_pn", "q_factors.allpass", "q_factors
 #: Relative agreement required between ``q`` (and ``q_over_pn``) and their factors, and
 #: between the stored plant and the configuration's nominal.
 AGREEMENT = 1e-6
-
-
-def spec_fingerprint(spec: Spec) -> str:
-    """A hash of what determines the plant family, so a design.json can be matched to its config.
-
-    Parameters
-    ----------
-    spec : Spec
-        The problem.
-
-    Returns
-    -------
-    str
-        16 hexadecimal digits of the SHA-256 of the model, nominal values, intervals,
-        relative ranges, explicit members and measured data.
-    """
-    from .measured import MeasuredPlant
-    m = spec.model
-    key = json.dumps({"model": m.model, "num": list(m.num), "den": list(m.den),
-                      "delay": m.delay, "nominal": dict(spec.nominal),
-                      "uncertain": {k: list(v) for k, v in spec.uncertain.items()},
-                      "relative": dict(spec.relative),
-                      "members": [[list(p.num), list(p.den), p.delay] for p in spec.members],
-                      "measured": [[m.w_data.tolist(), m.h_data.real.tolist(),
-                                    m.h_data.imag.tolist(), m.between] for m in spec.members
-                                   if isinstance(m, MeasuredPlant)]},
-                     sort_keys=True, default=str)
-    return hashlib.sha256(key.encode()).hexdigest()[:16]
 
 
 def _coef(p) -> list[float]:
@@ -136,7 +107,7 @@ def design_document(design: Any) -> dict:
     return {
         "schema": SCHEMA,
         "dobsyn_version": __version__,
-        "spec_fingerprint": spec_fingerprint(spec),
+        "spec_fingerprint": spec.fingerprint(),
         "plant": {"num": _coef(p.num), "den": _coef(p.den), "delay": p.delay,
                   "rhp_zeros": [[float(z.real), float(z.imag)] for z in p.rhp_zeros],
                   "relative_degree": p.relative_degree, "order": p.order,
@@ -527,7 +498,7 @@ def _stored_step(doc: dict, spec: Spec) -> Spec:
     """``spec`` with the step and the horizon its design was made at (``time_grid``), where
     dobsyn chose them: the step refined for that Q, the horizon raised to where its error
     settles; a configured dt or t_final is kept."""
-    from .config import MAX_STEPS
+    from .spec import MAX_STEPS
     sc, grid = spec.simulation, doc.get("time_grid")
     if grid is None:
         return spec
@@ -638,7 +609,7 @@ def read_design(path: str | Path, spec: Spec | None = None) -> StoredDesign:
             raise InputError("design.json", "has no config_toml (written from the Python API?); "
                              "design again with the CLI")
         spec = loads_config(doc["config_toml"], stored=_stored_measurements(doc))
-    if doc.get("spec_fingerprint") != spec_fingerprint(spec):
+    if doc.get("spec_fingerprint") != spec.fingerprint():
         raise InputError("design.json", f"{path} was designed for another plant family than "
                          "this configuration; run 'dobsyn design' again or use another --out")
     _check_nominal(doc, spec)

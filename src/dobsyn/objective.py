@@ -13,10 +13,10 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .config import Spec
 from .loop import QFilter
 from .scenario import Scenario, settled_horizon
 from .simulation import searching_worst_iae
+from .spec import Spec
 
 __all__ = ["objective_scenario", "tuning_step", "tuning_cost", "TUNING_STEPS"]
 

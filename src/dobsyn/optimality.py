@@ -25,11 +25,11 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.signal
 
-from .config import verification_members
 from .design_result import Design
 from .errors import InfeasibleError
 from .objective import objective_scenario
 from .simulation import worst_iae
+from .spec import verification_members
 from .synthesis.convex import iae_optimum
 from .threads import one_blas_thread
 

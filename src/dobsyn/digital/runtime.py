@@ -13,12 +13,12 @@ from pathlib import Path
 import numpy as np
 
 from .. import __version__
-from ..config import verification_members
-from ..designfile import read_design, spec_fingerprint
+from ..designfile import read_design
 from ..errors import InfeasibleError, InputError
 from ..files import jsonable
 from ..loop import LoopFilters
 from ..plant import DelayPlant
+from ..spec import verification_members
 from .discretization import DiscreteFilters, checked_sample_time, discretize, zoh_sampler
 from .realization import FORMS, PRECISIONS, describe, roundoff
 from .sampled import SampledCertificates, certify_sampled, roots_json
@@ -172,7 +172,7 @@ class DiscreteDOB:
                           {"noise_gain": c.noise_gain, "family_worst_rs": c.family_worst_rs,
                            "disturbance_bandwidth": c.disturbance_bandwidth},
                           verification_members(design.spec) if verify else None,
-                          spec_fingerprint(design.spec), precision)
+                          design.spec.fingerprint(), precision)
 
     @classmethod
     def from_file(cls, path: str | Path, ts: float, u_min: float | None = None,

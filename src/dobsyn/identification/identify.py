@@ -417,6 +417,4 @@ def identify(data, *, structure: str = "auto", drift: bool = False, hold: str = 
                             candidates, tests, scale, inside, drift,
                             tuple(build(scale)) if explicit else (), tuple(richer),
                             tuple(v[2] for v in vals), bootstrap)
-    from ..config import loads_config  # here: config reads [[plant.frd]] through this package
-    loads_config(result.to_toml())   # what is written is a configuration dobsyn reads
     return result

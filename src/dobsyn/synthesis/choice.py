@@ -16,7 +16,6 @@ from typing import Any
 import control
 import numpy as np
 
-from ..config import Spec
 from ..errors import InfeasibleError
 from ..family import envelope, with_measured_points
 from ..loop import QFilter
@@ -27,6 +26,7 @@ from ..plant import DelayPlant
 from ..progress import Stopwatch
 from ..search import least_cost_upward, limit_slack, optimize
 from ..simulation import searching_worst_iae
+from ..spec import Spec
 from .convex import AUTO_BASIS, ConvexResult, convex_dob
 from .fixed import (
     LIMIT_GRID_POINTS,
