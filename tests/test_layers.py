@@ -10,7 +10,7 @@ from pathlib import Path
 SRC = Path(__file__).resolve().parents[1] / "src" / "dobsyn"
 
 LAYERS = [
-    {"errors", "engines", "files", "examples", "progress", "threads"},
+    {"errors", "engines", "files", "outputs", "examples", "progress", "threads"},
     {"lti", "expr", "search", "digital.realization", "lsim", "identification.response",
      "identification.structures", "identification.frequency", "identification.data"},
     {"options", "plant", "reduction", "measured", "models", "weights", "family", "loop", "scenario",

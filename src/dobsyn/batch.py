@@ -30,6 +30,7 @@ import numpy as np
 
 from .errors import InfeasibleError, InputError
 from .files import jsonable, write_figure_atomic, write_json_atomic, write_text_atomic
+from .outputs import write_document
 
 __all__ = ["FleetRow", "design_one", "run_batch", "fleet_csv", "fleet_figure", "summary",
            "exit_status", "STATUSES"]
@@ -145,12 +146,12 @@ def design_one(config: str, folder: str, compare: bool = False,
                  worst_iae(d.qfilter, d.plant, spec.family().members(), objective_scenario(spec)))
         extra = {}
         if compare:
+            from .compare import best_baseline
             from .compare import compare as run_compare
             cmp = run_compare(d, tradeoff=False)
-            write_json_atomic(out / "comparison.json", jsonable(cmp.to_dict()))
-            others = [m for m in cmp.methods if not m["default"] and m["worst_iae"] is not None]
-            if others:
-                best = min(others, key=lambda m: m["worst_iae"])
+            write_document(out, "comparison.json", cmp.to_dict())
+            best, _ = best_baseline(cmp.methods)
+            if best is not None:
                 extra = {"best_baseline": best["name"], "best_baseline_iae": best["worst_iae"]}
         if export_ts is not None:
             from .digital import DiscreteDOB

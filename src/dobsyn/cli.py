@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import os
 import sys
 import time
@@ -17,11 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
 from .designfile import read_design
 from .errors import DobsynError, InfeasibleError, InputError
 from .examples import data_group, data_names, data_path, example_names, example_path
 from .files import jsonable, write_json_atomic, write_npz_atomic, write_text_atomic
+from .outputs import read_document, write_document
 
 # The engine (python-control, scipy.signal, numba: about 2 s to import) is imported in the
 # commands that use it, after their input is checked: a usage error or a malformed
@@ -115,13 +114,13 @@ def _cmd_simulate(args) -> int:
     elapsed = time.perf_counter() - t0
     names = spec.family().names
     summary = res.summary()
-    doc = {"dobsyn_version": __version__, "spec_fingerprint": spec.fingerprint(),
+    doc = {"spec_fingerprint": spec.fingerprint(),
            "scenario": jsonable(dataclasses.asdict(spec.simulation)),
            "param_names": names, "summary": summary, "accuracy": acc.to_dict(),
            "samples": samples, "elapsed_s": elapsed}
     if new_design is not None:
         write_json_atomic(design_file, new_design.to_dict())
-    write_json_atomic(out / "simulation.json", jsonable(doc))
+    write_document(out, "simulation.json", doc)
     if args.save_trajectories and isinstance(res, SimulationResult):
         write_npz_atomic(out / "trajectories.npz", t=res.t, y=res.y, u=res.u,
                          params=np.array([[p[k] for k in names] for p in res.params]).reshape(
@@ -150,7 +149,6 @@ def _write_comparison(out: Path, c) -> dict:
     from .files import write_figure_atomic, write_text_atomic
     from .report import envelope_figure, plt, tradeoff_figure
 
-    doc = jsonable({**c.to_dict(), "dobsyn_version": __version__})
     for name, fig in (("tradeoff", tradeoff_figure(c.tradeoff, c.rs_margin)),
                       ("envelope", envelope_figure(c))):
         write_figure_atomic(fig, out / "figures" / f"{name}.png")
@@ -158,8 +156,7 @@ def _write_comparison(out: Path, c) -> dict:
     write_text_atomic(out / "comparison.md", "# Comparison\n\n" + markdown_table(c)
                       + "\n![trade-off](figures/tradeoff.png)\n\n"
                       "![responses](figures/envelope.png)\n")
-    write_json_atomic(out / "comparison.json", doc)
-    return doc
+    return write_document(out, "comparison.json", c.to_dict())
 
 
 def _reusable_design(design_file: Path, spec):
@@ -206,7 +203,7 @@ def _report(out: Path, d, sim, comparison_doc, comparison=None) -> Path:
     toml = out / "identified.toml"
     if (out / "identification.json").exists() and toml.exists() and \
             _load_config(toml).fingerprint() == d.spec.fingerprint():
-        ident_doc = json.loads((out / "identification.json").read_text(encoding="utf-8"))
+        ident_doc = read_document(out / "identification.json")
     path = write_report(out, d, sim, comparison_doc, comparison, ident_doc)
     print(f"report     {path}")
     return path
@@ -226,7 +223,7 @@ def _cmd_report(args) -> int:
     sim = run_simulation(LoopFilters.from_design(d), d.spec, samples=args.samples)
     comp = None
     if (out / "comparison.json").exists():
-        comp = json.loads((out / "comparison.json").read_text(encoding="utf-8"))
+        comp = read_document(out / "comparison.json")
     _report(out, d, sim, comp)
     return 0
 
@@ -340,7 +337,7 @@ def _cmd_identify(args) -> int:
     out = Path(args.out)
     for path in identification_figures(out, ident):
         print(f"wrote {path}")
-    write_json_atomic(out / "identification.json", jsonable(ident.to_dict()))
+    write_document(out, "identification.json", ident.to_dict())
     toml = write_text_atomic(out / "identified.toml", ident.to_toml())
     print(f"wrote {out / 'identification.json'}\nwrote {toml}")
     if args.design:

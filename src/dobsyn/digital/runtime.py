@@ -6,17 +6,15 @@ that keeps every certificate; and its dob.json document.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 from pathlib import Path
 
 import numpy as np
 
-from .. import __version__
 from ..designfile import read_design
 from ..errors import InfeasibleError, InputError
-from ..files import jsonable
 from ..loop import LoopFilters
+from ..outputs import document_text, stamped
 from ..plant import DelayPlant
 from ..spec import verification_members
 from .discretization import DiscreteFilters, checked_sample_time, discretize, zoh_sampler
@@ -226,12 +224,19 @@ class DiscreteDOB:
                               f"certificates in {precision} precision ({why}); sample faster")
 
     def to_dict(self) -> dict:
-        """The exported filter: sections, delay line, limits, how it was discretized."""
+        """The dob.json document (:mod:`dobsyn.outputs`): sections, delay line, limits, how
+        it was discretized.
+
+        Returns
+        -------
+        dict
+            The format keys, then the filter.
+        """
         df = self.filters
         def lim(v):
             return v if math.isfinite(v) else None
-        return {
-            "format": "dobsyn-discrete-dob", "dobsyn_version": __version__, "ts": df.ts,
+        return stamped("dob.json", {
+            "ts": df.ts,
             "spec_fingerprint": self.fingerprint,
             "equation": "u[k] = sat(u_r[k] - qp[k] + q[k]); q = z^-L Hq~(z) ua, qp = Hqp(z) y_meas",
             "q_path": {"delay_samples": df.q_delay, "sos": df.q_sos.tolist(),
@@ -255,10 +260,17 @@ class DiscreteDOB:
             "removed_modes": roots_json(df.removed_modes),
             "sampled_certificates": (None if self.certificates is None
                                      else self.certificates.to_dict()),
-        }
+        })
 
     def to_json(self) -> str:
-        return json.dumps(jsonable(self.to_dict()), indent=2) + "\n"
+        """dob.json's text (:func:`~dobsyn.outputs.document_text`).
+
+        Returns
+        -------
+        str
+            Strict JSON.
+        """
+        return document_text("dob.json", self.to_dict())
 
 
 def check_representable(ts: float, plant: DelayPlant, bandwidth: float | None) -> None:

@@ -25,6 +25,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..measured import MeasuredPlant, measured_plant
+from ..outputs import stamped
 from ..threads import one_blas_thread
 from .frequency import FrequencyFit, Measurement, fit_frequency_model, fit_percent
 
@@ -151,7 +152,8 @@ class FrdIdentification:
             return {"num": f.num.tolist(), "den": f.den.tolist(), "delay": f.delay,
                     "order": f.order, "fit_percent": list(f.fit_percent), "bic": f.bic}
         n = self.nominal
-        return {"kind": "frequency_response", "between": self.between,
+        return stamped("identification.json", {"kind": "frequency_response",
+                                               "between": self.between,
                 "structure": f"order {n.order}",
                 "title": "rational model with a dead time, by vector fitting",
                 "reason": (f"each measurement's order by BIC, the nominal at their median "
@@ -160,7 +162,7 @@ class FrdIdentification:
                 "nominal": fit(self.nominal),
                 "measurements": [{"name": m.name, "points": int(m.w.size),
                                   "w_range": [float(m.w[0]), float(m.w[-1])], "model": fit(f)}
-                                 for m, f in zip(self.measurements, self.fits, strict=True)]}
+                                 for m, f in zip(self.measurements, self.fits, strict=True)]})
 
 
 def _floats(v) -> str:

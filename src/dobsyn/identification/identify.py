@@ -17,6 +17,7 @@ import numpy as np
 
 from .. import __version__
 from ..errors import InputError
+from ..outputs import stamped
 from ..threads import one_blas_thread
 from .data import Experiment, experiments_from
 from .diagnostics import ResidualTests, fit_percent, residual_tests
@@ -191,13 +192,13 @@ class Identification:
         if self.family:
             fam["members"] = [{"num": list(m.num), "den": list(m.den), "delay": m.delay,
                                "origin": m.origin} for m in self.family]
-        return {"dobsyn_version": __version__, "structure": self.structure.name,
+        return stamped("identification.json", {"structure": self.structure.name,
                 "title": self.structure.title, "model": self.structure.model,
                 "reason": self.reason, "candidates": list(self.candidates),
                 "drift": self.drift, "nominal": fit_doc(nom), "records": records,
                 "validation": [{"name": e.name, "fit_percent": fp} for e, fp in
                                zip(self.validation, self.validation_fit, strict=True)],
-                "family": fam}
+                "family": fam})
 
 
 def _start_from(simpler: ModelFit, structure: Structure) -> np.ndarray:
