@@ -15,7 +15,7 @@ def ev(num, den, w):
     return np.polyval(num, s) / np.polyval(den, s)
 
 
-def check_factorisation(p: DelayPlant, expected_rhp):
+def check_factorization(p: DelayPlant, expected_rhp):
     got = np.sort_complex(p.rhp_zeros)
     np.testing.assert_allclose(got, np.sort_complex(np.asarray(expected_rhp, complex)), atol=1e-6)
     a = p.allpass
@@ -30,7 +30,7 @@ def check_factorisation(p: DelayPlant, expected_rhp):
 
 def test_real_rhp_zero():
     p = DelayPlant.from_coefficients([-0.5, 1.0], np.polymul([1, 1], [2, 1]), 0.3)
-    check_factorisation(p, [2.0])
+    check_factorization(p, [2.0])
     assert p.relative_degree == 1 and p.dc_gain == pytest.approx(1.0)
 
 
@@ -39,7 +39,7 @@ def test_complex_rhp_pair():
     num = np.real(np.poly([1 + 2j, 1 - 2j, -3]))
     den = np.real(np.poly([-1, -2, -4, -5]))
     p = DelayPlant.from_coefficients(num, den, 0.1)
-    check_factorisation(p, [1 + 2j, 1 - 2j])
+    check_factorization(p, [1 + 2j, 1 - 2j])
     assert p.relative_degree == 1
     assert p.dc_gain == pytest.approx(num[-1] / den[-1])
 
@@ -48,7 +48,7 @@ def test_repeated_rhp_zero():
     num = np.polymul([-1, 3], [-1, 3])           # (3 - s)^2
     den = np.real(np.poly([-1, -2, -6]))
     p = DelayPlant.from_coefficients(num, den, 0.0)
-    check_factorisation(p, [3, 3])
+    check_factorization(p, [3, 3])
     assert len(p.rhp_zeros) == 2
 
 

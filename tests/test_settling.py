@@ -1,5 +1,5 @@
 """Judged to the end of the response (docs/method.md Eq. 25): the worst-case IAE a design
-reports is the loop's, not a window's.  The convex IAE programme once moved error past its
+reports is the loop's, not a window's.  The convex IAE program once moved error past its
 horizon (suite ah_g5_a2: 5.59 reported, 67.6 to ten times the horizon); each check here
 recomputes the response itself, from design.json's coefficients, with scipy's lsim."""
 
@@ -97,8 +97,8 @@ def test_the_reported_worst_iae_is_the_whole_response(name, step_fit, tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("basis", [12, 24])
-def test_the_convex_programme_counts_the_error_it_leaves_past_its_horizon(step_fit, basis):
-    """The IAE programme alone, on the default objective scenario: the nominal IAE it
+def test_the_convex_program_counts_the_error_it_leaves_past_its_horizon(step_fit, basis):
+    """The IAE program alone, on the default objective scenario: the nominal IAE it
     reports is, within 1 %, the nominal IAE to ten times the horizon computed here (it was
     1.5 against 12.1 while its horizon stayed the plant's)."""
     from dobsyn.synthesis.choice import convex_candidate
@@ -174,7 +174,7 @@ def test_a_noisy_scenario_is_judged_on_its_own_horizon(fopdt_design):
     assert s.doublings == 0 and not s.judged and s.settled and s.horizon == sc.t_final
 
 
-def test_the_first_run_may_go_longer_without_changing_the_judgement(fopdt_design):
+def test_the_first_run_may_go_longer_without_changing_the_judgment(fopdt_design):
     """``start`` (the doublings of the first run, a search's guess) changes only the cost:
     from every start the same horizon, doublings, late fraction and worst IAE, and that IAE
     is the test's own trapezoid of |y| on a run of exactly that horizon.  A guess past the
@@ -195,8 +195,8 @@ def test_the_first_run_may_go_longer_without_changing_the_judgement(fopdt_design
     assert ref.worst_iae == pytest.approx(own, rel=1e-9)
 
 
-def test_a_bound_stops_the_judgement_once_the_iae_passes_it(fopdt_design):
-    """``above``: the first horizon whose worst IAE passes the bound ends the judgement with
+def test_a_bound_stops_the_judgment_once_the_iae_passes_it(fopdt_design):
+    """``above``: the first horizon whose worst IAE passes the bound ends the judgment with
     ``exceeded`` and a value between the bound and the settled IAE (an IAE only grows with
     the horizon); a bound above the settled IAE changes nothing."""
     d = fopdt_design

@@ -393,7 +393,7 @@ def test_lightly_damped_loop_with_repeated_filter_poles_matches_the_exact_respon
     """A lightly damped plant with a RHP zero, and Q = F Pn with F a double pole and a
     complex pair: Q Pn^{-1} = F, so nominally M = 1 and y = Pn e^{-tau s}(1 - Q e^{-tau s}) d
     for any stable F (docs/method.md Eq. 6), built here from shifted step responses.  The
-    simulator steps both filters block-diagonalised; the error falls as dt^2."""
+    simulator steps both filters block-diagonalized; the error falls as dt^2."""
     pn = control.tf([-25.0, 75.0], np.convolve([1, 0.2, 25], [1, 3]))
     f = control.tf([1.0], np.convolve(np.convolve([0.05, 1], [0.05, 1]), [0.01, 0.1, 1]))
     tau = 0.05

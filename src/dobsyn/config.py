@@ -118,25 +118,47 @@ def _list(v: Any, fld: str) -> list:
 # ---------------------------------------------------------------- sections
 def _plant(t: Mapping[str, Any], frd: FrdIdentification | None = None
            ) -> tuple[PlantModel, dict, dict, tuple[DelayPlant, ...]]:
+    """``[plant]``: the model, its nominal values and intervals, or its explicit or measured
+    members."""
     _keys(t, "plant", {"model", "num", "den", "delay", "nominal", "uncertain", "members", "frd"})
+    model = _model(t, frd)
+    nominal = {k: _number(v, f"plant.nominal.{k}")
+               for k, v in _table(t.get("nominal", {}), "plant.nominal").items()}
+    uncertain = _uncertain(t, nominal)
+    _check_parameters(model, nominal)
+    members = _members(t["members"]) if "members" in t else ()
+    if members and uncertain:
+        raise InputError("plant.members", "give either [plant.uncertain] intervals or "
+                         "[[plant.members]], not both")
+    if frd is not None:
+        if members or uncertain or nominal:
+            raise InputError("plant.frd", "measured members come alone: no [plant.uncertain], "
+                             "[plant.nominal] parameters or [[plant.members]] beside them")
+        members = frd.members
+    return model, nominal, uncertain, members
+
+
+def _model(t: Mapping[str, Any], frd: FrdIdentification | None) -> PlantModel:
+    """The plant's expression or coefficients, else the nominal fitted to the measurements."""
     if "model" in t and ("num" in t or "den" in t):
         raise InputError("plant", "give either model or num/den, not both")
     if frd is not None and not ({"model", "num", "den"} & set(t)):
-        n = frd.nominal   # the nominal fitted to the measurements
-        model = PlantModel(num=tuple(float(x) for x in n.num),
-                           den=tuple(float(x) for x in n.den), delay=float(n.delay))
-    elif "model" in t:
+        n = frd.nominal
+        return PlantModel(num=tuple(float(x) for x in n.num),
+                          den=tuple(float(x) for x in n.den), delay=float(n.delay))
+    if "model" in t:
         if not isinstance(t["model"], str):
             raise InputError("plant.model", "must be a string expression")
-        model = PlantModel(model=t["model"], delay=_delay(t))
-    elif "num" in t and "den" in t:
-        model = PlantModel(num=_coeffs(t["num"], "plant.num"), den=_coeffs(t["den"], "plant.den"),
-                           delay=_delay(t))
-    else:
-        raise InputError("plant", "needs model = \"...\" or num = [...] and den = [...]")
+        return PlantModel(model=t["model"], delay=_delay(t))
+    if "num" in t and "den" in t:
+        return PlantModel(num=_coeffs(t["num"], "plant.num"), den=_coeffs(t["den"], "plant.den"),
+                          delay=_delay(t))
+    raise InputError("plant", "needs model = \"...\" or num = [...] and den = [...]")
 
-    nominal = {k: _number(v, f"plant.nominal.{k}")
-               for k, v in _table(t.get("nominal", {}), "plant.nominal").items()}
+
+def _uncertain(t: Mapping[str, Any], nominal: Mapping[str, float]
+               ) -> dict[str, tuple[float, float]]:
+    """``[plant.uncertain]``: each interval ordered and holding its nominal value."""
     uncertain: dict[str, tuple[float, float]] = {}
     for k, v in _table(t.get("uncertain", {}), "plant.uncertain").items():
         fld = f"plant.uncertain.{k}"
@@ -151,7 +173,11 @@ def _plant(t: Mapping[str, Any], frd: FrdIdentification | None = None
             raise InputError(fld, f"interval [{lo:g}, {hi:g}] does not contain the nominal "
                              f"value {nominal[k]:g}")
         uncertain[k] = (lo, hi)
+    return uncertain
 
+
+def _check_parameters(model: PlantModel, nominal: Mapping[str, float]) -> None:
+    """Every parameter the model uses has a nominal value, none is reserved or unused."""
     used = model.parameter_names()
     reserved = sorted(used & set(RESERVED))
     if reserved:
@@ -163,16 +189,6 @@ def _plant(t: Mapping[str, Any], frd: FrdIdentification | None = None
     if unused:
         raise InputError(f"plant.nominal.{unused[0]}",
                          "unknown parameter: the model does not use it")
-    members = _members(t["members"]) if "members" in t else ()
-    if members and uncertain:
-        raise InputError("plant.members", "give either [plant.uncertain] intervals or "
-                         "[[plant.members]], not both")
-    if frd is not None:
-        if members or uncertain or nominal:
-            raise InputError("plant.frd", "measured members come alone: no [plant.uncertain], "
-                             "[plant.nominal] parameters or [[plant.members]] beside them")
-        members = frd.members
-    return model, nominal, uncertain, members
 
 
 #: Keys of a ``[[plant.frd]]`` table.

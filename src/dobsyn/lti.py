@@ -24,7 +24,7 @@ __all__ = ["tf_freqresp", "frequency_grid", "characteristic_band", "refined_max"
 #: (:func:`winding_number`): not certified stable, whatever the winding
 CRITICAL_DISTANCE = 1e-9
 
-#: bound on the condition number of the block-diagonalising similarity
+#: bound on the condition number of the block-diagonalizing similarity
 #: (:func:`block_diagonal`): rounding in the new coordinates grows at most by this factor
 BLOCK_CONDMAX = 100.0
 

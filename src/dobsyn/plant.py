@@ -1,4 +1,4 @@
-"""Stable rational plant with an exact dead time, and its factorisation.
+"""Stable rational plant with an exact dead time, and its factorization.
 
 docs/method.md section 1:  ``Pn(s) = N(s)/D(s) * prod_i (-s + xi_i)``, ``Re xi_i > 0``,
 the delay ``e^{-tau s}`` carried separately and exactly.
@@ -240,7 +240,7 @@ class DelayPlant:
     def dc_gain(self) -> float:
         return float(self.num[-1] / self.den[-1])
 
-    # ---------------------------------------------------------- factorisation
+    # ---------------------------------------------------------- factorization
     @cached_property
     def stable_num(self) -> np.ndarray:
         """``N(s)`` of docs/method.md section 1: ``num = N * prod(-s + xi)``."""

@@ -99,7 +99,7 @@ CAPTIONS = {
                          "sensitivity-peak limit ms, |Q'| under rs_target / max_p |Delta_p| (the "
                          "RS certificate on the members themselves), |Q Pn^-1| under the "
                          "noise-gain limit.",
-    "uncertainty": "Multiplicative uncertainty of every checked member (grey) and their envelope: "
+    "uncertainty": "Multiplicative uncertainty of every checked member (gray) and their envelope: "
                    "the fitted |W_T| must lie on or above the envelope everywhere.",
     "robustness": "Small-gain robust-stability test on the exact-delay loop: every |Delta_p Q'| "
                   "must stay below 1; the dashed line is the design's RS target.",

@@ -1,7 +1,7 @@
 """BLAS on one thread for dobsyn's own computations.
 
 Every matrix dobsyn multiplies is small (a filter's or a member's states, a few hundred
-frequency points); BLAS threads only add synchronisation, and with them a product's rounding
+frequency points); BLAS threads only add synchronization, and with them a product's rounding
 depends on how many cores the machine has.  That mattered: the convex IAE program of
 ``1/(s + 1)^8`` on 24 Laguerre functions was solved on a 2-thread BLAS and reported
 infeasible on one, so the default design (and its worst-case IAE, 3.849 or 4.087) depended

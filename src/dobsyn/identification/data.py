@@ -247,7 +247,7 @@ def experiment(t, u, y, *, name: str = "experiment 1", hold: str = "zoh",
 def _check_clipped(y: np.ndarray, fld: str) -> None:
     """A run of identical extreme values in an otherwise noisy signal is a rail."""
     inner = (y[1:] != y.max()) & (y[1:] != y.min())
-    if np.mean(np.diff(y)[inner] == 0) > 0.5:   # quantised or held data: repeats are normal
+    if np.mean(np.diff(y)[inner] == 0) > 0.5:   # quantized or held data: repeats are normal
         return
     for value, side in ((y.max(), "upper"), (y.min(), "lower")):
         at = np.concatenate([[False], y == value, [False]])

@@ -408,7 +408,7 @@ class Settling:
         Whether settling applies to the scenario (:func:`dobsyn.scenario.settles`: no noise,
         steps and held arrays only); when False the horizon is the scenario's.
     exceeded : bool
-        Whether the judgement stopped early because ``worst_iae`` on ``horizon`` already
+        Whether the judgment stopped early because ``worst_iae`` on ``horizon`` already
         passed the bound it was asked about (``above`` of :func:`settled_worst_iae`): the
         settled figure is larger still, since an IAE only grows with the horizon.
     """
@@ -548,7 +548,7 @@ def searching_worst_iae(nominal: DelayPlant, members: Sequence[DelayPlant],
                         scenario: Scenario) -> Callable[..., float]:
     """:func:`worst_iae` for a search over one loop's knobs: each call's first run goes to
     the horizon the previous call settled on (``start`` of :func:`settled_worst_iae`), since
-    neighbouring candidates settle alike; the values are :func:`worst_iae`'s.  A call
+    neighboring candidates settle alike; the values are :func:`worst_iae`'s.  A call
     ``cost(filters, above)`` may stop as soon as the value is known to pass ``above`` and
     return a lower bound of it that passes ``above`` (a scan that compares with its best so
     far needs no more).
