@@ -29,8 +29,8 @@ def test_half_rule_with_a_lhp_zero_matches_skogestad():
         den = np.polymul(den, [0.05, 1])
     p = dobsyn.DelayPlant.from_coefficients(num, den, 0.0)
     r2, r1 = half_rule(p, 2), half_rule(p, 1)
-    assert (r2["theta"], r2["tau1"], r2["tau2"], r2["k"]) == pytest.approx((0.77, 2.0, 1.2, 1.0))
-    assert (r1["theta"], r1["tau1"]) == pytest.approx((1.47, 2.5))
+    assert (r2.theta, r2.tau1, r2.tau2, r2.k) == pytest.approx((0.77, 2.0, 1.2, 1.0))
+    assert (r1.theta, r1.tau1) == pytest.approx((1.47, 2.5))
     # SIMC with tau_c = theta: Kc = tau1/(k 2 theta), tau_I = min(tau1, 8 theta), tau_D = tau2
     s = bl.simc_rules(p)
     assert (s["Kc"], s["tau_I"], s["tau_D"]) == pytest.approx((2 / 1.54, 2.0, 1.2))
@@ -40,8 +40,8 @@ def test_half_rule_lhp_zero_larger_than_every_lag():
     """Rule T1: (T0 s + 1)/(tau0 s + 1) ~ T0/tau0 when T0 >= tau0 >= theta (gain raised)."""
     p = dobsyn.DelayPlant.from_coefficients([4.0, 1.0], np.polymul([2.0, 1.0], [1.0, 1.0]), 0.1)
     r = half_rule(p, 1)
-    assert r["k"] == pytest.approx(4.0 / 2.0) and r["tau1"] == pytest.approx(1.0)
-    assert r["theta"] == pytest.approx(0.1)
+    assert r.k == pytest.approx(4.0 / 2.0) and r.tau1 == pytest.approx(1.0)
+    assert r.theta == pytest.approx(0.1)
 
 
 def test_fsp_matches_its_closed_form_on_an_fopdt():
@@ -185,6 +185,6 @@ def test_fsp_row_is_stable_exactly_when_its_primary_loop_is():
         m = bl.fsp(plant, t0, 0.1, bl.member_envelope(plant, [plant]))
         # independent: tau_I s D + Kc (tau_I s + 1) N with the SIMC PI of the delay-free model
         r = half_rule(dobsyn.DelayPlant.from_coefficients(num, den, 0.0), 1)
-        kc, ti = r["tau1"] / (r["k"] * (t0 + r["theta"])), min(r["tau1"], 4 * (t0 + r["theta"]))
+        kc, ti = r.tau1 / (r.k * (t0 + r.theta)), min(r.tau1, 4 * (t0 + r.theta))
         char = np.polyadd(np.polymul([ti, 0.0], den), kc * np.polymul([ti, 1.0], num))
         assert np.any(np.roots(char).real >= 0) == (not m.internally_stable)

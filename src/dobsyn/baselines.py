@@ -379,10 +379,10 @@ def simc_rules(plant: DelayPlant, tau_c: float | None = None) -> dict:
         ``tau1``, ``tau2``).
     """
     r = half_rule(plant, 2)
-    theta, tau1 = r["theta"], r["tau1"]
+    theta, tau1 = r.theta, r.tau1
     tau_c = theta if tau_c is None else float(tau_c)
-    tau_d = r["tau2"] if r["tau2"] > 0 else theta / 3
-    return {"Kc": tau1 / (r["k"] * (tau_c + theta)), "tau_I": min(tau1, 4 * (tau_c + theta)),
+    tau_d = r.tau2 if r.tau2 > 0 else theta / 3
+    return {"Kc": tau1 / (r.k * (tau_c + theta)), "tau_I": min(tau1, 4 * (tau_c + theta)),
             "tau_D": tau_d, "theta": theta, "tau1": tau1, "tau_c": tau_c}
 
 

@@ -7,12 +7,36 @@ dobsyn's (RHP zeros, LHP zeros, high order) to one.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 from .plant import DelayPlant
 
-__all__ = ["half_rule"]
+__all__ = ["half_rule", "ReducedModel"]
 
 
-def half_rule(plant: DelayPlant, order: int = 2) -> dict:
+@dataclass(frozen=True)
+class ReducedModel:
+    """``k e^{-theta s}/((tau1 s + 1)(tau2 s + 1))``, the result of :func:`half_rule`.
+
+    Attributes
+    ----------
+    k : float
+        Steady-state gain.
+    theta : float
+        Effective delay: the dead time plus what the reduction moved into it.
+    tau1 : float
+        The dominant time constant.
+    tau2 : float
+        The second time constant (0 for a first-order reduction).
+    """
+
+    k: float
+    theta: float
+    tau1: float
+    tau2: float = 0.0
+
+
+def half_rule(plant: DelayPlant, order: int = 2) -> ReducedModel:
     """Skogestad's model reduction to ``k e^{-theta s}/((tau1 s + 1)(tau2 s + 1))``
     (``order = 2``) or ``k e^{-theta s}/(tau1 s + 1)`` (``order = 1``).
 
@@ -36,8 +60,8 @@ def half_rule(plant: DelayPlant, order: int = 2) -> dict:
 
     Returns
     -------
-    dict
-        ``{"k", "theta", "tau1", "tau2"}`` (no ``tau2`` for ``order = 1``).
+    ReducedModel
+        ``k``, ``theta``, ``tau1`` and ``tau2`` (0 for ``order = 1``).
 
     References
     ----------
@@ -74,7 +98,4 @@ def half_rule(plant: DelayPlant, order: int = 2) -> dict:
             theta = new
             break
         theta = new
-    out = {"k": k, "theta": theta, "tau1": kept[0]}
-    if order == 2:
-        out["tau2"] = kept[1]
-    return out
+    return ReducedModel(k, theta, kept[0], kept[1] if order == 2 else 0.0)

@@ -112,9 +112,9 @@ def fsp_filter(plant: DelayPlant, t0: float, tf: float) -> FspResult | None:
         return None
     p0 = DelayPlant.from_coefficients(plant.num, plant.den, 0.0)
     r = half_rule(p0, 1)
-    theta0 = r["theta"] if r["theta"] > 1e-9 * r["tau1"] else 0.0
-    kc = r["tau1"] / (r["k"] * (t0 + theta0))
-    tau_i = min(r["tau1"], 4 * (t0 + theta0))
+    theta0 = r.theta if r.theta > 1e-9 * r.tau1 else 0.0
+    kc = r.tau1 / (r.k * (t0 + theta0))
+    tau_i = min(r.tau1, 4 * (t0 + theta0))
     d = plant.den
     # a PI zero placed on a pole of P0 is cancelled by construction: (tau_I s + 1) | D
     quot, _ = np.polydiv(d, [tau_i, 1.0])
@@ -183,7 +183,7 @@ def best_fsp(plant: DelayPlant, slack, cost, make=None, iterations: int = OPTIMI
     """
     make = make or (lambda t0, tf: fsp_filter(plant, t0, tf))
     r = half_rule(plant, 1)
-    theta = max(r["theta"], 0.1 * r["tau1"])   # a lag-dominant or delay-free plant: the lag
+    theta = max(r.theta, 0.1 * r.tau1)   # a lag-dominant or delay-free plant: the lag
     grid = [make(a * theta, b * theta / 2) for a in FSP_START_GRID for b in FSP_START_GRID]
     ok = [m for m in grid if m is not None and np.all(slack(m) >= 0)]
     if not ok:
