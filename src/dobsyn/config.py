@@ -475,6 +475,15 @@ def parse_config(doc: Mapping[str, Any], base: Path | None = None,
     -------
     Spec
         As :func:`load_config`, which also names the errors raised.
+
+    Examples
+    --------
+    A parsed TOML document (as ``tomllib.loads`` gives it):
+
+    >>> import dobsyn
+    >>> spec = dobsyn.parse_config({"plant": {"num": [1.0], "den": [2.0, 1.0], "delay": 0.5}})
+    >>> spec.family().nominal.delay, spec.design.engine
+    (0.5, 'best')
     """
     _keys(doc, "", _SECTIONS)
     if "plant" not in doc:

@@ -6,13 +6,34 @@ __all__ = ["DobsynError", "InputError", "InfeasibleError"]
 
 
 class DobsynError(Exception):
-    """Base class: ``exit_status`` is what ``dobsyn`` exits with."""
+    """Base class: ``exit_status`` is what ``dobsyn`` exits with.
+
+    Examples
+    --------
+    Every error dobsyn raises on purpose is one, with the CLI's exit status:
+
+    >>> import dobsyn
+    >>> [e.exit_status for e in (dobsyn.DobsynError, dobsyn.InputError, dobsyn.InfeasibleError)]
+    [1, 2, 3]
+    """
 
     exit_status = 1
 
 
 class InputError(DobsynError, ValueError):
-    """Bad input: names the field and the problem (exit status 2)."""
+    """Bad input: names the field and the problem (exit status 2).
+
+    Examples
+    --------
+    A negative dead time, named by its field:
+
+    >>> import dobsyn
+    >>> try:
+    ...     dobsyn.loads_config("[plant]\\nnum = [1.0]\\nden = [2.0, 1.0]\\ndelay = -1.0")
+    ... except dobsyn.InputError as e:
+    ...     print(e.field, "|", e.problem)
+    plant.delay | must be >= 0, got -1
+    """
 
     exit_status = 2
 
@@ -22,6 +43,16 @@ class InputError(DobsynError, ValueError):
 
 
 class InfeasibleError(DobsynError):
-    """A well-formed specification that cannot be met (exit status 3)."""
+    """A well-formed specification that cannot be met (exit status 3).
+
+    Examples
+    --------
+    Raised by :func:`dobsyn.design` when no Q meets the limits; the message names the one that
+    stops it, and ``dobsyn design`` exits with 3:
+
+    >>> import dobsyn
+    >>> issubclass(dobsyn.InfeasibleError, dobsyn.DobsynError), dobsyn.InfeasibleError.exit_status
+    (True, 3)
+    """
 
     exit_status = 3

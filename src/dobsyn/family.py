@@ -94,6 +94,16 @@ class PlantModel:
         The delay, a number or an expression.
     builder : Callable[[Mapping[str, float]], DelayPlant] or None
         ``builder(params) -> DelayPlant``, replacing both (Python API).
+
+    Examples
+    --------
+    A first-order lag with dead time by its parameters' names:
+
+    >>> import dobsyn
+    >>> m = dobsyn.PlantModel(model="K/(T*s + 1)", delay="tau")
+    >>> p = m.build({"K": 2.0, "T": 3.0, "tau": 0.5})
+    >>> p.dc_gain, p.delay
+    (2.0, 0.5)
     """
 
     model: str | None = None
@@ -178,6 +188,16 @@ class PlantFamily:
         Their seed.
     explicit : tuple[DelayPlant, ...]
         Explicit members (then intervals and draws are not used).
+
+    Examples
+    --------
+    The gain between 0.8 and 1.2: the nominal, its two corners and 32 seeded draws:
+
+    >>> import dobsyn
+    >>> fam = dobsyn.PlantFamily(dobsyn.PlantModel(model="K/(T*s + 1)", delay="tau"),
+    ...                          {"K": 1.0, "T": 2.0, "tau": 0.5}, {"K": (0.8, 1.2)})
+    >>> len(fam.members()), [round(p.dc_gain, 3) for p in fam.members(fam.corner_params())]
+    (35, [0.8, 1.2])
     """
 
     model: PlantModel

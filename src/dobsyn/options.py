@@ -79,6 +79,16 @@ class DesignSpec:
     pade_tol, pade_max : float, int
         H-infinity engine: allowed excess of the exact-delay weighted sensitivity over the
         designed level, and the highest Padé order tried (Eq. 13).
+
+    Examples
+    --------
+    The defaults of ``[design]``: engine "best" under an RS target, a noise gain and a
+    sensitivity peak:
+
+    >>> import dobsyn
+    >>> d = dobsyn.DesignSpec()
+    >>> d.engine, d.rs_target, d.noise_gain, d.ms
+    ('best', 0.8, 20.0, 2.0)
     """
 
     rs_target: float = 0.8

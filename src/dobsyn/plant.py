@@ -117,6 +117,17 @@ def allpass(xi: np.ndarray) -> control.TransferFunction:
     References
     ----------
     The source paper, section 2; docs/method.md section 1.
+
+    Examples
+    --------
+    The allpass factor of an RHP zero at 1: ``(1 - s)/(1 + s)``, of unit gain at every frequency:
+
+    >>> import control, numpy as np, dobsyn
+    >>> a = dobsyn.allpass(np.array([1.0]))
+    >>> a.num[0][0].tolist(), a.den[0][0].tolist()
+    ([-1.0, 1.0], [1.0, 1.0])
+    >>> round(float(abs(control.evalfr(a, 3j))), 12)
+    1.0
     """
     num = poly_from_roots(xi) * (-1.0) ** len(xi)
     den = poly_from_roots(-np.conj(xi))
@@ -143,6 +154,15 @@ class DelayPlant:
         Pole/zero pairs removed from the written model.
     field : str
         The configuration field named in its error messages.
+
+    Examples
+    --------
+    An inverse-response plant with dead time, ``(1 - s) e^{-0.5 s}/((2 s + 1)(s + 1))``:
+
+    >>> import control, dobsyn
+    >>> p = dobsyn.DelayPlant.from_tf(control.tf([-1.0, 1.0], [2.0, 3.0, 1.0]), 0.5)
+    >>> p.rhp_zeros.real.tolist(), p.delay, p.relative_degree, p.dc_gain
+    ([1.0], 0.5, 1, 1.0)
     """
 
     num: np.ndarray

@@ -101,6 +101,16 @@ def imc_prefilter(plant: DelayPlant, lam: float | None = None,
     References
     ----------
     Morari and Zafiriou (1989), IMC; docs/method.md section 4.
+
+    Examples
+    --------
+    The reference prefilter of an inverse-response plant, unit gain at DC:
+
+    >>> import control, dobsyn
+    >>> p = dobsyn.DelayPlant.from_tf(control.tf([-1.0, 1.0], [2.0, 3.0, 1.0]), 0.5)
+    >>> pf = dobsyn.imc_prefilter(p)
+    >>> round(float(control.dcgain(pf.f)), 12)
+    1.0
     """
     lam = default_lambda(plant, bandwidth) if lam is None else float(lam)
     if not (np.isfinite(lam) and lam > 0):

@@ -65,6 +65,15 @@ class Signal:
         Array sample times (increasing).
     values : tuple
         Array values, linearly interpolated, held after the end.
+
+    Examples
+    --------
+    A unit step at t = 1, evaluated on a grid:
+
+    >>> import numpy as np, dobsyn
+    >>> from dobsyn.scenario import evaluate
+    >>> evaluate([dobsyn.Signal("step", time=1.0, value=2.0)], np.array([0.0, 1.0, 2.0])).tolist()
+    [0.0, 2.0, 2.0]
     """
 
     type: str
@@ -144,6 +153,16 @@ class Scenario:
         Why this dt (the rule of :func:`default_step`).
     horizon_reason : str
         Why this t_final (:func:`settled_horizon`).
+
+    Examples
+    --------
+    A load step at t = 1 on a 10 s run at 10 ms:
+
+    >>> import dobsyn
+    >>> sc = dobsyn.Scenario(t_final=10.0, dt=0.01,
+    ...                      disturbance=(dobsyn.Signal("step", time=1.0, value=1.0),))
+    >>> sc.steps
+    1000
     """
 
     t_final: float = 30.0

@@ -60,6 +60,15 @@ def makeweight(dc: float, wc: float, hf: float) -> control.TransferFunction:
     References
     ----------
     MATLAB's ``makeweight``; RobustAndOptimalControl.jl ``makeweight``.
+
+    Examples
+    --------
+    Gain 0.1 at DC, 1 at 2 rad/s, 10 at high frequency:
+
+    >>> import control, dobsyn
+    >>> w = dobsyn.makeweight(0.1, 2.0, 10.0)
+    >>> round(float(abs(control.evalfr(w, 0))), 6), round(float(abs(control.evalfr(w, 2j))), 6)
+    (0.1, 1.0)
     """
     if not ((dc < 1 < hf) or (dc > 1 > hf)) or dc <= 0 or hf <= 0 or wc <= 0:
         raise ValueError("makeweight needs 0 < dc < 1 < hf or dc > 1 > hf > 0, and wc > 0")
@@ -116,6 +125,15 @@ def performance_weight(wb: float, ms: float = 2.0, es: float = 1e-4,
     References
     ----------
     Skogestad and Postlethwaite (2005), Eq. 2.105; docs/method.md section 3.
+
+    Examples
+    --------
+    ``W_S`` at 1 rad/s: ``(s/2 + 1)/(s + 1e-4)``, large at low frequency, ``1/Ms`` above:
+
+    >>> import dobsyn
+    >>> ws = dobsyn.performance_weight(1.0)
+    >>> ws.num[0][0].tolist(), ws.den[0][0].tolist()
+    ([0.5, 1.0], [1.0, 0.0001])
     """
     ws = control.tf([1.0 / ms, wb], [1.0, wb * es])
     for wk in disturbance_frequencies:
