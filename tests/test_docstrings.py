@@ -6,6 +6,7 @@ of its fields under ``Attributes`` or ``Parameters``.  Deliberately bad docstrin
 fail."""
 
 import dataclasses
+import functools
 import importlib
 import inspect
 import re
@@ -108,6 +109,38 @@ def test_every_public_name_is_documented(qualified):
     assert problems(getattr(importlib.import_module(mod_name), name)) == []
 
 
+def method_problems(cls) -> list[str]:
+    """A docstring (numpydoc's GL08) on each public method, classmethod, staticmethod,
+    property and cached property the class defines itself (inherited ones are checked where
+    they are defined; the ones ``dataclasses`` generates have no source and are skipped)."""
+    out = []
+    for name, member in vars(cls).items():
+        if name.startswith("_"):
+            continue
+        func = (member.fget if isinstance(member, property) else
+                member.func if isinstance(member, functools.cached_property) else
+                member.__func__ if isinstance(member, (classmethod, staticmethod)) else
+                member if inspect.isfunction(member) else None)
+        if func is None:
+            continue
+        if not (inspect.getdoc(func) or "").strip():
+            out.append(f"{cls.__name__}.{name}: GL08 no docstring")
+    return out
+
+
+def _classes():
+    for qualified in _names():
+        mod_name, name = qualified.split(":")
+        if inspect.isclass(getattr(importlib.import_module(mod_name), name)):
+            yield qualified
+
+
+@pytest.mark.parametrize("qualified", list(_classes()))
+def test_every_public_method_and_property_is_documented(qualified):
+    mod_name, name = qualified.split(":")
+    assert method_problems(getattr(importlib.import_module(mod_name), name)) == []
+
+
 def bad(a: int, b: float) -> float:
     """Add.
 
@@ -122,6 +155,29 @@ def bad(a: int, b: float) -> float:
 @dataclasses.dataclass(frozen=True)
 class Undocumented:
     x: float
+
+
+class UndocumentedMethods:
+    """A class whose members say nothing."""
+
+    def run(self):
+        return 1
+
+    @property
+    def level(self):
+        return 2
+
+    @functools.cached_property
+    def cached(self):
+        return 3
+
+    @classmethod
+    def make(cls):
+        """Made."""
+        return cls()
+
+    def _private(self):
+        return 4
 
 
 @dataclasses.dataclass(frozen=True)
@@ -142,3 +198,5 @@ def test_the_check_flags_bad_docstrings():
     assert [p.split()[0] for p in problems(bad)] == ["PR01", "RT01"]
     assert field_problems(Undocumented) == ["the docstring dataclasses generate"]
     assert field_problems(HalfDocumented) == ["fields not documented: ['y']"]
+    assert method_problems(UndocumentedMethods) == [
+        f"UndocumentedMethods.{n}: GL08 no docstring" for n in ("run", "level", "cached")]

@@ -91,6 +91,7 @@ class Method:
     default: bool = False
 
     def to_dict(self) -> dict:
+        """comparison.json's row of this method (limit figures and tuning)."""
         return {"name": self.name, "default": self.default, "tuning": self.tuning,
                 "internally_stable": self.internally_stable,
                 "robust_stability_margin": self.robust_stability_margin,
@@ -315,6 +316,7 @@ class Limits:
     ms: float = np.inf
 
     def met(self, m: Method) -> bool:
+        """True when ``m`` keeps the RS margin, the noise gain and the sensitivity peak."""
         return (m.robust_stability_margin <= self.rs_target and m.noise_gain <= self.noise_gain
                 and not m.sensitivity_peak > self.ms)
 
@@ -352,6 +354,7 @@ class Limits:
         return out
 
     def statement(self) -> str:
+        """The limits in words."""
         return (f"RS margin {self.rs_target:.3g}, noise gain {self.noise_gain:g} and "
                 f"sensitivity peak {self.ms:g}")
 

@@ -96,6 +96,7 @@ class FleetRow:
     elapsed_s: float = 0.0
 
     def to_dict(self) -> dict:
+        """fleet.json's row, non-finite numbers as null."""
         return jsonable(asdict(self))
 
 

@@ -109,6 +109,9 @@ class Certificates:
     pade_error: float | None = None
 
     def failures(self, rs_target: float = 1.0, noise_gain: float = np.inf) -> list[str]:
+        """One line per certificate that fails: stability and properness of Q and ``Q Pn^-1``,
+        ``Q(0) = 1``, the exact-delay Nyquist of every member, the RS figure against
+        ``rs_target`` and the noise gain against ``noise_gain``; empty when every one holds."""
         out = []
         if not self.q_stable:
             out.append("Q is unstable")
@@ -131,6 +134,7 @@ class Certificates:
         return out
 
     def to_dict(self) -> dict:
+        """design.json's ``certificates`` object."""
         d = asdict(self)
         d["family_unstable_members"] = list(self.family_unstable_members)
         return d

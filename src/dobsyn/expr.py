@@ -93,14 +93,17 @@ class Rational:
 
     @staticmethod
     def const(c) -> Rational:
+        """A constant ``c`` (one per row) as a rational of degree 0."""
         c = np.asarray(c, dtype=float).reshape(-1, 1)
         return Rational(c, np.ones_like(c))
 
     @property
     def is_constant(self) -> bool:
+        """True when numerator and denominator have degree 0."""
         return self.num.shape[1] == 1 and self.den.shape[1] == 1
 
     def value(self) -> np.ndarray:
+        """The constant's value per row (for a rational that :attr:`is_constant`)."""
         return self.num[:, 0] / self.den[:, 0]
 
     def row(self, i: int) -> tuple[np.ndarray, np.ndarray]:
@@ -130,6 +133,7 @@ class Rational:
         return _norm(_conv(a, c), _conv(b, d), self.cancelled + o.cancelled + k1 + k2)
 
     def inv(self) -> Rational:
+        """``1/self``; raises ZeroDivisionError when a numerator is zero."""
         if np.any(np.all(self.num == 0, axis=1)):
             raise ZeroDivisionError("division by zero")
         return Rational(self.den, self.num, self.cancelled)

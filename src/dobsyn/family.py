@@ -113,6 +113,7 @@ class PlantModel:
     builder: Callable[[Mapping[str, float]], DelayPlant] | None = field(default=None, compare=False)
 
     def parameter_names(self) -> set[str]:
+        """The names the expression or coefficients use (none for a builder)."""
         if self.builder is not None:
             return set()
         names: set[str] = set()
@@ -127,6 +128,7 @@ class PlantModel:
         return names
 
     def build(self, params: Mapping[str, float], field: str = "plant") -> DelayPlant:
+        """The plant at the parameter values ``params`` (``field`` names it in errors)."""
         return self.build_many([params], field)[0]
 
     def build_many(self, params: Sequence[Mapping[str, float]], field: str = "plant"
@@ -210,10 +212,12 @@ class PlantFamily:
 
     @property
     def names(self) -> list[str]:
+        """The uncertain parameters' names (``member`` for explicit members)."""
         return [MEMBER] if self.explicit else list(self.intervals)
 
     @property
     def nominal(self) -> DelayPlant:
+        """The nominal plant."""
         return self._nominal
 
     def __post_init__(self):

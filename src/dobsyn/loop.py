@@ -86,16 +86,20 @@ class QFilter:
 
     @cached_property
     def q(self) -> control.TransferFunction:
+        """Delay-free ``Q``, the product of its exact factors ``A Gr R``."""
         return _product(self.q_factors)
 
     @cached_property
     def q_over_pn(self) -> control.TransferFunction:
+        """``Q Pn^-1``, the product of its exact factors."""
         return _product(self.q_over_pn_factors)
 
     def q_resp(self, w: np.ndarray) -> np.ndarray:
+        """``Q(jw)`` on ``w``, the product of the factors' responses."""
         return np.prod([tf_freqresp(f, w) for f in self.q_factors], axis=0)
 
     def q_over_pn_resp(self, w: np.ndarray) -> np.ndarray:
+        """``Q Pn^-1(jw)`` on ``w``, the product of the factors' responses."""
         return np.prod([tf_freqresp(f, w) for f in self.q_over_pn_factors], axis=0)
 
     def q_prime(self, w: np.ndarray) -> np.ndarray:
@@ -105,6 +109,7 @@ class QFilter:
 
     @property
     def order(self) -> int:
+        """States of Q."""
         return self.q.den[0][0].size - 1
 
 
@@ -194,6 +199,8 @@ class LoopFilters:
 
     @classmethod
     def from_design(cls, design) -> LoopFilters:
+        """The filters of a design's loop: the factors of Q and ``Q Pn^-1``, the prefilter
+        and the delay."""
         qf = design.qfilter
         return cls(tuple(qf.q_factors), tuple(qf.q_over_pn_factors), design.prefilter.f,
                    qf.delay)

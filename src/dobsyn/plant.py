@@ -175,6 +175,9 @@ class DelayPlant:
     def from_coefficients(cls, num, den, delay: float, cancelled: int = 0,
                           field: str = "plant", require_stable: bool = True,
                           roots: tuple | None = None) -> DelayPlant:
+        """From numerator and denominator coefficients (highest power first) and a delay, each
+        checked (``field`` names them in errors); the denominator made monic; refused when
+        improper, unstable (unless ``require_stable`` is False) or with a zero on the axis."""
         num = np.atleast_1d(np.asarray(num, dtype=float))
         den = np.atleast_1d(np.asarray(den, dtype=float))
         for name, p in (("num", num), ("den", den)):
@@ -218,10 +221,12 @@ class DelayPlant:
     # ------------------------------------------------------------------ roots
     @cached_property
     def poles(self) -> np.ndarray:
+        """The roots of the denominator."""
         return np.roots(self.den)
 
     @cached_property
     def zeros(self) -> np.ndarray:
+        """The roots of the numerator (none for a constant numerator)."""
         return np.roots(self.num) if self.num.size > 1 else np.zeros(0, dtype=complex)
 
     @cached_property
@@ -232,10 +237,12 @@ class DelayPlant:
 
     @property
     def order(self) -> int:
+        """Degree of the denominator."""
         return self.den.size - 1
 
     @property
     def relative_degree(self) -> int:
+        """Denominator degree minus numerator degree."""
         return self.den.size - self.num.size
 
     @property
@@ -258,6 +265,7 @@ class DelayPlant:
 
     @property
     def dc_gain(self) -> float:
+        """``P(0)``, the steady-state gain."""
         return float(self.num[-1] / self.den[-1])
 
     # ---------------------------------------------------------- factorization
@@ -302,6 +310,8 @@ class DelayPlant:
         return np.zeros(np.shape(w))
 
     def summary(self) -> str:
+        """One line: order, relative degree, DC gain, delay, RHP zeros (the time in the model's
+        unit)."""
         z = ", ".join(f"{x.real:.4g}" + (f"{x.imag:+.4g}j" if x.imag else "")
                       for x in self.rhp_zeros) or "none"
         return (f"order {self.order} (relative degree {self.relative_degree}"

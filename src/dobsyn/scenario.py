@@ -182,13 +182,16 @@ class Scenario:
 
     @property
     def steps(self) -> int:
+        """Time steps of the run, ``t_final/dt``."""
         return int(round(self.t_final / self.dt))
 
     def time(self) -> np.ndarray:
+        """The run's time grid, ``0, dt, ..., t_final``."""
         return np.arange(self.steps + 1) * self.dt
 
     @property
     def disturbance_start(self) -> float:
+        """When the first disturbance event comes (0 without one)."""
         return min((s.time for s in self.disturbance), default=0.0)
 
 

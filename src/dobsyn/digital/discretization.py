@@ -299,6 +299,7 @@ class DiscreteFilters:
 
     @property
     def nyquist(self) -> float:
+        """The Nyquist frequency ``pi/ts``."""
         return math.pi / self.ts
 
     def q_freqresp(self, w: np.ndarray) -> np.ndarray:

@@ -116,6 +116,7 @@ class Sections:
 
     @property
     def unit_roundoff(self) -> float:
+        """The unit roundoff of the stored precision."""
         return PRECISIONS[self.precision]
 
     def z_sos(self) -> np.ndarray:
@@ -254,6 +255,7 @@ class Roundoff:
         return self.per_y * y_peak + self.per_u * u_peak + self.per_ur * ur_peak
 
     def to_dict(self) -> dict:
+        """dob.json's ``roundoff`` object."""
         return {"precision": self.precision, "unit_roundoff": self.unit_roundoff,
                 "bound_per_unit_peak": {"y": self.per_y, "u": self.per_u, "u_r": self.per_ur},
                 "q_section_gains": list(self.q_gains), "qp_section_gains": list(self.qp_gains),

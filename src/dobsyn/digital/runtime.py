@@ -99,6 +99,7 @@ class DiscreteDOB:
 
     @property
     def ts(self) -> float:
+        """The sample time."""
         return self.filters.ts
 
     def reset(self) -> None:

@@ -140,6 +140,9 @@ class SampledCertificates:
         return self.family_worst_rs - self.continuous_family_worst_rs
 
     def failures(self, rs_target: float = 1.0, noise_gain: float = np.inf) -> list[str]:
+        """One line per sampled-loop certificate that fails (the stored sections, the sampled
+        family's Nyquist, the RS figure against ``rs_target``, the noise gain against
+        ``noise_gain``, the roundoff); empty when every one holds."""
         out = []
         if not self.realization_error <= SECTIONS_TOL:
             out.append(f"the second-order sections deviate {self.realization_error:.2g} from the "
@@ -179,6 +182,7 @@ class SampledCertificates:
                                                            "the roundoff", "DC gains"))]
 
     def to_dict(self) -> dict:
+        """dob.json's ``sampled_certificates`` object."""
         d = asdict(self)
         d["removed_modes"] = roots_json(self.removed_modes)
         d["roundoff"] = None if self.roundoff is None else self.roundoff.to_dict()
@@ -187,6 +191,7 @@ class SampledCertificates:
         return d
 
     def summary(self) -> str:
+        """The sampled loop in a few lines: Ts, margins, noise gain, bandwidth, arithmetic."""
         def f(x):
             return "n/a" if x is None else f"{x:.4g}"
         return "\n".join([

@@ -79,6 +79,8 @@ class PlantBank:
 
     @classmethod
     def build(cls, plants: Sequence[DelayPlant], dt: float, frac: np.ndarray) -> PlantBank:
+        """The members' exact ZOH discretizations at ``dt`` with the fractional delays ``frac``
+        (cached by coefficients)."""
         return _bank(tuple((tuple(p.num), tuple(p.den)) for p in plants), float(dt),
                      tuple(float(f) for f in frac))
 

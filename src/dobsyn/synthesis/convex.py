@@ -138,6 +138,7 @@ class ConvexResult:
 
     @property
     def gamma(self) -> float:
+        """The convex objective's value, in the place of an H-infinity level."""
         return self.objective_value
 
     #: what stops a design of this engine when no user limit binds (the summary's words)
