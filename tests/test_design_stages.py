@@ -87,3 +87,16 @@ def test_a_second_pass_at_a_finer_step_reuses_the_unstepped_parts(monkeypatch):
     monkeypatch.setattr(design_module, "_refined_step", refined)
     at_finer = dobsyn.design(dataclasses.replace(spec, simulation=finer))
     assert twice.engine == at_finer.engine and _table(twice) == _table(at_finer)
+
+
+def test_what_a_design_judged_is_not_judged_again(two_threads, monkeypatch):
+    """The settling certificate and the time grid computed during the design come with the
+    returned Design: its summary and design.json run no simulation (on a resonant servo the
+    settling is minutes of it)."""
+    result = importlib.import_module("dobsyn.design_result")
+
+    def no_run(*a, **k):
+        raise AssertionError("the design's settling was simulated again")
+    monkeypatch.setattr(result, "settled_worst_iae", no_run)
+    monkeypatch.setattr(result, "estimate_error", no_run)
+    assert "settled" in two_threads.summary() and two_threads.to_dict()["time_grid"]["settled"]

@@ -211,3 +211,22 @@ def test_a_bound_stops_the_judgment_once_the_iae_passes_it(fopdt_design):
     assert 0.5 * window.worst_iae < cut.worst_iae < ref.worst_iae
     assert settled_worst_iae(slow, d.plant, members, sc, above=1.01 * ref.worst_iae) == ref
     assert not ref.exceeded
+
+
+def test_a_loop_whose_error_grows_stops_doubling_and_is_not_settled():
+    """A member of the opposite sign (gain -0.5 on ``1/(s + 1)``) under ``Q = 1/(0.2 s + 1)``:
+    the loop's pole solves ``0.2 s + 1 + (k - 1) = 0`` (here, by numpy), s = 2.5 in the right
+    half plane. Its error grows without bound, so one doubling shows it (the peak, at the end,
+    rises more than tenfold) and no longer horizon is run; the nominal loop still settles."""
+    from dobsyn.synthesis.fixed import fixed_form
+
+    spec = dobsyn.Spec.from_tf(control.tf([1.0], [1.0, 1.0]), 0.0)
+    plant, sc = spec.family().nominal, objective_scenario(spec)
+    k = -0.5
+    assert np.roots(np.polyadd([0.2, 1.0], [k - 1.0]))[0].real == pytest.approx(2.5)
+    member = dobsyn.DelayPlant.from_coefficients([k], [1.0, 1.0], 0.0)
+    qf = fixed_form(plant, 0.2, [plant]).qfilter
+    s = settled_worst_iae(qf, plant, [plant, member], sc)
+    assert s.growing and not s.settled and s.doublings == 1
+    assert np.isfinite(s.worst_iae) and s.late_fraction == 1.0
+    assert settled_worst_iae(qf, plant, [plant], sc).settled

@@ -109,22 +109,40 @@ def design(spec: Spec, progress: bool = False) -> Design:
             out = _design(refined, ticker(bar), unstepped, clock)
     with clock("settling"):
         out = _settled_horizon(out)
-    return dataclasses.replace(out, elapsed=time.perf_counter() - t0, stages=clock.record())
+    return _judged_as(out, dataclasses.replace(out, elapsed=time.perf_counter() - t0,
+                                               stages=clock.record()))
+
+
+#: what a :class:`Design` computes once and caches (``functools.cached_property``)
+_JUDGED = ("settling", "time_grid")
+
+
+def _judged_as(judged: Design, d: Design) -> Design:
+    """``d`` (the same Q, spec and members as ``judged``, another record of how long it took)
+    with what ``judged`` already computed: ``dataclasses.replace`` makes a new object
+    without its caches, and the settling certificate of a resonant plant is minutes of
+    simulation (the summary and design.json would run it again)."""
+    for name in _JUDGED:
+        if name in judged.__dict__:
+            d.__dict__[name] = judged.__dict__[name]
+    return d
 
 
 def _settled_horizon(d: Design) -> Design:
     """``d`` with its scenario's horizon raised to the one its error settles on
     (:attr:`Design.settling`), where dobsyn chose the horizon: every later simulation of the
-    design (simulate, compare, the report's figures) then runs to the end of its response."""
+    design (simulate, compare, the report's figures) then runs to the end of its response.
+    A design whose error does not settle keeps its horizon (it fails its certificate, and a
+    longer run shows no more of it)."""
     sc, s = d.spec.simulation, d.settling
-    if sc.horizon_reason == "given" or s.horizon <= sc.t_final:
+    if sc.horizon_reason == "given" or s.horizon <= sc.t_final or not s.settled:
         return d
     spec = dataclasses.replace(d.spec, simulation=dataclasses.replace(
         sc, t_final=s.horizon, horizon_reason=f"{sc.horizon_reason}; doubled to "
         f"{s.horizon:.4g} s, where this design's error settles"))
     out = dataclasses.replace(d, spec=spec)
     out.__dict__["settling"] = s   # the same Q, members and objective: already judged
-    return out
+    return out   # time_grid is judged again: it reports the raised horizon
 
 
 def _refined_step(d: Design) -> Spec | None:

@@ -233,7 +233,9 @@ class Design:
         s = self.settling
         if not s.settled:
             out.append(f"not settled: |e| over the second half of {s.horizon:.4g} s reaches "
-                       f"{s.late_fraction:.3g} of its peak on a member (limit {SETTLED:g})")
+                       f"{s.late_fraction:.3g} of its peak on a member (limit {SETTLED:g})"
+                       + ("; the error grows without bound (an unstable loop)" if s.growing
+                          else ""))
         return out
 
     @functools.cached_property

@@ -42,6 +42,7 @@ from .metrics import METRIC_KEYS, metric_records, metrics_summary, run_metrics
 from .montecarlo import MonteCarloResult, monte_carlo
 from .runs import (
     FIGURE_POINTS,
+    GROWTH,
     MEMORY_SHARE,
     Settling,
     SimulationResult,
@@ -64,7 +65,7 @@ from .runs import (
 
 __all__ = ["SimulationResult", "MonteCarloResult", "monte_carlo", "simulate_batch",
            "simulate", "worst_iae", "settled_worst_iae", "Settling", "late_fraction",
-           "horizons", "searching_worst_iae", "run_simulation",
+           "horizons", "searching_worst_iae", "GROWTH", "run_simulation",
            "family_run_params", "run_metrics",
            "metrics_summary", "metric_records", "member_noise", "METRIC_KEYS", "Accuracy",
            "estimate_error", "accurate_scenario", "MAX_HALVINGS", "MEMORY_SHARE",

@@ -26,7 +26,7 @@ __all__ = ["SimulationResult", "MEMORY_SHARE", "FIGURE_POINTS", "target_response
            "memory_budget", "trajectory_bytes", "members_per_run", "decimated",
            "simulate_thinned", "simulate_batch", "family_run_params", "run_simulation",
            "simulate", "worst_iae", "settled_worst_iae", "Settling", "late_fraction",
-           "horizons", "searching_worst_iae"]
+           "horizons", "searching_worst_iae", "GROWTH"]
 
 #: most of the machine's memory the trajectories of one run may hold
 MEMORY_SHARE = 0.25
@@ -411,6 +411,10 @@ class Settling:
         Whether the judgment stopped early because ``worst_iae`` on ``horizon`` already
         passed the bound it was asked about (``above`` of :func:`settled_worst_iae`): the
         settled figure is larger still, since an IAE only grows with the horizon.
+    growing : bool
+        Whether the judgment stopped because a run's error grows without bound: its peak,
+        at the end of the horizon, rose :data:`GROWTH` fold over the last doubling (an
+        unstable loop, which no longer horizon settles).
     """
 
     worst_iae: float
@@ -419,11 +423,28 @@ class Settling:
     doublings: int
     judged: bool
     exceeded: bool = False
+    growing: bool = False
 
     @property
     def settled(self) -> bool:
         """Every run within :data:`~dobsyn.scenario.SETTLED` of rest over the second half."""
         return (not self.judged) or self.late_fraction <= SETTLED
+
+
+#: a run whose peak error, reached in the second half of the horizon, rises this many times
+#: over one doubling grows without bound: a stable loop's error rises at most linearly once
+#: its transient is over (twice the peak on twice the horizon), an unstable loop's
+#: exponentially
+GROWTH = 10.0
+
+
+def _growing(m: Mapping[str, np.ndarray], before: np.ndarray | None) -> bool:
+    """Whether a run's peak is at the end (its late peak) and :data:`GROWTH` times its peak
+    on the shorter horizon ``before``."""
+    if before is None:
+        return False
+    peak, late = np.asarray(m["peak"]), np.asarray(m["late_peak"])
+    return bool(np.any((late >= peak) & (peak > GROWTH * before) & (before > 0)))
 
 
 def late_fraction(metrics: Mapping[str, np.ndarray]) -> float:
@@ -516,6 +537,7 @@ def settled_worst_iae(filters: LoopFilters | QFilter, nominal: DelayPlant,
         filters = LoopFilters.from_qfilter(filters)
     judged, chain = settles(scenario), horizons(scenario, doublings)
     judged_to = 0   # horizons before this one are judged (not settled, finite)
+    before = None   # the members' peaks on the last horizon judged
     for last in range(min(max(start, 0), len(chain) - 1), len(chain)):
         longest = chain[last]
         n = members_per_run(longest)   # metrics only: a long run in groups that fit
@@ -529,9 +551,11 @@ def settled_worst_iae(filters: LoopFilters | QFilter, nominal: DelayPlant,
             if not np.all(np.isfinite(m["iae"])):
                 return Settling(float("inf"), sc.t_final, float("inf"), k, judged)
             late, worst = late_fraction(m), float(np.max(m["iae"]))
-            if k == len(chain) - 1 or late <= SETTLED or worst > above:
+            growing = judged and _growing(m, before)
+            if k == len(chain) - 1 or late <= SETTLED or worst > above or growing:
                 return Settling(worst, sc.t_final, late, k, judged,
-                                exceeded=late > SETTLED and worst > above)
+                                exceeded=late > SETTLED and worst > above, growing=growing)
+            before = np.asarray(m["peak"])
         judged_to = last + 1
     raise AssertionError("unreachable")
 
