@@ -122,6 +122,28 @@ def test_comparison_numbers_equal_a_direct_simulation(process_design, comparison
     assert ap["mean_iae"] == pytest.approx(s["mean_iae"], rel=1e-9)
 
 
+def test_the_horizon_is_set_by_the_methods_that_reject_a_step():
+    """no_dob keeps the plant's offset, so its error settles on no horizon: where dobsyn
+    chooses the horizon, the comparison's is one on which every other row's error has
+    settled (docs/method.md Eq. 25, judged here from the rows' own trajectories), not five
+    doublings (32 times the design's) for no_dob's sake."""
+    from dobsyn.scenario import SETTLED
+
+    d = dobsyn.design(dobsyn.Spec.from_tf(control.tf([1.0], [2.0, 1.0]), 0.5, engine="fixed"))
+    c = compare(d, samples=1, tradeoff=False)
+
+    def late(r):   # max |y| over the second half after the event, over max |y|, per run
+        t0 = d.spec.simulation.disturbance_start
+        half = r.t >= 0.5 * (t0 + r.t[-1])
+        return float(np.max(np.max(np.abs(r.y[:, half]), axis=1)
+                            / np.max(np.abs(r.y), axis=1)))
+    runs = {k: r for k, r in c.results.items() if k != "no_dob"}
+    assert len(runs) >= 4 and all(late(r) <= 2 * SETTLED for r in runs.values())  # thinned
+    assert late(c.results["no_dob"]) > 0.1
+    assert d.spec.simulation.horizon_reason != "given"
+    assert c.results["dobsyn"].t[-1] <= 2.01 * d.spec.simulation.t_final
+
+
 def test_cli_compare_writes_json_table_and_figures(tmp_path, process_design_dir):
     cfg = dobsyn.examples.example_path("process")
     out = tmp_path / "o"

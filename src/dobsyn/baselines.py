@@ -77,6 +77,9 @@ class Method:
         ``max_w |S|``.
     default : bool
         The design dobsyn gives by default.
+    rejects_steps : bool
+        Whether the error of a step load returns to rest (integral action, or ``Q(0) = 1``);
+        False for ``no_dob``, whose error keeps the plant's offset on every horizon.
     """
 
     name: str
@@ -89,6 +92,7 @@ class Method:
     qfilter: QFilter | None = field(default=None, compare=False)
     sensitivity_peak: float = float("nan")
     default: bool = False
+    rejects_steps: bool = True
 
     def to_dict(self) -> dict:
         """comparison.json's row of this method (limit figures and tuning)."""
@@ -286,7 +290,7 @@ def no_dob(plant, prefilter) -> Method:
     zero = control.tf([0.0], [1.0])
     return Method("no_dob", LoopFilters((zero,), (zero,), prefilter, plant.delay),
                   {"lambda": None}, True, 0.0, 0.0,
-                  "no feedback: an input disturbance is not rejected")
+                  "no feedback: an input disturbance is not rejected", rejects_steps=False)
 
 
 def _with_prefilter(m: Method, prefilter) -> Method:

@@ -351,7 +351,9 @@ def _settled_runs(methods, nominal, members, sc, params, tick) -> tuple[dict, An
     """Every internally stable method on the same members and one horizon, in groups within
     the memory budget (figures need no more than FIGURE_POINTS samples of each run); the
     horizon doubled for all while one method's error has not settled on a stable run
-    (docs/method.md Eq. 25), where dobsyn chose it.  Returns (name -> result, scenario)."""
+    (docs/method.md Eq. 25), where dobsyn chose it.  A method that does not reject a step
+    load (``no_dob``: its error keeps the plant's offset) settles on no horizon and does not
+    set it.  Returns (name -> result, scenario)."""
     for k in range(HORIZON_DOUBLINGS + 1):
         results = {}
         for m in methods:
@@ -359,9 +361,10 @@ def _settled_runs(methods, nominal, members, sc, params, tick) -> tuple[dict, An
                 results[m.name] = simulate_thinned(m.filters, nominal, members, sc, params)
             if k == 0:
                 tick(f"simulated {m.name}")
+        rests = {m.name for m in methods if m.rejects_steps}
         late = max((late_fraction({key: r.metrics[key][r.metrics["stable"]]
                                    for key in ("peak", "late_peak")})
-                    for r in results.values()), default=0.0)
+                    for name, r in results.items() if name in rests), default=0.0)
         nxt = None if sc.horizon_reason == "given" else next_horizon(sc, late, k)
         if nxt is None:
             break
