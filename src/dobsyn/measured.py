@@ -207,7 +207,7 @@ def measured_document(members, plant: DelayPlant | None = None, q_prime=None) ->
     between = measured[0].between
 
     def beyond(m):
-        if q_prime is None:
+        if q_prime is None or plant is None:
             return None
         out = []
         for w in (np.geomspace(m.w_data[0] * 1e-3, m.w_data[0], 400),
