@@ -28,3 +28,20 @@ def test_the_entry_points_have_examples():
 def test_examples_run(name):
     res = doctest.testmod(importlib.import_module(name), optionflags=doctest.ELLIPSIS)
     assert res.attempted > 0 and res.failed == 0, name
+
+
+#: names of ``dobsyn.__all__`` still without an Examples section (issue 38 item 5): the list
+#: only shrinks; a name that gains one must leave it
+WITHOUT_EXAMPLES = {"fit_uncertainty_weight", "hinf_dob", "Prefilter", "Certificates",
+                    "SimulationResult", "run_simulation", "monte_carlo", "MonteCarloResult",
+                    "SampledCertificates", "Design", "load_design", "Comparison",
+                    "Identification"}
+
+
+def test_every_top_level_name_has_an_example():
+    import inspect
+
+    import dobsyn
+    missing = {n for n in dobsyn.__all__ if n != "__version__" and "Examples\n--------"
+               not in (inspect.getdoc(getattr(dobsyn, n)) or "")}
+    assert missing == WITHOUT_EXAMPLES, (missing - WITHOUT_EXAMPLES, WITHOUT_EXAMPLES - missing)

@@ -177,6 +177,19 @@ def certify(qf: QFilter, family: PlantFamily, w_t: control.TransferFunction | No
     -------
     Certificates
         Every figure and flag of docs/method.md section 5, computed on the exact-delay loop.
+
+    Examples
+    --------
+    A fixed-form Q on the assumed family of ``e^{-0.5 s}/(2 s + 1)``:
+
+    >>> import control, dobsyn
+    >>> from dobsyn.synthesis.fixed import fixed_form
+    >>> p = dobsyn.DelayPlant.from_tf(control.tf([1.0], [2.0, 1.0]), 0.5)
+    >>> qf = fixed_form(p, 0.5, [p]).qfilter   # Q = 1/(0.5 s + 1)
+    >>> fam = dobsyn.Spec.from_tf(control.tf([1.0], [2.0, 1.0]), 0.5).family()
+    >>> c = dobsyn.certify(qf, fam, None, fam.members())
+    >>> c.family_all_stable, c.family_members_checked, round(c.noise_gain, 3)
+    (True, 37, 4.0)
     """
     plant = family.nominal
     members = family.members() if members is None else members

@@ -57,6 +57,18 @@ class QFilter:
         The factors of ``Q Pn^-1``, built from those of Q and Pn (never by cancellation).
     delay : float
         The nominal delay ``taun``: the loop uses ``Q e^{-taun s}``.
+
+    Examples
+    --------
+    The fixed form ``1/(0.5 s + 1)`` for ``e^{-0.5 s}/(2 s + 1)``: Q(0) = 1, the loop's delay
+    kept apart:
+
+    >>> import control, dobsyn
+    >>> from dobsyn.synthesis.fixed import fixed_form
+    >>> p = dobsyn.DelayPlant.from_tf(control.tf([1.0], [2.0, 1.0]), 0.5)
+    >>> qf = fixed_form(p, 0.5, [p]).qfilter   # Q = 1/(0.5 s + 1)
+    >>> qf.order, float(abs(qf.q_resp([0.0])[0])), qf.delay
+    (1, 1.0, 0.5)
     """
 
     q_factors: tuple
@@ -184,6 +196,18 @@ class LoopFilters:
         The reference prefilter F.
     delay : float
         The nominal delay ``taun``.
+
+    Examples
+    --------
+    The DOB loop of a Q without a reference prefilter, what the simulator runs:
+
+    >>> import control, dobsyn
+    >>> from dobsyn.synthesis.fixed import fixed_form
+    >>> p = dobsyn.DelayPlant.from_tf(control.tf([1.0], [2.0, 1.0]), 0.5)
+    >>> qf = fixed_form(p, 0.5, [p]).qfilter   # Q = 1/(0.5 s + 1)
+    >>> lf = dobsyn.LoopFilters.from_qfilter(qf)
+    >>> lf.delay, len(lf.q_factors)
+    (0.5, 3)
     """
 
     q_factors: tuple

@@ -80,6 +80,16 @@ class Spec:
         Explicit family members (identified models).
     assumed_uncertainty : bool
         Relative = DEFAULT_RELATIVE, none was given.
+
+    Examples
+    --------
+    From a python-control model (or :func:`dobsyn.load_config` for a file): the family is the
+    assumed +-10 % gain and delay, the scenario completed from the plant's time scales:
+
+    >>> import control, dobsyn
+    >>> spec = dobsyn.Spec.from_tf(control.tf([1.0], [2.0, 1.0]), 0.5)
+    >>> spec.family().nominal.delay, len(spec.family().members()), spec.simulation.dt_reason
+    (0.5, 37, '1/100 of the 0.5 s dead time')
     """
 
     model: PlantModel

@@ -161,6 +161,17 @@ def actuator_weight(pm: control.TransferFunction, gr: control.TransferFunction,
     -------
     control.TransferFunction
         ``W_2``.
+
+    Examples
+    --------
+    ``W_2`` of a minimum-phase part ``1/(s + 0.5)`` and a roll-off ``1/(0.1 s + 1)`` at noise
+    gain 20:
+
+    >>> import control, dobsyn
+    >>> pm = control.tf([1.0], [2.0, 1.0])
+    >>> w2 = dobsyn.actuator_weight(pm, control.tf([1.0], [0.1, 1.0]), 20.0)
+    >>> round(float(abs(control.evalfr(w2, 0))), 6)   # |Pm(0)| = 1: 1/(1 * 20)
+    0.05
     """
     return control.tf(np.polymul(gr.num[0][0], pm.den[0][0]),
                       np.polymul(gr.den[0][0], pm.num[0][0]) * noise_gain)
@@ -310,6 +321,17 @@ def uncertainty_weight(family: PlantFamily, max_order: int = 4,
     -------
     WeightFit
         The fitted ``W_T`` and its fit figures.
+
+    Examples
+    --------
+    ``W_T`` over the assumed +-10 % gain and delay of ``e^{-0.5 s}/(2 s + 1)``, at or above
+    every member's ``|Delta_p|`` on the dense check grid:
+
+    >>> import control, dobsyn
+    >>> fam = dobsyn.Spec.from_tf(control.tf([1.0], [2.0, 1.0]), 0.5).family()
+    >>> fit = dobsyn.uncertainty_weight(fam)
+    >>> fit.order, fit.min_ratio_dense >= 1.0
+    (1, True)
     """
     members = family.members() if members is None else members
     band = characteristic_band(family.nominal)

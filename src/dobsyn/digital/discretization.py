@@ -382,6 +382,19 @@ def discretize(filters: LoopFilters, ts: float) -> DiscreteFilters:
     References
     ----------
     Franklin, Powell and Workman (1998), chapter 6; docs/method.md section 10.
+
+    Examples
+    --------
+    The fixed-form DOB of ``e^{-0.5 s}/(2 s + 1)`` at 50 ms: the 0.5 s delay and Q's relative
+    degree are a delay line of whole samples:
+
+    >>> import control, dobsyn
+    >>> from dobsyn.synthesis.fixed import fixed_form
+    >>> p = dobsyn.DelayPlant.from_tf(control.tf([1.0], [2.0, 1.0]), 0.5)
+    >>> qf = fixed_form(p, 0.5, [p]).qfilter   # Q = 1/(0.5 s + 1)
+    >>> df = dobsyn.discretize(dobsyn.LoopFilters.from_qfilter(qf), 0.05)
+    >>> df.ts, df.q_delay
+    (0.05, 11)
     """
     ts = checked_sample_time(ts)
     # in the filters' own time unit h (a filter of 1e4 rad/s sampled at 10 us is the same

@@ -79,6 +79,19 @@ class DiscreteDOB:
     status : int
         :data:`STATUS_AUTOMATIC`, :data:`STATUS_MANUAL` or :data:`STATUS_LIMITED` (automatic,
         command at a limit) after the last sample.
+
+    Examples
+    --------
+    Built from sections alone (no certificate: :meth:`from_design` certifies the sampled loop);
+    a measured step of 1 at rest gives a command that opposes it:
+
+    >>> import control, dobsyn
+    >>> from dobsyn.synthesis.fixed import fixed_form
+    >>> p = dobsyn.DelayPlant.from_tf(control.tf([1.0], [2.0, 1.0]), 0.5)
+    >>> qf = fixed_form(p, 0.5, [p]).qfilter   # Q = 1/(0.5 s + 1)
+    >>> dob = dobsyn.DiscreteDOB(dobsyn.discretize(dobsyn.LoopFilters.from_qfilter(qf), 0.05))
+    >>> bool(dob.step(1.0, 0.0) < 0), dob.status == 0
+    (True, True)
     """
 
     def __init__(self, filters: DiscreteFilters, u_min: float | None = None,

@@ -43,6 +43,16 @@ class Experiment:
     hold : str
         How the input went between samples: ``zoh`` (held, a controller's output) or
         ``foh`` (linear).
+
+    Examples
+    --------
+    One record from arrays (time, input, output), the input held between samples:
+
+    >>> import numpy as np, dobsyn
+    >>> t = np.arange(0.0, 10.0, 0.1)
+    >>> e = dobsyn.Experiment("bump", t, np.where(t >= 1.0, 1.0, 0.0), np.zeros_like(t))
+    >>> e.name, e.t.size, e.hold
+    ('bump', 100, 'zoh')
     """
 
     name: str
@@ -170,6 +180,16 @@ def read_csv(path: str | Path, columns: Sequence[str] = ("t", "u", "y"),
     InputError
         A missing file or column, a value that is not a number, or a record that cannot
         be identified (named: file, column, row).
+
+    Examples
+    --------
+    The shipped Wood-Berry step test (columns ``t``, ``u``, ``y``; time in minutes):
+
+    >>> import dobsyn
+    >>> from dobsyn.examples import data_path
+    >>> e = dobsyn.read_csv(data_path("wood_berry_step"))
+    >>> e.t.size, e.hold, float(e.t[-1])
+    (600, 'zoh', 119.8)
     """
     path = Path(path)
     header, rows = read_table(path)

@@ -265,6 +265,23 @@ def simulate_batch(filters: LoopFilters, nominal: DelayPlant, plants: Sequence[D
     -------
     SimulationResult
         Trajectories and metrics.
+
+    Examples
+    --------
+    The fixed-form DOB of ``e^{-0.5 s}/(2 s + 1)`` on the family's two corners, a unit load at
+    t = 1 (exact delays, one kernel call):
+
+    >>> import control, dobsyn
+    >>> from dobsyn.synthesis.fixed import fixed_form
+    >>> p = dobsyn.DelayPlant.from_tf(control.tf([1.0], [2.0, 1.0]), 0.5)
+    >>> qf = fixed_form(p, 0.5, [p]).qfilter   # Q = 1/(0.5 s + 1)
+    >>> fam = dobsyn.Spec.from_tf(control.tf([1.0], [2.0, 1.0]), 0.5).family()
+    >>> sc = dobsyn.Scenario(t_final=20.0, dt=0.01,
+    ...                      disturbance=(dobsyn.Signal("step", time=1.0, value=1.0),))
+    >>> r = dobsyn.simulate_batch(dobsyn.LoopFilters.from_qfilter(qf), p,
+    ...                           fam.members(fam.corner_params()), sc)
+    >>> r.y.shape, r.summary()["fraction_stable"]
+    ((4, 2001), 1.0)
     """
     sc = scenario
     S = len(plants)
