@@ -26,7 +26,7 @@ __all__ = ["PlantModel", "PlantFamily", "deltas", "MAX_CORNERS", "GAIN", "DELAY"
 MAX_CORNERS = 1024
 
 #: Reserved parameter names of relative uncertainty: a factor on the rational part (its gain)
-#: and an offset, in seconds, added to the delay; both 1 and 0 for the nominal plant.
+#: and an offset, in the model's time unit, added to the delay; both 1 and 0 for the nominal plant.
 GAIN, DELAY = "gain_factor", "delay_offset"
 #: Reserved parameter naming an explicit family member (1, 2, ...; 0 is the nominal plant).
 MEMBER = "member"

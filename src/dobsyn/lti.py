@@ -259,7 +259,7 @@ def rolloff_filter(eps: float, rho: int) -> control.TransferFunction:
     Parameters
     ----------
     eps : float
-        Time constant in seconds.
+        Time constant.
     rho : int
         Order (the relative degree the filter adds).
 
@@ -533,7 +533,7 @@ def expm_blocks(a: np.ndarray, b: np.ndarray, h: float) -> tuple[np.ndarray, ...
         State and input matrices ``(n, n)`` and ``(n, m)``, or stacks of them ``(S, n, n)``
         and ``(S, n, m)`` (one batched exponential for many systems).
     h : float or numpy.ndarray
-        Step in seconds; an array ``(S,)`` gives each system of a stack its own.
+        Step; an array ``(S,)`` gives each system of a stack its own.
 
     Returns
     -------
@@ -628,9 +628,9 @@ def split_delay(delay: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
     Parameters
     ----------
     delay : numpy.ndarray
-        Delays in seconds.
+        Delays.
     h : float
-        Step in seconds.
+        Step.
 
     Returns
     -------

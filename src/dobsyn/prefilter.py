@@ -65,7 +65,7 @@ def default_lambda(plant: DelayPlant, bandwidth: float | None = None) -> float:
     Returns
     -------
     float
-        The prefilter time constant lam in seconds (docs/method.md section 4).
+        The prefilter time constant lam (docs/method.md section 4).
     """
     cands = [plant.delay] + [1.0 / abs(z) for z in plant.rhp_zeros]
     if bandwidth:

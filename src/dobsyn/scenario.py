@@ -106,7 +106,7 @@ def evaluate(signals: Sequence[Signal], t: np.ndarray) -> np.ndarray:
     signals : sequence of Signal
         Steps, ramps, sines and arrays (each zero before its start).
     t : numpy.ndarray
-        Times in seconds.
+        Times, in the model's time unit.
 
     Returns
     -------
@@ -275,7 +275,7 @@ def response_time(plant) -> float:
     Returns
     -------
     float
-        Seconds.
+        In the model's time unit.
     """
     return plant.delay + float(np.sum(1.0 / np.abs(modes(plant.poles).real)))
 
@@ -292,12 +292,12 @@ def settled_horizon(plant, signals: Sequence[Signal], at_least: float) -> float:
     signals : sequence of Signal
         The events (their ``time``).
     at_least : float
-        The shortest horizon returned, in seconds.
+        The shortest horizon returned.
 
     Returns
     -------
     float
-        Seconds.
+        In the model's time unit.
     """
     last = max([s.time for s in signals] + [0.0])
     return max(at_least, last + SETTLE * response_time(plant))
@@ -352,7 +352,7 @@ def default_step(plant, signals: Sequence[Signal] = (), sample_time: float | Non
     Returns
     -------
     dt : float
-        Seconds.
+        In the model's time unit.
     reason : str
         The rule, in words (``"1/100 of the 600 s dead time"``).
     """
@@ -380,7 +380,7 @@ def default_event_time(plant) -> float:
     Returns
     -------
     float
-        Seconds.
+        In the model's time unit.
     """
     slow = response_time(plant)
     return 10.0 ** math.floor(math.log10(slow / 10.0)) if slow > 0 else 1.0

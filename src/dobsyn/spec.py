@@ -169,7 +169,7 @@ class Spec:
         plant : control.TransferFunction or control.StateSpace
             Nominal rational part ``Pn`` (SISO, stable).
         delay : float
-            Nominal delay ``taun`` in seconds.
+            Nominal delay ``taun``.
         relative : dict, optional
             Relative half-widths ``{"gain": 0.1, "delay": 0.1}`` of the family
             (:func:`dobsyn.family.relative_intervals`).

@@ -168,7 +168,7 @@ def zoh_freqresp(plant: DelayPlant, ts: float, w: np.ndarray) -> np.ndarray:
     plant : DelayPlant
         The plant.
     ts : float
-        Sample time in seconds.
+        Sample time.
     w : numpy.ndarray
         Frequencies in rad/s, up to the Nyquist frequency.
 
@@ -331,7 +331,8 @@ def checked_sample_time(ts) -> float:
         Naming ``ts`` when it is not a positive finite number.
     """
     if isinstance(ts, bool) or not (isinstance(ts, (int, float)) and math.isfinite(ts) and ts > 0):
-        raise InputError("ts", f"the sample time must be a positive number of seconds, got {ts!r}")
+        raise InputError("ts", "the sample time must be a positive number (in the model's "
+                         f"time unit), got {ts!r}")
     return float(ts)
 
 

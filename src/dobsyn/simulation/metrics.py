@@ -99,7 +99,7 @@ def run_metrics(t: np.ndarray, y: np.ndarray, target: np.ndarray, u: np.ndarray,
     u : numpy.ndarray
         Applied commands, one row per run.
     t_dist : float
-        First disturbance onset in seconds.
+        First disturbance onset.
     settle_band : float, optional
         Settling band as a fraction of the peak.
     upto : int, optional

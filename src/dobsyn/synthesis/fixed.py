@@ -109,7 +109,7 @@ def fixed_form(plant: DelayPlant, lam: float, members: Sequence[DelayPlant],
     plant : DelayPlant
         The nominal plant.
     lam : float
-        The filter time constant in seconds.
+        The filter time constant.
     members : sequence of DelayPlant
         The members the RS margin is measured on.
     w : numpy.ndarray, optional
@@ -139,9 +139,9 @@ def lead_form(plant: DelayPlant, lam: float, alpha: float, gamma: float,
     plant : DelayPlant
         The nominal plant.
     lam : float
-        The roll-off time constant in seconds.
+        The roll-off time constant.
     alpha, gamma : float
-        The lead-lag's zero and pole time constants in seconds.
+        The lead-lag's zero and pole time constants.
     members : sequence of DelayPlant
         The members the RS margin is measured on.
     w : numpy.ndarray, optional
