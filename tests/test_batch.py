@@ -51,6 +51,7 @@ def fleet(tmp_path_factory):
     return configs, out, rows
 
 
+@pytest.mark.slow
 def test_every_config_has_a_row_in_order_with_its_status(fleet):
     configs, out, rows = fleet
     assert [Path(r.config).name for r in rows] == [c.name for c in configs]
@@ -62,6 +63,7 @@ def test_every_config_has_a_row_in_order_with_its_status(fleet):
     assert "noise" in next(r for r in rows if r.status == "infeasible").message
 
 
+@pytest.mark.slow
 def test_the_table_equals_single_designs(fleet):
     configs, out, rows = fleet
     for c, r in zip(configs, rows, strict=False):
@@ -82,6 +84,7 @@ def test_the_table_equals_single_designs(fleet):
         assert np.allclose(doc["q"]["den"], d.to_dict()["q"]["den"], rtol=1e-12)
 
 
+@pytest.mark.slow
 def test_fleet_json_and_csv_hold_the_same_rows(fleet):
     _, out, rows = fleet
     doc = json.loads((out / "fleet.json").read_text(encoding="utf-8"))

@@ -144,6 +144,7 @@ def test_the_horizon_is_set_by_the_methods_that_reject_a_step():
     assert c.results["dobsyn"].t[-1] <= 2.01 * d.spec.simulation.t_final
 
 
+@pytest.mark.slow
 def test_cli_compare_writes_json_table_and_figures(tmp_path, process_design_dir):
     cfg = dobsyn.examples.example_path("process")
     out = tmp_path / "o"
@@ -159,6 +160,7 @@ def test_cli_compare_writes_json_table_and_figures(tmp_path, process_design_dir)
     assert "| method |" in (out / "comparison.md").read_text()
 
 
+@pytest.mark.slow
 def test_cli_compare_reuses_the_design_of_the_same_config_only(tmp_path, capsys):
     """compare reads DIR/design.json back when it was made from this very configuration (no
     second synthesis), and designs again when the configuration changed."""

@@ -150,7 +150,8 @@ def test_missing_file_exit_2(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("old,new,msg", [
-    ("K = [0.8, 1.2]", "K = [0.1, 2.0]", "uncertainty size"),  # |Delta(0)| = 0.9 > rs_target
+    pytest.param("K = [0.8, 1.2]", "K = [0.1, 2.0]", "uncertainty size",   # |Delta(0)| = 0.9
+                 marks=pytest.mark.slow),                                      # > rs_target
     ("tau = [0.2, 0.4]", "tau = [0.2, 0.4]\n[design]\nnoise_gain = 0.5", "noise gain bound"),
 ])
 def test_infeasible_exit_3(tmp_path, capsys, old, new, msg):

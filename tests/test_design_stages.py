@@ -60,6 +60,7 @@ def test_the_stages_are_recorded_and_printed(two_threads, tmp_path):
     assert json.loads(path.read_text())["stage_seconds"]["passes"] == 1
 
 
+@pytest.mark.slow
 def test_a_second_pass_at_a_finer_step_reuses_the_unstepped_parts(monkeypatch):
     """A step that proves too coarse makes the design run again at a finer one; W_T and the
     H-infinity candidate do not depend on the step and are computed once, and the result is

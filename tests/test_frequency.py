@@ -151,6 +151,7 @@ def test_with_the_bound_the_design_holds_on_every_true_plant(servo_designs):
 
 
 # ----------------------------------------------------------------- files, objects, design.json
+@pytest.mark.slow
 def test_files_and_frequency_response_objects_give_the_same_family(tmp_path):
     w = grid(points_per_decade=12)
     data = measure(w, 0.02, seed=5)

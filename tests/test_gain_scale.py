@@ -33,6 +33,7 @@ def unit(tmp_path_factory):
     return {name: _design(tmp, name, 1.0) for name in PLANTS}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("k", [1e-4])
 def test_a_small_gain_designs_at_defaults_with_the_unit_gain_q(tmp_path, unit, k):
     """``1e-4/(s + 1) e^{-s}`` exited 3 ("noise gain bound 20 < 1/|Pn(0)| = 1e+04"); it now

@@ -144,6 +144,7 @@ def test_delay_free_nominal_loop_is_exact_to_second_order(delay_free):
     assert 3.0 < errs[0] / errs[1] < 5.0     # the FOH's dt^2: the implicit step is exact
 
 
+@pytest.mark.slow
 def test_sub_dt_member_delay_matches_an_independent_rk4():
     """A member whose delay is 0.4 dt (the implicit step) against RK4 at dt/10 (the RK4
     reference needs every delay to be a whole number of its steps: taun = 2 dt here)."""
@@ -176,6 +177,7 @@ def test_delay_free_plant_compares_exports_and_reports(delay_free, tmp_path):
     assert write_report(tmp_path, delay_free).exists()
 
 
+@pytest.mark.slow
 def test_compare_runs_every_method_on_an_fopdt():
     """The conventional DOB is valid on a minimum-phase plant and must run (its Q Pn^-1 was
     stored as an improper factor once)."""

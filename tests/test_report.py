@@ -96,6 +96,7 @@ def test_report_command_rebuilds_from_design_json(tmp_path, capsys, process_desi
     assert "design.json not found" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_report_flag_on_design_and_simulate(tmp_path):
     from dobsyn.examples import example_path
     cfg = tmp_path / "p.toml"
@@ -122,7 +123,8 @@ def process_members_doc():
     return process_members(n_random=20)
 
 
-@pytest.mark.parametrize("engine", ["hinf", "convex", "fixed"])
+@pytest.mark.parametrize("engine", ["hinf", pytest.param("convex", marks=pytest.mark.slow),
+                                    "fixed"])
 def test_report_renders_for_each_engine(engine, tmp_path, process_members_doc, process_design):
     """Every engine that can win renders the whole report, and its verdict states the RS
     figure that engine is certified by, checked here on the members by the test's own
@@ -176,6 +178,7 @@ def test_a_design_past_its_limits_is_not_certified_in_the_verdict(process_best, 
     assert process_best.passed and process_best.verdict()[0].startswith("Certified")
 
 
+@pytest.mark.slow
 def test_report_when_the_fsp_wins(tmp_path):
     """e^{-s}/(0.1 s + 1)^2 at defaults: the filtered Smith predictor wins the default design,
     and ``dobsyn design --report`` renders (it exited 1 on the H-infinity gamma)."""

@@ -216,6 +216,7 @@ def test_diverging_member_reported_not_raised(process_design, filters):
 PROC = Path(dobsyn.__file__).parent / "examples" / "process.toml"
 
 
+@pytest.mark.slow
 def test_cli_simulate_writes_results_and_trajectories(tmp_path, capsys):
     cfg = tmp_path / "p.toml"
     cfg.write_text(PROC.read_text().replace("t_final = 30.0", "t_final = 5.0"))
@@ -266,6 +267,7 @@ def test_cli_simulate_rejects_foreign_design_json(process_design, tmp_path, caps
     assert main(["simulate", str(PROC), "--out", str(out), "--samples", "0"]) == 2
 
 
+@pytest.mark.slow
 def test_benchmark_runs_and_prints_its_ratio():
     bench = Path(__file__).parent.parent / "benchmarks" / "bench_simulate.py"
     r = subprocess.run([sys.executable, str(bench), "--members", "8", "--baseline-members", "1",

@@ -117,6 +117,7 @@ def test_a_thermal_process_in_seconds_designs_at_defaults(tmp_path):
     verify(doc, family([1.0], [3600.0, 1.0], 600.0), rs_target=0.8, noise_bound=20.0, n=20_000)
 
 
+@pytest.mark.slow
 def test_a_current_loop_runs_on_a_grid_finer_than_its_dead_time(tmp_path):
     """1/(0.001 s + 1) e^{-0.0001 s}: the step is below the dead time and meets the error
     tolerance by step doubling (halved for the design's fast Q, and said)."""
@@ -150,6 +151,7 @@ def test_a_run_that_cannot_fit_in_memory_is_refused_before_allocating():
         simulate_batch(LoopFilters((), (), None, 0.5), plants[0], plants, sc)
 
 
+@pytest.mark.slow
 def test_export_proposes_a_sample_time_in_the_plant_s_own_unit(designed, capsys):
     """Without --ts the largest 1-2-5 sample time that keeps the sampled certificates is
     proposed; in microseconds it is the proposal in hours x 1e-8 and the same z-domain sections
