@@ -87,6 +87,20 @@ class Certificates:
         The synthesis' Padé order (None: the delay exact).
     pade_error : float or None
         Its exact-delay check (docs/method.md Eq. 13).
+
+    Examples
+    --------
+    The certificates of a fixed-form Q on the assumed family of ``e^{-0.5 s}/(2 s + 1)``: none
+    fails.
+
+    >>> import control, dobsyn
+    >>> from dobsyn.synthesis.fixed import fixed_form
+    >>> spec = dobsyn.Spec.from_tf(control.tf([1.0], [2.0, 1.0]), 0.5)
+    >>> p = spec.family().nominal
+    >>> c = dobsyn.certify(fixed_form(p, 0.5, [p]).qfilter, spec.family(), None,
+    ...                    spec.family().members())
+    >>> c.failures(), c.q_stable
+    ([], True)
     """
 
     q_stable: bool

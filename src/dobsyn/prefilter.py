@@ -41,6 +41,14 @@ class Prefilter:
         The time constant of ``f = 1/(lam s + 1)^rho``.
     reference_response : control.TransferFunction
         ``A f``, the nominal reference response (times ``e^{-taun s}`` in the loop).
+
+    Examples
+    --------
+    >>> import control, dobsyn
+    >>> p = dobsyn.DelayPlant.from_tf(control.tf([1.0], [2.0, 1.0]), 0.5)
+    >>> pf = dobsyn.imc_prefilter(p)
+    >>> type(pf).__name__, pf.lam
+    ('Prefilter', 0.5)
     """
 
     f: control.TransferFunction

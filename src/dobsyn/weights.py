@@ -284,6 +284,19 @@ def fit_uncertainty_weight(w: np.ndarray, envelope: np.ndarray, w_dense: np.ndar
     References
     ----------
     Skogestad and Postlethwaite (2005), section 7.4; docs/method.md section 8.
+
+    Examples
+    --------
+    A weight over a 10 % gain error plus a 0.05 s unmodelled delay, fitted on 300 points and
+    checked on 3000:
+
+    >>> import numpy as np, dobsyn
+    >>> def env(w):
+    ...     return 0.1 + np.abs(1 - np.exp(-0.05j * w))
+    >>> w, wd = np.geomspace(1e-2, 1e2, 300), np.geomspace(1e-2, 1e2, 3000)
+    >>> fit = dobsyn.fit_uncertainty_weight(w, env(w), wd, env(wd), 2)
+    >>> fit.order, fit.min_ratio_dense >= 1.0
+    (1, True)
     """
     le = np.log(np.maximum(envelope, _FLOOR))
     fits = []

@@ -404,6 +404,18 @@ def hinf_dob(plant: DelayPlant, w_t: control.TransferFunction, opts: DesignSpec 
     References
     ----------
     The source paper, section 3; Glover and Doyle (1988) for SB10AD; docs/method.md section 3.
+
+    Examples
+    --------
+    The source's synthesis for ``e^{-0.5 s}/(2 s + 1)`` with the W_T fitted over the assumed
+    +-10 % gain and delay (:func:`dobsyn.design` adds the certificates and the prefilter):
+
+    >>> import control, dobsyn
+    >>> spec = dobsyn.Spec.from_tf(control.tf([1.0], [2.0, 1.0]), 0.5)
+    >>> w_t = dobsyn.uncertainty_weight(spec.family()).weight
+    >>> r = dobsyn.hinf_dob(spec.family().nominal, w_t, spec.design)
+    >>> r.engine, r.pade_order, bool(r.rs_margin <= spec.design.rs_target)
+    ('hinf', 2, True)
     """
     _precheck(plant, w_t, opts)
     eng = _BandwidthSearch(plant, w_t, opts)
