@@ -242,6 +242,21 @@ def load_design(path, spec: Spec | None = None) -> Design:
     ------
     InputError
         When the file is unreadable, malformed or made for another family.
+
+    Examples
+    --------
+    A design written as design.json and read back, its certificates recomputed:
+
+    >>> import dobsyn
+    >>> spec = dobsyn.loads_config('[plant]\\nnum = [1.0]\\nden = [1.0, 1.0]\\ndelay = 0.5\\n'
+    ...                            '[design]\\nengine = "hinf"')
+    >>> d = dobsyn.design(spec)
+    >>> import json, pathlib, tempfile
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "design.json"
+    >>> _ = path.write_text(json.dumps(d.to_dict()))
+    >>> back = dobsyn.load_design(path)
+    >>> back.engine, back.passed, back.qfilter.order == d.qfilter.order
+    ('hinf', True, True)
     """
     st = read_design(path, spec)
     spec, syn = st.spec, st.synthesis

@@ -150,6 +150,19 @@ class Design:
         candidates run concurrently), then seconds per stage (``W_T fit``, each candidate on its own
         thread, ``candidates`` together, ``choice``, ``certificates``, ``step check``,
         ``settling``), summed over the passes; None for a design read from a file.
+
+    Examples
+    --------
+    The source's H-infinity design of ``e^{-0.5 s}/(s + 1)``, certified on 69 members:
+
+    >>> import dobsyn
+    >>> spec = dobsyn.loads_config('[plant]\\nnum = [1.0]\\nden = [1.0, 1.0]\\ndelay = 0.5\\n'
+    ...                            '[design]\\nengine = "hinf"')
+    >>> d = dobsyn.design(spec)
+    >>> d.engine, d.passed, d.certificates.family_members_checked
+    ('hinf', True, 69)
+    >>> d.summary().splitlines()[0].startswith("plant")
+    True
     """
 
     spec: Spec

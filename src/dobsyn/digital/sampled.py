@@ -109,6 +109,18 @@ class SampledCertificates:
         The largest pole radius of the sections.
     roundoff : Roundoff or None
         The roundoff bound at u (None: not computed).
+
+    Examples
+    --------
+    The certificates of the design sampled at 10 ms (:meth:`dobsyn.DiscreteDOB.from_design`):
+
+    >>> import dobsyn
+    >>> spec = dobsyn.loads_config('[plant]\\nnum = [1.0]\\nden = [1.0, 1.0]\\ndelay = 0.5\\n'
+    ...                            '[design]\\nengine = "hinf"')
+    >>> d = dobsyn.design(spec)
+    >>> c = dobsyn.DiscreteDOB.from_design(d, 0.01).certificates
+    >>> c.failures(), c.ts, c.family_all_stable
+    ([], 0.01, True)
     """
 
     ts: float

@@ -78,6 +78,16 @@ class Identification:
         Fit % of each validation record under the nominal model.
     bootstrap : int
         Bootstrap replications behind the intervals (0: Gauss-Newton).
+
+    Examples
+    --------
+    The shipped Wood-Berry step test as a first-order lag with dead time (time in minutes):
+
+    >>> import dobsyn
+    >>> from dobsyn.examples import data_path
+    >>> ident = dobsyn.identify(dobsyn.read_csv(data_path("wood_berry_step")), structure="p1d")
+    >>> ident.structure.name, round(ident.nominal.params["K"], 1), "[plant]" in ident.to_toml()
+    ('p1d', 13.7, True)
     """
 
     experiments: tuple[Experiment, ...]

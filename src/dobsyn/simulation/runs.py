@@ -56,6 +56,16 @@ class SimulationResult:
         (:func:`~dobsyn.simulation.metrics.run_metrics`).
     accuracy : Accuracy or None
         The step-doubling error estimate (set by :func:`run_simulation`).
+
+    Examples
+    --------
+    >>> import dobsyn
+    >>> spec = dobsyn.loads_config('[plant]\\nnum = [1.0]\\nden = [1.0, 1.0]\\ndelay = 0.5\\n'
+    ...                            '[design]\\nengine = "hinf"')
+    >>> d = dobsyn.design(spec)
+    >>> r = dobsyn.run_simulation(dobsyn.LoopFilters.from_design(d), spec, samples=2)
+    >>> sorted(r.summary())[:3], float(r.t[0]), bool(r.t[-1] == spec.simulation.t_final)
+    (['fraction_stable', 'mean_iae', 'nominal_iae'], 0.0, True)
     """
 
     t: np.ndarray
@@ -360,6 +370,18 @@ def run_simulation(filters: LoopFilters, spec, samples: int | None = None,
     ------
     InputError
         When ``samples < 1``.
+
+    Examples
+    --------
+    The design's loop on the nominal, the four corners and 8 seeded draws, exact delays:
+
+    >>> import dobsyn
+    >>> spec = dobsyn.loads_config('[plant]\\nnum = [1.0]\\nden = [1.0, 1.0]\\ndelay = 0.5\\n'
+    ...                            '[design]\\nengine = "hinf"')
+    >>> d = dobsyn.design(spec)
+    >>> r = dobsyn.run_simulation(dobsyn.LoopFilters.from_design(d), spec, samples=8)
+    >>> r.y.shape[0], r.summary()["fraction_stable"]
+    (13, 1.0)
     """
     if samples is not None and samples < 1:
         raise InputError("--samples", f"must be >= 1, got {samples}")
