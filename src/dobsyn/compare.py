@@ -354,6 +354,7 @@ def _settled_runs(methods, nominal, members, sc, params, tick) -> tuple[dict, An
     (docs/method.md Eq. 25), where dobsyn chose it.  A method that does not reject a step
     load (``no_dob``: its error keeps the plant's offset) settles on no horizon and does not
     set it.  Returns (name -> result, scenario)."""
+    rests = {m.name for m in methods if m.rejects_steps}
     for k in range(HORIZON_DOUBLINGS + 1):
         results = {}
         for m in methods:
@@ -361,7 +362,6 @@ def _settled_runs(methods, nominal, members, sc, params, tick) -> tuple[dict, An
                 results[m.name] = simulate_thinned(m.filters, nominal, members, sc, params)
             if k == 0:
                 tick(f"simulated {m.name}")
-        rests = {m.name for m in methods if m.rejects_steps}
         late = max((late_fraction({key: r.metrics[key][r.metrics["stable"]]
                                    for key in ("peak", "late_peak")})
                     for name, r in results.items() if name in rests), default=0.0)

@@ -97,9 +97,9 @@ def write_document(folder: str | Path, name: str, doc: Mapping[str, Any]) -> dic
     dict
         The document as written (:func:`stamped`).
     """
-    out = stamped(name, doc)
-    write_text_atomic(Path(folder) / name, json.dumps(out, indent=2, allow_nan=False) + "\n")
-    return out
+    text = document_text(name, doc)
+    write_text_atomic(Path(folder) / name, text)
+    return json.loads(text)
 
 
 def read_document(path: str | Path, name: str | None = None) -> dict:
