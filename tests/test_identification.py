@@ -263,8 +263,8 @@ def _bad_cases(tmp_path):
     y = noisy(simulate_record([1.0], [2.0, 1.0], 0.3, t, u), 0.01, 0)
     cases = {}
     yn = y.copy()
-    yn[17] = np.nan
-    cases["nan"] = (_write(tmp_path / "nan.csv", t, u, yn), "column y: sample 18 is nan")
+    yn[5:40] = np.nan   # a historian gap across the step: no piece holds it
+    cases["gap"] = (_write(tmp_path / "gap.csv", t, u, yn), "none can be identified")
     ui = u.copy()
     ui[5] = np.inf
     cases["inf"] = (_write(tmp_path / "inf.csv", t, ui, y), "column u: sample 6 is inf")

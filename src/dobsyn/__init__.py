@@ -46,6 +46,7 @@ _HOME = {
     "compare": "compare", "Comparison": "compare",
     "identify": "identification", "Identification": "identification",
     "Experiment": "identification", "read_csv": "identification",
+    "read_record": "identification",
 }
 
 __all__ = ["__version__", *_HOME]

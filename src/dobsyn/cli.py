@@ -309,13 +309,19 @@ def _cmd_batch(args) -> int:
 def _cmd_identify(args) -> int:
     """Step tests -> identified.toml (+ identification.json, a figure per record); with
     --design the design of that configuration follows."""
-    from .identification import identify, is_frequency_file, read_csv
+    from .identification import identify, is_frequency_file, read_record
     from .report import identification_figures
 
-    columns = tuple(c.strip() for c in args.columns.split(","))
-    if len(columns) != 3 or not all(columns):
-        raise InputError("--columns", f"must name three columns (time, input, output), got "
-                         f"{args.columns!r}")
+    columns = None
+    if args.columns is not None:
+        columns = tuple(c.strip() for c in args.columns.split(","))
+        if len(columns) != 3 or not all(columns):
+            raise InputError("--columns", f"must name three columns (time, input, output), "
+                             f"got {args.columns!r}")
+    table = {"sheet": args.sheet, "decimal": args.decimal,
+             "delimiter": {"tab": "\t", "space": " "}.get(args.delimiter, args.delimiter)}
+    options = dict(table, hold=args.hold, start=args.start, end=args.end,
+                   time_unit=args.time_unit)
     files = list(args.files)
     if args.example is not None:
         try:
@@ -326,11 +332,12 @@ def _cmd_identify(args) -> int:
     if not files:
         raise InputError("FILE", "give step-test or frequency-response CSV files or "
                          "--example NAME")
-    if is_frequency_file(files[0]):
-        ident = _identify_frequency(files, args)
+    if is_frequency_file(files[0], **table):
+        ident = _identify_frequency(files, args, table)
     else:
-        records = [read_csv(f, columns, args.hold) for f in files]
-        validation = [read_csv(f, columns, args.hold) for f in args.validation or ()]
+        records = [e for f in files for e in read_record(f, columns, **options)]
+        validation = [e for f in args.validation or () for e in read_record(f, columns,
+                                                                            **options)]
         ident = identify(records, structure=args.structure, drift=args.drift,
                          validation=validation, bootstrap=args.bootstrap, seed=args.seed)
     print(ident.summary())
@@ -348,15 +355,16 @@ def _cmd_identify(args) -> int:
     return 0
 
 
-def _identify_frequency(files, args):
+def _identify_frequency(files, args, table: dict):
     """Frequency-response files -> the nominal and one measured member each."""
     from .identification import identify_frd, is_frequency_file, read_frd
-    kinds = [is_frequency_file(f) for f in files]
+    kinds = [is_frequency_file(f, **table) for f in files]
     if not all(kinds):
         raise InputError(files[kinds.index(False)], "is a step test among frequency responses "
                          "(identify them apart)")
     order = args.order if args.order == "auto" else _order(args.order)
-    return identify_frd([read_frd(f) for f in files], order=order, between=args.between)
+    return identify_frd([read_frd(f, **table) for f in files], order=order,
+                        between=args.between)
 
 
 def _order(text: str) -> int:
@@ -474,10 +482,11 @@ def _parser() -> argparse.ArgumentParser:
                        "a nominal model and measured members to frequency responses; writes "
                        "DIR/identified.toml (a configuration), identification.json and a figure "
                        "per record")
-    i.add_argument("files", nargs="*", metavar="FILE", help="CSV files, a header row naming "
-                   "the columns (t,u,y: a step test; w or f with re,im or mag/mag_db,phase_deg "
-                   "and an optional coh: a frequency response); several files are several "
-                   "tests of one process")
+    i.add_argument("files", nargs="*", metavar="FILE", help="CSV/TSV text (delimiter and "
+                   "decimal mark detected), .xlsx or .parquet files with a header row (a step "
+                   "test: time, input, output; a frequency response: frequency with re,im or "
+                   "magnitude and phase, and an optional coherence, recognized by name and "
+                   "unit); several files are several tests of one process")
     i.add_argument("--example", help="use a shipped data set (see 'dobsyn examples'; a name "
                    "stands for all its files NAME_*.csv)")
     i.add_argument("--order", default="auto", help="frequency responses: order of the fitted "
@@ -486,8 +495,19 @@ def _parser() -> argparse.ArgumentParser:
                    help="frequency responses: a member's response between measured points "
                    "(default model: its own fitted model through the points, with a bound)")
     i.add_argument("--out", default="out", help="output folder (default: out)")
-    i.add_argument("--columns", default="t,u,y", help="time, input and output column names "
-                   "(default: t,u,y)")
+    i.add_argument("--columns", help="time, input and output columns, by header name or "
+                   "1-based position (default: t,u,y, else the first three)")
+    i.add_argument("--sheet", help="the spreadsheet's sheet, by name or position (default: "
+                   "the first)")
+    i.add_argument("--delimiter", help="the text's delimiter: a character, tab or space "
+                   "(default: detected)")
+    i.add_argument("--decimal", choices=(".", ","), help="the text's decimal mark (default: "
+                   "detected)")
+    i.add_argument("--start", help="keep the record from this time: elapsed, or an ISO "
+                   "timestamp when the record has them")
+    i.add_argument("--end", help="keep the record up to this time (as --start)")
+    i.add_argument("--time-unit", choices=("s", "min", "h"), help="the unit of elapsed time; "
+                   "timestamps are converted to it (default s)")
     i.add_argument("--hold", choices=("zoh", "foh"), default="zoh", help="the input between "
                    "samples: held (zoh, a controller output; default) or linear (foh)")
     i.add_argument("--structure", default="auto", choices=("auto", "p1d", "p2d", "p2dz", "p3dz"),

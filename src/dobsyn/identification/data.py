@@ -1,5 +1,6 @@
-"""Step-test records: reading them (CSV with a header row) and refusing what cannot be
-identified, with one line naming the experiment, the column and the problem.
+"""Step-test records: the checked experiment, refusing what cannot be identified, with one
+line naming the experiment, the column and the problem (files and tables are read by
+:mod:`.recording`).
 
 A record is a test that starts at rest: the input at its first sample is the operating
 point ``u0``, and the output settles there at ``y0`` (estimated with the model).
@@ -7,18 +8,16 @@ point ``u0``, and the output settles there at ``y0`` (estimated with the model).
 
 from __future__ import annotations
 
-import csv
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from ..errors import InputError
 from .response import HOLDS
 
-__all__ = ["Experiment", "read_csv", "read_table", "number_column", "experiment",
-           "experiments_from", "noise_level", "MIN_SAMPLES", "MIN_RESPONSE_TO_NOISE"]
+__all__ = ["Experiment", "experiment", "experiments_from", "noise_level", "MIN_SAMPLES",
+           "MIN_RESPONSE_TO_NOISE"]
 
 #: Fewer samples than this leave nothing to test the fit on.
 MIN_SAMPLES = 20
@@ -43,6 +42,16 @@ class Experiment:
     hold : str
         How the input went between samples: ``zoh`` (held, a controller's output) or
         ``foh`` (linear).
+    notes : tuple of str
+        What was done to the data as read (:func:`~.recording.read_record`): gaps filled,
+        pieces split, the delimiter and decimal mark found; empty for arrays.
+    signals : tuple of str
+        The names of the time, input and output columns.
+    units : tuple
+        Their units (None where the data gives none).
+    time_unit : str or None
+        The unit of ``t`` when the data says it (timestamps, ``time_unit``), else None: the
+        model's time unit is the data's.
 
     Examples
     --------
@@ -60,6 +69,10 @@ class Experiment:
     u: np.ndarray
     y: np.ndarray
     hold: str = "zoh"
+    notes: tuple[str, ...] = ()
+    signals: tuple[str, ...] = ("t", "u", "y")
+    units: tuple[str | None, ...] = (None, None, None)
+    time_unit: str | None = None
 
     @property
     def u0(self) -> float:
@@ -89,118 +102,6 @@ def noise_level(y: np.ndarray) -> float:
     """
     d2 = np.diff(y, 2)
     return float(np.median(np.abs(d2 - np.median(d2))) / 0.6745 / np.sqrt(6.0))
-
-
-def read_table(path: Path) -> tuple[list[str], list[list[str]]]:
-    """The header (stripped names) and the non-empty rows of a CSV file.
-
-    Parameters
-    ----------
-    path : pathlib.Path
-        The file.
-
-    Returns
-    -------
-    header : list of str
-        The first row.
-    rows : list of list of str
-        Every non-empty row, the header first.
-
-    Raises
-    ------
-    InputError
-        Unreadable, not UTF-8 text, or empty (the file named).
-    """
-    try:
-        with path.open(newline="", encoding="utf-8-sig") as fh:
-            rows = [r for r in csv.reader(fh) if any(c.strip() for c in r)]
-    except OSError as e:
-        raise InputError(str(path), f"cannot read: {e.strerror}") from None
-    except UnicodeDecodeError:
-        raise InputError(str(path), "is not a text (UTF-8) CSV file") from None
-    if not rows:
-        raise InputError(str(path), "is empty")
-    return [c.strip() for c in rows[0]], rows
-
-
-def number_column(rows: list[list[str]], header: list[str], col: str, path) -> np.ndarray:
-    """Column ``col`` of a :func:`read_table` table as numbers.
-
-    Parameters
-    ----------
-    rows, header
-        As :func:`read_table` returns them.
-    col : str
-        A name in ``header``.
-    path : str or pathlib.Path
-        The file, for the message.
-
-    Returns
-    -------
-    numpy.ndarray
-        One value per row after the header.
-
-    Raises
-    ------
-    InputError
-        A cell that is not a number (file, column and row named).
-    """
-    j = header.index(col)
-    vals = []
-    for i, r in enumerate(rows[1:], start=2):
-        try:
-            vals.append(float(r[j]))
-        except (ValueError, IndexError):
-            cell = r[j] if j < len(r) else ""
-            raise InputError(f"{path}, column {col}", f"row {i}: '{cell}' is not a "
-                             "number") from None
-    return np.array(vals)
-
-
-def read_csv(path: str | Path, columns: Sequence[str] = ("t", "u", "y"),
-             hold: str = "zoh") -> Experiment:
-    """Read a step test from a CSV file whose first row names its columns.
-
-    Parameters
-    ----------
-    path : str or pathlib.Path
-        The file.
-    columns : sequence of str
-        The names of the time, input and output columns in the header.
-    hold : {"zoh", "foh"}
-        How the input went between samples.
-
-    Returns
-    -------
-    Experiment
-        Checked as :func:`experiment` checks.
-
-    Raises
-    ------
-    InputError
-        A missing file or column, a value that is not a number, or a record that cannot
-        be identified (named: file, column, row).
-
-    Examples
-    --------
-    The shipped Wood-Berry step test (columns ``t``, ``u``, ``y``; time in minutes):
-
-    >>> import dobsyn
-    >>> from dobsyn.examples import data_path
-    >>> e = dobsyn.read_csv(data_path("wood_berry_step"))
-    >>> e.t.size, e.hold, float(e.t[-1])
-    (600, 'zoh', 119.8)
-    """
-    path = Path(path)
-    header, rows = read_table(path)
-    data = {}
-    for col in columns:
-        if col not in header:
-            raise InputError(str(path), f"has no column '{col}' (header: {', '.join(header)}; "
-                             "--columns names others)")
-        data[col] = number_column(rows, header, col, path)
-    t, u, y = (data[c] for c in columns)
-    return experiment(t, u, y, name=str(path), hold=hold, columns=columns)
 
 
 def experiment(t, u, y, *, name: str = "experiment 1", hold: str = "zoh",

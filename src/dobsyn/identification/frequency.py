@@ -28,7 +28,7 @@ import scipy.optimize
 import scipy.signal
 
 from ..errors import InputError
-from .data import number_column, read_table
+from .tables import Table, number_values, read_table_file, split_unit
 
 __all__ = ["Measurement", "FrequencyFit", "measurement", "read_frd", "is_frequency_file",
            "vector_fit", "fit_frequency_model", "fit_percent", "MIN_POINTS", "MAX_ORDER",
@@ -156,34 +156,83 @@ def measurement(w, h, *, name: str = "measurement 1", coherence=None) -> Measure
     return Measurement(name, w, h, coh)
 
 
-def is_frequency_file(path: str | Path) -> bool:
-    """True when the CSV header names a frequency column (``w`` or ``f``) and no time column.
+#: Header names (without a unit, case ignored) of each quantity of a frequency response.
+_QUANTITY = {
+    "frequency": ("w", "omega", "f", "freq", "frequency", "frequenz"),
+    "magnitude": ("mag", "mag_db", "magnitude", "gain", "amplitude", "abs", "betrag"),
+    "phase": ("phase", "phase_deg", "phase_rad", "phi", "phase angle", "phase_angle"),
+    "re": ("re", "real", "real part"),
+    "im": ("im", "imag", "imaginary", "imaginary part"),
+    "coherence": ("coh", "coherence", "gamma2", "kohärenz"),
+}
+_TIME_NAMES = ("t", "time", "zeit", "timestamp", "date", "datetime")
+
+
+def _roles(table: Table) -> dict[str, tuple[str, str]]:
+    """Each quantity's column and its unit, from the header (``Frequency (Hz)``,
+    ``Magnitude (dB)``, ``Phase (deg)``, ``Coherence``; or ``w``, ``f``, ``mag_db``,
+    ``phase_deg``, ``re``, ``im``, ``coh``)."""
+    found: dict[str, tuple[str, str]] = {}
+    for col in table.columns:
+        base, bracket = split_unit(col)
+        key = base.casefold()
+        unit = (table.units.get(col) or bracket or "").casefold().replace(" ", "")
+        for role, names in _QUANTITY.items():
+            if key in names and role not in found:
+                found[role] = (col, _unit(role, key, unit))
+    return found
+
+
+def _unit(role: str, key: str, unit: str) -> str:
+    """The unit of a recognized column: Hz, kHz or rad/s; dB or linear; deg or rad."""
+    if role == "frequency":
+        if unit in ("hz", "khz"):
+            return unit
+        return "rad/s" if "rad" in unit or key in ("w", "omega") else "hz"
+    if role == "magnitude":
+        return "db" if unit == "db" or key.endswith("_db") else "linear"
+    if role == "phase":
+        return "rad" if unit.startswith("rad") or key.endswith("_rad") else "deg"
+    return ""
+
+
+def is_frequency_file(path: str | Path, **options) -> bool:
+    """True when the table's header names a frequency column and no time column.
 
     Parameters
     ----------
     path : str or pathlib.Path
         The file.
+    **options
+        ``sheet``, ``delimiter``, ``decimal`` as :func:`~.tables.read_table_file` takes them.
 
     Returns
     -------
     bool
         Whether :func:`read_frd` (not a step-test reader) reads it.
     """
-    header, _ = read_table(Path(path))
-    return ("w" in header or "f" in header) and "t" not in header
+    table = read_table_file(path, **options)
+    times = [c for c in table.columns if split_unit(c)[0].casefold() in _TIME_NAMES]
+    return "frequency" in _roles(table) and not times
 
 
-def read_frd(path: str | Path) -> Measurement:
-    """Read a frequency response from a CSV file whose first row names its columns.
+def read_frd(path: str | Path, **options) -> Measurement:
+    """Read a frequency response from a table: CSV/TSV as analyzers export it, ``.xlsx`` or
+    Parquet.
 
-    The frequency is ``w`` (rad per time unit) or ``f`` (Hz, cycles per time unit); the
-    response is ``re`` and ``im``, or a magnitude (``mag`` linear, or ``mag_db``) and
-    ``phase_deg``; an optional ``coh`` column is the coherence ``gamma^2`` of each point.
+    Columns are recognized by quantity and unit: the frequency (``f``, ``Frequency (Hz)``
+    or ``(kHz)``: cycles per time unit; ``w``, ``Frequency (rad/s)``: rad per time unit),
+    the response as real and imaginary parts (``re``, ``im``) or as magnitude (``mag``,
+    ``Magnitude``: linear; ``mag_db``, ``Magnitude (dB)``) and phase (``phase_deg``,
+    ``Phase (deg)``; ``Phase (rad)``), and an optional coherence ``gamma^2`` (``coh``,
+    ``Coherence``).
 
     Parameters
     ----------
     path : str or pathlib.Path
         The file.
+    **options
+        ``sheet``, ``delimiter``, ``decimal`` as :func:`~.tables.read_table_file` takes them.
 
     Returns
     -------
@@ -194,34 +243,39 @@ def read_frd(path: str | Path) -> Measurement:
     ------
     InputError
         A missing file or column, a value that is not a number, or data that cannot be a
-        frequency response (named: file, column, row).
+        frequency response (named: file, column, row; the message lists the columns there).
     """
-    path = Path(path)
-    header, rows = read_table(path)
+    table = read_table_file(path, **options)
+    roles = _roles(table)
+    have = ", ".join(table.columns)
 
-    def col(name):
-        return number_column(rows, header, name, path)
+    def col(role):
+        return number_values(table, roles[role][0])
 
-    if "w" in header:
-        w = col("w")
-    elif "f" in header:
-        w = 2 * np.pi * col("f")
-    else:
-        raise InputError(str(path), f"has no frequency column 'w' (rad/s) or 'f' (Hz) "
-                         f"(header: {', '.join(header)})")
-    if "re" in header and "im" in header:
+    if "frequency" not in roles:
+        raise InputError(table.source, f"has no frequency column ('w' in rad/s, 'f' or "
+                         f"'Frequency (Hz)') (columns: {have})")
+    scale = {"hz": 2 * np.pi, "khz": 2e3 * np.pi, "rad/s": 1.0}[roles["frequency"][1]]
+    w = scale * col("frequency")
+    if "re" in roles and "im" in roles:
         h = col("re") + 1j * col("im")
-    elif ("mag" in header or "mag_db" in header) and "phase_deg" in header:
-        mag = col("mag") if "mag" in header else 10.0 ** (col("mag_db") / 20.0)
-        if "mag" in header and np.any(mag <= 0):
+    elif "magnitude" in roles and "phase" in roles:
+        name, unit = roles["magnitude"]
+        mag = col("magnitude")
+        if unit == "db":
+            mag = 10.0 ** (mag / 20.0)
+        elif np.any(mag <= 0):
             k = int(np.flatnonzero(mag <= 0)[0])
-            raise InputError(f"{path}, column mag", f"row {k + 2}: a magnitude must be > 0")
-        h = mag * np.exp(1j * np.deg2rad(col("phase_deg")))
+            raise InputError(f"{table.source}, column {name}",
+                             f"row {table.rows[k]}: a magnitude must be > 0")
+        ph = col("phase")
+        h = mag * np.exp(1j * (np.deg2rad(ph) if roles["phase"][1] == "deg" else ph))
     else:
-        raise InputError(str(path), "needs columns re and im, or mag (or mag_db) and phase_deg "
-                         f"(header: {', '.join(header)})")
-    coh = col("coh") if "coh" in header else None
-    return measurement(w, h, name=str(path), coherence=coh)
+        raise InputError(table.source, "needs columns re and im, or a magnitude (mag, mag_db, "
+                         f"'Magnitude (dB)') and a phase (phase_deg, 'Phase (deg)') "
+                         f"(columns: {have})")
+    coh = col("coherence") if "coherence" in roles else None
+    return measurement(w, h, name=table.source, coherence=coh)
 
 
 # --------------------------------------------------------------------- vector fitting

@@ -131,6 +131,7 @@ class Identification:
                                                          ("correlated with the input",
                                                           t.independent)) if not ok))
             lines.append(f"record     {e.name}: fit {fp:.1f} %, {verdict}")
+            lines += [f"  data     {n}" for n in e.notes]
         for e, fp in zip(self.validation, self.validation_fit, strict=True):
             lines.append(f"validation {e.name}: fit {fp:.1f} %")
         lines.append(f"family     {self._family_words()}")
@@ -153,8 +154,9 @@ class Identification:
         src = ", ".join(f"{e.name} ({e.t.size} samples, {e.hold})" for e in self.experiments)
         out = [f"# Identified by dobsyn {__version__} (dobsyn identify) from {src}.",
                f"# Structure {st.name}, {st.title}: {self.reason}.",
-               "# Time in the data's unit; input and output are deviations from the operating "
-               "point",
+               "# Time in the data's unit"
+               + "".join(sorted({f" ({e.time_unit})" for e in self.experiments if e.time_unit}))
+               + "; input and output are deviations from the operating point",
                "# " + ", ".join(f"u0 = {e.u0:.6g}, y0 = {y0:.6g}"
                                 + (f", drift {b:.3g} per time unit" if self.drift else "")
                                 + f" ({e.name})" for e, y0, b in
@@ -188,7 +190,8 @@ class Identification:
 
         records = [{"name": e.name, "samples": int(e.t.size), "hold": e.hold, "u0": e.u0,
                     "y0": y0, "drift": b, "fit_percent": fp, "fit": fit_doc(f),
-                    "residual_tests": t.to_dict()}
+                    "residual_tests": t.to_dict(), "signals": list(e.signals),
+                    "units": list(e.units), "time_unit": e.time_unit, "data": list(e.notes)}
                    for e, y0, b, fp, f, t in zip(self.experiments, nom.offsets, nom.drifts,
                                                  self.fit_percents(), self.fits, self.tests,
                                                  strict=True)]

@@ -1,0 +1,424 @@
+"""A step test as a plant recorded it: the time base and what historians do to data.
+
+From a :class:`~.tables.Table` (or a DataFrame, or python-control's ``TimeResponseData``)
+and the three columns a user names, :func:`read_record` makes the experiments dobsyn
+identifies, and says in each experiment's ``notes`` what it did:
+
+- **time** as elapsed numbers, ISO 8601 timestamps (with or without a time zone; offsets
+  converted to UTC), or spreadsheet serial days (a ``date`` or ``stamp`` column of numbers
+  between 20000 and 80000, days since 1899-12-30); timestamps become elapsed time in
+  ``time_unit`` (s by default);
+- **repeated timestamps** keep their last row (a historian stores a step as two values at one
+  instant); **time going back** by an hour in local timestamps without a zone is a
+  daylight-saving change, and the rows after it are moved on by the hour; any other step back
+  is refused with its row;
+- **gaps**: up to ``MAX_FILL`` missing samples in a row are filled (the output linearly, the
+  input as the record's hold says), and counted; a longer run of missing values, or a jump in
+  time of more than ``SPLIT_GAP`` typical sampling intervals, splits the record into separate
+  experiments (a piece in which the input never moves is dropped, and said);
+- **irregular or compressed sampling** (a value stored only when it moves by more than a
+  deadband): the exact response takes any grid, so nothing is resampled; the fit holds the
+  input between stored points as ``hold`` says and compares the output at the stored points.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Sequence
+
+import numpy as np
+
+from ..errors import InputError
+from .data import Experiment, experiment
+from .tables import (
+    Table,
+    number_values,
+    pick_column,
+    read_table_file,
+    split_unit,
+    table_from_frame,
+)
+
+__all__ = ["read_record", "read_csv", "TIME_UNITS", "MAX_FILL", "SPLIT_GAP", "record_time"]
+
+#: Seconds per time unit.
+TIME_UNITS = {"s": 1.0, "min": 60.0, "h": 3600.0}
+#: Missing samples in a row that are filled; more split the record.
+MAX_FILL = 5
+#: A jump in time of more than this many median sampling intervals splits the record.
+SPLIT_GAP = 10.0
+#: Serial spreadsheet days (1954 to 2119) in a column whose name says date or stamp.
+SERIAL_DAYS = (20000.0, 80000.0)
+_DATE_NAME = re.compile(r"date|stamp|datum|zeit", re.IGNORECASE)
+_ZONE = re.compile(r"(Z|[+-]\d{2}:?\d{2})\s*$")
+
+
+def _timestamps(table: Table, col: str):
+    """The column as pandas timestamps (UTC when zoned) or None when it holds numbers."""
+    import pandas as pd
+    v = table.cells[col]
+    kind = getattr(v, "dtype", np.dtype(object)).kind
+    fld = f"{table.source}, column {col}"
+    if kind == "M" or isinstance(getattr(v, "dtype", None), pd.DatetimeTZDtype):
+        return pd.DatetimeIndex(v)
+    if kind in "iufb":
+        return None
+    cells = [("" if c is None else str(c).strip()) for c in v]
+    present = [i for i, c in enumerate(cells) if c and c.lower() not in ("nan", "nat")]
+    if not present or re.match(r"^[+-]?[\d.,]+([eE][+-]?\d+)?$", cells[present[0]]):
+        return None
+    zoned = [bool(_ZONE.search(cells[i])) and "-" in cells[i][:10] for i in present]
+    if any(zoned) and not all(zoned):
+        k = present[zoned.index(not zoned[0])]
+        raise InputError(fld, f"row {table.rows[k]}: '{cells[k]}' mixes time zones with row "
+                         f"{table.rows[present[0]]} ('{cells[present[0]]}'): give every "
+                         "timestamp with its offset, or none")
+    try:
+        out = pd.to_datetime(pd.Series(cells).replace("", None), format="ISO8601",
+                             utc=all(zoned))
+    except (ValueError, TypeError):
+        for i in present:
+            try:
+                pd.to_datetime(cells[i], format="ISO8601")
+            except (ValueError, TypeError):
+                raise InputError(fld, f"row {table.rows[i]}: '{cells[i]}' is not a time "
+                                 "(elapsed time or an ISO 8601 timestamp)") from None
+        raise
+    return pd.DatetimeIndex(out)
+
+
+def record_time(table: Table, col: str, time_unit: str | None) -> tuple[np.ndarray, dict]:
+    """The time column as elapsed time in ``time_unit``, and what it was.
+
+    Parameters
+    ----------
+    table : Table
+        The table.
+    col : str
+        Its time column.
+    time_unit : {"s", "min", "h"}, optional
+        The unit of the elapsed time; timestamps are converted to it (s when not given),
+        elapsed numbers are taken to be in it.
+
+    Returns
+    -------
+    t : numpy.ndarray
+        Elapsed time (NaN where the cell is empty).
+    info : dict
+        ``kind`` (``elapsed``, ``timestamps`` or ``serial days``), ``zoned`` (bool),
+        ``origin`` (the first timestamp in ISO 8601, or None) and ``time_unit``.
+
+    Raises
+    ------
+    InputError
+        A cell that is neither a number nor a timestamp, a mix of zoned and unzoned
+        timestamps, an unknown unit (file, column and row named).
+    """
+    import pandas as pd
+    if time_unit is not None and time_unit not in TIME_UNITS:
+        raise InputError("--time-unit", f"must be one of {', '.join(TIME_UNITS)}, got "
+                         f"{time_unit!r}")
+    stamps = _timestamps(table, col)
+    info = {"kind": "elapsed", "zoned": False, "origin": None, "time_unit": time_unit}
+    if stamps is None:
+        t = number_values(table, col)
+        ok = t[np.isfinite(t)]
+        if (_DATE_NAME.search(col) and ok.size
+                and SERIAL_DAYS[0] <= ok.min() and ok.max() <= SERIAL_DAYS[1]):
+            # a spreadsheet keeps milliseconds; a day's float has no more digits to give
+            stamps = pd.to_datetime(t, unit="D", origin="1899-12-30").round("ms")
+            info["kind"] = "serial days"
+        else:
+            return t, info
+    else:
+        info["kind"] = "timestamps"
+    info["zoned"] = stamps.tz is not None
+    valid = ~stamps.isna()
+    first = stamps[valid][0] if valid.any() else None
+    info["origin"] = None if first is None else first.isoformat()
+    info["time_unit"] = time_unit or "s"
+    secs = np.asarray((stamps - first).total_seconds(), dtype=float) if first is not None \
+        else np.full(len(stamps), np.nan)
+    return secs / TIME_UNITS[info["time_unit"]], info
+
+
+def _order_in_time(t: np.ndarray, info: dict, rows: np.ndarray, fld: str,
+                   notes: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Repeated instants keep their last row; a local clock set back by the hour (DST) is
+    moved on; any other step back is refused.  Returns the time and the rows kept."""
+    hour = 3600.0 / TIME_UNITS.get(info["time_unit"] or "s", 1.0)
+    t = t.copy()
+    step = float(np.median(np.diff(t))) if t.size > 2 else 0.0
+    back = np.flatnonzero(np.diff(t) < 0)
+    for k in back:
+        jump = t[k] - t[k + 1]
+        local = info["kind"] != "elapsed" and not info["zoned"]
+        if local and abs(jump + step - hour) <= max(2 * step, 1e-9 * hour):
+            t[k + 1:] += hour
+            notes.append(f"the clock goes back an hour at row {rows[k + 1]} (a "
+                         "daylight-saving change): later rows moved on by the hour")
+        elif np.diff(t)[k] < 0:
+            raise InputError(fld, f"time goes back at row {rows[k + 1]} ({t[k]:g} then "
+                             f"{t[k + 1]:g})")
+    keep = np.append(np.diff(t) != 0, True)
+    if not keep.all():
+        notes.append(f"{int(np.sum(~keep))} repeated timestamp(s): the last row of each kept")
+    return t[keep], keep
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """``[start, end)`` of each run of True."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(int), [0]])))
+    return list(zip(edges[0::2], edges[1::2], strict=True))
+
+
+def _fill(t, x, lo, hi, held: bool) -> None:
+    """Fill ``x[lo:hi]`` from its neighbors: held (the last value) or linear."""
+    if held:
+        x[lo:hi] = x[lo - 1]
+    else:
+        x[lo:hi] = np.interp(t[lo:hi], [t[lo - 1], t[hi]], [x[lo - 1], x[hi]])
+
+
+def _pieces(t, u, y, rows, hold: str, notes: list[str]) -> list[slice]:
+    """Fill short gaps in place; the pieces between long gaps and time jumps."""
+    missing = ~np.isfinite(u) | ~np.isfinite(y)
+    filled = 0
+    cut = np.zeros(t.size, bool)   # True: the sample is not used
+    for lo, hi in _runs(missing):
+        if lo > 0 and hi < t.size and hi - lo <= MAX_FILL:
+            for x, held in ((u, hold == "zoh"), (y, False)):
+                bad = ~np.isfinite(x[lo:hi])
+                if bad.any():
+                    _fill(t, x, lo, hi, held)
+            filled += hi - lo
+        else:
+            cut[lo:hi] = True
+    if filled:
+        notes.append(f"{filled} missing sample(s) in short gaps filled (the output "
+                     f"linearly, the input {'held' if hold == 'zoh' else 'linearly'})")
+    dt = np.diff(t)
+    typical = float(np.median(dt)) if dt.size else 0.0
+    jumps = np.flatnonzero(dt > SPLIT_GAP * typical) + 1
+    bounds, start = [], 0
+    for lo, hi in _runs(cut):
+        bounds.append((start, lo))
+        start = hi
+    bounds.append((start, t.size))
+    out = []
+    for a, b in bounds:
+        edges = [a] + [j for j in jumps if a < j < b] + [b]
+        out += [slice(p, q) for p, q in zip(edges[:-1], edges[1:], strict=True) if q > p]
+    long_gaps = len([1 for lo, hi in _runs(cut) if 0 < lo and hi < t.size]) + sum(
+        1 for j in jumps if not cut[j - 1] and not cut[j])
+    if long_gaps:
+        notes.append(f"{long_gaps} long gap(s) (over {MAX_FILL} missing samples or "
+                     f"{SPLIT_GAP:g} sampling intervals) split the record")
+    if dt.size and np.ptp(dt) > 0.2 * typical:
+        notes.append(f"irregular sampling (intervals {dt.min():.4g} to {dt.max():.4g}): "
+                     "nothing resampled; the input held between stored points as the hold "
+                     "says, the output compared at the stored points")
+    return out
+
+
+def _window(t: np.ndarray, info: dict, start, end, source: str) -> np.ndarray:
+    """Rows inside ``[start, end]``, each given as elapsed time or a timestamp."""
+    import pandas as pd
+    keep = np.ones(t.size, bool)
+    for name, bound, side in (("--start", start, 1), ("--end", end, -1)):
+        if bound is None:
+            continue
+        try:
+            at = float(bound)
+        except (TypeError, ValueError):
+            if info["origin"] is None:
+                raise InputError(name, f"{bound!r} is a timestamp, but {source} has elapsed "
+                                 "time: give a number") from None
+            try:
+                stamp = pd.Timestamp(str(bound))
+                origin = pd.Timestamp(info["origin"])
+                if (stamp.tz is None) != (origin.tz is None):
+                    stamp = stamp.tz_localize(origin.tz) if stamp.tz is None \
+                        else stamp.tz_convert(None)
+                at = (stamp - origin).total_seconds() / TIME_UNITS[info["time_unit"]]
+            except (TypeError, ValueError):
+                raise InputError(name, f"{bound!r} is neither a number nor a timestamp") \
+                    from None
+        keep &= (t - at) * side >= 0
+    if not keep.any():
+        raise InputError("--start/--end", f"the window holds no sample of {source}")
+    return keep
+
+
+def _frame_of(source, sheet, delimiter, decimal) -> Table:
+    """A table from a file, a DataFrame or a python-control TimeResponseData."""
+    if hasattr(source, "time") and hasattr(source, "outputs") and hasattr(source, "inputs"):
+        import pandas as pd
+        u, y = np.asarray(source.inputs, float), np.asarray(source.outputs, float)
+        if u.ndim != 1 or y.ndim != 1:
+            raise InputError("TimeResponseData", "must be one input and one output (SISO)")
+        names = [str((getattr(source, "input_labels", None) or ["u"])[0]),
+                 str((getattr(source, "output_labels", None) or ["y"])[0])]
+        if names[0] == names[1]:
+            names = ["u", "y"]
+        frame = pd.DataFrame({"t": np.asarray(source.time, float), names[0]: u, names[1]: y})
+        return table_from_frame(frame, "TimeResponseData")
+    if hasattr(source, "columns") and hasattr(source, "index"):
+        return table_from_frame(source)
+    return read_table_file(source, sheet=sheet, delimiter=delimiter, decimal=decimal)
+
+
+def read_record(source, columns: Sequence[str | int] | None = None, *, hold: str = "zoh",
+                sheet: str | int | None = None, delimiter: str | None = None,
+                decimal: str | None = None, start=None, end=None,
+                time_unit: str | None = None) -> list[Experiment]:
+    """The step tests of one file or table, as the module docstring describes.
+
+    Parameters
+    ----------
+    source : str, pathlib.Path, pandas.DataFrame or control.TimeResponseData
+        A CSV/TSV text, ``.xlsx`` or ``.parquet`` file; a DataFrame with a time column or a
+        DatetimeIndex; or a SISO time response.
+    columns : sequence of three str or int, optional
+        The time, input and output columns, by name or 1-based position. Default: ``t, u,
+        y`` when the table has them, else its first three columns.
+    hold : {"zoh", "foh"}
+        How the input went between samples.
+    sheet, delimiter, decimal
+        As :func:`~.tables.read_table_file`.
+    start, end : float or str, optional
+        The window kept: elapsed time, or timestamps when the record has them.
+    time_unit : {"s", "min", "h"}, optional
+        The unit of the elapsed time (timestamps are converted to it, s by default).
+
+    Returns
+    -------
+    list of Experiment
+        One per piece between long gaps (usually one), each checked as
+        :func:`~.data.experiment` checks, its ``notes`` saying what was done to the data.
+
+    Raises
+    ------
+    InputError
+        A column that is not there (the message lists those that are), a cell that is not
+        a number or a time, time going back, no piece in which the input moves (file, row
+        and column named).
+
+    Examples
+    --------
+    A historian export: ISO timestamps, tag names with units, one sample missing:
+
+    >>> import numpy as np, pathlib, tempfile, dobsyn
+    >>> t = np.arange(300)
+    >>> y = 20 + 2 * (1 - np.exp(-np.maximum(t - 50, 0) / 30.0))
+    >>> y += np.random.default_rng(0).normal(0.0, 0.01, t.size)
+    >>> rows = [f"2026-11-03 14:{k // 60:02d}:{k % 60:02d},{40 + 5 * (k >= 50)},{v:.4f}"
+    ...         for k, v in zip(t, y)]
+    >>> rows[120] = rows[120].rsplit(",", 1)[0] + ","
+    >>> p = pathlib.Path(tempfile.mkdtemp()) / "bump.csv"
+    >>> _ = p.write_text("Timestamp,FIC101.OUT [%],TI101.PV [degC]\\n" + "\\n".join(rows))
+    >>> e, = dobsyn.read_record(p, ["Timestamp", "FIC101.OUT", "TI101.PV"])
+    >>> float(e.t[-1]), e.time_unit, e.signals, e.units
+    (299.0, 's', ('Timestamp', 'FIC101.OUT', 'TI101.PV'), ('s', '%', 'degC'))
+    >>> e.notes[0]
+    '1 missing sample(s) in short gaps filled (the output linearly, the input held)'
+    """
+    table = _frame_of(source, sheet, delimiter, decimal)
+    if columns is None:
+        have = all(c in table.columns for c in ("t", "u", "y"))
+        columns = ("t", "u", "y") if have else table.columns[:3]
+    if len(columns) != 3:
+        raise InputError("--columns", f"must name three columns (time, input, output), got "
+                         f"{len(columns)}")
+    names = [pick_column(table, c, role)
+             for c, role in zip(columns, ("time", "input", "output"), strict=True)]
+    if len(set(names)) < 3:
+        raise InputError("--columns", f"name three different columns, got {', '.join(names)}")
+    t, info = record_time(table, names[0], time_unit)
+    u, y = (number_values(table, c) for c in names[1:])
+    notes = list(table.notes)
+    rows = table.rows
+    has_t = np.isfinite(t)
+    if not has_t.all():
+        notes.append(f"{int(np.sum(~has_t))} row(s) without a time skipped")
+        t, u, y, rows = t[has_t], u[has_t], y[has_t], rows[has_t]
+    t, keep = _order_in_time(t, info, rows, f"{table.source}, column {names[0]}", notes)
+    u, y, rows = u[keep], y[keep], rows[keep]
+    inside = _window(t, info, start, end, table.source)
+    t, u, y, rows = t[inside], u[inside], y[inside], rows[inside]
+    return _experiments(table, names, info, t, u, y, rows, hold, notes)
+
+
+def _experiments(table, names, info, t, u, y, rows, hold, notes) -> list[Experiment]:
+    pieces = _pieces(t, u, y, rows, hold, notes)
+    units = tuple(table.units.get(c) for c in names)
+    if info["time_unit"] and not units[0]:
+        units = (info["time_unit"],) + units[1:]
+    out, dropped, first_error = [], [], None
+    for p in pieces:
+        tag = table.source if len(pieces) == 1 else \
+            f"{table.source} [rows {rows[p][0]}-{rows[p][-1]}]"
+        try:
+            e = experiment(t[p], u[p], y[p],
+                           name=tag, hold=hold, columns=names)
+        except InputError as err:
+            dropped.append(f"rows {rows[p][0]}-{rows[p][-1]} ({err.problem})")
+            first_error = first_error or err
+            continue
+        out.append(e)
+    if not out:
+        if len(pieces) > 1:
+            raise InputError(table.source, f"splits at long gaps into {len(pieces)} pieces and "
+                             "none can be identified (a gap across the step?): "
+                             + "; ".join(dropped))
+        raise first_error or InputError(table.source, "holds no samples")
+    if dropped:
+        notes.append("pieces dropped: " + "; ".join(dropped))
+    said = tuple(notes) + ((f"time from {info['kind']} starting {info['origin']}",)
+                           if info["origin"] else ())
+    return [Experiment(e.name, e.t, e.u, e.y, e.hold, notes=said,
+                       signals=tuple(split_unit(c)[0] for c in names),
+                       units=units, time_unit=info["time_unit"]) for e in out]
+
+
+def read_csv(path, columns: Sequence[str | int] = ("t", "u", "y"), hold: str = "zoh",
+             **options) -> Experiment:
+    """Read one step test from a file (:func:`read_record` when a record may split).
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The file: CSV/TSV text, ``.xlsx`` or ``.parquet``.
+    columns : sequence of three str or int
+        The time, input and output columns, by name or 1-based position.
+    hold : {"zoh", "foh"}
+        How the input went between samples.
+    **options
+        ``sheet``, ``delimiter``, ``decimal``, ``start``, ``end``, ``time_unit`` as
+        :func:`read_record` takes them.
+
+    Returns
+    -------
+    Experiment
+        Checked as :func:`~.data.experiment` checks.
+
+    Raises
+    ------
+    InputError
+        As :func:`read_record`, and a record that long gaps split into several experiments.
+
+    Examples
+    --------
+    The shipped Wood-Berry step test (columns ``t``, ``u``, ``y``; time in minutes):
+
+    >>> import dobsyn
+    >>> from dobsyn.examples import data_path
+    >>> e = dobsyn.read_csv(data_path("wood_berry_step"))
+    >>> e.t.size, e.hold, float(e.t[-1])
+    (600, 'zoh', 119.8)
+    """
+    found = read_record(path, columns, hold=hold, **options)
+    if len(found) > 1:
+        raise InputError(str(path), f"long gaps split it into {len(found)} experiments: read "
+                         "it with read_record")
+    return found[0]
