@@ -70,10 +70,15 @@ def _exports(tmp_path, t, u, y):
     hist = tmp_path / "historian.csv"
     hist.write_text("Timestamp,FIC101.OUT,TI101.PV\n" + "\n".join(",".join(c) for c in cells))
     euro = tmp_path / "export_de.csv"
-    euro.write_text("Zeit;Ventil [%];Temperatur [degC]\n" + "\n".join(
+    euro.write_text("Zeit;Ventil [%];Temperatur [°C]\n" + "\n".join(
         ";".join(f"{v:.10g}".replace(".", ",") for v in row) for row in zip(t, u, y,
                                                                          strict=True)),
         encoding="cp1252")
+    dotted = tmp_path / "export_de_zeit.csv"
+    dotted.write_text("Zeitstempel;Ventil [%];Temperatur [°C]\n" + "\n".join(
+        f"{s};" + ";".join(f"{v:.10g}".replace(".", ",") for v in row)
+        for s, row in zip(_stamps(t, "%d.%m.%Y %H:%M:%S"), zip(u, y, strict=True),
+                          strict=True)), encoding="cp1252")
     units = tmp_path / "with_units.csv"
     units.write_text("# exported by PI DataLink, 2026-11-03\n\"Time\",\"Valve\",\"Temp\"\n"
                      "s,%,degC\n" + "\n".join(f"{a:.10g},{b:.10g},{c:.10g}" for a, b, c in
@@ -89,6 +94,7 @@ def _exports(tmp_path, t, u, y):
     tags = "Timestamp,FIC101.OUT,TI101.PV"
     return {"historian": ([str(hist), "--columns", tags]),
             "european": ([str(euro), "--columns", "Zeit,Ventil,Temperatur"]),
+            "european stamps": ([str(dotted), "--columns", "1,2,3"]),
             "units row": ([str(units), "--columns", "Time,Valve,Temp"]),
             "xlsx": ([str(xlsx), "--sheet", "Data", "--columns", tags]),
             "parquet": ([str(parquet), "--columns", "1,2,3"])}

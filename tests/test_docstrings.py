@@ -35,7 +35,8 @@ MODULES = ["errors", "files", "outputs", "examples", "progress", "threads", "lti
            "baselines", "compare", "report",
            "export", "batch", "identification.data", "identification.response",
            "identification.structures", "identification.fit", "identification.diagnostics",
-           "identification.uncertainty", "identification.identify"]
+           "identification.uncertainty", "identification.identify", "identification.tables",
+           "identification.recording"]
 
 def _sections(doc: str) -> dict[str, list[str]]:
     """numpydoc sections: a title line followed by a line of dashes."""

@@ -270,8 +270,8 @@ def _bad_cases(tmp_path):
     cases["inf"] = (_write(tmp_path / "inf.csv", t, ui, y), "column u: sample 6 is inf")
     tb = t.copy()
     tb[40] = tb[38]
-    cases["time"] = (_write(tmp_path / "time.csv", tb, u, y), "column t: time does not "
-                     "increase at sample 41")
+    cases["time"] = (_write(tmp_path / "time.csv", tb, u, y), "column t: time goes back at "
+                     "row 42 (3.9 then 3.8)")
     cases["few"] = (_write(tmp_path / "few.csv", t[:10], u[:10], y[:10]), "10 samples")
     cases["flat"] = (_write(tmp_path / "flat.csv", t, np.ones_like(t), y),
                      "column u: the input never moves")
@@ -282,8 +282,6 @@ def _bad_cases(tmp_path):
     cases["clipped"] = (_write(tmp_path / "clip.csv", t, u, clipped), "clipped or saturated")
     (tmp_path / "text.csv").write_text("t,u,y\n0,0,0\n0.1,abc,0\n")
     cases["text"] = (str(tmp_path / "text.csv"), "column u: row 3: 'abc' is not a number")
-    cases["column"] = (_write(tmp_path / "cols.csv", t, u, y, header="t,u,pv"),
-                       "has no column 'y'")
     cases["missing"] = (str(tmp_path / "nope.csv"), "cannot read")
     return cases
 

@@ -12,7 +12,8 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "dobsyn"
 LAYERS = [
     {"errors", "engines", "files", "outputs", "examples", "progress", "threads"},
     {"lti", "expr", "search", "digital.realization", "lsim", "identification.response",
-     "identification.structures", "identification.frequency", "identification.data"},
+     "identification.structures", "identification.frequency", "identification.data",
+     "identification.tables", "identification.recording"},
     {"options", "plant", "reduction", "measured", "models", "weights", "family", "loop", "scenario",
      "spec", "config", "designfile",
      "identification.fit", "identification.diagnostics", "identification.uncertainty",

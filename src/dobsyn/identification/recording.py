@@ -5,7 +5,8 @@ and the three columns a user names, :func:`read_record` makes the experiments do
 identifies, and says in each experiment's ``notes`` what it did:
 
 - **time** as elapsed numbers, ISO 8601 timestamps (with or without a time zone; offsets
-  converted to UTC), or spreadsheet serial days (a ``date`` or ``stamp`` column of numbers
+  converted to UTC), European day-first stamps (``03.11.2026 14:05:00``), or spreadsheet
+  serial days (a ``date`` or ``stamp`` column of numbers
   between 20000 and 80000, days since 1899-12-30); timestamps become elapsed time in
   ``time_unit`` (s by default);
 - **repeated timestamps** keep their last row (a historian stores a step as two values at one
@@ -31,6 +32,7 @@ import numpy as np
 from ..errors import InputError
 from .data import Experiment, experiment
 from .tables import (
+    DOTTED_DATE,
     Table,
     number_values,
     pick_column,
@@ -73,16 +75,18 @@ def _timestamps(table: Table, col: str):
         raise InputError(fld, f"row {table.rows[k]}: '{cells[k]}' mixes time zones with row "
                          f"{table.rows[present[0]]} ('{cells[present[0]]}'): give every "
                          "timestamp with its offset, or none")
+    dotted = bool(DOTTED_DATE.match(cells[present[0]]))
+    how = {"format": "mixed", "dayfirst": True} if dotted else {"format": "ISO8601"}
     try:
-        out = pd.to_datetime(pd.Series(cells).replace("", None), format="ISO8601",
-                             utc=all(zoned))
+        out = pd.to_datetime(pd.Series(cells).replace("", None), utc=all(zoned), **how)
     except (ValueError, TypeError):
         for i in present:
             try:
-                pd.to_datetime(cells[i], format="ISO8601")
+                pd.to_datetime(cells[i], **how)
             except (ValueError, TypeError):
                 raise InputError(fld, f"row {table.rows[i]}: '{cells[i]}' is not a time "
-                                 "(elapsed time or an ISO 8601 timestamp)") from None
+                                 "(elapsed time, an ISO 8601 timestamp or day.month.year "
+                                 "hh:mm:ss)") from None
         raise
     return pd.DatetimeIndex(out)
 
@@ -136,10 +140,11 @@ def record_time(table: Table, col: str, time_unit: str | None) -> tuple[np.ndarr
     valid = ~stamps.isna()
     first = stamps[valid][0] if valid.any() else None
     info["origin"] = None if first is None else first.isoformat()
-    info["time_unit"] = time_unit or "s"
+    unit = time_unit or "s"
+    info["time_unit"] = unit
     secs = np.asarray((stamps - first).total_seconds(), dtype=float) if first is not None \
         else np.full(len(stamps), np.nan)
-    return secs / TIME_UNITS[info["time_unit"]], info
+    return secs / TIME_UNITS[unit], info
 
 
 def _order_in_time(t: np.ndarray, info: dict, rows: np.ndarray, fld: str,
@@ -182,13 +187,13 @@ def _fill(t, x, lo, hi, held: bool) -> None:
 
 def _pieces(t, u, y, rows, hold: str, notes: list[str]) -> list[slice]:
     """Fill short gaps in place; the pieces between long gaps and time jumps."""
-    missing = ~np.isfinite(u) | ~np.isfinite(y)
+    missing = np.isnan(u) | np.isnan(y)   # an infinite value is not missing: it is refused
     filled = 0
     cut = np.zeros(t.size, bool)   # True: the sample is not used
     for lo, hi in _runs(missing):
         if lo > 0 and hi < t.size and hi - lo <= MAX_FILL:
             for x, held in ((u, hold == "zoh"), (y, False)):
-                bad = ~np.isfinite(x[lo:hi])
+                bad = np.isnan(x[lo:hi])
                 if bad.any():
                     _fill(t, x, lo, hi, held)
             filled += hi - lo
@@ -324,9 +329,13 @@ def read_record(source, columns: Sequence[str | int] | None = None, *, hold: str
     '1 missing sample(s) in short gaps filled (the output linearly, the input held)'
     """
     table = _frame_of(source, sheet, delimiter, decimal)
+    notes = list(table.notes)
     if columns is None:
         have = all(c in table.columns for c in ("t", "u", "y"))
         columns = ("t", "u", "y") if have else table.columns[:3]
+        if not have:
+            notes.append(f"columns {', '.join(columns)} taken as time, input and output (the "
+                         "first three; --columns names others)")
     if len(columns) != 3:
         raise InputError("--columns", f"must name three columns (time, input, output), got "
                          f"{len(columns)}")
@@ -336,7 +345,6 @@ def read_record(source, columns: Sequence[str | int] | None = None, *, hold: str
         raise InputError("--columns", f"name three different columns, got {', '.join(names)}")
     t, info = record_time(table, names[0], time_unit)
     u, y = (number_values(table, c) for c in names[1:])
-    notes = list(table.notes)
     rows = table.rows
     has_t = np.isfinite(t)
     if not has_t.all():
@@ -374,7 +382,8 @@ def _experiments(table, names, info, t, u, y, rows, hold, notes) -> list[Experim
         raise first_error or InputError(table.source, "holds no samples")
     if dropped:
         notes.append("pieces dropped: " + "; ".join(dropped))
-    said = tuple(notes) + ((f"time from {info['kind']} starting {info['origin']}",)
+    said = tuple(notes) + ((f"time in {info['time_unit']} from {info['kind']} starting "
+                            f"{info['origin']}",)
                            if info["origin"] else ())
     return [Experiment(e.name, e.t, e.u, e.y, e.hold, notes=said,
                        signals=tuple(split_unit(c)[0] for c in names),

@@ -30,7 +30,7 @@ import numpy as np
 from ..errors import InputError
 
 __all__ = ["Table", "read_table_file", "table_from_frame", "pick_column", "number_values",
-           "split_unit", "EXCEL_SUFFIXES", "PARQUET_SUFFIXES"]
+           "split_unit", "EXCEL_SUFFIXES", "PARQUET_SUFFIXES", "DOTTED_DATE"]
 
 EXCEL_SUFFIXES = (".xlsx", ".xlsm")
 PARQUET_SUFFIXES = (".parquet", ".pq")
@@ -43,6 +43,8 @@ _NUMBER = re.compile(r"^[+-]?(\d+([.,]\d*)?|[.,]\d+)([eE][+-]?\d+)?$")
 _COMMA_DECIMAL = re.compile(r"^[+-]?\d*,\d+([eE][+-]?\d+)?$")
 _TIMESTAMP = re.compile(r"^\d{4}-\d{2}-\d{2}([T ]\d{1,2}:\d{2}(:\d{2}([.,]\d+)?)?)?"
                         r"\s*(Z|[+-]\d{2}:?\d{2})?$")
+#: Day-first dates of European exports: ``03.11.2026 14:05:00``.
+DOTTED_DATE = re.compile(r"^\d{1,2}\.\d{1,2}\.\d{4}( \d{1,2}:\d{2}(:\d{2}([.,]\d+)?)?)?$")
 _UNIT = re.compile(r"^(.*?)\s*[\[(]([^\[\]()]*)[\])]\s*$")
 _MISSING = {"", "nan", "NaN", "NA", "N/A", "n/a", "null", "NULL", "None", "-", "#N/A"}
 
@@ -85,7 +87,7 @@ class Table:
 
     source: str
     columns: tuple[str, ...]
-    cells: Mapping[str, object]
+    cells: Mapping[str, np.ndarray]
     rows: np.ndarray
     units: Mapping[str, str] = field(default_factory=dict)
     decimal: str = "."
@@ -123,7 +125,7 @@ def split_unit(name: str) -> tuple[str, str | None]:
 def _is_value(cell: str) -> bool:
     """A number (either decimal mark) or an ISO timestamp."""
     c = cell.strip()
-    return bool(_NUMBER.match(c) or _TIMESTAMP.match(c))
+    return bool(_NUMBER.match(c) or _TIMESTAMP.match(c) or DOTTED_DATE.match(c))
 
 
 def _is_data(row: Sequence[str]) -> bool:
@@ -216,12 +218,12 @@ def _grid(rows: list[list[str]], source: str, row_numbers: list[int], notes: lis
     if len(set(names)) < len(names):
         dup = next(n for n in names if names.count(n) > 1)
         raise InputError(source, f"the header names column '{dup}' twice")
-    unit_of = {}
+    unit_of: dict[str, str] = {}
     for k, n in enumerate(names):
-        base, u = split_unit(n)
         cell = units[k].strip().strip("[]()") if units is not None and k < len(units) else ""
-        if cell or u:
-            unit_of[n] = cell or u
+        unit = cell or split_unit(n)[1]
+        if unit:
+            unit_of[n] = unit
     body = [r + [""] * (width - len(r)) for r in rows[first:end]]
     cells = {n: np.array([r[k] for r in body], dtype=object) for k, n in enumerate(names)}
     return Table(source, tuple(names), cells, np.array(row_numbers[first:end]), unit_of,
