@@ -85,6 +85,24 @@ def test_comparison_lists_every_method_with_the_schema(comparison):
     assert "| hinf_dob |" in markdown_table(comparison)
 
 
+def test_the_comparison_as_a_frame_and_as_text(comparison):
+    """``to_frame()`` holds comparison.json's figures, ranked; ``print`` gives a table with
+    one line per method, and a row's repr is one line."""
+    frame = comparison.to_frame()
+    doc = {m["name"]: m for m in comparison.to_dict()["methods"]}
+    assert sorted(frame.index) == sorted(doc)
+    for name, row in frame.iterrows():
+        for k in ("worst_iae", "noise_gain", "robust_stability_margin"):
+            want = doc[name][k]
+            assert (want is None and row[k] != row[k]) or row[k] == want, (name, k)
+    iae = frame["worst_iae"].dropna().to_numpy()
+    assert np.all(np.diff(iae) >= 0)
+    lines = str(comparison).splitlines()
+    assert len(lines) == len(doc) + 1 and all(any(ln.strip().startswith(n) for ln in lines)
+                                              for n in doc)
+    assert all("\n" not in repr(m) and m["name"] in repr(m) for m in comparison.methods)
+
+
 def test_a_row_past_your_limits_says_so(process_design, comparison):
     """The engines' own designs are simulated as their engines made them; a figure past the
     user's limits is named in the row's note (on the process plant the convex bandwidth

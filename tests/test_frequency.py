@@ -168,6 +168,11 @@ def test_files_and_frequency_response_objects_give_the_same_family(tmp_path):
     doc = json.loads((tmp_path / "id" / "identification.json").read_text())
     assert doc["kind"] == "frequency_response" and len(doc["measurements"]) == 3
     assert (tmp_path / "id" / "figures" / "identification_2.png").exists()
+    ident = identify_frd([read_frd(f) for f in files])
+    frame = ident.to_frame()
+    assert list(frame.index) == files and frame["points"].tolist() == [w.size] * 3
+    assert frame["nominal_fit_percent"].tolist() == list(ident.nominal.fit_percent)
+    assert str(ident) == ident.summary()
 
 
 def test_a_design_json_keeps_the_measurements_it_was_made_from(tmp_path):

@@ -325,6 +325,17 @@ def test_bootstrap_intervals_on_request(tmp_path):
             identify((t, u, y), structure="p1d", bootstrap=bad)
 
 
+def test_an_identification_as_a_frame():
+    _, t, u, y = _record("p1d", 0.01)
+    r = identify((t, u, y), structure="p1d")
+    f = r.to_frame()
+    assert list(f.index) == list(r.nominal.params)
+    for k, (lo, hi) in r.intervals().items():
+        assert (f.loc[k, "value"], f.loc[k, "lower"], f.loc[k, "upper"]) == \
+            (r.nominal.params[k], lo, hi)
+    assert str(r) == r.summary()
+
+
 def test_python_input_forms_agree():
     _, t, u, y = _record("p1d", 0.01)
     a = identify((t, u, y), structure="p1d").nominal.params

@@ -13,9 +13,10 @@ import pytest
 
 import dobsyn
 from dobsyn.cli import main
+from dobsyn.errors import InputError
 from dobsyn.loop import LoopFilters
 from dobsyn.scenario import Scenario, Signal
-from dobsyn.simulation import run_metrics, simulate_batch
+from dobsyn.simulation import run_metrics, run_simulation, simulate_batch
 from reference import process_plant, rk4_dob
 
 STEP_D = (Signal("step", time=1.0, value=1.0),)
@@ -409,3 +410,19 @@ def test_lightly_damped_loop_with_repeated_filter_poles_matches_the_exact_respon
         errs.append(np.max(np.abs(r.y[0] - y_ref)) / np.max(np.abs(y_ref)))
     assert errs[1] < 2e-6, errs
     assert errs[0] / errs[1] == pytest.approx(16.0, rel=0.3), errs
+
+
+def test_a_simulation_as_frames(filters, process_spec):
+    """One row per run (its member's parameters and metrics), and the trajectories by time."""
+    r = run_simulation(filters, process_spec, samples=2, seed=1)
+    m = r.to_frame()
+    assert len(m) == len(r.params) and np.array_equal(m["iae"].to_numpy(), r.metrics["iae"])
+    for k in r.params[0]:
+        assert m[k].tolist() == [p[k] for p in r.params]
+    tr = r.to_frame("trajectories")
+    assert np.array_equal(tr.index.to_numpy(), r.t)
+    assert np.array_equal(tr[("y", 1)].to_numpy(), r.y[1])
+    assert np.array_equal(tr[("u", 0)].to_numpy(), r.u[0])
+    assert "worst_iae" in str(r)
+    with pytest.raises(InputError, match="kind"):
+        r.to_frame("rows")

@@ -36,7 +36,7 @@ from .simulation import (
 from .threads import one_blas_thread
 
 __all__ = ["Comparison", "MethodRow", "compare", "markdown_table", "markdown_rows",
-           "table_cells", "html_table", "BASELINES", "best_baseline"]
+           "table_cells", "html_table", "BASELINES", "best_baseline", "ranked", "tuning_text"]
 
 #: the methods engineers use today, each tuned at its best to the user's limits (the source's
 #: H-infinity design and the convex optimum are dobsyn's own engines, not baselines)
@@ -113,6 +113,12 @@ class MethodRow(Mapping):
         """The comparison.json entry."""
         return {k: getattr(self, k) for k in _ROW_KEYS}
 
+    def __repr__(self) -> str:
+        figures = ", ".join(f"{k}={getattr(self, k):.4g}" for k in
+                            ("worst_iae", "noise_gain", "robust_stability_margin")
+                            if getattr(self, k) is not None)
+        return f"MethodRow({self.name!r}{', default' if self.default else ''}, {figures})"
+
 
 _ROW_KEYS = tuple(f.name for f in dataclasses.fields(MethodRow))
 
@@ -156,6 +162,25 @@ class Comparison:
                 f"<p>default design's worst-case IAE / best baseline "
                 f"({html.escape(best['name'])}): {ratio:.3f}</p>")
         return line + html_table(table_cells(self.methods))
+
+    def to_frame(self):
+        """The methods as a pandas DataFrame indexed by name, best worst-case IAE first: the
+        columns of comparison.json's ``methods`` entries, the tuning as text.
+
+        Returns
+        -------
+        pandas.DataFrame
+            One row per method.
+        """
+        import pandas as pd
+        rows = [dict(m.to_dict(), tuning=tuning_text(m.tuning)) for m in ranked(self.methods)]
+        return pd.DataFrame(rows).set_index("name")
+
+    def __str__(self) -> str:
+        """The comparison table as text (:func:`table_cells`)."""
+        import pandas as pd
+        cells = table_cells(self.methods)
+        return pd.DataFrame(cells[1:], columns=cells[0]).to_string(index=False)
 
     def to_dict(self) -> dict:
         """comparison.json's content."""
@@ -470,6 +495,39 @@ def best_baseline(methods) -> tuple[Mapping | None, float | None]:
     return best, (ours / best["worst_iae"] if best is not None and ours is not None else None)
 
 
+def ranked(methods: Sequence) -> list:
+    """The methods, best worst-case IAE first, the unsimulated ones last.
+
+    Parameters
+    ----------
+    methods : sequence of mapping
+        :class:`MethodRow` objects or the entries of a comparison.json.
+
+    Returns
+    -------
+    list
+        The same rows, sorted.
+    """
+    return sorted(methods, key=lambda m: (m["worst_iae"] is None, m["worst_iae"] or 0.0))
+
+
+def tuning_text(tuning: Mapping) -> str:
+    """A method's knobs as ``k=v, ...`` (floats to three figures).
+
+    Parameters
+    ----------
+    tuning : mapping
+        Knob -> value.
+
+    Returns
+    -------
+    str
+        The text.
+    """
+    return ", ".join(f"{k}={_fmt(v, '.3g') if isinstance(v, float) else v}"
+                     for k, v in tuning.items())
+
+
 def table_cells(methods) -> list[list[str]]:
     """The comparison table as cells: the header, then one row per method, best worst-case
     IAE first (unsimulated methods last); the default design's name ends in "(default)".
@@ -486,11 +544,9 @@ def table_cells(methods) -> list[list[str]]:
     """
     head = ["method", "internally stable", "RS margin", "noise gain", "Ms", "worst IAE",
             "mean IAE", "worst peak", "control RMS", "tuning", "note"]
-    order = sorted(methods, key=lambda m: (m["worst_iae"] is None, m["worst_iae"] or 0.0))
     rows = [head]
-    for m in order:
-        tuning = ", ".join(f"{k}={_fmt(v, '.3g') if isinstance(v, float) else v}"
-                           for k, v in m["tuning"].items())
+    for m in ranked(methods):
+        tuning = tuning_text(m["tuning"])
         rows.append([m["name"] + (" (default)" if m.get("default") else ""),
                      _fmt(m["internally_stable"]), _fmt(m["robust_stability_margin"], ".3f"),
                      _fmt(m["noise_gain"], ".3g"), _fmt(m.get("sensitivity_peak"), ".3g"),

@@ -104,6 +104,28 @@ class FrdIdentification:
     members: tuple[MeasuredPlant, ...]
     between: str
 
+    def to_frame(self):
+        """One row per measurement as a pandas DataFrame indexed by name: its points and
+        band (rad per time unit), its own model's order, delay and fit %, and the nominal
+        model's fit % on it.
+
+        Returns
+        -------
+        pandas.DataFrame
+            The table.
+        """
+        import pandas as pd
+        rows = [{"name": m.name, "points": m.w.size, "w_min": m.w[0], "w_max": m.w[-1],
+                 "order": f.order, "delay": f.delay, "fit_percent": f.fit_percent[0],
+                 "nominal_fit_percent": fn}
+                for m, f, fn in zip(self.measurements, self.fits, self.nominal.fit_percent,
+                                    strict=True)]
+        return pd.DataFrame(rows).set_index("name")
+
+    def __str__(self) -> str:
+        """:meth:`summary`."""
+        return self.summary()
+
     def summary(self) -> str:
         """Lines for the terminal: the nominal model and each member's fit."""
         n = self.nominal

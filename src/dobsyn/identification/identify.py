@@ -119,6 +119,25 @@ class Identification:
         return [fit_percent(e.y, f.yhat[0]) for e, f in zip(self.experiments, self.fits,
                                                             strict=True)]
 
+    def to_frame(self):
+        """The nominal model's parameters as a pandas DataFrame indexed by name: value,
+        standard deviation and the 95 % interval (widened as the family is).
+
+        Returns
+        -------
+        pandas.DataFrame
+            Columns ``value``, ``std``, ``lower``, ``upper``.
+        """
+        import pandas as pd
+        nom, box = self.nominal, self.intervals()
+        return pd.DataFrame({"value": nom.params, "std": nom.std,
+                             "lower": {k: v[0] for k, v in box.items()},
+                             "upper": {k: v[1] for k, v in box.items()}}).rename_axis("param")
+
+    def __str__(self) -> str:
+        """:meth:`summary`."""
+        return self.summary()
+
     def summary(self) -> str:
         """A few lines for the terminal."""
         st, p = self.structure, self.nominal.params

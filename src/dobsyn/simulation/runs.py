@@ -84,6 +84,36 @@ class SimulationResult:
         """:func:`metric_records`: one ``{"params", "metrics"}`` per run."""
         return metric_records(self.metrics, self.params)
 
+    def to_frame(self, kind: str = "metrics"):
+        """The runs as a pandas DataFrame.
+
+        Parameters
+        ----------
+        kind : {"metrics", "trajectories"}
+            ``metrics``: one row per run, its member's parameters then its metrics;
+            ``trajectories``: indexed by time, the columns ``(signal, run)`` for the output
+            ``y``, the command ``u`` and the target ``y_target``.
+
+        Returns
+        -------
+        pandas.DataFrame
+            The table.
+        """
+        import pandas as pd
+        if kind == "metrics":
+            return pd.DataFrame([{**r["params"], **r["metrics"]} for r in self.to_records()])
+        if kind != "trajectories":
+            raise InputError("kind", f"must be metrics or trajectories, got {kind!r}")
+        cols = {("y", k): row for k, row in enumerate(self.y)}
+        cols.update({("u", k): row for k, row in enumerate(self.u)})
+        cols[("y_target", 0)] = self.y_target
+        return pd.DataFrame(cols, index=pd.Index(self.t, name="t"))
+
+    def __str__(self) -> str:
+        """The summary of the runs, one figure a line."""
+        return "\n".join(f"{k:<16}{'n/a' if v is None else f'{v:.4g}'}"
+                         for k, v in self.summary().items())
+
     def _repr_html_(self) -> str:
         """The summary and the step's accuracy as a table, for notebooks."""
         import html
