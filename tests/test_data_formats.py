@@ -282,3 +282,34 @@ def test_fuzzed_tables_are_read_or_refused_never_crash(header, rows, sep, tmp_pa
             call()
         except InputError as e:
             assert e.field and e.problem and "\n" not in str(e)
+
+
+def _day(tmp_path):
+    """A day sampled every 10 s: two bump tests (valve +5 % at 03:00, -5 % at 15:00) of
+    ``1.5 e^{-120 s}/(600 s + 1)`` among noise and a slow drift, ISO timestamps."""
+    t = np.arange(0.0, 86400.0, 10.0)
+    u = 40.0 + 5.0 * ((t >= 3 * 3600) & (t < 15 * 3600))
+    y = simulate_record([K], [600.0, 1.0], 120.0, t, u, fine=2)
+    y = noisy(y, 0.005, 8, 60.0) + 0.05 * np.sin(2 * np.pi * t / 86400.0)
+    f = tmp_path / "day.csv"
+    f.write_text("Timestamp,FIC101.OUT [%],TI101.PV [degC]\n" + "\n".join(
+        f"{s},{a:g},{b:.6f}" for s, a, b in zip(_stamps(t), u, y, strict=True)))
+    return f
+
+
+def test_steps_auto_cuts_a_day_into_its_two_bump_tests(tmp_path):
+    f = _day(tmp_path)
+    exps = read_record(f, steps="auto")
+    assert len(exps) == 2
+    for e, at in zip(exps, (3 * 3600.0, 15 * 3600.0), strict=True):
+        assert e.t[0] < at - 600 and e.t[-1] > at + 4 * 600 + 120, (e.t[0], e.t[-1])
+        assert np.ptp(e.u) == 5.0 and "step" in e.name
+    r = identify(exps, structure="p1d", drift=True)
+    assert abs(r.nominal.params["K"] - K) < 0.05 and abs(r.nominal.params["tau"] - 120) < 20
+    named = read_record(f, steps=[("2026-11-03 16:00:00", "2026-11-03 19:00:00"),
+                                  (50000, 60000)])
+    assert [float(e.t[0]) for e in named] == [6900.0, 50000.0]   # 16:00 is 1 h 55 min in
+    rc, out, err = _run(["identify", str(f), "--steps", "auto", "--structure", "p1d",
+                         "--drift", "--out", str(tmp_path / "o")])
+    assert rc == 0, err
+    assert "2 bump test(s) found" in out and (tmp_path / "o" / "figures" / "steps_0.png").exists()

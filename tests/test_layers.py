@@ -13,7 +13,7 @@ LAYERS = [
     {"errors", "engines", "files", "outputs", "examples", "progress", "threads"},
     {"lti", "expr", "search", "digital.realization", "lsim", "identification.response",
      "identification.structures", "identification.frequency", "identification.data",
-     "identification.tables", "identification.recording"},
+     "identification.tables", "identification.recording", "identification.steps"},
     {"options", "plant", "reduction", "measured", "models", "weights", "family", "loop", "scenario",
      "spec", "config", "designfile",
      "identification.fit", "identification.diagnostics", "identification.uncertainty",

@@ -322,6 +322,7 @@ def _cmd_identify(args) -> int:
              "delimiter": {"tab": "\t", "space": " "}.get(args.delimiter, args.delimiter)}
     options = dict(table, hold=args.hold, start=args.start, end=args.end,
                    time_unit=args.time_unit)
+    steps = _steps_option(args.steps)
     files = list(args.files)
     if args.example is not None:
         try:
@@ -335,13 +336,16 @@ def _cmd_identify(args) -> int:
     if is_frequency_file(files[0], **table):
         ident = _identify_frequency(files, args, table)
     else:
-        records = [e for f in files for e in read_record(f, columns, **options)]
+        records = [e for f in files for e in read_record(f, columns, steps=steps, **options)]
         validation = [e for f in args.validation or () for e in read_record(f, columns,
                                                                             **options)]
         ident = identify(records, structure=args.structure, drift=args.drift,
                          validation=validation, bootstrap=args.bootstrap, seed=args.seed)
     print(ident.summary())
     out = Path(args.out)
+    if steps is not None and not is_frequency_file(files[0], **table):
+        for path in _steps_figures(out, files, records, columns, options):
+            print(f"wrote {path}")
     for path in identification_figures(out, ident):
         print(f"wrote {path}")
     write_document(out, "identification.json", ident.to_dict())
@@ -353,6 +357,37 @@ def _cmd_identify(args) -> int:
         if args.report:
             _report(out, d, None, None)
     return 0
+
+
+def _steps_option(value: str | None):
+    """``--steps``: None, ``auto`` or ``[(start, end), ...]``."""
+    if value is None or value.strip() == "auto":
+        return None if value is None else "auto"
+    windows = []
+    for part in value.split(","):
+        bounds = part.split("/")
+        if len(bounds) != 2:
+            raise InputError("--steps", f"must be auto or START/END windows separated by "
+                             f"commas, got {part!r}")
+        windows.append(tuple(b.strip() or None for b in bounds))
+    return windows
+
+
+def _steps_figures(out: Path, files, records, columns, options: dict) -> list[Path]:
+    """figures/steps_<k>.png: each file's record with the experiments taken from it."""
+    import matplotlib.pyplot as plt
+
+    from .files import write_figure_atomic
+    from .identification.recording import read_trace
+    from .report import steps_figure
+    paths = []
+    for k, f in enumerate(files):
+        trace = read_trace(f, columns, **options)
+        mine = [e for e in records if e.name.startswith(f"{trace.source} [")]
+        fig = steps_figure(trace, mine)
+        paths.append(write_figure_atomic(fig, out / "figures" / f"steps_{k}.png"))
+        plt.close(fig)
+    return paths
 
 
 def _identify_frequency(files, args, table: dict):
@@ -506,6 +541,9 @@ def _parser() -> argparse.ArgumentParser:
     i.add_argument("--start", help="keep the record from this time: elapsed, or an ISO "
                    "timestamp when the record has them")
     i.add_argument("--end", help="keep the record up to this time (as --start)")
+    i.add_argument("--steps", help="cut a long record into bump tests: auto (the input's "
+                   "steps found, each from rest to settled; figures/steps_<k>.png shows them) "
+                   "or windows START/END,START/END")
     i.add_argument("--time-unit", choices=("s", "min", "h"), help="the unit of elapsed time; "
                    "timestamps are converted to it (default s)")
     i.add_argument("--hold", choices=("zoh", "foh"), default="zoh", help="the input between "

@@ -374,15 +374,50 @@ def identification_figure(ident, k: int):
     ax[0].plot(e.t, e.y, ".", ms=2, color="0.5", label="measured")
     ax[0].plot(e.t, f.yhat[0], color="C0", label=f"{f.structure.name} model")
     ax[0].set_title(f"{e.name}: fit {ident.fit_percents()[k]:.1f} %")
+    ax[0].set_ylabel(_label(e.signals[2], e.units[2]))
     ax[0].legend(loc="best")
     ax[1].plot(e.t, e.y - f.yhat[0], color="C1", lw=0.8)
     ax[1].set_ylabel("residual")
+    ax[1].set_xlabel(_label(e.signals[0], e.time_unit or e.units[0]))
     lags = np.arange(tests.autocorrelation.size)
     ax[2].stem(lags[1:], tests.autocorrelation[1:], basefmt=" ")
     ax[2].axhspan(-tests.band, tests.band, color="C2", alpha=0.2, label="99 % band (white)")
     ax[2].set_xlabel("lag (samples)")
     ax[2].set_ylabel("autocorrelation")
     ax[2].legend(loc="best")
+    return fig
+
+
+def _label(name: str, unit: str | None) -> str:
+    return f"{name} [{unit}]" if unit else name
+
+
+def steps_figure(trace, experiments):
+    """A long record with the windows of its bump tests (``dobsyn identify --steps``): the
+    input (top) and the output (bottom), each window shaded and numbered.
+
+    Parameters
+    ----------
+    trace : dobsyn.identification.recording.Trace
+        The whole record.
+    experiments : sequence of Experiment
+        The experiments taken from it.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure.
+    """
+    fig, ax = plt.subplots(2, 1, figsize=(9, 5), sharex=True, constrained_layout=True)
+    for a, x, k in ((ax[0], trace.u, 1), (ax[1], trace.y, 2)):
+        a.plot(trace.t, x, lw=0.7, color="0.3")
+        a.set_ylabel(_label(trace.signals[k], trace.units[k]))
+        for i, e in enumerate(experiments):
+            a.axvspan(e.t[0], e.t[-1], color=f"C{i % 10}", alpha=0.2)
+            if k == 1:
+                a.text(e.t[0], float(np.nanmax(x)), f" {i + 1}", va="top")
+    ax[1].set_xlabel(_label(trace.signals[0], trace.time_unit))
+    ax[0].set_title(f"{trace.source}: {len(experiments)} experiment(s)")
     return fig
 
 

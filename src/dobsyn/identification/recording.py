@@ -24,13 +24,16 @@ identifies, and says in each experiment's ``notes`` what it did:
 
 from __future__ import annotations
 
+import dataclasses
 import re
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import InputError
 from .data import Experiment, experiment
+from .steps import find_steps
 from .tables import (
     DOTTED_DATE,
     Table,
@@ -41,7 +44,8 @@ from .tables import (
     table_from_frame,
 )
 
-__all__ = ["read_record", "read_csv", "TIME_UNITS", "MAX_FILL", "SPLIT_GAP", "record_time"]
+__all__ = ["read_record", "read_csv", "read_trace", "Trace", "TIME_UNITS", "MAX_FILL",
+           "SPLIT_GAP", "record_time"]
 
 #: Seconds per time unit.
 TIME_UNITS = {"s": 1.0, "min": 60.0, "h": 3600.0}
@@ -273,10 +277,107 @@ def _frame_of(source, sheet, delimiter, decimal) -> Table:
     return read_table_file(source, sheet=sheet, delimiter=delimiter, decimal=decimal)
 
 
+@dataclass(frozen=True, eq=False)
+class Trace:
+    """A record as arrays: time ordered, windowed, short gaps filled, the long ones NaN.
+
+    Attributes
+    ----------
+    source : str
+        The file or table, named in messages.
+    t, u, y : numpy.ndarray
+        Time (in ``time_unit``, or the data's own unit), input and output.
+    rows : numpy.ndarray
+        The file row of each sample.
+    signals : tuple of str
+        The time, input and output columns' names as the header gives them.
+    units : tuple
+        Their units (None where none is given).
+    time_unit : str or None
+        The unit of ``t`` when the data says it.
+    origin : str or None
+        The first timestamp (ISO 8601) when the time came from timestamps.
+    pieces : tuple of slice
+        The samples between long gaps.
+    notes : tuple of str
+        What was done to the data.
+    """
+
+    source: str
+    t: np.ndarray
+    u: np.ndarray
+    y: np.ndarray
+    rows: np.ndarray
+    signals: tuple[str, ...]
+    units: tuple[str | None, ...]
+    time_unit: str | None
+    origin: str | None
+    pieces: tuple[slice, ...]
+    notes: tuple[str, ...]
+
+
+def read_trace(source, columns: Sequence[str | int] | None = None, *, hold: str = "zoh",
+               sheet: str | int | None = None, delimiter: str | None = None,
+               decimal: str | None = None, start=None, end=None,
+               time_unit: str | None = None) -> Trace:
+    """The record of :func:`read_record` before it is cut into experiments.
+
+    Parameters
+    ----------
+    source, columns, hold, sheet, delimiter, decimal, start, end, time_unit
+        As :func:`read_record`.
+
+    Returns
+    -------
+    Trace
+        The arrays, their pieces between long gaps and what was done to them.
+
+    Raises
+    ------
+    InputError
+        As :func:`read_record`, but for the checks of each experiment.
+    """
+    table = _frame_of(source, sheet, delimiter, decimal)
+    notes = list(table.notes)
+    if columns is None:
+        have = all(c in table.columns for c in ("t", "u", "y"))
+        columns = ("t", "u", "y") if have else table.columns[:3]
+        if not have:
+            notes.append(f"columns {', '.join(columns)} taken as time, input and output (the "
+                         "first three; --columns names others)")
+    if len(columns) != 3:
+        raise InputError("--columns", f"must name three columns (time, input, output), got "
+                         f"{len(columns)}")
+    names = [pick_column(table, c, role)
+             for c, role in zip(columns, ("time", "input", "output"), strict=True)]
+    if len(set(names)) < 3:
+        raise InputError("--columns", f"name three different columns, got {', '.join(names)}")
+    t, info = record_time(table, names[0], time_unit)
+    u, y = (number_values(table, c) for c in names[1:])
+    rows = table.rows
+    has_t = np.isfinite(t)
+    if not has_t.all():
+        notes.append(f"{int(np.sum(~has_t))} row(s) without a time skipped")
+        t, u, y, rows = t[has_t], u[has_t], y[has_t], rows[has_t]
+    t, keep = _order_in_time(t, info, rows, f"{table.source}, column {names[0]}", notes)
+    u, y, rows = u[keep], y[keep], rows[keep]
+    inside = _window(t, info, start, end, table.source)
+    t, u, y, rows = t[inside], u[inside], y[inside], rows[inside]
+    pieces = _pieces(t, u, y, rows, hold, notes)
+    units = tuple(table.units.get(c) for c in names)
+    if info["time_unit"] and not units[0]:
+        units = (info["time_unit"],) + units[1:]
+    if info["origin"]:
+        notes.append(f"time in {info['time_unit']} from {info['kind']} starting "
+                     f"{info['origin']}")
+    return Trace(table.source, t, u, y, rows, tuple(split_unit(c)[0] for c in names), units,
+                 info["time_unit"], info["origin"], tuple(pieces), tuple(notes))
+
+
 def read_record(source, columns: Sequence[str | int] | None = None, *, hold: str = "zoh",
                 sheet: str | int | None = None, delimiter: str | None = None,
                 decimal: str | None = None, start=None, end=None,
-                time_unit: str | None = None) -> list[Experiment]:
+                time_unit: str | None = None, steps=None) -> list[Experiment]:
     """The step tests of one file or table, as the module docstring describes.
 
     Parameters
@@ -295,11 +396,15 @@ def read_record(source, columns: Sequence[str | int] | None = None, *, hold: str
         The window kept: elapsed time, or timestamps when the record has them.
     time_unit : {"s", "min", "h"}, optional
         The unit of the elapsed time (timestamps are converted to it, s by default).
+    steps : "auto" or sequence of (start, end), optional
+        ``auto``: one experiment per bump test found in the record
+        (:func:`~.steps.find_steps`); or the windows of the experiments, each bound as
+        ``start``/``end`` take them.
 
     Returns
     -------
     list of Experiment
-        One per piece between long gaps (usually one), each checked as
+        One per piece between long gaps (usually one), or per bump test, each checked as
         :func:`~.data.experiment` checks, its ``notes`` saying what was done to the data.
 
     Raises
@@ -328,66 +433,61 @@ def read_record(source, columns: Sequence[str | int] | None = None, *, hold: str
     >>> e.notes[0]
     '1 missing sample(s) in short gaps filled (the output linearly, the input held)'
     """
-    table = _frame_of(source, sheet, delimiter, decimal)
-    notes = list(table.notes)
-    if columns is None:
-        have = all(c in table.columns for c in ("t", "u", "y"))
-        columns = ("t", "u", "y") if have else table.columns[:3]
-        if not have:
-            notes.append(f"columns {', '.join(columns)} taken as time, input and output (the "
-                         "first three; --columns names others)")
-    if len(columns) != 3:
-        raise InputError("--columns", f"must name three columns (time, input, output), got "
-                         f"{len(columns)}")
-    names = [pick_column(table, c, role)
-             for c, role in zip(columns, ("time", "input", "output"), strict=True)]
-    if len(set(names)) < 3:
-        raise InputError("--columns", f"name three different columns, got {', '.join(names)}")
-    t, info = record_time(table, names[0], time_unit)
-    u, y = (number_values(table, c) for c in names[1:])
-    rows = table.rows
-    has_t = np.isfinite(t)
-    if not has_t.all():
-        notes.append(f"{int(np.sum(~has_t))} row(s) without a time skipped")
-        t, u, y, rows = t[has_t], u[has_t], y[has_t], rows[has_t]
-    t, keep = _order_in_time(t, info, rows, f"{table.source}, column {names[0]}", notes)
-    u, y, rows = u[keep], y[keep], rows[keep]
-    inside = _window(t, info, start, end, table.source)
-    t, u, y, rows = t[inside], u[inside], y[inside], rows[inside]
-    return _experiments(table, names, info, t, u, y, rows, hold, notes)
+    tr = read_trace(source, columns, hold=hold, sheet=sheet, delimiter=delimiter,
+                    decimal=decimal, start=start, end=end, time_unit=time_unit)
+    notes = list(tr.notes)
+    return _experiments(tr, _step_windows(tr, steps, notes), hold, notes)
 
 
-def _experiments(table, names, info, t, u, y, rows, hold, notes) -> list[Experiment]:
-    pieces = _pieces(t, u, y, rows, hold, notes)
-    units = tuple(table.units.get(c) for c in names)
-    if info["time_unit"] and not units[0]:
-        units = (info["time_unit"],) + units[1:]
+def _step_windows(tr: Trace, steps, notes: list[str]) -> list[tuple[slice, str]]:
+    """The experiments' samples and the tag of each: the pieces between long gaps, the bump
+    tests found in them (``steps="auto"``), or the windows given, cut at the gaps."""
+    t, pieces = tr.t, tr.pieces
+    if steps is None:
+        return [(p, "" if len(pieces) == 1 else "piece") for p in pieces]
+    out: list[slice] = []
+    if isinstance(steps, str):
+        if steps != "auto":
+            raise InputError("--steps", f"must be auto or START/END windows, got {steps!r}")
+        for p in pieces:
+            out += [slice(p.start + w.start, p.start + w.end)
+                    for w in find_steps(t[p], tr.u[p], tr.y[p])]
+        if not out:
+            raise InputError(tr.source, "--steps auto: the input never steps in the record")
+        notes.append(f"--steps auto: {len(out)} bump test(s) found, "
+                     + ", ".join(f"{t[w.start]:.6g} to {t[w.stop - 1]:.6g}" for w in out))
+    else:
+        info = {"origin": tr.origin, "time_unit": tr.time_unit or "s"}
+        for a, b in steps:
+            idx = np.flatnonzero(_window(t, info, a, b, tr.source))
+            out += [slice(max(p.start, idx[0]), min(p.stop, idx[-1] + 1)) for p in pieces
+                    if max(p.start, idx[0]) < min(p.stop, idx[-1] + 1)]
+    return [(w, f"step {k + 1}") for k, w in enumerate(out)]
+
+
+def _experiments(tr: Trace, windows, hold: str, notes: list[str]) -> list[Experiment]:
     out, dropped, first_error = [], [], None
-    for p in pieces:
-        tag = table.source if len(pieces) == 1 else \
-            f"{table.source} [rows {rows[p][0]}-{rows[p][-1]}]"
+    for p, tag in windows:
+        span = f"rows {tr.rows[p][0]}-{tr.rows[p][-1]}"
+        name = tr.source if not tag else \
+            f"{tr.source} [{tag + ', ' if tag.startswith('step') else ''}{span}]"
         try:
-            e = experiment(t[p], u[p], y[p],
-                           name=tag, hold=hold, columns=names)
+            e = experiment(tr.t[p], tr.u[p], tr.y[p], name=name, hold=hold,
+                           columns=tr.signals)
         except InputError as err:
-            dropped.append(f"rows {rows[p][0]}-{rows[p][-1]} ({err.problem})")
+            dropped.append(f"{span} ({err.problem})")
             first_error = first_error or err
             continue
         out.append(e)
     if not out:
-        if len(pieces) > 1:
-            raise InputError(table.source, f"splits at long gaps into {len(pieces)} pieces and "
-                             "none can be identified (a gap across the step?): "
-                             + "; ".join(dropped))
-        raise first_error or InputError(table.source, "holds no samples")
+        if len(windows) > 1:
+            raise InputError(tr.source, f"splits into {len(windows)} pieces and none can "
+                             "be identified (a gap across the step?): " + "; ".join(dropped))
+        raise first_error or InputError(tr.source, "holds no samples")
     if dropped:
         notes.append("pieces dropped: " + "; ".join(dropped))
-    said = tuple(notes) + ((f"time in {info['time_unit']} from {info['kind']} starting "
-                            f"{info['origin']}",)
-                           if info["origin"] else ())
-    return [Experiment(e.name, e.t, e.u, e.y, e.hold, notes=said,
-                       signals=tuple(split_unit(c)[0] for c in names),
-                       units=units, time_unit=info["time_unit"]) for e in out]
+    return [dataclasses.replace(e, notes=tuple(notes), signals=tr.signals, units=tr.units,
+                                time_unit=tr.time_unit) for e in out]
 
 
 def read_csv(path, columns: Sequence[str | int] = ("t", "u", "y"), hold: str = "zoh",
