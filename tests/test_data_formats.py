@@ -313,3 +313,56 @@ def test_steps_auto_cuts_a_day_into_its_two_bump_tests(tmp_path):
                          "--drift", "--out", str(tmp_path / "o")])
     assert rc == 0, err
     assert "2 bump test(s) found" in out and (tmp_path / "o" / "figures" / "steps_0.png").exists()
+
+
+@pytest.fixture
+def opc_server(record, tmp_path):
+    """The record served by tests/opcua_server.py on a free loopback port."""
+    import socket
+    import subprocess
+    import sys
+    from pathlib import Path
+    t, u, y = record
+    csv = _plain(tmp_path / "served.csv", t, u, y)
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    proc = subprocess.Popen([sys.executable, str(Path(__file__).parent / "opcua_server.py"),
+                             str(port), csv], stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "ready"
+        yield f"opc.tcp://127.0.0.1:{port}/dobsyn/", csv
+    finally:
+        proc.kill()
+        proc.wait()
+
+
+def test_history_read_from_an_opc_ua_server(opc_server, tmp_path, monkeypatch):
+    """The same model as the plain CSV, the input compressed on the server, and nothing
+    written to it (every asyncua service that writes, calls or subscribes is made to fail);
+    a node that is not there and a server that is not there are one line each, exit 2."""
+    import asyncua
+    from asyncua.common.node import Node
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("dobsyn must only read from the server")
+    for name in ("write_value", "write_attribute", "set_value", "call_method",
+                 "add_variable", "delete"):
+        monkeypatch.setattr(Node, name, refuse)
+    monkeypatch.setattr(asyncua.Client, "create_subscription", refuse)
+    url, csv = opc_server
+    ref = _nominal(_run(["identify", csv, "--structure", "p2dz", "--out",
+                         str(tmp_path / "o_csv")]))
+    nodes = ["--node", "u=ns=2;s=FIC101.OUT", "--node", "y=ns=2;s=TI101.PV"]
+    got = _run(["identify", url, *nodes, "--start", "2026-11-03T14:05:00Z",
+                "--end", "2026-11-03 18:00", "--structure", "p2dz", "--out",
+                str(tmp_path / "o_opc")])
+    assert _nominal(got) == ref
+    assert "OPC UA history of ns=2;s=FIC101.OUT" in got[1]
+    rc, _, err = _run(["identify", url, "--node", "u=ns=2;s=FIC999", "--node",
+                       "y=ns=2;s=TI101.PV", "--out", str(tmp_path / "o_bad")])
+    assert rc == 2 and "--node u" in err and len(err.strip().splitlines()) == 1, err
+    rc, _, err = _run(["identify", "opc.tcp://127.0.0.1:1/none", *nodes, "--out",
+                       str(tmp_path / "o_none")])
+    assert rc == 2 and "cannot read the server's history" in err, err
+    assert not (tmp_path / "o_bad").exists() and not (tmp_path / "o_none").exists()

@@ -36,7 +36,8 @@ MODULES = ["errors", "files", "outputs", "examples", "progress", "threads", "lti
            "export", "batch", "identification.data", "identification.response",
            "identification.structures", "identification.fit", "identification.diagnostics",
            "identification.uncertainty", "identification.identify", "identification.tables",
-           "identification.recording", "identification.steps"]
+           "identification.recording", "identification.steps",
+           "identification.opcua"]
 
 def _sections(doc: str) -> dict[str, list[str]]:
     """numpydoc sections: a title line followed by a line of dashes."""

@@ -333,18 +333,19 @@ def _cmd_identify(args) -> int:
     if not files:
         raise InputError("FILE", "give step-test or frequency-response CSV files or "
                          "--example NAME")
-    if is_frequency_file(files[0], **table):
+    sources, options = _sources(files, args, options)
+    if sources is files and is_frequency_file(files[0], **table):
         ident = _identify_frequency(files, args, table)
     else:
-        records = [e for f in files for e in read_record(f, columns, steps=steps, **options)]
+        records = [e for f in sources for e in read_record(f, columns, steps=steps, **options)]
         validation = [e for f in args.validation or () for e in read_record(f, columns,
                                                                             **options)]
         ident = identify(records, structure=args.structure, drift=args.drift,
                          validation=validation, bootstrap=args.bootstrap, seed=args.seed)
     print(ident.summary())
     out = Path(args.out)
-    if steps is not None and not is_frequency_file(files[0], **table):
-        for path in _steps_figures(out, files, records, columns, options):
+    if steps is not None and hasattr(ident, "experiments"):
+        for path in _steps_figures(out, sources, ident.experiments, columns, options):
             print(f"wrote {path}")
     for path in identification_figures(out, ident):
         print(f"wrote {path}")
@@ -357,6 +358,19 @@ def _cmd_identify(args) -> int:
         if args.report:
             _report(out, d, None, None)
     return 0
+
+
+def _sources(files: list, args, options: dict) -> tuple[list, dict]:
+    """The files, or the history of an ``opc.tcp://`` server's ``--node`` tags as one table
+    (then the reading options the server has already applied are dropped)."""
+    from .identification.opcua import is_server, parse_nodes, read_history
+    if is_server(files[0]):
+        frame = read_history(files[0], parse_nodes(args.node), args.start, args.end)
+        return [frame], {"hold": args.hold, "time_unit": args.time_unit}
+    if args.node:
+        raise InputError("--node", "names nodes of an OPC UA server: give its opc.tcp:// "
+                         "address as the source")
+    return files, options
 
 
 def _steps_option(value: str | None):
@@ -373,15 +387,15 @@ def _steps_option(value: str | None):
     return windows
 
 
-def _steps_figures(out: Path, files, records, columns, options: dict) -> list[Path]:
-    """figures/steps_<k>.png: each file's record with the experiments taken from it."""
+def _steps_figures(out: Path, sources, records, columns, options: dict) -> list[Path]:
+    """figures/steps_<k>.png: each source's record with the experiments taken from it."""
     import matplotlib.pyplot as plt
 
     from .files import write_figure_atomic
     from .identification.recording import read_trace
     from .report import steps_figure
     paths = []
-    for k, f in enumerate(files):
+    for k, f in enumerate(sources):
         trace = read_trace(f, columns, **options)
         mine = [e for e in records if e.name.startswith(f"{trace.source} [")]
         fig = steps_figure(trace, mine)
@@ -544,6 +558,9 @@ def _parser() -> argparse.ArgumentParser:
     i.add_argument("--steps", help="cut a long record into bump tests: auto (the input's "
                    "steps found, each from rest to settled; figures/steps_<k>.png shows them) "
                    "or windows START/END,START/END")
+    i.add_argument("--node", action="append", metavar="ROLE=NODEID", help="with an "
+                   "opc.tcp://HOST:PORT source: the input (u=ns=2;s=FIC101.OUT) and output "
+                   "(y=...) nodes whose history is read between --start and --end (read-only)")
     i.add_argument("--time-unit", choices=("s", "min", "h"), help="the unit of elapsed time; "
                    "timestamps are converted to it (default s)")
     i.add_argument("--hold", choices=("zoh", "foh"), default="zoh", help="the input between "

@@ -30,7 +30,8 @@ import numpy as np
 from ..errors import InputError
 
 __all__ = ["Table", "read_table_file", "table_from_frame", "pick_column", "number_values",
-           "split_unit", "EXCEL_SUFFIXES", "PARQUET_SUFFIXES", "DOTTED_DATE"]
+           "split_unit", "optional_module", "EXCEL_SUFFIXES", "PARQUET_SUFFIXES",
+           "DOTTED_DATE"]
 
 EXCEL_SUFFIXES = (".xlsx", ".xlsm")
 PARQUET_SUFFIXES = (".parquet", ".pq")
@@ -249,16 +250,39 @@ def _text_table(path: Path, delimiter: str | None, decimal: str | None) -> Table
                  table.notes + (() if plain else (f"{said}-separated, decimal mark '{mark}'",)))
 
 
-def _optional(module: str, what: str, source: str):
+def optional_module(module: str, what: str, source: str, extra: str = "data"):
+    """Import an optional reader's library, or say in one line how to install it.
+
+    Parameters
+    ----------
+    module : str
+        The library (``openpyxl``, ``pyarrow``, ``asyncua``).
+    what : str
+        What it reads, for the message.
+    source : str
+        The file or address named in the message.
+    extra : str
+        dobsyn's extra that installs it.
+
+    Returns
+    -------
+    module
+        The imported library.
+
+    Raises
+    ------
+    InputError
+        The library is not installed.
+    """
     try:
         return __import__(module)
     except ImportError:
         raise InputError(source, f"reading {what} needs {module} (pip install "
-                         "'dobsyn[data]')") from None
+                         f"'dobsyn[{extra}]')") from None
 
 
 def _excel_table(path: Path, sheet: str | int | None) -> Table:
-    _optional("openpyxl", "a spreadsheet", str(path))
+    optional_module("openpyxl", "a spreadsheet", str(path))
     import pandas as pd
     try:
         book = pd.ExcelFile(path, engine="openpyxl")
@@ -301,7 +325,7 @@ def _cell_text(v) -> str:
 
 
 def _parquet_table(path: Path) -> Table:
-    _optional("pyarrow", "Parquet", str(path))
+    optional_module("pyarrow", "Parquet", str(path))
     import pandas as pd
     try:
         frame = pd.read_parquet(path, engine="pyarrow")
@@ -354,7 +378,8 @@ def read_table_file(path: str | Path, *, sheet: str | int | None = None,
 
 def table_from_frame(frame, name: str = "DataFrame") -> Table:
     """A :class:`Table` of a pandas DataFrame: its columns typed as they are; a
-    DatetimeIndex (or any named index) becomes the first column.
+    DatetimeIndex (or any named index) becomes the first column; ``frame.attrs`` may name
+    the ``source`` and give ``notes`` (:func:`~.opcua.read_history` does).
 
     Parameters
     ----------
@@ -378,7 +403,8 @@ def table_from_frame(frame, name: str = "DataFrame") -> Table:
         raise InputError(name, "names a column twice")
     units = {c: u for c in cols for _, u in [split_unit(c)] if u}
     cells = {c: frame[k].to_numpy() for c, k in zip(cols, frame.columns, strict=True)}
-    return Table(name, tuple(cols), cells, np.arange(1, len(frame) + 1), units)
+    return Table(str(frame.attrs.get("source", name)), tuple(cols), cells,
+                 np.arange(1, len(frame) + 1), units, notes=tuple(frame.attrs.get("notes", ())))
 
 
 def pick_column(table: Table, key: str | int, role: str) -> str:
