@@ -51,7 +51,8 @@ def _run(argv):
 def _nominal(rc_out) -> str:
     rc, out, err = rc_out
     assert rc == 0, err
-    return next(ln for ln in out.splitlines() if ln.startswith("nominal"))
+    line = next(ln for ln in out.splitlines() if ln.startswith("nominal"))
+    return line.split(" (times in")[0]   # timestamps say their unit, plain numbers do not
 
 
 def _stamps(t, fmt="%Y-%m-%d %H:%M:%S"):

@@ -22,7 +22,8 @@ FUNCTION_CHECKS = {"GL08", "SS01", "PR01", "PR02", "PR03", "RT01", "RT02"}
 CLASS_CHECKS = {"GL08", "SS01"}
 
 #: public modules whose own ``__all__`` is held to the same standard
-MODULES = ["errors", "files", "outputs", "examples", "progress", "threads", "lti", "lsim", "expr",
+MODULES = ["errors", "files", "outputs", "examples", "progress", "threads", "units", "lti", "lsim",
+           "expr",
            "search",
            "options", "plant", "reduction", "models", "weights", "family", "loop", "scenario",
            "spec", "config", "designfile",

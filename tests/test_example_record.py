@@ -51,5 +51,6 @@ def test_a_drift_left_out_is_not_taken_for_a_slow_mode():
 if __name__ == "__main__":   # writes the shipped file
     import sys
     t, u, y = make_record()
-    np.savetxt(sys.argv[1], np.column_stack([t, u, y]), delimiter=",", header="t,u,y",
+    np.savetxt(sys.argv[1], np.column_stack([t, u, y]), delimiter=",",
+               header="t [min],u [lb/min],y [mol %]",
                comments="", fmt=["%.1f", "%.2f", "%.6f"])

@@ -212,3 +212,33 @@ def test_a_long_comparison_runs_in_groups_with_the_same_metrics(process_design, 
     step = -(-whole.t.size // 1000)
     np.testing.assert_array_equal(thin.y, whole.y[:, ::step])
     np.testing.assert_array_equal(thin.t, whole.t[::step])
+
+
+@pytest.mark.slow
+def test_the_wood_berry_walk_through_prints_minutes_everywhere(tmp_path, capsys):
+    """docs/identify.md's walk-through: the shipped record's header says minutes
+    (``t [min]``), and every time and rate the commands print or write is in min and rad/min;
+    the task period is also given in seconds (issue 40). Only wall-clock times stay in s."""
+    import re
+    out = tmp_path / "id"
+    assert main(["identify", "--example", "wood_berry_step", "--drift", "--out", str(out)]) == 0
+    assert 'time_unit = "min"' in (out / "identified.toml").read_text()
+    assert main(["design", str(out / "identified.toml"), "--out", str(out), "--report"]) == 0
+    assert main(["export", str(out), "--format", "c", "--out", str(out / "c")]) == 0
+    text = capsys.readouterr().out
+    seconds = re.compile(r"\d s\b|rad/s")
+    for line in text.splitlines():
+        if line.startswith(("time ", "wrote", "report")):   # wall clock, paths
+            continue
+        bad = [m.group(0) for m in seconds.finditer(line) if "Ts =" not in line]
+        assert not bad, line
+    assert "delay 0.9019 min" in text and "rad/min" in text
+    ts = float(re.search(r"Ts = ([\d.e-]+) min \(([\d.e-]+) s\)", text).group(1))
+    doc = json.loads((out / "design.json").read_text())
+    assert doc["time_unit"] == "min"
+    dob = json.loads((out / "c" / "dob.json").read_text())
+    assert dob["time_unit"] == "min" and dob["ts"] == ts and dob["ts_seconds"] == 60.0 * ts
+    header = (out / "c" / "dob.h").read_text()
+    assert f"{ts:.12g} min (Ts = {60 * ts:.12g} s)" in header and "rad/s" not in header
+    md = (out / "report.md").read_text()
+    assert "delay (min)" in md and "(rad/min)" in md and "(s)" not in md and "rad/s" not in md

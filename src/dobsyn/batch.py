@@ -160,7 +160,8 @@ def design_one(config: str, folder: str, compare: bool = False,
             write_export(DiscreteDOB.from_design(d, export_ts), out)
         zeros = ", ".join(f"{z.real:.4g}{z.imag:+.4g}j" if z.imag else f"{z.real:.4g}"
                           for z in d.plant.rhp_zeros) or "none"
-        return FleetRow(config, "ok", "", str(out), d.plant.summary(), zeros, d.plant.delay,
+        return FleetRow(config, "ok", "", str(out), d.plant.summary(d.time_unit), zeros,
+                        d.plant.delay,
                         d.engine, c.disturbance_bandwidth, c.family_worst_rs, c.noise_gain,
                         float(value), d.limit_statement(), elapsed_s=time.perf_counter() - t0,
                         **extra)

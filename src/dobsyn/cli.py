@@ -21,6 +21,7 @@ from .errors import DobsynError, InfeasibleError, InputError
 from .examples import data_group, data_names, data_path, example_names, example_path
 from .files import jsonable, write_json_atomic, write_npz_atomic, write_text_atomic
 from .outputs import read_document, write_document
+from .units import rate
 
 # The engine (python-control, scipy.signal, numba: about 2 s to import) is imported in the
 # commands that use it, after their input is checked: a usage error or a malformed
@@ -135,7 +136,8 @@ def _cmd_simulate(args) -> int:
         note = (f" (tolerance {acc.tolerance:g} met" + (f", dt halved {acc.halvings}x" if
                                                         acc.halvings else "") + ")" if acc.met
                 else f" (tolerance {acc.tolerance:g} NOT met after {acc.halvings} halvings of dt)")
-    print(f"accuracy   dt = {acc.dt:g} s, estimated error {acc.estimated_error:.2g} of peak "
+    print(f"accuracy   dt = {acc.dt:g} {spec.time_unit}, estimated error "
+          f"{acc.estimated_error:.2g} of peak "
           f"|y|{note}")
     print(f"wrote {out / 'simulation.json'}")
     if args.report:
@@ -144,13 +146,13 @@ def _cmd_simulate(args) -> int:
     return 0
 
 
-def _write_comparison(out: Path, c) -> dict:
+def _write_comparison(out: Path, c, time_unit: str) -> dict:
     from .compare import markdown_table
     from .files import write_figure_atomic, write_text_atomic
     from .report import envelope_figure, plt, tradeoff_figure
 
     for name, fig in (("tradeoff", tradeoff_figure(c.tradeoff, c.rs_margin)),
-                      ("envelope", envelope_figure(c))):
+                      ("envelope", envelope_figure(c, time_unit))):
         write_figure_atomic(fig, out / "figures" / f"{name}.png")
         plt.close(fig)
     write_text_atomic(out / "comparison.md", "# Comparison\n\n" + markdown_table(c)
@@ -189,7 +191,7 @@ def _cmd_compare(args) -> int:
     if fresh:
         write_json_atomic(out / "design.json", d.to_dict())
     c = compare(d, args.samples, args.seed, tradeoff=not args.no_tradeoff, progress=True)
-    doc = _write_comparison(out, c)
+    doc = _write_comparison(out, c, d.time_unit)
     print(markdown_table(c))
     if args.report:
         _report(out, d, None, doc, c)
@@ -244,14 +246,15 @@ def _cmd_demo(args) -> int:
     print("[3/4] compare with the conventional, allpass, no-DOB and PID baselines")
     c = compare(d, samples=max(4, args.samples // 4), progress=True)
     write_json_atomic(out / "design.json", d.to_dict())
-    doc = _write_comparison(out, c)
+    doc = _write_comparison(out, c, d.time_unit)
     print("[4/4] report")
     path = _report(out, d, sim, doc, c)
     rows = {m["name"]: m for m in c.methods}
     best = best_baseline(c.methods)[0]
     against = (f"against {best['worst_iae']:.4g} for the best baseline ({best['name']})"
                if best is not None else "no baseline simulated")
-    print(f"{d.engine} design, bandwidth {d.certificates.disturbance_bandwidth:.3g} rad/s, RS "
+    print(f"{d.engine} design, bandwidth {d.certificates.disturbance_bandwidth:.3g} "
+          f"{rate(d.time_unit)}, RS "
           f"margin {rows['dobsyn']['robust_stability_margin']:.3f}, worst-case IAE "
           f"{rows['dobsyn']['worst_iae']:.4g} {against}; {time.perf_counter() - t0:.0f} s")
     print(f"open {path}")
@@ -274,13 +277,14 @@ def _cmd_export(args) -> int:
         return DiscreteDOB.from_file(path, ts, args.u_min, args.u_max, precision=args.precision)
     if args.ts is None:
         dob, statement = largest_sample_time(make, stored.spec.family().nominal,
-                                             stored.continuous["disturbance_bandwidth"])
+                                             stored.continuous["disturbance_bandwidth"],
+                                             stored.spec.time_unit)
         print(statement)
     else:
         dob = make(args.ts)
     if dob.realization_note:
         print(dob.realization_note)
-    print(dob.certificates.summary())
+    print(dob.certificates.summary(dob.time_unit))
     for f in write_export(dob, args.out, args.format):
         print(f"wrote {f}")
     return 0
@@ -502,8 +506,8 @@ def _parser() -> argparse.ArgumentParser:
     x = sub.add_parser("export", help="discretize a design at sample time TS, certify the sampled "
                        "loop, write DIR/dob.json (and dob.h, dob.c)")
     x.add_argument("design", help="design.json written by 'dobsyn design' (or its folder)")
-    x.add_argument("--ts", type=float, help="sample time, s (default: the largest of the "
-                   "1-2-5 series that keeps every sampled-loop certificate, proposed and said)")
+    x.add_argument("--ts", type=float, help="sample time, in the model's time unit (default: "
+                   "the largest of the 1-2-5 series that keeps every sampled-loop certificate, proposed and said)")
     x.add_argument("--out", default="out", help="output folder (default: out)")
     x.add_argument("--format", choices=("c", "st", "plcopen", "json"), default="c",
                    help="c: dob.h and dob.c (default); st: dob.st, an IEC 61131-3 FUNCTION_BLOCK; "
@@ -561,7 +565,7 @@ def _parser() -> argparse.ArgumentParser:
     i.add_argument("--node", action="append", metavar="ROLE=NODEID", help="with an "
                    "opc.tcp://HOST:PORT source: the input (u=ns=2;s=FIC101.OUT) and output "
                    "(y=...) nodes whose history is read between --start and --end (read-only)")
-    i.add_argument("--time-unit", choices=("s", "min", "h"), help="the unit of elapsed time; "
+    i.add_argument("--time-unit", choices=("ms", "s", "min", "h"), help="the unit of elapsed time; "
                    "timestamps are converted to it (default s)")
     i.add_argument("--hold", choices=("zoh", "foh"), default="zoh", help="the input between "
                    "samples: held (zoh, a controller output; default) or linear (foh)")

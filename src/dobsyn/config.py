@@ -36,6 +36,7 @@ from .spec import (
     with_time_defaults,
 )
 from .spec import checked_number as _number
+from .units import checked_time_unit
 
 if TYPE_CHECKING:
     from .identification.frd import FrdIdentification
@@ -120,7 +121,8 @@ def _plant(t: Mapping[str, Any], frd: FrdIdentification | None = None
            ) -> tuple[PlantModel, dict, dict, tuple[DelayPlant, ...]]:
     """``[plant]``: the model, its nominal values and intervals, or its explicit or measured
     members."""
-    _keys(t, "plant", {"model", "num", "den", "delay", "nominal", "uncertain", "members", "frd"})
+    _keys(t, "plant", {"model", "num", "den", "delay", "nominal", "uncertain", "members", "frd",
+                       "time_unit"})
     model = _model(t, frd)
     nominal = {k: _number(v, f"plant.nominal.{k}")
                for k, v in _table(t.get("nominal", {}), "plant.nominal").items()}
@@ -524,7 +526,8 @@ def parse_config(doc: Mapping[str, Any], base: Path | None = None,
                           else _number(pre["lambda"], "prefilter.lambda", positive=True)),
         simulation=parse_simulation(sim),
         relative=dict(DEFAULT_RELATIVE) if assumed else relative, members=members,
-        assumed_uncertainty=assumed)
+        assumed_uncertainty=assumed,
+        time_unit=checked_time_unit(plant_t.get("time_unit", "s")))
     return with_time_defaults(checked(spec), set(sim))
 
 

@@ -32,6 +32,7 @@ from .synthesis.convex import ConvexResult
 from .synthesis.fixed import FixedResult
 from .synthesis.fsp import FspResult
 from .synthesis.hinf import HinfResult, order_limit
+from .units import rate
 from .weights import WeightFit
 
 __all__ = ["Design", "Bound", "verdict_html"]
@@ -245,8 +246,9 @@ class Design:
         out += [b.failure() for b in self.bounds() if not b.held and b.value is not None]
         s = self.settling
         if not s.settled:
-            out.append(f"not settled: |e| over the second half of {s.horizon:.4g} s reaches "
-                       f"{s.late_fraction:.3g} of its peak on a member (limit {SETTLED:g})"
+            out.append(f"not settled: |e| over the second half of {s.horizon:.4g} "
+                       f"{self.time_unit} reaches {s.late_fraction:.3g} of its peak on a member "
+                       f"(limit {SETTLED:g})"
                        + ("; the error grows without bound (an unstable loop)" if s.growing
                           else ""))
         return out
@@ -272,7 +274,7 @@ class Design:
         if not s.judged:
             return "not judged (noise, a ramp or a sine in the scenario: the error never rests)"
         return (f"|e| <= {s.late_fraction:.2g} of its peak over the second half of "
-                f"{s.horizon:.4g} s on every member (limit {SETTLED:g}"
+                f"{s.horizon:.4g} {self.time_unit} on every member (limit {SETTLED:g}"
                 + (f"; the horizon doubled {s.doublings}x" if s.doublings else "") + ")"
                 + ("" if s.settled else ": NOT settled"))
 
@@ -321,17 +323,17 @@ class Design:
                 at = w[np.argmax(rs[k])]
                 out.append(f"More bandwidth would break the RS target on {near} of "
                            f"{len(self.members)} members: |Delta_p Q'| reaches {peaks[k]:.3g} "
-                           f"of {d.rs_target:g} (member {k}, at {at:.3g} rad/s)")
+                           f"of {d.rs_target:g} (member {k}, at {at:.3g} {rate(self.time_unit)})")
             elif lim == "noise_gain":
                 g = np.abs(self.qfilter.q_over_pn_resp(w))
                 out.append(f"More bandwidth would raise the noise gain above its bound: "
                            f"|Q Pn^-1| reaches {c.noise_gain:.3g} of {d.noise_gain:g} (from "
-                           f"{w[np.argmax(g)]:.3g} rad/s up)")
+                           f"{w[np.argmax(g)]:.3g} {rate(self.time_unit)} up)")
             elif lim == "ms":
                 sens = np.abs(1 - qp)
                 out.append(f"A faster Q would raise the sensitivity peak above its bound: "
                            f"|1 - Q'| reaches {c.sensitivity_peak:.3g} of {d.ms:g} (at "
-                           f"{w[np.argmax(sens)]:.3g} rad/s)")
+                           f"{w[np.argmax(sens)]:.3g} {rate(self.time_unit)})")
             else:
                 out.append(f"Q has the most states allowed ({self.qfilter.order}, "
                            "design.max_order): a higher order could do better")
@@ -409,8 +411,15 @@ class Design:
         tol = "" if g["tolerance"] is None else (
             f" (tolerance {g['tolerance']:g}" + ("" if g["met"] else
                                                   ", not met: simulations halve dt") + ")")
-        return (f"dt {g['dt']:.3g} s ({g['dt_reason']}), horizon {g['t_final']:.4g} s "
+        u = self.time_unit
+        return (f"dt {g['dt']:.3g} {u} ({g['dt_reason']}), horizon {g['t_final']:.4g} {u} "
                 f"({g['horizon_reason']}); error estimate {g['estimated_error']:.2g}{tol}")
+
+    @property
+    def time_unit(self) -> str:
+        """The model's time unit (``[plant] time_unit``): every time and rate printed is in
+        it."""
+        return self.spec.time_unit
 
     @property
     def passed(self) -> bool:
@@ -444,7 +453,7 @@ class Design:
         """
         c = self.certificates
         lines = [
-            f"plant      {self.plant.summary()}",
+            f"plant      {self.plant.summary(self.time_unit)}",
             f"family     {self.spec.uncertainty_description()}",
             f"Q          order {self.qfilter.order} "
             f"(R {self.qfilter.q_factors[2].den[0][0].size - 1} "
@@ -452,8 +461,9 @@ class Design:
             + _record_type(self.synthesis).describe(self.synthesis),
             *([f"chosen     {self.selection['statement']}"] if self.selection else []),
             f"limits     {self.limit_statement()}",
-            f"bandwidth  {_fmt(c.disturbance_bandwidth)} rad/s (|1 - Q'| = 1/sqrt 2); "
-            f"nominal recovered up to {_fmt(c.recovery_bandwidth)} rad/s",
+            f"bandwidth  {_fmt(c.disturbance_bandwidth)} {rate(self.time_unit)} (|1 - Q'| = "
+            f"1/sqrt 2); nominal recovered up to {_fmt(c.recovery_bandwidth)} "
+            f"{rate(self.time_unit)}",
             f"robust     {self._robust_statement()}, Nyquist "
             + ("all stable" if c.family_all_stable
                else f"FAILS for {list(c.family_unstable_members)}"),

@@ -108,6 +108,7 @@ def design_document(design: Any) -> dict:
         "schema": SCHEMA,
         "dobsyn_version": __version__,
         "spec_fingerprint": spec.fingerprint(),
+        "time_unit": spec.time_unit,
         "plant": {"num": _coef(p.num), "den": _coef(p.den), "delay": p.delay,
                   "rhp_zeros": [[float(z.real), float(z.imag)] for z in p.rhp_zeros],
                   "relative_degree": p.relative_degree, "order": p.order,

@@ -131,10 +131,10 @@ class MeasuredPlant(DelayPlant):
         rho = np.where(w < self.w_data[0], e[0], np.where(w > self.w_data[-1], e[-1], rho))
         return rho * np.abs(DelayPlant.freqresp(self, w))
 
-    def summary(self) -> str:
+    def summary(self, time_unit: str = "s") -> str:
         return (f"measured ({self.name}: {self.w_data.size} points, "
-                f"{self.w_data[0]:.4g}-{self.w_data[-1]:.4g} rad/s), fitted model "
-                + super().summary())
+                f"{self.w_data[0]:.4g}-{self.w_data[-1]:.4g} rad/{time_unit}), fitted model "
+                + super().summary(time_unit))
 
 
 def measured_plant(num, den, delay: float, w, h, *, between: str = "model", name: str = "",

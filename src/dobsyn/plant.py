@@ -309,11 +309,22 @@ class DelayPlant:
         between its points)."""
         return np.zeros(np.shape(w))
 
-    def summary(self) -> str:
-        """One line: order, relative degree, DC gain, delay, RHP zeros (the time in the model's
-        unit)."""
+    def summary(self, time_unit: str = "s") -> str:
+        """One line: order, relative degree, DC gain, delay, RHP zeros.
+
+        Parameters
+        ----------
+        time_unit : str
+            The model's time unit, which the delay is written in.
+
+        Returns
+        -------
+        str
+            The line.
+        """
         z = ", ".join(f"{x.real:.4g}" + (f"{x.imag:+.4g}j" if x.imag else "")
                       for x in self.rhp_zeros) or "none"
         return (f"order {self.order} (relative degree {self.relative_degree}"
                 + (f", {self.cancelled} common factors cancelled" if self.cancelled else "")
-                + f"), DC gain {self.dc_gain:.4g}, delay {self.delay:.4g} s, RHP zeros: {z}")
+                + f"), DC gain {self.dc_gain:.4g}, delay {self.delay:.4g} {time_unit}, "
+                f"RHP zeros: {z}")

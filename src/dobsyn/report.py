@@ -1,7 +1,8 @@
 """The design report: figures with one-line captions, as Markdown and one self-contained HTML.
 
-Frequencies in rad/s on log axes, magnitudes absolute on log axes unless stated, phases in
-degrees, times in s.  Every figure is computed with exact delays.
+Times in the model's time unit and frequencies in rad per that unit (on log axes),
+magnitudes absolute on log axes unless stated, phases in degrees.  Every figure is computed
+with exact delays.
 """
 
 from __future__ import annotations
@@ -13,6 +14,8 @@ import matplotlib
 matplotlib.use("Agg")  # files only, no display needed
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+
+from .units import rate  # noqa: E402
 
 __all__ = ["tradeoff_figure", "envelope_figure", "frequency_figure", "uncertainty_figure",
            "robustness_figure", "pole_zero_figure", "recovery_figure", "time_figure",
@@ -55,13 +58,15 @@ def tradeoff_figure(tradeoff: dict, rs_margin: float):
     return fig
 
 
-def envelope_figure(comparison):
+def envelope_figure(comparison, time_unit: str = "s"):
     """Output deviation from the nominal reference response: nominal bold, family band.
 
     Parameters
     ----------
     comparison : Comparison
         An in-process comparison (its simulations).
+    time_unit : str
+        The model's time unit, for the axis.
 
     Returns
     -------
@@ -85,7 +90,7 @@ def envelope_figure(comparison):
         ax.set_title(name, fontsize=9, loc="left")
         ax.grid(True, alpha=0.3)
     axes[0, 0].legend(fontsize=8, loc="upper right")
-    axes[-1, 0].set_xlabel("time (s)")
+    axes[-1, 0].set_xlabel(f"time ({time_unit})")
     fig.tight_layout()
     return fig
 
@@ -182,7 +187,7 @@ def frequency_figure(design):
         ax.set_ylabel(f"{lab} (abs)")
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
-    axes[-1].set_xlabel("frequency (rad/s)")
+    axes[-1].set_xlabel(f"frequency ({rate(design.time_unit)})")
     fig.tight_layout()
     return fig
 
@@ -211,7 +216,7 @@ def uncertainty_figure(design):
     ax.loglog(w, env, "k", lw=1.5, label="envelope max_p |Delta_p|")
     ax.loglog(w, np.abs(tf_freqresp(design.uncertainty_weight, w)), "C3", lw=2, label="|W_T|")
     ax.set_ylim(bottom=max(env.min() / 10, 1e-4 * env.max()))
-    ax.set_xlabel("frequency (rad/s)")
+    ax.set_xlabel(f"frequency ({rate(design.time_unit)})")
     ax.set_ylabel("|Delta_p(jw)| (abs)")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
@@ -241,7 +246,7 @@ def robustness_figure(design):
     ax.set_ylim(1e-4, 2.0)
     ax.axhline(1.0, color="k", label="1 (stability limit)")
     ax.axhline(design.spec.design.rs_target, color="k", ls="--", label="rs_target")
-    ax.set_xlabel("frequency (rad/s)")
+    ax.set_xlabel(f"frequency ({rate(design.time_unit)})")
     ax.set_ylabel("|Delta_p Q'| (abs)")
     ax.set_title(f"worst member {design.certificates.family_worst_rs:.3f}", fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
@@ -273,8 +278,8 @@ def pole_zero_figure(design):
     ax.plot(qz.real, qz.imag, "C0o", mfc="none", ms=5, label="Q zeros")
     ax.axvline(0, color="0.5", lw=0.8)
     ax.set_xscale("symlog", linthresh=1.0)
-    ax.set_xlabel("real part (rad/s, symlog)")
-    ax.set_ylabel("imaginary part (rad/s)")
+    ax.set_xlabel(f"real part ({rate(design.time_unit)}, symlog)")
+    ax.set_ylabel(f"imaginary part ({rate(design.time_unit)})")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
@@ -316,20 +321,22 @@ def recovery_figure(design):
         ax.grid(True, which="both", alpha=0.3)
     a1.set_ylabel("|Pc| (abs)")
     a2.set_ylabel("phase (deg)")
-    a2.set_xlabel("frequency (rad/s)")
+    a2.set_xlabel(f"frequency ({rate(design.time_unit)})")
     a2.set_ylim(-1080, 180)
     a1.legend(fontsize=8)
     fig.tight_layout()
     return fig
 
 
-def time_figure(sim):
+def time_figure(sim, time_unit: str = "s"):
     """Output and command of every simulated member (family envelope) and the nominal.
 
     Parameters
     ----------
     sim : SimulationResult
         The family simulation (y, u, stability).
+    time_unit : str
+        The model's time unit, for the axis.
 
     Returns
     -------
@@ -347,7 +354,7 @@ def time_figure(sim):
     a1.plot(sim.t, sim.y_target, "k--", lw=1, label="nominal reference response")
     a1.set_ylabel("plant output y")
     a2.set_ylabel("applied command u")
-    a2.set_xlabel("time (s)")
+    a2.set_xlabel(f"time ({time_unit})")
     a1.legend(fontsize=8)
     fig.tight_layout()
     return fig
@@ -526,9 +533,10 @@ def _headline(design) -> list[tuple[str, str]]:
     rs_info = "RS margin ||W_T Q||" if design.on_members else "family worst |Delta Q'|"
     rs_fig = {"family worst |Delta Q'|": c["family_worst_rs"],
               "RS margin ||W_T Q||": c["robust_stability_margin"]}
-    return [("engine", design.engine), ("RHP zeros (rad/s)", z or "none"),
-            ("delay (s)", f"{p['delay']:.4g}"),
-            ("disturbance bandwidth (rad/s)", _num(d["performance"]["disturbance_bandwidth"])),
+    r = rate(design.time_unit)
+    return [("engine", design.engine), (f"RHP zeros ({r})", z or "none"),
+            (f"delay ({design.time_unit})", f"{p['delay']:.4g}"),
+            (f"disturbance bandwidth ({r})", _num(d["performance"]["disturbance_bandwidth"])),
             (f"{rs_held} (target {design.spec.design.rs_target:g})", _num(rs_fig[rs_held])),
             (rs_info + (" (fitted W_T, information)" if design.on_members else ""),
              _num(rs_fig[rs_info])),
@@ -537,7 +545,7 @@ def _headline(design) -> list[tuple[str, str]]:
             (f"noise gain ||Q Pn^-1|| (bound {design.spec.design.noise_statement})",
              _num(c["noise_gain"])),
             (f"sensitivity peak (ms {design.spec.design.ms:g})", _num(c["sensitivity_peak"])),
-            ("nominal recovered up to (rad/s)", _num(d["performance"]["recovery_bandwidth"])),
+            (f"nominal recovered up to ({r})", _num(d["performance"]["recovery_bandwidth"])),
             ("Q order", str(d["synthesis"]["q_order"]))]
 
 
@@ -697,11 +705,11 @@ def write_report(out, design, sim=None, comparison: dict | None = None,
             "robustness": robustness_figure(design), "polezero": pole_zero_figure(design),
             "recovery": recovery_figure(design)}
     if sim is not None:
-        figs["time"] = time_figure(sim)
+        figs["time"] = time_figure(sim, design.time_unit)
     if comparison is not None:
         figs["tradeoff"] = tradeoff_figure(comparison["tradeoff"], comparison["rs_margin"])
     if envelope_results is not None:
-        figs["envelope"] = envelope_figure(envelope_results)
+        figs["envelope"] = envelope_figure(envelope_results, design.time_unit)
     paths = {}
     for name, fig in figs.items():
         paths[name] = write_figure_atomic(fig, out / "figures" / f"{name}.png")
@@ -709,7 +717,7 @@ def write_report(out, design, sim=None, comparison: dict | None = None,
     head = _headline(design)
     v = verdict(design, comparison, next_step(design, str(out / "design.json")))
     md = ["# dobsyn design report", "", f"**{v[0]}**", ""] + [f"- {x}" for x in v[1:]] + [
-        "", f"Plant: {design.plant.summary()}", "",
+        "", f"Plant: {design.plant.summary(design.time_unit)}", "",
         "| quantity | value |", "|---|---|"] + [f"| {_md_cell(k)} | {_md_cell(x)} |"
                                               for k, x in head] + [""]
     if comparison is not None:
@@ -730,7 +738,8 @@ def write_report(out, design, sim=None, comparison: dict | None = None,
         md += [f"![{name}](figures/{name}.png)", "", f"*{caption[name]}*", ""]
     write_text_atomic(out / "report.md", "\n".join(md))
     body = ["<h1>dobsyn design report</h1>", verdict_html(v, design.passed),
-            f"<p>Plant: {html.escape(design.plant.summary())}</p>", summary_card(head)]
+            f"<p>Plant: {html.escape(design.plant.summary(design.time_unit))}</p>",
+            summary_card(head)]
     if comparison is not None:
         body.append("<h2>Comparison</h2><p>Sorted by worst-case IAE; the default design's row "
                     "and bar are highlighted.</p><div>"

@@ -303,7 +303,8 @@ def settled_horizon(plant, signals: Sequence[Signal], at_least: float) -> float:
     return max(at_least, last + SETTLE * response_time(plant))
 
 
-def time_scales(plant, signals: Sequence[Signal] = ()) -> list[tuple[float, str]]:
+def time_scales(plant, signals: Sequence[Signal] = (), time_unit: str = "s"
+                ) -> list[tuple[float, str]]:
     """The time scales a run must resolve: the dead time (unless numerically none), the time
     constants ``1/|p|`` of the poles and ``1/|z|`` of the zeros, ``1/w`` of each sine signal;
     those but the delay below :data:`RESOLVED` x :func:`response_time` are dropped (a pole a
@@ -316,25 +317,28 @@ def time_scales(plant, signals: Sequence[Signal] = ()) -> list[tuple[float, str]
         The nominal plant.
     signals : sequence of Signal, optional
         The scenario's signals (their sine frequencies).
+    time_unit : str, optional
+        The model's time unit, for the words.
 
     Returns
     -------
     list of (float, str)
-        Seconds and what each is, fastest first.
+        Each time scale (in the model's time unit) and what it is, fastest first.
     """
-    delay = [] if plant.delay_free else [(plant.delay, f"the {plant.delay:.3g} s dead time")]
-    out = [(1.0 / abs(p), f"the time constant 1/|p| = {1.0 / abs(p):.3g} s")
+    u = time_unit
+    delay = [] if plant.delay_free else [(plant.delay, f"the {plant.delay:.3g} {u} dead time")]
+    out = [(1.0 / abs(p), f"the time constant 1/|p| = {1.0 / abs(p):.3g} {u}")
            for p in plant.poles if abs(p) > 0]
-    out += [(1.0 / abs(z), f"the zero's 1/|z| = {1.0 / abs(z):.3g} s")
+    out += [(1.0 / abs(z), f"the zero's 1/|z| = {1.0 / abs(z):.3g} {u}")
             for z in plant.zeros if abs(z) > 0]
-    out += [(1.0 / s.frequency, f"the {s.frequency:.3g} rad/s sine's 1/w")
+    out += [(1.0 / s.frequency, f"the {s.frequency:.3g} rad/{u} sine's 1/w")
             for s in signals if s.type == "sine" and s.frequency > 0]
     floor = RESOLVED * response_time(plant)
     return sorted(delay + [x for x in out if x[0] >= floor])   # the delay always counts
 
 
-def default_step(plant, signals: Sequence[Signal] = (), sample_time: float | None = None
-                 ) -> tuple[float, str]:
+def default_step(plant, signals: Sequence[Signal] = (), sample_time: float | None = None,
+                 time_unit: str = "s") -> tuple[float, str]:
     """The step of a run when none is given: the fastest of :func:`time_scales` over
     :data:`STEPS_PER_SCALE`, then the largest whole fraction of the sample time at or below it
     (a digital DOB's sample time must be a whole number of steps), docs/method.md Eq. 24.
@@ -347,7 +351,9 @@ def default_step(plant, signals: Sequence[Signal] = (), sample_time: float | Non
     signals : sequence of Signal, optional
         The scenario's signals.
     sample_time : float, optional
-        The digital DOB's sample time, s.
+        The digital DOB's sample time.
+    time_unit : str, optional
+        The model's time unit, for the words.
 
     Returns
     -------
@@ -356,7 +362,7 @@ def default_step(plant, signals: Sequence[Signal] = (), sample_time: float | Non
     reason : str
         The rule, in words (``"1/100 of the 600 s dead time"``).
     """
-    scales = time_scales(plant, signals)
+    scales = time_scales(plant, signals, time_unit)
     if not scales:
         dt, why = 1e-3, "1 ms: the plant has no time scale (static, no delay)"
     else:
@@ -364,7 +370,8 @@ def default_step(plant, signals: Sequence[Signal] = (), sample_time: float | Non
         dt, why = fast / STEPS_PER_SCALE, f"1/{STEPS_PER_SCALE} of {what}"
     if sample_time is not None:
         n = max(1, math.ceil(sample_time / dt - 1e-9))
-        dt, why = sample_time / n, why + f", as 1/{n} of the {sample_time:.3g} s sample time"
+        dt, why = sample_time / n, why + (f", as 1/{n} of the {sample_time:.3g} {time_unit} "
+                                          "sample time")
     return dt, why
 
 

@@ -80,6 +80,8 @@ class Spec:
         Explicit family members (identified models).
     assumed_uncertainty : bool
         Relative = DEFAULT_RELATIVE, none was given.
+    time_unit : str
+        The model's time unit (:mod:`dobsyn.units`): every printed time and rate is in it.
 
     Examples
     --------
@@ -106,6 +108,7 @@ class Spec:
     relative: Mapping[str, float] = field(default_factory=dict)
     members: tuple[DelayPlant, ...] = ()
     assumed_uncertainty: bool = False
+    time_unit: str = "s"
 
     def family(self) -> PlantFamily:
         """The plant family: parameter intervals, relative gain/delay ranges, or the
@@ -405,7 +408,7 @@ def with_time_defaults(spec: Spec, given) -> Spec:
     InputError
         When the run would need more than :data:`MAX_STEPS` steps.
     """
-    sc, plant = spec.simulation, spec.model.build(spec.nominal)
+    sc, plant, unit = spec.simulation, spec.model.build(spec.nominal), spec.time_unit
     if response_time(plant) <= 0:   # static and delay-free: nothing to scale by
         return spec
     if "disturbance" not in given:
@@ -416,10 +419,10 @@ def with_time_defaults(spec: Spec, given) -> Spec:
         last = max(s.time for s in signals) if signals else 0.0
         sc = dataclasses.replace(
             sc, t_final=settled_horizon(plant, signals, 0.0),
-            horizon_reason=f"the last event at {last:.3g} s + {SETTLE:g} response times "
-                           f"(delay + decay time constants, {response_time(plant):.3g} s)")
+            horizon_reason=f"the last event at {last:.3g} {unit} + {SETTLE:g} response times "
+                           f"(delay + decay time constants, {response_time(plant):.3g} {unit})")
     if "dt" not in given:
-        dt, why = default_step(plant, signals, sc.sample_time)
+        dt, why = default_step(plant, signals, sc.sample_time, unit)
         if sc.t_final / dt > STEP_BUDGET:
             n = math.ceil(sc.t_final / dt / STEP_BUDGET)
             dt, why = dt * n, why + f", coarsened {n}x to the {STEP_BUDGET:.0e}-step budget"
@@ -429,7 +432,7 @@ def with_time_defaults(spec: Spec, given) -> Spec:
                                  tolerance=sc.tolerance or DEFAULT_TOLERANCE)
     if sc.t_final / sc.dt > MAX_STEPS:
         raise InputError("simulation.dt" if "dt" in given else "simulation.t_final",
-                         f"the plant needs about {sc.t_final:.3g} s to settle, more than "
+                         f"the plant needs about {sc.t_final:.3g} {unit} to settle, more than "
                          f"{MAX_STEPS:.0e} steps of dt = {sc.dt:g}: set t_final or dt")
     return dataclasses.replace(spec, simulation=sc)
 

@@ -17,6 +17,7 @@ from ..loop import LoopFilters
 from ..outputs import document_text, stamped
 from ..plant import DelayPlant
 from ..spec import verification_members
+from ..units import rate, seconds, with_seconds
 from .discretization import DiscreteFilters, checked_sample_time, discretize, zoh_sampler
 from .realization import FORMS, PRECISIONS, describe, roundoff
 from .sampled import SampledCertificates, certify_sampled, roots_json
@@ -70,6 +71,8 @@ class DiscreteDOB:
         Feed the Q path the applied command (True) or the unsaturated one.
     certificates : SampledCertificates or None
         The sampled-loop certificates of the stored sections (None when not verified).
+    time_unit : str
+        The model's time unit, the unit of ``ts`` (dob.json gives ``ts_seconds`` beside it).
     fingerprint : str
         The design's ``spec_fingerprint``.
     realization_note : str
@@ -97,7 +100,7 @@ class DiscreteDOB:
     def __init__(self, filters: DiscreteFilters, u_min: float | None = None,
                  u_max: float | None = None, antiwindup: bool = True,
                  certificates: SampledCertificates | None = None, fingerprint: str = "",
-                 realization_note: str = ""):
+                 realization_note: str = "", time_unit: str = "s"):
         self.filters = filters
         self.u_min, self.u_max = _limit(u_min, "u_min"), _limit(u_max, "u_max")
         if self.u_min >= self.u_max:
@@ -106,6 +109,7 @@ class DiscreteDOB:
         self.certificates = certificates
         self.fingerprint = fingerprint
         self.realization_note = realization_note
+        self.time_unit = time_unit
         self._q = filters.q_sections.step_function()
         self._qp = filters.qp_sections.step_function()
         self.reset()
@@ -205,12 +209,13 @@ class DiscreteDOB:
         sim = spec.simulation
         u_min = sim.u_min if u_min is None else u_min
         u_max = sim.u_max if u_max is None else u_max
-        plant = spec.family().nominal
-        check_representable(checked_sample_time(ts), plant, continuous.get("disturbance_bandwidth"))
+        plant, unit = spec.family().nominal, spec.time_unit
+        check_representable(checked_sample_time(ts), plant, continuous.get("disturbance_bandwidth"),
+                            unit)
         exact = discretize(filters, ts)
         if members is None:
             return cls(exact.realized(FORMS[0], precision), u_min, u_max,
-                       fingerprint=fingerprint)
+                       fingerprint=fingerprint, time_unit=unit)
         d = spec.design
         tried = []
         limits = (1.0 if d.fixed else d.rs_target, d.noise_gain)
@@ -231,10 +236,11 @@ class DiscreteDOB:
                                for f, why in tried)
                 note += f"{describe(form)} taken" if tried else ""
                 return cls(df, u_min, u_max, certificates=cert, fingerprint=fingerprint,
-                           realization_note=note)
+                           realization_note=note, time_unit=unit)
             tried.append((form, "; ".join(bad)))
         why = "; ".join(f"{describe(f)}: {b}" for f, b in tried)
-        raise InfeasibleError(f"sample time {exact.ts:g} s: the sampled loop fails its "
+        raise InfeasibleError(f"sample time {with_seconds(exact.ts, unit, 'g')}: the sampled loop "
+                              "fails its "
                               f"certificates in {precision} precision ({why}); sample faster")
 
     def to_dict(self) -> dict:
@@ -250,15 +256,17 @@ class DiscreteDOB:
         def lim(v):
             return v if math.isfinite(v) else None
         return stamped("dob.json", {
-            "ts": df.ts,
+            "ts": df.ts, "time_unit": self.time_unit,
+            "ts_seconds": seconds(df.ts, self.time_unit),
             "spec_fingerprint": self.fingerprint,
             "equation": "u[k] = sat(u_r[k] - qp[k] + q[k]); q = z^-L Hq~(z) ua, qp = Hqp(z) y_meas",
             "q_path": {"delay_samples": df.q_delay, "sos": df.q_sos.tolist(),
                        "discretization": "step invariant (ZOH) of Q e^{-taun s}, taun = (m + f) Ts "
                                          "exact (modified z-transform)"},
             "q_over_pn": {"sos": df.qp_sos.tolist(),
-                          "discretization": "Tustin" + (f" prewarped at {df.prewarp:.6g} rad/s"
-                                                        if df.prewarp else "")},
+                          "discretization": "Tustin" + (
+                              f" prewarped at {df.prewarp:.6g} {rate(self.time_unit)}"
+                              if df.prewarp else "")},
             "sos_layout": "[b0, b1, b2, a0 = 1, a1, a2] per section, in z^-1, direct form II "
                           "transposed, cascaded",
             "precision": df.precision,
@@ -287,7 +295,8 @@ class DiscreteDOB:
         return document_text("dob.json", self.to_dict())
 
 
-def check_representable(ts: float, plant: DelayPlant, bandwidth: float | None) -> None:
+def check_representable(ts: float, plant: DelayPlant, bandwidth: float | None,
+                        time_unit: str = "s") -> None:
     """Refuse a sample time that cannot represent the design: the Nyquist frequency must lie
     above every RHP zero (else the allpass factor aliases) and above the DOB bandwidth; the
     delay is exact at any Ts.
@@ -300,16 +309,18 @@ def check_representable(ts: float, plant: DelayPlant, bandwidth: float | None) -
         The nominal plant (its RHP zeros).
     bandwidth : float or None
         The continuous design's disturbance bandwidth.
+    time_unit : str
+        The model's time unit, for the message.
 
     Raises
     ------
     InputError
         Naming ``ts`` and the frequency its Nyquist frequency falls below.
     """
-    wn = math.pi / ts
+    wn, r = math.pi / ts, rate(time_unit)
     if plant.rhp_zeros.size and np.max(np.abs(plant.rhp_zeros)) >= wn:
-        raise InputError("ts", f"{ts:g} s is too long: its Nyquist frequency {wn:.4g} rad/s is "
-                         f"below the RHP zero at {np.max(np.abs(plant.rhp_zeros)):.4g} rad/s")
+        raise InputError("ts", f"{ts:g} {time_unit} is too long: its Nyquist frequency {wn:.4g} "
+                         f"{r} is below the RHP zero at {np.max(np.abs(plant.rhp_zeros)):.4g} {r}")
     if bandwidth is not None and bandwidth >= wn:
-        raise InputError("ts", f"{ts:g} s is too long: its Nyquist frequency {wn:.4g} rad/s is "
-                         f"below the DOB bandwidth {bandwidth:.4g} rad/s")
+        raise InputError("ts", f"{ts:g} {time_unit} is too long: its Nyquist frequency {wn:.4g} "
+                         f"{r} is below the DOB bandwidth {bandwidth:.4g} {r}")

@@ -10,6 +10,7 @@ import numpy as np
 
 from ..errors import InfeasibleError, InputError
 from ..plant import DelayPlant
+from ..units import with_seconds
 
 __all__ = ["largest_sample_time", "TS_SERIES", "TS_DECADES"]
 
@@ -17,7 +18,8 @@ TS_SERIES = (5.0, 2.0, 1.0)   #: the sample times proposed, x 10^k: what a contr
 TS_DECADES = 5               #: decades below the representable limit searched
 
 
-def largest_sample_time(make, plant: DelayPlant, bandwidth: float | None):
+def largest_sample_time(make, plant: DelayPlant, bandwidth: float | None,
+                        time_unit: str = "s"):
     """The largest sample time of the 1-2-5 series (:data:`TS_SERIES` x 10^k) that keeps
     every sampled-loop certificate, tried downward from the representable limit (the
     Nyquist frequency above the RHP zeros and the DOB bandwidth, :func:`check_representable`)
@@ -32,7 +34,9 @@ def largest_sample_time(make, plant: DelayPlant, bandwidth: float | None):
     plant : DelayPlant
         The nominal plant (its RHP zeros).
     bandwidth : float or None
-        The continuous design's disturbance bandwidth, rad/s.
+        The continuous design's disturbance bandwidth, rad per time unit.
+    time_unit : str
+        The model's time unit, for the statement (Ts also in seconds when it is another).
 
     Returns
     -------
@@ -58,10 +62,12 @@ def largest_sample_time(make, plant: DelayPlant, bandwidth: float | None):
         except (InfeasibleError, InputError) as e:
             why = (ts, str(e).split(": ", 1)[-1])
             continue
-        above = (f"; {why[0]:g} s fails ({why[1]})" if why else "")
-        return dob, (f"Ts = {ts:g} s proposed: the largest of the 1-2-5 series below the "
-                     f"representable {limit:.3g} s that keeps every sampled-loop certificate"
-                     + above)
-    raise InfeasibleError(f"no sample time from {limit:.3g} s down {TS_DECADES} decades keeps "
-                          "the sampled-loop certificates" + (f" ({why[1]})" if why else ""))
+        u = time_unit
+        above = (f"; {why[0]:g} {u} fails ({why[1]})" if why else "")
+        return dob, (f"Ts = {with_seconds(ts, u, 'g')} proposed: the largest of the 1-2-5 "
+                     f"series below the representable {limit:.3g} {u} that keeps every "
+                     "sampled-loop certificate" + above)
+    raise InfeasibleError(f"no sample time from {limit:.3g} {time_unit} down {TS_DECADES} "
+                          "decades keeps the sampled-loop certificates"
+                          + (f" ({why[1]})" if why else ""))
 

@@ -23,6 +23,7 @@ from ..lti import (
 )
 from ..options import BANDWIDTH_LEVEL, LIMIT_TOL
 from ..plant import DelayPlant
+from ..units import rate, with_seconds
 from .discretization import DiscreteFilters, zoh_sampler
 from .realization import Roundoff, describe, roundoff, section_pole_radius
 
@@ -202,13 +203,26 @@ class SampledCertificates:
         d["margin_loss"] = self.margin_loss
         return d
 
-    def summary(self) -> str:
-        """The sampled loop in a few lines: Ts, margins, noise gain, bandwidth, arithmetic."""
+    def summary(self, time_unit: str = "s") -> str:
+        """The sampled loop in a few lines: Ts, margins, noise gain, bandwidth, arithmetic.
+
+        Parameters
+        ----------
+        time_unit : str
+            The model's time unit (Ts is also given in seconds when it is another).
+
+        Returns
+        -------
+        str
+            One line per topic.
+        """
         def f(x):
             return "n/a" if x is None else f"{x:.4g}"
+        r = rate(time_unit)
         return "\n".join([
-            f"sampled    Ts = {self.ts:g} s (Nyquist {self.nyquist_frequency:.4g} rad/s), Tustin "
-            f"prewarped at {f(self.prewarp_frequency)} rad/s, {len(self.removed_modes)} fast "
+            f"sampled    Ts = {with_seconds(self.ts, time_unit, 'g')} (Nyquist "
+            f"{self.nyquist_frequency:.4g} {r}), Tustin prewarped at "
+            f"{f(self.prewarp_frequency)} {r}, {len(self.removed_modes)} fast "
             "modes of R residualized",
             f"margin     sampled family worst |M_d - 1| = {self.family_worst_rs:.4g} (continuous "
             f"{self.continuous_family_worst_rs:.4g}, loss {self.margin_loss:+.3g}) over "
@@ -218,7 +232,7 @@ class SampledCertificates:
             f"noise      max |Hqp| = {self.noise_gain:.4g} "
             f"(continuous {self.continuous_noise_gain:.4g}); "
             f"nominal mismatch max |M_d - 1| = {self.nominal_mismatch:.3g}; bandwidth "
-            f"{f(self.disturbance_bandwidth)} rad/s (continuous "
+            f"{f(self.disturbance_bandwidth)} {r} (continuous "
             f"{f(self.continuous_disturbance_bandwidth)})",
             f"arithmetic {self.precision} precision, {describe(self.realization)} sections: pole "
             f"radius <= {self.section_pole_radius:.7g}, DC gains {self.q_dc:.7g} / "

@@ -119,6 +119,12 @@ class Identification:
         return [fit_percent(e.y, f.yhat[0]) for e, f in zip(self.experiments, self.fits,
                                                             strict=True)]
 
+    @property
+    def time_unit(self) -> str | None:
+        """The records' time unit when the data says it (timestamps, a ``t [min]`` header,
+        ``time_unit``), else None."""
+        return next((e.time_unit for e in self.experiments if e.time_unit), None)
+
     def to_frame(self):
         """The nominal model's parameters as a pandas DataFrame indexed by name: value,
         standard deviation and the 95 % interval (widened as the family is).
@@ -143,7 +149,8 @@ class Identification:
         st, p = self.structure, self.nominal.params
         lines = [f"structure  {st.name}: {st.title}", f"  why      {self.reason}",
                  "nominal    " + ", ".join(f"{k} = {v:.5g} +- {self.nominal.half_width[k]:.2g}"
-                                          for k, v in p.items())]
+                                          for k, v in p.items())
+                 + (f" (times in {self.time_unit})" if self.time_unit else "")]
         for e, fp, t in zip(self.experiments, self.fit_percents(), self.tests, strict=True):
             verdict = "residuals white and independent of the input" if t.passed else (
                 "residuals " + ", ".join(x for x, ok in (("correlated", t.white),
@@ -181,7 +188,9 @@ class Identification:
                                 + f" ({e.name})" for e, y0, b in
                                 zip(self.experiments, nom.offsets, nom.drifts, strict=True))
                + ".",
-               "", "[plant]", f'model = "{st.model}"', 'delay = "tau"', "", "[plant.nominal]"]
+               "", "[plant]", f'model = "{st.model}"', 'delay = "tau"',
+               *([f'time_unit = "{self.time_unit}"   # the data\'s'] if self.time_unit else []),
+               "", "[plant.nominal]"]
         how = "fitted to every record" if len(self.experiments) > 1 else "output-error fit"
         for k, v in nom.params.items():
             out.append(f"{k} = {v!r}   # {how}; +- {nom.half_width[k]:.3g} ({CONFIDENCE:.0%})")
@@ -231,6 +240,17 @@ class Identification:
                 "validation": [{"name": e.name, "fit_percent": fp} for e, fp in
                                zip(self.validation, self.validation_fit, strict=True)],
                 "family": fam})
+
+
+def _one_time_unit(exps: Sequence[Experiment]) -> None:
+    """Records in different time units cannot be fitted together (a delay in min and one in
+    s are not one parameter)."""
+    said = [e for e in exps if e.time_unit]
+    for e in said:
+        if e.time_unit != said[0].time_unit:
+            raise InputError(e.name, f"its time is in {e.time_unit}, {said[0].name}'s in "
+                             f"{said[0].time_unit}: give --time-unit (time_unit) to read both "
+                             "in one")
 
 
 def _start_from(simpler: ModelFit, structure: Structure) -> np.ndarray:
@@ -409,6 +429,7 @@ def identify(data, *, structure: str = "auto", drift: bool = False, hold: str = 
                          f"{structure!r}")
     exps = experiments_from(data, hold)
     checks_v = experiments_from(validation, hold) if len(validation) else []
+    _one_time_unit([*exps, *checks_v])
     if not isinstance(bootstrap, int) or bootstrap < 0 or bootstrap == 1:
         raise InputError("bootstrap", f"must be 0 or at least 2 replications, got {bootstrap!r}")
     fits, reason, candidates, (tried, grids) = _choose(exps, structure, drift)

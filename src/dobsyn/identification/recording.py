@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
+from ..units import TIME_UNITS
 from .data import Experiment, experiment
 from .steps import find_steps
 from .tables import (
@@ -47,8 +48,6 @@ from .tables import (
 __all__ = ["read_record", "read_csv", "read_trace", "Trace", "TIME_UNITS", "MAX_FILL",
            "SPLIT_GAP", "record_time"]
 
-#: Seconds per time unit.
-TIME_UNITS = {"s": 1.0, "min": 60.0, "h": 3600.0}
 #: Missing samples in a row that are filled; more split the record.
 MAX_FILL = 5
 #: A jump in time of more than this many median sampling intervals splits the record.
@@ -340,7 +339,8 @@ def read_trace(source, columns: Sequence[str | int] | None = None, *, hold: str 
     table = _frame_of(source, sheet, delimiter, decimal)
     notes = list(table.notes)
     if columns is None:
-        have = all(c in table.columns for c in ("t", "u", "y"))
+        bare = [split_unit(c)[0] for c in table.columns]
+        have = all(c in bare for c in ("t", "u", "y"))
         columns = ("t", "u", "y") if have else table.columns[:3]
         if not have:
             notes.append(f"columns {', '.join(columns)} taken as time, input and output (the "
@@ -352,6 +352,9 @@ def read_trace(source, columns: Sequence[str | int] | None = None, *, hold: str 
              for c, role in zip(columns, ("time", "input", "output"), strict=True)]
     if len(set(names)) < 3:
         raise InputError("--columns", f"name three different columns, got {', '.join(names)}")
+    said_unit = table.units.get(names[0])
+    if time_unit is None and said_unit in TIME_UNITS:   # a header "t [min]"
+        time_unit = said_unit
     t, info = record_time(table, names[0], time_unit)
     u, y = (number_values(table, c) for c in names[1:])
     rows = table.rows
