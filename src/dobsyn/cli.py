@@ -507,7 +507,8 @@ def _parser() -> argparse.ArgumentParser:
                        "loop, write DIR/dob.json (and dob.h, dob.c)")
     x.add_argument("design", help="design.json written by 'dobsyn design' (or its folder)")
     x.add_argument("--ts", type=float, help="sample time, in the model's time unit (default: "
-                   "the largest of the 1-2-5 series that keeps every sampled-loop certificate, proposed and said)")
+                   "the largest of the 1-2-5 series that keeps every sampled-loop certificate, "
+                   "proposed and said)")
     x.add_argument("--out", default="out", help="output folder (default: out)")
     x.add_argument("--format", choices=("c", "st", "plcopen", "json"), default="c",
                    help="c: dob.h and dob.c (default); st: dob.st, an IEC 61131-3 FUNCTION_BLOCK; "
