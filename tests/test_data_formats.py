@@ -367,3 +367,24 @@ def test_history_read_from_an_opc_ua_server(opc_server, tmp_path, monkeypatch):
                        str(tmp_path / "o_none")])
     assert rc == 2 and "cannot read the server's history" in err, err
     assert not (tmp_path / "o_bad").exists() and not (tmp_path / "o_none").exists()
+
+
+@pytest.mark.slow
+def test_the_signals_names_and_units_reach_the_design_report_and_export(tmp_path):
+    """A historian's tags and units (``FIC101.OUT [%]``, ``TI101.PV [degC]``) and its time in
+    s go from the record to identified.toml, the design and the exported comments."""
+    f = _day(tmp_path)
+    out = tmp_path / "o"
+    rc, text, err = _run(["identify", str(f), "--steps", "auto", "--structure", "p1d",
+                          "--drift", "--design", "--out", str(out)])
+    assert rc == 0, err
+    toml = (out / "identified.toml").read_text()
+    assert 'input = "FIC101.OUT [%]"' in toml and 'output = "TI101.PV [degC]"' in toml
+    assert 'time_unit = "s"' in toml
+    d = dobsyn.load_design(out / "design.json")
+    assert d.spec.signals == ("FIC101.OUT [%]", "TI101.PV [degC]")
+    assert _run(["export", str(out), "--format", "st", "--out", str(out / "st")])[0] == 0
+    st_text = (out / "st" / "dob.st").read_text()
+    assert "TI101.PV [degC]" in st_text and "FIC101.OUT [%]" in st_text
+    dob = json.loads((out / "st" / "dob.json").read_text())
+    assert dob["signals"] == {"input": "FIC101.OUT [%]", "output": "TI101.PV [degC]"}

@@ -122,7 +122,7 @@ def _plant(t: Mapping[str, Any], frd: FrdIdentification | None = None
     """``[plant]``: the model, its nominal values and intervals, or its explicit or measured
     members."""
     _keys(t, "plant", {"model", "num", "den", "delay", "nominal", "uncertain", "members", "frd",
-                       "time_unit"})
+                       "time_unit", "input", "output"})
     model = _model(t, frd)
     nominal = {k: _number(v, f"plant.nominal.{k}")
                for k, v in _table(t.get("nominal", {}), "plant.nominal").items()}
@@ -527,8 +527,18 @@ def parse_config(doc: Mapping[str, Any], base: Path | None = None,
         simulation=parse_simulation(sim),
         relative=dict(DEFAULT_RELATIVE) if assumed else relative, members=members,
         assumed_uncertainty=assumed,
-        time_unit=checked_time_unit(plant_t.get("time_unit", "s")))
+        time_unit=checked_time_unit(plant_t.get("time_unit", "s")),
+        signals=(_label(plant_t, "input", "u"), _label(plant_t, "output", "y")))
     return with_time_defaults(checked(spec), set(sim))
+
+
+def _label(t: Mapping[str, Any], key: str, default: str) -> str:
+    """``[plant] input``/``output``: a signal's name (its unit in brackets), one line."""
+    v = t.get(key, default)
+    if not isinstance(v, str) or not v.strip() or "\n" in v or len(v) > 80:
+        raise InputError(f"plant.{key}", f"must be a name of one line (at most 80 characters), "
+                         f"got {v!r}")
+    return v.strip()
 
 
 def load_config(path: str | Path) -> Spec:

@@ -63,7 +63,9 @@ def _header_comment(dob: DiscreteDOB, opener: str, closer: str, call: str) -> st
              + "), in a cyclic task of that period.",
              "Q e^(-taun s): step invariant (ZOH), delay exact; Q Pn^-1: Tustin"
              + (f" prewarped at {df.prewarp:.6g} {rate(dob.time_unit)}." if df.prewarp else "."),
-             f"Sections: {describe(df.form)}, {df.precision} precision."]
+             f"Sections: {describe(df.form)}, {df.precision} precision.",
+             f"y_meas is the plant output {dob.signals[1]}; u, u_r and u_manual are its input "
+             f"{dob.signals[0]}."]
     if dob.realization_note:
         lines.append(dob.realization_note + ".")
     if c is not None:
@@ -276,7 +278,7 @@ def _st_parts(dob: DiscreteDOB, name: str) -> dict:
         return _st_num(v, single) if math.isfinite(v) else default
     return {
         "name": name, "real": real,
-        "inputs": [("y", real, None, "measured plant output"),
+        "inputs": [("y", real, None, f"measured plant output {dob.signals[1]}"),
                    ("u_r", real, None, "the outer controller's command"),
                    ("manual", "BOOL", None, "TRUE: apply u_manual, the states tracking it"),
                    ("u_manual", real, None, "the manual command"),

@@ -328,7 +328,7 @@ def recovery_figure(design):
     return fig
 
 
-def time_figure(sim, time_unit: str = "s"):
+def time_figure(sim, time_unit: str = "s", signals: tuple[str, str] = ("u", "y")):
     """Output and command of every simulated member (family envelope) and the nominal.
 
     Parameters
@@ -337,6 +337,8 @@ def time_figure(sim, time_unit: str = "s"):
         The family simulation (y, u, stability).
     time_unit : str
         The model's time unit, for the axis.
+    signals : tuple of str
+        The plant's input and output names, for the axes.
 
     Returns
     -------
@@ -352,8 +354,8 @@ def time_figure(sim, time_unit: str = "s"):
         ax.plot(sim.t, x[0], "C0", lw=2, label="nominal")
         ax.grid(True, alpha=0.3)
     a1.plot(sim.t, sim.y_target, "k--", lw=1, label="nominal reference response")
-    a1.set_ylabel("plant output y")
-    a2.set_ylabel("applied command u")
+    a1.set_ylabel(f"plant output {signals[1]}")
+    a2.set_ylabel(f"applied command {signals[0]}")
     a2.set_xlabel(f"time ({time_unit})")
     a1.legend(fontsize=8)
     fig.tight_layout()
@@ -705,7 +707,7 @@ def write_report(out, design, sim=None, comparison: dict | None = None,
             "robustness": robustness_figure(design), "polezero": pole_zero_figure(design),
             "recovery": recovery_figure(design)}
     if sim is not None:
-        figs["time"] = time_figure(sim, design.time_unit)
+        figs["time"] = time_figure(sim, design.time_unit, design.spec.signals)
     if comparison is not None:
         figs["tradeoff"] = tradeoff_figure(comparison["tradeoff"], comparison["rs_margin"])
     if envelope_results is not None:

@@ -82,6 +82,10 @@ class Spec:
         Relative = DEFAULT_RELATIVE, none was given.
     time_unit : str
         The model's time unit (:mod:`dobsyn.units`): every printed time and rate is in it.
+    signals : tuple of str
+        The plant's input and output as the data named them, units in brackets
+        (``("FIC101.OUT [%]", "TI101.PV [degC]")``): the report's axes and the export's
+        comments say them.
 
     Examples
     --------
@@ -109,6 +113,7 @@ class Spec:
     members: tuple[DelayPlant, ...] = ()
     assumed_uncertainty: bool = False
     time_unit: str = "s"
+    signals: tuple[str, str] = ("u", "y")
 
     def family(self) -> PlantFamily:
         """The plant family: parameter intervals, relative gain/delay ranges, or the

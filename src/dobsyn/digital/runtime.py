@@ -73,6 +73,9 @@ class DiscreteDOB:
         The sampled-loop certificates of the stored sections (None when not verified).
     time_unit : str
         The model's time unit, the unit of ``ts`` (dob.json gives ``ts_seconds`` beside it).
+    signals : tuple of str
+        The plant's input and output names (``[plant] input``, ``output``): ``u`` is in the
+        input's unit, ``y_meas`` in the output's.
     fingerprint : str
         The design's ``spec_fingerprint``.
     realization_note : str
@@ -100,7 +103,8 @@ class DiscreteDOB:
     def __init__(self, filters: DiscreteFilters, u_min: float | None = None,
                  u_max: float | None = None, antiwindup: bool = True,
                  certificates: SampledCertificates | None = None, fingerprint: str = "",
-                 realization_note: str = "", time_unit: str = "s"):
+                 realization_note: str = "", time_unit: str = "s",
+                 signals: tuple[str, str] = ("u", "y")):
         self.filters = filters
         self.u_min, self.u_max = _limit(u_min, "u_min"), _limit(u_max, "u_max")
         if self.u_min >= self.u_max:
@@ -110,6 +114,7 @@ class DiscreteDOB:
         self.fingerprint = fingerprint
         self.realization_note = realization_note
         self.time_unit = time_unit
+        self.signals = signals
         self._q = filters.q_sections.step_function()
         self._qp = filters.qp_sections.step_function()
         self.reset()
@@ -215,7 +220,7 @@ class DiscreteDOB:
         exact = discretize(filters, ts)
         if members is None:
             return cls(exact.realized(FORMS[0], precision), u_min, u_max,
-                       fingerprint=fingerprint, time_unit=unit)
+                       fingerprint=fingerprint, time_unit=unit, signals=spec.signals)
         d = spec.design
         tried = []
         limits = (1.0 if d.fixed else d.rs_target, d.noise_gain)
@@ -236,7 +241,8 @@ class DiscreteDOB:
                                for f, why in tried)
                 note += f"{describe(form)} taken" if tried else ""
                 return cls(df, u_min, u_max, certificates=cert, fingerprint=fingerprint,
-                           realization_note=note, time_unit=unit)
+                           realization_note=note, time_unit=unit,
+                           signals=spec.signals)
             tried.append((form, "; ".join(bad)))
         why = "; ".join(f"{describe(f)}: {b}" for f, b in tried)
         raise InfeasibleError(f"sample time {with_seconds(exact.ts, unit, 'g')}: the sampled loop "
@@ -257,6 +263,7 @@ class DiscreteDOB:
             return v if math.isfinite(v) else None
         return stamped("dob.json", {
             "ts": df.ts, "time_unit": self.time_unit,
+            "signals": {"input": self.signals[0], "output": self.signals[1]},
             "ts_seconds": seconds(df.ts, self.time_unit),
             "spec_fingerprint": self.fingerprint,
             "equation": "u[k] = sat(u_r[k] - qp[k] + q[k]); q = z^-L Hq~(z) ua, qp = Hqp(z) y_meas",

@@ -9,6 +9,7 @@ configuration ``dobsyn design`` reads (docs/identify.md).
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -119,6 +120,18 @@ class Identification:
         return [fit_percent(e.y, f.yhat[0]) for e, f in zip(self.experiments, self.fits,
                                                             strict=True)]
 
+    def signals(self) -> list[tuple[str, str]]:
+        """``("input", "FIC101.OUT [%]")`` and the output's, as the first record names them
+        (none for the default names ``u``, ``y`` without units)."""
+        e = self.experiments[0]
+        out = []
+        for key, name, unit in (("input", e.signals[1], e.units[1]),
+                                ("output", e.signals[2], e.units[2])):
+            label = f"{name} [{unit}]" if unit else name
+            if label not in ("u", "y"):
+                out.append((key, label))
+        return out
+
     @property
     def time_unit(self) -> str | None:
         """The records' time unit when the data says it (timestamps, a ``t [min]`` header,
@@ -190,6 +203,7 @@ class Identification:
                + ".",
                "", "[plant]", f'model = "{st.model}"', 'delay = "tau"',
                *([f'time_unit = "{self.time_unit}"   # the data\'s'] if self.time_unit else []),
+               *[f"{key} = {json.dumps(label)}   # the data's" for key, label in self.signals()],
                "", "[plant.nominal]"]
         how = "fitted to every record" if len(self.experiments) > 1 else "output-error fit"
         for k, v in nom.params.items():
