@@ -138,6 +138,10 @@ def test_a_historian_gap_is_filled_and_said(record, tmp_path):
     assert any("3 missing" in n for n in doc["records"][0]["data"])
     e, = read_record(f)
     assert np.isclose(e.y[101], 0.5 * (y[99] + y[103]), rtol=0, atol=1e-12)
+    # a filled sample is not the lost one, so the model moves a little: its response stays
+    # within 0.5 % of the step's from the plain CSV's (T and zeta of this p2dz trade off)
+    gap, ref = (identify(r, structure="p2dz").nominal for r in ([e], (t, u, y)))
+    assert np.max(np.abs(gap.yhat[0] - ref.yhat[0])) < 0.005 * np.ptp(ref.yhat[0])
     assert np.array_equal(e.y[:100], y[:100])
 
 
@@ -388,3 +392,33 @@ def test_the_signals_names_and_units_reach_the_design_report_and_export(tmp_path
     assert "TI101.PV [degC]" in st_text and "FIC101.OUT [%]" in st_text
     dob = json.loads((out / "st" / "dob.json").read_text())
     assert dob["signals"] == {"input": "FIC101.OUT [%]", "output": "TI101.PV [degC]"}
+
+
+_COLUMN = st.one_of(
+    st.lists(st.floats(allow_nan=True, allow_infinity=False, width=32), min_size=3, max_size=25),
+    st.lists(st.sampled_from(["", "1,5", "abc", "2026-11-03 14:05:00", "7"]), min_size=3,
+             max_size=25),
+    st.lists(st.datetimes(min_value=dt.datetime(2000, 1, 1), max_value=dt.datetime(2100, 1, 1)),
+             min_size=3, max_size=25))
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[
+    HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(cols=st.lists(_COLUMN, min_size=1, max_size=4), names=st.lists(
+    st.text(min_size=1, max_size=6), min_size=4, max_size=4, unique=True))
+def test_fuzzed_spreadsheets_and_parquet_are_read_or_refused(cols, names, tmp_path):
+    n = min(len(c) for c in cols)
+    frame = pd.DataFrame({names[i]: c[:n] for i, c in enumerate(cols)})
+    files = [tmp_path / "fuzz.xlsx", tmp_path / "fuzz.parquet"]
+    try:
+        frame.to_excel(files[0], index=False)
+    except Exception:   # a cell openpyxl will not write is not ours to read
+        files = files[1:]
+    frame.astype({c: str for c in frame.columns if frame[c].dtype == object}).to_parquet(
+        files[-1])
+    for f in files:
+        for call in (read_record, read_frd):
+            try:
+                call(f)
+            except InputError as e:
+                assert e.field and e.problem and "\n" not in str(e)

@@ -359,6 +359,8 @@ def read_trace(source, columns: Sequence[str | int] | None = None, *, hold: str 
     u, y = (number_values(table, c) for c in names[1:])
     rows = table.rows
     has_t = np.isfinite(t)
+    if not has_t.any():
+        raise InputError(f"{table.source}, column {names[0]}", "no row has a time")
     if not has_t.all():
         notes.append(f"{int(np.sum(~has_t))} row(s) without a time skipped")
         t, u, y, rows = t[has_t], u[has_t], y[has_t], rows[has_t]

@@ -41,6 +41,7 @@ DELIMITERS = ("\t", ";", ",", "|")
 SNIFF_LINES = 200
 
 _NUMBER = re.compile(r"^[+-]?(\d+([.,]\d*)?|[.,]\d+)([eE][+-]?\d+)?$")
+_DOT_NUMBER = re.compile(r"^[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?$")
 _COMMA_DECIMAL = re.compile(r"^[+-]?\d*,\d+([eE][+-]?\d+)?$")
 _TIMESTAMP = re.compile(r"^\d{4}-\d{2}-\d{2}([T ]\d{1,2}:\d{2}(:\d{2}([.,]\d+)?)?)?"
                         r"\s*(Z|[+-]\d{2}:?\d{2})?$")
@@ -484,7 +485,7 @@ def number_values(table: Table, col: str) -> np.ndarray:
             continue
         if table.decimal == ",":
             s = s.replace(",", ".")
-        if not (_NUMBER.match(s) or s.lower() in ("inf", "-inf", "+inf")):
+        if not (_DOT_NUMBER.match(s) or s.lower() in ("inf", "-inf", "+inf")):
             raise InputError(f"{table.source}, column {col}",
                              f"row {table.rows[i]}: '{c}' is not a number")
         out[i] = float(s)
