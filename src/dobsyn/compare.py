@@ -34,6 +34,7 @@ from .simulation import (
     simulate_thinned,
 )
 from .threads import one_blas_thread
+from .units import rate
 
 __all__ = ["Comparison", "MethodRow", "compare", "markdown_table", "markdown_rows",
            "table_cells", "html_table", "BASELINES", "best_baseline", "ranked", "tuning_text"]
@@ -222,7 +223,8 @@ def optimality_gap(hinf, convex) -> dict:
     cb = convex.certificates.disturbance_bandwidth
     return {"hinf_bandwidth": hb, "convex_bandwidth": cb,
             "ratio": cb / hb if hb and cb else None,
-            "statement": f"H-infinity bandwidth {hb:.3g} rad/s, convex optimum {cb:.3g} rad/s at "
+            "statement": f"H-infinity bandwidth {hb:.3g} {rate(hinf.time_unit)}, convex optimum "
+                         f"{cb:.3g} {rate(hinf.time_unit)} at "
                          f"the same RS target ({hinf.spec.design.rs_target:g}) and noise gain "
                          f"({hinf.spec.design.noise_gain:g}); the convex RS constraint holds on "
                          f"the {convex.certificates.family_members_checked} sampled members, the "

@@ -139,7 +139,7 @@ def _settled_horizon(d: Design) -> Design:
         return d
     spec = dataclasses.replace(d.spec, simulation=dataclasses.replace(
         sc, t_final=s.horizon, horizon_reason=f"{sc.horizon_reason}; doubled to "
-        f"{s.horizon:.4g} s, where this design's error settles"))
+        f"{s.horizon:.4g} {d.time_unit}, where this design's error settles"))
     out = dataclasses.replace(d, spec=spec)
     out.__dict__["settling"] = s   # the same Q, members and objective: already judged
     return out   # time_grid is judged again: it reports the raised horizon

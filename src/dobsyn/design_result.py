@@ -458,7 +458,7 @@ class Design:
             f"Q          order {self.qfilter.order} "
             f"(R {self.qfilter.q_factors[2].den[0][0].size - 1} "
             f"of {self.synthesis.full_order}), "
-            + _record_type(self.synthesis).describe(self.synthesis),
+            + _record_type(self.synthesis).describe(self.synthesis, self.time_unit),
             *([f"chosen     {self.selection['statement']}"] if self.selection else []),
             f"limits     {self.limit_statement()}",
             f"bandwidth  {_fmt(c.disturbance_bandwidth)} {rate(self.time_unit)} (|1 - Q'| = "

@@ -144,8 +144,19 @@ class ConvexResult:
     #: what stops a design of this engine when no user limit binds (the summary's words)
     stopped_by: ClassVar[str] = "the basis"
 
-    def describe(self) -> str:
-        """The summary's words for this Q's engine: its objective and solves."""
+    def describe(self, time_unit: str = "s") -> str:
+        """The summary's words for this Q's engine: its objective and solves.
+
+        Parameters
+        ----------
+        time_unit : str
+            The model's time unit.
+
+        Returns
+        -------
+        str
+            The words.
+        """
         return (f"convex engine ({self.objective} {self.objective_value:.4g}, "
                 f"{self.solves} solves, no Pade, no W_T)")
 

@@ -92,12 +92,23 @@ class FixedResult:
     stopped_by: ClassVar[str] = ("the fixed form's time constants (their least IAE is inside "
                                  "the limits)")
 
-    def describe(self) -> str:
-        """The summary's words for this Q's engine: lam, and the lead-lag if any."""
-        lead = self.lead
-        return f"fixed form A/(lam s + 1)^rho, lam = {self.lam:.4g} s" + (
-            f", lead-lag (alpha s + 1)/(gamma s + 1), alpha = {lead[0]:.4g} s, "
-            f"gamma = {lead[1]:.4g} s" if lead else "")
+    def describe(self, time_unit: str = "s") -> str:
+        """The summary's words for this Q's engine: lam, and the lead-lag if any.
+
+        Parameters
+        ----------
+        time_unit : str
+            The model's time unit, which lam, alpha and gamma are in.
+
+        Returns
+        -------
+        str
+            The words.
+        """
+        lead, u = self.lead, time_unit
+        return f"fixed form A/(lam s + 1)^rho, lam = {self.lam:.4g} {u}" + (
+            f", lead-lag (alpha s + 1)/(gamma s + 1), alpha = {lead[0]:.4g} {u}, "
+            f"gamma = {lead[1]:.4g} {u}" if lead else "")
 
 
 def fixed_form(plant: DelayPlant, lam: float, members: Sequence[DelayPlant],

@@ -63,8 +63,19 @@ class FspResult:
     #: what stops a design of this engine when no user limit binds (the summary's words)
     stopped_by: ClassVar[str] = "the predictor's structure"
 
-    def describe(self) -> str:
-        """The summary's words for this Q's engine: the predictor's structure."""
+    def describe(self, time_unit: str = "s") -> str:
+        """The summary's words for this Q's engine: the predictor's structure.
+
+        Parameters
+        ----------
+        time_unit : str
+            The model's time unit.
+
+        Returns
+        -------
+        str
+            The words.
+        """
         return "filtered Smith predictor, PI primary and filter (Gr = 1/(tf s + 1)^rho)"
 
 

@@ -130,8 +130,19 @@ class HinfResult:
     #: what stops a design of this engine when no user limit binds (the summary's words)
     stopped_by: ClassVar[str] = "the H-infinity weights and Pade order"
 
-    def describe(self) -> str:
-        """The summary's words for this Q's engine: Pade order and gamma."""
+    def describe(self, time_unit: str = "s") -> str:
+        """The summary's words for this Q's engine: Pade order and gamma.
+
+        Parameters
+        ----------
+        time_unit : str
+            The model's time unit.
+
+        Returns
+        -------
+        str
+            The words.
+        """
         return f"H-infinity, Pade order {self.pade_order}, gamma {self.gamma:.3g}"
 
 
