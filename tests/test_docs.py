@@ -29,6 +29,11 @@ def test_every_cited_section_exists():
         assert n in sections, f"{where} cites section {n}"
 
 
+def test_every_equation_label_is_used_once():
+    labels = re.findall(r"^ {4,}\S.*\((\d+)\)\s*$", METHOD, re.M)   # equation lines only
+    assert len(labels) == len(set(labels)), sorted(x for x in labels if labels.count(x) > 1)
+
+
 def test_every_cited_equation_and_requirement_exists():
     eqs = set(re.findall(r"\((\d+)\)\s*$", METHOD, re.M))
     for where, n in _cited(r"docs/method\.md,? Eq\. \(?(\d+)"):
