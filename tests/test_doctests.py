@@ -32,7 +32,7 @@ def test_examples_run(name):
 
 #: names of ``dobsyn.__all__`` still without an Examples section (issue 38 item 5): the list
 #: only shrinks; a name that gains one must leave it
-WITHOUT_EXAMPLES = {"monte_carlo", "MonteCarloResult", "Comparison"}
+WITHOUT_EXAMPLES = {"Comparison"}
 
 
 def test_every_top_level_name_has_an_example():

@@ -38,6 +38,21 @@ class MonteCarloResult:
         members; ``settling_time`` is NaN where the run never settled.
     accuracy : Accuracy or None
         The step-doubling error estimate.
+
+    Examples
+    --------
+    A fixed-form DOB on ``e^{-0.5 s}/(s + 1)`` with +-10 % gain and delay, run on the nominal,
+    the corners and 6 random members, the metrics in chunks of 4 (the same for any chunking):
+
+    >>> import control, dobsyn
+    >>> spec = dobsyn.Spec.from_tf(control.tf([1.0], [1.0, 1.0]), 0.5, engine="fixed")
+    >>> lf = dobsyn.LoopFilters.from_design(dobsyn.design(spec))
+    >>> mc = dobsyn.monte_carlo(lf, spec, samples=6, seed=1, chunk=4)
+    >>> mc.param_names, mc.params.shape, mc.summary()["fraction_stable"]
+    (('delay_offset', 'gain_factor'), (11, 2), 1.0)
+    >>> bool((dobsyn.monte_carlo(lf, spec, samples=6, seed=1).metrics["iae"]
+    ...       == mc.metrics["iae"]).all())
+    True
     """
 
     param_names: tuple
@@ -109,6 +124,18 @@ def monte_carlo(filters: LoopFilters, spec, samples: int | None = None, seed: in
     ------
     InputError
         When ``samples`` or ``chunk`` is below 1.
+
+    Examples
+    --------
+    The worst-case IAE of a fixed-form DOB over 20 members of the assumed family
+    (+-10 % gain and delay), simulated with exact delays:
+
+    >>> import control, dobsyn
+    >>> spec = dobsyn.Spec.from_tf(control.tf([1.0], [1.0, 1.0]), 0.5, engine="fixed")
+    >>> d = dobsyn.design(spec)
+    >>> mc = dobsyn.monte_carlo(dobsyn.LoopFilters.from_design(d), spec, samples=20, seed=0)
+    >>> len(mc.metrics["iae"]), bool(mc.summary()["worst_iae"] >= mc.summary()["nominal_iae"])
+    (25, True)
     """
     from concurrent.futures import as_completed
 
