@@ -297,7 +297,7 @@ def fleet_figure(rows: Sequence[FleetRow]):
             ax.annotate(name, (delay, iae), fontsize=7)
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.set_xlabel("nominal delay (s)")
+    ax.set_xlabel("nominal delay (in each loop's time unit)")
     ax.set_ylabel("worst-case IAE over the family")
     bad = len(rows) - len(ok)
     ax.set_title(f"{len(ok)} loops designed" + (f", {bad} not (see fleet.json)" if bad else ""))

@@ -164,13 +164,15 @@ class Identification:
                  "nominal    " + ", ".join(f"{k} = {v:.5g} +- {self.nominal.half_width[k]:.2g}"
                                           for k, v in p.items())
                  + (f" (times in {self.time_unit})" if self.time_unit else "")]
+        said: tuple[str, ...] = ()
         for e, fp, t in zip(self.experiments, self.fit_percents(), self.tests, strict=True):
             verdict = "residuals white and independent of the input" if t.passed else (
                 "residuals " + ", ".join(x for x, ok in (("correlated", t.white),
                                                          ("correlated with the input",
                                                           t.independent)) if not ok))
             lines.append(f"record     {e.name}: fit {fp:.1f} %, {verdict}")
-            lines += [f"  data     {n}" for n in e.notes]
+            lines += [f"  data     {n}" for n in e.notes if e.notes != said]   # a file's once
+            said = e.notes
         for e, fp in zip(self.validation, self.validation_fit, strict=True):
             lines.append(f"validation {e.name}: fit {fp:.1f} %")
         lines.append(f"family     {self._family_words()}")
