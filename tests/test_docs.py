@@ -70,3 +70,13 @@ def test_every_measured_block_has_the_script_that_writes_it():
     assert {m for _, m in blocks} == writers, (blocks, writers)
     for page, name in blocks:
         assert page.read_text(encoding="utf-8").count(f"<!-- {name}:end -->") == 1, page
+
+
+def test_the_index_lists_the_public_api():
+    """docs/index.md's Public API table names every name of ``dobsyn.__all__`` and no other
+    (issue 38 item 5: a newcomer finds the public API on one page)."""
+    import dobsyn
+    text = (ROOT / "docs" / "index.md").read_text(encoding="utf-8")
+    table = text.split("## Public API", 1)[1].split("\n\n")[2]
+    listed = set(re.findall(r"`(\w+)`", table))
+    assert listed == set(dobsyn.__all__) - {"__version__"}

@@ -64,9 +64,12 @@ def _documented(lines: list[str]) -> set[str]:
 
 def fields(cls) -> list[str]:
     """The public fields of a dataclass or NamedTuple (init=False ones included: they are
-    attributes a user reads)."""
+    attributes a user reads); a field a dataclass base declares is checked on the base."""
     if dataclasses.is_dataclass(cls):
-        return [f.name for f in dataclasses.fields(cls) if not f.name.startswith("_")]
+        inherited = {f.name for base in cls.__mro__[1:] if dataclasses.is_dataclass(base)
+                     for f in dataclasses.fields(base)}
+        return [f.name for f in dataclasses.fields(cls)
+                if not f.name.startswith("_") and f.name not in inherited]
     if issubclass(cls, tuple) and hasattr(cls, "_fields"):
         return list(cls._fields)
     return []

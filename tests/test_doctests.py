@@ -30,15 +30,10 @@ def test_examples_run(name):
     assert res.attempted > 0 and res.failed == 0, name
 
 
-#: names of ``dobsyn.__all__`` still without an Examples section (issue 38 item 5): the list
-#: only shrinks; a name that gains one must leave it
-WITHOUT_EXAMPLES = {"Comparison"}
-
-
 def test_every_top_level_name_has_an_example():
     import inspect
 
     import dobsyn
     missing = {n for n in dobsyn.__all__ if n != "__version__" and "Examples\n--------"
                not in (inspect.getdoc(getattr(dobsyn, n)) or "")}
-    assert missing == WITHOUT_EXAMPLES, (missing - WITHOUT_EXAMPLES, WITHOUT_EXAMPLES - missing)
+    assert not missing, missing   # issue 38 item 5: every public name shows its use

@@ -144,6 +144,25 @@ class Comparison:
         H-infinity against the convex optimum.
     accuracy : Accuracy or None
         The step every method was simulated at.
+
+    Examples
+    --------
+    :func:`compare` makes one; its rows read as a table, a DataFrame or one by one.  Two
+    rows written by hand here (a comparison tunes every baseline, which takes seconds):
+
+    >>> from dobsyn.compare import Comparison, MethodRow, best_baseline
+    >>> rows = [MethodRow("dobsyn", True, {"engine": "hinf"}, True, 1.0, 10.0, 1.6, "",
+    ...                   worst_iae=0.32),
+    ...         MethodRow("pid", False, {"kp": 0.8, "ki": 0.5}, True, 1.0, 9.0, 1.7, "",
+    ...                   worst_iae=0.61)]
+    >>> c = Comparison(rows, tradeoff={}, results={}, rs_margin=1.0, noise_limit=10.0)
+    >>> c.methods[1]
+    MethodRow('pid', worst_iae=0.61, noise_gain=9, robust_stability_margin=1)
+    >>> best, ratio = best_baseline(c.methods)
+    >>> best.name, round(ratio, 3)
+    ('pid', 0.525)
+    >>> c.to_frame()["worst_iae"].to_dict()
+    {'dobsyn': 0.32, 'pid': 0.61}
     """
 
     methods: list[MethodRow]

@@ -61,6 +61,7 @@ from ..options import BANDWIDTH_LEVEL, LIMIT_TOL, DesignSpec
 from ..plant import DelayPlant
 from ..scenario import HORIZON_DOUBLINGS, SETTLED, Scenario, doubled, evaluate, settles
 from ..weights import performance_weight
+from . import EngineResult
 from .hinf import order_limit, structure_order
 
 __all__ = ["ConvexResult", "convex_dob", "iae_optimum", "laguerre_ss", "laguerre_freqresp",
@@ -76,26 +77,21 @@ BRACKET_GRID = np.logspace(-3, 1, 9)
 CHECK_POINTS = 3000   #: the dense grid every constraint is re-checked on after reduction
 
 
-@dataclass(frozen=True)
-class ConvexResult:
-    """The convex engine's design (:func:`convex_dob`, docs/method.md section 11).
+@dataclass(frozen=True, kw_only=True)
+class ConvexResult(EngineResult):
+    """The convex engine's design (:func:`convex_dob`, docs/method.md section 11), with the
+    fields of :class:`~dobsyn.synthesis.EngineResult`: ``wb`` is the bandwidth constraint
+    met (objective "bandwidth"), ``gamma`` the objective's value, ``full_order`` the basis
+    size; ``pade_order`` and ``pade_error`` are None (the delay is exact here).
 
     Attributes
     ----------
-    qfilter : QFilter
-        ``Q = A Gr R`` and ``Q Pn^-1`` as exact factors.
-    rolloff : control.TransferFunction
-        ``Gr = 1/(eps s + 1)^rho``.
-    wb : float or None
-        The bandwidth constraint met (objective "bandwidth").
     objective_value : float
         The weighted-sensitivity peak, the nominal ISE or the nominal IAE.
     coefficients : numpy.ndarray
         The Laguerre coefficients c of the full-order R.
     r_full : control.StateSpace
         The full-order R.
-    full_order : int
-        Its order (the basis size).
     basis_pole : float
         The Laguerre pole p, rad/s.
     solve_time : float
@@ -110,21 +106,15 @@ class ConvexResult:
         Dense-grid ``max_p max_w |Delta_p Q'|`` (the members optimized on).
     noise_gain : float
         ``||Q Pn^-1||_inf`` (AB13DD).
-    pade_order, pade_error : None
-        The delay is exact here (the schema's fields for every engine).
     objective : str
         "bandwidth", "ise" or "iae".
     """
 
     #: the engine's name in design.json and summaries (one of :data:`dobsyn.engines.ENGINES`)
     engine: ClassVar[str] = "convex"
-    qfilter: QFilter
-    rolloff: control.TransferFunction
-    wb: float | None
     objective_value: float
     coefficients: np.ndarray
     r_full: control.StateSpace
-    full_order: int
     basis_pole: float
     solve_time: float
     solves: int
@@ -132,14 +122,7 @@ class ConvexResult:
     grid_points: int
     rs_margin: float
     noise_gain: float
-    pade_order: int | None = None
-    pade_error: float | None = None
     objective: str = "bandwidth"
-
-    @property
-    def gamma(self) -> float:
-        """The convex objective's value, in the place of an H-infinity level."""
-        return self.objective_value
 
     #: what stops a design of this engine when no user limit binds (the summary's words)
     stopped_by: ClassVar[str] = "the basis"
@@ -675,10 +658,13 @@ def _convex_on(plant: DelayPlant, members: Sequence[DelayPlant], opts: DesignSpe
                 val = ise_step(plant, qf.q_resp(prob.w), prob.w)
             elif opts.objective == "iae":
                 val = prob.nominal_iae(qf)
-            return ConvexResult(qf, prob.rolloff, wb, float(val), c, r_full, int(c.size - 1),
-                                prob.p, time.perf_counter() - t0, prob.solves, refinements,
-                                int(prob.w.size), rs, hinf_norm(qf.q_over_pn_factors),
-                                objective=opts.objective), prob
+            return ConvexResult(
+                qfilter=qf, rolloff=prob.rolloff, wb=wb, gamma=float(val),
+                objective_value=float(val), coefficients=c, r_full=r_full,
+                full_order=int(c.size - 1), basis_pole=prob.p,
+                solve_time=time.perf_counter() - t0, solves=prob.solves,
+                refinements=refinements, grid_points=int(prob.w.size), rs_margin=rs,
+                noise_gain=hinf_norm(qf.q_over_pn_factors), objective=opts.objective), prob
         # a constraint was lost between the grid points or by the reduction: refine, tighten
         bad, excess = r
         prob.add_points(bad)

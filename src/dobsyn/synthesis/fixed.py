@@ -34,6 +34,7 @@ from ..loop import QFilter, sensitivity
 from ..lti import characteristic_band, frequency_grid, hinf_norm, rolloff_filter
 from ..plant import DelayPlant
 from ..search import smallest_passing
+from . import EngineResult
 
 __all__ = ["FixedResult", "fixed_form", "lead_form", "limit_figures", "smallest_admissible_lam",
            "LIMIT_GRID_POINTS"]
@@ -41,16 +42,15 @@ __all__ = ["FixedResult", "fixed_form", "lead_form", "limit_figures", "smallest_
 LIMIT_GRID_POINTS = 3000   #: grid of the limit checks (the certificates refine afterwards)
 
 
-@dataclass(frozen=True)
-class FixedResult:
-    """A fixed-form design in the fields every engine's result has.
+@dataclass(frozen=True, kw_only=True)
+class FixedResult(EngineResult):
+    """A fixed-form design, ``Q = A/(lam s + 1)^rho`` times the lead-lag R when it won, in
+    the fields of :class:`~dobsyn.synthesis.EngineResult` (``rolloff`` is
+    ``1/(lam s + 1)^rho``; no bandwidth, H-infinity level or Padé order; ``full_order`` 0
+    for R = 1, 1 with a lead-lag) and its own.
 
     Attributes
     ----------
-    qfilter : QFilter
-        ``Q = A/(lam s + 1)^rho`` (times the lead-lag R when it won) as exact factors.
-    rolloff : control.TransferFunction
-        ``Gr = 1/(lam s + 1)^rho``.
     lam : float
         The form's time constant.
     rs_margin : float
@@ -59,33 +59,16 @@ class FixedResult:
         ``||Q Pn^-1||_inf``.
     sensitivity_peak : float
         ``max_w |1 - Q'|`` on the grid.
-    wb : float or None
-        None (no W_S bandwidth).
-    gamma : float or None
-        None (no H-infinity level).
-    pade_order : int or None
-        None (the delay is exact).
-    pade_error : float or None
-        None.
-    full_order : int
-        Order of R: 0 (R = 1), 1 with a lead-lag.
     lead : tuple or None
         ``(alpha, gamma)`` of ``R = (alpha s + 1)/(gamma s + 1)``, if any.
     """
 
     #: the engine's name in design.json and summaries (one of :data:`dobsyn.engines.ENGINES`)
     engine: ClassVar[str] = "fixed"
-    qfilter: QFilter
-    rolloff: control.TransferFunction
     lam: float
     rs_margin: float
     noise_gain: float
     sensitivity_peak: float
-    wb: float | None = None
-    gamma: float | None = None
-    pade_order: int | None = None
-    pade_error: float | None = None
-    full_order: int = 0
     lead: tuple | None = None
 
     #: what stops a design of this engine when no user limit binds (the summary's words)
@@ -135,8 +118,7 @@ def fixed_form(plant: DelayPlant, lam: float, members: Sequence[DelayPlant],
     gr = rolloff_filter(lam, rho)
     qf = QFilter.from_structure(plant, gr, control.tf([1.0], [1.0]))
     fig = limit_figures(plant, qf, members, w)
-    return FixedResult(qf, gr, float(lam), fig["rs_margin"], fig["noise_gain"],
-                       fig["sensitivity_peak"])
+    return FixedResult(qfilter=qf, rolloff=gr, lam=float(lam), **fig)
 
 
 def lead_form(plant: DelayPlant, lam: float, alpha: float, gamma: float,
@@ -169,8 +151,8 @@ def lead_form(plant: DelayPlant, lam: float, alpha: float, gamma: float,
     gr = rolloff_filter(lam, rho)
     qf = QFilter.from_structure(plant, gr, control.tf([alpha, 1.0], [gamma, 1.0]))
     fig = limit_figures(plant, qf, members, w, env)
-    return FixedResult(qf, gr, float(lam), fig["rs_margin"], fig["noise_gain"],
-                       fig["sensitivity_peak"], full_order=1, lead=(float(alpha), float(gamma)))
+    return FixedResult(qfilter=qf, rolloff=gr, lam=float(lam), **fig, full_order=1,
+                       lead=(float(alpha), float(gamma)))
 
 
 def limit_figures(plant: DelayPlant, qf: QFilter, members: Sequence[DelayPlant],

@@ -18,47 +18,30 @@ from ..lti import rolloff_filter
 from ..plant import DelayPlant, modes
 from ..reduction import half_rule
 from ..search import OPTIMIZER_ITERATIONS, optimize
+from . import EngineResult
 
 __all__ = ["FspResult", "fsp_filter", "best_fsp", "FSP_START_GRID"]
 
 
-@dataclass(frozen=True)
-class FspResult:
-    """A filtered Smith predictor as a ``Q = A Gr R`` design (fields every engine has).
+@dataclass(frozen=True, kw_only=True)
+class FspResult(EngineResult):
+    """A filtered Smith predictor as a ``Q = A Gr R`` design: the fields of
+    :class:`~dobsyn.synthesis.EngineResult` (``qfilter`` is ``Q = Fr C P0/(1 + C P0)``,
+    ``rolloff`` ``1/(tf s + 1)^rho``; no bandwidth, H-infinity level or Padé order) and its
+    own.
 
     Attributes
     ----------
-    qfilter : QFilter
-        ``Q = Fr C P0/(1 + C P0)`` as exact factors.
-    rolloff : control.TransferFunction
-        ``Gr = 1/(tf s + 1)^rho``.
     prefilter : control.TransferFunction
         ``C/(1 + C P0)``, the FSP's set-point path.
     tuning : dict
         ``t0``, ``tf``, ``Kc``, ``tau_I``, ``beta``.
-    wb : float or None
-        None (no W_S bandwidth).
-    gamma : float or None
-        None (no H-infinity level).
-    pade_order : int or None
-        None (the delay is exact).
-    pade_error : float or None
-        None.
-    full_order : int
-        Order of R.
     """
 
     #: the engine's name in design.json and summaries (one of :data:`dobsyn.engines.ENGINES`)
     engine: ClassVar[str] = "fsp"
-    qfilter: QFilter
-    rolloff: control.TransferFunction
     prefilter: control.TransferFunction
     tuning: dict
-    wb: float | None = None
-    gamma: float | None = None
-    pade_order: int | None = None
-    pade_error: float | None = None
-    full_order: int = 0
 
     #: what stops a design of this engine when no user limit binds (the summary's words)
     stopped_by: ClassVar[str] = "the predictor's structure"
@@ -151,8 +134,8 @@ def fsp_filter(plant: DelayPlant, t0: float, tf: float) -> FspResult | None:
                        kc * np.polymul(g, np.polymul(plant.stable_num, plant.allpass_den)))
     gr = rolloff_filter(tf, rho)
     qf = QFilter.from_structure(plant, gr, control.tf(r_num, den))
-    return FspResult(qf, gr, control.tf(s_num, den),
-                     {"t0": t0, "tf": tf, "Kc": kc, "tau_I": tau_i, "beta": beta})
+    return FspResult(qfilter=qf, rolloff=gr, prefilter=control.tf(s_num, den),
+                     tuning={"t0": t0, "tf": tf, "Kc": kc, "tau_I": tau_i, "beta": beta})
 
 
 def _power(p, k: int) -> np.ndarray:

@@ -26,7 +26,7 @@ approximation.
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import ClassVar, TypeGuard
 
 import control
@@ -39,6 +39,7 @@ from ..lti import characteristic_band, frequency_grid, hinf_norm, rolloff_filter
 from ..options import LIMIT_TOL, DesignSpec
 from ..plant import DelayPlant
 from ..weights import actuator_weight, performance_weight
+from . import EngineResult
 
 __all__ = ["HinfResult", "virtual_plant", "synthesize_r", "hinfsyn_suboptimal",
            "hinf_dob", "bandwidth_limit", "structure_order", "order_limit", "AUTO_ORDER_CAP"]
@@ -86,28 +87,18 @@ def order_limit(max_order: int | None) -> int:
     return AUTO_ORDER_CAP if max_order is None else int(max_order)
 
 
-@dataclass(frozen=True)
-class HinfResult:
-    """The H-infinity engine's design (:func:`hinf_dob`, docs/method.md section 3).
+@dataclass(frozen=True, kw_only=True)
+class HinfResult(EngineResult):
+    """The H-infinity engine's design (:func:`hinf_dob`, docs/method.md section 3), with the
+    fields of :class:`~dobsyn.synthesis.EngineResult`, every one given: ``wb`` the W_S
+    bandwidth designed for, ``gamma`` the level reached, ``pade_order`` and ``pade_error``
+    the synthesis' Padé order and its exact-delay check, ``full_order`` the order of
+    ``r_full``.
 
     Attributes
     ----------
-    qfilter : QFilter
-        ``Q = A Gr R`` and ``Q Pn^-1`` as exact factors.
     r_full : control.StateSpace
         The full-order R from SB10AD, before reduction.
-    rolloff : control.TransferFunction
-        ``Gr = 1/(eps s + 1)^rho``.
-    wb : float
-        The W_S bandwidth designed for, rad/s.
-    gamma : float
-        The H-infinity level reached.
-    pade_order : int
-        The Padé order of the synthesis.
-    pade_error : float
-        Its exact-delay check (docs/method.md Eq. 13).
-    full_order : int
-        Order of ``r_full``.
     rs_margin : float
         ``||W_T Q||_inf``.
     noise_gain : float
@@ -116,14 +107,12 @@ class HinfResult:
 
     #: the engine's name in design.json and summaries (one of :data:`dobsyn.engines.ENGINES`)
     engine: ClassVar[str] = "hinf"
-    qfilter: QFilter
-    r_full: control.StateSpace
-    rolloff: control.TransferFunction
+    # the base's optional figures, each always given by this engine
     wb: float
     gamma: float
     pade_order: int
     pade_error: float
-    full_order: int
+    r_full: control.StateSpace
     rs_margin: float
     noise_gain: float
 
@@ -339,7 +328,9 @@ class _BandwidthSearch:
             self.pade_order += 1
         rs = hinf_norm((self.w_t,) + qf.q_factors)
         ng = hinf_norm(qf.q_over_pn_factors)
-        return HinfResult(qf, r, self.rolloff, wb, gam, self.pade_order, err, r.nstates, rs, ng)
+        return HinfResult(qfilter=qf, r_full=r, rolloff=self.rolloff, wb=wb, gamma=gam,
+                          pade_order=self.pade_order, pade_error=err, full_order=r.nstates,
+                          rs_margin=rs, noise_gain=ng)
 
     def ws(self, wb: float):
         o = self.opts
@@ -374,11 +365,11 @@ class _BandwidthSearch:
             qf = self.qfilter(r)
             if np.max(np.abs(qf.q_resp(self.w) - q_full)) > o.reduction_tol:
                 continue
-            red = HinfResult(qf, res.r_full, self.rolloff, res.wb, res.gamma, res.pade_order,
-                             self.pade_error(qf, self.ws(res.wb), res.pade_order, res.gamma),
-                             res.full_order,
-                             hinf_norm((self.w_t,) + qf.q_factors),
-                             hinf_norm(qf.q_over_pn_factors))
+            red = replace(res, qfilter=qf,
+                          pade_error=self.pade_error(qf, self.ws(res.wb), res.pade_order,
+                                                     res.gamma),
+                          rs_margin=hinf_norm((self.w_t,) + qf.q_factors),
+                          noise_gain=hinf_norm(qf.q_over_pn_factors))
             if o.bandwidth is not None or o.performance_weight is not None or self.acceptable(red):
                 return red
         return None
