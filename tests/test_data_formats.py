@@ -422,3 +422,39 @@ def test_fuzzed_spreadsheets_and_parquet_are_read_or_refused(cols, names, tmp_pa
                 call(f)
             except InputError as e:
                 assert e.field and e.problem and "\n" not in str(e)
+
+
+def _frd_lines(path, header, w, h):
+    return _lines(path, header, [f"{a:.10g},{b.real:.10g},{b.imag:.10g}"
+                                 for a, b in zip(w, h, strict=True)])
+
+
+def test_a_frequency_response_in_another_time_unit(tmp_path):
+    """Issue 40 item 4 for frequency responses: ``Frequency (Hz)`` is per second, so with
+    ``--time-unit min`` the model is in minutes (its response at w rad/min is the plant's at
+    w/60 rad/s), and a ``rad/min`` header is read in minutes as it is."""
+    def plant(s):   # 2 e^{-0.3 s}/(5 s + 1), s in rad/s
+        return 2.0 * np.exp(-0.3 * s) / (5.0 * s + 1.0)
+    f = np.geomspace(1e-3, 2.0, 50)
+    hz = _frd_lines(tmp_path / "hz.csv", "Frequency (Hz),re,im", f, plant(2j * np.pi * f))
+    rc, out, err = _run(["identify", str(hz), "--time-unit", "min", "--out",
+                         str(tmp_path / "o")])
+    assert rc == 0, err
+    assert "delay 0.005 min" in out and "rad/min" in out, out
+    doc = json.loads((tmp_path / "o" / "identification.json").read_text())
+    assert doc["time_unit"] == "min"
+    num, den = (np.array(doc["nominal"][k]) for k in ("num", "den"))
+    w = np.geomspace(0.5, 500.0, 7)   # rad/min
+    model = np.polyval(num, 1j * w) / np.polyval(den, 1j * w) \
+        * np.exp(-1j * w * doc["nominal"]["delay"])
+    assert np.allclose(model, plant(1j * w / 60.0), rtol=1e-4, atol=1e-6)
+    assert 'time_unit = "min"' in (tmp_path / "o" / "identified.toml").read_text()
+    per_min = _frd_lines(tmp_path / "rpm.csv", "w [rad/min],re,im", 60 * 2 * np.pi * f,
+                         plant(2j * np.pi * f))
+    m = read_frd(per_min)
+    assert m.time_unit == "min" and np.allclose(m.w, 120 * np.pi * f)
+    assert np.allclose(read_frd(hz, "min").w, m.w) and read_frd(hz).time_unit == "s"
+    spec = dobsyn.Spec.from_frd([m, read_frd(hz, "min")])
+    assert spec.time_unit == "min"
+    with pytest.raises(InputError, match="rad/s, those of .* in rad/min"):
+        dobsyn.Spec.from_frd([m, read_frd(hz)])

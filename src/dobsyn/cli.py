@@ -416,7 +416,7 @@ def _identify_frequency(files, args, table: dict):
         raise InputError(files[kinds.index(False)], "is a step test among frequency responses "
                          "(identify them apart)")
     order = args.order if args.order == "auto" else _order(args.order)
-    return identify_frd([read_frd(f, **table) for f in files], order=order,
+    return identify_frd([read_frd(f, args.time_unit, **table) for f in files], order=order,
                         between=args.between)
 
 
@@ -567,7 +567,9 @@ def _parser() -> argparse.ArgumentParser:
                    "opc.tcp://HOST:PORT source: the input (u=ns=2;s=FIC101.OUT) and output "
                    "(y=...) nodes whose history is read between --start and --end (read-only)")
     i.add_argument("--time-unit", choices=("ms", "s", "min", "h"), help="the unit of elapsed time; "
-                   "timestamps are converted to it (default s)")
+                   "timestamps are converted to it (default s); frequency responses: the "
+                   "model's, their frequencies converted to rad per it (default the "
+                   "header's, Hz or rad/s meaning s)")
     i.add_argument("--hold", choices=("zoh", "foh"), default="zoh", help="the input between "
                    "samples: held (zoh, a controller output; default) or linear (foh)")
     i.add_argument("--structure", default="auto", choices=("auto", "p1d", "p2d", "p2dz", "p3dz"),

@@ -36,7 +36,7 @@ from .spec import (
     with_time_defaults,
 )
 from .spec import checked_number as _number
-from .units import checked_time_unit
+from .units import checked_time_unit, rate
 
 if TYPE_CHECKING:
     from .identification.frd import FrdIdentification
@@ -210,6 +210,7 @@ def _frd(t: Mapping[str, Any], between: str, base: Path | None,
     from .identification.frd import identify_frd
     from .identification.frequency import read_frd
     v = t["frd"]
+    unit = checked_time_unit(t.get("time_unit", "s"))   # w in rad per the model's unit
     if not isinstance(v, list) or not v:
         raise InputError("plant.frd", "must be a non-empty array of tables ([[plant.frd]] "
                          "with file, or w, re, im)")
@@ -223,11 +224,11 @@ def _frd(t: Mapping[str, Any], between: str, base: Path | None,
             if not isinstance(m["file"], str) or not m["file"]:
                 raise InputError(f"{fld}.file", "must be a file name")
             if stored is not None and i < len(stored):
-                measurements.append(stored[i])
+                measurements.append(dataclasses.replace(stored[i], time_unit=unit))
             else:
-                measurements.append(read_frd((base or Path(".")) / m["file"]))
+                measurements.append(read_frd((base or Path(".")) / m["file"], time_unit=unit))
         else:
-            measurements.append(_inline_frd(m, fld))
+            measurements.append(_inline_frd(m, fld, unit))
         if "num" in m or "den" in m:
             if "num" not in m or "den" not in m:
                 raise InputError(fld, "its own model needs both num and den")
@@ -245,7 +246,7 @@ def _frd(t: Mapping[str, Any], between: str, base: Path | None,
     return identify_frd(measurements, between=between, models=models, nominal=nominal)
 
 
-def _inline_frd(m: Mapping[str, Any], fld: str) -> Measurement:
+def _inline_frd(m: Mapping[str, Any], fld: str, unit: str) -> Measurement:
     from .identification.frequency import measurement
     def numbers(key):
         return np.array([_number(c, f"{fld}.{key}[{j}]")
@@ -255,7 +256,7 @@ def _inline_frd(m: Mapping[str, Any], fld: str) -> Measurement:
     elif "f" in m:
         w = 2 * np.pi * numbers("f")
     else:
-        raise InputError(fld, "needs file, or w (rad/s) or f (Hz)")
+        raise InputError(fld, f"needs file, or w ({rate(unit)}) or f (cycles per {unit})")
     if "re" in m and "im" in m:
         re, im = numbers("re"), numbers("im")
         if re.size != im.size:
@@ -275,7 +276,7 @@ def _inline_frd(m: Mapping[str, Any], fld: str) -> Measurement:
     if not isinstance(name, str):
         raise InputError(f"{fld}.name", "must be a string")
     try:
-        return measurement(w, h, name=name, coherence=coh)
+        return measurement(w, h, name=name, coherence=coh, time_unit=unit)
     except InputError as e:
         raise InputError(fld, f"{e.field}: {e.problem}" if e.field != name else e.problem
                          ) from None

@@ -460,7 +460,7 @@ def measurement_figure(ident, k: int):
     ax[0].set_ylabel("|P(jw)|")
     ax[0].legend(loc="best")
     ax[1].set_ylabel("phase (deg)")
-    ax[1].set_xlabel("w (rad per time unit)")
+    ax[1].set_xlabel(f"frequency ({rate(ident.time_unit)})")
     return fig
 
 

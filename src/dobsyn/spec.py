@@ -34,6 +34,7 @@ from .scenario import (
     response_time,
     settled_horizon,
 )
+from .units import checked_time_unit, seconds
 
 __all__ = ["Spec", "verification_members", "checked_number", "member_from_tf",
            "with_time_defaults", "checked", "DEFAULT_RELATIVE", "MAX_STEPS",
@@ -169,7 +170,7 @@ class Spec:
     @classmethod
     def from_tf(cls, plant, delay: float = 0.0, *, relative: Mapping[str, float] | None = None,
                 members: Sequence | None = None, weight=None, design: DesignSpec | None = None,
-                simulation: Scenario | None = None, **options) -> Spec:
+                simulation: Scenario | None = None, time_unit: str = "s", **options) -> Spec:
         """A problem from python-control objects, no TOML needed.
 
         Parameters
@@ -191,6 +192,9 @@ class Spec:
             (``rs_target=0.7``, ...) applied on top of ``design``.  Without ``simulation``
             the default scenario's horizon is stretched until a slow loop settles, as for a
             configuration file without ``t_final``.
+        time_unit : {"ms", "s", "min", "h"}, optional
+            The model's time unit (``[plant] time_unit``): every time, rate and figure of
+            the design is in it.
 
         Returns
         -------
@@ -217,12 +221,13 @@ class Spec:
         pn = DelayPlant.from_tf(plant, delay)
         explicit = tuple(member_from_tf(m, f"members[{i}]") for i, m in enumerate(members or ()))
         return _api_spec(cls, pn.num, pn.den, pn.delay, explicit, relative, weight, design,
-                         simulation, options)
+                         simulation, options, time_unit)
 
     @classmethod
     def from_frd(cls, data: Sequence, *, order: int | str = "auto", between: str = "model",
                  weight=None, design: DesignSpec | None = None,
-                 simulation: Scenario | None = None, **options) -> Spec:
+                 simulation: Scenario | None = None, time_unit: str | None = None,
+                 **options) -> Spec:
         """A problem from measured frequency responses: one measured member each, the
         nominal model fitted to all of them (:func:`dobsyn.identification.identify_frd`).
 
@@ -238,6 +243,9 @@ class Spec:
             The members' response between measured points (:mod:`dobsyn.measured`).
         weight, design, simulation, **options
             As :meth:`from_tf`.
+        time_unit : {"ms", "s", "min", "h"}, optional
+            The time unit of the frequencies (rad per time unit) and of the model: default
+            the :class:`~dobsyn.identification.Measurement` objects' own, else seconds.
 
         Returns
         -------
@@ -266,24 +274,28 @@ class Spec:
         for i, d in enumerate(data):
             name = f"measurement {i + 1}"
             if isinstance(d, Measurement):
-                ms.append(d)
+                unit = d.time_unit if time_unit is None else time_unit
+                ms.append(measurement(d.w * seconds(1.0, unit) / seconds(1.0, d.time_unit),
+                                      d.h, name=d.name, coherence=d.coherence,
+                                      time_unit=unit))
             elif isinstance(d, control.FrequencyResponseData):
                 if d.ninputs != 1 or d.noutputs != 1:
                     raise InputError(name, "only SISO frequency responses are supported")
-                ms.append(measurement(d.omega, d.frdata[0, 0], name=name))
+                ms.append(measurement(d.omega, d.frdata[0, 0], name=name,
+                                      time_unit=time_unit or "s"))
             elif isinstance(d, tuple) and len(d) == 2:
-                ms.append(measurement(d[0], d[1], name=name))
+                ms.append(measurement(d[0], d[1], name=name, time_unit=time_unit or "s"))
             else:
                 raise InputError(name, "must be a FrequencyResponseData, a (w, h) pair or a "
                                  "Measurement")
         ident = identify_frd(ms, order=order, between=between)
         n = ident.nominal
         return _api_spec(cls, n.num, n.den, n.delay, ident.members, None, weight, design,
-                         simulation, options)
+                         simulation, options, ident.time_unit)
 
 
 def _api_spec(cls, num, den, delay, explicit, relative, weight, design, simulation,
-              options) -> Spec:
+              options, time_unit: str) -> Spec:
     """The Spec of :meth:`Spec.from_tf` and :meth:`Spec.from_frd`, options checked."""
     model = PlantModel(num=tuple(float(x) for x in num), den=tuple(float(x) for x in den),
                        delay=float(delay))
@@ -305,7 +317,8 @@ def _api_spec(cls, num, den, delay, explicit, relative, weight, design, simulati
     spec = checked(cls(model=model, nominal={}, weight=weight, design=d,
                         simulation=simulation or Scenario(),
                         relative=dict(DEFAULT_RELATIVE) if assumed else rel,
-                        members=tuple(explicit), assumed_uncertainty=assumed))
+                        members=tuple(explicit), assumed_uncertainty=assumed,
+                        time_unit=checked_time_unit(time_unit, "time_unit")))
     return spec if simulation is not None else with_time_defaults(spec, set())
 
 

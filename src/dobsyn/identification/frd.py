@@ -27,6 +27,7 @@ from ..errors import InputError
 from ..measured import MeasuredPlant, measured_plant
 from ..outputs import stamped
 from ..threads import one_blas_thread
+from ..units import rate
 from .frequency import FrequencyFit, Measurement, fit_frequency_model, fit_percent
 
 __all__ = ["FrdIdentification", "identify_frd", "same_plant", "SAME_GAIN", "SAME_PHASE"]
@@ -54,12 +55,17 @@ def same_plant(measurements: Sequence[Measurement]) -> None:
         Naming the measurement and the problem.
     """
     first = measurements[0]
+    unit = rate(first.time_unit)
     for m in measurements[1:]:
+        if m.time_unit != first.time_unit:
+            raise InputError(m.name, f"its frequencies are in {rate(m.time_unit)}, those of "
+                             f"{first.name} in {unit}: give one time unit for all "
+                             "(--time-unit, [plant] time_unit)")
         lo, hi = max(first.w[0], m.w[0]), min(first.w[-1], m.w[-1])
         if lo >= hi:
-            raise InputError(m.name, f"its frequencies ({m.w[0]:.4g}-{m.w[-1]:.4g} rad/s) do "
+            raise InputError(m.name, f"its frequencies ({m.w[0]:.4g}-{m.w[-1]:.4g} {unit}) do "
                              f"not overlap those of {first.name} ({first.w[0]:.4g}-"
-                             f"{first.w[-1]:.4g} rad/s): not measurements of one plant")
+                             f"{first.w[-1]:.4g} {unit}): not measurements of one plant")
         common = m.w[(m.w >= lo) & (m.w <= hi)]
         if common.size == 0:
             continue
@@ -96,6 +102,8 @@ class FrdIdentification:
         The family members.
     between : str
         Their rule between points (:mod:`dobsyn.measured`).
+    time_unit : str
+        The measurements' time unit, the models' (frequencies in rad per time unit).
     """
 
     measurements: tuple[Measurement, ...]
@@ -103,6 +111,7 @@ class FrdIdentification:
     fits: tuple[FrequencyFit, ...]
     members: tuple[MeasuredPlant, ...]
     between: str
+    time_unit: str = "s"
 
     def to_frame(self):
         """One row per measurement as a pandas DataFrame indexed by name: its points and
@@ -129,16 +138,18 @@ class FrdIdentification:
     def summary(self) -> str:
         """Lines for the terminal: the nominal model and each member's fit."""
         n = self.nominal
+        unit = self.time_unit
         out = [f"identified frequency response: {len(self.members)} measurement(s), nominal "
-               f"order {n.order}, delay {n.delay:.4g}"]
+               f"order {n.order}, delay {n.delay:.4g} {unit}"]
         zeros = np.roots(n.num) if n.num.size > 1 else np.zeros(0)
         rhp = zeros[zeros.real > 0]
-        out.append("  nominal RHP zeros: " + (", ".join(f"{z:.4g}" for z in rhp) or "none"))
+        out.append("  nominal RHP zeros: " + (", ".join(f"{z:.4g}" for z in rhp) or "none")
+                   + (f" ({rate(unit)})" if rhp.size else ""))
         for m, f, fn, p in zip(self.measurements, self.fits, n.fit_percent, self.members,
                                strict=True):
-            out.append(f"  {m.name}: {m.w.size} points {m.w[0]:.4g}-{m.w[-1]:.4g} rad/s; own "
-                       f"model order {f.order}, delay {f.delay:.4g}, fit {f.fit_percent[0]:.1f} "
-                       f"%; nominal fit {fn:.1f} %")
+            out.append(f"  {m.name}: {m.w.size} points {m.w[0]:.4g}-{m.w[-1]:.4g} "
+                       f"{rate(unit)}; own model order {f.order}, delay {f.delay:.4g} {unit}, "
+                       f"fit {f.fit_percent[0]:.1f} %; nominal fit {fn:.1f} %")
             ends = np.abs(p.residual[[0, -1]])
             if np.max(ends) > END_RESIDUAL:
                 out.append(f"    its model misses the data by {100 * np.max(ends):.0f} % at an "
@@ -154,7 +165,7 @@ class FrdIdentification:
                f"# nominal: fitted to all {len(self.members)} measurement(s), order {n.order}; "
                "fit % per measurement: " + ", ".join(f"{x:.1f}" for x in n.fit_percent),
                "[plant]", f"num = {_floats(n.num)}", f"den = {_floats(n.den)}",
-               f"delay = {n.delay!r}", "",
+               f"delay = {n.delay!r}", f'time_unit = "{self.time_unit}"', "",
                "[uncertainty]",
                f'between = "{self.between}"   # the response between measured points '
                "(docs/frequency.md)", ""]
@@ -176,11 +187,12 @@ class FrdIdentification:
         n = self.nominal
         return stamped("identification.json", {"kind": "frequency_response",
                                                "between": self.between,
+                                               "time_unit": self.time_unit,
                 "structure": f"order {n.order}",
                 "title": "rational model with a dead time, by vector fitting",
                 "reason": (f"each measurement's order by BIC, the nominal at their median "
-                           f"({n.order}), delay {n.delay:.4g}; one member per measurement, "
-                           f"between the points: {self.between}"),
+                           f"({n.order}), delay {n.delay:.4g} {self.time_unit}; one member per "
+                           f"measurement, between the points: {self.between}"),
                 "nominal": fit(self.nominal),
                 "measurements": [{"name": m.name, "points": int(m.w.size),
                                   "w_range": [float(m.w[0]), float(m.w[-1])], "model": fit(f)}
@@ -255,7 +267,8 @@ def identify_frd(measurements: Sequence[Measurement], *, order: int | str = "aut
                                    name=m.name, field=f"plant.frd[{i}]",
                                    coherence=m.coherence)
                     for i, (m, f) in enumerate(zip(measurements, fits, strict=True)))
-    return FrdIdentification(measurements, nominal_fit, tuple(fits), members, between)
+    return FrdIdentification(measurements, nominal_fit, tuple(fits), members, between,
+                             measurements[0].time_unit)
 
 
 def _envelope_peak(f: FrequencyFit, measurements: Sequence[Measurement]) -> float:

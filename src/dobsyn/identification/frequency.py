@@ -28,6 +28,7 @@ import scipy.optimize
 import scipy.signal
 
 from ..errors import InputError
+from ..units import TIME_UNITS, checked_time_unit
 from .tables import Table, number_values, read_table_file, split_unit
 
 __all__ = ["Measurement", "FrequencyFit", "measurement", "read_frd", "is_frequency_file",
@@ -77,12 +78,15 @@ class Measurement:
         The complex response at ``w``.
     coherence : numpy.ndarray or None
         ``gamma^2`` per point, in (0, 1], when measured.
+    time_unit : str
+        The time unit of ``w`` (rad per ``time_unit``): the model's.
     """
 
     name: str
     w: np.ndarray
     h: np.ndarray
     coherence: np.ndarray | None = None
+    time_unit: str = "s"
 
     @property
     def weights(self) -> np.ndarray:
@@ -95,7 +99,8 @@ class Measurement:
         return wt / np.mean(wt)
 
 
-def measurement(w, h, *, name: str = "measurement 1", coherence=None) -> Measurement:
+def measurement(w, h, *, name: str = "measurement 1", coherence=None,
+                time_unit: str = "s") -> Measurement:
     """A checked :class:`Measurement`.
 
     Parameters
@@ -108,6 +113,8 @@ def measurement(w, h, *, name: str = "measurement 1", coherence=None) -> Measure
         Named in the messages.
     coherence : array_like, optional
         ``gamma^2`` per point.
+    time_unit : {"ms", "s", "min", "h"}, optional
+        The time unit of ``w``.
 
     Returns
     -------
@@ -153,7 +160,7 @@ def measurement(w, h, *, name: str = "measurement 1", coherence=None) -> Measure
         if coh.size != w.size or not np.all(np.isfinite(coh)) or np.any(coh <= 0) \
                 or np.any(coh > 1):
             raise InputError(name, "coherence must be one number in (0, 1] per point")
-    return Measurement(name, w, h, coh)
+    return Measurement(name, w, h, coh, checked_time_unit(time_unit, "time_unit"))
 
 
 #: Header names (without a unit, case ignored) of each quantity of a frequency response.
@@ -184,11 +191,16 @@ def _roles(table: Table) -> dict[str, tuple[str, str]]:
 
 
 def _unit(role: str, key: str, unit: str) -> str:
-    """The unit of a recognized column: Hz, kHz or rad/s; dB or linear; deg or rad."""
+    """The unit of a recognized column: hz, khz, or rad/<time unit> (rad/s, rad/min...),
+    "rad" or "cycles" when no time unit is given; db or linear; deg or rad."""
     if role == "frequency":
         if unit in ("hz", "khz"):
             return unit
-        return "rad/s" if "rad" in unit or key in ("w", "omega") else "hz"
+        per = unit.partition("/")[2]
+        radians = "rad" in unit or key in ("w", "omega")
+        if per in TIME_UNITS:
+            return f"{'rad' if radians else 'cycles'}/{per}"
+        return "rad" if radians else "cycles"
     if role == "magnitude":
         return "db" if unit == "db" or key.endswith("_db") else "linear"
     if role == "phase":
@@ -216,7 +228,15 @@ def is_frequency_file(path: str | Path, **options) -> bool:
     return "frequency" in _roles(table) and not times
 
 
-def read_frd(path: str | Path, **options) -> Measurement:
+#: (radians per cycle, the data's time unit) of each frequency unit :func:`_unit` gives; a
+#: unit without a time (``w``, ``f``) is taken in the model's time unit
+_FREQUENCY_UNITS = {"hz": (2 * np.pi, "s"), "khz": (2e3 * np.pi, "s"), "rad": (1.0, None),
+                    "cycles": (2 * np.pi, None),
+                    **{f"rad/{u}": (1.0, u) for u in TIME_UNITS},
+                    **{f"cycles/{u}": (2 * np.pi, u) for u in TIME_UNITS}}
+
+
+def read_frd(path: str | Path, time_unit: str | None = None, **options) -> Measurement:
     """Read a frequency response from a table: CSV/TSV as analyzers export it, ``.xlsx`` or
     Parquet.
 
@@ -225,19 +245,22 @@ def read_frd(path: str | Path, **options) -> Measurement:
     the response as real and imaginary parts (``re``, ``im``) or as magnitude (``mag``,
     ``Magnitude``: linear; ``mag_db``, ``Magnitude (dB)``) and phase (``phase_deg``,
     ``Phase (deg)``; ``Phase (rad)``), and an optional coherence ``gamma^2`` (``coh``,
-    ``Coherence``).
+    ``Coherence``).  A frequency unit with a time (``Hz``: per second, ``rad/min``) gives
+    the data's time unit; the frequencies are converted to ``time_unit`` when it is another.
 
     Parameters
     ----------
     path : str or pathlib.Path
         The file.
+    time_unit : {"ms", "s", "min", "h"}, optional
+        The model's time unit (default: the header's, else seconds).
     **options
         ``sheet``, ``delimiter``, ``decimal`` as :func:`~.tables.read_table_file` takes them.
 
     Returns
     -------
     Measurement
-        Checked as :func:`measurement` checks.
+        Checked as :func:`measurement` checks, ``w`` in rad per ``time_unit``.
 
     Raises
     ------
@@ -253,10 +276,12 @@ def read_frd(path: str | Path, **options) -> Measurement:
         return number_values(table, roles[role][0])
 
     if "frequency" not in roles:
-        raise InputError(table.source, f"has no frequency column ('w' in rad/s, 'f' or "
+        raise InputError(table.source, f"has no frequency column ('w', 'Frequency (rad/s)', 'f' or "
                          f"'Frequency (Hz)') (columns: {have})")
-    scale = {"hz": 2 * np.pi, "khz": 2e3 * np.pi, "rad/s": 1.0}[roles["frequency"][1]]
-    w = scale * col("frequency")
+    radians, data_unit = _FREQUENCY_UNITS[roles["frequency"][1]]
+    model_unit = checked_time_unit(time_unit or data_unit or "s", "time_unit")
+    # rad per data unit -> rad per model unit: times the model unit in data units
+    w = radians * col("frequency") * TIME_UNITS[model_unit] / TIME_UNITS[data_unit or model_unit]
     if "re" in roles and "im" in roles:
         h = col("re") + 1j * col("im")
     elif "magnitude" in roles and "phase" in roles:
@@ -275,7 +300,7 @@ def read_frd(path: str | Path, **options) -> Measurement:
                          f"'Magnitude (dB)') and a phase (phase_deg, 'Phase (deg)') "
                          f"(columns: {have})")
     coh = col("coherence") if "coherence" in roles else None
-    return measurement(w, h, name=table.source, coherence=coh)
+    return measurement(w, h, name=table.source, coherence=coh, time_unit=model_unit)
 
 
 # --------------------------------------------------------------------- vector fitting
