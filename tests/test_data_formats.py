@@ -458,3 +458,7 @@ def test_a_frequency_response_in_another_time_unit(tmp_path):
     assert spec.time_unit == "min"
     with pytest.raises(InputError, match="rad/s, those of .* in rad/min"):
         dobsyn.Spec.from_frd([m, read_frd(hz)])
+    assert dobsyn.Spec.from_tf(control.tf([1.0], [1.0, 1.0]), 0.5,
+                               time_unit="min").time_unit == "min"
+    with pytest.raises(InputError, match="time_unit: must be one of"):
+        dobsyn.Spec.from_tf(control.tf([1.0], [1.0, 1.0]), 0.5, time_unit="sec")

@@ -4,6 +4,7 @@ defaults (a configuration with only [plant]).  Every design is also checked by t
 frequency responses (tests/reference.py) on its scaled family."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -242,3 +243,16 @@ def test_the_wood_berry_walk_through_prints_minutes_everywhere(tmp_path, capsys)
     assert f"{ts:.12g} min (Ts = {60 * ts:.12g} s)" in header and "rad/s" not in header
     md = (out / "report.md").read_text()
     assert "delay (min)" in md and "(rad/min)" in md and "(s)" not in md and "rad/s" not in md
+
+
+def test_an_infeasible_design_names_its_figures_in_the_model_unit():
+    """Issue 40 item 4: what limits a design is said in the model's time unit."""
+    import control
+
+    from dobsyn.options import DesignSpec
+    from dobsyn.plant import DelayPlant
+    from dobsyn.synthesis.hinf import _limit_message
+    p = DelayPlant.from_tf(control.tf([-1.0, 1.0], [1.0, 1.0]), 0.5)
+    text = _limit_message(p, control.tf([3.0, 0.6], [0.1, 1.0]), DesignSpec(), 0.9, "min")
+    assert "RHP zero at 1 rad/min" in text and "delay 0.5 min" in text, text
+    assert not re.search(r"\d s\b|rad/s", text), text

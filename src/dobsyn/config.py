@@ -330,12 +330,14 @@ def _design(t: Mapping[str, Any]) -> DesignSpec:
     if bw == "max":
         bw = None
     elif isinstance(bw, str):
-        raise InputError("design.bandwidth", f"must be \"max\" or a number in rad/s, got {bw!r}")
+        raise InputError("design.bandwidth", f"must be \"max\" or a number in rad per time unit "
+                         f"([plant] time_unit), got {bw!r}")
     else:
         bw = _number(bw, "design.bandwidth", positive=True)
     freqs = t.get("disturbance_frequencies", [])
     if not isinstance(freqs, list):
-        raise InputError("design.disturbance_frequencies", "must be a list of numbers (rad/s)")
+        raise InputError("design.disturbance_frequencies", "must be a list of numbers "
+                         "(rad per time unit)")
     fr = tuple(_number(f, f"design.disturbance_frequencies[{i}]", positive=True)
                for i, f in enumerate(freqs))
     rs = _number(t.get("rs_target", d.rs_target), "design.rs_target", positive=True)
@@ -392,7 +394,7 @@ def _signal(v: Any, fld: str) -> Signal:
     if nums.get("time", 0.0) < 0:
         raise InputError(f"{fld}.time", "must be >= 0")
     if kind == "sine" and nums.get("frequency", 0.0) <= 0:
-        raise InputError(f"{fld}.frequency", "must be > 0 (rad/s)")
+        raise InputError(f"{fld}.frequency", "must be > 0 (rad per time unit)")
     return Signal(kind, **nums)
 
 

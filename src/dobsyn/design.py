@@ -196,7 +196,7 @@ def _design(spec: Spec, tick, unstepped: dict[str, Any],
     else:
         if "hinf" not in unstepped:
             with clock("hinf"):
-                unstepped["hinf"] = (hinf_dob(plant, w_t, d), None)
+                unstepped["hinf"] = (hinf_dob(plant, w_t, d, spec.time_unit), None)
         res = unstepped["hinf"][0]
     tick(engine)
     # ||W_T Q|| is reported for every engine (one schema); which RS figure is required

@@ -239,7 +239,8 @@ def _check_agreement(name: str, stored, product, s) -> None:
     if np.max(rel) > AGREEMENT:
         i = int(np.argmax(rel))
         raise InputError(f"design.json {name}", f"does not equal what its factors give "
-                         f"(relative difference {rel[i]:.3g} at w = {s[ok][i].imag:.4g} rad/s)")
+                         f"(relative difference {rel[i]:.3g} at w = {s[ok][i].imag:.4g} "
+                         "rad per time unit)")
 
 
 def _grid(*dens) -> np.ndarray:
@@ -510,13 +511,14 @@ def _stored_step(doc: dict, spec: Spec) -> Spec:
         why = grid.get("horizon_reason")
         if not (sc.t_final < t_final and t_final / sc.dt <= MAX_STEPS and isinstance(why, str)):
             raise InputError("design.json time_grid.t_final", f"must be a horizon above the "
-                             f"rule's {sc.t_final:g} s with its horizon_reason, got {t_final!r}")
+                             f"rule's {sc.t_final:g} {spec.time_unit} with its horizon_reason, "
+                             f"got {t_final!r}")
         sc = dataclasses.replace(sc, t_final=t_final, horizon_reason=why)
     dt, why = _number(grid, "time_grid", "dt", optional=False), grid.get("dt_reason")
     if not (sc.dt_reason == "given" and dt > 0 or dt == sc.dt):
         if not (0 < dt < sc.dt and sc.t_final / dt <= MAX_STEPS and isinstance(why, str)):
             raise InputError("design.json time_grid.dt", f"must be a step below the rule's "
-                             f"{sc.dt:g} s with its dt_reason, got {dt!r}")
+                             f"{sc.dt:g} {spec.time_unit} with its dt_reason, got {dt!r}")
         sc = dataclasses.replace(sc, dt=dt, dt_reason=why)
     return dataclasses.replace(spec, simulation=sc)
 

@@ -505,7 +505,8 @@ def identification_rows(doc: dict) -> list[list[str]]:
         Header row first.
     """
     if doc.get("kind") == "frequency_response":
-        rows = [["measurement", "points (rad/s)", "own model", "fit %", "nominal fit %"]]
+        unit = doc.get("time_unit", "s")
+        rows = [["measurement", f"points ({rate(unit)})", "own model", "fit %", "nominal fit %"]]
         for m, fit in zip(doc["measurements"], doc["nominal"]["fit_percent"], strict=True):
             o = m["model"]
             rows.append([m["name"], f"{m['points']} ({m['w_range'][0]:.4g}-"

@@ -485,10 +485,12 @@ def checked(spec: Spec) -> Spec:
     rates = [abs(r) for r in np.concatenate([p.poles, p.zeros]) if abs(r) > 0]
     rates += [] if p.delay_free else [1.0 / p.delay]
     if rates and max(rates) > SCALE_SPAN * min(rates):
-        raise InputError("plant", f"its time scales run from {1 / max(rates):.3g} s to "
-                         f"{1 / min(rates):.3g} s, more than {SCALE_SPAN:.0e} apart: no step and "
-                         "no frequency grid holds both in double precision; leave out the fast "
-                         "dynamics (a static gain at the plant's time scale) or the slow ones")
+        unit = spec.time_unit
+        raise InputError("plant", f"its time scales run from {1 / max(rates):.3g} {unit} to "
+                         f"{1 / min(rates):.3g} {unit}, more than {SCALE_SPAN:.0e} apart: no "
+                         "step and no frequency grid holds both in double precision; leave out "
+                         "the fast dynamics (a static gain at the plant's time scale) or the "
+                         "slow ones")
     return dataclasses.replace(spec, design=resolve_noise_bound(spec.design, p))
 
 

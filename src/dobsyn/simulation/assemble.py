@@ -48,7 +48,7 @@ __all__ = ["PlantBank", "simulate_members", "member_noise", "implicit_terms"]
 
 def _require(ok: bool, what: str, delay: float, h: float) -> None:
     if not ok:
-        raise InputError("simulation.dt", f"{what} {delay:g} s is shorter than dt = {h:g} s: "
+        raise InputError("simulation.dt", f"{what} {delay:g} is shorter than dt = {h:g}: "
                          "the sampled command would act on the same sample's output "
                          + ("(reduce dt)" if delay > 0 else
                             "(no dt fixes a delay-free biproper plant: simulate the "

@@ -75,7 +75,8 @@ def convex_candidate(spec: Spec, plant: DelayPlant, members: Sequence[DelayPlant
     opts = dataclasses.replace(spec.design, objective=objective)
     if basis_size is not None:
         opts = dataclasses.replace(opts, basis_size=basis_size)
-    return convex_dob(plant, members, opts, scenario=objective_scenario(spec))
+    return convex_dob(plant, members, opts, scenario=objective_scenario(spec),
+                      time_unit=spec.time_unit)
 
 
 def best_fixed_form(spec: Spec, plant: DelayPlant, fitted_on: list[DelayPlant],
@@ -371,7 +372,8 @@ def best_candidate(spec: Spec, plant: DelayPlant, w_t: control.TransferFunction,
             "fixed": (lambda: best_fixed_form(spec, plant, fitted_on, members),),
             "fsp": (lambda: fsp_candidate(spec, plant, members),),
             "convex_iae": (lambda: convex_candidate(spec, plant, members, "iae", sizes[0]), solver),
-            **({} if "hinf" in unstepped else {"hinf": (lambda: hinf_dob(plant, w_t, d),)})},
+            **({} if "hinf" in unstepped else {"hinf": (
+                lambda: hinf_dob(plant, w_t, d, spec.time_unit),)})},
             clock)
     done["hinf"] = unstepped.setdefault("hinf", done.get("hinf"))
     notes: list[dict[str, Any]] = []

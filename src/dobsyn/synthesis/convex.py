@@ -60,6 +60,7 @@ from ..lti import (
 from ..options import BANDWIDTH_LEVEL, LIMIT_TOL, DesignSpec
 from ..plant import DelayPlant
 from ..scenario import HORIZON_DOUBLINGS, SETTLED, Scenario, doubled, evaluate, settles
+from ..units import rate
 from ..weights import performance_weight
 from . import EngineResult
 from .hinf import order_limit, structure_order
@@ -561,7 +562,7 @@ def iae_optimum(plant: DelayPlant, members: Sequence[DelayPlant], opts: DesignSp
 def convex_dob(plant: DelayPlant, members: Sequence[DelayPlant],
                opts: DesignSpec = DesignSpec(),
                verify_members: Sequence[DelayPlant] | None = None,
-               scenario: Scenario = Scenario()) -> ConvexResult:
+               scenario: Scenario = Scenario(), time_unit: str = "s") -> ConvexResult:
     """Convex DOB design (module docstring).
 
     Parameters
@@ -577,6 +578,8 @@ def convex_dob(plant: DelayPlant, members: Sequence[DelayPlant],
         Those re-checked after reduction on a dense grid (default: ``members``).
     scenario : Scenario, optional
         The disturbances, horizon and step of the ``"iae"`` objective.
+    time_unit : str, optional
+        The model's time unit, for the messages.
 
     Returns
     -------
@@ -597,25 +600,25 @@ def convex_dob(plant: DelayPlant, members: Sequence[DelayPlant],
         for n in AUTO_BASIS:
             try:
                 return convex_dob(plant, members, replace(opts, basis_size=n), verify_members,
-                                  scenario)
+                                  scenario, time_unit)
             except InfeasibleError as e:
                 last = e
         raise last
     if opts.objective != "iae" or not settles(scenario):
-        return _convex_on(plant, members, opts, verify_members, scenario)[0]
+        return _convex_on(plant, members, opts, verify_members, scenario, time_unit)[0]
     # the IAE program counts the error inside its horizon only, and a Q that moves error
     # past it wins there: the horizon is doubled until the nominal error has settled in it
     for _ in range(HORIZON_DOUBLINGS):
-        res, prob = _convex_on(plant, members, opts, verify_members, scenario)
+        res, prob = _convex_on(plant, members, opts, verify_members, scenario, time_unit)
         if prob.nominal_settled(res.qfilter):
             return res
         scenario = doubled(scenario)
-    return _convex_on(plant, members, opts, verify_members, scenario)[0]
+    return _convex_on(plant, members, opts, verify_members, scenario, time_unit)[0]
 
 
 def _convex_on(plant: DelayPlant, members: Sequence[DelayPlant], opts: DesignSpec,
-               verify_members: Sequence[DelayPlant] | None, scenario: Scenario
-               ) -> tuple[ConvexResult, _ConvexProgram]:
+               verify_members: Sequence[DelayPlant] | None, scenario: Scenario,
+               time_unit: str) -> tuple[ConvexResult, _ConvexProgram]:
     """:func:`convex_dob` on one horizon of ``scenario``; the result and its program."""
     t0 = time.perf_counter()
     prob = _ConvexProgram(plant, members, opts, scenario)
@@ -629,7 +632,7 @@ def _convex_on(plant: DelayPlant, members: Sequence[DelayPlant], opts: DesignSpe
                           prob.w_lim * BRACKET_GRID)
         if lo is None:
             raise InfeasibleError("convex engine: no Q meets the RS target and noise bound even at "
-                                  f"bandwidth {prob.w_lim * 1e-3:.3g} rad/s")
+                                  f"bandwidth {prob.w_lim * 1e-3:.3g} {rate(time_unit)}")
         if hi is not None:
             while hi / lo > 1.01:
                 mid = np.sqrt(lo * hi)

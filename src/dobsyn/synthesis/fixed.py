@@ -219,9 +219,10 @@ def smallest_admissible_lam(plant: DelayPlant, members: Sequence[DelayPlant], rs
                                    iters, 1.002)
     if not found:
         raise InfeasibleError(
-            f"fixed form: even lam = {hi:.3g} s misses a limit (rs {best.rs_margin:.3g} vs "
-            f"rs_target {rs_target:g}, noise gain {best.noise_gain:.3g} vs {noise_gain:g}, "
-            f"sensitivity peak {best.sensitivity_peak:.3g} vs ms {ms:g})")
+            f"fixed form: even lam = {hi:.3g} (time units) misses a limit "
+            f"(rs {best.rs_margin:.3g} vs rs_target {rs_target:g}, noise gain "
+            f"{best.noise_gain:.3g} vs {noise_gain:g}, sensitivity peak "
+            f"{best.sensitivity_peak:.3g} vs ms {ms:g})")
     return best
 
 

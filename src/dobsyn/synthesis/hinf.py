@@ -38,6 +38,7 @@ from ..loop import QFilter
 from ..lti import characteristic_band, frequency_grid, hinf_norm, rolloff_filter, tf_freqresp
 from ..options import LIMIT_TOL, DesignSpec
 from ..plant import DelayPlant
+from ..units import rate
 from ..weights import actuator_weight, performance_weight
 from . import EngineResult
 
@@ -375,8 +376,8 @@ class _BandwidthSearch:
         return None
 
 
-def hinf_dob(plant: DelayPlant, w_t: control.TransferFunction, opts: DesignSpec = DesignSpec()
-             ) -> HinfResult:
+def hinf_dob(plant: DelayPlant, w_t: control.TransferFunction, opts: DesignSpec = DesignSpec(),
+             time_unit: str = "s") -> HinfResult:
     """H-infinity DOB design, bandwidth maximized under the RS target (docs/method.md section 3).
 
     The search scans ``wb`` geometrically over ``[1e-3, 10] x bandwidth_limit`` and bisects
@@ -392,6 +393,8 @@ def hinf_dob(plant: DelayPlant, w_t: control.TransferFunction, opts: DesignSpec 
         The uncertainty weight ``W_T``.
     opts : DesignSpec, optional
         Limits and weights.
+    time_unit : str, optional
+        The model's time unit, for the messages.
 
     Returns
     -------
@@ -425,7 +428,7 @@ def hinf_dob(plant: DelayPlant, w_t: control.TransferFunction, opts: DesignSpec 
         res = eng.solve(float(opts.bandwidth or 0.0))
         if res is None:
             raise InfeasibleError("H-infinity synthesis failed at bandwidth "
-                                  f"{opts.bandwidth} rad/s")
+                                  f"{opts.bandwidth} {rate(time_unit)}")
         red = eng.reduce(res)
         return red if red is not None else res
 
@@ -437,7 +440,7 @@ def hinf_dob(plant: DelayPlant, w_t: control.TransferFunction, opts: DesignSpec 
             raise InfeasibleError(f"H-infinity synthesis failed at every bandwidth tried "
                                   f"({eng.last_error})")
         least = min(r.rs_margin for r in results if r is not None)
-        raise InfeasibleError(_limit_message(plant, w_t, opts, least))
+        raise InfeasibleError(_limit_message(plant, w_t, opts, least, time_unit))
     i = ok[-1]
     lo, best = grid[i], results[i]
     assert best is not None   # acceptable
@@ -481,16 +484,19 @@ def _precheck(plant: DelayPlant, w_t, opts: DesignSpec) -> None:
             f"alone have order {fixed}")
 
 
-def _limit_message(plant: DelayPlant, w_t, opts: DesignSpec, best: float) -> str:
+def _limit_message(plant: DelayPlant, w_t, opts: DesignSpec, best: float,
+                   time_unit: str) -> str:
     parts = []
     if len(plant.rhp_zeros):
-        parts.append(f"RHP zero at {min(abs(z) for z in plant.rhp_zeros):.3g} rad/s")
+        parts.append(f"RHP zero at {min(abs(z) for z in plant.rhp_zeros):.3g} "
+                     f"{rate(time_unit)}")
     if plant.delay > 0:
-        parts.append(f"delay {plant.delay:.3g} s")
+        parts.append(f"delay {plant.delay:.3g} {time_unit}")
     w = WT_SCAN
     over = np.flatnonzero(np.abs(tf_freqresp(w_t, w)) >= opts.rs_target)
     if over.size:
-        parts.append(f"uncertainty |W_T| reaches {opts.rs_target:.3g} at {w[over[0]]:.3g} rad/s")
+        parts.append(f"uncertainty |W_T| reaches {opts.rs_target:.3g} at {w[over[0]]:.3g} "
+                     f"{rate(time_unit)}")
     return (f"robust stability not met: best ||W_T Q||_inf = {best:.4g} > rs_target "
             f"{opts.rs_target:.3g} within noise gain {opts.noise_gain:.3g}; limited by "
             + ", ".join(parts or ["the uncertainty weight"]))
