@@ -84,6 +84,10 @@ def _exports(tmp_path, t, u, y):
     units.write_text("# exported by PI DataLink, 2026-11-03\n\"Time\",\"Valve\",\"Temp\"\n"
                      "s,%,degC\n" + "\n".join(f"{a:.10g},{b:.10g},{c:.10g}" for a, b, c in
                                             zip(t, u, y, strict=True)))
+    us = tmp_path / "export_us.csv"   # PI DataLink in a US locale: month first, 12-hour
+    us.write_text("Timestamp,FIC101.OUT,TI101.PV\n" + "\n".join(
+        f"{s},{a:.10g},{b:.10g}" for s, a, b in zip(_stamps(t, "%m/%d/%Y %I:%M:%S %p"), u, y,
+                                                     strict=True)))
     frame = pd.DataFrame({"Timestamp": pd.to_datetime(_stamps(t)), "FIC101.OUT": u,
                           "TI101.PV": y})
     xlsx = tmp_path / "bump.xlsx"
@@ -97,6 +101,7 @@ def _exports(tmp_path, t, u, y):
             "european": ([str(euro), "--columns", "Zeit,Ventil,Temperatur"]),
             "european stamps": ([str(dotted), "--columns", "1,2,3"]),
             "units row": ([str(units), "--columns", "Time,Valve,Temp"]),
+            "us stamps": ([str(us), "--columns", tags]),
             "xlsx": ([str(xlsx), "--sheet", "Data", "--columns", tags]),
             "parquet": ([str(parquet), "--columns", "1,2,3"])}
 
@@ -189,6 +194,26 @@ def test_timestamps_repeated_backward_zoned_and_serial(tmp_path):
     ts, info = dobsyn.identification.recording.record_time(sd, "Date", None)
     assert info["kind"] == "serial days" and info["origin"].startswith("2026-11-03T14:05:00")
     assert np.allclose(ts, np.arange(60.0), atol=1e-4)
+
+
+@pytest.mark.parametrize("fmt, first, order", [
+    ("%d/%m/%Y %H:%M:%S", "2026-11-12T23:59:50", "day/month/year (a first field above 12)"),
+    ("%m/%d/%Y %I:%M:%S %p", "2026-11-12T23:59:50", "month/day/year (a second field"),
+    ("%m/%d/%Y %H:%M", "2026-11-12T23:50:00", "month/day/year, the US order"),
+])
+def test_slashed_dates_are_read_in_the_order_their_fields_show(fmt, first, order, tmp_path):
+    """Across midnight into the 13th the order shows; within the 12th it does not, and the
+    US order taken is said."""
+    start = dt.datetime(2026, 11, 12, 23, 59, 50) if "%S" in fmt \
+        else dt.datetime(2026, 11, 12, 23, 50)
+    stamps = [(start + dt.timedelta(seconds=k)).strftime(fmt) for k in range(0, 20, 2)]
+    if "%S" not in fmt:   # a day that never reaches the 13th
+        stamps = [(start + dt.timedelta(minutes=k)).strftime(fmt) for k in range(5)]
+    table = read_table_file(_lines(tmp_path / "d.csv", "time,u,y", [f"{s},0,0" for s in stamps]))
+    t, info = dobsyn.identification.recording.record_time(table, "time", None)
+    assert info["origin"] == first and order in info["notes"][0], info
+    step = 2.0 if "%S" in fmt else 60.0
+    assert np.allclose(t, step * np.arange(len(stamps)))
 
 
 def _lines(path, header, rows):

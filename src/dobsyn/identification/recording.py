@@ -37,6 +37,7 @@ from .data import Experiment, experiment
 from .steps import find_steps
 from .tables import (
     DOTTED_DATE,
+    SLASHED_DATE,
     Table,
     number_values,
     pick_column,
@@ -58,8 +59,24 @@ _DATE_NAME = re.compile(r"date|stamp|datum|zeit", re.IGNORECASE)
 _ZONE = re.compile(r"(Z|[+-]\d{2}:?\d{2})\s*$")
 
 
-def _timestamps(table: Table, col: str):
-    """The column as pandas timestamps (UTC when zoned) or None when it holds numbers."""
+def _date_order(cells: list[str]) -> tuple[bool, str]:
+    """Whether slashed dates are day first, and the note saying how it was decided: a first
+    field above 12 is a day, a second field above 12 a day; with neither (every day of the
+    record at most 12) the US order, month first, is taken and said."""
+    fields = [SLASHED_DATE.match(c) for c in cells]
+    first = [int(m.group(1)) for m in fields if m]
+    second = [int(m.group(2)) for m in fields if m]
+    if max(first, default=0) > 12:
+        return True, "dates read day/month/year (a first field above 12)"
+    if max(second, default=0) > 12:
+        return False, "dates read month/day/year (a second field above 12)"
+    return False, ("dates read month/day/year, the US order: no field above 12 tells (give "
+                   "ISO 8601 timestamps if the record is day first)")
+
+
+def _timestamps(table: Table, col: str, notes: list[str]):
+    """The column as pandas timestamps (UTC when zoned) or None when it holds numbers; how
+    a date order was decided is added to ``notes``."""
     import pandas as pd
     v = table.cells[col]
     kind = getattr(v, "dtype", np.dtype(object)).kind
@@ -78,8 +95,13 @@ def _timestamps(table: Table, col: str):
         raise InputError(fld, f"row {table.rows[k]}: '{cells[k]}' mixes time zones with row "
                          f"{table.rows[present[0]]} ('{cells[present[0]]}'): give every "
                          "timestamp with its offset, or none")
-    dotted = bool(DOTTED_DATE.match(cells[present[0]]))
-    how = {"format": "mixed", "dayfirst": True} if dotted else {"format": "ISO8601"}
+    how: dict = {"format": "ISO8601"}
+    if DOTTED_DATE.match(cells[present[0]]):
+        how = {"format": "mixed", "dayfirst": True}
+    elif SLASHED_DATE.match(cells[present[0]]):
+        dayfirst, note = _date_order([cells[i] for i in present])
+        how = {"format": "mixed", "dayfirst": dayfirst}
+        notes.append(note)
     try:
         out = pd.to_datetime(pd.Series(cells).replace("", None), utc=all(zoned), **how)
     except (ValueError, TypeError):
@@ -88,8 +110,8 @@ def _timestamps(table: Table, col: str):
                 pd.to_datetime(cells[i], **how)
             except (ValueError, TypeError):
                 raise InputError(fld, f"row {table.rows[i]}: '{cells[i]}' is not a time "
-                                 "(elapsed time, an ISO 8601 timestamp or day.month.year "
-                                 "hh:mm:ss)") from None
+                                 "(elapsed time, an ISO 8601 timestamp, day.month.year or "
+                                 "month/day/year hh:mm:ss)") from None
         raise
     return pd.DatetimeIndex(out)
 
@@ -113,7 +135,8 @@ def record_time(table: Table, col: str, time_unit: str | None) -> tuple[np.ndarr
         Elapsed time (NaN where the cell is empty).
     info : dict
         ``kind`` (``elapsed``, ``timestamps`` or ``serial days``), ``zoned`` (bool),
-        ``origin`` (the first timestamp in ISO 8601, or None) and ``time_unit``.
+        ``origin`` (the first timestamp in ISO 8601, or None), ``time_unit`` and ``notes``
+        (how a date order was read).
 
     Raises
     ------
@@ -125,8 +148,10 @@ def record_time(table: Table, col: str, time_unit: str | None) -> tuple[np.ndarr
     if time_unit is not None and time_unit not in TIME_UNITS:
         raise InputError("--time-unit", f"must be one of {', '.join(TIME_UNITS)}, got "
                          f"{time_unit!r}")
-    stamps = _timestamps(table, col)
-    info = {"kind": "elapsed", "zoned": False, "origin": None, "time_unit": time_unit}
+    notes: list[str] = []
+    stamps = _timestamps(table, col, notes)
+    info = {"kind": "elapsed", "zoned": False, "origin": None, "time_unit": time_unit,
+            "notes": notes}
     if stamps is None:
         t = number_values(table, col)
         ok = t[np.isfinite(t)]
@@ -356,6 +381,7 @@ def read_trace(source, columns: Sequence[str | int] | None = None, *, hold: str 
     if time_unit is None and said_unit in TIME_UNITS:   # a header "t [min]"
         time_unit = said_unit
     t, info = record_time(table, names[0], time_unit)
+    notes += info["notes"]
     u, y = (number_values(table, c) for c in names[1:])
     rows = table.rows
     has_t = np.isfinite(t)

@@ -31,7 +31,7 @@ from ..errors import InputError
 
 __all__ = ["Table", "read_table_file", "table_from_frame", "pick_column", "number_values",
            "split_unit", "optional_module", "EXCEL_SUFFIXES", "PARQUET_SUFFIXES",
-           "DOTTED_DATE"]
+           "DOTTED_DATE", "SLASHED_DATE"]
 
 EXCEL_SUFFIXES = (".xlsx", ".xlsm")
 PARQUET_SUFFIXES = (".parquet", ".pq")
@@ -47,6 +47,10 @@ _TIMESTAMP = re.compile(r"^\d{4}-\d{2}-\d{2}([T ]\d{1,2}:\d{2}(:\d{2}([.,]\d+)?)
                         r"\s*(Z|[+-]\d{2}:?\d{2})?$")
 #: Day-first dates of European exports: ``03.11.2026 14:05:00``.
 DOTTED_DATE = re.compile(r"^\d{1,2}\.\d{1,2}\.\d{4}( \d{1,2}:\d{2}(:\d{2}([.,]\d+)?)?)?$")
+#: Slashed dates, month first in US exports, day first in British ones: ``11/03/2026 2:05:00
+#: PM``; the two numbers before the year are the fields the order is decided from.
+SLASHED_DATE = re.compile(r"^(\d{1,2})/(\d{1,2})/\d{4}( \d{1,2}:\d{2}(:\d{2}([.,]\d+)?)?"
+                          r"( ?[AaPp][Mm])?)?$")
 _UNIT = re.compile(r"^(.*?)\s*[\[(]([^\[\]()]*)[\])]\s*$")
 _MISSING = {"", "nan", "NaN", "NA", "N/A", "n/a", "null", "NULL", "None", "-", "#N/A"}
 
@@ -127,7 +131,8 @@ def split_unit(name: str) -> tuple[str, str | None]:
 def _is_value(cell: str) -> bool:
     """A number (either decimal mark) or an ISO timestamp."""
     c = cell.strip()
-    return bool(_NUMBER.match(c) or _TIMESTAMP.match(c) or DOTTED_DATE.match(c))
+    return bool(_NUMBER.match(c) or _TIMESTAMP.match(c) or DOTTED_DATE.match(c)
+                or SLASHED_DATE.match(c))
 
 
 def _is_data(row: Sequence[str]) -> bool:
