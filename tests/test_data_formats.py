@@ -487,3 +487,17 @@ def test_a_frequency_response_in_another_time_unit(tmp_path):
                                time_unit="min").time_unit == "min"
     with pytest.raises(InputError, match="time_unit: must be one of"):
         dobsyn.Spec.from_tf(control.tf([1.0], [1.0, 1.0]), 0.5, time_unit="sec")
+
+
+def test_the_envelope_figure_names_the_output():
+    """Issue 40 item 5: the comparison's response figure labels the output by its name."""
+    from types import SimpleNamespace
+
+    from dobsyn.report import envelope_figure, plt
+    t = np.linspace(0.0, 1.0, 5)
+    run = SimpleNamespace(t=t, y=np.zeros((2, 5)), y_target=np.zeros(5),
+                          metrics={"stable": np.array([True, True])})
+    fig = envelope_figure(SimpleNamespace(results={"dobsyn": run}), "min", "TI101.PV [degC]")
+    assert fig.axes[0].get_ylabel() == "TI101.PV [degC] - target"
+    assert fig.axes[0].get_xlabel() == "time (min)"
+    plt.close(fig)

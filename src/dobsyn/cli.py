@@ -146,13 +146,13 @@ def _cmd_simulate(args) -> int:
     return 0
 
 
-def _write_comparison(out: Path, c, time_unit: str) -> dict:
+def _write_comparison(out: Path, c, d) -> dict:
     from .compare import markdown_table
     from .files import write_figure_atomic, write_text_atomic
     from .report import envelope_figure, plt, tradeoff_figure
 
     for name, fig in (("tradeoff", tradeoff_figure(c.tradeoff, c.rs_margin)),
-                      ("envelope", envelope_figure(c, time_unit))):
+                      ("envelope", envelope_figure(c, d.time_unit, d.spec.signals[1]))):
         write_figure_atomic(fig, out / "figures" / f"{name}.png")
         plt.close(fig)
     write_text_atomic(out / "comparison.md", "# Comparison\n\n" + markdown_table(c)
@@ -191,7 +191,7 @@ def _cmd_compare(args) -> int:
     if fresh:
         write_json_atomic(out / "design.json", d.to_dict())
     c = compare(d, args.samples, args.seed, tradeoff=not args.no_tradeoff, progress=True)
-    doc = _write_comparison(out, c, d.time_unit)
+    doc = _write_comparison(out, c, d)
     print(markdown_table(c))
     if args.report:
         _report(out, d, None, doc, c)
@@ -246,7 +246,7 @@ def _cmd_demo(args) -> int:
     print("[3/4] compare with the conventional, allpass, no-DOB and PID baselines")
     c = compare(d, samples=max(4, args.samples // 4), progress=True)
     write_json_atomic(out / "design.json", d.to_dict())
-    doc = _write_comparison(out, c, d.time_unit)
+    doc = _write_comparison(out, c, d)
     print("[4/4] report")
     path = _report(out, d, sim, doc, c)
     rows = {m["name"]: m for m in c.methods}

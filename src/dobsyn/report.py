@@ -58,7 +58,7 @@ def tradeoff_figure(tradeoff: dict, rs_margin: float):
     return fig
 
 
-def envelope_figure(comparison, time_unit: str = "s"):
+def envelope_figure(comparison, time_unit: str = "s", output: str = "y"):
     """Output deviation from the nominal reference response: nominal bold, family band.
 
     Parameters
@@ -67,6 +67,8 @@ def envelope_figure(comparison, time_unit: str = "s"):
         An in-process comparison (its simulations).
     time_unit : str
         The model's time unit, for the axis.
+    output : str
+        The output's name (``[plant] output``), for the axes.
 
     Returns
     -------
@@ -86,7 +88,7 @@ def envelope_figure(comparison, time_unit: str = "s"):
             ax.fill_between(r.t, e[ok].min(axis=0), e[ok].max(axis=0), color=col, alpha=0.3,
                             label="family envelope")
         ax.plot(r.t, e[0], color=col, lw=2, label="nominal")
-        ax.set_ylabel("y - y_target")
+        ax.set_ylabel(f"{output} - target")
         ax.set_title(name, fontsize=9, loc="left")
         ax.grid(True, alpha=0.3)
     axes[0, 0].legend(fontsize=8, loc="upper right")
@@ -712,7 +714,8 @@ def write_report(out, design, sim=None, comparison: dict | None = None,
     if comparison is not None:
         figs["tradeoff"] = tradeoff_figure(comparison["tradeoff"], comparison["rs_margin"])
     if envelope_results is not None:
-        figs["envelope"] = envelope_figure(envelope_results, design.time_unit)
+        figs["envelope"] = envelope_figure(envelope_results, design.time_unit,
+                                           design.spec.signals[1])
     paths = {}
     for name, fig in figs.items():
         paths[name] = write_figure_atomic(fig, out / "figures" / f"{name}.png")
