@@ -56,7 +56,7 @@ class _Package(types.ModuleType):
     """``design`` and ``simulate`` name both a submodule and its public function; the import
     system binds every loaded submodule on its package, which would hide the function."""
 
-    def __setattr__(self, name: str, value) -> None:
+    def __setattr__(self, name: str, value: object) -> None:
         if name in _HOME and isinstance(value, types.ModuleType):
             return
         super().__setattr__(name, value)
@@ -65,7 +65,7 @@ class _Package(types.ModuleType):
 sys.modules[__name__].__class__ = _Package
 
 
-def __getattr__(name: str):
+def __getattr__(name: str) -> object:
     home = _HOME.get(name)
     if home is None:
         raise AttributeError(f"module 'dobsyn' has no attribute {name!r}")

@@ -25,12 +25,16 @@ from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .errors import InfeasibleError, InputError
 from .files import jsonable, write_figure_atomic, write_json_atomic, write_text_atomic
 from .outputs import write_document
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 __all__ = ["FleetRow", "design_one", "run_batch", "fleet_csv", "fleet_figure", "summary",
            "exit_status", "STATUSES"]
@@ -216,7 +220,7 @@ def run_batch(configs: Sequence[str], out: str | Path, scheduler: str | None = N
     args = [(c, f, compare, export_ts) for c, f in zip(configs, folders, strict=False)]
     rows: list[FleetRow | None] = [None] * len(args)
 
-    def done(i, row):
+    def done(i: int, row: FleetRow) -> None:
         rows[i] = row
         if progress:
             n = sum(r is not None for r in rows)
@@ -269,7 +273,7 @@ def fleet_csv(rows: Sequence[FleetRow]) -> str:
     return buf.getvalue()
 
 
-def fleet_figure(rows: Sequence[FleetRow]):
+def fleet_figure(rows: Sequence[FleetRow]) -> Figure:
     """Worst-case IAE of every designed loop against its delay, colored by the limit that
     stops it; failed configurations listed in the title.
 

@@ -20,6 +20,7 @@ Each number is a computation:
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import control
 import numpy as np
@@ -166,7 +167,7 @@ def _apart(value: float, limit: float) -> tuple[str, str]:
 
 def certify(qf: QFilter, family: PlantFamily, w_t: control.TransferFunction | None = None,
             members: list[DelayPlant] | None = None, points: int = 3000,
-            **synthesis_info) -> Certificates:
+            **synthesis_info: Any) -> Certificates:
     """Every check of docs/method.md section 5 on the exact-delay loop; see the module docstring.
 
     ``members`` defaults to the family's nominal, corners and samples;
@@ -245,13 +246,13 @@ def certify(qf: QFilter, family: PlantFamily, w_t: control.TransferFunction | No
     else:
         unstable = list(range(len(members)))
 
-    def s_abs(x):
+    def s_abs(x: np.ndarray) -> np.ndarray:
         return np.abs(sensitivity(qf, x))
     s_peak = refined_max(s_abs, w)[0]
     bw = first_crossing(s_abs, BANDWIDTH_LEVEL, w)
     rec = None
     if len(members) > 1:
-        def d_all(x):
+        def d_all(x: np.ndarray) -> np.ndarray:
             return np.max(recovery_error(qf, np.array([d(x) for d in deltas_of]), x), axis=0)
         rec = first_crossing(d_all, RECOVERY_TOL, w)
     return Certificates(

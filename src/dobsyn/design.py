@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 from .certificates import certify
@@ -160,7 +162,7 @@ def _refined_step(d: Design) -> Spec | None:
                                                                       dt_reason=why))
 
 
-def _design(spec: Spec, tick, unstepped: dict[str, Any],
+def _design(spec: Spec, tick: Callable[[str], None], unstepped: dict[str, Any],
             clock: Stopwatch | None = None) -> Design:
     """:func:`design`; ``tick(what)`` after each candidate and the certificates.
     ``unstepped`` keeps what a design at another time step of the same spec reuses: the
@@ -217,7 +219,7 @@ def _design(spec: Spec, tick, unstepped: dict[str, Any],
 
 
 @one_blas_thread
-def load_design(path, spec: Spec | None = None) -> Design:
+def load_design(path: str | Path, spec: Spec | None = None) -> Design:
     """The :class:`Design` stored in a design.json, without re-running the synthesis.
 
     Q is rebuilt from its stored factors (``Q = A Gr R``, A from the plant), W_T, W_S and the

@@ -492,6 +492,6 @@ class Design:
 _CANDIDATES = ("hinf", "fixed", "fsp", "convex_iae")
 
 
-def _fmt(x) -> str:
+def _fmt(x: float | None) -> str:
     return "n/a" if x is None else f"{x:.4g}"
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 import textwrap
+from collections.abc import Sequence
 from pathlib import Path
 from xml.sax.saxutils import escape
 
@@ -84,7 +85,7 @@ def _header_comment(dob: DiscreteDOB, opener: str, closer: str, call: str) -> st
 
 
 # ---------------------------------------------------------------------- C
-def _c_table(coef, single: bool) -> str:
+def _c_table(coef: np.ndarray, single: bool) -> str:
     return ",\n".join("    {" + ", ".join(_c_num(v, single) for v in row) + "}" for row in coef)
 
 
@@ -244,7 +245,7 @@ static {r} {prefix}_update({prefix}_state_t *s, {r} y_meas, {r} v, int manual)
 
 
 # ------------------------------------------------------- IEC 61131-3 ST
-def _st_array(coef, single: bool) -> str:
+def _st_array(coef: np.ndarray, single: bool) -> str:
     rows = [", ".join(_st_num(v, single) for v in row) for row in coef]
     return "[\n        " + ",\n        ".join(rows) + "]"
 
@@ -274,7 +275,7 @@ def _st_parts(dob: DiscreteDOB, name: str) -> dict:
     big = _st_num(3.4e38 if single else 1.7e308, single)
     nq, nqp, L = len(df.q_sos), len(df.qp_sos), df.q_delay
 
-    def lim(v, default):
+    def lim(v: float, default: str) -> str:
         return _st_num(v, single) if math.isfinite(v) else default
     return {
         "name": name, "real": real,
@@ -342,7 +343,7 @@ END_IF;
     }
 
 
-def _st_decl(block: str, items) -> str:
+def _st_decl(block: str, items: Sequence[tuple[str, str, str | None, str]]) -> str:
     lines = []
     for name, typ, init, comment in items:
         text = f"    {name} : {typ}" + (f" := {init}" if init is not None else "") + ";"
@@ -392,7 +393,8 @@ def _xml_init(init: str) -> str:
     return f'<initialValue><simpleValue value="{init}"/></initialValue>'
 
 
-def _xml_vars(tag: str, items, attrs: str = "") -> str:
+def _xml_vars(tag: str, items: Sequence[tuple[str, str, str | None, str]], attrs: str = ""
+              ) -> str:
     out = [f"<{tag}{attrs}>"]
     for name, typ, init, comment in items:
         out.append(f'<variable name="{name}"><type>{_xml_type(typ)}</type>'

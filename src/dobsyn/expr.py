@@ -15,10 +15,11 @@ from __future__ import annotations
 import ast
 import functools
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .errors import InputError
 
@@ -92,7 +93,7 @@ class Rational:
     cancelled: int = 0
 
     @staticmethod
-    def const(c) -> Rational:
+    def const(c: ArrayLike) -> Rational:
         """A constant ``c`` (one per row) as a rational of degree 0."""
         c = np.asarray(c, dtype=float).reshape(-1, 1)
         return Rational(c, np.ones_like(c))
@@ -322,7 +323,7 @@ def parse_rational(text: str, params: Values, field: str = "plant.model") -> Rat
     return r
 
 
-def parse_scalar(text: str | float, params: Values, field: str):
+def parse_scalar(text: str | float, params: Values, field: str) -> np.ndarray | float:
     """Evaluate a number or an s-free expression of parameters (e.g. a delay).
 
     Parameters
@@ -358,7 +359,7 @@ def parse_scalar(text: str | float, params: Values, field: str):
     return float(v[0]) if v.size == 1 else v
 
 
-def polynomial_roots(polys) -> list[np.ndarray]:
+def polynomial_roots(polys: Sequence[np.ndarray]) -> list[np.ndarray]:
     """Roots of many polynomials, as ``np.roots`` gives them, in one batched call.
 
     ``np.roots`` takes the eigenvalues of the companion matrix (first row ``-p[1:]/p[0]``,
@@ -394,7 +395,8 @@ def polynomial_roots(polys) -> list[np.ndarray]:
     return out
 
 
-def cancel_common(num: np.ndarray, den: np.ndarray, tol: float = 1e-6, roots=None
+def cancel_common(num: np.ndarray, den: np.ndarray, tol: float = 1e-6,
+                  roots: tuple[np.ndarray, np.ndarray] | None = None
                   ) -> tuple[np.ndarray, np.ndarray, int]:
     """Cancel numerator/denominator roots that coincide to relative ``tol``.
 

@@ -148,7 +148,7 @@ class PlantModel:
             r = parse_rational(self.model, cols, "plant.model")
             rows, pre = [r.row(i) for i in range(S)], r.cancelled
         else:
-            def coef(cs, key):
+            def coef(cs: Sequence[str | float], key: str) -> np.ndarray:
                 return np.column_stack([
                     np.broadcast_to(parse_scalar(c, cols, f"plant.{key}[{i}]"), (S,))
                     for i, c in enumerate(cs)])
@@ -220,7 +220,7 @@ class PlantFamily:
         """The nominal plant."""
         return self._nominal
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         object.__setattr__(self, "_nominal", self.model.build(self.nominal_params))
 
     def corner_params(self) -> list[dict[str, float]]:

@@ -9,6 +9,10 @@ import os
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 _UMASK = os.umask(0)
 os.umask(_UMASK)
@@ -17,7 +21,7 @@ __all__ = ["write_text_atomic", "write_json_atomic", "write_npz_atomic", "write_
            "jsonable"]
 
 
-def jsonable(x):
+def jsonable(x: Any) -> Any:
     """``inf``/``nan`` -> None (recursively) so that the JSON is strict.
 
     Parameters
@@ -73,7 +77,7 @@ def write_text_atomic(path: str | Path, text: str) -> Path:
     return _atomic(path, lambda tmp: Path(tmp).write_text(text, encoding="utf-8"))
 
 
-def write_json_atomic(path: str | Path, data) -> Path:
+def write_json_atomic(path: str | Path, data: Any) -> Path:
     """Write ``data`` as indented JSON through a temporary name (:func:`write_text_atomic`).
 
     Parameters
@@ -91,7 +95,7 @@ def write_json_atomic(path: str | Path, data) -> Path:
     return write_text_atomic(path, json.dumps(data, indent=2, allow_nan=True) + "\n")
 
 
-def write_npz_atomic(path: str | Path, **arrays) -> Path:
+def write_npz_atomic(path: str | Path, **arrays: Any) -> Path:
     """Write arrays as a compressed ``.npz`` through a temporary name.
 
     Parameters
@@ -108,13 +112,13 @@ def write_npz_atomic(path: str | Path, **arrays) -> Path:
     """
     import numpy as np
 
-    def save(tmp):
+    def save(tmp: str) -> None:
         with open(tmp, "wb") as f:  # a file object: savez would append .npz to a name
             np.savez_compressed(f, **arrays)
     return _atomic(path, save)
 
 
-def write_figure_atomic(fig, path: str | Path, dpi: int = 120) -> Path:
+def write_figure_atomic(fig: Figure, path: str | Path, dpi: int = 120) -> Path:
     """Save a matplotlib figure as PNG through a temporary name.
 
     Parameters

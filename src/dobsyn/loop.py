@@ -22,8 +22,10 @@ cancellation.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Any
 
 import control
 import numpy as np
@@ -35,7 +37,7 @@ __all__ = ["QFilter", "LoopFilters", "sensitivity", "return_difference",
            "recovery_error"]
 
 
-def _product(factors) -> control.TransferFunction:
+def _product(factors: Sequence[control.TransferFunction]) -> control.TransferFunction:
     num, den = np.array([1.0]), np.array([1.0])
     for f in factors:
         num = np.polymul(num, f.num[0][0])
@@ -222,7 +224,7 @@ class LoopFilters:
                    qf.delay)
 
     @classmethod
-    def from_design(cls, design) -> LoopFilters:
+    def from_design(cls, design: Any) -> LoopFilters:
         """The filters of a design's loop: the factors of Q and ``Q Pn^-1``, the prefilter
         and the delay."""
         qf = design.qfilter

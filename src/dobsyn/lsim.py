@@ -5,6 +5,7 @@ loop over the samples)."""
 
 from __future__ import annotations
 
+import control
 import numba
 import numpy as np
 
@@ -14,7 +15,8 @@ __all__ = ["zoh_response", "foh_response"]
 
 
 @numba.njit(cache=True)
-def _run_lti(phi, g0, g1, c, d, x):
+def _run_lti(phi: np.ndarray, g0: np.ndarray, g1: np.ndarray, c: np.ndarray, d: float,
+             x: np.ndarray) -> np.ndarray:
     """x+ = phi x + g0 v_k + g1 v_{k+1},  y_k = c x_k + d v_k  for one input sequence."""
     n = phi.shape[0]
     st, nxt = np.zeros(n), np.zeros(n)
@@ -59,7 +61,7 @@ def zoh_response(abcd: tuple, x: np.ndarray, dt: float) -> np.ndarray:
     return _respond(phi, gam, np.zeros_like(gam), c, d, x)
 
 
-def foh_response(sys, x: np.ndarray, dt: float) -> np.ndarray:
+def foh_response(sys: control.LTI, x: np.ndarray, dt: float) -> np.ndarray:
     """The response, from rest, of a proper SISO transfer function to samples ``x`` taken
     linear between the samples (first-order hold).
 
@@ -97,7 +99,8 @@ def foh_response(sys, x: np.ndarray, dt: float) -> np.ndarray:
     return _respond(phi, g0, g1, c, d, x)
 
 
-def _respond(phi, g0, g1, c, d, x) -> np.ndarray:
+def _respond(phi: np.ndarray, g0: np.ndarray, g1: np.ndarray, c: np.ndarray, d: np.ndarray,
+             x: np.ndarray) -> np.ndarray:
     """:func:`_run_lti` on a SISO step's matrices, as the compiled loop takes them."""
     return _run_lti(phi, g0[:, 0].copy(), g1[:, 0].copy(), c[0].copy(), float(d[0, 0]),
                     np.ascontiguousarray(x, dtype=float))

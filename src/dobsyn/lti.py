@@ -7,6 +7,9 @@ beyond duck-typed roots (``characteristic_band``).
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
+from typing import Any
+
 import control
 import numpy as np
 import scipy.linalg
@@ -66,7 +69,7 @@ def frequency_grid(band: tuple[float, float], points: int = 2000) -> np.ndarray:
     return np.logspace(np.log10(band[0]), np.log10(band[1]), points)
 
 
-def characteristic_band(plant, qf=None) -> tuple[float, float]:
+def characteristic_band(plant: Any, qf: Any = None) -> tuple[float, float]:
     """Frequencies (rad/s) spanning every pole, zero and the delay corner 1/taun (capped at
     1000x the fastest root), widened 100x.
 
@@ -94,7 +97,7 @@ def characteristic_band(plant, qf=None) -> tuple[float, float]:
     return min(mags) / 100.0, max(mags) * 100.0
 
 
-def refined_max(f, w: np.ndarray) -> tuple[float, float]:
+def refined_max(f: Callable[..., np.ndarray], w: np.ndarray) -> tuple[float, float]:
     """Maximum of a scalar function of w over a grid, refined by a bounded search near the top
     point (Brent's method in log w between its neighbors).
 
@@ -123,7 +126,8 @@ def refined_max(f, w: np.ndarray) -> tuple[float, float]:
     return float(v[k]), float(w[k])
 
 
-def first_crossing(f, level: float, w: np.ndarray) -> float | None:
+def first_crossing(f: Callable[..., np.ndarray], level: float, w: np.ndarray
+                   ) -> float | None:
     """Smallest w where a function starting below ``level`` reaches it (brentq on the bracket).
 
     Parameters
@@ -151,7 +155,7 @@ def first_crossing(f, level: float, w: np.ndarray) -> float | None:
     return float(brentq(lambda x: f(np.array([x]))[0] - level, w[k - 1], w[k], xtol=1e-12))
 
 
-def hinf_norm(factors) -> float:
+def hinf_norm(factors: Sequence[control.TransferFunction]) -> float:
     """``||prod factors||_inf`` of stable rational factors.
 
     AB13DD (Bruinsma-Steinbuch) on their series connection, and the peak of the product of
@@ -191,12 +195,13 @@ def hinf_norm(factors) -> float:
                                   for c in (f.num[0][0], f.den[0][0])] + [np.ones(1)]))
     mags = mags[mags > 0]
     w = frequency_grid((mags.min() / 100.0, mags.max() * 100.0), 2000)
-    def resp(x):
+    def resp(x: np.ndarray) -> np.ndarray:
         return np.abs(np.prod([tf_freqresp(f, x) for f in factors], axis=0))
     return max(ab, refined_max(resp, w)[0])
 
 
-def winding_number(m_of_w, band: tuple[float, float], points: int = 4000,
+def winding_number(m_of_w: Callable[..., np.ndarray], band: tuple[float, float],
+                   points: int = 4000,
                    max_refine: int = 25) -> tuple[int, float]:
     """Encirclements of 0 by ``M(jw)`` for w in (-inf, inf) and ``min |M|``.
 
@@ -301,13 +306,13 @@ def in_time_unit(sys: control.TransferFunction, h: float) -> control.TransferFun
     ([1.0], [1.0, 1.0])
     """
     num, den = np.trim_zeros(sys.num[0][0], "f"), np.trim_zeros(sys.den[0][0], "f")
-    def scale(c):
+    def scale(c: np.ndarray) -> np.ndarray:
         return c * float(h) ** -np.arange(c.size - 1, -1, -1, dtype=float)
     num, den = scale(np.asarray(num, float)), scale(np.asarray(den, float))
     return control.tf(num / den[0], den / den[0])
 
 
-def ss_realization(sys) -> tuple[np.ndarray, ...]:
+def ss_realization(sys: control.LTI) -> tuple[np.ndarray, ...]:
     """Balanced-scaling realization of a SISO transfer function.
 
     The controllable canonical form of :func:`companion_realizations`.
@@ -376,7 +381,7 @@ def companion_realizations(num: np.ndarray, den: np.ndarray) -> tuple[np.ndarray
     return a, b, c, num[:, :1, None]
 
 
-def series_realization(factors) -> tuple[np.ndarray, ...]:
+def series_realization(factors: Sequence[control.LTI]) -> tuple[np.ndarray, ...]:
     """Realization of ``prod factors`` as a cascade of each factor's realization.
 
     Building Q from its factors keeps every block small and well scaled; one companion
@@ -395,7 +400,7 @@ def series_realization(factors) -> tuple[np.ndarray, ...]:
     return cascade([ss_realization(f) for f in factors])
 
 
-def cascade(blocks) -> tuple[np.ndarray, ...]:
+def cascade(blocks: Sequence[tuple[np.ndarray, ...]]) -> tuple[np.ndarray, ...]:
     """Series connection of SISO (A, B, C, D) blocks, first block first (continuous or discrete).
 
     Parameters
@@ -507,7 +512,8 @@ def _beside(lam: np.ndarray, rad: np.ndarray) -> np.ndarray:
     return cand[np.arange(lam.size), pick]
 
 
-def _same_response(first, second, tol: float = SAME_RESPONSE) -> bool:
+def _same_response(first: tuple[np.ndarray, ...], second: tuple[np.ndarray, ...],
+                   tol: float = SAME_RESPONSE) -> bool:
     """Whether two realizations ``(A, B, C)`` have the same response (to ``tol`` relative to
     its largest value) at ``z = lambda_i + |lambda_i| / 2`` beside each eigenvalue of the first
     and on a circle around them all: where rounding in a non-normal block shows."""
@@ -516,14 +522,15 @@ def _same_response(first, second, tol: float = SAME_RESPONSE) -> bool:
     z = np.concatenate([_beside(lam, 0.5 * np.abs(lam) + 1e-3 * r),
                         2 * r * np.exp(1j * np.linspace(0.1, np.pi - 0.1, 8))])
 
-    def response(a, b, c):   # C (zI - A)^-1 B at every z, one batched solve
+    def response(a: np.ndarray, b: np.ndarray, c: np.ndarray
+                 ) -> np.ndarray:   # C (zI - A)^-1 B at every z, one batched solve
         return c @ np.linalg.solve(z[:, None, None] * np.eye(a.shape[0]) - a, b)
 
     h1, h2 = response(*first), response(*second)
     return bool(np.max(np.abs(h1 - h2)) <= tol * np.max(np.abs(h1)))
 
 
-def expm_blocks(a: np.ndarray, b: np.ndarray, h: float) -> tuple[np.ndarray, ...]:
+def expm_blocks(a: np.ndarray, b: np.ndarray, h: float | np.ndarray) -> tuple[np.ndarray, ...]:
     """``Phi = e^{Ah}``, ``Gam = int_0^h e^{As} ds B``, ``Lam = int_0^h e^{As}(h - s)/h ds B``
     from one exponential of ``[[A, B, 0], [0, 0, I/h], [0, 0, 0]] h``.
 
@@ -564,7 +571,8 @@ def expm_blocks(a: np.ndarray, b: np.ndarray, h: float) -> tuple[np.ndarray, ...
     return e[..., :n, :n], e[..., :n, n:n + m], e[..., :n, n + m:]
 
 
-def discretize_foh(a, b, h):
+def discretize_foh(a: np.ndarray, b: np.ndarray, h: float
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Triangle-hold (FOH) step: ``x+ = Phi x + G0 v_k + G1 v_{k+1}`` for v linear on the step
     (docs/method.md section 9).
 
@@ -591,7 +599,8 @@ def discretize_foh(a, b, h):
     return phi, gam - lam, lam
 
 
-def discretize_zoh_split(a, b, h, alpha):
+def discretize_zoh_split(a: np.ndarray, b: np.ndarray, h: float, alpha: float | np.ndarray
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """ZOH step with the input switching at ``alpha h``: ``x+ = Phi x + Ga v_old + Gb v_new``
     (a step input delayed by a fraction of the step stays exact).
 

@@ -22,10 +22,12 @@ frequency is one of two stated rules (``between``):
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .errors import InputError
 from .plant import DelayPlant
@@ -137,8 +139,9 @@ class MeasuredPlant(DelayPlant):
                 + super().summary(time_unit))
 
 
-def measured_plant(num, den, delay: float, w, h, *, between: str = "model", name: str = "",
-                   field: str = "plant.frd", coherence=None) -> MeasuredPlant:
+def measured_plant(num: ArrayLike, den: ArrayLike, delay: float, w: ArrayLike, h: ArrayLike, *,
+                   between: str = "model", name: str = "", field: str = "plant.frd",
+                   coherence: ArrayLike | None = None) -> MeasuredPlant:
     """A :class:`MeasuredPlant`, its fitted model validated as a plant.
 
     Parameters
@@ -177,7 +180,9 @@ def measured_plant(num, den, delay: float, w, h, *, between: str = "model", name
                          None if coherence is None else np.asarray(coherence, float))
 
 
-def measured_document(members, plant: DelayPlant | None = None, q_prime=None) -> dict | None:
+def measured_document(members: Sequence[DelayPlant], plant: DelayPlant | None = None,
+                      q_prime: Callable[[np.ndarray], np.ndarray] | None = None
+                      ) -> dict | None:
     """The ``uncertainty.measured`` section of design.json: the rule between points and each
     measured member's data (so the file stands alone), or None when there is none.
 
@@ -206,7 +211,7 @@ def measured_document(members, plant: DelayPlant | None = None, q_prime=None) ->
         return None
     between = measured[0].between
 
-    def beyond(m):
+    def beyond(m: MeasuredPlant) -> dict[str, float] | None:
         if q_prime is None or plant is None:
             return None
         out = []

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from .expr import cancel_common
@@ -10,7 +12,8 @@ from .plant import DelayPlant
 __all__ = ["process_plant", "rotary_arm_plant"]
 
 
-def process_plant(K=1.0, Tz=0.5, T1=1.0, T2=2.0, tau=0.3) -> DelayPlant:
+def process_plant(K: float = 1.0, Tz: float = 0.5, T1: float = 1.0, T2: float = 2.0,
+                  tau: float = 0.3) -> DelayPlant:
     """``K (-Tz s + 1)/((T1 s + 1)(T2 s + 1)) e^{-tau s}``: inverse response (RHP zero 1/Tz),
     the process example of docs/method.md section 7.
 
@@ -27,8 +30,10 @@ def process_plant(K=1.0, Tz=0.5, T1=1.0, T2=2.0, tau=0.3) -> DelayPlant:
     return DelayPlant.from_coefficients([-K * Tz, K], np.polymul([T1, 1.0], [T2, 1.0]), tau)
 
 
-def rotary_arm_plant(r=(100.0, -150.0, 60.0), h=(100.0, 80.0, 40.0), w1=2 * np.pi * 3,
-                     w2=2 * np.pi * 12, z=0.02, Kp=1.0, Kd=0.1, tau=0.04) -> DelayPlant:
+def rotary_arm_plant(r: Sequence[float] = (100.0, -150.0, 60.0),
+                     h: Sequence[float] = (100.0, 80.0, 40.0), w1: float = 2 * np.pi * 3,
+                     w2: float = 2 * np.pi * 12, z: float = 0.02, Kp: float = 1.0,
+                     Kd: float = 0.1, tau: float = 0.04) -> DelayPlant:
     """Servo-driven flexible arm, tip angle seen by a camera (source Section 5 style).
 
     Modal model from hub torque to the tip angle and to the hub angle::
@@ -69,8 +74,8 @@ def rotary_arm_plant(r=(100.0, -150.0, 60.0), h=(100.0, 80.0, 40.0), w1=2 * np.p
              np.array([1.0, 2 * z * w2, w2 ** 2])]
     den = np.polymul(np.polymul(modes[0], modes[1]), modes[2])
 
-    def modal_num(res):
-        out = np.zeros(1)
+    def modal_num(res: Sequence[float]) -> np.ndarray:
+        out: np.ndarray = np.zeros(1)
         for k in range(3):
             others = [modes[j] for j in range(3) if j != k]
             out = np.polyadd(out, res[k] * np.polymul(*others))

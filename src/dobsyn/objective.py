@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -89,6 +90,6 @@ def tuning_cost(spec: Spec) -> Callable[..., float]:
     on = [fam.nominal] + fam.members(fam.corner_params())
     search = searching_worst_iae(fam.nominal, on, sc)
 
-    def cost(x, above: float = np.inf) -> float:
+    def cost(x: Any, above: float = np.inf) -> float:
         return search(x if isinstance(x, QFilter) else x.filters, above)
     return cost

@@ -9,9 +9,13 @@ object, so a field is declared and defaulted once.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import control
 import numpy as np
+
+if TYPE_CHECKING:
+    from .plant import DelayPlant
 
 __all__ = ["DesignSpec", "LIMIT_TOL", "MS_TOL", "OPTIMIZER_MARGIN", "BANDWIDTH_LEVEL",
            "DEFAULT_NOISE_RELATIVE", "resolve_noise_bound"]
@@ -128,7 +132,7 @@ class DesignSpec:
         return self.bandwidth is not None or self.performance_weight is not None
 
 
-def resolve_noise_bound(d: DesignSpec, plant) -> DesignSpec:
+def resolve_noise_bound(d: DesignSpec, plant: DelayPlant) -> DesignSpec:
     """``d`` with its relative noise bound made absolute for ``plant``:
     ``noise_gain = noise_relative / |Pn(0)|`` (docs/configuration.md; a stable plant has a
     finite DC gain, and one with a zero at the origin is refused); an absolute bound unchanged.  The

@@ -16,6 +16,7 @@ from functools import cached_property
 
 import control
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .errors import InputError
 
@@ -172,7 +173,7 @@ class DelayPlant:
     field: str = field(default="plant", repr=False)
 
     @classmethod
-    def from_coefficients(cls, num, den, delay: float, cancelled: int = 0,
+    def from_coefficients(cls, num: ArrayLike, den: ArrayLike, delay: float, cancelled: int = 0,
                           field: str = "plant", require_stable: bool = True,
                           roots: tuple | None = None) -> DelayPlant:
         """From numerator and denominator coefficients (highest power first) and a delay, each
@@ -211,7 +212,7 @@ class DelayPlant:
         return plant
 
     @classmethod
-    def from_tf(cls, sys, delay: float = 0.0) -> DelayPlant:
+    def from_tf(cls, sys: control.LTI, delay: float = 0.0) -> DelayPlant:
         """From a SISO python-control ``TransferFunction`` or ``StateSpace`` and a delay."""
         tf = control.ss2tf(sys) if isinstance(sys, control.StateSpace) else control.tf(sys)
         if tf.ninputs != 1 or tf.noutputs != 1:

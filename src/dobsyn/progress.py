@@ -8,11 +8,16 @@ import contextlib
 import sys
 import time
 from collections.abc import Callable, Iterator
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from tqdm import tqdm
 
 __all__ = ["progress_bar", "ticker", "Stopwatch"]
 
 
-def progress_bar(total: int | None, desc: str, enabled: bool = True, unit: str = "step"):
+def progress_bar(total: int | None, desc: str, enabled: bool = True, unit: str = "step"
+                 ) -> tqdm:
     """A tqdm bar on stderr.
 
     Parameters
@@ -36,7 +41,7 @@ def progress_bar(total: int | None, desc: str, enabled: bool = True, unit: str =
                 disable=None if enabled else True, dynamic_ncols=True)
 
 
-def ticker(bar) -> Callable[[str], None]:
+def ticker(bar: tqdm) -> Callable[[str], None]:
     """``tick(what)``: one step of ``bar`` done, ``what`` shown beside it.
 
     Parameters

@@ -10,10 +10,14 @@ import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .plant import modes
+
+if TYPE_CHECKING:
+    from .plant import DelayPlant
 
 __all__ = ["Signal", "Scenario", "evaluate", "settled_horizon", "response_time", "time_scales",
            "default_step", "default_event_time", "SETTLE", "STEPS_PER_SCALE", "RESOLVED",
@@ -280,7 +284,7 @@ def response_time(plant) -> float:
     return plant.delay + float(np.sum(1.0 / np.abs(modes(plant.poles).real)))
 
 
-def settled_horizon(plant, signals: Sequence[Signal], at_least: float) -> float:
+def settled_horizon(plant: DelayPlant, signals: Sequence[Signal], at_least: float) -> float:
     """``max(at_least, t_last + SETTLE T_r)``, ``T_r`` the :func:`response_time`: long enough
     for the loop to settle after the last event of ``signals`` (a horizon that ends before
     it rewards a slow loop, and a response still moving reads as not settled).
@@ -303,7 +307,7 @@ def settled_horizon(plant, signals: Sequence[Signal], at_least: float) -> float:
     return max(at_least, last + SETTLE * response_time(plant))
 
 
-def time_scales(plant, signals: Sequence[Signal] = (), time_unit: str = "s"
+def time_scales(plant: DelayPlant, signals: Sequence[Signal] = (), time_unit: str = "s"
                 ) -> list[tuple[float, str]]:
     """The time scales a run must resolve: the dead time (unless numerically none), the time
     constants ``1/|p|`` of the poles and ``1/|z|`` of the zeros, ``1/w`` of each sine signal;
@@ -337,7 +341,8 @@ def time_scales(plant, signals: Sequence[Signal] = (), time_unit: str = "s"
     return sorted(delay + [x for x in out if x[0] >= floor])   # the delay always counts
 
 
-def default_step(plant, signals: Sequence[Signal] = (), sample_time: float | None = None,
+def default_step(plant: DelayPlant, signals: Sequence[Signal] = (),
+                 sample_time: float | None = None,
                  time_unit: str = "s") -> tuple[float, str]:
     """The step of a run when none is given: the fastest of :func:`time_scales` over
     :data:`STEPS_PER_SCALE`, then the largest whole fraction of the sample time at or below it
@@ -375,7 +380,7 @@ def default_step(plant, signals: Sequence[Signal] = (), sample_time: float | Non
     return dt, why
 
 
-def default_event_time(plant) -> float:
+def default_event_time(plant: DelayPlant) -> float:
     """When the default disturbance step comes: a round tenth of :func:`response_time` (a
     power of ten), 1 s for a plant without one.  The response from rest does not depend on it.
 

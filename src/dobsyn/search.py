@@ -8,6 +8,9 @@ searched the same way under the same limits (docs/method.md section 12).
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
+from typing import TypeVar
+
 import numpy as np
 
 __all__ = ["smallest_passing", "least_cost_upward", "limit_slack", "optimize", "KNOB_STEP",
@@ -19,9 +22,11 @@ OPTIMIZER_ITERATIONS = 150   #: COBYLA evaluations for an optimal PID or FSP tun
 #: :data:`RESTART_GAIN` of the cost (its simplex can stop short of the optimum)
 OPTIMIZER_RESTARTS = 3
 RESTART_GAIN = 1e-3
+_T = TypeVar("_T")   #: what a search makes from its knobs: a design, a tuned method
 
 
-def smallest_passing(make, ok, lo: float, hi: float, iters: int = 40, ratio: float = 1.001):
+def smallest_passing(make: Callable[[float], _T], ok: Callable[[_T], bool], lo: float,
+                     hi: float, iters: int = 40, ratio: float = 1.001) -> tuple[_T, bool]:
     """Bisection in log knob for the smallest value in [lo, hi] whose ``make(knob)`` passes
     ``ok`` (which must be monotone: passing from some knob upward).
 
@@ -60,8 +65,10 @@ def smallest_passing(make, ok, lo: float, hi: float, iters: int = 40, ratio: flo
     return best, True
 
 
-def least_cost_upward(make, cost, knob0: float, first=None, step: float = KNOB_STEP,
-                      steps: int = KNOB_STEPS):
+def least_cost_upward(make: Callable[[float], _T], cost: Callable[[_T, float], float],
+                      knob0: float,
+                      first: _T | None = None, step: float = KNOB_STEP,
+                      steps: int = KNOB_STEPS) -> tuple[_T, float]:
     """The least ``cost(make(knob))`` over ``knob0 * step**k``, k = 0..steps, from the smallest
     admissible knob upward (every limit figure falls as the knob grows, so all stay
     admissible).  The cost (a worst-case IAE) is not monotone in the knob, so this scans; it
@@ -105,7 +112,7 @@ def least_cost_upward(make, cost, knob0: float, first=None, step: float = KNOB_S
     return best, best_c
 
 
-def limit_slack(figures, limits) -> np.ndarray:
+def limit_slack(figures: Sequence[float | None], limits: Sequence[float]) -> np.ndarray:
     """``log(limit/figure)`` per limit (RS margin, noise gain, sensitivity peak): all >= 0
     exactly when every limit is met, scaled alike whatever the units (an optimizer's
     inequality constraints).  A non-finite figure counts as far outside, an infinite limit
@@ -132,8 +139,10 @@ def limit_slack(figures, limits) -> np.ndarray:
     return np.where(np.isnan(out), -1e3, out)
 
 
-def optimize(make, x0: np.ndarray, slack, cost, check=None,
-             iterations: int = OPTIMIZER_ITERATIONS):
+def optimize(make: Callable[[np.ndarray], _T], x0: np.ndarray,
+             slack: Callable[[_T], np.ndarray], cost: Callable[[_T], float],
+             check: Callable[[_T], _T | None] | None = None,
+             iterations: int = OPTIMIZER_ITERATIONS) -> tuple[_T, float]:
     """The least ``cost`` over ``make(exp(x))`` subject to ``slack(result) >= 0`` (COBYLA,
     Powell 1994: derivative-free, one inequality per entry of ``slack``), from ``x0`` (log
     knobs, admissible), restarted from the best admissible point (at most
@@ -173,9 +182,9 @@ def optimize(make, x0: np.ndarray, slack, cost, check=None,
     from scipy.optimize import minimize
 
     seen: dict[tuple, tuple] = {}   # log knobs -> (result, cost, slack, x), each computed once
-    check = check or (lambda r: r)
+    certified: Callable[[_T], _T | None] = check or (lambda r: r)
 
-    def at(x):
+    def at(x: np.ndarray) -> tuple:
         key = tuple(np.round(x, 12))
         if key not in seen:
             m = make(np.exp(x))
@@ -184,7 +193,7 @@ def optimize(make, x0: np.ndarray, slack, cost, check=None,
 
     start = at(np.asarray(x0, dtype=float))
     cap = 1e3 * start[1]   # an unstable trial's inf cost, bounded for COBYLA's merit function
-    def admissible():
+    def admissible() -> list[tuple]:
         return sorted((v for v in seen.values() if np.all(v[2] >= 0)
                                      and v[1] < start[1]), key=lambda v: v[1])
     x, best = start[3], start[1]
@@ -197,8 +206,8 @@ def optimize(make, x0: np.ndarray, slack, cost, check=None,
             break
         x, best = ranked[0][3], ranked[0][1]
     for m, c, _, _ in admissible()[:5]:
-        checked = check(m)
+        checked = certified(m)
         if checked is not None:
             return checked, c
-    checked = check(start[0])
+    checked = certified(start[0])
     return (start[0] if checked is None else checked), start[1]

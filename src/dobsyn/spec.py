@@ -12,7 +12,7 @@ import dataclasses
 import hashlib
 import json
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -168,9 +168,10 @@ class Spec:
                        else "")
 
     @classmethod
-    def from_tf(cls, plant, delay: float = 0.0, *, relative: Mapping[str, float] | None = None,
-                members: Sequence | None = None, weight=None, design: DesignSpec | None = None,
-                simulation: Scenario | None = None, time_unit: str = "s", **options) -> Spec:
+    def from_tf(cls, plant: control.LTI, delay: float = 0.0, *,
+                relative: Mapping[str, float] | None = None, members: Sequence | None = None,
+                weight: control.TransferFunction | None = None, design: DesignSpec | None = None,
+                simulation: Scenario | None = None, time_unit: str = "s", **options: Any) -> Spec:
         """A problem from python-control objects, no TOML needed.
 
         Parameters
@@ -225,9 +226,10 @@ class Spec:
 
     @classmethod
     def from_frd(cls, data: Sequence, *, order: int | str = "auto", between: str = "model",
-                 weight=None, design: DesignSpec | None = None,
+                 weight: control.TransferFunction | None = None,
+                 design: DesignSpec | None = None,
                  simulation: Scenario | None = None, time_unit: str | None = None,
-                 **options) -> Spec:
+                 **options: Any) -> Spec:
         """A problem from measured frequency responses: one measured member each, the
         nominal model fitted to all of them (:func:`dobsyn.identification.identify_frd`).
 
@@ -294,8 +296,10 @@ class Spec:
                          simulation, options, ident.time_unit)
 
 
-def _api_spec(cls, num, den, delay, explicit, relative, weight, design, simulation,
-              options, time_unit: str) -> Spec:
+def _api_spec(cls: type[Spec], num: Iterable[float], den: Iterable[float], delay: float,
+              explicit: Sequence[Any], relative: Mapping[str, float] | None,
+              weight: control.TransferFunction | None, design: DesignSpec | None,
+              simulation: Scenario | None, options: Mapping[str, Any], time_unit: str) -> Spec:
     """The Spec of :meth:`Spec.from_tf` and :meth:`Spec.from_frd`, options checked."""
     model = PlantModel(num=tuple(float(x) for x in num), den=tuple(float(x) for x in den),
                        delay=float(delay))
@@ -400,7 +404,7 @@ def member_from_tf(m: Any, fld: str) -> DelayPlant:
 MAX_STEPS = 5e7   #: most time steps of a run a configuration may ask for
 
 
-def with_time_defaults(spec: Spec, given) -> Spec:
+def with_time_defaults(spec: Spec, given: Collection[str]) -> Spec:
     """Complete ``[simulation]`` from the plant's own time scales where ``given`` (the keys
     the user set) lacks them, so that the same plant in other time units gets the same run:
     the default disturbance step at :func:`~dobsyn.scenario.default_event_time`, ``dt`` by

@@ -35,7 +35,7 @@ def one_blas_thread(fn: F) -> F:
         The same call under the limit.
     """
     @functools.wraps(fn)
-    def limited(*args, **kwargs):
+    def limited(*args: Any, **kwargs: Any) -> Any:
         from threadpoolctl import threadpool_limits
         with threadpool_limits(1, user_api="blas"):
             return fn(*args, **kwargs)

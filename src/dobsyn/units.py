@@ -17,7 +17,7 @@ __all__ = ["TIME_UNITS", "checked_time_unit", "rate", "seconds", "with_seconds"]
 TIME_UNITS = {"ms": 1e-3, "s": 1.0, "min": 60.0, "h": 3600.0}
 
 
-def checked_time_unit(value, field: str = "plant.time_unit") -> str:
+def checked_time_unit(value: object, field: str = "plant.time_unit") -> str:
     """``value`` if it is a known unit.
 
     Parameters

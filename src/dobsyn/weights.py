@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import control
@@ -98,7 +99,8 @@ def resonant_peak(w0: float, peak: float, zeta: float = 0.5) -> control.Transfer
 
 
 def performance_weight(wb: float, ms: float = 2.0, es: float = 1e-4,
-                       disturbance_frequencies=(), peak: float = 20.0) -> control.TransferFunction:
+                       disturbance_frequencies: Sequence[float] = (), peak: float = 20.0
+                       ) -> control.TransferFunction:
     """``W_S = (s/Ms + wb)/(s + wb es) * prod_k resonant_peak(w_k, peak)``.
 
     ``1/|W_S|`` bounds ``|1 - Q'|``: ``es`` at low frequency (step rejection),

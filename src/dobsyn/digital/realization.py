@@ -35,6 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.signal
+from numpy.typing import ArrayLike
 
 __all__ = ["FORMS", "PRECISIONS", "Sections", "Roundoff", "roundoff", "round_to",
            "section_pole_radius", "describe"]
@@ -49,7 +50,7 @@ ROUNDOFF_MIN_SAMPLES = 2 ** 12
 ROUNDOFF_MAX_SAMPLES = 2 ** 18
 
 
-def round_to(x, precision: str) -> np.ndarray:
+def round_to(x: ArrayLike, precision: str) -> np.ndarray:
     """``x`` rounded to the precision the target stores (float64 values either way).
 
     Parameters
@@ -92,7 +93,8 @@ class Sections:
     precision: str
 
     @classmethod
-    def from_sos(cls, sos, form: str = "df2t", precision: str = "double") -> Sections:
+    def from_sos(cls, sos: np.ndarray, form: str = "df2t", precision: str = "double"
+                 ) -> Sections:
         """The sections of a scipy ``sos`` array (rows ``[b0, b1, b2, 1, a1, a2]``) in ``form``,
         rounded to ``precision``.
 
@@ -129,7 +131,7 @@ class Sections:
             b0, b1, b2, a1, a2 = c0, c1 - 2 * c0, c0 - c1 + c2, d1 - 2, 1 - d1 + d2
         return np.column_stack([b0, b1, b2, np.ones_like(b0), a1, a2])
 
-    def freqresp(self, theta) -> np.ndarray:
+    def freqresp(self, theta: ArrayLike) -> np.ndarray:
         """The cascade's response at ``z = e^{j theta}``, evaluated in the stored form (in delta
         form ``rho = e^{j theta} - 1 = 2j sin(theta/2) e^{j theta/2}``, without cancellation)."""
         theta = np.asarray(theta, dtype=float)
@@ -151,7 +153,7 @@ class Sections:
         (the order of operations the C and Structured Text code use); ``state`` is ``(n, 2)``."""
         rows = tuple(map(tuple, self.coef.tolist()))
         if self.form == "df2t":
-            def step(z, x):
+            def step(z: np.ndarray, x: float) -> float:
                 for i, (b0, b1, b2, a1, a2) in enumerate(rows):
                     y = b0 * x + z[i, 0]
                     z[i, 0] = b1 * x - a1 * y + z[i, 1]
@@ -159,7 +161,7 @@ class Sections:
                     x = y
                 return x
         else:
-            def step(z, x):
+            def step(z: np.ndarray, x: float) -> float:
                 for i, (c0, c1, c2, d1, d2) in enumerate(rows):
                     y = c0 * x + z[i, 0]
                     t = c1 * x - d1 * y + z[i, 1]
@@ -170,7 +172,7 @@ class Sections:
         return step
 
     # ------------------------------------------------------------- roundoff
-    def _nodes(self, x: np.ndarray):
+    def _nodes(self, x: np.ndarray) -> list[tuple[np.ndarray, list[float]]]:
         """Per section: its output, and the bounds of its error sources e0, e1, e2 (module
         docstring) per unit peak of the chain input, for that input's impulse response ``x``."""
         u = self.unit_roundoff

@@ -7,7 +7,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -22,11 +24,14 @@ from .discretization import DiscreteFilters, checked_sample_time, discretize, zo
 from .realization import FORMS, PRECISIONS, describe, roundoff
 from .sampled import SampledCertificates, certify_sampled, roots_json
 
+if TYPE_CHECKING:
+    from ..spec import Spec
+
 __all__ = ["DiscreteDOB", "check_representable", "STATUS_AUTOMATIC", "STATUS_MANUAL",
            "STATUS_LIMITED"]
 
 
-def _limit(v, name: str) -> float:
+def _limit(v: object, name: str) -> float:
     if v is None:
         return -math.inf if name == "u_min" else math.inf
     if not isinstance(v, (int, float)) or math.isnan(v):
@@ -150,7 +155,7 @@ class DiscreteDOB:
 
     # ---------------------------------------------------------------- builders
     @classmethod
-    def from_design(cls, design, ts: float, u_min: float | None = None,
+    def from_design(cls, design: Any, ts: float, u_min: float | None = None,
                     u_max: float | None = None, verify: bool = True,
                     precision: str = "double") -> DiscreteDOB:
         """From a :class:`~dobsyn.Design`; limits default to its ``[simulation]`` ones;
@@ -206,8 +211,10 @@ class DiscreteDOB:
                           stored.fingerprint, precision)
 
     @classmethod
-    def _build(cls, filters, spec, ts, u_min, u_max, continuous, members, fingerprint,
-               precision="double"):
+    def _build(cls, filters: LoopFilters, spec: Spec, ts: float, u_min: float | None,
+               u_max: float | None, continuous: Mapping[str, Any],
+               members: Sequence[DelayPlant] | None, fingerprint: str,
+               precision: str = "double") -> DiscreteDOB:
         if precision not in PRECISIONS:
             raise InputError("precision", f"must be one of {sorted(PRECISIONS)}, got "
                              f"{precision!r}")
@@ -259,7 +266,7 @@ class DiscreteDOB:
             The format keys, then the filter.
         """
         df = self.filters
-        def lim(v):
+        def lim(v: float) -> float | None:
             return v if math.isfinite(v) else None
         return stamped("dob.json", {
             "ts": df.ts, "time_unit": self.time_unit,

@@ -5,6 +5,8 @@ limit at which the sampled loop keeps every certificate.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -18,8 +20,8 @@ TS_SERIES = (5.0, 2.0, 1.0)   #: the sample times proposed, x 10^k: what a contr
 TS_DECADES = 5               #: decades below the representable limit searched
 
 
-def largest_sample_time(make, plant: DelayPlant, bandwidth: float | None,
-                        time_unit: str = "s"):
+def largest_sample_time(make: Callable[[float], Any], plant: DelayPlant,
+                        bandwidth: float | None, time_unit: str = "s") -> tuple[Any, str]:
     """The largest sample time of the 1-2-5 series (:data:`TS_SERIES` x 10^k) that keeps
     every sampled-loop certificate, tried downward from the representable limit (the
     Nyquist frequency above the RHP zeros and the DOB bandwidth, :func:`check_representable`)

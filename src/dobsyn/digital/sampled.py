@@ -6,11 +6,12 @@ stored sections' realization error and roundoff bound.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..certificates import DC_TOL
 from ..lti import (
@@ -38,7 +39,7 @@ SECTIONS_TOL = 1e-6
 ROUNDOFF_LIMIT = 1e-3
 
 
-def roots_json(roots) -> list:
+def roots_json(roots: Iterable[complex]) -> list:
     """Complex roots as ``[[re, im], ...]`` (JSON has no complex numbers).
 
     Parameters
@@ -216,7 +217,7 @@ class SampledCertificates:
         str
             One line per topic.
         """
-        def f(x):
+        def f(x: float | None) -> str:
             return "n/a" if x is None else f"{x:.4g}"
         r = rate(time_unit)
         return "\n".join([
@@ -241,11 +242,11 @@ class SampledCertificates:
         ])
 
 
-def _on_grids(f):
+def _on_grids(f: Callable[[np.ndarray], np.ndarray]) -> Callable[[ArrayLike], np.ndarray]:
     """``f`` remembering its values on the grids it is called on (a grid is its bytes)."""
     seen: dict[bytes, np.ndarray] = {}
 
-    def g(x):
+    def g(x: ArrayLike) -> np.ndarray:
         x = np.asarray(x, dtype=float)
         key = x.tobytes()
         if key not in seen:
@@ -294,11 +295,12 @@ def certify_sampled(df: DiscreteFilters, nominal: DelayPlant, members: Sequence[
     w = frequency_grid((lo, wn), points)
     # every member's M_d is evaluated on the same grids: the filters' responses once per grid
     hq, hqp = _on_grids(df.q_freqresp), _on_grids(df.qp_freqresp)
-    def loop_of(pd):   # M_d of one member, its sampler bound now
+    def loop_of(pd: Callable[[np.ndarray], np.ndarray]
+                ) -> Callable[[np.ndarray], np.ndarray]:   # M_d of one member, its sampler
         return lambda x: 1 - hq(x) + hqp(x) * pd(x)
     m_of = [loop_of(zoh_sampler(p, ts)) for p in members]
     pd_nom = zoh_sampler(nominal, ts)
-    def m_nom(x):
+    def m_nom(x: np.ndarray) -> np.ndarray:
         return 1 - hq(x) + hqp(x) * pd_nom(x)
 
     worst, unstable, min_m, checked = 0.0, [], np.inf, 0
@@ -312,7 +314,7 @@ def certify_sampled(df: DiscreteFilters, nominal: DelayPlant, members: Sequence[
         if stop_above is not None and (unstable or worst > stop_above):
             break   # failed already: a sample-time search needs no more members
     zero = np.array([0.0])
-    def sens(x):
+    def sens(x: np.ndarray) -> np.ndarray:
         return np.abs((1 - hq(x)) / m_nom(x))
     return SampledCertificates(
         ts=ts, nyquist_frequency=wn, prewarp_frequency=df.prewarp,

@@ -12,6 +12,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import InputError
 from .response import HOLDS
@@ -104,7 +105,8 @@ def noise_level(y: np.ndarray) -> float:
     return float(np.median(np.abs(d2 - np.median(d2))) / 0.6745 / np.sqrt(6.0))
 
 
-def experiment(t, u, y, *, name: str = "experiment 1", hold: str = "zoh",
+def experiment(t: ArrayLike, u: ArrayLike, y: ArrayLike, *, name: str = "experiment 1",
+               hold: str = "zoh",
                columns: Sequence[str] = ("t", "u", "y")) -> Experiment:
     """A checked :class:`Experiment` from arrays.
 
@@ -180,7 +182,7 @@ def _check_clipped(y: np.ndarray, fld: str) -> None:
                              "inside the sensor's range")
 
 
-def _one_record(data) -> bool:
+def _one_record(data: object) -> bool:
     """``(t, u, y)``: a tuple of three one-dimensional arrays of numbers."""
     return (isinstance(data, tuple) and len(data) == 3
             and all(np.ndim(x) == 1 and np.asarray(x).dtype.kind in "iuf" for x in data))

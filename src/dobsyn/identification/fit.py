@@ -132,11 +132,11 @@ class _SeparableLeastSquares:
                                                                               strict=True))
         self.y = np.concatenate([w * e.y for w, e in zip(self.weights, exps, strict=True)])
 
-    def units(self, shape, tau) -> list[np.ndarray]:
+    def units(self, shape: np.ndarray, tau: float) -> list[np.ndarray]:
         num, den = self.structure.polynomials(shape)
         return [response(num, den, tau, e.t, e.v, e.hold) for e in self.exps]
 
-    def basis(self, units) -> np.ndarray:
+    def basis(self, units: Sequence[np.ndarray]) -> np.ndarray:
         """Columns: K (shared), then y0 and (with drift) b per experiment, weighted."""
         n_e = len(self.exps)
         cols = 1 + n_e * (2 if self.drift else 1)
@@ -150,20 +150,20 @@ class _SeparableLeastSquares:
             rows.append(w * block)
         return np.vstack(rows)
 
-    def solve(self, shape, tau):
+    def solve(self, shape: np.ndarray, tau: float) -> tuple[np.ndarray, np.ndarray]:
         """Linear coefficients and weighted residuals at ``(shape, tau)``."""
         a = self.basis(self.units(shape, tau))
         coef, *_ = np.linalg.lstsq(a, self.y, rcond=None)
         return coef, self.y - a @ coef
 
     # search variables: the structure's, then tau / span
-    def decode(self, z):
+    def decode(self, z: np.ndarray) -> tuple[np.ndarray, float]:
         return self.structure.from_search(z[:-1]), z[-1] * self.span
 
-    def residual(self, z) -> np.ndarray:
+    def residual(self, z: np.ndarray) -> np.ndarray:
         return self.solve(*self.decode(z))[1]
 
-    def bounds(self):
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         lo_t, hi_t = np.log(self.dt / 100), np.log(100 * self.span)
         lo, hi = [lo_t], [hi_t]
         for p in self.structure.shape[1:]:

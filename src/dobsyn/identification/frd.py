@@ -20,8 +20,10 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import InputError
 from ..measured import MeasuredPlant, measured_plant
@@ -29,6 +31,9 @@ from ..outputs import stamped
 from ..threads import one_blas_thread
 from ..units import rate
 from .frequency import FrequencyFit, Measurement, fit_frequency_model, fit_percent
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 __all__ = ["FrdIdentification", "identify_frd", "same_plant", "SAME_GAIN", "SAME_PHASE"]
 
@@ -113,7 +118,7 @@ class FrdIdentification:
     between: str
     time_unit: str = "s"
 
-    def to_frame(self):
+    def to_frame(self) -> pd.DataFrame:
         """One row per measurement as a pandas DataFrame indexed by name: its points and
         band (rad per time unit), its own model's order, delay and fit %, and the nominal
         model's fit % on it.
@@ -199,7 +204,7 @@ class FrdIdentification:
                                  for m, f in zip(self.measurements, self.fits, strict=True)]})
 
 
-def _floats(v) -> str:
+def _floats(v: ArrayLike) -> str:
     return "[" + ", ".join(repr(float(x)) for x in np.asarray(v, float)) + "]"
 
 

@@ -57,7 +57,8 @@ def merged_grid(t: np.ndarray, delay: float) -> tuple[np.ndarray, np.ndarray]:
     return grid, at_samples
 
 
-def _delayed_input(t, v, grid, delay, hold):
+def _delayed_input(t: np.ndarray, v: np.ndarray, grid: np.ndarray, delay: float, hold: str
+                   ) -> np.ndarray:
     """``v(tau - delay)`` at the grid instants: the value held from the last sample (ZOH)
     or interpolated (FOH); zero before the record (the test starts at rest)."""
     s = grid - delay
@@ -69,7 +70,8 @@ def _delayed_input(t, v, grid, delay, hold):
 
 
 @numba.njit(cache=True, nogil=True)
-def _propagate(phi, g0, g1, c, kind, v, at_samples):  # pragma: no cover - compiled
+def _propagate(phi: np.ndarray, g0: np.ndarray, g1: np.ndarray, c: np.ndarray,  # pragma: no cover
+               kind: np.ndarray, v: np.ndarray, at_samples: np.ndarray) -> np.ndarray:
     """x_{i+1} = Phi_i x_i + G0_i v_i + G1_i v_{i+1} over the segments, C x at the samples."""
     n = phi.shape[1]
     x = np.zeros(n)
@@ -147,7 +149,8 @@ def _is_uniform(t: np.ndarray) -> bool:
     return bool(np.ptp(d) <= 1e-9 * d[0])
 
 
-def _segments(t, v, delay, hold):
+def _segments(t: np.ndarray, v: np.ndarray, delay: float, hold: str
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Any grid: the merged instants, one exponential per distinct segment length."""
     grid, at_samples = merged_grid(t, delay)
     vg = _delayed_input(t, v, grid, delay, hold)
@@ -157,7 +160,8 @@ def _segments(t, v, delay, hold):
     return h[first], kind.astype(np.int64), vg, at_samples.astype(np.int64)
 
 
-def _uniform_segments(t, v, delay, hold):
+def _uniform_segments(t: np.ndarray, v: np.ndarray, delay: float, hold: str
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Uniform grid, ``delay = (m + f) dt``: each sample interval is cut once, at ``f dt``,
     into the same two segments, and the delayed input at the cuts is read by index."""
     dt = float(t[1] - t[0])

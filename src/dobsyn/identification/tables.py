@@ -21,13 +21,18 @@ from __future__ import annotations
 
 import csv
 import re
+import types
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import InputError
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 __all__ = ["Table", "read_table_file", "table_from_frame", "pick_column", "number_values",
            "split_unit", "optional_module", "EXCEL_SUFFIXES", "PARQUET_SUFFIXES",
@@ -256,7 +261,8 @@ def _text_table(path: Path, delimiter: str | None, decimal: str | None) -> Table
                  table.notes + (() if plain else (f"{said}-separated, decimal mark '{mark}'",)))
 
 
-def optional_module(module: str, what: str, source: str, extra: str = "data"):
+def optional_module(module: str, what: str, source: str, extra: str = "data"
+                    ) -> types.ModuleType:
     """Import an optional reader's library, or say in one line how to install it.
 
     Parameters
@@ -319,7 +325,7 @@ def _excel_table(path: Path, sheet: str | int | None) -> Table:
                  [f"sheet '{chosen}'"])
 
 
-def _cell_text(v) -> str:
+def _cell_text(v: object) -> str:
     """A spreadsheet cell as text: numbers exactly (repr), dates in ISO 8601."""
     if v is None or (isinstance(v, float) and np.isnan(v)):
         return ""
@@ -382,7 +388,7 @@ def read_table_file(path: str | Path, *, sheet: str | int | None = None,
     return _text_table(path, delimiter, decimal)
 
 
-def table_from_frame(frame, name: str = "DataFrame") -> Table:
+def table_from_frame(frame: pd.DataFrame, name: str = "DataFrame") -> Table:
     """A :class:`Table` of a pandas DataFrame: its columns typed as they are; a
     DatetimeIndex (or any named index) becomes the first column; ``frame.attrs`` may name
     the ``source`` and give ``notes`` (:func:`~.opcua.read_history` does).

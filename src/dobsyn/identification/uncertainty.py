@@ -16,8 +16,9 @@ are widened by the factors ``WIDENING`` until it holds.
 from __future__ import annotations
 
 import itertools
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -173,7 +174,8 @@ def containment(members: Sequence[Member], exp: Experiment, y0: float, drift: fl
     return float(np.mean(inside))
 
 
-def widened(build, checks) -> tuple[float, float]:
+def widened(build: Callable[[float], Any], checks: Sequence[tuple[Any, float, float]]
+            ) -> tuple[float, float]:
     """The first factor of ``WIDENING`` whose family contains every record.
 
     Parameters

@@ -83,7 +83,8 @@ def estimate_error(filters: LoopFilters, nominal: DelayPlant, sc: Scenario) -> f
                        _nominal_output(filters, nominal, sc, sc.dt / 2))
 
 
-def _nominal_output(filters: LoopFilters, nominal: DelayPlant, sc: Scenario, dt: float):
+def _nominal_output(filters: LoopFilters, nominal: DelayPlant, sc: Scenario, dt: float
+                    ) -> np.ndarray:
     """The nominal loop's output in ``sc`` at step ``dt``, noise off."""
     return simulate_members([nominal], filters, dataclasses.replace(sc, noise_std=0.0, dt=dt))[0][0]
 

@@ -29,7 +29,7 @@ from ..lti import (
     ss_realization,
 )
 from ..plant import DelayPlant
-from ..scenario import Scenario, evaluate
+from ..scenario import Scenario, Signal, evaluate
 from .kernel import (
     DigitalQ,
     DigitalQp,
@@ -125,9 +125,9 @@ class _Signals:
     @classmethod
     def build(cls, filters: LoopFilters, sc: Scenario) -> _Signals:
         t = sc.time()
-        def steps(sigs):
+        def steps(sigs: Sequence[Signal]) -> np.ndarray:
             return evaluate([s for s in sigs if s.type == "step"], t)
-        def rest(sigs):
+        def rest(sigs: Sequence[Signal]) -> np.ndarray:
             return evaluate([s for s in sigs if s.type != "step"], t)
         a, b, c, d = ss_realization(filters.prefilter)
         r_stair = steps(sc.reference)

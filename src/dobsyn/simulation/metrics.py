@@ -19,7 +19,9 @@ METRICS_BLOCK = 256   #: runs per metrics task
 
 
 @numba.njit(cache=True, nogil=True)
-def _metrics_kernel(t, y, target, u, t_dist, band, N1, out, lo, hi):
+def _metrics_kernel(t: np.ndarray, y: np.ndarray, target: np.ndarray, u: np.ndarray,
+                    t_dist: float, band: float, N1: int, out: np.ndarray, lo: int,
+                    hi: int) -> None:
     """One pass per run lo..hi-1 over the first ``N1`` samples of e = y - target and u into
     ``out`` (columns iae, ise, peak, settle, u_rms, u_peak, late_peak, stable, finite; as in
     :func:`run_metrics`)."""

@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 from concurrent.futures import Executor
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -18,6 +19,10 @@ from .accuracy import Accuracy, accurate_scenario
 from .assemble import simulate_members
 from .metrics import METRIC_KEYS, metric_records, metrics_summary, run_metrics
 from .runs import members_per_run, target_response
+
+if TYPE_CHECKING:
+    from ..family import PlantFamily
+    from ..spec import Spec
 
 __all__ = ["MonteCarloResult", "monte_carlo"]
 
@@ -72,7 +77,7 @@ class MonteCarloResult:
 
 
 
-def _run_params(family, prefix: list, lo: int, hi: int, seed: int) -> list[dict]:
+def _run_params(family: PlantFamily, prefix: list, lo: int, hi: int, seed: int) -> list[dict]:
     """Runs ``lo..hi-1`` of :func:`family_run_params`: the ``prefix`` (nominal, corners), then
     the seeded draws, made from their indices (:meth:`~dobsyn.family.PlantFamily.sample_rows`)."""
     P = len(prefix)
@@ -80,7 +85,7 @@ def _run_params(family, prefix: list, lo: int, hi: int, seed: int) -> list[dict]
     return list(prefix[lo:min(hi, P)]) + draws
 
 
-def _metric_chunk(family, prefix: list, lo: int, hi: int, seed: int, names: tuple,
+def _metric_chunk(family: PlantFamily, prefix: list, lo: int, hi: int, seed: int, names: tuple,
                   filters: LoopFilters, sc: Scenario, target: np.ndarray,
                   parallel: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Members ``lo..hi-1`` made from their indices here (on the worker), simulated, and
@@ -94,7 +99,8 @@ def _metric_chunk(family, prefix: list, lo: int, hi: int, seed: int, names: tupl
     return np.column_stack([m[k] for k in METRIC_KEYS]).astype(float), values
 
 
-def monte_carlo(filters: LoopFilters, spec, samples: int | None = None, seed: int | None = None,
+def monte_carlo(filters: LoopFilters, spec: Spec, samples: int | None = None,
+                seed: int | None = None,
                 executor: Executor | None = None, chunk: int = 1000,
                 progress: bool = False) -> MonteCarloResult:
     """:func:`run_simulation`'s members and metrics, streamed: each chunk of ``chunk``
@@ -157,7 +163,7 @@ def monte_carlo(filters: LoopFilters, spec, samples: int | None = None, seed: in
     values = np.empty((S, len(names)))
     chunk = min(chunk, members_per_run(sc))   # a chunk's trajectories within the budget
     slices = [slice(i, min(i + chunk, S)) for i in range(0, S, chunk)]
-    def task(s) -> tuple:
+    def task(s: slice) -> tuple:
         return (fam, prefix, s.start, s.stop, draw_seed, names, filters, sc, target)
     with progress_bar(S, "Monte Carlo", progress, unit="plant") as bar:
         if executor is None:

@@ -9,6 +9,7 @@ import os
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -21,6 +22,11 @@ from ..threads import one_blas_thread
 from .accuracy import Accuracy, accurate_scenario
 from .assemble import simulate_members
 from .metrics import metric_records, metrics_summary, run_metrics
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+    from ..spec import Spec
 
 __all__ = ["SimulationResult", "MEMORY_SHARE", "FIGURE_POINTS", "target_response",
            "memory_budget", "trajectory_bytes", "members_per_run", "decimated",
@@ -84,7 +90,7 @@ class SimulationResult:
         """:func:`metric_records`: one ``{"params", "metrics"}`` per run."""
         return metric_records(self.metrics, self.params)
 
-    def to_frame(self, kind: str = "metrics"):
+    def to_frame(self, kind: str = "metrics") -> pd.DataFrame:
         """The runs as a pandas DataFrame.
 
         Parameters
@@ -348,7 +354,8 @@ def simulate_batch(filters: LoopFilters, nominal: DelayPlant, plants: Sequence[D
     return SimulationResult(t, y, u, target, list(params or [{}] * S), metrics)
 
 
-def family_run_params(spec, samples: int | None = None, seed: int | None = None) -> list[dict]:
+def family_run_params(spec: Spec, samples: int | None = None, seed: int | None = None
+                      ) -> list[dict]:
     """Nominal first, then the interval corners, then ``samples`` seeded uniform draws.
 
     Parameters
@@ -373,7 +380,7 @@ def family_run_params(spec, samples: int | None = None, seed: int | None = None)
 
 
 @one_blas_thread
-def run_simulation(filters: LoopFilters, spec, samples: int | None = None,
+def run_simulation(filters: LoopFilters, spec: Spec, samples: int | None = None,
                    seed: int | None = None, executor: Executor | None = None,
                    progress: bool = False) -> SimulationResult:
     """Simulate ``spec.simulation`` over the family of ``spec`` (see :func:`family_run_params`).
@@ -425,7 +432,7 @@ def run_simulation(filters: LoopFilters, spec, samples: int | None = None,
     return dataclasses.replace(res, accuracy=accuracy)
 
 
-def simulate(design, samples: int | None = None, seed: int | None = None,
+def simulate(design: Any, samples: int | None = None, seed: int | None = None,
              executor: Executor | None = None, progress: bool = False) -> SimulationResult:
     """Simulate a :class:`~dobsyn.design.Design` over its family and scenario.
 

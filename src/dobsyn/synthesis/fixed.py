@@ -212,7 +212,7 @@ def smallest_admissible_lam(plant: DelayPlant, members: Sequence[DelayPlant], rs
     """
     lo, hi = 1e-4 / plant.fastest_scale, 1e4 / plant.fastest_scale
     w = frequency_grid(characteristic_band(plant), LIMIT_GRID_POINTS)
-    def ok(r):
+    def ok(r: FixedResult) -> bool:
         return (r.rs_margin <= rs_target and r.noise_gain <= noise_gain
                         and r.sensitivity_peak <= ms)
     best, found = smallest_passing(lambda lam: fixed_form(plant, lam, members, w), ok, lo, hi,

@@ -7,8 +7,9 @@ limits) tunes it, as it tunes the optimal PID.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import control
 import numpy as np
@@ -138,17 +139,19 @@ def fsp_filter(plant: DelayPlant, t0: float, tf: float) -> FspResult | None:
                      tuning={"t0": t0, "tf": tf, "Kc": kc, "tau_I": tau_i, "beta": beta})
 
 
-def _power(p, k: int) -> np.ndarray:
+def _power(p: Sequence[float], k: int) -> np.ndarray:
     out = np.array([1.0])
     for _ in range(k):
-        out = np.polymul(out, p)
+        out = np.convolve(out, p)
     return out
 
 
 FSP_START_GRID = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0)   #: t0 and tf scan, in units of theta
 
 
-def best_fsp(plant: DelayPlant, slack, cost, make=None, iterations: int = OPTIMIZER_ITERATIONS):
+def best_fsp(plant: DelayPlant, slack: Callable[[Any], np.ndarray], cost: Callable[[Any], float],
+             make: Callable[[float, float], Any] | None = None,
+             iterations: int = OPTIMIZER_ITERATIONS) -> tuple[Any, float]:
     """The FSP of least ``cost`` with ``slack(result) >= 0``: the admissible start of least
     cost on a grid of ``t0`` and ``tf`` (:data:`FSP_START_GRID` x the effective delay theta,
     at least a tenth of the lag;
@@ -183,7 +186,7 @@ def best_fsp(plant: DelayPlant, slack, cost, make=None, iterations: int = OPTIMI
     if not ok:
         return None, np.inf
     start = min(ok, key=cost)
-    def guarded(m):
+    def guarded(m: Any) -> np.ndarray:   # an FspResult, a baseline's row, or None
         return -np.ones(3) if m is None else slack(m)
     return optimize(lambda k: make(k[0], k[1]), np.log([start.tuning["t0"], start.tuning["tf"]]),
                     guarded, lambda m: np.inf if m is None else cost(m), None, iterations)

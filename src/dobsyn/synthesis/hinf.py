@@ -231,7 +231,9 @@ def hinfsyn_suboptimal(p: control.StateSpace, gamma_factor: float = 1.05
     return control.ss(out[1], out[2], out[3], out[4]), float(gam)
 
 
-def synthesize_r(gv, ws, w2, wt) -> tuple[control.StateSpace, float]:
+def synthesize_r(gv: control.TransferFunction, ws: control.TransferFunction,
+                 w2: control.TransferFunction, wt: control.TransferFunction
+                 ) -> tuple[control.StateSpace, float]:
     """Mixed-sensitivity synthesis for Gv and ``R = K/(1 + Gv K)``, minimal (TB01PD); the
     interconnection is the module docstring's diagram (``control.augw``).
 
@@ -269,7 +271,8 @@ def _normalize_dc(r: control.StateSpace) -> control.StateSpace:
 class _BandwidthSearch:
     """Holds the fixed parts of one problem while the bandwidth is searched."""
 
-    def __init__(self, plant: DelayPlant, w_t, opts: DesignSpec):
+    def __init__(self, plant: DelayPlant, w_t: control.TransferFunction, opts: DesignSpec
+                 ) -> None:
         self.plant, self.w_t, self.opts = plant, w_t, opts
         self.rho = max(plant.relative_degree, 1)  # Q strictly proper: no neutral delay loop
         self.w_lim = bandwidth_limit(plant, w_t, opts.rs_target)
@@ -290,7 +293,8 @@ class _BandwidthSearch:
     def qfilter(self, r: control.StateSpace) -> QFilter:
         return QFilter.from_structure(self.plant, self.rolloff, _r_tf(r))
 
-    def pade_error(self, qf: QFilter, ws, k: int, gamma: float) -> float:
+    def pade_error(self, qf: QFilter, ws: control.TransferFunction, k: int, gamma: float
+                   ) -> float:
         """``max(0, max_w |W_S (1 - Q e^{-jw taun})| / level - 1)``, ``level = max(gamma,
         max_w |W_S (1 - Q Pade_k)|)``: how far the exact-delay weighted sensitivity of this Q
         exceeds what was designed with the Padé approximant (the controller is taken a little
@@ -333,7 +337,7 @@ class _BandwidthSearch:
                           pade_order=self.pade_order, pade_error=err, full_order=r.nstates,
                           rs_margin=rs, noise_gain=ng)
 
-    def ws(self, wb: float):
+    def ws(self, wb: float) -> control.TransferFunction:
         o = self.opts
         if o.performance_weight is not None:
             return o.performance_weight
@@ -466,7 +470,7 @@ def hinf_dob(plant: DelayPlant, w_t: control.TransferFunction, opts: DesignSpec 
                           "specification" + ("; raise design.max_order" if opts.max_order else ""))
 
 
-def _precheck(plant: DelayPlant, w_t, opts: DesignSpec) -> None:
+def _precheck(plant: DelayPlant, w_t: control.TransferFunction, opts: DesignSpec) -> None:
     wt0 = abs(tf_freqresp(w_t, np.array([0.0]))[0])
     if wt0 >= opts.rs_target:
         raise InfeasibleError(
@@ -484,7 +488,8 @@ def _precheck(plant: DelayPlant, w_t, opts: DesignSpec) -> None:
             f"alone have order {fixed}")
 
 
-def _limit_message(plant: DelayPlant, w_t, opts: DesignSpec, best: float,
+def _limit_message(plant: DelayPlant, w_t: control.TransferFunction, opts: DesignSpec,
+                   best: float,
                    time_unit: str) -> str:
     parts = []
     if len(plant.rhp_zeros):
