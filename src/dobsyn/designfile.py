@@ -62,7 +62,7 @@ def _coef(p) -> list[float]:
     return [float(x) for x in np.atleast_1d(p)]
 
 
-def _tfd(sys) -> dict:
+def _tfd(sys: control.TransferFunction) -> dict:
     """``{"num", "den"}`` of a SISO system, the denominator monic."""
     import control
     sys = control.ss2tf(sys) if isinstance(sys, control.StateSpace) else sys
@@ -187,7 +187,7 @@ def upgrade(doc: dict) -> dict:
     return doc
 
 
-def _node(doc: dict, path: str):
+def _node(doc: dict, path: str) -> dict:
     node = doc
     for key in path.split("."):
         if not isinstance(node, dict) or key not in node:
@@ -222,12 +222,13 @@ def _transfer_function(doc: dict, path: str) -> tuple[np.ndarray, np.ndarray]:
     return num, den
 
 
-def _response(tf, s):
+def _response(tf: tuple[np.ndarray, np.ndarray], s: np.ndarray) -> np.ndarray:
     with np.errstate(all="ignore"):
         return np.polyval(tf[0], s) / np.polyval(tf[1], s)
 
 
-def _check_agreement(name: str, stored, product, s) -> None:
+def _check_agreement(name: str, stored: tuple[np.ndarray, np.ndarray], product: np.ndarray,
+                     s: np.ndarray) -> None:
     """``stored`` and ``product`` agree, relative to the product, where both are finite."""
     a, b = _response(stored, s), product
     finite = np.isfinite(a) & np.isfinite(b)
@@ -243,7 +244,7 @@ def _check_agreement(name: str, stored, product, s) -> None:
                          "rad per time unit)")
 
 
-def _grid(*dens) -> np.ndarray:
+def _grid(*dens: np.ndarray) -> np.ndarray:
     """61 points of the imaginary axis over six decades about the poles' geometric mean."""
     roots = np.concatenate([np.roots(d) for d in dens])
     mags = np.abs(roots[np.abs(roots) > 0])
@@ -251,7 +252,7 @@ def _grid(*dens) -> np.ndarray:
     return 1j * center * np.geomspace(1e-3, 1e3, 61)
 
 
-def validate_document(doc) -> dict:
+def validate_document(doc: object) -> dict:
     """Check a parsed design.json (module docstring) and return it.
 
     Parameters
@@ -419,7 +420,7 @@ def _stored_synthesis(doc: dict, rolloff: control.TransferFunction) -> StoredSyn
         raise InputError("design.json synthesis.lead", "must be two finite numbers or null")
     if not isinstance(syn.get("selection"), (dict, list, type(None))):
         raise InputError("design.json synthesis.selection", "must be an object, a list or null")
-    def number(key, **kw):
+    def number(key: str, **kw: Any) -> Any:
         return _number(syn, path, key, **kw)
     return StoredSynthesis(
         engine=syn["engine"], rolloff=rolloff,

@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -33,6 +33,10 @@ from .uncertainty import (
     family_members,
     widened,
 )
+
+if TYPE_CHECKING:
+    import pandas as pd
+
 
 __all__ = ["Identification", "identify", "STRUCTURE_CHOICES"]
 
@@ -138,7 +142,7 @@ class Identification:
         ``time_unit``), else None."""
         return next((e.time_unit for e in self.experiments if e.time_unit), None)
 
-    def to_frame(self):
+    def to_frame(self) -> pd.DataFrame:
         """The nominal model's parameters as a pandas DataFrame indexed by name: value,
         standard deviation and the 95 % interval (widened as the family is).
 
@@ -277,7 +281,9 @@ def _start_from(simpler: ModelFit, structure: Structure) -> np.ndarray:
     return np.array([v[n] for n in structure.shape] + [p["tau"]])
 
 
-def _fit_each(structure: Structure, exps, drift, simpler: list[ModelFit] | None, grids):
+def _fit_each(structure: Structure, exps: Sequence[Experiment], drift: bool,
+              simpler: list[ModelFit] | None, grids: Sequence[Sequence[np.ndarray]]
+              ) -> list[ModelFit]:
     starts = [[_start_from(f, structure)] for f in simpler] if simpler else [[]] * len(exps)
     return [fit_structure(structure, [e], drift=drift, starts=s, grid=g)
             for e, s, g in zip(exps, starts, grids, strict=True)]
@@ -312,7 +318,8 @@ def _unresolved(structure: Structure, tried: dict[str, list[ModelFit]]) -> str |
     return None
 
 
-def _choose(exps, structure: str, drift: bool):
+def _choose(exps: Sequence[Experiment], structure: str, drift: bool) -> tuple[
+        list[ModelFit], str, tuple[dict, ...], tuple[dict[str, list[ModelFit]], list]]:
     """Fit the candidates, choose one; returns (fits, reason, candidates)."""
     names = list(AUTO_CANDIDATES) if structure == "auto" else [structure]
     tried: dict[str, list[ModelFit]] = {}
@@ -342,7 +349,8 @@ def _choose(exps, structure: str, drift: bool):
     return tried[name], reason, tuple(candidates), (tried, grids)
 
 
-def _richer(st: Structure, exps, drift: bool, tried: dict, grids) -> dict[str, list[ModelFit]]:
+def _richer(st: Structure, exps: Sequence[Experiment], drift: bool, tried: dict,
+            grids: Sequence[Sequence[np.ndarray]]) -> dict[str, list[ModelFit]]:
     """Structures richer than ``st`` (up to ``p2dz``, or ``p3dz`` above it) with a smaller
     total BIC: they explain what ``st`` leaves in the residuals."""
     order = ["p1d", "p2d", "p2dz", "p3dz"]
@@ -388,8 +396,8 @@ def _offsets(nominal: ModelFit, e: Experiment, drift: bool) -> tuple[float, floa
 
 
 @one_blas_thread
-def identify(data, *, structure: str = "auto", drift: bool = False, hold: str = "zoh",
-             validation=(), bootstrap: int = 0, seed: int = 0) -> Identification:
+def identify(data: Any, *, structure: str = "auto", drift: bool = False, hold: str = "zoh",
+             validation: Any = (), bootstrap: int = 0, seed: int = 0) -> Identification:
     """Identify a process model with dead time, and the family the data supports, from step
     tests.
 
@@ -466,7 +474,7 @@ def identify(data, *, structure: str = "auto", drift: bool = False, hold: str = 
     checks += [(e, y0, b) for e, (y0, b, _) in zip(checks_v, vals, strict=True)]
     explicit = len(exps) > 1 or bool(richer)
 
-    def build(scale):
+    def build(scale: float) -> list[Member]:
         own = box_corners(nominal, scale) if len(exps) == 1 else [
             m for f, e in zip(fits, exps, strict=True) for m in family_members(f, scale, e.name)]
         return own + [m for name, fs in richer.items() for f, e in zip(fs, exps, strict=True)

@@ -15,10 +15,16 @@ counted.
 from __future__ import annotations
 
 import asyncio
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING
 
 from ..errors import InputError
 from .tables import optional_module
+
+if TYPE_CHECKING:
+    import datetime
+
+    import pandas as pd
 
 __all__ = ["read_history", "parse_nodes", "is_server", "TIMEOUT"]
 
@@ -26,7 +32,7 @@ __all__ = ["read_history", "parse_nodes", "is_server", "TIMEOUT"]
 TIMEOUT = 10.0
 
 
-def is_server(source) -> bool:
+def is_server(source: object) -> bool:
     """True for an ``opc.tcp://`` address.
 
     Parameters
@@ -42,7 +48,7 @@ def is_server(source) -> bool:
     return isinstance(source, str) and source.startswith("opc.tcp://")
 
 
-def parse_nodes(items) -> dict[str, str]:
+def parse_nodes(items: Sequence[str] | None) -> dict[str, str]:
     """``--node u=ns=2;s=FIC101.OUT --node y=ns=2;s=TI101.PV`` as ``{"u": ..., "y": ...}``.
 
     Parameters
@@ -80,7 +86,7 @@ def parse_nodes(items) -> dict[str, str]:
     return out
 
 
-def _instant(value, name: str):
+def _instant(value: object, name: str) -> datetime.datetime | None:
     """A bound as an aware UTC datetime (a naive one is taken as UTC, the OPC UA clock)."""
     import pandas as pd
     if value is None:
@@ -93,7 +99,8 @@ def _instant(value, name: str):
     return stamp.to_pydatetime()
 
 
-async def _history(url: str, nodes: Mapping[str, str], start, end, timeout: float):
+async def _history(url: str, nodes: Mapping[str, str], start: datetime.datetime | None,
+                   end: datetime.datetime | None, timeout: float) -> pd.DataFrame:
     from asyncua import Client, ua
     from asyncua.ua.uaerrors import UaStatusCodeError
 
@@ -122,8 +129,8 @@ async def _history(url: str, nodes: Mapping[str, str], start, end, timeout: floa
     return series, bad
 
 
-def read_history(url: str, nodes: Mapping[str, str], start=None, end=None,
-                 timeout: float = TIMEOUT):
+def read_history(url: str, nodes: Mapping[str, str], start: object = None, end: object = None,
+                 timeout: float = TIMEOUT) -> pd.DataFrame:
     """The raw history of an input and an output node as one table.
 
     Parameters

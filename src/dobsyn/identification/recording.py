@@ -28,6 +28,8 @@ import dataclasses
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -45,6 +47,9 @@ from .tables import (
     split_unit,
     table_from_frame,
 )
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 __all__ = ["read_record", "read_csv", "read_trace", "Trace", "TIME_UNITS", "MAX_FILL",
            "SPLIT_GAP", "record_time"]
@@ -74,7 +79,7 @@ def _date_order(cells: list[str]) -> tuple[bool, str]:
                    "ISO 8601 timestamps if the record is day first)")
 
 
-def _timestamps(table: Table, col: str, notes: list[str]):
+def _timestamps(table: Table, col: str, notes: list[str]) -> pd.DatetimeIndex | None:
     """The column as pandas timestamps (UTC when zoned) or None when it holds numbers; how
     a date order was decided is added to ``notes``."""
     import pandas as pd
@@ -205,7 +210,7 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(edges[0::2], edges[1::2], strict=True))
 
 
-def _fill(t, x, lo, hi, held: bool) -> None:
+def _fill(t: np.ndarray, x: np.ndarray, lo: int, hi: int, held: bool) -> None:
     """Fill ``x[lo:hi]`` from its neighbors: held (the last value) or linear."""
     if held:
         x[lo:hi] = x[lo - 1]
@@ -213,7 +218,8 @@ def _fill(t, x, lo, hi, held: bool) -> None:
         x[lo:hi] = np.interp(t[lo:hi], [t[lo - 1], t[hi]], [x[lo - 1], x[hi]])
 
 
-def _pieces(t, u, y, rows, hold: str, notes: list[str]) -> list[slice]:
+def _pieces(t: np.ndarray, u: np.ndarray, y: np.ndarray, rows: np.ndarray, hold: str,
+            notes: list[str]) -> list[slice]:
     """Fill short gaps in place; the pieces between long gaps and time jumps."""
     missing = np.isnan(u) | np.isnan(y)   # an infinite value is not missing: it is refused
     filled = 0
@@ -254,7 +260,8 @@ def _pieces(t, u, y, rows, hold: str, notes: list[str]) -> list[slice]:
     return out
 
 
-def _window(t: np.ndarray, info: dict, start, end, source: str) -> np.ndarray:
+def _window(t: np.ndarray, info: dict, start: str | float | None, end: str | float | None,
+            source: str) -> np.ndarray:
     """Rows inside ``[start, end]``, each given as elapsed time or a timestamp."""
     import pandas as pd
     keep = np.ones(t.size, bool)
@@ -283,7 +290,8 @@ def _window(t: np.ndarray, info: dict, start, end, source: str) -> np.ndarray:
     return keep
 
 
-def _frame_of(source, sheet, delimiter, decimal) -> Table:
+def _frame_of(source: Any, sheet: str | int | None, delimiter: str | None,
+              decimal: str | None) -> Table:
     """A table from a file, a DataFrame or a python-control TimeResponseData."""
     if hasattr(source, "time") and hasattr(source, "outputs") and hasattr(source, "inputs"):
         import pandas as pd
@@ -340,9 +348,10 @@ class Trace:
     notes: tuple[str, ...]
 
 
-def read_trace(source, columns: Sequence[str | int] | None = None, *, hold: str = "zoh",
+def read_trace(source: Any, columns: Sequence[str | int] | None = None, *, hold: str = "zoh",
                sheet: str | int | None = None, delimiter: str | None = None,
-               decimal: str | None = None, start=None, end=None,
+               decimal: str | None = None, start: str | float | None = None,
+               end: str | float | None = None,
                time_unit: str | None = None) -> Trace:
     """The record of :func:`read_record` before it is cut into experiments.
 
@@ -405,10 +414,11 @@ def read_trace(source, columns: Sequence[str | int] | None = None, *, hold: str 
                  info["time_unit"], info["origin"], tuple(pieces), tuple(notes))
 
 
-def read_record(source, columns: Sequence[str | int] | None = None, *, hold: str = "zoh",
+def read_record(source: Any, columns: Sequence[str | int] | None = None, *, hold: str = "zoh",
                 sheet: str | int | None = None, delimiter: str | None = None,
-                decimal: str | None = None, start=None, end=None,
-                time_unit: str | None = None, steps=None) -> list[Experiment]:
+                decimal: str | None = None, start: str | float | None = None,
+               end: str | float | None = None,
+                time_unit: str | None = None, steps: Any = None) -> list[Experiment]:
     """The step tests of one file or table, as the module docstring describes.
 
     Parameters
@@ -470,7 +480,7 @@ def read_record(source, columns: Sequence[str | int] | None = None, *, hold: str
     return _experiments(tr, _step_windows(tr, steps, notes), hold, notes)
 
 
-def _step_windows(tr: Trace, steps, notes: list[str]) -> list[tuple[slice, str]]:
+def _step_windows(tr: Trace, steps: Any, notes: list[str]) -> list[tuple[slice, str]]:
     """The experiments' samples and the tag of each: the pieces between long gaps, the bump
     tests found in them (``steps="auto"``), or the windows given, cut at the gaps."""
     t, pieces = tr.t, tr.pieces
@@ -496,7 +506,8 @@ def _step_windows(tr: Trace, steps, notes: list[str]) -> list[tuple[slice, str]]
     return [(w, f"step {k + 1}") for k, w in enumerate(out)]
 
 
-def _experiments(tr: Trace, windows, hold: str, notes: list[str]) -> list[Experiment]:
+def _experiments(tr: Trace, windows: Sequence[tuple[slice, str]], hold: str,
+                 notes: list[str]) -> list[Experiment]:
     out, dropped, first_error = [], [], None
     for p, tag in windows:
         span = f"rows {tr.rows[p][0]}-{tr.rows[p][-1]}"
@@ -521,8 +532,8 @@ def _experiments(tr: Trace, windows, hold: str, notes: list[str]) -> list[Experi
                                 time_unit=tr.time_unit) for e in out]
 
 
-def read_csv(path, columns: Sequence[str | int] = ("t", "u", "y"), hold: str = "zoh",
-             **options) -> Experiment:
+def read_csv(path: str | Path, columns: Sequence[str | int] = ("t", "u", "y"),
+             hold: str = "zoh", **options: Any) -> Experiment:
     """Read one step test from a file (:func:`read_record` when a record may split).
 
     Parameters

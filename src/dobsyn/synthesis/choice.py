@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable, Sequence
+from functools import partial
 from typing import Any
 
 import control
@@ -108,7 +109,7 @@ def best_fixed_form(spec: Spec, plant: DelayPlant, fitted_on: list[DelayPlant],
     """
     d = spec.design
     search = searching_worst_iae(plant, fitted_on, objective_scenario(spec))
-    def objective(f, above=np.inf):
+    def objective(f: FixedResult, above: float = np.inf) -> float:
         return search(f.qfilter, above)
     f0 = smallest_admissible_lam(plant, members, d.rs_target, d.noise_gain, d.ms)
     best, best_cost = least_cost_upward(lambda lam: fixed_form(plant, lam, members), objective,
@@ -117,11 +118,12 @@ def best_fixed_form(spec: Spec, plant: DelayPlant, fitted_on: list[DelayPlant],
         return best
     w, env = limit_grid(plant, members)
     step = tuning_step(spec)
-    def make(k):
+    def make(k: np.ndarray) -> FixedResult:
         return lead_form(plant, k[0], k[1], k[2], members, w, env)
     # a margin under each limit: COBYLA ends on the active one, checked here on a grid and
     # by the certificates on a refined one
-    def slack(f):
+    def slack(f: FixedResult) -> np.ndarray:
+        assert f.lead is not None   # lead_form's
         return np.append(_slack(d, [f.rs_margin, f.noise_gain, f.sensitivity_peak])
                                     - OPTIMIZER_MARGIN, np.log(f.lead[1] / step))
     tuned = tuning_cost(spec)
@@ -131,7 +133,8 @@ def best_fixed_form(spec: Spec, plant: DelayPlant, fitted_on: list[DelayPlant],
     return lead if lead.lead is not None and objective(lead) < best_cost else best
 
 
-def limit_grid(plant: DelayPlant, members) -> tuple[np.ndarray, np.ndarray]:
+def limit_grid(plant: DelayPlant, members: Sequence[DelayPlant]
+               ) -> tuple[np.ndarray, np.ndarray]:
     """The grid of the knob searches' limit checks and the members' envelope on it (once:
     the knobs move Q, not the members).
 
@@ -154,7 +157,7 @@ def limit_grid(plant: DelayPlant, members) -> tuple[np.ndarray, np.ndarray]:
     return w, envelope(plant, members, w)
 
 
-def _slack(d, figures) -> np.ndarray:
+def _slack(d: DesignSpec, figures: Sequence[float]) -> np.ndarray:
     """``log(limit/figure)`` of (RS margin, noise gain, sensitivity peak), >= 0 when admissible."""
     return limit_slack(figures, [d.rs_target, d.noise_gain, d.ms])
 
@@ -198,7 +201,8 @@ def meets_limits(plant: DelayPlant, qf: QFilter, members: Sequence[DelayPlant],
 CANDIDATE_THREADS = 2
 
 
-def _caught(job, failures: tuple = (InfeasibleError,)) -> tuple[Any, str | None]:
+def _caught(job: Callable[[], Any], failures: tuple = (InfeasibleError,)
+            ) -> tuple[Any, str | None]:
     """``(job(), None)``, or ``(None, why)`` when the candidate cannot be made: it raised
     one of ``failures`` (infeasible; for a convex program also its solver's numerical
     failure, a missing candidate rather than a failed design)."""
@@ -218,7 +222,7 @@ def _concurrently(jobs: dict[str, tuple],
 
     clock.threads = CANDIDATE_THREADS
 
-    def timed(name, job, *failures):
+    def timed(name: str, job: Callable[[], Any], *failures: tuple) -> tuple[Any, str | None]:
         with clock(name):
             return _caught(job, *failures)
     with ThreadPoolExecutor(CANDIDATE_THREADS, thread_name_prefix="dobsyn-candidate") as pool:
@@ -256,7 +260,7 @@ def fsp_candidate(spec: Spec, plant: DelayPlant,
     d = spec.design
     w, env = limit_grid(plant, members)
 
-    def slack(r) -> np.ndarray:
+    def slack(r: FspResult) -> np.ndarray:
         f = limit_figures(plant, r.qfilter, members, w, env)
         return _slack(d, [f["rs_margin"], f["noise_gain"], f["sensitivity_peak"]]) \
             - OPTIMIZER_MARGIN
@@ -267,7 +271,8 @@ def fsp_candidate(spec: Spec, plant: DelayPlant,
     return fsp
 
 
-def _better_basis(convex: list, cost, admissible):
+def _better_basis(convex: list, cost: Callable[..., float],
+                  admissible: Callable[[QFilter], tuple[bool, dict]]) -> Any:
     """Of the convex optima on each basis size, the admissible one of least cost, else the
     one of least cost (the first on a tie); a later one is judged only against the best so
     far (``cost(q, above)`` may stop once it passes it: a nominal optimum on more functions
@@ -345,7 +350,7 @@ def best_candidate(spec: Spec, plant: DelayPlant, w_t: control.TransferFunction,
     search = searching_worst_iae(plant, fitted_on, objective_scenario(spec))
     seen: dict[int, tuple] = {}   # id(Q) -> (Q, its cost): each candidate simulated once
 
-    def cost(qf, above: float = np.inf) -> float:
+    def cost(qf: QFilter, above: float = np.inf) -> float:
         """The objective of ``qf``, or a lower bound above ``above`` (not kept)."""
         if id(qf) in seen:
             return seen[id(qf)][1]
@@ -358,7 +363,7 @@ def best_candidate(spec: Spec, plant: DelayPlant, w_t: control.TransferFunction,
 
     checked: dict[int, tuple] = {}   # id(Q) -> (Q, meets_limits): each candidate once
 
-    def admissible(qf) -> tuple[bool, dict]:
+    def admissible(qf: QFilter) -> tuple[bool, dict]:
         if id(qf) not in checked:
             with clock("choice"):
                 checked[id(qf)] = (qf, meets_limits(plant, qf, members, d))
@@ -394,7 +399,7 @@ def best_candidate(spec: Spec, plant: DelayPlant, w_t: control.TransferFunction,
         if convex and others and cost(convex[-1].qfilter) > LARGER_BASIS_WITHIN * min(others):
             break
         with clock("convex_iae"):
-            res, why = _caught(lambda n=n: convex_candidate(spec, plant, members, "iae", n), solver)
+            res, why = _caught(partial(convex_candidate, spec, plant, members, "iae", n), solver)
         convex += [] if res is None else [res]
         tick(f"convex_iae ({n} functions)")
     if convex:

@@ -37,13 +37,14 @@ from __future__ import annotations
 
 import time
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import control
 import numpy as np
 import scipy.signal
+from numpy.typing import ArrayLike
 
 from ..errors import InfeasibleError
 from ..family import envelope, with_measured_points
@@ -200,7 +201,7 @@ def _r_ss(c: np.ndarray, p: float) -> control.StateSpace:
     return control.ss(a, b, c[None, 1:], [[c[0]]])
 
 
-def ise_step(plant: DelayPlant, q_resp, w: np.ndarray) -> float:
+def ise_step(plant: DelayPlant, q_resp: np.ndarray, w: np.ndarray) -> float:
     """``(1/pi) int |Pn (1 - Q e^{-jw taun}) / (jw)|^2 dw`` by the trapezoid rule on ``w``
     (log grid; the segment [0, w_0] taken at its end value): the nominal ISE of a unit
     step disturbance by Parseval.
@@ -223,7 +224,7 @@ def ise_step(plant: DelayPlant, q_resp, w: np.ndarray) -> float:
     return float((np.trapezoid(y, w) + w[0] * y[0]) / np.pi)
 
 
-def _ise_integrand(plant, q_resp, w):
+def _ise_integrand(plant: DelayPlant, q_resp: np.ndarray, w: np.ndarray) -> np.ndarray:
     return np.abs(plant.freqresp(w) * (1 - q_resp * np.exp(-1j * w * plant.delay)) / (1j * w)) ** 2
 
 
@@ -265,10 +266,11 @@ class _ConvexProgram:
             self._env = envelope(self.plant, self.members, self.w)
         return self._env
 
-    def add_points(self, w_new) -> None:
+    def add_points(self, w_new: ArrayLike) -> None:
         self.w = np.unique(np.concatenate([self.w, np.atleast_1d(w_new)]))
 
-    def solve(self, wb: float | None, feasibility: bool = False):
+    def solve(self, wb: float | None, feasibility: bool = False
+              ) -> tuple[np.ndarray | None, float]:
         """Optimal c at bandwidth constraint wb (objective "bandwidth"), or the ISE / IAE
         optimum."""
         import cvxpy as cp
@@ -286,7 +288,7 @@ class _ConvexProgram:
         c = cp.Variable(n + 1)
         cons = [(laguerre_freqresp(n, self.p, np.array([0.0]))[0].real * unit) @ c == 1.0]
 
-        def mag_le(mat, bound, offset=None):
+        def mag_le(mat: np.ndarray, bound: Any, offset: np.ndarray | None = None) -> Any:
             """|offset + mat c| <= bound, elementwise, as second-order cones."""
             re = mat.real @ c + (0 if offset is None else offset.real)
             im = mat.imag @ c + (0 if offset is None else offset.imag)
@@ -357,7 +359,7 @@ class _ConvexProgram:
             value *= ys / self.p
         return np.asarray(c.value, float) * unit, value
 
-    def time_basis(self):
+    def time_basis(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(t, y0, B)`` with the nominal disturbance response ``y = y0 - B c`` on a grid of
         at most :data:`IAE_POINTS` points: ``y0 = Pn e^{-taun s} d`` and column k the response
         of ``Pn A Gr L_k e^{-2 taun s}`` (k = 0 the constant term), computed once."""
@@ -409,7 +411,7 @@ class _ConvexProgram:
         late = np.abs(y[t >= 0.5 * (t0 + t[-1])])
         return bool(np.max(late, initial=0.0) <= SETTLED * np.max(np.abs(y), initial=0.0))
 
-    def qfilter(self, r) -> QFilter:
+    def qfilter(self, r: control.StateSpace) -> QFilter:
         return QFilter.from_structure(self.plant, self.rolloff, _tf(r))
 
     def check(self, qf: QFilter, wb: float | None, w_dense: np.ndarray, env: np.ndarray
@@ -457,7 +459,8 @@ def _tf(r: control.StateSpace) -> control.TransferFunction:
     return control.tf(t.num[0][0], t.den[0][0])
 
 
-def _reduce(prob: _ConvexProgram, c: np.ndarray, wb, w_dense, env_dense):
+def _reduce(prob: _ConvexProgram, c: np.ndarray, wb: float | None, w_dense: np.ndarray,
+            env_dense: np.ndarray) -> tuple[QFilter | None, Any]:
     """Smallest R (balanced truncation of the Laguerre realization, DC matched) that keeps
     every constraint on the dense grid and the objective: for "bandwidth" the sensitivity
     bound up to wb is one of the constraints; for "ise" the ISE may grow by reduction_tol
@@ -502,7 +505,8 @@ def _reduce(prob: _ConvexProgram, c: np.ndarray, wb, w_dense, env_dense):
     return None, last_bad
 
 
-def _bracket(feasible, grid: np.ndarray) -> tuple[float | None, float | None]:
+def _bracket(feasible: Callable[[float], bool], grid: np.ndarray
+             ) -> tuple[float | None, float | None]:
     """``(lo, hi)``: adjacent points of the increasing ``grid``, ``lo`` the largest feasible
     and ``hi`` the next (None beyond the ends), searched outward from the middle point:
     feasibility falls with the bandwidth, and the edge lies near the middle (the bandwidth
