@@ -21,7 +21,9 @@ target, noise-gain bound and sensitivity peak (:func:`tune`).
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any, TypeAlias
 
 import control
 import numpy as np
@@ -49,6 +51,10 @@ __all__ = ["Method", "Limits", "binomial_q", "conventional_dob", "allpass_dob", 
 
 METHOD_NAMES = ("dobsyn", "hinf_dob", "convex_dob", "conventional_dob", "allpass_dob", "no_dob",
                 "simc_pid", "pid", "fsp")
+
+
+#: an uncertainty magnitude: the members' envelope on the baselines' grid, or a weight W_T
+Uncertainty: TypeAlias = "np.ndarray | control.TransferFunction"
 
 
 @dataclass(frozen=True)
@@ -125,7 +131,7 @@ def _grid(plant: DelayPlant) -> np.ndarray:
     return frequency_grid(characteristic_band(plant), 4000)
 
 
-def member_envelope(plant: DelayPlant, members) -> np.ndarray:
+def member_envelope(plant: DelayPlant, members: Sequence[DelayPlant]) -> np.ndarray:
     """``max_p |Delta_p(jw)|`` on the baselines' grid (:func:`_grid`), exact delays.
 
     Parameters
@@ -143,14 +149,15 @@ def member_envelope(plant: DelayPlant, members) -> np.ndarray:
     return envelope(plant, members, _grid(plant))
 
 
-def _uncertainty(unc, plant: DelayPlant, w: np.ndarray) -> np.ndarray:
+def _uncertainty(unc: Uncertainty, plant: DelayPlant, w: np.ndarray) -> np.ndarray:
     """The uncertainty magnitude on ``w``: a :func:`member_envelope` array or ``|W_T(jw)|``."""
     if isinstance(unc, np.ndarray):
         return unc
     return np.abs(tf_freqresp(unc, w))
 
 
-def _dob_method(name, plant, qf: QFilter, w_t, tuning) -> Method:
+def _dob_method(name: str, plant: DelayPlant, qf: QFilter, w_t: Uncertainty, tuning: dict
+                ) -> Method:
     w = _grid(plant)
     q = qf.q_resp(w)
     rs = float(np.max(_uncertainty(w_t, plant, w) * np.abs(q)))
@@ -170,7 +177,8 @@ def _dob_method(name, plant, qf: QFilter, w_t, tuning) -> Method:
     return Method(name, filters, tuning, stable, rs, noise, note, qf, peak)
 
 
-def conventional_dob(plant, lam, w_t, prefilter) -> Method:
+def conventional_dob(plant: DelayPlant, lam: float, w_t: Uncertainty,
+                     prefilter: control.TransferFunction) -> Method:
     """Binomial Q with the plain inverse ``Q Pn^{-1} = Q D/num`` (unstable if Pn is NMP).
 
     Parameters
@@ -189,7 +197,8 @@ def conventional_dob(plant, lam, w_t, prefilter) -> Method:
     return _with_prefilter(m, prefilter)
 
 
-def allpass_dob(plant, lam, w_t, prefilter) -> Method:
+def allpass_dob(plant: DelayPlant, lam: float, w_t: Uncertainty,
+                prefilter: control.TransferFunction) -> Method:
     """``Q = A(s)/(lam s + 1)^rho``: the allpass-corrected fixed form of earlier NMP-DOB work.
 
     Parameters
@@ -214,7 +223,8 @@ def allpass_dob(plant, lam, w_t, prefilter) -> Method:
                                        {"lam": lam, "order": rho}), prefilter)
 
 
-def hinf_method(design, name: str = "hinf_dob", unc=None, default: bool = False) -> Method:
+def hinf_method(design: Any, name: str = "hinf_dob", unc: Uncertainty | None = None,
+                default: bool = False) -> Method:
     """A design of :func:`dobsyn.design` (any engine) in the same terms as the baselines.
 
     The RS margin is ``max_w u |Q'|`` with ``u`` the uncertainty magnitude the baselines are
@@ -272,7 +282,7 @@ def failed_method(name: str, why: str) -> Method:
                   float("nan"), why)
 
 
-def no_dob(plant, prefilter) -> Method:
+def no_dob(plant: DelayPlant, prefilter: control.TransferFunction) -> Method:
     """The H2/IMC prefilter alone, ``u = F r``: nothing estimates or rejects the disturbance.
 
     Parameters
@@ -293,7 +303,7 @@ def no_dob(plant, prefilter) -> Method:
                   "no feedback: an input disturbance is not rejected", rejects_steps=False)
 
 
-def _with_prefilter(m: Method, prefilter) -> Method:
+def _with_prefilter(m: Method, prefilter: control.TransferFunction) -> Method:
     f = m.filters
     return dataclasses.replace(m, filters=LoopFilters(f.q_factors, f.q_over_pn_factors,
                                                       prefilter, f.delay))
@@ -429,8 +439,8 @@ def _high_frequency_gain(c: control.TransferFunction) -> float:
     return abs(num[0] / den[0]) if num.size == den.size else 0.0
 
 
-def pid_method(name: str, plant: DelayPlant, c: control.TransferFunction, tuning: dict, unc,
-               members=None) -> Method:
+def pid_method(name: str, plant: DelayPlant, c: control.TransferFunction, tuning: dict,
+               unc: Uncertainty, members: Sequence[DelayPlant] | None = None) -> Method:
     """A one-degree-of-freedom controller C on the delayed plant, in the baselines' terms
     (module docstring; ``T = L/(1 + L)``, noise gain ``max_w |C/(1 + L)|`` including
     ``w -> inf``, ``S = 1/(1 + L)``).  Internal stability: the exact-delay Nyquist of every
@@ -470,7 +480,7 @@ def pid_method(name: str, plant: DelayPlant, c: control.TransferFunction, tuning
 
 
 def unstable_members(c: control.TransferFunction, tuning: dict, plant: DelayPlant,
-                     members) -> list[int]:
+                     members: Sequence[DelayPlant]) -> list[int]:
     """Indices of the members whose loop with the PI/PID ``c`` is unstable: the winding of
     ``F = s (1 + L)/(s + 1)`` (the integrator of C removed, the same RHP zeros as ``1 + L``),
     exact delays."""
@@ -478,7 +488,7 @@ def unstable_members(c: control.TransferFunction, tuning: dict, plant: DelayPlan
     f0 = tuning["Kc"] / tuning["tau_I"]  # lim s C(s) as s -> 0 (the integrator's residue)
     out = []
     for i, m in enumerate(members):
-        def f_of(x, m=m):
+        def f_of(x: np.ndarray, m: DelayPlant = m) -> np.ndarray:
             s = 1j * x
             with np.errstate(divide="ignore", invalid="ignore"):
                 f = (s + s * m.freqresp(x) * tf_freqresp(c, x)) / (s + 1)
@@ -488,7 +498,8 @@ def unstable_members(c: control.TransferFunction, tuning: dict, plant: DelayPlan
     return out
 
 
-def simc_pid(plant: DelayPlant, tau_c, w_t, members) -> Method:
+def simc_pid(plant: DelayPlant, tau_c: float, w_t: Uncertainty,
+             members: Sequence[DelayPlant] | None) -> Method:
     """SIMC PID on the delayed plant, certified by the exact-delay Nyquist of every member.
 
     Parameters
@@ -512,7 +523,9 @@ def simc_pid(plant: DelayPlant, tau_c, w_t, members) -> Method:
                       members)
 
 
-def optimal_pid(plant: DelayPlant, start: Method, unc, members, limits: Limits, cost,
+def optimal_pid(plant: DelayPlant, start: Method, unc: Uncertainty,
+                members: Sequence[DelayPlant] | None, limits: Limits,
+                cost: Callable[[Method], float],
                 iterations: int = OPTIMIZER_ITERATIONS) -> tuple[Method, float]:
     """The PID with the least ``cost`` (the worst-case IAE of the scenario over the family)
     within ``limits``: Kc, tau_I, tau_D and the derivative filter tau_F optimized together
@@ -557,12 +570,13 @@ def optimal_pid(plant: DelayPlant, start: Method, unc, members, limits: Limits, 
     sign = float(np.sign(t["Kc"]))
     x0 = np.log([abs(t["Kc"]), t["tau_I"], tau_d, DERIVATIVE_FILTER * tau_d])
 
-    def make(k, members=None):
-        k = [sign * k[0], *k[1:]]
-        tuning = {"Kc": k[0], "tau_I": k[1], "tau_D": k[2], "tau_F": k[3]}
-        return pid_method("pid", plant, pid_tf(*k), tuning, unc, members)
+    def make(k: Sequence[float] | np.ndarray, members: Sequence[DelayPlant] | None = None
+             ) -> Method:
+        signed = [sign * k[0], *k[1:]]
+        tuning = {"Kc": signed[0], "tau_I": signed[1], "tau_D": signed[2], "tau_F": signed[3]}
+        return pid_method("pid", plant, pid_tf(*signed), tuning, unc, members)
 
-    def check(m):
+    def check(m: Method) -> Method:
         knobs = [m.tuning[n] for n in ("Kc", "tau_I", "tau_D", "tau_F")]
         return make([abs(knobs[0]), *knobs[1:]], members)
 
@@ -571,7 +585,7 @@ def optimal_pid(plant: DelayPlant, start: Method, unc, members, limits: Limits, 
 
 
 # ----------------------------------------------------- filtered Smith predictor
-def fsp(plant: DelayPlant, t0: float, tf: float, unc) -> Method:
+def fsp(plant: DelayPlant, t0: float, tf: float, unc: Uncertainty) -> Method:
     """The filtered Smith predictor of :func:`~dobsyn.synthesis.fsp.fsp_filter` (a DOB with
     ``Q = Fr C P0/(1 + C P0)``, prefilter ``C/(1 + C P0)``) in the baselines' terms.
 
@@ -597,7 +611,8 @@ def fsp(plant: DelayPlant, t0: float, tf: float, unc) -> Method:
     return _with_prefilter(_dob_method("fsp", plant, r.qfilter, unc, r.tuning), r.prefilter)
 
 
-def optimal_fsp(plant: DelayPlant, unc, limits: Limits, cost,
+def optimal_fsp(plant: DelayPlant, unc: Uncertainty, limits: Limits,
+                cost: Callable[[Method], float],
                 iterations: int = OPTIMIZER_ITERATIONS) -> tuple[Method, float]:
     """The FSP with the least ``cost`` within ``limits``
     (:func:`~dobsyn.synthesis.fsp.best_fsp`); a row with the reason when none is admissible.
@@ -631,7 +646,8 @@ def optimal_fsp(plant: DelayPlant, unc, limits: Limits, cost,
 
 
 # --------------------------------------------------------------------- tuning
-def tune(make, lo: float, hi: float, limits: Limits, cost=None,
+def tune(make: Callable[[float], Method], lo: float, hi: float, limits: Limits,
+         cost: Callable[[Method, float], float] | None = None,
          iters: int = 40) -> tuple[Method, bool]:
     """The smallest knob value in [lo, hi] (bisection in log) whose method meets
     ``limits``; with ``cost``, the least-cost knob from there upward

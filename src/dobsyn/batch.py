@@ -25,7 +25,7 @@ from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -180,7 +180,7 @@ def design_one(config: str, folder: str, compare: bool = False,
 
 def run_batch(configs: Sequence[str], out: str | Path, scheduler: str | None = None,
               workers: int | None = None, compare: bool = False,
-              export_ts: float | None = None, client=None, progress: bool = False
+              export_ts: float | None = None, client: Any = None, progress: bool = False
               ) -> list[FleetRow]:
     """Design every configuration in parallel; write ``out/fleet.json``, ``fleet.csv`` and
     ``fleet.png``; return the rows in the order of ``configs``.

@@ -13,9 +13,9 @@ each point giving (noise gain, worst-case IAE).
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -35,6 +35,13 @@ from .simulation import (
 )
 from .threads import one_blas_thread
 from .units import rate
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+    from .design_result import Design
+    from .plant import DelayPlant
+    from .scenario import Scenario
 
 __all__ = ["Comparison", "MethodRow", "compare", "markdown_table", "markdown_rows",
            "table_cells", "html_table", "BASELINES", "best_baseline", "ranked", "tuning_text"]
@@ -99,12 +106,12 @@ class MethodRow(Mapping):
     control_rms: float | None = None
     fraction_stable: float | None = None
 
-    def __getitem__(self, key: str):
+    def __getitem__(self, key: str) -> Any:
         if key not in _ROW_KEYS:
             raise KeyError(key)
         return getattr(self, key)
 
-    def __iter__(self):
+    def __iter__(self) -> Iterator[str]:
         return iter(_ROW_KEYS)
 
     def __len__(self) -> int:
@@ -183,7 +190,7 @@ class Comparison:
                 f"({html.escape(best['name'])}): {ratio:.3f}</p>")
         return line + html_table(table_cells(self.methods))
 
-    def to_frame(self):
+    def to_frame(self) -> pd.DataFrame:
         """The methods as a pandas DataFrame indexed by name, best worst-case IAE first: the
         columns of comparison.json's ``methods`` entries, the tuning as text.
 
@@ -221,22 +228,22 @@ def _metrics(m: bl.Method, res: SimulationResult | None) -> MethodRow:
                                fraction_stable=s["fraction_stable"])
 
 
-def _engine_design(design, engine: str):
+def _engine_design(design: Design, engine: str) -> tuple[Design | None, str]:
     """The design of ``engine`` on the same spec (limits, family): ``design`` itself when it
-    was made by that engine, else a new one.  Returns (design, None) or (None, why not)."""
+    was made by that engine, else a new one.  Returns (design, "") or (None, why not)."""
     from .design import design as redesign
     spec = design.spec
     if spec.design.engine == engine or (engine == "hinf" and design.engine == "hinf"
                                         and not spec.design.fixed):
-        return design, None   # engine "best" chose the H-infinity design: the same Q
+        return design, ""   # engine "best" chose the H-infinity design: the same Q
     try:
         return redesign(dataclasses.replace(spec, design=dataclasses.replace(
-            spec.design, engine=engine, objective="bandwidth"))), None
+            spec.design, engine=engine, objective="bandwidth"))), ""
     except (InfeasibleError, ValueError, ArithmeticError) as e:   # solver failures too
         return None, f"{engine} engine failed: {' '.join(str(e).split())[:200]}"
 
 
-def optimality_gap(hinf, convex) -> dict:
+def optimality_gap(hinf: Design, convex: Design) -> dict:
     """Bandwidths (|1 - Q'| = 1/sqrt 2) of the H-infinity design and the convex optimum."""
     hb = hinf.certificates.disturbance_bandwidth
     cb = convex.certificates.disturbance_bandwidth
@@ -250,8 +257,9 @@ def optimality_gap(hinf, convex) -> dict:
                          "H-infinity one on the fitted W_T"}
 
 
-def _pid_baselines(plant, env, members, limits, cost,
-                   iterations: int = bl.OPTIMIZER_ITERATIONS):
+def _pid_baselines(plant: DelayPlant, env: np.ndarray, members: Sequence[DelayPlant],
+                   limits: bl.Limits, cost: Callable[..., float],
+                   iterations: int = bl.OPTIMIZER_ITERATIONS) -> tuple[bl.Method, bl.Method]:
     """``simc_pid`` (the SIMC rules at their best admissible tau_c) and ``pid`` (optimized
     from it, :func:`dobsyn.baselines.optimal_pid`)."""
     rules = bl.simc_rules(plant, 1.0)
@@ -267,7 +275,9 @@ def _pid_baselines(plant, env, members, limits, cost,
     return simc, bl.optimal_pid(plant, simc, env, members, limits, cost, iterations)[0]
 
 
-def _baselines(design, members, env, limits: bl.Limits, cost, tick=lambda what: None):
+def _baselines(design: Design, members: Sequence[DelayPlant], env: np.ndarray,
+               limits: bl.Limits, cost: Callable[..., float],
+               tick: Callable[[str], None] = lambda what: None) -> list[bl.Method]:
     """The fixed-form, PID and FSP baselines, each tuned to the user's limits on the same
     RS measure and to the least worst-case IAE (:func:`dobsyn.objective.tuning_cost`);
     ``tick(name)`` after each."""
@@ -290,7 +300,7 @@ def _baselines(design, members, env, limits: bl.Limits, cost, tick=lambda what: 
 
 
 @one_blas_thread
-def compare(design, samples: int | None = None, seed: int | None = None,
+def compare(design: Design, samples: int | None = None, seed: int | None = None,
             tradeoff: bool = True, progress: bool = False) -> Comparison:
     """Run every method of :data:`dobsyn.baselines.METHOD_NAMES` on the design's family.
 
@@ -362,7 +372,9 @@ def _said_past(m: bl.Method, limits: bl.Limits) -> bl.Method:
                                + "; ".join(past))
 
 
-def _compare(design, params, members, limits, cost, env, tradeoff, tick) -> Comparison:
+def _compare(design: Design, params: list[dict], members: list[DelayPlant], limits: bl.Limits,
+             cost: Callable[..., float], env: np.ndarray, tradeoff: bool,
+             tick: Callable[[str], None]) -> Comparison:
     """:func:`compare` once its members, limits, cost and envelope are set; ``tick(what)``
     after each step."""
     spec = design.spec
@@ -384,7 +396,7 @@ def _compare(design, params, members, limits, cost, env, tradeoff, tick) -> Comp
     results, sc = _settled_runs(methods, fam.nominal, members, sc, params, tick)
     rows = [_metrics(m, results.get(m.name)) for m in methods]
 
-    def sim(m):
+    def sim(m: bl.Method) -> SimulationResult:
         return simulate_thinned(m.filters, fam.nominal, members, sc, params)
     curves = (_fronts(design, seed_design, methods, rows, env, members, limits, cost, sim, tick)
               if tradeoff else {})
@@ -393,7 +405,9 @@ def _compare(design, params, members, limits, cost, env, tradeoff, tick) -> Comp
                       if convex is not None and seed_design is not None else None, accuracy)
 
 
-def _settled_runs(methods, nominal, members, sc, params, tick) -> tuple[dict, Any]:
+def _settled_runs(methods: Sequence[bl.Method], nominal: DelayPlant,
+                  members: Sequence[DelayPlant], sc: Scenario, params: list[dict],
+                  tick: Callable[[str], None]) -> tuple[dict, Any]:
     """Every internally stable method on the same members and one horizon, in groups within
     the memory budget (figures need no more than FIGURE_POINTS samples of each run); the
     horizon doubled for all while one method's error has not settled on a stable run
@@ -422,18 +436,21 @@ FRONT_NOISE = (0.5, 2.0)   #: the fronts' noise-gain bounds, as multiples of the
 FRONT_ITERATIONS = 60      #: optimizer evaluations per front point of ``pid`` and ``fsp``
 
 
-def _fronts(design, seed_design, methods, rows, env, members, limits, cost, sim,
-            tick=lambda what: None):
+def _fronts(design: Design, seed_design: Design | None, methods: Sequence[bl.Method],
+            rows: Sequence[MethodRow], env: np.ndarray, members: Sequence[DelayPlant],
+            limits: bl.Limits, cost: Callable[..., float],
+            sim: Callable[[bl.Method], SimulationResult],
+            tick: Callable[[str], None] = lambda what: None) -> dict[str, list[dict]]:
     """Each method's front: its worst IAE (same members, same scenario) when tuned at the
     noise-gain bounds :data:`FRONT_NOISE` x the user's, the RS target and ms unchanged.
     The default design's front re-runs the engine that made it (not every candidate)."""
     from .design import design as redesign
-    def worst(m):
+    def worst(m: bl.Method) -> float:
         return sim(m).summary()["worst_iae"]
     by_name = {m.name: (m, r) for m, r in zip(methods, rows, strict=False)}
     curves: dict[str, list[dict]] = {}
 
-    def front(name, at_limit):
+    def front(name: str, at_limit: Callable[[bl.Limits], bl.Method]) -> None:
         m, row = by_name[name]
         if not m.internally_stable:
             return
@@ -450,7 +467,7 @@ def _fronts(design, seed_design, methods, rows, env, members, limits, cost, sim,
                             "worst_iae": worst(mk)})
         curves[name] = sorted(pts, key=lambda p: p["noise_gain"])
 
-    def engine_at(base, name):
+    def engine_at(base: Design, name: str) -> Callable[[bl.Limits], bl.Method]:
         d = base.spec.design
         engine = base.engine
         if engine == "fsp":   # engine "best" chose the predictor: its front is the FSP's
@@ -458,7 +475,7 @@ def _fronts(design, seed_design, methods, rows, env, members, limits, cost, sim,
                 bl.optimal_fsp(base.plant, env, lim, cost, FRONT_ITERATIONS)[0], name=name)
         objective = "iae" if engine == "convex" and d.engine == "best" else d.objective
 
-        def at(lim):
+        def at(lim: bl.Limits) -> bl.Method:
             sp = dataclasses.replace(base.spec, design=dataclasses.replace(
                 d, noise_gain=lim.noise_gain, engine=engine, objective=objective))
             return bl.hinf_method(redesign(sp), name, env)
@@ -477,13 +494,14 @@ def _fronts(design, seed_design, methods, rows, env, members, limits, cost, sim,
         "fsp": lambda lim: bl.optimal_fsp(plant, env, lim, cost, FRONT_ITERATIONS)[0],
     }
     for name in FRONTS:
-        if tuned_at[name] is not None:
-            front(name, tuned_at[name])
+        at_limit = tuned_at[name]
+        if at_limit is not None:
+            front(name, at_limit)
         tick(f"front {name}")
     return curves
 
 
-def _fmt(x, spec=".4g") -> str:
+def _fmt(x: float | bool | None, spec: str = ".4g") -> str:
     if x is None:
         return "-"
     if isinstance(x, bool):
@@ -493,7 +511,7 @@ def _fmt(x, spec=".4g") -> str:
     return format(x, spec) if np.isfinite(x) else "inf"
 
 
-def best_baseline(methods) -> tuple[Mapping | None, float | None]:
+def best_baseline(methods: Sequence[Mapping]) -> tuple[Mapping | None, float | None]:
     """The baseline (:data:`BASELINES`) with the least worst-case IAE, and the default
     design's worst-case IAE over it.
 
@@ -549,7 +567,7 @@ def tuning_text(tuning: Mapping) -> str:
                      for k, v in tuning.items())
 
 
-def table_cells(methods) -> list[list[str]]:
+def table_cells(methods: Sequence[Mapping]) -> list[list[str]]:
     """The comparison table as cells: the header, then one row per method, best worst-case
     IAE first (unsimulated methods last); the default design's name ends in "(default)".
 
@@ -600,7 +618,8 @@ def html_table(cells: list[list[str]]) -> str:
     return '<div class="scroll"><table>' + "".join(out) + "</table></div>"
 
 
-def markdown_rows(methods, columns: Sequence[str] | None = None) -> list[str]:
+def markdown_rows(methods: Sequence[Mapping], columns: Sequence[str] | None = None
+                  ) -> list[str]:
     """:func:`table_cells` as Markdown table lines (header, separator, one per method).
 
     Parameters
@@ -617,7 +636,7 @@ def markdown_rows(methods, columns: Sequence[str] | None = None) -> list[str]:
     """
     cells = table_cells(methods)
     keep = [cells[0].index(c) for c in columns] if columns else range(len(cells[0]))
-    def line(row):
+    def line(row: Sequence[str]) -> str:
         return "| " + " | ".join(row[i].replace("|", "\\|") for i in keep) + " |"
     return [line(cells[0]), "|" + "---|" * len(keep)] + [line(r) for r in cells[1:]]
 

@@ -248,7 +248,7 @@ def _frd(t: Mapping[str, Any], between: str, base: Path | None,
 
 def _inline_frd(m: Mapping[str, Any], fld: str, unit: str) -> Measurement:
     from .identification.frequency import measurement
-    def numbers(key):
+    def numbers(key: str) -> np.ndarray:
         return np.array([_number(c, f"{fld}.{key}[{j}]")
                          for j, c in enumerate(_list(m[key], f"{fld}.{key}"))])
     if "w" in m:

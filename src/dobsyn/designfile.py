@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import __version__
 from .engines import ENGINES
@@ -58,7 +59,7 @@ TRANSFER_FUNCTIONS = ("plant", "q", "q_over_pn", "q_factors.allpass", "q_factors
 AGREEMENT = 1e-6
 
 
-def _coef(p) -> list[float]:
+def _coef(p: ArrayLike) -> list[float]:
     return [float(x) for x in np.atleast_1d(p)]
 
 

@@ -264,7 +264,7 @@ def next_horizon(sc: Scenario, late_fraction: float, doublings: int) -> Scenario
     return None if nxt.steps > SETTLE_STEPS else nxt
 
 
-def response_time(plant) -> float:
+def response_time(plant: DelayPlant) -> float:
     """``tau + sum_k 1/|Re p_k|`` over the real poles and one pole of each complex pair: the
     delay plus the decay time constants of the modes, the time the plant takes to respond (a
     chain of n lags takes the sum of their time constants, its mean residence time; a

@@ -9,12 +9,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import control
 import numpy as np
 import scipy.linalg
 import scipy.signal
+from numpy.typing import ArrayLike
 
 from ..errors import InputError
 from ..loop import LoopFilters, QFilter, sensitivity
@@ -64,10 +66,10 @@ def residualize_fast_modes(sys: control.TransferFunction, w_max: float
         The roots removed.
     """
     z, p, k = scipy.signal.tf2zpk(sys.num[0][0], sys.den[0][0])
-    def fast(r):
+    def fast(r: complex) -> bool:
         return r.real < 0 and abs(r) > w_max
 
-    def groups(roots):  # a real root or a conjugate pair, as one unit
+    def groups(roots: np.ndarray) -> list[list[complex]]:  # a real root or a pair, one unit
         return [[r] if abs(r.imag) <= 1e-12 * abs(r) else [r, np.conj(r)]
                 for r in roots if r.imag >= -1e-12 * abs(r)]
 
@@ -75,7 +77,7 @@ def residualize_fast_modes(sys: control.TransferFunction, w_max: float
     for g in groups(z):
         if fast(g[0]):
             removed += g
-            gain *= np.prod([-r for r in g])
+            gain *= complex(np.prod([-r for r in g]))
         else:
             keep_z += g
     keep_p = [g for g in groups(p)]
@@ -83,7 +85,7 @@ def residualize_fast_modes(sys: control.TransferFunction, w_max: float
         if sum(map(len, keep_p)) - len(g) >= len(keep_z):
             keep_p.remove(g)
             removed += g
-            gain /= np.prod([-r for r in g])
+            gain /= complex(np.prod([-r for r in g]))
     if not removed:
         return sys, ()
     poles = [r for g in keep_p for r in g]
@@ -113,12 +115,12 @@ def dob_bandwidth(filters: LoopFilters) -> float | None:
     return first_crossing(lambda x: np.abs(sensitivity(qf, x)), BANDWIDTH_LEVEL, w)
 
 
-def _pairs(r) -> np.ndarray:
+def _pairs(r: np.ndarray) -> np.ndarray:
     """Exact conjugate pairs for zpk2sos (roots from eigenvalue solvers are near-pairs)."""
     return conjugate_closed(r, tol=1e-9)
 
 
-def invariant_zeros(a, b, c, d) -> np.ndarray:
+def invariant_zeros(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray) -> np.ndarray:
     """Finite zeros of a SISO state-space system: generalized eigenvalues of the Rosenbrock
     pencil ``[[A, B], [C, D]] - z [[I, 0], [0, 0]]`` (QZ, LAPACK ggev).
 
@@ -148,7 +150,8 @@ def _sos_freqresp(sos: np.ndarray, theta: np.ndarray) -> np.ndarray:
     return scipy.signal.sosfreqz(sos, worN=np.asarray(theta, float))[1]
 
 
-def _zoh_parts(a, b, ts: float, delay: float):
+def _zoh_parts(a: np.ndarray, b: np.ndarray, ts: float, delay: float
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, float]:
     """``x+ = Phi x + Ga v[k-m-1] + Gb v[k-m]`` for an input delayed by ``(m + f) Ts``."""
     m, f = (v[0] for v in split_delay(np.array([delay]), ts))
     m, f = int(m), float(f)
@@ -180,7 +183,7 @@ def zoh_freqresp(plant: DelayPlant, ts: float, w: np.ndarray) -> np.ndarray:
     return zoh_sampler(plant, ts)(w)
 
 
-def zoh_sampler(plant: DelayPlant, ts: float):
+def zoh_sampler(plant: DelayPlant, ts: float) -> Callable[[ArrayLike], np.ndarray]:
     """:func:`zoh_freqresp` of one plant as a function of w (the discretization done once).
 
     Parameters
@@ -197,13 +200,14 @@ def zoh_sampler(plant: DelayPlant, ts: float):
     a, b, c, d = ss_realization(in_time_unit(plant.tf, h))
     phi, ga, gb, m, f = _zoh_parts(a, b, ts / h, plant.delay / h)
 
-    def resp(w):
+    def resp(w: ArrayLike) -> np.ndarray:
         z = np.exp(1j * np.asarray(w, float) * ts)
         return (_split_ss_resp(phi, ga, gb, c, z) + d[0, 0] * (1 / z if f > 0 else 1.0)) * z ** (-m)
     return resp
 
 
-def _split_ss_resp(phi, ga, gb, c, z: np.ndarray) -> np.ndarray:
+def _split_ss_resp(phi: np.ndarray, ga: np.ndarray, gb: np.ndarray, c: np.ndarray,
+                   z: np.ndarray) -> np.ndarray:
     """``c (zI - Phi)^{-1} (Gb + Ga z^{-1})`` at the points z."""
     n = phi.shape[0]
     if n == 0:
@@ -268,7 +272,7 @@ class DiscreteFilters:
     q_sections: Sections = field(init=False, repr=False)
     qp_sections: Sections = field(init=False, repr=False)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         # the sections as the target stores them (form and rounding): every response and
         # certificate of the deployed filter is computed from these
         object.__setattr__(self, "q_sections", Sections.from_sos(self.q_sos, self.form,
@@ -291,7 +295,7 @@ class DiscreteFilters:
         exact_q = _split_ss_resp(phi, ga, gb, c, z) * z ** (-m)
         a, b, c2, d = self.qp_ss
         exact_qp = _split_ss_resp(a, np.zeros_like(b), b, c2, z) + d[0, 0]
-        def err(h, e):
+        def err(h: np.ndarray, e: np.ndarray) -> float:
             return np.max(np.abs(h - e)) / max(np.max(np.abs(e)), 1e-300)
         theta = w * self.ts   # the double sections in z, before any form or rounding
         q = _sos_freqresp(self.q_sos, theta) * np.exp(-1j * theta * self.q_delay)
@@ -312,7 +316,7 @@ class DiscreteFilters:
         return self.qp_sections.freqresp(np.asarray(w, float) * self.ts)
 
 
-def checked_sample_time(ts) -> float:
+def checked_sample_time(ts: object) -> float:
     """``ts`` as a float, refused unless a positive finite number.
 
     Parameters
@@ -336,7 +340,8 @@ def checked_sample_time(ts) -> float:
     return float(ts)
 
 
-def _q_path(factors, delay: float, ts: float):
+def _q_path(factors: Sequence[control.TransferFunction], delay: float, ts: float
+            ) -> tuple[np.ndarray, int, tuple]:
     """SOS and delay line of the ZOH equivalent of ``prod(factors) e^{-delay s}``."""
     a, b, c, d = series_realization(factors)
     if a.shape[0] == 0:   # Q = 0 (a feedback controller run as a DOB loop)
@@ -408,7 +413,7 @@ def discretize(filters: LoopFilters, ts: float) -> DiscreteFilters:
                                continuous=_in_unit(df.continuous, 1.0 / h))
 
 
-def _time_unit(filters) -> float:
+def _time_unit(filters: LoopFilters | Sequence[control.TransferFunction]) -> float:
     """1 / the geometric mean of the pole magnitudes of ``filters`` (LoopFilters or a
     sequence of transfer functions); 1 s when they have none."""
     if isinstance(filters, LoopFilters):
@@ -423,7 +428,7 @@ def _in_unit(filters: LoopFilters, h: float) -> LoopFilters:
     Q Pn^-1 share stays shared (the residualization of R tells them apart by identity)."""
     done: dict = {}
 
-    def unit(f):
+    def unit(f: control.TransferFunction) -> control.TransferFunction:
         if id(f) not in done:
             done[id(f)] = in_time_unit(f, h)
         return done[id(f)]

@@ -22,10 +22,12 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import scipy.optimize
 import scipy.signal
+from numpy.typing import ArrayLike
 
 from ..errors import InputError
 from ..units import TIME_UNITS, checked_time_unit
@@ -99,8 +101,8 @@ class Measurement:
         return wt / np.mean(wt)
 
 
-def measurement(w, h, *, name: str = "measurement 1", coherence=None,
-                time_unit: str = "s") -> Measurement:
+def measurement(w: ArrayLike, h: ArrayLike, *, name: str = "measurement 1",
+                coherence: ArrayLike | None = None, time_unit: str = "s") -> Measurement:
     """A checked :class:`Measurement`.
 
     Parameters
@@ -208,7 +210,7 @@ def _unit(role: str, key: str, unit: str) -> str:
     return ""
 
 
-def is_frequency_file(path: str | Path, **options) -> bool:
+def is_frequency_file(path: str | Path, **options: Any) -> bool:
     """True when the table's header names a frequency column and no time column.
 
     Parameters
@@ -236,7 +238,7 @@ _FREQUENCY_UNITS = {"hz": (2 * np.pi, "s"), "khz": (2e3 * np.pi, "s"), "rad": (1
                     **{f"cycles/{u}": (2 * np.pi, u) for u in TIME_UNITS}}
 
 
-def read_frd(path: str | Path, time_unit: str | None = None, **options) -> Measurement:
+def read_frd(path: str | Path, time_unit: str | None = None, **options: Any) -> Measurement:
     """Read a frequency response from a table: CSV/TSV as analyzers export it, ``.xlsx`` or
     Parquet.
 
@@ -272,7 +274,7 @@ def read_frd(path: str | Path, time_unit: str | None = None, **options) -> Measu
     roles = _roles(table)
     have = ", ".join(table.columns)
 
-    def col(role):
+    def col(role: str) -> np.ndarray:
         return number_values(table, roles[role][0])
 
     if "frequency" not in roles:
@@ -318,7 +320,8 @@ def _basis(s: np.ndarray, poles: np.ndarray) -> np.ndarray:
     return np.stack(cols, axis=1)
 
 
-def _lstsq(a: np.ndarray, b: np.ndarray, wt: np.ndarray, extra=None) -> np.ndarray:
+def _lstsq(a: np.ndarray, b: np.ndarray, wt: np.ndarray,
+           extra: tuple[np.ndarray, float] | None = None) -> np.ndarray:
     """Real x minimizing ``||wt (a x - b)||`` for complex a, b (real and imaginary rows
     stacked, columns scaled to unit norm), with one more real row ``extra = (row, value)``."""
     aw, bw = a * wt[:, None], b * wt
@@ -415,7 +418,8 @@ def vector_fit(w: np.ndarray, h: np.ndarray, order: int, weights: np.ndarray | N
     return _to_tf(poles, res)
 
 
-def _relocation_step(s, h, wt, poles):
+def _relocation_step(s: np.ndarray, h: np.ndarray, wt: np.ndarray, poles: np.ndarray
+                     ) -> np.ndarray:
     """One relaxed pole relocation: ``sigma = d + sum c_i phi_i`` with
     ``sum_k Re(wt_k sigma(s_k)) = K`` fixing its scale (Gustavsen, IEEE Trans. Power
     Delivery 21(3), 2006), the new poles the zeros of sigma."""
@@ -502,14 +506,15 @@ class FrequencyFit:
         return np.polyval(self.num, s) / np.polyval(self.den, s) * np.exp(-s * self.delay)
 
 
-def _pooled(measurements: Sequence[Measurement]):
+def _pooled(measurements: Sequence[Measurement]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     w = np.concatenate([m.w for m in measurements])
     h = np.concatenate([m.h for m in measurements])
     wt = np.concatenate([m.weights for m in measurements])
     return w, h, wt
 
 
-def _vf_at(w, h, wt, order, tau, iterations=ITERATIONS):
+def _vf_at(w: np.ndarray, h: np.ndarray, wt: np.ndarray, order: int, tau: float,
+           iterations: int = ITERATIONS) -> tuple[np.ndarray, np.ndarray, float]:
     """:func:`vector_fit` of ``h e^{j w tau}``: (num, den, weighted rss of that fit)."""
     g = h * np.exp(1j * w * tau)
     num, den = vector_fit(w, g, order, wt, iterations)
@@ -527,7 +532,8 @@ class _Zpk:
         self.pkinds = [bool(p.imag) for p in _tidy(poles)]
 
     @staticmethod
-    def _roots(x, kinds, k, pole):
+    def _roots(x: np.ndarray, kinds: Sequence[bool], k: int, pole: bool
+               ) -> tuple[np.ndarray, int]:
         out = []
         for pair in kinds:
             re = -np.exp(x[k]) if pole else x[k]
@@ -540,13 +546,13 @@ class _Zpk:
                 k += 1
         return np.array(out, dtype=complex), k
 
-    def unpack(self, x):
+    def unpack(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, float]:
         z, k = self._roots(x, self.zkinds, 0, False)
         p, k = self._roots(x, self.pkinds, k, True)
         return z, p, x[k], x[k + 1]
 
     @staticmethod
-    def pack(zeros, poles, gain, tau) -> np.ndarray:
+    def pack(zeros: np.ndarray, poles: np.ndarray, gain: float, tau: float) -> np.ndarray:
         x = []
         for z in _tidy(zeros) if zeros.size else []:
             x += [z.real] + ([np.log(z.imag)] if z.imag else [])
@@ -554,7 +560,8 @@ class _Zpk:
             x += [np.log(-p.real)] + ([np.log(p.imag)] if p.imag else [])
         return np.array(x + [gain, tau], dtype=float)
 
-    def bounds(self, w_min, w_max, tau_max):
+    def bounds(self, w_min: float, w_max: float, tau_max: float
+               ) -> tuple[np.ndarray, np.ndarray]:
         """Zeros within the measured band's top, pole rates within the band widened 1e3x."""
         lo, hi = [], []
         for pair in self.zkinds:
@@ -566,7 +573,8 @@ class _Zpk:
         return np.array(lo + [-np.inf, 0.0]), np.array(hi + [np.inf, max(tau_max, 1e-12)])
 
 
-def _polish(w, h, wt, num, den, tau, tau_max):
+def _polish(w: np.ndarray, h: np.ndarray, wt: np.ndarray, num: np.ndarray, den: np.ndarray,
+            tau: float, tau_max: float) -> tuple[np.ndarray, np.ndarray, float, float]:
     """Zeros, poles, gain and delay together by nonlinear least squares (trust region) from a
     vector fit whose zeros above the band are dropped: the delay's cost is smooth only when
     the poles move with it, and the dropped zeros' lag is taken up by the others."""
@@ -576,7 +584,7 @@ def _polish(w, h, wt, num, den, tau, tau_max):
     model = _Zpk(zeros, poles)
     s = 1j * w
 
-    def resid(x):
+    def resid(x: np.ndarray) -> np.ndarray:
         z, p, k, t = model.unpack(x)
         f = k * np.prod(s[:, None] - z[None, :], axis=1) / np.prod(s[:, None] - p[None, :],
                                                                      axis=1)
@@ -604,7 +612,8 @@ def _delay_bound(measurements: Sequence[Measurement]) -> float:
     return 1.5 * out
 
 
-def _fit_order(measurements, order: int) -> tuple[np.ndarray, np.ndarray, float, float]:
+def _fit_order(measurements: Sequence[Measurement], order: int
+               ) -> tuple[np.ndarray, np.ndarray, float, float]:
     """Best delay for ``order`` poles: vector fits on a grid of delays over [0, the phase
     bound], the best :data:`POLISHED` polished (zeros, poles, gain and delay together)."""
     w, h, wt = _pooled(measurements)
