@@ -140,6 +140,7 @@ def test_comparison_numbers_equal_a_direct_simulation(process_design, comparison
     assert ap["mean_iae"] == pytest.approx(s["mean_iae"], rel=1e-9)
 
 
+@pytest.mark.slow   # in CI; the quick loop's budget (docs/development.md)
 def test_the_horizon_is_set_by_the_methods_that_reject_a_step():
     """no_dob keeps the plant's offset, so its error settles on no horizon: where dobsyn
     chooses the horizon, the comparison's is one on which every other row's error has

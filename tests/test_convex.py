@@ -75,6 +75,7 @@ def convex_process(process_spec):
     return dobsyn.design(spec)
 
 
+@pytest.mark.slow   # in CI; the quick loop's budget (docs/development.md)
 def test_convex_process_design_passes_the_independent_verifier(convex_process):
     d = convex_process
     assert d.engine == "convex" and d.passed, d.failures()

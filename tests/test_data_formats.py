@@ -106,6 +106,7 @@ def _exports(tmp_path, t, u, y):
             "parquet": ([str(parquet), "--columns", "1,2,3"])}
 
 
+@pytest.mark.slow   # in CI; the quick loop's budget (docs/development.md)
 def test_every_export_gives_the_plain_csvs_model(record, tmp_path):
     t, u, y = record
     ref = _nominal(_run(["identify", _plain(tmp_path / "plain.csv", t, u, y), "--structure",

@@ -92,6 +92,7 @@ def test_delay_dominant_fopdt_beats_the_fixed_form_and_the_seed():
     assert d.passed
 
 
+@pytest.mark.slow   # in CI; the quick loop's budget (docs/development.md)
 def test_engine_fixed_is_the_best_candidate_alone_and_verifies(process_best):
     """engine = "fixed" returns the "fixed" candidate of engine "best" (same Q, same worst IAE),
     verified independently on fresh members; its Q is A(s)/(lam s + 1) for the zero at 2, times

@@ -55,6 +55,7 @@ def test_design_json_has_the_documented_keys(cli_design):
     assert d["plant"]["relative_degree"] == 1
 
 
+@pytest.mark.slow   # in CI; the quick loop's budget (docs/development.md)
 def test_process_design_passes_independent_verification(cli_design):
     d = cli_design
     ref = verify(d, process_members(200, seed=2026), rs_target=0.8, noise_bound=20.0)

@@ -175,6 +175,7 @@ def test_files_and_frequency_response_objects_give_the_same_family(tmp_path):
     assert str(ident) == ident.summary()
 
 
+@pytest.mark.slow   # in CI; the quick loop's budget (docs/development.md)
 def test_a_design_json_keeps_the_measurements_it_was_made_from(tmp_path):
     w = grid(points_per_decade=12)
     for i, h in enumerate(measure(w, 0.02, seed=6)):

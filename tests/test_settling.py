@@ -130,6 +130,7 @@ def fopdt_design():
     return dobsyn.design(dobsyn.Spec.from_tf(control.tf([1.0], [1.0, 1.0]), 1.0))
 
 
+@pytest.mark.slow   # in CI; the quick loop's budget (docs/development.md)
 def test_a_slow_ringing_tail_is_refused_by_the_settling_certificate(fopdt_design):
     """A planted Q whose error rings slowly past the horizon: the test's own nominal response
     shows the tail, and the design reads NOT settled, named in its failures and verdict."""

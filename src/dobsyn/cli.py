@@ -13,6 +13,7 @@ import os
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, NoReturn, TextIO
 
 import numpy as np
 
@@ -23,6 +24,16 @@ from .files import jsonable, write_json_atomic, write_npz_atomic, write_text_ato
 from .outputs import read_document, write_document
 from .units import rate
 
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from .compare import Comparison
+    from .design_result import Design
+    from .digital import DiscreteDOB
+    from .identification import Experiment, FrdIdentification, Identification
+    from .simulation import SimulationResult
+    from .spec import Spec
+
 # The engine (python-control, scipy.signal, numba: about 2 s to import) is imported in the
 # commands that use it, after their input is checked: a usage error or a malformed
 # design.json is answered at once.
@@ -30,7 +41,7 @@ from .units import rate
 __all__ = ["main"]
 
 
-def _config_path(args) -> Path:
+def _config_path(args: argparse.Namespace) -> Path:
     if args.example is not None:
         try:
             return example_path(args.example)
@@ -42,12 +53,12 @@ def _config_path(args) -> Path:
     return Path(args.config)
 
 
-def _load_config(path):
+def _load_config(path: Path) -> Spec:
     from .config import load_config
     return load_config(path)
 
 
-def _certified_design(spec):
+def _certified_design(spec: Spec) -> Design:
     from .design import design
     d = design(spec, progress=True)
     print(d.summary())
@@ -57,17 +68,18 @@ def _certified_design(spec):
     return d
 
 
-def _assessed(d, asked: bool):
+def _assessed(d: Design, asked: bool) -> Design:
     """``d`` with how far it is from the best possible, when asked (--optimality)."""
     if not asked or d.optimality is not None:
         return d
     from .optimality import with_optimality
     d = with_optimality(d)
+    assert d.optimality is not None   # with_optimality's
     print(f"optimality {d.optimality['statement']}")
     return d
 
 
-def _cmd_design(args) -> int:
+def _cmd_design(args: argparse.Namespace) -> int:
     d = _assessed(_certified_design(_load_config(_config_path(args))), args.optimality)
     out = write_json_atomic(Path(args.out) / "design.json", d.to_dict())
     print(f"wrote {out}")
@@ -76,7 +88,7 @@ def _cmd_design(args) -> int:
     return 0
 
 
-def _cmd_simulate(args) -> int:
+def _cmd_simulate(args: argparse.Namespace) -> int:
     spec = _load_config(_config_path(args))
     if args.samples is not None and args.samples < 1:
         raise InputError("--samples", f"must be >= 1, got {args.samples}")
@@ -142,11 +154,12 @@ def _cmd_simulate(args) -> int:
     print(f"wrote {out / 'simulation.json'}")
     if args.report:
         from .design import load_design
+        assert isinstance(res, SimulationResult)   # --report runs run_simulation (above)
         _report(out, new_design or load_design(design_file, spec), res, None)
     return 0
 
 
-def _write_comparison(out: Path, c, d) -> dict:
+def _write_comparison(out: Path, c: Comparison, d: Design) -> dict:
     from .compare import markdown_table
     from .files import write_figure_atomic, write_text_atomic
     from .report import envelope_figure, plt, tradeoff_figure
@@ -161,7 +174,7 @@ def _write_comparison(out: Path, c, d) -> dict:
     return write_document(out, "comparison.json", c.to_dict())
 
 
-def _reusable_design(design_file: Path, spec):
+def _reusable_design(design_file: Path, spec: Spec) -> Design | None:
     """The design in ``design_file`` when it was made from this very configuration text (read
     back, not re-synthesized), else None."""
     if not design_file.exists():
@@ -178,7 +191,7 @@ def _reusable_design(design_file: Path, spec):
     return load_design(design_file, spec)
 
 
-def _cmd_compare(args) -> int:
+def _cmd_compare(args: argparse.Namespace) -> int:
     from .compare import compare, markdown_table
 
     spec = _load_config(_config_path(args))
@@ -199,7 +212,8 @@ def _cmd_compare(args) -> int:
     return 0
 
 
-def _report(out: Path, d, sim, comparison_doc, comparison=None) -> Path:
+def _report(out: Path, d: Design, sim: SimulationResult | None, comparison_doc: dict | None,
+            comparison: Comparison | None = None) -> Path:
     from .report import write_report
     ident_doc = None
     toml = out / "identified.toml"
@@ -211,7 +225,7 @@ def _report(out: Path, d, sim, comparison_doc, comparison=None) -> Path:
     return path
 
 
-def _cmd_report(args) -> int:
+def _cmd_report(args: argparse.Namespace) -> int:
     """Rebuild the report of DIR from its design.json (read back, not re-synthesized) and
     what else is there."""
     out = Path(args.dir)
@@ -230,7 +244,7 @@ def _cmd_report(args) -> int:
     return 0
 
 
-def _cmd_demo(args) -> int:
+def _cmd_demo(args: argparse.Namespace) -> int:
     """Design + simulate + compare + report for the rotary flexible arm."""
     from .compare import best_baseline, compare
     from .loop import LoopFilters
@@ -261,11 +275,11 @@ def _cmd_demo(args) -> int:
     return 0
 
 
-def _fmt(x) -> str:
+def _fmt(x: float | None) -> str:
     return "n/a" if x is None else f"{x:.4g}"
 
 
-def _cmd_export(args) -> int:
+def _cmd_export(args: argparse.Namespace) -> int:
     """Discretize a certified design at --ts, verify the sampled loop, write the filter."""
     path = Path(args.design)
     path = path / "design.json" if path.is_dir() else path
@@ -273,7 +287,7 @@ def _cmd_export(args) -> int:
     from .digital import DiscreteDOB, largest_sample_time
     from .export import write_export
 
-    def make(ts):
+    def make(ts: float) -> DiscreteDOB:
         return DiscreteDOB.from_file(path, ts, args.u_min, args.u_max, precision=args.precision)
     if args.ts is None:
         dob, statement = largest_sample_time(make, stored.spec.family().nominal,
@@ -290,7 +304,7 @@ def _cmd_export(args) -> int:
     return 0
 
 
-def _cmd_batch(args) -> int:
+def _cmd_batch(args: argparse.Namespace) -> int:
     """Design many configurations in parallel (local processes or a Dask cluster)."""
     from .batch import exit_status, run_batch, summary
 
@@ -310,7 +324,7 @@ def _cmd_batch(args) -> int:
     return exit_status(rows)
 
 
-def _cmd_identify(args) -> int:
+def _cmd_identify(args: argparse.Namespace) -> int:
     """Step tests -> identified.toml (+ identification.json, a figure per record); with
     --design the design of that configuration follows."""
     from .identification import identify, is_frequency_file, read_record
@@ -338,6 +352,7 @@ def _cmd_identify(args) -> int:
         raise InputError("FILE", "give step-test or frequency-response CSV files or "
                          "--example NAME")
     sources, options = _sources(files, args, options)
+    ident: Identification | FrdIdentification
     if sources is files and is_frequency_file(files[0], **table):
         ident = _identify_frequency(files, args, table)
     else:
@@ -364,7 +379,7 @@ def _cmd_identify(args) -> int:
     return 0
 
 
-def _sources(files: list, args, options: dict) -> tuple[list, dict]:
+def _sources(files: list, args: argparse.Namespace, options: dict) -> tuple[list, dict]:
     """The files, or the history of an ``opc.tcp://`` server's ``--node`` tags as one table
     (then the reading options the server has already applied are dropped)."""
     from .identification.opcua import is_server, parse_nodes, read_history
@@ -377,7 +392,7 @@ def _sources(files: list, args, options: dict) -> tuple[list, dict]:
     return files, options
 
 
-def _steps_option(value: str | None):
+def _steps_option(value: str | None) -> str | list[tuple[str | None, ...]] | None:
     """``--steps``: None, ``auto`` or ``[(start, end), ...]``."""
     if value is None or value.strip() == "auto":
         return None if value is None else "auto"
@@ -391,7 +406,8 @@ def _steps_option(value: str | None):
     return windows
 
 
-def _steps_figures(out: Path, sources, records, columns, options: dict) -> list[Path]:
+def _steps_figures(out: Path, sources: Sequence[Any], records: Sequence[Experiment],
+                   columns: Sequence[str | int] | None, options: dict) -> list[Path]:
     """figures/steps_<k>.png: each source's record with the experiments taken from it."""
     import matplotlib.pyplot as plt
 
@@ -408,7 +424,8 @@ def _steps_figures(out: Path, sources, records, columns, options: dict) -> list[
     return paths
 
 
-def _identify_frequency(files, args, table: dict):
+def _identify_frequency(files: Sequence[str], args: argparse.Namespace, table: dict
+                        ) -> FrdIdentification:
     """Frequency-response files -> the nominal and one measured member each."""
     from .identification import identify_frd, is_frequency_file, read_frd
     kinds = [is_frequency_file(f, **table) for f in files]
@@ -430,7 +447,7 @@ def _order(text: str) -> int:
     return n
 
 
-def _cmd_examples(args) -> int:
+def _cmd_examples(args: argparse.Namespace) -> int:
     for name in example_names():
         print(f"{name:16s} {example_path(name)}")
     from .identification import is_frequency_file
@@ -466,7 +483,7 @@ def _optimality_flag(p: argparse.ArgumentParser) -> None:
 class _Parser(argparse.ArgumentParser):
     """Usage errors as one line and exit status 2, like every other bad input."""
 
-    def error(self, message):
+    def error(self, message: str) -> NoReturn:
         self.exit(2, f"{self.prog}: {message} (see '{self.prog} --help')\n")
 
 
@@ -598,7 +615,7 @@ class _ReaderMayLeave:
     (a BrokenPipeError had ended ``dobsyn identify ... | head -1`` with exit 1 between its
     figures and identified.toml)."""
 
-    def __init__(self, stream) -> None:
+    def __init__(self, stream: TextIO) -> None:
         self.stream, self.gone = stream, False
 
     def write(self, text: str) -> int:
@@ -621,7 +638,7 @@ class _ReaderMayLeave:
             os.dup2(devnull, sys.__stdout__.fileno())
             os.close(devnull)
 
-    def __getattr__(self, name: str):
+    def __getattr__(self, name: str) -> Any:
         return getattr(self.stream, name)
 
 

@@ -7,7 +7,9 @@ with exact delays.
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib
 
@@ -17,6 +19,18 @@ import numpy as np  # noqa: E402
 
 from .units import rate  # noqa: E402
 
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+    from .compare import Comparison
+    from .design_result import Design
+    from .identification.data import Experiment
+    from .identification.frd import FrdIdentification
+    from .identification.identify import Identification
+    from .identification.recording import Trace
+    from .plant import DelayPlant
+    from .simulation.runs import SimulationResult
+
 __all__ = ["tradeoff_figure", "envelope_figure", "frequency_figure", "uncertainty_figure",
            "robustness_figure", "pole_zero_figure", "recovery_figure", "time_figure",
            "write_report", "verdict", "next_step", "CAPTIONS"]
@@ -25,7 +39,7 @@ _COLORS = {"dobsyn": "C4", "hinf_dob": "C0", "allpass_dob": "C1", "pid": "C2", "
            "conventional_dob": "C3", "convex_dob": "C5", "fsp": "C6", "simc_pid": "C8"}
 
 
-def tradeoff_figure(tradeoff: dict, rs_margin: float):
+def tradeoff_figure(tradeoff: dict, rs_margin: float) -> Figure:
     """Each method's front: worst-case IAE against noise gain, every method tuned at the
     same RS target and ms for each noise-gain bound (:func:`dobsyn.compare.compare`).
 
@@ -58,7 +72,7 @@ def tradeoff_figure(tradeoff: dict, rs_margin: float):
     return fig
 
 
-def envelope_figure(comparison, time_unit: str = "s", output: str = "y"):
+def envelope_figure(comparison: Comparison, time_unit: str = "s", output: str = "y") -> Figure:
     """Output deviation from the nominal reference response: nominal bold, family band.
 
     Parameters
@@ -125,12 +139,12 @@ CAPTIONS = {
 }
 
 
-def _w(design, n=1500):
+def _w(design: Design, n: int = 1500) -> np.ndarray:
     from .lti import characteristic_band, frequency_grid
     return frequency_grid(characteristic_band(design.plant, design.qfilter), n)
 
 
-def _members(design):
+def _members(design: Design) -> list[DelayPlant]:
     fam = design.spec.family()
     return fam.members()
 
@@ -140,7 +154,7 @@ def _perturbed(rows: np.ndarray) -> np.ndarray:
     return rows[rows.max(axis=1) > 1e-9]
 
 
-def frequency_figure(design):
+def frequency_figure(design: Design) -> Figure:
     """|1 - Q'|, |Q'| and |Q Pn^-1| against the bounds the design was held to
     (:meth:`dobsyn.design_result.Design.bounds`): docs/method.md sections 2-3.
 
@@ -194,7 +208,7 @@ def frequency_figure(design):
     return fig
 
 
-def uncertainty_figure(design):
+def uncertainty_figure(design: Design) -> Figure:
     """The members' |Delta_p(jw)| and the uncertainty weight |W_T| over them (docs/method.md
     section 8).
 
@@ -226,7 +240,7 @@ def uncertainty_figure(design):
     return fig
 
 
-def robustness_figure(design):
+def robustness_figure(design: Design) -> Figure:
     """|Delta_p Q'| of every member against 1 and the RS target (docs/method.md Eq. 8 on the
     members).
 
@@ -257,7 +271,7 @@ def robustness_figure(design):
     return fig
 
 
-def pole_zero_figure(design):
+def pole_zero_figure(design: Design) -> Figure:
     """Poles and zeros of Pn and of Q (A's zeros mirror Pn's RHP zeros).
 
     Parameters
@@ -288,7 +302,7 @@ def pole_zero_figure(design):
     return fig
 
 
-def recovery_figure(design):
+def recovery_figure(design: Design) -> Figure:
     """Bode plot of every member's closed inner loop Pc against the nominal Pn e^{-taun s}: the
     DOB makes each member look nominal below its bandwidth (docs/method.md section 5).
 
@@ -330,7 +344,8 @@ def recovery_figure(design):
     return fig
 
 
-def time_figure(sim, time_unit: str = "s", signals: tuple[str, str] = ("u", "y")):
+def time_figure(sim: SimulationResult, time_unit: str = "s",
+                signals: tuple[str, str] = ("u", "y")) -> Figure:
     """Output and command of every simulated member (family envelope) and the nominal.
 
     Parameters
@@ -364,7 +379,7 @@ def time_figure(sim, time_unit: str = "s", signals: tuple[str, str] = ("u", "y")
     return fig
 
 
-def identification_figure(ident, k: int):
+def identification_figure(ident: Identification, k: int) -> Figure:
     """Record ``k`` of an identification: data against the model (top), the residuals
     (middle), their autocorrelation with its 99 % band (bottom).
 
@@ -403,7 +418,7 @@ def _label(name: str, unit: str | None) -> str:
     return f"{name} [{unit}]" if unit else name
 
 
-def steps_figure(trace, experiments):
+def steps_figure(trace: Trace, experiments: Sequence[Experiment]) -> Figure:
     """A long record with the windows of its bump tests (``dobsyn identify --steps``): the
     input (top) and the output (bottom), each window shaded and numbered.
 
@@ -432,7 +447,7 @@ def steps_figure(trace, experiments):
     return fig
 
 
-def measurement_figure(ident, k: int):
+def measurement_figure(ident: FrdIdentification, k: int) -> Figure:
     """Measurement ``k`` of a frequency-response identification: magnitude and phase of the
     data, the member's own model and the nominal.
 
@@ -466,7 +481,8 @@ def measurement_figure(ident, k: int):
     return fig
 
 
-def identification_figures(out, ident) -> list[Path]:
+def identification_figures(out: str | Path, ident: Identification | FrdIdentification
+                           ) -> list[Path]:
     """Write ``out/figures/identification_<k>.png``, one per record or measurement.
 
     Parameters
@@ -482,11 +498,12 @@ def identification_figures(out, ident) -> list[Path]:
         The files written.
     """
     from .files import write_figure_atomic
-
+    from .identification import FrdIdentification
     paths = []
-    frequency = hasattr(ident, "measurements")
-    for k in range(len(ident.measurements if frequency else ident.experiments)):
-        fig = measurement_figure(ident, k) if frequency else identification_figure(ident, k)
+    for k in range(len(ident.measurements if isinstance(ident, FrdIdentification)
+                       else ident.experiments)):
+        fig = (measurement_figure(ident, k) if isinstance(ident, FrdIdentification)
+               else identification_figure(ident, k))
         paths.append(write_figure_atomic(fig, Path(out) / "figures" / f"identification_{k}.png"))
         plt.close(fig)
     return paths
@@ -530,7 +547,7 @@ def identification_rows(doc: dict) -> list[list[str]]:
     return rows
 
 
-def _headline(design) -> list[tuple[str, str]]:
+def _headline(design: Design) -> list[tuple[str, str]]:
     d = design.to_dict()
     c, p = d["certificates"], d["plant"]
     z = ", ".join(f"{re:.4g}" + (f"{im:+.4g}j" if im else "") for re, im in p["rhp_zeros"])
@@ -554,7 +571,7 @@ def _headline(design) -> list[tuple[str, str]]:
             ("Q order", str(d["synthesis"]["q_order"]))]
 
 
-def _num(x) -> str:
+def _num(x: float | None) -> str:
     return "n/a" if x is None else f"{x:.4g}"
 
 
@@ -566,7 +583,7 @@ def summary_card(head: list[tuple[str, str]]) -> str:
     return f'<div class="card">{tiles}</div>'
 
 
-def iae_bars(methods) -> str:
+def iae_bars(methods: Sequence[Mapping]) -> str:
     """Worst-case IAE of every simulated method as an inline SVG bar chart (no external
     asset), shortest first, the default design's bar highlighted."""
     import html
@@ -588,7 +605,7 @@ def iae_bars(methods) -> str:
             f'aria-label="worst-case IAE by method" font-size="11">{"".join(bars)}</svg>')
 
 
-def next_step(design, design_file: str = "DIR/design.json") -> str:
+def next_step(design: Design, design_file: str = "DIR/design.json") -> str:
     """The command that deploys a certified design: ``dobsyn export`` at the largest sample
     time of the 1-2-5 series that keeps every sampled-loop certificate
     (:func:`~dobsyn.digital.largest_sample_time`), or why there is none.
@@ -618,7 +635,8 @@ def next_step(design, design_file: str = "DIR/design.json") -> str:
             "1-2-5 sample time that keeps every sampled-loop certificate)")
 
 
-def verdict(design, comparison: dict | None = None, next_line: str | None = None) -> list[str]:
+def verdict(design: Design, comparison: dict | None = None, next_line: str | None = None
+            ) -> list[str]:
     """The verdict at the top of the report: :meth:`dobsyn.design_result.Design.verdict`, then, with
     a comparison, the default design's worst-case IAE against the best baseline's, then the
     next command (:func:`next_step`).
@@ -669,8 +687,9 @@ def _md_cell(text: str) -> str:
     return text.replace("|", "\\|")
 
 
-def write_report(out, design, sim=None, comparison: dict | None = None,
-                 envelope_results=None, identification: dict | None = None) -> Path:
+def write_report(out: str | Path, design: Design, sim: SimulationResult | None = None,
+                 comparison: dict | None = None, envelope_results: Comparison | None = None,
+                 identification: dict | None = None) -> Path:
     """Write ``out/report.md``, ``out/report.html`` (figures embedded) and ``out/figures``.
 
     ``comparison`` is a comparison.json document; ``envelope_results`` the in-process

@@ -23,7 +23,9 @@ from __future__ import annotations
 
 import functools
 import os
-from typing import NamedTuple
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any, NamedTuple
 
 import numba
 import numpy as np
@@ -36,6 +38,8 @@ __all__ = ["Plants", "SharedMatrix", "QPath", "QpPath", "DigitalQ", "DigitalQp",
            "Mode", "Implicit", "block_loop", "digital_block_loop", "run", "on_threads",
            "block_size", "BLOCK"]
 
+#: the kernels' arrays (float64 or int64, as the records built in .assemble hold them)
+Array = np.ndarray
 BLOCK = 64            #: most members advanced together by one kernel call (:func:`block_size`)
 
 
@@ -325,7 +329,7 @@ def block_of(p: Plants, imp: Implicit, i0: int, i1: int) -> _Block:
 
 
 @numba.njit(inline="always")
-def _shared_step(xn, start, col, val, x):
+def _shared_step(xn: Array, start: Array, col: Array, val: Array, x: Array) -> None:
     """``x = xn + M x`` over a block of members, ``M`` shared, by its nonzero rows
     ``(start, col, val)`` (:class:`SharedMatrix`); ``xn`` holds the input terms, left as
     scratch."""
@@ -340,7 +344,8 @@ def _shared_step(xn, start, col, val, x):
 
 
 @numba.njit(inline="always")
-def _estimate(q1, q2, c1, x1, c2, x2, d2, ym):
+def _estimate(q1: Array, q2: Array, c1: Array, x1: Array, c2: Array, x2: Array, d2: float,
+              ym: Array) -> None:
     """``q1 = c1 x1`` (Q e^{-taun s} u) and ``q2 = c2 x2 + d2 ym`` (Q Pn^-1 y_m), per member;
     the disturbance estimate is ``q2 - q1``."""
     for j in range(ym.size):
@@ -355,7 +360,9 @@ def _estimate(q1, q2, c1, x1, c2, x2, d2, ym):
 
 
 @numba.njit(inline="always")
-def _delayed_inputs(k, ms, fs, w_stair, w_smooth, U, mask, digital, ea, eb, e0, e1, v1):
+def _delayed_inputs(k: int, ms: Array, fs: Array, w_stair: Array, w_smooth: Array, U: Array,
+                    mask: int, digital: bool, ea: Array, eb: Array, e0: Array, e1: Array,
+                    v1: Array) -> None:
     """Each plant's input over ``[t_k - tau_p, t_{k+1} - tau_p]``, ``tau_p = (m + f) dt``:
     the staircase ``w_stair`` and (digital) the held command enter by the split ZOH at the
     fraction f; the smooth parts (and the continuous command) are interpolated linearly at
@@ -384,7 +391,8 @@ def _delayed_inputs(k, ms, fs, w_stair, w_smooth, U, mask, digital, ea, eb, e0, 
 
 
 @numba.njit(inline="always")
-def _plant_step(phi, g, c, d, ea, eb, e0, e1, v1, xp, xn, yk):
+def _plant_step(phi: Array, g: Array, c: Array, d: Array, ea: Array, eb: Array, e0: Array,
+                e1: Array, v1: Array, xp: Array, xn: Array, yk: Array) -> None:
     """``x_{k+1} = Phi x_k + G0 e0 + G1 e1 + Ga ea + Gb eb`` (per-member matrices) and
     ``y_{k+1} = c x_{k+1} + d v1``."""
     n, B = xp.shape
@@ -404,7 +412,9 @@ def _plant_step(phi, g, c, d, ea, eb, e0, e1, v1, xp, xn, yk):
 
 
 @numba.njit(nogil=True, fastmath={"reassoc", "contract", "arcp"})
-def _digital_sample(k, kk, dq, dqp, mode, inp, ym, U, uc, x1, x1n, x2, x2n, q1, q2):
+def _digital_sample(k: int, kk: int, dq: DigitalQ, dqp: DigitalQp, mode: Mode, inp: Inputs,
+                    ym: Array, U: Array, uc: Array, x1: Array, x1n: Array, x2: Array,
+                    x2n: Array, q1: Array, q2: Array) -> None:
     """At a sample instant ``t_{k+1} = j Ts``: ``u_j = sat(F r - (Hqp y_m - Hq u))`` from
     the deployed filters' outputs, then their states advanced a sample (``Hq`` driven by the
     held command ``m`` samples back, split at the fractional delay).  Called once a sample,
@@ -430,7 +440,8 @@ def _digital_sample(k, kk, dq, dqp, mode, inp, ym, U, uc, x1, x1n, x2, x2n, q1, 
 
 
 @numba.njit(inline="always")
-def _q_inputs(k, mask, m, f, q_stair, ga, gb, g0, g1, U, x1n):
+def _q_inputs(k: int, mask: int, m: int, f: float, q_stair: Array, ga: Array, gb: Array,
+              g0: Array, g1: Array, U: Array, x1n: Array) -> None:
     """The input terms of ``Q e^{-taun s}``'s step, ``taun = (m + f) dt``: its staircase
     ``q_stair`` by the split ZOH, the command at ``t - taun`` interpolated in the history
     (FOH); rows before the start read as zero through their weights (no branch per
@@ -451,7 +462,7 @@ def _q_inputs(k, mask, m, f, q_stair, ga, gb, g0, g1, U, x1n):
 
 
 @numba.njit(inline="always")
-def _qp_inputs(g0, g1, ym_prev, ym, x2n):
+def _qp_inputs(g0: Array, g1: Array, ym_prev: Array, ym: Array, x2n: Array) -> None:
     """The input terms of ``Q Pn^-1``'s step: the measurement at both ends (FOH)."""
     for a in range(x2n.shape[0]):
         for j in range(ym.size):
@@ -459,7 +470,8 @@ def _qp_inputs(g0, g1, ym_prev, ym, x2n):
 
 
 @numba.njit(inline="always")
-def _command(kk, r_smooth, r_stair, gain, u_min, u_max, saturating, q1, q2, U):
+def _command(kk: int, r_smooth: float, r_stair: float, gain: Array, u_min: float,
+             u_max: float, saturating: bool, q1: Array, q2: Array, U: Array) -> None:
     """``u = sat(F r - (q2 - q1))``, scaled by ``1/(1 - beta)`` (a delay below dt:
     :func:`_implicit_correction`); without limits the staircase of F r is added after the
     loop (``u_off``)."""
@@ -472,7 +484,8 @@ def _command(kk, r_smooth, r_stair, gain, u_min, u_max, saturating, q1, q2, U):
 
 
 @numba.njit(inline="always")
-def _implicit_correction(kk, zy, z, zq, g1, U, yk, ym, xp, x1, x2):
+def _implicit_correction(kk: int, zy: Array, z: Array, zq: Array, g1: Array, U: Array,
+                         yk: Array, ym: Array, xp: Array, x1: Array, x2: Array) -> None:
     """The step was taken with ``u_{k+1} = 0``; the command now known enters the plant
     state (``z``), its output (``zy``), Q's state (``zq``) and, through y, Q Pn^-1's
     (``G1``), linearly (:func:`dobsyn.simulation.assemble.implicit_terms`)."""
@@ -490,7 +503,7 @@ def _implicit_correction(kk, zy, z, zq, g1, U, yk, ym, xp, x1, x2):
 
 
 @numba.njit(inline="always")
-def _ring(m_max, B):
+def _ring(m_max: int, B: int) -> tuple[int, Array]:
     """The command history as a ring of the last L steps, as far back as the delays read
     (row ``i & mask`` holds step i): ``(mask, U)``."""
     L = 4
@@ -500,14 +513,15 @@ def _ring(m_max, B):
 
 
 @numba.njit(inline="always")
-def _measure(k, i0, noise, noisy, yk, ym):
+def _measure(k: int, i0: int, noise: Array, noisy: bool, yk: Array, ym: Array) -> None:
     """``y_m = y + n`` at ``t_{k+1}``."""
     for j in range(ym.size):
         ym[j] = yk[j] + (noise[i0 + j, k + 1] if noisy else 0.0)
 
 
 @numba.njit(inline="always")
-def _record(k, kk, i0, U, yk, ym, ym_prev, u_off, y_out, u_out):
+def _record(k: int, kk: int, i0: int, U: Array, yk: Array, ym: Array, ym_prev: Array,
+            u_off: Array, y_out: Array, u_out: Array) -> None:
     """Step k + 1's output and command into the members' rows."""
     for j in range(ym.size):
         ym_prev[j] = ym[j]
@@ -516,7 +530,7 @@ def _record(k, kk, i0, U, yk, ym, ym_prev, u_off, y_out, u_out):
 
 
 @numba.njit(inline="always")
-def _first_measurement(i0, B, noise, noisy):
+def _first_measurement(i0: int, B: int, noise: Array, noisy: bool) -> Array:
     """``y_m(0)``: the noise alone, the loop at rest."""
     ym_prev = np.zeros(B)
     for j in range(B):
@@ -525,7 +539,8 @@ def _first_measurement(i0, B, noise, noisy):
 
 
 @numba.njit(cache=True, nogil=True, fastmath={"reassoc", "contract", "arcp"})
-def block_loop(i0, i1, y_out, u_out, b, qp, pp, inp, mode, imp):
+def block_loop(i0: int, i1: int, y_out: Array, u_out: Array, b: _Block, qp: QPath,
+               pp: QpPath, inp: Inputs, mode: Mode, imp: Implicit) -> None:
     """Members ``i0..i1-1`` with the continuous DOB over the whole horizon into rows of
     ``y_out`` and ``u_out`` (the stages of the module docstring, each step).
 
@@ -595,7 +610,8 @@ def block_loop(i0, i1, y_out, u_out, b, qp, pp, inp, mode, imp):
 
 
 @numba.njit(cache=True, nogil=True, fastmath={"reassoc", "contract", "arcp"})
-def digital_block_loop(i0, i1, y_out, u_out, b, dq, dqp, inp, mode):
+def digital_block_loop(i0: int, i1: int, y_out: Array, u_out: Array, b: _Block, dq: DigitalQ,
+                       dqp: DigitalQp, inp: Inputs, mode: Mode) -> None:
     """Members ``i0..i1-1`` with the deployed (sampled) DOB over the whole horizon into rows
     of ``y_out`` and ``u_out``; a kernel of its own, compiled only when a sampled loop is
     simulated.
@@ -659,7 +675,8 @@ def digital_block_loop(i0, i1, y_out, u_out, b, dq, dqp, inp, mode):
         _record(k, kk, i0, U, yk, ym, ym_prev, u_off, y_out, u_out)
 
 
-def on_threads(task, S: int, block: int, parallel: bool = True) -> None:
+def on_threads(task: Callable[[int, int], None], S: int, block: int, parallel: bool = True
+               ) -> None:
     """``task(lo, hi)`` over ``range(S)`` in blocks of ``block`` rows, on numba's threads
     (``NUMBA_NUM_THREADS``) when ``parallel`` (the compiled kernels release the GIL and
     write disjoint rows), else in this thread.  Threads over blocks instead of a ``prange``
@@ -685,11 +702,10 @@ def on_threads(task, S: int, block: int, parallel: bool = True) -> None:
 
 
 @functools.cache
-def _pool():
+def _pool() -> ThreadPoolExecutor:
     """The threads :func:`on_threads` runs on, started once (a pool a call cost 1.7 ms a
     run, more than the kernel on a search's few members); the tasks it runs never wait on
     it, so callers on several threads share it."""
-    from concurrent.futures import ThreadPoolExecutor
     return ThreadPoolExecutor(numba.get_num_threads(), thread_name_prefix="dobsyn-kernel")
 
 
@@ -749,12 +765,13 @@ def run(y: np.ndarray, u: np.ndarray, plants: Plants, imp: Implicit, filters: tu
     parallel : bool
         On the threads (:func:`on_threads`).
     """
+    rest: tuple[Any, ...]   # the two kernels take different filter records
     kernel, rest = ((digital_block_loop, (*filters, inp, mode)) if mode.digital
                     else (block_loop, (*filters, inp, mode, imp)))
     S = y.shape[0]
     block = block_size(S, numba.get_num_threads() if parallel else 1)
 
-    def task(lo, hi):
+    def task(lo: int, hi: int) -> None:
         for i0 in range(lo, hi, block):
             i1 = min(hi, i0 + block)
             kernel(i0, i1, y, u, block_of(plants, imp, i0, i1), *rest)
