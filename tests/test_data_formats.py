@@ -18,7 +18,7 @@ import control
 import numpy as np
 import pandas as pd
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 import dobsyn
@@ -299,8 +299,8 @@ _CELLS = st.one_of(st.floats(allow_nan=True, allow_infinity=True).map(repr),
                    st.text(max_size=6))
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow,
-                                                                   HealthCheck.function_scoped_fixture])
+@settings(max_examples=150, deadline=None, derandomize=True, database=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 @given(header=st.lists(st.text(max_size=8), min_size=0, max_size=4),
        rows=st.lists(st.lists(_CELLS, min_size=0, max_size=5), max_size=30),
        sep=st.sampled_from([",", ";", "\t", " ", "|"]))
@@ -428,10 +428,12 @@ _COLUMN = st.one_of(
              min_size=3, max_size=25))
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[
-    HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@settings(max_examples=40, deadline=None, derandomize=True, database=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 @given(cols=st.lists(_COLUMN, min_size=1, max_size=4), names=st.lists(
     st.text(min_size=1, max_size=6), min_size=4, max_size=4, unique=True))
+@example(cols=[[0.0, 0.0, 0.0]] * 3, names=["0", ":", "0\n0", "00"])   # found by a random run:
+@example(cols=[["0\n0", "1", "2"]] * 3, names=["t", "u", "y", "z"])    # line breaks in cells
 def test_fuzzed_spreadsheets_and_parquet_are_read_or_refused(cols, names, tmp_path):
     n = min(len(c) for c in cols)
     frame = pd.DataFrame({names[i]: c[:n] for i, c in enumerate(cols)})

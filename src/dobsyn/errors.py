@@ -38,8 +38,14 @@ class InputError(DobsynError, ValueError):
     exit_status = 2
 
     def __init__(self, field: str, problem: str):
-        self.field, self.problem = field, problem
-        super().__init__(f"{field}: {problem}")
+        # one line whatever the user's text held (a cell or header with a line break)
+        self.field, self.problem = _one_line(field), _one_line(problem)
+        super().__init__(f"{self.field}: {self.problem}")
+
+
+def _one_line(text: str) -> str:
+    """``text`` with its line breaks written as ``\\n``: a message stays one line."""
+    return str(text).replace("\r", "\\r").replace("\n", "\\n")
 
 
 class InfeasibleError(DobsynError):

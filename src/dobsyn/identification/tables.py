@@ -36,7 +36,7 @@ if TYPE_CHECKING:
 
 __all__ = ["Table", "read_table_file", "table_from_frame", "pick_column", "number_values",
            "split_unit", "optional_module", "EXCEL_SUFFIXES", "PARQUET_SUFFIXES",
-           "DOTTED_DATE", "SLASHED_DATE"]
+           "DOTTED_DATE", "SLASHED_DATE", "header_name"]
 
 EXCEL_SUFFIXES = (".xlsx", ".xlsm")
 PARQUET_SUFFIXES = (".parquet", ".pq")
@@ -107,6 +107,28 @@ class Table:
     def __len__(self) -> int:
         """Rows of data."""
         return int(self.rows.size)
+
+
+def header_name(cell: str) -> str:
+    """A header cell as one line: a spreadsheet's wrapped header (``'Temp\\n[degC]'``) is
+    named ``'Temp [degC]'``, as ``--columns`` names it.
+
+    Parameters
+    ----------
+    cell : str
+        The cell's text.
+
+    Returns
+    -------
+    str
+        Its words joined by single spaces.
+
+    Examples
+    --------
+    >>> header_name(" TI101.PV\\n[degC] ")
+    'TI101.PV [degC]'
+    """
+    return " ".join(cell.split())
 
 
 def split_unit(name: str) -> tuple[str, str | None]:
@@ -226,7 +248,7 @@ def _grid(rows: list[list[str]], source: str, row_numbers: list[int], notes: lis
     names = [f"column {k + 1}" for k in range(width)]
     for k, c in enumerate((head or [])[:width]):
         if c.strip():
-            names[k] = c.strip()
+            names[k] = header_name(c)
     if len(set(names)) < len(names):
         dup = next(n for n in names if names.count(n) > 1)
         raise InputError(source, f"the header names column '{dup}' twice")
@@ -410,7 +432,7 @@ def table_from_frame(frame: pd.DataFrame, name: str = "DataFrame") -> Table:
         raise InputError(name, f"must be a pandas DataFrame, got {type(frame).__name__}")
     if isinstance(frame.index, pd.DatetimeIndex) or frame.index.name is not None:
         frame = frame.reset_index()
-    cols = [str(c).strip() for c in frame.columns]
+    cols = [header_name(str(c)) for c in frame.columns]
     if len(set(cols)) < len(cols):
         raise InputError(name, "names a column twice")
     units = {c: u for c in cols for _, u in [split_unit(c)] if u}
