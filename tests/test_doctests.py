@@ -24,7 +24,12 @@ def test_the_entry_points_have_examples():
         <= set(WITH_EXAMPLES), WITH_EXAMPLES
 
 
-@pytest.mark.parametrize("name", WITH_EXAMPLES)
+#: Examples that run a whole comparison (9 s): in CI, out of the quick loop
+SLOW_EXAMPLES = {"dobsyn.compare"}
+
+
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow)
+                                  if n in SLOW_EXAMPLES else n for n in WITH_EXAMPLES])
 def test_examples_run(name):
     res = doctest.testmod(importlib.import_module(name), optionflags=doctest.ELLIPSIS)
     assert res.attempted > 0 and res.failed == 0, name

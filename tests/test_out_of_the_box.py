@@ -201,7 +201,8 @@ def _documented_keys() -> dict[str, list[str]]:
     return out
 
 
-@pytest.mark.parametrize("engine", ["best", "hinf", "convex", "fixed"])
+@pytest.mark.parametrize("engine", [pytest.param("best", marks=pytest.mark.slow), "hinf",
+                                    "convex", "fixed"])
 def test_design_json_of_every_engine_has_every_documented_key(engine, process_spec):
     spec = dataclasses.replace(process_spec, design=dataclasses.replace(
         process_spec.design, engine=engine))

@@ -124,7 +124,7 @@ def process_members_doc():
 
 
 @pytest.mark.parametrize("engine", ["hinf", pytest.param("convex", marks=pytest.mark.slow),
-                                    "fixed"])
+                                    pytest.param("fixed", marks=pytest.mark.slow)])
 def test_report_renders_for_each_engine(engine, tmp_path, process_members_doc, process_design):
     """Every engine that can win renders the whole report, and its verdict states the RS
     figure that engine is certified by, checked here on the members by the test's own
