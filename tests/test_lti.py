@@ -224,3 +224,62 @@ def test_block_diagonal_check_points_miss_every_eigenvalue():
     s = 1j * np.geomspace(0.1, 100.0, 30)
     got = np.array([(nc @ np.linalg.solve(x * np.eye(3) - na, nb))[0, 0] for x in s])
     np.testing.assert_allclose(got, 1 / np.prod([s - p for p in poles], axis=0), rtol=1e-9)
+
+
+def _rhp_roots(d: np.ndarray, n: np.ndarray, tau: float, radius: float) -> int:
+    """The test's own count of the roots with Re s > 0 of ``D(s) + N(s) e^{-tau s}``
+    (QPmR-style: Newton from a grid of starts over the right half of the disc that holds
+    them all, the roots deduplicated), independent of the argument principle."""
+    dd, dn = np.polyder(d), np.polyder(n)
+
+    def q(s):
+        return np.polyval(d, s) + np.polyval(n, s) * np.exp(-tau * s)
+
+    def dq(s):
+        e = np.exp(-tau * s)
+        return np.polyval(dd, s) + (np.polyval(dn, s) - tau * np.polyval(n, s)) * e
+
+    re, im = np.meshgrid(np.linspace(-0.5, radius, 60), np.linspace(-radius, radius, 120))
+    s = (re + 1j * im).ravel()
+    for _ in range(80):
+        with np.errstate(all="ignore"):
+            s = s - q(s) / dq(s)
+    ok = np.isfinite(s) & (np.abs(q(s)) < 1e-9 * (1 + np.abs(s) ** len(d)))
+    roots: list[complex] = []
+    for r in s[ok]:
+        if r.real > 1e-7 and all(abs(r - x) > 1e-6 for x in roots):
+            roots.append(complex(r))
+    return len(roots)
+
+
+@pytest.mark.parametrize("case", ["unstable first order", "double integrator",
+                                  "unstable resonance"])
+def test_closed_loop_rhp_poles_match_the_quasi_polynomials_roots(case):
+    """Nyquist with the open loop's unstable poles counted and the origin indented
+    (lti.closed_loop_rhp_poles), against the roots of the closed loop's characteristic
+    quasi-polynomial found by the test's own search, over gains on both sides of each
+    stability boundary (issue 39 items 3 and 7)."""
+    from dobsyn.lti import closed_loop_rhp_poles
+    tau = 0.2 if case == "unstable resonance" else 0.4
+    if case == "unstable first order":   # e^{-0.4 s}/(s - 1), proportional K
+        den, num_of, k_open, gains = [1.0, -1.0], (lambda k: [k]), 0, (0.5, 0.9, 1.2, 2.0,
+                                                                       3.2, 3.5, 6.0)
+    elif case == "double integrator":   # e^{-0.4 s}/s^2, PD K (s + 1)
+        den, num_of, k_open, gains = [1.0, 0.0, 0.0], (lambda k: [k, k]), 2, (0.1, 0.5, 1.0,
+                                                                               2.0, 4.0)
+    else:   # e^{-0.2 s}/(s^2 - 0.4 s + 4), PD K (s + 1)
+        den, num_of, k_open, gains = [1.0, -0.4, 4.0], (lambda k: [k, k]), 0, (
+            0.2, 0.5, 1.0, 2.0, 4.0, 8.0)
+    open_rhp = [p for p in np.roots(den) if p.real > 0]
+    counts = []
+    for k in gains:
+        num = np.array(num_of(k))
+        def loop(w, num=num):
+            s = 1j * w
+            return np.polyval(num, s) * np.exp(-tau * s) / np.polyval(den, s)
+        got, margin = closed_loop_rhp_poles(loop, (1e-3, 1e3), open_rhp, integrators=k_open,
+                                            at_zero=num[-1] if k_open else None)
+        want = _rhp_roots(np.array(den), num, tau, radius=20.0)
+        assert margin > 0 and got == want, (case, k, got, want)
+        counts.append(got)
+    assert 0 in counts and max(counts) > 0, counts   # both sides of a boundary were tried

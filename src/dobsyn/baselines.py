@@ -32,11 +32,11 @@ from .family import envelope
 from .loop import LoopFilters, QFilter
 from .lti import (
     characteristic_band,
+    closed_loop_rhp_poles,
     frequency_grid,
     hinf_norm,
     rolloff_filter,
     tf_freqresp,
-    winding_number,
 )
 from .options import LIMIT_TOL, MS_TOL, OPTIMIZER_MARGIN
 from .plant import DelayPlant
@@ -481,19 +481,18 @@ def pid_method(name: str, plant: DelayPlant, c: control.TransferFunction, tuning
 
 def unstable_members(c: control.TransferFunction, tuning: dict, plant: DelayPlant,
                      members: Sequence[DelayPlant]) -> list[int]:
-    """Indices of the members whose loop with the PI/PID ``c`` is unstable: the winding of
-    ``F = s (1 + L)/(s + 1)`` (the integrator of C removed, the same RHP zeros as ``1 + L``),
-    exact delays."""
+    """Indices of the members whose loop with the PI/PID ``c`` is unstable: the Nyquist
+    count of :func:`~dobsyn.lti.closed_loop_rhp_poles` on ``L = P C``, exact delays, C's
+    integrator indented and the member's own unstable poles counted."""
     band = characteristic_band(plant)
     f0 = tuning["Kc"] / tuning["tau_I"]  # lim s C(s) as s -> 0 (the integrator's residue)
     out = []
     for i, m in enumerate(members):
-        def f_of(x: np.ndarray, m: DelayPlant = m) -> np.ndarray:
-            s = 1j * x
-            with np.errstate(divide="ignore", invalid="ignore"):
-                f = (s + s * m.freqresp(x) * tf_freqresp(c, x)) / (s + 1)
-            return np.where(x == 0, f0 * m.dc_gain, f)
-        if winding_number(f_of, band)[0] != 0:
+        def loop(x: np.ndarray, m: DelayPlant = m) -> np.ndarray:
+            return m.freqresp(x) * tf_freqresp(c, x)
+        count, _ = closed_loop_rhp_poles(loop, band, m.poles[m.poles.real > 0],
+                                         integrators=1, at_zero=f0 * m.dc_gain)
+        if count != 0:
             out.append(i)
     return out
 

@@ -17,8 +17,8 @@ import scipy.signal
 from scipy.optimize import brentq, minimize_scalar
 
 __all__ = ["tf_freqresp", "frequency_grid", "characteristic_band", "refined_max", "first_crossing",
-           "hinf_norm",
-           "winding_number", "rolloff_filter", "ss_realization", "companion_realizations",
+           "hinf_norm", "winding_number", "closed_loop_rhp_poles", "rolloff_filter",
+           "ss_realization", "companion_realizations",
            "series_realization", "cascade",
            "expm_blocks", "discretize_foh", "discretize_zoh_split", "split_delay",
            "block_diagonal", "in_time_unit", "CRITICAL_DISTANCE", "BLOCK_CONDMAX"]
@@ -256,6 +256,85 @@ def winding_number(m_of_w: Callable[..., np.ndarray], band: tuple[float, float],
         m = m_of_w(w)
     phase = np.sum(np.angle(m[1:] / m[:-1]))
     return int(round(phase / np.pi)), float(np.min(np.abs(m)))
+
+
+def closed_loop_rhp_poles(loop: Callable[[np.ndarray], np.ndarray],
+                          band: tuple[float, float],
+                          open_rhp: Sequence[complex] | np.ndarray = (),
+                          integrators: int = 0, at_zero: float | None = None,
+                          points: int = 4000) -> tuple[int, float]:
+    """Closed-loop poles in the open right half-plane of the unity feedback around ``L``, by
+    the Nyquist criterion with the open loop's unstable poles counted: ``Z = P - N``, ``N``
+    the counter-clockwise encirclements of -1 by ``L(jw)`` (docs/method.md section 15.5),
+    the imaginary axis indented around the poles at the origin.
+
+    The count is the winding of ``F(s) = (1 + L(s)) (s/(s + 1))^k prod_p (s - p)/(s + conj p)``
+    (:func:`winding_number`): the factors cancel the ``k`` poles of ``L`` at the origin and
+    its poles ``p`` in the open right half-plane without moving any zero of ``1 + L`` (each
+    ``(s - p)/(s + conj p)`` has modulus 1 on the axis and no pole there or to its right),
+    so ``F`` is analytic in the closed right half-plane and its zeros there are exactly the
+    closed-loop poles (``Z`` is minus the winding of ``F``, each Blaschke factor's -1
+    counting one open-loop pole); delays ``e^{-tau s}`` are carried exactly by ``L``.
+
+    Parameters
+    ----------
+    loop : callable
+        ``w -> L(jw)``, vectorised; need not be finite at ``w = 0``.
+    band : tuple of float
+        ``(w_min, w_max)``, ``w_max`` where ``|L| < 1`` from there on (``L`` strictly
+        proper).
+    open_rhp : sequence of complex, optional
+        The poles of ``L`` with a positive real part, with multiplicity, pairs complete.
+    integrators : int, optional
+        The order ``k`` of ``L``'s pole at the origin.
+    at_zero : float, optional
+        ``lim_{s -> 0} s^k L(s)`` when ``k > 0`` (``F(0)``, real); default: ``L(0)`` with
+        ``k = 0`` and ``s^k L(s)`` at ``1e-9 band[0]`` otherwise.
+    points : int, optional
+        Initial grid of :func:`winding_number`.
+
+    Returns
+    -------
+    rhp_poles : int
+        Closed-loop poles with a positive real part (0: stable, unless ``min_modulus`` is 0).
+    min_modulus : float
+        ``min_w |F(jw)|`` (0 when ``F`` is not finite somewhere, or a closed-loop pole lies
+        on the axis: not certified).
+
+    References
+    ----------
+    H. Nyquist, "Regeneration theory", Bell Syst. Tech. J. 11, 1932; the indentation at the
+    origin as in K. J. Astrom and R. M. Murray, Feedback Systems, 2nd ed., section 10.2.
+
+    Examples
+    --------
+    ``e^{-0.4 s}/(s - 1)`` with a proportional gain: stable for ``K = 2``, not for ``K = 0.5``
+    (too little to hold the pole) nor ``K = 4.5`` (too much for the delay):
+
+    >>> import numpy as np
+    >>> def count(k):
+    ...     loop = lambda w: k * np.exp(-0.4j * w) / (1j * w - 1)
+    ...     return closed_loop_rhp_poles(loop, (1e-3, 1e3), open_rhp=[1.0])[0]
+    >>> count(0.5), count(2.0), count(4.5)
+    (1, 0, 2)
+    """
+    w_eps = 1e-9 * band[0]
+    blaschke = [complex(p) for p in open_rhp]
+
+    def f_of(w: np.ndarray) -> np.ndarray:
+        s = 1j * np.asarray(w, dtype=float)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            f = (1.0 + loop(w)) * (s / (s + 1.0)) ** integrators
+        for p in blaschke:
+            f = f * (s - p) / (s + np.conj(p))
+        if integrators:   # F(0) = lim s^k L(s) times the Blaschke factors' (-1)^P
+            zero = (at_zero if at_zero is not None
+                    else float(np.real(loop(np.array([w_eps]))[0] * (1j * w_eps) ** integrators)))
+            f = np.where(w == 0, zero * (-1.0) ** len(blaschke), f)
+        return f
+
+    winding, min_modulus = winding_number(f_of, band, points)   # F has no RHP pole: Z = -N
+    return -winding, min_modulus
 
 
 def rolloff_filter(eps: float, rho: int) -> control.TransferFunction:
