@@ -344,3 +344,46 @@ def test_python_input_forms_agree():
     assert a == b == c
     with pytest.raises(InputError, match="structure"):
         identify((t, u, y), structure="p9")
+
+
+def _level_record(k: float, lag: float, tau: float, dt: float = 1.0, n: int = 301,
+                  seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A bump test on a level: ``K e^{-tau s}/(s (lag s + 1))`` (``K/s`` when lag is 0), a
+    pulse on the valve, exact ZOH by scipy (not dobsyn's response), the delay a whole number
+    of samples, seeded noise on a level of 50."""
+    import scipy.signal
+    t = np.arange(n) * dt
+    u = np.where((t >= 20) & (t < 80), 10.0, 0.0)
+    den = [lag, 1.0, 0.0] if lag else [1.0, 0.0]
+    a, b, c, d, _ = scipy.signal.cont2discrete(scipy.signal.tf2ss([k], den), dt, "zoh")
+    x, y = np.zeros(a.shape[0]), np.zeros(n)
+    ud = np.concatenate([np.zeros(int(round(tau / dt))), u])[:n]
+    for i in range(n):
+        y[i] = (c @ x)[0] + d[0, 0] * ud[i]
+        x = a @ x + b[:, 0] * ud[i]
+    return t, u, y + 50.0 + np.random.default_rng(seed).normal(0.0, 0.02, n)
+
+
+@pytest.mark.parametrize("structure, truth", [
+    ("p1di", {"K": 0.05, "T": 8.0, "tau": 5.0}), ("p0di", {"K": 0.05, "tau": 5.0})])
+def test_an_integrating_bump_test_is_identified_when_its_structure_is_named(structure, truth):
+    """Issue 39 item 6: a record that ramps while the valve is open and never settles back
+    (a level) is fitted by ``K e^{-tau s}/(s (T s + 1))`` or ``K e^{-tau s}/s``, the truth
+    inside each 95 % interval; its model cannot be designed for yet, and says so."""
+    t, u, y = _level_record(truth["K"], truth.get("T", 0.0), truth["tau"])
+    ident = identify(experiment(t, u, y), structure=structure)
+    assert ident.structure.integrating and ident.structure.name == structure
+    for name, value in truth.items():
+        lo, hi = ident.intervals()[name]
+        assert lo <= value <= hi, (name, value, lo, hi)
+        assert abs(ident.nominal.params[name] / value - 1) < 0.02, (name, ident.nominal.params)
+    assert "integrating process" in ident.summary()
+    with pytest.raises(InputError, match="integrating plant: pole at 0"):
+        loads_config(ident.to_toml())
+
+
+def test_the_cli_offers_every_structure_identify_takes(capsys):
+    from dobsyn.identification.identify import STRUCTURE_CHOICES
+    assert main(["identify", "--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "{" + ",".join(STRUCTURE_CHOICES) + "}" in text

@@ -589,9 +589,10 @@ def _parser() -> argparse.ArgumentParser:
                    "header's, Hz or rad/s meaning s)")
     i.add_argument("--hold", choices=("zoh", "foh"), default="zoh", help="the input between "
                    "samples: held (zoh, a controller output; default) or linear (foh)")
-    i.add_argument("--structure", default="auto", choices=("auto", "p1d", "p2d", "p2dz", "p3dz"),
+    i.add_argument("--structure", default="auto",
+                   choices=("auto", "p1d", "p2d", "p2dz", "p3dz", "p0di", "p1di"),
                    help="model structure (default auto: p1d, p2d or p2dz on BIC and on what "
-                   "the data resolves)")
+                   "the data resolves; p0di, p1di: an integrating process, when named)")
     i.add_argument("--drift", action="store_true", help="also fit a linear drift per record")
     i.add_argument("--bootstrap", type=int, default=0, metavar="N", help="intervals from N "
                    "bootstrap resamples of the residuals (default: Gauss-Newton covariance)")

@@ -202,8 +202,10 @@ class DelayPlant:
         poles = plant.poles
         if require_stable and np.any(poles.real >= -AXIS_TOL * (1 + np.abs(poles))):
             bad = poles[poles.real >= -AXIS_TOL * (1 + np.abs(poles))][0]
-            raise InputError(field, f"unstable plant: pole at {bad:.6g} (the method needs a "
-                             "stable plant; close an inner stabilizing loop first)")
+            kind = "integrating" if abs(bad) <= AXIS_TOL else "unstable"
+            raise InputError(field, f"{kind} plant: pole at {bad:.6g} (dobsyn designs for "
+                             "stable plants only; integrating and unstable plants with dead "
+                             "time are not supported yet)")
         z = plant.zeros
         on_axis = np.abs(z.real) <= AXIS_TOL * (1 + np.abs(z))
         if np.any(on_axis):

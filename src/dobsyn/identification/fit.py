@@ -91,8 +91,11 @@ class ModelFit:
 
     @property
     def slowest(self) -> float:
-        """The slowest time constant ``1 / min |Re p|`` of the model's poles."""
-        return float(1.0 / np.min(np.abs(np.roots(self.polynomials()[1]).real)))
+        """The slowest time constant ``1 / min |Re p|`` of the model's poles (an integrator's
+        pole at the origin is not one: 0 for ``K/s``)."""
+        rates = np.abs(np.roots(self.polynomials()[1]).real)
+        rates = rates[rates > 0]
+        return float(1.0 / np.min(rates)) if rates.size else 0.0
 
     @property
     def bic(self) -> float:
@@ -165,10 +168,10 @@ class _SeparableLeastSquares:
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         lo_t, hi_t = np.log(self.dt / 100), np.log(100 * self.span)
-        lo, hi = [lo_t], [hi_t]
-        for p in self.structure.shape[1:]:
-            lo.append({"zeta": np.log(0.05), "Tz": -20.0, "T3": lo_t}[p])
-            hi.append({"zeta": np.log(20.0), "Tz": 20.0, "T3": hi_t}[p])
+        limits = {"T": (lo_t, hi_t), "zeta": (np.log(0.05), np.log(20.0)), "Tz": (-20.0, 20.0),
+                  "T3": (lo_t, hi_t)}
+        lo = [limits[p][0] for p in self.structure.shape]
+        hi = [limits[p][1] for p in self.structure.shape]
         return np.array(lo + [0.0]), np.array(hi + [self.tau_max / self.span])
 
 
@@ -216,6 +219,11 @@ def _seeds(structure: Structure, t1: float, tau1: float) -> list[np.ndarray]:
     A first-order fit puts into its delay what the richer model explains otherwise: half the
     smaller lag of a second order (the half rule; S. Skogestad, J. Process Control 13(4),
     2003) and the time constant of a right-half-plane zero, so the seeds split ``tau1``."""
+    if structure.integrating:   # a first order fitted to a ramp: its delay holds the lag's
+        if not structure.shape:
+            return [np.array([tau1])]
+        return [np.array([max(lag, 1e-6 * t1), tau1 - 0.5 * lag])
+                for lag in (0.5 * tau1, 0.1 * tau1)]
     out = []
     zetas = (0.5, 1.0, 2.0) if "zeta" in structure.shape else (1.0,)
     for zeta in zetas:

@@ -180,6 +180,10 @@ class Identification:
         for e, fp in zip(self.validation, self.validation_fit, strict=True):
             lines.append(f"validation {e.name}: fit {fp:.1f} %")
         lines.append(f"family     {self._family_words()}")
+        if st.integrating:
+            lines.append("note       an integrating process: K is the output's rate per unit "
+                         "input; dobsyn design does not take integrating plants yet "
+                         "(identified.toml holds the model and its intervals)")
         return "\n".join(lines)
 
     def _family_words(self) -> str:
@@ -276,8 +280,8 @@ def _one_time_unit(exps: Sequence[Experiment]) -> None:
 def _start_from(simpler: ModelFit, structure: Structure) -> np.ndarray:
     """A simpler structure's optimum as a start: the extra zero at 0, the extra lag small."""
     p = simpler.params
-    v = {"T": p["T"], "zeta": p.get("zeta", 1.0), "Tz": p.get("Tz", 0.0),
-         "T3": 0.1 * p["T"]}
+    t = p.get("T", max(0.1 * p["tau"], 1e-3 * simpler.span))   # a lag added to an integrator
+    v = {"T": t, "zeta": p.get("zeta", 1.0), "Tz": p.get("Tz", 0.0), "T3": 0.1 * t}
     return np.array([v[n] for n in structure.shape] + [p["tau"]])
 
 
@@ -318,14 +322,22 @@ def _unresolved(structure: Structure, tried: dict[str, list[ModelFit]]) -> str |
     return None
 
 
+def _simpler_first(name: str) -> list[str]:
+    """``name`` and the structures it reduces to, simplest first."""
+    chain = [name]
+    while (simpler := STRUCTURES[chain[-1]].simpler) is not None:
+        chain.append(simpler)
+    return chain[::-1]
+
+
 def _choose(exps: Sequence[Experiment], structure: str, drift: bool) -> tuple[
         list[ModelFit], str, tuple[dict, ...], tuple[dict[str, list[ModelFit]], list]]:
     """Fit the candidates, choose one; returns (fits, reason, candidates)."""
     names = list(AUTO_CANDIDATES) if structure == "auto" else [structure]
     tried: dict[str, list[ModelFit]] = {}
-    order = ["p1d", "p2d", "p2dz", "p3dz"]
     grids = [delay_grid([e], drift) for e in exps]
-    for name in order[:order.index(max(names, key=order.index)) + 1]:   # simpler ones too
+    chains = [_simpler_first(n) for n in names]
+    for name in dict.fromkeys(n for c in sorted(chains, key=len) for n in c):   # simpler too
         prev = tried.get(simpler) if (simpler := STRUCTURES[name].simpler) else None
         tried[name] = _fit_each(STRUCTURES[name], exps, drift, prev, grids)
     candidates: list[dict[str, Any]] = []
@@ -370,7 +382,9 @@ def _same_process(fits: Sequence[ModelFit], exps: Sequence[Experiment]) -> None:
     """Records whose gains have opposite signs or whose time scales differ by more than
     ``SAME_PROCESS_RATIO`` cannot be one process."""
     ref = fits[0]
-    scale = [f.params["tau"] + sum(np.abs(np.roots(f.polynomials()[1])) ** -1) for f in fits]
+    lags = [np.abs(np.roots(f.polynomials()[1])) for f in fits]   # an integrator's 0: no lag
+    scale = [f.params["tau"] + float(np.sum(1.0 / r[r > 0])) for f, r in zip(fits, lags,
+                                                                            strict=True)]
     for f, e, s in zip(fits[1:], exps[1:], scale[1:], strict=True):
         if np.sign(f.params["K"]) != np.sign(ref.params["K"]) and f.resolved("K"):
             raise InputError(e.name, f"gain {f.params['K']:.3g} has the opposite sign of "
