@@ -1,9 +1,12 @@
 """DelayPlant (dobsyn.plant): RHP zeros and the allpass factor, the exact-delay frequency
 response, invalid plants refused."""
 
+import re
+
 import numpy as np
 import pytest
 
+import dobsyn
 from dobsyn.errors import InputError
 from dobsyn.plant import DelayPlant
 
@@ -89,3 +92,60 @@ def test_rotary_model_function_matches_the_shipped_example():
     np.testing.assert_allclose(p.freqresp(w), q.freqresp(w), rtol=1e-9)
     np.testing.assert_allclose(np.sort(np.real(p.rhp_zeros)), [31.6866, 147.9101], atol=1e-3)
     assert p.dc_gain == pytest.approx(1.0) and p.relative_degree == 2
+
+
+def _sensitivity_floor(p: float, tau: float, zeros: tuple = ()) -> float:
+    """The test's own ``e^{p tau}/|A(p)| - 1`` (docs/method.md 15.2)."""
+    a = np.prod([abs(z - p) / abs(z + p) for z in zeros]) if zeros else 1.0
+    return float(np.exp(p * tau) / a - 1.0)
+
+
+@pytest.mark.parametrize("zeros", [(), (3.0,)])
+def test_no_interpolating_q_goes_below_the_sensitivity_floor(zeros):
+    """Every stable Q with the interpolation at the unstable pole (Q(p) = e^{p tau}) and a
+    zero at each RHP zero has ``max_w |1 - Q e^{-jw tau}|`` at or above the floor dobsyn
+    refuses a plant by: Q = c A(s) ((p + a)/(s + a))^k over a spread of a and k, each peak
+    measured by the test on a dense grid."""
+    p, tau = 1.0, 1.0
+    w = np.concatenate([[0.0], np.geomspace(1e-4, 1e4, 40000)])
+    s = 1j * w
+    allpass = np.prod([(z - s) / (z + s) for z in zeros], axis=0) if zeros else 1.0
+    a_p = np.prod([(z - p) / (z + p) for z in zeros]) if zeros else 1.0
+    floor = _sensitivity_floor(p, tau, zeros)
+    peaks = []
+    for a in (0.5, 1.0, 3.0, 10.0, 100.0):
+        for k in (1, 2, 4):
+            q = np.exp(p * tau) / a_p * allpass * ((p + a) / (s + a)) ** k
+            peaks.append(float(np.max(np.abs(1 - q * np.exp(-1j * w * tau)))))
+    assert min(peaks) >= floor * (1 - 1e-6), (min(peaks), floor)
+
+
+@pytest.mark.parametrize("num, den, delay, status, words", [
+    ([1.0], [1.0, -1.0], 0.4, 2, "unstable plant: pole at 1 "),
+    ([1.0], [1.0, 0.0], 5.0, 2, "integrating plant: pole at 0 "),
+    ([1.0], [1.0, -1.0], 2.0, 3,
+     f"forces max |1 - Q e^(-jw tau)| >= {_sensitivity_floor(1, 2):.4g}"),
+    ([-1.0, 3.0], [1.0, -1.0], 1.0, 3,
+     f"RHP zero(s) at 3 forces max |1 - Q e^(-jw tau)| >= {_sensitivity_floor(1, 1, (3,)):.4g}"),
+])
+def test_an_unstable_plant_is_refused_by_the_bound_that_rules_it_out(num, den, delay, status,
+                                                                     words, tmp_path, capsys):
+    """Issue 39 item 1: exit 3 naming the bound when no design could meet ms (2 by default),
+    exit 2 (not supported yet) otherwise; the same from Python, and ms raised past the
+    bound turns exit 3 into exit 2."""
+    import control
+
+    from dobsyn.cli import main
+    from dobsyn.errors import InfeasibleError, InputError
+    cfg = tmp_path / "p.toml"
+    cfg.write_text(f"[plant]\nnum = {num}\nden = {den}\ndelay = {delay}\n")
+    assert main(["design", str(cfg), "--out", str(tmp_path / "o")]) == status
+    err = capsys.readouterr().err
+    assert words in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "o").exists()
+    error = InfeasibleError if status == 3 else InputError
+    with pytest.raises(error, match=re.escape(words.strip())):
+        dobsyn.Spec.from_tf(control.tf(num, den), delay)
+    if status == 3:
+        with pytest.raises(InputError, match="not supported yet"):
+            dobsyn.Spec.from_tf(control.tf(num, den), delay, ms=10.0)

@@ -18,10 +18,10 @@ import control
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .errors import InputError
+from .errors import DobsynError, InfeasibleError, InputError
 
-__all__ = ["DelayPlant", "allpass", "poly_from_roots", "conjugate_closed", "modes",
-           "REAL_ROOT"]
+__all__ = ["DelayPlant", "UnstablePlantError", "allpass", "poly_from_roots", "conjugate_closed",
+           "modes", "REAL_ROOT"]
 
 #: Roots with |Re| below this (relative to 1 + |root|) count as on the imaginary axis.
 AXIS_TOL = 1e-9
@@ -100,6 +100,71 @@ def conjugate_closed(r: np.ndarray, tol: float = 1e-10) -> np.ndarray:
         elif z.imag > 0:
             out.extend([z, np.conj(z)])
     return np.array(out, dtype=complex)
+
+
+class UnstablePlantError(InputError):
+    """A plant with a pole at the origin or in the right half-plane (exit 2: dobsyn designs
+    for stable plants only), and the sensitivity peak no design of it could go below.
+
+    Attributes
+    ----------
+    pole : complex
+        The pole named (the first on or right of the axis).
+    sensitivity_floor : float
+        ``max_p e^{Re(p) tau} / |A(p)| - 1`` over the unstable poles ``p``, ``A`` the allpass
+        of the RHP zeros (:func:`allpass`): internal stability needs ``Q(p) = e^{p tau}`` and
+        ``Q = A Q0``, so by the maximum modulus principle ``max_w |Q| >= e^{Re(p) tau}/|A(p)|``
+        and ``max_w |1 - Q e^{-jw tau}|`` is at least this (docs/method.md Eq. 29); 0 for a
+        pole at the origin.
+    delay : float
+        The plant's dead time.
+    rhp_zeros : tuple of complex
+        Its zeros in the right half-plane.
+    """
+
+    def __init__(self, plant: DelayPlant) -> None:
+        on_or_right = plant.poles.real >= -AXIS_TOL * (1 + np.abs(plant.poles))
+        self.pole = complex(plant.poles[on_or_right][0])
+        self.delay = plant.delay
+        xi = plant.rhp_zeros
+        right = plant.poles[plant.poles.real > AXIS_TOL * (1 + np.abs(plant.poles))]
+        floors = [np.exp(p.real * plant.delay)
+                  / float(np.prod(np.abs((xi - p) / (np.conj(xi) + p)))) for p in right]
+        self.sensitivity_floor = max(floors, default=1.0) - 1.0
+        self.rhp_zeros = tuple(complex(z) for z in xi)
+        kind = "integrating" if abs(self.pole) <= AXIS_TOL else "unstable"
+        super().__init__(plant.field, f"{kind} plant: pole at {_number(self.pole)} (dobsyn "
+                         "designs for stable plants only; integrating and unstable plants with "
+                         "dead time are not supported yet)")
+
+    def against(self, ms: float) -> DobsynError:
+        """This refusal, or an :class:`~dobsyn.errors.InfeasibleError` (exit 3) naming the
+        bound when no design of the plant could meet the sensitivity peak ``ms``.
+
+        Parameters
+        ----------
+        ms : float
+            ``[design] ms``.
+
+        Returns
+        -------
+        DobsynError
+            What to raise.
+        """
+        if self.sensitivity_floor <= ms:
+            return self
+        zeros = (" and the RHP zero(s) at " + ", ".join(map(_number, self.rhp_zeros))
+                 if self.rhp_zeros else "")
+        return InfeasibleError(
+            f"design.ms: no design meets ms = {ms:g}: the unstable pole at {_number(self.pole)} "
+            f"with the dead time {self.delay:.4g}{zeros} forces max |1 - Q e^(-jw tau)| >= "
+            f"{self.sensitivity_floor:.4g} (maximum modulus: Q(p) = e^(p tau), docs/method.md "
+            "Eq. 29), whatever the design")
+
+
+def _number(z: complex) -> str:
+    """A root as text: a real one without its zero imaginary part."""
+    return f"{z.real:.4g}" if z.imag == 0 else f"{z:.4g}"
 
 
 def allpass(xi: np.ndarray) -> control.TransferFunction:
@@ -201,11 +266,7 @@ class DelayPlant:
             plant.__dict__["poles"] = roots[1]
         poles = plant.poles
         if require_stable and np.any(poles.real >= -AXIS_TOL * (1 + np.abs(poles))):
-            bad = poles[poles.real >= -AXIS_TOL * (1 + np.abs(poles))][0]
-            kind = "integrating" if abs(bad) <= AXIS_TOL else "unstable"
-            raise InputError(field, f"{kind} plant: pole at {bad:.6g} (dobsyn designs for "
-                             "stable plants only; integrating and unstable plants with dead "
-                             "time are not supported yet)")
+            raise UnstablePlantError(plant)
         z = plant.zeros
         on_axis = np.abs(z.real) <= AXIS_TOL * (1 + np.abs(z))
         if np.any(on_axis):
