@@ -369,7 +369,8 @@ def _level_record(k: float, lag: float, tau: float, dt: float = 1.0, n: int = 30
 def test_an_integrating_bump_test_is_identified_when_its_structure_is_named(structure, truth):
     """Issue 39 item 6: a record that ramps while the valve is open and never settles back
     (a level) is fitted by ``K e^{-tau s}/(s (T s + 1))`` or ``K e^{-tau s}/s``, the truth
-    inside each 95 % interval; its model cannot be designed for yet, and says so."""
+    inside each 95 % interval; its configuration reads back with the integrator kept in every
+    member of the family."""
     t, u, y = _level_record(truth["K"], truth.get("T", 0.0), truth["tau"])
     ident = identify(experiment(t, u, y), structure=structure)
     assert ident.structure.integrating and ident.structure.name == structure
@@ -378,8 +379,8 @@ def test_an_integrating_bump_test_is_identified_when_its_structure_is_named(stru
         assert lo <= value <= hi, (name, value, lo, hi)
         assert abs(ident.nominal.params[name] / value - 1) < 0.02, (name, ident.nominal.params)
     assert "integrating process" in ident.summary()
-    with pytest.raises(InputError, match="integrating plant: pole at 0"):
-        loads_config(ident.to_toml())
+    family = loads_config(ident.to_toml()).family()
+    assert {m.integrators for m in family.members()} == {1}
 
 
 def test_the_cli_offers_every_structure_identify_takes(capsys):

@@ -70,7 +70,8 @@ def test_frequency_response_carries_exact_delay():
 @pytest.mark.parametrize("num,den,delay,msg", [
     ([1, 0, 0], [1, 1], 0.0, "improper plant"),
     ([1], [1, -1], 0.0, "unstable plant"),
-    ([1], [1, 0], 0.0, "unstable plant"),
+    ([1], [1, 0, 1], 0.0, "unstable plant: pole at "),
+    ([1], [1, 0, 0, 0], 0.0, "integrating plant: pole at 0 of multiplicity 3"),
     ([1, 0, 4], [1, 2, 3, 1], 0.0, "zero on the imaginary axis"),
     ([1], [1, 1], -0.1, "must be a finite number >= 0"),
     ([1], [1, 1], float("nan"), "must be a finite number >= 0"),
@@ -122,7 +123,8 @@ def test_no_interpolating_q_goes_below_the_sensitivity_floor(zeros):
 
 @pytest.mark.parametrize("num, den, delay, status, words", [
     ([1.0], [1.0, -1.0], 0.4, 2, "unstable plant: pole at 1 "),
-    ([1.0], [1.0, 0.0], 5.0, 2, "integrating plant: pole at 0 "),
+    ([1.0], [1.0, 0.0, 0.0, 0.0], 5.0, 2, "integrating plant: pole at 0 of multiplicity 3"),
+    ([1.0], [1.0, -1.0, 0.0], 0.4, 2, "unstable plant: pole at 1 "),
     ([1.0], [1.0, -1.0], 2.0, 3,
      f"forces max |1 - Q e^(-jw tau)| >= {_sensitivity_floor(1, 2):.4g}"),
     ([-1.0, 3.0], [1.0, -1.0], 1.0, 3,

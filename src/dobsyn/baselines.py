@@ -191,6 +191,9 @@ def conventional_dob(plant: DelayPlant, lam: float, w_t: Uncertainty,
     Method
         Internally unstable on a non-minimum-phase plant (the note names the poles).
     """
+    if plant.integrators:
+        return failed_method("conventional_dob", "not for an integrating plant: its Q misses "
+                             "Q'(0) = tau (docs/method.md Eq. 28) and the load leaves an offset")
     rho = max(plant.relative_degree, 1)
     m = _dob_method("conventional_dob", plant, QFilter.from_q(plant, binomial_q(lam, rho)),
                     w_t, {"lam": lam, "order": rho})
@@ -199,7 +202,9 @@ def conventional_dob(plant: DelayPlant, lam: float, w_t: Uncertainty,
 
 def allpass_dob(plant: DelayPlant, lam: float, w_t: Uncertainty,
                 prefilter: control.TransferFunction) -> Method:
-    """``Q = A(s)/(lam s + 1)^rho``: the allpass-corrected fixed form of earlier NMP-DOB work.
+    """``Q = A(s)/(lam s + 1)^rho``: the allpass-corrected fixed form of earlier NMP-DOB work;
+    on an integrating plant times the interpolation factor with its poles at ``-1/lam``, the
+    form of Zhong and Normey-Rico (2002) (docs/method.md Eq. 34).
 
     Parameters
     ----------
@@ -218,7 +223,8 @@ def allpass_dob(plant: DelayPlant, lam: float, w_t: Uncertainty,
         Filters, tuning and the limit figures.
     """
     rho = max(plant.relative_degree, 1)
-    qf = QFilter.from_structure(plant, rolloff_filter(lam, rho), control.tf([1.0], [1.0]))
+    qf = QFilter.from_structure(plant, rolloff_filter(lam, rho), control.tf([1.0], [1.0]),
+                                lag=lam)
     return _with_prefilter(_dob_method("allpass_dob", plant, qf, w_t,
                                        {"lam": lam, "order": rho}), prefilter)
 
@@ -395,12 +401,32 @@ def simc_rules(plant: DelayPlant, tau_c: float | None = None) -> dict:
         ``Kc``, ``tau_I``, ``tau_D``, ``tau_c`` and the half-rule model (``k``, ``theta``,
         ``tau1``, ``tau2``).
     """
+    if plant.integrators:
+        return _simc_integrating(plant, tau_c)
     r = half_rule(plant, 2)
     theta, tau1 = r.theta, r.tau1
     tau_c = theta if tau_c is None else float(tau_c)
     tau_d = r.tau2 if r.tau2 > 0 else theta / 3
     return {"Kc": tau1 / (r.k * (tau_c + theta)), "tau_I": min(tau1, 4 * (tau_c + theta)),
             "tau_D": tau_d, "theta": theta, "tau1": tau1, "tau_c": tau_c}
+
+
+def _simc_integrating(plant: DelayPlant, tau_c: float | None) -> dict:
+    """SIMC for ``k' e^{-theta s}/(s (tau2 s + 1))`` (Skogestad 2003, Table 1, the limit
+    ``tau1 -> inf`` with ``k' = k/tau1``): ``Kc = 1/(k' (tau_c + theta))``,
+    ``tau_I = 4 (tau_c + theta)``, ``tau_D = tau2`` (``theta/3`` without a lag, as above);
+    and for ``k'' e^{-theta s}/s^2``: ``Kc = 1/(4 k'' (tau_c + theta)^2)``,
+    ``tau_I = tau_D = 4 (tau_c + theta)``. The rest of the plant is reduced by the half rule."""
+    r = half_rule(plant.without_integrators, 1)
+    theta, k = r.theta, plant.static_gain
+    tau_c = theta if tau_c is None else float(tau_c)
+    if plant.integrators == 2:
+        t = 4 * (tau_c + theta)
+        return {"Kc": 1 / (4 * k * (tau_c + theta) ** 2), "tau_I": t, "tau_D": t,
+                "theta": theta, "tau1": np.inf, "tau_c": tau_c}
+    return {"Kc": 1 / (k * (tau_c + theta)), "tau_I": 4 * (tau_c + theta),
+            "tau_D": r.tau1 if r.tau1 > 0 else theta / 3, "theta": theta, "tau1": np.inf,
+            "tau_c": tau_c}
 
 
 DERIVATIVE_FILTER = 0.1   #: default tau_F/tau_D of the series PID's derivative filter
@@ -491,7 +517,8 @@ def unstable_members(c: control.TransferFunction, tuning: dict, plant: DelayPlan
         def loop(x: np.ndarray, m: DelayPlant = m) -> np.ndarray:
             return m.freqresp(x) * tf_freqresp(c, x)
         count, _ = closed_loop_rhp_poles(loop, band, m.poles[m.poles.real > 0],
-                                         integrators=1, at_zero=f0 * m.dc_gain)
+                                         integrators=1 + m.integrators,
+                                         at_zero=f0 * m.static_gain)
         if count != 0:
             out.append(i)
     return out

@@ -25,7 +25,8 @@ from typing import Any
 import control
 import numpy as np
 
-from .family import PlantFamily, with_measured_points
+from .family import PlantFamily, relative_deviation, with_measured_points
+from .interpolation import interpolation_error
 from .loop import QFilter, recovery_error, return_difference, sensitivity
 from .lti import (
     CRITICAL_DISTANCE,
@@ -88,6 +89,11 @@ class Certificates:
         The synthesis' Padé order (None: the delay exact).
     pade_error : float or None
         Its exact-delay check (docs/method.md Eq. 13).
+    origin_interpolation : float
+        On an integrating plant, ``max_j |Q^(j)(0) - tau^j| / j!`` over ``j = 1 .. m``,
+        relative to ``1 + tau^j/j!`` (:func:`~dobsyn.interpolation.interpolation_error`):
+        the nominal load response is stable and offset-free only when it is 0
+        (docs/method.md Eq. 28); 0 for a plant without integrators.
 
     Examples
     --------
@@ -122,6 +128,7 @@ class Certificates:
     gamma: float | None = None
     pade_order: int | None = None
     pade_error: float | None = None
+    origin_interpolation: float = 0.0
 
     def failures(self, rs_target: float = 1.0, noise_gain: float = np.inf) -> list[str]:
         """One line per certificate that fails: stability and properness of Q and ``Q Pn^-1``,
@@ -137,6 +144,10 @@ class Certificates:
             out.append("Q Pn^-1 is improper (relative degree R2 fails)")
         if abs(self.dc_gain - 1.0) > DC_TOL:
             out.append(f"Q(0) = {self.dc_gain:.6g} != 1")
+        if self.origin_interpolation > DC_TOL:
+            out.append("Q misses the interpolation at the plant's integrators by "
+                       f"{self.origin_interpolation:.3g} (Q^(j)(0) = tau^j, docs/method.md Eq. "
+                       "28): the load response leaves an offset or drifts")
         if not self.family_all_stable:
             out.append("exact-delay Nyquist fails for members "
                        f"{list(self.family_unstable_members)}")
@@ -224,7 +235,7 @@ def certify(qf: QFilter, family: PlantFamily, w_t: control.TransferFunction | No
         rs = hinf_norm((w_t,) + tuple(qf.q_factors))
     noise = hinf_norm(qf.q_over_pn_factors) if (qp_stable and qp_proper) else float("inf")
 
-    deltas_of = [lambda x, m=m: m.freqresp(x) / plant.freqresp(x) - 1.0 for m in members]
+    deltas_of = [lambda x, m=m: relative_deviation(plant, m, x) for m in members]
     # a measured member's between-point bound r: |Delta_true - Delta| <= r (dobsyn.measured)
     radius_of = [lambda x, m=m: m.response_radius(x) / np.abs(plant.freqresp(x))
                  for m in members]
@@ -261,4 +272,6 @@ def certify(qf: QFilter, family: PlantFamily, w_t: control.TransferFunction | No
         family_worst_rs=float(worst), family_members_checked=len(members),
         family_all_stable=not unstable, family_unstable_members=tuple(unstable),
         family_min_abs_m=float(min_m), noise_gain=noise, sensitivity_peak=s_peak,
-        disturbance_bandwidth=bw, recovery_bandwidth=rec, **synthesis_info)
+        disturbance_bandwidth=bw, recovery_bandwidth=rec,
+        origin_interpolation=(interpolation_error(plant, qf.q_factors) if plant.integrators
+                              else 0.0), **synthesis_info)

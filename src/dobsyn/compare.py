@@ -264,7 +264,8 @@ def _pid_baselines(plant: DelayPlant, env: np.ndarray, members: Sequence[DelayPl
     from it, :func:`dobsyn.baselines.optimal_pid`)."""
     rules = bl.simc_rules(plant, 1.0)
     # a delay-free first-order plant has theta = 0: tau_c then scales with the lag
-    ref = max(rules["theta"], 1e-2 * rules["tau1"])
+    ref = max(rules["theta"], 1e-2 * (rules["tau1"] if np.isfinite(rules["tau1"])
+                                      else rules["tau_D"]))   # an integrator: its lag
     simc, ok = bl.tune(lambda tc: bl.simc_pid(plant, tc, env, None), 1e-3 * ref, 1e3 * ref,
                        limits, cost)
     simc = bl.simc_pid(plant, simc.tuning["tau_c"], env, members)

@@ -283,7 +283,16 @@ class PlantFamily:
         params = self.member_params() if params is None else list(params)
         index = [int(p.get(MEMBER, 0)) for p in params]
         built = iter(self._build([p for p, i in zip(params, index, strict=False) if i == 0]))
-        return [self.explicit[i - 1] if i else next(built) for i in index]
+        out = [self.explicit[i - 1] if i else next(built) for i in index]
+        for p, m in zip(params, out, strict=True):
+            # Delta and the small-gain bound hold for members with the nominal's integrators
+            if m.integrators != self.nominal.integrators:
+                where = (f"plant.members[{int(p[MEMBER]) - 1}]" if p.get(MEMBER)
+                         else "plant.uncertain")
+                raise InputError(where, f"a member with {m.integrators} pole(s) at the origin, "
+                                 f"the nominal has {self.nominal.integrators}: the family must "
+                                 "keep the integrators (docs/method.md section 15)")
+        return out
 
     def _build(self, params: list[Mapping[str, float]]) -> list[DelayPlant]:
         try:
@@ -321,8 +330,31 @@ def deltas(plant: DelayPlant, members: Sequence[DelayPlant], w: np.ndarray) -> n
     numpy.ndarray
         One row per member.
     """
-    pn = plant.freqresp(w)
-    return np.array([m.freqresp(w) / pn - 1.0 for m in members])
+    return np.array([relative_deviation(plant, m, w) for m in members])
+
+
+def relative_deviation(plant: DelayPlant, member: DelayPlant, w: np.ndarray) -> np.ndarray:
+    """``Delta_p(jw) = P_p e^{-jw tau_p} / (Pn e^{-jw taun}) - 1`` of one member (docs/method.md
+    Eq. 2); for plants with the same poles at the origin the ratio of their responses without
+    them, finite at ``w = 0`` (the family keeps the integrators, docs/method.md section 15).
+
+    Parameters
+    ----------
+    plant : DelayPlant
+        The nominal.
+    member : DelayPlant
+        The member.
+    w : numpy.ndarray
+        Frequencies, rad per time unit.
+
+    Returns
+    -------
+    numpy.ndarray
+        Complex, on ``w``.
+    """
+    if plant.integrators:
+        return member.rest_freqresp(w) / plant.rest_freqresp(w) - 1.0
+    return member.freqresp(w) / plant.freqresp(w) - 1.0
 
 
 def radii(plant: DelayPlant, members: Sequence[DelayPlant], w: np.ndarray) -> np.ndarray:

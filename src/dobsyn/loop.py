@@ -30,6 +30,7 @@ from typing import Any
 import control
 import numpy as np
 
+from .interpolation import interpolation_factor
 from .lti import tf_freqresp
 from .plant import DelayPlant
 
@@ -79,9 +80,16 @@ class QFilter:
 
     @classmethod
     def from_structure(cls, plant: DelayPlant, rolloff: control.TransferFunction,
-                       r: control.TransferFunction) -> QFilter:
+                       r: control.TransferFunction, lag: float | None = None) -> QFilter:
         """``Q = A Gr R``, ``Q Pn^{-1} = Gr R D / (N prod(s + conj xi))`` (docs/method.md
-        section 3)."""
+        section 3); with ``lag``, R times the factor Phi of
+        :func:`~dobsyn.interpolation.interpolation_factor` (poles at ``-1/lag``) that makes Q
+        meet the interpolation at an integrating plant's origin (docs/method.md Eq. 28,
+        nothing for a plant without integrators)."""
+        if lag is not None and plant.integrators:
+            phi = interpolation_factor(plant, [plant.allpass, rolloff, r], lag)
+            r = control.tf(np.polymul(r.num[0][0], phi.num[0][0]),
+                           np.polymul(r.den[0][0], phi.den[0][0]))
         # Gr/PM as one biproper factor: every factor then has a state-space realization
         gr_over_pm = control.tf(np.polymul(rolloff.num[0][0], plant.den),
                                 np.polymul(rolloff.den[0][0],

@@ -17,7 +17,8 @@ import scipy.signal
 from scipy.optimize import brentq, minimize_scalar
 
 __all__ = ["tf_freqresp", "frequency_grid", "characteristic_band", "refined_max", "first_crossing",
-           "hinf_norm", "winding_number", "closed_loop_rhp_poles", "rolloff_filter",
+           "hinf_norm", "winding_number", "closed_loop_rhp_poles", "removable_at_zero",
+           "rolloff_filter",
            "ss_realization", "companion_realizations",
            "series_realization", "cascade",
            "expm_blocks", "discretize_foh", "discretize_zoh_split", "split_delay",
@@ -256,6 +257,57 @@ def winding_number(m_of_w: Callable[..., np.ndarray], band: tuple[float, float],
         m = m_of_w(w)
     phase = np.sum(np.angle(m[1:] / m[:-1]))
     return int(round(phase / np.pi)), float(np.min(np.abs(m)))
+
+
+def removable_at_zero(f: Callable[[np.ndarray], np.ndarray], eps: float
+                      ) -> Callable[[np.ndarray], np.ndarray]:
+    """``f`` with its value at ``w = 0``, where it is not finite, a removable singularity (a
+    zero against a pole, as ``Q Pn^-1`` against an integrating plant), replaced by its limit:
+    Richardson extrapolation ``2 f(eps) - f(2 eps)`` (error ``O(eps^2)``).
+
+    Parameters
+    ----------
+    f : callable
+        Vectorised ``w -> f(w)``, finite for ``w != 0``.
+    eps : float
+        The extrapolation's step, small against the scale on which f varies.
+
+    Returns
+    -------
+    callable
+        Vectorised, finite at 0.
+
+    Examples
+    --------
+    ``(s / (s + 1)) (1 / s)`` at ``s = 0`` is 1:
+
+    >>> g = removable_at_zero(lambda w: (1j * w / (1j * w + 1)) / (1j * w), 1e-6)
+    >>> round(float(abs(g(np.array([0.0]))[0])), 9)
+    1.0
+    """
+    def g(w: np.ndarray) -> np.ndarray:
+        w = np.asarray(w, dtype=float)
+        zero = w == 0
+        if not np.any(zero):
+            return f(w)
+        out = np.empty(w.shape, dtype=complex)
+        out[~zero] = f(w[~zero])
+        out[zero] = _value_at_zero(f, eps)
+        return out
+    return g
+
+
+def _value_at_zero(f: Callable[[np.ndarray], np.ndarray], eps: float) -> complex:
+    """``f(0)`` when it is finite there, else ``2 f(eps) - f(2 eps)``."""
+    try:
+        with np.errstate(all="ignore"):
+            v = complex(f(np.array([0.0]))[0])
+        if np.isfinite(v):
+            return v
+    except np.linalg.LinAlgError:   # a state-space response at its own pole
+        pass
+    near = f(np.array([eps, 2 * eps]))
+    return complex(2 * near[0] - near[1])
 
 
 def closed_loop_rhp_poles(loop: Callable[[np.ndarray], np.ndarray],

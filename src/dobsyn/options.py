@@ -135,7 +135,8 @@ class DesignSpec:
 def resolve_noise_bound(d: DesignSpec, plant: DelayPlant) -> DesignSpec:
     """``d`` with its relative noise bound made absolute for ``plant``:
     ``noise_gain = noise_relative / |Pn(0)|`` (docs/configuration.md; a stable plant has a
-    finite DC gain, and one with a zero at the origin is refused); an absolute bound unchanged.  The
+    finite DC gain, and one with a zero at the origin is refused), for an integrating plant
+    the :attr:`~dobsyn.plant.DelayPlant.gain_reference`; an absolute bound unchanged.  The
     design problem is then invariant under a change of the plant's gain unit, as it is
     under a change of its time unit: ``k Pn`` gets the same Q, and ``Q Pn^-1 / k``.
 
@@ -155,5 +156,5 @@ def resolve_noise_bound(d: DesignSpec, plant: DelayPlant) -> DesignSpec:
 
     if d.noise_relative is None:
         return dataclasses.replace(d, noise_reference=None)
-    dc = abs(complex(plant.freqresp(np.array([0.0]))[0]))
+    dc = plant.gain_reference
     return dataclasses.replace(d, noise_gain=d.noise_relative / dc, noise_reference=dc)

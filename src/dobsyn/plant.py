@@ -25,6 +25,8 @@ __all__ = ["DelayPlant", "UnstablePlantError", "allpass", "poly_from_roots", "co
 
 #: Roots with |Re| below this (relative to 1 + |root|) count as on the imaginary axis.
 AXIS_TOL = 1e-9
+#: Poles at the origin dobsyn designs for (docs/method.md section 15): a level, a position
+MAX_INTEGRATORS = 2
 #: A delay below this fraction of the fastest time constant counts as none.
 DELAY_FREE = 1e-6
 #: A root with |Im| below this fraction of |root| is real: a real root of multiplicity k comes
@@ -103,13 +105,15 @@ def conjugate_closed(r: np.ndarray, tol: float = 1e-10) -> np.ndarray:
 
 
 class UnstablePlantError(InputError):
-    """A plant with a pole at the origin or in the right half-plane (exit 2: dobsyn designs
-    for stable plants only), and the sensitivity peak no design of it could go below.
+    """A plant with a pole in the right half-plane or on the imaginary axis, or with more than
+    :data:`MAX_INTEGRATORS` at the origin (exit 2: dobsyn designs for stable and integrating
+    plants), and the sensitivity peak no design of it could go below.
 
     Attributes
     ----------
     pole : complex
-        The pole named (the first on or right of the axis).
+        The pole named (the first on or right of the axis other than the origin; 0 when the
+        integrators are too many).
     sensitivity_floor : float
         ``max_p e^{Re(p) tau} / |A(p)| - 1`` over the unstable poles ``p``, ``A`` the allpass
         of the RHP zeros (:func:`allpass`): internal stability needs ``Q(p) = e^{p tau}`` and
@@ -123,8 +127,9 @@ class UnstablePlantError(InputError):
     """
 
     def __init__(self, plant: DelayPlant) -> None:
-        on_or_right = plant.poles.real >= -AXIS_TOL * (1 + np.abs(plant.poles))
-        self.pole = complex(plant.poles[on_or_right][0])
+        rest = plant.stable_poles
+        on_or_right = rest[rest.real >= -AXIS_TOL * (1 + np.abs(rest))]
+        self.pole = complex(on_or_right[0]) if on_or_right.size else 0j
         self.delay = plant.delay
         xi = plant.rhp_zeros
         right = plant.poles[plant.poles.real > AXIS_TOL * (1 + np.abs(plant.poles))]
@@ -132,10 +137,14 @@ class UnstablePlantError(InputError):
                   / float(np.prod(np.abs((xi - p) / (np.conj(xi) + p)))) for p in right]
         self.sensitivity_floor = max(floors, default=1.0) - 1.0
         self.rhp_zeros = tuple(complex(z) for z in xi)
-        kind = "integrating" if abs(self.pole) <= AXIS_TOL else "unstable"
-        super().__init__(plant.field, f"{kind} plant: pole at {_number(self.pole)} (dobsyn "
-                         "designs for stable plants only; integrating and unstable plants with "
-                         "dead time are not supported yet)")
+        if on_or_right.size:
+            what = (f"unstable plant: pole at {_number(self.pole)} (dobsyn designs for stable "
+                    "and integrating plants; unstable plants with dead time are not supported "
+                    "yet)")
+        else:
+            what = (f"integrating plant: pole at 0 of multiplicity {plant.integrators} (dobsyn "
+                    f"designs for at most {MAX_INTEGRATORS} integrators)")
+        super().__init__(plant.field, what)
 
     def against(self, ms: float) -> DobsynError:
         """This refusal, or an :class:`~dobsyn.errors.InfeasibleError` (exit 3) naming the
@@ -264,8 +273,9 @@ class DelayPlant:
         if roots is not None:   # (zeros, poles) computed for a whole family at once
             plant.__dict__["zeros"] = roots[0] if num.size > 1 else np.zeros(0, dtype=complex)
             plant.__dict__["poles"] = roots[1]
-        poles = plant.poles
-        if require_stable and np.any(poles.real >= -AXIS_TOL * (1 + np.abs(poles))):
+        poles = plant.stable_poles
+        if require_stable and (plant.integrators > MAX_INTEGRATORS
+                               or np.any(poles.real >= -AXIS_TOL * (1 + np.abs(poles)))):
             raise UnstablePlantError(plant)
         z = plant.zeros
         on_axis = np.abs(z.real) <= AXIS_TOL * (1 + np.abs(z))
@@ -299,6 +309,57 @@ class DelayPlant:
         z = self.zeros
         return conjugate_closed(z[z.real > 0])
 
+    @cached_property
+    def integrators(self) -> int:
+        """Poles at the origin (the denominator's trailing zero coefficients): 1 for a level
+        or a velocity-driven position, 2 for a position driven by a force."""
+        return int(self.den.size - np.trim_zeros(self.den, "b").size)
+
+    @cached_property
+    def stable_den(self) -> np.ndarray:
+        """The denominator without its poles at the origin, ``den = stable_den s^m``."""
+        return self.den[:self.den.size - self.integrators]
+
+    @cached_property
+    def stable_poles(self) -> np.ndarray:
+        """The poles other than those at the origin."""
+        return np.roots(self.stable_den)
+
+    @property
+    def static_gain(self) -> float:
+        """``lim_{s -> 0} s^m P(s)`` with ``m`` the :attr:`integrators`: the DC gain of a
+        stable plant, the rate gain (output per unit time per unit input) of an integrator."""
+        return float(self.num[-1] / self.stable_den[-1])
+
+    @cached_property
+    def without_integrators(self) -> DelayPlant:
+        """``s^m P(s) e^{-tau s}``: the plant without its poles at the origin (itself when it
+        has none)."""
+        if not self.integrators:
+            return self
+        return DelayPlant.from_coefficients(self.num, self.stable_den, self.delay,
+                                            field=self.field)
+
+    @property
+    def rest_time(self) -> float:
+        """``tau + sum_k 1/|Re p_k|`` over the modes other than the integrators: the time the
+        rest of the plant takes to respond (docs/method.md Eq. 23)."""
+        return self.delay + float(np.sum(1.0 / np.abs(modes(self.stable_poles).real)))
+
+    @property
+    def gain_reference(self) -> float:
+        """The gain the relative noise bound divides by: ``|P(0)|``, or for ``m`` integrators
+        ``|lim s^m P(s)| T^m``, ``T`` the :attr:`rest_time` (``|P(j/T)|`` of ``K/s``), which
+        scales with the gain unit and not with the time unit (docs/method.md section 15)."""
+        return abs(self.static_gain) * self.rest_time ** self.integrators
+
+    def rest_freqresp(self, w: np.ndarray) -> np.ndarray:
+        """``s^m P(s) e^{-s tau}`` on ``s = jw``: the response without the integrators, finite
+        at ``w = 0`` (members with the same integrators are compared by it, docs/method.md
+        section 15)."""
+        s = 1j * np.asarray(w, dtype=float)
+        return np.polyval(self.num, s) / np.polyval(self.stable_den, s) * np.exp(-s * self.delay)
+
     @property
     def order(self) -> int:
         """Degree of the denominator."""
@@ -311,8 +372,9 @@ class DelayPlant:
 
     @property
     def fastest_rate(self) -> float:
-        """``max|p|`` over the poles (rad/s); 1 for a static gain."""
-        return float(np.max(np.abs(self.poles))) if self.order else 1.0
+        """``max|p|`` over the poles other than the origin (rad/s); 1 for a static gain or
+        pure integrators."""
+        return float(np.max(np.abs(self.stable_poles))) if self.stable_den.size > 1 else 1.0
 
     @property
     def fastest_scale(self) -> float:
@@ -329,7 +391,10 @@ class DelayPlant:
 
     @property
     def dc_gain(self) -> float:
-        """``P(0)``, the steady-state gain."""
+        """``P(0)``, the steady-state gain (infinite, with the rate gain's sign, for an
+        integrating plant: :attr:`static_gain`)."""
+        if self.integrators:
+            return float(np.copysign(np.inf, self.static_gain))
         return float(self.num[-1] / self.den[-1])
 
     # ---------------------------------------------------------- factorization

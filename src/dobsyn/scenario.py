@@ -14,8 +14,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .plant import modes
-
 if TYPE_CHECKING:
     from .plant import DelayPlant
 
@@ -269,7 +267,9 @@ def response_time(plant: DelayPlant) -> float:
     delay plus the decay time constants of the modes, the time the plant takes to respond (a
     chain of n lags takes the sum of their time constants, its mean residence time; a
     lightly damped pair's envelope decays as ``e^{-zeta w_n t}``); 0 for a static,
-    delay-free plant (docs/method.md Eq. 23).
+    delay-free plant (docs/method.md Eq. 23). An integrator has no decay of its own: each
+    adds the time of the rest once more, as a loop around it at a similar speed settles
+    (``(1 + m)`` times that of the rest for ``m`` integrators).
 
     Parameters
     ----------
@@ -281,7 +281,7 @@ def response_time(plant: DelayPlant) -> float:
     float
         In the model's time unit.
     """
-    return plant.delay + float(np.sum(1.0 / np.abs(modes(plant.poles).real)))
+    return (1 + plant.integrators) * plant.rest_time
 
 
 def settled_horizon(plant: DelayPlant, signals: Sequence[Signal], at_least: float) -> float:

@@ -19,6 +19,7 @@ import scipy.signal
 from numpy.typing import ArrayLike
 
 from ..errors import InputError
+from ..interpolation import taylor
 from ..loop import LoopFilters, QFilter, sensitivity
 from ..lti import (
     cascade,
@@ -35,6 +36,7 @@ from ..plant import DelayPlant, conjugate_closed
 from .realization import Sections
 
 __all__ = ["DiscreteFilters", "discretize", "residualize_fast_modes", "dob_bandwidth",
+           "origin_zeros", "w_series", "sampled_interpolation_factor",
            "invariant_zeros", "zoh_freqresp", "zoh_sampler", "checked_sample_time",
            "SECTIONS_GRID_POINTS"]
 
@@ -365,6 +367,114 @@ def _q_path(factors: Sequence[control.TransferFunction], delay: float, ts: float
     return sos, m + extra + rel, (phi, ga, gb, c, m)
 
 
+def origin_zeros(factors: Sequence[control.TransferFunction]) -> int:
+    """The exact zeros at ``s = 0`` of the product of ``factors`` (trailing zero coefficients
+    of the numerators less those of the denominators): ``Q Pn^-1`` has one per pole of the
+    plant at the origin, built from its factors.
+
+    Parameters
+    ----------
+    factors : sequence of control.TransferFunction
+        The factors.
+
+    Returns
+    -------
+    int
+        The zeros at the origin of their product.
+    """
+    def trailing(p: np.ndarray) -> int:
+        return int(p.size - np.trim_zeros(p, "b").size)
+    return sum(trailing(f.num[0][0]) - trailing(f.den[0][0]) for f in factors)
+
+
+def w_series(sos: np.ndarray, delay: int, order: int) -> np.ndarray:
+    """The Taylor coefficients at ``z = 1`` in ``w = 1 - z^{-1}`` of ``z^{-delay}`` times the
+    sections ``sos`` (rows ``[b0, b1, b2, 1, a1, a2]`` in ``z^{-1}``), up to ``w^order``:
+    ``1 - H = O((z - 1)^{m+1})`` when they are ``1, 0, .., 0`` to ``w^m`` (docs/method.md
+    Eq. 35).
+
+    Parameters
+    ----------
+    sos : numpy.ndarray
+        The sections.
+    delay : int
+        Whole samples of delay.
+    order : int
+        The highest power kept.
+
+    Returns
+    -------
+    numpy.ndarray
+        Ascending coefficients.
+
+    Examples
+    --------
+    ``z^{-2} = (1 - w)^2 = 1 - 2 w + w^2``:
+
+    >>> w_series(np.array([[1.0, 0, 0, 1, 0, 0]]), 2, 2).tolist()
+    [1.0, -2.0, 1.0]
+    """
+    def in_w(c: np.ndarray) -> np.ndarray:   # c0 + c1 (1 - w) + c2 (1 - w)^2, descending
+        return np.polyadd(np.polyadd([c[0]], c[1] * np.array([-1.0, 1.0])),
+                          c[2] * np.array([1.0, -2.0, 1.0]))
+    out = np.zeros(order + 1)
+    out[0] = 1.0
+    for row in np.atleast_2d(sos):
+        out = np.convolve(out, taylor(in_w(row[:3]), in_w(row[3:]), order))[:order + 1]
+    lag = np.array([math.comb(delay, j) * (-1.0) ** j for j in range(order + 1)])
+    return np.convolve(out, lag)[:order + 1]
+
+
+def _zoh_w_series(factors: Sequence[control.TransferFunction], delay: float, ts: float,
+                  order: int) -> np.ndarray:
+    """:func:`w_series` of the step-invariant equivalent of ``prod(factors) e^{-delay s}``
+    (strictly proper), from its state space: with ``A0 = (I - Phi)^{-1}``,
+    ``(zI - Phi)^{-1} = (1 - w) sum_k (-A0 Phi)^k A0 w^k``."""
+    a, b, c, _ = series_realization(factors)
+    phi, ga, gb, m, _ = _zoh_parts(a, b, ts, delay)
+    a0 = np.linalg.inv(np.eye(phi.shape[0]) - phi)
+    step, v = -a0 @ phi, a0.copy()
+    r, q = np.zeros(order + 1), np.zeros(order + 1)
+    for k in range(order + 1):
+        r[k], q[k] = float((c @ v @ (gb + ga))[0, 0]), float((c @ v @ ga)[0, 0])
+        v = step @ v
+    series = np.convolve(np.convolve([1.0, -1.0], r - np.r_[0.0, q[:-1]]),
+                         [math.comb(m, j) * (-1.0) ** j for j in range(order + 1)])
+    return series[:order + 1]
+
+
+def sampled_interpolation_factor(filters: LoopFilters, ts: float, m: int, lag: float
+                                 ) -> control.TransferFunction:
+    """``Phi_s = (1 + b_1 s + .. + b_m s^m)/(lag s + 1)^m`` such that the step-invariant
+    ``Hq`` of ``Q Phi_s e^{-taun s}`` meets ``1 - Hq = O((z - 1)^{m+1})``: the sampled form
+    of the interpolation at an integrating plant's origin (docs/method.md Eq. 35; the
+    continuous Q meets Eq. 28, and a hold adds about half a sample of lag, which leaves an
+    offset after a step load). Linear in b: ``Hq(b) = H_0 + sum_j b_j H_j``,
+    ``H_j`` the equivalent of ``Q s^j e^{-taun s}/(lag s + 1)^m``.
+
+    Parameters
+    ----------
+    filters : LoopFilters
+        The continuous filters (in the discretization's time unit).
+    ts : float
+        Sample time.
+    m : int
+        Poles of the plant at the origin.
+    lag : float
+        The time constant of Phi_s's poles.
+
+    Returns
+    -------
+    control.TransferFunction
+        ``Phi_s``, biproper, ``Phi_s(0) = 1``.
+    """
+    den = np.poly(np.full(m, -1.0 / lag)) * lag ** m
+    cols = [_zoh_w_series(filters.q_factors + (control.tf(np.r_[1.0, np.zeros(j)], den),),
+                          filters.delay, ts, m) for j in range(m + 1)]
+    b = np.linalg.solve(np.array(cols[1:]).T[1:], -np.array(cols[0])[1:])
+    return control.tf(np.r_[b[::-1], 1.0], den)
+
+
 def discretize(filters: LoopFilters, ts: float) -> DiscreteFilters:
     """The discrete DOB of ``filters`` at ``ts`` (see the module docstring).
 
@@ -453,6 +563,11 @@ def _discretize_unit(filters: LoopFilters, ts: float) -> DiscreteFilters:
     wb = dob_bandwidth(filters)
     prewarp = wb if (wb is not None and wb < wn) else None
     fs = prewarp / (2 * math.tan(prewarp * ts / 2)) if prewarp else 1 / ts
+    m = origin_zeros(filters.q_over_pn_factors)
+    if m > 0:   # an integrating plant: the hold's lag corrected in both paths (Eq. 35)
+        phi = sampled_interpolation_factor(cont, ts, m, max(1.0 / (wb or wn), ts))
+        cont = LoopFilters(cont.q_factors + (phi,), cont.q_over_pn_factors + (phi,),
+                           cont.prefilter, cont.delay)
 
     q_sos, q_delay, q_ss = _q_path(cont.q_factors, cont.delay, ts)
 

@@ -37,6 +37,8 @@ import numpy as np
 import scipy.signal
 from numpy.typing import ArrayLike
 
+from ..lti import removable_at_zero
+
 __all__ = ["FORMS", "PRECISIONS", "Sections", "Roundoff", "roundoff", "round_to",
            "section_pole_radius", "describe"]
 
@@ -298,11 +300,13 @@ def roundoff(q: Sections, q_delay: int, qp: Sections, plant_freqresp: Callable,
     """
     u = q.unit_roundoff
     n = ROUNDOFF_MIN_SAMPLES
+    # Hqp Pd, its limit at theta = 0 where an integrating plant's pole meets the zero of Hqp
+    loop = removable_at_zero(lambda th: qp.freqresp(th) * plant_freqresp(th / ts), 1e-5)
     while True:   # until every impulse response has decayed within n samples (no wrap-around)
         theta = 2 * np.pi * np.arange(n // 2 + 1) / n
         hq = q.freqresp(theta) * np.exp(-1j * theta * q_delay)
         hqp = qp.freqresp(theta)
-        s = 1 / (1 - hq + hqp * plant_freqresp(theta / ts))   # error at u -> u
+        s = 1 / (1 - hq + loop(theta))   # error at u -> u
         imp = [np.fft.irfft(g, n) for g in (s, hqp * s)]
         eq = [[np.fft.irfft(t * s, n) for t in ts3] for ts3 in q._error_transfers(theta)]
         eqp = [[np.fft.irfft(-t * s, n) for t in ts3] for ts3 in qp._error_transfers(theta)]

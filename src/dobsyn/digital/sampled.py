@@ -6,6 +6,7 @@ stored sections' realization error and roundoff bound.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -20,12 +21,13 @@ from ..lti import (
     first_crossing,
     frequency_grid,
     refined_max,
+    removable_at_zero,
     winding_number,
 )
 from ..options import BANDWIDTH_LEVEL, LIMIT_TOL
 from ..plant import DelayPlant
 from ..units import rate, with_seconds
-from .discretization import DiscreteFilters, zoh_sampler
+from .discretization import DiscreteFilters, w_series, zoh_sampler
 from .realization import Roundoff, describe, roundoff, section_pole_radius
 
 __all__ = ["SampledCertificates", "certify_sampled", "roots_json", "SECTIONS_TOL",
@@ -111,6 +113,14 @@ class SampledCertificates:
         The largest pole radius of the sections.
     roundoff : Roundoff or None
         The roundoff bound at u (None: not computed).
+    origin_interpolation : float
+        On an integrating plant, ``max_j |h_j| / (1 + C(q_delay, j))`` over ``j = 1 .. m``,
+        ``h_j`` the coefficients of the deployed ``Hq`` in ``w = 1 - z^{-1}``
+        (:func:`~dobsyn.digital.discretization.w_series`): ``1 - Hq = O((z - 1)^{m+1})``,
+        the sampled loop offset-free after a step load, when it is 0 (docs/method.md Eq. 35).
+        There ``loop_dc`` is the limit ``M_d(1)``, not required to be 1. 0 for a stable plant.
+    integrating : bool
+        Whether the nominal plant has poles at the origin.
 
     Examples
     --------
@@ -147,6 +157,8 @@ class SampledCertificates:
     realization: str = "df2t"
     section_pole_radius: float = 0.0
     roundoff: Roundoff | None = None
+    origin_interpolation: float = 0.0
+    integrating: bool = False
 
     @property
     def margin_loss(self) -> float:
@@ -171,8 +183,13 @@ class SampledCertificates:
         if r is not None and not r.settled and self.precision == "single":
             out.append(f"the roundoff bound did not settle within {r.samples} samples (the loop "
                        "is too slow for this Ts in single precision)")
-        if abs(self.q_dc - 1) > DC_TOL or abs(self.loop_dc - 1) > DC_TOL:
+        if abs(self.q_dc - 1) > DC_TOL or (abs(self.loop_dc - 1) > DC_TOL
+                                           and not self.integrating):
             out.append(f"DC gains Hq(1) = {self.q_dc:.6g}, Hqp(1) Pd(1) = {self.loop_dc:.6g} != 1")
+        if self.origin_interpolation > DC_TOL:
+            out.append("DC gains: the sampled Q misses the interpolation at the integrators by "
+                       f"{self.origin_interpolation:.3g} (docs/method.md Eq. 35): a step load "
+                       "leaves an offset")
         if not self.family_all_stable:
             out.append("the sampled loop is unstable for members "
                        f"{list(self.family_unstable_members)}")
@@ -255,6 +272,15 @@ def _on_grids(f: Callable[[np.ndarray], np.ndarray]) -> Callable[[ArrayLike], np
     return g
 
 
+def _origin_miss(df: DiscreteFilters, m: int) -> float:
+    """``origin_interpolation`` of :class:`SampledCertificates`, from the stored sections."""
+    if not m:
+        return 0.0
+    h = w_series(df.q_sections.z_sos(), df.q_delay, m)
+    scale = np.array([1.0 + math.comb(df.q_delay, j) for j in range(m + 1)])
+    return float(np.max(np.abs(h[1:]) / scale[1:]))
+
+
 @np.errstate(over="ignore", invalid="ignore", divide="ignore")   # non-finite M_d: not certified
 def certify_sampled(df: DiscreteFilters, nominal: DelayPlant, members: Sequence[DelayPlant],
                     continuous: Mapping[str, Any], points: int = 3000,
@@ -295,13 +321,16 @@ def certify_sampled(df: DiscreteFilters, nominal: DelayPlant, members: Sequence[
     w = frequency_grid((lo, wn), points)
     # every member's M_d is evaluated on the same grids: the filters' responses once per grid
     hq, hqp = _on_grids(df.q_freqresp), _on_grids(df.qp_freqresp)
+    # on an integrating plant Hqp Pd is 0 times infinity at z = 1: its limit there
     def loop_of(pd: Callable[[np.ndarray], np.ndarray]
-                ) -> Callable[[np.ndarray], np.ndarray]:   # M_d of one member, its sampler
-        return lambda x: 1 - hq(x) + hqp(x) * pd(x)
-    m_of = [loop_of(zoh_sampler(p, ts)) for p in members]
+                ) -> Callable[[np.ndarray], np.ndarray]:   # Hqp Pd of one member, its sampler
+        return removable_at_zero(lambda x: hqp(x) * pd(x), 1e-5 / ts)
+    loops = [loop_of(zoh_sampler(p, ts)) for p in members]
+    m_of = [lambda x, g=g: 1 - hq(x) + g(x) for g in loops]
     pd_nom = zoh_sampler(nominal, ts)
+    loop_nom = loop_of(pd_nom)
     def m_nom(x: np.ndarray) -> np.ndarray:
-        return 1 - hq(x) + hqp(x) * pd_nom(x)
+        return 1 - hq(x) + loop_nom(x)
 
     worst, unstable, min_m, checked = 0.0, [], np.inf, 0
     for i, m in enumerate(m_of):
@@ -320,7 +349,7 @@ def certify_sampled(df: DiscreteFilters, nominal: DelayPlant, members: Sequence[
         ts=ts, nyquist_frequency=wn, prewarp_frequency=df.prewarp,
         removed_modes=df.removed_modes,
         q_dc=float(np.real(hq(zero)[0])),
-        loop_dc=float(np.real(hqp(zero)[0] * pd_nom(zero)[0])),
+        loop_dc=float(np.real(loop_nom(zero)[0])),
         noise_gain=refined_max(lambda x: np.abs(hqp(x)), w)[0],
         continuous_noise_gain=float(continuous["noise_gain"]),
         family_worst_rs=float(worst),
@@ -333,5 +362,7 @@ def certify_sampled(df: DiscreteFilters, nominal: DelayPlant, members: Sequence[
         realization_error=df.realization_error, precision=df.precision,
         realization=df.form,
         section_pole_radius=section_pole_radius(df.q_sections, df.qp_sections),
+        origin_interpolation=_origin_miss(df, nominal.integrators),
+        integrating=bool(nominal.integrators),
         roundoff=(roundoff(df.q_sections, df.q_delay, df.qp_sections, pd_nom, ts)
                   if with_roundoff else None))

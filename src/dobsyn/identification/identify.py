@@ -182,8 +182,9 @@ class Identification:
         lines.append(f"family     {self._family_words()}")
         if st.integrating:
             lines.append("note       an integrating process: K is the output's rate per unit "
-                         "input; dobsyn design does not take integrating plants yet "
-                         "(identified.toml holds the model and its intervals)")
+                         "input (identified.toml holds the model and its intervals; dobsyn "
+                         "design holds Q to the integrator's interpolation, docs/method.md "
+                         "section 15)")
         return "\n".join(lines)
 
     def _family_words(self) -> str:

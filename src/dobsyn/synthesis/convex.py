@@ -35,6 +35,7 @@ Solved with cvxpy and the Clarabel interior-point solver.
 
 from __future__ import annotations
 
+import math
 import time
 import warnings
 from collections.abc import Callable, Sequence
@@ -48,6 +49,7 @@ from numpy.typing import ArrayLike
 
 from ..errors import InfeasibleError
 from ..family import envelope, with_measured_points
+from ..interpolation import interpolation_error, taylor
 from ..loop import QFilter
 from ..lsim import foh_response
 from ..lti import (
@@ -77,6 +79,8 @@ TIGHTEN_FLOOR = 0.85   #: the most, in one refinement
 #: the bandwidths (x the bandwidth scale) that bracket the largest feasible one
 BRACKET_GRID = np.logspace(-3, 1, 9)
 CHECK_POINTS = 3000   #: the dense grid every constraint is re-checked on after reduction
+#: a reduced R within this of the interpolation at an integrating plant's origin keeps it
+INTERPOLATION_TOL = 1e-9
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -287,6 +291,9 @@ class _ConvexProgram:
         delay = np.exp(-1j * w * self.plant.delay)
         c = cp.Variable(n + 1)
         cons = [(laguerre_freqresp(n, self.p, np.array([0.0]))[0].real * unit) @ c == 1.0]
+        if self.plant.integrators:
+            rows, target = self.origin_rows()
+            cons.append(rows @ c == target)
 
         def mag_le(mat: np.ndarray, bound: Any, offset: np.ndarray | None = None) -> Any:
             """|offset + mat c| <= bound, elementwise, as second-order cones."""
@@ -412,7 +419,29 @@ class _ConvexProgram:
         return bool(np.max(late, initial=0.0) <= SETTLED * np.max(np.abs(y), initial=0.0))
 
     def qfilter(self, r: control.StateSpace) -> QFilter:
-        return QFilter.from_structure(self.plant, self.rolloff, _tf(r))
+        """``Q = A Gr R``; on an integrating plant, when R (reduced) has lost the
+        interpolation the program imposed, times the factor that restores it (poles at the
+        basis pole, docs/method.md Eq. 34)."""
+        qf = QFilter.from_structure(self.plant, self.rolloff, _tf(r))
+        if interpolation_error(self.plant, qf.q_factors) <= INTERPOLATION_TOL:
+            return qf
+        return QFilter.from_structure(self.plant, self.rolloff, _tf(r), lag=1.0 / self.p)
+
+    def origin_rows(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(rows, target)`` of the interpolation at an integrating plant's origin as linear
+        equalities ``rows @ c = target`` (docs/method.md Eq. 28, j = 1 .. m; j = 0 is the
+        program's ``Q(0) = 1``): row j holds the j-th Taylor coefficient at 0 of
+        ``A Gr`` times each unit-DC basis function."""
+        m, p = self.plant.integrators, self.p
+        ag = taylor(np.polymul(self.plant.allpass.num[0][0], self.rolloff.num[0][0]),
+                    np.polymul(self.plant.allpass.den[0][0], self.rolloff.den[0][0]), m)
+        cols = [np.eye(m + 1)[0]]
+        for k in range(self.n):   # the unit-DC columns p/(s + p) ((s - p)/(s + p))^k
+            num = p * np.poly(np.full(k, p)) if k else np.array([p])
+            cols.append(taylor(num, np.poly(np.full(k + 1, -p)), m))
+        rows = np.array([np.convolve(ag, col)[:m + 1] for col in cols]).T
+        target = np.array([self.plant.delay ** j / math.factorial(j) for j in range(m + 1)])
+        return rows[1:], target[1:]
 
     def check(self, qf: QFilter, wb: float | None, w_dense: np.ndarray, env: np.ndarray
               ) -> tuple[bool, list, np.ndarray]:

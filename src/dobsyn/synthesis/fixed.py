@@ -116,7 +116,7 @@ def fixed_form(plant: DelayPlant, lam: float, members: Sequence[DelayPlant],
     """
     rho = max(plant.relative_degree, 1)
     gr = rolloff_filter(lam, rho)
-    qf = QFilter.from_structure(plant, gr, control.tf([1.0], [1.0]))
+    qf = QFilter.from_structure(plant, gr, control.tf([1.0], [1.0]), lag=lam)
     fig = limit_figures(plant, qf, members, w)
     return FixedResult(qfilter=qf, rolloff=gr, lam=float(lam), **fig)
 
@@ -149,7 +149,7 @@ def lead_form(plant: DelayPlant, lam: float, alpha: float, gamma: float,
     """
     rho = max(plant.relative_degree, 1)
     gr = rolloff_filter(lam, rho)
-    qf = QFilter.from_structure(plant, gr, control.tf([alpha, 1.0], [gamma, 1.0]))
+    qf = QFilter.from_structure(plant, gr, control.tf([alpha, 1.0], [gamma, 1.0]), lag=lam)
     fig = limit_figures(plant, qf, members, w, env)
     return FixedResult(qfilter=qf, rolloff=gr, lam=float(lam), **fig, full_order=1,
                        lead=(float(alpha), float(gamma)))

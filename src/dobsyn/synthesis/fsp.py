@@ -105,11 +105,15 @@ def fsp_filter(plant: DelayPlant, t0: float, tf: float) -> FspResult | None:
     rho = plant.relative_degree
     if rho < 1:
         return None
-    p0 = DelayPlant.from_coefficients(plant.num, plant.den, 0.0)
-    r = half_rule(p0, 1)
+    r = half_rule(DelayPlant.from_coefficients(plant.num, plant.stable_den, 0.0), 1)
     theta0 = r.theta if r.theta > 1e-9 * r.tau1 else 0.0
-    kc = r.tau1 / (r.k * (t0 + theta0))
-    tau_i = min(r.tau1, 4 * (t0 + theta0))
+    if plant.integrators:   # SIMC's integrating rule (Skogestad 2003), the lag the rest's
+        kc = 1.0 / (plant.static_gain * (t0 + theta0) * (4 * (t0 + theta0)) ** (
+            plant.integrators - 1))
+        tau_i = 4 * (t0 + theta0)
+    else:
+        kc = r.tau1 / (r.k * (t0 + theta0))
+        tau_i = min(r.tau1, 4 * (t0 + theta0))
     d = plant.den
     # a PI zero placed on a pole of P0 is cancelled by construction: (tau_I s + 1) | D
     quot, _ = np.polydiv(d, [tau_i, 1.0])
@@ -126,7 +130,7 @@ def fsp_filter(plant: DelayPlant, t0: float, tf: float) -> FspResult | None:
     s_num = kc * np.polymul([tau_i, 1.0], d_c)     # C/(1 + C P0) = s_num/den
     beta = 0.0
     real = [x.real for x in modes(plant.poles) if x.imag == 0]
-    if real and plant.delay > 0:
+    if real and plant.delay > 0 and not plant.integrators:
         p = max(real)   # the slowest real pole
         fr_p = np.exp(plant.delay * p) * np.polyval(den, p) / np.polyval(t_num, p)
         b = (fr_p * (1 + tf * p) - 1) / p
@@ -134,7 +138,9 @@ def fsp_filter(plant: DelayPlant, t0: float, tf: float) -> FspResult | None:
     r_num = np.polymul(np.polymul([beta, 1.0], _power([tf, 1.0], rho - 1)),
                        kc * np.polymul(g, np.polymul(plant.stable_num, plant.allpass_den)))
     gr = rolloff_filter(tf, rho)
-    qf = QFilter.from_structure(plant, gr, control.tf(r_num, den))
+    # an integrating plant: the interpolation at the origin instead (Normey-Rico and Camacho
+    # 2002 fit the filter's zero to it), the factor's poles at -1/tf
+    qf = QFilter.from_structure(plant, gr, control.tf(r_num, den), lag=tf)
     return FspResult(qfilter=qf, rolloff=gr, prefilter=control.tf(s_num, den),
                      tuning={"t0": t0, "tf": tf, "Kc": kc, "tau_I": tau_i, "beta": beta})
 
@@ -179,7 +185,7 @@ def best_fsp(plant: DelayPlant, slack: Callable[[Any], np.ndarray], cost: Callab
         Its cost (inf when none).
     """
     make = make or (lambda t0, tf: fsp_filter(plant, t0, tf))
-    r = half_rule(plant, 1)
+    r = half_rule(plant.without_integrators, 1)
     theta = max(r.theta, 0.1 * r.tau1)   # a lag-dominant or delay-free plant: the lag
     grid = [make(a * theta, b * theta / 2) for a in FSP_START_GRID for b in FSP_START_GRID]
     ok = [m for m in grid if m is not None and np.all(slack(m) >= 0)]

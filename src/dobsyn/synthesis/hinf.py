@@ -290,8 +290,11 @@ class _BandwidthSearch:
         self.w = frequency_grid((self.band[0], max(self.band[1], 100 * w_roll)),
                                 ENGINE_GRID_POINTS)
 
-    def qfilter(self, r: control.StateSpace) -> QFilter:
-        return QFilter.from_structure(self.plant, self.rolloff, _r_tf(r))
+    def qfilter(self, r: control.StateSpace, wb: float) -> QFilter:
+        """``Q = A Gr R``, on an integrating plant times the interpolation factor whose poles
+        are at the bandwidth ``wb`` (docs/method.md Eq. 34)."""
+        return QFilter.from_structure(self.plant, self.rolloff, _r_tf(r),
+                                      lag=1.0 / (wb if wb > 0 else self.w_lim))
 
     def pade_error(self, qf: QFilter, ws: control.TransferFunction, k: int, gamma: float
                    ) -> float:
@@ -326,7 +329,7 @@ class _BandwidthSearch:
                 return None
             if not np.all(np.linalg.eigvals(r.A).real < 0):
                 return None
-            qf = self.qfilter(r)
+            qf = self.qfilter(r, wb)
             err = self.pade_error(qf, ws, self.pade_order, gam)
             if err <= o.pade_tol or self.pade_order >= o.pade_max or self.plant.delay == 0:
                 break
@@ -367,7 +370,7 @@ class _BandwidthSearch:
                     continue
             if not np.all(np.linalg.eigvals(r.A).real < 0):
                 continue
-            qf = self.qfilter(r)
+            qf = self.qfilter(r, res.wb)
             if np.max(np.abs(qf.q_resp(self.w) - q_full)) > o.reduction_tol:
                 continue
             red = replace(res, qfilter=qf,

@@ -1,0 +1,182 @@
+"""Integrating plants (issue 39): the interpolation at the origin (docs/method.md Eq. 28, 34,
+35) checked against closed forms and the tests' own simulations, a filter made without it
+flagged, and the exported DOB run in a loop written here."""
+
+import json
+import math
+
+import control
+import numpy as np
+import pytest
+
+import dobsyn
+from dobsyn.cli import main
+from dobsyn.designfile import read_design
+from dobsyn.errors import InfeasibleError, InputError
+from dobsyn.loop import QFilter
+from dobsyn.lti import rolloff_filter
+from dobsyn.synthesis.fixed import fixed_form
+from reference import rk4_dob, zoh_delay_plant
+
+LEVEL = "[plant]\nmodel = \"K/s\"\ndelay = \"tau\"\n[plant.nominal]\nK = 0.2\ntau = 5.0\n" \
+        "[plant.uncertain]\nK = [0.18, 0.22]\ntau = [4.5, 5.5]\n"
+MOTOR = "[plant]\nmodel = \"K/(s*(T*s + 1))\"\ndelay = \"tau\"\n[plant.nominal]\nK = 1.0\n" \
+        "T = 1.0\ntau = 0.5\n[plant.uncertain]\nK = [0.9, 1.1]\nT = [0.9, 1.1]\n" \
+        "tau = [0.45, 0.55]\n"
+
+
+def _integrator(k: float, tau: float) -> dobsyn.DelayPlant:
+    return dobsyn.DelayPlant.from_tf(control.tf([k], [1.0, 0.0]), tau)
+
+
+def _load_response(plant, qf, t_final, h=0.01):
+    """The test's own RK4 of the continuous DOB loop under a unit step load at t = 0."""
+    q, qp = qf.q, qf.q_over_pn
+    return rk4_dob((plant.num, plant.den, plant.delay),
+                   ((q.num[0][0], q.den[0][0]), plant.delay),
+                   (qp.num[0][0], qp.den[0][0]), lambda t: 1.0 if t >= 0 else 0.0,
+                   lambda t: 0.0, t_final, h)
+
+
+def test_the_fixed_form_on_an_integrator_is_the_zhong_filter():
+    """``Q = ((2 lam + tau) s + 1)/(lam s + 1)^2`` for ``K e^{-tau s}/s`` (Zhong and
+    Normey-Rico 2002), written out by hand."""
+    p = _integrator(0.2, 5.0)
+    q = fixed_form(p, 2.0, [p]).qfilter.q
+    num, den = np.trim_zeros(q.num[0][0], "f"), q.den[0][0]
+    np.testing.assert_allclose(num / den[0], np.array([9.0, 1.0]) / 4.0, rtol=1e-12)
+    np.testing.assert_allclose(den / den[0], [1.0, 1.0, 0.25], rtol=1e-12)
+
+
+@pytest.mark.parametrize("lam", [0.3, 1.0])
+def test_the_zhong_load_integral_is_the_closed_form(lam):
+    """``int y dt = K (L^2/2 + 2 lam L + lam^2)`` for a unit step load (the ``s -> 0`` limit of
+    ``P (1 - Q e^{-Ls})/s``), and the output returns to 0: measured on the test's own RK4."""
+    k, tau = 0.5, 1.0
+    p = _integrator(k, tau)
+    qf = fixed_form(p, lam, [p]).qfilter
+    runs = [_load_response(p, qf, 40.0 + 40 * lam, h) for h in (0.01, 0.005)]
+    # the reference interpolates the delay line linearly (O(h^2)): Richardson on two steps
+    def extrapolated(f):
+        return (4 * f(*runs[1][:2]) - f(*runs[0][:2])) / 3
+    peak = float(np.max(np.abs(runs[1][1])))
+    assert abs(extrapolated(lambda t, y: y[-1])) < 1e-6 * peak
+    integral = extrapolated(lambda t, y: float(np.sum(0.5 * (y[1:] + y[:-1])) * (t[1] - t[0])))
+    assert integral == pytest.approx(k * (tau ** 2 / 2 + 2 * lam * tau + lam ** 2), rel=1e-5)
+
+
+def test_a_q_without_the_interpolation_is_flagged_and_leaves_the_offset():
+    """``Q = 1/(lam s + 1)`` on ``K e^{-tau s}/s`` misses ``Q'(0) = tau``: the certificates say
+    so, and the test's own loop settles at ``K (lam + tau)``, the limit of
+    ``K (1 - Q e^{-tau s})/s`` at 0."""
+    k, tau, lam = 0.5, 1.0, 0.5
+    p = _integrator(k, tau)
+    bad = QFilter.from_structure(p, rolloff_filter(lam, 1), control.tf([1.0], [1.0]))
+    spec = dobsyn.Spec.from_tf(p.tf, tau)
+    fails = dobsyn.certify(bad, spec.family(), None, [p]).failures()
+    assert any("interpolation at the plant's integrators" in f for f in fails), fails
+    good = fixed_form(p, lam, [p]).qfilter
+    assert dobsyn.certify(good, spec.family(), None, [p]).failures() == []
+    _, y, _ = _load_response(p, bad, 40.0)
+    assert y[-1] == pytest.approx(k * (lam + tau), rel=1e-4)
+
+
+def test_a_member_must_keep_the_integrators():
+    text = LEVEL.split("[plant.uncertain]")[0] + \
+        "[[plant.members]]\nnum = [0.2]\nden = [10.0, 1.0]\ndelay = 5.0\n"
+    with pytest.raises(InputError, match=r"plant.members\[0\].*pole\(s\) at the origin"):
+        dobsyn.loads_config(text).family().members()
+
+
+def _closed_loop(dob, member, ts, t_final):
+    """The exported DOB against the member sampled exactly (ZOH, delay buffer), unit step load
+    at t = ts: the output at every sample."""
+    phi, ga, gb, c, m = zoh_delay_plant((member.num, member.den, member.delay), ts)
+    n = int(round(t_final / ts))
+    x, v, y = np.zeros(phi.shape[0]), np.zeros(n + m + 2), np.zeros(n)
+    dob.reset()
+    for k in range(n):
+        y[k] = float(c @ x)
+        v[k + m + 1] = dob.step(y[k], 0.0) + (1.0 if k >= 1 else 0.0)
+        x = phi @ x + ga * v[k] + gb * v[k + 1]   # u[k-m-1], u[k-m] shifted by m + 1
+    return y
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("text, settle", [(LEVEL, 600.0), (MOTOR, 60.0)])
+def test_the_exported_dob_of_an_integrating_plant_settles_on_every_corner(text, settle,
+                                                                          tmp_path, capsys):
+    """Design, compare, report and export at defaults (exit 0); the DOB exported at the
+    proposed Ts, run by the test on each corner of the +-10 % family, stays bounded and returns
+    to 0 after the step load (no offset). Without the sampled correction (Eq. 35) the same loop
+    keeps an offset and the sampled certificates say so."""
+    cfg = tmp_path / "plant.toml"
+    cfg.write_text(text)
+    out = tmp_path / "out"
+    for cmd in (["design", str(cfg), "--report"], ["compare", str(cfg)],
+                ["export", str(out / "design.json")]):
+        assert main([cmd[0], *cmd[1:], "--out", str(out)]) == 0, capsys.readouterr().err
+    capsys.readouterr()
+    comparison = json.loads((out / "comparison.json").read_text())
+    rows = {r["name"]: r for r in comparison["methods"]}
+    assert rows["conventional_dob"]["note"].startswith("not for an integrating plant")
+    ts = json.loads((out / "dob.json").read_text())["ts"]
+    spec = dobsyn.loads_config(text)
+    fam = spec.family()
+    dob = dobsyn.DiscreteDOB.from_file(out / "design.json", ts)
+    for member in fam.members(fam.corner_params()):
+        y = _closed_loop(dob, member, ts, settle)
+        peak = float(np.max(np.abs(y)))
+        assert 0 < peak < 10 * abs(member.static_gain) * member.rest_time ** 2
+        assert abs(y[-1]) <= 1e-6 * peak, (member.delay, y[-1], peak)
+    import dobsyn.digital.discretization as disc
+    orig = disc.origin_zeros
+    try:
+        disc.origin_zeros = lambda factors: 0
+        with pytest.raises(InfeasibleError, match="interpolation at the integrators"):
+            dobsyn.DiscreteDOB.from_file(out / "design.json", ts)
+        qf = read_design(out / "design.json").qfilter
+        plain = dobsyn.DiscreteDOB(dobsyn.discretize(dobsyn.LoopFilters.from_qfilter(qf), ts))
+    finally:
+        disc.origin_zeros = orig
+    y = _closed_loop(plain, fam.nominal, ts, settle)
+    assert abs(y[-1]) > 1e-3 * float(np.max(np.abs(y)))
+
+
+def test_the_sampled_interpolation_factor_meets_eq_35():
+    """The deployed Hq of the Zhong filter at 0.1 s: its w-series (written out here from the
+    sections) starts 1, 0 with the correction and not without it."""
+    p = _integrator(1.0, 1.0)
+    lf = dobsyn.LoopFilters.from_qfilter(fixed_form(p, 0.5, [p]).qfilter)
+    df = dobsyn.discretize(lf, 0.1)
+
+    def first_order_term(sos, delay):   # -dH/dw at w = 0, H(z^-1 = 1 - w), by differences
+        def h(w):
+            zi = 1 - w
+            out = zi ** delay
+            for b0, b1, b2, _, a1, a2 in sos:
+                out *= (b0 + b1 * zi + b2 * zi ** 2) / (1 + a1 * zi + a2 * zi ** 2)
+            return out
+        e = 1e-6
+        return (h(e) - h(-e)) / (2 * e), h(0.0)
+
+    slope, dc = first_order_term(df.q_sos, df.q_delay)
+    assert dc == pytest.approx(1.0, abs=1e-9) and abs(slope) < 1e-6 * (1 + df.q_delay)
+    import dobsyn.digital.discretization as disc
+    orig = disc.origin_zeros
+    try:
+        disc.origin_zeros = lambda factors: 0
+        plain = dobsyn.discretize(lf, 0.1)
+    finally:
+        disc.origin_zeros = orig
+    slope, _ = first_order_term(plain.q_sos, plain.q_delay)
+    assert abs(slope) > 0.1, slope   # about half a sample of the hold's lag
+    assert math.isfinite(slope)
+
+
+def test_an_unstable_reactor_is_still_refused_in_one_line(tmp_path, capsys):
+    cfg = tmp_path / "r.toml"
+    cfg.write_text("[plant]\nnum = [1.0]\nden = [1.0, -1.0]\ndelay = 0.4\n")
+    assert main(["design", str(cfg), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "unstable plant: pole at 1" in err and len(err.splitlines()) == 1
