@@ -55,7 +55,10 @@ class DesignSpec:
         the same size); None when ``noise_gain`` was given as an absolute bound.
     noise_reference : float or None
         The plant gain ``noise_relative`` is relative to, ``|Pn(0)|`` (None until resolved,
-        or absolute).
+        or absolute); for an integrating plant its
+        :attr:`~dobsyn.plant.DelayPlant.gain_reference`.
+    noise_reference_name : str
+        How the summary writes it: ``"|Pn(0)|"``, or ``"|K T|"`` for one integrator.
     ms : float
         Bound on the nominal sensitivity peak ``max_w |1 - Q'(jw)|`` (Eq. 17).
     max_order : int or None
@@ -99,6 +102,7 @@ class DesignSpec:
     noise_gain: float = 20.0
     noise_relative: float | None = DEFAULT_NOISE_RELATIVE
     noise_reference: float | None = None
+    noise_reference_name: str = "|Pn(0)|"
     ms: float = 2.0
     max_order: int | None = None
     bandwidth: float | None = None
@@ -124,7 +128,8 @@ class DesignSpec:
         right) or ``"20 (absolute)"``."""
         if self.noise_reference is None:
             return f"{self.noise_gain:.4g} (absolute)"
-        return f"{self.noise_gain * self.noise_reference:.4g}/|Pn(0)| = {self.noise_gain:.4g}"
+        return (f"{self.noise_gain * self.noise_reference:.4g}/{self.noise_reference_name} = "
+                f"{self.noise_gain:.4g}")
 
     @property
     def fixed(self) -> bool:
@@ -157,4 +162,6 @@ def resolve_noise_bound(d: DesignSpec, plant: DelayPlant) -> DesignSpec:
     if d.noise_relative is None:
         return dataclasses.replace(d, noise_reference=None)
     dc = plant.gain_reference
-    return dataclasses.replace(d, noise_gain=d.noise_relative / dc, noise_reference=dc)
+    name = {0: "|Pn(0)|", 1: "|K T|"}.get(plant.integrators, f"|K| T^{plant.integrators}")
+    return dataclasses.replace(d, noise_gain=d.noise_relative / dc, noise_reference=dc,
+                               noise_reference_name=name)

@@ -455,5 +455,7 @@ class DelayPlant:
                       for x in self.rhp_zeros) or "none"
         return (f"order {self.order} (relative degree {self.relative_degree}"
                 + (f", {self.cancelled} common factors cancelled" if self.cancelled else "")
-                + f"), DC gain {self.dc_gain:.4g}, delay {self.delay:.4g} {time_unit}, "
+                + (f"), DC gain {self.dc_gain:.4g}" if not self.integrators else
+                   f"), {self.integrators} integrator(s), rate gain {self.static_gain:.4g}")
+                + f", delay {self.delay:.4g} {time_unit}, "
                 f"RHP zeros: {z}")
