@@ -180,3 +180,32 @@ def test_an_unstable_reactor_is_still_refused_in_one_line(tmp_path, capsys):
     assert main(["design", str(cfg), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip()
     assert "unstable plant: pole at 1" in err and len(err.splitlines()) == 1
+
+
+@pytest.mark.parametrize("side, factors", [("lower", (0.8, 1.25)), ("upper", (0.9, 1.1))])
+def test_the_gain_margins_bound_the_gains_the_tests_own_loop_survives(side, factors):
+    """A DOB around an integrator has a lower and an upper gain margin: the loop with the
+    plant's gain times ``k`` just inside each margin settles and just outside it grows, in the
+    test's own RK4 (its last third against the peak of the first: a settled loop keeps only
+    the reference's O(h^2) offset there)."""
+    k0, tau, lam = 0.5, 1.0, 0.5
+    p = _integrator(k0, tau)
+    qf = fixed_form(p, lam, [p]).qfilter
+    c = dobsyn.certify(qf, dobsyn.Spec.from_tf(p.tf, tau).family(), None, [p])
+    margin = c.gain_margin_lower if side == "lower" else c.gain_margin_upper
+    assert 0.1 < margin < 10 and c.gain_margin_lower < 1 < c.gain_margin_upper
+    grows = []
+    for f in factors:
+        member = _integrator(k0 * margin * f, tau)
+        t, y, _ = _load_response_of(member, p, qf, 150.0)
+        grows.append(bool(np.max(np.abs(y[t >= 100])) > np.max(np.abs(y[t < 50]))))
+    assert grows == ([True, False] if side == "lower" else [False, True]), (margin, grows)
+
+
+def _load_response_of(member, nominal, qf, t_final, h=0.02):
+    """:func:`_load_response` of the DOB built on ``nominal`` acting on ``member``."""
+    q, qp = qf.q, qf.q_over_pn
+    return rk4_dob((member.num, member.den, member.delay),
+                   ((q.num[0][0], q.den[0][0]), nominal.delay),
+                   (qp.num[0][0], qp.den[0][0]), lambda t: 1.0 if t >= 0 else 0.0,
+                   lambda t: 0.0, t_final, h)

@@ -11,7 +11,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "dobsyn"
 
 LAYERS = [
     {"errors", "engines", "files", "outputs", "examples", "progress", "threads", "units"},
-    {"lti", "expr", "search", "digital.realization", "lsim", "identification.response",
+    {"lti", "margins", "expr", "search", "digital.realization", "lsim", "identification.response",
      "identification.structures", "identification.frequency", "identification.data",
      "identification.tables", "identification.recording", "identification.steps",
      "identification.opcua"},

@@ -19,6 +19,7 @@ Each number is a computation:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -37,6 +38,7 @@ from .lti import (
     refined_max,
     winding_number,
 )
+from .margins import gain_margins
 from .measured import MeasuredPlant
 from .options import BANDWIDTH_LEVEL, LIMIT_TOL
 from .plant import DelayPlant
@@ -89,6 +91,13 @@ class Certificates:
         The synthesis' Padé order (None: the delay exact).
     pade_error : float or None
         Its exact-delay check (docs/method.md Eq. 13).
+    gain_margin_lower : float
+        The largest over the members of the lower gain margin of ``L = Q' (1 + Delta_p) /
+        (1 - Q')``, the loop the DOB closes (:func:`~dobsyn.margins.gain_margins`): the
+        factor on the plant's gain below which the loop is lost; 0 for a stable plant's.
+    gain_margin_upper : float
+        The smallest over the members of the upper gain margin (infinity: none up to
+        :data:`~dobsyn.margins.K_MAX`).
     origin_interpolation : float
         On an integrating plant, ``max_j |Q^(j)(0) - tau^j| / j!`` over ``j = 1 .. m``,
         relative to ``1 + tau^j/j!`` (:func:`~dobsyn.interpolation.interpolation_error`):
@@ -128,6 +137,8 @@ class Certificates:
     gamma: float | None = None
     pade_order: int | None = None
     pade_error: float | None = None
+    gain_margin_lower: float = 0.0
+    gain_margin_upper: float = float("inf")
     origin_interpolation: float = 0.0
 
     def failures(self, rs_target: float = 1.0, noise_gain: float = np.inf) -> list[str]:
@@ -174,6 +185,14 @@ def _apart(value: float, limit: float) -> tuple[str, str]:
         if a != b:
             break
     return a, b
+
+
+def _dob_loop(qf: QFilter, delta: Callable[[np.ndarray], np.ndarray]
+              ) -> Callable[[np.ndarray], np.ndarray]:
+    """``w -> L(jw) = Q'(1 + Delta)/(1 - Q')``, the loop the DOB closes around a member."""
+    def loop(x: np.ndarray) -> np.ndarray:
+        return qf.q_prime(x) * (1.0 + delta(x)) / sensitivity(qf, x)
+    return loop
 
 
 def certify(qf: QFilter, family: PlantFamily, w_t: control.TransferFunction | None = None,
@@ -244,8 +263,9 @@ def certify(qf: QFilter, family: PlantFamily, w_t: control.TransferFunction | No
         worst = max(worst, refined_max(lambda x, d=d, r=r: np.abs(qf.q_prime(x))
                                        * (np.abs(d(x)) + r(x)), w)[0])
 
-    unstable, min_m = [], np.inf
+    unstable, min_m, margins = [], np.inf, [(0.0, np.inf)]
     if q_stable and qp_stable and qp_proper:
+        margins = [gain_margins(_dob_loop(qf, d), band) for d in deltas_of]
         for i, (d, r) in enumerate(zip(deltas_of, radius_of, strict=True)):
             n_wind, mm = winding_number(lambda x, d=d: return_difference(qf, d(x), x)[0], band)
             if isinstance(members[i], MeasuredPlant):   # every M within |Q'| r of the curve
@@ -273,5 +293,7 @@ def certify(qf: QFilter, family: PlantFamily, w_t: control.TransferFunction | No
         family_all_stable=not unstable, family_unstable_members=tuple(unstable),
         family_min_abs_m=float(min_m), noise_gain=noise, sensitivity_peak=s_peak,
         disturbance_bandwidth=bw, recovery_bandwidth=rec,
+        gain_margin_lower=max(m[0] for m in margins),
+        gain_margin_upper=min(m[1] for m in margins),
         origin_interpolation=(interpolation_error(plant, qf.q_factors) if plant.integrators
                               else 0.0), **synthesis_info)

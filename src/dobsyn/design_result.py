@@ -466,7 +466,8 @@ class Design:
             f"{rate(self.time_unit)}",
             f"robust     {self._robust_statement()}, Nyquist "
             + ("all stable" if c.family_all_stable
-               else f"FAILS for {list(c.family_unstable_members)}"),
+               else f"FAILS for {list(c.family_unstable_members)}")
+            + f"; gain margins {_gain_margins(c)}",
             f"noise      ||Q Pn^-1|| = {c.noise_gain:.4g} "
             f"(bound {self.spec.design.noise_statement}); "
             f"peak |1 - Q'| = {c.sensitivity_peak:.3g}",
@@ -495,3 +496,11 @@ _CANDIDATES = ("hinf", "fixed", "fsp", "convex_iae")
 def _fmt(x: float | None) -> str:
     return "n/a" if x is None else f"{x:.4g}"
 
+
+def _gain_margins(c: Certificates) -> str:
+    """The family's gain margins in words: ``"x 0.317 to x 1.28"``, the plant's gain may
+    fall to the first or rise to the second factor on every member."""
+    lower = f"x {c.gain_margin_lower:.3g}" if c.gain_margin_lower > 0 else "0"
+    upper = (f"x {c.gain_margin_upper:.3g}" if np.isfinite(c.gain_margin_upper)
+             else "beyond x 1e4")
+    return f"{lower} to {upper} of each member's gain"
