@@ -46,6 +46,7 @@ from .plant import DelayPlant
 __all__ = ["Certificates", "certify"]
 
 RECOVERY_TOL = 0.1
+MARGIN_POINTS = 3000   #: the grid the gain margins' crossings are bracketed on
 DC_TOL = 1e-6
 
 
@@ -265,7 +266,10 @@ def certify(qf: QFilter, family: PlantFamily, w_t: control.TransferFunction | No
 
     unstable, min_m, margins = [], np.inf, [(0.0, np.inf)]
     if q_stable and qp_stable and qp_proper:
-        margins = [gain_margins(_dob_loop(qf, d), band) for d in deltas_of]
+        grid = frequency_grid(band, MARGIN_POINTS)
+        shared = qf.q_prime(grid) / sensitivity(qf, grid)   # Q'/(1 - Q'), every member's
+        margins = [gain_margins(_dob_loop(qf, d), band, MARGIN_POINTS,
+                                values=shared * (1.0 + d(grid))) for d in deltas_of]
         for i, (d, r) in enumerate(zip(deltas_of, radius_of, strict=True)):
             n_wind, mm = winding_number(lambda x, d=d: return_difference(qf, d(x), x)[0], band)
             if isinstance(members[i], MeasuredPlant):   # every M within |Q'| r of the curve

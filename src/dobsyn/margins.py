@@ -22,14 +22,15 @@ __all__ = ["gain_margins", "crossing_gains", "K_MAX"]
 #: ever closer at high frequency: each wrap is a crossing at a gain no loop is run at)
 K_MAX = 1e4
 #: regula falsi steps on each bracket of the grid (the grid's brackets are narrow)
-BRACKET_STEPS = 30
+BRACKET_STEPS = 5
 
 
 def crossing_gains(loop: Callable[[np.ndarray], np.ndarray], band: tuple[float, float],
-                   points: int = 3000, k_max: float = K_MAX) -> np.ndarray:
+                   points: int = 3000, k_max: float = K_MAX,
+                   values: np.ndarray | None = None) -> np.ndarray:
     """The gains ``k = -1/L(jw)`` up to ``k_max`` where ``L(jw)`` crosses the negative real
     axis on ``band`` (each sign change of ``Im L`` on a logarithmic grid, located by the
-    Illinois form of regula falsi on every bracket at once).
+    regula falsi on every bracket at once).
 
     Parameters
     ----------
@@ -41,6 +42,8 @@ def crossing_gains(loop: Callable[[np.ndarray], np.ndarray], band: tuple[float, 
         Grid size.
     k_max : float, optional
         The largest gain located (:data:`K_MAX`).
+    values : numpy.ndarray, optional
+        ``L`` on the grid when already known (a family's loops share their filter's part).
 
     Returns
     -------
@@ -48,17 +51,17 @@ def crossing_gains(loop: Callable[[np.ndarray], np.ndarray], band: tuple[float, 
         The crossing gains, increasing.
     """
     w = frequency_grid(band, points)
-    lw = loop(w)
+    lw = loop(w) if values is None else values
     im = lw.imag
     near = np.maximum(np.abs(lw[:-1]), np.abs(lw[1:])) >= 0.5 / k_max
     i = np.flatnonzero((np.sign(im[:-1]) * np.sign(im[1:]) < 0) & near)
     a, b, fa, fb = w[i], w[i + 1], im[i], im[i + 1]
-    for _ in range(BRACKET_STEPS):   # regula falsi, the kept end's value halved (Illinois)
+    for _ in range(BRACKET_STEPS):   # regula falsi (a grid's bracket is nearly linear)
         x = _secant(a, b, fa, fb)
         fx = loop(x).imag if x.size else x
         moves_a = np.sign(fx) == np.sign(fa)
-        a, fa, b, fb = (np.where(moves_a, x, a), np.where(moves_a, fx, fa / 2),
-                        np.where(moves_a, b, x), np.where(moves_a, fb / 2, fx))
+        a, fa, b, fb = (np.where(moves_a, x, a), np.where(moves_a, fx, fa),
+                        np.where(moves_a, b, x), np.where(moves_a, fb, fx))
     x = _secant(a, b, fa, fb)
     re = loop(x).real if x.size else np.zeros(0)
     k = -1.0 / re[re < 0]
@@ -72,13 +75,13 @@ def _secant(a: np.ndarray, b: np.ndarray, fa: np.ndarray, fb: np.ndarray) -> np.
 
 
 def gain_margins(loop: Callable[[np.ndarray], np.ndarray], band: tuple[float, float],
-                 points: int = 3000) -> tuple[float, float]:
+                 points: int = 3000, values: np.ndarray | None = None) -> tuple[float, float]:
     """The lower and upper gain margins: the largest crossing gain below 1 (0 when there is
     none) and the smallest above 1 (infinity when there is none), :func:`crossing_gains`.
 
     Parameters
     ----------
-    loop, band, points
+    loop, band, points, values
         As :func:`crossing_gains` (gains up to :data:`K_MAX`).
 
     Returns
@@ -97,7 +100,7 @@ def gain_margins(loop: Callable[[np.ndarray], np.ndarray], band: tuple[float, fl
     >>> lo, round(hi, 6)
     (0.0, 4.0)
     """
-    k = crossing_gains(loop, band, points)
+    k = crossing_gains(loop, band, points, values=values)
     below, above = k[k < 1.0], k[k > 1.0]
     return (float(below.max()) if below.size else 0.0,
             float(above.min()) if above.size else float("inf"))
