@@ -95,7 +95,7 @@ class FixedResult(EngineResult):
 
 
 def fixed_form(plant: DelayPlant, lam: float, members: Sequence[DelayPlant],
-               w: np.ndarray | None = None) -> FixedResult:
+               w: np.ndarray | None = None, env: np.ndarray | None = None) -> FixedResult:
     """``Q = A/(lam s + 1)^rho`` with its three limit figures (module docstring).
 
     Parameters
@@ -108,6 +108,8 @@ def fixed_form(plant: DelayPlant, lam: float, members: Sequence[DelayPlant],
         The members the RS margin is measured on.
     w : numpy.ndarray, optional
         Frequency grid (default over the plant's roots).
+    env : numpy.ndarray, optional
+        The members' envelope on ``w`` when already known.
 
     Returns
     -------
@@ -117,7 +119,7 @@ def fixed_form(plant: DelayPlant, lam: float, members: Sequence[DelayPlant],
     rho = max(plant.relative_degree, 1)
     gr = rolloff_filter(lam, rho)
     qf = QFilter.from_structure(plant, gr, control.tf([1.0], [1.0]), lag=lam)
-    fig = limit_figures(plant, qf, members, w)
+    fig = limit_figures(plant, qf, members, w, env)
     return FixedResult(qfilter=qf, rolloff=gr, lam=float(lam), **fig)
 
 
@@ -212,11 +214,12 @@ def smallest_admissible_lam(plant: DelayPlant, members: Sequence[DelayPlant], rs
     """
     lo, hi = 1e-4 / plant.fastest_scale, 1e4 / plant.fastest_scale
     w = frequency_grid(characteristic_band(plant), LIMIT_GRID_POINTS)
+    env = envelope(plant, members, w)   # the members do not move with lam: once
     def ok(r: FixedResult) -> bool:
         return (r.rs_margin <= rs_target and r.noise_gain <= noise_gain
                         and r.sensitivity_peak <= ms)
-    best, found = smallest_passing(lambda lam: fixed_form(plant, lam, members, w), ok, lo, hi,
-                                   iters, 1.002)
+    best, found = smallest_passing(lambda lam: fixed_form(plant, lam, members, w, env), ok, lo,
+                                   hi, iters, 1.002)
     if not found:
         raise InfeasibleError(
             f"fixed form: even lam = {hi:.3g} (time units) misses a limit "
