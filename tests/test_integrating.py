@@ -23,6 +23,8 @@ LEVEL = "[plant]\nmodel = \"K/s\"\ndelay = \"tau\"\n[plant.nominal]\nK = 0.2\nta
 MOTOR = "[plant]\nmodel = \"K/(s*(T*s + 1))\"\ndelay = \"tau\"\n[plant.nominal]\nK = 1.0\n" \
         "T = 1.0\ntau = 0.5\n[plant.uncertain]\nK = [0.9, 1.1]\nT = [0.9, 1.1]\n" \
         "tau = [0.45, 0.55]\n"
+POSITION = "[plant]\nmodel = \"K/s^2\"\ndelay = \"tau\"\n[plant.nominal]\nK = 1.0\ntau = 0.2\n" \
+    "[plant.uncertain]\nK = [0.9, 1.1]\ntau = [0.18, 0.22]\n"
 
 
 def _integrator(k: float, tau: float) -> dobsyn.DelayPlant:
@@ -103,10 +105,11 @@ def _closed_loop(dob, member, ts, t_final):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("text, settle", [(LEVEL, 600.0), (MOTOR, 60.0)])
+@pytest.mark.parametrize("text, settle", [(LEVEL, 600.0), (MOTOR, 60.0), (POSITION, 30.0)])
 def test_the_exported_dob_of_an_integrating_plant_settles_on_every_corner(text, settle,
                                                                           tmp_path, capsys):
-    """Design, compare, report and export at defaults (exit 0); the DOB exported at the
+    """A level, a motor's position and a force-driven position (two integrators): design,
+    compare, report and export at defaults (exit 0); the DOB exported at the
     proposed Ts, run by the test on each corner of the +-10 % family, stays bounded and returns
     to 0 after the step load (no offset). Without the sampled correction (Eq. 35) the same loop
     keeps an offset and the sampled certificates say so."""
