@@ -426,3 +426,31 @@ def test_a_simulation_as_frames(filters, process_spec):
     assert "worst_iae" in str(r)
     with pytest.raises(InputError, match="kind"):
         r.to_frame("rows")
+
+
+@pytest.mark.parametrize("f", [0.0, 0.37])
+def test_block_steps_equal_one_exponential_of_the_whole_system(f):
+    """The filters' steps taken block by block (one batched exponential per block size) equal
+    the FOH and split-ZOH steps of the whole system, each from one Van Loan exponential
+    written here."""
+    import scipy.linalg
+
+    from dobsyn.simulation.assemble import block_steps
+    rng = np.random.default_rng(7)
+    blocks = [np.array([[-0.5]]), np.array([[-1.0, 3.0], [-3.0, -1.0]]), np.array([[-20.0]])]
+    a = scipy.linalg.block_diag(*blocks)
+    b = rng.standard_normal((a.shape[0], 1))
+    h, n = 0.01, a.shape[0]
+
+    def van_loan(t):   # (e^{At}, int_0^t e^{As} ds B, int_0^t e^{As} (t - s)/t ds B)
+        big = np.zeros((n + 2, n + 2))
+        big[:n, :n], big[:n, n], big[n, n + 1] = a * t, b[:, 0] * t, 1.0
+        e = scipy.linalg.expm(big)
+        return e[:n, :n], e[:n, n:n + 1], e[:n, n + 1:]
+    phi, gam, lam = van_loan(h)
+    p1, gam1, _ = van_loan(f * h) if f else (np.eye(n), np.zeros((n, 1)), None)
+    p2, gam2, _ = van_loan((1 - f) * h)
+    want = (phi, gam - lam, lam, p2 @ gam1, gam2)
+    got = block_steps(a, b, np.array([1, 2, 1]), h, f)
+    for w, g in zip(want, got, strict=True):
+        np.testing.assert_allclose(g, w, rtol=1e-12, atol=1e-15)

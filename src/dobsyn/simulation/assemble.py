@@ -24,6 +24,7 @@ from ..lti import (
     companion_realizations,
     discretize_foh,
     discretize_zoh_split,
+    expm_blocks,
     series_realization,
     split_delay,
     ss_realization,
@@ -43,7 +44,7 @@ from .kernel import (
     run,
 )
 
-__all__ = ["PlantBank", "simulate_members", "member_noise", "implicit_terms"]
+__all__ = ["PlantBank", "simulate_members", "member_noise", "implicit_terms", "block_steps"]
 
 
 def _require(ok: bool, what: str, delay: float, h: float) -> None:
@@ -271,15 +272,63 @@ def _continuous_filters(filters: LoopFilters, dt: float, mq: int, fq: float) -> 
     and ``Q Pn^-1`` (FOH)."""
     qa, qb, qc, _ = series_realization(filters.q_factors)
     qa, qb, qc, q_sizes = block_diagonal(qa, qb, qc)
-    q_phi, q_g0, q_g1 = discretize_foh(qa, qb, dt)
-    _, q_ga, q_gb = discretize_zoh_split(qa, qb, dt, fq)
+    q_phi, q_g0, q_g1, q_ga, q_gb = block_steps(qa, qb, q_sizes, dt, fq)
     qp = QPath(shared_matrix(q_phi, q_sizes), _col(q_g0), _col(q_g1), _col(q_ga), _col(q_gb),
                qc[0].copy(), mq, fq)
     a2, b2, c2, d2 = series_realization(filters.q_over_pn_factors)
     a2, b2, c2, p_sizes = block_diagonal(a2, b2, c2)
-    p_phi, p_g0, p_g1 = discretize_foh(a2, b2, dt)
+    p_phi, p_g0, p_g1, _, _ = block_steps(a2, b2, p_sizes, dt, None)
     return qp, QpPath(shared_matrix(p_phi, p_sizes), _col(p_g0), _col(p_g1), c2[0].copy(),
                       float(d2[0, 0]))
+
+
+def block_steps(a: np.ndarray, b: np.ndarray, sizes: np.ndarray, h: float,
+                f: float | None) -> tuple[np.ndarray, ...]:
+    """The FOH step ``(Phi, G0, G1)`` (:func:`~dobsyn.lti.discretize_foh`) and the split-ZOH
+    columns ``(Ga, Gb)`` at the fraction ``f`` of the step
+    (:func:`~dobsyn.lti.discretize_zoh_split`; none for ``f = None``) of a block-diagonal
+    ``(a, b)``, block by block: the exponential of a block-diagonal matrix is block diagonal
+    with the blocks' exponentials, so each block's is taken alone, one batched exponential
+    per block size (of small matrices, instead of one of the whole); at ``f = 0`` the split
+    ZOH is the FOH's own ``Gam``.
+
+    Parameters
+    ----------
+    a, b : numpy.ndarray
+        ``(n, n)`` block diagonal and ``(n, 1)``.
+    sizes : numpy.ndarray
+        The block sizes (:func:`~dobsyn.lti.block_diagonal`).
+    h : float
+        The step.
+    f : float or None
+        The fraction of the step at which a delayed input switches.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        ``(Phi, G0, G1, Ga, Gb)``; ``Ga`` and ``Gb`` None for ``f = None``.
+    """
+    n = a.shape[0]
+    phi, g0, g1 = np.zeros((n, n)), np.zeros((n, 1)), np.zeros((n, 1))
+    ga, gb = np.zeros((n, 1)), np.zeros((n, 1))
+    ends = np.cumsum(sizes)
+    starts = ends - sizes
+    for k in np.unique(sizes):
+        at = [(int(s), int(e)) for s, e in zip(starts, ends, strict=True) if e - s == k]
+        aa = np.stack([a[s:e, s:e] for s, e in at])
+        bb = np.stack([b[s:e] for s, e in at])
+        p, gam, lam = expm_blocks(aa, bb, h)
+        if f is not None and f > 0:
+            p1, gam1, _ = expm_blocks(aa, bb, f * h)
+            p2, gam2, _ = expm_blocks(aa, bb, (1 - f) * h)
+            split = p2 @ gam1, gam2
+        else:
+            split = np.zeros_like(gam), gam
+        for j, (s, e) in enumerate(at):
+            phi[s:e, s:e] = p[j]
+            g0[s:e], g1[s:e] = gam[j] - lam[j], lam[j]
+            ga[s:e], gb[s:e] = split[0][j], split[1][j]
+    return (phi, g0, g1) + ((ga, gb) if f is not None else (None, None))
 
 
 def implicit_terms(bank: PlantBank, m_p: np.ndarray, f_p: np.ndarray, qp: QPath,
