@@ -212,3 +212,33 @@ def _load_response_of(member, nominal, qf, t_final, h=0.02):
                    ((q.num[0][0], q.den[0][0]), nominal.delay),
                    (qp.num[0][0], qp.den[0][0]), lambda t: 1.0 if t >= 0 else 0.0,
                    lambda t: 0.0, t_final, h)
+
+
+@pytest.mark.parametrize("load, drifts", [(1.4, False), (1.6, True)])
+def test_a_load_beyond_the_actuator_range_of_an_integrator_is_said_to_drift(load, drifts, tmp_path,
+                                                                            capsys):
+    """``dobsyn simulate`` of the level with saturation at +-1.5 notes, in one line, a load whose
+    ``u = -d`` is outside the range (1.6) and otherwise the offset a saturation leaves (1.4);
+    the test's own loop (the exported DOB, saturated, against the ZOH-sampled nominal) keeps
+    ramping after the first and stands still after the second."""
+    text = LEVEL + ("[simulation]\nsaturation = { min = -1.5, max = 1.5 }\n"
+                    f"disturbance = {{ type = \"step\", time = 1.0, value = {load} }}\n")
+    cfg = tmp_path / "sat.toml"
+    cfg.write_text(text)
+    out = tmp_path / "out"
+    assert main(["simulate", str(cfg), "--out", str(out), "--samples", "1"]) == 0
+    said = [line for line in capsys.readouterr().out.splitlines() if line.startswith("note")]
+    assert len(said) == 1
+    assert ("outside the actuator range" in said[0]) == drifts, said
+    ts = 0.02
+    dob = dobsyn.DiscreteDOB.from_file(out / "design.json", ts, -1.5, 1.5)
+    plant = dobsyn.loads_config(text).family().nominal
+    phi, ga, gb, c, m = zoh_delay_plant((plant.num, plant.den, plant.delay), ts)
+    n = int(400 / ts)
+    x, v, y = np.zeros(phi.shape[0]), np.zeros(n + m + 2), np.zeros(n)
+    for k in range(n):
+        y[k] = float(c @ x)
+        v[k + m + 1] = float(np.clip(dob.step(y[k], 0.0), -1.5, 1.5)) + load
+        x = phi @ x + ga * v[k] + gb * v[k + 1]
+    moving = abs(y[-1] - y[n // 2]) > 1e-6 * abs(y[-1])
+    assert moving == drifts, (y[n // 2], y[-1])

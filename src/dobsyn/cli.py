@@ -22,6 +22,7 @@ from .errors import DobsynError, InfeasibleError, InputError
 from .examples import data_group, data_names, data_path, example_names, example_path
 from .files import jsonable, write_json_atomic, write_npz_atomic, write_text_atomic
 from .outputs import read_document, write_document
+from .scenario import saturation_notes
 from .units import rate
 
 if TYPE_CHECKING:
@@ -143,6 +144,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
           f"{100 * summary['fraction_stable']:.1f} % stable, worst IAE "
           f"{_fmt(summary['worst_iae'])}, mean IAE {_fmt(summary['mean_iae'])}, "
           f"nominal IAE {_fmt(summary['nominal_iae'])}")
+    for line in saturation_notes(spec.family().nominal, spec.simulation):
+        print(f"note       {line}")
     note = ""
     if acc.tolerance is not None:
         note = (f" (tolerance {acc.tolerance:g} met" + (f", dt halved {acc.halvings}x" if

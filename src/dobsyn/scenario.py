@@ -17,7 +17,8 @@ import numpy as np
 if TYPE_CHECKING:
     from .plant import DelayPlant
 
-__all__ = ["Signal", "Scenario", "evaluate", "settled_horizon", "response_time", "time_scales",
+__all__ = ["Signal", "Scenario", "evaluate", "settled_horizon", "saturation_notes",
+           "response_time", "time_scales",
            "default_step", "default_event_time", "SETTLE", "STEPS_PER_SCALE", "RESOLVED",
            "DEFAULT_TOLERANCE", "STEP_BUDGET", "SETTLED", "HORIZON_DOUBLINGS", "SETTLE_STEPS",
            "settles", "doubled", "next_horizon"]
@@ -282,6 +283,41 @@ def response_time(plant: DelayPlant) -> float:
         In the model's time unit.
     """
     return (1 + plant.integrators) * plant.rest_time
+
+
+def saturation_notes(plant: DelayPlant, sc: Scenario) -> list[str]:
+    """What actuator limits do to an integrating plant's DOB loop, one line each (none for a
+    stable plant or without limits).
+
+    At rest the plant's input must cancel a constant load ``d`` exactly (the integrator turns
+    any remainder into a ramp): with the steps' final load outside ``[u_min, u_max]`` the output
+    drifts whatever the controller. Inside the range the loop of docs/method.md Fig. 1 holds
+    the output where it is once the actuator leaves its limit: ``Q Pn^{-1}`` has the plant's
+    zero at the origin and does not see a constant output, so what the integrator gathered
+    while the actuator sat at its limit stays (docs/simulation.md).
+
+    Parameters
+    ----------
+    plant : DelayPlant
+        The nominal plant.
+    sc : Scenario
+        Its saturation and disturbance steps.
+
+    Returns
+    -------
+    list of str
+        The notes.
+    """
+    if not plant.integrators or not (math.isfinite(sc.u_min) or math.isfinite(sc.u_max)):
+        return []
+    load = sum(x.value for x in sc.disturbance if x.type == "step")
+    if not sc.u_min < -load < sc.u_max:
+        return [f"the load {load:g} needs u = {-load:g} at rest, outside the actuator range "
+                f"[{sc.u_min:g}, {sc.u_max:g}]: an integrating plant's output drifts after "
+                "it, whatever the controller"]
+    return ["an integrating plant with actuator limits: if the command reaches a limit, the "
+            "output keeps the offset built up there (the DOB does not see a constant output; "
+            "docs/simulation.md)"]
 
 
 def settled_horizon(plant: DelayPlant, signals: Sequence[Signal], at_least: float) -> float:

@@ -286,7 +286,7 @@ def block_steps(a: np.ndarray, b: np.ndarray, sizes: np.ndarray, h: float,
                 f: float | None) -> tuple[np.ndarray, ...]:
     """The FOH step ``(Phi, G0, G1)`` (:func:`~dobsyn.lti.discretize_foh`) and the split-ZOH
     columns ``(Ga, Gb)`` at the fraction ``f`` of the step
-    (:func:`~dobsyn.lti.discretize_zoh_split`; none for ``f = None``) of a block-diagonal
+    (:func:`~dobsyn.lti.discretize_zoh_split`; those of ``f = 0`` for None) of a block-diagonal
     ``(a, b)``, block by block: the exponential of a block-diagonal matrix is block diagonal
     with the blocks' exponentials, so each block's is taken alone, one batched exponential
     per block size (of small matrices, instead of one of the whole); at ``f = 0`` the split
@@ -306,7 +306,7 @@ def block_steps(a: np.ndarray, b: np.ndarray, sizes: np.ndarray, h: float,
     Returns
     -------
     tuple of numpy.ndarray
-        ``(Phi, G0, G1, Ga, Gb)``; ``Ga`` and ``Gb`` None for ``f = None``.
+        ``(Phi, G0, G1, Ga, Gb)``.
     """
     n = a.shape[0]
     phi, g0, g1 = np.zeros((n, n)), np.zeros((n, 1)), np.zeros((n, 1))
@@ -318,7 +318,7 @@ def block_steps(a: np.ndarray, b: np.ndarray, sizes: np.ndarray, h: float,
         aa = np.stack([a[s:e, s:e] for s, e in at])
         bb = np.stack([b[s:e] for s, e in at])
         p, gam, lam = expm_blocks(aa, bb, h)
-        if f is not None and f > 0:
+        if f:
             p1, gam1, _ = expm_blocks(aa, bb, f * h)
             p2, gam2, _ = expm_blocks(aa, bb, (1 - f) * h)
             split = p2 @ gam1, gam2
@@ -328,7 +328,7 @@ def block_steps(a: np.ndarray, b: np.ndarray, sizes: np.ndarray, h: float,
             phi[s:e, s:e] = p[j]
             g0[s:e], g1[s:e] = gam[j] - lam[j], lam[j]
             ga[s:e], gb[s:e] = split[0][j], split[1][j]
-    return (phi, g0, g1) + ((ga, gb) if f is not None else (None, None))
+    return phi, g0, g1, ga, gb
 
 
 def implicit_terms(bank: PlantBank, m_p: np.ndarray, f_p: np.ndarray, qp: QPath,
