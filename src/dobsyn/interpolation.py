@@ -27,7 +27,8 @@ import numpy as np
 
 from .plant import DelayPlant
 
-__all__ = ["taylor", "interpolation_factor", "interpolation_error"]
+__all__ = ["taylor", "delay_taylor", "lag_power", "interpolation_factor",
+           "interpolation_error"]
 
 
 def taylor(num: np.ndarray, den: np.ndarray, order: int) -> np.ndarray:
@@ -61,6 +62,43 @@ def taylor(num: np.ndarray, den: np.ndarray, order: int) -> np.ndarray:
     for k in range(order + 1):
         c[k] = (a[k] - np.dot(b[1:k + 1], c[k - 1::-1][:k])) / b[0]
     return c
+
+
+def delay_taylor(tau: float, m: int) -> np.ndarray:
+    """``tau^j / j!`` for ``j = 0 .. m``: the Taylor coefficients of ``e^{tau s}`` at 0, which
+    Q's must equal (Eq. 28).
+
+    Parameters
+    ----------
+    tau : float
+        The delay.
+    m : int
+        The highest power.
+
+    Returns
+    -------
+    numpy.ndarray
+        Ascending coefficients.
+    """
+    return np.array([tau ** j / math.factorial(j) for j in range(m + 1)])
+
+
+def lag_power(lag: float, m: int) -> np.ndarray:
+    """``(lag s + 1)^m``, descending powers: the denominator of Eq. 34's and Eq. 35's factor.
+
+    Parameters
+    ----------
+    lag : float
+        The time constant.
+    m : int
+        The power.
+
+    Returns
+    -------
+    numpy.ndarray
+        The polynomial.
+    """
+    return np.poly(np.full(m, -1.0 / lag)) * lag ** m
 
 
 def _series(factors: tuple | list, order: int) -> np.ndarray:
@@ -105,8 +143,8 @@ def interpolation_factor(plant: DelayPlant, q0_factors: tuple | list,
     m = plant.integrators
     if m == 0:
         return control.tf([1.0], [1.0])
-    lag_poly = np.poly(np.full(m, -1.0 / lag)) * lag ** m      # (lag s + 1)^m
-    target = np.array([plant.delay ** j / math.factorial(j) for j in range(m + 1)])
+    lag_poly = lag_power(lag, m)
+    target = delay_taylor(plant.delay, m)
     q0 = _series(q0_factors, m)
     ratio = taylor(np.array([1.0]), q0[::-1], m)                # 1/Q0 to order m
     b = np.convolve(np.convolve(target, ratio)[:m + 1], lag_poly[::-1])[:m + 1]
@@ -131,5 +169,5 @@ def interpolation_error(plant: DelayPlant, q_factors: tuple | list) -> float:
         The largest relative error.
     """
     m = plant.integrators
-    target = np.array([plant.delay ** j / math.factorial(j) for j in range(m + 1)])
+    target = delay_taylor(plant.delay, m)
     return float(np.max(np.abs(_series(q_factors, m) - target) / (1.0 + target)))

@@ -19,7 +19,7 @@ import scipy.signal
 from numpy.typing import ArrayLike
 
 from ..errors import InputError
-from ..interpolation import taylor
+from ..interpolation import lag_power, taylor
 from ..loop import LoopFilters, QFilter, sensitivity
 from ..lti import (
     cascade,
@@ -468,7 +468,7 @@ def sampled_interpolation_factor(filters: LoopFilters, ts: float, m: int, lag: f
     control.TransferFunction
         ``Phi_s``, biproper, ``Phi_s(0) = 1``.
     """
-    den = np.poly(np.full(m, -1.0 / lag)) * lag ** m
+    den = lag_power(lag, m)
     cols = [_zoh_w_series(filters.q_factors + (control.tf(np.r_[1.0, np.zeros(j)], den),),
                           filters.delay, ts, m) for j in range(m + 1)]
     b = np.linalg.solve(np.array(cols[1:]).T[1:], -np.array(cols[0])[1:])

@@ -35,7 +35,6 @@ Solved with cvxpy and the Clarabel interior-point solver.
 
 from __future__ import annotations
 
-import math
 import time
 import warnings
 from collections.abc import Callable, Sequence
@@ -49,7 +48,7 @@ from numpy.typing import ArrayLike
 
 from ..errors import InfeasibleError
 from ..family import envelope, with_measured_points
-from ..interpolation import interpolation_error, taylor
+from ..interpolation import delay_taylor, interpolation_error, taylor
 from ..loop import QFilter
 from ..lsim import foh_response
 from ..lti import (
@@ -440,7 +439,7 @@ class _ConvexProgram:
             num = p * np.poly(np.full(k, p)) if k else np.array([p])
             cols.append(taylor(num, np.poly(np.full(k + 1, -p)), m))
         rows = np.array([np.convolve(ag, col)[:m + 1] for col in cols]).T
-        target = np.array([self.plant.delay ** j / math.factorial(j) for j in range(m + 1)])
+        target = delay_taylor(self.plant.delay, m)
         return rows[1:], target[1:]
 
     def check(self, qf: QFilter, wb: float | None, w_dense: np.ndarray, env: np.ndarray
