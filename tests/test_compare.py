@@ -61,7 +61,8 @@ def test_pid_unstable_member_detected(process_design):
     assert not m.internally_stable
     sc = dobsyn.Scenario(t_final=60.0, dt=1e-3)
     r = simulate_batch(m.filters, d.plant, members, sc)
-    flagged = [int(i) for i in m.note.split("[")[1].rstrip("]").split(",")]
+    flagged = [int(i) for i in m.note.split("(")[1].rstrip(")").split(",")]
+    assert f"unstable for {len(flagged)} of {len(members)} family members" in m.note
     assert list(np.flatnonzero(~r.metrics["stable"])) == flagged
 
 

@@ -99,7 +99,7 @@ BAD = [
     ("model = \"K/(s+1)\"\n[plant.nominal]\nK = nan\n[plant.uncertain]\nK = [0.8, 1.2]\n",
      "plant.nominal.K: must be finite"),
     ("model = \"s**2/(s+1)\"\n[plant.uncertain]\n", "improper plant"),
-    ("model = \"1/(s-1)\"\n", "unstable plant"),
+    ("model = \"1/(s**2 + 1)\"\n", "pole on the imaginary axis"),
     ("model = \"(s**2 + 1)/(s+1)**3\"\n", "zero on the imaginary axis"),
     ("model = \"1/(s+1)\"\ndelay = -0.1\n", "plant.delay: must be >= 0"),
     ("model = \"1/(s+1)\"\ndelay = \"-tau\"\n[plant.nominal]\ntau = 0.1\n",
@@ -178,10 +178,10 @@ def test_fixed_bandwidth_too_high_is_flagged_not_written(tmp_path, capsys):
 
 def test_console_script_runs_without_traceback(tmp_path):
     cfg = tmp_path / "bad.toml"
-    cfg.write_text("[plant]\nmodel = \"1/(s-1)\"\n")
+    cfg.write_text("[plant]\nmodel = \"1/(s**2 + 1)\"\n")
     r = subprocess.run([sys.executable, "-m", "dobsyn.cli", "design", str(cfg)],
                        capture_output=True, text=True)
-    assert r.returncode == 2 and "Traceback" not in r.stderr and "unstable plant" in r.stderr
+    assert r.returncode == 2 and "Traceback" not in r.stderr and "imaginary axis" in r.stderr
 
 
 def test_user_weights_override(tmp_path):

@@ -177,14 +177,6 @@ def test_the_sampled_interpolation_factor_meets_eq_35():
     assert math.isfinite(slope)
 
 
-def test_an_unstable_reactor_is_still_refused_in_one_line(tmp_path, capsys):
-    cfg = tmp_path / "r.toml"
-    cfg.write_text("[plant]\nnum = [1.0]\nden = [1.0, -1.0]\ndelay = 0.4\n")
-    assert main(["design", str(cfg), "--out", str(tmp_path / "o")]) == 2
-    err = capsys.readouterr().err.strip()
-    assert "unstable plant: pole at 1" in err and len(err.splitlines()) == 1
-
-
 @pytest.mark.parametrize("side, factors", [("lower", (0.8, 1.25)), ("upper", (0.9, 1.1))])
 def test_the_gain_margins_bound_the_gains_the_tests_own_loop_survives(side, factors):
     """A DOB around an integrator has a lower and an upper gain margin: the loop with the

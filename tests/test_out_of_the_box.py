@@ -268,7 +268,7 @@ def test_relative_intervals_from_python_and_from_toml_agree():
     ({"relative": {"gian": 0.1}}, "relative.gian"),
     ({"relative": {"gain": 1.5}}, "relative.gain"),
     ({"members": ["not a model"]}, "members[0]"),
-    ({"members": [(control.tf([1.0], [1.0, -1.0]), 0.1)]}, "members[0]"),
+    ({"members": [(control.tf([1.0], [1.0, 0.0, 1.0]), 0.1)]}, "members[0]"),
     ({"rs_targt": 0.5}, "design.rs_targt"),
 ])
 def test_from_tf_bad_input_names_the_field(kwargs, field):

@@ -69,8 +69,7 @@ def test_frequency_response_carries_exact_delay():
 
 @pytest.mark.parametrize("num,den,delay,msg", [
     ([1, 0, 0], [1, 1], 0.0, "improper plant"),
-    ([1], [1, -1], 0.0, "unstable plant"),
-    ([1], [1, 0, 1], 0.0, "unstable plant: pole at "),
+    ([1], [1, 0, 1], 0.0, "pole on the imaginary axis at "),
     ([1], [1, 0, 0, 0], 0.0, "integrating plant: pole at 0 of multiplicity 3"),
     ([1, 0, 4], [1, 2, 3, 1], 0.0, "zero on the imaginary axis"),
     ([1], [1, 1], -0.1, "must be a finite number >= 0"),
@@ -122,9 +121,8 @@ def test_no_interpolating_q_goes_below_the_sensitivity_floor(zeros):
 
 
 @pytest.mark.parametrize("num, den, delay, status, words", [
-    ([1.0], [1.0, -1.0], 0.4, 2, "unstable plant: pole at 1 "),
+    ([1.0], [1.0, 0.0, 4.0], 0.4, 2, "pole on the imaginary axis at 0+2j "),
     ([1.0], [1.0, 0.0, 0.0, 0.0], 5.0, 2, "integrating plant: pole at 0 of multiplicity 3"),
-    ([1.0], [1.0, -1.0, 0.0], 0.4, 2, "unstable plant: pole at 1 "),
     ([1.0], [1.0, -1.0], 2.0, 3,
      f"forces max |1 - Q e^(-jw tau)| >= {_sensitivity_floor(1, 2):.4g}"),
     ([-1.0, 3.0], [1.0, -1.0], 1.0, 3,
@@ -133,8 +131,8 @@ def test_no_interpolating_q_goes_below_the_sensitivity_floor(zeros):
 def test_an_unstable_plant_is_refused_by_the_bound_that_rules_it_out(num, den, delay, status,
                                                                      words, tmp_path, capsys):
     """Issue 39 item 1: exit 3 naming the bound when no design could meet ms (2 by default),
-    exit 2 (not supported yet) otherwise; the same from Python, and ms raised past the
-    bound turns exit 3 into exit 2."""
+    exit 2 for a pole on the axis or a third integrator; the same from Python, and ms raised
+    past the bound accepts the plant."""
     import control
 
     from dobsyn.cli import main
@@ -148,6 +146,5 @@ def test_an_unstable_plant_is_refused_by_the_bound_that_rules_it_out(num, den, d
     error = InfeasibleError if status == 3 else InputError
     with pytest.raises(error, match=re.escape(words.strip())):
         dobsyn.Spec.from_tf(control.tf(num, den), delay)
-    if status == 3:
-        with pytest.raises(InputError, match="not supported yet"):
-            dobsyn.Spec.from_tf(control.tf(num, den), delay, ms=10.0)
+    if status == 3:   # ms raised past the bound: the problem is accepted
+        assert dobsyn.Spec.from_tf(control.tf(num, den), delay, ms=10.0).design.ms == 10.0

@@ -46,6 +46,17 @@ def test_bisection_reports_a_bracket_whose_top_fails():
     assert make.knobs == [10.0]
 
 
+def test_a_failing_top_is_scanned_for_a_window_when_asked():
+    """An unstable plant's knobs pass on a window (2 to 3 here): the scan finds it, the
+    bisection then closes on its lower end; without a window it reports the top's failure."""
+    make = Calls()
+    knob, ok = smallest_passing(make, lambda k: 2.0 <= k <= 3.0, 0.1, 100.0, 60, 1.001, scan=33)
+    assert ok and knob == pytest.approx(2.0, rel=2e-3) and knob >= 2.0
+    make = Calls()
+    assert smallest_passing(make, lambda k: False, 1.0, 10.0, scan=5) == (10.0, False)
+    assert len(make.knobs) == 1 + 5   # the top, then the scan
+
+
 def test_the_upward_scan_takes_the_least_cost_and_stops_after_two_rises():
     """Knobs 1.25**k against (ln k - ln 3)**2: the nearest, 1.25**5 = 3.05, wins; 1.25**6
     and 1.25**7 rise, so the scan ends there (8 knobs made)."""

@@ -40,7 +40,7 @@ from .lti import (
 )
 from .options import LIMIT_TOL, MS_TOL, OPTIMIZER_MARGIN
 from .plant import DelayPlant
-from .reduction import half_rule
+from .reduction import half_rule, unstable_first_order
 from .search import OPTIMIZER_ITERATIONS, least_cost_upward, limit_slack, optimize, smallest_passing
 from .synthesis.fsp import best_fsp, fsp_filter
 
@@ -172,8 +172,7 @@ def _dob_method(name: str, plant: DelayPlant, qf: QFilter, w_t: Uncertainty, tun
         noise = float("inf")
     else:
         noise = hinf_norm(qf.q_over_pn_factors)
-    filters = LoopFilters(tuple(qf.q_factors), tuple(qf.q_over_pn_factors),
-                          control.tf([1.0], [1.0]), qf.delay)
+    filters = LoopFilters.from_qfilter(qf, control.tf([1.0], [1.0]))
     return Method(name, filters, tuning, stable, rs, noise, note, qf, peak)
 
 
@@ -194,6 +193,10 @@ def conventional_dob(plant: DelayPlant, lam: float, w_t: Uncertainty,
     if plant.integrators:
         return failed_method("conventional_dob", "not for an integrating plant: its Q misses "
                              "Q'(0) = tau (docs/method.md Eq. 28) and the load leaves an offset")
+    if plant.unstable_poles.size:
+        return failed_method("conventional_dob", "not for an unstable plant: its Q misses "
+                             "Q(p) = e^(p tau) at the unstable pole (docs/method.md Eq. 28), so "
+                             "the loop keeps the pole")
     rho = max(plant.relative_degree, 1)
     m = _dob_method("conventional_dob", plant, QFilter.from_q(plant, binomial_q(lam, rho)),
                     w_t, {"lam": lam, "order": rho})
@@ -303,6 +306,8 @@ def no_dob(plant: DelayPlant, prefilter: control.TransferFunction) -> Method:
     Method
         Zero RS margin and noise gain: nothing feeds the output back.
     """
+    if plant.unstable_poles.size:
+        return failed_method("no_dob", "no feedback: the unstable plant is not stabilised")
     zero = control.tf([0.0], [1.0])
     return Method("no_dob", LoopFilters((zero,), (zero,), prefilter, plant.delay),
                   {"lambda": None}, True, 0.0, 0.0,
@@ -311,8 +316,7 @@ def no_dob(plant: DelayPlant, prefilter: control.TransferFunction) -> Method:
 
 def _with_prefilter(m: Method, prefilter: control.TransferFunction) -> Method:
     f = m.filters
-    return dataclasses.replace(m, filters=LoopFilters(f.q_factors, f.q_over_pn_factors,
-                                                      prefilter, f.delay))
+    return dataclasses.replace(m, filters=dataclasses.replace(f, prefilter=prefilter))
 
 
 # ------------------------------------------------------------------ the limits
@@ -403,6 +407,8 @@ def simc_rules(plant: DelayPlant, tau_c: float | None = None) -> dict:
     """
     if plant.integrators:
         return _simc_integrating(plant, tau_c)
+    if plant.unstable_poles.size:
+        return _simc_unstable(plant, tau_c)
     r = half_rule(plant, 2)
     theta, tau1 = r.theta, r.tau1
     tau_c = theta if tau_c is None else float(tau_c)
@@ -427,6 +433,23 @@ def _simc_integrating(plant: DelayPlant, tau_c: float | None) -> dict:
     return {"Kc": 1 / (k * (tau_c + theta)), "tau_I": 4 * (tau_c + theta),
             "tau_D": r.tau1 if r.tau1 > 0 else theta / 3, "theta": theta, "tau1": np.inf,
             "tau_c": tau_c}
+
+
+def _simc_unstable(plant: DelayPlant, tau_c: float | None) -> dict:
+    """SIMC for ``K e^{-theta s}/(T s - 1)`` (:func:`~dobsyn.reduction.unstable_first_order`)
+    by its integrating rule with ``k' = K/T`` (Skogestad 2003 treats a first-order process
+    whose lag is long against theta as an integrator; a negative lag is handled alike):
+    ``Kc = T/(K (tau_c + theta))``, ``tau_I = 4 (tau_c + theta)``, ``tau_D = theta/3``.  The
+    loop then needs ``K Kc > 1`` (``tau_c + theta < T``) to hold the pole; the tuning search
+    and the Nyquist count judge each ``tau_c``.  Defined for one real unstable pole only
+    (ValueError otherwise)."""
+    r = unstable_first_order(plant)
+    if r is None:
+        raise ValueError("SIMC's unstable rule needs one real unstable pole")
+    theta, big_t, big_k = r.theta, -r.tau1, -r.k
+    tau_c = theta if tau_c is None else float(tau_c)
+    return {"Kc": big_t / (big_k * (tau_c + theta)), "tau_I": 4 * (tau_c + theta),
+            "tau_D": theta / 3, "theta": theta, "tau1": r.tau1, "tau_c": tau_c}
 
 
 DERIVATIVE_FILTER = 0.1   #: default tau_F/tau_D of the series PID's derivative filter
@@ -499,7 +522,13 @@ def pid_method(name: str, plant: DelayPlant, c: control.TransferFunction, tuning
     noise = max(float(np.max(np.abs(cw / (1 + loop)))), _high_frequency_gain(c))
     peak = float(np.max(np.abs(1 / (1 + loop))))
     unstable = [] if members is None else unstable_members(c, tuning, plant, members)
-    note = f"unstable for family members {unstable}" if unstable else ""
+    if plant.unstable_poles.size and (unstable if members is not None
+                                      else unstable_members(c, tuning, plant, [plant])):
+        # the figures of a loop that does not hold the pole are not its gains: none is met
+        rs = noise = peak = float("inf")
+    shown = ", ".join(map(str, unstable[:8])) + (", ..." if len(unstable) > 8 else "")
+    note = (f"unstable for {len(unstable)} of {len(members or ())} family members ({shown})"
+            if unstable else "")
     filters = LoopFilters((control.tf([0.0], [1.0]),), (c,), c, plant.delay)
     return Method(name, filters, {k: float(v) for k, v in tuning.items()}, not unstable, rs,
                   noise, note, None, peak)
@@ -525,7 +554,7 @@ def unstable_members(c: control.TransferFunction, tuning: dict, plant: DelayPlan
 
 
 def simc_pid(plant: DelayPlant, tau_c: float, w_t: Uncertainty,
-             members: Sequence[DelayPlant] | None) -> Method:
+             members: Sequence[DelayPlant] | None, ti_scale: float = 1.0) -> Method:
     """SIMC PID on the delayed plant, certified by the exact-delay Nyquist of every member.
 
     Parameters
@@ -538,6 +567,9 @@ def simc_pid(plant: DelayPlant, tau_c: float, w_t: Uncertainty,
         The uncertainty magnitude of the RS margin.
     members : sequence of DelayPlant or None
         The members whose loops are certified.
+    ti_scale : float, optional
+        ``tau_I`` times this (an unstable plant, where SIMC's integral time may hold no limit;
+        recorded in the tuning when not 1).
 
     Returns
     -------
@@ -545,6 +577,8 @@ def simc_pid(plant: DelayPlant, tau_c: float, w_t: Uncertainty,
         Filters, tuning and the limit figures.
     """
     r = simc_rules(plant, tau_c)
+    if ti_scale != 1.0:
+        r = {**r, "tau_I": r["tau_I"] * ti_scale, "ti_scale": ti_scale}
     return pid_method("simc_pid", plant, pid_tf(r["Kc"], r["tau_I"], r["tau_D"]), r, w_t,
                       members)
 
@@ -674,7 +708,7 @@ def optimal_fsp(plant: DelayPlant, unc: Uncertainty, limits: Limits,
 # --------------------------------------------------------------------- tuning
 def tune(make: Callable[[float], Method], lo: float, hi: float, limits: Limits,
          cost: Callable[[Method, float], float] | None = None,
-         iters: int = 40) -> tuple[Method, bool]:
+         iters: int = 40, scan: int = 0) -> tuple[Method, bool]:
     """The smallest knob value in [lo, hi] (bisection in log) whose method meets
     ``limits``; with ``cost``, the least-cost knob from there upward
     (:func:`~dobsyn.search.least_cost_upward`).
@@ -694,6 +728,9 @@ def tune(make: Callable[[float], Method], lo: float, hi: float, limits: Limits,
         ``(method, above) -> float`` (:func:`dobsyn.objective.tuning_cost`).
     iters : int, optional
         Bisection steps.
+    scan : int, optional
+        Knobs scanned for a window of admissible ones when ``hi`` fails (an unstable plant:
+        :func:`~dobsyn.search.smallest_passing`).
 
     Returns
     -------
@@ -703,7 +740,7 @@ def tune(make: Callable[[float], Method], lo: float, hi: float, limits: Limits,
         Whether the limits were met.
     """
     (knob, m), ok = smallest_passing(lambda k: (k, make(k)), lambda r: limits.met(r[1]),
-                                     lo, hi, iters)
+                                     lo, hi, iters, scan=scan)
     if ok and cost is not None:
-        m, _ = least_cost_upward(make, cost, knob, m)
+        m, _ = least_cost_upward(make, cost, knob, m, ok=limits.met)
     return m, ok

@@ -11,7 +11,11 @@ Each number is a computation:
   :mod:`dobsyn.measured`);
 * exact-delay Nyquist: the winding number of ``M(jw) = 1 + Q' Delta_p`` around 0 for
   every member, on a grid refined until consecutive phase steps are below pi/4 (for a
-  measured member ``min |M|`` less ``|Q'| r_p``: every response within the bound);
+  measured member ``min |M|`` less ``|Q'| r_p``: every response within the bound).  On an
+  unstable plant it counts the closed loop's unstable poles as well: ``M = (1 + L)(1 - Q')``
+  with ``L`` the member's loop, and when Q meets Eq. (28) and the member keeps the nominal's
+  number of unstable poles, ``Z = P_L - W(1 + L) = -W(M)`` (docs/method.md 15.5); a Q that
+  misses the interpolation at an unstable pole fails every member;
 * ``noise_gain = ||Q Pn^{-1}||_inf`` (AB13DD), docs/method.md R4;
 * ``disturbance_bandwidth``: first w where ``|1 - Q'(jw)| = 1/sqrt 2``;
 * ``recovery_bandwidth``: first w where ``max_p |Delta_p (1 - Q')/M| = 0.1``.
@@ -27,7 +31,7 @@ import control
 import numpy as np
 
 from .family import PlantFamily, relative_deviation, with_measured_points
-from .interpolation import interpolation_error
+from .interpolation import conditions, interpolation_error
 from .loop import QFilter, recovery_error, return_difference, sensitivity
 from .lti import (
     CRITICAL_DISTANCE,
@@ -99,11 +103,17 @@ class Certificates:
     gain_margin_upper : float
         The smallest over the members of the upper gain margin (infinity: none up to
         :data:`~dobsyn.margins.K_MAX`).
-    origin_interpolation : float
-        On an integrating plant, ``max_j |Q^(j)(0) - tau^j| / j!`` over ``j = 1 .. m``,
-        relative to ``1 + tau^j/j!`` (:func:`~dobsyn.interpolation.interpolation_error`):
-        the nominal load response is stable and offset-free only when it is 0
-        (docs/method.md Eq. 28); 0 for a plant without integrators.
+    interpolation : float
+        On an integrating or unstable plant, ``max |Q^(j)(p) - tau^j e^{p tau}| / j!`` over
+        its poles ``p`` at the origin (``j = 1 .. m``) and in the right half-plane (``j = 0 ..
+        m_p - 1``), each relative to ``1 + |tau^j e^{p tau}|/j!``
+        (:func:`~dobsyn.interpolation.interpolation_error`): the nominal load response is
+        stable and offset-free only when it is 0 (docs/method.md Eq. 28); 0 for a stable
+        plant.
+    realisation_stable : bool
+        On an unstable plant, the blocks of the stable realisation as implemented (``Q_s``,
+        ``R_E`` and ``E``, docs/method.md Eq. 30-32) are Hurwitz: no hidden mode can grow;
+        True for Fig. 1 on any other plant.
 
     Examples
     --------
@@ -140,7 +150,8 @@ class Certificates:
     pade_error: float | None = None
     gain_margin_lower: float = 0.0
     gain_margin_upper: float = float("inf")
-    origin_interpolation: float = 0.0
+    interpolation: float = 0.0
+    realisation_stable: bool = True
 
     def failures(self, rs_target: float = 1.0, noise_gain: float = np.inf) -> list[str]:
         """One line per certificate that fails: stability and properness of Q and ``Q Pn^-1``,
@@ -156,10 +167,13 @@ class Certificates:
             out.append("Q Pn^-1 is improper (relative degree R2 fails)")
         if abs(self.dc_gain - 1.0) > DC_TOL:
             out.append(f"Q(0) = {self.dc_gain:.6g} != 1")
-        if self.origin_interpolation > DC_TOL:
-            out.append("Q misses the interpolation at the plant's integrators by "
-                       f"{self.origin_interpolation:.3g} (Q^(j)(0) = tau^j, docs/method.md Eq. "
-                       "28): the load response leaves an offset or drifts")
+        if self.interpolation > DC_TOL:
+            out.append("Q misses the interpolation at the plant's integrators or unstable "
+                       f"poles by {self.interpolation:.3g} (Q^(j)(p) = tau^j e^(p tau), "
+                       "docs/method.md Eq. 28): the load response leaves an offset or grows")
+        if not self.realisation_stable:
+            out.append("the stable realisation has an unstable block (Q_s, R_E or E, "
+                       "docs/method.md Eq. 30)")
         if not self.family_all_stable:
             out.append("exact-delay Nyquist fails for members "
                        f"{list(self.family_unstable_members)}")
@@ -265,7 +279,10 @@ def certify(qf: QFilter, family: PlantFamily, w_t: control.TransferFunction | No
                                        * (np.abs(d(x)) + r(x)), w)[0])
 
     unstable, min_m, margins = [], np.inf, [(0.0, np.inf)]
-    if q_stable and qp_stable and qp_proper:
+    missed = interpolation_error(plant, qf.q_factors) if conditions(plant) else 0.0
+    # an unstable pole Q does not interpolate stays a pole of every member's loop
+    held = plant.unstable_poles.size == 0 or missed <= DC_TOL
+    if q_stable and qp_stable and qp_proper and held:
         grid = frequency_grid(band, MARGIN_POINTS)
         shared = qf.q_prime(grid) / sensitivity(qf, grid)   # Q'/(1 - Q'), every member's
         margins = [gain_margins(_dob_loop(qf, d), band, MARGIN_POINTS,
@@ -299,5 +316,14 @@ def certify(qf: QFilter, family: PlantFamily, w_t: control.TransferFunction | No
         disturbance_bandwidth=bw, recovery_bandwidth=rec,
         gain_margin_lower=max(m[0] for m in margins),
         gain_margin_upper=min(m[1] for m in margins),
-        origin_interpolation=(interpolation_error(plant, qf.q_factors) if plant.integrators
-                              else 0.0), **synthesis_info)
+        interpolation=missed, realisation_stable=_realisation_stable(plant, qf), **synthesis_info)
+
+
+def _realisation_stable(plant: DelayPlant, qf: QFilter) -> bool:
+    """Whether every block of the stable realisation as built is Hurwitz (True without one).
+    """
+    sf = qf.stable_form
+    if sf is None:
+        return True
+    dens = [sf.q_s.den[0][0], plant.reflected_den] + [f.den[0][0] for f in sf.r_e_factors]
+    return all(bool(np.all(np.roots(d).real < 0)) for d in dens if d.size > 1)

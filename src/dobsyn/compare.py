@@ -13,6 +13,7 @@ each point giving (noise gain, worst-case IAE).
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -24,7 +25,9 @@ from .errors import InfeasibleError
 from .loop import LoopFilters
 from .objective import tuning_cost
 from .progress import progress_bar, ticker
+from .reduction import unstable_first_order
 from .scenario import HORIZON_DOUBLINGS, next_horizon
+from .search import SCAN_POINTS
 from .simulation import (
     Accuracy,
     SimulationResult,
@@ -257,20 +260,46 @@ def optimality_gap(hinf: Design, convex: Design) -> dict:
                          "H-infinity one on the fitted W_T"}
 
 
+def _detuned_simc(plant: DelayPlant, env: np.ndarray, scale: float, tau_c: float) -> bl.Method:
+    """SIMC at ``tau_c`` with its integral time times ``scale``, uncertified (a tuning step)."""
+    return bl.simc_pid(plant, tau_c, env, None, scale)
+
+
+def _scan(plant: DelayPlant) -> int:
+    """Knobs a tuning scans when its bracket's top fails: on an unstable plant the limits
+    hold on a window of knobs (:func:`~dobsyn.search.smallest_passing`), elsewhere above one."""
+    return SCAN_POINTS if plant.unstable_poles.size else 0
+
+
+MAX_TI_SCALE = 64   #: longest SIMC integral time tried on an unstable plant, x 4 (tau_c + theta)
+
+
 def _pid_baselines(plant: DelayPlant, env: np.ndarray, members: Sequence[DelayPlant],
                    limits: bl.Limits, cost: Callable[..., float],
                    iterations: int = bl.OPTIMIZER_ITERATIONS) -> tuple[bl.Method, bl.Method]:
     """``simc_pid`` (the SIMC rules at their best admissible tau_c) and ``pid`` (optimized
     from it, :func:`dobsyn.baselines.optimal_pid`)."""
+    if plant.unstable_poles.size and unstable_first_order(plant) is None:
+        why = "SIMC's rules are defined for one real unstable pole"
+        return (bl.failed_method("simc_pid", why),
+                bl.failed_method("pid", f"no admissible start: {why}"))
     rules = bl.simc_rules(plant, 1.0)
     # a delay-free first-order plant has theta = 0: tau_c then scales with the lag
     ref = max(rules["theta"], 1e-2 * (rules["tau1"] if np.isfinite(rules["tau1"])
                                       else rules["tau_D"]))   # an integrator: its lag
+    scale = 1.0
+    scan = _scan(plant)
     simc, ok = bl.tune(lambda tc: bl.simc_pid(plant, tc, env, None), 1e-3 * ref, 1e3 * ref,
-                       limits, cost)
-    simc = bl.simc_pid(plant, simc.tuning["tau_c"], env, members)
+                       limits, cost, scan=scan)
+    while not ok and plant.unstable_poles.size and scale < MAX_TI_SCALE:
+        # an unstable plant: SIMC's tau_I = 4 (tau_c + theta) may hold no limit; a longer one
+        # (less phase lag at crossover) is the detuning the literature applies
+        scale *= 2
+        simc, ok = bl.tune(functools.partial(_detuned_simc, plant, env, scale), 1e-3 * ref,
+                           1e3 * ref, limits, cost, scan=scan)
+    simc = bl.simc_pid(plant, simc.tuning["tau_c"], env, members, scale)
     if not ok or not simc.internally_stable:
-        why = simc.note or f"no tau_c meets {limits.statement()}"
+        why = simc.note if ok else f"no tau_c meets {limits.statement()}"
         return (bl.failed_method("simc_pid", why),
                 bl.failed_method("pid", f"no admissible start: {why}"))
     return simc, bl.optimal_pid(plant, simc, env, members, limits, cost, iterations)[0]
@@ -287,7 +316,7 @@ def _baselines(design: Design, members: Sequence[DelayPlant], env: np.ndarray,
     out = []
     for make in (lambda lam: bl.conventional_dob(plant, lam, env, f),
                  lambda lam: bl.allpass_dob(plant, lam, env, f)):
-        m, ok = bl.tune(make, lam_lo, lam_hi, limits, cost)
+        m, ok = bl.tune(make, lam_lo, lam_hi, limits, cost, scan=_scan(plant))
         if not ok and m.internally_stable:   # not simulated: it would break a limit
             m = bl.failed_method(m.name, f"no lam meets {limits.statement()}")
         out.append(m)
@@ -490,7 +519,8 @@ def _fronts(design: Design, seed_design: Design | None, methods: Sequence[bl.Met
         "hinf_dob": (engine_at(seed_design, "hinf_dob")
                      if seed_design is not None and seed_design is not design else None),
         "allpass_dob": lambda lim: bl.tune(lambda x: bl.allpass_dob(plant, x, env, f),
-                                           lam / 100, lam * 100, lim, cost)[0],
+                                           lam / 100, lam * 100, lim, cost,
+                                           scan=_scan(plant))[0],
         "pid": lambda lim: _pid_baselines(plant, env, members, lim, cost, FRONT_ITERATIONS)[1],
         "fsp": lambda lim: bl.optimal_fsp(plant, env, lim, cost, FRONT_ITERATIONS)[0],
     }

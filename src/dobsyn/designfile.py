@@ -493,9 +493,7 @@ class StoredDesign:
     def filters(self) -> LoopFilters:
         """What the simulator and the discretization need: Q, Q Pn^-1, F and taun."""
         from .loop import LoopFilters
-        qf = self.qfilter
-        return LoopFilters(tuple(qf.q_factors), tuple(qf.q_over_pn_factors), self.prefilter,
-                           qf.delay)
+        return LoopFilters.from_qfilter(self.qfilter, self.prefilter)
 
 
 def _stored_step(doc: dict, spec: Spec) -> Spec:

@@ -285,13 +285,19 @@ class PlantFamily:
         built = iter(self._build([p for p, i in zip(params, index, strict=False) if i == 0]))
         out = [self.explicit[i - 1] if i else next(built) for i in index]
         for p, m in zip(params, out, strict=True):
-            # Delta and the small-gain bound hold for members with the nominal's integrators
+            # Delta, the Nyquist count and the small-gain bound hold for members with the
+            # nominal's integrators and number of unstable poles (docs/method.md 15.5)
+            where = (f"plant.members[{int(p[MEMBER]) - 1}]" if p.get(MEMBER)
+                     else "plant.uncertain")
             if m.integrators != self.nominal.integrators:
-                where = (f"plant.members[{int(p[MEMBER]) - 1}]" if p.get(MEMBER)
-                         else "plant.uncertain")
                 raise InputError(where, f"a member with {m.integrators} pole(s) at the origin, "
                                  f"the nominal has {self.nominal.integrators}: the family must "
                                  "keep the integrators (docs/method.md section 15)")
+            if m.unstable_poles.size != self.nominal.unstable_poles.size:
+                raise InputError(where, f"a member with {m.unstable_poles.size} unstable "
+                                 f"pole(s), the nominal has {self.nominal.unstable_poles.size}: "
+                                 "the family must keep the number of unstable poles "
+                                 "(docs/method.md section 15.5)")
         return out
 
     def _build(self, params: list[Mapping[str, float]]) -> list[DelayPlant]:

@@ -30,9 +30,10 @@ from typing import Any
 import control
 import numpy as np
 
-from .interpolation import interpolation_factor
+from .interpolation import conditions, interpolation_factor
 from .lti import tf_freqresp
 from .plant import DelayPlant
+from .stable_form import StableForm, stable_form
 
 __all__ = ["QFilter", "LoopFilters", "sensitivity", "return_difference",
            "recovery_error"]
@@ -60,6 +61,9 @@ class QFilter:
         The factors of ``Q Pn^-1``, built from those of Q and Pn (never by cancellation).
     delay : float
         The nominal delay ``taun``: the loop uses ``Q e^{-taun s}``.
+    stable_form : StableForm or None
+        On a plant with poles in the right half-plane, the blocks of the internally stable
+        realisation (docs/method.md Eq. 30-32); None otherwise.
 
     Examples
     --------
@@ -77,6 +81,7 @@ class QFilter:
     q_factors: tuple
     q_over_pn_factors: tuple
     delay: float
+    stable_form: StableForm | None = None
 
     @classmethod
     def from_structure(cls, plant: DelayPlant, rolloff: control.TransferFunction,
@@ -84,9 +89,11 @@ class QFilter:
         """``Q = A Gr R``, ``Q Pn^{-1} = Gr R D / (N prod(s + conj xi))`` (docs/method.md
         section 3); with ``lag``, R times the factor Phi of
         :func:`~dobsyn.interpolation.interpolation_factor` (poles at ``-1/lag``) that makes Q
-        meet the interpolation at an integrating plant's origin (docs/method.md Eq. 28,
-        nothing for a plant without integrators)."""
-        if lag is not None and plant.integrators:
+        meet the interpolation at an integrating plant's origin and at an unstable plant's
+        poles (docs/method.md Eq. 28, nothing for a stable plant); on an unstable plant also
+        the blocks of its internally stable realisation (:mod:`dobsyn.stable_form`), with
+        ``R_E`` built as ``Q Pn^{-1}`` is, ``E`` in place of ``Du``."""
+        if lag is not None and conditions(plant):
             phi = interpolation_factor(plant, [plant.allpass, rolloff, r], lag)
             r = control.tf(np.polymul(r.num[0][0], phi.num[0][0]),
                            np.polymul(r.den[0][0], phi.den[0][0]))
@@ -94,7 +101,11 @@ class QFilter:
         gr_over_pm = control.tf(np.polymul(rolloff.num[0][0], plant.den),
                                 np.polymul(rolloff.den[0][0],
                                            np.polymul(plant.stable_num, plant.allpass_den)))
-        return cls((plant.allpass, rolloff, r), (gr_over_pm, r), plant.delay)
+        q_factors = (plant.allpass, rolloff, r)
+        gr_over_pm_e = control.tf(np.polymul(rolloff.num[0][0], plant.stabilised_den),
+                                  gr_over_pm.den[0][0])
+        return cls(q_factors, (gr_over_pm, r), plant.delay,
+                   stable_form(plant, q_factors, (gr_over_pm_e, r)))
 
     @classmethod
     def from_q(cls, plant: DelayPlant, q: control.TransferFunction) -> QFilter:
@@ -206,6 +217,11 @@ class LoopFilters:
         The reference prefilter F.
     delay : float
         The nominal delay ``taun``.
+    fir : control.TransferFunction or None
+        On a plant with unstable poles, ``(Du - E)/Du``: the loop is the stable realisation of
+        :mod:`dobsyn.stable_form`, ``q_factors`` holding ``Q_s``, ``q_over_pn_factors``
+        ``R_E`` and the command fed back also through the FIR ``h`` on ``[0, delay)``
+        (docs/method.md Eq. 30-32); None for Fig. 1 as it stands.
 
     Examples
     --------
@@ -224,17 +240,21 @@ class LoopFilters:
     q_over_pn_factors: tuple
     prefilter: control.TransferFunction
     delay: float
+    fir: control.TransferFunction | None = None
 
     @classmethod
-    def from_qfilter(cls, qf: QFilter) -> LoopFilters:
-        """The DOB loop of ``qf`` alone: no prefilter (F = 0, no reference path)."""
-        return cls(tuple(qf.q_factors), tuple(qf.q_over_pn_factors), control.tf([0.0], [1.0]),
-                   qf.delay)
+    def from_qfilter(cls, qf: QFilter,
+                     prefilter: control.TransferFunction | None = None) -> LoopFilters:
+        """The DOB loop of ``qf`` with the reference prefilter ``prefilter`` (default none:
+        F = 0, no reference path), in its stable realisation on an unstable plant."""
+        f = control.tf([0.0], [1.0]) if prefilter is None else prefilter
+        sf = qf.stable_form
+        if sf is not None:
+            return cls((sf.q_s,), sf.r_e_factors, f, qf.delay, sf.fir)
+        return cls(tuple(qf.q_factors), tuple(qf.q_over_pn_factors), f, qf.delay)
 
     @classmethod
     def from_design(cls, design: Any) -> LoopFilters:
-        """The filters of a design's loop: the factors of Q and ``Q Pn^-1``, the prefilter
-        and the delay."""
-        qf = design.qfilter
-        return cls(tuple(qf.q_factors), tuple(qf.q_over_pn_factors), design.prefilter.f,
-                   qf.delay)
+        """The filters of a design's loop: the factors of Q and ``Q Pn^-1`` (or of the stable
+        realisation), the prefilter and the delay."""
+        return cls.from_qfilter(design.qfilter, design.prefilter.f)

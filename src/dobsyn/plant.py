@@ -1,4 +1,4 @@
-"""Stable rational plant with an exact dead time, and its factorization.
+"""Rational plant with an exact dead time, and its factorization.
 
 docs/method.md section 1:  ``Pn(s) = N(s)/D(s) * prod_i (-s + xi_i)``, ``Re xi_i > 0``,
 the delay ``e^{-tau s}`` carried separately and exactly.
@@ -18,10 +18,10 @@ import control
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .errors import DobsynError, InfeasibleError, InputError
+from .errors import InfeasibleError, InputError
 
-__all__ = ["DelayPlant", "UnstablePlantError", "allpass", "poly_from_roots", "conjugate_closed",
-           "modes", "REAL_ROOT"]
+__all__ = ["DelayPlant", "UnstablePlantError", "sensitivity_floor", "infeasible", "allpass",
+           "poly_from_roots", "conjugate_closed", "modes", "REAL_ROOT"]
 
 #: Roots with |Re| below this (relative to 1 + |root|) count as on the imaginary axis.
 AXIS_TOL = 1e-9
@@ -104,71 +104,81 @@ def conjugate_closed(r: np.ndarray, tol: float = 1e-10) -> np.ndarray:
     return np.array(out, dtype=complex)
 
 
+def sensitivity_floor(plant: DelayPlant) -> float:
+    """``max_p e^{Re(p) tau} / |A(p)| - 1`` over the plant's unstable poles ``p``, ``A`` the
+    allpass of its RHP zeros (:func:`allpass`): internal stability needs ``Q(p) = e^{p tau}``
+    and ``Q = A Q0``, so by the maximum modulus principle ``max_w |Q| >= e^{Re(p) tau}/|A(p)|``
+    and ``max_w |1 - Q e^{-jw tau}|`` is at least this (docs/method.md Eq. 29); 0 without
+    unstable poles.
+
+    Parameters
+    ----------
+    plant : DelayPlant
+        The nominal plant.
+
+    Returns
+    -------
+    float
+        The floor on the sensitivity peak.
+    """
+    xi = plant.rhp_zeros
+    floors = [np.exp(p.real * plant.delay)
+              / float(np.prod(np.abs((xi - p) / (np.conj(xi) + p)))) for p in plant.unstable_poles]
+    return max(floors, default=1.0) - 1.0
+
+
+def infeasible(plant: DelayPlant, ms: float) -> InfeasibleError | None:
+    """The refusal (exit 3) naming the bound of Eq. 29 when no design of ``plant`` could meet
+    the sensitivity peak ``ms``, else None.
+
+    Parameters
+    ----------
+    plant : DelayPlant
+        The nominal plant.
+    ms : float
+        ``[design] ms``.
+
+    Returns
+    -------
+    InfeasibleError or None
+        What to raise.
+    """
+    floor = sensitivity_floor(plant)
+    if floor <= ms:
+        return None
+    pole = max(plant.unstable_poles, key=lambda p: np.exp(p.real * plant.delay))
+    zeros = (" and the RHP zero(s) at " + ", ".join(map(_number, plant.rhp_zeros))
+             if plant.rhp_zeros.size else "")
+    return InfeasibleError(
+        f"design.ms: no design meets ms = {ms:g}: the unstable pole at {_number(pole)} "
+        f"with the dead time {plant.delay:.4g}{zeros} forces max |1 - Q e^(-jw tau)| >= "
+        f"{floor:.4g} (maximum modulus: Q(p) = e^(p tau), docs/method.md Eq. 29), whatever "
+        "the design")
+
+
 class UnstablePlantError(InputError):
-    """A plant with a pole in the right half-plane or on the imaginary axis, or with more than
-    :data:`MAX_INTEGRATORS` at the origin (exit 2: dobsyn designs for stable and integrating
-    plants), and the sensitivity peak no design of it could go below.
+    """A plant with a pole on the imaginary axis other than the origin, or with more than
+    :data:`MAX_INTEGRATORS` at the origin (exit 2: dobsyn designs for stable, integrating and
+    open-loop unstable plants).
 
     Attributes
     ----------
     pole : complex
-        The pole named (the first on or right of the axis other than the origin; 0 when the
-        integrators are too many).
-    sensitivity_floor : float
-        ``max_p e^{Re(p) tau} / |A(p)| - 1`` over the unstable poles ``p``, ``A`` the allpass
-        of the RHP zeros (:func:`allpass`): internal stability needs ``Q(p) = e^{p tau}`` and
-        ``Q = A Q0``, so by the maximum modulus principle ``max_w |Q| >= e^{Re(p) tau}/|A(p)|``
-        and ``max_w |1 - Q e^{-jw tau}|`` is at least this (docs/method.md Eq. 29); 0 for a
-        pole at the origin.
-    delay : float
-        The plant's dead time.
-    rhp_zeros : tuple of complex
-        Its zeros in the right half-plane.
+        The pole named (the first on the axis other than the origin; 0 when the integrators
+        are too many).
     """
 
     def __init__(self, plant: DelayPlant) -> None:
         rest = plant.stable_poles
-        on_or_right = rest[rest.real >= -AXIS_TOL * (1 + np.abs(rest))]
-        self.pole = complex(on_or_right[0]) if on_or_right.size else 0j
-        self.delay = plant.delay
-        xi = plant.rhp_zeros
-        right = plant.poles[plant.poles.real > AXIS_TOL * (1 + np.abs(plant.poles))]
-        floors = [np.exp(p.real * plant.delay)
-                  / float(np.prod(np.abs((xi - p) / (np.conj(xi) + p)))) for p in right]
-        self.sensitivity_floor = max(floors, default=1.0) - 1.0
-        self.rhp_zeros = tuple(complex(z) for z in xi)
-        if on_or_right.size:
-            what = (f"unstable plant: pole at {_number(self.pole)} (dobsyn designs for stable "
-                    "and integrating plants; unstable plants with dead time are not supported "
-                    "yet)")
+        on_axis = rest[np.abs(rest.real) <= AXIS_TOL * (1 + np.abs(rest))]
+        self.pole = complex(0.0, float(np.max(on_axis.imag))) if on_axis.size else 0j
+        if on_axis.size:
+            what = (f"pole on the imaginary axis at {_number(self.pole)} (an undamped mode: "
+                    "dobsyn designs for poles at the origin and off the axis)")
         else:
             what = (f"integrating plant: pole at 0 of multiplicity {plant.integrators} (dobsyn "
                     f"designs for at most {MAX_INTEGRATORS} integrators)")
         super().__init__(plant.field, what)
-
-    def against(self, ms: float) -> DobsynError:
-        """This refusal, or an :class:`~dobsyn.errors.InfeasibleError` (exit 3) naming the
-        bound when no design of the plant could meet the sensitivity peak ``ms``.
-
-        Parameters
-        ----------
-        ms : float
-            ``[design] ms``.
-
-        Returns
-        -------
-        DobsynError
-            What to raise.
-        """
-        if self.sensitivity_floor <= ms:
-            return self
-        zeros = (" and the RHP zero(s) at " + ", ".join(map(_number, self.rhp_zeros))
-                 if self.rhp_zeros else "")
-        return InfeasibleError(
-            f"design.ms: no design meets ms = {ms:g}: the unstable pole at {_number(self.pole)} "
-            f"with the dead time {self.delay:.4g}{zeros} forces max |1 - Q e^(-jw tau)| >= "
-            f"{self.sensitivity_floor:.4g} (maximum modulus: Q(p) = e^(p tau), docs/method.md "
-            "Eq. 29), whatever the design")
 
 
 def _number(z: complex) -> str:
@@ -252,7 +262,8 @@ class DelayPlant:
                           roots: tuple | None = None) -> DelayPlant:
         """From numerator and denominator coefficients (highest power first) and a delay, each
         checked (``field`` names them in errors); the denominator made monic; refused when
-        improper, unstable (unless ``require_stable`` is False) or with a zero on the axis."""
+        improper, with a pole on the axis other than the origin or too many integrators (unless
+        ``require_stable`` is False) or with a zero on the axis."""
         num = np.atleast_1d(np.asarray(num, dtype=float))
         den = np.atleast_1d(np.asarray(den, dtype=float))
         for name, p in (("num", num), ("den", den)):
@@ -275,7 +286,7 @@ class DelayPlant:
             plant.__dict__["poles"] = roots[1]
         poles = plant.stable_poles
         if require_stable and (plant.integrators > MAX_INTEGRATORS
-                               or np.any(poles.real >= -AXIS_TOL * (1 + np.abs(poles)))):
+                               or np.any(np.abs(poles.real) <= AXIS_TOL * (1 + np.abs(poles)))):
             raise UnstablePlantError(plant)
         z = plant.zeros
         on_axis = np.abs(z.real) <= AXIS_TOL * (1 + np.abs(z))
@@ -324,6 +335,35 @@ class DelayPlant:
     def stable_poles(self) -> np.ndarray:
         """The poles other than those at the origin."""
         return np.roots(self.stable_den)
+
+    @cached_property
+    def unstable_poles(self) -> np.ndarray:
+        """The poles in the open right half-plane, conjugate-closed, with multiplicity (the
+        ``p_k`` of docs/method.md section 15 other than the origin)."""
+        p = self.poles
+        return conjugate_closed(p[p.real > AXIS_TOL * (1 + np.abs(p))])
+
+    @cached_property
+    def unstable_den(self) -> np.ndarray:
+        """``Du(s) = prod_k (s - p_k)``, monic, over :attr:`unstable_poles` (``[1.0]`` for a
+        plant without them)."""
+        return poly_from_roots(self.unstable_poles)
+
+    @cached_property
+    def reflected_den(self) -> np.ndarray:
+        """``E(s) = prod_k (s + |p_k|)``: the stable monic polynomial of the degree of ``Du``
+        whose roots replace the unstable poles in the stable realisation (docs/method.md
+        Eq. 30)."""
+        return poly_from_roots(-np.abs(self.unstable_poles).astype(complex))
+
+    @cached_property
+    def stabilised_den(self) -> np.ndarray:
+        """``D E / Du``: the denominator with its unstable poles replaced by the roots of
+        :attr:`reflected_den` (``Du`` deflated from ``D``; ``D`` itself without unstable
+        poles)."""
+        if self.unstable_poles.size == 0:
+            return self.den
+        return np.polymul(np.polydiv(self.den, self.unstable_den)[0], self.reflected_den)
 
     @property
     def static_gain(self) -> float:

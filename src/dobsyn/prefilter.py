@@ -34,7 +34,9 @@ class Prefilter:
     Attributes
     ----------
     f : control.TransferFunction
-        ``F = PM^{-1} f``, the prefilter.
+        ``F = PM^{-1} f``, the prefilter; on a plant with unstable poles ``F E/Du``, the
+        command the stable realisation takes (docs/method.md 15.4: nominally ``y = A f
+        e^{-taun s} r`` still).
     controller : control.TransferFunction
         ``C = F/(1 - F Pn)``, the equivalent feedback controller.
     lam : float
@@ -127,7 +129,8 @@ def imc_prefilter(plant: DelayPlant, lam: float | None = None,
     f = rolloff_filter(lam, rho)
     nf, df = f.num[0][0], f.den[0][0]
     pm_num = np.polymul(plant.stable_num, plant.allpass_den)
-    big_f = control.tf(np.polymul(plant.den, nf), np.polymul(pm_num, df))
+    # on an unstable plant F enters the stable realisation with E in place of Du (15.4)
+    big_f = control.tf(np.polymul(plant.stabilised_den, nf), np.polymul(pm_num, df))
     a_num, a_den = plant.allpass.num[0][0], plant.allpass_den
     one_minus_af = np.polysub(np.polymul(a_den, df), np.polymul(a_num, nf))
     one_minus_af[-1] = 0.0  # A(0) f(0) = 1 exactly: C has an exact integrator

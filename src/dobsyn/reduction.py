@@ -9,9 +9,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from .plant import DelayPlant
 
-__all__ = ["half_rule", "ReducedModel"]
+__all__ = ["unstable_first_order", "half_rule", "ReducedModel"]
 
 
 @dataclass(frozen=True)
@@ -99,3 +101,31 @@ def half_rule(plant: DelayPlant, order: int = 2) -> ReducedModel:
             break
         theta = new
     return ReducedModel(k, theta, kept[0], kept[1] if order == 2 else 0.0)
+
+
+def unstable_first_order(plant: DelayPlant) -> ReducedModel | None:
+    """``k e^{-theta s}/(1 - T s)`` (``tau1 = -T``, ``k = P(0)``) for a plant with one real
+    unstable pole ``1/T`` and no integrator: the pole kept, the stable rest reduced by
+    :func:`half_rule` to one lag, and that lag moved into theta as well (the unstable pole
+    sets the time scale of every rule for these plants: Normey-Rico and Camacho, J. Process
+    Control 19, 2009); None for any other plant.
+
+    Parameters
+    ----------
+    plant : DelayPlant
+        The plant.
+
+    Returns
+    -------
+    ReducedModel or None
+        The model.
+    """
+    poles = plant.unstable_poles
+    if poles.size != 1 or plant.integrators or poles[0].imag:
+        return None
+    p = float(poles[0].real)
+    rest_den = np.polydiv(plant.den, plant.unstable_den)[0]
+    rest = DelayPlant.from_coefficients(plant.num, -p * rest_den, plant.delay,
+                                        field=plant.field)
+    r = half_rule(rest, 1)
+    return ReducedModel(r.k, r.theta + r.tau1, -1.0 / p)

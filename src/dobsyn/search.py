@@ -13,10 +13,11 @@ from typing import TypeVar
 
 import numpy as np
 
-__all__ = ["smallest_passing", "least_cost_upward", "limit_slack", "optimize", "KNOB_STEP",
-           "KNOB_STEPS", "OPTIMIZER_ITERATIONS", "OPTIMIZER_RESTARTS", "RESTART_GAIN"]
+__all__ = ["smallest_passing", "least_cost_upward", "SCAN_POINTS", "limit_slack", "optimize",
+           "KNOB_STEP", "KNOB_STEPS", "OPTIMIZER_ITERATIONS", "OPTIMIZER_RESTARTS", "RESTART_GAIN"]
 
 KNOB_STEP, KNOB_STEPS = 1.25, 12   #: scan above the smallest admissible knob (lam, tau_c)
+SCAN_POINTS = 33   #: knobs a bracket whose top fails is scanned at (4 per decade over 1e8)
 OPTIMIZER_ITERATIONS = 150   #: COBYLA evaluations for an optimal PID or FSP tuning
 #: COBYLA restarts from the best admissible point, while a run gains more than
 #: :data:`RESTART_GAIN` of the cost (its simplex can stop short of the optimum)
@@ -26,9 +27,14 @@ _T = TypeVar("_T")   #: what a search makes from its knobs: a design, a tuned me
 
 
 def smallest_passing(make: Callable[[float], _T], ok: Callable[[_T], bool], lo: float,
-                     hi: float, iters: int = 40, ratio: float = 1.001) -> tuple[_T, bool]:
+                     hi: float, iters: int = 40, ratio: float = 1.001,
+                     scan: int = 0) -> tuple[_T, bool]:
     """Bisection in log knob for the smallest value in [lo, hi] whose ``make(knob)`` passes
-    ``ok`` (which must be monotone: passing from some knob upward).
+    ``ok`` (passing from some knob upward).  When ``hi`` fails, ``scan`` knobs spaced evenly
+    in log from ``lo`` look for a window of passing knobs (an unstable plant's fixed forms
+    pass between two knobs: too fast breaks the noise gain, too slow the sensitivity peak
+    that the interpolation at the unstable pole forces); the bisection then runs below the
+    first passing one.
 
     Parameters
     ----------
@@ -42,6 +48,9 @@ def smallest_passing(make: Callable[[float], _T], ok: Callable[[_T], bool], lo: 
         At most this many bisections.
     ratio : float, optional
         Stop when ``hi / lo`` is below it.
+    scan : int, optional
+        Knobs tried when ``hi`` fails (:data:`SCAN_POINTS` for an unstable plant; default
+        none).
 
     Returns
     -------
@@ -52,7 +61,14 @@ def smallest_passing(make: Callable[[float], _T], ok: Callable[[_T], bool], lo: 
     """
     best = make(hi)
     if not ok(best):
-        return best, False
+        grid = np.geomspace(lo, hi, scan + 1)[:-1] if scan else np.zeros(0)
+        for i, knob in enumerate(grid):
+            r = make(knob)
+            if ok(r):
+                lo, hi, best = (grid[i - 1] if i else lo / 2), knob, r
+                break
+        else:
+            return best, False
     for _ in range(iters):
         mid = np.sqrt(lo * hi)
         r = make(mid)
@@ -68,11 +84,13 @@ def smallest_passing(make: Callable[[float], _T], ok: Callable[[_T], bool], lo: 
 def least_cost_upward(make: Callable[[float], _T], cost: Callable[[_T, float], float],
                       knob0: float,
                       first: _T | None = None, step: float = KNOB_STEP,
-                      steps: int = KNOB_STEPS) -> tuple[_T, float]:
+                      steps: int = KNOB_STEPS,
+                      ok: Callable[[_T], bool] | None = None) -> tuple[_T, float]:
     """The least ``cost(make(knob))`` over ``knob0 * step**k``, k = 0..steps, from the smallest
-    admissible knob upward (every limit figure falls as the knob grows, so all stay
-    admissible).  The cost (a worst-case IAE) is not monotone in the knob, so this scans; it
-    stops after two rises in a row.  Each knob is called ``cost(result, above)`` with the
+    admissible knob upward (on a stable plant every limit figure falls as the knob grows, so
+    all stay admissible; a knob that fails ``ok`` counts as a rise).  The cost (a worst-case
+    IAE) is not monotone in the knob, so this scans; it stops after two rises in a row.
+    Each knob is called ``cost(result, above)`` with the
     best cost so far: a cost that returns any value above ``above`` once it knows it will
     pass it (:func:`~dobsyn.simulation.searching_worst_iae`) gives the same scan.
 
@@ -90,6 +108,8 @@ def least_cost_upward(make: Callable[[float], _T], cost: Callable[[_T, float], f
         Ratio between scanned knobs.
     steps : int, optional
         Most steps.
+    ok : callable, optional
+        ``result -> bool``, whether a knob is admissible (default: every one).
 
     Returns
     -------
@@ -102,7 +122,7 @@ def least_cost_upward(make: Callable[[float], _T], cost: Callable[[_T, float], f
     best_c, rises = cost(best, np.inf), 0
     for k in range(1, steps + 1):
         r = make(knob0 * step ** k)
-        c = cost(r, best_c)
+        c = cost(r, best_c) if ok is None or ok(r) else np.inf
         if c < best_c:
             best, best_c, rises = r, c, 0
         else:

@@ -23,7 +23,7 @@ from .errors import InputError
 from .family import RELATIVE_NOMINAL, PlantFamily, PlantModel, relative_intervals
 from .measured import BETWEEN, MeasuredPlant
 from .options import DesignSpec, resolve_noise_bound
-from .plant import DelayPlant, UnstablePlantError
+from .plant import DelayPlant, infeasible
 from .scenario import (
     DEFAULT_TOLERANCE,
     SETTLE,
@@ -219,10 +219,10 @@ class Spec:
         >>> spec.design.rs_target, len(spec.family().corner_params())
         (0.7, 4)
         """
-        try:
-            pn = DelayPlant.from_tf(plant, delay)
-        except UnstablePlantError as e:
-            raise e.against(options.get("ms", (design or DesignSpec()).ms)) from None
+        pn = DelayPlant.from_tf(plant, delay)
+        refusal = infeasible(pn, options.get("ms", (design or DesignSpec()).ms))
+        if refusal is not None:
+            raise refusal
         explicit = tuple(member_from_tf(m, f"members[{i}]") for i, m in enumerate(members or ()))
         return _api_spec(cls, pn.num, pn.den, pn.delay, explicit, relative, weight, design,
                          simulation, options, time_unit)
@@ -486,14 +486,14 @@ def checked(spec: Spec) -> Spec:
     InputError
         Naming the plant when a member cannot be built or its scales are too far apart.
     InfeasibleError
-        An unstable plant no design could meet ``ms`` for (:class:`UnstablePlantError`).
+        An unstable plant no design could meet ``ms`` for (:func:`~dobsyn.plant.infeasible`).
     """
-    try:
-        fam = spec.family()
-        fam.members(fam.corner_params())
-        p = fam.nominal
-    except UnstablePlantError as e:
-        raise e.against(spec.design.ms) from None
+    fam = spec.family()
+    p = fam.nominal
+    refusal = infeasible(p, spec.design.ms)
+    if refusal is not None:
+        raise refusal
+    fam.members(fam.corner_params())
     rates = [abs(r) for r in np.concatenate([p.poles, p.zeros]) if abs(r) > 0]
     rates += [] if p.delay_free else [1.0 / p.delay]
     if rates and max(rates) > SCALE_SPAN * min(rates):

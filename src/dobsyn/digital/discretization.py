@@ -33,6 +33,7 @@ from ..lti import (
 )
 from ..options import BANDWIDTH_LEVEL
 from ..plant import DelayPlant, conjugate_closed
+from ..stable_form import held_weights
 from .realization import Sections
 
 __all__ = ["DiscreteFilters", "discretize", "residualize_fast_modes", "dob_bandwidth",
@@ -258,6 +259,10 @@ class DiscreteFilters:
         ``q_sos`` as the target stores them.
     qp_sections : Sections
         ``qp_sos`` as the target stores them.
+    fir_weights : numpy.ndarray
+        On a plant with unstable poles, the FIR of the stable realisation on the held
+        commands, ``sum_i w_i u_{j-1-i}`` (:func:`dobsyn.stable_form.held_weights`,
+        docs/method.md Eq. 32); empty otherwise.
     """
 
     ts: float
@@ -271,6 +276,7 @@ class DiscreteFilters:
     qp_ss: tuple
     form: str = "df2t"
     precision: str = "double"
+    fir_weights: np.ndarray = field(default_factory=lambda: np.zeros(0))
     q_sections: Sections = field(init=False, repr=False)
     qp_sections: Sections = field(init=False, repr=False)
 
@@ -544,7 +550,8 @@ def _in_unit(filters: LoopFilters, h: float) -> LoopFilters:
         return done[id(f)]
     return LoopFilters(tuple(map(unit, filters.q_factors)),
                        tuple(map(unit, filters.q_over_pn_factors)),
-                       filters.prefilter, filters.delay / h)
+                       filters.prefilter, filters.delay / h,
+                       None if filters.fir is None else in_time_unit(filters.fir, h))
 
 
 def _discretize_unit(filters: LoopFilters, ts: float) -> DiscreteFilters:
@@ -557,17 +564,17 @@ def _discretize_unit(filters: LoopFilters, ts: float) -> DiscreteFilters:
         if any(f is g for g in filters.q_over_pn_factors):
             new, gone = residualize_fast_modes(f, wn)
             swap[id(f)], removed = new, removed + list(gone)
-    cont = LoopFilters(tuple(swap.get(id(f), f) for f in filters.q_factors),
-                       tuple(swap.get(id(f), f) for f in filters.q_over_pn_factors),
-                       filters.prefilter, filters.delay)
+    cont = dataclasses.replace(
+        filters, q_factors=tuple(swap.get(id(f), f) for f in filters.q_factors),
+        q_over_pn_factors=tuple(swap.get(id(f), f) for f in filters.q_over_pn_factors))
     wb = dob_bandwidth(filters)
     prewarp = wb if (wb is not None and wb < wn) else None
     fs = prewarp / (2 * math.tan(prewarp * ts / 2)) if prewarp else 1 / ts
     m = origin_zeros(filters.q_over_pn_factors)
     if m > 0:   # an integrating plant: the hold's lag corrected in both paths (Eq. 35)
         phi = sampled_interpolation_factor(cont, ts, m, max(1.0 / (wb or wn), ts))
-        cont = LoopFilters(cont.q_factors + (phi,), cont.q_over_pn_factors + (phi,),
-                           cont.prefilter, cont.delay)
+        cont = dataclasses.replace(cont, q_factors=cont.q_factors + (phi,),
+                                   q_over_pn_factors=cont.q_over_pn_factors + (phi,))
 
     q_sos, q_delay, q_ss = _q_path(cont.q_factors, cont.delay, ts)
 
@@ -581,5 +588,6 @@ def _discretize_unit(filters: LoopFilters, ts: float) -> DiscreteFilters:
     qp_sos = scipy.signal.zpk2sos(_pairs(zd), _pairs(pd), float(np.real(kd)))
     qp_ss = cascade([tuple(np.atleast_2d(x) for x in scipy.signal.cont2discrete(
         ss_realization(f), 1 / fs, method="bilinear")[:4]) for f in cont.q_over_pn_factors])
+    fir = (held_weights(cont.fir, cont.delay, ts) if cont.fir is not None else np.zeros(0))
     return DiscreteFilters(ts, prewarp, tuple(removed), cont, q_sos, int(q_delay), qp_sos,
-                           q_ss, qp_ss)
+                           q_ss, qp_ss, fir_weights=fir)

@@ -218,6 +218,10 @@ class DiscreteDOB:
         if precision not in PRECISIONS:
             raise InputError("precision", f"must be one of {sorted(PRECISIONS)}, got "
                              f"{precision!r}")
+        if filters.fir is not None:
+            raise InputError("export", "the sampled DOB of a plant with unstable poles is not "
+                             "built yet (its stable realisation, docs/method.md Eq. 30-32, runs "
+                             "in the continuous simulator only)")
         sim = spec.simulation
         u_min = sim.u_min if u_min is None else u_min
         u_max = sim.u_max if u_max is None else u_max

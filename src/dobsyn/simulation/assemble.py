@@ -31,6 +31,7 @@ from ..lti import (
 )
 from ..plant import DelayPlant
 from ..scenario import Scenario, Signal, evaluate
+from ..stable_form import held_weights, linear_weights
 from .kernel import (
     DigitalQ,
     DigitalQp,
@@ -240,21 +241,26 @@ def simulate_members(plants: Sequence[DelayPlant], filters: LoopFilters, sc: Sce
         dd = discretize(filters, every * dt)
         phi, g, c, sizes = block_diagonal(dd.q_ss[0], np.hstack(dd.q_ss[1:3]), dd.q_ss[3])
         dq = DigitalQ(shared_matrix(phi, sizes), _col(g[:, :1]), _col(g[:, 1:]), c[0].copy(),
-                      int(dd.q_ss[4]))
+                      int(dd.q_ss[4]), dd.fir_weights)
         a, b, c, sizes = block_diagonal(dd.qp_ss[0], dd.qp_ss[1], dd.qp_ss[2])
         dqp = DigitalQp(shared_matrix(a, sizes), _col(b), c[0].copy(), float(dd.qp_ss[3][0, 0]),
                         every)
         filt: tuple = (dq, dqp)
         imp = Implicit(np.zeros((bank.c.shape[1], S)), np.zeros(S), np.zeros(0), np.zeros(S))
     else:
-        qp, pp = _continuous_filters(filters, dt, int(mq), float(fq))
+        qp, pp, fir0 = _continuous_filters(filters, dt, int(mq), float(fq))
         filt = (qp, pp)
-        imp = implicit_terms(bank, m_p, f_p, qp, pp)
+        imp = implicit_terms(bank, m_p, f_p, qp, pp, fir0)
     members = Plants(np.ascontiguousarray(bank.phi.transpose(1, 2, 0)),
                      np.ascontiguousarray(bank.g.transpose(1, 2, 0)),
                      np.ascontiguousarray(bank.c.T), bank.d, m_p.astype(np.int64), f_p)
+    ur_smooth = ex.ur_smooth
+    if filters.fir is not None and not (saturating or digital):
+        # the FIR of the stable realisation on the staircase the loop keeps outside U: held
+        ur_smooth = ur_smooth + np.convolve(np.concatenate([[0.0], ex.ur_stair]),
+                                            held_weights(filters.fir, filters.delay, dt))[:N + 1]
     inp = Inputs(ex.d_stair + (0.0 if (saturating or digital) else ex.ur_stair), ex.d_smooth,
-                 np.zeros(N + 1) if saturating else ex.ur_stair, ex.ur_stair, ex.ur_smooth,
+                 np.zeros(N + 1) if saturating else ex.ur_stair, ex.ur_stair, ur_smooth,
                  noise)
     mode = Mode(float(sc.u_min), float(sc.u_max), saturating, digital)
     y, u = np.zeros((S, N + 1)), np.zeros((S, N + 1))
@@ -269,17 +275,20 @@ def _col(v: np.ndarray) -> np.ndarray:
 def _continuous_filters(filters: LoopFilters, dt: float, mq: int, fq: float) -> tuple:
     """The continuous DOB's filters at dt, block diagonal (a step costs ``sum n_i^2``, not
     ``n^2``): ``Q e^{-taun s}`` (FOH and split ZOH at the fraction ``fq`` of its delay)
-    and ``Q Pn^-1`` (FOH)."""
+    and ``Q Pn^-1`` (FOH), and the FIR of a stable realisation on the command's history
+    (:func:`dobsyn.stable_form.linear_weights`): ``(qp, pp, a_0)``."""
     qa, qb, qc, _ = series_realization(filters.q_factors)
     qa, qb, qc, q_sizes = block_diagonal(qa, qb, qc)
     q_phi, q_g0, q_g1, q_ga, q_gb = block_steps(qa, qb, q_sizes, dt, fq)
+    fir = (linear_weights(filters.fir, filters.delay, dt) if filters.fir is not None
+           else np.zeros(1))
     qp = QPath(shared_matrix(q_phi, q_sizes), _col(q_g0), _col(q_g1), _col(q_ga), _col(q_gb),
-               qc[0].copy(), mq, fq)
+               qc[0].copy(), mq, fq, np.ascontiguousarray(fir[1:]))
     a2, b2, c2, d2 = series_realization(filters.q_over_pn_factors)
     a2, b2, c2, p_sizes = block_diagonal(a2, b2, c2)
     p_phi, p_g0, p_g1, _, _ = block_steps(a2, b2, p_sizes, dt, None)
     return qp, QpPath(shared_matrix(p_phi, p_sizes), _col(p_g0), _col(p_g1), c2[0].copy(),
-                      float(d2[0, 0]))
+                      float(d2[0, 0])), float(fir[0])
 
 
 def block_steps(a: np.ndarray, b: np.ndarray, sizes: np.ndarray, h: float,
@@ -332,7 +341,7 @@ def block_steps(a: np.ndarray, b: np.ndarray, sizes: np.ndarray, h: float,
 
 
 def implicit_terms(bank: PlantBank, m_p: np.ndarray, f_p: np.ndarray, qp: QPath,
-                   pp: QpPath) -> Implicit:
+                   pp: QpPath, fir0: float = 0.0) -> Implicit:
     """How the new command u_{k+1} enters one FOH step when a delay is below dt.
 
     The plant input at ``t_{k+1} - tau`` is ``(1 - f) u_{k+1} + f u_k`` when ``tau = f dt``
@@ -351,6 +360,8 @@ def implicit_terms(bank: PlantBank, m_p: np.ndarray, f_p: np.ndarray, qp: QPath,
         Whole steps and fraction of each member's delay.
     qp, pp : QPath, QpPath
         The continuous DOB's filters at dt.
+    fir0 : float, optional
+        ``a_0``, the stable realisation's FIR weight on the new command.
 
     Returns
     -------
@@ -362,8 +373,8 @@ def implicit_terms(bank: PlantBank, m_p: np.ndarray, f_p: np.ndarray, qp: QPath,
     zy = direct * (np.einsum("sn,sn->s", bank.c, bank.g[:, 1, :]) + bank.d)
     zq = (1.0 - qp.f) * qp.g1 if qp.m == 0 else np.zeros_like(qp.g1)
     beta = float(qp.c @ zq) - (float(pp.c @ pp.g1) + pp.d) * zy
-    if np.any(np.abs(1.0 - beta) < 1e-9):
+    if np.any(np.abs(1.0 - beta - fir0) < 1e-9):
         raise InputError("plant.delay", "the loop without delay is algebraic and ill-posed "
                          "(1 + loop gain at infinity = 0)")
     return Implicit(np.ascontiguousarray(zp.T), zy, np.ascontiguousarray(zq),
-                    np.ascontiguousarray(beta))
+                    np.ascontiguousarray(beta), fir0)

@@ -112,6 +112,10 @@ class QPath(NamedTuple):
         Whole steps of taun.
     f : float
         Its fraction of a step.
+    fir : numpy.ndarray
+        ``a_1 .. a_M``: the FIR of the stable realisation on the command's history,
+        ``sum_i a_i u_{k+1-i}`` (:func:`dobsyn.stable_form.linear_weights`; ``a_0`` is in the
+        command gain); empty for Fig. 1.
     """
 
     phi: SharedMatrix
@@ -122,6 +126,7 @@ class QPath(NamedTuple):
     c: np.ndarray
     m: int
     f: float
+    fir: np.ndarray
 
 
 class QpPath(NamedTuple):
@@ -164,6 +169,9 @@ class DigitalQ(NamedTuple):
         Output row.
     m : int
         Whole samples of delay.
+    fir : numpy.ndarray
+        ``w_0 .. w_{M-1}``: the FIR of the stable realisation on the held commands,
+        ``sum_i w_i u_{j-1-i}`` (:func:`dobsyn.stable_form.held_weights`); empty for Fig. 1.
     """
 
     phi: SharedMatrix
@@ -171,6 +179,7 @@ class DigitalQ(NamedTuple):
     gb: np.ndarray
     c: np.ndarray
     m: int
+    fir: np.ndarray
 
 
 class DigitalQp(NamedTuple):
@@ -257,12 +266,15 @@ class Implicit(NamedTuple):
         Into the Q path's state.
     beta : numpy.ndarray
         (S,) u = v + beta u.
+    fir0 : float
+        ``a_0`` of the FIR (:class:`QPath`): ``u = v + (beta + a_0) u``.
     """
 
     zp: np.ndarray
     zy: np.ndarray
     zq: np.ndarray
     beta: np.ndarray
+    fir0: float = 0.0
 
 
 class _Block(NamedTuple):
@@ -285,7 +297,7 @@ class _Block(NamedTuple):
     zy : numpy.ndarray
         zy.
     gain : numpy.ndarray
-        1/(1 - beta)
+        1/(1 - beta - a_0)
     f : numpy.ndarray
         f.
     m : numpy.ndarray
@@ -320,12 +332,12 @@ def block_of(p: Plants, imp: Implicit, i0: int, i1: int) -> _Block:
     Returns
     -------
     _Block
-        The block's copies, with the command gain ``1/(1 - beta)``.
+        The block's copies, with the command gain ``1/(1 - beta - a_0)``.
     """
     s = slice(i0, i1)
     return _Block(p.phi[:, :, s].copy(), p.g[:, :, s].copy(), p.c[:, s].copy(),
                   imp.zp[:, s].copy(), p.d[s].copy(), imp.zy[s].copy(),
-                  1.0 / (1.0 - imp.beta[s]), p.f[s].copy(), p.m[s].copy())
+                  1.0 / (1.0 - imp.beta[s] - imp.fir0), p.f[s].copy(), p.m[s].copy())
 
 
 @numba.njit(inline="always")
@@ -357,6 +369,18 @@ def _estimate(q1: Array, q2: Array, c1: Array, x1: Array, c2: Array, x2: Array, 
     for a in range(c2.size):
         for j in range(ym.size):
             q2[j] += c2[a] * x2[a, j]
+
+
+@numba.njit(inline="always")
+def _fir(q1: Array, w: Array, start: int, U: Array, mask: int) -> None:
+    """``q1 += sum_i w_i U[start - i]`` per member (the FIR of the stable realisation on the
+    command's history; rows before the start are 0)."""
+    for i in range(w.size):
+        r = start - i
+        if r < 0:
+            break
+        for j in range(q1.size):
+            q1[j] += w[i] * U[r & mask, j]
 
 
 @numba.njit(inline="always")
@@ -422,6 +446,7 @@ def _digital_sample(k: int, kk: int, dq: DigitalQ, dqp: DigitalQp, mode: Mode, i
     jc = (k + 1) // dqp.every
     jj = jc - dq.m
     _estimate(q1, q2, dq.c, x1, dqp.c, x2, dqp.d, ym)
+    _fir(q1, dq.fir, jc - 1, uc, -1)
     r, u_min, u_max = inp.ur_stair[k + 1] + inp.ur_smooth[k + 1], mode.u_min, mode.u_max
     for j in range(ym.size):
         uj = min(max(r - (q2[j] - q1[j]), u_min), u_max)
@@ -564,6 +589,7 @@ def block_loop(i0: int, i1: int, y_out: Array, u_out: Array, b: _Block, qp: QPat
     phi, g, c, d, ms, fs, gain, zp, zy = b.phi, b.g, b.c, b.d, b.m, b.f, b.gain, b.z, b.zy
     q_start, q_col, q_val = qp.phi
     q_g0, q_g1, q_ga, q_gb, q_c, q_m, q_f = qp.g0, qp.g1, qp.ga, qp.gb, qp.c, qp.m, qp.f
+    q_fir = qp.fir
     p_start, p_col, p_val = pp.phi
     p_g0, p_g1, p_c, p_d = pp.g0, pp.g1, pp.c, pp.d
     w_stair, w_smooth, q_stair = inp.w_stair, inp.w_smooth, inp.q_stair
@@ -602,6 +628,7 @@ def block_loop(i0: int, i1: int, y_out: Array, u_out: Array, b: _Block, qp: QPat
         _shared_step(x1n, q_start, q_col, q_val, x1)
         _shared_step(x2n, p_start, p_col, p_val, x2)
         _estimate(q1, q2, q_c, x1, p_c, x2, p_d, ym)
+        _fir(q1, q_fir, k, U, mask)
         _command(kk, ur_smooth[k + 1], ur_stair[k + 1], gain, u_min, u_max, saturating, q1,
                  q2, U)
         if implicit_any:

@@ -32,6 +32,7 @@ from .convex import AUTO_BASIS, ConvexResult, convex_dob
 from .fixed import (
     LIMIT_GRID_POINTS,
     FixedResult,
+    admissible,
     fixed_form,
     lead_form,
     limit_figures,
@@ -112,8 +113,9 @@ def best_fixed_form(spec: Spec, plant: DelayPlant, fitted_on: list[DelayPlant],
     def objective(f: FixedResult, above: float = np.inf) -> float:
         return search(f.qfilter, above)
     f0 = smallest_admissible_lam(plant, members, d.rs_target, d.noise_gain, d.ms)
-    best, best_cost = least_cost_upward(lambda lam: fixed_form(plant, lam, members), objective,
-                                        f0.lam, f0)
+    best, best_cost = least_cost_upward(
+        lambda lam: fixed_form(plant, lam, members), objective, f0.lam, f0,
+        ok=lambda f: admissible(f, d.rs_target, d.noise_gain, d.ms))
     if plant.relative_degree < 1:   # Q biproper: no lead-lag keeps the relative degree
         return best
     w, env = limit_grid(plant, members)

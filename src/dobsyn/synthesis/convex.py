@@ -48,7 +48,7 @@ from numpy.typing import ArrayLike
 
 from ..errors import InfeasibleError
 from ..family import envelope, with_measured_points
-from ..interpolation import delay_taylor, interpolation_error, taylor
+from ..interpolation import interpolation_error, nodes, series_at, target_series
 from ..loop import QFilter
 from ..lsim import foh_response
 from ..lti import (
@@ -57,11 +57,13 @@ from ..lti import (
     hinf_norm,
     in_time_unit,
     rolloff_filter,
+    series_realization,
     tf_freqresp,
 )
 from ..options import BANDWIDTH_LEVEL, LIMIT_TOL, DesignSpec
 from ..plant import DelayPlant
 from ..scenario import HORIZON_DOUBLINGS, SETTLED, Scenario, doubled, evaluate, settles
+from ..stable_form import linear_weights, plant_fir, stable_part
 from ..units import rate
 from ..weights import performance_weight
 from . import EngineResult
@@ -290,8 +292,8 @@ class _ConvexProgram:
         delay = np.exp(-1j * w * self.plant.delay)
         c = cp.Variable(n + 1)
         cons = [(laguerre_freqresp(n, self.p, np.array([0.0]))[0].real * unit) @ c == 1.0]
-        if self.plant.integrators:
-            rows, target = self.origin_rows()
+        rows, target = self.interpolation_rows()
+        if rows.size:
             cons.append(rows @ c == target)
 
         def mag_le(mat: np.ndarray, bound: Any, offset: np.ndarray | None = None) -> Any:
@@ -367,19 +369,35 @@ class _ConvexProgram:
 
     def time_basis(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(t, y0, B)`` with the nominal disturbance response ``y = y0 - B c`` on a grid of
-        at most :data:`IAE_POINTS` points: ``y0 = Pn e^{-taun s} d`` and column k the response
-        of ``Pn A Gr L_k e^{-2 taun s}`` (k = 0 the constant term), computed once."""
+        at most :data:`IAE_POINTS` points, computed once: column k the response of
+        ``Pn A Gr L_k e^{-2 taun s}`` (k = 0 the constant term), ``y0 = Pn e^{-taun s} d``.
+
+        On a plant with unstable poles each is computed in the stable realisation (Eq.
+        30-32), exact on the program's feasible set (which meets Eq. 28): ``Pn (1 - Q') =
+        Pn_E (1 - Q_s e^{-taun s} - H)`` with ``Pn_E = N/(Ds E)``, so ``y0 = Pn_E e^{-taun s}
+        (d - H d)`` and the columns are ``Pn_E Q_s,k e^{-2 taun s} d``, every block stable
+        (``Q_s,k`` from :func:`~dobsyn.stable_form.stable_part`, one input column for all k);
+        ``Pn_E = Pn``, ``H = 0`` and ``Q_s,k = Q_k`` for a stable plant."""
         if self._basis is None:
             t = self.iae_grid()
             d = evaluate(self.scenario.disturbance, t)
-            pag = control.tf(self.plant.num, self.plant.den) * self.plant.allpass * self.rolloff
-            v = _lsim(pag, d, t)
-            a, b = laguerre_ss(self.n, self.p)
-            chain = scipy.signal.lsim((a, b, np.eye(a.shape[0]), np.zeros((a.shape[0], 1))),
-                                      v, t)[1].reshape(t.size, -1)
-            cols = np.column_stack([v, chain])
-            tau = self.plant.delay
-            y0 = _shift(_lsim(control.tf(self.plant.num, self.plant.den), d, t), t, tau)
+            plant, tau = self.plant, self.plant.delay
+            pn_e = control.tf(plant.num, plant.stabilised_den)
+            z = _lsim(pn_e, d, t)
+            # A Gr, then the Laguerre chain: outputs [A Gr, L_0 .. L_{n-1}] of one state space
+            ta, tb, tc, td = series_realization([plant.allpass, self.rolloff])
+            la, lb = laguerre_ss(self.n, self.p)
+            nt, n = ta.shape[0], self.n
+            a = np.block([[ta, np.zeros((nt, n))], [lb @ tc, la]])
+            b = np.concatenate([tb[:, 0], lb[:, 0] * td[0, 0]])
+            c = np.block([[tc, np.zeros((1, n))], [np.zeros((n, nt)), np.eye(n)]])
+            dd = np.concatenate([td[0], np.zeros(n)])[:, None]
+            y_fir, fir = d, plant_fir(plant)
+            if fir is not None:
+                b = stable_part(a, b, fir)
+                y_fir = d - np.convolve(d, linear_weights(fir, tau, t[1] - t[0]))[:t.size]
+            cols = scipy.signal.lsim((a, b[:, None], c, dd), z, t)[1].reshape(t.size, -1)
+            y0 = _shift(_lsim(pn_e, y_fir, t), t, tau)
             basis = np.column_stack([_shift(col, t, 2 * tau) for col in cols.T])
             self._basis = (t, y0, basis)
         return self._basis
@@ -393,15 +411,19 @@ class _ConvexProgram:
         return np.arange(int(round(sc.t_final / h)) + 1) * h
 
     def nominal_response(self, qf: QFilter) -> tuple[np.ndarray, np.ndarray]:
-        """``(t, y)``: ``y = Pn e^{-taun s}(1 - Q e^{-taun s}) d`` on the basis grid (any Q)."""
+        """``(t, y)``: ``y = Pn e^{-taun s}(1 - Q e^{-taun s}) d`` on the basis grid (any Q;
+        on an unstable plant in the stable realisation, as :meth:`time_basis`)."""
         t = self.iae_grid()
         d = evaluate(self.scenario.disturbance, t)
-        pn = control.tf(self.plant.num, self.plant.den)
+        pn_e = control.tf(self.plant.num, self.plant.stabilised_den)
+        sf, y_fir = qf.stable_form, d
+        if sf is not None:
+            y_fir = d - np.convolve(d, linear_weights(sf.fir, sf.delay, t[1] - t[0]))[:t.size]
         yq = d
-        for f in qf.q_factors + (pn,):
+        for f in ((sf.q_s,) if sf is not None else qf.q_factors) + (pn_e,):
             yq = _lsim(f, yq, t)
-        return t, _shift(_lsim(pn, d, t), t, self.plant.delay) - _shift(yq, t,
-                                                                         2 * self.plant.delay)
+        return t, (_shift(_lsim(pn_e, y_fir, t), t, self.plant.delay)
+                   - _shift(yq, t, 2 * self.plant.delay))
 
     def nominal_iae(self, qf: QFilter) -> float:
         """IAE of :meth:`nominal_response` on the basis grid (any Q)."""
@@ -426,21 +448,26 @@ class _ConvexProgram:
             return qf
         return QFilter.from_structure(self.plant, self.rolloff, _tf(r), lag=1.0 / self.p)
 
-    def origin_rows(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(rows, target)`` of the interpolation at an integrating plant's origin as linear
-        equalities ``rows @ c = target`` (docs/method.md Eq. 28, j = 1 .. m; j = 0 is the
-        program's ``Q(0) = 1``): row j holds the j-th Taylor coefficient at 0 of
-        ``A Gr`` times each unit-DC basis function."""
-        m, p = self.plant.integrators, self.p
-        ag = taylor(np.polymul(self.plant.allpass.num[0][0], self.rolloff.num[0][0]),
-                    np.polymul(self.plant.allpass.den[0][0], self.rolloff.den[0][0]), m)
-        cols = [np.eye(m + 1)[0]]
+    def interpolation_rows(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(rows, target)`` of the interpolation at the plant's poles at the origin and in
+        the right half-plane as linear equalities ``rows @ c = target`` (docs/method.md Eq.
+        28; at the origin j = 1 .. m, j = 0 being the program's ``Q(0) = 1``): row j holds
+        the j-th Taylor coefficient at the node of ``A Gr`` times each unit-DC basis function
+        (a complex node gives its real and imaginary parts); no rows for a stable plant."""
+        p, plant = self.p, self.plant
+        cols = [control.tf([1.0], [1.0])]
         for k in range(self.n):   # the unit-DC columns p/(s + p) ((s - p)/(s + p))^k
-            num = p * np.poly(np.full(k, p)) if k else np.array([p])
-            cols.append(taylor(num, np.poly(np.full(k + 1, -p)), m))
-        rows = np.array([np.convolve(ag, col)[:m + 1] for col in cols]).T
-        target = delay_taylor(self.plant.delay, m)
-        return rows[1:], target[1:]
+            cols.append(control.tf(p * np.poly(np.full(k, p)), np.poly(np.full(k + 1, -p))))
+        rows, target = [], []
+        for at, order in nodes(plant):
+            series = np.array([series_at([plant.allpass, self.rolloff, col], order, at)
+                               for col in cols]).T
+            goal = target_series(plant.delay, at, order)
+            for j in range(1 if at == 0 else 0, order + 1):
+                for part in ((np.real, np.imag) if at.imag else (np.real,)):
+                    rows.append(part(series[j]))
+                    target.append(float(part(goal[j])))
+        return np.array(rows).reshape(-1, self.n + 1), np.array(target)
 
     def check(self, qf: QFilter, wb: float | None, w_dense: np.ndarray, env: np.ndarray
               ) -> tuple[bool, list, np.ndarray]:

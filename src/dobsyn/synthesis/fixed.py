@@ -9,9 +9,11 @@ exact limits as every engine, checked on a frequency grid with every sampled mem
 * ``max_w |Q Pn^{-1}(jw)| <= noise_gain`` (R4), and
 * ``max_w |1 - Q'(jw)| <= ms`` (the nominal sensitivity peak).
 
-All three fall as lam grows (a slower Q), so the smallest admissible lam is found by
-bisection in log lam; which lam is best for the disturbance scenario is decided by the
-caller, who can simulate (:func:`dobsyn.design.design`).
+On a stable or integrating plant all three fall as lam grows (a slower Q), so the smallest
+admissible lam is found by bisection in log lam (on an unstable plant, where the
+interpolation at the pole makes a slow Q peak, a scan finds the window of admissible lam
+first: :func:`~dobsyn.search.smallest_passing`); which lam is best for the disturbance
+scenario is decided by the caller, who can simulate (:func:`dobsyn.design.design`).
 
 :func:`lead_form` adds one lead-lag ``R = (alpha s + 1)/(gamma s + 1)``, which keeps the
 relative degree: ``alpha = lam`` gives ``A/((lam s + 1)^(rho-1) (gamma s + 1))``, the rho
@@ -33,10 +35,11 @@ from ..family import envelope
 from ..loop import QFilter, sensitivity
 from ..lti import characteristic_band, frequency_grid, hinf_norm, rolloff_filter
 from ..plant import DelayPlant
-from ..search import smallest_passing
+from ..search import SCAN_POINTS, smallest_passing
 from . import EngineResult
 
-__all__ = ["FixedResult", "fixed_form", "lead_form", "limit_figures", "smallest_admissible_lam",
+__all__ = ["FixedResult", "fixed_form", "lead_form", "limit_figures", "admissible",
+           "smallest_admissible_lam",
            "LIMIT_GRID_POINTS"]
 
 LIMIT_GRID_POINTS = 3000   #: grid of the limit checks (the certificates refine afterwards)
@@ -187,6 +190,24 @@ def limit_figures(plant: DelayPlant, qf: QFilter, members: Sequence[DelayPlant],
             "sensitivity_peak": float(np.max(np.abs(sensitivity(qf, w))))}
 
 
+def admissible(r: FixedResult, rs_target: float, noise_gain: float, ms: float) -> bool:
+    """Whether a fixed form meets the three limits on its grid.
+
+    Parameters
+    ----------
+    r : FixedResult
+        The form.
+    rs_target, noise_gain, ms : float
+        The limits.
+
+    Returns
+    -------
+    bool
+        Each figure at or below its limit.
+    """
+    return r.rs_margin <= rs_target and r.noise_gain <= noise_gain and r.sensitivity_peak <= ms
+
+
 def smallest_admissible_lam(plant: DelayPlant, members: Sequence[DelayPlant], rs_target: float,
                             noise_gain: float, ms: float, iters: int = 30) -> FixedResult:
     """The fastest fixed form within every limit (bisection in log lam on a fixed grid).
@@ -215,11 +236,15 @@ def smallest_admissible_lam(plant: DelayPlant, members: Sequence[DelayPlant], rs
     lo, hi = 1e-4 / plant.fastest_scale, 1e4 / plant.fastest_scale
     w = frequency_grid(characteristic_band(plant), LIMIT_GRID_POINTS)
     env = envelope(plant, members, w)   # the members do not move with lam: once
-    def ok(r: FixedResult) -> bool:
-        return (r.rs_margin <= rs_target and r.noise_gain <= noise_gain
-                        and r.sensitivity_peak <= ms)
-    best, found = smallest_passing(lambda lam: fixed_form(plant, lam, members, w, env), ok, lo,
-                                   hi, iters, 1.002)
+    best, found = smallest_passing(lambda lam: fixed_form(plant, lam, members, w, env),
+                                   lambda r: admissible(r, rs_target, noise_gain, ms), lo, hi,
+                                   iters, 1.002, SCAN_POINTS if plant.unstable_poles.size else 0)
+    if not found and plant.unstable_poles.size:
+        raise InfeasibleError(
+            f"fixed form: no lam from {lo:.3g} to {hi:.3g} (time units) meets every limit (the "
+            "interpolation at the unstable pole makes a slow form peak; at the largest: rs "
+            f"{best.rs_margin:.3g} vs rs_target {rs_target:g}, noise gain {best.noise_gain:.3g} "
+            f"vs {noise_gain:g}, sensitivity peak {best.sensitivity_peak:.3g} vs ms {ms:g})")
     if not found:
         raise InfeasibleError(
             f"fixed form: even lam = {hi:.3g} (time units) misses a limit "

@@ -17,11 +17,11 @@ import numpy as np
 from ..loop import QFilter
 from ..lti import rolloff_filter
 from ..plant import DelayPlant, modes
-from ..reduction import half_rule
+from ..reduction import half_rule, unstable_first_order
 from ..search import OPTIMIZER_ITERATIONS, optimize
 from . import EngineResult
 
-__all__ = ["FspResult", "fsp_filter", "best_fsp", "FSP_START_GRID"]
+__all__ = ["FspResult", "primary_pi", "fsp_filter", "best_fsp", "FSP_START_GRID"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -63,6 +63,41 @@ class FspResult(EngineResult):
         return "filtered Smith predictor, PI primary and filter (Gr = 1/(tf s + 1)^rho)"
 
 
+def primary_pi(plant: DelayPlant, t0: float) -> tuple[float, float] | None:
+    """``(Kc, tau_I)`` of the FSP's primary PI for the delay-free model, closed-loop time
+    constant ``t0``: SIMC's (Skogestad 2003) on the :func:`~dobsyn.reduction.half_rule`
+    first-order reduction, its integrating rule for an integrating plant; for one real
+    unstable pole (the unified FSP, Normey-Rico and Camacho, J. Process Control 19, 2009)
+    the PI that puts the delay-free loop of ``K/(T s - 1)``
+    (:func:`~dobsyn.reduction.unstable_first_order`) at a double pole ``-1/t0``:
+    ``K Kc = 1 + 2 T/t0``, ``tau_I = t0 (t0 + 2 T)/T``.  None for another unstable plant.
+
+    Parameters
+    ----------
+    plant : DelayPlant
+        The nominal plant.
+    t0 : float
+        The primary loop's time constant.
+
+    Returns
+    -------
+    tuple of float or None
+        ``Kc``, ``tau_I``.
+    """
+    if plant.unstable_poles.size:
+        u = unstable_first_order(plant)
+        if u is None:
+            return None
+        big_t = -u.tau1
+        return (1 + 2 * big_t / t0) / -u.k, t0 * (t0 + 2 * big_t) / big_t
+    r = half_rule(DelayPlant.from_coefficients(plant.num, plant.stable_den, 0.0), 1)
+    theta0 = r.theta if r.theta > 1e-9 * r.tau1 else 0.0
+    if plant.integrators:   # SIMC's integrating rule (Skogestad 2003), the lag the rest's
+        return (1.0 / (plant.static_gain * (t0 + theta0) * (4 * (t0 + theta0)) ** (
+            plant.integrators - 1)), 4 * (t0 + theta0))
+    return r.tau1 / (r.k * (t0 + theta0)), min(r.tau1, 4 * (t0 + theta0))
+
+
 def fsp_filter(plant: DelayPlant, t0: float, tf: float) -> FspResult | None:
     """The filtered Smith predictor (Normey-Rico and Camacho 2007, "Control of Dead-time
     Processes", Springer, ch. 5) with a PI primary controller, as the DOB loop it equals::
@@ -74,9 +109,8 @@ def fsp_filter(plant: DelayPlant, t0: float, tf: float) -> FspResult | None:
     Solving for u gives ``u = C/(1 + C P0) r - Q Pn^{-1} y + Q e^{-taun s} u`` with
     ``Q = Fr C P0/(1 + C P0)`` and ``Q Pn^{-1} = Fr C/(1 + C P0)`` (docs/method.md Eq. 20): a
     DOB whose Q is the primary loop's complementary sensitivity times the robustness filter.
-    C is the SIMC PI of the delay-free model P0 (its :func:`~dobsyn.reduction.half_rule`
-    first-order reduction) with closed-loop time constant ``t0``; for a first-order P0 its
-    integral time cancels the lag and ``C P0/(1 + C P0) = 1/(t0 s + 1)``.
+    C is :func:`primary_pi` with closed-loop time constant ``t0`` (for a stable first-order
+    P0 its integral time cancels the lag and ``C P0/(1 + C P0) = 1/(t0 s + 1)``).
     ``Fr = (beta s + 1)/(tf s + 1)``, beta placing a zero of ``1 - Q e^{-taun s}`` on the
     slowest real pole p of P0 (no slow mode in the disturbance response):
     ``Fr(p) = e^{taun p}/T(p)``; for FOPDT ``k e^{-L s}/(T s + 1)``,
@@ -85,8 +119,9 @@ def fsp_filter(plant: DelayPlant, t0: float, tf: float) -> FspResult | None:
     Q is kept in the ``A Gr R`` form of every design, exactly: with ``num = N_s prod(-s +
     xi)`` (A's zeros) and ``Gr = 1/(tf s + 1)^rho``, ``R = (beta s + 1)(tf s + 1)^(rho - 1)
     Kc g N_s prod(s + conj xi)/den``, g = 1 or ``tau_I s + 1``, den the primary loop's
-    characteristic polynomial.  None when the primary loop is unstable or Q would be
-    biproper (a plant of relative degree 0).
+    characteristic polynomial.  None when the primary loop is unstable, Q would be biproper
+    (a plant of relative degree 0) or no primary PI is defined (an unstable plant with
+    more than one unstable pole).
 
     Parameters
     ----------
@@ -105,15 +140,10 @@ def fsp_filter(plant: DelayPlant, t0: float, tf: float) -> FspResult | None:
     rho = plant.relative_degree
     if rho < 1:
         return None
-    r = half_rule(DelayPlant.from_coefficients(plant.num, plant.stable_den, 0.0), 1)
-    theta0 = r.theta if r.theta > 1e-9 * r.tau1 else 0.0
-    if plant.integrators:   # SIMC's integrating rule (Skogestad 2003), the lag the rest's
-        kc = 1.0 / (plant.static_gain * (t0 + theta0) * (4 * (t0 + theta0)) ** (
-            plant.integrators - 1))
-        tau_i = 4 * (t0 + theta0)
-    else:
-        kc = r.tau1 / (r.k * (t0 + theta0))
-        tau_i = min(r.tau1, 4 * (t0 + theta0))
+    pi = primary_pi(plant, t0)
+    if pi is None:
+        return None
+    kc, tau_i = pi
     d = plant.den
     # a PI zero placed on a pole of P0 is cancelled by construction: (tau_I s + 1) | D
     quot, _ = np.polydiv(d, [tau_i, 1.0])
@@ -130,7 +160,7 @@ def fsp_filter(plant: DelayPlant, t0: float, tf: float) -> FspResult | None:
     s_num = kc * np.polymul([tau_i, 1.0], d_c)     # C/(1 + C P0) = s_num/den
     beta = 0.0
     real = [x.real for x in modes(plant.poles) if x.imag == 0]
-    if real and plant.delay > 0 and not plant.integrators:
+    if real and plant.delay > 0 and not (plant.integrators or plant.unstable_poles.size):
         p = max(real)   # the slowest real pole
         fr_p = np.exp(plant.delay * p) * np.polyval(den, p) / np.polyval(t_num, p)
         b = (fr_p * (1 + tf * p) - 1) / p
@@ -138,8 +168,8 @@ def fsp_filter(plant: DelayPlant, t0: float, tf: float) -> FspResult | None:
     r_num = np.polymul(np.polymul([beta, 1.0], _power([tf, 1.0], rho - 1)),
                        kc * np.polymul(g, np.polymul(plant.stable_num, plant.allpass_den)))
     gr = rolloff_filter(tf, rho)
-    # an integrating plant: the interpolation at the origin instead (Normey-Rico and Camacho
-    # 2002 fit the filter's zero to it), the factor's poles at -1/tf
+    # an integrating or unstable plant: the interpolation at its poles instead (Normey-Rico
+    # and Camacho 2002 and 2009 fit the filter's zeros to it), the factor's poles at -1/tf
     qf = QFilter.from_structure(plant, gr, control.tf(r_num, den), lag=tf)
     return FspResult(qfilter=qf, rolloff=gr, prefilter=control.tf(s_num, den),
                      tuning={"t0": t0, "tf": tf, "Kc": kc, "tau_I": tau_i, "beta": beta})
@@ -185,8 +215,11 @@ def best_fsp(plant: DelayPlant, slack: Callable[[Any], np.ndarray], cost: Callab
         Its cost (inf when none).
     """
     make = make or (lambda t0, tf: fsp_filter(plant, t0, tf))
-    r = half_rule(plant.without_integrators, 1)
-    theta = max(r.theta, 0.1 * r.tau1)   # a lag-dominant or delay-free plant: the lag
+    r = unstable_first_order(plant) if plant.unstable_poles.size else None
+    if r is None and plant.unstable_poles.size:
+        return None, np.inf
+    r = r or half_rule(plant.without_integrators, 1)
+    theta = max(r.theta, 0.1 * abs(r.tau1))   # a lag-dominant or delay-free plant: the lag
     grid = [make(a * theta, b * theta / 2) for a in FSP_START_GRID for b in FSP_START_GRID]
     ok = [m for m in grid if m is not None and np.all(slack(m) >= 0)]
     if not ok:

@@ -446,8 +446,15 @@ def hinf_dob(plant: DelayPlant, w_t: control.TransferFunction, opts: DesignSpec 
         if all(r is None for r in results):
             raise InfeasibleError(f"H-infinity synthesis failed at every bandwidth tried "
                                   f"({eng.last_error})")
-        least = min(r.rs_margin for r in results if r is not None)
-        raise InfeasibleError(_limit_message(plant, w_t, opts, least, time_unit))
+        solved = [r for r in results if r is not None]
+        robust = [r.noise_gain for r in solved if r.rs_margin <= opts.rs_target]
+        if robust:   # robust somewhere, never quiet enough (an unstable pole's interpolation)
+            raise InfeasibleError(
+                f"noise gain not met: within rs_target {opts.rs_target:.3g} the least "
+                f"||Q Pn^-1||_inf over the bandwidths is {min(robust):.4g} > the bound "
+                f"{opts.noise_gain:.4g}")
+        raise InfeasibleError(_limit_message(plant, w_t, opts, min(r.rs_margin for r in solved),
+                                             time_unit))
     i = ok[-1]
     lo, best = grid[i], results[i]
     assert best is not None   # acceptable
