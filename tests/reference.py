@@ -226,20 +226,23 @@ def sos_ss(sos):
     return A, B, C, D
 
 
-def sampled_loop_poles(q_sos, q_delay, qp_sos, plant, ts):
+def sampled_loop_poles(q_sos, q_delay, qp_sos, plant, ts, fir=()):
     """Eigenvalues of the whole sampled DOB loop (no saturation, u_r = 0), state
-    [plant x, u delay line (m + 1), Q sections, ua delay line (L), Q Pn^-1 sections]."""
+    [plant x, u delay line (m + 1), Q sections, ua delay line, Q Pn^-1 sections]; ``fir``
+    the weights of a stable realisation's FIR on ua[k-1-i] (docs/method.md Eq. 32)."""
     F, Ga, Gb, cp, m = zoh_delay_plant(plant, ts)
     Aq, Bq, Cq, Dq = sos_ss(q_sos)
     Ar, Br, Cr, Dr = sos_ss(qp_sos)
-    L = q_delay
+    L = max(q_delay, len(fir))          # slot i of the ua line holds ua[k-1-i]
     n_p, n_q, n_r, n_u = F.shape[0], Aq.shape[0], Ar.shape[0], m + 1
     o_u, o_q = n_p, n_p + n_u
     o_l, o_r = o_q + n_q, o_q + n_q + L
     N = o_r + n_r
     K = np.zeros(N)                     # u[k] = K X[k]
     K[o_q:o_l] += Cq
-    K[o_l + L - 1] += Dq                # ua[k - L]
+    K[o_l + q_delay - 1] += Dq          # ua[k - q_delay]
+    for i, w in enumerate(fir):
+        K[o_l + i] += w
     K[o_r:] -= Cr
     K[:n_p] -= Dr * cp                  # y[k] = cp x_p[k]
     A = np.zeros((N, N))
@@ -252,7 +255,7 @@ def sampled_loop_poles(q_sos, q_delay, qp_sos, plant, ts):
     for i in range(1, n_u):
         A[o_u + i, o_u + i - 1] = 1.0
     A[o_q:o_l, o_q:o_l] = Aq
-    A[o_q:o_l, o_l + L - 1] += Bq
+    A[o_q:o_l, o_l + q_delay - 1] += Bq
     A[o_l] = K
     for i in range(1, L):
         A[o_l + i, o_l + i - 1] = 1.0

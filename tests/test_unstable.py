@@ -3,6 +3,7 @@
 count, each against an oracle written here (closed forms, a Bromwich integral of the loop's
 own transfer function, the roots of the closed loop's quasi-polynomial)."""
 
+import dataclasses
 import math
 
 import control
@@ -10,7 +11,10 @@ import numpy as np
 import pytest
 
 import dobsyn
+from ccompile import compile_dob
 from dobsyn.cli import main
+from dobsyn.designfile import read_design
+from dobsyn.digital.sampled import certify_sampled
 from dobsyn.errors import InputError
 from dobsyn.interpolation import interpolation_factor
 from dobsyn.loop import LoopFilters, QFilter
@@ -18,6 +22,8 @@ from dobsyn.lti import rolloff_filter
 from dobsyn.simulation.assemble import simulate_members
 from dobsyn.stable_form import held_weights, linear_weights, stable_part
 from dobsyn.synthesis.fixed import fixed_form
+from reference import sampled_loop_poles, zoh_delay_plant
+from st_interpreter import FunctionBlock
 
 REACTOR = "[plant]\nnum = [1.0]\nden = [1.0, -1.0]\ndelay = 0.4\n"
 
@@ -236,3 +242,96 @@ def test_the_reactor_designs_and_compares_at_defaults(tmp_path, capsys):
            and m["internally_stable"] and not m.get("exceeds")]
     assert rows["pid"]["worst_iae"] is not None
     assert all(ours <= m["worst_iae"] for m in met), {n: m["worst_iae"] for n, m in rows.items()}
+
+
+def _closed_loop(step, member, ts, t_final):
+    """A DOB's ``step(y, u_r) -> u`` against the member sampled exactly (ZOH, delay buffer),
+    unit step load at t = ts: the output at every sample."""
+    phi, ga, gb, c, m = zoh_delay_plant((member.num, member.den, member.delay), ts)
+    n = int(round(t_final / ts))
+    x, v, y = np.zeros(phi.shape[0]), np.zeros(n + m + 2), np.zeros(n)
+    for k in range(n):
+        y[k] = float(c @ x)
+        v[k + m + 1] = step(y[k], 0.0) + (1.0 if k >= 1 else 0.0)
+        x = phi @ x + ga * v[k] + gb * v[k + 1]   # u[k-m-1], u[k-m] shifted by m + 1
+    return y
+
+
+def _c_dob(tmp_path, dob):
+    """The exported C, compiled with a driver that reads y per line and prints u."""
+    import subprocess
+    exe = compile_dob(tmp_path, dob, r"""
+#include <stdio.h>
+#include "dob.h"
+int main(void) {
+    dob_state_t s; double y;
+    dob_init(&s);
+    while (scanf("%lf", &y) == 1) {
+        printf("%.17g\n", (double) dob_step(&s, y, 0.0));
+        fflush(stdout);
+    }
+    return 0;
+}
+""")
+    proc = subprocess.Popen([str(exe)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                            text=True)
+
+    def step(y, u_r):
+        proc.stdin.write(f"{float(y)!r}\n")
+        proc.stdin.flush()
+        return float(proc.stdout.readline())
+    return proc, step
+
+
+@pytest.mark.slow
+def test_the_exported_dob_of_the_reactor_settles_on_every_corner(tmp_path, capsys):
+    """``e^{-0.4 s}/(s - 1)``: design with its report and export at defaults (exit 0); the DOB
+    exported at the proposed Ts, run by the test on each corner of the +-10 % family, stays
+    bounded and returns to 0 after the step load; the C code (compiled here) and the
+    Structured Text (interpreted here) give the Python DOB's commands; the whole sampled loop's
+    eigenvalues (its state written out here, FIR included) lie inside the unit circle, and
+    with the FIR removed they do not (the stored sections alone hide the pole)."""
+    import json
+    cfg = tmp_path / "r.toml"
+    cfg.write_text(REACTOR)
+    out = tmp_path / "out"
+    for cmd in (["design", str(cfg), "--report"], ["export", str(out / "design.json")],
+                ["export", str(out / "design.json"), "--format", "st"]):
+        assert main([cmd[0], *cmd[1:], "--out", str(out)]) == 0, capsys.readouterr().err
+    capsys.readouterr()
+    ts = json.loads((out / "dob.json").read_text())["ts"]
+    fam = dobsyn.loads_config(REACTOR).family()
+    dob = dobsyn.DiscreteDOB.from_file(out / "design.json", ts)
+    df = dob.filters
+    assert df.fir_weights.size == math.ceil(0.4 / ts - 1e-9)
+    for member in fam.members(fam.corner_params()):
+        dob.reset()
+        y = _closed_loop(dob.step, member, ts, 60.0)
+        peak = float(np.max(np.abs(y)))
+        assert 0 < peak < 5 and abs(y[-1]) <= 1e-6 * peak, (member.num, member.delay, y[-1])
+        poles = sampled_loop_poles(df.q_sos, df.q_delay, df.qp_sos,
+                                   (member.num, member.den, member.delay), ts, df.fir_stored)
+        assert np.max(np.abs(poles)) < 1.0
+    nominal = fam.nominal
+    plant = (nominal.num, nominal.den, nominal.delay)
+    flipped = sampled_loop_poles(df.q_sos, df.q_delay, df.qp_sos, plant, ts, -df.fir_stored)
+    assert np.max(np.abs(flipped)) > 1.0   # a FIR of the wrong sign is caught
+    cut = dobsyn.DiscreteDOB(dataclasses.replace(df, fir_weights=np.zeros(0)))
+    y = _closed_loop(cut.step, nominal, ts, 60.0)   # without it: no integral action
+    assert abs(y[-1]) > 1e-2 * np.max(np.abs(y))
+    bad = certify_sampled(cut.filters, nominal, [nominal], read_design(
+        out / "design.json").continuous, with_roundoff=False)
+    assert any(f.startswith("DC gains") for f in bad.failures())
+    dob.reset()
+    want = _closed_loop(dob.step, nominal, ts, 20.0)
+    proc, c_step = _c_dob(tmp_path / "c", dob)
+    try:
+        got = _closed_loop(c_step, nominal, ts, 20.0)
+    finally:
+        proc.stdin.close()
+        proc.wait()
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * np.max(np.abs(want)))
+    fb = FunctionBlock((out / "dob.st").read_text())
+    got = _closed_loop(lambda y, u_r: float(fb(y=y, u_r=u_r, manual=False, u_manual=0.0,
+                                                  reset=False).vars["u"]), nominal, ts, 5.0)
+    np.testing.assert_allclose(got, want[:got.size], rtol=0, atol=1e-12 * np.max(np.abs(want)))

@@ -29,7 +29,7 @@ from scipy.linalg import expm, solve_sylvester
 from .lti import series_realization
 from .plant import DelayPlant
 
-__all__ = ["StableForm", "stable_form", "plant_fir", "stable_part", "fir_moments", "held_weights",
+__all__ = ["StableForm", "stable_form", "plant_fir", "fir_response", "stable_part", "fir_moments", "held_weights",
            "linear_weights"]
 
 
@@ -140,6 +140,35 @@ def stable_form(plant: DelayPlant, q_factors: tuple,
     q_s = control.ss2tf(a, stable_part(a, b[:, 0], fir)[:, None], c, d)
     return StableForm(control.tf(q_s.num[0][0], q_s.den[0][0]), tuple(r_e_factors), fir,
                       plant.delay)
+
+
+def fir_response(fir: control.TransferFunction, delay: float, w: np.ndarray) -> np.ndarray:
+    """``H(jw) = int_0^tau h(t) e^{-jw t} dt`` of the FIR of Eq. (32), exactly: with ``h = c
+    e^{F t} g`` (a realization of ``fir``), ``H(s) = c (sI - F)^{-1} (I - e^{(F - sI) tau}) g``.
+
+    Parameters
+    ----------
+    fir : control.TransferFunction
+        ``(Du - E)/Du``.
+    delay : float
+        ``tau``.
+    w : numpy.ndarray
+        Frequencies.
+
+    Returns
+    -------
+    numpy.ndarray
+        Complex, on ``w``.
+    """
+    sys = control.ss(fir)
+    f, g, c = np.asarray(sys.A), np.asarray(sys.B)[:, 0], np.asarray(sys.C)[0]
+    tail = expm(f * delay) @ g
+    eye = np.eye(f.shape[0])
+    out = []
+    for x in np.atleast_1d(np.asarray(w, float)):
+        s = 1j * x
+        out.append(c @ np.linalg.solve(s * eye - f, g - np.exp(-s * delay) * tail))
+    return np.array(out)
 
 
 def _moment_step(fir: control.TransferFunction) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

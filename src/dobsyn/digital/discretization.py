@@ -33,11 +33,11 @@ from ..lti import (
 )
 from ..options import BANDWIDTH_LEVEL
 from ..plant import DelayPlant, conjugate_closed
-from ..stable_form import held_weights
-from .realization import Sections
+from ..stable_form import fir_response, held_weights
+from .realization import Sections, round_to
 
 __all__ = ["DiscreteFilters", "discretize", "residualize_fast_modes", "dob_bandwidth",
-           "origin_zeros", "w_series", "sampled_interpolation_factor",
+           "origin_zeros", "w_series", "sampled_interpolation_factor", "fir_freqresp",
            "invariant_zeros", "zoh_freqresp", "zoh_sampler", "checked_sample_time",
            "SECTIONS_GRID_POINTS"]
 
@@ -97,7 +97,8 @@ def residualize_fast_modes(sys: control.TransferFunction, w_max: float
 
 
 def dob_bandwidth(filters: LoopFilters) -> float | None:
-    """First w with ``|1 - Q(jw) e^{-jw taun}| = 1/sqrt 2`` (as :func:`dobsyn.certify`).
+    """First w with ``|1 - Q(jw) e^{-jw taun}| = 1/sqrt 2`` (as :func:`dobsyn.certify`; for a
+    stable realisation ``|1 - Q_s e^{-jw taun} - H|``).
 
     Parameters
     ----------
@@ -115,7 +116,12 @@ def dob_bandwidth(filters: LoopFilters) -> float | None:
     if mags.size == 0:
         return None
     w = frequency_grid((mags.min() / 100, mags.max() * 100), 3000)
-    return first_crossing(lambda x: np.abs(sensitivity(qf, x)), BANDWIDTH_LEVEL, w)
+    fir = filters.fir
+    if fir is None:
+        return first_crossing(lambda x: np.abs(sensitivity(qf, x)), BANDWIDTH_LEVEL, w)
+    # a stable realisation: |1 - Q_s e^{-jw tau} - H| = |1 - Q'| |E/Du|, |E/Du| = 1 for real poles
+    return first_crossing(lambda x: np.abs(sensitivity(qf, x) - fir_response(fir, qf.delay, x)),
+                          BANDWIDTH_LEVEL, w)
 
 
 def _pairs(r: np.ndarray) -> np.ndarray:
@@ -315,13 +321,42 @@ class DiscreteFilters:
         return math.pi / self.ts
 
     def q_freqresp(self, w: np.ndarray) -> np.ndarray:
-        """``Hq(e^{jw Ts})``, the deployed Q e^{-taun s}."""
+        """``Hq(e^{jw Ts})``, the deployed Q e^{-taun s}: the command's whole feedback, with the
+        FIR ``sum_i w_i z^{-1-i}`` of a stable realisation (:attr:`fir_weights`)."""
         theta = np.asarray(w, float) * self.ts
-        return self.q_sections.freqresp(theta) * np.exp(-1j * theta * self.q_delay)
+        out = self.q_sections.freqresp(theta) * np.exp(-1j * theta * self.q_delay)
+        return out + fir_freqresp(self.fir_stored, theta)
+
+    @property
+    def fir_stored(self) -> np.ndarray:
+        """:attr:`fir_weights` rounded to :attr:`precision`, as the target stores them."""
+        return round_to(self.fir_weights, self.precision)
 
     def qp_freqresp(self, w: np.ndarray) -> np.ndarray:
         """``Hqp(e^{jw Ts})``, the deployed Q Pn^{-1}."""
         return self.qp_sections.freqresp(np.asarray(w, float) * self.ts)
+
+
+def fir_freqresp(weights: np.ndarray, theta: ArrayLike) -> np.ndarray:
+    """``W(e^{j theta}) = sum_i w_i e^{-j (1 + i) theta}``: the FIR of the stable realisation on
+    the held commands (0 for none).
+
+    Parameters
+    ----------
+    weights : numpy.ndarray
+        ``w_0 .. w_{M-1}``.
+    theta : array_like
+        ``w Ts``, radians per sample.
+
+    Returns
+    -------
+    numpy.ndarray
+        Complex, on ``theta``.
+    """
+    theta = np.asarray(theta, float)
+    if weights.size == 0:
+        return np.zeros(theta.shape, complex)
+    return np.exp(-1j * np.outer(theta, np.arange(1, weights.size + 1))) @ weights
 
 
 def checked_sample_time(ts: object) -> float:
@@ -571,6 +606,9 @@ def _discretize_unit(filters: LoopFilters, ts: float) -> DiscreteFilters:
     prewarp = wb if (wb is not None and wb < wn) else None
     fs = prewarp / (2 * math.tan(prewarp * ts / 2)) if prewarp else 1 / ts
     m = origin_zeros(filters.q_over_pn_factors)
+    if m > 0 and filters.fir is not None:
+        raise InputError("export", "the sampled DOB of a plant with both integrators and "
+                         "unstable poles is not built (Eq. 35 does not yet see the FIR)")
     if m > 0:   # an integrating plant: the hold's lag corrected in both paths (Eq. 35)
         phi = sampled_interpolation_factor(cont, ts, m, max(1.0 / (wb or wn), ts))
         cont = dataclasses.replace(cont, q_factors=cont.q_factors + (phi,),

@@ -276,9 +276,10 @@ def _settled(h: np.ndarray) -> bool:
 
 
 def roundoff(q: Sections, q_delay: int, qp: Sections, plant_freqresp: Callable,
-             ts: float) -> Roundoff:
+             ts: float, fir: np.ndarray | None = None) -> Roundoff:
     """The roundoff bound of the DOB ``u = u_r - (qp - q)``, ``q = z^-L q_sections(ua)``,
-    ``qp = qp_sections(y)``, in its loop with the nominal plant (module docstring).
+    ``qp = qp_sections(y)`` (plus the FIR ``sum_i w_i ua[k-1-i]`` of a stable realisation),
+    in its loop with the nominal plant (module docstring).
 
     Parameters
     ----------
@@ -292,6 +293,8 @@ def roundoff(q: Sections, q_delay: int, qp: Sections, plant_freqresp: Callable,
         ``w -> Pd(e^{jw Ts})``, the nominal ZOH-sampled plant.
     ts : float
         Sample time.
+    fir : numpy.ndarray, optional
+        The FIR's weights as stored (none by default).
 
     Returns
     -------
@@ -299,12 +302,15 @@ def roundoff(q: Sections, q_delay: int, qp: Sections, plant_freqresp: Callable,
         The bound per unit signal peak and each section's roundoff gain.
     """
     u = q.unit_roundoff
+    fir = np.zeros(0) if fir is None else np.asarray(fir, float)
     n = ROUNDOFF_MIN_SAMPLES
     # Hqp Pd, its limit at theta = 0 where an integrating plant's pole meets the zero of Hqp
     loop = removable_at_zero(lambda th: qp.freqresp(th) * plant_freqresp(th / ts), 1e-5)
     while True:   # until every impulse response has decayed within n samples (no wrap-around)
         theta = 2 * np.pi * np.arange(n // 2 + 1) / n
         hq = q.freqresp(theta) * np.exp(-1j * theta * q_delay)
+        if fir.size:   # the FIR is part of the command's feedback
+            hq = hq + np.exp(-1j * np.outer(theta, np.arange(1, fir.size + 1))) @ fir
         hqp = qp.freqresp(theta)
         s = 1 / (1 - hq + loop(theta))   # error at u -> u
         imp = [np.fft.irfft(g, n) for g in (s, hqp * s)]
@@ -334,6 +340,8 @@ def roundoff(q: Sections, q_delay: int, qp: Sections, plant_freqresp: Callable,
     per["ur"] += s_l1 * u
     per["y"] += s_l1 * _gamma(2, u) * qp_out
     per["u"] += s_l1 * _gamma(2, u) * q_out
+    # the FIR's sum of M products, over the applied commands (peak u)
+    per["u"] += s_l1 * _gamma(fir.size, u) * float(np.sum(np.abs(fir)))
     # the measurement rounded to the target's precision on entry, through Q Pn^-1
     per["y"] += _l1(imp[1]) * (u if q.precision == "single" else 0.0)
     return Roundoff(q.precision, u, per["y"], per["u"], per["ur"], gains[0], gains[1], n,

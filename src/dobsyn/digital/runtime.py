@@ -122,6 +122,7 @@ class DiscreteDOB:
         self.signals = signals
         self._q = filters.q_sections.step_function()
         self._qp = filters.qp_sections.step_function()
+        self._fir = filters.fir_stored
         self.reset()
 
     @property
@@ -135,6 +136,8 @@ class DiscreteDOB:
         self.qp_state = np.zeros((len(self.filters.qp_sos), 2))
         self.u_line = np.zeros(self.filters.q_delay)
         self.head = 0
+        self.fir_line = np.zeros(self._fir.size)   # ua[k-1-i] at fir_head - 1 - i
+        self.fir_head = 0
         self.d_hat = 0.0
         self.status = STATUS_AUTOMATIC
 
@@ -143,6 +146,8 @@ class DiscreteDOB:
         """The command for this sample from the measurement and the outer controller's command
         (in manual, ``sat(u_manual)``, the states tracking it)."""
         q = self._q(self.q_state, float(self.u_line[self.head]))
+        if self._fir.size:   # the stable realisation's FIR over the last commands
+            q += float(self._fir @ np.roll(self.fir_line[::-1], self.fir_head))
         qp = self._qp(self.qp_state, float(y_meas))
         self.d_hat = qp - q
         u = float(u_manual) if manual else float(u_r) - self.d_hat
@@ -151,6 +156,9 @@ class DiscreteDOB:
                        STATUS_LIMITED if ua != u else STATUS_AUTOMATIC)
         self.u_line[self.head] = ua if (self.antiwindup or manual) else u
         self.head = self.head + 1 if self.head + 1 < self.u_line.size else 0
+        if self._fir.size:
+            self.fir_line[self.fir_head] = self.u_line[self.head - 1]
+            self.fir_head = (self.fir_head + 1) % self._fir.size
         return ua
 
     # ---------------------------------------------------------------- builders
@@ -218,10 +226,6 @@ class DiscreteDOB:
         if precision not in PRECISIONS:
             raise InputError("precision", f"must be one of {sorted(PRECISIONS)}, got "
                              f"{precision!r}")
-        if filters.fir is not None:
-            raise InputError("export", "the sampled DOB of a plant with unstable poles is not "
-                             "built yet (its stable realisation, docs/method.md Eq. 30-32, runs "
-                             "in the continuous simulator only)")
         sim = spec.simulation
         u_min = sim.u_min if u_min is None else u_min
         u_max = sim.u_max if u_max is None else u_max
@@ -242,7 +246,8 @@ class DiscreteDOB:
             bad = cert.failures(*limits)
             if not bad:   # the roundoff bound last: it is the costly one
                 cert = dataclasses.replace(cert, roundoff=roundoff(
-                    df.q_sections, df.q_delay, df.qp_sections, zoh_sampler(plant, df.ts), df.ts))
+                    df.q_sections, df.q_delay, df.qp_sections, zoh_sampler(plant, df.ts), df.ts,
+                    df.fir_stored))
                 bad = cert.failures(*limits)
             if bad and len(cert.arithmetic_failures()) < len(bad):
                 tried.append((form, "; ".join(bad)))
@@ -277,7 +282,12 @@ class DiscreteDOB:
             "signals": {"input": self.signals[0], "output": self.signals[1]},
             "ts_seconds": seconds(df.ts, self.time_unit),
             "spec_fingerprint": self.fingerprint,
-            "equation": "u[k] = sat(u_r[k] - qp[k] + q[k]); q = z^-L Hq~(z) ua, qp = Hqp(z) y_meas",
+            "equation": "u[k] = sat(u_r[k] - qp[k] + q[k]); q = z^-L Hq~(z) ua + sum_i "
+                        "fir.weights[i] ua[k-1-i], qp = Hqp(z) y_meas",
+            "fir": {"weights": df.fir_stored.tolist(),
+                    "meaning": "the stable realisation of a plant with unstable poles "
+                               "(docs/method.md Eq. 30-32): the held commands weighted by the "
+                               "integrals of h over each sample; empty otherwise"},
             "q_path": {"delay_samples": df.q_delay, "sos": df.q_sos.tolist(),
                        "discretization": "step invariant (ZOH) of Q e^{-taun s}, taun = (m + f) Ts "
                                          "exact (modified z-transform)"},

@@ -281,6 +281,24 @@ def _origin_miss(df: DiscreteFilters, m: int) -> float:
     return float(np.max(np.abs(h[1:]) / scale[1:]))
 
 
+def _unstable_normaliser(nominal: DelayPlant, ts: float) -> Callable[[np.ndarray], np.ndarray]:
+    """``w -> prod_k (1 - e^{p_k Ts} z^-1)/(1 - e^{-|p_k| Ts} z^-1)`` on ``z = e^{jw Ts}``: the
+    sampled ``Du/E`` that brings the stable realisation's characteristic function
+    ``1 - Hq + Hqp Pd`` (about ``E/Du`` nominally) to about 1; its zeros outside the unit
+    circle take the place of the plant's unstable poles in the winding count, so that ``M_d``
+    winds 0 times exactly when the member's sampled loop is stable (docs/method.md 15.5); 1
+    for a plant without unstable poles."""
+    poles = nominal.unstable_poles
+
+    def norm(w: np.ndarray) -> np.ndarray:
+        zi = np.exp(-1j * np.asarray(w, float) * ts)
+        out = np.ones(zi.shape, complex)
+        for p in poles:
+            out *= (1 - np.exp(p * ts) * zi) / (1 - np.exp(-abs(p) * ts) * zi)
+        return out
+    return norm
+
+
 @np.errstate(over="ignore", invalid="ignore", divide="ignore")   # non-finite M_d: not certified
 def certify_sampled(df: DiscreteFilters, nominal: DelayPlant, members: Sequence[DelayPlant],
                     continuous: Mapping[str, Any], points: int = 3000,
@@ -326,11 +344,12 @@ def certify_sampled(df: DiscreteFilters, nominal: DelayPlant, members: Sequence[
                 ) -> Callable[[np.ndarray], np.ndarray]:   # Hqp Pd of one member, its sampler
         return removable_at_zero(lambda x: hqp(x) * pd(x), 1e-5 / ts)
     loops = [loop_of(zoh_sampler(p, ts)) for p in members]
-    m_of = [lambda x, g=g: 1 - hq(x) + g(x) for g in loops]
+    norm = _unstable_normaliser(nominal, ts)
+    m_of = [lambda x, g=g: (1 - hq(x) + g(x)) * norm(x) for g in loops]
     pd_nom = zoh_sampler(nominal, ts)
     loop_nom = loop_of(pd_nom)
     def m_nom(x: np.ndarray) -> np.ndarray:
-        return 1 - hq(x) + loop_nom(x)
+        return (1 - hq(x) + loop_nom(x)) * norm(x)
 
     worst, unstable, min_m, checked = 0.0, [], np.inf, 0
     for i, m in enumerate(m_of):
@@ -349,7 +368,8 @@ def certify_sampled(df: DiscreteFilters, nominal: DelayPlant, members: Sequence[
         ts=ts, nyquist_frequency=wn, prewarp_frequency=df.prewarp,
         removed_modes=df.removed_modes,
         q_dc=float(np.real(hq(zero)[0])),
-        loop_dc=float(np.real(loop_nom(zero)[0])),
+        loop_dc=float(np.real(loop_nom(zero)[0]))
+        * float(np.polyval(nominal.unstable_den, 0.0) / np.polyval(nominal.reflected_den, 0.0)),
         noise_gain=refined_max(lambda x: np.abs(hqp(x)), w)[0],
         continuous_noise_gain=float(continuous["noise_gain"]),
         family_worst_rs=float(worst),
@@ -364,5 +384,5 @@ def certify_sampled(df: DiscreteFilters, nominal: DelayPlant, members: Sequence[
         section_pole_radius=section_pole_radius(df.q_sections, df.qp_sections),
         origin_interpolation=_origin_miss(df, nominal.integrators),
         integrating=bool(nominal.integrators),
-        roundoff=(roundoff(df.q_sections, df.q_delay, df.qp_sections, pd_nom, ts)
-                  if with_roundoff else None))
+        roundoff=(roundoff(df.q_sections, df.q_delay, df.qp_sections, pd_nom, ts,
+                           df.fir_stored) if with_roundoff else None))
