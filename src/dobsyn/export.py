@@ -117,8 +117,8 @@ def c_header(dob: DiscreteDOB, prefix: str = "dob") -> str:
     comment = _header_comment(dob, "/*", "*/", f"Call {prefix}_step (or {prefix}_manual)")
     taps = df.fir_stored.size
     fir_define = f"#define {P}_FIR_TAPS {taps}\n" if taps else ""
-    fir_state = (f"    {prefix}_real_t fir_line[{P}_FIR_TAPS];  /* applied commands, the newest at "
-                 "fir_head - 1 (the stable realisation's FIR) */\n    int fir_head;\n"
+    fir_state = (f"\n    {prefix}_real_t fir_line[{P}_FIR_TAPS];  /* applied commands, the newest "
+                 "at fir_head - 1 (the stable realisation's FIR) */\n    int fir_head;"
                  if taps else "")
     return f"""{comment}#ifndef {P}_H
 #define {P}_H
@@ -134,8 +134,8 @@ typedef struct {prefix}_state {{
     {prefix}_real_t q_z[{P}_Q_SECTIONS][2];   /* Q path section states */
     {prefix}_real_t qp_z[{P}_QP_SECTIONS][2]; /* Q Pn^-1 section states */
     {prefix}_real_t u_line[{P}_Q_DELAY];      /* applied commands, ua[k - {P}_Q_DELAY] at head */
-    int head;
-{fir_state}    {prefix}_real_t d_hat;                    /* disturbance estimate of the last sample */
+    int head;{fir_state}
+    {prefix}_real_t d_hat;                    /* disturbance estimate of the last sample */
     int status;                            /* 0 automatic, 1 manual, 2 automatic at a limit */
 }} {prefix}_state_t;
 

@@ -29,8 +29,8 @@ from scipy.linalg import expm, solve_sylvester
 from .lti import series_realization
 from .plant import DelayPlant
 
-__all__ = ["StableForm", "stable_form", "plant_fir", "fir_response", "stable_part", "fir_moments", "held_weights",
-           "linear_weights"]
+__all__ = ["StableForm", "stable_form", "plant_fir", "fir_response", "stable_part",
+           "fir_moments", "held_weights", "linear_weights"]
 
 
 @dataclass(frozen=True, eq=False)
