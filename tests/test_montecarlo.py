@@ -28,7 +28,10 @@ def test_streamed_metrics_equal_the_full_simulation(setup):
     filters, spec = setup
     full = run_simulation(filters, spec, samples=12)
     mc = monte_carlo(filters, spec, samples=12, chunk=5)
-    assert mc.summary() == pytest.approx(full.summary(), rel=1e-12)
+    got, want = mc.summary(), full.summary()
+    assert got.keys() == want.keys()
+    for k, v in want.items():   # None where no run diverged
+        assert got[k] == (pytest.approx(v, rel=1e-12) if v is not None else None), k
     recs = mc.to_records()
     assert [r["params"] for r in recs] == full.params
     for r, m in zip(recs, full.to_records(), strict=False):

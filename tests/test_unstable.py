@@ -335,3 +335,30 @@ def test_the_exported_dob_of_the_reactor_settles_on_every_corner(tmp_path, capsy
     got = _closed_loop(lambda y, u_r: float(fb(y=y, u_r=u_r, manual=False, u_manual=0.0,
                                                   reset=False).vars["u"]), nominal, ts, 5.0)
     np.testing.assert_allclose(got, want[:got.size], rtol=0, atol=1e-12 * np.max(np.abs(want)))
+
+
+def test_a_diverging_member_is_reported_with_the_time_it_left_its_bound():
+    """A member at 2.5 times the reactor's gain (past the fixed form's upper gain margin) is
+    reported unstable with the time its error first passed 10 times its early peak, found here
+    from the trajectory; its record carries numbers or None, never NaN."""
+    from dobsyn.simulation import simulate_batch
+    from dobsyn.simulation.metrics import metric_records
+    p = _reactor()
+    qf = fixed_form(p, 1.0, [p]).qfilter
+    sc = dobsyn.Scenario(t_final=30.0, dt=0.004,
+                         disturbance=(dobsyn.Signal(type="step", time=0.1, value=1.0),))
+    r = simulate_batch(LoopFilters.from_qfilter(qf), p, [p, _reactor(2.5)], sc)
+    assert list(r.metrics["stable"]) == [True, False]
+    e = np.abs(r.y[1])
+    after = r.t >= 0.1
+    early = np.max(e[after][:int(after.sum()) // 5])
+    want = r.t[after][np.argmax(e[after] > 10 * early)]
+    assert r.metrics["diverged_at"][1] == pytest.approx(want)
+    assert math.isinf(r.metrics["diverged_at"][0])
+    s = r.summary()
+    assert s["unstable"] == 1 and s["first_diverged_at"] == pytest.approx(want)
+    recs = metric_records(r.metrics, [{}, {}])
+    assert recs[0]["metrics"]["diverged_at"] is None
+    assert recs[1]["metrics"]["diverged_at"] == pytest.approx(want)
+    values = [v for rec in recs for v in rec["metrics"].values() if isinstance(v, float)]
+    assert not any(math.isnan(v) for v in values)

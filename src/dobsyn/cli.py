@@ -110,6 +110,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         filters = LoopFilters.from_design(new_design)
     t0 = time.perf_counter()
     from .simulation import MonteCarloResult, SimulationResult, monte_carlo, run_simulation
+    from .simulation.metrics import DIVERGED
     res: SimulationResult | MonteCarloResult
     if args.scheduler:   # streamed from the cluster's workers: metrics only come back
         from dask.distributed import Client
@@ -144,6 +145,10 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
           f"{100 * summary['fraction_stable']:.1f} % stable, worst IAE "
           f"{_fmt(summary['worst_iae'])}, mean IAE {_fmt(summary['mean_iae'])}, "
           f"nominal IAE {_fmt(summary['nominal_iae'])}")
+    if summary["unstable"]:
+        print(f"unstable   {summary['unstable']} of {summary['samples']} plants diverge (the "
+              f"first left {DIVERGED:g}x its early peak at t = {summary['first_diverged_at']:.4g} "
+              f"{spec.time_unit}; simulation.json's diverged_at for each)")
     for line in saturation_notes(spec.family().nominal, spec.simulation):
         print(f"note       {line}")
     note = ""

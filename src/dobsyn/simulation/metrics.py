@@ -14,7 +14,9 @@ from .kernel import on_threads
 __all__ = ["METRIC_KEYS", "METRICS_BLOCK", "run_metrics", "metrics_summary", "metric_records"]
 
 #: the per-run metrics, in the order of the compiled metrics kernel's columns
-METRIC_KEYS = ("iae", "ise", "peak", "settling_time", "u_rms", "u_peak", "late_peak", "stable")
+METRIC_KEYS = ("iae", "ise", "peak", "settling_time", "u_rms", "u_peak", "late_peak", "stable",
+               "diverged_at")
+DIVERGED = 10.0   #: a run has left its bound where |e| passes this times its early peak
 METRICS_BLOCK = 256   #: runs per metrics task
 
 
@@ -86,9 +88,14 @@ def run_metrics(t: np.ndarray, y: np.ndarray, target: np.ndarray, u: np.ndarray,
       :func:`dobsyn.simulation.runs.settled_worst_iae`);
     * ``stable``: finite, and the last fifth of the run no larger than twice the fifth
       before it (not growing, in any unit of e; an absolute bound of 1e6 on ``|e|`` called
-      a loop of gain 1e7 unstable).
+      a loop of gain 1e7 unstable);
+    * ``diverged_at``: on a run that is not stable, the time it left its bound: the first
+      ``t >= t_dist`` where ``|e|`` passes :data:`DIVERGED` times its peak over the first
+      fifth of the run after ``t_dist`` (or stops being finite), the run's end when it grew
+      less than that; inf on a stable run.
 
-    Every figure but ``stable`` is inf on a run that left the finite numbers.
+    Every figure but ``stable`` and ``diverged_at`` is inf on a run that left the finite
+    numbers.
 
     Parameters
     ----------
@@ -121,9 +128,27 @@ def run_metrics(t: np.ndarray, y: np.ndarray, target: np.ndarray, u: np.ndarray,
     on_threads(lambda lo, hi: _metrics_kernel(t, y, target, u, float(t_dist), float(settle_band),
                                                n, m, lo, hi), y.shape[0], METRICS_BLOCK)
     finite = m[:, 8] > 0
-    out = {k: np.where(finite, m[:, j], np.inf) for j, k in enumerate(METRIC_KEYS[:-1])}
+    out = {k: np.where(finite, m[:, j], np.inf) for j, k in enumerate(METRIC_KEYS[:7])}
     out["settling_time"] = np.where(m[:, 3] < 0, np.nan, m[:, 3])
     out["stable"] = m[:, 7] > 0
+    out["diverged_at"] = _diverged_at(t, y, target, out["stable"], float(t_dist), n)
+    return out
+
+
+def _diverged_at(t: np.ndarray, y: np.ndarray, target: np.ndarray, stable: np.ndarray,
+                 t_dist: float, n: int) -> np.ndarray:
+    """``diverged_at`` of :func:`run_metrics` for each run (inf where stable)."""
+    out = np.full(y.shape[0], np.inf)
+    k0 = int(np.searchsorted(t[:n], t_dist))
+    if k0 >= n:
+        return out
+    fifth = max((n - k0) // 5, 1)
+    for i in np.flatnonzero(~stable):
+        e = np.abs(y[i, k0:n] - target[k0:n])
+        ok = np.isfinite(e)
+        early = float(np.max(np.where(ok[:fifth], e[:fifth], 0.0)))
+        over = np.flatnonzero(~ok | (e > DIVERGED * early))
+        out[i] = t[k0 + over[0]] if over.size else t[n - 1]
     return out
 
 
@@ -140,11 +165,15 @@ def metrics_summary(metrics: Mapping[str, np.ndarray]) -> dict:
     -------
     dict
         ``samples``, ``fraction_stable``, ``worst_iae``, ``mean_iae``, ``nominal_iae``,
-        ``worst_peak`` (None where no run is stable).
+        ``worst_peak`` (None where no run is stable), ``unstable`` (runs that are not) and
+        ``first_diverged_at`` (the earliest ``diverged_at``, None when every run is stable).
     """
     iae, stable = metrics["iae"], metrics["stable"]
     ok = iae[stable]
+    gone = metrics["diverged_at"][~stable]
     return {"samples": int(iae.size), "fraction_stable": float(np.mean(stable)),
+            "unstable": int(np.sum(~stable)),
+            "first_diverged_at": float(gone.min()) if gone.size else None,
             "worst_iae": float(ok.max()) if ok.size else None,
             "mean_iae": float(ok.mean()) if ok.size else None,
             "nominal_iae": float(iae[0]),
@@ -153,7 +182,7 @@ def metrics_summary(metrics: Mapping[str, np.ndarray]) -> dict:
 
 def metric_records(metrics: Mapping[str, np.ndarray], params: Sequence[Mapping]) -> list[dict]:
     """One ``{"params": ..., "metrics": ...}`` per run (simulation.json's ``samples``);
-    a settling time that never came is None.
+    a settling time that never came, and a stable run's ``diverged_at``, are None.
 
     Parameters
     ----------
@@ -171,5 +200,6 @@ def metric_records(metrics: Mapping[str, np.ndarray], params: Sequence[Mapping])
     for i, p in enumerate(params):
         m = {k: metrics[k][i].item() for k in METRIC_KEYS}
         m["settling_time"] = None if math.isnan(m["settling_time"]) else m["settling_time"]
+        m["diverged_at"] = None if math.isinf(m["diverged_at"]) else m["diverged_at"]
         out.append({"params": dict(p), "metrics": m})
     return out

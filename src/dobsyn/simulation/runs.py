@@ -71,7 +71,7 @@ class SimulationResult:
     >>> d = dobsyn.design(spec)
     >>> r = dobsyn.run_simulation(dobsyn.LoopFilters.from_design(d), spec, samples=2)
     >>> sorted(r.summary())[:3], float(r.t[0]), bool(r.t[-1] == spec.simulation.t_final)
-    (['fraction_stable', 'mean_iae', 'nominal_iae'], 0.0, True)
+    (['first_diverged_at', 'fraction_stable', 'mean_iae'], 0.0, True)
     """
 
     t: np.ndarray
