@@ -362,3 +362,18 @@ def test_a_diverging_member_is_reported_with_the_time_it_left_its_bound():
     assert recs[1]["metrics"]["diverged_at"] == pytest.approx(want)
     values = [v for rec in recs for v in rec["metrics"].values() if isinstance(v, float)]
     assert not any(math.isnan(v) for v in values)
+
+
+def test_an_unstable_plant_with_limits_gets_its_saturation_note():
+    """Limits on an unstable plant: a note that a load well inside the range may not come
+    back, and a load whose ``u = -d`` is outside the range diverges in any loop."""
+    from dobsyn.scenario import saturation_notes
+    p = _reactor()
+    inside = dobsyn.Scenario(u_min=-1.5, u_max=1.5,
+                             disturbance=(dobsyn.Signal(type="step", time=0.1, value=1.0),))
+    outside = dataclasses.replace(inside, disturbance=(
+        dobsyn.Signal(type="step", time=0.1, value=2.0),))
+    assert "unstable plant with actuator limits" in saturation_notes(p, inside)[0]
+    assert "outside the actuator range" in saturation_notes(p, outside)[0]
+    assert saturation_notes(p, dataclasses.replace(inside, u_min=-math.inf,
+                                                   u_max=math.inf)) == []

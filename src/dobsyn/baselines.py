@@ -583,6 +583,62 @@ def simc_pid(plant: DelayPlant, tau_c: float, w_t: Uncertainty,
                       members)
 
 
+#: the start grid of :func:`unstable_pid_start`: K Kc, tau_I / T and tau_D / theta
+START_GAINS, START_INTEGRAL, START_DERIVATIVE = (1.2, 1.5, 2.0, 3.0), (2, 8, 32, 128), (0.3, 0.6, 1)
+START_ITERATIONS = 200   #: evaluations of the start's limit excess after the grid
+
+
+def unstable_pid_start(plant: DelayPlant, unc: Uncertainty, limits: Limits) -> Method | None:
+    """An admissible start for :func:`optimal_pid` on an unstable plant whose SIMC rule holds
+    no limit (a lag as long as the pole's time constant: SIMC's gain stays below the ``K Kc >
+    1`` a pole needs). On the model ``K e^{-theta s}/(T s - 1)`` of
+    :func:`~dobsyn.reduction.unstable_first_order`: the PID of least limit excess (the largest
+    figure over its limit, infinite where the nominal loop does not hold the pole, the Nyquist
+    count of :func:`pid_method`) among ``K Kc`` in :data:`START_GAINS`, ``tau_I/T`` in
+    :data:`START_INTEGRAL` and ``tau_D/theta`` in :data:`START_DERIVATIVE`, then that excess
+    minimised from there (Nelder-Mead in the logs of the three, at most
+    :data:`START_ITERATIONS` evaluations) until it is at most 1; None when it stays above.
+
+    Parameters
+    ----------
+    plant : DelayPlant
+        The nominal plant.
+    unc : numpy.ndarray or control.TransferFunction
+        The uncertainty magnitude of the RS margin.
+    limits : Limits
+        RS target, noise gain, sensitivity peak.
+
+    Returns
+    -------
+    Method or None
+        The start.
+    """
+    import scipy.optimize
+    r = unstable_first_order(plant)
+    if r is None:
+        return None
+    big_k, big_t = -r.k, -r.tau1
+
+    def make(x: np.ndarray) -> Method:
+        tuning = dict(zip(("Kc", "tau_I", "tau_D"), np.exp(x) * [1 / big_k, 1.0, 1.0],
+                          strict=True))
+        return pid_method("pid", plant, pid_tf(*tuning.values()), tuning, unc)
+
+    def excess(x: np.ndarray) -> float:
+        m = make(x)
+        return float(max(m.robust_stability_margin / limits.rs_target,
+                         m.noise_gain / limits.noise_gain, m.sensitivity_peak / limits.ms,
+                         0.0)) if np.isfinite(m.sensitivity_peak) else 1e3
+    grid = [np.log([g, i * big_t, d * r.theta]) for g in START_GAINS for i in START_INTEGRAL
+            for d in START_DERIVATIVE]
+    x0 = min(grid, key=excess)
+    if excess(x0) > 1:
+        x0 = scipy.optimize.minimize(lambda x: max(excess(x), 1 - 1e-3), x0,
+                                     method="Nelder-Mead",
+                                     options={"maxfev": START_ITERATIONS}).x
+    return make(x0) if excess(x0) <= 1 else None
+
+
 def optimal_pid(plant: DelayPlant, start: Method, unc: Uncertainty,
                 members: Sequence[DelayPlant] | None, limits: Limits,
                 cost: Callable[[Method], float],

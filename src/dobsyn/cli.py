@@ -497,8 +497,8 @@ class _Parser(argparse.ArgumentParser):
 
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="dobsyn", description=(
-        "H-infinity optimal disturbance observers for stable and integrating plants with RHP "
-        "zeros and dead time."))
+        "H-infinity optimal disturbance observers for stable, integrating and unstable plants "
+        "with RHP zeros and dead time."))
     sub = p.add_subparsers(dest="command", required=True)
     d = sub.add_parser("design", help="design and certify a Q filter; writes DIR/design.json")
     _inputs(d, samples=False)

@@ -300,8 +300,10 @@ def _pid_baselines(plant: DelayPlant, env: np.ndarray, members: Sequence[DelayPl
     simc = bl.simc_pid(plant, simc.tuning["tau_c"], env, members, scale)
     if not ok or not simc.internally_stable:
         why = simc.note if ok else f"no tau_c meets {limits.statement()}"
-        return (bl.failed_method("simc_pid", why),
-                bl.failed_method("pid", f"no admissible start: {why}"))
+        start = bl.unstable_pid_start(plant, env, limits) if plant.unstable_poles.size else None
+        pid = (bl.failed_method("pid", f"no admissible start: {why}") if start is None else
+               bl.optimal_pid(plant, start, env, members, limits, cost, iterations)[0])
+        return bl.failed_method("simc_pid", why), pid
     return simc, bl.optimal_pid(plant, simc, env, members, limits, cost, iterations)[0]
 
 

@@ -308,13 +308,21 @@ def saturation_notes(plant: DelayPlant, sc: Scenario) -> list[str]:
     list of str
         The notes.
     """
-    if not plant.integrators or not (math.isfinite(sc.u_min) or math.isfinite(sc.u_max)):
+    unstable = plant.unstable_poles.size > 0
+    if not (plant.integrators or unstable) or not (math.isfinite(sc.u_min)
+                                                    or math.isfinite(sc.u_max)):
         return []
+    kind = "an unstable" if unstable else "an integrating"
     load = sum(x.value for x in sc.disturbance if x.type == "step")
     if not sc.u_min < -load < sc.u_max:
         return [f"the load {load:g} needs u = {-load:g} at rest, outside the actuator range "
-                f"[{sc.u_min:g}, {sc.u_max:g}]: an integrating plant's output drifts after "
-                "it, whatever the controller"]
+                f"[{sc.u_min:g}, {sc.u_max:g}]: {kind} plant's output drifts after it, "
+                "whatever the controller"]
+    if unstable:
+        return ["an unstable plant with actuator limits: while the command sits at a limit "
+                "the unstable mode grows on the range left over, and past a load well inside "
+                "the range the loop does not come back (the reactor e^(-0.4s)/(s-1) at +-1.5 "
+                "recovers from a step load of 0.85, not from 0.9; docs/simulation.md)"]
     return ["an integrating plant with actuator limits: if the command reaches a limit, the "
             "output keeps the offset built up there (the DOB does not see a constant output; "
             "docs/simulation.md)"]

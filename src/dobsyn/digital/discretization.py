@@ -30,6 +30,7 @@ from ..lti import (
     series_realization,
     split_delay,
     ss_realization,
+    tf_freqresp,
 )
 from ..options import BANDWIDTH_LEVEL
 from ..plant import DelayPlant, conjugate_closed
@@ -98,7 +99,7 @@ def residualize_fast_modes(sys: control.TransferFunction, w_max: float
 
 def dob_bandwidth(filters: LoopFilters) -> float | None:
     """First w with ``|1 - Q(jw) e^{-jw taun}| = 1/sqrt 2`` (as :func:`dobsyn.certify`; for a
-    stable realisation ``|1 - Q_s e^{-jw taun} - H|``).
+    stable realisation from ``1 - Q_s e^{-jw taun} - H = (1 - Q') E/Du``).
 
     Parameters
     ----------
@@ -119,9 +120,11 @@ def dob_bandwidth(filters: LoopFilters) -> float | None:
     fir = filters.fir
     if fir is None:
         return first_crossing(lambda x: np.abs(sensitivity(qf, x)), BANDWIDTH_LEVEL, w)
-    # a stable realisation: |1 - Q_s e^{-jw tau} - H| = |1 - Q'| |E/Du|, |E/Du| = 1 for real poles
-    return first_crossing(lambda x: np.abs(sensitivity(qf, x) - fir_response(fir, qf.delay, x)),
-                          BANDWIDTH_LEVEL, w)
+    # a stable realisation: 1 - Q_s e^{-jw tau} - H = (1 - Q') E/Du, and E/Du = 1 - fir
+    def sens(x: np.ndarray) -> np.ndarray:
+        return np.abs((sensitivity(qf, x) - fir_response(fir, qf.delay, x))
+                      / (1 - tf_freqresp(fir, x)))
+    return first_crossing(sens, BANDWIDTH_LEVEL, w)
 
 
 def _pairs(r: np.ndarray) -> np.ndarray:

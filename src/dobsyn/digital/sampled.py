@@ -82,7 +82,9 @@ class SampledCertificates:
     loop_dc : float
         ``Hqp(1) Pd(1)``.
     noise_gain : float
-        ``max |Hqp|`` on the unit circle.
+        ``max |Hqp|`` on the unit circle (for a stable realisation ``max |Hqp Du/E|``, the
+        sampled ``Du/E`` of the winding's normaliser: the gain from the measurement to the
+        command in the closed loop, ``Q Pn^-1`` as for Fig. 1).
     continuous_noise_gain : float
         The continuous design's.
     family_worst_rs : float
@@ -282,19 +284,27 @@ def _origin_miss(df: DiscreteFilters, m: int) -> float:
 
 
 def _unstable_normaliser(nominal: DelayPlant, ts: float) -> Callable[[np.ndarray], np.ndarray]:
-    """``w -> prod_k (1 - e^{p_k Ts} z^-1)/(1 - e^{-|p_k| Ts} z^-1)`` on ``z = e^{jw Ts}``: the
-    sampled ``Du/E`` that brings the stable realisation's characteristic function
-    ``1 - Hq + Hqp Pd`` (about ``E/Du`` nominally) to about 1; its zeros outside the unit
-    circle take the place of the plant's unstable poles in the winding count, so that ``M_d``
-    winds 0 times exactly when the member's sampled loop is stable (docs/method.md 15.5); 1
-    for a plant without unstable poles."""
-    poles = nominal.unstable_poles
+    """``w -> N(e^{jw Ts})``, the sampled ``Du/E`` that brings the stable realisation's
+    characteristic function ``1 - Hq + Hqp Pd`` (about ``E/Du`` nominally) to about 1: for a
+    real pole ``p`` the allpass ``(1 - a z^-1)/(a - z^-1)``, ``a = e^{p Ts}`` (modulus 1 on the
+    unit circle, -1 at ``z = 1``, as ``(s - p)/(s + p)`` is on the axis), for a pair the matched
+    ``(1 - a z^-1)(1 - conj(a) z^-1)/(1 - e^{-|p| Ts} z^-1)^2`` with its DC gain made the
+    continuous one. Its zeros outside the unit circle take the place of the plant's unstable
+    poles in the winding count, so that ``M_d`` winds 0 times exactly when the member's sampled
+    loop is stable (docs/method.md 15.5); 1 for a plant without unstable poles."""
+    poles = [p for p in nominal.unstable_poles if p.imag >= 0]
 
     def norm(w: np.ndarray) -> np.ndarray:
         zi = np.exp(-1j * np.asarray(w, float) * ts)
         out = np.ones(zi.shape, complex)
         for p in poles:
-            out *= (1 - np.exp(p * ts) * zi) / (1 - np.exp(-abs(p) * ts) * zi)
+            a = np.exp(p * ts)
+            if p.imag == 0:
+                out *= (1 - a * zi) / (a - zi)
+                continue
+            b = np.exp(-abs(p) * ts)
+            dc = (1 - b) ** 2 / abs(1 - a) ** 2   # the continuous pair is 1 at s = 0
+            out *= dc * (1 - a * zi) * (1 - np.conj(a) * zi) / (1 - b * zi) ** 2
         return out
     return norm
 
@@ -362,15 +372,15 @@ def certify_sampled(df: DiscreteFilters, nominal: DelayPlant, members: Sequence[
         if stop_above is not None and (unstable or worst > stop_above):
             break   # failed already: a sample-time search needs no more members
     zero = np.array([0.0])
-    def sens(x: np.ndarray) -> np.ndarray:
-        return np.abs((1 - hq(x)) / m_nom(x))
+    def sens(x: np.ndarray) -> np.ndarray:   # |1 - Q'| (a stable realisation's times Du/E)
+        return np.abs((1 - hq(x)) * norm(x) / m_nom(x))
     return SampledCertificates(
         ts=ts, nyquist_frequency=wn, prewarp_frequency=df.prewarp,
         removed_modes=df.removed_modes,
         q_dc=float(np.real(hq(zero)[0])),
         loop_dc=float(np.real(loop_nom(zero)[0]))
         * float(np.polyval(nominal.unstable_den, 0.0) / np.polyval(nominal.reflected_den, 0.0)),
-        noise_gain=refined_max(lambda x: np.abs(hqp(x)), w)[0],
+        noise_gain=refined_max(lambda x: np.abs(hqp(x) * norm(x)), w)[0],
         continuous_noise_gain=float(continuous["noise_gain"]),
         family_worst_rs=float(worst),
         continuous_family_worst_rs=float(continuous["family_worst_rs"]),
