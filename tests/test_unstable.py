@@ -202,16 +202,23 @@ def test_the_nyquist_certificate_counts_the_closed_loops_unstable_poles(gain, de
 
 def test_a_q_without_the_interpolation_at_the_pole_is_flagged_and_diverges():
     """A Q that misses ``Q(1) = e^{0.4}`` fails the certificates (the interpolation and every
-    member's loop), and its closed loop has an unstable pole by the test's own count."""
+    member's loop). By the test's own reasoning: its controller ``K = Q Pn^-1/(1 - Q e^{-0.4 s})``
+    vanishes at the plant's pole (an unstable cancellation, whatever the realisation), and
+    against a member whose pole moved to 1.05 the closed loop's quasi-polynomial has a root in
+    the right half-plane, where the fixed form's has none."""
     p = _reactor()
     qf = QFilter.from_structure(p, rolloff_filter(0.5, 1), control.tf([1.0], [1.0]))
     spec = dobsyn.Spec.from_tf(control.tf([1.0], [1.0, -1.0]), 0.4)
     c = dobsyn.certify(qf, spec.family(), None, [p])
     text = " ".join(c.failures())
     assert "interpolation" in text and "Nyquist fails" in text
-    assert _closed_loop_rhp_roots(qf.q, p, p) + 1 >= 1   # p itself is no longer cancelled
     nq, dq = _poly(qf.q)
-    assert abs(np.polyval(nq, 1.0) / np.polyval(dq, 1.0) - math.exp(0.4)) > 0.1
+    q1 = np.polyval(nq, 1.0) / np.polyval(dq, 1.0)
+    k_at_pole = q1 * (1.0 - 1.0) / (1 - q1 * math.exp(-0.4))   # Pn^-1(1) = 0
+    assert abs(1 - q1 * math.exp(-0.4)) > 0.1 and k_at_pole == 0.0
+    moved = dobsyn.DelayPlant.from_tf(control.tf([1.0], [1.0, -1.05]), 0.4)
+    assert _closed_loop_rhp_roots(qf.q, moved, p) >= 1
+    assert _closed_loop_rhp_roots(fixed_form(p, 1.0, [p]).qfilter.q, moved, p) == 0
 
 
 def test_a_member_with_another_number_of_unstable_poles_is_refused():
@@ -377,3 +384,48 @@ def test_an_unstable_plant_with_limits_gets_its_saturation_note():
     assert "outside the actuator range" in saturation_notes(p, outside)[0]
     assert saturation_notes(p, dataclasses.replace(inside, u_min=-math.inf,
                                                    u_max=math.inf)) == []
+
+
+def _random_unstable(i: int) -> tuple[str, float, float]:
+    """Draw i: ``k e^{-tau s}/((s - p)(T s + 1))`` (the lag on half the draws), ``p`` over
+    1.5 decades, ``p tau`` in [0.05, 0.6], ``T p`` in [0.03, 1], either sign of k (a
+    config, p and tau)."""
+    rng = np.random.default_rng(1000 + i)
+    p = 10 ** rng.uniform(-1.0, 0.5)
+    tau = rng.uniform(0.05, 0.6) / p
+    lag = 10 ** rng.uniform(-1.5, 0.0) / p if rng.uniform() < 0.5 else 0.0
+    k = 10 ** rng.uniform(-1.0, 1.0) * rng.choice([-1.0, 1.0])
+    den = np.polymul([1.0, -p], [lag, 1.0]) if lag else np.array([1.0, -p])
+    text = (f"[plant]\nnum = [{float(k)!r}]\nden = {[float(x) for x in den]}\n"
+            f"delay = {float(tau)!r}\n")
+    return text, p, tau
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("i", range(4))
+def test_a_random_unstable_plant_designs_and_its_export_settles_or_names_its_limit(
+        i, tmp_path, capsys):
+    """Random unstable dead-time plants (cases not tuned for): design exits 0, or 3 naming a
+    limit in one line; a design exports at the proposed Ts, and the exported DOB, run by the
+    test on every corner of the +-10 % family in its own exact sampled loop, settles."""
+    import json
+    text, p, tau = _random_unstable(i)
+    cfg = tmp_path / "p.toml"
+    cfg.write_text(text)
+    out = tmp_path / "out"
+    rc = main(["design", str(cfg), "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc in (0, 3), err
+    if rc == 3:
+        assert len(err.strip().splitlines()) == 1 and "limit" in err
+        return
+    assert main(["export", str(out / "design.json"), "--out", str(out)]) == 0
+    capsys.readouterr()
+    ts = json.loads((out / "dob.json").read_text())["ts"]
+    dob = dobsyn.DiscreteDOB.from_file(out / "design.json", ts)
+    fam = dobsyn.loads_config(text).family()
+    for member in fam.members(fam.corner_params()):
+        dob.reset()
+        y = _closed_loop(dob.step, member, ts, 60 * (tau + 1 / p))
+        peak = float(np.max(np.abs(y)))
+        assert np.all(np.isfinite(y)) and abs(y[-1]) <= 1e-6 * peak, (text, member.delay)
