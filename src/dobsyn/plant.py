@@ -479,7 +479,7 @@ class DelayPlant:
         return np.zeros(np.shape(w))
 
     def summary(self, time_unit: str = "s") -> str:
-        """One line: order, relative degree, DC gain, delay, RHP zeros.
+        """One line: order, relative degree, DC gain, delay, RHP zeros (and unstable poles).
 
         Parameters
         ----------
@@ -498,4 +498,6 @@ class DelayPlant:
                 + (f"), DC gain {self.dc_gain:.4g}" if not self.integrators else
                    f"), {self.integrators} integrator(s), rate gain {self.static_gain:.4g}")
                 + f", delay {self.delay:.4g} {time_unit}, "
-                f"RHP zeros: {z}")
+                f"RHP zeros: {z}"
+                + (", unstable poles: " + ", ".join(map(_number, modes(self.unstable_poles)))
+                   if self.unstable_poles.size else ""))
