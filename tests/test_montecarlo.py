@@ -13,6 +13,13 @@ def setup(process_design):
     return LoopFilters.from_design(process_design), process_design.spec
 
 
+def _same_summary(got: dict, want: dict) -> None:
+    """Two summaries equal to 1e-12, key by key (None where no run diverged)."""
+    assert got.keys() == want.keys()
+    for k, v in want.items():
+        assert got[k] == (pytest.approx(v, rel=1e-12) if v is not None else None), k
+
+
 def _same(a, b, exact=True):
     assert a.param_names == b.param_names
     assert np.array_equal(a.params, b.params)
@@ -28,10 +35,7 @@ def test_streamed_metrics_equal_the_full_simulation(setup):
     filters, spec = setup
     full = run_simulation(filters, spec, samples=12)
     mc = monte_carlo(filters, spec, samples=12, chunk=5)
-    got, want = mc.summary(), full.summary()
-    assert got.keys() == want.keys()
-    for k, v in want.items():   # None where no run diverged
-        assert got[k] == (pytest.approx(v, rel=1e-12) if v is not None else None), k
+    _same_summary(mc.summary(), full.summary())
     recs = mc.to_records()
     assert [r["params"] for r in recs] == full.params
     for r, m in zip(recs, full.to_records(), strict=False):
@@ -84,7 +88,7 @@ def test_cli_simulate_on_a_scheduler_writes_the_same_samples(process_design, tmp
     assert main(args + ["--save-trajectories"]) == 2      # metrics only on a cluster
     a, b = (json.loads((tmp_path / d / "simulation.json").read_text())
             for d in ("local", "cluster"))
-    assert a["summary"] == pytest.approx(b["summary"], rel=1e-12)
+    _same_summary(a["summary"], b["summary"])
     assert [s["params"] for s in a["samples"]] == [s["params"] for s in b["samples"]]
     for x, y in zip(a["samples"], b["samples"], strict=False):
         assert x["metrics"]["iae"] == pytest.approx(y["metrics"]["iae"], rel=1e-12)
