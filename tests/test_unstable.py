@@ -202,10 +202,10 @@ def test_the_nyquist_certificate_counts_the_closed_loops_unstable_poles(gain, de
 
 def test_a_q_without_the_interpolation_at_the_pole_is_flagged_and_diverges():
     """A Q that misses ``Q(1) = e^{0.4}`` fails the certificates (the interpolation and every
-    member's loop). By the test's own reasoning: its controller ``K = Q Pn^-1/(1 - Q e^{-0.4 s})``
-    vanishes at the plant's pole (an unstable cancellation, whatever the realisation), and
-    against a member whose pole moved to 1.05 the closed loop's quasi-polynomial has a root in
-    the right half-plane, where the fixed form's has none."""
+    member's loop). Its controller ``K = Q Pn^-1/(1 - Q e^{-0.4 s})`` then vanishes at the
+    plant's pole (``1 - Q(1) e^{-0.4}`` is not 0), an unstable cancellation whatever the
+    realisation; against a member whose pole moved to 1.05 the closed loop's quasi-polynomial
+    has a root in the right half-plane, where the fixed form's has none."""
     p = _reactor()
     qf = QFilter.from_structure(p, rolloff_filter(0.5, 1), control.tf([1.0], [1.0]))
     spec = dobsyn.Spec.from_tf(control.tf([1.0], [1.0, -1.0]), 0.4)
@@ -214,8 +214,7 @@ def test_a_q_without_the_interpolation_at_the_pole_is_flagged_and_diverges():
     assert "interpolation" in text and "Nyquist fails" in text
     nq, dq = _poly(qf.q)
     q1 = np.polyval(nq, 1.0) / np.polyval(dq, 1.0)
-    k_at_pole = q1 * (1.0 - 1.0) / (1 - q1 * math.exp(-0.4))   # Pn^-1(1) = 0
-    assert abs(1 - q1 * math.exp(-0.4)) > 0.1 and k_at_pole == 0.0
+    assert abs(1 - q1 * math.exp(-0.4)) > 0.1
     moved = dobsyn.DelayPlant.from_tf(control.tf([1.0], [1.0, -1.05]), 0.4)
     assert _closed_loop_rhp_roots(qf.q, moved, p) >= 1
     assert _closed_loop_rhp_roots(fixed_form(p, 1.0, [p]).qfilter.q, moved, p) == 0

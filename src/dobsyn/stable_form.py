@@ -30,7 +30,7 @@ from .lti import series_realization
 from .plant import DelayPlant
 
 __all__ = ["StableForm", "stable_form", "plant_fir", "fir_response", "stable_part",
-           "fir_moments", "held_weights", "linear_weights"]
+           "fir_applied", "fir_moments", "held_weights", "linear_weights"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -88,10 +88,9 @@ def stable_part(a: np.ndarray, b: np.ndarray, fir: control.TransferFunction) -> 
     >>> np.round(stable_part(np.array([[-2.0]]), np.array([1.0]), fir), 12).tolist()
     [0.333333333333]
     """
-    r = control.ss(-fir)
-    f, g, h = np.asarray(r.A), np.asarray(r.B)[:, 0], np.asarray(r.C)[0]
+    f, g, h = _realization(fir)   # of -fir: (F, -g, h)
     x = solve_sylvester(a, -f, np.outer(b, h))
-    return b + x @ g
+    return b - x @ g
 
 
 def plant_fir(plant: DelayPlant) -> control.TransferFunction | None:
@@ -112,6 +111,36 @@ def plant_fir(plant: DelayPlant) -> control.TransferFunction | None:
         return None
     du = plant.unstable_den
     return control.tf(np.polysub(du, plant.reflected_den)[1:], du)
+
+
+def _realization(fir: control.TransferFunction) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(A, b, c)`` of the strictly proper ``fir``, ``b`` and ``c`` as vectors."""
+    sys = control.ss(fir)
+    return np.asarray(sys.A), np.asarray(sys.B)[:, 0], np.asarray(sys.C)[0]
+
+
+def fir_applied(signal: np.ndarray, fir: control.TransferFunction, delay: float,
+                dt: float) -> np.ndarray:
+    """``int_0^tau h(v) x(t_k - v) dv`` on a grid of step ``dt`` for ``x`` linear between
+    its samples (:func:`linear_weights`), zero before the start.
+
+    Parameters
+    ----------
+    signal : numpy.ndarray
+        ``x`` on the grid.
+    fir : control.TransferFunction
+        ``(Du - E)/Du``.
+    delay : float
+        ``tau``.
+    dt : float
+        The grid's step.
+
+    Returns
+    -------
+    numpy.ndarray
+        On the same grid.
+    """
+    return np.convolve(signal, linear_weights(fir, delay, dt))[:signal.size]
 
 
 def stable_form(plant: DelayPlant, q_factors: tuple,
@@ -160,8 +189,7 @@ def fir_response(fir: control.TransferFunction, delay: float, w: np.ndarray) -> 
     numpy.ndarray
         Complex, on ``w``.
     """
-    sys = control.ss(fir)
-    f, g, c = np.asarray(sys.A), np.asarray(sys.B)[:, 0], np.asarray(sys.C)[0]
+    f, g, c = _realization(fir)
     tail = expm(f * delay) @ g
     eye = np.eye(f.shape[0])
     out = []
@@ -175,8 +203,7 @@ def _moment_step(fir: control.TransferFunction) -> tuple[np.ndarray, np.ndarray,
     """``(A, b, c)`` of ``fir`` (controllable form) and the generator of ``z = (x, t x, g0,
     g1)``: ``x' = A x``, ``(t x)' = x + A (t x)``, ``g0' = c x``, ``g1' = c (t x)``, from
     ``x(0) = b``: ``g0(t) = int_0^t h``, ``g1(t) = int_0^t v h(v) dv``."""
-    sys = control.ss(fir)
-    a, b, c = np.asarray(sys.A), np.asarray(sys.B)[:, 0], np.asarray(sys.C)[0]
+    a, b, c = _realization(fir)
     n = a.shape[0]
     m = np.zeros((2 * n + 2, 2 * n + 2))
     m[:n, :n] = a

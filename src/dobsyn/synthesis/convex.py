@@ -63,7 +63,7 @@ from ..lti import (
 from ..options import BANDWIDTH_LEVEL, LIMIT_TOL, DesignSpec
 from ..plant import DelayPlant
 from ..scenario import HORIZON_DOUBLINGS, SETTLED, Scenario, doubled, evaluate, settles
-from ..stable_form import linear_weights, plant_fir, stable_part
+from ..stable_form import fir_applied, plant_fir, stable_part
 from ..units import rate
 from ..weights import performance_weight
 from . import EngineResult
@@ -395,7 +395,7 @@ class _ConvexProgram:
             y_fir, fir = d, plant_fir(plant)
             if fir is not None:
                 b = stable_part(a, b, fir)
-                y_fir = d - np.convolve(d, linear_weights(fir, tau, t[1] - t[0]))[:t.size]
+                y_fir = d - fir_applied(d, fir, tau, t[1] - t[0])
             cols = scipy.signal.lsim((a, b[:, None], c, dd), z, t)[1].reshape(t.size, -1)
             y0 = _shift(_lsim(pn_e, y_fir, t), t, tau)
             basis = np.column_stack([_shift(col, t, 2 * tau) for col in cols.T])
@@ -418,7 +418,7 @@ class _ConvexProgram:
         pn_e = control.tf(self.plant.num, self.plant.stabilised_den)
         sf, y_fir = qf.stable_form, d
         if sf is not None:
-            y_fir = d - np.convolve(d, linear_weights(sf.fir, sf.delay, t[1] - t[0]))[:t.size]
+            y_fir = d - fir_applied(d, sf.fir, sf.delay, t[1] - t[0])
         yq = d
         for f in ((sf.q_s,) if sf is not None else qf.q_factors) + (pn_e,):
             yq = _lsim(f, yq, t)
