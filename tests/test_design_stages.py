@@ -32,8 +32,15 @@ def two_threads():
 
 def test_candidates_on_threads_choose_as_one_after_another(two_threads, monkeypatch):
     """Each candidate is deterministic and independent: on one thread the engine, every
-    candidate's worst IAE and limit figures, and Q's coefficients are the same to the bit."""
+    candidate's worst IAE and limit figures, and Q's coefficients are the same to the bit.
+    (That design also never computes its settling certificate apart from the chooser's
+    judgment of the chosen Q: the function it would call raises.)"""
     monkeypatch.setattr(choice, "CANDIDATE_THREADS", 1)
+
+    def no_run(*a, **k):
+        raise AssertionError("the chosen Q's settling was judged a second time")
+    monkeypatch.setattr(importlib.import_module("dobsyn.design_result"), "settled_worst_iae",
+                        no_run)
     one = dobsyn.design(_spec())
     assert one.stages["threads"] == 1 and two_threads.stages["threads"] == 2
     assert one.engine == two_threads.engine
@@ -101,3 +108,17 @@ def test_what_a_design_judged_is_not_judged_again(two_threads, monkeypatch):
     monkeypatch.setattr(result, "settled_worst_iae", no_run)
     monkeypatch.setattr(result, "estimate_error", no_run)
     assert "settled" in two_threads.summary() and two_threads.to_dict()["time_grid"]["settled"]
+
+
+def test_the_settling_certificate_is_the_chosen_candidates_own_judgment(two_threads):
+    """The engine chooser judged the chosen Q on the family's members in the objective
+    scenario; the design's settling certificate is that judgment, and equals one computed
+    afresh here (horizon, doublings, worst and each member's IAE, to the bit)."""
+    from dobsyn.objective import objective_scenario
+    from dobsyn.simulation import settled_worst_iae
+
+    d = two_threads
+    fresh = settled_worst_iae(d.qfilter, d.plant, d.spec.family().members(),
+                              objective_scenario(d.spec))
+    assert d.settling == fresh and len(fresh.iae) == len(d.spec.family().members())
+    assert d.settling.worst_iae == d.selection["objective_value"]

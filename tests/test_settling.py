@@ -231,3 +231,65 @@ def test_a_loop_whose_error_grows_stops_doubling_and_is_not_settled():
     assert s.growing and not s.settled and s.doublings == 1
     assert np.isfinite(s.worst_iae) and s.late_fraction == 1.0
     assert settled_worst_iae(qf, plant, [plant], sc).settled
+
+
+#: a family whose worst member moves with Q: a fast Q's is (K 1.4, tau 0.8), a slow one's
+#: (K 1.4, T 2, tau 1.2)
+WIDE_FOPDT = """
+[plant]
+model = "K/(T*s + 1)"
+delay = "tau"
+[plant.nominal]
+K = 1.0
+T = 1.0
+tau = 1.0
+[plant.uncertain]
+K = [0.6, 1.4]
+T = [0.5, 2.0]
+tau = [0.8, 1.2]
+"""
+
+
+def _member_iae(qf: QFilter, plant, members, sc, horizon: float) -> np.ndarray:
+    """Each member's IAE on ``horizon``: the test's trapezoid of |y| over one run."""
+    run = simulate_batch(LoopFilters.from_qfilter(qf), plant, members,
+                         dataclasses.replace(sc, t_final=horizon))
+    return np.array([np.trapezoid(np.abs(y), run.t) for y in run.y])
+
+
+def test_a_search_screens_on_the_binding_members_and_decides_as_on_all(tmp_path, monkeypatch):
+    """A bounded call of a search first judges the members that bound the last full judgment.
+    After a fast Q, a slow Q's worst member is not among them: with a bound between what the
+    screened members show and the family's worst, every member is judged and the call says
+    "above the bound" only when the family's worst IAE is; with a bound under the screened
+    figure only those three members are simulated; an unbounded call is the family's worst."""
+    from dobsyn.simulation import runs, searching_worst_iae, worst_iae
+    from dobsyn.synthesis.fixed import fixed_form
+
+    cfg = tmp_path / "wide.toml"
+    cfg.write_text(WIDE_FOPDT)
+    spec = dobsyn.load_config(cfg)
+    fam = spec.family()
+    plant, members, sc = fam.nominal, fam.members(), objective_scenario(spec)
+    fast, slow = (fixed_form(plant, lam, members).qfilter for lam in (0.4, 2.0))
+    first = settled_worst_iae(fast, plant, members, sc)
+    binding = np.argsort(_member_iae(fast, plant, members, sc, first.horizon))[::-1][:3]
+    family = worst_iae(slow, plant, members, sc)
+    screened = worst_iae(slow, plant, [members[i] for i in binding], sc)
+    assert screened < 0.95 * family   # the slow Q's worst member is not a fast one's
+    simulated = []
+    real_batch = runs.simulate_batch
+    monkeypatch.setattr(runs, "simulate_batch", lambda f, n, m, s: simulated.append(m)
+                        or real_batch(f, n, m, s))
+    for bound in (0.5 * (screened + family), 1.01 * family, 0.99 * family, 0.9 * screened):
+        search = searching_worst_iae(plant, members, sc)
+        assert search(fast) == pytest.approx(first.worst_iae, rel=1e-12)
+        simulated.clear()
+        value = search(slow, bound)
+        above = family > bound
+        assert (value > bound) == above, bound
+        if not above:
+            assert value == pytest.approx(family, rel=1e-12)
+        assert {id(m) for m in simulated[0]} == {id(members[i]) for i in binding}
+        assert (len(simulated) == 1) == (bound < screened)
+    assert searching_worst_iae(plant, members, sc)(slow) == pytest.approx(family, rel=1e-12)

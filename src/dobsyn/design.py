@@ -29,7 +29,7 @@ from .objective import objective_scenario
 from .plant import DelayPlant
 from .prefilter import imc_prefilter
 from .progress import Stopwatch, progress_bar, ticker
-from .simulation import accurate_scenario
+from .simulation import Settling, accurate_scenario
 from .spec import Spec, verification_members
 from .synthesis.choice import best_candidate, best_fixed_form, convex_candidate
 from .synthesis.convex import AUTO_BASIS
@@ -185,10 +185,11 @@ def _design(spec: Spec, tick: Callable[[str], None], unstepped: dict[str, Any],
     d = spec.design
     members = verification_members(spec, fitted_on)
     selection = None
+    settled: dict[str, Settling] = {}   # the chosen Q's judgment, from the engine chooser
     engine = "hinf" if (d.engine == "best" and d.fixed) else d.engine
     if engine == "best":
         res, selection = best_candidate(spec, plant, w_t, fitted_on, members, tick, unstepped,
-                                        clock)
+                                        clock, settled)
     elif engine == "convex":
         with clock("convex"):
             res = convex_candidate(spec, plant, members, d.objective)
@@ -214,8 +215,11 @@ def _design(spec: Spec, tick: Callable[[str], None], unstepped: dict[str, Any],
               characteristic_band(plant)[0])
     ws = (d.performance_weight if d.performance_weight is not None else
           performance_weight(wb, d.ms, d.es, d.disturbance_frequencies, d.peak))
-    return Design(spec, plant, res.qfilter, w_t, fit, ws, pre, cert, res,
-                  time.perf_counter() - t0, selection)
+    out = Design(spec, plant, res.qfilter, w_t, fit, ws, pre, cert, res,
+                 time.perf_counter() - t0, selection)
+    if "chosen" in settled:   # the engine chooser judged this Q on these members already
+        out.__dict__["settling"] = settled["chosen"]
+    return out
 
 
 @one_blas_thread

@@ -14,6 +14,7 @@ import control
 import numpy as np
 import scipy.linalg
 import scipy.signal
+import slycot
 from scipy.optimize import brentq, minimize_scalar
 
 __all__ = ["tf_freqresp", "frequency_grid", "characteristic_band", "refined_max", "first_crossing",
@@ -190,8 +191,12 @@ def hinf_norm(factors: Sequence[control.TransferFunction]) -> float:
     transfer function matrix", Systems & Control Letters 14, 1990 (SLICOT AB13DD).
     """
     # the cascade of each factor's own small realization (python-control's conversion of
-    # each factor was two thirds of the time of a call)
-    ab = float(control.linfnorm(control.ss(*series_realization(factors)), tol=1e-8)[0])
+    # each factor was two thirds of the time of a call), handed to AB13DD as
+    # control.linfnorm does, without building a StateSpace (a fifth of a call)
+    a, b, c, d = series_realization(factors)
+    n = a.shape[0]
+    ab = float(np.abs(d[0, 0])) if n == 0 else float(slycot.ab13dd(
+        "C", "I", "S", "Z" if d[0, 0] == 0 else "D", n, 1, 1, a, np.eye(n), b, c, d, 1e-8)[0])
     mags = np.abs(np.concatenate([np.roots(np.trim_zeros(c, "f")) for f in factors
                                   for c in (f.num[0][0], f.den[0][0])] + [np.ones(1)]))
     mags = mags[mags > 0]

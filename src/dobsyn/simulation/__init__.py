@@ -53,6 +53,7 @@ from .runs import (
     members_per_run,
     memory_budget,
     run_simulation,
+    searching_settled,
     searching_worst_iae,
     settled_worst_iae,
     simulate,
@@ -65,7 +66,7 @@ from .runs import (
 
 __all__ = ["SimulationResult", "MonteCarloResult", "monte_carlo", "simulate_batch",
            "simulate", "worst_iae", "settled_worst_iae", "Settling", "late_fraction",
-           "horizons", "searching_worst_iae", "GROWTH", "run_simulation",
+           "horizons", "searching_worst_iae", "searching_settled", "GROWTH", "run_simulation",
            "family_run_params", "run_metrics",
            "metrics_summary", "metric_records", "member_noise", "METRIC_KEYS", "Accuracy",
            "estimate_error", "accurate_scenario", "MAX_HALVINGS", "MEMORY_SHARE",

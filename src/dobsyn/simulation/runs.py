@@ -32,7 +32,7 @@ __all__ = ["SimulationResult", "MEMORY_SHARE", "FIGURE_POINTS", "target_response
            "memory_budget", "trajectory_bytes", "members_per_run", "decimated",
            "simulate_thinned", "simulate_batch", "family_run_params", "run_simulation",
            "simulate", "worst_iae", "settled_worst_iae", "Settling", "late_fraction",
-           "horizons", "searching_worst_iae", "GROWTH"]
+           "horizons", "searching_worst_iae", "searching_settled", "SCREENED", "GROWTH"]
 
 #: most of the machine's memory the trajectories of one run may hold
 MEMORY_SHARE = 0.25
@@ -491,6 +491,9 @@ class Settling:
         Whether the judgment stopped because a run's error grows without bound: its peak,
         at the end of the horizon, rose :data:`GROWTH` fold over the last doubling (an
         unstable loop, which no longer horizon settles).
+    iae : tuple of float
+        Each member's IAE on ``horizon``, in the order simulated (empty when a run was not
+        finite).
     """
 
     worst_iae: float
@@ -500,6 +503,7 @@ class Settling:
     judged: bool
     exceeded: bool = False
     growing: bool = False
+    iae: tuple[float, ...] = ()
 
     @property
     def settled(self) -> bool:
@@ -630,7 +634,8 @@ def settled_worst_iae(filters: LoopFilters | QFilter, nominal: DelayPlant,
             growing = judged and _growing(m, before)
             if k == len(chain) - 1 or late <= SETTLED or worst > above or growing:
                 return Settling(worst, sc.t_final, late, k, judged,
-                                exceeded=late > SETTLED and worst > above, growing=growing)
+                                exceeded=late > SETTLED and worst > above, growing=growing,
+                                iae=tuple(float(v) for v in m["iae"]))
             before = np.asarray(m["peak"])
         judged_to = last + 1
     raise AssertionError("unreachable")
@@ -644,14 +649,63 @@ def _upto(res: SimulationResult, sc: Scenario) -> Mapping[str, np.ndarray]:
                        upto=sc.steps + 1)
 
 
+#: members a search's bounded call judges a candidate on first (:func:`searching_settled`)
+SCREENED = 3
+
+
+def searching_settled(nominal: DelayPlant, members: Sequence[DelayPlant],
+                      scenario: Scenario) -> Callable[..., Settling]:
+    """:func:`settled_worst_iae` for a search over one loop's knobs: each call's first run
+    goes to the horizon the previous call settled on (``start``), since neighboring
+    candidates settle alike; the judgments are :func:`settled_worst_iae`'s.  A call
+    ``judge(filters, above)`` may stop as soon as the worst IAE is known to pass ``above``
+    and return a judgment whose ``worst_iae`` is a lower bound of it that passes ``above``
+    (a scan that compares with its best so far needs no more).
+
+    Such a call first judges the candidate on the :data:`SCREENED` members of the largest
+    IAE in the last call that judged them all (the members that bind, alike for neighboring
+    candidates): the worst IAE of a subset, on a horizon no longer than the whole family's
+    settled one, is a lower bound of the family's, so when it passes ``above`` that is the
+    answer; else every member is judged.  The decisions are those of judging every member.
+
+    Parameters
+    ----------
+    nominal : DelayPlant
+        The nominal plant.
+    members : sequence of DelayPlant
+        The plants simulated.
+    scenario : Scenario
+        The first horizon, the step and the signals.
+
+    Returns
+    -------
+    callable
+        ``judge(filters, above=inf) -> Settling``.
+    """
+    last = 0
+    binding: list[DelayPlant] = []   # the members of the largest IAE, last judged on all
+
+    def judge(filters: LoopFilters | QFilter, above: float = float("inf")) -> Settling:
+        nonlocal last, binding
+        if isinstance(filters, QFilter):
+            filters = LoopFilters.from_qfilter(filters)
+        if np.isfinite(above) and binding:
+            s = settled_worst_iae(filters, nominal, binding, scenario, start=last, above=above)
+            if s.worst_iae > above:
+                return s
+        s = settled_worst_iae(filters, nominal, members, scenario, start=last, above=above)
+        last = s.doublings
+        if len(s.iae) == len(members) > 2 * SCREENED:
+            binding = [members[i] for i in np.argsort(s.iae)[::-1][:SCREENED]]
+        return s
+    return judge
+
+
 def searching_worst_iae(nominal: DelayPlant, members: Sequence[DelayPlant],
                         scenario: Scenario) -> Callable[..., float]:
-    """:func:`worst_iae` for a search over one loop's knobs: each call's first run goes to
-    the horizon the previous call settled on (``start`` of :func:`settled_worst_iae`), since
-    neighboring candidates settle alike; the values are :func:`worst_iae`'s.  A call
-    ``cost(filters, above)`` may stop as soon as the value is known to pass ``above`` and
-    return a lower bound of it that passes ``above`` (a scan that compares with its best so
-    far needs no more).
+    """:func:`worst_iae` for a search over one loop's knobs: the ``worst_iae`` of
+    :func:`searching_settled`'s judgments (a bounded call may return a lower bound that
+    passes its bound).
 
     Parameters
     ----------
@@ -667,13 +721,10 @@ def searching_worst_iae(nominal: DelayPlant, members: Sequence[DelayPlant],
     callable
         ``cost(filters, above=inf) -> float``.
     """
-    last = 0
+    judge = searching_settled(nominal, members, scenario)
 
     def cost(filters: LoopFilters | QFilter, above: float = float("inf")) -> float:
-        nonlocal last
-        s = settled_worst_iae(filters, nominal, members, scenario, start=last, above=above)
-        last = s.doublings
-        return s.worst_iae
+        return judge(filters, above).worst_iae
     return cost
 
 

@@ -26,7 +26,7 @@ from ..options import LIMIT_TOL, MS_TOL, OPTIMIZER_MARGIN, DesignSpec
 from ..plant import DelayPlant
 from ..progress import Stopwatch
 from ..search import least_cost_upward, limit_slack, optimize
-from ..simulation import searching_worst_iae
+from ..simulation import Settling, searching_settled, searching_worst_iae
 from ..spec import Spec
 from .convex import AUTO_BASIS, ConvexResult, convex_dob
 from .fixed import (
@@ -82,7 +82,8 @@ def convex_candidate(spec: Spec, plant: DelayPlant, members: Sequence[DelayPlant
 
 
 def best_fixed_form(spec: Spec, plant: DelayPlant, fitted_on: list[DelayPlant],
-                    members: list[DelayPlant]) -> FixedResult:
+                    members: list[DelayPlant],
+                    judge: Callable[..., float] | None = None) -> FixedResult:
     """Engine "fixed": ``A/(lam s + 1)^rho`` with the least worst-case IAE over ``fitted_on``
     in :func:`objective_scenario`, scanned upward from the fastest lam whose limit figures on
     ``members`` meet every limit (docs/method.md section 12); then the same with a lead-lag
@@ -102,6 +103,10 @@ def best_fixed_form(spec: Spec, plant: DelayPlant, fitted_on: list[DelayPlant],
         The members the IAE is taken over (nominal, corners, draws).
     members : list of DelayPlant
         The verification members the limits are held on.
+    judge : callable, optional
+        ``judge(qf, above)``, the objective over ``fitted_on``
+        (:func:`~dobsyn.simulation.searching_worst_iae`); the engine chooser passes its own,
+        which remembers each Q's value, so the winner of the scan is not simulated again.
 
     Returns
     -------
@@ -109,7 +114,7 @@ def best_fixed_form(spec: Spec, plant: DelayPlant, fitted_on: list[DelayPlant],
         The form with the least worst-case IAE, with its lead-lag when that is better.
     """
     d = spec.design
-    search = searching_worst_iae(plant, fitted_on, objective_scenario(spec))
+    search = judge or searching_worst_iae(plant, fitted_on, objective_scenario(spec))
     def objective(f: FixedResult, above: float = np.inf) -> float:
         return search(f.qfilter, above)
     f0 = smallest_admissible_lam(plant, members, d.rs_target, d.noise_gain, d.ms)
@@ -267,7 +272,7 @@ def fsp_candidate(spec: Spec, plant: DelayPlant,
         return _slack(d, [f["rs_margin"], f["noise_gain"], f["sensitivity_peak"]]) \
             - OPTIMIZER_MARGIN
     tuned = tuning_cost(spec)
-    fsp, _ = best_fsp(plant, slack, lambda r: tuned(r.qfilter))
+    fsp, _ = best_fsp(plant, slack, lambda r, above=np.inf: tuned(r.qfilter, above))
     if fsp is None:
         raise InfeasibleError("no filter time constants on the start grid meet the limits")
     return fsp
@@ -289,11 +294,29 @@ def _better_basis(convex: list, cost: Callable[..., float],
     return best
 
 
+def _remembered(judge: Callable[..., Settling]) -> tuple[Callable[..., float], dict]:
+    """``judge(qf, above)`` (:func:`~dobsyn.simulation.searching_settled`) computed once a Q:
+    each candidate, and the fixed form's scan winner, simulated once (a bounded judgment,
+    above ``above``, is not kept).  Returns the worst IAE's function and the judgments kept,
+    ``id(Q) -> (Q, Settling)`` (Q kept so that its id is not reused)."""
+    seen: dict[int, tuple[QFilter, Settling]] = {}
+
+    def judged(qf: QFilter, above: float = np.inf) -> float:
+        if id(qf) not in seen:
+            s = judge(qf, above)
+            if s.worst_iae > above:
+                return s.worst_iae
+            seen[id(qf)] = (qf, s)
+        return seen[id(qf)][1].worst_iae
+    return judged, seen
+
+
 def best_candidate(spec: Spec, plant: DelayPlant, w_t: control.TransferFunction,
                    fitted_on: list[DelayPlant], members: list[DelayPlant],
                    tick: Callable[[str], None] = lambda what: None,
                    unstepped: dict[str, Any] | None = None,
-                   clock: Stopwatch | None = None) -> tuple[Any, dict]:
+                   clock: Stopwatch | None = None,
+                   settled: dict[str, Settling] | None = None) -> tuple[Any, dict]:
     """Engine "best": the least worst-case IAE over the fitted members (nominal, corners,
     draws) in :func:`objective_scenario` among the candidates that keep, on every
     verification member, ``|Delta_p Q'| <= rs_target``, ``|Q Pn^-1| <= noise_gain`` and
@@ -332,6 +355,9 @@ def best_candidate(spec: Spec, plant: DelayPlant, w_t: control.TransferFunction,
     clock : Stopwatch, optional
         Receives each candidate's seconds (on its own thread), the candidates' together
         and the choice's.
+    settled : dict, optional
+        Receives, under ``"chosen"``, the chosen Q's judgment to the end of its response
+        (the design's settling certificate: the same Q, members and scenario).
 
     Returns
     -------
@@ -349,18 +375,11 @@ def best_candidate(spec: Spec, plant: DelayPlant, w_t: control.TransferFunction,
     """
     clock = clock or Stopwatch()
     d = spec.design
-    search = searching_worst_iae(plant, fitted_on, objective_scenario(spec))
-    seen: dict[int, tuple] = {}   # id(Q) -> (Q, its cost): each candidate simulated once
+    judged, seen = _remembered(searching_settled(plant, fitted_on, objective_scenario(spec)))
 
     def cost(qf: QFilter, above: float = np.inf) -> float:
-        """The objective of ``qf``, or a lower bound above ``above`` (not kept)."""
-        if id(qf) in seen:
-            return seen[id(qf)][1]
         with clock("choice"):
-            value = search(qf, above)
-        if value <= above:
-            seen[id(qf)] = (qf, value)
-        return value
+            return judged(qf, above)
     cands: list[tuple[str, Any]] = []   # (engine, its result: every one has .qfilter)
 
     checked: dict[int, tuple] = {}   # id(Q) -> (Q, meets_limits): each candidate once
@@ -376,7 +395,7 @@ def best_candidate(spec: Spec, plant: DelayPlant, w_t: control.TransferFunction,
     unstepped = {} if unstepped is None else unstepped
     with clock("candidates"):
         done = _concurrently({   # the longest first
-            "fixed": (lambda: best_fixed_form(spec, plant, fitted_on, members),),
+            "fixed": (lambda: best_fixed_form(spec, plant, fitted_on, members, judged),),
             "fsp": (lambda: fsp_candidate(spec, plant, members),),
             "convex_iae": (lambda: convex_candidate(spec, plant, members, "iae", sizes[0]), solver),
             **({} if "hinf" in unstepped else {"hinf": (
@@ -426,6 +445,8 @@ def best_candidate(spec: Spec, plant: DelayPlant, w_t: control.TransferFunction,
         raise InfeasibleError("no candidate meets every limit: " + "; ".join(
             f"{t['name']}: {t['note']}" for t in table))
     name, res, value = chosen
+    if settled is not None:
+        settled["chosen"] = seen[id(res.qfilter)][1]
     rest = [t for t in table if t["name"] != name and t.get("worst_iae") is not None]
     statement = f"{name} (worst-case IAE {value:.4g}" + "".join(
         f", {t['name']} {t['worst_iae']:.4g}" + ("" if t["feasible"] else " (misses a limit)")

@@ -185,7 +185,7 @@ def _power(p: Sequence[float], k: int) -> np.ndarray:
 FSP_START_GRID = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0)   #: t0 and tf scan, in units of theta
 
 
-def best_fsp(plant: DelayPlant, slack: Callable[[Any], np.ndarray], cost: Callable[[Any], float],
+def best_fsp(plant: DelayPlant, slack: Callable[[Any], np.ndarray], cost: Callable[..., float],
              make: Callable[[float, float], Any] | None = None,
              iterations: int = OPTIMIZER_ITERATIONS) -> tuple[Any, float]:
     """The FSP of least ``cost`` with ``slack(result) >= 0``: the admissible start of least
@@ -201,7 +201,8 @@ def best_fsp(plant: DelayPlant, slack: Callable[[Any], np.ndarray], cost: Callab
     slack : callable
         ``result -> numpy.ndarray`` of limit slacks (>= 0 admissible).
     cost : callable
-        ``result -> float``.
+        ``(result, above=inf) -> float``, which may return any value above ``above`` once it
+        knows the cost passes it (:func:`dobsyn.objective.tuning_cost`).
     make : callable, optional
         ``(t0, tf) -> result or None``.
     iterations : int, optional
@@ -224,7 +225,11 @@ def best_fsp(plant: DelayPlant, slack: Callable[[Any], np.ndarray], cost: Callab
     ok = [m for m in grid if m is not None and np.all(slack(m) >= 0)]
     if not ok:
         return None, np.inf
-    start = min(ok, key=cost)
+    start, least = ok[0], np.inf
+    for m in ok:   # the first of least cost; a bounded cost stops once it passes the least
+        c = cost(m, least)
+        if c < least:
+            start, least = m, c
     def guarded(m: Any) -> np.ndarray:   # an FspResult, a baseline's row, or None
         return -np.ones(3) if m is None else slack(m)
     return optimize(lambda k: make(k[0], k[1]), np.log([start.tuning["t0"], start.tuning["tf"]]),
