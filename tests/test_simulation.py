@@ -454,3 +454,22 @@ def test_block_steps_equal_one_exponential_of_the_whole_system(f):
     got = block_steps(a, b, np.array([1, 2, 1]), h, f)
     for w, g in zip(want, got, strict=True):
         np.testing.assert_allclose(g, w, rtol=1e-12, atol=1e-15)
+
+
+def test_filters_kept_for_the_next_run_are_never_another_loops(process_design, filters):
+    """The filters at dt kept between runs on a thread: runs of two loops in turn, and of one
+    loop at two steps, give each run's trajectory to the bit as in a fresh thread (which
+    keeps nothing), and the two loops' runs differ."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    d = process_design
+    other = LoopFilters.from_qfilter(dataclasses.replace(
+        d.qfilter, q_factors=(*d.qfilter.q_factors[:-1], d.qfilter.q_factors[-1] * 0.5)))
+    sc = Scenario(t_final=6.0, dt=1e-2, disturbance=STEP_D)
+    runs = [(filters, sc), (other, sc), (filters, sc), (filters, dataclasses.replace(sc, dt=5e-3))]
+    in_turn = [simulate_batch(f, d.plant, [d.plant], s).y[0] for f, s in runs]
+    for (f, s), y in zip(runs, in_turn, strict=True):
+        with ThreadPoolExecutor(1) as fresh:
+            alone = fresh.submit(simulate_batch, f, d.plant, [d.plant], s).result().y[0]
+        assert np.array_equal(y, alone)
+    assert np.max(np.abs(in_turn[0] - in_turn[1])) > 1e-3

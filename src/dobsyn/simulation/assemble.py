@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import functools
 import math
+import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -248,7 +249,7 @@ def simulate_members(plants: Sequence[DelayPlant], filters: LoopFilters, sc: Sce
         filt: tuple = (dq, dqp)
         imp = Implicit(np.zeros((bank.c.shape[1], S)), np.zeros(S), np.zeros(0), np.zeros(S))
     else:
-        qp, pp, fir0 = _continuous_filters(filters, dt, int(mq), float(fq))
+        qp, pp, fir0 = _recent_filters(filters, dt, int(mq), float(fq))
         filt = (qp, pp)
         imp = implicit_terms(bank, m_p, f_p, qp, pp, fir0)
     members = Plants(np.ascontiguousarray(bank.phi.transpose(1, 2, 0)),
@@ -270,6 +271,21 @@ def simulate_members(plants: Sequence[DelayPlant], filters: LoopFilters, sc: Sce
 
 def _col(v: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(v[:, 0])
+
+
+_recent = threading.local()   # this thread's last (key, filters, their steps at dt)
+
+
+def _recent_filters(filters: LoopFilters, dt: float, mq: int, fq: float) -> tuple:
+    """:func:`_continuous_filters`, kept for the next run of the same filters at the same dt
+    on this thread (a judgment's screened members then the rest, its longer horizons, its
+    groups of members: each run otherwise built them again, more time than a search's kernel
+    takes).  The kernel only reads them."""
+    key = (id(filters), dt, mq, fq)
+    last = getattr(_recent, "entry", None)
+    if last is None or last[0] != key or last[1] is not filters:
+        last = _recent.entry = (key, filters, _continuous_filters(filters, dt, mq, fq))
+    return last[2]
 
 
 def _continuous_filters(filters: LoopFilters, dt: float, mq: int, fq: float) -> tuple:
