@@ -63,6 +63,8 @@ def verify(design: dict, members: list[tuple], rs_target: float = 1.0,
                      if any(d > 0 for d in delays) else mags.max())
     w_lo = 1e-3 * mags.min()
     w = _grid(w_lo, w_hi, n)
+    if p["den"][-1] == 0:   # an integrating plant: Pn(0) is infinite, M(0) its limit at w_lo
+        w = w[w > 0]
     s = 1j * w
     Q = tf_eval(q["num"], q["den"], s)
     QP = tf_eval(qp["num"], qp["den"], s)

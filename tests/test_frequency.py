@@ -249,3 +249,87 @@ def test_identify_frd_refuses_measurements_of_other_plants():
     h = measure(w, 0.0)[0]
     with pytest.raises(dobsyn.InputError, match="phase"):
         identify_frd([measurement(w, h, name="a"), measurement(w, -h, name="b")])
+
+
+# ----------------------------------------------------------------- an integrating plant
+
+#: a motor's position measured at three loads: K e^{-tau s}/(s (T s + 1)), true values
+MOTOR_LOADS = ((1.0, 2.0, 0.3), (1.3, 2.4, 0.33), (0.8, 1.7, 0.28))
+
+
+def _motor_measurements(noise: float = 0.01):
+    """The motor's responses at 60 points, 0.03-30 rad/s, with 1 % complex noise (seeded)."""
+    rng = np.random.default_rng(3)
+    w = np.logspace(-1.5, 1.5, 60)
+    s = 1j * w
+    return [measurement(w, k * np.exp(-tau * s) / (s * (t * s + 1)) * (
+        1 + noise * (rng.standard_normal(w.size) + 1j * rng.standard_normal(w.size))),
+        name=f"load {i}") for i, (k, t, tau) in enumerate(MOTOR_LOADS)]
+
+
+def test_an_integrating_plant_is_fitted_with_its_integrator_when_said():
+    """Said (integrators = 1): each load's model has one pole at the origin, its delay and
+    lag within 5 % of the truth and a fit above 95 %; not said, the fits are poor and the
+    summary names the likely cause (the low end falls 20 dB a decade at -90 degrees)."""
+    ms = _motor_measurements()
+    plain = identify_frd(ms)
+    assert min(f.fit_percent[0] for f in plain.fits) < 90
+    assert "integrators = 1" in plain.summary()
+    ident = identify_frd(ms, integrators=1)
+    assert "integrators" not in ident.summary().split("\n", 1)[1]
+    for f, (k, t, tau) in zip(ident.fits, MOTOR_LOADS, strict=True):
+        assert f.integrators == 1 and f.den[-1] == 0.0 and f.fit_percent[0] > 95
+        lag = np.roots(f.den[:-1])
+        assert lag.size == 1 and lag[0] == pytest.approx(-1 / t, rel=0.05)
+        assert f.delay == pytest.approx(tau, rel=0.05)
+        assert f.num[-1] / f.den[-2] == pytest.approx(k, rel=0.05)   # the rate gain
+    assert ident.members[0].integrators == 1 and ident.nominal.order == 2
+    assert "integrators = 1" in ident.to_toml()
+
+
+@pytest.mark.slow   # a default design; in CI
+def test_a_design_from_an_integrating_plants_measurements_holds_on_the_true_plants():
+    """Designed from the three measurements (integrators = 1): on each true plant the test's
+    own exact-delay Nyquist is stable and Q(0) = 1 (tests/reference.py), and the test's own
+    RK4 of the loop returns a step load's error to rest (no offset: the interpolation at the
+    origin, Eq. 28, holds for members whose gain, lag and delay all differ)."""
+    from reference import rk4_dob
+
+    d = dobsyn.design(Spec.from_frd(_motor_measurements(), integrators=1))
+    assert d.passed and d.plant.integrators == 1
+    true = [([k], [t, 1.0, 0.0], tau) for k, t, tau in MOTOR_LOADS]
+    out = verify(d.to_dict(), true, rs_target=0.8)
+    assert not out["unstable_members"] and out["family_worst_rs"] <= 0.8
+    q, qp = d.qfilter.q, d.qfilter.q_over_pn
+    for num, den, tau in true:
+        t, y, _ = rk4_dob((num, den, tau), ((q.num[0][0], q.den[0][0]), d.plant.delay),
+                          (qp.num[0][0], qp.den[0][0]), lambda t: 1.0 if t >= 0 else 0.0,
+                          lambda t: 0.0, 80.0, 0.005)
+        peak = np.max(np.abs(y))
+        assert peak > 0.1 and np.max(np.abs(y[t > 70.0])) <= 1e-3 * peak
+
+
+def test_integrators_in_a_configuration_are_checked(tmp_path):
+    """``[plant] integrators`` with inline measurements reads them as integrating; refused
+    (exit 2, one line naming the field): without measurements, beside a member model that
+    has no pole at the origin, out of range; ``--integrators`` on a step test."""
+    m = _motor_measurements()[0]
+    inline = (f"[[plant.frd]]\nw = {[float(x) for x in m.w]!r}\n"
+              f"re = {[float(x) for x in m.h.real]!r}\nim = {[float(x) for x in m.h.imag]!r}\n")
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[plant]\nintegrators = 1\n" + inline)
+    assert load_config(cfg).family().nominal.integrators == 1
+    cases = {"[plant]\nnum = [1.0]\nden = [1.0, 1.0]\nintegrators = 1\n": "plant.integrators",
+             "[plant]\nintegrators = 1\n" + inline + "num = [1.0]\nden = [2.0, 1.0]\n":
+                 "plant.frd[0].den",
+             "[plant]\nintegrators = 3\n" + inline: "plant.integrators"}
+    for body, field in cases.items():
+        cfg.write_text(body)
+        rc, _, err = _run(["design", str(cfg), "--out", str(tmp_path / "o")])
+        assert rc == 2 and field in err and len(err.strip().splitlines()) == 1, (body, err)
+    step = tmp_path / "step.csv"
+    step.write_text("t,u,y\n" + "".join(f"{k * 0.1!r},{float(k >= 10)!r},{0.01 * k!r}\n"
+                                          for k in range(50)))
+    rc, _, err = _run(["identify", str(step), "--integrators", "1", "--out",
+                       str(tmp_path / "i")])
+    assert rc == 2 and "--integrators" in err and not (tmp_path / "i").exists()

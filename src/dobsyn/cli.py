@@ -367,6 +367,10 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         records = [e for f in sources for e in read_record(f, columns, steps=steps, **options)]
         validation = [e for f in args.validation or () for e in read_record(f, columns,
                                                                             **options)]
+        if args.integrators:
+            raise InputError("--integrators", "is for frequency responses; a step test of "
+                             "an integrating process names its structure (--structure p0di "
+                             "or p1di)")
         ident = identify(records, structure=args.structure, drift=args.drift,
                          validation=validation, bootstrap=args.bootstrap, seed=args.seed)
     print(ident.summary())
@@ -442,7 +446,7 @@ def _identify_frequency(files: Sequence[str], args: argparse.Namespace, table: d
                          "(identify them apart)")
     order = args.order if args.order == "auto" else _order(args.order)
     return identify_frd([read_frd(f, args.time_unit, **table) for f in files], order=order,
-                        between=args.between)
+                        between=args.between, integrators=args.integrators)
 
 
 def _order(text: str) -> int:
@@ -571,6 +575,9 @@ def _parser() -> argparse.ArgumentParser:
                    "stands for all its files NAME_*.csv)")
     i.add_argument("--order", default="auto", help="frequency responses: order of the fitted "
                    "models (default auto: by BIC)")
+    i.add_argument("--integrators", type=int, choices=(0, 1, 2), default=0,
+                   help="frequency responses: poles at the origin of the plant (a position, a "
+                   "level: no band tells an integrator from a slow lag; default 0)")
     i.add_argument("--between", choices=("model", "linear"), default="model",
                    help="frequency responses: a member's response between measured points "
                    "(default model: its own fitted model through the points, with a bound)")

@@ -23,7 +23,7 @@ from .errors import InputError
 from .family import RESERVED, PlantModel
 from .measured import BETWEEN
 from .options import DesignSpec
-from .plant import DelayPlant
+from .plant import MAX_INTEGRATORS, DelayPlant
 from .scenario import (
     Scenario,
     Signal,
@@ -122,7 +122,10 @@ def _plant(t: Mapping[str, Any], frd: FrdIdentification | None = None
     """``[plant]``: the model, its nominal values and intervals, or its explicit or measured
     members."""
     _keys(t, "plant", {"model", "num", "den", "delay", "nominal", "uncertain", "members", "frd",
-                       "time_unit", "input", "output"})
+                       "time_unit", "input", "output", "integrators"})
+    if "integrators" in t and frd is None:
+        raise InputError("plant.integrators", "is for measured frequency responses "
+                         "([[plant.frd]]); a model's integrators are its den's roots at 0")
     model = _model(t, frd)
     nominal = {k: _number(v, f"plant.nominal.{k}")
                for k, v in _table(t.get("nominal", {}), "plant.nominal").items()}
@@ -207,7 +210,7 @@ def _frd(t: Mapping[str, Any], between: str, base: Path | None,
     ``[plant]`` model when one is given, else fitted to all measurements."""
     # imported here: the identification package also holds the step-test fitter, whose
     # compiled kernels a configuration without measurements must not load
-    from .identification.frd import identify_frd
+    from .identification.frd import at_origin, identify_frd
     from .identification.frequency import read_frd
     v = t["frd"]
     unit = checked_time_unit(t.get("time_unit", "s"))   # w in rad per the model's unit
@@ -243,7 +246,12 @@ def _frd(t: Mapping[str, Any], between: str, base: Path | None,
         nominal = ([_number(c, "plant.num") for c in t["num"]],
                    [_number(c, "plant.den") for c in t["den"]],
                    _number(t.get("delay", 0.0), "plant.delay", lo=0.0))
-    return identify_frd(measurements, between=between, models=models, nominal=nominal)
+    # an integrating plant is said (a band cannot tell an integrator from a slow lag), or
+    # read off the nominal model given with the measurements
+    integrators = _integer(t.get("integrators", 0 if nominal is None else at_origin(
+        np.asarray(nominal[1]))), "plant.integrators", 0, MAX_INTEGRATORS)
+    return identify_frd(measurements, between=between, models=models, nominal=nominal,
+                        integrators=integrators)
 
 
 def _inline_frd(m: Mapping[str, Any], fld: str, unit: str) -> Measurement:

@@ -229,7 +229,7 @@ class Spec:
 
     @classmethod
     def from_frd(cls, data: Sequence, *, order: int | str = "auto", between: str = "model",
-                 weight: control.TransferFunction | None = None,
+                 integrators: int = 0, weight: control.TransferFunction | None = None,
                  design: DesignSpec | None = None,
                  simulation: Scenario | None = None, time_unit: str | None = None,
                  **options: Any) -> Spec:
@@ -246,6 +246,9 @@ class Spec:
             Order of the fitted models.
         between : {"model", "linear"}, optional
             The members' response between measured points (:mod:`dobsyn.measured`).
+        integrators : int, optional
+            Poles at the origin of the plant (a position, a level), which the data cannot
+            tell from a slow lag.
         weight, design, simulation, **options
             As :meth:`from_tf`.
         time_unit : {"ms", "s", "min", "h"}, optional
@@ -293,7 +296,7 @@ class Spec:
             else:
                 raise InputError(name, "must be a FrequencyResponseData, a (w, h) pair or a "
                                  "Measurement")
-        ident = identify_frd(ms, order=order, between=between)
+        ident = identify_frd(ms, order=order, between=between, integrators=integrators)
         n = ident.nominal
         return _api_spec(cls, n.num, n.den, n.delay, ident.members, None, weight, design,
                          simulation, options, ident.time_unit)

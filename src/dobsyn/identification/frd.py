@@ -35,7 +35,8 @@ from .frequency import FrequencyFit, Measurement, fit_frequency_model, fit_perce
 if TYPE_CHECKING:
     import pandas as pd
 
-__all__ = ["FrdIdentification", "identify_frd", "same_plant", "SAME_GAIN", "SAME_PHASE"]
+__all__ = ["FrdIdentification", "identify_frd", "same_plant", "at_origin", "integrating",
+           "SAME_GAIN", "SAME_PHASE", "POOR_FIT"]
 
 #: The most two measurements of one plant may differ in gain (median over the common points).
 SAME_GAIN = 10.0
@@ -44,6 +45,40 @@ SAME_PHASE = 90.0
 #: A member's model missing its data by more than this at the first or last point is said:
 #: beyond the measured band only the model is known.
 END_RESIDUAL = 0.1
+
+
+#: A member fitted worse than this, in percent, on data that looks integrating is said to.
+POOR_FIT = 90.0
+
+
+def integrating(m: Measurement, points: int = 5) -> int:
+    """1 or 2 when the first ``points`` of ``m`` fall 20 or 40 dB a decade (within 4 dB)
+    with their phase within 20 degrees of -90 or -180 (less the delay's lag, which is small
+    there: what an integrator looks like, and what a lag whose corner lies below the band
+    looks like too), else 0.
+
+    Parameters
+    ----------
+    m : Measurement
+        The data.
+    points : int, optional
+        The points of the low end looked at.
+
+    Returns
+    -------
+    int
+        The integrators the low end suggests.
+    """
+    w, h = m.w[:points], m.h[:points]
+    if w.size < 2:
+        return 0
+    slope = 20 * np.polyfit(np.log10(w), np.log10(np.abs(h)), 1)[0]
+    phase = np.degrees(np.unwrap(np.angle(h)))
+    phase = phase - 360 * np.round((phase[0] + 90) / 360)   # the first point near -90 or less
+    for k in (1, 2):
+        if abs(slope + 20 * k) <= 4 and np.all(np.abs(phase + 90 * k) <= 20):
+            return k
+    return 0
 
 
 def same_plant(measurements: Sequence[Measurement]) -> None:
@@ -145,7 +180,8 @@ class FrdIdentification:
         n = self.nominal
         unit = self.time_unit
         out = [f"identified frequency response: {len(self.members)} measurement(s), nominal "
-               f"order {n.order}, delay {n.delay:.4g} {unit}"]
+               f"order {n.order}" + (f" ({n.integrators} at the origin)" if n.integrators else "")
+               + f", delay {n.delay:.4g} {unit}"]
         zeros = np.roots(n.num) if n.num.size > 1 else np.zeros(0)
         rhp = zeros[zeros.real > 0]
         out.append("  nominal RHP zeros: " + (", ".join(f"{z:.4g}" for z in rhp) or "none")
@@ -160,6 +196,11 @@ class FrdIdentification:
                 out.append(f"    its model misses the data by {100 * np.max(ends):.0f} % at an "
                            "end of the measured band: beyond the band the design rests on that "
                            "model (design.json uncertainty.measured states how much)")
+        k = integrating(self.measurements[0])
+        if k and not n.integrators and min(f.fit_percent[0] for f in self.fits) < POOR_FIT:
+            out.append(f"  the data's low end falls {20 * k} dB a decade with its phase near "
+                       f"-{90 * k} degrees: an integrating plant? (--integrators {k}, "
+                       f"[plant] integrators = {k})")
         return "\n".join(out)
 
     def to_toml(self) -> str:
@@ -170,7 +211,9 @@ class FrdIdentification:
                f"# nominal: fitted to all {len(self.members)} measurement(s), order {n.order}; "
                "fit % per measurement: " + ", ".join(f"{x:.1f}" for x in n.fit_percent),
                "[plant]", f"num = {_floats(n.num)}", f"den = {_floats(n.den)}",
-               f"delay = {n.delay!r}", f'time_unit = "{self.time_unit}"', "",
+               f"delay = {n.delay!r}", f'time_unit = "{self.time_unit}"',
+               *([f"integrators = {n.integrators}   # poles at the origin of every model"]
+                 if n.integrators else []), "",
                "[uncertainty]",
                f'between = "{self.between}"   # the response between measured points '
                "(docs/frequency.md)", ""]
@@ -216,7 +259,7 @@ def _string(s: str) -> str:
 def identify_frd(measurements: Sequence[Measurement], *, order: int | str = "auto",
                  between: str = "model",
                  models: Sequence[tuple | None] | None = None,
-                 nominal: tuple | None = None) -> FrdIdentification:
+                 nominal: tuple | None = None, integrators: int = 0) -> FrdIdentification:
     """Fit each measurement's own model and the nominal (module docstring).
 
     Parameters
@@ -224,14 +267,19 @@ def identify_frd(measurements: Sequence[Measurement], *, order: int | str = "aut
     measurements : sequence of Measurement
         Measurements of one plant.
     order : int or "auto", optional
-        Model order of every fit (``"auto"``: each member's by BIC, the nominal the members'
-        median).
+        Model order of every fit, the integrators included (``"auto"``: each member's by
+        BIC, the nominal the members' median).
     between : {"model", "linear"}, optional
         The members' rule between points.
     models : sequence of (num, den, delay) or None, optional
         Members' models already fitted (from a configuration), None where one is fitted.
     nominal : (num, den, delay), optional
         The nominal model, when given (else fitted).
+    integrators : int, optional
+        Poles at the origin of every model: an integrating plant (a position, a level),
+        which no measurement within a band tells from a slow lag
+        (:func:`~dobsyn.identification.frequency.fit_frequency_model`); a given model must
+        have as many.
 
     Returns
     -------
@@ -259,15 +307,18 @@ def identify_frd(measurements: Sequence[Measurement], *, order: int | str = "aut
         raise InputError("plant.frd", "no measurement given")
     same_plant(measurements)
     models = list(models) if models is not None else [None] * len(measurements)
-    fits = [fit_frequency_model([m], order) if given is None else _given(given, [m])
-            for m, given in zip(measurements, models, strict=True)]
-    nominal_order = int(np.median([f.order for f in fits])) if order == "auto" else order
+    k = integrators
+    rest = order if order == "auto" else _rest_order(int(order), k)
+    fits = [fit_frequency_model([m], rest, integrators=k) if given is None
+            else _given(given, [m], k, f"plant.frd[{i}].den")
+            for i, (m, given) in enumerate(zip(measurements, models, strict=True))]
+    nominal_rest = int(np.median([f.order for f in fits])) - k if order == "auto" else rest
     if nominal is None:   # the pooled fit, or a member's own model when that fits all better
-        candidates = [fit_frequency_model(measurements, nominal_order)] + [
-            _given((f.num, f.den, f.delay), measurements) for f in fits]
+        candidates = [fit_frequency_model(measurements, max(nominal_rest, 1), integrators=k)
+                      ] + [_given((f.num, f.den, f.delay), measurements, k) for f in fits]
         nominal_fit = min(candidates, key=lambda f: _envelope_peak(f, measurements))
     else:
-        nominal_fit = _given(nominal, measurements)
+        nominal_fit = _given(nominal, measurements, k, "plant.den")
     members = tuple(measured_plant(f.num, f.den, f.delay, m.w, m.h, between=between,
                                    name=m.name, field=f"plant.frd[{i}]",
                                    coherence=m.coherence)
@@ -282,9 +333,39 @@ def _envelope_peak(f: FrequencyFit, measurements: Sequence[Measurement]) -> floa
     return max(float(np.max(np.abs(m.h / f.freqresp(m.w) - 1))) for m in measurements)
 
 
-def _given(model: tuple, measurements: Sequence[Measurement]) -> FrequencyFit:
-    """A model given as (num, den, delay), with its fit on ``measurements``."""
+def _rest_order(order: int, integrators: int) -> int:
+    """The poles a fit of ``order`` poles has besides its integrators (at least one)."""
+    if order <= integrators:
+        raise InputError("order", f"must exceed the integrators ({integrators}): the model "
+                         f"has {order} pole(s) in all")
+    return order - integrators
+
+
+def at_origin(den: np.ndarray) -> int:
+    """Poles at the origin of ``den`` (descending powers of s): its trailing zeros.
+
+    Parameters
+    ----------
+    den : numpy.ndarray
+        Denominator coefficients.
+
+    Returns
+    -------
+    int
+        How many.
+    """
+    nonzero = np.flatnonzero(np.asarray(den, float))
+    return int(len(den) - 1 - nonzero[-1]) if nonzero.size else 0
+
+
+def _given(model: tuple, measurements: Sequence[Measurement], integrators: int = 0,
+           field: str = "plant.den") -> FrequencyFit:
+    """A model given as (num, den, delay), with its fit on ``measurements``; refused (named
+    ``field``) when it has another number of poles at the origin than the measurements'."""
     num, den, delay = np.asarray(model[0], float), np.asarray(model[1], float), float(model[2])
+    if at_origin(den) != integrators:
+        raise InputError(field, f"has {at_origin(den)} pole(s) at the origin, the measured "
+                         f"plant {integrators} ([plant] integrators)")
     return FrequencyFit(num / den[0], den / den[0], delay, den.size - 1,
                         tuple(fit_percent(m, num, den, delay) for m in measurements),
-                        float("nan"))
+                        float("nan"), integrators)

@@ -19,6 +19,7 @@ Bendat & Piersol, *Random Data*, 4th ed., 2010, Eq. 9.52) when the coherence is 
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -482,15 +483,18 @@ class FrequencyFit:
     Attributes
     ----------
     num, den : numpy.ndarray
-        ``F(s)``, descending powers of s, stable and strictly proper.
+        ``F(s)``, descending powers of s, strictly proper, its poles stable but for
+        ``integrators`` at the origin.
     delay : float
         ``tau``, in the data's time unit.
     order : int
-        Number of poles.
+        Number of poles (the integrators included).
     fit_percent : tuple of float
         Per measurement, ``100 (1 - ||wt (h - F e^{-j w tau})|| / ||wt h||)``.
     bic : float
         Bayesian information criterion of the pooled weighted residual.
+    integrators : int
+        Poles at the origin (an integrating plant: a position, a level).
     """
 
     num: np.ndarray
@@ -499,6 +503,7 @@ class FrequencyFit:
     order: int
     fit_percent: tuple[float, ...]
     bic: float
+    integrators: int = 0
 
     def freqresp(self, w: np.ndarray) -> np.ndarray:
         """``F(j w) e^{-j w tau}``."""
@@ -626,7 +631,7 @@ def _fit_order(measurements: Sequence[Measurement], order: int
 
 
 def fit_frequency_model(measurements: Sequence[Measurement], order: int | str = "auto",
-                        max_order: int = MAX_ORDER) -> FrequencyFit:
+                        max_order: int = MAX_ORDER, integrators: int = 0) -> FrequencyFit:
     """The model of one plant from its measurements: delay searched, order chosen by BIC.
 
     Parameters
@@ -634,17 +639,27 @@ def fit_frequency_model(measurements: Sequence[Measurement], order: int | str = 
     measurements : sequence of Measurement
         Measurements of the plant (pooled in one least-squares problem).
     order : int or "auto", optional
-        Number of poles; ``"auto"``: the lowest order whose BIC
+        Number of poles besides the integrators; ``"auto"``: the lowest order whose BIC
         (``N log(RSS / N) + k log N``, N the real residuals, k = 2 order + 1 the parameters)
         is within :data:`BIC_EVIDENCE` of the least over 1 .. ``max_order``.
     max_order : int, optional
         The highest order tried by ``"auto"``.
+    integrators : int, optional
+        Poles at the origin the model has (no measurement within a band tells an integrator
+        from a lag whose corner lies below it; the user says which): the rest is fitted to
+        ``h (j w)^integrators``, whose weights (relative, :attr:`Measurement.weights`) make
+        its residual the same relative residual of ``h`` (docs/frequency.md).
 
     Returns
     -------
     FrequencyFit
         The model and its fit per measurement.
     """
+    if integrators:
+        rest = fit_frequency_model([dataclasses.replace(m, h=m.h * (1j * m.w) ** integrators)
+                                    for m in measurements], order, max_order)
+        return dataclasses.replace(rest, den=np.concatenate([rest.den, np.zeros(integrators)]),
+                                   order=rest.order + integrators, integrators=integrators)
     n_res = 2 * sum(m.w.size for m in measurements)
     band = (min(float(m.w.min()) for m in measurements),
             max(float(m.w.max()) for m in measurements))
