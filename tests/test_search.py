@@ -96,6 +96,29 @@ def test_a_cost_that_stops_above_the_best_so_far_gives_the_same_scan():
     assert asked == [math.inf, 5.0, 5.0, 4.0, 4.0]   # the best so far, each time
 
 
+def test_a_scan_on_lower_bounds_confirms_the_least_cost_of_the_knobs_it_scanned():
+    """With ``bound`` (at most the cost), the scan compares bounds and computes costs only
+    for the knobs of least bound until the least is a cost: here the bound of knob 4 is
+    tight and least but its cost is not (bound 2, cost 9), so knob 16 (bound 3, cost 3) is
+    confirmed next and wins; knob 8's bound (10) is never confirmed.  A scan that returned
+    the least bound (a planted bug) would answer knob 4 at 2."""
+    costs = {0: 5.0, 1: 6.0, 2: 9.0, 3: 10.0, 4: 3.0}
+    bounds = {0: 5.0, 1: 6.0, 2: 2.0, 3: 10.0, 4: 3.0}
+    confirmed = []
+
+    def cost(k, above=math.inf):
+        confirmed.append(k)
+        return costs[round(math.log2(k))]
+    make = Calls()
+    r, c = least_cost_upward(make, cost, 1.0, step=2.0,
+                             bound=lambda k: bounds[round(math.log2(k))])
+    assert (r, c) == (16.0, 3.0)
+    assert make.knobs == [1.0, 2.0, 4.0, 8.0, 16.0]   # two rises on bounds: 8, then 16
+    assert confirmed == [1.0, 4.0, 16.0]   # the first knob, then the least bounds in turn
+    for k, v in costs.items():   # the least cost of the knobs scanned
+        assert c <= v or 2.0 ** k not in make.knobs
+
+
 def test_the_scan_reuses_the_first_result_and_ends_at_its_last_step():
     make = Calls()
     r, c = least_cost_upward(make, lambda k, above=0: -k, 1.0, first=1.0, step=2.0,

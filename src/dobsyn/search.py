@@ -85,7 +85,8 @@ def least_cost_upward(make: Callable[[float], _T], cost: Callable[[_T, float], f
                       knob0: float,
                       first: _T | None = None, step: float = KNOB_STEP,
                       steps: int = KNOB_STEPS,
-                      ok: Callable[[_T], bool] | None = None) -> tuple[_T, float]:
+                      ok: Callable[[_T], bool] | None = None,
+                      bound: Callable[[_T], float] | None = None) -> tuple[_T, float]:
     """The least ``cost(make(knob))`` over ``knob0 * step**k``, k = 0..steps, from the smallest
     admissible knob upward (on a stable plant every limit figure falls as the knob grows, so
     all stay admissible; a knob that fails ``ok`` counts as a rise).  The cost (a worst-case
@@ -93,6 +94,12 @@ def least_cost_upward(make: Callable[[float], _T], cost: Callable[[_T, float], f
     Each knob is called ``cost(result, above)`` with the
     best cost so far: a cost that returns any value above ``above`` once it knows it will
     pass it (:func:`~dobsyn.simulation.searching_worst_iae`) gives the same scan.
+
+    With ``bound``, a cheaper lower bound of the cost (the worst IAE of the members that bind,
+    :func:`~dobsyn.simulation.searching_settled`), the scan compares bounds and the least is
+    then confirmed lazily: the knob of least bound has its cost computed, until the least is
+    a computed cost (no other knob's bound is below it), which is then the least cost of the
+    knobs scanned (every cost is at least its bound).
 
     Parameters
     ----------
@@ -110,6 +117,8 @@ def least_cost_upward(make: Callable[[float], _T], cost: Callable[[_T, float], f
         Most steps.
     ok : callable, optional
         ``result -> bool``, whether a knob is admissible (default: every one).
+    bound : callable, optional
+        ``result -> float``, at most ``cost(result)``.
 
     Returns
     -------
@@ -120,16 +129,23 @@ def least_cost_upward(make: Callable[[float], _T], cost: Callable[[_T, float], f
     """
     best = make(knob0) if first is None else first
     best_c, rises = cost(best, np.inf), 0
+    scanned: list[list] = [[best_c, True, best]]   # [value, whether the cost, result]
     for k in range(1, steps + 1):
         r = make(knob0 * step ** k)
-        c = cost(r, best_c) if ok is None or ok(r) else np.inf
+        admitted = ok is None or ok(r)
+        c = (bound(r) if bound is not None else cost(r, best_c)) if admitted else np.inf
+        scanned.append([c, bound is None or not admitted, r])
         if c < best_c:
             best, best_c, rises = r, c, 0
         else:
             rises += 1
             if rises >= 2:
                 break
-    return best, best_c
+    while True:   # the first of least value, its cost computed (a no-op without a bound)
+        least = min(scanned, key=lambda e: e[0])
+        if least[1]:
+            return least[2], least[0]
+        least[0], least[1] = cost(least[2], np.inf), True
 
 
 def limit_slack(figures: Sequence[float | None], limits: Sequence[float]) -> np.ndarray:

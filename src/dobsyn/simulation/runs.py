@@ -667,6 +667,8 @@ def searching_settled(nominal: DelayPlant, members: Sequence[DelayPlant],
     candidates): the worst IAE of a subset, on a horizon no longer than the whole family's
     settled one, is a lower bound of the family's, so when it passes ``above`` that is the
     answer; else every member is judged.  The decisions are those of judging every member.
+    ``judge(filters, screened=True)`` returns the screened judgment alone, that lower bound
+    (the whole family's before any call has judged them all).
 
     Parameters
     ----------
@@ -680,18 +682,19 @@ def searching_settled(nominal: DelayPlant, members: Sequence[DelayPlant],
     Returns
     -------
     callable
-        ``judge(filters, above=inf) -> Settling``.
+        ``judge(filters, above=inf, screened=False) -> Settling``.
     """
     last = 0
     binding: list[DelayPlant] = []   # the members of the largest IAE, last judged on all
 
-    def judge(filters: LoopFilters | QFilter, above: float = float("inf")) -> Settling:
+    def judge(filters: LoopFilters | QFilter, above: float = float("inf"),
+              screened: bool = False) -> Settling:
         nonlocal last, binding
         if isinstance(filters, QFilter):
             filters = LoopFilters.from_qfilter(filters)
-        if np.isfinite(above) and binding:
+        if (screened or np.isfinite(above)) and binding:
             s = settled_worst_iae(filters, nominal, binding, scenario, start=last, above=above)
-            if s.worst_iae > above:
+            if screened or s.worst_iae > above:
                 return s
         s = settled_worst_iae(filters, nominal, members, scenario, start=last, above=above)
         last = s.doublings

@@ -26,7 +26,7 @@ from ..options import LIMIT_TOL, MS_TOL, OPTIMIZER_MARGIN, DesignSpec
 from ..plant import DelayPlant
 from ..progress import Stopwatch
 from ..search import least_cost_upward, limit_slack, optimize
-from ..simulation import Settling, searching_settled, searching_worst_iae
+from ..simulation import Settling, searching_settled
 from ..spec import Spec
 from .convex import AUTO_BASIS, ConvexResult, convex_dob
 from .fixed import (
@@ -83,7 +83,7 @@ def convex_candidate(spec: Spec, plant: DelayPlant, members: Sequence[DelayPlant
 
 def best_fixed_form(spec: Spec, plant: DelayPlant, fitted_on: list[DelayPlant],
                     members: list[DelayPlant],
-                    judge: Callable[..., float] | None = None) -> FixedResult:
+                    judge: Callable[..., Settling] | None = None) -> FixedResult:
     """Engine "fixed": ``A/(lam s + 1)^rho`` with the least worst-case IAE over ``fitted_on``
     in :func:`objective_scenario`, scanned upward from the fastest lam whose limit figures on
     ``members`` meet every limit (docs/method.md section 12); then the same with a lead-lag
@@ -104,9 +104,11 @@ def best_fixed_form(spec: Spec, plant: DelayPlant, fitted_on: list[DelayPlant],
     members : list of DelayPlant
         The verification members the limits are held on.
     judge : callable, optional
-        ``judge(qf, above)``, the objective over ``fitted_on``
-        (:func:`~dobsyn.simulation.searching_worst_iae`); the engine chooser passes its own,
-        which remembers each Q's value, so the winner of the scan is not simulated again.
+        ``judge(qf, above, screened)``, the objective's judgment over ``fitted_on``
+        (:func:`~dobsyn.simulation.searching_settled`); the engine chooser passes its own,
+        which remembers each Q's, so the winner of the scan is not simulated again.  The
+        scan compares the screened judgments (the members that bind) and confirms the least
+        on every member (:func:`~dobsyn.search.least_cost_upward`'s ``bound``).
 
     Returns
     -------
@@ -114,13 +116,14 @@ def best_fixed_form(spec: Spec, plant: DelayPlant, fitted_on: list[DelayPlant],
         The form with the least worst-case IAE, with its lead-lag when that is better.
     """
     d = spec.design
-    search = judge or searching_worst_iae(plant, fitted_on, objective_scenario(spec))
+    search = judge or searching_settled(plant, fitted_on, objective_scenario(spec))
     def objective(f: FixedResult, above: float = np.inf) -> float:
-        return search(f.qfilter, above)
+        return search(f.qfilter, above).worst_iae
     f0 = smallest_admissible_lam(plant, members, d.rs_target, d.noise_gain, d.ms)
     best, best_cost = least_cost_upward(
         lambda lam: fixed_form(plant, lam, members), objective, f0.lam, f0,
-        ok=lambda f: admissible(f, d.rs_target, d.noise_gain, d.ms))
+        ok=lambda f: admissible(f, d.rs_target, d.noise_gain, d.ms),
+        bound=lambda f: search(f.qfilter, screened=True).worst_iae)
     if plant.relative_degree < 1:   # Q biproper: no lead-lag keeps the relative degree
         return best
     w, env = limit_grid(plant, members)
@@ -294,20 +297,20 @@ def _better_basis(convex: list, cost: Callable[..., float],
     return best
 
 
-def _remembered(judge: Callable[..., Settling]) -> tuple[Callable[..., float], dict]:
-    """``judge(qf, above)`` (:func:`~dobsyn.simulation.searching_settled`) computed once a Q:
-    each candidate, and the fixed form's scan winner, simulated once (a bounded judgment,
-    above ``above``, is not kept).  Returns the worst IAE's function and the judgments kept,
-    ``id(Q) -> (Q, Settling)`` (Q kept so that its id is not reused)."""
+def _remembered(judge: Callable[..., Settling]) -> tuple[Callable[..., Settling], dict]:
+    """``judge(qf, above, screened)`` (:func:`~dobsyn.simulation.searching_settled`) computed
+    once a Q: each candidate, and the fixed form's scan winner, simulated once (a bounded
+    judgment, above ``above``, and a screened one are not kept).  Returns the judge and the
+    judgments kept, ``id(Q) -> (Q, Settling)`` (Q kept so that its id is not reused)."""
     seen: dict[int, tuple[QFilter, Settling]] = {}
 
-    def judged(qf: QFilter, above: float = np.inf) -> float:
+    def judged(qf: QFilter, above: float = np.inf, screened: bool = False) -> Settling:
         if id(qf) not in seen:
-            s = judge(qf, above)
-            if s.worst_iae > above:
-                return s.worst_iae
+            s = judge(qf, above, screened)
+            if screened or s.worst_iae > above:
+                return s
             seen[id(qf)] = (qf, s)
-        return seen[id(qf)][1].worst_iae
+        return seen[id(qf)][1]
     return judged, seen
 
 
@@ -379,7 +382,7 @@ def best_candidate(spec: Spec, plant: DelayPlant, w_t: control.TransferFunction,
 
     def cost(qf: QFilter, above: float = np.inf) -> float:
         with clock("choice"):
-            return judged(qf, above)
+            return judged(qf, above).worst_iae
     cands: list[tuple[str, Any]] = []   # (engine, its result: every one has .qfilter)
 
     checked: dict[int, tuple] = {}   # id(Q) -> (Q, meets_limits): each candidate once
