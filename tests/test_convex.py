@@ -128,3 +128,34 @@ def test_bad_engine_and_objective_are_one_line_errors(tmp_path, capsys):
         assert main(["design", str(cfg), "--out", str(tmp_path / "o")]) == 2
         err = capsys.readouterr().err
         assert field in err and len(err.strip().splitlines()) == 1
+
+
+class _Stalling:
+    """A program whose first Clarabel solve stops for insufficient progress (cvxpy raises)
+    and whose second, keeping the iterate, reports it "optimal_inaccurate"."""
+
+    def __init__(self):
+        self.calls, self.status = [], None
+
+    def solve(self, **opts):
+        import cvxpy as cp
+        self.calls.append(opts)
+        if not opts.get("accept_unknown"):
+            raise cp.SolverError("insufficient progress")
+        self.status = "optimal_inaccurate"
+
+
+class _Constraint:
+    def __init__(self, v):
+        self.v = v
+
+    def violation(self):
+        return np.array([0.0, self.v])
+
+
+@pytest.mark.parametrize("violation, kept", [(1e-9, True), (1e-3, False)])
+def test_a_stalled_solve_keeps_its_iterate_only_when_it_meets_the_constraints(violation, kept):
+    from dobsyn.synthesis.convex import _solved
+    prob = _Stalling()
+    assert _solved(prob, [_Constraint(0.0), _Constraint(violation)]) is kept
+    assert [c.get("accept_unknown", False) for c in prob.calls] == [False, True]

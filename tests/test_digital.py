@@ -44,11 +44,12 @@ def _step_response(num, den, t):
 
 
 def test_q_path_is_the_step_invariant_equivalent_with_the_fractional_delay(process_design, filters):
-    """taun = 0.3 s at Ts = 7 ms is 42.857 samples: the impulse response of the deployed Q path
-    must be s(k Ts - taun) - s((k-1) Ts - taun), s the continuous step response of Q."""
-    ts = 0.007
+    """taun = 0.3 s at Ts = 6.5 ms is 46.154 samples: the impulse response of the deployed Q
+    path must be s(k Ts - taun) - s((k-1) Ts - taun), s the continuous step response of Q."""
+    ts = 0.0065
     df = discretize(filters, ts)
-    assert df.removed_modes == ()          # Nyquist 449 rad/s is above R's zero at 395
+    # Nyquist 483 rad/s is above R's fastest zero (395 or 451 rad/s, by the solvers' version)
+    assert df.removed_modes == ()
     n = 1500
     x = np.zeros(n)
     x[0] = 1.0

@@ -82,6 +82,7 @@ BRACKET_GRID = np.logspace(-3, 1, 9)
 CHECK_POINTS = 3000   #: the dense grid every constraint is re-checked on after reduction
 #: a reduced R within this of the interpolation at an integrating plant's origin keeps it
 INTERPOLATION_TOL = 1e-9
+STALLED_VIOLATION = 1e-6   #: the most a stalled solve's iterate may violate a constraint
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -234,6 +235,29 @@ def _ise_integrand(plant: DelayPlant, q_resp: np.ndarray, w: np.ndarray) -> np.n
 
 
 # ------------------------------------------------------------------ the problem
+def _solved(prob: Any, cons: list) -> bool:
+    """Whether Clarabel solves ``prob`` ("inaccurate" solutions are re-checked anyway).  A
+    solve that stops for insufficient progress (Clarabel 0.11 on the 32-function ISE
+    program, at a relative gap of 5e-4) is run again keeping its last iterate
+    (``accept_unknown``), which counts only when it violates no constraint by more than
+    :data:`STALLED_VIOLATION` (the constraints are scaled near 1): a stall on an infeasible
+    program stays a failure."""
+    import cvxpy as cp
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            prob.solve(solver=cp.CLARABEL)
+        except cp.SolverError:
+            try:
+                prob.solve(solver=cp.CLARABEL, accept_unknown=True)
+            except cp.SolverError:
+                return False
+            if prob.status == "optimal_inaccurate" and max(
+                    float(np.max(k.violation(), initial=0.0)) for k in cons) > STALLED_VIOLATION:
+                return False
+    return prob.status in ("optimal", "optimal_inaccurate")
+
+
 class _ConvexProgram:
     """The fixed data of one design; ``solve(wb)`` is one convex program."""
 
@@ -352,13 +376,7 @@ class _ConvexProgram:
         prob = cp.Problem(cp.Minimize(0 if feasibility and o.objective == "bandwidth" else obj),
                           cons)
         self.solves += 1
-        try:
-            with warnings.catch_warnings():  # "inaccurate" solutions are re-checked anyway
-                warnings.simplefilter("ignore")
-                prob.solve(solver=cp.CLARABEL)
-        except cp.SolverError:
-            return None, np.inf
-        if prob.status not in ("optimal", "optimal_inaccurate") or c.value is None:
+        if not _solved(prob, cons) or c.value is None:
             return None, np.inf
         value = float(obj.value) if not feasibility or o.objective != "bandwidth" else 0.0
         if o.objective == "ise":
