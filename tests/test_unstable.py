@@ -370,6 +370,44 @@ def test_a_diverging_member_is_reported_with_the_time_it_left_its_bound():
     assert not any(math.isnan(v) for v in values)
 
 
+def test_a_member_growing_too_slowly_for_the_horizon_is_reported_unstable(tmp_path, capsys):
+    """At 0.5 times the reactor's gain the fixed form's loop has a closed-loop root in the
+    right half-plane (the quasi-polynomial's, found here) but its error grows by less than
+    twice a fifth of a 30 s run, so the trajectory alone reads it bounded; the Monte Carlo
+    reports it unstable all the same (by the loop's Nyquist count), still within its bound
+    (no diverged_at), in both runners, while 0.6 times the gain (no such root) stays stable.
+    """
+    from dobsyn.simulation.metrics import run_metrics
+    p = _reactor()
+    qf = fixed_form(p, 1.0, [p]).qfilter
+    assert _closed_loop_rhp_roots(qf.q, _reactor(0.5), p) >= 1
+    assert _closed_loop_rhp_roots(qf.q, _reactor(0.6), p) == 0
+    sc = dobsyn.Scenario(t_final=30.0, dt=0.004,
+                         disturbance=(dobsyn.Signal(type="step", time=0.1, value=1.0),))
+    spec = dobsyn.Spec.from_tf(control.tf([1.0], [1.0, -1.0]), 0.4, simulation=sc,
+                               members=[(control.tf([k], [1.0, -1.0]), 0.4) for k in (0.5, 0.6)])
+    lf = LoopFilters.from_qfilter(qf)
+    r = dobsyn.run_simulation(lf, spec)
+    n = r.t.size
+    fifths = [np.max(np.abs(r.y[:, k * n // 5:(k + 1) * n // 5]), axis=1) for k in (3, 4)]
+    grown = fifths[1] / fifths[0]
+    k05 = [i for i, m in enumerate(spec.family().members()) if m.num[-1] == 0.5]
+    assert len(k05) == 1 and 1.0 < grown[k05[0]] < 2.0   # growing, under the trajectory's test
+    alone = run_metrics(r.t, r.y, r.y_target, r.u, 0.1)["stable"]
+    assert alone.all()
+    want = [m.num[-1] != 0.5 for m in spec.family().members()]
+    assert r.metrics["stable"].tolist() == want
+    mc = dobsyn.monte_carlo(lf, spec)
+    assert mc.metrics["stable"].tolist() == want
+    for s in (r.summary(), mc.summary()):
+        assert s["unstable"] == 1 and s["still_bounded"] == 1 and s["first_diverged_at"] is None
+    assert r.to_records()[k05[0]]["metrics"]["diverged_at"] is None
+    from dobsyn.cli import _unstable_line
+    line = _unstable_line(r.summary(), "s")
+    assert line.startswith("1 of 3 plants: 1 still within") and "Nyquist" in line
+    assert "diverge" not in line
+
+
 def test_an_unstable_plant_with_limits_gets_its_saturation_note():
     """Limits on an unstable plant: a note that a load well inside the range may not come
     back, and a load whose ``u = -d`` is outside the range diverges in any loop."""

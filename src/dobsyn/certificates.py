@@ -47,11 +47,12 @@ from .measured import MeasuredPlant
 from .options import BANDWIDTH_LEVEL, LIMIT_TOL
 from .plant import DelayPlant
 
-__all__ = ["Certificates", "certify"]
+__all__ = ["Certificates", "certify", "members_stable"]
 
 RECOVERY_TOL = 0.1
 MARGIN_POINTS = 3000   #: the grid the gain margins' crossings are bracketed on
 DC_TOL = 1e-6
+WINDING_POINTS = 4000   #: the Nyquist count's initial grid
 
 
 @dataclass(frozen=True)
@@ -280,15 +281,13 @@ def certify(qf: QFilter, family: PlantFamily, w_t: control.TransferFunction | No
 
     unstable, min_m, margins = [], np.inf, [(0.0, np.inf)]
     missed = interpolation_error(plant, qf.q_factors) if conditions(plant) else 0.0
-    # an unstable pole Q does not interpolate stays a pole of every member's loop
-    held = plant.unstable_poles.size == 0 or missed <= DC_TOL
-    if q_stable and qp_stable and qp_proper and held:
+    if _closable(plant, qf, missed):
         grid = frequency_grid(band, MARGIN_POINTS)
         shared = qf.q_prime(grid) / sensitivity(qf, grid)   # Q'/(1 - Q'), every member's
         margins = [gain_margins(_dob_loop(qf, d), band, MARGIN_POINTS,
                                 values=shared * (1.0 + d(grid))) for d in deltas_of]
         for i, (d, r) in enumerate(zip(deltas_of, radius_of, strict=True)):
-            n_wind, mm = winding_number(lambda x, d=d: return_difference(qf, d(x), x)[0], band)
+            n_wind, mm = _nyquist(qf, d, band)
             if isinstance(members[i], MeasuredPlant):   # every M within |Q'| r of the curve
                 mm = min(mm, -refined_max(lambda x, d=d, r=r: np.abs(qf.q_prime(x)) * r(x)
                                           - np.abs(return_difference(qf, d(x), x)[0]), w)[0])
@@ -317,6 +316,78 @@ def certify(qf: QFilter, family: PlantFamily, w_t: control.TransferFunction | No
         gain_margin_lower=max(m[0] for m in margins),
         gain_margin_upper=min(m[1] for m in margins),
         interpolation=missed, realisation_stable=_realisation_stable(plant, qf), **synthesis_info)
+
+
+def _closable(plant: DelayPlant, qf: QFilter, missed: float) -> bool:
+    """Whether the Nyquist count of :func:`certify` applies: Q and ``Q Pn^-1`` stable and
+    proper, and Q interpolating every unstable pole (``missed``, the interpolation error; a
+    pole Q does not interpolate stays a pole of every member's loop)."""
+    return (bool(np.all(np.roots(qf.q.den[0][0]).real < 0))
+            and bool(np.all(np.roots(qf.q_over_pn.den[0][0]).real < 0))
+            and qf.q_over_pn.num[0][0].size <= qf.q_over_pn.den[0][0].size
+            and (plant.unstable_poles.size == 0 or missed <= DC_TOL))
+
+
+def _nyquist(qf: QFilter, delta: Callable[[np.ndarray], np.ndarray],
+             band: tuple[float, float],
+             shared: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[int, float]:
+    """``(W, min |M|)`` of one member's return difference ``M = 1 + Q' Delta``
+    (:func:`~dobsyn.lti.winding_number`): its loop is stable when ``W = 0`` and ``M`` keeps
+    off 0 (docs/method.md section 5 and 15.5).  ``shared``, the winding grid and ``Q'`` on
+    it, spares the members of one Q computing ``Q'`` again."""
+    values = None if shared is None else 1.0 + shared[1] * delta(shared[0])
+    return winding_number(lambda x: return_difference(qf, delta(x), x)[0], band,
+                          WINDING_POINTS, values=values)
+
+
+def members_stable(qf: QFilter, plant: DelayPlant, members: list[DelayPlant]) -> np.ndarray:
+    """Whether each member's exact-delay loop is stable, by :func:`certify`'s Nyquist count
+    (the open-loop unstable poles counted: ``Z = -W(M) + (n_m - n)`` for a member with
+    ``n_m`` unstable poles against the nominal's ``n``, docs/method.md 15.5): the verdict
+    of a loop whose growth is too slow for a simulated horizon to show.
+
+    Parameters
+    ----------
+    qf : QFilter
+        The design's Q and ``Q Pn^-1``, as factors.
+    plant : DelayPlant
+        The nominal plant.
+    members : list of DelayPlant
+        The members, each with the nominal's integrators.
+
+    Returns
+    -------
+    numpy.ndarray
+        One bool per member; every one False where Q is not stable, not proper, or misses
+        the interpolation at an unstable pole.
+
+    Examples
+    --------
+    The reactor ``e^{-0.4 s}/(s - 1)``'s fixed form at lam = 1 holds a member of 0.6 times
+    the gain, not one of 0.5, whose slow oscillation a 30 s run barely shows:
+
+    >>> import control, dobsyn
+    >>> from dobsyn.synthesis.fixed import fixed_form
+    >>> def reactor(k):
+    ...     return dobsyn.DelayPlant.from_tf(control.tf([k], [1.0, -1.0]), 0.4)
+    >>> qf = fixed_form(reactor(1.0), 1.0, [reactor(1.0)]).qfilter
+    >>> members_stable(qf, reactor(1.0), [reactor(0.6), reactor(0.5)]).tolist()
+    [True, False]
+    """
+    missed = interpolation_error(plant, qf.q_factors) if conditions(plant) else 0.0
+    out = np.zeros(len(members), dtype=bool)
+    if not _closable(plant, qf, missed):
+        return out
+    band = characteristic_band(plant, qf)
+    w = np.concatenate([[0.0], frequency_grid(band, WINDING_POINTS)])
+    shared = (w, qf.q_prime(w))
+    for i, m in enumerate(members):
+        def delta(x: np.ndarray, m: DelayPlant = m) -> np.ndarray:
+            return relative_deviation(plant, m, x)
+        n_wind, mm = _nyquist(qf, delta, band, shared)
+        extra = m.unstable_poles.size - plant.unstable_poles.size
+        out[i] = -n_wind + extra == 0 and mm > CRITICAL_DISTANCE
+    return out
 
 
 def _realisation_stable(plant: DelayPlant, qf: QFilter) -> bool:

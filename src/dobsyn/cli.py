@@ -110,7 +110,6 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         filters = LoopFilters.from_design(new_design)
     t0 = time.perf_counter()
     from .simulation import MonteCarloResult, SimulationResult, monte_carlo, run_simulation
-    from .simulation.metrics import DIVERGED
     res: SimulationResult | MonteCarloResult
     if args.scheduler:   # streamed from the cluster's workers: metrics only come back
         from dask.distributed import Client
@@ -146,9 +145,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
           f"{_fmt(summary['worst_iae'])}, mean IAE {_fmt(summary['mean_iae'])}, "
           f"nominal IAE {_fmt(summary['nominal_iae'])}")
     if summary["unstable"]:
-        print(f"unstable   {summary['unstable']} of {summary['samples']} plants diverge (the "
-              f"first left {DIVERGED:g}x its early peak at t = {summary['first_diverged_at']:.4g} "
-              f"{spec.time_unit}; simulation.json's diverged_at for each)")
+        print(f"unstable   {_unstable_line(summary, spec.time_unit)}")
     for line in saturation_notes(spec.family().nominal, spec.simulation):
         print(f"note       {line}")
     note = ""
@@ -165,6 +162,22 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         assert isinstance(res, SimulationResult)   # --report runs run_simulation (above)
         _report(out, new_design or load_design(design_file, spec), res, None)
     return 0
+
+
+def _unstable_line(summary: dict, time_unit: str) -> str:
+    """How many runs are unstable: those that left their bound, the first when, and those a
+    growth too slow for the horizon kept within it (the loop's Nyquist count)."""
+    from .simulation.metrics import DIVERGED
+    parts = []
+    left = summary["unstable"] - summary["still_bounded"]
+    if left:
+        parts.append(f"{left} diverge (the first left {DIVERGED:g}x its early peak at t = "
+                     f"{summary['first_diverged_at']:.4g} {time_unit}; simulation.json's "
+                     f"diverged_at for each)")
+    if summary["still_bounded"]:
+        parts.append(f"{summary['still_bounded']} still within it at the end, growing too "
+                     f"slowly for the horizon (the exact-delay loop's Nyquist count)")
+    return f"{summary['unstable']} of {summary['samples']} plants: " + "; ".join(parts)
 
 
 def _write_comparison(out: Path, c: Comparison, d: Design) -> dict:

@@ -222,6 +222,10 @@ class LoopFilters:
         :mod:`dobsyn.stable_form`, ``q_factors`` holding ``Q_s``, ``q_over_pn_factors``
         ``R_E`` and the command fed back also through the FIR ``h`` on ``[0, delay)``
         (docs/method.md Eq. 30-32); None for Fig. 1 as it stands.
+    qfilter : QFilter or None
+        The design's Q the filters realise (:meth:`from_qfilter`), for the exact-delay loop's
+        stability verdict of each simulated member (:func:`dobsyn.simulation.run_simulation`);
+        None for other loops (a baseline, a sampled DOB), judged by their trajectories.
 
     Examples
     --------
@@ -241,6 +245,7 @@ class LoopFilters:
     prefilter: control.TransferFunction
     delay: float
     fir: control.TransferFunction | None = None
+    qfilter: QFilter | None = None
 
     @classmethod
     def from_qfilter(cls, qf: QFilter,
@@ -250,8 +255,8 @@ class LoopFilters:
         f = control.tf([0.0], [1.0]) if prefilter is None else prefilter
         sf = qf.stable_form
         if sf is not None:
-            return cls((sf.q_s,), sf.r_e_factors, f, qf.delay, sf.fir)
-        return cls(tuple(qf.q_factors), tuple(qf.q_over_pn_factors), f, qf.delay)
+            return cls((sf.q_s,), sf.r_e_factors, f, qf.delay, sf.fir, qf)
+        return cls(tuple(qf.q_factors), tuple(qf.q_over_pn_factors), f, qf.delay, qfilter=qf)
 
     @classmethod
     def from_design(cls, design: Any) -> LoopFilters:

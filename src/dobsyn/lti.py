@@ -207,8 +207,8 @@ def hinf_norm(factors: Sequence[control.TransferFunction]) -> float:
 
 
 def winding_number(m_of_w: Callable[..., np.ndarray], band: tuple[float, float],
-                   points: int = 4000,
-                   max_refine: int = 25) -> tuple[int, float]:
+                   points: int = 4000, max_refine: int = 25,
+                   values: np.ndarray | None = None) -> tuple[int, float]:
     """Encirclements of 0 by ``M(jw)`` for w in (-inf, inf) and ``min |M|``.
 
     M is real at w = 0 and tends to 1; by conjugate symmetry the winding over the whole
@@ -228,6 +228,10 @@ def winding_number(m_of_w: Callable[..., np.ndarray], band: tuple[float, float],
         Initial grid size.
     max_refine : int, optional
         Rounds of bisection where the phase jumps.
+    values : numpy.ndarray, optional
+        ``M`` on the initial grid (0, then ``frequency_grid(band, points)``), when the
+        caller has it (several members sharing Q's response); ``m_of_w`` is then called
+        only where the grid is refined.
 
     Returns
     -------
@@ -249,7 +253,7 @@ def winding_number(m_of_w: Callable[..., np.ndarray], band: tuple[float, float],
     0
     """
     w = np.concatenate([[0.0], frequency_grid(band, points)])
-    m = m_of_w(w)
+    m = m_of_w(w) if values is None else values
     if not np.all(np.isfinite(m)):   # a pole on the contour, or an overflow: not certified
         return 0, 0.0
     for _ in range(max_refine):

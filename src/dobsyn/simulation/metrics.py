@@ -91,8 +91,8 @@ def run_metrics(t: np.ndarray, y: np.ndarray, target: np.ndarray, u: np.ndarray,
       a loop of gain 1e7 unstable);
     * ``diverged_at``: on a run that is not stable, the time it left its bound: the first
       ``t >= t_dist`` where ``|e|`` passes :data:`DIVERGED` times its peak over the first
-      fifth of the run after ``t_dist`` (or stops being finite), the run's end when it grew
-      less than that; inf on a stable run.
+      fifth of the run after ``t_dist`` (or stops being finite); inf on a stable run and on
+      one still within that bound at its end.
 
     Every figure but ``stable`` and ``diverged_at`` is inf on a run that left the finite
     numbers.
@@ -148,7 +148,7 @@ def _diverged_at(t: np.ndarray, y: np.ndarray, target: np.ndarray, stable: np.nd
         ok = np.isfinite(e)
         early = float(np.max(np.where(ok[:fifth], e[:fifth], 0.0)))
         over = np.flatnonzero(~ok | (e > DIVERGED * early))
-        out[i] = t[k0 + over[0]] if over.size else t[n - 1]
+        out[i] = t[k0 + over[0]] if over.size else np.inf
     return out
 
 
@@ -165,14 +165,17 @@ def metrics_summary(metrics: Mapping[str, np.ndarray]) -> dict:
     -------
     dict
         ``samples``, ``fraction_stable``, ``worst_iae``, ``mean_iae``, ``nominal_iae``,
-        ``worst_peak`` (None where no run is stable), ``unstable`` (runs that are not) and
-        ``first_diverged_at`` (the earliest ``diverged_at``, None when every run is stable).
+        ``worst_peak`` (None where no run is stable), ``unstable`` (runs that are not),
+        ``still_bounded`` (unstable runs still within their bound at the end: a growth too
+        slow for the horizon, found by the loop's Nyquist count) and ``first_diverged_at``
+        (the earliest ``diverged_at``, None when no run left its bound).
     """
     iae, stable = metrics["iae"], metrics["stable"]
     ok = iae[stable]
-    gone = metrics["diverged_at"][~stable]
+    at = metrics["diverged_at"][~stable]
+    gone = at[np.isfinite(at)]
     return {"samples": int(iae.size), "fraction_stable": float(np.mean(stable)),
-            "unstable": int(np.sum(~stable)),
+            "unstable": int(np.sum(~stable)), "still_bounded": int(at.size - gone.size),
             "first_diverged_at": float(gone.min()) if gone.size else None,
             "worst_iae": float(ok.max()) if ok.size else None,
             "mean_iae": float(ok.mean()) if ok.size else None,
@@ -182,7 +185,8 @@ def metrics_summary(metrics: Mapping[str, np.ndarray]) -> dict:
 
 def metric_records(metrics: Mapping[str, np.ndarray], params: Sequence[Mapping]) -> list[dict]:
     """One ``{"params": ..., "metrics": ...}`` per run (simulation.json's ``samples``);
-    a settling time that never came, and a stable run's ``diverged_at``, are None.
+    a settling time that never came, and the ``diverged_at`` of a run that never left its
+    bound, are None.
 
     Parameters
     ----------

@@ -18,7 +18,7 @@ from ..scenario import Scenario
 from .accuracy import Accuracy, accurate_scenario
 from .assemble import simulate_members
 from .metrics import METRIC_KEYS, metric_records, metrics_summary, run_metrics
-from .runs import members_per_run, target_response
+from .runs import members_per_run, target_response, with_exact_stability
 
 if TYPE_CHECKING:
     from ..family import PlantFamily
@@ -92,8 +92,10 @@ def _metric_chunk(family: PlantFamily, prefix: list, lo: int, hi: int, seed: int
     reduced to their metrics and parameters; neither the trajectories nor the parent's list
     of a million parameter sets exist."""
     rows = _run_params(family, prefix, lo, hi, seed)
-    y, u = simulate_members(family.members(rows), filters, sc, lo, parallel=parallel)
-    m = run_metrics(sc.time(), y, target, u, sc.disturbance_start)
+    plants = family.members(rows)
+    y, u = simulate_members(plants, filters, sc, lo, parallel=parallel)
+    m = with_exact_stability(run_metrics(sc.time(), y, target, u, sc.disturbance_start),
+                             filters, family.nominal, plants)
     values = np.array([[p.get(k, math.nan) for k in names] for p in rows]).reshape(len(rows),
                                                                                 len(names))
     return np.column_stack([m[k] for k in METRIC_KEYS]).astype(float), values

@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ..certificates import members_stable
 from ..errors import InputError
 from ..loop import LoopFilters, QFilter
 from ..plant import DelayPlant
@@ -31,6 +32,7 @@ if TYPE_CHECKING:
 __all__ = ["SimulationResult", "MEMORY_SHARE", "FIGURE_POINTS", "target_response",
            "memory_budget", "trajectory_bytes", "members_per_run", "decimated",
            "simulate_thinned", "simulate_batch", "family_run_params", "run_simulation",
+           "with_exact_stability",
            "simulate", "worst_iae", "settled_worst_iae", "Settling", "late_fraction",
            "horizons", "searching_worst_iae", "searching_settled", "SCREENED", "GROWTH"]
 
@@ -429,7 +431,45 @@ def run_simulation(filters: LoopFilters, spec: Spec, samples: int | None = None,
     sc, accuracy = accurate_scenario(filters, fam.nominal, spec.simulation)
     res = simulate_batch(filters, fam.nominal, plants, sc, params,
                          executor=executor, chunk=chunk, progress=progress)
-    return dataclasses.replace(res, accuracy=accuracy)
+    return dataclasses.replace(res, accuracy=accuracy,
+                               metrics=with_exact_stability(res.metrics, filters, fam.nominal,
+                                                            plants))
+
+
+def with_exact_stability(metrics: Mapping[str, np.ndarray], filters: LoopFilters,
+                         nominal: DelayPlant, plants: Sequence[DelayPlant]) -> dict:
+    """``metrics`` whose ``stable`` is also each member's exact-delay Nyquist verdict where
+    ``filters`` carry the design's Q (:func:`~dobsyn.certificates.members_stable`): a loop
+    whose growth is too slow for the horizon to show is unstable all the same (its
+    ``diverged_at`` stays inf: it has not left its bound).  A run that has settled
+    (``late_peak`` at most :data:`~dobsyn.scenario.SETTLED` of its peak, as the settling
+    certificate judges) keeps its trajectory's verdict: a growing mode would have to start
+    a thousand times below the response it grows in.
+
+    Parameters
+    ----------
+    metrics : mapping of str to numpy.ndarray
+        :func:`~dobsyn.simulation.metrics.run_metrics` arrays, one entry per member.
+    filters : LoopFilters
+        The loop simulated (its ``qfilter`` None: the trajectories' verdict alone).
+    nominal : DelayPlant
+        The nominal plant.
+    plants : sequence of DelayPlant
+        The members, in the order of the metrics.
+
+    Returns
+    -------
+    dict
+        The metrics, ``stable`` and-ed with the Nyquist verdict.
+    """
+    out = dict(metrics)
+    stable = np.array(out["stable"], bool)
+    open_ = np.flatnonzero(stable & ~(np.asarray(out["late_peak"])
+                                      <= SETTLED * np.asarray(out["peak"])))
+    if filters.qfilter is not None and open_.size:
+        stable[open_] = members_stable(filters.qfilter, nominal, [plants[int(i)] for i in open_])
+        out["stable"] = stable
+    return out
 
 
 def simulate(design: Any, samples: int | None = None, seed: int | None = None,
