@@ -343,6 +343,50 @@ def test_the_exported_dob_of_the_reactor_settles_on_every_corner(tmp_path, capsy
     np.testing.assert_allclose(got, want[:got.size], rtol=0, atol=1e-12 * np.max(np.abs(want)))
 
 
+def _rising(k: float = 1.0, tau: float = 0.2) -> dobsyn.DelayPlant:
+    """``k e^{-tau s}/(s (s - 0.2))``: an integrator and an unstable pole."""
+    return dobsyn.DelayPlant.from_tf(control.tf([k], [1.0, -0.2, 0.0]), tau)
+
+
+def _w_slope(g, theta=(1e-4, 1e-5)) -> float:
+    """How fast ``|1 - G(e^{j theta})|`` falls with theta near z = 1 (its log-log slope
+    between the two angles): at least m + 1 when ``1 - G = O((z - 1)^{m+1})``."""
+    a, b = (abs(1.0 - g(np.exp(1j * t))) for t in theta)
+    return math.log(a / b) / math.log(theta[0] / theta[1])
+
+
+def test_the_sampled_dob_of_an_integrator_with_an_unstable_pole_settles_without_offset():
+    """On ``e^{-0.2 s}/(s (s - 0.2))`` the fixed form at lam = 1 sampled at 20 ms: the deployed
+    Q path (sections and the FIR, evaluated here) meets ``1 - Hq = O((z - 1)^2)`` (slope 2 near
+    z = 1, not 1), so on every corner of the +-10 % gain and delay family the test's own exact ZOH
+    loop returns to rest after a step load (within 1e-6 of its peak over 200 s), and the
+    sampled certificates hold. Without the correction's FIR term the same loop keeps an
+    offset of about 0.045, without its divisibility by Du it drifts (both tried as
+    mutations)."""
+    from dobsyn.digital import discretize
+    p = _rising()
+    qf = fixed_form(p, 1.0, [p]).qfilter
+    ts = 0.02
+    df = discretize(LoopFilters.from_qfilter(qf), ts)
+
+    def hq(z: complex) -> complex:
+        sec = np.prod([np.polyval(r[:3][::-1], 1 / z) / np.polyval(r[3:][::-1], 1 / z)
+                       for r in df.q_sos])
+        fir = sum(wi * z ** -(1 + i) for i, wi in enumerate(df.fir_stored))
+        return complex(z ** -df.q_delay * sec + fir)
+    assert _w_slope(hq) > 1.9
+    dob = dobsyn.DiscreteDOB(df)
+    members = [_rising(k, 0.2 * d) for k in (0.9, 1.1) for d in (0.9, 1.1)]
+    for member in [p, *members]:
+        dob.reset()
+        y = _closed_loop(dob.step, member, ts, 200.0)
+        peak = float(np.max(np.abs(y)))
+        assert 0 < peak < 5 and abs(y[-1]) <= 1e-6 * peak, (member.num, member.delay, y[-1])
+    cont = dobsyn.certify(qf, dobsyn.Spec.from_tf(p.tf, p.delay).family(), None, members)
+    c = certify_sampled(df, p, members, cont.to_dict(), with_roundoff=False)
+    assert c.origin_interpolation < 1e-9 and c.family_all_stable, c.failures()
+
+
 def test_a_diverging_member_is_reported_with_the_time_it_left_its_bound():
     """A member at 2.5 times the reactor's gain (past the fixed form's upper gain margin) is
     reported unstable with the time its error first passed 10 times its early peak, found here

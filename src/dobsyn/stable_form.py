@@ -29,7 +29,7 @@ from scipy.linalg import expm, solve_sylvester
 from .lti import series_realization
 from .plant import DelayPlant
 
-__all__ = ["StableForm", "stable_form", "plant_fir", "fir_response", "stable_part",
+__all__ = ["StableForm", "stable_form", "stable_q", "plant_fir", "fir_response", "stable_part",
            "fir_applied", "fir_moments", "held_weights", "linear_weights"]
 
 
@@ -165,10 +165,37 @@ def stable_form(plant: DelayPlant, q_factors: tuple,
     fir = plant_fir(plant)
     if fir is None:
         return None
+    return StableForm(stable_q(q_factors, fir), tuple(r_e_factors), fir, plant.delay)
+
+
+def stable_q(q_factors: tuple, fir: control.TransferFunction) -> control.TransferFunction:
+    """``Q_s`` of Eq. (31) for the Q whose factors are ``q_factors`` (:func:`stable_part` on
+    their series realization): ``Q E/Du`` without its principal parts at the unstable poles.
+    Linear in Q for a fixed denominator.
+
+    Parameters
+    ----------
+    q_factors : tuple
+        The factors of Q (stable).
+    fir : control.TransferFunction
+        ``(Du - E)/Du`` (:func:`plant_fir`).
+
+    Returns
+    -------
+    control.TransferFunction
+        ``Q_s``, with the poles of Q.
+
+    Examples
+    --------
+    ``Q = 1/(s + 2)``, ``Du = s - 1``, ``E = s + 1``: ``Q_s = (1/3)/(s + 2)``:
+
+    >>> q_s = stable_q((control.tf([1.0], [1.0, 2.0]),), control.tf([-2.0], [1.0, -1.0]))
+    >>> np.round(q_s.num[0][0], 12).tolist(), q_s.den[0][0].tolist()
+    ([0.333333333333], [1.0, 2.0])
+    """
     a, b, c, d = series_realization(q_factors)
     q_s = control.ss2tf(a, stable_part(a, b[:, 0], fir)[:, None], c, d)
-    return StableForm(control.tf(q_s.num[0][0], q_s.den[0][0]), tuple(r_e_factors), fir,
-                      plant.delay)
+    return control.tf(q_s.num[0][0], q_s.den[0][0])
 
 
 def fir_response(fir: control.TransferFunction, delay: float, w: np.ndarray) -> np.ndarray:

@@ -27,7 +27,7 @@ from ..lti import (
 from ..options import BANDWIDTH_LEVEL, LIMIT_TOL
 from ..plant import DelayPlant
 from ..units import rate, with_seconds
-from .discretization import DiscreteFilters, w_series, zoh_sampler
+from .discretization import DiscreteFilters, fir_w_series, w_series, zoh_sampler
 from .realization import Roundoff, describe, roundoff, section_pole_radius
 
 __all__ = ["SampledCertificates", "certify_sampled", "roots_json", "SECTIONS_TOL",
@@ -117,8 +117,9 @@ class SampledCertificates:
         The roundoff bound at u (None: not computed).
     origin_interpolation : float
         On an integrating plant, ``max_j |h_j| / (1 + C(q_delay, j))`` over ``j = 1 .. m``,
-        ``h_j`` the coefficients of the deployed ``Hq`` in ``w = 1 - z^{-1}``
-        (:func:`~dobsyn.digital.discretization.w_series`): ``1 - Hq = O((z - 1)^{m+1})``,
+        ``h_j`` the coefficients of the deployed ``Hq`` in ``w = 1 - z^{-1}``, the stable
+        realisation's FIR included (:func:`~dobsyn.digital.discretization.w_series`,
+        :func:`~dobsyn.digital.discretization.fir_w_series`): ``1 - Hq = O((z - 1)^{m+1})``,
         the sampled loop offset-free after a step load, when it is 0 (docs/method.md Eq. 35).
         There ``loop_dc`` is the limit ``M_d(1)``, not required to be 1. 0 for a stable plant.
     integrating : bool
@@ -278,7 +279,7 @@ def _origin_miss(df: DiscreteFilters, m: int) -> float:
     """``origin_interpolation`` of :class:`SampledCertificates`, from the stored sections."""
     if not m:
         return 0.0
-    h = w_series(df.q_sections.z_sos(), df.q_delay, m)
+    h = w_series(df.q_sections.z_sos(), df.q_delay, m) + fir_w_series(df.fir_stored, m)
     scale = np.array([1.0 + math.comb(df.q_delay, j) for j in range(m + 1)])
     return float(np.max(np.abs(h[1:]) / scale[1:]))
 
