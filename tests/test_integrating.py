@@ -2,6 +2,7 @@
 35) checked against closed forms and the tests' own simulations, a filter made without it
 flagged, and the exported DOB run in a loop written here."""
 
+import dataclasses
 import json
 import math
 
@@ -12,7 +13,8 @@ import pytest
 import dobsyn
 from dobsyn.cli import main
 from dobsyn.designfile import read_design
-from dobsyn.errors import InfeasibleError, InputError
+from dobsyn.digital.sampled import certify_sampled
+from dobsyn.errors import InputError
 from dobsyn.loop import QFilter
 from dobsyn.lti import rolloff_filter
 from dobsyn.synthesis.fixed import fixed_form
@@ -111,8 +113,9 @@ def test_the_exported_dob_of_an_integrating_plant_settles_on_every_corner(text, 
     """A level, a motor's position and a force-driven position (two integrators): design,
     compare, report and export at defaults (exit 0); the DOB exported at the
     proposed Ts, run by the test on each corner of the +-10 % family, stays bounded and returns
-    to 0 after the step load (no offset). Without the sampled correction (Eq. 35) the same loop
-    keeps an offset and the sampled certificates say so."""
+    to 0 after the step load (no offset). Without the stable realisation's FIR, or as Fig. 1's
+    two filters without the sampled correction (Eq. 35), the same loop keeps an offset and the
+    sampled certificates say so."""
     cfg = tmp_path / "plant.toml"
     cfg.write_text(text)
     out = tmp_path / "out"
@@ -132,25 +135,35 @@ def test_the_exported_dob_of_an_integrating_plant_settles_on_every_corner(text, 
         peak = float(np.max(np.abs(y)))
         assert 0 < peak < 10 * abs(member.static_gain) * member.rest_time ** 2
         assert abs(y[-1]) <= 1e-6 * peak, (member.delay, y[-1], peak)
+    assert dob.filters.fir_weights.size > 0   # the stable realisation (Eq. 30), y fed back
+    cut = dobsyn.DiscreteDOB(dataclasses.replace(dob.filters, fir_weights=np.zeros(0)))
+    y = _closed_loop(cut, fam.nominal, ts, settle)   # without its FIR, Hq(1) != 1
+    assert abs(y[-1]) > 1e-3 * float(np.max(np.abs(y)))
+    bad = certify_sampled(cut.filters, fam.nominal, [fam.nominal],
+                          read_design(out / "design.json").continuous, with_roundoff=False)
+    assert any(f.startswith("DC gains") for f in bad.failures())
     import dobsyn.digital.discretization as disc
+    fig1 = dataclasses.replace(read_design(out / "design.json").qfilter, stable_form=None)
     orig = disc.origin_zeros
-    try:
+    try:   # Fig. 1's two filters without the sampled correction (Eq. 35)
         disc.origin_zeros = lambda factors: 0
-        with pytest.raises(InfeasibleError, match="interpolation at the integrators"):
-            dobsyn.DiscreteDOB.from_file(out / "design.json", ts)
-        qf = read_design(out / "design.json").qfilter
-        plain = dobsyn.DiscreteDOB(dobsyn.discretize(dobsyn.LoopFilters.from_qfilter(qf), ts))
+        plain = dobsyn.DiscreteDOB(dobsyn.discretize(dobsyn.LoopFilters.from_qfilter(fig1), ts))
     finally:
         disc.origin_zeros = orig
-    y = _closed_loop(plain, fam.nominal, ts, settle)
-    assert abs(y[-1]) > 1e-3 * float(np.max(np.abs(y)))
+    y = _closed_loop(plain, fam.nominal, ts, settle)   # about half a sample of the hold's lag
+    assert abs(y[-1]) > 1e-4 * float(np.max(np.abs(y)))
+    assert "interpolation at the integrators" in " ".join(certify_sampled(
+        plain.filters, fam.nominal, [fam.nominal], read_design(out / "design.json").continuous,
+        with_roundoff=False).failures())
 
 
 def test_the_sampled_interpolation_factor_meets_eq_35():
-    """The deployed Hq of the Zhong filter at 0.1 s: its w-series (written out here from the
-    sections) starts 1, 0 with the correction and not without it."""
+    """Fig. 1's two filters of the Zhong filter at 0.1 s (the stable realisation set aside:
+    ``Q Pn^-1`` keeps the plant's zero at the origin): the deployed Hq's w-series (written out
+    here from the sections) starts 1, 0 with the correction and not without it."""
     p = _integrator(1.0, 1.0)
-    lf = dobsyn.LoopFilters.from_qfilter(fixed_form(p, 0.5, [p]).qfilter)
+    qf = dataclasses.replace(fixed_form(p, 0.5, [p]).qfilter, stable_form=None)
+    lf = dobsyn.LoopFilters.from_qfilter(qf)
     df = dobsyn.discretize(lf, 0.1)
 
     def first_order_term(sos, delay):   # -dH/dw at w = 0, H(z^-1 = 1 - w), by differences
@@ -206,13 +219,29 @@ def _load_response_of(member, nominal, qf, t_final, h=0.02):
                    lambda t: 0.0, t_final, h)
 
 
+def _saturated_level(dob, load, ts, t_final=400.0):
+    """The level's nominal sampled exactly (ZOH, delay buffer) under ``dob`` saturated at
+    +-1.5, a step load ``load`` at t = 1: the output at every sample."""
+    plant = dobsyn.loads_config(LEVEL).family().nominal
+    phi, ga, gb, c, m = zoh_delay_plant((plant.num, plant.den, plant.delay), ts)
+    n = int(t_final / ts)
+    x, v, y = np.zeros(phi.shape[0]), np.zeros(n + m + 2), np.zeros(n)
+    for k in range(n):
+        y[k] = float(c @ x)
+        v[k + m + 1] = float(np.clip(dob.step(y[k], 0.0), -1.5, 1.5)) + load * (k * ts >= 1)
+        x = phi @ x + ga * v[k] + gb * v[k + 1]
+    return y
+
+
 @pytest.mark.parametrize("load, drifts", [(1.4, False), (1.6, True)])
 def test_a_load_beyond_the_actuator_range_of_an_integrator_is_said_to_drift(load, drifts, tmp_path,
                                                                             capsys):
     """``dobsyn simulate`` of the level with saturation at +-1.5 notes, in one line, a load whose
-    ``u = -d`` is outside the range (1.6) and otherwise the offset a saturation leaves (1.4);
-    the test's own loop (the exported DOB, saturated, against the ZOH-sampled nominal) keeps
-    ramping after the first and stands still after the second."""
+    ``u = -d`` is outside the range (1.6), and nothing for one inside it (1.4): the test's own
+    loop (the exported DOB, saturated, against the ZOH-sampled nominal) keeps ramping after
+    the first and returns to rest after the second, though its command sat at the limit
+    (the stable realisation feeds y back at DC). Fig. 1's two filters, the same Q, keep the
+    offset the saturation left (the mutation: the realisation at the origin undone)."""
     text = LEVEL + ("[simulation]\nsaturation = { min = -1.5, max = 1.5 }\n"
                     f"disturbance = {{ type = \"step\", time = 1.0, value = {load} }}\n")
     cfg = tmp_path / "sat.toml"
@@ -220,17 +249,17 @@ def test_a_load_beyond_the_actuator_range_of_an_integrator_is_said_to_drift(load
     out = tmp_path / "out"
     assert main(["simulate", str(cfg), "--out", str(out), "--samples", "1"]) == 0
     said = [line for line in capsys.readouterr().out.splitlines() if line.startswith("note")]
-    assert len(said) == 1
-    assert ("outside the actuator range" in said[0]) == drifts, said
-    ts = 0.02
+    assert len(said) == int(drifts) and all("outside the actuator range" in x for x in said)
+    ts = 0.01
     dob = dobsyn.DiscreteDOB.from_file(out / "design.json", ts, -1.5, 1.5)
-    plant = dobsyn.loads_config(text).family().nominal
-    phi, ga, gb, c, m = zoh_delay_plant((plant.num, plant.den, plant.delay), ts)
-    n = int(400 / ts)
-    x, v, y = np.zeros(phi.shape[0]), np.zeros(n + m + 2), np.zeros(n)
-    for k in range(n):
-        y[k] = float(c @ x)
-        v[k + m + 1] = float(np.clip(dob.step(y[k], 0.0), -1.5, 1.5)) + load
-        x = phi @ x + ga * v[k] + gb * v[k + 1]
-    moving = abs(y[-1] - y[n // 2]) > 1e-6 * abs(y[-1])
-    assert moving == drifts, (y[n // 2], y[-1])
+    assert dob.filters.fir_weights.size == 500   # the FIR over the 5 s delay
+    y = _saturated_level(dob, load, ts)
+    assert np.max(np.abs(y)) > 1.0   # the command sat at its limit
+    if drifts:
+        assert abs(y[-1] - y[y.size // 2]) > 1.0, (y[y.size // 2], y[-1])
+        return
+    assert abs(y[-1]) <= 1e-8 * np.max(np.abs(y)), y[-1]
+    qf = dataclasses.replace(read_design(out / "design.json").qfilter, stable_form=None)
+    fig1 = dobsyn.DiscreteDOB(dobsyn.discretize(dobsyn.LoopFilters.from_qfilter(qf), ts),
+                              -1.5, 1.5)
+    assert abs(_saturated_level(fig1, load, ts)[-1]) > 0.1

@@ -356,13 +356,13 @@ def _w_slope(g, theta=(1e-4, 1e-5)) -> float:
 
 
 def test_the_sampled_dob_of_an_integrator_with_an_unstable_pole_settles_without_offset():
-    """On ``e^{-0.2 s}/(s (s - 0.2))`` the fixed form at lam = 1 sampled at 20 ms: the deployed
-    Q path (sections and the FIR, evaluated here) meets ``1 - Hq = O((z - 1)^2)`` (slope 2 near
-    z = 1, not 1), so on every corner of the +-10 % gain and delay family the test's own exact ZOH
-    loop returns to rest after a step load (within 1e-6 of its peak over 200 s), and the
-    sampled certificates hold. Without the correction's FIR term the same loop keeps an
-    offset of about 0.045, without its divisibility by Du it drifts (both tried as
-    mutations)."""
+    """On ``e^{-0.2 s}/(s (s - 0.2))`` the fixed form at lam = 1 sampled at 20 ms, its
+    integrator and its unstable pole both moved by the stable realisation (Du = s (s - 0.2)):
+    the deployed Q path (sections and the FIR, evaluated here) has ``Hq(1) = 1``, and ``R_E``
+    feeds y back at DC, so on every corner of the +-10 % gain and delay family the test's own
+    exact ZOH loop returns to rest after a step load (within 1e-6 of its peak over 200 s), and
+    the sampled certificates hold. With the FIR's weights at the origin's part left out (a
+    mutation) ``Hq(1) != 1`` and the loop keeps an offset."""
     from dobsyn.digital import discretize
     p = _rising()
     qf = fixed_form(p, 1.0, [p]).qfilter
@@ -374,7 +374,8 @@ def test_the_sampled_dob_of_an_integrator_with_an_unstable_pole_settles_without_
                        for r in df.q_sos])
         fir = sum(wi * z ** -(1 + i) for i, wi in enumerate(df.fir_stored))
         return complex(z ** -df.q_delay * sec + fir)
-    assert _w_slope(hq) > 1.9
+    assert abs(hq(1.0) - 1) < 1e-9 and _w_slope(hq) > 0.9
+    assert df.continuous.fir.den[0][0].tolist() == pytest.approx([1.0, -0.2, 0.0])
     dob = dobsyn.DiscreteDOB(df)
     members = [_rising(k, 0.2 * d) for k in (0.9, 1.1) for d in (0.9, 1.1)]
     for member in [p, *members]:
@@ -384,7 +385,13 @@ def test_the_sampled_dob_of_an_integrator_with_an_unstable_pole_settles_without_
         assert 0 < peak < 5 and abs(y[-1]) <= 1e-6 * peak, (member.num, member.delay, y[-1])
     cont = dobsyn.certify(qf, dobsyn.Spec.from_tf(p.tf, p.delay).family(), None, members)
     c = certify_sampled(df, p, members, cont.to_dict(), with_roundoff=False)
-    assert c.origin_interpolation < 1e-9 and c.family_all_stable, c.failures()
+    assert c.family_all_stable and c.failures() == [], c.failures()
+    num, den = df.continuous.fir.num[0][0], df.continuous.fir.den[0][0]
+    residue = np.polyval(num, 0.0) / np.polyval(den[:-1], 0.0)   # of (Du - E)/Du at s = 0
+    origin_part = held_weights(control.tf([residue], [1.0, 0.0]), p.delay, ts)
+    cut = dobsyn.DiscreteDOB(dataclasses.replace(df, fir_weights=df.fir_weights - origin_part))
+    y = _closed_loop(cut.step, p, ts, 200.0)
+    assert abs(y[-1]) > 1e-3 * np.max(np.abs(y))
 
 
 def test_a_diverging_member_is_reported_with_the_time_it_left_its_bound():
@@ -468,15 +475,16 @@ def test_an_unstable_plant_with_limits_gets_its_saturation_note():
 
 
 def _random_unstable(i: int) -> tuple[str, float, float]:
-    """Draw i: ``k e^{-tau s}/((s - p)(T s + 1))`` (the lag on half the draws), ``p`` over
-    1.5 decades, ``p tau`` in [0.05, 0.6], ``T p`` in [0.03, 1], either sign of k (a
-    config, p and tau)."""
+    """Draw i: ``k e^{-tau s}/((s - p)(T s + 1))`` (the lag on half the draws), times ``1/s``
+    on the odd draws (an integrator and an unstable pole), ``p`` over 1.5 decades, ``p tau``
+    in [0.05, 0.6], ``T p`` in [0.03, 1], either sign of k (a config, p and tau)."""
     rng = np.random.default_rng(1000 + i)
     p = 10 ** rng.uniform(-1.0, 0.5)
     tau = rng.uniform(0.05, 0.6) / p
     lag = 10 ** rng.uniform(-1.5, 0.0) / p if rng.uniform() < 0.5 else 0.0
     k = 10 ** rng.uniform(-1.0, 1.0) * rng.choice([-1.0, 1.0])
     den = np.polymul([1.0, -p], [lag, 1.0]) if lag else np.array([1.0, -p])
+    den = np.polymul(den, [1.0, 0.0]) if i % 2 else den
     text = (f"[plant]\nnum = [{float(k)!r}]\nden = {[float(x) for x in den]}\n"
             f"delay = {float(tau)!r}\n")
     return text, p, tau
@@ -486,9 +494,10 @@ def _random_unstable(i: int) -> tuple[str, float, float]:
 @pytest.mark.parametrize("i", range(4))
 def test_a_random_unstable_plant_designs_and_its_export_settles_or_names_its_limit(
         i, tmp_path, capsys):
-    """Random unstable dead-time plants (cases not tuned for): design exits 0, or 3 naming a
-    limit in one line; a design exports at the proposed Ts, and the exported DOB, run by the
-    test on every corner of the +-10 % family in its own exact sampled loop, settles."""
+    """Random unstable dead-time plants, half with an integrator as well (cases not tuned
+    for): design exits 0, or 3 naming a limit in one line; a design exports at the proposed
+    Ts, and the exported DOB, run by the test on every corner of the +-10 % family in its own
+    exact sampled loop, settles."""
     import json
     text, p, tau = _random_unstable(i)
     cfg = tmp_path / "p.toml"

@@ -5,7 +5,7 @@ Every target computes the same arithmetic as :meth:`DiscreteDOB.step`, in the sa
 
     v     = u_line[head]                      ua[k - L]
     q     = sections(Hq~, v)                  Q e^{-taun s} ua
-    q    += sum_i w[i] ua[k-1-i]              the FIR of a stable realisation (unstable plant)
+    q    += sum_i w[i] ua[k-1-i]              the FIR of a stable realisation (integrator, unstable)
     qp    = sections(Hqp, y_meas)             Q Pn^{-1} y_meas
     d_hat = qp - q
     u     = sat(manual ? u_manual : u_r - d_hat);  u_line[head] = u;  head = (head + 1) mod L

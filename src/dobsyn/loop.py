@@ -218,10 +218,10 @@ class LoopFilters:
     delay : float
         The nominal delay ``taun``.
     fir : control.TransferFunction or None
-        On a plant with unstable poles, ``(Du - E)/Du``: the loop is the stable realisation of
-        :mod:`dobsyn.stable_form`, ``q_factors`` holding ``Q_s``, ``q_over_pn_factors``
-        ``R_E`` and the command fed back also through the FIR ``h`` on ``[0, delay)``
-        (docs/method.md Eq. 30-32); None for Fig. 1 as it stands.
+        On a plant with integrators or unstable poles, ``(Du - E)/Du``: the loop is the stable
+        realisation of :mod:`dobsyn.stable_form`, ``q_factors`` holding ``Q_s``,
+        ``q_over_pn_factors`` ``R_E`` and the command fed back also through the FIR ``h`` on
+        ``[0, delay)`` (docs/method.md Eq. 30-32); None for Fig. 1 as it stands.
     qfilter : QFilter or None
         The design's Q the filters realise (:meth:`from_qfilter`), for the exact-delay loop's
         stability verdict of each simulated member (:func:`dobsyn.simulation.run_simulation`);
@@ -251,7 +251,8 @@ class LoopFilters:
     def from_qfilter(cls, qf: QFilter,
                      prefilter: control.TransferFunction | None = None) -> LoopFilters:
         """The DOB loop of ``qf`` with the reference prefilter ``prefilter`` (default none:
-        F = 0, no reference path), in its stable realisation on an unstable plant."""
+        F = 0, no reference path), in its stable realisation on a plant with integrators or
+        unstable poles."""
         f = control.tf([0.0], [1.0]) if prefilter is None else prefilter
         sf = qf.stable_form
         if sf is not None:

@@ -345,25 +345,38 @@ class DelayPlant:
 
     @cached_property
     def unstable_den(self) -> np.ndarray:
-        """``Du(s) = prod_k (s - p_k)``, monic, over :attr:`unstable_poles` (``[1.0]`` for a
-        plant without them)."""
-        return poly_from_roots(self.unstable_poles)
+        """``Du(s) = s^m prod_k (s - p_k)``, monic: the poles in the closed right half-plane,
+        the :attr:`integrators` and the :attr:`unstable_poles` (``[1.0]`` for a stable
+        plant), which the stable realisation moves to the roots of :attr:`reflected_den`
+        (docs/method.md Eq. 30)."""
+        return np.polymul(poly_from_roots(self.unstable_poles),
+                          np.r_[1.0, np.zeros(self.integrators)])
+
+    @property
+    def origin_rate(self) -> float:
+        """``1/T``, ``T`` the :attr:`rest_time` (1 when that is 0: a delay-free ``K/s^m``): the
+        root ``-1/T`` that replaces each pole at the origin in :attr:`reflected_den`, as
+        fast as the rest of the plant responds."""
+        t = self.rest_time
+        return 1.0 / t if t > 0 else 1.0
 
     @cached_property
     def reflected_den(self) -> np.ndarray:
-        """``E(s) = prod_k (s + |p_k|)``: the stable monic polynomial of the degree of ``Du``
-        whose roots replace the unstable poles in the stable realisation (docs/method.md
-        Eq. 30)."""
-        return poly_from_roots(-np.abs(self.unstable_poles).astype(complex))
+        """``E(s) = (s + 1/T)^m prod_k (s + |p_k|)``: the stable monic polynomial of the degree
+        of :attr:`unstable_den` whose roots replace its poles in the stable realisation
+        (docs/method.md Eq. 30), ``1/T`` the :attr:`origin_rate`."""
+        roots = np.r_[-np.abs(self.unstable_poles), np.full(self.integrators, -self.origin_rate)]
+        return poly_from_roots(roots.astype(complex))
 
     @cached_property
     def stabilised_den(self) -> np.ndarray:
-        """``D E / Du``: the denominator with its unstable poles replaced by the roots of
-        :attr:`reflected_den` (``Du`` deflated from ``D``; ``D`` itself without unstable
-        poles)."""
-        if self.unstable_poles.size == 0:
+        """``D E / Du``: the denominator with its poles in the closed right half-plane replaced
+        by the roots of :attr:`reflected_den` (``Du`` deflated from ``D``; ``D`` itself for a
+        stable plant)."""
+        if self.unstable_den.size == 1:
             return self.den
-        return np.polymul(np.polydiv(self.den, self.unstable_den)[0], self.reflected_den)
+        rest = np.polydiv(self.stable_den, poly_from_roots(self.unstable_poles))[0]
+        return np.polymul(rest, self.reflected_den)
 
     @property
     def static_gain(self) -> float:

@@ -286,15 +286,15 @@ def response_time(plant: DelayPlant) -> float:
 
 
 def saturation_notes(plant: DelayPlant, sc: Scenario) -> list[str]:
-    """What actuator limits do to an integrating plant's DOB loop, one line each (none for a
-    stable plant or without limits).
+    """What actuator limits do to an integrating or unstable plant's DOB loop, one line each
+    (none for a stable plant or without limits).
 
     At rest the plant's input must cancel a constant load ``d`` exactly (the integrator turns
     any remainder into a ramp): with the steps' final load outside ``[u_min, u_max]`` the output
-    drifts whatever the controller. Inside the range the loop of docs/method.md Fig. 1 holds
-    the output where it is once the actuator leaves its limit: ``Q Pn^{-1}`` has the plant's
-    zero at the origin and does not see a constant output, so what the integrator gathered
-    while the actuator sat at its limit stays (docs/simulation.md).
+    drifts whatever the controller. Inside the range an integrating plant's loop comes back:
+    the stable realisation (docs/method.md Eq. 30) feeds the output back at DC, so what the
+    integrator gathered while the actuator sat at its limit is removed (docs/simulation.md).
+    An unstable plant's does not come back past a load well inside the range.
 
     Parameters
     ----------
@@ -323,9 +323,7 @@ def saturation_notes(plant: DelayPlant, sc: Scenario) -> list[str]:
                 "the unstable mode grows on the range left over, and past a load well inside "
                 "the range the loop does not come back (the reactor e^(-0.4s)/(s-1) at +-1.5 "
                 "recovers from a step load of 0.85, not from 0.9; docs/simulation.md)"]
-    return ["an integrating plant with actuator limits: if the command reaches a limit, the "
-            "output keeps the offset built up there (the DOB does not see a constant output; "
-            "docs/simulation.md)"]
+    return []
 
 
 def settled_horizon(plant: DelayPlant, signals: Sequence[Signal], at_least: float) -> float:

@@ -1,10 +1,11 @@
-"""The internally stable realisation of the DOB law on a plant with unstable poles
-(docs/method.md 15.3, Eqs. 30-32).
+"""The internally stable realisation of the DOB law on a plant with integrators or unstable
+poles (docs/method.md 15.3, Eqs. 30-32).
 
 The two filters of Fig. 1 solve ``(1 - Q e^{-tau s}) u = u_r - Q Pn^{-1} y``; with
-``Pn = N/(Ds Du)``, ``Du = prod_k (s - p_k)`` over the poles in the open right half-plane,
-``(1 - Q e^{-tau s})^{-1}`` has the poles ``p_k``, cancelled only between the filters: a
-hidden mode that grows.  Dividing the law by ``Du/E`` (``E`` stable, monic, of the degree of
+``Pn = N/(Ds Du)``, ``Du = s^m prod_k (s - p_k)`` over the poles in the closed right
+half-plane, ``(1 - Q e^{-tau s})^{-1}`` has the poles ``p_k``, cancelled only between the
+filters: a hidden mode that grows (or, at the origin, that holds whatever offset a
+saturated command left).  Dividing the law by ``Du/E`` (``E`` stable, monic, of the degree of
 ``Du``: :attr:`~dobsyn.plant.DelayPlant.reflected_den`) gives
 
     u = u_r - R_E y + (Q_s e^{-tau s} + H) u,    R_E = Q Ds E / N                    (30)
@@ -95,7 +96,8 @@ def stable_part(a: np.ndarray, b: np.ndarray, fir: control.TransferFunction) -> 
 
 def plant_fir(plant: DelayPlant) -> control.TransferFunction | None:
     """``(Du - E)/Du`` of ``plant`` (Eq. 32's ``h`` is its impulse response on
-    ``[0, tau)``); None for a plant without unstable poles.
+    ``[0, tau)``); None for a stable plant (no pole at the origin or in the open right
+    half-plane).
 
     Parameters
     ----------
@@ -107,9 +109,9 @@ def plant_fir(plant: DelayPlant) -> control.TransferFunction | None:
     control.TransferFunction or None
         Strictly proper, with the unstable poles.
     """
-    if plant.unstable_poles.size == 0:
-        return None
     du = plant.unstable_den
+    if du.size == 1:
+        return None
     return control.tf(np.polysub(du, plant.reflected_den)[1:], du)
 
 
@@ -145,8 +147,8 @@ def fir_applied(signal: np.ndarray, fir: control.TransferFunction, delay: float,
 
 def stable_form(plant: DelayPlant, q_factors: tuple,
                 r_e_factors: tuple) -> StableForm | None:
-    """Eq. (30)-(32) for ``Q`` (its factors) on ``plant``; None for a plant without poles in
-    the open right half-plane (Fig. 1 is then internally stable as it stands).
+    """Eq. (30)-(32) for ``Q`` (its factors) on ``plant``; None for a stable plant (Fig. 1 is
+    then internally stable as it stands).
 
     Parameters
     ----------

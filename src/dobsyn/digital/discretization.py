@@ -34,11 +34,11 @@ from ..lti import (
 )
 from ..options import BANDWIDTH_LEVEL
 from ..plant import DelayPlant, conjugate_closed
-from ..stable_form import fir_response, held_weights, stable_q
+from ..stable_form import fir_response, held_weights
 from .realization import Sections, round_to
 
 __all__ = ["DiscreteFilters", "discretize", "residualize_fast_modes", "dob_bandwidth",
-           "origin_zeros", "w_series", "fir_w_series", "sampled_interpolation_factor",
+           "origin_zeros", "w_series", "sampled_interpolation_factor",
            "fir_freqresp",
            "invariant_zeros", "zoh_freqresp", "zoh_sampler", "checked_sample_time",
            "SECTIONS_GRID_POINTS"]
@@ -270,7 +270,7 @@ class DiscreteFilters:
     qp_sections : Sections
         ``qp_sos`` as the target stores them.
     fir_weights : numpy.ndarray
-        On a plant with unstable poles, the FIR of the stable realisation on the held
+        On a plant with integrators or unstable poles, the FIR of the stable realisation on the held
         commands, ``sum_i w_i u_{j-1-i}`` (:func:`dobsyn.stable_form.held_weights`,
         docs/method.md Eq. 32); empty otherwise.
     """
@@ -497,12 +497,9 @@ def sampled_interpolation_factor(filters: LoopFilters, ts: float, m: int, lag: f
     offset after a step load). Linear in b: ``Hq(b) = H_0 + sum_j b_j H_j``,
     ``H_j`` the equivalent of ``Q s^j e^{-taun s}/(lag s + 1)^m``.
 
-    On a plant with unstable poles as well (``filters.fir``, ``Du`` of degree n, and
-    ``filters.qfilter``, the design's Q), the Q path is the stable realisation's: ``Hq`` is
-    the equivalent of ``Q_s e^{-taun s}`` (:func:`~dobsyn.stable_form.stable_q` of
-    ``Q Phi_s``, linear in b) plus the held FIR (:func:`fir_w_series`), and ``Phi_s`` has
-    ``m + n`` coefficients: the n more make ``Phi_s - 1`` divisible by ``Du``, so that
-    ``Q Phi_s`` still meets Eq. 28 at the unstable poles (the FIR stays that of Du and E).
+    Only Fig. 1's ``Q Pn^{-1}`` (with the plant's zeros at the origin) needs it: the stable
+    realisation that dobsyn's designs deploy (docs/method.md Eq. 30) feeds ``y`` back at DC,
+    and the step-invariant ``Hq(1) = 1`` is then all a step load needs.
 
     Parameters
     ----------
@@ -520,60 +517,11 @@ def sampled_interpolation_factor(filters: LoopFilters, ts: float, m: int, lag: f
     control.TransferFunction
         ``Phi_s``, biproper, ``Phi_s(0) = 1``.
     """
-    fir, qf = filters.fir, filters.qfilter
-    n = 0 if fir is None else fir.den[0][0].size - 1
-    den = lag_power(lag, m + n)
-
-    def sampled(j: int) -> np.ndarray:   # the w-series of the Q path of Q s^j/(lag s + 1)^..
-        x = control.tf(np.r_[1.0, np.zeros(j)], den)
-        if fir is None or qf is None:
-            return _zoh_w_series(filters.q_factors + (x,), filters.delay, ts, m)
-        return _zoh_w_series((stable_q(qf.q_factors + (x,), fir),), filters.delay, ts, m)
-    cols = [sampled(j) for j in range(m + n + 1)]
-    lhs, rhs = np.array(cols[1:]).T[1:], -np.array(cols[0])[1:]
-    if fir is not None and qf is not None:
-        rhs = rhs - fir_w_series(held_weights(fir, filters.delay, ts), m)[1:]
-        du = fir.den[0][0]   # Phi_s - 1 divisible by Du: Q Phi_s keeps Eq. 28 at the poles
-        rem = [_remainder(np.r_[1.0, np.zeros(j)], du) for j in range(1, m + n + 1)]
-        lhs = np.vstack([lhs, np.array(rem).T])
-        rhs = np.r_[rhs, _remainder(np.polysub(den, [1.0]), du)]
-    b = np.linalg.solve(lhs, rhs)
+    den = lag_power(lag, m)
+    cols = [_zoh_w_series(filters.q_factors + (control.tf(np.r_[1.0, np.zeros(j)], den),),
+                          filters.delay, ts, m) for j in range(m + 1)]
+    b = np.linalg.solve(np.array(cols[1:]).T[1:], -np.array(cols[0])[1:])
     return control.tf(np.r_[b[::-1], 1.0], den)
-
-
-def _remainder(p: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """The ``deg d`` ascending coefficients of ``p mod d`` (``d`` monic, descending)."""
-    r = np.polydiv(p, d)[1] if len(p) >= len(d) else np.asarray(p, float)
-    return np.r_[np.zeros(len(d) - 1 - len(r)), r][::-1]
-
-
-def fir_w_series(weights: np.ndarray, order: int) -> np.ndarray:
-    """The Taylor coefficients at ``z = 1`` in ``w = 1 - z^{-1}`` of the sampled FIR
-    ``sum_i weights[i] z^{-(1 + i)}`` (the stable realisation's, on the commands before the
-    current one, docs/method.md Eq. 32), up to ``w^order``: ``z^{-k} = (1 - w)^k``.
-
-    Parameters
-    ----------
-    weights : numpy.ndarray
-        The FIR's weights.
-    order : int
-        The highest power kept.
-
-    Returns
-    -------
-    numpy.ndarray
-        Ascending coefficients.
-
-    Examples
-    --------
-    ``z^{-1} + 2 z^{-2} = (1 - w) + 2 (1 - w)^2 = 3 - 5 w + 2 w^2``:
-
-    >>> fir_w_series(np.array([1.0, 2.0]), 2).tolist()
-    [3.0, -5.0, 2.0]
-    """
-    k = np.arange(1, weights.size + 1)
-    return np.array([float(np.sum(weights * np.array([math.comb(int(x), j) for x in k]))
-                           * (-1.0) ** j) for j in range(order + 1)])
 
 
 def discretize(filters: LoopFilters, ts: float) -> DiscreteFilters:
@@ -670,14 +618,9 @@ def _discretize_unit(filters: LoopFilters, ts: float) -> DiscreteFilters:
     prewarp = wb if (wb is not None and wb < wn) else None
     fs = prewarp / (2 * math.tan(prewarp * ts / 2)) if prewarp else 1 / ts
     m = origin_zeros(filters.q_over_pn_factors)
-    if m > 0 and filters.fir is not None and filters.qfilter is None:
-        raise InputError("export", "the sampled DOB of a plant with both integrators and "
-                         "unstable poles needs the design's Q (LoopFilters.from_qfilter)")
-    if m > 0:   # an integrating plant: the hold's lag corrected in both paths (Eq. 35)
+    if m > 0:   # Fig. 1 on an integrating plant: the hold's lag corrected in both paths (35)
         phi = sampled_interpolation_factor(cont, ts, m, max(1.0 / (wb or wn), ts))
-        q_s = (cont.q_factors + (phi,) if cont.fir is None or cont.qfilter is None
-               else (stable_q(cont.qfilter.q_factors + (phi,), cont.fir),))
-        cont = dataclasses.replace(cont, q_factors=q_s,
+        cont = dataclasses.replace(cont, q_factors=cont.q_factors + (phi,),
                                    q_over_pn_factors=cont.q_over_pn_factors + (phi,))
 
     q_sos, q_delay, q_ss = _q_path(cont.q_factors, cont.delay, ts)

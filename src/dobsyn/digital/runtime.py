@@ -285,7 +285,8 @@ class DiscreteDOB:
             "equation": "u[k] = sat(u_r[k] - qp[k] + q[k]); q = z^-L Hq~(z) ua + sum_i "
                         "fir.weights[i] ua[k-1-i], qp = Hqp(z) y_meas",
             "fir": {"weights": df.fir_stored.tolist(),
-                    "meaning": "the stable realisation of a plant with unstable poles "
+                    "meaning": "the stable realisation of a plant with integrators or "
+                               "unstable poles "
                                "(docs/method.md Eq. 30-32): the held commands weighted by the "
                                "integrals of h over each sample; empty otherwise"},
             "q_path": {"delay_samples": df.q_delay, "sos": df.q_sos.tolist(),

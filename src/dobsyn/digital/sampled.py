@@ -27,7 +27,12 @@ from ..lti import (
 from ..options import BANDWIDTH_LEVEL, LIMIT_TOL
 from ..plant import DelayPlant
 from ..units import rate, with_seconds
-from .discretization import DiscreteFilters, fir_w_series, w_series, zoh_sampler
+from .discretization import (
+    DiscreteFilters,
+    origin_zeros,
+    w_series,
+    zoh_sampler,
+)
 from .realization import Roundoff, describe, roundoff, section_pole_radius
 
 __all__ = ["SampledCertificates", "certify_sampled", "roots_json", "SECTIONS_TOL",
@@ -116,14 +121,15 @@ class SampledCertificates:
     roundoff : Roundoff or None
         The roundoff bound at u (None: not computed).
     origin_interpolation : float
-        On an integrating plant, ``max_j |h_j| / (1 + C(q_delay, j))`` over ``j = 1 .. m``,
-        ``h_j`` the coefficients of the deployed ``Hq`` in ``w = 1 - z^{-1}``, the stable
-        realisation's FIR included (:func:`~dobsyn.digital.discretization.w_series`,
-        :func:`~dobsyn.digital.discretization.fir_w_series`): ``1 - Hq = O((z - 1)^{m+1})``,
-        the sampled loop offset-free after a step load, when it is 0 (docs/method.md Eq. 35).
-        There ``loop_dc`` is the limit ``M_d(1)``, not required to be 1. 0 for a stable plant.
+        Where ``Hqp`` keeps an integrating plant's ``m`` zeros at the origin (Fig. 1),
+        ``max_j |h_j| / (1 + C(q_delay, j))`` over ``j = 1 .. m``, ``h_j`` the coefficients of
+        the deployed ``Hq`` in ``w = 1 - z^{-1}`` (:func:`~dobsyn.digital.discretization.w_series`):
+        ``1 - Hq = O((z - 1)^{m+1})``, the sampled loop offset-free after a step load, when it
+        is 0 (docs/method.md Eq. 35); there ``loop_dc`` is the limit ``M_d(1)``, not required
+        to be 1. 0 otherwise: the stable realisation (Eq. 30) feeds ``y`` back at DC through
+        ``R_E``, and ``Hq(1) = 1`` is then all a step load needs.
     integrating : bool
-        Whether the nominal plant has poles at the origin.
+        Whether ``Hqp`` keeps the plant's zeros at the origin (Fig. 1 on an integrating plant).
 
     Examples
     --------
@@ -275,20 +281,35 @@ def _on_grids(f: Callable[[np.ndarray], np.ndarray]) -> Callable[[ArrayLike], np
     return g
 
 
+def _loop_dc(hqp: Callable[[np.ndarray], np.ndarray], loop_nom: Callable[[np.ndarray], np.ndarray],
+             norm: Callable[[np.ndarray], np.ndarray], nominal: DelayPlant, origin: int) -> float:
+    """``loop_dc`` of :class:`SampledCertificates`: ``Hqp(1) Pd(1)`` times the sampled
+    ``Du/E`` at DC. With ``origin`` poles at the origin moved by the stable realisation it is
+    taken in closed form, ``Hqp(1) K Ts^m / (Ts/T)^m`` (the ZOH-sampled ``K/s^m`` has
+    ``lim (1 - z^-1)^m Pd = K Ts^m`` whatever the rest of the plant), not extrapolated."""
+    zero = np.array([0.0])
+    if origin:
+        dc = hqp(zero) * nominal.static_gain / nominal.origin_rate ** origin
+    else:
+        dc = loop_nom(zero)
+    return float(np.real(dc * norm(zero))[0])
+
+
 def _origin_miss(df: DiscreteFilters, m: int) -> float:
     """``origin_interpolation`` of :class:`SampledCertificates`, from the stored sections."""
     if not m:
         return 0.0
-    h = w_series(df.q_sections.z_sos(), df.q_delay, m) + fir_w_series(df.fir_stored, m)
+    h = w_series(df.q_sections.z_sos(), df.q_delay, m)
     scale = np.array([1.0 + math.comb(df.q_delay, j) for j in range(m + 1)])
     return float(np.max(np.abs(h[1:]) / scale[1:]))
 
 
 def _unstable_normaliser(nominal: DelayPlant, ts: float) -> Callable[[np.ndarray], np.ndarray]:
-    """``w -> N(e^{jw Ts})``, the sampled ``Du/E`` that brings the stable realisation's
-    characteristic function ``1 - Hq + Hqp Pd`` (about ``E/Du`` nominally) to about 1: for a
-    real pole ``p`` the allpass ``(1 - a z^-1)/(a - z^-1)``, ``a = e^{p Ts}`` (modulus 1 on the
-    unit circle, -1 at ``z = 1``, as ``(s - p)/(s + p)`` is on the axis), for a pair the matched
+    """``w -> N(e^{jw Ts})``, the sampled ``Du/E`` of the poles in the open right half-plane
+    that brings the stable realisation's characteristic function ``1 - Hq + Hqp Pd`` (about
+    ``E/Du`` nominally) to about 1 (with :func:`_origin_normaliser`): for a real pole ``p``
+    the allpass ``(1 - a z^-1)/(a - z^-1)``, ``a = e^{p Ts}`` (modulus 1 on the unit circle, -1
+    at ``z = 1``, as ``(s - p)/(s + p)`` is on the axis), for a pair the matched
     ``(1 - a z^-1)(1 - conj(a) z^-1)/(1 - e^{-|p| Ts} z^-1)^2`` with its DC gain made the
     continuous one. Its zeros outside the unit circle take the place of the plant's unstable
     poles in the winding count, so that ``M_d`` winds 0 times exactly when the member's sampled
@@ -307,6 +328,26 @@ def _unstable_normaliser(nominal: DelayPlant, ts: float) -> Callable[[np.ndarray
             dc = (1 - b) ** 2 / abs(1 - a) ** 2   # the continuous pair is 1 at s = 0
             out *= dc * (1 - a * zi) * (1 - np.conj(a) * zi) / (1 - b * zi) ** 2
         return out
+    return norm
+
+
+def _origin_normaliser(nominal: DelayPlant, ts: float, m: int
+                       ) -> Callable[[np.ndarray], np.ndarray]:
+    """``w -> O(e^{jw Ts})``, the sampled ``s^m/(s + 1/T)^m`` of the ``m`` poles at the origin
+    that the stable realisation moved to ``-1/T`` (:attr:`~dobsyn.plant.DelayPlant.origin_rate`):
+    ``((1 - z^-1)/(1 - (1 - Ts/T) z^-1))^m``, the inverse of ``E/Du = 1 + 1/(T s)`` as the
+    held FIR samples it (``1/(T s)``'s impulse response summed over each sample,
+    ``(Ts/T) z^-1/(1 - z^-1)``; exact for ``m = 1``), so that the nominal ``M_d`` keeps no
+    ``Ts/T`` of gain error up to the Nyquist frequency. Its zero at ``z = 1`` meets the pole of
+    every member's ``Pd`` there, so that ``M_d(1)`` is finite and, nominally, 1 (near
+    ``z = 1``, ``O = ((1 - z^-1)/(Ts/T))^m`` and ``Hqp(1) lim (1 - z^-1)^m Pd = R_E(0) K
+    Ts^m``). 1 for ``m = 0`` (a stable plant, or Fig. 1's ``Hqp``, which keeps the plant's
+    zeros)."""
+    step = nominal.origin_rate * ts
+
+    def norm(w: np.ndarray) -> np.ndarray:
+        zi = np.exp(-1j * np.asarray(w, float) * ts)
+        return ((1 - zi) / (1 - (1 - step) * zi)) ** m
     return norm
 
 
@@ -350,17 +391,20 @@ def certify_sampled(df: DiscreteFilters, nominal: DelayPlant, members: Sequence[
     w = frequency_grid((lo, wn), points)
     # every member's M_d is evaluated on the same grids: the filters' responses once per grid
     hq, hqp = _on_grids(df.q_freqresp), _on_grids(df.qp_freqresp)
-    # on an integrating plant Hqp Pd is 0 times infinity at z = 1: its limit there
+    # the poles at the origin the stable realisation moved (Fig. 1's Hqp keeps its zeros)
+    fig1 = origin_zeros(df.continuous.q_over_pn_factors)
+    at_origin = _origin_normaliser(nominal, ts, nominal.integrators - fig1)
+    # on an integrating plant Hqp Pd is 0 or 1/(z - 1)^m times infinity at z = 1: its limit
     def loop_of(pd: Callable[[np.ndarray], np.ndarray]
                 ) -> Callable[[np.ndarray], np.ndarray]:   # Hqp Pd of one member, its sampler
-        return removable_at_zero(lambda x: hqp(x) * pd(x), 1e-5 / ts)
+        return removable_at_zero(lambda x: hqp(x) * pd(x) * at_origin(x), 1e-5 / ts)
     loops = [loop_of(zoh_sampler(p, ts)) for p in members]
     norm = _unstable_normaliser(nominal, ts)
-    m_of = [lambda x, g=g: (1 - hq(x) + g(x)) * norm(x) for g in loops]
+    m_of = [lambda x, g=g: ((1 - hq(x)) * at_origin(x) + g(x)) * norm(x) for g in loops]
     pd_nom = zoh_sampler(nominal, ts)
     loop_nom = loop_of(pd_nom)
     def m_nom(x: np.ndarray) -> np.ndarray:
-        return (1 - hq(x) + loop_nom(x)) * norm(x)
+        return ((1 - hq(x)) * at_origin(x) + loop_nom(x)) * norm(x)
 
     worst, unstable, min_m, checked = 0.0, [], np.inf, 0
     for i, m in enumerate(m_of):
@@ -374,14 +418,13 @@ def certify_sampled(df: DiscreteFilters, nominal: DelayPlant, members: Sequence[
             break   # failed already: a sample-time search needs no more members
     zero = np.array([0.0])
     def sens(x: np.ndarray) -> np.ndarray:   # |1 - Q'| (a stable realisation's times Du/E)
-        return np.abs((1 - hq(x)) * norm(x) / m_nom(x))
+        return np.abs((1 - hq(x)) * at_origin(x) * norm(x) / m_nom(x))
     return SampledCertificates(
         ts=ts, nyquist_frequency=wn, prewarp_frequency=df.prewarp,
         removed_modes=df.removed_modes,
         q_dc=float(np.real(hq(zero)[0])),
-        loop_dc=float(np.real(loop_nom(zero)[0]))
-        * float(np.polyval(nominal.unstable_den, 0.0) / np.polyval(nominal.reflected_den, 0.0)),
-        noise_gain=refined_max(lambda x: np.abs(hqp(x) * norm(x)), w)[0],
+        loop_dc=_loop_dc(hqp, loop_nom, norm, nominal, nominal.integrators - fig1),
+        noise_gain=refined_max(lambda x: np.abs(hqp(x) * at_origin(x) * norm(x)), w)[0],
         continuous_noise_gain=float(continuous["noise_gain"]),
         family_worst_rs=float(worst),
         continuous_family_worst_rs=float(continuous["family_worst_rs"]),
@@ -393,7 +436,7 @@ def certify_sampled(df: DiscreteFilters, nominal: DelayPlant, members: Sequence[
         realization_error=df.realization_error, precision=df.precision,
         realization=df.form,
         section_pole_radius=section_pole_radius(df.q_sections, df.qp_sections),
-        origin_interpolation=_origin_miss(df, nominal.integrators),
-        integrating=bool(nominal.integrators),
+        origin_interpolation=_origin_miss(df, fig1),
+        integrating=bool(fig1),
         roundoff=(roundoff(df.q_sections, df.q_delay, df.qp_sections, pd_nom, ts,
                            df.fir_stored) if with_roundoff else None))

@@ -390,12 +390,13 @@ class _ConvexProgram:
         at most :data:`IAE_POINTS` points, computed once: column k the response of
         ``Pn A Gr L_k e^{-2 taun s}`` (k = 0 the constant term), ``y0 = Pn e^{-taun s} d``.
 
-        On a plant with unstable poles each is computed in the stable realisation (Eq.
-        30-32), exact on the program's feasible set (which meets Eq. 28): ``Pn (1 - Q') =
-        Pn_E (1 - Q_s e^{-taun s} - H)`` with ``Pn_E = N/(Ds E)``, so ``y0 = Pn_E e^{-taun s}
-        (d - H d)`` and the columns are ``Pn_E Q_s,k e^{-2 taun s} d``, every block stable
-        (``Q_s,k`` from :func:`~dobsyn.stable_form.stable_part`, one input column for all k);
-        ``Pn_E = Pn``, ``H = 0`` and ``Q_s,k = Q_k`` for a stable plant."""
+        On a plant with integrators or unstable poles each is computed in the stable
+        realisation (Eq. 30-32), exact on the program's feasible set (which meets Eq. 28):
+        ``Pn (1 - Q') = Pn_E (1 - Q_s e^{-taun s} - H)`` with ``Pn_E = N/(Ds E)``, so
+        ``y0 = Pn_E e^{-taun s} (d - H d)`` and the columns are
+        ``Pn_E Q_s,k e^{-2 taun s} d``, every block stable (``Q_s,k`` from
+        :func:`~dobsyn.stable_form.stable_part`, one input column for all k); ``Pn_E = Pn``,
+        ``H = 0`` and ``Q_s,k = Q_k`` for a stable plant."""
         if self._basis is None:
             t = self.iae_grid()
             d = evaluate(self.scenario.disturbance, t)
@@ -430,7 +431,8 @@ class _ConvexProgram:
 
     def nominal_response(self, qf: QFilter) -> tuple[np.ndarray, np.ndarray]:
         """``(t, y)``: ``y = Pn e^{-taun s}(1 - Q e^{-taun s}) d`` on the basis grid (any Q;
-        on an unstable plant in the stable realisation, as :meth:`time_basis`)."""
+        on an integrating or unstable plant in the stable realisation, as
+        :meth:`time_basis`)."""
         t = self.iae_grid()
         d = evaluate(self.scenario.disturbance, t)
         pn_e = control.tf(self.plant.num, self.plant.stabilised_den)
