@@ -13,6 +13,8 @@ import pytest
 import dobsyn
 from dobsyn.cli import main
 from dobsyn.designfile import read_design
+from dobsyn.digital.discretization import zoh_sampler
+from dobsyn.digital.realization import roundoff
 from dobsyn.digital.sampled import certify_sampled
 from dobsyn.errors import InputError
 from dobsyn.loop import QFilter
@@ -107,15 +109,16 @@ def _closed_loop(dob, member, ts, t_final):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("text, settle", [(LEVEL, 600.0), (MOTOR, 60.0), (POSITION, 30.0)])
-def test_the_exported_dob_of_an_integrating_plant_settles_on_every_corner(text, settle,
+@pytest.mark.parametrize("text, settle, single", [(LEVEL, 600.0, True), (MOTOR, 120.0, True),
+                                                  (POSITION, 30.0, False)])
+def test_the_exported_dob_of_an_integrating_plant_settles_on_every_corner(text, settle, single,
                                                                           tmp_path, capsys):
     """A level, a motor's position and a force-driven position (two integrators): design,
-    compare, report and export at defaults (exit 0); the DOB exported at the
-    proposed Ts, run by the test on each corner of the +-10 % family, stays bounded and returns
-    to 0 after the step load (no offset). Without the stable realisation's FIR, or as Fig. 1's
-    two filters without the sampled correction (Eq. 35), the same loop keeps an offset and the
-    sampled certificates say so."""
+    compare, report and export at defaults (exit 0; the first two in single precision too); the
+    DOB exported at the proposed Ts, run by the test on each corner of the +-10 % family, stays
+    bounded and returns to 0 after the step load (no offset). Without the stable realisation's
+    FIR, or as Fig. 1's two filters without the sampled correction (Eq. 35), the same loop
+    keeps an offset and the sampled certificates say so."""
     cfg = tmp_path / "plant.toml"
     cfg.write_text(text)
     out = tmp_path / "out"
@@ -136,6 +139,8 @@ def test_the_exported_dob_of_an_integrating_plant_settles_on_every_corner(text, 
         assert 0 < peak < 10 * abs(member.static_gain) * member.rest_time ** 2
         assert abs(y[-1]) <= 1e-6 * peak, (member.delay, y[-1], peak)
     assert dob.filters.fir_weights.size > 0   # the stable realisation (Eq. 30), y fed back
+    if single:   # the double integrator's sections leave the unit circle in float32
+        _single_precision_export_orders_its_sections(out, capsys)
     cut = dobsyn.DiscreteDOB(dataclasses.replace(dob.filters, fir_weights=np.zeros(0)))
     y = _closed_loop(cut, fam.nominal, ts, settle)   # without its FIR, Hq(1) != 1
     assert abs(y[-1]) > 1e-3 * float(np.max(np.abs(y)))
@@ -155,6 +160,32 @@ def test_the_exported_dob_of_an_integrating_plant_settles_on_every_corner(text, 
     assert "interpolation at the integrators" in " ".join(certify_sampled(
         plain.filters, fam.nominal, [fam.nominal], read_design(out / "design.json").continuous,
         with_roundoff=False).failures())
+
+
+def _single_precision_export_orders_its_sections(out, capsys):
+    """The Structured Text export in single precision exits 0 (a PLC's REAL), and its
+    ``Q Pn^-1`` sections are those of the exact discretization in another order (the same
+    response, evaluated here) whose roundoff bound is at most the given order's."""
+    assert main(["export", str(out / "design.json"), "--format", "st", "--precision",
+                 "single", "--out", str(out / "single")]) == 0, capsys.readouterr().err
+    capsys.readouterr()
+    ts = json.loads((out / "single" / "dob.json").read_text())["ts"]
+    dob = dobsyn.DiscreteDOB.from_file(out / "design.json", ts, precision="single")
+    given = dobsyn.discretize(read_design(out / "design.json").filters, ts).realized(
+        dob.filters.form, "single")
+    stored = dob.filters.qp_sos
+    assert sorted(map(tuple, stored)) == sorted(map(tuple, given.qp_sos))
+    zi = np.exp(-1j * np.linspace(1e-3, np.pi, 50))
+
+    def resp(sos):
+        return np.prod([np.polyval(r[:3][::-1], zi) / np.polyval(r[3:][::-1], zi) for r in sos],
+                       axis=0)
+    np.testing.assert_allclose(resp(stored), resp(given.qp_sos), rtol=1e-12)
+    nominal = read_design(out / "design.json").spec.family().nominal
+    def bound(df):
+        return roundoff(df.q_sections, df.q_delay, df.qp_sections, zoh_sampler(nominal, ts), ts,
+                        df.fir_stored).bound(1.0, 1.0, 1.0)
+    assert bound(dob.filters) <= bound(given) <= 1.0
 
 
 def test_the_sampled_interpolation_factor_meets_eq_35():
@@ -250,15 +281,15 @@ def test_a_load_beyond_the_actuator_range_of_an_integrator_is_said_to_drift(load
     assert main(["simulate", str(cfg), "--out", str(out), "--samples", "1"]) == 0
     said = [line for line in capsys.readouterr().out.splitlines() if line.startswith("note")]
     assert len(said) == int(drifts) and all("outside the actuator range" in x for x in said)
-    ts = 0.01
+    ts = 0.02
     dob = dobsyn.DiscreteDOB.from_file(out / "design.json", ts, -1.5, 1.5)
-    assert dob.filters.fir_weights.size == 500   # the FIR over the 5 s delay
+    assert dob.filters.fir_weights.size == 250   # the FIR over the 5 s delay
     y = _saturated_level(dob, load, ts)
     assert np.max(np.abs(y)) > 1.0   # the command sat at its limit
     if drifts:
         assert abs(y[-1] - y[y.size // 2]) > 1.0, (y[y.size // 2], y[-1])
         return
-    assert abs(y[-1]) <= 1e-8 * np.max(np.abs(y)), y[-1]
+    assert abs(y[-1]) <= 1e-6 * np.max(np.abs(y)), y[-1]
     qf = dataclasses.replace(read_design(out / "design.json").qfilter, stable_form=None)
     fig1 = dobsyn.DiscreteDOB(dobsyn.discretize(dobsyn.LoopFilters.from_qfilter(qf), ts),
                               -1.5, 1.5)

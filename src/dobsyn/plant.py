@@ -29,6 +29,9 @@ AXIS_TOL = 1e-9
 MAX_INTEGRATORS = 2
 #: A delay below this fraction of the fastest time constant counts as none.
 DELAY_FREE = 1e-6
+#: The stable realisation moves each pole at the origin to ``-1/(ORIGIN_SLOWDOWN T)``, ``T``
+#: the plant's rest time (:attr:`DelayPlant.origin_rate`)
+ORIGIN_SLOWDOWN = 4.0
 #: A root with |Im| below this fraction of |root| is real: a real root of multiplicity k comes
 #: out of the root finder split by about eps^(1/k) (6e-6 for k = 3, 0.011 for k = 8); a true
 #: pair this close to the axis has damping above 0.9987 and acts as two real poles
@@ -354,17 +357,22 @@ class DelayPlant:
 
     @property
     def origin_rate(self) -> float:
-        """``1/T``, ``T`` the :attr:`rest_time` (1 when that is 0: a delay-free ``K/s^m``): the
-        root ``-1/T`` that replaces each pole at the origin in :attr:`reflected_den`, as
-        fast as the rest of the plant responds."""
+        """``1/(ORIGIN_SLOWDOWN T)``, ``T`` the :attr:`rest_time` (1 when that is 0: a
+        delay-free ``K/s^m``): the root that replaces each pole at the origin in
+        :attr:`reflected_den`. A mode the loop cancels, so the rate at which an integrating
+        loop returns to rest after a saturation; slower than the plant's own response
+        because the sampled loop's loss of robust-stability margin grows with it (the level
+        ``0.2 e^{-5s}/s`` at 20 ms: 0.7994 at ``1/(4T)``, 0.8006 at ``1/T``, 0.8063 at
+        ``5/T``, against 0.799 continuous), while the roundoff of single precision does not
+        fall below ``1/T``."""
         t = self.rest_time
-        return 1.0 / t if t > 0 else 1.0
+        return 1.0 / (ORIGIN_SLOWDOWN * t) if t > 0 else 1.0
 
     @cached_property
     def reflected_den(self) -> np.ndarray:
-        """``E(s) = (s + 1/T)^m prod_k (s + |p_k|)``: the stable monic polynomial of the degree
+        """``E(s) = (s + a)^m prod_k (s + |p_k|)``: the stable monic polynomial of the degree
         of :attr:`unstable_den` whose roots replace its poles in the stable realisation
-        (docs/method.md Eq. 30), ``1/T`` the :attr:`origin_rate`."""
+        (docs/method.md Eq. 30), ``a`` the :attr:`origin_rate`."""
         roots = np.r_[-np.abs(self.unstable_poles), np.full(self.integrators, -self.origin_rate)]
         return poly_from_roots(roots.astype(complex))
 

@@ -6,8 +6,9 @@ that keeps every certificate; and its dob.json document.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -21,8 +22,8 @@ from ..plant import DelayPlant
 from ..spec import verification_members
 from ..units import rate, seconds, with_seconds
 from .discretization import DiscreteFilters, checked_sample_time, discretize, zoh_sampler
-from .realization import FORMS, PRECISIONS, describe, roundoff
-from .sampled import SampledCertificates, certify_sampled, roots_json
+from .realization import FORMS, PRECISIONS, Roundoff, describe, roundoff
+from .sampled import ROUNDOFF_LIMIT, SampledCertificates, certify_sampled, roots_json
 
 if TYPE_CHECKING:
     from ..spec import Spec
@@ -41,6 +42,53 @@ def _limit(v: object, name: str) -> float:
 
 #: ``DiscreteDOB.status`` values (the ``status`` output of the C and Structured Text code)
 STATUS_AUTOMATIC, STATUS_MANUAL, STATUS_LIMITED = 0, 1, 2
+
+
+#: sections of Q Pn^-1 up to which every order is tried for the least roundoff bound
+ORDER_SEARCH_SECTIONS = 5
+
+
+def least_roundoff_order(df: DiscreteFilters, pd: Callable[[np.ndarray], np.ndarray]
+                         ) -> tuple[DiscreteFilters, Roundoff]:
+    """``df`` with its ``Q Pn^-1`` sections in the order of least roundoff bound at ``u``
+    (:func:`~dobsyn.digital.realization.roundoff` against the nominal ``pd``), and that bound.
+
+    The sections commute, so the order changes no response and no other certificate, only
+    where each section's arithmetic errors enter the chain that follows it: slow sections
+    behind a near cancellation amplify them (the level ``0.2 e^{-5s}/s`` in single precision
+    at 20 ms, the delta form: 1.66e-3 of the peak as ``scipy.signal.zpk2sos`` orders them,
+    7.1e-4 at best, the limit 1e-3). The given order is kept when its bound meets
+    :data:`~dobsyn.digital.sampled.ROUNDOFF_LIMIT`; otherwise every order of up to
+    :data:`ORDER_SEARCH_SECTIONS` sections is tried (120 bounds at most).
+
+    Parameters
+    ----------
+    df : DiscreteFilters
+        The stored filters.
+    pd : callable
+        The nominal plant's ZOH frequency response (:func:`zoh_sampler`).
+
+    Returns
+    -------
+    tuple
+        ``(filters, roundoff)``.
+    """
+    def bound(d: DiscreteFilters) -> Roundoff:
+        return roundoff(d.q_sections, d.q_delay, d.qp_sections, pd, d.ts, d.fir_stored)
+
+    def per_unit(r: Roundoff) -> float:   # SampledCertificates.roundoff_per_unit's figure
+        return r.bound(1.0, 1.0, 1.0)
+    best = (df, bound(df))
+    n = df.qp_sos.shape[0]
+    if per_unit(best[1]) <= ROUNDOFF_LIMIT or not 2 < n <= ORDER_SEARCH_SECTIONS:
+        return best
+    for order in itertools.permutations(range(n)):
+        if order != tuple(range(n)):
+            d = dataclasses.replace(df, qp_sos=df.qp_sos[list(order)])
+            ro = bound(d)
+            if per_unit(ro) < per_unit(best[1]):
+                best = (d, ro)
+    return best
 
 
 class DiscreteDOB:
@@ -245,9 +293,8 @@ class DiscreteDOB:
                                    stop_above=limits[0])
             bad = cert.failures(*limits)
             if not bad:   # the roundoff bound last: it is the costly one
-                cert = dataclasses.replace(cert, roundoff=roundoff(
-                    df.q_sections, df.q_delay, df.qp_sections, zoh_sampler(plant, df.ts), df.ts,
-                    df.fir_stored))
+                df, ro = least_roundoff_order(df, zoh_sampler(plant, df.ts))
+                cert = dataclasses.replace(cert, roundoff=ro)
                 bad = cert.failures(*limits)
             if bad and len(cert.arithmetic_failures()) < len(bad):
                 tried.append((form, "; ".join(bad)))

@@ -285,7 +285,7 @@ def _loop_dc(hqp: Callable[[np.ndarray], np.ndarray], loop_nom: Callable[[np.nda
              norm: Callable[[np.ndarray], np.ndarray], nominal: DelayPlant, origin: int) -> float:
     """``loop_dc`` of :class:`SampledCertificates`: ``Hqp(1) Pd(1)`` times the sampled
     ``Du/E`` at DC. With ``origin`` poles at the origin moved by the stable realisation it is
-    taken in closed form, ``Hqp(1) K Ts^m / (Ts/T)^m`` (the ZOH-sampled ``K/s^m`` has
+    taken in closed form, ``Hqp(1) K Ts^m / (a Ts)^m`` (the ZOH-sampled ``K/s^m`` has
     ``lim (1 - z^-1)^m Pd = K Ts^m`` whatever the rest of the plant), not extrapolated."""
     zero = np.array([0.0])
     if origin:
@@ -333,14 +333,14 @@ def _unstable_normaliser(nominal: DelayPlant, ts: float) -> Callable[[np.ndarray
 
 def _origin_normaliser(nominal: DelayPlant, ts: float, m: int
                        ) -> Callable[[np.ndarray], np.ndarray]:
-    """``w -> O(e^{jw Ts})``, the sampled ``s^m/(s + 1/T)^m`` of the ``m`` poles at the origin
-    that the stable realisation moved to ``-1/T`` (:attr:`~dobsyn.plant.DelayPlant.origin_rate`):
-    ``((1 - z^-1)/(1 - (1 - Ts/T) z^-1))^m``, the inverse of ``E/Du = 1 + 1/(T s)`` as the
-    held FIR samples it (``1/(T s)``'s impulse response summed over each sample,
-    ``(Ts/T) z^-1/(1 - z^-1)``; exact for ``m = 1``), so that the nominal ``M_d`` keeps no
-    ``Ts/T`` of gain error up to the Nyquist frequency. Its zero at ``z = 1`` meets the pole of
+    """``w -> O(e^{jw Ts})``, the sampled ``s^m/(s + a)^m`` of the ``m`` poles at the origin
+    that the stable realisation moved to ``-a`` (:attr:`~dobsyn.plant.DelayPlant.origin_rate`):
+    ``((1 - z^-1)/(1 - (1 - a Ts) z^-1))^m``, the inverse of ``E/Du = 1 + a/s`` as the held
+    FIR samples it (``a/s``'s impulse response summed over each sample,
+    ``a Ts z^-1/(1 - z^-1)``; exact for ``m = 1``), so that the nominal ``M_d`` keeps no
+    ``a Ts`` of gain error up to the Nyquist frequency. Its zero at ``z = 1`` meets the pole of
     every member's ``Pd`` there, so that ``M_d(1)`` is finite and, nominally, 1 (near
-    ``z = 1``, ``O = ((1 - z^-1)/(Ts/T))^m`` and ``Hqp(1) lim (1 - z^-1)^m Pd = R_E(0) K
+    ``z = 1``, ``O = ((1 - z^-1)/(a Ts))^m`` and ``Hqp(1) lim (1 - z^-1)^m Pd = R_E(0) K
     Ts^m``). 1 for ``m = 0`` (a stable plant, or Fig. 1's ``Hqp``, which keeps the plant's
     zeros)."""
     step = nominal.origin_rate * ts
