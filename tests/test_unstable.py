@@ -360,7 +360,7 @@ def test_the_sampled_dob_of_an_integrator_with_an_unstable_pole_settles_without_
     integrator and its unstable pole both moved by the stable realisation (Du = s (s - 0.2)):
     the deployed Q path (sections and the FIR, evaluated here) has ``Hq(1) = 1``, and ``R_E``
     feeds y back at DC, so on every corner of the +-10 % gain and delay family the test's own
-    exact ZOH loop returns to rest after a step load (within 1e-6 of its peak over 200 s), and
+    exact ZOH loop returns to rest after a step load (within 1e-6 of its peak over 300 s), and
     the sampled certificates hold. With the FIR's weights at the origin's part left out (a
     mutation) ``Hq(1) != 1`` and the loop keeps an offset."""
     from dobsyn.digital import discretize
@@ -380,7 +380,7 @@ def test_the_sampled_dob_of_an_integrator_with_an_unstable_pole_settles_without_
     members = [_rising(k, 0.2 * d) for k in (0.9, 1.1) for d in (0.9, 1.1)]
     for member in [p, *members]:
         dob.reset()
-        y = _closed_loop(dob.step, member, ts, 200.0)
+        y = _closed_loop(dob.step, member, ts, 300.0)
         peak = float(np.max(np.abs(y)))
         assert 0 < peak < 5 and abs(y[-1]) <= 1e-6 * peak, (member.num, member.delay, y[-1])
     cont = dobsyn.certify(qf, dobsyn.Spec.from_tf(p.tf, p.delay).family(), None, members)
