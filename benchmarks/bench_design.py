@@ -1,6 +1,6 @@
 """How long the default design takes: this tree against another commit, side by side.
 
-    python benchmarks/bench_design.py [--before REF] [--repeats N] [--write] [PLANT ...]
+    python benchmarks/bench_design.py [--before REF] [--repeats N] [--fleet] [--write] [PLANT ...]
 
 For each tree (this one, and REF checked out in a temporary git worktree) a fresh
 interpreter imports dobsyn from that tree's ``src``, designs the process example once to
@@ -13,7 +13,9 @@ worst-case IAE (beyond 0.5 %) differ.
 
 Then the first design in a fresh environment: a new interpreter with an empty numba cache
 designs the process example (imports, compilation and the design) against the same design
-warm.  ``--write`` puts the table in docs/design.md (between the ``bench_design`` markers).
+warm; with ``--fleet``, the loops an hour ``dobsyn batch`` designs over the same
+configurations on two local worker processes and on a Dask cluster of two local workers.
+``--write`` puts the table in docs/design.md (between the ``bench_design`` markers).
 """
 
 from __future__ import annotations
@@ -73,6 +75,29 @@ print(cold, time.perf_counter() - t1)
 """
 
 
+FLEET = r"""
+import sys, tempfile, time
+from pathlib import Path
+from dobsyn.batch import run_batch
+from dobsyn.examples import example_path
+configs = sorted(str(p) for p in Path(sys.argv[1]).glob("*.toml"))
+configs += [str(example_path(n)) for n in ("process", "rotary")]
+def rate(**kw):
+    with tempfile.TemporaryDirectory() as out:
+        t0 = time.perf_counter()
+        rows = run_batch(configs, out, **kw)
+        s = time.perf_counter() - t0
+    assert all(r.status == "ok" for r in rows), [r.message for r in rows if r.status != "ok"]
+    return len(rows) / s * 3600.0
+local = rate(workers=2)
+from dask.distributed import Client, LocalCluster
+with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                  dashboard_address=None) as cluster, Client(cluster) as client:
+    dask = rate(client=client)
+print(local, dask)
+"""
+
+
 def _env(src: Path, cache: str | None = None) -> dict:
     env = {**os.environ, "PYTHONPATH": str(src)}
     if cache is not None:
@@ -97,6 +122,16 @@ def first_design(src: Path) -> tuple[float, float]:
     return cold, warm
 
 
+def fleet(src: Path) -> tuple[float, float]:
+    """Loops an hour through ``run_batch`` on the suite's and the shipped examples'
+    configurations: two local worker processes, and a Dask cluster of two local workers of
+    one thread each."""
+    out = subprocess.run([sys.executable, "-c", FLEET, str(HERE / "suite")], env=_env(src),
+                         capture_output=True, text=True, check=True).stdout
+    local, dask = map(float, out.split()[-2:])
+    return local, dask
+
+
 def _worktree(ref: str, where: Path) -> Path:
     subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(where), ref],
                    check=True, capture_output=True)
@@ -114,7 +149,8 @@ def compare_runs(trees: dict[str, Path], names: list[str], repeats: int) -> dict
     return best
 
 
-def table(best: dict[str, dict], cold: dict[str, tuple[float, float]]) -> str:
+def table(best: dict[str, dict], cold: dict[str, tuple[float, float]],
+          fleets: dict[str, tuple[float, float]]) -> str:
     trees = list(best)
     plants = list(best[trees[-1]])
     head = "| plant | " + " | ".join(f"{t} (s)" for t in trees) + (
@@ -140,7 +176,9 @@ def table(best: dict[str, dict], cold: dict[str, tuple[float, float]]) -> str:
         lines.append(f"\n{t}: median {statistics.median(times):.2f} s, worst "
                      f"{max(times):.2f} s ({max(plants, key=lambda p: best[t][p]['seconds'])}),"
                      f" total {sum(times):.1f} s; first design in a fresh environment "
-                     f"{c:.1f} s against {w:.1f} s warm (+{c - w:.1f} s)")
+                     f"{c:.1f} s against {w:.1f} s warm (+{c - w:.1f} s)"
+                     + ("" if t not in fleets else "; fleet {:.0f} loops an hour on two local "
+                        "workers, {:.0f} on a Dask cluster of two".format(*fleets[t])))
     return "\n".join(lines)
 
 
@@ -160,6 +198,8 @@ def main() -> None:
     ap.add_argument("--before", help="a git commit to compare with (checked out aside)")
     ap.add_argument("--repeats", type=int, default=1)
     ap.add_argument("--write", action="store_true", help="write docs/design.md's table")
+    ap.add_argument("--fleet", action="store_true",
+                    help="also the fleet's loops an hour (dobsyn batch, local and Dask)")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         trees = {}
@@ -170,8 +210,9 @@ def main() -> None:
             t0 = time.perf_counter()
             best = compare_runs(trees, args.plants, args.repeats)
             cold = {t: first_design(src) for t, src in trees.items()}
-            text = table(best, cold) + (f"\n\n(measured in {time.perf_counter() - t0:.0f} s "
-                                        f"on {os.cpu_count()} cores)")
+            fleets = {t: fleet(src) for t, src in trees.items()} if args.fleet else {}
+            text = table(best, cold, fleets) + (
+                f"\n\n(measured in {time.perf_counter() - t0:.0f} s on {os.cpu_count()} cores)")
         finally:
             if args.before:
                 subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force",

@@ -20,9 +20,11 @@ from dobsyn.lti import (
     discretize_zoh_split,
     expm_blocks,
     hinf_norm,
+    polyval,
     series_realization,
     split_delay,
     tf_freqresp,
+    trim_leading,
     winding_number,
 )
 
@@ -209,6 +211,65 @@ def test_block_diagonal_splits_distinct_poles_and_keeps_a_repeated_one_whole():
     s = 1j * np.geomspace(0.1, 100.0, 40)
     got = np.array([(nc @ np.linalg.solve(x * np.eye(7) - na, nb))[0, 0] for x in s])
     np.testing.assert_allclose(got, np.polyval(num, s) / np.polyval(den, s), rtol=1e-9)
+
+
+def _full_ladder(a: np.ndarray, condmax: float = 100.0, steps: int = 8):
+    """Every rung of the MB03RD ladder, as block_diagonal's docstring states the choice:
+    of the transformations with cond <= condmax, the least sum of squared block sizes, the
+    smallest pmax on a tie; the Schur form whole when none passes."""
+    from slycot import mb03rd
+    _, (scale, _) = scipy.linalg.matrix_balance(a, permute=False, separate=True)
+    ab = a * (1 / scale)[:, None] * scale[None, :]
+    schur, z = scipy.linalg.schur(ab)
+    best = (a.shape[0] ** 2, None, [a.shape[0]])
+    for k in range(steps + 1):
+        blocks, t, sizes, _ = mb03rd(a.shape[0], schur.copy(), z.copy(),
+                                     pmax=condmax ** (k / steps))
+        cost = int(np.sum(np.asarray(sizes) ** 2))
+        if np.linalg.cond(t) <= condmax and cost < best[0]:
+            best = (cost, blocks, list(sizes))
+    return best
+
+
+def test_block_diagonal_takes_the_ladders_choice_when_it_stops_early():
+    """The ladder of pmax stops at a rung that splits the spectrum into its real eigenvalues
+    and complex pairs (no later rung can cost less); on random cascades of real poles,
+    complex pairs and near-repeated poles the blocks are those of every rung tried, to the
+    bit (a bound of least cost set too high would stop on a rung that a later one beats)."""
+    rng = np.random.default_rng(7)
+    stopped_late = 0
+    for _ in range(150):
+        factors = []
+        for _ in range(int(rng.integers(2, 6))):
+            kind, p = rng.integers(3), rng.uniform(0.1, 10.0)
+            if kind == 0:
+                factors.append(control.tf([1.0], [1.0, p]))
+            elif kind == 1:
+                factors.append(control.tf([1.0], [1.0, 2 * 0.3 * p, p * p]))
+            else:   # a cluster: poles within a few per cent, hard to split well
+                factors.append(control.tf([1.0], np.poly([-p, -p * (1 + rng.uniform(0, 0.05))])))
+        a, b, c, _ = series_realization(factors)
+        cost, blocks, sizes = _full_ladder(a)
+        na, _, _, got = block_diagonal(a, b, c)
+        assert list(got) == sizes
+        if blocks is not None and len(sizes) > 1:
+            np.testing.assert_array_equal(np.diag(na), np.diag(blocks))
+        stopped_late += cost > len(sizes) and len(sizes) > 1
+    assert stopped_late > 10   # cases where no rung reached the least cost: every rung tried
+
+
+def test_polyval_and_trim_leading_are_numpys_to_the_bit():
+    """lti.polyval is numpy.polyval's Horner recursion (the same rounding), trim_leading
+    numpy.trim_zeros(c, "f"), on random coefficients and points, leading zeros included."""
+    rng = np.random.default_rng(3)
+    for n in range(1, 12):
+        c = rng.standard_normal(n) * 10.0 ** rng.uniform(-6, 6, n)
+        s = 1j * np.geomspace(1e-3, 1e4, 50) + rng.standard_normal(50)
+        np.testing.assert_array_equal(polyval(c, s), np.polyval(c, s))
+        np.testing.assert_array_equal(polyval(c, s.real), np.polyval(c, s.real))
+        padded = np.concatenate([np.zeros(int(rng.integers(0, 3))), c, np.zeros(2)])
+        np.testing.assert_array_equal(trim_leading(padded), np.trim_zeros(padded, "f"))
+    assert trim_leading(np.zeros(3)).size == 0
 
 
 def test_block_diagonal_check_points_miss_every_eigenvalue():

@@ -6,6 +6,7 @@ reported infeasible on one)."""
 import importlib
 
 import control
+import numpy as np
 from threadpoolctl import threadpool_info, threadpool_limits
 
 import dobsyn
@@ -68,3 +69,36 @@ def test_a_forked_child_runs_the_simulator_threads_of_its_own():
     assert _rows_done(0) == 40.0   # the parent's pool is running
     with multiprocessing.get_context("fork").Pool(2) as pool:
         assert pool.map_async(_rows_done, range(2)).get(timeout=120) == [40.0, 40.0]
+
+
+def test_a_design_on_one_thread_is_the_same_design_made_in_this_thread(monkeypatch):
+    """Under design_threads(1) (a fleet worker's share of the cores) the candidates run one
+    after another and the simulator's kernel in the caller's thread; the design is the one
+    made on the threads, Q and every candidate's figures to the bit."""
+    import threading
+
+    from dobsyn.simulation import kernel
+    from dobsyn.threads import design_threads
+    spec = dobsyn.Spec.from_tf(control.tf([1.0], [2.0, 1.0]), 0.4)
+    free = dobsyn.design(spec)
+    ran_on = set()
+    compiled = kernel.block_loop
+
+    def recording(*args):
+        ran_on.add(threading.current_thread().name)
+        return compiled(*args)
+    monkeypatch.setattr(kernel, "block_loop", recording)
+    with design_threads(1):
+        one = dobsyn.design(spec)
+    assert ran_on == {threading.current_thread().name}
+    assert one.stages["threads"] == 1 and free.stages["threads"] == 2
+    assert one.engine == free.engine
+    assert one.selection["candidates"] == free.selection["candidates"]
+    for a, b in ((one.qfilter.q, free.qfilter.q), (one.qfilter.q_over_pn, free.qfilter.q_over_pn)):
+        np.testing.assert_array_equal(a.num[0][0], b.num[0][0])
+        np.testing.assert_array_equal(a.den[0][0], b.den[0][0])
+    monkeypatch.undo()
+    with design_threads(1):
+        pass
+    from dobsyn.threads import thread_limit
+    assert thread_limit(2) == 2   # restored after the block

@@ -20,6 +20,7 @@ from __future__ import annotations
 import csv
 import io
 import multiprocessing
+import os
 import time
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -32,12 +33,13 @@ import numpy as np
 from .errors import InfeasibleError, InputError
 from .files import jsonable, write_figure_atomic, write_json_atomic, write_text_atomic
 from .outputs import write_document
+from .threads import design_threads
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-__all__ = ["FleetRow", "design_one", "run_batch", "fleet_csv", "fleet_figure", "summary",
-           "exit_status", "STATUSES"]
+__all__ = ["FleetRow", "design_one", "worker_threads", "run_batch", "fleet_csv",
+           "fleet_figure", "summary", "exit_status", "STATUSES"]
 
 STATUSES = ("ok", "bad_input", "infeasible", "error")
 
@@ -110,8 +112,37 @@ def _names(configs: Sequence[str]) -> list[str]:
     return [s if stems.count(s) == 1 else f"{s}-{i + 1}" for i, s in enumerate(stems)]
 
 
+def worker_threads(workers: int | None, cluster: bool, cores: int | None = None) -> int:
+    """The threads each design of a batch may use: one on a cluster (its workers fill their
+    machines' cores), else this machine's cores over the local workers.  More would only
+    take turns with the other workers' threads on the same cores: the same results, about a
+    quarter more CPU time a design (:mod:`dobsyn.threads`).
+
+    Parameters
+    ----------
+    workers : int or None
+        Local worker processes (None: one a core).
+    cluster : bool
+        Whether the designs run on a Dask cluster.
+    cores : int, optional
+        This machine's cores; default ``os.cpu_count()``.
+
+    Returns
+    -------
+    int
+        At least 1.
+
+    Examples
+    --------
+    >>> worker_threads(None, False, 2), worker_threads(1, False, 2), worker_threads(1, True, 8)
+    (1, 2, 1)
+    """
+    cores = cores or os.cpu_count() or 1
+    return 1 if cluster else max(1, cores // (workers or cores))
+
+
 def design_one(config: str, folder: str, compare: bool = False,
-               export_ts: float | None = None) -> FleetRow:
+               export_ts: float | None = None, threads: int | None = None) -> FleetRow:
     """Design one configuration into ``folder`` (design.json; comparison.json with
     ``compare``; dob.json, dob.h, dob.c with ``export_ts``) and return its row.  Never
     raises for a bad or infeasible configuration: the row says what happened.
@@ -126,12 +157,21 @@ def design_one(config: str, folder: str, compare: bool = False,
         Also run :func:`dobsyn.compare.compare` (no fronts).
     export_ts : float, optional
         Also discretize and export at this sample time.
+    threads : int, optional
+        The most threads the design may use (:func:`~dobsyn.threads.design_threads`); the
+        same results, less CPU time where the workers already fill the cores.
 
     Returns
     -------
     FleetRow
         Status (``ok``, ``bad_input``, ``infeasible``, ``error``), message and figures.
     """
+    with design_threads(threads):
+        return _design_one(config, folder, compare, export_ts)
+
+
+def _design_one(config: str, folder: str, compare: bool, export_ts: float | None) -> FleetRow:
+    """:func:`design_one`, under its thread limit."""
     from .config import load_config
     from .design import design
     from .objective import objective_scenario
@@ -187,8 +227,10 @@ def run_batch(configs: Sequence[str], out: str | Path, scheduler: str | None = N
 
     Parallelism: a ``dask.distributed.Client`` (given as ``client``, or connected to the
     ``scheduler`` address, e.g. ``tcp://host:8786``), else ``workers`` local processes
-    (default: the CPU count).  The configurations must be readable by the workers (a path
-    on a shared file system, for a remote cluster).
+    (default: the CPU count).  Each design runs on the worker's share of the cores (one
+    thread for a cluster's task, the CPU count over ``workers`` locally,
+    :func:`~dobsyn.threads.design_threads`).  The configurations must be readable by the
+    workers (a path on a shared file system, for a remote cluster).
 
     Parameters
     ----------
@@ -217,7 +259,8 @@ def run_batch(configs: Sequence[str], out: str | Path, scheduler: str | None = N
     out = Path(out)
     configs = [str(Path(c).resolve()) for c in configs]
     folders = [str(out / n) for n in _names(configs)]
-    args = [(c, f, compare, export_ts) for c, f in zip(configs, folders, strict=False)]
+    share = worker_threads(workers, client is not None or scheduler is not None)
+    args = [(c, f, compare, export_ts, share) for c, f in zip(configs, folders, strict=False)]
     rows: list[FleetRow | None] = [None] * len(args)
 
     def done(i: int, row: FleetRow) -> None:

@@ -336,7 +336,14 @@ def deltas(plant: DelayPlant, members: Sequence[DelayPlant], w: np.ndarray) -> n
     numpy.ndarray
         One row per member.
     """
-    return np.array([relative_deviation(plant, m, w) for m in members])
+    pn = _comparable_response(plant, plant, w)   # once, not once a member
+    return np.array([_comparable_response(plant, m, w) / pn - 1.0 for m in members])
+
+
+def _comparable_response(plant: DelayPlant, member: DelayPlant, w: np.ndarray) -> np.ndarray:
+    """The member's response as :func:`relative_deviation` compares it with the nominal's:
+    without the integrators the family keeps (finite at ``w = 0``), else whole."""
+    return member.rest_freqresp(w) if plant.integrators else member.freqresp(w)
 
 
 def relative_deviation(plant: DelayPlant, member: DelayPlant, w: np.ndarray) -> np.ndarray:
@@ -358,9 +365,7 @@ def relative_deviation(plant: DelayPlant, member: DelayPlant, w: np.ndarray) -> 
     numpy.ndarray
         Complex, on ``w``.
     """
-    if plant.integrators:
-        return member.rest_freqresp(w) / plant.rest_freqresp(w) - 1.0
-    return member.freqresp(w) / plant.freqresp(w) - 1.0
+    return _comparable_response(plant, member, w) / _comparable_response(plant, plant, w) - 1.0
 
 
 def radii(plant: DelayPlant, members: Sequence[DelayPlant], w: np.ndarray) -> np.ndarray:

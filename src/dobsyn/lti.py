@@ -17,7 +17,8 @@ import scipy.signal
 import slycot
 from scipy.optimize import brentq, minimize_scalar
 
-__all__ = ["tf_freqresp", "frequency_grid", "characteristic_band", "refined_max", "first_crossing",
+__all__ = ["polyval", "trim_leading", "tf_freqresp", "frequency_grid", "characteristic_band",
+           "refined_max", "first_crossing",
            "hinf_norm", "winding_number", "closed_loop_rhp_poles", "removable_at_zero",
            "rolloff_filter",
            "ss_realization", "companion_realizations",
@@ -32,6 +33,58 @@ CRITICAL_DISTANCE = 1e-9
 #: bound on the condition number of the block-diagonalizing similarity
 #: (:func:`block_diagonal`): rounding in the new coordinates grows at most by this factor
 BLOCK_CONDMAX = 100.0
+
+
+def polyval(c: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """``c_0 s^n + ... + c_n`` by Horner's rule, the recursion and rounding of
+    ``numpy.polyval`` without its per-call conversions (the frequency responses of a design
+    evaluate polynomials tens of thousands of times, mostly of a few coefficients).
+
+    Parameters
+    ----------
+    c : numpy.ndarray
+        Coefficients, descending powers, at least one.
+    s : numpy.ndarray
+        Where to evaluate.
+
+    Returns
+    -------
+    numpy.ndarray
+        The values, the shape of ``s``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> polyval(np.array([1.0, 2.0, 3.0]), np.array([2j]))   # -4 + 4j + 3
+    array([-1.+4.j])
+    """
+    y = np.full(np.shape(s), c[0], dtype=np.result_type(c, s))
+    for ci in c[1:]:
+        y = y * s + ci
+    return y
+
+
+def trim_leading(c: np.ndarray) -> np.ndarray:
+    """``c`` without its leading zeros (``numpy.trim_zeros(c, "f")`` of a 1-D array; that
+    function costs 20 microseconds a call in numpy 2).
+
+    Parameters
+    ----------
+    c : numpy.ndarray
+        1-D coefficients.
+
+    Returns
+    -------
+    numpy.ndarray
+        A view from the first nonzero entry (empty when all are zero).
+
+    Examples
+    --------
+    >>> trim_leading(np.array([0.0, 0.0, 1.0, 0.0]))
+    array([1., 0.])
+    """
+    nz = np.flatnonzero(c)
+    return c[nz[0]:] if nz.size else c[:0]
 
 
 def tf_freqresp(sys: control.TransferFunction, w: np.ndarray) -> np.ndarray:
@@ -50,7 +103,7 @@ def tf_freqresp(sys: control.TransferFunction, w: np.ndarray) -> np.ndarray:
         ``num(jw) / den(jw)``, complex, the shape of ``w``.
     """
     s = 1j * np.asarray(w, dtype=float)
-    return np.polyval(sys.num[0][0], s) / np.polyval(sys.den[0][0], s)
+    return polyval(sys.num[0][0], s) / polyval(sys.den[0][0], s)
 
 
 def frequency_grid(band: tuple[float, float], points: int = 2000) -> np.ndarray:
@@ -197,7 +250,7 @@ def hinf_norm(factors: Sequence[control.TransferFunction]) -> float:
     n = a.shape[0]
     ab = float(np.abs(d[0, 0])) if n == 0 else float(slycot.ab13dd(
         "C", "I", "S", "Z" if d[0, 0] == 0 else "D", n, 1, 1, a, np.eye(n), b, c, d, 1e-8)[0])
-    mags = np.abs(np.concatenate([np.roots(np.trim_zeros(c, "f")) for f in factors
+    mags = np.abs(np.concatenate([np.roots(trim_leading(c)) for f in factors
                                   for c in (f.num[0][0], f.den[0][0])] + [np.ones(1)]))
     mags = mags[mags > 0]
     w = frequency_grid((mags.min() / 100.0, mags.max() * 100.0), 2000)
@@ -445,7 +498,7 @@ def in_time_unit(sys: control.TransferFunction, h: float) -> control.TransferFun
     >>> [float(x) for x in g.num[0][0]], [float(x) for x in g.den[0][0]]
     ([1.0], [1.0, 1.0])
     """
-    num, den = np.trim_zeros(sys.num[0][0], "f"), np.trim_zeros(sys.den[0][0], "f")
+    num, den = trim_leading(sys.num[0][0]), trim_leading(sys.den[0][0])
     def scale(c: np.ndarray) -> np.ndarray:
         return c * float(h) ** -np.arange(c.size - 1, -1, -1, dtype=float)
     num, den = scale(np.asarray(num, float)), scale(np.asarray(den, float))
@@ -469,7 +522,7 @@ def ss_realization(sys: control.LTI) -> tuple[np.ndarray, ...]:
     """
     if not np.any(sys.num[0][0]):  # Q = 0 of a feedback controller or of no DOB at all
         return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.zeros((1, 1))
-    num, den = np.trim_zeros(sys.num[0][0], "f"), np.trim_zeros(sys.den[0][0], "f")
+    num, den = trim_leading(sys.num[0][0]), trim_leading(sys.den[0][0])
     if den.size == 1:   # a static gain (A = 1 without RHP zeros): no state, scipy gives one
         return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.array([[num[0] / den[0]]])
     return tuple(x[0] for x in companion_realizations(num[None, :], den[None, :]))
@@ -619,16 +672,21 @@ def _modal_form(a: np.ndarray, condmax: float, steps: int = 8) -> tuple:
     python-control's ``bdschur`` bisects pmax while a block stays defective: up to a hundred
     MB03RD calls for a repeated pole (the filters' ``(lam s + 1)^rho``, one block whatever
     pmax), 4 ms for a 3x3 matrix; the ladder costs ``steps + 1`` calls and finds the same
-    blocks on the shipped examples (cond(T) is not monotone in pmax, so each rung is tried).
+    blocks on the shipped examples (cond(T) is not monotone in pmax, so each rung is tried
+    until one splits the spectrum into its real eigenvalues and complex pairs, the least
+    cost there is: no later rung can then be chosen).
     """
     from slycot import mb03rd
     schur, z = scipy.linalg.schur(a)
     best = schur, z, np.array([a.shape[0]])
+    least = a.shape[0] + 2 * int(np.count_nonzero(np.diag(schur, -1)))   # 1 a real, 4 a pair
     for k in range(steps + 1):
         blocks, t, sizes, _ = mb03rd(a.shape[0], schur.copy(), z.copy(),
                                      pmax=condmax ** (k / steps))
         if np.linalg.cond(t) <= condmax and np.sum(sizes ** 2) < np.sum(best[2] ** 2):
             best = blocks, t, np.asarray(sizes)
+            if np.sum(best[2] ** 2) == least:
+                break
     return best
 
 

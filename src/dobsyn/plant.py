@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .errors import InfeasibleError, InputError
+from .lti import polyval
 
 __all__ = ["DelayPlant", "UnstablePlantError", "sensitivity_floor", "infeasible", "allpass",
            "poly_from_roots", "conjugate_closed", "modes", "REAL_ROOT"]
@@ -419,7 +420,7 @@ class DelayPlant:
         at ``w = 0`` (members with the same integrators are compared by it, docs/method.md
         section 15)."""
         s = 1j * np.asarray(w, dtype=float)
-        return np.polyval(self.num, s) / np.polyval(self.stable_den, s) * np.exp(-s * self.delay)
+        return polyval(self.num, s) / polyval(self.stable_den, s) * np.exp(-s * self.delay)
 
     @property
     def order(self) -> int:
@@ -491,7 +492,7 @@ class DelayPlant:
     def freqresp(self, w: np.ndarray) -> np.ndarray:
         """``P(jw) e^{-j w tau}``, the delay evaluated exactly."""
         s = 1j * np.asarray(w, dtype=float)
-        return np.polyval(self.num, s) / np.polyval(self.den, s) * np.exp(-s * self.delay)
+        return polyval(self.num, s) / polyval(self.den, s) * np.exp(-s * self.delay)
 
     def response_radius(self, w: np.ndarray) -> np.ndarray:
         """How far the true response may be from :meth:`freqresp`: 0, the model is the

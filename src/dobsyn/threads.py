@@ -1,4 +1,4 @@
-"""BLAS on one thread for dobsyn's own computations.
+"""BLAS on one thread for dobsyn's own computations, and how many threads a design may use.
 
 Every matrix dobsyn multiplies is small (a filter's or a member's states, a few hundred
 frequency points); BLAS threads only add synchronization, and with them a product's rounding
@@ -6,16 +6,25 @@ depends on how many cores the machine has.  That mattered: the convex IAE progra
 ``1/(s + 1)^8`` on 24 Laguerre functions was solved on a 2-thread BLAS and reported
 infeasible on one, so the default design (and its worst-case IAE, 3.849 or 4.087) depended
 on the machine.  The simulator's own threads (numba) are not BLAS threads and keep running
-on every core.
+on every core, unless :func:`design_threads` says otherwise.
+
+A design runs its candidates on two threads and the simulator's kernel on numba's; their
+Python work takes turns on the GIL, which costs CPU time (the process example: about 6.5 s
+of CPU against 4.8 s one after another).  Where the cores are already shared out (the
+fleet's worker processes, one a core) a design uses one thread (:func:`design_threads`):
+the results are the same, each step being deterministic and independent of the others.
 """
 
 from __future__ import annotations
 
+import contextlib
 import functools
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any, TypeVar
 
-__all__ = ["one_blas_thread"]
+__all__ = ["one_blas_thread", "design_threads", "thread_limit"]
+
+_LIMIT: list[int | None] = [None]   # this process's limit on a design's threads
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -40,3 +49,52 @@ def one_blas_thread(fn: F) -> F:
         with threadpool_limits(1, user_api="blas"):
             return fn(*args, **kwargs)
     return limited  # type: ignore[return-value]
+
+
+def thread_limit(wanted: int) -> int:
+    """``wanted`` threads, at most the limit :func:`design_threads` set in this process.
+
+    Parameters
+    ----------
+    wanted : int
+        The threads a step would use (the candidates', the kernel's).
+
+    Returns
+    -------
+    int
+        At least 1.
+
+    Examples
+    --------
+    >>> thread_limit(2)
+    2
+    >>> with design_threads(1):
+    ...     thread_limit(2)
+    1
+    """
+    limit = _LIMIT[0]
+    return max(1, wanted if limit is None else min(wanted, limit))
+
+
+@contextlib.contextmanager
+def design_threads(n: int | None) -> Iterator[None]:
+    """Within the block, every design in this process uses at most ``n`` threads for its
+    candidates and the simulator's kernel (None: no limit); restored after it.  Process-wide:
+    meant for a worker process that runs one design at a time.
+
+    Parameters
+    ----------
+    n : int or None
+        The most threads, at least 1.
+
+    Yields
+    ------
+    None
+        The block runs under the limit.
+    """
+    before = _LIMIT[0]
+    _LIMIT[0] = None if n is None else max(1, int(n))
+    try:
+        yield
+    finally:
+        _LIMIT[0] = before

@@ -30,6 +30,8 @@ from typing import Any, NamedTuple
 import numba
 import numpy as np
 
+from ..threads import thread_limit
+
 if "NUMBA_THREADING_LAYER" not in os.environ:
     # GNU OpenMP aborts any process forked after it ran (ProcessPoolExecutor on Linux)
     numba.config.THREADING_LAYER = "forksafe"  # type: ignore[attr-defined]
@@ -721,7 +723,7 @@ def on_threads(task: Callable[[int, int], None], S: int, block: int, parallel: b
         Use the threads.
     """
     starts = range(0, S, block)
-    threads = min(numba.get_num_threads(), len(starts)) if parallel else 1
+    threads = min(thread_limit(numba.get_num_threads()), len(starts)) if parallel else 1
     if threads <= 1:
         task(0, S)
         return
@@ -796,7 +798,7 @@ def run(y: np.ndarray, u: np.ndarray, plants: Plants, imp: Implicit, filters: tu
     kernel, rest = ((digital_block_loop, (*filters, inp, mode)) if mode.digital
                     else (block_loop, (*filters, inp, mode, imp)))
     S = y.shape[0]
-    block = block_size(S, numba.get_num_threads() if parallel else 1)
+    block = block_size(S, thread_limit(numba.get_num_threads()) if parallel else 1)
 
     def task(lo: int, hi: int) -> None:
         for i0 in range(lo, hi, block):

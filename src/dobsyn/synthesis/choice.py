@@ -28,6 +28,7 @@ from ..progress import Stopwatch
 from ..search import least_cost_upward, limit_slack, optimize
 from ..simulation import Settling, searching_settled
 from ..spec import Spec
+from ..threads import thread_limit
 from .convex import AUTO_BASIS, ConvexResult, convex_dob
 from .fixed import (
     LIMIT_GRID_POINTS,
@@ -225,17 +226,20 @@ def _caught(job: Callable[[], Any], failures: tuple = (InfeasibleError,)
 def _concurrently(jobs: dict[str, tuple],
                   clock: Stopwatch) -> dict[str, tuple[Any, str | None]]:
     """Every job of ``jobs`` (name -> (callable, failures)) :func:`_caught`, on
-    :data:`CANDIDATE_THREADS` threads, submitted in order (the longest first), each timed
+    :data:`CANDIDATE_THREADS` threads (at most :func:`~dobsyn.threads.thread_limit`; in this
+    thread when that is one), submitted in order (the longest first), each timed
     on ``clock`` under its name; each is deterministic and independent of the others, so the
     results are those of running them one after another."""
     from concurrent.futures import ThreadPoolExecutor
 
-    clock.threads = CANDIDATE_THREADS
+    threads = clock.threads = thread_limit(CANDIDATE_THREADS)
 
     def timed(name: str, job: Callable[[], Any], *failures: tuple) -> tuple[Any, str | None]:
         with clock(name):
             return _caught(job, *failures)
-    with ThreadPoolExecutor(CANDIDATE_THREADS, thread_name_prefix="dobsyn-candidate") as pool:
+    if threads == 1:   # one after another, in this thread
+        return {name: timed(name, *job) for name, job in jobs.items()}
+    with ThreadPoolExecutor(threads, thread_name_prefix="dobsyn-candidate") as pool:
         futures = {name: pool.submit(timed, name, *job) for name, job in jobs.items()}
         return {name: f.result() for name, f in futures.items()}
 
