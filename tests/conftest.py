@@ -3,7 +3,8 @@ import os
 if os.environ.get("PYTEST_XDIST_WORKER"):
     # one pytest worker per core: a worker's BLAS and numba threads would only contend with
     # the other workers (set before numpy and numba are imported)
-    for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+    for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS",
+                 "DOBSYN_THREADS"):   # DOBSYN_THREADS: a design's candidates one after another
         os.environ.setdefault(_var, "1")
 
 import collections

@@ -7,11 +7,13 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import json
+import threading
 
 import control
 import pytest
 
 import dobsyn
+from dobsyn.threads import design_threads
 
 design_module = importlib.import_module("dobsyn.design")
 choice = importlib.import_module("dobsyn.synthesis.choice")
@@ -27,22 +29,34 @@ def _table(d):
 
 @pytest.fixture(scope="module")
 def two_threads():
-    return dobsyn.design(_spec())
+    with design_threads(None):   # whatever DOBSYN_THREADS the run set
+        return dobsyn.design(_spec())
 
 
 def test_candidates_on_threads_choose_as_one_after_another(two_threads, monkeypatch):
-    """Each candidate is deterministic and independent: on one thread the engine, every
-    candidate's worst IAE and limit figures, and Q's coefficients are the same to the bit.
-    (That design also never computes its settling certificate apart from the chooser's
-    judgment of the chosen Q: the function it would call raises.)"""
-    monkeypatch.setattr(choice, "CANDIDATE_THREADS", 1)
+    """Each candidate is deterministic and independent: on one thread (design_threads(1), a
+    fleet worker's share of the cores) the candidates run one after another and the
+    simulator's kernel in the caller's thread, and the engine, every candidate's worst IAE
+    and limit figures, and Q's coefficients are the same to the bit.  (That design also
+    never computes its settling certificate apart from the chooser's judgment of the chosen
+    Q: the function it would call raises.)"""
+    kernel = importlib.import_module("dobsyn.simulation.kernel")
+    ran_on, compiled = set(), kernel.block_loop
+
+    def recording(*args):
+        ran_on.add(threading.current_thread().name)
+        return compiled(*args)
+    monkeypatch.setattr(kernel, "block_loop", recording)
 
     def no_run(*a, **k):
         raise AssertionError("the chosen Q's settling was judged a second time")
     monkeypatch.setattr(importlib.import_module("dobsyn.design_result"), "settled_worst_iae",
                         no_run)
-    one = dobsyn.design(_spec())
+    with design_threads(1):
+        one = dobsyn.design(_spec())
+    assert ran_on == {threading.current_thread().name}
     assert one.stages["threads"] == 1 and two_threads.stages["threads"] == 2
+    assert "candidates" in one.summary() and "one after another (" in one.summary()
     assert one.engine == two_threads.engine
     assert _table(one) == _table(two_threads)
     assert one.q.num[0][0].tolist() == two_threads.q.num[0][0].tolist()

@@ -6,7 +6,6 @@ reported infeasible on one)."""
 import importlib
 
 import control
-import numpy as np
 from threadpoolctl import threadpool_info, threadpool_limits
 
 import dobsyn
@@ -71,34 +70,32 @@ def test_a_forked_child_runs_the_simulator_threads_of_its_own():
         assert pool.map_async(_rows_done, range(2)).get(timeout=120) == [40.0, 40.0]
 
 
-def test_a_design_on_one_thread_is_the_same_design_made_in_this_thread(monkeypatch):
-    """Under design_threads(1) (a fleet worker's share of the cores) the candidates run one
-    after another and the simulator's kernel in the caller's thread; the design is the one
-    made on the threads, Q and every candidate's figures to the bit."""
-    import threading
+def test_design_threads_limits_and_restores():
+    """design_threads(n) caps thread_limit inside its block, None lifts any cap (the
+    environment's too), and the limit before it is restored after it, also after a raise."""
+    from dobsyn.threads import design_threads, thread_limit
+    before = thread_limit(2)
+    with design_threads(None):
+        assert thread_limit(2) == 2 and thread_limit(1) == 1
+        try:
+            with design_threads(1):
+                assert thread_limit(2) == 1
+                raise ValueError("out")
+        except ValueError:
+            pass
+        assert thread_limit(2) == 2
+    assert thread_limit(2) == before
 
-    from dobsyn.simulation import kernel
-    from dobsyn.threads import design_threads
-    spec = dobsyn.Spec.from_tf(control.tf([1.0], [2.0, 1.0]), 0.4)
-    free = dobsyn.design(spec)
-    ran_on = set()
-    compiled = kernel.block_loop
 
-    def recording(*args):
-        ran_on.add(threading.current_thread().name)
-        return compiled(*args)
-    monkeypatch.setattr(kernel, "block_loop", recording)
-    with design_threads(1):
-        one = dobsyn.design(spec)
-    assert ran_on == {threading.current_thread().name}
-    assert one.stages["threads"] == 1 and free.stages["threads"] == 2
-    assert one.engine == free.engine
-    assert one.selection["candidates"] == free.selection["candidates"]
-    for a, b in ((one.qfilter.q, free.qfilter.q), (one.qfilter.q_over_pn, free.qfilter.q_over_pn)):
-        np.testing.assert_array_equal(a.num[0][0], b.num[0][0])
-        np.testing.assert_array_equal(a.den[0][0], b.den[0][0])
-    monkeypatch.undo()
-    with design_threads(1):
-        pass
-    from dobsyn.threads import thread_limit
-    assert thread_limit(2) == 2   # restored after the block
+def test_dobsyn_threads_in_the_environment_sets_a_new_process_limit():
+    """DOBSYN_THREADS=1 limits every design of a process started with it (a user's pool of
+    designs, the CLI in a script); anything but a positive integer is no limit."""
+    import os
+    import subprocess
+    import sys
+    code = "from dobsyn.threads import thread_limit; print(thread_limit(2))"
+    for value, limit in (("1", "1"), ("2", "2"), ("0", "2"), ("two", "2"), ("", "2")):
+        env = {**os.environ, "DOBSYN_THREADS": value}
+        out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                             text=True, check=True).stdout.strip()
+        assert out == limit, value

@@ -483,7 +483,8 @@ class Design:
         passes, threads = st.pop("passes", 1), st.pop("threads", 1)
         together = "candidates" in st
         own = ", ".join(f"{k} {st.pop(k):.2f}" for k in _CANDIDATES if together and k in st)
-        parts = [f"{k} {v:.2f}" + (f" on {threads} threads ({own})" if k == "candidates" else "")
+        how = f"on {threads} threads" if threads > 1 else "one after another"
+        parts = [f"{k} {v:.2f}" + (f" {how} ({own})" if k == "candidates" else "")
                  for k, v in st.items()]
         again = "; 2 passes: the step was refined" if passes > 1 else ""
         return f"{self.elapsed:.2f} s" + (f" ({'; '.join(parts)}{again})" if parts else "")

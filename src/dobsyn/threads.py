@@ -11,20 +11,29 @@ on every core, unless :func:`design_threads` says otherwise.
 A design runs its candidates on two threads and the simulator's kernel on numba's; their
 Python work takes turns on the GIL, which costs CPU time (the process example: about 6.5 s
 of CPU against 4.8 s one after another).  Where the cores are already shared out (the
-fleet's worker processes, one a core) a design uses one thread (:func:`design_threads`):
-the results are the same, each step being deterministic and independent of the others.
+fleet's worker processes, one a core; a user's own pool of designs) a design uses fewer
+threads: :func:`design_threads` in a process, or the environment variable
+``DOBSYN_THREADS`` (a positive integer) for every design of a process and its children.
+The results are the same, each step being deterministic and independent of the others.
 """
 
 from __future__ import annotations
 
 import contextlib
 import functools
+import os
 from collections.abc import Callable, Iterator
 from typing import Any, TypeVar
 
 __all__ = ["one_blas_thread", "design_threads", "thread_limit"]
 
-_LIMIT: list[int | None] = [None]   # this process's limit on a design's threads
+def _from_environment() -> int | None:
+    """``DOBSYN_THREADS``, a positive integer (anything else: no limit)."""
+    text = os.environ.get("DOBSYN_THREADS", "").strip()
+    return int(text) if text.isdigit() and int(text) >= 1 else None
+
+
+_LIMIT: list[int | None] = [_from_environment()]   # this process's limit on a design's threads
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -66,7 +75,8 @@ def thread_limit(wanted: int) -> int:
 
     Examples
     --------
-    >>> thread_limit(2)
+    >>> with design_threads(None):
+    ...     thread_limit(2)
     2
     >>> with design_threads(1):
     ...     thread_limit(2)
@@ -79,8 +89,9 @@ def thread_limit(wanted: int) -> int:
 @contextlib.contextmanager
 def design_threads(n: int | None) -> Iterator[None]:
     """Within the block, every design in this process uses at most ``n`` threads for its
-    candidates and the simulator's kernel (None: no limit); restored after it.  Process-wide:
-    meant for a worker process that runs one design at a time.
+    candidates and the simulator's kernel (None: no limit, whatever ``DOBSYN_THREADS``
+    says); restored after it.  Process-wide: meant for a worker process that runs one
+    design at a time.
 
     Parameters
     ----------
