@@ -115,8 +115,8 @@ def _names(configs: Sequence[str]) -> list[str]:
 def worker_threads(workers: int | None, cluster: bool, cores: int | None = None) -> int:
     """The threads each design of a batch may use: one on a cluster (its workers fill their
     machines' cores), else this machine's cores over the local workers.  More would only
-    take turns with the other workers' threads on the same cores: the same results, about a
-    quarter more CPU time a design (:mod:`dobsyn.threads`).
+    take turns with the other workers' threads on the same cores: the same results, a few
+    per cent more time a design (:mod:`dobsyn.threads`).
 
     Parameters
     ----------

@@ -9,8 +9,7 @@ on the machine.  The simulator's own threads (numba) are not BLAS threads and ke
 on every core, unless :func:`design_threads` says otherwise.
 
 A design runs its candidates on two threads and the simulator's kernel on numba's; their
-Python work takes turns on the GIL, which costs CPU time (the process example: about 6.5 s
-of CPU against 4.8 s one after another).  Where the cores are already shared out (the
+Python work takes turns on the GIL.  Where the cores are already shared out (the
 fleet's worker processes, one a core; a user's own pool of designs) a design uses fewer
 threads: :func:`design_threads` in a process, or the environment variable
 ``DOBSYN_THREADS`` (a positive integer) for every design of a process and its children.
