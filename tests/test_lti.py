@@ -344,3 +344,26 @@ def test_closed_loop_rhp_poles_match_the_quasi_polynomials_roots(case):
         assert margin > 0 and got == want, (case, k, got, want)
         counts.append(got)
     assert 0 in counts and max(counts) > 0, counts   # both sides of a boundary were tried
+
+
+def test_lsim_responses_against_scipy_and_compiled_once():
+    """zoh_response and foh_response of a lag with a complex pair against scipy.signal's
+    exact discretizations (cont2discrete, dlsim), and the compiled recursion they share has
+    one signature whatever the layout of the step's matrices (a view of the exponential
+    compiled it a second time, half a second of a first design)."""
+    from dobsyn import lsim
+    sys = control.tf([2.0, 1.0], [1.0, 1.2, 4.0])
+    a, b, c, d = (np.asarray(m, float) for m in scipy.signal.tf2ss([2.0, 1.0], [1.0, 1.2, 4.0]))
+    t = np.arange(0.0, 6.0, 0.01)
+    x = np.sin(1.3 * t) + (t > 1.0)
+    lag = control.tf([1.0], [0.5, 1.0])   # one state: its step's slices are contiguous
+    a1, b1, c1, d1 = (np.asarray(m, float) for m in scipy.signal.tf2ss([1.0], [0.5, 1.0]))
+    for method, got, abcd in (("zoh", lsim.zoh_response((a, b, c, d), x, 0.01), (a, b, c, d)),
+                              ("foh", lsim.foh_response(sys, x, 0.01), (a, b, c, d)),
+                              ("zoh", lsim.zoh_response((a1, b1, c1, d1), x, 0.01),
+                               (a1, b1, c1, d1)),
+                              ("foh", lsim.foh_response(lag, x, 0.01), (a1, b1, c1, d1))):
+        ad, bd, cd, dd, _ = scipy.signal.cont2discrete(abcd, 0.01, method=method)
+        ref = scipy.signal.dlsim((ad, bd, cd, dd, 0.01), x)[1][:, 0]
+        np.testing.assert_allclose(got, ref, atol=1e-10 * np.max(np.abs(ref)))
+    assert len(lsim._run_lti.signatures) == 1, lsim._run_lti.signatures

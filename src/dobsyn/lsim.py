@@ -101,6 +101,7 @@ def foh_response(sys: control.LTI, x: np.ndarray, dt: float) -> np.ndarray:
 
 def _respond(phi: np.ndarray, g0: np.ndarray, g1: np.ndarray, c: np.ndarray, d: np.ndarray,
              x: np.ndarray) -> np.ndarray:
-    """:func:`_run_lti` on a SISO step's matrices, as the compiled loop takes them."""
-    return _run_lti(phi, g0[:, 0].copy(), g1[:, 0].copy(), c[0].copy(), float(d[0, 0]),
-                    np.ascontiguousarray(x, dtype=float))
+    """:func:`_run_lti` on a SISO step's matrices, as the compiled loop takes them (every
+    array contiguous: a view of another layout would compile the loop a second time)."""
+    return _run_lti(np.ascontiguousarray(phi), g0[:, 0].copy(), g1[:, 0].copy(), c[0].copy(),
+                    float(d[0, 0]), np.ascontiguousarray(x, dtype=float))
