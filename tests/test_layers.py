@@ -10,7 +10,8 @@ from pathlib import Path
 SRC = Path(__file__).resolve().parents[1] / "src" / "dobsyn"
 
 LAYERS = [
-    {"errors", "engines", "files", "outputs", "examples", "progress", "threads", "units"},
+    {"errors", "engines", "files", "outputs", "examples", "progress", "threads", "units",
+     "helper"},
     {"lti", "margins", "expr", "search", "digital.realization", "lsim", "identification.response",
      "identification.structures", "identification.frequency", "identification.data",
      "identification.tables", "identification.recording", "identification.steps",

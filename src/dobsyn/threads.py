@@ -9,7 +9,9 @@ on the machine.  The simulator's own threads (numba) are not BLAS threads and ke
 on every core, unless :func:`design_threads` says otherwise.
 
 A design runs its candidates on two threads and the simulator's kernel on numba's; their
-Python work takes turns on the GIL.  Where the cores are already shared out (the
+Python work takes turns on the GIL.  From the second design of a process on, one of the two
+threads hands its candidates to a helper process with a GIL of its own
+(:mod:`dobsyn.helper`).  Where the cores are already shared out (the
 fleet's worker processes, one a core; a user's own pool of designs) a design uses fewer
 threads: :func:`design_threads` in a process, or the environment variable
 ``DOBSYN_THREADS`` (a positive integer) for every design of a process and its children.

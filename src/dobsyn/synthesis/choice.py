@@ -10,6 +10,7 @@ members by :func:`meets_limits`.
 from __future__ import annotations
 
 import dataclasses
+import threading
 from collections.abc import Callable, Sequence
 from functools import partial
 from typing import Any
@@ -19,6 +20,7 @@ import numpy as np
 
 from ..errors import InfeasibleError
 from ..family import envelope, with_measured_points
+from ..helper import UNAVAILABLE, helper
 from ..loop import QFilter
 from ..lti import characteristic_band, frequency_grid
 from ..objective import objective_scenario, tuning_cost, tuning_step
@@ -208,7 +210,8 @@ def meets_limits(plant: DelayPlant, qf: QFilter, members: Sequence[DelayPlant],
 
 #: threads the default design's candidates run on: the simulator's kernels and Clarabel
 #: release the GIL, the rest takes turns (measured on the process example: the candidates
-#: in 3.45 s on two threads against 5.11 s one after another)
+#: in 3.3 s on two threads against 3.9 s one after another, 2.5 s with one thread's jobs in
+#: the helper process)
 CANDIDATE_THREADS = 2
 
 
@@ -223,13 +226,19 @@ def _caught(job: Callable[[], Any], failures: tuple = (InfeasibleError,)
         return None, str(e)
 
 
-def _concurrently(jobs: dict[str, tuple],
-                  clock: Stopwatch) -> dict[str, tuple[Any, str | None]]:
+def _concurrently(jobs: dict[str, tuple], clock: Stopwatch,
+                  elsewhere: Sequence[str] = ()) -> dict[str, tuple[Any, str | None]]:
     """Every job of ``jobs`` (name -> (callable, failures)) :func:`_caught`, on
     :data:`CANDIDATE_THREADS` threads (at most :func:`~dobsyn.threads.thread_limit`; in this
-    thread when that is one), submitted in order (the longest first), each timed
-    on ``clock`` under its name; each is deterministic and independent of the others, so the
-    results are those of running them one after another."""
+    thread when that is one), taken in order (the longest first), each timed on ``clock``
+    under its name; each is deterministic and independent of the others, so the results are
+    those of running them one after another.
+
+    With two threads, a design after the first of the process also has the
+    :mod:`~dobsyn.helper` process (started when the first one's candidates are done, so
+    that it neither slows them nor compiles the simulator again): it takes the jobs named in
+    ``elsewhere`` (picklable ones) in turn with one thread of this process, which runs any the
+    helper cannot."""
     from concurrent.futures import ThreadPoolExecutor
 
     threads = clock.threads = thread_limit(CANDIDATE_THREADS)
@@ -239,9 +248,36 @@ def _concurrently(jobs: dict[str, tuple],
             return _caught(job, *failures)
     if threads == 1:   # one after another, in this thread
         return {name: timed(name, *job) for name, job in jobs.items()}
-    with ThreadPoolExecutor(threads, thread_name_prefix="dobsyn-candidate") as pool:
-        futures = {name: pool.submit(timed, name, *job) for name, job in jobs.items()}
-        return {name: f.result() for name, f in futures.items()}
+    aide = helper() if _RAN_CANDIDATES[0] else None
+    aide = aide if aide is not None and aide.ready() else None
+    waiting, taking = list(jobs), threading.Lock()
+
+    def take(remote: bool) -> str | None:
+        with taking:
+            name = next((n for n in waiting if not remote or n in elsewhere), None)
+            if name is not None:
+                waiting.remove(name)
+            return name
+
+    def work(remote: bool) -> dict[str, tuple[Any, str | None]]:
+        done = {}
+        while (name := take(remote)) is not None:
+            out: Any = UNAVAILABLE
+            if remote and aide is not None:
+                with clock(name):
+                    out = aide.run(partial(_caught, *jobs[name]))
+            done[name] = timed(name, *jobs[name]) if out is UNAVAILABLE else out
+        return done
+    sides = [False] * (threads - 1 if aide else threads) + ([True] if aide else [])
+    with ThreadPoolExecutor(len(sides), thread_name_prefix="dobsyn-candidate") as pool:
+        parts = [pool.submit(work, remote) for remote in sides]
+        done = {name: r for part in parts for name, r in part.result().items()}
+    _RAN_CANDIDATES[0] = True
+    helper((__name__,))   # started for the next design, while this one chooses and certifies
+    return {name: done[name] for name in jobs}
+
+
+_RAN_CANDIDATES = [False]   # whether a design of this process ran its candidates on threads
 
 
 def fsp_candidate(spec: Spec, plant: DelayPlant,
@@ -401,13 +437,14 @@ def best_candidate(spec: Spec, plant: DelayPlant, w_t: control.TransferFunction,
     solver = (InfeasibleError, ValueError, ArithmeticError)
     unstepped = {} if unstepped is None else unstepped
     with clock("candidates"):
-        done = _concurrently({   # the longest first
-            "fixed": (lambda: best_fixed_form(spec, plant, fitted_on, members, judged),),
-            "fsp": (lambda: fsp_candidate(spec, plant, members),),
-            "convex_iae": (lambda: convex_candidate(spec, plant, members, "iae", sizes[0]), solver),
+        done = _concurrently({   # the longest first; all but the first travel
+            "fixed": (partial(best_fixed_form, spec, plant, fitted_on, members, judged),),
+            "fsp": (partial(fsp_candidate, spec, plant, members),),
+            "convex_iae": (partial(convex_candidate, spec, plant, members, "iae", sizes[0]),
+                           solver),
             **({} if "hinf" in unstepped else {"hinf": (
-                lambda: hinf_dob(plant, w_t, d, spec.time_unit),)})},
-            clock)
+                partial(hinf_dob, plant, w_t, d, spec.time_unit),)})},
+            clock, elsewhere=("fsp", "convex_iae", "hinf"))
     done["hinf"] = unstepped.setdefault("hinf", done.get("hinf"))
     notes: list[dict[str, Any]] = []
     for name in ("hinf", "fixed", "fsp"):
