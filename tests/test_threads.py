@@ -99,3 +99,43 @@ def test_dobsyn_threads_in_the_environment_sets_a_new_process_limit():
         out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
                              text=True, check=True).stdout.strip()
         assert out == limit, value
+
+
+def test_quiet_blocks_of_two_threads_that_overlap_leave_the_filters_as_they_were():
+    """Thread A opens a quiet block, B opens one, A closes, B warns, B closes (the convex
+    candidate's solve beside the H-infinity synthesis): B's warning is still ignored, and
+    after both the filters are the ones before (catch_warnings' blocks left "ignore" in
+    place, or showed B's warning)."""
+    import threading
+    import warnings
+
+    from dobsyn.threads import quiet_warnings
+    steps = [threading.Event() for _ in range(3)]
+    shown = []
+
+    def a():
+        with quiet_warnings():
+            steps[0].set()
+            steps[1].wait()
+        steps[2].set()
+
+    def b():
+        steps[0].wait()
+        with quiet_warnings():
+            steps[1].set()
+            steps[2].wait()
+            warnings.warn("from b", UserWarning, stacklevel=1)
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        before = list(warnings.filters)
+        threads = [threading.Thread(target=f) for f in (a, b)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        after = list(warnings.filters)
+        shown = [str(w.message) for w in caught]
+        warnings.warn("after", UserWarning, stacklevel=1)
+        assert [str(w.message) for w in caught][-1] == "after"
+    assert shown == [] and after == before

@@ -23,10 +23,12 @@ from __future__ import annotations
 import contextlib
 import functools
 import os
+import threading
+import warnings
 from collections.abc import Callable, Iterator
 from typing import Any, TypeVar
 
-__all__ = ["one_blas_thread", "design_threads", "thread_limit"]
+__all__ = ["one_blas_thread", "design_threads", "thread_limit", "quiet_warnings"]
 
 def _from_environment() -> int | None:
     """``DOBSYN_THREADS``, a positive integer (anything else: no limit)."""
@@ -110,3 +112,41 @@ def design_threads(n: int | None) -> Iterator[None]:
         yield
     finally:
         _LIMIT[0] = before
+
+
+_QUIET = threading.Lock()
+_QUIET_STATE: list = [0, None]   # blocks open in any thread, the filters before the first
+
+
+@contextlib.contextmanager
+def quiet_warnings() -> Iterator[None]:
+    """Warnings ignored within the block, in a way that threads can share.
+
+    ``warnings.catch_warnings`` saves and restores the process-wide filter list, so two
+    threads' blocks that overlap without nesting (the convex candidate's long solve
+    beside the H-infinity candidate's synthesis) restore each other's state: the later
+    one's warnings were shown, and "ignore every warning" could outlive the design.  Here
+    the first block open in any thread saves the filters and the last one to close
+    restores them; while any is open, every thread's warnings are ignored (the filters are
+    the process's).
+
+    Yields
+    ------
+    None
+        The block runs with warnings ignored.
+    """
+    with _QUIET:
+        if _QUIET_STATE[0] == 0:
+            _QUIET_STATE[1] = warnings.filters   # as catch_warnings: the list kept aside
+            warnings.filters = list(warnings.filters)
+            warnings.simplefilter("ignore")
+        _QUIET_STATE[0] += 1
+    try:
+        yield
+    finally:
+        with _QUIET:
+            _QUIET_STATE[0] -= 1
+            if _QUIET_STATE[0] == 0:
+                warnings.filters = _QUIET_STATE[1]
+                # as catch_warnings does: the modules' registries of shown warnings are stale
+                getattr(warnings, "_filters_mutated", lambda: None)()

@@ -36,7 +36,6 @@ Solved with cvxpy and the Clarabel interior-point solver.
 from __future__ import annotations
 
 import time
-import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from typing import Any, ClassVar
@@ -64,6 +63,7 @@ from ..options import BANDWIDTH_LEVEL, LIMIT_TOL, DesignSpec
 from ..plant import DelayPlant
 from ..scenario import HORIZON_DOUBLINGS, SETTLED, Scenario, doubled, evaluate, settles
 from ..stable_form import fir_applied, plant_fir, stable_part
+from ..threads import quiet_warnings
 from ..units import rate
 from ..weights import performance_weight
 from . import EngineResult
@@ -243,8 +243,7 @@ def _solved(prob: Any, cons: list) -> bool:
     :data:`STALLED_VIOLATION` (the constraints are scaled near 1): a stall on an infeasible
     program stays a failure."""
     import cvxpy as cp
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
+    with quiet_warnings():
         try:
             prob.solve(solver=cp.CLARABEL)
         except cp.SolverError:
@@ -557,8 +556,7 @@ def _reduce(prob: _ConvexProgram, c: np.ndarray, wb: float | None, w_dense: np.n
     r_unit = control.ss(r_full.A / p, r_full.B / p, r_full.C, r_full.D)
     for n in range(1, min(max(order_limit(o.max_order) - fixed, 1), r_full.nstates) + 1):
         try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
+            with quiet_warnings():
                 r = control.balred(r_unit, n, method="matchdc") if n < r_full.nstates else r_unit
         except Exception:
             continue

@@ -25,7 +25,6 @@ approximation.
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass, replace
 from typing import ClassVar, TypeGuard
 
@@ -38,6 +37,7 @@ from ..loop import QFilter
 from ..lti import characteristic_band, frequency_grid, hinf_norm, rolloff_filter, tf_freqresp
 from ..options import LIMIT_TOL, DesignSpec
 from ..plant import DelayPlant
+from ..threads import quiet_warnings
 from ..units import rate
 from ..weights import actuator_weight, performance_weight
 from . import EngineResult
@@ -251,8 +251,7 @@ def synthesize_r(gv: control.TransferFunction, ws: control.TransferFunction,
     gamma : float
         The optimal closed-loop H-infinity level.
     """
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
+    with quiet_warnings():
         p = control.augw(control.ss(gv), control.ss(ws), control.ss(w2), control.ss(wt))
         k, gam = hinfsyn_suboptimal(p)
         r = control.minreal(control.feedback(k, control.ss(gv)), tol=1e-9, verbose=False)
@@ -363,8 +362,7 @@ class _BandwidthSearch:
                 r = res.r_full
             else:
                 try:
-                    with warnings.catch_warnings():
-                        warnings.simplefilter("ignore")
+                    with quiet_warnings():
                         r = _normalize_dc(control.balred(res.r_full, n, method="matchdc"))
                 except Exception:
                     continue
