@@ -31,7 +31,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-__all__ = ["Helper", "helper", "serve", "UNAVAILABLE"]
+__all__ = ["Helper", "helper", "started_helper", "serve", "UNAVAILABLE"]
 
 #: what :meth:`Helper.run` returns when the caller must run the job itself
 UNAVAILABLE = object()
@@ -62,6 +62,8 @@ class Helper:
     ----------
     process : subprocess.Popen
         The helper.
+    modules : tuple of str
+        The modules it imported before it said it was ready.
     """
 
     def __init__(self, modules: Sequence[str] = ()) -> None:
@@ -78,6 +80,7 @@ class Helper:
         self._conn = Connection(mine.detach())
         self._busy = threading.Lock()
         self._ready = False
+        self.modules = tuple(modules)
 
     def ready(self) -> bool:
         """Whether the helper has said it imported the jobs' modules, and is alive (without
@@ -162,6 +165,19 @@ def helper(modules: Sequence[str] = ()) -> Helper | None:
                 _NO_HELPER[0] = True
                 return None
         return h
+
+
+def started_helper() -> Helper | None:
+    """This process's helper if one was started (restarted, with its modules, when it is
+    gone), else None: none is started here.
+
+    Returns
+    -------
+    Helper or None
+        The helper, perhaps not yet ready.
+    """
+    h = _HELPER[0]
+    return None if h is None else helper(h.modules)
 
 
 def serve(fd: int, modules: Sequence[str] = ()) -> None:

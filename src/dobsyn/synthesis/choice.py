@@ -20,7 +20,7 @@ import numpy as np
 
 from ..errors import InfeasibleError
 from ..family import envelope, with_measured_points
-from ..helper import UNAVAILABLE, helper
+from ..helper import UNAVAILABLE, helper, started_helper
 from ..loop import QFilter
 from ..lti import characteristic_band, frequency_grid
 from ..objective import objective_scenario, tuning_cost, tuning_step
@@ -248,7 +248,7 @@ def _concurrently(jobs: dict[str, tuple], clock: Stopwatch,
             return _caught(job, *failures)
     if threads == 1:   # one after another, in this thread
         return {name: timed(name, *job) for name, job in jobs.items()}
-    aide = helper() if _RAN_CANDIDATES[0] else None
+    aide = started_helper()
     aide = aide if aide is not None and aide.ready() else None
     waiting, taking = list(jobs), threading.Lock()
 
@@ -260,24 +260,19 @@ def _concurrently(jobs: dict[str, tuple], clock: Stopwatch,
             return name
 
     def work(remote: bool) -> dict[str, tuple[Any, str | None]]:
-        done = {}
+        done: dict[str, tuple[Any, str | None]] = {}
         while (name := take(remote)) is not None:
-            out: Any = UNAVAILABLE
-            if remote and aide is not None:
-                with clock(name):
-                    out = aide.run(partial(_caught, *jobs[name]))
-            done[name] = timed(name, *jobs[name]) if out is UNAVAILABLE else out
+            with clock(name):
+                out: Any = (aide.run(partial(_caught, *jobs[name])) if remote and aide is not None
+                       else UNAVAILABLE)
+                done[name] = _caught(*jobs[name]) if out is UNAVAILABLE else out
         return done
     sides = [False] * (threads - 1 if aide else threads) + ([True] if aide else [])
     with ThreadPoolExecutor(len(sides), thread_name_prefix="dobsyn-candidate") as pool:
         parts = [pool.submit(work, remote) for remote in sides]
         done = {name: r for part in parts for name, r in part.result().items()}
-    _RAN_CANDIDATES[0] = True
     helper((__name__,))   # started for the next design, while this one chooses and certifies
     return {name: done[name] for name in jobs}
-
-
-_RAN_CANDIDATES = [False]   # whether a design of this process ran its candidates on threads
 
 
 def fsp_candidate(spec: Spec, plant: DelayPlant,
