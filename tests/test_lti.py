@@ -6,6 +6,9 @@ below one step or a whole number of steps up to rounding)."""
 
 from __future__ import annotations
 
+import types
+import warnings
+
 import control
 import numpy as np
 import pytest
@@ -15,6 +18,7 @@ import scipy.signal
 
 from dobsyn.lti import (
     block_diagonal,
+    characteristic_band,
     companion_realizations,
     discretize_foh,
     discretize_zoh_split,
@@ -256,6 +260,25 @@ def test_block_diagonal_takes_the_ladders_choice_when_it_stops_early():
             np.testing.assert_array_equal(np.diag(na), np.diag(blocks))
         stopped_late += cost > len(sizes) and len(sizes) > 1
     assert stopped_late > 10   # cases where no rung reached the least cost: every rung tried
+
+
+def test_characteristic_band_by_hand_and_a_roundoff_zero_widens_it_no_further():
+    """Roots 1 (plant), 1 and 2 (Q's poles), 2 and 0.001 (Q's zeros), the delay corner 1/0.5:
+    (0.001/100, 2 x 100).  A numerator's leading coefficient of -2e-15 (a reduced filter's
+    roundoff) adds a zero near 5e14 rad/s that widened the band to 5e16 (and scipy warned
+    that the coefficients were badly conditioned): now the same band, and no warning."""
+    plant = types.SimpleNamespace(poles=np.array([-1.0]), zeros=np.array([]), delay=0.5)
+
+    def band(num):
+        q = control.tf(num, [1.0, 3.0, 2.0])
+        return characteristic_band(plant, types.SimpleNamespace(q_factors=[q],
+                                                                 q_over_pn_factors=[]))
+    clean = np.polymul([1.0, 2.0], [1.0, 1e-3])
+    assert band(clean) == pytest.approx((1e-5, 200.0), rel=1e-12)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert band(np.concatenate([[-2e-15], clean])) == pytest.approx((1e-5, 200.0),
+                                                                         rel=1e-12)
 
 
 def test_polyval_and_trim_leading_are_numpys_to_the_bit():

@@ -126,7 +126,10 @@ def frequency_grid(band: tuple[float, float], points: int = 2000) -> np.ndarray:
 
 def characteristic_band(plant: Any, qf: Any = None) -> tuple[float, float]:
     """Frequencies (rad/s) spanning every pole, zero and the delay corner 1/taun (capped at
-    1000x the fastest root), widened 100x.
+    1000x the fastest root), widened 100x.  A zero of Q's factors counts up to the fastest
+    pole or plant root only: above Q's poles it rolls off, and a zero far above them (a
+    reduced filter's numerator with a roundoff-sized leading coefficient puts one at 1e9
+    rad/s) would spread the grid's points over decades no figure depends on.
 
     Parameters
     ----------
@@ -140,12 +143,17 @@ def characteristic_band(plant: Any, qf: Any = None) -> tuple[float, float]:
     tuple of float
         ``(w_min, w_max)``.
     """
-    roots = [plant.poles, plant.zeros]
+    roots, q_zeros = [plant.poles, plant.zeros], []
     if qf is not None:
         for f in qf.q_factors + qf.q_over_pn_factors:
-            roots += [f.poles(), f.zeros()]
-    mags = np.abs(np.concatenate([np.atleast_1d(r) for r in roots]))
-    mags = list(mags[mags > 0]) or [1.0]
+            roots.append(np.roots(f.den[0][0]))
+            q_zeros.append(np.roots(f.num[0][0]))
+
+    def magnitudes(rs: list) -> np.ndarray:
+        m = np.abs(np.concatenate([np.atleast_1d(r) for r in rs])) if rs else np.zeros(0)
+        return m[m > 0]
+    mags = list(magnitudes(roots)) or [1.0]
+    mags += list(np.minimum(magnitudes(q_zeros), max(mags)))
     if plant.delay > 0:
         # a delay corner far above every pole and zero adds nothing but dynamic range
         mags.append(min(1.0 / plant.delay, 1e3 * max(mags)))
