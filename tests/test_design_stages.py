@@ -83,20 +83,29 @@ def test_the_stages_are_recorded_and_printed(two_threads, tmp_path):
 
 @pytest.mark.slow
 def test_a_second_pass_at_a_finer_step_reuses_the_unstepped_parts(monkeypatch):
-    """A step that proves too coarse makes the design run again at a finer one; W_T and the
-    H-infinity candidate do not depend on the step and are computed once, and the result is
-    the one a design configured at that finer step chooses."""
-    calls = {"hinf": 0, "fit": 0}
-    hinf, fit, refined = (choice.hinf_dob, design_module._fitted_weight,
-                          design_module._refined_step)
+    """A step that proves too coarse makes the design run again at a finer one; W_T, the
+    H-infinity candidate and the convex candidates (their IAE grid a whole multiple of the
+    coarser step, so of the finer one) are computed once, and the result is the one a design
+    configured at that finer step chooses when its convex candidates are those."""
+    calls = {"hinf": 0, "fit": 0, "convex": 0}
+    made: dict[int, object] = {}   # basis size -> the convex candidate of the first pass
+    hinf, fit, convex, refined = (choice.hinf_dob, design_module._fitted_weight,
+                                  choice.convex_candidate, design_module._refined_step)
 
     def counted(name, f):
         def g(*a, **k):
             calls[name] += 1
             return f(*a, **k)
         return g
+
+    def recorded(spec, plant, members, objective, n):
+        calls["convex"] += 1
+        if n not in made:
+            made[n] = convex(spec, plant, members, objective, n)
+        return made[n]
     monkeypatch.setattr(choice, "hinf_dob", counted("hinf", hinf))
     monkeypatch.setattr(design_module, "_fitted_weight", counted("fit", fit))
+    monkeypatch.setattr(choice, "convex_candidate", recorded)
     spec = _spec()
     finer = dataclasses.replace(spec.simulation, dt=spec.simulation.dt / 2,
                                 dt_reason="halved by the test")
@@ -104,10 +113,12 @@ def test_a_second_pass_at_a_finer_step_reuses_the_unstepped_parts(monkeypatch):
                         lambda d: dataclasses.replace(d.spec, simulation=finer)
                         if d.spec.simulation.dt > finer.dt else None)
     twice = dobsyn.design(spec)
-    assert calls == {"hinf": 1, "fit": 1} and twice.stages["passes"] == 2
+    assert calls == {"hinf": 1, "fit": 1, "convex": len(made)} and made
+    assert twice.stages["passes"] == 2
     assert "2 passes: the step was refined" in twice.summary()
     monkeypatch.setattr(design_module, "_refined_step", refined)
     at_finer = dobsyn.design(dataclasses.replace(spec, simulation=finer))
+    assert calls["convex"] == 2 * len(made)   # the same sizes tried, each answered as before
     assert twice.engine == at_finer.engine and _table(twice) == _table(at_finer)
 
 

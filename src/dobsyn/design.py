@@ -165,9 +165,10 @@ def _refined_step(d: Design) -> Spec | None:
 def _design(spec: Spec, tick: Callable[[str], None], unstepped: dict[str, Any],
             clock: Stopwatch | None = None) -> Design:
     """:func:`design`; ``tick(what)`` after each candidate and the certificates.
-    ``unstepped`` keeps what a design at another time step of the same spec reuses: the
-    fitted W_T and the H-infinity candidate (frequency-domain computations; a step chosen
-    by dobsyn that proves too coarse for the designed Q makes :func:`design` run again).
+    ``unstepped`` keeps what a design at a finer time step of the same spec reuses: the
+    fitted W_T, the H-infinity candidate (frequency-domain computations) and the convex
+    candidates (their IAE grid a whole multiple of the coarser step); a step chosen by
+    dobsyn that proves too coarse for the designed Q makes :func:`design` run again.
     ``clock`` receives each stage's seconds."""
     t0, clock = time.perf_counter(), clock or Stopwatch()
     family = spec.family()

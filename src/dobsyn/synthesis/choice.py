@@ -388,8 +388,10 @@ def best_candidate(spec: Spec, plant: DelayPlant, w_t: control.TransferFunction,
     tick : callable, optional
         ``tick(what)`` after each candidate (a progress bar).
     unstepped : dict, optional
-        Holds (or receives) the H-infinity candidate of a design of the same spec at
-        another time step (it does not depend on the step).
+        Holds (or receives) the H-infinity and convex candidates of a design of the same
+        spec at a coarser time step: the first does not depend on the step, and the convex
+        program's IAE grid is a whole multiple of the coarser step, so of the finer one
+        (:meth:`~dobsyn.synthesis.convex._ConvexProgram.iae_grid`).
     clock : Stopwatch, optional
         Receives each candidate's seconds (on its own thread), the candidates' together
         and the choice's.
@@ -435,8 +437,8 @@ def best_candidate(spec: Spec, plant: DelayPlant, w_t: control.TransferFunction,
         done = _concurrently({   # the longest first; all but the first travel
             "fixed": (partial(best_fixed_form, spec, plant, fitted_on, members, judged),),
             "fsp": (partial(fsp_candidate, spec, plant, members),),
-            "convex_iae": (partial(convex_candidate, spec, plant, members, "iae", sizes[0]),
-                           solver),
+            **({} if f"convex_iae {sizes[0]}" in unstepped else {"convex_iae": (
+                partial(convex_candidate, spec, plant, members, "iae", sizes[0]), solver)}),
             **({} if "hinf" in unstepped else {"hinf": (
                 partial(hinf_dob, plant, w_t, d, spec.time_unit),)})},
             clock, elsewhere=("fsp", "convex_iae", "hinf"))
@@ -450,7 +452,7 @@ def best_candidate(spec: Spec, plant: DelayPlant, w_t: control.TransferFunction,
             cands.append((name, res))
         tick(name)
     others = [cost(r.qfilter) for _, r in cands if admissible(r.qfilter)[0]]
-    first, why = done["convex_iae"]
+    first, why = unstepped.setdefault(f"convex_iae {sizes[0]}", done.get("convex_iae"))
     convex: list[ConvexResult] = [] if first is None else [first]
     tick(f"convex_iae ({sizes[0]} functions)")
     for n in sizes[1:]:
@@ -458,8 +460,11 @@ def best_candidate(spec: Spec, plant: DelayPlant, w_t: control.TransferFunction,
         # the running (the nominal optimum on more functions is not always better on the family)
         if convex and others and cost(convex[-1].qfilter) > LARGER_BASIS_WITHIN * min(others):
             break
-        with clock("convex_iae"):
-            res, why = _caught(partial(convex_candidate, spec, plant, members, "iae", n), solver)
+        if f"convex_iae {n}" not in unstepped:
+            with clock("convex_iae"):
+                unstepped[f"convex_iae {n}"] = _caught(
+                    partial(convex_candidate, spec, plant, members, "iae", n), solver)
+        res, why = unstepped[f"convex_iae {n}"]
         convex += [] if res is None else [res]
         tick(f"convex_iae ({n} functions)")
     if convex:

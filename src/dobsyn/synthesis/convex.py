@@ -423,7 +423,9 @@ class _ConvexProgram:
     def iae_grid(self) -> np.ndarray:
         """At most :data:`IAE_POINTS` + 1 samples over the horizon, a whole multiple of dt
         (the responses are exact for inputs linear between samples; the final design is
-        judged by the exact simulator)."""
+        judged by the exact simulator).  A design that refines dt to dt / 2^k reuses this
+        program's optimum: the grid is one the finer step resolves too, though not always
+        the one it would choose (docs/design.md gives the difference on the suite)."""
         sc = self.scenario
         h = sc.dt * max(1, int(np.ceil(sc.t_final / sc.dt / IAE_POINTS)))
         return np.arange(int(round(sc.t_final / h)) + 1) * h
