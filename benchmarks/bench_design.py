@@ -13,8 +13,10 @@ worst-case IAE (beyond 0.5 %) differ.
 
 Then the first design in a fresh environment: a new interpreter with an empty numba cache
 designs the process example (imports, compilation and the design) against the same design
-warm; with ``--fleet``, the loops an hour ``dobsyn batch`` designs over the same
-configurations on two local worker processes and on a Dask cluster of two local workers.
+warm, and again in a second new interpreter on the cache the first wrote (an environment
+installed by the README's command, whose ``dobsyn demo`` compiles the kernels); with
+``--fleet``, the loops an hour ``dobsyn batch`` designs over the same configurations on
+two local worker processes and on a Dask cluster of two local workers.
 ``--write`` puts the table in docs/design.md (between the ``bench_design`` markers).
 """
 
@@ -112,14 +114,16 @@ def run_tree(src: Path, names: list[str]) -> dict[str, dict]:
     return {r["plant"]: r for r in map(json.loads, out.splitlines())}
 
 
-def first_design(src: Path) -> tuple[float, float]:
+def first_design(src: Path) -> tuple[float, float, float]:
     """(seconds from a new interpreter with an empty numba cache to the process example's
-    design, the same design warm)."""
+    design, the same from a second new interpreter on the cache the first wrote, the same
+    design warm: the least of the two interpreters' second designs)."""
     with tempfile.TemporaryDirectory() as cache:
-        out = subprocess.run([sys.executable, "-c", COLD], env=_env(src, cache),
-                             capture_output=True, text=True, check=True).stdout
-    cold, warm = map(float, out.split())
-    return cold, warm
+        runs = [subprocess.run([sys.executable, "-c", COLD], env=_env(src, cache),
+                               capture_output=True, text=True, check=True).stdout.split()
+                for _ in range(2)]
+    (empty, warm1), (cached, warm2) = [map(float, r) for r in runs]
+    return empty, cached, min(warm1, warm2)
 
 
 def fleet(src: Path) -> tuple[float, float]:
@@ -149,7 +153,7 @@ def compare_runs(trees: dict[str, Path], names: list[str], repeats: int) -> dict
     return best
 
 
-def table(best: dict[str, dict], cold: dict[str, tuple[float, float]],
+def table(best: dict[str, dict], cold: dict[str, tuple[float, float, float]],
           fleets: dict[str, tuple[float, float]]) -> str:
     trees = list(best)
     plants = list(best[trees[-1]])
@@ -172,11 +176,12 @@ def table(best: dict[str, dict], cold: dict[str, tuple[float, float]],
         lines.append(f"| {p} | " + " | ".join(cells) + " |")
     for t in trees:
         times = [best[t][p]["seconds"] for p in plants]
-        c, w = cold[t]
+        c, k, w = cold[t]
         lines.append(f"\n{t}: median {statistics.median(times):.2f} s, worst "
                      f"{max(times):.2f} s ({max(plants, key=lambda p: best[t][p]['seconds'])}),"
                      f" total {sum(times):.1f} s; first design in a fresh environment "
-                     f"{c:.1f} s against {w:.1f} s warm (+{c - w:.1f} s)"
+                     f"{c:.1f} s against {w:.1f} s warm (+{c - w:.1f} s), {k:.1f} s "
+                     f"(+{k - w:.1f} s) in a new process once the kernels are cached"
                      + ("" if t not in fleets else "; fleet {:.0f} loops an hour on two local "
                         "workers, {:.0f} on a Dask cluster of two".format(*fleets[t])))
     return "\n".join(lines)
