@@ -42,21 +42,31 @@ def _figures(d):
 
 
 def test_a_design_with_jobs_in_the_helper_is_the_design_of_one_thread(monkeypatch):
-    """From the second design on, with two threads, the helper takes candidates (the FSP
-    first): the engine, every candidate's row (worst IAE, limit figures) and Q's
-    coefficients are those of the design on one thread, to the bit."""
+    """The first design of a process, with two threads, starts the helper as it begins, and
+    its candidates already use it (the FSP first): the engine, every candidate's row (worst
+    IAE, limit figures) and Q's coefficients are those of the design on one thread, to the
+    bit.  The fixed candidate waits here for the helper to be ready, so that the FSP is not
+    taken by this process's other thread before it is."""
     with design_threads(1):
         one = dobsyn.design(_spec())
-    with design_threads(2):
-        dobsyn.design(_spec())   # the first: it starts the helper
-        _ready()
-        ran, run = [], helper_module.Helper.run
+    old = helper_module._HELPER[0]
+    if old is not None:   # an earlier test's: this design must start its own
+        old.process.kill()
+        old.process.wait()
+    helper_module._HELPER[0] = None
+    ran, run, fixed = [], helper_module.Helper.run, choice.best_fixed_form
 
-        def counted(self, job):
-            out = run(self, job)
-            ran.append((job.args[0].func.__name__, out is not UNAVAILABLE))
-            return out
-        monkeypatch.setattr(helper_module.Helper, "run", counted)
+    def counted(self, job):
+        out = run(self, job)
+        ran.append((job.args[0].func.__name__, out is not UNAVAILABLE))
+        return out
+
+    def after_the_helper(*args, **kwargs):
+        _ready()
+        return fixed(*args, **kwargs)
+    monkeypatch.setattr(helper_module.Helper, "run", counted)
+    monkeypatch.setattr(choice, "best_fixed_form", after_the_helper)
+    with design_threads(2):
         two = dobsyn.design(_spec())
     assert ("fsp_candidate", True) in ran
     assert _figures(two) == _figures(one)

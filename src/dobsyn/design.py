@@ -31,7 +31,7 @@ from .prefilter import imc_prefilter
 from .progress import Stopwatch, progress_bar, ticker
 from .simulation import Settling, accurate_scenario
 from .spec import Spec, verification_members
-from .synthesis.choice import best_candidate, best_fixed_form, convex_candidate
+from .synthesis.choice import best_candidate, best_fixed_form, convex_candidate, start_helper
 from .synthesis.convex import AUTO_BASIS
 from .synthesis.hinf import hinf_dob
 from .threads import one_blas_thread
@@ -101,6 +101,8 @@ def design(spec: Spec, progress: bool = False) -> Design:
     steps = 3 + len(AUTO_BASIS) + 2 if best else 2   # candidates, the choice, certificates
     t0, clock = time.perf_counter(), Stopwatch()
     unstepped: dict[str, Any] = {}   # the parts that do not depend on the time step
+    if best:
+        start_helper()   # it imports while W_T is fitted
     with progress_bar(steps, "design", progress) as bar:
         out = _design(spec, ticker(bar), unstepped, clock)
     with clock("step check"):

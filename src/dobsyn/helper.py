@@ -3,11 +3,11 @@
 A design's candidates spend most of their time in Python and numpy calls on small arrays,
 which hold the GIL: on two threads the process example's candidates take 3.3 s against 3.9 s
 one after another.  A helper process has a GIL of its own.  It is started (``python -c``,
-importing nothing of the caller's ``__main__``) by the first design that may use two threads,
-is used from the moment it has imported dobsyn and the caller's simulator kernel is compiled
-(so that a first design in a fresh environment does not compile it twice), and runs one job at
-a time, each on one thread with BLAS on one thread, as :func:`~dobsyn.threads.design_threads`
-(1) would: its results are those of the caller's own thread to the bit.  It ends when the
+importing nothing of the caller's ``__main__``) when the first design that may use two
+threads begins, is used from the moment it has imported the jobs' modules, and runs one job
+at a time, each on one thread with BLAS on one thread, as
+:func:`~dobsyn.threads.design_threads` (1) would: its results are those of the caller's own
+thread to the bit.  It ends when the
 caller does (its end of the socket closes).
 
 A job is a picklable callable (a module-level function or a ``functools.partial`` of one);
@@ -82,16 +82,20 @@ class Helper:
         self._ready = False
         self.modules = tuple(modules)
 
-    def ready(self) -> bool:
-        """Whether the helper has said it imported the jobs' modules, and is alive (without
-        waiting).
+    def ready(self, wait: float = 0.0) -> bool:
+        """Whether the helper has said it imported the jobs' modules, and is alive.
+
+        Parameters
+        ----------
+        wait : float, optional
+            Seconds to wait for its "ready" (none by default).
 
         Returns
         -------
         bool
             Ready for a job.
         """
-        if not self._ready and self.process.poll() is None and self._conn.poll(0):
+        if not self._ready and self.process.poll() is None and self._conn.poll(wait):
             try:
                 self._ready = self._conn.recv_bytes() == b"ready"
             except (EOFError, OSError):

@@ -45,8 +45,8 @@ from .fsp import FspResult, best_fsp
 from .hinf import hinf_dob
 
 __all__ = ["best_candidate", "best_fixed_form", "convex_candidate", "fsp_candidate",
-           "meets_limits", "limit_grid", "CANDIDATE_THREADS", "LARGER_BASIS_WITHIN",
-           "LEAD_ITERATIONS"]
+           "meets_limits", "limit_grid", "start_helper", "CANDIDATE_THREADS",
+           "LARGER_BASIS_WITHIN", "LEAD_ITERATIONS"]
 
 LEAD_ITERATIONS = 60  #: COBYLA evaluations per run of the lead-lag refinement
 #: engine "best" tries the next basis size only while the convex optimum is within this
@@ -234,11 +234,10 @@ def _concurrently(jobs: dict[str, tuple], clock: Stopwatch,
     under its name; each is deterministic and independent of the others, so the results are
     those of running them one after another.
 
-    With two threads, a design after the first of the process also has the
-    :mod:`~dobsyn.helper` process (started when the first one's candidates are done, so
-    that it neither slows them nor compiles the simulator again): it takes the jobs named in
-    ``elsewhere`` (picklable ones) in turn with one thread of this process, which runs any the
-    helper cannot."""
+    With two threads, the :mod:`~dobsyn.helper` process (:func:`start_helper`) takes the
+    jobs named in ``elsewhere`` (picklable ones) in turn with one thread of this process,
+    which waits for it to be ready while such a job is left and runs any the helper
+    cannot."""
     from concurrent.futures import ThreadPoolExecutor
 
     threads = clock.threads = thread_limit(CANDIDATE_THREADS)
@@ -249,8 +248,16 @@ def _concurrently(jobs: dict[str, tuple], clock: Stopwatch,
     if threads == 1:   # one after another, in this thread
         return {name: timed(name, *job) for name, job in jobs.items()}
     aide = started_helper()
-    aide = aide if aide is not None and aide.ready() else None
     waiting, taking = list(jobs), threading.Lock()
+
+    def ready() -> bool:   # the helper, once a job it may take is left
+        while aide is not None and aide.process.poll() is None:
+            with taking:
+                if not any(n in elsewhere for n in waiting):
+                    return False
+            if aide.ready(wait=0.05):
+                return True
+        return False
 
     def take(remote: bool) -> str | None:
         with taking:
@@ -261,6 +268,8 @@ def _concurrently(jobs: dict[str, tuple], clock: Stopwatch,
 
     def work(remote: bool) -> dict[str, tuple[Any, str | None]]:
         done: dict[str, tuple[Any, str | None]] = {}
+        if remote and not ready():
+            return done   # every job taken, or the helper gone: this thread's part is done
         while (name := take(remote)) is not None:
             with clock(name):
                 out: Any = (aide.run(partial(_caught, *jobs[name])) if remote and aide is not None
@@ -271,8 +280,15 @@ def _concurrently(jobs: dict[str, tuple], clock: Stopwatch,
     with ThreadPoolExecutor(len(sides), thread_name_prefix="dobsyn-candidate") as pool:
         parts = [pool.submit(work, remote) for remote in sides]
         done = {name: r for part in parts for name, r in part.result().items()}
-    helper((__name__,))   # started for the next design, while this one chooses and certifies
     return {name: done[name] for name in jobs}
+
+
+def start_helper() -> None:
+    """Start this process's :mod:`~dobsyn.helper` (when a design may use two threads and
+    none runs), so that it imports its modules while the design fits W_T; the first
+    design's candidates then use it too."""
+    if thread_limit(CANDIDATE_THREADS) > 1:
+        helper((__name__,))
 
 
 def fsp_candidate(spec: Spec, plant: DelayPlant,
