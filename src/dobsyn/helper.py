@@ -7,8 +7,7 @@ importing nothing of the caller's ``__main__``) when the first design that may u
 threads begins, is used from the moment it has imported the jobs' modules, and runs one job
 at a time, each on one thread with BLAS on one thread, as
 :func:`~dobsyn.threads.design_threads` (1) would: its results are those of the caller's own
-thread to the bit.  It ends when the
-caller does (its end of the socket closes).
+thread to the bit.  It ends when the caller does (its end of the socket closes).
 
 A job is a picklable callable (a module-level function or a ``functools.partial`` of one);
 its result travels back pickled, a ``control.StateSpace`` by its matrices (python-control's
