@@ -16,7 +16,9 @@ import scipy.integrate
 import scipy.linalg
 import scipy.signal
 
+from dobsyn import lti
 from dobsyn.lti import (
+    balanced_realization,
     block_diagonal,
     characteristic_band,
     companion_realizations,
@@ -25,6 +27,7 @@ from dobsyn.lti import (
     expm_blocks,
     hinf_norm,
     polyval,
+    series_block_diagonal,
     series_realization,
     split_delay,
     tf_freqresp,
@@ -260,6 +263,89 @@ def test_block_diagonal_takes_the_ladders_choice_when_it_stops_early():
             np.testing.assert_array_equal(np.diag(na), np.diag(blocks))
         stopped_late += cost > len(sizes) and len(sizes) > 1
     assert stopped_late > 10   # cases where no rung reached the least cost: every rung tried
+
+
+def _convex_like_factors(seed: int) -> tuple[list, np.ndarray, np.ndarray]:
+    """An allpass, a fivefold rolloff and an R of order 18 with distinct, lightly damped
+    poles from 0.4 to 7.8 rad/s (the convex engine's R on simc_lhp_zero, whose companion
+    form MB03RD left in one block of 17), and R's polynomials."""
+    rng = np.random.default_rng(seed)
+    w, z = np.sort(rng.uniform(0.5, 7.0, 8)), rng.uniform(0.05, 0.25, 8)
+    pair = -z * w + 1j * w * np.sqrt(1 - z ** 2)
+    den = np.poly(np.concatenate([pair, pair.conj(), [-0.85, -7.8]])).real
+    zeros = np.concatenate([rng.uniform(-3, -0.2, 6), -0.5 + 1j * rng.uniform(1, 6, 6)])
+    num = np.poly(np.concatenate([zeros, zeros[6:].conj()])).real
+    num = num * den[-1] / num[-1]
+    return ([control.tf([-1.0, 3.3], [1.0, 3.3]), control.tf([1.0], np.poly([-33.3] * 5)),
+             control.tf(num, den)], num, den)
+
+
+def _blocks_only(a: np.ndarray, sizes: np.ndarray) -> bool:
+    edges = np.cumsum([0, *sizes])
+    outside = np.ones_like(a, dtype=bool)
+    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+        outside[lo:hi, lo:hi] = False
+    return bool(np.all(a[outside] == 0.0))
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_series_block_diagonal_splits_a_high_order_factor(seed):
+    """From the factors' companion forms MB03RD leaves R's distinct poles in one block of 12
+    or more (the simulator's step costs sum n_i^2); from the balanced cascade of balanced
+    factors every real pole and pair is a block of its own, the rolloff's fivefold pole one
+    block, nothing outside the blocks, and the response that of numpy's polynomials."""
+    factors, num, den = _convex_like_factors(seed)
+    a, b, c, d = series_realization(factors)
+    assert max(block_diagonal(a, b, c)[3]) >= 12   # the case this is for
+    na, nb, nc, nd, sizes = series_block_diagonal(factors)
+    assert sorted(sizes)[-2:] == [2, 5] and sizes.sum() == 24
+    assert _blocks_only(na, sizes)
+    s = 1j * np.geomspace(0.01, 1e3, 300)
+    ref = (np.polyval(num, s) / np.polyval(den, s) * (3.3 - s) / (3.3 + s)
+           / (s + 33.3) ** 5)
+    got = (nc @ np.linalg.solve(s[:, None, None] * np.eye(24) - na, nb))[:, 0, 0] + nd[0, 0]
+    assert np.max(np.abs(got - ref)) < 1e-8 * np.max(np.abs(ref))
+    assert nd[0, 0] == d[0, 0]
+
+
+def test_balanced_realization_has_equal_diagonal_gramians():
+    """The Gramians of balanced_realization's (A, B, C), from scipy's Lyapunov solver, are
+    equal and diagonal (to 1e-8 of the largest Hankel singular value), and its response is
+    the companion form's; a non-minimal or unstable realization gives None."""
+    factors, _, _ = _convex_like_factors(0)
+    a, b, c, _ = series_realization(factors[2:])
+    ba, bb, bc = balanced_realization(a, b, c)
+    wc = scipy.linalg.solve_continuous_lyapunov(ba, -bb @ bb.T)
+    wo = scipy.linalg.solve_continuous_lyapunov(ba.T, -bc.T @ bc)
+    scale = np.max(np.abs(wc))
+    assert np.max(np.abs(wc - wo)) < 1e-8 * scale
+    assert np.max(np.abs(wc - np.diag(np.diag(wc)))) < 1e-8 * scale
+    s = 1j * np.geomspace(0.01, 100.0, 50)
+    resp = [(cc @ np.linalg.solve(s[:, None, None] * np.eye(18) - aa, bb_))[:, 0, 0]
+            for aa, bb_, cc in ((a, b, c), (ba, bb, bc))]
+    assert np.max(np.abs(resp[1] - resp[0])) < 1e-8 * np.max(np.abs(resp[0]))
+    cancel = series_realization([control.tf(np.poly([-2.0, -1.0]), np.poly([-2.0, -3.0, -4.0]))])
+    assert balanced_realization(*cancel[:3]) is None
+    assert balanced_realization(np.array([[1.0]]), np.ones((1, 1)), np.ones((1, 1))) is None
+
+
+def test_series_block_diagonal_keeps_the_companion_route_when_the_other_fails(monkeypatch):
+    """A balanced start whose response is off by 1e-6 (a planted error), or none (a
+    factor that is not minimal), leaves block_diagonal's own blocks, to the bit."""
+    factors, _, _ = _convex_like_factors(1)
+    first = block_diagonal(*series_realization(factors)[:3])
+    real = lti.balanced_realization
+
+    def off(a, b, c):
+        out = real(a, b, c)
+        return None if out is None else (out[0], out[1] * (1 + 1e-6), out[2])
+    monkeypatch.setattr(lti, "balanced_realization", off)
+    got = series_block_diagonal(factors)
+    for x, y in zip(first, got[:3] + got[4:], strict=True):
+        np.testing.assert_array_equal(x, y)
+    monkeypatch.setattr(lti, "balanced_realization", lambda a, b, c: None)
+    got = series_block_diagonal(factors)
+    np.testing.assert_array_equal(first[3], got[4])
 
 
 def test_characteristic_band_by_hand_and_a_roundoff_zero_widens_it_no_further():

@@ -15,7 +15,9 @@ import numpy as np
 import scipy.linalg
 import scipy.signal
 import slycot
-from scipy.optimize import brentq, minimize_scalar
+from scipy.optimize import brentq
+
+from .threads import quiet_warnings
 
 __all__ = ["polyval", "trim_leading", "tf_freqresp", "frequency_grid", "characteristic_band",
            "refined_max", "first_crossing",
@@ -24,7 +26,8 @@ __all__ = ["polyval", "trim_leading", "tf_freqresp", "frequency_grid", "characte
            "ss_realization", "companion_realizations",
            "series_realization", "cascade",
            "expm_blocks", "discretize_foh", "discretize_zoh_split", "split_delay",
-           "block_diagonal", "in_time_unit", "CRITICAL_DISTANCE", "BLOCK_CONDMAX"]
+           "block_diagonal", "series_block_diagonal", "balanced_realization", "in_time_unit",
+           "CRITICAL_DISTANCE", "BLOCK_CONDMAX"]
 
 #: ``min_w |M(jw)|`` at or below which a loop counts as touching the critical point
 #: (:func:`winding_number`): not certified stable, whatever the winding
@@ -160,9 +163,18 @@ def characteristic_band(plant: Any, qf: Any = None) -> tuple[float, float]:
     return min(mags) / 100.0, max(mags) * 100.0
 
 
-def refined_max(f: Callable[..., np.ndarray], w: np.ndarray) -> tuple[float, float]:
-    """Maximum of a scalar function of w over a grid, refined by a bounded search near the top
-    point (Brent's method in log w between its neighbors).
+#: points of each round of :func:`refined_max`'s zoom (a bracket shrinks 16-fold a round)
+REFINE_POINTS = 33
+
+
+def refined_max(f: Callable[..., np.ndarray], w: np.ndarray, xtol: float = 1e-10
+                ) -> tuple[float, float]:
+    """Maximum of a scalar function of w over a grid, refined near the top point: a zoom in
+    log w between its neighbors, each round :data:`REFINE_POINTS` evenly spaced points
+    (one vectorised call of ``f``) and the bracket narrowed to the best one's neighbors,
+    until it is ``xtol`` wide.  A function that is smooth near its top is known to
+    ``f'' xtol^2`` there; the rounds are six calls of ``f`` instead of Brent's thirty-odd
+    scalar ones (of the same cost: a call's Python overhead, not its points, is the time).
 
     Parameters
     ----------
@@ -170,23 +182,38 @@ def refined_max(f: Callable[..., np.ndarray], w: np.ndarray) -> tuple[float, flo
         ``f(w) -> numpy.ndarray`` of real values, vectorised over ``w``.
     w : numpy.ndarray
         Increasing frequency grid.
+    xtol : float, optional
+        Width of the last bracket, in log w.
 
     Returns
     -------
     value : float
-        The refined maximum.
+        The refined maximum (never below the grid's).
     w_peak : float
         Where it is attained.
+
+    Examples
+    --------
+    The peak of ``1 / |1 - w^2 + 0.02 j w|`` (damping 0.01) between grid points:
+
+    >>> import numpy as np
+    >>> v, at = refined_max(lambda w: 1 / np.abs(1 - w ** 2 + 0.02j * w),
+    ...                     np.geomspace(0.1, 10.0, 50))
+    >>> round(v, 4), round(at, 6)
+    (50.0025, 0.9999)
     """
     v = f(w)
     k = int(np.argmax(v))
+    best, at = float(v[k]), float(w[k])
     lo, hi = np.log(w[max(k - 1, 0)]), np.log(w[min(k + 1, w.size - 1)])
-    if hi > lo:
-        r = minimize_scalar(lambda lw: -f(np.array([np.exp(lw)]))[0], bounds=(lo, hi),
-                            method="bounded", options={"xatol": 1e-10})
-        if -r.fun > v[k]:
-            return float(-r.fun), float(np.exp(r.x))
-    return float(v[k]), float(w[k])
+    while hi - lo > xtol:
+        x = np.linspace(lo, hi, REFINE_POINTS)
+        fx = f(np.exp(x))
+        j = int(np.argmax(fx))
+        if fx[j] > best:
+            best, at = float(fx[j]), float(np.exp(x[j]))
+        lo, hi = x[max(j - 1, 0)], x[min(j + 1, x.size - 1)]
+    return best, at
 
 
 def first_crossing(f: Callable[..., np.ndarray], level: float, w: np.ndarray
@@ -625,6 +652,9 @@ def cascade(blocks: Sequence[tuple[np.ndarray, ...]]) -> tuple[np.ndarray, ...]:
     return a, b, c, d
 
 
+_ABC = tuple[np.ndarray, np.ndarray, np.ndarray]   # a realization's (A, B, C)
+
+
 def block_diagonal(a: np.ndarray, b: np.ndarray, c: np.ndarray,
                    condmax: float = BLOCK_CONDMAX) -> tuple:
     """Similar realization ``(S^-1 A S, S^-1 B, C S)`` with ``S^-1 A S`` block diagonal.
@@ -657,18 +687,124 @@ def block_diagonal(a: np.ndarray, b: np.ndarray, c: np.ndarray,
     if n == 0:
         return a, b, c, np.zeros(0, dtype=int)
     _, (scale, _) = scipy.linalg.matrix_balance(a, permute=False, separate=True)
-    ab = a * (1 / scale)[:, None] * scale[None, :]
-    blocks, t, sizes = _modal_form(ab, condmax)
-    b_new = np.linalg.solve(t, b / scale[:, None])
-    block = np.repeat(np.arange(len(sizes)), sizes)   # the block of each row and column
-    mask = block[:, None] == block[None, :]
-    out = np.where(mask, blocks, 0.0), b_new, (c * scale[None, :]) @ t
-    if not _same_response((a, b, c), out):
+    scaled = a * (1 / scale)[:, None] * scale[None, :], b / scale[:, None], c * scale[None, :]
+    out = _split(*scaled, condmax)
+    if not _same_response((a, b, c), out[:3]):
         # a near-defective cluster stays one block in real Schur form, whose strictly upper
         # part can be so large that the block's resolvent and exponential lose every digit
         # (a 12-fold Laguerre pole: 59 % error in Q(jw)); the balanced matrix is kept whole
-        return ab, b / scale[:, None], c * scale[None, :], np.array([n])
-    return (*out, np.asarray(sizes, int))
+        return (*scaled, np.array([n]))
+    return out
+
+
+def series_block_diagonal(factors: Sequence[control.TransferFunction],
+                          condmax: float = BLOCK_CONDMAX) -> tuple:
+    """:func:`block_diagonal` of the series connection of stable SISO factors
+    (:func:`series_realization`), also tried from a better-conditioned start when its
+    blocks hold eigenvalues far apart (:func:`_spread`).
+
+    A high-order factor's companion form has a Vandermonde eigenvector matrix (cond 1.7e4
+    for a convex engine's R of order 18), and MB03RD then leaves its poles in one block (17
+    of 18; the simulator's step costs ``sum n_i^2``).  The second start is the balanced
+    realization (:func:`balanced_realization`) of the cascade of each factor's balanced
+    realization (balancing the cascade of companion forms at once lost 4e-4 of Q Pn^-1's
+    response there); it is kept when its blocks cost less and its response is the
+    factors' (:func:`_same_response`, as :func:`block_diagonal` checks its own).
+
+    Parameters
+    ----------
+    factors : sequence of control.TransferFunction
+        Proper SISO factors, first factor first.
+    condmax : float
+        Bound on the block-diagonalizing transformation's condition number.
+
+    Returns
+    -------
+    tuple
+        ``(A, B, C, D, sizes)``.
+    """
+    a, b, c, d = series_realization(factors)
+    out = block_diagonal(a, b, c, condmax)
+    if _spread(out) and (bal := _balanced_series(factors)) is not None:
+        other = _split(*bal, condmax)
+        if np.sum(other[3] ** 2) < np.sum(out[3] ** 2) and _same_response((a, b, c), other[:3]):
+            out = other
+    return (*out[:3], d, out[3])
+
+
+def _balanced_series(factors: Sequence[control.TransferFunction]) -> _ABC | None:
+    """The balanced realization of the cascade of each factor's (its companion form where
+    that is not stable and minimal); None when the cascade's is not."""
+    parts = []
+    for f in factors:
+        fa, fb, fc, fd = ss_realization(f)
+        bal = balanced_realization(fa, fb, fc) if fa.shape[0] > 2 else None
+        parts.append((*bal, fd) if bal is not None else (fa, fb, fc, fd))
+    a, b, c, _ = cascade(parts)
+    return balanced_realization(a, b, c)
+
+
+def _split(a: np.ndarray, b: np.ndarray, c: np.ndarray, condmax: float) -> tuple:
+    """``(T^-1 A T, T^-1 B, C T, sizes)`` of :func:`_modal_form`, zero outside the blocks."""
+    blocks, t, sizes = _modal_form(a, condmax)
+    block = np.repeat(np.arange(len(sizes)), sizes)   # the block of each row and column
+    mask = block[:, None] == block[None, :]
+    return (np.where(mask, blocks, 0.0), np.linalg.solve(t, b), c @ t,
+            np.asarray(sizes, int))
+
+
+#: eigenvalues of one block farther apart than this fraction of their largest modulus are
+#: distinct ones a better-conditioned start may split (a computed k-fold pole spreads by
+#: about eps^(1/k) of its modulus: 0.05 at k = 12)
+SPREAD = 0.2
+
+
+def _spread(out: tuple) -> bool:
+    """Whether a block of three or more rows of :func:`_split`'s form holds eigenvalues
+    more than :data:`SPREAD` of their largest modulus apart."""
+    ends = np.cumsum(out[3])
+    for s, e in zip(ends - out[3], ends, strict=True):
+        if e - s > 2:
+            lam = np.linalg.eigvals(out[0][s:e, s:e])
+            if np.ptp(lam.real) + np.ptp(lam.imag) > SPREAD * np.max(np.abs(lam)):
+                return True
+    return False
+
+
+def balanced_realization(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> _ABC | None:
+    """The balanced realization of a stable, minimal ``(A, B, C)``: a similar one whose
+    controllability and observability Gramians are equal and diagonal (the Hankel singular
+    values); the square-root method at full order (SLICOT AB09AD, no state removed).
+
+    Parameters
+    ----------
+    a, b, c : numpy.ndarray
+        ``(n, n)``, ``(n, m)`` and ``(p, n)``, continuous time.
+
+    Returns
+    -------
+    tuple of numpy.ndarray or None
+        ``(A, B, C)``; None when ``a`` is not stable or the realization not minimal (it
+        would lose the states of least Hankel singular value).
+
+    References
+    ----------
+    B. C. Moore, "Principal component analysis in linear systems: controllability,
+    observability, and model reduction", IEEE Trans. Automatic Control 26(1), 1981;
+    M. S. Tombs and I. Postlethwaite, "Truncated balanced realization of a stable
+    non-minimal state-space system", Int. J. Control 46(4), 1987 (the square-root method).
+    """
+    n = a.shape[0]
+    lam = np.linalg.eigvals(a)
+    if n == 0 or np.any(lam.real >= 0.0):
+        return None
+    try:
+        with quiet_warnings():   # AB09AD warns when it lowers the order: refused below
+            nr, ar, br, cr, _ = slycot.ab09ad("C", "B", "N", n, b.shape[1], c.shape[0], a, b, c,
+                                              nr=n, tol=0.0)
+    except (slycot.exceptions.SlycotError, ValueError):
+        return None
+    return None if nr < n else (ar[:n, :n], br[:n], cr[:, :n])
 
 
 def _modal_form(a: np.ndarray, condmax: float, steps: int = 8) -> tuple:

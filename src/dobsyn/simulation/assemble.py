@@ -26,7 +26,7 @@ from ..lti import (
     discretize_foh,
     discretize_zoh_split,
     expm_blocks,
-    series_realization,
+    series_block_diagonal,
     split_delay,
     ss_realization,
 )
@@ -293,15 +293,13 @@ def _continuous_filters(filters: LoopFilters, dt: float, mq: int, fq: float) -> 
     ``n^2``): ``Q e^{-taun s}`` (FOH and split ZOH at the fraction ``fq`` of its delay)
     and ``Q Pn^-1`` (FOH), and the FIR of a stable realisation on the command's history
     (:func:`dobsyn.stable_form.linear_weights`): ``(qp, pp, a_0)``."""
-    qa, qb, qc, _ = series_realization(filters.q_factors)
-    qa, qb, qc, q_sizes = block_diagonal(qa, qb, qc)
+    qa, qb, qc, _, q_sizes = series_block_diagonal(filters.q_factors)
     q_phi, q_g0, q_g1, q_ga, q_gb = block_steps(qa, qb, q_sizes, dt, fq)
     fir = (linear_weights(filters.fir, filters.delay, dt) if filters.fir is not None
            else np.zeros(1))
     qp = QPath(shared_matrix(q_phi, q_sizes), _col(q_g0), _col(q_g1), _col(q_ga), _col(q_gb),
                qc[0].copy(), mq, fq, np.ascontiguousarray(fir[1:]))
-    a2, b2, c2, d2 = series_realization(filters.q_over_pn_factors)
-    a2, b2, c2, p_sizes = block_diagonal(a2, b2, c2)
+    a2, b2, c2, d2, p_sizes = series_block_diagonal(filters.q_over_pn_factors)
     p_phi, p_g0, p_g1, _, _ = block_steps(a2, b2, p_sizes, dt, None)
     return qp, QpPath(shared_matrix(p_phi, p_sizes), _col(p_g0), _col(p_g1), c2[0].copy(),
                       float(d2[0, 0])), float(fir[0])
