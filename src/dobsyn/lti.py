@@ -7,7 +7,7 @@ beyond duck-typed roots (``characteristic_band``).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 import control
@@ -27,7 +27,7 @@ __all__ = ["polyval", "trim_leading", "tf_freqresp", "frequency_grid", "characte
            "series_realization", "cascade",
            "expm_blocks", "discretize_foh", "discretize_zoh_split", "split_delay",
            "block_diagonal", "series_block_diagonal", "balanced_realization", "in_time_unit",
-           "CRITICAL_DISTANCE", "BLOCK_CONDMAX"]
+           "CRITICAL_DISTANCE", "BLOCK_CONDMAX", "BALANCED_CONDMAX"]
 
 #: ``min_w |M(jw)|`` at or below which a loop counts as touching the critical point
 #: (:func:`winding_number`): not certified stable, whatever the winding
@@ -697,26 +697,39 @@ def block_diagonal(a: np.ndarray, b: np.ndarray, c: np.ndarray,
     return out
 
 
+#: bound on the condition number of the block-diagonalizing transformation from a balanced
+#: start (:func:`series_block_diagonal`): lightly damped poles close together (a reduced R
+#: on an arc toward -0.3 rad/s, ah_g2_n8) split only above 1e3; the rounding of a step in
+#: those coordinates is then at most 1e4 eps = 2e-12 of the state's scale
+BALANCED_CONDMAX = 1e4
+
+
 def series_block_diagonal(factors: Sequence[control.TransferFunction],
-                          condmax: float = BLOCK_CONDMAX) -> tuple:
+                          condmax: float = BLOCK_CONDMAX,
+                          balanced_condmax: float = BALANCED_CONDMAX) -> tuple:
     """:func:`block_diagonal` of the series connection of stable SISO factors
-    (:func:`series_realization`), also tried from a better-conditioned start when its
-    blocks hold eigenvalues far apart (:func:`_spread`).
+    (:func:`series_realization`), also tried from better-conditioned starts when its blocks
+    hold eigenvalues far apart (:func:`_spread`).
 
     A high-order factor's companion form has a Vandermonde eigenvector matrix (cond 1.7e4
     for a convex engine's R of order 18), and MB03RD then leaves its poles in one block (17
-    of 18; the simulator's step costs ``sum n_i^2``).  The second start is the balanced
-    realization (:func:`balanced_realization`) of the cascade of each factor's balanced
-    realization (balancing the cascade of companion forms at once lost 4e-4 of Q Pn^-1's
-    response there); it is kept when its blocks cost less and its response is the
-    factors' (:func:`_same_response`, as :func:`block_diagonal` checks its own).
+    of 18; the simulator's step costs ``sum n_i^2``).  The other starts are the cascade of
+    each factor's balanced realization (:func:`balanced_realization`) and that cascade's
+    own balanced realization (balancing the cascade of companion forms at once lost 4e-4
+    of Q Pn^-1's response on simc_lhp_zero; balancing a cascade whose Hankel singular
+    values fall to 1e-15, a rolloff of order 8, loses its response too).  The cheapest
+    block form whose response is the factors' (:func:`_same_response`, as
+    :func:`block_diagonal` checks its own) is kept.
 
     Parameters
     ----------
     factors : sequence of control.TransferFunction
         Proper SISO factors, first factor first.
     condmax : float
-        Bound on the block-diagonalizing transformation's condition number.
+        Bound on the block-diagonalizing transformation's condition number from the
+        companion forms.
+    balanced_condmax : float
+        The bound from a balanced start.
 
     Returns
     -------
@@ -725,23 +738,32 @@ def series_block_diagonal(factors: Sequence[control.TransferFunction],
     """
     a, b, c, d = series_realization(factors)
     out = block_diagonal(a, b, c, condmax)
-    if _spread(out) and (bal := _balanced_series(factors)) is not None:
-        other = _split(*bal, condmax)
-        if np.sum(other[3] ** 2) < np.sum(out[3] ** 2) and _same_response((a, b, c), other[:3]):
-            out = other
+    if _spread(out):
+        for start in _balanced_starts(factors):
+            other = _split(*start, balanced_condmax)
+            if (np.sum(other[3] ** 2) < np.sum(out[3] ** 2)
+                    and _same_response((a, b, c), other[:3])):
+                out = other
     return (*out[:3], d, out[3])
 
 
-def _balanced_series(factors: Sequence[control.TransferFunction]) -> _ABC | None:
-    """The balanced realization of the cascade of each factor's (its companion form where
-    that is not stable and minimal); None when the cascade's is not."""
-    parts = []
+def _balanced_starts(factors: Sequence[control.TransferFunction]) -> Iterator[_ABC]:
+    """The cascade of each factor's balanced realization (its companion form where that is
+    not stable and minimal; none when no factor has one), then that cascade's balanced
+    realization when it has one."""
+    parts, changed = [], False
     for f in factors:
         fa, fb, fc, fd = ss_realization(f)
         bal = balanced_realization(fa, fb, fc) if fa.shape[0] > 2 else None
         parts.append((*bal, fd) if bal is not None else (fa, fb, fc, fd))
+        changed = changed or bal is not None
+    if not changed:
+        return
     a, b, c, _ = cascade(parts)
-    return balanced_realization(a, b, c)
+    yield a, b, c
+    whole = balanced_realization(a, b, c)
+    if whole is not None:
+        yield whole
 
 
 def _split(a: np.ndarray, b: np.ndarray, c: np.ndarray, condmax: float) -> tuple:
