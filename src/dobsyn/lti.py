@@ -717,8 +717,8 @@ def series_block_diagonal(factors: Sequence[control.TransferFunction],
     each factor's balanced realization (:func:`balanced_realization`) and that cascade's
     own balanced realization (balancing the cascade of companion forms at once lost 4e-4
     of Q Pn^-1's response on simc_lhp_zero; balancing a cascade whose Hankel singular
-    values fall to 1e-15, a rolloff of order 8, loses its response too).  The cheapest
-    block form whose response is the factors' (:func:`_same_response`, as
+    values fall to 1e-15, a rolloff of order 8, loses its response too).  The first
+    block form that costs less and has the factors' response (:func:`_same_response`, as
     :func:`block_diagonal` checks its own) is kept.
 
     Parameters
@@ -744,6 +744,7 @@ def series_block_diagonal(factors: Sequence[control.TransferFunction],
             if (np.sum(other[3] ** 2) < np.sum(out[3] ** 2)
                     and _same_response((a, b, c), other[:3])):
                 out = other
+                break
     return (*out[:3], d, out[3])
 
 
@@ -775,20 +776,20 @@ def _split(a: np.ndarray, b: np.ndarray, c: np.ndarray, condmax: float) -> tuple
             np.asarray(sizes, int))
 
 
-#: eigenvalues of one block farther apart than this fraction of their largest modulus are
-#: distinct ones a better-conditioned start may split (a computed k-fold pole spreads by
-#: about eps^(1/k) of its modulus: 0.05 at k = 12)
-SPREAD = 0.2
+#: eigenvalues of one block farther from their mean than this fraction of their largest
+#: modulus are distinct ones a better-conditioned start may split (a computed k-fold pole
+#: is a ring of radius about eps^(1/k) of its modulus: 0.05 at k = 12, 0.22 at k = 24)
+SPREAD = 0.3
 
 
 def _spread(out: tuple) -> bool:
     """Whether a block of three or more rows of :func:`_split`'s form holds eigenvalues
-    more than :data:`SPREAD` of their largest modulus apart."""
+    farther than :data:`SPREAD` of their largest modulus from their mean."""
     ends = np.cumsum(out[3])
     for s, e in zip(ends - out[3], ends, strict=True):
         if e - s > 2:
             lam = np.linalg.eigvals(out[0][s:e, s:e])
-            if np.ptp(lam.real) + np.ptp(lam.imag) > SPREAD * np.max(np.abs(lam)):
+            if np.max(np.abs(lam - lam.mean())) > SPREAD * np.max(np.abs(lam)):
                 return True
     return False
 
