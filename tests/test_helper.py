@@ -43,10 +43,11 @@ def _figures(d):
 
 def test_a_design_with_jobs_in_the_helper_is_the_design_of_one_thread(monkeypatch):
     """The first design of a process, with two threads, starts the helper as it begins, and
-    its candidates already use it (the FSP first): the engine, every candidate's row (worst
-    IAE, limit figures) and Q's coefficients are those of the design on one thread, to the
-    bit.  The fixed candidate waits here for the helper to be ready, so that the FSP is not
-    taken by this process's other thread before it is."""
+    its candidates already use it (the larger convex basis, solved beside the candidates,
+    first): the engine, every candidate's row (worst IAE, limit figures) and Q's
+    coefficients are those of the design on one thread, to the bit.  The fixed candidate
+    waits here for the helper to be ready, so that the job is not taken by this process's
+    other thread before it is."""
     with design_threads(1):
         one = dobsyn.design(_spec())
     old = helper_module._HELPER[0]
@@ -68,7 +69,8 @@ def test_a_design_with_jobs_in_the_helper_is_the_design_of_one_thread(monkeypatc
     monkeypatch.setattr(choice, "best_fixed_form", after_the_helper)
     with design_threads(2):
         two = dobsyn.design(_spec())
-    assert ("fsp_candidate", True) in ran
+    assert ran[0] == ("convex_candidate", True) and "convex_iae 24" in two.stages
+    assert "convex_iae 24" not in one.stages
     assert _figures(two) == _figures(one)
 
 

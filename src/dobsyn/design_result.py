@@ -149,8 +149,9 @@ class Design:
         Where ``elapsed`` went (:class:`~dobsyn.progress.Stopwatch`): ``passes`` (2 when a
         step chosen by dobsyn proved too coarse and the design ran again), ``threads`` (the
         candidates run concurrently), then seconds per stage (``W_T fit``, each candidate on its own
-        thread, ``candidates`` together, ``choice``, ``certificates``, ``step check``,
-        ``settling``), summed over the passes; None for a design read from a file.
+        thread, ``convex_iae 24`` when the larger basis was solved beside them, ``candidates``
+        together, ``choice``, ``certificates``, ``step check``, ``settling``), summed over the
+        passes; None for a design read from a file.
 
     Examples
     --------
@@ -482,7 +483,7 @@ class Design:
         st = dict(self.stages or {})
         passes, threads = st.pop("passes", 1), st.pop("threads", 1)
         together = "candidates" in st
-        own = ", ".join(f"{k} {st.pop(k):.2f}" for k in _CANDIDATES if together and k in st)
+        own = ", ".join(f"{k} {st.pop(k):.2f}" for k in list(st) if together and _candidate(k))
         how = f"on {threads} threads" if threads > 1 else "one after another"
         parts = [f"{k} {v:.2f}" + (f" {how} ({own})" if k == "candidates" else "")
                  for k, v in st.items()]
@@ -492,6 +493,12 @@ class Design:
 
 #: the candidates' stage names (:attr:`Design.stages`)
 _CANDIDATES = ("hinf", "fixed", "fsp", "convex_iae")
+
+
+def _candidate(stage: str) -> bool:
+    """A candidate's stage: one of :data:`_CANDIDATES`, or ``"convex_iae N"``, the convex
+    optimum on N functions solved beside the candidates (on two threads)."""
+    return stage in _CANDIDATES or stage.startswith("convex_iae ")
 
 
 def _fmt(x: float | None) -> str:

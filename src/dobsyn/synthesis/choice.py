@@ -449,15 +449,23 @@ def best_candidate(spec: Spec, plant: DelayPlant, w_t: control.TransferFunction,
     sizes = AUTO_BASIS if d.basis_size is None else (d.basis_size,)
     solver = (InfeasibleError, ValueError, ArithmeticError)
     unstepped = {} if unstepped is None else unstepped
+    # the larger bases' optima on a spare thread too: whether one is needed is known only
+    # when the others are judged, and one after another it ran alone on one core (nearly
+    # every suite plant solves both); unneeded, it is not used
+    ahead = [f"convex_iae {n}" for n in sizes[1:] if f"convex_iae {n}" not in unstepped] \
+        if thread_limit(CANDIDATE_THREADS) > 1 else []
     with clock("candidates"):
         done = _concurrently({   # the longest first; all but the first travel
             "fixed": (partial(best_fixed_form, spec, plant, fitted_on, members, judged),),
+            **{name: (partial(convex_candidate, spec, plant, members, "iae",
+                              int(name.split()[1])), solver) for name in ahead},
             "fsp": (partial(fsp_candidate, spec, plant, members),),
             **({} if f"convex_iae {sizes[0]}" in unstepped else {"convex_iae": (
                 partial(convex_candidate, spec, plant, members, "iae", sizes[0]), solver)}),
             **({} if "hinf" in unstepped else {"hinf": (
                 partial(hinf_dob, plant, w_t, d, spec.time_unit),)})},
-            clock, elsewhere=("fsp", "convex_iae", "hinf"))
+            clock, elsewhere=("fsp", "convex_iae", "hinf", *ahead))
+    unstepped.update({name: done.pop(name) for name in ahead})
     done["hinf"] = unstepped.setdefault("hinf", done.get("hinf"))
     notes: list[dict[str, Any]] = []
     for name in ("hinf", "fixed", "fsp"):
