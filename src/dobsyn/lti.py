@@ -173,8 +173,9 @@ def refined_max(f: Callable[..., np.ndarray], w: np.ndarray, xtol: float = 1e-10
     log w between its neighbors, each round :data:`REFINE_POINTS` evenly spaced points
     (one vectorised call of ``f``) and the bracket narrowed to the best one's neighbors,
     until it is ``xtol`` wide.  A function that is smooth near its top is known to
-    ``f'' xtol^2`` there; the rounds are six calls of ``f`` instead of Brent's thirty-odd
-    scalar ones (of the same cost: a call's Python overhead, not its points, is the time).
+    ``f'' xtol^2`` there; the rounds are about eight calls of ``f`` instead of Brent's
+    thirty-odd scalar ones (of the same cost: a call's Python overhead, not its points, is
+    the time).
 
     Parameters
     ----------
