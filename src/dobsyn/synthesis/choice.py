@@ -452,13 +452,13 @@ def best_candidate(spec: Spec, plant: DelayPlant, w_t: control.TransferFunction,
     # the larger bases' optima on a spare thread too: whether one is needed is known only
     # when the others are judged, and one after another it ran alone on one core (nearly
     # every suite plant solves both); unneeded, it is not used
-    ahead = [f"convex_iae {n}" for n in sizes[1:] if f"convex_iae {n}" not in unstepped] \
-        if thread_limit(CANDIDATE_THREADS) > 1 else []
+    ahead = {f"convex_iae {n}": n for n in sizes[1:] if f"convex_iae {n}" not in unstepped} \
+        if thread_limit(CANDIDATE_THREADS) > 1 else {}
     with clock("candidates"):
         done = _concurrently({   # the longest first; all but the first travel
             "fixed": (partial(best_fixed_form, spec, plant, fitted_on, members, judged),),
-            **{name: (partial(convex_candidate, spec, plant, members, "iae",
-                              int(name.split()[1])), solver) for name in ahead},
+            **{name: (partial(convex_candidate, spec, plant, members, "iae", n), solver)
+               for name, n in ahead.items()},
             "fsp": (partial(fsp_candidate, spec, plant, members),),
             **({} if f"convex_iae {sizes[0]}" in unstepped else {"convex_iae": (
                 partial(convex_candidate, spec, plant, members, "iae", sizes[0]), solver)}),
